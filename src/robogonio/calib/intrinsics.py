@@ -158,9 +158,13 @@ def detect_corners(image, board: Board, black: float = 0.0, predicted=None):
     import cv2
 
     gray = _to_gray8(image, black)
-    flags = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY | cv2.CALIB_CB_NORMALIZE_IMAGE
-    ok, c = cv2.findChessboardCornersSB(gray, (board.cols, board.rows), flags=flags)
-    if not ok:
+    flags = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+    # Histogram normalisation helps unevenly lit boards but loses small squares: try both.
+    for extra in (0, cv2.CALIB_CB_NORMALIZE_IMAGE):
+        ok, c = cv2.findChessboardCornersSB(gray, (board.cols, board.rows), flags=flags | extra)
+        if ok:
+            break
+    else:
         return None
     c = c.reshape(board.rows, board.cols, 2)
     if predicted is not None:

@@ -5,35 +5,64 @@ Capture a checkerboard with the camera at a pose ``C``; roll the camera by
 estimate) and capture again; counter-rotate the second image digitally by
 90 deg about the estimated principal point. If the estimate is right, the
 camera turned about its true optical axis and the two images agree; the
-energy ``E = mean |M0 - M90'|`` over a square crop measures how far off it is.
-``E`` is minimised over the six parameters of camera-to-flange with BFGS,
-every evaluation driving the rig (two captures).
+energy ``E`` (mean absolute difference over a square crop) measures how far
+off it is.
 
-Only the axis (two tilts) and its position (two offsets) are observable this
-way; the roll about the axis and the offset along it leave ``E`` unchanged.
-Seen at a single distance ``Z``, a planar board cannot tell a tilt ``t`` of the
-axis from a lateral offset ``t Z`` of it (both shift the rolled image alike),
-so the pairs are taken at two or more distances and their energies averaged.
+Only four parameters of camera-to-flange are observable this way: the two
+tilts of the optical axis and its two lateral offsets. The roll about the axis
+and the offset along it leave ``E`` unchanged, so they are kept from the
+hand-eye calibration. Seen at a single distance ``Z`` a planar board cannot
+tell a tilt ``t`` of the axis from a lateral offset ``t Z`` (both shift the
+rolled image alike), so the pairs are taken at two or more distances.
+
+The refinement runs in two stages:
+
+1. *Shift stage.* Each pair's misalignment is, to first order, a translation
+   of the counter-rotated image; phase correlation measures it to a hundredth
+   of a pixel. A model of the roll (pinhole camera, board plane at the known
+   distance) predicts that translation from the four parameters, and a
+   least-squares fit of the model to the measured translations gives the
+   correction in one step. Two or three such steps (each two captures per
+   distance) converge. This stage is not in the paper; it makes the search
+   robust to the sensor noise that defeats finite differences on ``E``.
+2. *Energy stage* (the paper's): BFGS on ``E`` over the four parameters from
+   the shift-stage result, every evaluation driving the rig. It keeps the best
+   evaluation seen, so it can only lower ``E``.
+
+Images are undistorted with the calibrated intrinsics before they are
+compared, so that the counter-rotation is a rigid turn of a pinhole image.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import minimize
+from scipy.optimize import least_squares, minimize
 from scipy.spatial.transform import Rotation
 
-from robogonio.frames import invert_transform, transform_from_rotation
+from robogonio.frames import check_transform, invert_transform, transform_from_rotation
 from robogonio.plan.kinematics import roll_about_z
 
 __all__ = [
     "AxisRefinement",
+    "RollRig",
+    "axis_delta",
+    "axis_error",
     "counter_rotate",
+    "plot_difference_images",
+    "predicted_displacement",
     "refine_optical_axis",
+    "roll_displacement",
     "roll_energy",
     "roll_pair_poses",
 ]
+
+
+def _rotation_matrix(pp):
+    import cv2
+
+    return cv2.getRotationMatrix2D((float(pp[0]), float(pp[1])), -90.0, 1.0)
 
 
 def counter_rotate(image, pp) -> np.ndarray:
@@ -41,11 +70,10 @@ def counter_rotate(image, pp) -> np.ndarray:
     undoing a +90 deg roll of the camera about its optical axis."""
     import cv2
 
-    M = cv2.getRotationMatrix2D((float(pp[0]), float(pp[1])), -90.0, 1.0)
     h, w = image.shape[:2]
     return cv2.warpAffine(
         np.asarray(image, np.float32),
-        M,
+        _rotation_matrix(pp),
         (w, h),
         flags=cv2.INTER_LINEAR,
         borderMode=cv2.BORDER_CONSTANT,
@@ -53,17 +81,100 @@ def counter_rotate(image, pp) -> np.ndarray:
     )
 
 
-def roll_energy(m0, m90, pp, half_crop: int, norm: str = "l1") -> float:
-    """Mean absolute (``norm="l1"``, the paper's E) or squared (``"l2"``) difference of ``m0``
-    and the counter-rotated ``m90`` in a square crop about ``pp``."""
+def _crops(m0, m90, pp, half_crop):
     r = counter_rotate(m90, pp)
     u, v = round(float(pp[0])), round(float(pp[1]))
     a = np.asarray(m0, float)[v - half_crop : v + half_crop, u - half_crop : u + half_crop]
-    b = r[v - half_crop : v + half_crop, u - half_crop : u + half_crop]
+    b = r[v - half_crop : v + half_crop, u - half_crop : u + half_crop].astype(float)
     if a.shape != (2 * half_crop, 2 * half_crop) or np.isnan(b).any():
         raise ValueError("the crop leaves the image; choose a smaller half_crop")
+    return a, b
+
+
+def roll_energy(m0, m90, pp, half_crop: int, norm: str = "l1") -> float:
+    """Mean absolute (``norm="l1"``, the paper's E) or squared (``"l2"``) difference of ``m0``
+    and the counter-rotated ``m90`` in a square crop of side ``2 half_crop`` about ``pp``."""
+    a, b = _crops(m0, m90, pp, half_crop)
     d = a - b
     return float(np.mean(np.abs(d)) if norm == "l1" else np.mean(d * d))
+
+
+def roll_displacement(m0, m90, pp, board) -> tuple[np.ndarray, np.ndarray]:
+    """Board corners in ``m0`` (n, 2) and their displacement (n, 2) px to the same corners in
+    the counter-rotated ``m90``.
+
+    Corners identify the translation without the ambiguity of a periodic pattern (image
+    correlation of a checkerboard locks onto the wrong square whenever the translation
+    exceeds half a square). Of the orderings the board's symmetry allows for the second
+    image, the one nearest the first is taken.
+
+    Raises
+    ------
+    ValueError
+        If the board is not found in either image.
+    """
+    from robogonio.calib.intrinsics import detect_corners
+
+    c0 = detect_corners(m0, board)
+    c1 = detect_corners(m90, board)
+    if c0 is None or c1 is None:
+        which = "first" if c0 is None else "rolled"
+        raise ValueError(
+            f"the checkerboard is not found in the {which} image of a roll pair; "
+            "check the exposure and that the whole board is in view at this distance"
+        )
+    M = _rotation_matrix(pp)
+    c1 = (c1 @ M[:, :2].T + M[:, 2]).reshape(board.rows, board.cols, 2)
+    options = [c1, c1[::-1, ::-1], c1[::-1, :], c1[:, ::-1]]
+    if board.rows == board.cols:
+        options += [np.rot90(o, 1) for o in list(options)]
+    ref = c0.reshape(board.rows, board.cols, 2)
+    c1 = min(options, key=lambda o: float(np.mean(np.sum((o - ref) ** 2, axis=-1))))
+    return c0, c1.reshape(-1, 2) - c0
+
+
+def axis_delta(p) -> np.ndarray:
+    """Correction of camera-to-flange, in the camera frame, from the four observable parameters
+    ``p = (tilt about x, tilt about y (deg), offset along x, offset along y (mm))``."""
+    p = np.asarray(p, float)
+    R = Rotation.from_rotvec(np.radians([p[0], p[1], 0.0]))
+    return transform_from_rotation(R, [p[2], p[3], 0.0])
+
+
+def predicted_displacement(p, K, board2cam, pixels) -> np.ndarray:
+    """Model of ``roll_displacement``: the displacement (n, 2) px of the points seen at
+    ``pixels`` (n, 2) in the first image when the true mounting is the estimate followed by
+    ``axis_delta(p)``, for the board plane (z = 0 of ``board2cam``, given in the frame of the
+    commanded camera pose ``C``).
+
+    The commanded poses put the estimated camera at ``C`` and ``C roll(90)``; the true camera is
+    then at ``C E`` and ``C roll(90) E``. Each pixel of the first image is cast onto the board,
+    projected into the second image and counter-rotated.
+    """
+    K = np.asarray(K, float)
+    E = axis_delta(p)
+    pp = K[:2, 2]
+    u = np.asarray(pixels, float).reshape(-1, 2)
+    rays = np.column_stack([u, np.ones(len(u))]) @ np.linalg.inv(K).T
+    d = rays @ E[:3, :3].T  # in C
+    o = E[:3, 3]
+    B = np.asarray(board2cam, float)
+    n, b = B[:3, 2], B[:3, 3]
+    P = o + d * (((b - o) @ n) / (d @ n))[:, None]
+    cam1 = roll_about_z(np.pi / 2) @ E
+    q = (P - cam1[:3, 3]) @ cam1[:3, :3]  # in the second camera
+    u1 = (q[:, :2] / q[:, 2:]) * [K[0, 0], K[1, 1]] + pp
+    M = _rotation_matrix(pp)
+    return u1 @ M[:, :2].T + M[:, 2] - u
+
+
+def axis_error(cam2flange, true_cam2flange) -> tuple[float, float]:
+    """Optical-axis error of an estimate against the truth: the angle between the optical axes
+    (deg) and the lateral offset of the estimated optical centre from the true axis (mm)."""
+    a, b = np.asarray(cam2flange)[:3, 2], np.asarray(true_cam2flange)[:3, 2]
+    ang = float(np.degrees(np.arccos(np.clip(a @ b, -1.0, 1.0))))
+    d = np.asarray(cam2flange)[:3, 3] - np.asarray(true_cam2flange)[:3, 3]
+    return ang, float(np.linalg.norm(d - (d @ b) * b))
 
 
 def roll_pair_poses(cam2base, cam2flange):
@@ -73,83 +184,264 @@ def roll_pair_poses(cam2base, cam2flange):
     return np.stack([cam2base @ flange2cam, cam2base @ roll_about_z(np.pi / 2) @ flange2cam])
 
 
-@dataclass(frozen=True)
+@dataclass
 class AxisRefinement:
-    """Result: the refined mounting, the energy before and after, evaluations used."""
+    """Result of ``refine_optical_axis``.
+
+    ``history`` holds one entry per rig evaluation: stage, parameters, energy
+    (mean absolute difference, DN) and, in the shift stage, the mean corner
+    displacement (px) per view. ``shift_residual_px`` is the rms misfit of the
+    displacement model at the last shift step and ``std`` the standard error of
+    the four parameters (tilts deg, offsets mm) it implies.
+    """
 
     cam2flange: np.ndarray
     energy_before: float
     energy_after: float
     evaluations: int
-    images_before: tuple
-    images_after: tuple
+    images_before: list
+    images_after: list
+    history: list = field(default_factory=list)
+    shift_residual_px: float = float("nan")
+    std: np.ndarray = field(default_factory=lambda: np.full(4, np.nan))
 
-
-def _delta(p):
-    return transform_from_rotation(Rotation.from_rotvec(np.radians(p[:3])), p[3:])
+    def to_dict(self) -> dict:
+        return {
+            "cam2flange": np.asarray(self.cam2flange).tolist(),
+            "method": "photometric",
+            "energy_before": self.energy_before,
+            "energy_after": self.energy_after,
+            "evaluations": self.evaluations,
+            "shift_residual_px": self.shift_residual_px,
+            "std": dict(
+                zip(
+                    ("tilt_x_deg", "tilt_y_deg", "offset_x_mm", "offset_y_mm"),
+                    np.asarray(self.std).tolist(),
+                    strict=True,
+                )
+            ),
+            "history": self.history,
+        }
 
 
 def refine_optical_axis(
-    capture_pair,
+    capture_pairs,
     cam2flange0,
-    pp,
+    K,
+    boards2cam,
     half_crop: int,
-    maxiter: int = 15,
-    eps: float = 0.05,
-    norm: str = "l2",
+    board=None,
+    shift_steps: int = 3,
+    bfgs_maxiter: int = 6,
+    max_evaluations: int = 24,
+    eps: float = 0.02,
 ) -> AxisRefinement:
-    """Minimise the roll energy over camera-to-flange with BFGS.
+    """Refine the optical axis of camera-to-flange (shift stage, then BFGS on the energy).
 
     Parameters
     ----------
-    capture_pair : callable
-        ``capture_pair(cam2flange) -> [(m0, m90), ...]``: drives the rig to the
-        two poses of ``roll_pair_poses`` for that estimate, at each of the
-        camera poses used (two or more distances), and returns the linear
-        images (h, w), black removed.
+    capture_pairs : callable
+        ``capture_pairs(cam2flange) -> [(m0, m90), ...]``: drives the rig to the two poses of
+        ``roll_pair_poses`` for that estimate at each camera pose ``C`` of the views (in order)
+        and returns undistorted linear images (h, w), black removed.
     cam2flange0 : ndarray, shape (4, 4)
-        Starting estimate (for example from hand-eye calibration).
-    pp : (u, v)
-        Estimated principal point, px.
+        Starting estimate (hand-eye calibration).
+    K : ndarray, shape (3, 3)
+        Calibrated camera matrix of the images (the principal point is the turning centre).
+    boards2cam : sequence of ndarray, shape (4, 4)
+        The board's pose in each commanded camera pose ``C`` (as planned): two or more views
+        at distances at least 20 % apart.
     half_crop : int
-        Half the side of the square crop about ``pp``, px.
+        Half the side of the square crop about the principal point, px.
+    board : Board
+        The checkerboard (default ``Board()``); the whole board must be in view.
+    shift_steps, bfgs_maxiter, max_evaluations : int
+        Rig evaluations of the shift stage; BFGS iterations of the energy stage (0 skips it)
+        and its budget of rig evaluations (each two captures per view).
     eps : float
-        Finite-difference step of the parameters (deg for the rotation vector,
-        mm for the translation).
-    norm : str
-        ``"l2"`` (default) minimises the squared differences, a smooth bowl
-        that suits BFGS's finite differences; ``"l1"`` is the paper's E, whose
-        kink at the optimum they handle badly. Both are reported with ``l1``.
+        BFGS finite-difference step (deg for tilts, mm for offsets).
     """
-    count = [0]
+    X0 = check_transform(cam2flange0, "cam2flange0")
+    K = np.asarray(K, float)
+    views = [check_transform(b, "board2cam") for b in boards2cam]
+    Z = np.array([b[2, 3] for b in views])
+    if len(Z) < 2 or np.ptp(Z) < 0.2 * Z.min():
+        raise ValueError(
+            "the optical axis needs roll pairs at two or more distances at least 20 % apart "
+            f"(a tilt and an offset look alike at one distance), got {Z.round(1).tolist()} mm"
+        )
+    from robogonio.calib.intrinsics import Board
+
+    board = board or Board()
+    pp = K[:2, 2]
+    history, images, corners = [], {}, {}
+
+    def evaluate(p, stage):
+        pairs = capture_pairs(X0 @ axis_delta(p))
+        if len(pairs) != len(Z):
+            raise ValueError(f"capture_pairs returned {len(pairs)} pairs for {len(Z)} distances")
+        e = float(np.mean([roll_energy(a, b, pp, half_crop) for a, b in pairs]))
+        e2 = float(np.mean([roll_energy(a, b, pp, half_crop, "l2") for a, b in pairs]))
+        rec = {"stage": stage, "params": np.round(p, 6).tolist(), "energy": e}
+        if stage == "shift":
+            found = [roll_displacement(a, b, pp, board) for a, b in pairs]
+            corners[len(history)] = found
+            rec["shift_px"] = [d.mean(axis=0).round(4).tolist() for _, d in found]
+        history.append(rec)
+        images[len(history) - 1] = pairs[0]
+        return e2, rec
+
+    # Stage 1: fit the model of the rolled image's translation.
+    p = np.zeros(4)
+    residual, cov = float("nan"), np.full((4, 4), np.nan)
+    for _ in range(max(1, shift_steps)):
+        evaluate(p, "shift")
+        found = corners[len(history) - 1]
+
+        def misfit(dp, found=found):
+            return np.concatenate(
+                [
+                    (predicted_displacement(dp, K, v, c) - d).ravel()
+                    for v, (c, d) in zip(views, found, strict=True)
+                ]
+            )
+
+        # The displacements measured are those of the current estimate: find the correction
+        # that explains them (corrections this small compose by addition to 1e-5 deg).
+        sol = least_squares(misfit, np.zeros(4), x_scale=[0.1, 0.1, 1.0, 1.0])
+        residual = float(np.sqrt(np.mean(sol.fun**2)))
+        dof = max(1, sol.fun.size - 4)
+        cov = np.linalg.pinv(sol.jac.T @ sol.jac) * float(sol.fun @ sol.fun) / dof
+        p = p + sol.x
+    # Stage 2: the paper's energy, BFGS from there (best evaluation kept).
     cache = {}
 
-    def energy(p):
-        key = tuple(np.round(p, 9))
-        if key not in cache:
-            pairs = capture_pair(cam2flange0 @ _delta(p))
-            count[0] += 1
-            e = float(np.mean([roll_energy(a, b, pp, half_crop, norm) for a, b in pairs]))
-            e1 = float(np.mean([roll_energy(a, b, pp, half_crop) for a, b in pairs]))
-            cache[key] = (e, pairs[0], e1)
-        return cache[key][0]
+    class _Budget(Exception):
+        pass
 
-    p0 = np.zeros(6)
-    scale = energy(p0)  # normalised, so that BFGS's first steps are of order one
-    e0 = cache[tuple(p0)][2]
-    before = cache[tuple(p0)][1]
-    minimize(
-        lambda p: energy(p) / scale,
-        p0,
-        method="BFGS",
-        options={"eps": eps, "maxiter": maxiter, "gtol": 1e-6},
-    )
-    best = min(cache, key=lambda k: cache[k][0])
+    def energy(x):
+        key = tuple(np.round(x, 9))
+        if key not in cache:
+            if len(cache) >= max(1, max_evaluations):
+                raise _Budget
+            cache[key] = evaluate(x, "energy")[0]
+        return cache[key]
+
+    scale = energy(p)
+    if bfgs_maxiter > 0:
+        try:
+            minimize(
+                lambda x: energy(x) / scale,
+                p,
+                method="BFGS",
+                options={"eps": eps, "maxiter": bfgs_maxiter, "gtol": 1e-8},
+            )
+        except _Budget:
+            pass
+    energies = [h["energy"] for h in history]
+    n_shift = sum(h["stage"] == "shift" for h in history)
+    best = n_shift + int(np.argmin(energies[n_shift:]))
+    p_best = np.array(history[best]["params"])
     return AxisRefinement(
-        cam2flange=cam2flange0 @ _delta(np.array(best)),
-        energy_before=e0,
-        energy_after=cache[best][2],
-        evaluations=count[0],
-        images_before=before,
-        images_after=cache[best][1],
+        cam2flange=X0 @ axis_delta(p_best),
+        energy_before=energies[0],
+        energy_after=energies[best],
+        evaluations=len(history),
+        images_before=list(images[0]),
+        images_after=list(images[best]),
+        history=history,
+        shift_residual_px=residual,
+        std=np.sqrt(np.diag(cov)),
     )
+
+
+class RollRig:
+    """Drives a rig for ``refine_optical_axis``: checked moves, one bulb, averaged frames.
+
+    Parameters
+    ----------
+    robot, camera, lights : rig devices (the Protocols of ``robogonio.rig``).
+    cfg : RigConfig
+    intrinsics : CameraIntrinsics
+        Used to undistort every frame.
+    cams2base : sequence of ndarray (4, 4)
+        Camera poses facing the board, one per distance.
+    bulb : int
+        The bulb that lights the board.
+    exposure_s : float
+    frames : int
+        Frames averaged per image (sensor noise falls as 1/sqrt(frames)).
+    """
+
+    def __init__(
+        self, robot, camera, lights, cfg, intrinsics, cams2base, bulb, exposure_s, frames=2
+    ):
+        from robogonio.plan.kinematics import Kinematics
+
+        self.robot, self.camera, self.lights, self.cfg = robot, camera, lights, cfg
+        self.intr = intrinsics
+        self.cams2base = [check_transform(c, "cam2base") for c in cams2base]
+        self.bulb, self.exposure_s, self.frames = int(bulb), float(exposure_s), int(frames)
+        self.kin = Kinematics(cfg.robot)
+        self.moves = 0
+
+    def _image(self):
+        import cv2
+
+        acc = None
+        for _ in range(self.frames):
+            f = self.camera.capture()
+            img = np.asarray(f.image, float)
+            img = img.mean(axis=2) if img.ndim == 3 else img
+            if np.mean(img >= f.saturation) > 1e-3:
+                raise ValueError(
+                    "the board image saturates; lower the exposure of the photometric refinement"
+                )
+            acc = img - f.black_level if acc is None else acc + img - f.black_level
+        img = (acc / self.frames).astype(np.float32)
+        return cv2.undistort(img, self.intr.K, self.intr.distortion)
+
+    def __call__(self, cam2flange):
+        from robogonio.plan.motion import checked_joints
+
+        self.lights.on(self.bulb)
+        self.camera.set_exposure(self.exposure_s)
+        pairs = []
+        for C in self.cams2base:
+            pair = []
+            for F in roll_pair_poses(C, cam2flange):
+                q = checked_joints(self.kin, self.cfg, F, self.robot.joints())
+                self.robot.move_to_joints(q)
+                self.moves += 1
+                pair.append(self._image())
+            pairs.append(tuple(pair))
+        return pairs
+
+
+def plot_difference_images(result: AxisRefinement, K, half_crop: int, path) -> None:
+    """The paper's Fig. 6: |M0 - M90'| in the crop before and after the refinement, as PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pp = np.asarray(K, float)[:2, 2]
+    diffs = [
+        np.abs(np.subtract(*_crops(*imgs, pp, half_crop)))
+        for imgs in (result.images_before, result.images_after)
+    ]
+    vmax = float(np.percentile(diffs[0], 99.5))
+    fig, axes = plt.subplots(1, 2, figsize=(9, 4.4), constrained_layout=True)
+    for ax, d, title, e in zip(
+        axes,
+        diffs,
+        ("before", "after"),
+        (result.energy_before, result.energy_after),
+        strict=True,
+    ):
+        im = ax.imshow(d, cmap="magma", vmin=0, vmax=vmax)
+        ax.set_title(f"|M0 - M90'| {title}: E = {e:.1f} DN")
+        ax.set_axis_off()
+    fig.colorbar(im, ax=axes, shrink=0.8, label="DN")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -19,7 +19,7 @@ from robogonio.config import RigConfig
 from robogonio.frames import look_at, spherical_basis, spherical_from_cartesian
 from robogonio.plan.trajectory import Stops
 
-__all__ = ["calibration_stops"]
+__all__ = ["calibration_stops", "roll_views"]
 
 
 def calibration_stops(
@@ -47,3 +47,26 @@ def calibration_stops(
     cam2sample = cam2sample[order]
     _, inc, phi = spherical_from_cartesian(cam2sample[:, :3, 3])
     return Stops(elevation=np.pi / 2 - inc, azimuth=phi, cam2sample=cam2sample)
+
+
+def roll_views(
+    cfg: RigConfig,
+    distances_mm=(400.0, 650.0),
+    elevation_deg: float = 60.0,
+    azimuth_deg: float = 0.0,
+) -> np.ndarray:
+    """Camera poses (n, 4, 4) in the sample frame for the photometric axis refinement: aimed at
+    the sample centre from ``distances_mm`` along one direction, so that a tilt of the axis and
+    an offset of it can be told apart. The default direction stays clear of the light arch (a
+    view from the zenith at 650 mm would bring the wrist under the top bulb)."""
+    d = np.asarray(distances_mm, float)
+    if d.ndim != 1 or len(d) < 2 or np.ptp(d) < 0.2 * d.min():
+        raise ValueError(
+            f"roll views need two or more distances at least 20 % apart, got {d.tolist()} mm"
+        )
+    inc, az = np.radians(90.0 - elevation_deg), np.radians(azimuth_deg)
+    _, e_t, _ = spherical_basis(inc, az)
+    from robogonio.frames import cartesian_from_spherical
+
+    eye = cartesian_from_spherical(d, np.full(len(d), inc), np.full(len(d), az))
+    return look_at(eye, np.zeros(3), down=np.broadcast_to(e_t, eye.shape))

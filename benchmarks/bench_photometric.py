@@ -1,0 +1,121 @@
+"""Benchmark: photometric refinement of the optical axis over seeded twin trials.
+
+Run:  .venv/bin/python benchmarks/bench_photometric.py [--trials 50] [--scale 0.1]
+                                                       [--evaluations 24] [--ideal-robot]
+
+Each trial builds a checkerboard twin (seeded: true mounting 2 mm / 0.3 deg
+sigma from nominal, true intrinsics with distortion, the robot's kinematic
+errors and repeatability unless ``--ideal-robot``), starts from the nominal
+camera-to-flange (a harder start than a hand-eye result) with the true
+intrinsics, and runs ``refine_optical_axis`` on the two default roll views
+(400 and 650 mm at 60 deg elevation). Reported: optical-axis angle (deg) and
+lateral offset (mm) against the truth before, after the shift stage and after
+the energy stage (BFGS), the energy E before and after, and rig evaluations.
+Writes benchmarks/results/photometric*.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from _results import save_results
+from robogonio.calib.intrinsics import CameraIntrinsics
+from robogonio.calib.photometric import RollRig, axis_delta, axis_error, refine_optical_axis
+from robogonio.config import default_config
+from robogonio.frames import invert_transform
+from robogonio.plan.calibration import roll_views
+from robogonio.plan.kinematics import Kinematics
+from robogonio.plan.motion import checked_joints
+from robogonio.rig.sim.twin import TwinParams, make_twin
+
+
+def trial(cfg, seed, scale, evaluations, ideal):
+    extra = {"link_sigma_mm": 0.0, "offset_sigma_deg": 0.0, "repeat_sigma_mm": 0.0} if ideal else {}
+    tw = make_twin(cfg, "checkerboard", seed=seed, params=TwinParams(scale=scale, **extra))
+    C = roll_views(cfg)
+    kin = Kinematics(cfg.robot)
+    X0 = cfg.camera.cam2flange
+    q0 = checked_joints(
+        kin, cfg, tw.sample2base @ C[0] @ invert_transform(X0), np.radians([0, 10, 10, 0, 60, 0])
+    )
+    tw.robot.move_to_joints(q0)
+    h, w = tw.image_shape
+    intr = CameraIntrinsics(K=tw.true_K, distortion=tw.true_distortion, image_size=(w, h))
+    rig = RollRig(tw.robot, tw.camera, tw.lights, cfg, intr, tw.sample2base @ C, 12, 0.08)
+    r = refine_optical_axis(
+        rig,
+        X0,
+        tw.true_K,
+        [invert_transform(c) for c in C],
+        min(h, w) // 4,
+        max_evaluations=evaluations,
+    )
+    first_energy = next(hh for hh in r.history if hh["stage"] == "energy")
+    X_shift = X0 @ axis_delta(first_energy["params"])
+    return {
+        "before": axis_error(X0, tw.true_cam2flange),
+        "shift": axis_error(X_shift, tw.true_cam2flange),
+        "after": axis_error(r.cam2flange, tw.true_cam2flange),
+        "E_before": r.energy_before,
+        "E_shift": first_energy["energy"],
+        "E_after": r.energy_after,
+        "evaluations": r.evaluations,
+        "std_tilt_deg": float(r.std[0]),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--trials", type=int, default=50)
+    ap.add_argument("--scale", type=float, default=0.1)
+    ap.add_argument("--evaluations", type=int, default=24)
+    ap.add_argument("--ideal-robot", action="store_true")
+    args = ap.parse_args()
+    cfg = default_config()
+    t0 = time.perf_counter()
+    rows = []
+    for s in range(args.trials):
+        rows.append(trial(cfg, s, args.scale, args.evaluations, args.ideal_robot))
+        print(
+            f"  trial {s}: {rows[-1]['after'][0]:.4f} deg {rows[-1]['after'][1]:.3f} mm", flush=True
+        )
+    dt = time.perf_counter() - t0
+    robot = "ideal robot" if args.ideal_robot else "robot with kinematic errors and repeatability"
+    print(f"photometric axis refinement, {args.trials} trials, scale {args.scale}, {robot}")
+    print(
+        f"{'stage':8s} {'deg med':>8s} {'deg p90':>8s} {'mm med':>8s} {'mm p90':>8s} {'E med':>8s}"
+    )
+    table = {}
+    for stage, ekey in (("before", "E_before"), ("shift", "E_shift"), ("after", "E_after")):
+        a = np.array([r[stage][0] for r in rows])
+        o = np.array([r[stage][1] for r in rows])
+        e = np.array([r[ekey] for r in rows])
+        table[stage] = {
+            "axis_median_deg": round(float(np.median(a)), 4),
+            "axis_p90_deg": round(float(np.percentile(a, 90)), 4),
+            "offset_median_mm": round(float(np.median(o)), 3),
+            "offset_p90_mm": round(float(np.percentile(o, 90)), 3),
+            "E_median_dn": round(float(np.median(e)), 1),
+        }
+        t = table[stage]
+        print(
+            f"{stage:8s} {t['axis_median_deg']:8.4f} {t['axis_p90_deg']:8.4f} "
+            f"{t['offset_median_mm']:8.3f} {t['offset_p90_mm']:8.3f} {t['E_median_dn']:8.1f}"
+        )
+    ev = np.median([r["evaluations"] for r in rows])
+    std = np.median([r["std_tilt_deg"] for r in rows])
+    print(
+        f"median rig evaluations {ev:.0f} (4 captures each); median reported tilt std "
+        f"{std:.4f} deg; {dt / args.trials:.1f} s per trial"
+    )
+    save_results(
+        "photometric" + ("_ideal" if args.ideal_robot else ""),
+        {"args": vars(args), "table": table, "trials": rows},
+    )
+
+
+if __name__ == "__main__":
+    main()
