@@ -119,7 +119,9 @@ class Runner:
     robot, camera, lights :
         Devices implementing the rig Protocols.
     kind : str
-        What is in the sample's place (see ``kind_schedule``).
+        What is in the sample's place (see ``kind_schedule``). Material and
+        Spectralon scans expose for the sample's region of interest; the
+        calibration targets for the whole image.
     truth : callable, optional
         ``truth(capture) -> dict`` written to ``truth/captures.jsonl`` before each
         capture is journaled (the twin's true poses; None on a real rig).
@@ -202,7 +204,12 @@ class Runner:
         attempts = self._move(stop)
         self.lights.on(light)
         pose = np.asarray(self.robot.flange_pose())
-        mask = roi_mask(self.plan.config, self.camera.shape, pose, self.roi_radius_mm)
+        if self.kind in ("material", "spectralon"):
+            mask = roi_mask(self.plan.config, self.camera.shape, pose, self.roi_radius_mm)
+        else:
+            # Targets measured by their edges (board, spheres, bulbs) must not saturate
+            # anywhere in view: the whole image is the region of interest.
+            mask = np.ones(self.camera.shape, bool)
         black, sat = self.camera.black_level, self.camera.saturation
         full = sat - black
         for bulb_try in range(self.retry.retries + 1):

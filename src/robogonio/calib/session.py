@@ -18,7 +18,16 @@ from robogonio.calib.intrinsics import Board, CameraIntrinsics, calibrate_intrin
 from robogonio.config import load_config
 from robogonio.frames import invert_transform, transform_from_rotation, transform_points
 
-__all__ = ["board_poses", "calibrate_checkerboard_session"]
+__all__ = [
+    "board_poses",
+    "calibrate_artifact_session",
+    "calibrate_checkerboard_session",
+    "camera_calibration",
+    "linear_image",
+    "pose_errors_against_truth",
+    "read_annotation",
+    "twin_annotation",
+]
 
 
 def _project(K, dist, cam2x_inv_pts):
@@ -111,3 +120,150 @@ def calibrate_checkerboard_session(
     (cal / "intrinsics.json").write_text(json.dumps(intr.to_dict(), indent=2) + "\n")
     (cal / "handeye.json").write_text(json.dumps(out["handeye"], indent=2) + "\n")
     return result
+
+
+def camera_calibration(folder, cfg, image_shape):
+    """Intrinsics and camera-to-flange from a calibration folder, with where each came from.
+
+    ``folder/intrinsics.json`` (else the nominal camera for ``image_shape``); camera-to-flange
+    from ``photometric.json`` (the refined axis), else ``handeye.json``, else nominal.
+    """
+    h, w = image_shape
+    folder = Path(folder) if folder is not None else None
+    src = {}
+    if folder is not None and (folder / "intrinsics.json").exists():
+        intr = CameraIntrinsics.from_dict(json.loads((folder / "intrinsics.json").read_text()))
+        if tuple(intr.image_size) != (w, h):
+            raise ValueError(
+                f"{folder / 'intrinsics.json'} is for {intr.image_size[0]} x "
+                f"{intr.image_size[1]} px images, these are {w} x {h}"
+            )
+        src["intrinsics"] = str(folder / "intrinsics.json")
+    else:
+        K0 = cfg.camera.K * np.array([[w / cfg.camera.width_px], [h / cfg.camera.height_px], [1]])
+        intr = CameraIntrinsics(K=K0, distortion=np.array(cfg.camera.distortion), image_size=(w, h))
+        src["intrinsics"] = "nominal"
+    X, src["cam2flange"] = cfg.camera.cam2flange, "nominal"
+    for name in ("photometric.json", "handeye.json"):
+        if folder is not None and (folder / name).exists():
+            X = np.array(json.loads((folder / name).read_text())["cam2flange"], float)
+            src["cam2flange"] = str(folder / name)
+            break
+    return intr, X, src
+
+
+def linear_image(root, rec, darks, intr):
+    """A capture's first exposure as a grey linear image: dark removed, undistorted, NaN
+    where any channel saturated (and next to it)."""
+    import cv2
+
+    img = read_image(Path(root) / rec.images[0]).astype(np.float32)
+    key = round(rec.exposures_s[0], 12)
+    if key not in darks:
+        raise ValueError(f"{root}: capture {rec.capture} has no dark frame; acquire it again")
+    dark = read_image(Path(root) / darks[key]).astype(np.float32)
+    sat = np.any(img >= 2**14 - 1, axis=2) if img.ndim == 3 else img >= 2**14 - 1
+    g = img - dark
+    g = g.mean(axis=2) if g.ndim == 3 else g
+    g[cv2.dilate(sat.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0] = np.nan
+    return cv2.undistort(g, intr.K, intr.distortion)
+
+
+def twin_annotation(root, artifact=None) -> np.ndarray:
+    """Image positions (n, 2) of the sphere centres in a twin session's first capture, from
+    its truth (what an operator would click)."""
+    from robogonio.calib.artifact import Artifact
+
+    root = Path(root)
+    truth_file = root / "truth" / "truth.json"
+    if not truth_file.exists():
+        raise ValueError(f"{root} has no twin truth; annotate the sphere centres instead")
+    artifact = artifact or Artifact.default()
+    truth = json.loads(truth_file.read_text())
+    first = json.loads((root / "truth" / "captures.jsonl").read_text().splitlines()[0])
+    cam2sample = invert_transform(np.array(truth["sample2base"])) @ np.array(first["cam2base"])
+    p = transform_points(invert_transform(cam2sample), artifact.centres)
+    K = np.array(truth["K"])
+    # Undistorted image coordinates: the fit works on undistorted images.
+    return (p[:, :2] / p[:, 2:]) * [K[0, 0], K[1, 1]] + K[:2, 2]
+
+
+def read_annotation(path) -> np.ndarray:
+    """Sphere centres (n, 2) px from ``{"centres_px": [[u, v], ...]}`` (undistorted first image)."""
+    try:
+        d = json.loads(Path(path).read_text())
+        return np.asarray(d["centres_px"], float)
+    except (OSError, KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"{path}: not an annotation file with 'centres_px' ({exc})") from exc
+
+
+def calibrate_artifact_session(root, centres_px, calibration=None, artifact=None, progress=None):
+    """Camera poses of every capture of an artifact session; written to calibration/poses.json.
+
+    ``centres_px``: annotated sphere centres in the first capture's undistorted image.
+    ``calibration``: folder with intrinsics.json and handeye.json / photometric.json
+    (default: the session's own calibration folder; nominal values where absent).
+    """
+    from robogonio.calib.artifact import Artifact, track_poses
+
+    root = Path(root)
+    artifact = artifact or Artifact.default()
+    with Session.open(root) as s:
+        if s.info.get("kind") != "artifact":
+            raise ValueError(f"{root} is a {s.info.get('kind')!r} session, not an artifact one")
+        recs = s.captures()
+        darks = {round(k, 12): v[0] for k, v in s.darks().items()}
+    if not recs:
+        raise ValueError(f"{root} holds no captures")
+    cfg = load_config(root / "plan" / "rig.toml")
+    shape = read_image(root / recs[0].images[0]).shape[:2]
+    intr, X, sources = camera_calibration(
+        calibration if calibration is not None else root / "calibration", cfg, shape
+    )
+    F = np.array([r.flange2base for r in recs])
+    fits = track_poses(
+        lambda i: linear_image(root, recs[i], darks, intr),
+        F,
+        X,
+        intr.K,
+        centres_px,
+        artifact,
+        captures=[r.capture for r in recs],
+        progress=progress,
+    )
+    good = [f for f in fits if f.ok]
+    out = {
+        "method": "sphere-artifact",
+        "sources": sources,
+        "K": intr.K.tolist(),
+        "captures": len(fits),
+        "failed": [{"capture": f.capture, "reason": f.reason} for f in fits if not f.ok],
+        "median_rms_px": float(np.median([f.rms_px for f in good])) if good else None,
+        "median_std_deg": float(np.median([f.std_deg for f in good])) if good else None,
+        "median_std_mm": float(np.median([f.std_mm for f in good])) if good else None,
+        "poses": [{**f.to_dict(), "stop": int(r.stop)} for f, r in zip(fits, recs, strict=True)],
+    }
+    cal = root / "calibration"
+    cal.mkdir(exist_ok=True)
+    (cal / "poses.json").write_text(json.dumps(out, indent=1) + "\n")
+    return fits, out
+
+
+def pose_errors_against_truth(root, fits) -> dict:
+    """Twin sessions: angle (deg) and position (mm) error of every good pose against the truth."""
+    from robogonio.frames import rotation_angle_between
+
+    root = Path(root)
+    truth = json.loads((root / "truth" / "truth.json").read_text())
+    s2b = np.array(truth["sample2base"])
+    true = {
+        d["capture"]: invert_transform(s2b) @ np.array(d["cam2base"])
+        for d in map(json.loads, (root / "truth" / "captures.jsonl").read_text().splitlines())
+    }
+    ang, pos = [], []
+    for f in fits:
+        if f.ok:
+            est = invert_transform(f.artifact2cam)
+            ang.append(float(np.degrees(rotation_angle_between(est, true[f.capture]))))
+            pos.append(float(np.linalg.norm(est[:3, 3] - true[f.capture][:3, 3])))
+    return {"angle_deg": np.array(ang), "position_mm": np.array(pos)}

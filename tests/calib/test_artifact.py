@@ -1,0 +1,134 @@
+"""Camera poses from the sphere artifact, against independent constructions and the truth."""
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from robogonio.acquire import acquire_twin
+from robogonio.calib.artifact import (
+    Artifact,
+    fit_pose,
+    initial_pose,
+    refine_intrinsics,
+    silhouette_residuals,
+)
+from robogonio.calib.intrinsics import CameraIntrinsics
+from robogonio.calib.session import (
+    calibrate_artifact_session,
+    pose_errors_against_truth,
+    read_annotation,
+    twin_annotation,
+)
+from robogonio.frames import invert_transform, look_at
+from robogonio.plan import make_plan
+from robogonio.rig.sim.twin import TwinParams
+
+#: Median pose error on 422 x 338 px twin images with calibrated intrinsics along a 30 deg
+#: trajectory (the issue's goals, 0.05 deg and 0.2 mm, hold in the benchmark).
+POSE_DEG, POSE_MM = 0.05, 0.3
+
+
+def _tangent_points(o, c, R, n=24):
+    """Points where rays from ``o`` graze the sphere (c, R): a circle on the sphere."""
+    d = c - o
+    L = np.linalg.norm(d)
+    e = d / L
+    a = np.cross(e, [0.0, 0.0, 1.0] if abs(e[2]) < 0.9 else [1.0, 0.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(e, a)
+    # The tangent circle: centre at o + e (L - R^2 / L), radius R sqrt(1 - R^2 / L^2).
+    m = o + e * (L - R * R / L)
+    r = R * np.sqrt(1 - R * R / (L * L))
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return m + r * (np.cos(t)[:, None] * a + np.sin(t)[:, None] * b)
+
+
+def test_tangent_cone_model_against_projected_tangent_points():
+    art = Artifact.default()
+    K = np.array([[850.0, 0, 211], [0, 850.0, 169], [0, 0, 1]])
+    cam2art = look_at([120.0, -200, 260], [-40.0, 40, 10], [0, 0, -1.0])  # sphere 4 off-axis
+    art2cam = invert_transform(cam2art)
+    j = 4
+    x = _tangent_points(cam2art[:3, 3], art.centres[j], art.radii[j])
+    rv = Rotation.from_matrix(art2cam[:3, :3]).as_rotvec()
+    uv, _ = cv2.projectPoints(x, rv, art2cam[:3, 3], K, np.zeros(5))
+    uv = uv.reshape(-1, 2)
+    rays = np.column_stack([uv, np.ones(len(uv))]) @ np.linalg.inv(K).T
+    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+    idx = np.full(len(uv), j)
+    np.testing.assert_allclose(silhouette_residuals(art2cam, art, rays, idx, K[0, 0]), 0, atol=1e-6)
+    # Moving the outline outward by one pixel gives +1 px of misfit, about.
+    c_img, _ = cv2.projectPoints(art.centres[j : j + 1], rv, art2cam[:3, 3], K, np.zeros(5))
+    out = uv + (uv - uv.mean(axis=0)) / np.linalg.norm(uv - uv.mean(axis=0), axis=1)[:, None]
+    r_out = np.column_stack([out, np.ones(len(out))]) @ np.linalg.inv(K).T
+    r_out /= np.linalg.norm(r_out, axis=1, keepdims=True)
+    np.testing.assert_allclose(
+        silhouette_residuals(art2cam, art, r_out, idx, K[0, 0]), 1.0, atol=0.05
+    )
+    # The outline's centre is not the projection of the sphere's centre (off-axis sphere,
+    # 0.06 px here: as large as the outline precision, which the cone model does not lose).
+    assert np.linalg.norm(uv.mean(axis=0) - c_img.ravel()) > 0.03
+
+
+@pytest.fixture(scope="module")
+def artifact_session(cfg, tmp_path_factory):
+    plan = make_plan(cfg, step_deg=30.0)
+    root = tmp_path_factory.mktemp("art") / "s"
+    acquire_twin(plan, "artifact", root, seed=3, params=TwinParams(), progress=False)
+    truth = json.loads((root / "truth" / "truth.json").read_text())
+    h, w = truth["image_shape"]
+    intr = CameraIntrinsics(
+        K=np.array(truth["K"]), distortion=np.array(truth["distortion"]), image_size=(w, h)
+    )
+    cal = root / "calibration"
+    cal.mkdir()
+    (cal / "intrinsics.json").write_text(json.dumps(intr.to_dict()))
+    return root
+
+
+def test_poses_from_the_artifact_match_the_truth(artifact_session):
+    root = artifact_session
+    fits, out = calibrate_artifact_session(root, twin_annotation(root))
+    e = pose_errors_against_truth(root, fits)
+    assert not out["failed"] and len(e["angle_deg"]) == 15
+    assert np.median(e["angle_deg"]) < POSE_DEG
+    assert np.median(e["position_mm"]) < POSE_MM
+    assert out["median_rms_px"] < 0.3 and out["sources"]["cam2flange"] == "nominal"
+    saved = json.loads((root / "calibration" / "poses.json").read_text())
+    assert len(saved["poses"]) == 15 and "cam2sample" in saved["poses"][0]
+    # The joint intrinsics refinement keeps a good calibration good.
+    K1, _fits1, rms = refine_intrinsics(fits, np.array(out["K"]))
+    assert abs(K1[0, 0] / out["K"][0][0] - 1) < 0.005 and rms < 0.3
+
+
+def test_bad_annotations_are_refused(artifact_session, tmp_path):
+    root = artifact_session
+    uv = twin_annotation(root)
+    with pytest.raises(ValueError, match="need 5 sphere centres"):
+        calibrate_artifact_session(root, uv[:3])
+    with pytest.raises(ValueError, match="annotated"):
+        calibrate_artifact_session(root, uv[[1, 0, 3, 4, 2]] + [[40.0, -30.0]])
+    bad = tmp_path / "a.json"
+    bad.write_text('{"centers": []}')
+    with pytest.raises(ValueError, match="centres_px"):
+        read_annotation(bad)
+
+
+def test_an_image_without_the_artifact_is_reported(artifact_session):
+    art = Artifact.default()
+    K = np.array([[850.0, 0, 211], [0, 850.0, 169], [0, 0, 1]])
+    T = initial_pose(twin_annotation(artifact_session), art, K)
+    fit = fit_pose(np.zeros((338, 422)), T, art, K, capture=7)
+    assert not fit.ok and "sphere" in fit.reason and fit.to_dict()["reason"]
+
+
+def test_wrong_session_kind(cfg, tmp_path):
+    from robogonio.acquire.session import Session
+
+    s = Session.create(tmp_path / "x", {"kind": "mirror"})
+    s.close()
+    with pytest.raises(ValueError, match="not an artifact"):
+        calibrate_artifact_session(tmp_path / "x", np.zeros((5, 2)))
