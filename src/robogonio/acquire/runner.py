@@ -27,7 +27,14 @@ from robogonio.acquire.session import CaptureRecord, Session, read_image, write_
 from robogonio.frames import invert_transform, transform_points
 from robogonio.rig.protocols import HardwareFault
 
-__all__ = ["AcquisitionError", "RetryPolicy", "Runner", "kind_schedule", "roi_mask"]
+__all__ = [
+    "AcquisitionError",
+    "RetryPolicy",
+    "Runner",
+    "kind_schedule",
+    "mirror_views",
+    "roi_mask",
+]
 
 KIND_LIGHTS = {"checkerboard": "zenith", "artifact": "zenith"}
 
@@ -50,8 +57,8 @@ def kind_schedule(plan, kind: str) -> tuple[np.ndarray, np.ndarray]:
 
     ``material`` and ``spectralon``: the plan's schedule (same pairs, same order,
     so the two scans pair up). ``checkerboard`` and ``artifact``: every stop once,
-    lit by the zenith bulb. ``mirror``: each bulb from the stops within 15 deg of
-    its mirror direction, where its reflection is in view.
+    lit by the zenith bulb. ``mirror``: each bulb from every stop where its
+    reflection is in view (``mirror_views``).
     """
     if kind in ("material", "spectralon"):
         return plan.schedule.stop.copy(), plan.schedule.light.copy()
@@ -59,13 +66,41 @@ def kind_schedule(plan, kind: str) -> tuple[np.ndarray, np.ndarray]:
     if kind in KIND_LIGHTS:
         return np.arange(n), np.full(n, len(plan.light_pos_sample) - 1)
     if kind == "mirror":
-        wi = plan.light_pos_sample / np.linalg.norm(plan.light_pos_sample, axis=1, keepdims=True)
-        mirror = wi * np.array([-1.0, -1.0, 1.0])
-        cos = plan.stops.wo @ mirror.T
-        s, k = np.nonzero(cos >= np.cos(np.radians(15.0)))
-        order = np.lexsort((s, k))
-        return s[order], k[order]
+        s, k = mirror_views(plan)
+        return s, k
     raise ValueError(f"unknown acquisition kind {kind!r}")
+
+
+#: Half the side of the calibration mirror (a 300 mm front-surface mirror on the sample plane).
+MIRROR_HALF_MM = 150.0
+
+
+def mirror_views(plan, mirror_half_mm: float = MIRROR_HALF_MM, margin: float = 0.1):
+    """Stops and bulbs (m,) where a bulb's reflection in the mirror is in view: the reflection
+    point lies on the mirror (10 mm inside its edge) and the bulb's mirror image projects
+    inside the nominal image (``margin`` of the width and height inside the border). Ordered
+    by stop, so the robot visits each stop once."""
+    cfg = plan.config
+    C = plan.stops.cam2sample
+    c = C[:, :3, 3]
+    virtual = plan.light_pos_sample * np.array([1.0, 1.0, -1.0])
+    t = c[:, None, 2] / (c[:, None, 2] - virtual[None, :, 2])
+    p = c[:, None, :] + t[..., None] * (virtual[None] - c[:, None, :])
+    on_mirror = np.all(np.abs(p[..., :2]) <= mirror_half_mm - 10.0, axis=-1)
+    d = np.einsum("sji,skj->ski", C[:, :3, :3], virtual[None] - c[:, None, :])
+    K = cfg.camera.K
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = K[0, 0] * d[..., 0] / d[..., 2] + K[0, 2]
+        v = K[1, 1] * d[..., 1] / d[..., 2] + K[1, 2]
+    w, h = cfg.camera.width_px, cfg.camera.height_px
+    in_view = (
+        (d[..., 2] > 0)
+        & (np.abs(u - (w - 1) / 2) < (0.5 - margin) * w)
+        & (np.abs(v - (h - 1) / 2) < (0.5 - margin) * h)
+    )
+    s, k = np.nonzero(on_mirror & in_view)
+    order = np.lexsort((k, s))
+    return s[order], k[order]
 
 
 def roi_mask(

@@ -22,6 +22,7 @@ __all__ = [
     "board_poses",
     "calibrate_artifact_session",
     "calibrate_checkerboard_session",
+    "calibrate_mirror_session",
     "camera_calibration",
     "linear_image",
     "pose_errors_against_truth",
@@ -152,9 +153,10 @@ def camera_calibration(folder, cfg, image_shape):
     return intr, X, src
 
 
-def linear_image(root, rec, darks, intr):
-    """A capture's first exposure as a grey linear image: dark removed, undistorted, NaN
-    where any channel saturated (and next to it)."""
+def linear_image(root, rec, darks, intr, mask_saturated: bool = True):
+    """A capture's first exposure as a grey linear image: dark removed, undistorted, and NaN
+    where any channel saturated (and next to it) unless ``mask_saturated`` is False (a bulb's
+    saturated core still has the right centroid)."""
     import cv2
 
     img = read_image(Path(root) / rec.images[0]).astype(np.float32)
@@ -165,7 +167,8 @@ def linear_image(root, rec, darks, intr):
     sat = np.any(img >= 2**14 - 1, axis=2) if img.ndim == 3 else img >= 2**14 - 1
     g = img - dark
     g = g.mean(axis=2) if g.ndim == 3 else g
-    g[cv2.dilate(sat.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0] = np.nan
+    if mask_saturated:
+        g[cv2.dilate(sat.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0] = np.nan
     return cv2.undistort(g, intr.K, intr.distortion)
 
 
@@ -267,3 +270,87 @@ def pose_errors_against_truth(root, fits) -> dict:
             ang.append(float(np.degrees(rotation_angle_between(est, true[f.capture]))))
             pos.append(float(np.linalg.norm(est[:3, 3] - true[f.capture][:3, 3])))
     return {"angle_deg": np.array(ang), "position_mm": np.array(pos)}
+
+
+def _stop_poses(path) -> dict:
+    """``stop -> cam2sample`` from a poses.json of the artifact calibration (good poses)."""
+    d = json.loads(Path(path).read_text())
+    if d.get("method") != "sphere-artifact":
+        raise ValueError(f"{path} is not a poses file of the sphere artifact calibration")
+    return {p["stop"]: np.array(p["cam2sample"]) for p in d["poses"] if p.get("ok")}
+
+
+def calibrate_mirror_session(root, calibration=None, poses=None, mirror_z_mm: float = 0.0):
+    """Bulb positions from a mirror session; written to calibration/bulbs.json.
+
+    Camera poses come from ``poses`` (an artifact calibration's poses.json of the same plan,
+    by stop) where it has them, else from the robot pose and camera-to-flange (the robot's
+    accuracy then limits the result). ``calibration``: folder with intrinsics.json and
+    handeye.json / photometric.json (default: the session's calibration folder).
+    """
+    from robogonio.calib.bulbs import detect_bulb, mirror_rays, triangulate_bulbs
+    from robogonio.plan.lights import light_positions
+
+    root = Path(root)
+    with Session.open(root) as s:
+        if s.info.get("kind") != "mirror":
+            raise ValueError(f"{root} is a {s.info.get('kind')!r} session, not a mirror one")
+        recs = s.captures()
+        darks = {round(k, 12): v[0] for k, v in s.darks().items()}
+        digest = s.info.get("plan_digest")
+    if not recs:
+        raise ValueError(f"{root} holds no captures")
+    cfg = load_config(root / "plan" / "rig.toml")
+    shape = read_image(root / recs[0].images[0]).shape[:2]
+    intr, X, sources = camera_calibration(
+        calibration if calibration is not None else root / "calibration", cfg, shape
+    )
+    by_stop = {}
+    if poses is not None:
+        poses = Path(poses)
+        art_root = poses.parent.parent
+        info = (
+            json.loads((art_root / "session.json").read_text())
+            if (art_root / "session.json").exists()
+            else {}
+        )
+        if info.get("plan_digest") not in (None, digest):
+            raise ValueError(f"{poses} belongs to a session of another plan")
+        by_stop = _stop_poses(poses)
+        sources["poses"] = str(poses)
+    s2b = np.eye(4)
+    s2b[:3, 3] = cfg.hemisphere.centre
+    base2sample = invert_transform(s2b)
+    nominal = light_positions(cfg.lights)
+    obs, from_robot = [], 0
+    for rec in recs:
+        if rec.stop in by_stop:
+            c2s = by_stop[rec.stop]
+        else:
+            c2s = base2sample @ rec.flange2base @ X
+            from_robot += 1
+        virtual = nominal[rec.light] * np.array([1.0, 1.0, -1.0]) + [0, 0, 2 * mirror_z_mm]
+        p = transform_points(invert_transform(c2s), virtual)
+        uv = None
+        if p[2] > 0:
+            pred = (p[:2] / p[2]) * [intr.K[0, 0], intr.K[1, 1]] + intr.K[:2, 2]
+            uv = detect_bulb(linear_image(root, rec, darks, intr, False), pred)
+        if uv is None:
+            obs.append((rec.light, rec.capture, None, None))
+            continue
+        o, d = mirror_rays(c2s[None], uv[None], intr.K)
+        obs.append((rec.light, rec.capture, o[0], d[0]))
+    fits = triangulate_bulbs(obs, cfg.lights.count, mirror_z_mm)
+    positions = np.array([f.position if f.position is not None else nominal[f.bulb] for f in fits])
+    out = {
+        "method": "mirror",
+        "sources": {**sources, "poses_from_robot": from_robot},
+        "mirror_z_mm": mirror_z_mm,
+        "bulbs_sample_mm": positions.tolist(),
+        "nominal_bulbs": [f.bulb for f in fits if f.position is None],
+        "bulbs": [f.to_dict() for f in fits],
+    }
+    cal = root / "calibration"
+    cal.mkdir(exist_ok=True)
+    (cal / "bulbs.json").write_text(json.dumps(out, indent=1) + "\n")
+    return fits, out

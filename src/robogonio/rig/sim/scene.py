@@ -69,7 +69,7 @@ class Scene:
     square_mm: float = 11.0
     board_cols: int = 14
     board_rows: int = 11
-    mirror_size_mm: float = 150.0
+    mirror_size_mm: float = 300.0
     mirror_reflectance: float = 0.9
     bulb_radius_mm: float = 4.0
     bulb_radiance: float = 2.0e3

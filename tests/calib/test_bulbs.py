@@ -1,0 +1,134 @@
+"""Bulb positions through the mirror: triangulation, detection, view choice, session."""
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from robogonio.acquire import acquire_twin
+from robogonio.acquire.runner import mirror_views
+from robogonio.calib.bulbs import detect_bulb, mirror_rays, triangulate, triangulate_bulbs
+from robogonio.calib.intrinsics import CameraIntrinsics
+from robogonio.calib.session import calibrate_mirror_session
+from robogonio.frames import invert_transform, look_at
+from robogonio.plan import make_plan
+from robogonio.plan.trajectory import Stops
+from robogonio.rig.sim.twin import TwinParams
+
+#: Twin, 422 x 338 px, six stops, the robot's own poses with the true mounting: the
+#: direction of each bulb seen from the sample centre (what the BRDF uses); its distance is
+#: the weak direction of a triangulation through a 300 mm mirror (see the benchmark).
+DIRECTION_DEG = 0.15
+
+
+def test_triangulation_recovers_a_point_and_refuses_parallel_rays(rng):
+    x = np.array([10.0, -400.0, 900.0])
+    o = rng.normal(0, 100, (5, 3))
+    d = (x - o) / np.linalg.norm(x - o, axis=1, keepdims=True)
+    p, rms, _ = triangulate(o, d)
+    np.testing.assert_allclose(p, x, atol=1e-8)
+    assert rms < 1e-8
+    with pytest.raises(ValueError, match="parallel"):
+        triangulate(o[:2], np.repeat(d[:1], 2, axis=0))
+    with pytest.raises(ValueError, match="two or more"):
+        triangulate(o[:1], d[:1])
+
+
+def test_mirror_rays_meet_at_the_bulb(rng):
+    """Independent construction: OpenCV projects the bulb's mirror image into three cameras."""
+    bulb = np.array([-5.0, -700.0, 650.0])
+    K = np.array([[850.0, 0, 211], [0, 850.0, 169], [0, 0, 1]])
+    eyes = np.array([[0.0, 250, 240], [40.0, 230, 260], [-30.0, 260, 220]])
+    cams = look_at(eyes, [0.0, 0, 0], [0, 0, -1.0])
+    uv = []
+    for c in cams:
+        w2c = invert_transform(c)
+        rv = Rotation.from_matrix(w2c[:3, :3]).as_rotvec()
+        u, _ = cv2.projectPoints(bulb * [1, 1, -1.0], rv, w2c[:3, 3], K, np.zeros(5))
+        uv.append(u.ravel())
+    o, d = mirror_rays(cams, np.array(uv), K)
+    obs = [(0, i, o[i], d[i]) for i in range(3)] + [(1, 3, None, None)]
+    fits = triangulate_bulbs(obs, 2)
+    np.testing.assert_allclose(fits[0].position, bulb, atol=1e-6)
+    assert fits[1].position is None and "0 view" in fits[1].reason and fits[1].rejected == [3]
+    # A mirror 2 mm above the sample plane moves the answer by 4 mm in z.
+    raised = triangulate_bulbs([(0, i, o[i] + [0, 0, 2.0], d[i]) for i in range(3)], 1, 2.0)
+    np.testing.assert_allclose(raised[0].position, bulb + np.array([0, 0, 2.0]), atol=1e-6)
+
+
+def test_detect_bulb_subpixel_and_rejections():
+    v, u = np.mgrid[0:120, 0:160].astype(float)
+    c = np.array([71.3, 52.8])
+    img = 5000 * np.exp(-((u - c[0]) ** 2 + (v - c[1]) ** 2) / (2 * 1.5**2)) + 20
+    img += np.random.default_rng(1).normal(0, 3, img.shape)
+    np.testing.assert_allclose(detect_bulb(img, c + np.array([6, -4])), c, atol=0.05)
+    assert detect_bulb(img, [10.0, 10.0]) is None  # nothing near the prediction
+    streak = np.full((120, 160), 20.0)
+    streak[10:110, 80:83] = 4000.0
+    assert detect_bulb(streak, [81.0, 60.0], window_px=60) is None  # a glint, not a disc
+    assert detect_bulb(img, [400.0, 60.0]) is None  # predicted outside the image
+
+
+def test_mirror_views_see_the_bulb_in_the_mirror(cfg, default_plan):
+    s, k = mirror_views(default_plan)
+    assert len(s) > 100 and np.all(np.diff(s) >= 0)
+    assert set(k) >= set(range(2, cfg.lights.count))  # every bulb that can be is seen
+    C = default_plan.stops.cam2sample[s]
+    virtual = default_plan.light_pos_sample[k] * [1, 1, -1.0]
+    K = cfg.camera.K
+    for Ci, b in zip(C[::10], virtual[::10], strict=True):
+        w2c = invert_transform(Ci)
+        rv = Rotation.from_matrix(w2c[:3, :3]).as_rotvec()
+        uv, _ = cv2.projectPoints(b[None], rv, w2c[:3, 3], K, np.zeros(5))
+        assert 0 < uv.ravel()[0] < cfg.camera.width_px
+        assert 0 < uv.ravel()[1] < cfg.camera.height_px
+
+
+@pytest.fixture(scope="module")
+def mirror_session(cfg, tmp_path_factory):
+    full = make_plan(cfg, step_deg=15.0)
+    s, k = mirror_views(full)
+    pick = np.unique(s[(k >= 8) & (k <= 11)])[:6]
+    st = full.stops
+    stops = Stops(st.elevation[pick], st.azimuth[pick], st.cam2sample[pick])
+    plan = make_plan(cfg, stops=stops)
+    root = tmp_path_factory.mktemp("mir") / "m"
+    acquire_twin(plan, "mirror", root, seed=5, params=TwinParams(), progress=False)
+    truth = json.loads((root / "truth" / "truth.json").read_text())
+    h, w = truth["image_shape"]
+    cal = root / "calibration"
+    cal.mkdir()
+    intr = CameraIntrinsics(
+        K=np.array(truth["K"]), distortion=np.array(truth["distortion"]), image_size=(w, h)
+    )
+    (cal / "intrinsics.json").write_text(json.dumps(intr.to_dict()))
+    (cal / "handeye.json").write_text(json.dumps({"cam2flange": truth["cam2flange"]}))
+    return root, truth
+
+
+def test_bulbs_from_a_mirror_session(mirror_session):
+    root, truth = mirror_session
+    fits, _ = calibrate_mirror_session(root)
+    tb = np.array(truth["bulbs_sample_mm"])
+    done = [f for f in fits if f.position is not None]
+    assert len(done) >= 3
+    for f in done:
+        a, b = f.position / np.linalg.norm(f.position), tb[f.bulb] / np.linalg.norm(tb[f.bulb])
+        assert np.degrees(np.arccos(a @ b)) < DIRECTION_DEG
+        assert f.rms_mm < 2.0 and np.isfinite(f.std_mm)
+    saved = json.loads((root / "calibration" / "bulbs.json").read_text())
+    assert len(saved["bulbs_sample_mm"]) == 13
+    assert set(saved["nominal_bulbs"]) == {f.bulb for f in fits if f.position is None}
+    assert saved["sources"]["poses_from_robot"] > 0
+
+
+def test_mirror_session_refuses_poses_of_another_plan(mirror_session, tmp_path):
+    root, _ = mirror_session
+    other = tmp_path / "a"
+    (other / "calibration").mkdir(parents=True)
+    (other / "session.json").write_text(json.dumps({"plan_digest": "x"}))
+    (other / "calibration" / "poses.json").write_text(json.dumps({"method": "sphere-artifact"}))
+    with pytest.raises(ValueError, match="another plan"):
+        calibrate_mirror_session(root, poses=other / "calibration" / "poses.json")
