@@ -1,6 +1,12 @@
 import json
 
+import numpy as np
+
 from robogonio.cli import main
+
+#: Optical axis after the photometric refinement on 338 x 270 px twin images with the robot's
+#: kinematic errors, which bound it (the benchmark has the distribution).
+AXIS_DEG, AXIS_MM = 0.1, 0.3
 
 
 def test_init_then_plan_json(tmp_path, capsys):
@@ -137,6 +143,16 @@ def test_calibrate_from_a_calibration_session(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "intrinsics: fx" in text and "cam2flange (park)" in text
     assert json.loads((out / "calibration" / "handeye.json").read_text())["method"] == "park"
+    # The photometric refinement drives the twin of that session again.
+    assert main(["calibrate", "refine", str(out), "--evaluations", "2", "--frames", "1"]) == 0
+    text = capsys.readouterr().out
+    assert "E " in text and "against the twin's truth: optical axis" in text
+    photo = json.loads((out / "calibration" / "photometric.json").read_text())
+    assert (
+        photo["method"] == "photometric" and (out / "calibration" / "fig6_difference.png").exists()
+    )
+    after = photo["truth"]["axis_error_after"]
+    assert after["deg"] < AXIS_DEG and after["mm"] < AXIS_MM
     assert (
         main(
             [
@@ -152,3 +168,48 @@ def test_calibrate_from_a_calibration_session(tmp_path, capsys):
         == 2
     )
     assert "checkerboard and artifact" in capsys.readouterr().err
+
+
+def test_calibrate_handeye_from_a_poses_file(tmp_path, capsys, cfg, rng):
+    from scipy.spatial.transform import Rotation
+
+    from robogonio.frames import invert_transform, transform_from_rotation
+
+    X = cfg.camera.cam2flange
+    W = transform_from_rotation(Rotation.identity(), [400.0, 0, 322])
+    F = [
+        transform_from_rotation(Rotation.from_rotvec(rng.normal(0, 0.6, 3)), rng.normal(0, 80, 3))
+        for _ in range(8)
+    ]
+    T = [invert_transform(f @ X) @ W for f in F]
+    src = tmp_path / "poses.json"
+    src.write_text(
+        json.dumps({"flange2base": [f.tolist() for f in F], "target2cam": [t.tolist() for t in T]})
+    )
+    assert main(["calibrate", "handeye", "--poses-json", str(src)]) == 0
+    got = np.array(json.loads((tmp_path / "handeye.json").read_text())["cam2flange"])
+    np.testing.assert_allclose(got, X, atol=1e-6)
+    assert "8 poses" in capsys.readouterr().out
+    src.write_text(json.dumps({"flange2base": []}))
+    assert main(["calibrate", "handeye", "--poses-json", str(src)]) == 2
+    assert "target2cam" in capsys.readouterr().err
+
+
+def test_calibrate_poses_and_lights_on_small_sessions(tmp_path, capsys):
+    art, mir = tmp_path / "a", tmp_path / "m"
+    args = ["--calibration-poses", "4", "--out", str(art), "--json"]
+    assert main(["acquire", "--kind", "artifact", *args]) == 0
+    capsys.readouterr()
+    assert main(["calibrate", "poses", str(art)]) == 2  # no annotation, no terminal
+    assert "--centres" in capsys.readouterr().err
+    assert main(["calibrate", "poses", str(art), "--from-truth"]) == 0
+    text = capsys.readouterr().out
+    assert "images fitted" in text and "against the twin's truth" in text
+    assert (
+        main(["acquire", "--kind", "mirror", "--step-deg", "30", "--out", str(mir), "--json"]) == 0
+    )
+    capsys.readouterr()
+    assert main(["calibrate", "lights", str(mir)]) == 0
+    text = capsys.readouterr().out
+    assert "bulbs triangulated" in text and "bulb 12" in text
+    assert (mir / "calibration" / "bulbs.json").exists()

@@ -309,9 +309,24 @@ def cmd_prior(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
+    step = {
+        "intrinsics": _calibrate_board,
+        "handeye": _calibrate_board,
+        "refine": _calibrate_refine,
+        "poses": _calibrate_poses,
+        "lights": _calibrate_lights,
+    }[args.step]
+    return step(args)
+
+
+def _calibrate_board(args) -> int:
     from robogonio.calib.session import calibrate_checkerboard_session
     from robogonio.frames import rotation_angle_between
 
+    if args.poses_json is not None:
+        return _handeye_from_json(args)
+    if args.session is None:
+        raise ValueError(f"calibrate {args.step} needs a checkerboard session")
     method = args.method if args.step == "handeye" else "liang-mao"
     r = calibrate_checkerboard_session(args.session, method=method)
     intr = r["intrinsics"]
@@ -343,6 +358,155 @@ def cmd_calibrate(args) -> int:
                 f"translation max {he.translation_residual_mm.max():.3f} mm"
             )
     print(f"  written to {args.session / 'calibration'}")
+    return 0
+
+
+def _handeye_from_json(args) -> int:
+    from robogonio.calib.handeye import hand_eye
+
+    if args.step != "handeye" or args.method == "reprojection":
+        raise ValueError("--poses-json is for calibrate handeye with a pose-based method")
+    try:
+        d = json.loads(Path(args.poses_json).read_text())
+        F, T = np.array(d["flange2base"], float), np.array(d["target2cam"], float)
+    except (OSError, KeyError, TypeError, ValueError) as exc:
+        raise ValueError(
+            f"{args.poses_json}: need {{'flange2base': [4x4, ...], 'target2cam': [4x4, ...]}} "
+            f"in mm ({exc})"
+        ) from exc
+    he = hand_eye(F, T, args.method)
+    out = args.out or Path(args.poses_json).with_name("handeye.json")
+    out.write_text(json.dumps(he.to_dict(), indent=2) + "\n")
+    X = he.cam2flange
+    print(
+        f"robogonio calibrate handeye ({args.method}, {len(F)} poses): t = "
+        f"{np.round(X[:3, 3], 3).tolist()} mm; residuals per pose: rotation max "
+        f"{he.rotation_residual_deg.max():.3f} deg, translation max "
+        f"{he.translation_residual_mm.max():.3f} mm\n  written to {out}"
+    )
+    return 0
+
+
+def _need_session(args):
+    if args.session is None:
+        raise ValueError(f"calibrate {args.step} needs a session")
+    return args.session
+
+
+def _calibrate_refine(args) -> int:
+    from robogonio.calib.session import refine_axis_session
+
+    root = _need_session(args)
+    r, out = refine_axis_session(
+        root, args.distances, frames=args.frames, max_evaluations=args.evaluations
+    )
+    print(
+        f"robogonio calibrate refine: E {r.energy_before:.1f} -> {r.energy_after:.1f} DN in "
+        f"{r.evaluations} rig evaluations ({out['moves']} moves); model misfit "
+        f"{r.shift_residual_px:.3f} px, tilt std {r.std[0]:.4f} / {r.std[1]:.4f} deg, "
+        f"offset std {r.std[2]:.3f} / {r.std[3]:.3f} mm"
+    )
+    if "truth" in out:
+        b, a = out["truth"]["axis_error_before"], out["truth"]["axis_error_after"]
+        print(
+            f"  against the twin's truth: optical axis {b['deg']:.4f} -> {a['deg']:.4f} deg, "
+            f"lateral offset {b['mm']:.3f} -> {a['mm']:.3f} mm"
+        )
+    print(f"  written to {root / 'calibration' / 'photometric.json'} and fig6_difference.png")
+    return 0
+
+
+def _annotation(args, root):
+    from robogonio.calib.session import read_annotation, twin_annotation
+
+    if args.centres is not None:
+        return read_annotation(args.centres)
+    if args.from_truth:
+        return twin_annotation(root)
+    if not sys.stdin.isatty():
+        raise ValueError(
+            "calibrate poses needs the sphere centres in the first image: --centres FILE "
+            '({"centres_px": [[u, v], ...]} in the order of the artifact\'s spheres), '
+            "--from-truth on the simulated rig, or run it in a terminal to type them"
+        )
+    from robogonio.calib.artifact import Artifact
+
+    n = len(Artifact.default().centres)
+    print(f"  look at {root / 'previews'} (first capture) and type the centre of each sphere:")
+    pts = []
+    for j in range(n):
+        text = input(f"  sphere {j} (centre {Artifact.default().centres[j].tolist()} mm): u v = ")
+        try:
+            u, v = (float(t) for t in text.replace(",", " ").split())
+        except ValueError as exc:
+            raise ValueError(f"expected two numbers 'u v', got {text!r}") from exc
+        pts.append((u, v))
+    return np.array(pts)
+
+
+def _calibrate_poses(args) -> int:
+    from robogonio.calib.session import calibrate_artifact_session, pose_errors_against_truth
+
+    root = _need_session(args)
+    uv = _annotation(args, root)
+    fits, out = calibrate_artifact_session(
+        root, uv, calibration=args.calibration, refine_intrinsics=args.refine_intrinsics
+    )
+    if out["refined_intrinsics"]:
+        K1 = np.array(out["K"])
+        print(
+            f"  intrinsics refined with the artifact views: fx {K1[0, 0]:.2f} fy {K1[1, 1]:.2f}"
+            f" cx {K1[0, 2]:.2f} cy {K1[1, 2]:.2f} px"
+        )
+    good = [f for f in fits if f.ok]
+    print(
+        f"robogonio calibrate poses: {len(good)} of {len(fits)} images fitted, median misfit "
+        f"{out['median_rms_px']:.3f} px, median std {out['median_std_deg']:.4f} deg / "
+        f"{out['median_std_mm']:.3f} mm (camera from {out['sources']['intrinsics']})"
+    )
+    for f in out["failed"]:
+        print(f"  capture {f['capture']}: not used: {f['reason']}")
+    if (root / "truth" / "truth.json").exists():
+        e = pose_errors_against_truth(root, fits)
+        print(
+            f"  against the twin's truth: median {np.median(e['angle_deg']):.4f} deg, "
+            f"{np.median(e['position_mm']):.3f} mm (90 %: {np.percentile(e['angle_deg'], 90):.4f}"
+            f" deg, {np.percentile(e['position_mm'], 90):.3f} mm)"
+        )
+    print(f"  written to {root / 'calibration' / 'poses.json'}")
+    return 0
+
+
+def _calibrate_lights(args) -> int:
+    from robogonio.calib.session import calibrate_mirror_session
+
+    root = _need_session(args)
+    fits, out = calibrate_mirror_session(
+        root, calibration=args.calibration, poses=args.poses, mirror_z_mm=args.mirror_z
+    )
+    done = [f for f in fits if f.position is not None]
+    print(
+        f"robogonio calibrate lights: {len(done)} of {len(fits)} bulbs triangulated "
+        f"(camera poses from {out['sources'].get('poses', 'the robot')})"
+    )
+    truth = root / "truth" / "truth.json"
+    tb = np.array(json.loads(truth.read_text())["bulbs_sample_mm"]) if truth.exists() else None
+    for f in fits:
+        if f.position is None:
+            print(f"  bulb {f.bulb:2d}: nominal kept: {f.reason}")
+            continue
+        line = (
+            f"  bulb {f.bulb:2d}: {np.round(f.position, 2).tolist()} mm, {len(f.views)} views "
+            f"over {f.spread_deg:.1f} deg, rms {f.rms_mm:.3f} mm, std {f.std_mm:.2f} mm"
+        )
+        if tb is not None:
+            a, b = f.position / np.linalg.norm(f.position), tb[f.bulb] / np.linalg.norm(tb[f.bulb])
+            line += (
+                f"; truth: {np.linalg.norm(f.position - tb[f.bulb]):.2f} mm, direction "
+                f"{np.degrees(np.arccos(np.clip(a @ b, -1, 1))):.3f} deg"
+            )
+        print(line)
+    print(f"  written to {root / 'calibration' / 'bulbs.json'}")
     return 0
 
 
@@ -416,14 +580,62 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--json", action="store_true", help="print the summary as JSON")
     q.set_defaults(func=cmd_acquire)
 
-    q = sub.add_parser("calibrate", help="calibrate the camera from a checkerboard session")
-    q.add_argument("step", choices=("intrinsics", "handeye"))
-    q.add_argument("session", type=Path, help="checkerboard session")
+    q = sub.add_parser(
+        "calibrate",
+        help="calibrate the instrument: intrinsics, hand-eye, optical axis, poses, bulbs",
+        description=(
+            "intrinsics|handeye: from a checkerboard session (or --poses-json for hand-eye); "
+            "refine: photometric optical axis on the rig of a checkerboard session; poses: "
+            "camera poses from an artifact session; lights: bulbs from a mirror session. "
+            "Each writes JSON into the session's calibration folder."
+        ),
+    )
+    q.add_argument("step", choices=("intrinsics", "handeye", "refine", "poses", "lights"))
+    q.add_argument("session", type=Path, nargs="?", help="the session to calibrate from")
     q.add_argument(
         "--method",
         default="liang-mao",
         choices=("liang-mao", "tsai", "park", "horaud", "andreff", "daniilidis", "reprojection"),
         help="hand-eye method; reprojection refines Liang and Mao on the corners",
+    )
+    q.add_argument(
+        "--poses-json",
+        type=Path,
+        help='handeye: {"flange2base": [4x4, ...], "target2cam": [4x4, ...]} in mm',
+    )
+    q.add_argument("--out", type=Path, help="handeye --poses-json: result file")
+    q.add_argument(
+        "--distances",
+        type=float,
+        nargs="+",
+        default=[400.0, 650.0],
+        help="refine: board distances of the roll pairs, mm",
+    )
+    q.add_argument("--frames", type=int, default=2, help="refine: frames averaged per image")
+    q.add_argument(
+        "--evaluations",
+        type=int,
+        default=24,
+        help="refine: rig evaluations allowed to the energy (BFGS) stage",
+    )
+    q.add_argument("--centres", type=Path, help='poses: {"centres_px": [[u, v], ...]}')
+    q.add_argument(
+        "--from-truth", action="store_true", help="poses: sphere centres from the twin's truth"
+    )
+    q.add_argument(
+        "--refine-intrinsics",
+        action="store_true",
+        help="poses: refine focal lengths and principal point with the artifact views",
+    )
+    q.add_argument(
+        "--calibration",
+        type=Path,
+        help="poses/lights: folder with intrinsics.json and handeye.json "
+        "(default: the session's calibration folder)",
+    )
+    q.add_argument("--poses", type=Path, help="lights: poses.json of an artifact session")
+    q.add_argument(
+        "--mirror-z", type=float, default=0.0, help="lights: mirror surface above the sample, mm"
     )
     q.set_defaults(func=cmd_calibrate)
 

@@ -21,6 +21,7 @@ __all__ = [
     "acquire_twin",
     "kind_schedule",
     "rig_digest",
+    "twin_from_session",
 ]
 
 KINDS = ("material", "spectralon", "checkerboard", "artifact", "mirror")
@@ -108,3 +109,28 @@ def acquire_twin(
         return runner.run()
     finally:
         session.close()
+
+
+def twin_from_session(root, kind: str | None = None):
+    """The simulated cell a twin session was acquired on (same seed and parameters), for
+    procedures that drive the rig again (the photometric refinement)."""
+    from robogonio.config import load_config
+    from robogonio.rig.sim.twin import TwinParams, make_twin
+
+    root = Path(root)
+    info = json.loads((root / "session.json").read_text())
+    dev = info.get("device", {})
+    if dev.get("rig") != "twin":
+        raise ValueError(f"{root} was not acquired on the simulated rig")
+    fields = {f.name for f in dataclasses.fields(TwinParams)}
+    params = TwinParams(
+        **{
+            k: (tuple(v) if isinstance(v, list) else v)
+            for k, v in dev.get("params", {}).items()
+            if k in fields
+        }
+    )
+    cfg = load_config(root / "plan" / "rig.toml")
+    return make_twin(
+        cfg, kind or info["kind"], dev.get("material") or "lambertian", dev["seed"], params
+    )

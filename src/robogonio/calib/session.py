@@ -7,6 +7,7 @@ are written as JSON into the session's ``calibration/`` folder.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -27,6 +28,7 @@ __all__ = [
     "linear_image",
     "pose_errors_against_truth",
     "read_annotation",
+    "refine_axis_session",
     "twin_annotation",
 ]
 
@@ -200,13 +202,18 @@ def read_annotation(path) -> np.ndarray:
         raise ValueError(f"{path}: not an annotation file with 'centres_px' ({exc})") from exc
 
 
-def calibrate_artifact_session(root, centres_px, calibration=None, artifact=None, progress=None):
+def calibrate_artifact_session(
+    root, centres_px, calibration=None, artifact=None, progress=None, refine_intrinsics=False
+):
     """Camera poses of every capture of an artifact session; written to calibration/poses.json.
 
     ``centres_px``: annotated sphere centres in the first capture's undistorted image.
     ``calibration``: folder with intrinsics.json and handeye.json / photometric.json
     (default: the session's own calibration folder; nominal values where absent).
+    ``refine_intrinsics``: refine the focal lengths and principal point with all the views
+    (``refine_intrinsics`` of the artifact module); the refined camera is written beside.
     """
+    from robogonio.calib import artifact as art_mod
     from robogonio.calib.artifact import Artifact, track_poses
 
     root = Path(root)
@@ -234,11 +241,22 @@ def calibrate_artifact_session(root, centres_px, calibration=None, artifact=None
         captures=[r.capture for r in recs],
         progress=progress,
     )
+    K_used = intr.K
+    cal = root / "calibration"
+    cal.mkdir(exist_ok=True)
+    refined = None
+    if refine_intrinsics:
+        K_used, fits, rms = art_mod.refine_intrinsics(fits, intr.K, artifact)
+        refined = {"K": K_used.tolist(), "misfit_px": rms}
+        sources["intrinsics"] += " (refined with the artifact views)"
+        r = dataclasses.replace(intr, K=K_used)
+        (cal / "intrinsics_artifact.json").write_text(json.dumps(r.to_dict(), indent=2) + "\n")
     good = [f for f in fits if f.ok]
     out = {
         "method": "sphere-artifact",
         "sources": sources,
-        "K": intr.K.tolist(),
+        "K": K_used.tolist(),
+        "refined_intrinsics": refined,
         "captures": len(fits),
         "failed": [{"capture": f.capture, "reason": f.reason} for f in fits if not f.ok],
         "median_rms_px": float(np.median([f.rms_px for f in good])) if good else None,
@@ -246,8 +264,6 @@ def calibrate_artifact_session(root, centres_px, calibration=None, artifact=None
         "median_std_mm": float(np.median([f.std_mm for f in good])) if good else None,
         "poses": [{**f.to_dict(), "stop": int(r.stop)} for f, r in zip(fits, recs, strict=True)],
     }
-    cal = root / "calibration"
-    cal.mkdir(exist_ok=True)
     (cal / "poses.json").write_text(json.dumps(out, indent=1) + "\n")
     return fits, out
 
@@ -354,3 +370,99 @@ def calibrate_mirror_session(root, calibration=None, poses=None, mirror_z_mm: fl
     cal.mkdir(exist_ok=True)
     (cal / "bulbs.json").write_text(json.dumps(out, indent=1) + "\n")
     return fits, out
+
+
+def refine_axis_session(
+    root,
+    distances_mm=(400.0, 650.0),
+    frames: int = 2,
+    max_evaluations: int = 24,
+    exposure_s: float | None = None,
+):
+    """Photometric refinement of the optical axis on the rig a checkerboard session was taken
+    on, from that session's intrinsics and hand-eye result; written to
+    calibration/photometric.json with the difference images (fig6_difference.png).
+
+    The board must still lie where it was (on the sample plane, centred). On the simulated rig
+    the twin is rebuilt from the session; the result is also compared with its truth.
+    """
+    from robogonio.acquire import twin_from_session
+    from robogonio.calib.photometric import (
+        RollRig,
+        axis_error,
+        plot_difference_images,
+        refine_optical_axis,
+    )
+    from robogonio.plan.calibration import roll_views
+
+    root = Path(root)
+    cal = root / "calibration"
+    with Session.open(root) as s:
+        if s.info.get("kind") != "checkerboard":
+            raise ValueError(f"{root} is a {s.info.get('kind')!r} session, not a checkerboard one")
+        recs = s.captures()
+    if not (cal / "intrinsics.json").exists() or not (cal / "handeye.json").exists():
+        raise ValueError(
+            f"{cal} needs intrinsics.json and handeye.json: run robogonio calibrate handeye first"
+        )
+    cfg = load_config(root / "plan" / "rig.toml")
+    shape = read_image(root / recs[0].images[0]).shape[:2]
+    intr = CameraIntrinsics.from_dict(json.loads((cal / "intrinsics.json").read_text()))
+    if tuple(intr.image_size) != (shape[1], shape[0]):
+        raise ValueError("intrinsics.json is for another image size than this session's")
+    X0 = np.array(json.loads((cal / "handeye.json").read_text())["cam2flange"], float)
+    twin = twin_from_session(root, "checkerboard")  # the only rig until the drivers exist
+    twin.robot.move_to_joints(recs[-1].joints)  # the rig is where the session left it
+    s2b = np.eye(4)
+    s2b[:3, 3] = cfg.hemisphere.centre
+    C = roll_views(cfg, distances_mm)
+    rig = RollRig(
+        twin.robot,
+        twin.camera,
+        twin.lights,
+        cfg,
+        intr,
+        s2b @ C,
+        bulb=cfg.lights.count - 1,
+        exposure_s=exposure_s
+        or _board_exposure(twin.robot, twin.camera, twin.lights, cfg, s2b @ C[-1], X0),
+        frames=frames,
+    )
+    half = int(min(shape) // 4)
+    r = refine_optical_axis(
+        rig, X0, intr.K, [invert_transform(c) for c in C], half, max_evaluations=max_evaluations
+    )
+    out = {**r.to_dict(), "distances_mm": list(map(float, distances_mm)), "moves": rig.moves}
+    out["started_from"] = str(cal / "handeye.json")
+    truth = root / "truth" / "truth.json"
+    if truth.exists():
+        Xt = np.array(json.loads(truth.read_text())["cam2flange"])
+        out["truth"] = {
+            "axis_error_before": dict(zip(("deg", "mm"), axis_error(X0, Xt), strict=True)),
+            "axis_error_after": dict(zip(("deg", "mm"), axis_error(r.cam2flange, Xt), strict=True)),
+        }
+    (cal / "photometric.json").write_text(json.dumps(out, indent=1) + "\n")
+    plot_difference_images(r, intr.K, half, cal / "fig6_difference.png")
+    return r, out
+
+
+def _board_exposure(robot, camera, lights, cfg, cam2base, cam2flange) -> float:
+    """An exposure that puts the board's white squares at about half the range (farthest view)."""
+    from robogonio.calib.photometric import roll_pair_poses
+    from robogonio.plan.kinematics import Kinematics
+    from robogonio.plan.motion import checked_joints
+
+    kin = Kinematics(cfg.robot)
+    F = roll_pair_poses(cam2base, cam2flange)[0]
+    robot.move_to_joints(checked_joints(kin, cfg, F, robot.joints()))
+    lights.on(cfg.lights.count - 1)
+    e = 0.01
+    for _ in range(8):
+        camera.set_exposure(e)
+        f = camera.capture()
+        top = float(np.percentile(f.image, 99.5)) - f.black_level
+        if 0.3 < top / (f.saturation - f.black_level) < 0.8:
+            break
+        e *= 0.55 / max(top / (f.saturation - f.black_level), 1e-3)
+        e = float(np.clip(e, 1e-4, 10.0))
+    return e
