@@ -1,7 +1,7 @@
 """Benchmark: hand-eye accuracy of every method over seeded trials.
 
 Run:  .venv/bin/python benchmarks/bench_calib.py [--trials 50] [--poses 20] [--corner-px 0.2]
-                                                 [--systematic]
+                                                 [--systematic] [--robot-sigma MM]
 
 Each trial draws a true camera-to-flange (2 mm, 0.3 deg from nominal) and the
 calibration poses (``calibration_stops``, planned with full checks). The board
@@ -34,7 +34,7 @@ from robogonio.plan.calibration import calibration_stops
 from robogonio.rig.sim.twin import Faults, SimRobot, TwinParams
 
 
-def trial(cfg, seed, n_poses, corner_px, systematic):
+def trial(cfg, seed, n_poses, corner_px, systematic, robot_sigma):
     rng = np.random.default_rng([seed, 99])
     plan = make_plan(cfg, stops=calibration_stops(cfg, n_poses, seed=seed))
     params = TwinParams() if systematic else TwinParams(link_sigma_mm=0.0, offset_sigma_deg=0.0)
@@ -72,7 +72,9 @@ def trial(cfg, seed, n_poses, corner_px, systematic):
     board_in_base = F_rep @ X0 @ T
     W0 = board_in_base[0].copy()
     W0[:3, 3] = board_in_base[:, :3, 3].mean(axis=0)
-    Xr, _, _ = refine_reprojection(F_rep, corners, board.points, K, dist, X0, W0)
+    Xr, _, _ = refine_reprojection(
+        F_rep, corners, board.points, K, dist, X0, W0, robot_sigma_mm=robot_sigma
+    )
     errs["reprojection"] = (
         float(np.degrees(rotation_angle_between(Xr, X))),
         float(np.linalg.norm(Xr[:3, 3] - X[:3, 3])),
@@ -88,10 +90,20 @@ def main() -> None:
     ap.add_argument(
         "--systematic", action="store_true", help="include the robot's systematic kinematic errors"
     )
+    ap.add_argument(
+        "--robot-sigma",
+        type=float,
+        default=None,
+        help="robot pose sigma given to the reprojection refinement, mm (default: 0.017, the "
+        "repeatability; 0.5 with --systematic)",
+    )
     args = ap.parse_args()
+    if args.robot_sigma is None:
+        args.robot_sigma = 0.5 if args.systematic else 0.05 / 3
     cfg = default_config()
     all_errs = [
-        trial(cfg, s, args.poses, args.corner_px, args.systematic) for s in range(args.trials)
+        trial(cfg, s, args.poses, args.corner_px, args.systematic, args.robot_sigma)
+        for s in range(args.trials)
     ]
     names = [*METHODS, "reprojection"]
     table = {}
@@ -99,6 +111,7 @@ def main() -> None:
         f"hand-eye over {args.trials} trials, {args.poses} poses, corner noise "
         f"{args.corner_px} px, repeatability 50 um (3 sigma)"
         + (", systematic kinematic errors" if args.systematic else "")
+        + f"; refinement told robot sigma {args.robot_sigma:.3g} mm"
     )
     print(f"{'method':14s} {'rot med':>8s} {'rot p90':>8s} {'mm med':>8s} {'mm p90':>8s}")
     for m in names:

@@ -178,13 +178,29 @@ def hand_eye(flange2base, target2cam, method: str = "liang-mao") -> HandEye:
 
 
 def refine_reprojection(
-    flange2base, corners, board_points, K, distortion, cam2flange0, target2base0=None
+    flange2base,
+    corners,
+    board_points,
+    K,
+    distortion,
+    cam2flange0,
+    target2base0=None,
+    robot_sigma_mm: float = 0.02,
+    lever_mm: float = 1000.0,
+    corner_sigma_px: float | None = None,
 ):
-    """Joint least-squares refinement of camera-to-flange and target-to-base.
+    """Joint maximum-likelihood refinement of camera-to-flange and target-to-base.
 
-    Minimises the reprojection error of the board corners in every image over
-    the 12 parameters of ``cam2flange`` and ``target2base`` together (intrinsics
-    fixed), started from a pose-based estimate such as Liang and Mao's.
+    Minimises the board corners' reprojection error in every image over the 12
+    parameters of ``cam2flange`` and ``target2base`` together (intrinsics
+    fixed), started from a pose-based estimate such as Liang and Mao's. The
+    robot's reported poses are not taken as exact: each gets a small
+    correction (rotation and translation) held to the robot's uncertainty
+    ``robot_sigma_mm`` by a prior (rotation: that over ``lever_mm``), and the
+    corners are weighted by ``corner_sigma_px`` (default: estimated from the
+    per-image PnP residuals). A camera translation and a tilt look alike in a
+    narrow field of view; without the corrections a tenth of a pixel of robot
+    error would be read as a tilt of the camera.
 
     Parameters
     ----------
@@ -195,7 +211,10 @@ def refine_reprojection(
         Corners in the target frame, mm.
     K, distortion : camera matrix (3, 3) and OpenCV distortion.
     cam2flange0, target2base0 : ndarray, shape (4, 4)
-        Start; ``target2base0`` defaults to the mean implied board pose.
+        Start (``target2base0`` is required).
+    robot_sigma_mm : float
+        Standard deviation of the reported flange position (the repeatability, or the
+        accuracy where the robot's kinematic errors matter); 0 trusts the poses.
 
     Returns
     -------
@@ -212,20 +231,34 @@ def refine_reprojection(
     P = np.asarray(board_points, float)
     if target2base0 is None:
         raise ValueError("target2base0 is needed to start the refinement")
+    n = len(F)
+    if corner_sigma_px is None:
+        per = []
+        for o in obs:
+            _, rv, tv = cv2.solvePnP(P, o.reshape(-1, 1, 2), K, distortion)
+            uv, _ = cv2.projectPoints(P, rv, tv, K, distortion)
+            r = uv.reshape(-1, 2) - o
+            per.append(np.sum(r * r) / max(1, 2 * len(o) - 6))
+        corner_sigma_px = max(float(np.sqrt(np.median(per))), 0.01)
 
     def unpack(x):
         X = transform_from_rotation(Rotation.from_rotvec(x[:3]), x[3:6])
         W = transform_from_rotation(Rotation.from_rotvec(x[6:9]), x[9:12])
         return X, W
 
-    def residuals(x):
+    def residuals(x, free):
         X, W = unpack(x)
         out = []
-        for f, o in zip(F, obs, strict=True):
+        for i, (f, o) in enumerate(zip(F, obs, strict=True)):
+            if free:
+                d = x[12 + 6 * i : 18 + 6 * i]
+                f = f @ transform_from_rotation(Rotation.from_rotvec(d[:3] / lever_mm), d[3:])
             t2c = invert_transform(f @ X) @ W
             rvec = Rotation.from_matrix(t2c[:3, :3]).as_rotvec()
             uv, _ = cv2.projectPoints(P, rvec, t2c[:3, 3], K, distortion)
-            out.append((uv.reshape(-1, 2) - o).ravel())
+            out.append((uv.reshape(-1, 2) - o).ravel() / corner_sigma_px)
+        if free:
+            out.append(x[12:] / robot_sigma_mm)
         return np.concatenate(out)
 
     x0 = np.concatenate(
@@ -236,7 +269,25 @@ def refine_reprojection(
             target2base0[:3, 3],
         ]
     )
-    sol = least_squares(residuals, x0, method="lm", x_scale="jac")
+    # First with the robot poses as reported (converges from a degree off), then with the
+    # corrections, from there.
+    sol = least_squares(residuals, x0, method="lm", x_scale="jac", args=(False,))
+    free = robot_sigma_mm > 0
+    x0 = np.concatenate([sol.x, np.zeros(6 * n)]) if free else sol.x
+    m = len(P) * 2
+    sparsity = None
+    if free:  # each image's residuals depend on the 12 shared parameters and its correction
+        from scipy.sparse import lil_matrix
+
+        sparsity = lil_matrix((n * m + 6 * n, len(x0)), dtype=int)
+        for i in range(n):
+            sparsity[i * m : (i + 1) * m, :12] = 1
+            sparsity[i * m : (i + 1) * m, 12 + 6 * i : 18 + 6 * i] = 1
+            sparsity[n * m + 6 * i : n * m + 6 * i + 6, 12 + 6 * i : 18 + 6 * i] = np.eye(6)
+    if free:
+        sol = least_squares(
+            residuals, x0, method="trf", x_scale="jac", jac_sparsity=sparsity, args=(True,)
+        )
     X, W = unpack(sol.x)
-    r = sol.fun.reshape(-1, len(P), 2)
+    r = sol.fun[: n * m].reshape(n, len(P), 2) * corner_sigma_px
     return X, W, np.sqrt(np.mean(np.sum(r * r, axis=-1), axis=1))
