@@ -44,6 +44,26 @@ def format_duration(s: float) -> str:
     return f"{h} h {m:02d} min" if h else f"{m} min {sec:02d} s"
 
 
+def cmd_demo(args) -> int:
+    from robogonio.demo import run_demo, summary_table
+
+    t0 = time.perf_counter()
+    s = run_demo(
+        args.out,
+        material=args.material,
+        seed=args.seed,
+        step_deg=args.step_deg,
+        scale=args.scale,
+        log=lambda m: print(m, flush=True),
+    )
+    print(summary_table(s))
+    print(
+        f"  wrote {args.out}/summary.json, samples.csv, brdf_nearest.binary, brdf_pca.binary "
+        f"and the sessions in {time.perf_counter() - t0:.0f} s"
+    )
+    return 0
+
+
 def cmd_init(args) -> int:
     from robogonio.config import write_default_config
 
@@ -510,10 +530,38 @@ def _calibrate_lights(args) -> int:
     return 0
 
 
+def _twin_arguments(q, material: str) -> None:
+    """The simulated cell's material, seed and image scale."""
+    q.add_argument(
+        "--material",
+        default=material,
+        help="sample material: a shipped name (merl/..., rgl/..., lambertian, plastic, "
+        "conductor), a neural-fit .h5 file or a MERL .binary file",
+    )
+    q.add_argument("--seed", type=int, default=0, help="seed of the simulated cell")
+    q.add_argument(
+        "--scale",
+        type=float,
+        default=0.125,
+        help="rendered image size relative to the 3376 x 2704 sensor",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="robogonio", description="A robot-arm gonioreflectometer.")
     p.add_argument("--version", action="version", version=f"robogonio {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
+
+    q = sub.add_parser(
+        "demo",
+        help="the whole instrument on the simulated rig: calibrate, scan, reduce, fill, score",
+    )
+    _twin_arguments(q, "rgl/paper_blue_rgb")
+    q.add_argument(
+        "--step-deg", type=float, default=15.0, help="hemisphere grid, deg (7.5: full density)"
+    )
+    q.add_argument("--out", type=Path, default=Path("demo"), help="output folder")
+    q.set_defaults(func=cmd_demo)
 
     q = sub.add_parser("init", help="write a commented default rig.toml")
     q.add_argument("path", type=Path, help="file (or folder) to write")
@@ -556,19 +604,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--plan", type=Path, default=None, help="plan folder from robogonio plan")
     q.add_argument("--step-deg", type=float, default=None, help="grid step when planning here")
     q.add_argument("--resume", action="store_true", help="continue an interrupted session")
-    q.add_argument(
-        "--material",
-        default="lambertian",
-        help="twin's sample material: a name (merl/..., rgl/..., lambertian, plastic, "
-        "conductor) or an .h5 fit",
-    )
-    q.add_argument("--seed", type=int, default=0, help="twin seed (its errors and noise)")
-    q.add_argument(
-        "--scale",
-        type=float,
-        default=0.125,
-        help="rendered image size relative to the 3376 x 2704 sensor",
-    )
+    _twin_arguments(q, "lambertian")
     q.add_argument(
         "--calibration-poses",
         type=int,

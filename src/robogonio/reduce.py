@@ -37,13 +37,22 @@ class Geometry:
     sample2base: np.ndarray
     bulbs_sample: np.ndarray
     source: str
+    stop_cam2sample: dict | None = None  # measured camera pose per stop (sphere artifact)
+
+    def cam2base(self, stop: int, flange2base) -> np.ndarray:
+        """The camera pose of a capture: measured for its stop when known, else from the
+        reported flange pose and camera-to-flange."""
+        if self.stop_cam2sample and int(stop) in self.stop_cam2sample:
+            return self.sample2base @ self.stop_cam2sample[int(stop)]
+        return np.asarray(flange2base) @ self.cam2flange
 
 
 def geometry_from(cfg, image_shape, calibration: dict | None = None) -> Geometry:
     """Nominal geometry of a rig for images of ``image_shape``, overridden by a calibration.
 
     Calibration keys (all optional): ``cam2flange`` (4x4), ``K`` (3x3, for this
-    image size), ``distortion`` (5), ``sample2base`` (4x4), ``bulbs_sample_mm`` (k x 3).
+    image size), ``distortion`` (5), ``sample2base`` (4x4), ``bulbs_sample_mm`` (k x 3),
+    ``stop_cam2sample`` (``{stop: 4x4}``, the camera poses measured with the artifact).
     """
     h, w = image_shape
     K = cfg.camera.K * np.array([[w / cfg.camera.width_px], [h / cfg.camera.height_px], [1.0]])
@@ -58,8 +67,15 @@ def geometry_from(cfg, image_shape, calibration: dict | None = None) -> Geometry
     }
     source = "nominal"
     if calibration:
-        known = {"cam2flange", "K", "distortion", "sample2base", "bulbs_sample_mm"}
-        extra = set(calibration) - known - {"method", "residuals", "notes"}
+        known = {
+            "cam2flange",
+            "K",
+            "distortion",
+            "sample2base",
+            "bulbs_sample_mm",
+            "stop_cam2sample",
+        }
+        extra = set(calibration) - known - {"method", "residuals", "notes", "sources"}
         if extra:
             raise ValueError(
                 f"calibration: unknown key(s) {sorted(extra)}; allowed {sorted(known)}"
@@ -79,6 +95,11 @@ def geometry_from(cfg, image_shape, calibration: dict | None = None) -> Geometry
                     f"has {len(g['bulbs_sample'])} bulbs"
                 )
             g["bulbs_sample"] = b
+        if "stop_cam2sample" in calibration:
+            g["stop_cam2sample"] = {
+                int(k): check_transform(v, f"stop_cam2sample[{k}]")
+                for k, v in calibration["stop_cam2sample"].items()
+            }
         source = "calibration"
     return Geometry(source=source, **g)
 
@@ -142,10 +163,11 @@ def reduce_sessions(
         for n, (cm, cr) in enumerate(pairs):
             sig = []
             for rec, root, darks in ((cm, material, mdarks), (cr, reference, rdarks)):
+                cam2base = geo.cam2base(rec.stop, rec.flange2base)
                 mask = roi_mask(
                     cfg,
                     shape,
-                    rec.flange2base,
+                    cam2base @ invert_transform(geo.cam2flange),
                     roi_radius_mm,
                     geo.cam2flange,
                     geo.K,
@@ -164,7 +186,7 @@ def reduce_sessions(
                 sig.append(
                     roi_signal(frames, dk, rec.exposures_s, mask, 0.0, 16383.0, sensor, snr_min)
                 )
-            cam = (base2sample @ cm.flange2base @ geo.cam2flange)[:3, 3]
+            cam = (base2sample @ geo.cam2base(cm.stop, cm.flange2base))[:3, 3]
             wi, wo = directions(cam, geo.bulbs_sample[cm.light])
             f, unc, ok = ratio(sig[0], sig[1], wi, wo, ref_brdf)
             rows.append((wi, wo, f, ok, unc, cm.capture, cm.stop, cm.light))
@@ -179,6 +201,9 @@ def reduce_sessions(
         "masked_fraction_per_channel": (1 - ok.mean(axis=0)).round(4).tolist(),
         "median_rel_unc": np.nanmedian(unc, axis=0).round(5).tolist(),
         "geometry": geo.source,
+        "measured_stop_poses": sum(
+            1 for cm, _ in pairs if geo.stop_cam2sample and cm.stop in geo.stop_cam2sample
+        ),
         "corrected_reference": corrected_reference,
         "roi_radius_mm": roi_radius_mm,
     }

@@ -271,7 +271,10 @@ class Runner:
                 frames.append(frame)
                 exposures.append(longer)
                 means.append(st.mean.tolist())
-            if self._bulb_lit(frames[-1], exposures[-1], light):
+            # In the mirror the lit bulb is a few pixels, and its reflection may fall just out
+            # of view: a dark image there does not tell a dead bulb (the calibration rejects
+            # the view instead).
+            if self.kind == "mirror" or self._bulb_lit(frames[-1], exposures[-1], light):
                 for e_k in exposures:  # every kept exposure needs its dark frame
                     self._dark(e_k, light)
                 break

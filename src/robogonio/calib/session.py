@@ -25,6 +25,7 @@ __all__ = [
     "calibrate_checkerboard_session",
     "calibrate_mirror_session",
     "camera_calibration",
+    "combined_calibration",
     "linear_image",
     "pose_errors_against_truth",
     "read_annotation",
@@ -466,3 +467,33 @@ def _board_exposure(robot, camera, lights, cfg, cam2base, cam2flange) -> float:
         e *= 0.55 / max(top / (f.saturation - f.black_level), 1e-3)
         e = float(np.clip(e, 1e-4, 10.0))
     return e
+
+
+def combined_calibration(folder, poses=None, bulbs=None) -> dict:
+    """One calibration record for the reduction (see ``robogonio.reduce.geometry_from``).
+
+    ``folder``: intrinsics.json and photometric.json or handeye.json (the tool transform);
+    ``poses``: an artifact calibration's poses.json (camera pose per stop); ``bulbs``: a
+    mirror calibration's bulbs.json.
+    """
+    folder = Path(folder)
+    out: dict = {"sources": {}}
+    if (folder / "intrinsics.json").exists():
+        intr = CameraIntrinsics.from_dict(json.loads((folder / "intrinsics.json").read_text()))
+        out["K"], out["distortion"] = intr.K.tolist(), intr.distortion.tolist()
+        out["sources"]["intrinsics"] = str(folder / "intrinsics.json")
+    for name in ("photometric.json", "handeye.json"):
+        if (folder / name).exists():
+            out["cam2flange"] = json.loads((folder / name).read_text())["cam2flange"]
+            out["sources"]["cam2flange"] = str(folder / name)
+            break
+    if poses is not None:
+        d = json.loads(Path(poses).read_text())
+        if d.get("K") is not None and d.get("refined_intrinsics"):
+            out["K"] = d["K"]
+        out["stop_cam2sample"] = {str(k): v.tolist() for k, v in _stop_poses(poses).items()}
+        out["sources"]["stop_cam2sample"] = str(poses)
+    if bulbs is not None:
+        out["bulbs_sample_mm"] = json.loads(Path(bulbs).read_text())["bulbs_sample_mm"]
+        out["sources"]["bulbs_sample_mm"] = str(bulbs)
+    return out

@@ -8,7 +8,15 @@ import numpy as np
 
 from robogonio.frames import transform_points
 
-__all__ = ["plot_trajectory", "require_matplotlib"]
+__all__ = [
+    "plot_albedo",
+    "plot_coverage",
+    "plot_half_diff",
+    "plot_polar_slices",
+    "plot_trajectory",
+    "require_matplotlib",
+    "sweep_image",
+]
 
 
 def require_matplotlib():
@@ -70,3 +78,133 @@ def plot_trajectory(plan, path: str | Path, axis_mm: float = 60.0) -> Path:
     fig.savefig(path, bbox_inches="tight")
     plt.close(fig)
     return path
+
+
+def _f(brdf):
+    from robogonio.brdf.merl import lookup
+
+    return (lambda wi, wo: lookup(brdf, wi, wo)) if isinstance(brdf, np.ndarray) else brdf
+
+
+def plot_polar_slices(samples, brdfs: dict, path, thetas_deg=(0, 30, 60), channel: int = 1):
+    """In-plane slices: BRDF against the signed outgoing angle (positive: forward, the
+    mirror side) for several incidence angles, the measured samples near the plane of
+    incidence as dots over each BRDF of ``brdfs`` (name -> cube or callable)."""
+    from robogonio.frames import cartesian_from_spherical, spherical_from_cartesian
+
+    plt = require_matplotlib()
+    fig, axes = plt.subplots(1, len(thetas_deg), figsize=(4.2 * len(thetas_deg), 3.6))
+    axes = np.atleast_1d(axes)
+    to = np.radians(np.linspace(-89, 89, 357))
+    _, ti, pi_ = spherical_from_cartesian(samples.wi)
+    _, tso, pso = spherical_from_cartesian(samples.wo)
+    dphi = np.angle(np.exp(1j * (pso - pi_)))  # outgoing azimuth relative to the incoming
+    for ax, t in zip(axes, thetas_deg, strict=True):
+        wi = np.broadcast_to(cartesian_from_spherical(1.0, np.radians(t), np.pi), (len(to), 3))
+        wo = cartesian_from_spherical(1.0, np.abs(to), np.where(to >= 0, 0.0, np.pi))
+        for name, b in brdfs.items():
+            ax.semilogy(np.degrees(to), np.clip(_f(b)(wi, wo)[:, channel], 1e-4, None), label=name)
+        near = (np.abs(np.degrees(ti) - t) < 4) & samples.valid[:, channel]
+        fwd = near & (np.abs(np.abs(dphi) - np.pi) < np.radians(12))
+        back = near & (np.abs(dphi) < np.radians(12))
+        x = np.concatenate([np.degrees(tso[fwd]), -np.degrees(tso[back])])
+        y = np.concatenate([samples.rgb[fwd, channel], samples.rgb[back, channel]])
+        ax.semilogy(x, np.clip(y, 1e-4, None), "k.", ms=4, label="measured")
+        ax.set_title(f"theta_i = {t} deg")
+        ax.set_xlabel("theta_o, deg (+ forward)")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("BRDF, 1/sr (green)")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_half_diff(cubes: dict, path, channel: int = 1, phi_d_deg: float = 90.0):
+    """theta_h x theta_d images of log10 BRDF at one phi_d, one per cube."""
+    from robogonio.brdf.merl import index_from_angles
+
+    plt = require_matplotlib()
+    fig, axes = plt.subplots(1, len(cubes), figsize=(3.6 * len(cubes), 3.4))
+    axes = np.atleast_1d(axes)
+    _, _, k = index_from_angles(0.0, 0.0, np.radians(phi_d_deg))
+    imgs = [
+        np.log10(np.clip(np.asarray(c)[:, :, int(k), channel], 1e-4, None)) for c in cubes.values()
+    ]
+    lo = min(np.nanpercentile(i, 1) for i in imgs)
+    hi = max(np.nanpercentile(i, 99.5) for i in imgs)
+    for ax, (name, img) in zip(axes, zip(cubes, imgs, strict=True), strict=True):
+        im = ax.imshow(img.T, origin="lower", vmin=lo, vmax=hi, cmap="viridis", aspect="auto")
+        ax.set_title(name)
+        ax.set_xlabel("theta_h index (sqrt-spaced)")
+    axes[0].set_ylabel("theta_d index")
+    fig.colorbar(im, ax=list(axes), label="log10 BRDF (green)")
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_albedo(brdfs: dict, path):
+    """Directional albedo against incidence angle (green), one line per BRDF."""
+    from robogonio.brdf.checks import directional_albedo
+
+    plt = require_matplotlib()
+    t = np.radians(np.arange(0, 86, 5.0))
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    for name, b in brdfs.items():
+        ax.plot(np.degrees(t), directional_albedo(b, t, 45, 90)[:, 1], label=name)
+    ax.axhline(1.0, color="k", lw=0.5)
+    ax.set_xlabel("theta_i, deg")
+    ax.set_ylabel("directional albedo (green)")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_coverage(samples, path):
+    """Where the valid samples lie in (theta_h, theta_d)."""
+    from robogonio.brdf.coords import half_diff_from_in_out
+
+    plt = require_matplotlib()
+    th, _, td, _ = half_diff_from_in_out(samples.wi, samples.wo)
+    ok = samples.valid.all(axis=1)
+    fig, ax = plt.subplots(figsize=(4.6, 3.8))
+    h = ax.hist2d(
+        np.degrees(th[ok]), np.degrees(td[ok]), bins=[30, 30], range=[[0, 90], [0, 90]], cmin=1
+    )
+    fig.colorbar(h[3], ax=ax, label="samples")
+    ax.set_xlabel("theta_h, deg")
+    ax.set_ylabel("theta_d, deg")
+    ax.set_title(f"{int(ok.sum())} valid samples")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return Path(path)
+
+
+def sweep_image(images, path, crop: int | None = None):
+    """One stop's captures under the sweep of bulbs, cropped about the image centre and
+    tiled in bulb order (like the paper's Fig. 4, right); ``images``: linear (h, w, 3)."""
+    import cv2
+
+    tiles = []
+    for img in images:
+        x = np.asarray(img, float)
+        h, w = x.shape[:2]
+        c = crop or min(h, w) // 2
+        x = x[h // 2 - c // 2 : h // 2 + c // 2, w // 2 - c // 2 : w // 2 + c // 2]
+        top = max(np.percentile(x, 99.5), 1e-9)
+        tiles.append((np.clip(x / top, 0, 1) ** (1 / 2.2) * 255).astype(np.uint8))
+    cols = int(np.ceil(np.sqrt(len(tiles))))
+    rows = int(np.ceil(len(tiles) / cols))
+    th, tw = tiles[0].shape[:2]
+    sheet = np.zeros((rows * th, cols * tw, 3), np.uint8)
+    for i, t in enumerate(tiles):
+        r, c = divmod(i, cols)
+        sheet[r * th : (r + 1) * th, c * tw : (c + 1) * tw] = t
+    cv2.imwrite(str(path), sheet[..., ::-1])
+    return Path(path)

@@ -1,0 +1,105 @@
+"""A self-contained HTML report of a run: tables, errors, renderings and plots (images inlined
+as base64 PNG, so the file can be mailed or archived alone)."""
+
+from __future__ import annotations
+
+import base64
+import html
+from pathlib import Path
+
+__all__ = ["write_report"]
+
+_CSS = """
+body { font-family: sans-serif; max-width: 1150px; margin: 2em auto; color: #222; }
+table { border-collapse: collapse; margin: 0.6em 0 1.4em; }
+td, th { border: 1px solid #bbb; padding: 3px 9px; text-align: right; }
+td:first-child, th:first-child { text-align: left; }
+img { max-width: 100%; margin: 0.3em 0; }
+figure { margin: 0.6em 0 1.4em; } figcaption { color: #555; font-size: 90%; }
+"""
+
+
+def _img(path, caption: str) -> str:
+    data = base64.b64encode(Path(path).read_bytes()).decode()
+    return (
+        f'<figure><img alt="{html.escape(caption)}" src="data:image/png;base64,{data}">'
+        f"<figcaption>{html.escape(caption)}</figcaption></figure>"
+    )
+
+
+def _table(rows, head) -> str:
+    h = "".join(f"<th>{html.escape(str(c))}</th>" for c in head)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>" for r in rows
+    )
+    return f"<table><tr>{h}</tr>{body}</table>"
+
+
+def _fmt(v, digits=4):
+    if isinstance(v, float):
+        return f"{v:.{digits}g}"
+    if isinstance(v, list):
+        return " / ".join(_fmt(x, digits) for x in v)
+    return "" if v is None else str(v)
+
+
+def write_report(path, summary: dict, figures: list[tuple[str, str, Path]]) -> Path:
+    """Write ``report.html``. ``figures``: (section, caption, PNG path) in order."""
+    s = summary
+    parts = [
+        "<!DOCTYPE html><html><head><meta charset='utf-8'>",
+        f"<title>robogonio run: {html.escape(s['material'])}</title><style>{_CSS}</style>",
+        "</head><body>",
+        f"<h1>robogonio: {html.escape(s['material'])}</h1>",
+        f"<p>Simulated cell, seed {s['seed']}, {s['step_deg']:g} deg hemisphere grid, "
+        f"{s['plan']['stops']} stops, {s['plan']['captures']} captures per scan, images "
+        f"{s['image_size'][0]} x {s['image_size'][1]} px.</p>",
+        "<h2>Workflow</h2>",
+        _table(
+            [
+                (
+                    r["step"],
+                    f"{r['compute_s']:.1f}",
+                    f"{r['robot_s'] / 60:.1f}" if r["robot_s"] else "",
+                )
+                for r in s["steps"]
+            ]
+            + [("total", f"{s['totals']['compute_s']:.1f}", f"{s['totals']['robot_s'] / 60:.1f}")],
+            ("step", "compute, s (measured)", "robot, min (modeled)"),
+        ),
+        "<h2>Calibration against the truth</h2>",
+    ]
+    rows = []
+    for k, v in s["errors"].items():
+        if k in ("samples", "nearest_cube", "pca_cube") or not isinstance(v, dict):
+            continue
+        for kk, vv in v.items():
+            rows.append((f"{k.replace('_', ' ')}: {kk.replace('_', ' ')}", _fmt(vv)))
+    for k, v in s["calibration"].items():
+        rows.append((f"residual: {k.replace('_', ' ')}", _fmt(v)))
+    parts.append(_table(rows, ("quantity", "value")))
+    parts.append("<h2>BRDF against the truth</h2>")
+    e = s["errors"]
+    parts.append(
+        _table(
+            [
+                ("samples: median relative error (R/G/B)", _fmt(e["samples"]["rel_err_median"])),
+                ("samples: 90th percentile relative error", _fmt(e["samples"]["rel_err_p90"])),
+                ("samples: masked by the noise floor", _fmt(e["samples"]["masked_fraction"])),
+                ("nearest fill: log-RMSE", _fmt(e["nearest_cube"]["log_rmse"])),
+                ("nearest fill: median relative error", _fmt(e["nearest_cube"]["rel_err_median"])),
+                ("PCA fill: log-RMSE", _fmt(e["pca_cube"]["log_rmse"])),
+                ("PCA fill: median relative error", _fmt(e["pca_cube"]["rel_err_median"])),
+            ],
+            ("quantity", "value"),
+        )
+    )
+    section = None
+    for sec, cap, p in figures:
+        if sec != section:
+            parts.append(f"<h2>{html.escape(sec)}</h2>")
+            section = sec
+        parts.append(_img(p, cap))
+    parts.append("</body></html>")
+    Path(path).write_text("\n".join(parts))
+    return Path(path)

@@ -1,0 +1,154 @@
+"""Scoring a simulated run against the twin's truth.
+
+Nothing here is used by the pipeline: these functions read the truth files the
+twin writes beside each session (``truth/truth.json``, ``truth/captures.jsonl``)
+and the true material, and compare the pipeline's outputs with them.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from robogonio.frames import invert_transform, rotation_angle_between
+
+__all__ = [
+    "bulb_errors",
+    "cube_errors",
+    "handeye_errors",
+    "pose_errors",
+    "sample_errors",
+    "true_cube",
+]
+
+
+def _truth(root) -> dict:
+    p = Path(root) / "truth" / "truth.json"
+    if not p.exists():
+        raise ValueError(f"{root} has no twin truth to score against")
+    return json.loads(p.read_text())
+
+
+def _true_cam2base(root) -> dict:
+    lines = (Path(root) / "truth" / "captures.jsonl").read_text().splitlines()
+    return {d["capture"]: np.array(d["cam2base"]) for d in map(json.loads, lines)}
+
+
+def handeye_errors(root, cam2flange) -> dict:
+    """Rotation (deg) and translation (mm) error of a camera-to-flange estimate."""
+    X = np.array(_truth(root)["cam2flange"])
+    est = np.asarray(cam2flange, float)
+    return {
+        "rotation_deg": float(np.degrees(rotation_angle_between(est, X))),
+        "translation_mm": float(np.linalg.norm(est[:3, 3] - X[:3, 3])),
+    }
+
+
+def pose_errors(root, poses_json) -> dict:
+    """Median and 90th percentile angle (deg) and position (mm) error of the artifact poses."""
+    t = _truth(root)
+    s2b = np.array(t["sample2base"])
+    true = _true_cam2base(root)
+    d = json.loads(Path(poses_json).read_text())
+    ang, pos = [], []
+    for p in d["poses"]:
+        if p.get("ok"):
+            tr = invert_transform(s2b) @ true[p["capture"]]
+            est = np.array(p["cam2sample"])
+            ang.append(float(np.degrees(rotation_angle_between(est, tr))))
+            pos.append(float(np.linalg.norm(est[:3, 3] - tr[:3, 3])))
+    if not ang:
+        return {"images": 0}
+    return {
+        "images": len(ang),
+        "angle_median_deg": float(np.median(ang)),
+        "angle_p90_deg": float(np.percentile(ang, 90)),
+        "position_median_mm": float(np.median(pos)),
+        "position_p90_mm": float(np.percentile(pos, 90)),
+    }
+
+
+def bulb_errors(root, bulbs_json) -> dict:
+    """Position (mm) and direction-from-the-centre (deg) errors of the triangulated bulbs."""
+    tb = np.array(_truth(root)["bulbs_sample_mm"])
+    d = json.loads(Path(bulbs_json).read_text())
+    err, ang = [], []
+    for b in d["bulbs"]:
+        if b["ok"]:
+            p, q = np.array(b["position_mm"]), tb[b["bulb"]]
+            err.append(float(np.linalg.norm(p - q)))
+            c = p @ q / (np.linalg.norm(p) * np.linalg.norm(q))
+            ang.append(float(np.degrees(np.arccos(np.clip(c, -1, 1)))))
+    if not err:
+        return {"bulbs": 0}
+    return {
+        "bulbs": len(err),
+        "nominal_kept": d.get("nominal_bulbs", []),
+        "position_median_mm": float(np.median(err)),
+        "position_max_mm": float(np.max(err)),
+        "direction_median_deg": float(np.median(ang)),
+        "direction_max_deg": float(np.max(ang)),
+    }
+
+
+def sample_errors(material_root, samples, brdf) -> dict:
+    """Relative error of the valid samples against the true BRDF at the true directions of
+    each capture (true camera pose, true bulb position, sample centre), per channel."""
+    t = _truth(material_root)
+    s2b = np.array(t["sample2base"])
+    bulbs = np.array(t["bulbs_sample_mm"])
+    true = _true_cam2base(material_root)
+    cam = np.array([(invert_transform(s2b) @ true[int(c)])[:3, 3] for c in samples.capture])
+    wo = cam / np.linalg.norm(cam, axis=1, keepdims=True)
+    b = bulbs[samples.light]
+    wi = b / np.linalg.norm(b, axis=1, keepdims=True)
+    f_true = np.asarray(brdf(wi, wo), float)
+    rel = np.abs(samples.rgb - f_true) / np.maximum(np.abs(f_true), 1e-12)
+    ok = samples.valid
+    out = {"samples": len(samples), "masked_fraction": (1 - ok.mean(axis=0)).round(4).tolist()}
+    out["rel_err_median"] = [float(np.median(rel[ok[:, c], c])) for c in range(3)]
+    out["rel_err_p90"] = [float(np.percentile(rel[ok[:, c], c], 90)) for c in range(3)]
+    return out
+
+
+def true_cube(brdf) -> np.ndarray:
+    """The true BRDF tabulated at the MERL cells' centres (NaN below the horizon)."""
+    from robogonio.brdf.nearest import cell_directions
+    from robogonio.io.merl import MERL_SHAPE
+
+    flat, x6 = cell_directions()
+    cube = np.full((int(np.prod(MERL_SHAPE)), 3), np.nan)
+    x6 = np.asarray(x6, float)
+    for a in range(0, len(flat), 200_000):
+        sl = slice(a, a + 200_000)
+        cube[flat[sl]] = np.asarray(brdf(x6[sl, :3], x6[sl, 3:]), float)
+    return cube.reshape(*MERL_SHAPE, 3)
+
+
+def cube_errors(cube, truth) -> dict:
+    """Errors of a filled cube against the true one over the cells above the horizon.
+
+    ``log_rmse``: the rms of ``ln((f c + eps) / (f_true c + eps))``, ``c = cos theta_i cos
+    theta_o`` (clipped at 0.01), ``eps = 0.001``: the mapping of the PCA prior (Nielsen et al.),
+    which weighs grazing cells by the light they reflect. ``rel_err_median``: median relative
+    error where both directions are within 75 deg of the normal, per channel.
+    """
+    from robogonio.brdf.nearest import cell_directions
+    from robogonio.brdf.pca import EPS, _cell_cos
+
+    flat, x6 = cell_directions()
+    c = np.asarray(cube, float).reshape(-1, 3)[flat]
+    t = np.asarray(truth, float).reshape(-1, 3)[flat]
+    w = _cell_cos(flat)[:, None]
+    ok = np.all(np.isfinite(c), axis=1) & np.all(np.isfinite(t), axis=1)
+    lr = np.log((np.clip(c[ok], 0, None) * w[ok] + EPS) / (np.clip(t[ok], 0, None) * w[ok] + EPS))
+    x6 = np.asarray(x6, float)
+    inner = ok & (x6[:, 2] > np.cos(np.radians(75))) & (x6[:, 5] > np.cos(np.radians(75)))
+    rel = np.abs(c[inner] - t[inner]) / np.maximum(t[inner], 1e-9)
+    return {
+        "log_rmse": np.sqrt(np.mean(lr * lr, axis=0)).round(4).tolist(),
+        "rel_err_median": np.median(rel, axis=0).round(4).tolist(),
+        "cells": int(ok.sum()),
+    }

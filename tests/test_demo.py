@@ -1,0 +1,110 @@
+"""End to end on the twin at a coarse step: every stage, scored against the truth."""
+
+import json
+
+import numpy as np
+import pytest
+
+from robogonio.demo import run_demo, summary_table
+from robogonio.io.merl import read_merl
+from robogonio.io.samples import read_samples
+
+#: A 30 deg grid on 422 x 338 px images: what this coarse run reaches (the full-density run
+#: is in the demo's note); each bound is several times the error seen.
+SAMPLE_REL_ERR = 0.10  # median relative error of the valid samples, per channel
+POSE_DEG, POSE_MM = 0.2, 1.0
+HANDEYE_DEG = 0.3
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo") / "d"
+    s = run_demo(
+        out, material="lambertian:0.5", step_deg=30.0, calibration_poses=14, log=lambda m: None
+    )
+    return out, s
+
+
+def test_demo_writes_every_output(run):
+    out, s = run
+    for f in (
+        "samples.csv",
+        "brdf_nearest.binary",
+        "brdf_pca.binary",
+        "summary.json",
+        "calibration.json",
+    ):
+        assert (out / f).exists(), f
+    for k in ("checkerboard", "artifact", "mirror", "spectralon", "material"):
+        assert (out / "sessions" / k / "journal.sqlite").exists()
+    assert json.loads((out / "summary.json").read_text()) == json.loads(json.dumps(s))
+    assert len(s["steps"]) == 15 and all(r["compute_s"] >= 0 for r in s["steps"])
+    assert s["totals"]["robot_s"] > 60
+    text = summary_table(s)
+    assert "against the twin's truth" in text and "log-RMSE" in text
+    with pytest.raises(ValueError, match="already holds"):
+        run_demo(out)
+
+
+def test_demo_errors_against_the_truth(run):
+    out, s = run
+    e = s["errors"]
+    assert e["handeye"]["rotation_deg"] < HANDEYE_DEG
+    assert e["camera_poses"]["angle_median_deg"] < POSE_DEG
+    assert e["camera_poses"]["position_median_mm"] < POSE_MM
+    assert max(e["samples"]["rel_err_median"]) < SAMPLE_REL_ERR
+    # Independent check: a Lambertian of albedo 0.5 is 0.5 / pi everywhere.
+    samples = read_samples(out / "samples.csv")
+    ok = samples.valid[:, 1]
+    rel = np.abs(samples.rgb[ok, 1] * np.pi / 0.5 - 1)
+    assert abs(np.median(rel) - e["samples"]["rel_err_median"][1]) < 0.01
+    cube = read_merl(out / "brdf_nearest.binary")
+    filled = cube[np.isfinite(cube).all(axis=-1)]
+    assert abs(np.median(filled[:, 1]) * np.pi / 0.5 - 1) < SAMPLE_REL_ERR
+
+
+def _chromium():
+    import shutil
+
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    if exe is None:
+        raise AssertionError(
+            "the report test needs Debian's chromium; scripts/test installs it (apt-get)"
+        )
+    return exe
+
+
+def test_report_renders_in_headless_chromium(run, tmp_path):
+    import re
+    import subprocess
+
+    out, _ = run
+    html = (out / "report.html").read_text()
+    assert html.count("<img") >= 9 and "data:image/png;base64," in html
+    probe = html.replace(
+        "</body>",
+        "<script>window.addEventListener('load', () => {const im = [...document.images];"
+        "document.body.setAttribute('data-images', im.filter(i => i.complete && "
+        "i.naturalWidth > 0).length + '/' + im.length);});</script></body>",
+    )
+    page = tmp_path / "probe.html"
+    page.write_text(probe)
+    flags = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        f"--user-data-dir={tmp_path / 'profile'}",
+        "--virtual-time-budget=10000",
+        "--dump-dom",
+    ]
+    r = subprocess.run(
+        [_chromium(), *flags, page.as_uri()], capture_output=True, text=True, timeout=120
+    )
+    m = re.search(r'data-images="(\d+)/(\d+)"', r.stdout)
+    assert m, f"chromium did not render the report: {r.stderr[-500:]}"
+    assert m.group(1) == m.group(2) and int(m.group(2)) >= 9
