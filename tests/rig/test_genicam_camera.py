@@ -1,0 +1,149 @@
+"""The GenICam camera: against the simulated GenTL producer of the genicam wheel, and a fake
+node map for the features that producer lacks (exposure, gain, trigger, Bayer 16 bit)."""
+
+import os
+from contextlib import contextmanager
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from robogonio.rig.genicam_camera import GenICamCamera, bin_bayer
+from robogonio.rig.protocols import Camera, DeviceTimeout, DroppedFrame
+
+
+def test_bayer_binning_against_an_independent_construction(rng):
+    raw = rng.integers(0, 4000, (6, 8))
+    rgb = bin_bayer(raw, "RG")
+    assert rgb.shape == (3, 4, 3)
+    for i in range(3):
+        for j in range(4):
+            cell = raw[2 * i : 2 * i + 2, 2 * j : 2 * j + 2]
+            np.testing.assert_allclose(
+                rgb[i, j], [cell[0, 0], (cell[0, 1] + cell[1, 0]) / 2, cell[1, 1]]
+            )
+    bg = bin_bayer(raw, "BG")
+    np.testing.assert_allclose(bg[..., 0], raw[1::2, 1::2])
+    with pytest.raises(ValueError, match="pattern"):
+        bin_bayer(raw, "XY")
+
+
+def test_simulated_gentl_producer():
+    genicam = pytest.importorskip("genicam")
+    pytest.importorskip("harvesters")
+    cti = os.path.join(os.path.dirname(genicam.__file__), "viky.cti")
+    if not os.path.exists(cti):
+        pytest.skip("this genicam wheel ships no simulated producer")
+    with GenICamCamera(cti, bits=14, black_level_dn=0.0) as cam:
+        assert isinstance(cam, Camera)
+        assert cam.pixel_format in ("RGBa8", "Mono8") and cam.saturation == 255
+        assert "ExposureTime" not in cam.missing_features  # only set on demand
+        assert {"ExposureAuto", "TriggerMode"} <= set(cam.missing_features)
+        cam.set_exposure(0.01)
+        f = cam.capture()
+        assert f.image.shape == (*cam.shape, 3) and f.image.dtype == np.uint16
+        assert f.image.max() > 0 and f.exposure_s == 0.01
+
+
+class Node(SimpleNamespace):
+    def execute(self):
+        self.executed = getattr(self, "executed", 0) + 1
+
+
+class FakeAcquirer:
+    """A camera with the full feature set: Bayer RG 16, 14-bit data left-aligned."""
+
+    def __init__(self, frames, fail=None):
+        self.frames, self.fail, self.fetched = list(frames), fail, 0
+        nm = SimpleNamespace(
+            Width=Node(value=8),
+            Height=Node(value=6),
+            PixelFormat=Node(value="Mono8", symbolics=("Mono8", "BayerRG16")),
+            ExposureAuto=Node(value="Continuous"),
+            GainAuto=Node(value="Continuous"),
+            Gain=Node(value=3.0),
+            GammaEnable=Node(value=True),
+            TriggerMode=Node(value="Off"),
+            TriggerSource=Node(value="Line0"),
+            TriggerSoftware=Node(),
+            ExposureTime=Node(value=1000.0),
+        )
+        self.remote_device = SimpleNamespace(node_map=nm)
+
+    def start(self):
+        pass
+
+    def stop(self):
+        pass
+
+    def destroy(self):
+        pass
+
+    @contextmanager
+    def _buf(self, data):
+        comp = SimpleNamespace(height=6, width=8, data=data, data_format="BayerRG16")
+        yield SimpleNamespace(payload=SimpleNamespace(components=[comp]), timestamp=self.fetched)
+
+    def fetch(self, timeout):
+        self.fetched += 1
+        if self.fail == "timeout":
+            raise TimeoutError("no buffer")
+        data = self.frames.pop(0)
+        if self.fail == "short":
+            data = data[:10]
+        return self._buf(data)
+
+
+class FakeHarvester:
+    def __init__(self, ia):
+        self.ia, self.device_info_list = ia, []
+
+    def add_file(self, path):
+        self.device_info_list = [{"serial_number": "1"}]
+
+    def update(self):
+        pass
+
+    def create(self, key):
+        return self.ia
+
+    def reset(self):
+        pass
+
+
+def _frame(value):
+    return (np.full(48, value, np.uint16) << 2).ravel()  # 14-bit data in the top bits
+
+
+def test_features_exposure_and_discarded_first_frame():
+    ia = FakeAcquirer([_frame(100), _frame(200), _frame(300)])
+    cam = GenICamCamera("x.cti", bits=14, harvester=FakeHarvester(ia))
+    nm = ia.remote_device.node_map
+    assert nm.ExposureAuto.value == "Off" and nm.GainAuto.value == "Off" and nm.Gain.value == 0
+    assert nm.GammaEnable.value is False and nm.PixelFormat.value == "BayerRG16"
+    assert nm.TriggerMode.value == "On" and nm.TriggerSource.value == "Software"
+    assert cam.shape == (3, 4) and cam.saturation == 2**14 - 1 and not cam.missing_features
+    cam.set_exposure(0.02)
+    assert nm.ExposureTime.value == pytest.approx(20000.0)
+    f = cam.capture()  # the first frame after the change is dropped
+    assert ia.fetched == 2 and np.all(f.image == 200) and f.image.shape == (3, 4, 3)
+    cam.set_exposure(0.02)  # unchanged: no frame discarded
+    assert np.all(cam.capture().image == 300) and ia.fetched == 3
+    assert nm.TriggerSoftware.executed == 3
+    with pytest.raises(ValueError, match="exposure"):
+        cam.set_exposure(0.0)
+
+
+def test_timeouts_and_incomplete_frames():
+    cam = GenICamCamera("x.cti", harvester=FakeHarvester(FakeAcquirer([], fail="timeout")))
+    with pytest.raises(DeviceTimeout):
+        cam.capture()
+    cam = GenICamCamera(
+        "x.cti", harvester=FakeHarvester(FakeAcquirer([_frame(1)] * 2, fail="short"))
+    )
+    with pytest.raises(DroppedFrame, match="incomplete"):
+        cam.capture()
+    empty = FakeHarvester(FakeAcquirer([]))
+    empty.add_file = lambda p: None
+    with pytest.raises(DeviceTimeout, match="no camera"):
+        GenICamCamera("x.cti", harvester=empty)
