@@ -1,0 +1,194 @@
+"""An ABB IRC5 (RobotWare 6) behind the ``Robot`` Protocol.
+
+Motion goes through ``abb-motion-program-exec`` (a motion program of one
+``MoveAbsJ`` per move, fine zone, sent over Robot Web Services); joint and
+pose reads through ``abb-robot-client``'s RWS client. Quaternions are
+scalar-first at this boundary only.
+
+Safety:
+
+- only joints the driver was given (the stops of a checked plan, or targets
+  that ``robogonio.plan.motion.checked_joints`` checked, through ``allow``)
+  may be commanded; anything else is refused before a byte is sent;
+- the joint speed is the configured fraction of the slowest axis speed, and
+  the TCP speed is capped at ``max_tcp_mm_s``;
+- every move is waited for (``timeout_s``; on timeout the program is stopped
+  and ``DeviceTimeout`` raised), then the reported joints and flange pose are
+  checked against the target (``joint_tol_deg``, ``pose_tol_mm``): a mismatch
+  is a ``HardwareFault``;
+- ``dry_run`` logs every command and sends none.
+
+Credentials come from the environment (``ROBOGONIO_RWS_USER``,
+``ROBOGONIO_RWS_PASSWORD``) or from a JSON file named by
+``ROBOGONIO_RWS_CREDENTIALS`` that lies outside any git work tree; never from
+the rig configuration.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from robogonio.frames import transform_from_pq
+from robogonio.rig.protocols import DeviceTimeout, HardwareFault
+
+__all__ = ["ABBRobot", "rws_credentials"]
+
+log = logging.getLogger(__name__)
+
+
+def rws_credentials(env=None) -> tuple[str, str]:
+    """(user, password) for Robot Web Services from the environment or a file outside git."""
+    env = os.environ if env is None else env
+    if env.get("ROBOGONIO_RWS_USER") and env.get("ROBOGONIO_RWS_PASSWORD"):
+        return env["ROBOGONIO_RWS_USER"], env["ROBOGONIO_RWS_PASSWORD"]
+    path = env.get("ROBOGONIO_RWS_CREDENTIALS")
+    if not path:
+        raise ValueError(
+            "no RWS credentials: set ROBOGONIO_RWS_USER and ROBOGONIO_RWS_PASSWORD, or "
+            "ROBOGONIO_RWS_CREDENTIALS to a JSON file {'username': ..., 'password': ...} "
+            "kept outside the repository"
+        )
+    p = Path(path).resolve()
+    for parent in (p, *p.parents):
+        if (parent / ".git").exists():
+            raise ValueError(
+                f"{p} lies inside the git work tree {parent}: keep credentials outside it"
+            )
+    d = json.loads(p.read_text())
+    return d["username"], d["password"]
+
+
+class ABBRobot:
+    """The robot over RWS.
+
+    Parameters
+    ----------
+    cfg : RigConfig
+        The rig (kinematics for the pose check, axis speeds, speed fraction).
+    allowed : ndarray (n, 6), optional
+        Joints that may be commanded (a checked plan's ``plan.ik.joints``); more via ``allow``.
+    base_url : str
+        The controller's RWS address.
+    client, rws : optional
+        ``MotionProgramExecClient`` and ``abb_robot_client.rws.RWS`` objects (tests); by
+        default made from ``base_url`` and ``rws_credentials()``.
+    """
+
+    def __init__(
+        self,
+        cfg,
+        allowed=None,
+        base_url: str = "http://192.168.125.1:80",
+        client=None,
+        rws=None,
+        dry_run: bool = False,
+        timeout_s: float = 120.0,
+        joint_tol_deg: float = 0.01,
+        pose_tol_mm: float = 0.5,
+        max_tcp_mm_s: float = 250.0,
+        poll_s: float = 0.05,
+    ):
+        from robogonio.plan.kinematics import Kinematics
+
+        self.cfg, self.kin = cfg, Kinematics(cfg.robot)
+        self._allowed = np.zeros((0, 6)) if allowed is None else np.array(allowed, float)
+        self.dry_run, self.timeout_s, self.poll_s = bool(dry_run), float(timeout_s), poll_s
+        self.joint_tol_deg, self.pose_tol_mm = float(joint_tol_deg), float(pose_tol_mm)
+        self.max_tcp_mm_s = float(max_tcp_mm_s)
+        self.sent: list[str] = []
+        self._q = None
+        if not dry_run and (client is None or rws is None):
+            from abb_motion_program_exec import MotionProgramExecClient
+            from abb_robot_client.rws import RWS
+
+            user, password = rws_credentials()
+            rws = rws or RWS(base_url, user, password)
+            client = client or MotionProgramExecClient(base_url, user, password)
+        self.client, self.rws = client, rws
+
+    def allow(self, joints) -> None:
+        """Add checked targets (m, 6) that may be commanded."""
+        self._allowed = np.vstack([self._allowed, np.atleast_2d(np.asarray(joints, float))])
+
+    # Protocol -----------------------------------------------------------------------
+
+    def move_to_joints(self, joints) -> None:
+        q = np.asarray(joints, float)
+        if q.shape != (6,):
+            raise ValueError(f"joints must have shape (6,), got {q.shape}")
+        if not len(self._allowed) or np.min(np.abs(self._allowed - q).max(axis=1)) > 1e-9:
+            raise ValueError(
+                "refusing a target that is not a checked one (plan stops or checked_joints): "
+                f"{np.degrees(q).round(3).tolist()} deg"
+            )
+        program, text = self._program(q)
+        self.sent.append(text)
+        if self.dry_run:
+            log.info("robot (dry run): %s", text)
+            self._q = q
+            return
+        try:
+            self.client.execute_motion_program(program, wait=False)
+        except Exception as exc:
+            raise HardwareFault(f"controller refused the motion program: {exc}") from exc
+        t_end = time.monotonic() + self.timeout_s
+        while self.client.is_motion_program_running():
+            if time.monotonic() > t_end:
+                self.client.stop_motion_program()
+                raise DeviceTimeout(f"robot not in position after {self.timeout_s} s ({text})")
+            time.sleep(self.poll_s)
+        self._verify(q)
+        self._q = q
+
+    def joints(self) -> np.ndarray:
+        if self.dry_run:
+            return np.zeros(6) if self._q is None else self._q.copy()
+        return np.radians(np.asarray(self.rws.get_jointtarget().robax, float))
+
+    def flange_pose(self) -> np.ndarray:
+        if self.dry_run:
+            return self.kin.forward(self.joints())
+        t = self.rws.get_robtarget(tool="tool0", wobj="wobj0", coordinate="Base")
+        w, x, y, z = (float(v) for v in t.rot)  # RAPID: scalar first
+        return transform_from_pq(np.asarray(t.trans, float), [x, y, z, w])
+
+    # internals ----------------------------------------------------------------------
+
+    def _speed(self):
+        r = self.cfg.robot
+        deg_s = float(np.min(r.axis_speed_deg_s)) * r.speed_fraction
+        # TCP speed: the joint speed at a 1 m lever, capped; orientation speed in deg/s.
+        return min(self.max_tcp_mm_s, np.radians(deg_s) * 1000.0), deg_s
+
+    def _program(self, q):
+        tcp, ori = self._speed()
+        deg = np.degrees(q)
+        text = f"MoveAbsJ [{', '.join(f'{v:.4f}' for v in deg)}] v_tcp {tcp:.0f} fine"
+        if self.dry_run:
+            return None, text
+        from abb_motion_program_exec import MotionProgram, fine, jointtarget, speeddata
+
+        mp = MotionProgram()
+        mp.MoveAbsJ(jointtarget(deg, [9e9] * 6), speeddata(tcp, ori, 5000, 5000), fine)
+        return mp, text
+
+    def _verify(self, q):
+        got = self.joints()
+        dq = float(np.degrees(np.max(np.abs(got - q))))
+        if dq > self.joint_tol_deg:
+            raise HardwareFault(
+                f"robot reports joints {dq:.4f} deg from the target (tolerance "
+                f"{self.joint_tol_deg} deg)"
+            )
+        dp = float(np.linalg.norm(self.flange_pose()[:3, 3] - self.kin.forward(q)[:3, 3]))
+        if dp > self.pose_tol_mm:
+            raise HardwareFault(
+                f"robot reports a flange position {dp:.3f} mm from the target's (tolerance "
+                f"{self.pose_tol_mm} mm): check the controller's tool and base frames"
+            )

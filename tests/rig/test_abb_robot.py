@@ -1,0 +1,108 @@
+"""The ABB driver at its protocol boundary: a fake motion-program client and RWS."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from robogonio.plan.kinematics import Kinematics
+from robogonio.rig.abb_robot import ABBRobot, rws_credentials
+from robogonio.rig.protocols import DeviceTimeout, HardwareFault, Robot
+
+
+class FakeController:
+    """Executes MoveAbsJ instantly (or never), reports joints and the flange pose."""
+
+    def __init__(self, kin, offset_deg=0.0, stuck=False):
+        self.kin, self.offset, self.stuck = kin, offset_deg, stuck
+        self.q_deg = np.zeros(6)
+        self.programs, self.stopped = [], False
+
+    # MotionProgramExecClient
+    def execute_motion_program(self, mp, wait=True):
+        self.programs.append(mp)
+        cmd = mp._commands[-1] if hasattr(mp, "_commands") else None
+        self.q_deg = np.array(cmd.to_joint_pos.robax, float) + self.offset
+
+    def is_motion_program_running(self):
+        return self.stuck
+
+    def stop_motion_program(self):
+        self.stopped = True
+
+    # RWS
+    def get_jointtarget(self):
+        return SimpleNamespace(robax=self.q_deg.tolist(), extax=[0] * 6)
+
+    def get_robtarget(self, tool="tool0", wobj="wobj0", coordinate="Base"):
+        T = self.kin.forward(np.radians(self.q_deg))
+        x, y, z, w = Rotation.from_matrix(T[:3, :3]).as_quat()
+        return SimpleNamespace(trans=T[:3, 3].tolist(), rot=[w, x, y, z], robconf=None, extax=None)
+
+
+@pytest.fixture
+def plan_q(coarse_plan):
+    return coarse_plan.ik.joints
+
+
+def _robot(cfg, q, **kw):
+    ctl = FakeController(
+        Kinematics(cfg.robot), **{k: kw.pop(k) for k in ("offset_deg", "stuck") if k in kw}
+    )
+    return ABBRobot(cfg, allowed=q, client=ctl, rws=ctl, poll_s=0.001, **kw), ctl
+
+
+def test_moves_to_plan_targets_and_reports_like_the_twin(cfg, plan_q):
+    pytest.importorskip("abb_motion_program_exec")
+    robot, ctl = _robot(cfg, plan_q)
+    assert isinstance(robot, Robot)
+    robot.move_to_joints(plan_q[2])
+    np.testing.assert_allclose(robot.joints(), plan_q[2], atol=1e-9)
+    np.testing.assert_allclose(
+        robot.flange_pose(), Kinematics(cfg.robot).forward(plan_q[2]), atol=1e-6
+    )
+    assert len(ctl.programs) == 1 and robot.sent[0].startswith("MoveAbsJ [")
+
+
+def test_refuses_unchecked_targets(cfg, plan_q):
+    robot, ctl = _robot(cfg, plan_q)
+    with pytest.raises(ValueError, match="not a checked one"):
+        robot.move_to_joints(plan_q[2] + 0.01)
+    assert not ctl.programs
+    robot.allow(plan_q[2] + 0.01)
+    pytest.importorskip("abb_motion_program_exec")
+    robot.move_to_joints(plan_q[2] + 0.01)
+
+
+def test_pose_mismatch_and_timeout_are_faults(cfg, plan_q):
+    pytest.importorskip("abb_motion_program_exec")
+    robot, _ = _robot(cfg, plan_q, offset_deg=0.5)
+    with pytest.raises(HardwareFault, match="joints"):
+        robot.move_to_joints(plan_q[1])
+    robot, ctl = _robot(cfg, plan_q, stuck=True, timeout_s=0.02)
+    with pytest.raises(DeviceTimeout, match="not in position"):
+        robot.move_to_joints(plan_q[1])
+    assert ctl.stopped
+
+
+def test_dry_run_logs_and_sends_nothing(cfg, plan_q, caplog):
+    import logging
+
+    caplog.set_level(logging.INFO)
+    robot = ABBRobot(cfg, allowed=plan_q, dry_run=True)
+    robot.move_to_joints(plan_q[0])
+    assert "dry run" in caplog.text and robot.sent and robot.client is None
+    np.testing.assert_allclose(robot.joints(), plan_q[0])
+
+
+def test_credentials_from_the_environment_or_a_file_outside_git(tmp_path):
+    assert rws_credentials({"ROBOGONIO_RWS_USER": "u", "ROBOGONIO_RWS_PASSWORD": "p"}) == ("u", "p")
+    f = tmp_path / "rws.json"
+    f.write_text('{"username": "lab", "password": "x"}')
+    assert rws_credentials({"ROBOGONIO_RWS_CREDENTIALS": str(f)}) == ("lab", "x")
+    (tmp_path / ".git").mkdir()
+    with pytest.raises(ValueError, match="inside the git work tree"):
+        rws_credentials({"ROBOGONIO_RWS_CREDENTIALS": str(f)})
+    with pytest.raises(ValueError, match="no RWS credentials"):
+        rws_credentials({})
