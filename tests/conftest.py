@@ -26,3 +26,24 @@ def default_plan(cfg):
 @pytest.fixture
 def rng():
     return np.random.default_rng(20261212)
+
+
+def pytest_addoption(parser):
+    parser.addoption(
+        "--hardware",
+        action="store_true",
+        help="also run the tests that need real equipment (see docs/hardware.md)",
+    )
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "hardware: needs real equipment; run with --hardware")
+
+
+def pytest_collection_modifyitems(config, items):
+    if config.getoption("--hardware"):
+        return
+    skip = pytest.mark.skip(reason="needs real equipment: run with --hardware")
+    for item in items:
+        if "hardware" in item.keywords:
+            item.add_marker(skip)
