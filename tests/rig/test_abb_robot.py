@@ -106,3 +106,52 @@ def test_credentials_from_the_environment_or_a_file_outside_git(tmp_path):
         rws_credentials({"ROBOGONIO_RWS_CREDENTIALS": str(f)})
     with pytest.raises(ValueError, match="no RWS credentials"):
         rws_credentials({})
+
+
+class ModuleController(FakeController):
+    """A controller running scan.mod: at each stop it raises doInPosition and waits."""
+
+    def __init__(self, kin, stops_deg):
+        super().__init__(kin)
+        self.stops, self.k, self.di = list(stops_deg), -1, 0
+        self._next()
+
+    def _next(self):
+        self.k += 1
+        self.do = 1 if self.k < len(self.stops) else 0
+        if self.do:
+            self.q_deg = np.asarray(self.stops[self.k], float)
+
+    def get_digital_io(self, signal, network="Local", unit="DRV_1"):
+        return self.do if signal == "doInPosition" else self.di
+
+    def set_digital_io(self, signal, value, network="Local", unit="DRV_1"):
+        assert signal == "diCaptureDone"
+        self.di = int(value)
+        if self.di == 1 and self.do == 1:
+            self.do = 0
+        elif self.di == 0 and self.do == 0:
+            self._next()
+
+
+def test_handshake_follows_the_module(cfg, plan_q):
+    from robogonio.rig.abb_robot import HandshakeRobot
+
+    kin = Kinematics(cfg.robot)
+    ctl = ModuleController(kin, np.degrees(plan_q[:3]))
+    robot = HandshakeRobot(cfg, ctl, poll_s=0.001, timeout_s=0.05)
+    assert isinstance(robot, Robot)
+    for q in plan_q[:3]:
+        robot.move_to_joints(q)
+        np.testing.assert_allclose(robot.joints(), q, atol=1e-9)
+    robot.finish()
+    assert ctl.k == 3 and ctl.do == 0
+    ctl = ModuleController(kin, np.degrees(plan_q[[0, 2]]))
+    robot = HandshakeRobot(cfg, ctl, poll_s=0.001, timeout_s=0.05)
+    robot.move_to_joints(plan_q[0])
+    with pytest.raises(HardwareFault, match="not the one of this plan"):
+        robot.move_to_joints(plan_q[1])
+    ctl.do = 0
+    robot._holding = False
+    with pytest.raises(DeviceTimeout, match="not in position"):
+        robot.move_to_joints(plan_q[2])

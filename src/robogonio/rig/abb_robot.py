@@ -37,7 +37,7 @@ import numpy as np
 from robogonio.frames import transform_from_pq
 from robogonio.rig.protocols import DeviceTimeout, HardwareFault
 
-__all__ = ["ABBRobot", "rws_credentials"]
+__all__ = ["ABBRobot", "HandshakeRobot", "rws_credentials"]
 
 log = logging.getLogger(__name__)
 
@@ -192,3 +192,67 @@ class ABBRobot:
                 f"robot reports a flange position {dp:.3f} mm from the target's (tolerance "
                 f"{self.pose_tol_mm} mm): check the controller's tool and base frames"
             )
+
+
+class HandshakeRobot:
+    """The offline alternative: the controller runs the plan's ``scan.mod`` itself and this
+    side only follows it, through two digital signals.
+
+    At each stop the RAPID module sets ``in_position`` (a controller output) and waits for
+    ``capture_done`` (a controller input, set from here). ``move_to_joints(q)`` releases the
+    previous stop, waits for the next ``in_position`` (``timeout_s``) and checks that the
+    robot stands at ``q``, the stop the acquisition expects: a module and a plan that
+    disagree are a ``HardwareFault``. ``finish()`` releases the last stop.
+    """
+
+    def __init__(
+        self,
+        cfg,
+        rws,
+        in_position: str = "doInPosition",
+        capture_done: str = "diCaptureDone",
+        timeout_s: float = 600.0,
+        joint_tol_deg: float = 0.05,
+        poll_s: float = 0.05,
+    ):
+        from robogonio.plan.kinematics import Kinematics
+
+        self.cfg, self.kin, self.rws = cfg, Kinematics(cfg.robot), rws
+        self.in_position, self.capture_done = in_position, capture_done
+        self.timeout_s, self.joint_tol_deg, self.poll_s = timeout_s, joint_tol_deg, poll_s
+        self._holding = False
+
+    def _wait(self, signal, value, what):
+        t_end = time.monotonic() + self.timeout_s
+        while int(self.rws.get_digital_io(signal)) != value:
+            if time.monotonic() > t_end:
+                raise DeviceTimeout(f"robot: {what} ({signal} != {value} after {self.timeout_s} s)")
+            time.sleep(self.poll_s)
+
+    def finish(self) -> None:
+        """Let the module go on from the stop it waits at."""
+        if self._holding:
+            self.rws.set_digital_io(self.capture_done, 1)
+            self._wait(self.in_position, 0, "the module did not take the capture-done signal")
+            self.rws.set_digital_io(self.capture_done, 0)
+            self._holding = False
+
+    def move_to_joints(self, joints) -> None:
+        q = np.asarray(joints, float)
+        self.finish()
+        self._wait(self.in_position, 1, "not in position at the next stop")
+        self._holding = True
+        dq = float(np.degrees(np.max(np.abs(self.joints() - q))))
+        if dq > self.joint_tol_deg:
+            raise HardwareFault(
+                f"the robot stands {dq:.3f} deg from the stop the acquisition expects: the "
+                "RAPID module on the controller is not the one of this plan"
+            )
+
+    def joints(self) -> np.ndarray:
+        return np.radians(np.asarray(self.rws.get_jointtarget().robax, float))
+
+    def flange_pose(self) -> np.ndarray:
+        t = self.rws.get_robtarget(tool="tool0", wobj="wobj0", coordinate="Base")
+        w, x, y, z = (float(v) for v in t.rot)
+        return transform_from_pq(np.asarray(t.trans, float), [x, y, z, w])
