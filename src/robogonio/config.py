@@ -26,6 +26,7 @@ __all__ = [
     "CameraConfig",
     "CaptureConfig",
     "ConfigError",
+    "HardwareConfig",
     "HemisphereConfig",
     "LightsConfig",
     "RigConfig",
@@ -496,6 +497,31 @@ class SafetyConfig(_Section):
             )
 
 
+@dataclass(frozen=True)
+class HardwareConfig(_Section):
+    _name: ClassVar[str] = "hardware"
+    _doc: ClassVar[str] = (
+        "The real cell's devices (docs/hardware.md). Credentials never go here: the robot's\n"
+        "come from ROBOGONIO_RWS_USER / ROBOGONIO_RWS_PASSWORD or ROBOGONIO_RWS_CREDENTIALS."
+    )
+    robot_url: str = _f("http://192.168.125.1:80", "controller's Robot Web Services address")
+    robot_timeout_s: float = _f(120.0, "longest wait for a move, s", 1.0, 3600.0)
+    joint_tol_deg: float = _f(
+        0.01, "largest reported-joint deviation after a move, deg", 0.0, 1.0, lo_open=True
+    )
+    pose_tol_mm: float = _f(
+        0.5, "largest reported-flange deviation after a move, mm", 0.0, 10.0, lo_open=True
+    )
+    max_tcp_mm_s: float = _f(250.0, "TCP speed cap of the motion programs, mm/s", 1.0, 2000.0)
+    in_position_signal: str = _f("doInPosition", "offline mode: controller output at a stop")
+    capture_done_signal: str = _f("diCaptureDone", "offline mode: input set after capturing")
+    lights_port: str = _f("/dev/ttyACM0", "relay board's serial port or pyserial URL")
+    camera_cti: str = _f("", "GenTL producer (.cti) of the camera; empty: not set")
+    camera_serial: str = _f("", "serial number of the camera; empty: the first found")
+    camera_bits: int = _f(14, "significant bits of the camera's samples", 8, 16)
+    camera_black_level_dn: float = _f(64.0, "camera black level, DN", 0.0, 65535.0)
+
+
 _SECTIONS = {
     "hemisphere": HemisphereConfig,
     "lights": LightsConfig,
@@ -504,6 +530,7 @@ _SECTIONS = {
     "capture": CaptureConfig,
     "schedule": ScheduleConfig,
     "safety": SafetyConfig,
+    "hardware": HardwareConfig,
 }
 
 
@@ -518,6 +545,7 @@ class RigConfig:
     capture: CaptureConfig = field(default_factory=CaptureConfig)
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
+    hardware: HardwareConfig = field(default_factory=HardwareConfig)
 
     def __post_init__(self):
         self._check_centre_reach()

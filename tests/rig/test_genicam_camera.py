@@ -147,3 +147,29 @@ def test_timeouts_and_incomplete_frames():
     empty.add_file = lambda p: None
     with pytest.raises(DeviceTimeout, match="no camera"):
         GenICamCamera("x.cti", harvester=empty)
+
+
+def test_connect_real_in_dry_run_with_the_simulated_producer(cfg, coarse_plan):
+    import dataclasses
+
+    genicam = pytest.importorskip("genicam")
+    from robogonio.rig.connect import connect_real
+    from robogonio.rig.protocols import Lights, Robot
+
+    cti = os.path.join(os.path.dirname(genicam.__file__), "viky.cti")
+    if not os.path.exists(cti):
+        pytest.skip("this genicam wheel ships no simulated producer")
+    hw = dataclasses.replace(cfg.hardware, camera_cti=cti, camera_black_level_dn=0.0)
+    rig = dataclasses.replace(cfg, hardware=hw)
+    robot, camera, lights = connect_real(rig, coarse_plan.ik.joints, dry_run=True)
+    try:
+        assert isinstance(robot, Robot) and isinstance(camera, Camera)
+        assert isinstance(lights, Lights)
+        robot.move_to_joints(coarse_plan.ik.joints[0])
+        lights.on(3)
+        assert robot.sent and lights.sent[-1] == "relay writeall 0008"
+        assert camera.capture().image.ndim == 3
+    finally:
+        camera.close()
+    with pytest.raises(ValueError, match="camera_cti"):
+        connect_real(cfg, coarse_plan.ik.joints)
