@@ -14,9 +14,9 @@ from robogonio.rig.protocols import DeviceTimeout, HardwareFault, Robot
 class FakeController:
     """Executes MoveAbsJ instantly (or never), reports joints and the flange pose."""
 
-    def __init__(self, kin, offset_deg=0.0, stuck=False):
+    def __init__(self, kin, offset_deg=0.0, stuck=False, start_deg=None):
         self.kin, self.offset, self.stuck = kin, offset_deg, stuck
-        self.q_deg = np.zeros(6)
+        self.q_deg = np.zeros(6) if start_deg is None else np.asarray(start_deg, float)
         self.programs, self.stopped = [], False
 
     # MotionProgramExecClient
@@ -47,8 +47,10 @@ def plan_q(coarse_plan):
 
 
 def _robot(cfg, q, **kw):
+    kw.setdefault("start_deg", np.degrees(q[0]))  # a clear position: the first stop
     ctl = FakeController(
-        Kinematics(cfg.robot), **{k: kw.pop(k) for k in ("offset_deg", "stuck") if k in kw}
+        Kinematics(cfg.robot),
+        **{k: kw.pop(k) for k in ("offset_deg", "stuck", "start_deg") if k in kw},
     )
     return ABBRobot(cfg, allowed=q, client=ctl, rws=ctl, poll_s=0.001, **kw), ctl
 
@@ -73,6 +75,18 @@ def test_refuses_unchecked_targets(cfg, plan_q):
     robot.allow(plan_q[2] + 0.01)
     pytest.importorskip("abb_motion_program_exec")
     robot.move_to_joints(plan_q[2] + 0.01)
+
+
+def test_refuses_a_move_from_where_the_robot_stands_into_a_keep_out_volume(cfg, plan_q):
+    from robogonio.plan.safety import SafetyError, check_moves
+
+    kin = Kinematics(cfg.robot)
+    # Independent construction: the straight joint move from the zero pose crosses the arch.
+    assert check_moves(kin, np.stack([np.zeros(6), plan_q[2]]), cfg)
+    robot, ctl = _robot(cfg, plan_q, start_deg=np.zeros(6))
+    with pytest.raises(SafetyError, match="Jog the robot to a clear position"):
+        robot.move_to_joints(plan_q[2])
+    assert not ctl.programs and not robot.sent
 
 
 def test_pose_mismatch_and_timeout_are_faults(cfg, plan_q):
@@ -149,9 +163,31 @@ def test_handshake_follows_the_module(cfg, plan_q):
     ctl = ModuleController(kin, np.degrees(plan_q[[0, 2]]))
     robot = HandshakeRobot(cfg, ctl, poll_s=0.001, timeout_s=0.05)
     robot.move_to_joints(plan_q[0])
-    with pytest.raises(HardwareFault, match="not the one of this plan"):
+    with pytest.raises(HardwareFault, match="not the one of this acquisition"):
         robot.move_to_joints(plan_q[1])
     ctl.do = 0
     robot._holding = False
     with pytest.raises(DeviceTimeout, match="not in position"):
         robot.move_to_joints(plan_q[2])
+
+
+def test_handshake_resumes_through_the_visits_captured_before(cfg, plan_q):
+    from robogonio.rig.abb_robot import HandshakeRobot
+
+    kin = Kinematics(cfg.robot)
+    visits = plan_q[:5]
+    # The module restarted from its first visit; stops 0 and 1 were captured before.
+    ctl = ModuleController(kin, np.degrees(visits))
+    robot = HandshakeRobot(cfg, ctl, poll_s=0.001, timeout_s=0.05, visits=visits)
+    for q in visits[2:]:
+        robot.move_to_joints(q)
+        np.testing.assert_allclose(robot.joints(), q, atol=1e-9)
+    assert robot.skipped == 2
+    robot.finish()
+    assert ctl.k == 5
+    # Started from nFirstVisit = 3 while stop 1 is still to capture: a fault, not a skip.
+    ctl = ModuleController(kin, np.degrees(visits[2:]))
+    robot = HandshakeRobot(cfg, ctl, poll_s=0.001, timeout_s=0.05, visits=visits)
+    with pytest.raises(HardwareFault, match="started past"):
+        robot.move_to_joints(visits[1])
+    assert ctl.k == 0  # nothing released

@@ -25,6 +25,7 @@ import numpy as np
 from robogonio.acquire.exposure import ExposurePolicy, roi_stats, snap
 from robogonio.acquire.session import CaptureRecord, Session, read_image, write_image_atomic
 from robogonio.frames import invert_transform, transform_points
+from robogonio.plan.planner import check_visits, visits_of
 from robogonio.rig.protocols import HardwareFault
 
 __all__ = [
@@ -180,6 +181,8 @@ class Runner:
         if not getattr(self.plan, "checked", False):
             raise ValueError("refusing to drive the robot from a plan that was not checked")
         self.stops, self.lights_of = kind_schedule(self.plan, self.kind)
+        # A calibration kind visits the stops in its own order: check those moves too.
+        check_visits(self.plan, visits_of(self.stops))
         self._at_stop = None
         self._darks = {}
 
@@ -367,6 +370,14 @@ class Runner:
         finally:
             bar.close()
             self.lights.all_off()
+        # The offline handshake: release the last stop once everything is stored (after a
+        # failure the module is left waiting where the scan stopped).
+        finish = getattr(self.robot, "finish", None)
+        if finish is not None:
+            try:
+                finish()
+            except HardwareFault as exc:
+                self.session.log("warning", f"releasing the robot after the last stop: {exc}")
         self.session.log("info", f"complete: {total} captures")
         return {
             "captures": total,

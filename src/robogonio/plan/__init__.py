@@ -1,7 +1,14 @@
 """Measurement planning: stops, kinematics, schedule, safety, time model, RAPID export."""
 
 from robogonio.plan.kinematics import Kinematics, UnreachableError
-from robogonio.plan.planner import Plan, make_plan, optimise_centre, write_plan
+from robogonio.plan.planner import (
+    Plan,
+    check_visits,
+    make_plan,
+    optimise_centre,
+    visits_of,
+    write_plan,
+)
 from robogonio.plan.safety import SafetyError
 
 __all__ = [
@@ -9,7 +16,9 @@ __all__ = [
     "Plan",
     "SafetyError",
     "UnreachableError",
+    "check_visits",
     "make_plan",
     "optimise_centre",
+    "visits_of",
     "write_plan",
 ]

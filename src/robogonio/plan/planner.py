@@ -45,7 +45,7 @@ from robogonio.plan.schedule import (
 )
 from robogonio.plan.trajectory import Stops, hemisphere_stops, sample2base_from_centre
 
-__all__ = ["Plan", "make_plan", "optimise_centre", "write_plan"]
+__all__ = ["Plan", "check_visits", "make_plan", "optimise_centre", "visits_of", "write_plan"]
 
 
 @dataclass(frozen=True)
@@ -262,6 +262,32 @@ def make_plan(cfg: RigConfig, step_deg: float | None = None, stops: Stops | None
         kinematics=kin,
         checked=True,
     )
+
+
+def visits_of(stops) -> np.ndarray:
+    """Stops (m,) in the order the robot visits them, consecutive repeats merged."""
+    stops = np.asarray(stops, int)
+    if len(stops) == 0:
+        return stops
+    return stops[np.concatenate([[True], stops[1:] != stops[:-1]])]
+
+
+def check_visits(plan, visits) -> None:
+    """Refuse (``SafetyError``) a visit order of ``plan``'s stops whose joint moves enter a
+    keep-out volume. The orders of ``plan.schedules`` were checked when it was made; any
+    other order (a calibration kind's, a subset) is checked here."""
+    visits = np.asarray(visits, int)
+    if len(visits) and (visits.min() < 0 or visits.max() >= len(plan.ik.joints)):
+        raise ValueError(f"visits must be stops of the plan, in [0, {len(plan.ik.joints)})")
+    for sched in plan.schedules.values():
+        if np.array_equal(visits, sched.robot_visits()):
+            return
+    bad = [
+        dataclasses.replace(v, stop=int(visits[v.stop]), to_stop=int(visits[v.to_stop]))
+        for v in check_moves(plan.kinematics, plan.ik.joints[visits], plan.config)
+    ]
+    if bad:
+        raise SafetyError(_refusal(bad, plan.labels), bad)
 
 
 def optimise_centre(

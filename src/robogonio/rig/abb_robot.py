@@ -37,7 +37,7 @@ import numpy as np
 from robogonio.frames import transform_from_pq
 from robogonio.rig.protocols import DeviceTimeout, HardwareFault
 
-__all__ = ["ABBRobot", "HandshakeRobot", "rws_credentials"]
+__all__ = ["ABBRobot", "HandshakeRobot", "open_rws", "rws_call", "rws_credentials"]
 
 log = logging.getLogger(__name__)
 
@@ -62,6 +62,68 @@ def rws_credentials(env=None) -> tuple[str, str]:
             )
     d = json.loads(p.read_text())
     return d["username"], d["password"]
+
+
+def _timeout_adapter(timeout_s: float):
+    """A ``requests`` transport adapter with a default timeout: the RWS client sets none, and a
+    controller that stops answering must not hang the scan."""
+    from requests.adapters import HTTPAdapter
+
+    class TimeoutAdapter(HTTPAdapter):
+        def send(self, request, **kw):
+            if kw.get("timeout") is None:
+                kw["timeout"] = timeout_s
+            return super().send(request, **kw)
+
+    return TimeoutAdapter()
+
+
+def open_rws(base_url: str, request_timeout_s: float = 10.0, credentials=None):
+    """An ``abb_robot_client.rws.RWS`` client whose every HTTP request times out after
+    ``request_timeout_s``; credentials from ``rws_credentials()`` unless given."""
+    from abb_robot_client.rws import RWS
+
+    user, password = credentials or rws_credentials()
+    rws = RWS(base_url.rstrip("/"), user, password)
+    for prefix in ("http://", "https://"):
+        rws._session.mount(prefix, _timeout_adapter(request_timeout_s))
+    return rws
+
+
+def rws_call(what: str, fn):
+    """``fn()``, with the RWS client's failures as the Protocol's faults: no answer in time is
+    a ``DeviceTimeout``, an HTTP or controller error a ``HardwareFault`` (both retried by the
+    acquisition)."""
+    try:
+        import requests
+
+        transport = (requests.Timeout, requests.ConnectionError)
+    except ImportError:  # pragma: no cover - requests comes with abb-robot-client
+        transport = ()
+    try:
+        return fn()
+    except (DeviceTimeout, HardwareFault):
+        raise
+    except transport as exc:
+        raise DeviceTimeout(f"robot controller: {what}: no answer ({exc})") from exc
+    except Exception as exc:
+        raise HardwareFault(f"robot controller: {what}: {exc}") from exc
+
+
+def read_joints(rws) -> np.ndarray:
+    """The joints the controller reports, (6,), radians."""
+    t = rws_call("reading the joints", rws.get_jointtarget)
+    return np.radians(np.asarray(t.robax, float))
+
+
+def read_flange_pose(rws) -> np.ndarray:
+    """``flange2base`` as the controller reports it (tool0 in wobj0), (4, 4), mm."""
+    t = rws_call(
+        "reading the flange pose",
+        lambda: rws.get_robtarget(tool="tool0", wobj="wobj0", coordinate="Base"),
+    )
+    w, x, y, z = (float(v) for v in t.rot)  # RAPID: scalar first
+    return transform_from_pq(np.asarray(t.trans, float), [x, y, z, w])
 
 
 class ABBRobot:
@@ -93,6 +155,7 @@ class ABBRobot:
         pose_tol_mm: float = 0.5,
         max_tcp_mm_s: float = 250.0,
         poll_s: float = 0.05,
+        request_timeout_s: float = 10.0,
     ):
         from robogonio.plan.kinematics import Kinematics
 
@@ -105,11 +168,10 @@ class ABBRobot:
         self._q = None
         if not dry_run and (client is None or rws is None):
             from abb_motion_program_exec import MotionProgramExecClient
-            from abb_robot_client.rws import RWS
 
-            user, password = rws_credentials()
-            rws = rws or RWS(base_url, user, password)
-            client = client or MotionProgramExecClient(base_url, user, password)
+            rws = rws or open_rws(base_url, request_timeout_s)
+            # One HTTP session for motion and reads: the controller allows few sessions.
+            client = client or MotionProgramExecClient(abb_client=rws)
         self.client, self.rws = client, rws
 
     def allow(self, joints) -> None:
@@ -127,20 +189,21 @@ class ABBRobot:
                 "refusing a target that is not a checked one (plan stops or checked_joints): "
                 f"{np.degrees(q).round(3).tolist()} deg"
             )
+        self._check_move(q)
         program, text = self._program(q)
         self.sent.append(text)
         if self.dry_run:
             log.info("robot (dry run): %s", text)
             self._q = q
             return
-        try:
-            self.client.execute_motion_program(program, wait=False)
-        except Exception as exc:
-            raise HardwareFault(f"controller refused the motion program: {exc}") from exc
+        rws_call(
+            "controller refused the motion program",
+            lambda: self.client.execute_motion_program(program, wait=False),
+        )
         t_end = time.monotonic() + self.timeout_s
-        while self.client.is_motion_program_running():
+        while rws_call("reading the execution state", self.client.is_motion_program_running):
             if time.monotonic() > t_end:
-                self.client.stop_motion_program()
+                rws_call("stopping the motion program", self.client.stop_motion_program)
                 raise DeviceTimeout(f"robot not in position after {self.timeout_s} s ({text})")
             time.sleep(self.poll_s)
         self._verify(q)
@@ -149,16 +212,33 @@ class ABBRobot:
     def joints(self) -> np.ndarray:
         if self.dry_run:
             return np.zeros(6) if self._q is None else self._q.copy()
-        return np.radians(np.asarray(self.rws.get_jointtarget().robax, float))
+        return read_joints(self.rws)
 
     def flange_pose(self) -> np.ndarray:
         if self.dry_run:
             return self.kin.forward(self.joints())
-        t = self.rws.get_robtarget(tool="tool0", wobj="wobj0", coordinate="Base")
-        w, x, y, z = (float(v) for v in t.rot)  # RAPID: scalar first
-        return transform_from_pq(np.asarray(t.trans, float), [x, y, z, w])
+        return read_flange_pose(self.rws)
 
     # internals ----------------------------------------------------------------------
+
+    def _check_move(self, q):
+        """Refuse a joint move from where the robot stands to ``q`` that enters a keep-out
+        volume: the first move of a scan, of a resumed one, or after a jog was never part
+        of a checked order."""
+        from robogonio.plan.safety import SafetyError, check_moves
+
+        if self.dry_run and self._q is None:
+            log.info("robot (dry run): first move not checked (the start position is unknown)")
+            return
+        here = self.joints()
+        bad = check_moves(self.kin, np.stack([here, q]), self.cfg)
+        if bad:
+            lines = "; ".join(v.describe(["the reported position", "the target"]) for v in bad[:5])
+            raise SafetyError(
+                f"refusing the move from {np.degrees(here).round(2).tolist()} deg: {lines}. "
+                "Jog the robot to a clear position first",
+                bad,
+            )
 
     def _speed(self):
         r = self.cfg.robot
@@ -201,8 +281,14 @@ class HandshakeRobot:
     At each stop the RAPID module sets ``in_position`` (a controller output) and waits for
     ``capture_done`` (a controller input, set from here). ``move_to_joints(q)`` releases the
     previous stop, waits for the next ``in_position`` (``timeout_s``) and checks that the
-    robot stands at ``q``, the stop the acquisition expects: a module and a plan that
-    disagree are a ``HardwareFault``. ``finish()`` releases the last stop.
+    robot stands at ``q``, the stop the acquisition expects. ``finish()`` releases the last
+    stop.
+
+    ``visits`` (m, 6) are the joints of the module's visits in order. With them, a resumed
+    acquisition follows a module started from its first visit (or from ``nFirstVisit``): the
+    stops already captured are released as the module reaches them. A robot standing
+    anywhere else, or at a visit after the expected one, is a module and a plan that
+    disagree: a ``HardwareFault``.
     """
 
     def __init__(
@@ -214,45 +300,72 @@ class HandshakeRobot:
         timeout_s: float = 600.0,
         joint_tol_deg: float = 0.05,
         poll_s: float = 0.05,
+        visits=None,
     ):
         from robogonio.plan.kinematics import Kinematics
 
         self.cfg, self.kin, self.rws = cfg, Kinematics(cfg.robot), rws
         self.in_position, self.capture_done = in_position, capture_done
         self.timeout_s, self.joint_tol_deg, self.poll_s = timeout_s, joint_tol_deg, poll_s
+        self.visits = None if visits is None else np.asarray(visits, float).reshape(-1, 6)
+        self._next = 0  # the first visit the module can still stand at
         self._holding = False
+        self.skipped = 0
+
+    def _visit(self, q, start: int):
+        """The first visit from ``start`` on whose joints are ``q``, or None."""
+        if self.visits is None:
+            return None
+        d = np.degrees(np.max(np.abs(self.visits[start:] - q), axis=1))
+        hit = np.nonzero(d <= self.joint_tol_deg)[0]
+        return start + int(hit[0]) if len(hit) else None
+
+    def move_to_joints(self, joints) -> None:
+        q = np.asarray(joints, float)
+        if q.shape != (6,):
+            raise ValueError(f"joints must have shape (6,), got {q.shape}")
+        for _ in range(1 if self.visits is None else len(self.visits) + 1):
+            self.finish()
+            self._wait(self.in_position, 1, "not in position at the next stop")
+            self._holding = True
+            here = self.joints()
+            at = self._visit(here, self._next)
+            if np.degrees(np.max(np.abs(here - q))) <= self.joint_tol_deg:
+                self._next = self._next if at is None else at + 1
+                return
+            want = None if at is None else self._visit(q, at + 1)
+            if want is None:
+                raise HardwareFault(
+                    f"the robot stands at {np.degrees(here).round(3).tolist()} deg, not at the "
+                    "stop the acquisition expects nor at a visit before it: the RAPID module on "
+                    "the controller is not the one of this acquisition, or it was started past "
+                    "the first stop still to capture"
+                )
+            log.info("robot: releasing visit %d, captured before", at)
+            self._next = at + 1
+            self.skipped += 1
+        raise HardwareFault("the module did not reach the expected stop")  # pragma: no cover
 
     def _wait(self, signal, value, what):
         t_end = time.monotonic() + self.timeout_s
-        while int(self.rws.get_digital_io(signal)) != value:
+        while int(rws_call(f"reading {signal}", lambda: self.rws.get_digital_io(signal))) != value:
             if time.monotonic() > t_end:
                 raise DeviceTimeout(f"robot: {what} ({signal} != {value} after {self.timeout_s} s)")
             time.sleep(self.poll_s)
 
+    def _set(self, signal, value):
+        rws_call(f"setting {signal}", lambda: self.rws.set_digital_io(signal, value))
+
     def finish(self) -> None:
         """Let the module go on from the stop it waits at."""
         if self._holding:
-            self.rws.set_digital_io(self.capture_done, 1)
+            self._set(self.capture_done, 1)
             self._wait(self.in_position, 0, "the module did not take the capture-done signal")
-            self.rws.set_digital_io(self.capture_done, 0)
+            self._set(self.capture_done, 0)
             self._holding = False
 
-    def move_to_joints(self, joints) -> None:
-        q = np.asarray(joints, float)
-        self.finish()
-        self._wait(self.in_position, 1, "not in position at the next stop")
-        self._holding = True
-        dq = float(np.degrees(np.max(np.abs(self.joints() - q))))
-        if dq > self.joint_tol_deg:
-            raise HardwareFault(
-                f"the robot stands {dq:.3f} deg from the stop the acquisition expects: the "
-                "RAPID module on the controller is not the one of this plan"
-            )
-
     def joints(self) -> np.ndarray:
-        return np.radians(np.asarray(self.rws.get_jointtarget().robax, float))
+        return read_joints(self.rws)
 
     def flange_pose(self) -> np.ndarray:
-        t = self.rws.get_robtarget(tool="tool0", wobj="wobj0", coordinate="Base")
-        w, x, y, z = (float(v) for v in t.rot)
-        return transform_from_pq(np.asarray(t.trans, float), [x, y, z, w])
+        return read_flange_pose(self.rws)
