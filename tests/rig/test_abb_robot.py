@@ -1,44 +1,12 @@
 """The ABB driver at its protocol boundary: a fake motion-program client and RWS."""
 
-from types import SimpleNamespace
-
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
+from fake_devices import FakeController, ModuleController
 
 from robogonio.plan.kinematics import Kinematics
 from robogonio.rig.abb_robot import ABBRobot, rws_credentials
 from robogonio.rig.protocols import DeviceTimeout, HardwareFault, Robot
-
-
-class FakeController:
-    """Executes MoveAbsJ instantly (or never), reports joints and the flange pose."""
-
-    def __init__(self, kin, offset_deg=0.0, stuck=False, start_deg=None):
-        self.kin, self.offset, self.stuck = kin, offset_deg, stuck
-        self.q_deg = np.zeros(6) if start_deg is None else np.asarray(start_deg, float)
-        self.programs, self.stopped = [], False
-
-    # MotionProgramExecClient
-    def execute_motion_program(self, mp, wait=True):
-        self.programs.append(mp)
-        cmd = mp._commands[-1] if hasattr(mp, "_commands") else None
-        self.q_deg = np.array(cmd.to_joint_pos.robax, float) + self.offset
-
-    def is_motion_program_running(self):
-        return self.stuck
-
-    def stop_motion_program(self):
-        self.stopped = True
-
-    # RWS
-    def get_jointtarget(self):
-        return SimpleNamespace(robax=self.q_deg.tolist(), extax=[0] * 6)
-
-    def get_robtarget(self, tool="tool0", wobj="wobj0", coordinate="Base"):
-        T = self.kin.forward(np.radians(self.q_deg))
-        x, y, z, w = Rotation.from_matrix(T[:3, :3]).as_quat()
-        return SimpleNamespace(trans=T[:3, 3].tolist(), rot=[w, x, y, z], robconf=None, extax=None)
 
 
 @pytest.fixture
@@ -120,32 +88,6 @@ def test_credentials_from_the_environment_or_a_file_outside_git(tmp_path):
         rws_credentials({"ROBOGONIO_RWS_CREDENTIALS": str(f)})
     with pytest.raises(ValueError, match="no RWS credentials"):
         rws_credentials({})
-
-
-class ModuleController(FakeController):
-    """A controller running scan.mod: at each stop it raises doInPosition and waits."""
-
-    def __init__(self, kin, stops_deg):
-        super().__init__(kin)
-        self.stops, self.k, self.di = list(stops_deg), -1, 0
-        self._next()
-
-    def _next(self):
-        self.k += 1
-        self.do = 1 if self.k < len(self.stops) else 0
-        if self.do:
-            self.q_deg = np.asarray(self.stops[self.k], float)
-
-    def get_digital_io(self, signal, network="Local", unit="DRV_1"):
-        return self.do if signal == "doInPosition" else self.di
-
-    def set_digital_io(self, signal, value, network="Local", unit="DRV_1"):
-        assert signal == "diCaptureDone"
-        self.di = int(value)
-        if self.di == 1 and self.do == 1:
-            self.do = 0
-        elif self.di == 0 and self.do == 0:
-            self._next()
 
 
 def test_handshake_follows_the_module(cfg, plan_q):

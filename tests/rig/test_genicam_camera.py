@@ -2,11 +2,10 @@
 node map for the features that producer lacks (exposure, gain, trigger, Bayer 16 bit)."""
 
 import os
-from contextlib import contextmanager
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from fake_devices import FakeAcquirer, FakeHarvester, bayer_frame
 
 from robogonio.rig.genicam_camera import GenICamCamera, bin_bayer
 from robogonio.rig.protocols import Camera, DeviceTimeout, DroppedFrame
@@ -45,78 +44,8 @@ def test_simulated_gentl_producer():
         assert f.image.max() > 0 and f.exposure_s == 0.01
 
 
-class Node(SimpleNamespace):
-    def execute(self):
-        self.executed = getattr(self, "executed", 0) + 1
-
-
-class FakeAcquirer:
-    """A camera with the full feature set: Bayer RG 16, 14-bit data left-aligned."""
-
-    def __init__(self, frames, fail=None):
-        self.frames, self.fail, self.fetched = list(frames), fail, 0
-        nm = SimpleNamespace(
-            Width=Node(value=8),
-            Height=Node(value=6),
-            PixelFormat=Node(value="Mono8", symbolics=("Mono8", "BayerRG16")),
-            ExposureAuto=Node(value="Continuous"),
-            GainAuto=Node(value="Continuous"),
-            Gain=Node(value=3.0),
-            GammaEnable=Node(value=True),
-            TriggerMode=Node(value="Off"),
-            TriggerSource=Node(value="Line0"),
-            TriggerSoftware=Node(),
-            ExposureTime=Node(value=1000.0),
-        )
-        self.remote_device = SimpleNamespace(node_map=nm)
-
-    def start(self):
-        pass
-
-    def stop(self):
-        pass
-
-    def destroy(self):
-        pass
-
-    @contextmanager
-    def _buf(self, data):
-        comp = SimpleNamespace(height=6, width=8, data=data, data_format="BayerRG16")
-        yield SimpleNamespace(payload=SimpleNamespace(components=[comp]), timestamp=self.fetched)
-
-    def fetch(self, timeout):
-        self.fetched += 1
-        if self.fail == "timeout":
-            raise TimeoutError("no buffer")
-        data = self.frames.pop(0)
-        if self.fail == "short":
-            data = data[:10]
-        return self._buf(data)
-
-
-class FakeHarvester:
-    def __init__(self, ia):
-        self.ia, self.device_info_list = ia, []
-
-    def add_file(self, path):
-        self.device_info_list = [{"serial_number": "1"}]
-
-    def update(self):
-        pass
-
-    def create(self, key):
-        return self.ia
-
-    def reset(self):
-        pass
-
-
-def _frame(value):
-    return (np.full(48, value, np.uint16) << 2).ravel()  # 14-bit data in the top bits
-
-
-def test_features_exposure_and_discarded_first_frame():
-    ia = FakeAcquirer([_frame(100), _frame(200), _frame(300)])
+def test_features_exposure_and_discarded_firstbayer_frame():
+    ia = FakeAcquirer([bayer_frame(100), bayer_frame(200), bayer_frame(300)])
     cam = GenICamCamera("x.cti", bits=14, harvester=FakeHarvester(ia))
     nm = ia.remote_device.node_map
     assert nm.ExposureAuto.value == "Off" and nm.GainAuto.value == "Off" and nm.Gain.value == 0
@@ -139,7 +68,7 @@ def test_timeouts_and_incomplete_frames():
     with pytest.raises(DeviceTimeout):
         cam.capture()
     cam = GenICamCamera(
-        "x.cti", harvester=FakeHarvester(FakeAcquirer([_frame(1)] * 2, fail="short"))
+        "x.cti", harvester=FakeHarvester(FakeAcquirer([bayer_frame(1)] * 2, fail="short"))
     )
     with pytest.raises(DroppedFrame, match="incomplete"):
         cam.capture()

@@ -5,7 +5,7 @@ import os
 
 import numpy as np
 import pytest
-from test_serial_lights import check_lights
+from interface_checks import check_camera, check_lights
 
 pytestmark = pytest.mark.hardware
 
@@ -30,6 +30,7 @@ def test_camera_is_linear_and_exposes():
 
     with GenICamCamera(_env("ROBOGONIO_CTI")) as cam:
         assert not cam.missing_features, cam.missing_features
+        check_camera(cam, exposure_s=0.002)
         cam.set_exposure(0.001)
         a = cam.capture().image.astype(float).mean()
         cam.set_exposure(0.004)

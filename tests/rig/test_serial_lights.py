@@ -2,74 +2,10 @@
 same interface checks as the twin's lights."""
 
 import pytest
+from fake_devices import Board, Replay
 
-from robogonio.rig.protocols import DeviceTimeout, HardwareFault, Lights
+from robogonio.rig.protocols import DeviceTimeout, HardwareFault
 from robogonio.rig.serial_lights import SerialLights, open_serial
-from robogonio.rig.sim.twin import Faults, SimLights
-
-
-class Replay:
-    """A serial port that expects exactly these writes and answers each with its reply."""
-
-    def __init__(self, pairs):
-        self.pairs = list(pairs)
-        self.out = b""
-        self.closed = False
-
-    def reset_input_buffer(self):
-        self.out = b""
-
-    def write(self, data):
-        assert self.pairs, f"unexpected write {data!r}"
-        want, reply = self.pairs.pop(0)
-        assert data == want, f"wrote {data!r}, expected {want!r}"
-        self.out += reply
-
-    def read(self, n):
-        chunk, self.out = self.out[:n], self.out[n:]
-        return chunk
-
-    def close(self):
-        self.closed = True
-
-
-class Board(Replay):
-    """An emulated Numato-style board: echo, answer, prompt; ``lie`` misreports the mask."""
-
-    def __init__(self, lie=False):
-        super().__init__([])
-        self.mask, self.lie, self.log = 0, lie, []
-
-    def write(self, data):
-        cmd = data.decode().strip()
-        self.log.append(cmd)
-        ans = ""
-        if cmd.startswith("relay writeall "):
-            self.mask = int(cmd.split()[-1], 16)
-        elif cmd == "relay readall":
-            ans = f"{(self.mask | 1) if self.lie else self.mask:04x}\n\r"
-        self.out += f"{cmd}\n\r{ans}>".encode()
-
-
-def check_lights(lights):
-    """What the acquisition relies on, for any implementation of the Protocol."""
-    assert isinstance(lights, Lights)
-    assert lights.state() is None
-    lights.on(3)
-    assert lights.state() == 3
-    lights.on(5)
-    assert lights.state() == 5
-    lights.all_off()
-    assert lights.state() is None
-    with pytest.raises(ValueError, match="bulb index"):
-        lights.on(lights.count)
-
-
-def test_twin_and_serial_lights_pass_the_same_checks():
-    check_lights(SimLights(13, Faults()))
-    board = Board()
-    check_lights(SerialLights(board, 13))
-    assert board.mask == 0
 
 
 def test_replayed_session_one_bulb_at_a_time():

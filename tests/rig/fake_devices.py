@@ -1,0 +1,191 @@
+"""Stand-ins for the cell's devices at their protocol boundaries, shared by the driver tests:
+a motion-program client and RWS (``FakeController``), a controller running ``scan.mod``
+(``ModuleController``), a serial port replaying command/response pairs (``Replay``), an
+emulated relay board (``Board``), and a GenICam acquirer with the full feature set
+(``FakeAcquirer``, ``FakeHarvester``)."""
+
+import os
+from contextlib import contextmanager
+from types import SimpleNamespace
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+
+def viky_cti() -> str | None:
+    """The simulated GenTL producer that ships with the genicam wheel, if any."""
+    try:
+        import genicam
+    except ImportError:
+        return None
+    cti = os.path.join(os.path.dirname(genicam.__file__), "viky.cti")
+    return cti if os.path.exists(cti) else None
+
+
+class FakeController:
+    """Executes MoveAbsJ instantly (or never), reports joints and the flange pose."""
+
+    def __init__(self, kin, offset_deg=0.0, stuck=False, start_deg=None):
+        self.kin, self.offset, self.stuck = kin, offset_deg, stuck
+        self.q_deg = np.zeros(6) if start_deg is None else np.asarray(start_deg, float)
+        self.programs, self.stopped = [], False
+
+    # MotionProgramExecClient
+    def execute_motion_program(self, mp, wait=True):
+        self.programs.append(mp)
+        cmd = mp._commands[-1] if hasattr(mp, "_commands") else None
+        self.q_deg = np.array(cmd.to_joint_pos.robax, float) + self.offset
+
+    def is_motion_program_running(self):
+        return self.stuck
+
+    def stop_motion_program(self):
+        self.stopped = True
+
+    # RWS
+    def get_jointtarget(self):
+        return SimpleNamespace(robax=self.q_deg.tolist(), extax=[0] * 6)
+
+    def get_robtarget(self, tool="tool0", wobj="wobj0", coordinate="Base"):
+        T = self.kin.forward(np.radians(self.q_deg))
+        x, y, z, w = Rotation.from_matrix(T[:3, :3]).as_quat()
+        return SimpleNamespace(trans=T[:3, 3].tolist(), rot=[w, x, y, z], robconf=None, extax=None)
+
+
+class ModuleController(FakeController):
+    """A controller running scan.mod: at each stop it raises doInPosition and waits."""
+
+    def __init__(self, kin, stops_deg):
+        super().__init__(kin)
+        self.stops, self.k, self.di = list(stops_deg), -1, 0
+        self._next()
+
+    def _next(self):
+        self.k += 1
+        self.do = 1 if self.k < len(self.stops) else 0
+        if self.do:
+            self.q_deg = np.asarray(self.stops[self.k], float)
+
+    def get_digital_io(self, signal, network="Local", unit="DRV_1"):
+        return self.do if signal == "doInPosition" else self.di
+
+    def set_digital_io(self, signal, value, network="Local", unit="DRV_1"):
+        assert signal == "diCaptureDone"
+        self.di = int(value)
+        if self.di == 1 and self.do == 1:
+            self.do = 0
+        elif self.di == 0 and self.do == 0:
+            self._next()
+
+
+class Replay:
+    """A serial port that expects exactly these writes and answers each with its reply."""
+
+    def __init__(self, pairs):
+        self.pairs = list(pairs)
+        self.out = b""
+        self.closed = False
+
+    def reset_input_buffer(self):
+        self.out = b""
+
+    def write(self, data):
+        assert self.pairs, f"unexpected write {data!r}"
+        want, reply = self.pairs.pop(0)
+        assert data == want, f"wrote {data!r}, expected {want!r}"
+        self.out += reply
+
+    def read(self, n):
+        chunk, self.out = self.out[:n], self.out[n:]
+        return chunk
+
+    def close(self):
+        self.closed = True
+
+
+class Board(Replay):
+    """An emulated Numato-style board: echo, answer, prompt; ``lie`` misreports the mask."""
+
+    def __init__(self, lie=False):
+        super().__init__([])
+        self.mask, self.lie, self.log = 0, lie, []
+
+    def write(self, data):
+        cmd = data.decode().strip()
+        self.log.append(cmd)
+        ans = ""
+        if cmd.startswith("relay writeall "):
+            self.mask = int(cmd.split()[-1], 16)
+        elif cmd == "relay readall":
+            ans = f"{(self.mask | 1) if self.lie else self.mask:04x}\n\r"
+        self.out += f"{cmd}\n\r{ans}>".encode()
+
+
+class Node(SimpleNamespace):
+    def execute(self):
+        self.executed = getattr(self, "executed", 0) + 1
+
+
+class FakeAcquirer:
+    """A camera with the full feature set: Bayer RG 16, 14-bit data left-aligned."""
+
+    def __init__(self, frames, fail=None):
+        self.frames, self.fail, self.fetched = list(frames), fail, 0
+        nm = SimpleNamespace(
+            Width=Node(value=8),
+            Height=Node(value=6),
+            PixelFormat=Node(value="Mono8", symbolics=("Mono8", "BayerRG16")),
+            ExposureAuto=Node(value="Continuous"),
+            GainAuto=Node(value="Continuous"),
+            Gain=Node(value=3.0),
+            GammaEnable=Node(value=True),
+            TriggerMode=Node(value="Off"),
+            TriggerSource=Node(value="Line0"),
+            TriggerSoftware=Node(),
+            ExposureTime=Node(value=1000.0),
+        )
+        self.remote_device = SimpleNamespace(node_map=nm)
+
+    def start(self):
+        pass
+
+    def stop(self):
+        pass
+
+    def destroy(self):
+        pass
+
+    @contextmanager
+    def _buf(self, data):
+        comp = SimpleNamespace(height=6, width=8, data=data, data_format="BayerRG16")
+        yield SimpleNamespace(payload=SimpleNamespace(components=[comp]), timestamp=self.fetched)
+
+    def fetch(self, timeout):
+        self.fetched += 1
+        if self.fail == "timeout":
+            raise TimeoutError("no buffer")
+        data = self.frames.pop(0)
+        if self.fail == "short":
+            data = data[:10]
+        return self._buf(data)
+
+
+class FakeHarvester:
+    def __init__(self, ia):
+        self.ia, self.device_info_list = ia, []
+
+    def add_file(self, path):
+        self.device_info_list = [{"serial_number": "1"}]
+
+    def update(self):
+        pass
+
+    def create(self, key):
+        return self.ia
+
+    def reset(self):
+        pass
+
+
+def bayer_frame(value):
+    return (np.full(48, value, np.uint16) << 2).ravel()  # 14-bit data in the top bits
