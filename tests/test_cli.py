@@ -213,3 +213,16 @@ def test_calibrate_poses_and_lights_on_small_sessions(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "bulbs triangulated" in text and "bulb 12" in text
     assert (mir / "calibration" / "bulbs.json").exists()
+
+
+def test_acquire_dry_run_on_the_real_cell(tmp_path, capsys):
+    out = tmp_path / "dry"
+    args = ["acquire", "--kind", "spectralon", "--out", str(out), "--step-deg", "30"]
+    assert main([*args, "--rig", "real", "--dry-run"]) == 0
+    said = capsys.readouterr().out
+    assert "none sent" in said
+    lines = (out / "dry_run.txt").read_text().splitlines()
+    assert lines[0].startswith("capture 0: robot  MoveAbsJ [")
+    assert not (out / "session.json").exists()  # nothing acquired
+    assert main([*args, "--dry-run"]) == 2  # the twin has no dry run
+    assert "--rig real" in capsys.readouterr().err

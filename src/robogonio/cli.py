@@ -176,17 +176,45 @@ def cmd_acquire(args) -> int:
         plan = load_plan_dir(args.plan)
     else:
         plan = make_plan(load_config(args.config), step_deg=args.step_deg)
+    if args.rig == "twin" and (args.dry_run or args.offline):
+        raise ValueError("--dry-run and --offline are for the real cell (--rig real)")
+    if args.dry_run:
+        from robogonio.acquire import dry_run
+
+        out = args.out / "dry_run.txt" if args.out.suffix != ".txt" else args.out
+        r = dry_run(plan, args.kind, out)
+        if args.json:
+            print(json.dumps(r, indent=2))
+        else:
+            print(
+                f"robogonio acquire --dry-run: {r['captures']} {args.kind} captures, "
+                f"{r['moves']} robot moves, {r['light_commands']} light commands, all checked "
+                f"and none sent; the commands are in {r['commands_file']}"
+            )
+        return 0
     try:
-        summary = acquire_twin(
-            plan,
-            args.kind,
-            args.out,
-            material=args.material,
-            seed=args.seed,
-            params=TwinParams(scale=args.scale),
-            resume=args.resume,
-            progress=not args.json,
-        )
+        if args.rig == "real":
+            from robogonio.acquire import acquire_real
+
+            summary = acquire_real(
+                plan,
+                args.kind,
+                args.out,
+                offline=args.offline,
+                resume=args.resume,
+                progress=not args.json,
+            )
+        else:
+            summary = acquire_twin(
+                plan,
+                args.kind,
+                args.out,
+                material=args.material,
+                seed=args.seed,
+                params=TwinParams(scale=args.scale),
+                resume=args.resume,
+                progress=not args.json,
+            )
     except AcquisitionError as exc:
         print(f"robogonio acquire: scan stopped: {exc}", file=sys.stderr)
         return EXIT_SCAN_STOPPED
@@ -417,9 +445,26 @@ def _calibrate_refine(args) -> int:
     from robogonio.calib.session import refine_axis_session
 
     root = _need_session(args)
-    r, out = refine_axis_session(
-        root, args.distances, frames=args.frames, max_evaluations=args.evaluations
-    )
+    devices = None
+    if args.rig == "real":
+        from robogonio.config import load_config
+        from robogonio.rig.connect import connect_real
+
+        # Targets come from checked_joints one by one (the driver is told each one).
+        devices = connect_real(load_config(root / "plan" / "rig.toml"))
+    try:
+        r, out = refine_axis_session(
+            root,
+            args.distances,
+            frames=args.frames,
+            max_evaluations=args.evaluations,
+            devices=devices,
+        )
+    finally:
+        if devices is not None:
+            from robogonio.acquire import close_devices
+
+            close_devices(devices)
     print(
         f"robogonio calibrate refine: E {r.energy_before:.1f} -> {r.energy_after:.1f} DN in "
         f"{r.evaluations} rig evaluations ({out['moves']} moves); model misfit "
@@ -592,8 +637,29 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--json", action="store_true", help="print the summary as JSON")
     q.set_defaults(func=cmd_plan)
 
-    q = sub.add_parser("acquire", help="run a scan on the simulated rig (journaled, resumable)")
+    q = sub.add_parser(
+        "acquire",
+        help="run a scan on the simulated rig or the real cell (journaled, resumable)",
+        description="The real cell is described by the [hardware] section of the rig.toml "
+        "(docs/hardware.md); run it with --dry-run first.",
+    )
     q.add_argument("--config", type=Path, default=None, help="rig.toml (default rig if omitted)")
+    q.add_argument(
+        "--rig",
+        choices=("twin", "real"),
+        default="twin",
+        help="the simulated rig (default) or the cell of the config's [hardware] section",
+    )
+    q.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="real: check and log every robot and light command, send none, capture nothing",
+    )
+    q.add_argument(
+        "--offline",
+        action="store_true",
+        help="real: the controller runs the session's plan/scan_<kind>.mod; follow its handshake",
+    )
     q.add_argument(
         "--kind",
         required=True,
@@ -648,6 +714,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="refine: board distances of the roll pairs, mm",
     )
     q.add_argument("--frames", type=int, default=2, help="refine: frames averaged per image")
+    q.add_argument(
+        "--rig",
+        choices=("twin", "real"),
+        default="twin",
+        help="refine: drive the simulated rig of a twin session or the real cell",
+    )
     q.add_argument(
         "--evaluations",
         type=int,

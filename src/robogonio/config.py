@@ -516,10 +516,18 @@ class HardwareConfig(_Section):
     in_position_signal: str = _f("doInPosition", "offline mode: controller output at a stop")
     capture_done_signal: str = _f("diCaptureDone", "offline mode: input set after capturing")
     lights_port: str = _f("/dev/ttyACM0", "relay board's serial port or pyserial URL")
+    lights_channels: tuple = _f(
+        (), "relay channel of bulb 0, 1, ...; empty: bulb i on relay i", 0, 31
+    )
     camera_cti: str = _f("", "GenTL producer (.cti) of the camera; empty: not set")
     camera_serial: str = _f("", "serial number of the camera; empty: the first found")
     camera_bits: int = _f(14, "significant bits of the camera's samples", 8, 16)
     camera_black_level_dn: float = _f(64.0, "camera black level, DN", 0.0, 65535.0)
+
+    def _check(self):
+        ch = self.lights_channels
+        if any(not float(c).is_integer() for c in ch) or len(set(ch)) != len(ch):
+            self._fail("lights_channels", list(ch), "distinct integer relay channels")
 
 
 _SECTIONS = {

@@ -189,3 +189,89 @@ class FakeHarvester:
 
 def bayer_frame(value):
     return (np.full(48, value, np.uint16) << 2).ravel()  # 14-bit data in the top bits
+
+
+# The twin behind the real drivers' boundaries: the drivers run unchanged, the twin is the
+# physics (where the robot is, which bulb burns, what the sensor sees).
+
+
+class TwinController(FakeController):
+    """Motion program client and RWS reads of a robot that is the twin's robot."""
+
+    def __init__(self, twin):
+        self.twin = twin
+        super().__init__(twin.robot.nominal, start_deg=np.degrees(twin.robot.joints()))
+
+    def execute_motion_program(self, mp, wait=True):
+        self.programs.append(mp)
+        self.twin.robot.move_to_joints(np.radians(np.asarray(mp._commands[-1].to_joint_pos.robax)))
+        self.q_deg = np.degrees(self.twin.robot.joints())
+
+    def get_robtarget(self, tool="tool0", wobj="wobj0", coordinate="Base"):
+        T = self.twin.robot.flange_pose()
+        x, y, z, w = Rotation.from_matrix(T[:3, :3]).as_quat()
+        return SimpleNamespace(trans=T[:3, 3].tolist(), rot=[w, x, y, z], robconf=None, extax=None)
+
+
+class TwinModuleController(TwinController):
+    """A controller running the acquisition's RAPID module on the twin's robot: it moves to
+    each visit in turn (from ``first``, 0-based) and hands over through the two signals."""
+
+    def __init__(self, twin, visits, first=0):
+        super().__init__(twin)
+        self.visits, self.k, self.di, self.do = np.asarray(visits), first - 1, 0, 0
+        self._next()
+
+    def _next(self):
+        self.k += 1
+        self.do = 1 if self.k < len(self.visits) else 0
+        if self.do:
+            self.twin.robot.move_to_joints(self.visits[self.k])
+            self.q_deg = np.degrees(self.twin.robot.joints())
+
+    get_digital_io = ModuleController.get_digital_io
+    set_digital_io = ModuleController.set_digital_io
+
+
+class TwinBoard(Board):
+    """A relay board whose relays switch the twin's bulbs (bulb i on relay ``channels[i]``)."""
+
+    def __init__(self, lights, channels=None):
+        super().__init__()
+        self.lights = lights
+        self.channels = list(range(lights.count)) if channels is None else list(channels)
+
+    def write(self, data):
+        super().write(data)
+        if self.mask == 0:
+            self.lights.all_off()
+        else:
+            self.lights.on(self.channels.index(self.mask.bit_length() - 1))
+
+
+class TwinAcquirer(FakeAcquirer):
+    """A GenICam acquirer whose sensor is the twin's camera, mosaicked to Bayer RG with 14-bit
+    data left-aligned in 16 bits (each 2x2 cell holds one RGB pixel of the twin)."""
+
+    def __init__(self, camera):
+        super().__init__([])
+        self.camera = camera
+        h, w = camera.shape
+        nm = self.remote_device.node_map
+        nm.Width.value, nm.Height.value = 2 * w, 2 * h
+
+    @contextmanager
+    def _buf(self, data):
+        h, w = self.camera.shape
+        comp = SimpleNamespace(height=2 * h, width=2 * w, data=data, data_format="BayerRG16")
+        yield SimpleNamespace(payload=SimpleNamespace(components=[comp]), timestamp=self.fetched)
+
+    def fetch(self, timeout):
+        self.fetched += 1
+        self.camera.set_exposure(self.remote_device.node_map.ExposureTime.value * 1e-6)
+        rgb = self.camera.capture().image
+        h, w = rgb.shape[:2]
+        raw = np.empty((2 * h, 2 * w), np.uint16)
+        raw[0::2, 0::2], raw[0::2, 1::2] = rgb[..., 0], rgb[..., 1]
+        raw[1::2, 0::2], raw[1::2, 1::2] = rgb[..., 1], rgb[..., 2]
+        return self._buf((raw << 2).ravel())

@@ -1,11 +1,15 @@
-"""Acquisition: sessions with a crash-safe journal, exposure control, the runner."""
+"""Acquisition: sessions with a crash-safe journal, exposure control, the runner, on the
+simulated rig or the real cell."""
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
 import json
+import sys
 from pathlib import Path
+
+import numpy as np
 
 from robogonio.acquire.exposure import ExposurePolicy
 from robogonio.acquire.runner import AcquisitionError, RetryPolicy, Runner, kind_schedule
@@ -18,8 +22,12 @@ __all__ = [
     "Runner",
     "Session",
     "SessionMismatch",
+    "acquire_real",
     "acquire_twin",
+    "close_devices",
+    "dry_run",
     "kind_schedule",
+    "kind_visits",
     "rig_digest",
     "twin_from_session",
 ]
@@ -30,6 +38,66 @@ KINDS = ("material", "spectralon", "checkerboard", "artifact", "mirror")
 def rig_digest(cfg) -> str:
     """SHA-256 of a rig configuration."""
     return hashlib.sha256(json.dumps(cfg.to_dict(), sort_keys=True).encode()).hexdigest()
+
+
+def _run(
+    plan,
+    kind,
+    out,
+    info,
+    devices,
+    *,
+    resume,
+    progress,
+    retry,
+    exposure,
+    sleep,
+    truth=None,
+    on_create=None,
+) -> dict:
+    """Create (or resume) the session and run the schedule of ``kind`` on ``devices``."""
+    from robogonio.config import render_toml
+
+    out = Path(out)
+    if resume:
+        session = Session.open(out, expect=info)
+    else:
+        session = Session.create(out, info)
+        (session.root / "plan" / "plan.json").write_text(json.dumps(plan.summary(), indent=2))
+        (session.root / "plan" / "rig.toml").write_text(render_toml(plan.config))
+        if on_create is not None:
+            on_create(session)
+    robot, camera, lights = devices
+    kw = {} if sleep is None else {"sleep": sleep}
+    try:
+        runner = Runner(
+            session=session,
+            plan=plan,
+            robot=robot,
+            camera=camera,
+            lights=lights,
+            kind=kind,
+            truth=truth,
+            progress=progress,
+            retry=retry or RetryPolicy(),
+            exposure=exposure or ExposurePolicy(),
+            **kw,
+        )
+        return runner.run()
+    finally:
+        session.close()
+
+
+def _info(plan, kind, device) -> dict:
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+    return {
+        "kind": kind,
+        "plan_digest": plan.digest(),
+        "rig_digest": rig_digest(plan.config),
+        "captures": len(kind_schedule(plan, kind)[0]),
+        "device": device,
+    }
 
 
 def acquire_twin(
@@ -53,35 +121,20 @@ def acquire_twin(
     continues it and refuses a session of another plan, rig, kind or twin.
     The twin's truth is written to ``truth/`` beside the session.
     """
-    from robogonio.config import render_toml
     from robogonio.rig.sim.twin import TwinParams, make_twin
 
-    if kind not in KINDS:
-        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
     params = params or TwinParams()
-    twin = make_twin(
-        plan.config, kind if kind != "material" else "material", material, seed, params, faults
-    )
-    info = {
-        "kind": kind,
-        "plan_digest": plan.digest(),
-        "rig_digest": rig_digest(plan.config),
-        "captures": len(kind_schedule(plan, kind)[0]),
-        "device": {
+    info = _info(
+        plan,
+        kind,
+        {
             "rig": "twin",
             "seed": int(seed),
             "material": material if kind == "material" else None,
             "params": dataclasses.asdict(params),
         },
-    }
-    out = Path(out)
-    if resume:
-        session = Session.open(out, expect=info)
-    else:
-        session = Session.create(out, info)
-        (session.root / "plan" / "plan.json").write_text(json.dumps(plan.summary(), indent=2))
-        (session.root / "plan" / "rig.toml").write_text(render_toml(plan.config))
-        (session.root / "truth" / "truth.json").write_text(json.dumps(twin.truth(), indent=2))
+    )
+    twin = make_twin(plan.config, kind, material, seed, params, faults)
 
     def truth(c):
         return {
@@ -89,26 +142,164 @@ def acquire_twin(
             "flange2base": twin.robot.true_flange_pose().tolist(),
         }
 
-    kw = {}
-    if sleep is not None:
-        kw["sleep"] = sleep
-    runner = Runner(
-        session=session,
-        plan=plan,
-        robot=twin.robot,
-        camera=twin.camera,
-        lights=twin.lights,
-        kind=kind,
-        truth=truth,
+    def write_truth(session):
+        (session.root / "truth" / "truth.json").write_text(json.dumps(twin.truth(), indent=2))
+
+    return _run(
+        plan,
+        kind,
+        out,
+        info,
+        (twin.robot, twin.camera, twin.lights),
+        resume=resume,
         progress=progress,
-        retry=retry or RetryPolicy(),
-        exposure=exposure or ExposurePolicy(),
-        **kw,
+        retry=retry,
+        exposure=exposure,
+        sleep=sleep,
+        truth=truth,
+        on_create=write_truth,
     )
+
+
+def kind_visits(plan, kind: str) -> np.ndarray:
+    """Stops (m,) in the order an acquisition of ``kind`` visits them."""
+    from robogonio.plan.planner import visits_of
+
+    return visits_of(kind_schedule(plan, kind)[0])
+
+
+def acquire_real(
+    plan,
+    kind: str,
+    out,
+    *,
+    offline: bool = False,
+    devices=None,
+    resume: bool = False,
+    progress: bool = True,
+    retry: RetryPolicy | None = None,
+    exposure: ExposurePolicy | None = None,
+    sleep=None,
+) -> dict:
+    """Acquire a session of ``kind`` on the real cell of ``plan.config`` (its ``[hardware]``).
+
+    Online, the robot is commanded over RWS to the plan's joints only. ``offline=True``: the
+    controller runs the RAPID module of this acquisition's visits (written to
+    ``plan/scan_<kind>.mod`` in the session, and to be loaded on the controller before the
+    scan starts) and the acquisition follows its in-position handshake. ``devices``:
+    ``(robot, camera, lights)`` to use instead of connecting (tests, a custom cell). The
+    devices are closed at the end, all lights off, whatever happens.
+    """
+    from robogonio.plan.rapid import rapid_module
+
+    cfg = plan.config
+    visits = kind_visits(plan, kind)
+    hw = cfg.hardware
+    device = {
+        "rig": "real",
+        "mode": "offline" if offline else "online",
+        "robot_url": hw.robot_url,
+        "lights_port": hw.lights_port,
+        "camera_cti": hw.camera_cti,
+        "camera_serial": hw.camera_serial,
+    }
+    info = _info(plan, kind, device)
+    module = rapid_module(plan, visits=visits, kind=kind) if offline else None
+    if devices is None:
+        from robogonio.rig.connect import connect_real
+
+        devices = connect_real(cfg, plan.ik.joints, offline=offline, visits=plan.ik.joints[visits])
+    if resume and offline:
+        first = _first_visit_to_capture(out, plan, kind)
+        if first > 1:
+            print(
+                f"robogonio acquire: resuming at visit {first}: set nFirstVisit := {first} in "
+                "the module before starting it (at 1, the robot passes through the visits "
+                "captured before)",
+                file=sys.stderr,
+            )
+
+    def write_module(session):
+        if module is not None:
+            (session.root / "plan" / f"scan_{kind}.mod").write_text(module)
+
     try:
-        return runner.run()
+        return _run(
+            plan,
+            kind,
+            out,
+            info,
+            devices,
+            resume=resume,
+            progress=progress,
+            retry=retry,
+            exposure=exposure,
+            sleep=sleep,
+            on_create=write_module,
+        )
     finally:
-        session.close()
+        close_devices(devices)
+
+
+def _first_visit_to_capture(root, plan, kind) -> int:
+    """The 1-based visit of the first capture still to take in a session."""
+    stops = kind_schedule(plan, kind)[0]
+    with Session.open(root) as s:
+        done = s.verified_captures()
+    todo = [c for c in range(len(stops)) if c not in done]
+    if not todo:
+        return 1
+    boundaries = np.concatenate([[True], stops[1:] != stops[:-1]])
+    return int(np.cumsum(boundaries)[todo[0]])
+
+
+def close_devices(devices) -> None:
+    """Close every device that can be closed; the lights first (all off)."""
+    robot, camera, lights = devices
+    for dev in (lights, camera, robot):
+        close = getattr(dev, "close", None)
+        if close is not None:
+            try:
+                close()
+            except Exception as exc:  # closing must not hide the error that ended the scan
+                print(f"robogonio: closing {type(dev).__name__}: {exc}", file=sys.stderr)
+
+
+def dry_run(plan, kind: str, out=None, lights_port: str | None = None) -> dict:
+    """Walk the schedule of ``kind`` with the real robot and lights drivers in dry-run mode:
+    nothing is sent, every command is logged. Checks every move (the plan's and the robot's
+    own check from the previous target) and writes the commands to ``out`` (a text file)."""
+    from robogonio.rig.connect import connect_real
+
+    cfg = plan.config
+    robot, _, lights = connect_real(cfg, plan.ik.joints, dry_run=True, camera=False)
+    stops, bulbs = kind_schedule(plan, kind)
+    from robogonio.plan.planner import check_visits
+
+    check_visits(plan, kind_visits(plan, kind))
+    lines, here = [], None
+    for c, (s, k) in enumerate(zip(stops, bulbs, strict=True)):
+        if s != here:
+            robot.move_to_joints(plan.ik.joints[s])
+            lines.append(f"capture {c}: robot  {robot.sent[-1]}")
+            here = s
+        lights.on(int(k))
+        lines.append(f"capture {c}: lights {lights.sent[-1]}")
+    lights.all_off()
+    lines.append(f"end: lights {lights.sent[-1]}")
+    text = "\n".join(lines) + "\n"
+    if out is not None:
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        Path(out).write_text(text)
+    moves = int(sum(1 for line in lines if " robot " in line))
+    return {
+        "kind": kind,
+        "captures": len(stops),
+        "moves": moves,
+        "light_commands": len(lights.sent),
+        "robot_commands": len(robot.sent),
+        "commands_file": None if out is None else str(out),
+    }
 
 
 def twin_from_session(root, kind: str | None = None):
@@ -121,7 +312,9 @@ def twin_from_session(root, kind: str | None = None):
     info = json.loads((root / "session.json").read_text())
     dev = info.get("device", {})
     if dev.get("rig") != "twin":
-        raise ValueError(f"{root} was not acquired on the simulated rig")
+        raise ValueError(
+            f"{root} was not acquired on the simulated rig: drive the cell itself (--rig real)"
+        )
     fields = {f.name for f in dataclasses.fields(TwinParams)}
     params = TwinParams(
         **{

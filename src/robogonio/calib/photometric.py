@@ -402,7 +402,7 @@ class RollRig:
         return cv2.undistort(img, self.intr.K, self.intr.distortion)
 
     def __call__(self, cam2flange):
-        from robogonio.plan.motion import checked_joints
+        from robogonio.plan.motion import move_checked
 
         self.lights.on(self.bulb)
         self.camera.set_exposure(self.exposure_s)
@@ -410,8 +410,7 @@ class RollRig:
         for C in self.cams2base:
             pair = []
             for F in roll_pair_poses(C, cam2flange):
-                q = checked_joints(self.kin, self.cfg, F, self.robot.joints())
-                self.robot.move_to_joints(q)
+                move_checked(self.robot, self.kin, self.cfg, F)
                 self.moves += 1
                 pair.append(self._image())
             pairs.append(tuple(pair))

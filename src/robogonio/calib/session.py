@@ -379,13 +379,16 @@ def refine_axis_session(
     frames: int = 2,
     max_evaluations: int = 24,
     exposure_s: float | None = None,
+    devices=None,
 ):
     """Photometric refinement of the optical axis on the rig a checkerboard session was taken
     on, from that session's intrinsics and hand-eye result; written to
     calibration/photometric.json with the difference images (fig6_difference.png).
 
-    The board must still lie where it was (on the sample plane, centred). On the simulated rig
-    the twin is rebuilt from the session; the result is also compared with its truth.
+    The board must still lie where it was (on the sample plane, centred). ``devices``:
+    ``(robot, camera, lights)`` of the cell (``robogonio.rig.connect.connect_real``); by
+    default the simulated rig is rebuilt from a twin session, and the result is also compared
+    with its truth.
     """
     from robogonio.acquire import twin_from_session
     from robogonio.calib.photometric import (
@@ -412,21 +415,24 @@ def refine_axis_session(
     if tuple(intr.image_size) != (shape[1], shape[0]):
         raise ValueError("intrinsics.json is for another image size than this session's")
     X0 = np.array(json.loads((cal / "handeye.json").read_text())["cam2flange"], float)
-    twin = twin_from_session(root, "checkerboard")  # the only rig until the drivers exist
-    twin.robot.move_to_joints(recs[-1].joints)  # the rig is where the session left it
+    if devices is None:
+        twin = twin_from_session(root, "checkerboard")
+        twin.robot.move_to_joints(recs[-1].joints)  # the rig is where the session left it
+        robot, camera, lights = twin.robot, twin.camera, twin.lights
+    else:
+        robot, camera, lights = devices
     s2b = np.eye(4)
     s2b[:3, 3] = cfg.hemisphere.centre
     C = roll_views(cfg, distances_mm)
     rig = RollRig(
-        twin.robot,
-        twin.camera,
-        twin.lights,
+        robot,
+        camera,
+        lights,
         cfg,
         intr,
         s2b @ C,
         bulb=cfg.lights.count - 1,
-        exposure_s=exposure_s
-        or _board_exposure(twin.robot, twin.camera, twin.lights, cfg, s2b @ C[-1], X0),
+        exposure_s=exposure_s or _board_exposure(robot, camera, lights, cfg, s2b @ C[-1], X0),
         frames=frames,
     )
     half = int(min(shape) // 4)
@@ -451,11 +457,10 @@ def _board_exposure(robot, camera, lights, cfg, cam2base, cam2flange) -> float:
     """An exposure that puts the board's white squares at about half the range (farthest view)."""
     from robogonio.calib.photometric import roll_pair_poses
     from robogonio.plan.kinematics import Kinematics
-    from robogonio.plan.motion import checked_joints
+    from robogonio.plan.motion import move_checked
 
     kin = Kinematics(cfg.robot)
-    F = roll_pair_poses(cam2base, cam2flange)[0]
-    robot.move_to_joints(checked_joints(kin, cfg, F, robot.joints()))
+    move_checked(robot, kin, cfg, roll_pair_poses(cam2base, cam2flange)[0])
     lights.on(cfg.lights.count - 1)
     e = 0.01
     for _ in range(8):

@@ -13,7 +13,7 @@ import numpy as np
 from robogonio.plan.kinematics import Kinematics, UnreachableError, _turn_variants
 from robogonio.plan.safety import SafetyError, check_moves, zone_depths, zones_from_config
 
-__all__ = ["checked_joints"]
+__all__ = ["checked_joints", "move_checked"]
 
 
 def checked_joints(kin: Kinematics, cfg, flange2base, q_from) -> np.ndarray:
@@ -47,4 +47,16 @@ def checked_joints(kin: Kinematics, cfg, flange2base, q_from) -> np.ndarray:
             + "; ".join(v.describe() for v in bad[:5]),
             bad,
         )
+    return q
+
+
+def move_checked(robot, kin: Kinematics, cfg, flange2base) -> np.ndarray:
+    """Move ``robot`` (a rig Protocol robot) to ``flange2base`` through ``checked_joints`` from
+    where it stands; a driver that only takes checked targets is told this one (``allow``).
+    Returns the joints (6,)."""
+    q = checked_joints(kin, cfg, flange2base, robot.joints())
+    allow = getattr(robot, "allow", None)
+    if allow is not None:
+        allow(q)
+    robot.move_to_joints(q)
     return q

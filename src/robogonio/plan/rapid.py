@@ -74,7 +74,9 @@ def _robtarget(T, conf) -> str:
     )
 
 
-def rapid_module(plan, order: str | None = None, name: str = "robogonio_scan") -> str:
+def rapid_module(
+    plan, order: str | None = None, name: str = "robogonio_scan", visits=None, kind: str = ""
+) -> str:
     """The RAPID module text of a checked plan.
 
     Parameters
@@ -86,12 +88,25 @@ def rapid_module(plan, order: str | None = None, name: str = "robogonio_scan") -
         by default.
     name : str
         Module name.
+    visits : sequence of int, optional
+        Stops in the order to visit them instead (a calibration kind's, checked here);
+        ``kind`` names them in the header.
+
+    The loop starts at the visit ``nFirstVisit`` (1 unless set on the controller), so that a
+    resumed acquisition need not pass through the visits captured before.
     """
+    from robogonio.plan.planner import check_visits
+
     if not getattr(plan, "checked", False):
         raise ValueError("refusing to export motion for a plan that was not checked")
     cfg = plan.config
-    order = order or cfg.schedule.order
-    visits = plan.schedules[order].robot_visits()
+    if visits is None:
+        order = order or cfg.schedule.order
+        visits = plan.schedules[order].robot_visits()
+    else:
+        visits = np.asarray(visits, int)
+        check_visits(plan, visits)
+        order = kind or "custom"
     ik = plan.ik
     conf = confdata(plan.kinematics, ik.joints)
     c2f = cfg.camera.cam2flange
@@ -111,6 +126,7 @@ def rapid_module(plan, order: str | None = None, name: str = "robogonio_scan") -
         "    CONST speeddata vScan := [200,90,5000,1000];",
         "    PERS num nStop := 0;",
         "    PERS num nVisit := 0;",
+        "    PERS num nFirstVisit := 1;",
         f"    CONST robtarget pStop{{{n}}} := [",
     ]
     for i in range(n):
@@ -128,7 +144,7 @@ def rapid_module(plan, order: str | None = None, name: str = "robogonio_scan") -
         "    PROC main()",
         "        ConfJ \\On;",
         "        ConfL \\On;",
-        f"        FOR i FROM 1 TO {len(visits)} DO",
+        f"        FOR i FROM nFirstVisit TO {len(visits)} DO",
         "            nVisit := i;",
         "            nStop := nVisits{i} - 1;",
         "            MoveJ pStop{nVisits{i}}, vScan, fine, tCamera \\WObj:=wobj0;",

@@ -288,7 +288,9 @@ class HandshakeRobot:
     acquisition follows a module started from its first visit (or from ``nFirstVisit``): the
     stops already captured are released as the module reaches them. A robot standing
     anywhere else, or at a visit after the expected one, is a module and a plan that
-    disagree: a ``HardwareFault``.
+    disagree: a ``HardwareFault``. ``joint_tol_deg`` only tells the stops apart (they lie
+    degrees apart): the module's ``MoveJ`` reaches each robtarget through the controller's own
+    kinematic model, which may differ from the plan's by a few hundredths of a degree.
     """
 
     def __init__(
@@ -298,7 +300,7 @@ class HandshakeRobot:
         in_position: str = "doInPosition",
         capture_done: str = "diCaptureDone",
         timeout_s: float = 600.0,
-        joint_tol_deg: float = 0.05,
+        joint_tol_deg: float = 0.5,
         poll_s: float = 0.05,
         visits=None,
     ):

@@ -1,0 +1,149 @@
+"""Acquisition on the real cell's drivers, with the twin behind their protocol boundaries:
+ABB motion programs and RWS reads, a Numato-style relay board, a GenICam Bayer camera."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "rig"))
+
+from fake_devices import (  # noqa: E402
+    FakeHarvester,
+    TwinAcquirer,
+    TwinBoard,
+    TwinController,
+    TwinModuleController,
+)
+
+from robogonio.acquire import (  # noqa: E402
+    AcquisitionError,
+    Session,
+    acquire_real,
+    acquire_twin,
+    dry_run,
+    kind_visits,
+)
+from robogonio.acquire.session import read_image  # noqa: E402
+from robogonio.rig.sim.twin import Faults, TwinParams, make_twin  # noqa: E402
+
+pytest.importorskip("abb_motion_program_exec")
+
+PARAMS = TwinParams(scale=0.02)
+SEED = 3
+#: ROI means of the real-driver path against the twin path: only the frame noise differs
+#: (the camera driver discards the first frame after an exposure change).
+ROI_MEAN_RTOL = 0.02
+
+
+def _cell(cfg, plan, kind, offline=False, faults=None, first_visit=0, channels=None):
+    from robogonio.rig.abb_robot import ABBRobot, HandshakeRobot
+    from robogonio.rig.genicam_camera import GenICamCamera
+    from robogonio.rig.serial_lights import SerialLights
+
+    twin = make_twin(cfg, kind, "lambertian", SEED, PARAMS, faults)
+    visits = plan.ik.joints[kind_visits(plan, kind)]
+    if offline:
+        ctl = TwinModuleController(twin, visits, first=first_visit)
+        robot = HandshakeRobot(cfg, ctl, poll_s=0.0, timeout_s=1.0, visits=visits)
+    else:
+        twin.robot.move_to_joints(visits[0])  # the operator left the robot at a clear start
+        ctl = TwinController(twin)
+        robot = ABBRobot(cfg, allowed=plan.ik.joints, client=ctl, rws=ctl, poll_s=0.0)
+    camera = GenICamCamera(
+        "twin.cti",
+        bits=PARAMS.bits,
+        black_level_dn=PARAMS.black_level_dn,
+        harvester=FakeHarvester(TwinAcquirer(twin.camera)),
+    )
+    board = TwinBoard(twin.lights, channels)
+    lights = SerialLights(board, cfg.lights.count, channels=channels)
+    return twin, ctl, board, (robot, camera, lights)
+
+
+def _journal(root):
+    with Session.open(root) as s:
+        return s.info, s.captures()
+
+
+@pytest.fixture(scope="module")
+def reference(coarse_plan, tmp_path_factory):
+    root = tmp_path_factory.mktemp("twin") / "s"
+    acquire_twin(coarse_plan, "spectralon", root, seed=SEED, params=PARAMS, progress=False)
+    return root
+
+
+def _compare(ref_root, root):
+    _, ref = _journal(ref_root)
+    info, got = _journal(root)
+    assert info["device"]["rig"] == "real"
+    assert [(r.stop, r.light) for r in got] == [(r.stop, r.light) for r in ref]
+    for a, b in zip(got, ref, strict=True):
+        np.testing.assert_allclose(a.flange2base, b.flange2base, atol=1e-6)
+        np.testing.assert_allclose(a.joints, b.joints, atol=1e-9)
+        # The exposure search may settle a step apart; the signal rate must agree.
+        assert a.exposures_s[0] == pytest.approx(b.exposures_s[0], rel=0.5)
+        ia = read_image(Path(root) / a.images[0])
+        assert ia.shape == read_image(Path(ref_root) / b.images[0]).shape
+        assert ia.dtype == np.uint16
+        np.testing.assert_allclose(
+            np.array(a.roi_mean_dn[0]) / a.exposures_s[0],
+            np.array(b.roi_mean_dn[0]) / b.exposures_s[0],
+            rtol=ROI_MEAN_RTOL,
+            atol=2.0 / a.exposures_s[0],
+        )
+
+
+def test_online_scan_through_the_drivers_matches_the_twin(cfg, coarse_plan, reference, tmp_path):
+    channels = [12, *range(1, 12), 0]  # two bulbs swapped on the relay board
+    twin, ctl, board, devices = _cell(cfg, coarse_plan, "spectralon", channels=channels)
+    s = acquire_real(coarse_plan, "spectralon", tmp_path / "s", devices=devices, progress=False)
+    assert s["acquired"] == s["captures"]
+    _compare(reference, tmp_path / "s")
+    assert len(ctl.programs) == len(kind_visits(coarse_plan, "spectralon"))
+    assert board.mask == 0 and twin.lights.state() is None  # all off at the end
+    assert board.log[-1] == "relay readall"
+
+
+def test_offline_scan_follows_the_module_and_resumes(cfg, coarse_plan, reference, tmp_path):
+    root = tmp_path / "s"
+    # The camera drops every frame from the 40th on: the scan stops, the module waits.
+    faults = Faults(dropped_frame=set(range(40, 10_000)))
+    twin, ctl, board, devices = _cell(cfg, coarse_plan, "spectralon", offline=True, faults=faults)
+    with pytest.raises(AcquisitionError, match="capture"):
+        acquire_real(
+            coarse_plan,
+            "spectralon",
+            root,
+            offline=True,
+            devices=devices,
+            progress=False,
+            sleep=lambda s: None,
+        )
+    assert (root / "plan" / "scan_spectralon.mod").read_text().startswith("MODULE")
+    assert board.mask == 0  # all off after the failure
+    assert ctl.do == 1  # the module still waits at the stop where the scan stopped
+    _, done = _journal(root)
+    assert 0 < len(done) < len(reference_captures(reference))
+    # The operator restarts the module from its first visit; the captured ones are passed.
+    twin, ctl, board, devices = _cell(cfg, coarse_plan, "spectralon", offline=True)
+    s = acquire_real(
+        coarse_plan, "spectralon", root, offline=True, devices=devices, resume=True, progress=False
+    )
+    assert s["already_done"] == len(done) and s["acquired"] == s["captures"] - len(done)
+    assert devices[0].skipped > 0 and ctl.k == len(ctl.visits)  # released after the last stop
+    _compare(reference, root)
+
+
+def reference_captures(root):
+    return _journal(root)[1]
+
+
+def test_dry_run_lists_every_command_and_sends_none(cfg, coarse_plan, tmp_path):
+    out = tmp_path / "dry.txt"
+    r = dry_run(coarse_plan, "mirror", out)
+    text = out.read_text().splitlines()
+    assert r["moves"] == len(kind_visits(coarse_plan, "mirror"))
+    assert sum("MoveAbsJ" in line for line in text) == r["moves"]
+    assert text[-1].endswith("relay writeall 0000")
