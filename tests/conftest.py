@@ -1,7 +1,14 @@
 """Shared fixtures: the default rig, a coarse plan and the default plan."""
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
+
+# The device stand-ins (tests/rig/fake_devices.py, rws_replay.py, interface_checks.py) are
+# shared by the driver and the acquisition tests.
+sys.path.insert(0, str(Path(__file__).parent / "rig"))
 
 from robogonio.config import default_config
 from robogonio.plan import make_plan

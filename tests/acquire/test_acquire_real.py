@@ -1,15 +1,11 @@
 """Acquisition on the real cell's drivers, with the twin behind their protocol boundaries:
 ABB motion programs and RWS reads, a Numato-style relay board, a GenICam Bayer camera."""
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).parents[1] / "rig"))
-
-from fake_devices import (  # noqa: E402
+from fake_devices import (
     FakeHarvester,
     TwinAcquirer,
     TwinBoard,
@@ -17,7 +13,7 @@ from fake_devices import (  # noqa: E402
     TwinModuleController,
 )
 
-from robogonio.acquire import (  # noqa: E402
+from robogonio.acquire import (
     AcquisitionError,
     Session,
     acquire_real,
@@ -25,8 +21,8 @@ from robogonio.acquire import (  # noqa: E402
     dry_run,
     kind_visits,
 )
-from robogonio.acquire.session import read_image  # noqa: E402
-from robogonio.rig.sim.twin import Faults, TwinParams, make_twin  # noqa: E402
+from robogonio.acquire.session import read_image
+from robogonio.rig.sim.twin import Faults, TwinParams, make_twin
 
 pytest.importorskip("abb_motion_program_exec")
 
@@ -110,7 +106,7 @@ def test_offline_scan_follows_the_module_and_resumes(cfg, coarse_plan, reference
     root = tmp_path / "s"
     # The camera drops every frame from the 40th on: the scan stops, the module waits.
     faults = Faults(dropped_frame=set(range(40, 10_000)))
-    twin, ctl, board, devices = _cell(cfg, coarse_plan, "spectralon", offline=True, faults=faults)
+    _, ctl, board, devices = _cell(cfg, coarse_plan, "spectralon", offline=True, faults=faults)
     with pytest.raises(AcquisitionError, match="capture"):
         acquire_real(
             coarse_plan,
@@ -127,7 +123,7 @@ def test_offline_scan_follows_the_module_and_resumes(cfg, coarse_plan, reference
     _, done = _journal(root)
     assert 0 < len(done) < len(reference_captures(reference))
     # The operator restarts the module from its first visit; the captured ones are passed.
-    twin, ctl, board, devices = _cell(cfg, coarse_plan, "spectralon", offline=True)
+    _, ctl, board, devices = _cell(cfg, coarse_plan, "spectralon", offline=True)
     s = acquire_real(
         coarse_plan, "spectralon", root, offline=True, devices=devices, resume=True, progress=False
     )
