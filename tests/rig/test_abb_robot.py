@@ -133,3 +133,18 @@ def test_handshake_resumes_through_the_visits_captured_before(cfg, plan_q):
     with pytest.raises(HardwareFault, match="started past"):
         robot.move_to_joints(visits[1])
     assert ctl.k == 0  # nothing released
+
+
+def test_an_interrupted_wait_stops_the_robot(cfg, plan_q, monkeypatch):
+    import robogonio.rig.abb_robot as abb
+
+    pytest.importorskip("abb_motion_program_exec")
+    robot, ctl = _robot(cfg, plan_q, stuck=True)
+
+    def interrupt(_):  # Ctrl-C while the robot moves
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(abb.time, "sleep", interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        robot.move_to_joints(plan_q[1])
+    assert ctl.stopped

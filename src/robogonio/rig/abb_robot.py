@@ -201,13 +201,26 @@ class ABBRobot:
             lambda: self.client.execute_motion_program(program, wait=False),
         )
         t_end = time.monotonic() + self.timeout_s
-        while rws_call("reading the execution state", self.client.is_motion_program_running):
-            if time.monotonic() > t_end:
+        try:
+            while rws_call("reading the execution state", self.client.is_motion_program_running):
+                if time.monotonic() > t_end:
+                    raise DeviceTimeout(f"robot not in position after {self.timeout_s} s ({text})")
+                time.sleep(self.poll_s)
+        except BaseException:
+            # A timeout, a lost controller or Ctrl-C: the robot must not go on alone.
+            try:
                 rws_call("stopping the motion program", self.client.stop_motion_program)
-                raise DeviceTimeout(f"robot not in position after {self.timeout_s} s ({text})")
-            time.sleep(self.poll_s)
+            except HardwareFault as exc:
+                log.error("robot: could not stop the motion program: %s", exc)
+            raise
         self._verify(q)
         self._q = q
+
+    def close(self) -> None:
+        """End the RWS session (the controller keeps only a few)."""
+        close = getattr(self.rws, "close", None)
+        if close is not None and not self.dry_run:
+            close()
 
     def joints(self) -> np.ndarray:
         if self.dry_run:
@@ -371,3 +384,9 @@ class HandshakeRobot:
 
     def flange_pose(self) -> np.ndarray:
         return read_flange_pose(self.rws)
+
+    def close(self) -> None:
+        """End the RWS session; the module keeps waiting at a stop not released."""
+        close = getattr(self.rws, "close", None)
+        if close is not None:
+            close()
