@@ -226,3 +226,19 @@ def test_acquire_dry_run_on_the_real_cell(tmp_path, capsys):
     assert not (out / "session.json").exists()  # nothing acquired
     assert main([*args, "--dry-run"]) == 2  # the twin has no dry run
     assert "--rig real" in capsys.readouterr().err
+
+
+def test_filling_in_the_hardware_section_keeps_the_plan(tmp_path, capsys):
+    plan_dir = tmp_path / "plan"
+    assert main(["plan", "--out", str(plan_dir), "--step-deg", "30", "--no-plot"]) == 0
+    rig = plan_dir / "rig.toml"
+    text = rig.read_text()
+    assert 'camera_cti = ""' in text and 'lights_port = "/dev/ttyACM0"' in text
+    rig.write_text(
+        text.replace('camera_cti = ""', 'camera_cti = "/opt/spinnaker/lib/spinnaker.cti"').replace(
+            'lights_port = "/dev/ttyACM0"', 'lights_port = "/dev/ttyACM1"'
+        )
+    )
+    args = ["acquire", "--kind", "mirror", "--plan", str(plan_dir), "--rig", "real", "--dry-run"]
+    assert main([*args, "--out", str(tmp_path / "dry")]) == 0
+    assert "none sent" in capsys.readouterr().out

@@ -572,6 +572,14 @@ class RigConfig:
                 f"would be {far:.0f} mm from the shoulder, the arm reaches {r.reach_mm:.0f} mm"
             )
 
+    def measurement_dict(self) -> dict[str, dict[str, Any]]:
+        """``to_dict`` without the ``[hardware]`` section: what the measurement depends on.
+        How the devices are reached (address, port, producer path, timeouts) may change
+        between a plan and its scans, or within a resumed scan, without changing either."""
+        d = self.to_dict()
+        d.pop("hardware")
+        return d
+
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """Plain nested dict (lists, floats), the TOML structure."""
         out = {}

@@ -36,8 +36,10 @@ KINDS = ("material", "spectralon", "checkerboard", "artifact", "mirror")
 
 
 def rig_digest(cfg) -> str:
-    """SHA-256 of a rig configuration."""
-    return hashlib.sha256(json.dumps(cfg.to_dict(), sort_keys=True).encode()).hexdigest()
+    """SHA-256 of a rig configuration without its ``[hardware]`` section (the camera's
+    identity, bit depth and black level are in a real session's device description)."""
+    text = json.dumps(cfg.measurement_dict(), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def _run(
@@ -195,20 +197,16 @@ def acquire_real(
     cfg = plan.config
     visits = kind_visits(plan, kind)
     hw = cfg.hardware
-    device = {
+    device = {  # what a resumed scan must share (not how the devices are reached)
         "rig": "real",
         "mode": "offline" if offline else "online",
-        "robot_url": hw.robot_url,
-        "lights_port": hw.lights_port,
-        "camera_cti": hw.camera_cti,
         "camera_serial": hw.camera_serial,
+        "camera_bits": hw.camera_bits,
+        "camera_black_level_dn": hw.camera_black_level_dn,
+        "lights_channels": [int(c) for c in hw.lights_channels],
     }
     info = _info(plan, kind, device)
     module = rapid_module(plan, visits=visits, kind=kind) if offline else None
-    if devices is None:
-        from robogonio.rig.connect import connect_real
-
-        devices = connect_real(cfg, plan.ik.joints, offline=offline, visits=plan.ik.joints[visits])
     if resume and offline:
         first = _first_visit_to_capture(out, plan, kind)
         if first > 1:
@@ -223,6 +221,10 @@ def acquire_real(
         if module is not None:
             (session.root / "plan" / f"scan_{kind}.mod").write_text(module)
 
+    if devices is None:
+        from robogonio.rig.connect import connect_real
+
+        devices = connect_real(cfg, plan.ik.joints, offline=offline, visits=plan.ik.joints[visits])
     try:
         return _run(
             plan,

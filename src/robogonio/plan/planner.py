@@ -137,9 +137,10 @@ class Plan:
         }
 
     def digest(self) -> str:
-        """SHA-256 of the targets and the rig, so a session can tell its plan from another."""
+        """SHA-256 of the targets and the rig (without how its devices are reached), so a
+        session can tell its plan from another."""
         h = hashlib.sha256()
-        h.update(json.dumps(self.config.to_dict(), sort_keys=True).encode())
+        h.update(json.dumps(self.config.measurement_dict(), sort_keys=True).encode())
         h.update(np.round(self.ik.joints, 9).tobytes())
         h.update(np.round(self.stops.cam2sample, 9).tobytes())
         return h.hexdigest()
