@@ -242,3 +242,24 @@ def test_filling_in_the_hardware_section_keeps_the_plan(tmp_path, capsys):
     args = ["acquire", "--kind", "mirror", "--plan", str(plan_dir), "--rig", "real", "--dry-run"]
     assert main([*args, "--out", str(tmp_path / "dry")]) == 0
     assert "none sent" in capsys.readouterr().out
+
+
+def test_a_cell_that_cannot_be_reached_is_a_device_error(tmp_path, capsys, monkeypatch):
+    rig = tmp_path / "rig.toml"
+    assert main(["init", str(rig)]) == 0
+    rig.write_text(
+        rig.read_text()
+        .replace('camera_cti = ""', 'camera_cti = "/opt/vendor/producer.cti"')
+        .replace('lights_port = "/dev/ttyACM0"', f'lights_port = "{tmp_path / "no-such-port"}"')
+    )
+    args = ["acquire", "--config", str(rig), "--rig", "real", "--kind", "spectralon"]
+    args += ["--step-deg", "30", "--out", str(tmp_path / "s")]
+    monkeypatch.delenv("ROBOGONIO_RWS_USER", raising=False)
+    monkeypatch.delenv("ROBOGONIO_RWS_CREDENTIALS", raising=False)
+    assert main(args) == 2
+    assert "no RWS credentials" in capsys.readouterr().err
+    monkeypatch.setenv("ROBOGONIO_RWS_USER", "lab")
+    monkeypatch.setenv("ROBOGONIO_RWS_PASSWORD", "pw")
+    assert main(args) == 4
+    assert "check [hardware] lights_port" in capsys.readouterr().err
+    assert not (tmp_path / "s").exists()  # no session for a cell that is not there

@@ -19,6 +19,7 @@ from robogonio import __version__
 
 EXIT_BAD_INPUT = 2
 EXIT_SCAN_STOPPED = 3
+EXIT_DEVICE = 4
 
 
 def _progress(label: str):
@@ -811,12 +812,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    from robogonio.rig.protocols import HardwareFault
+
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
     except (ValueError, FileExistsError, FileNotFoundError, ImportError) as exc:
         print(f"robogonio {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except HardwareFault as exc:  # a device of the cell cannot be reached or misbehaves
+        print(f"robogonio {args.command}: device error: {exc}", file=sys.stderr)
+        return EXIT_DEVICE
 
 
 if __name__ == "__main__":  # pragma: no cover

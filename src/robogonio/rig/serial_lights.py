@@ -42,7 +42,12 @@ def open_serial(port: str, baudrate: int = 19200, timeout_s: float = 0.5):
     (``loop://``, ``socket://host:port``)."""
     import serial
 
-    return serial.serial_for_url(port, baudrate=baudrate, timeout=timeout_s)
+    try:
+        return serial.serial_for_url(port, baudrate=baudrate, timeout=timeout_s)
+    except (serial.SerialException, ValueError) as exc:
+        raise HardwareFault(
+            f"relay board: cannot open {port!r} ({exc}); check [hardware] lights_port"
+        ) from exc
 
 
 class SerialLights:
