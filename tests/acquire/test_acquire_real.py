@@ -31,14 +31,17 @@ SEED = 3
 #: ROI means of the real-driver path against the twin path: only the frame noise differs
 #: (the camera driver discards the first frame after an exposure change).
 ROI_MEAN_RTOL = 0.02
+#: Optical axis after the photometric refinement through the drivers (0.1 scale, one frame
+#: per image, two energy evaluations) against the twin's true camera mounting.
+AXIS_TOL_DEG, OFFSET_TOL_MM = 0.1, 0.5
 
 
-def _cell(cfg, plan, kind, offline=False, faults=None, first_visit=0, channels=None):
+def _cell(cfg, plan, kind, offline=False, faults=None, first_visit=0, channels=None, params=PARAMS):
     from robogonio.rig.abb_robot import ABBRobot, HandshakeRobot
     from robogonio.rig.genicam_camera import GenICamCamera
     from robogonio.rig.serial_lights import SerialLights
 
-    twin = make_twin(cfg, kind, "lambertian", SEED, PARAMS, faults)
+    twin = make_twin(cfg, kind, "lambertian", SEED, params, faults)
     visits = plan.ik.joints[kind_visits(plan, kind)]
     if offline:
         ctl = TwinModuleController(twin, visits, first=first_visit)
@@ -49,8 +52,8 @@ def _cell(cfg, plan, kind, offline=False, faults=None, first_visit=0, channels=N
         robot = ABBRobot(cfg, allowed=plan.ik.joints, client=ctl, rws=ctl, poll_s=0.0)
     camera = GenICamCamera(
         "twin.cti",
-        bits=PARAMS.bits,
-        black_level_dn=PARAMS.black_level_dn,
+        bits=params.bits,
+        black_level_dn=params.black_level_dn,
         harvester=FakeHarvester(TwinAcquirer(twin.camera)),
     )
     board = TwinBoard(twin.lights, channels)
@@ -143,3 +146,26 @@ def test_dry_run_lists_every_command_and_sends_none(cfg, coarse_plan, tmp_path):
     assert r["moves"] == len(kind_visits(coarse_plan, "mirror"))
     assert sum("MoveAbsJ" in line for line in text) == r["moves"]
     assert text[-1].endswith("relay writeall 0000")
+
+
+def test_calibration_through_the_drivers(cfg, tmp_path):
+    """Checkerboard captures, hand-eye and the photometric refinement, which drives the
+    robot to targets of its own (each one checked and then allowed to the driver)."""
+    from robogonio.calib.photometric import axis_error
+    from robogonio.calib.session import calibrate_checkerboard_session, refine_axis_session
+    from robogonio.plan import make_plan
+    from robogonio.plan.calibration import calibration_stops
+
+    params = TwinParams(scale=0.1)
+    plan = make_plan(cfg, stops=calibration_stops(cfg, 14, seed=0))
+    root = tmp_path / "board"
+    twin, _, _, devices = _cell(cfg, plan, "checkerboard", params=params)
+    acquire_real(plan, "checkerboard", root, devices=devices, progress=False)
+    calibrate_checkerboard_session(root)
+    twin, _, _, devices = _cell(cfg, plan, "checkerboard", params=params)
+    n_allowed = len(devices[0]._allowed)
+    r, out = refine_axis_session(root, frames=1, max_evaluations=2, devices=devices)
+    assert out["moves"] > 0 and len(devices[0]._allowed) >= n_allowed + out["moves"]
+    assert "truth" not in out  # a real session has none; the test knows the twin's
+    after = axis_error(r.cam2flange, twin.true_cam2flange)
+    assert after[0] < AXIS_TOL_DEG and after[1] < OFFSET_TOL_MM
