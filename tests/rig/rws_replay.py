@@ -20,6 +20,7 @@ import json
 import re
 import struct
 import threading
+import time
 from dataclasses import dataclass, field
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from urllib.parse import unquote
@@ -67,8 +68,9 @@ def _md5(text: str) -> str:
 
 
 class ReplayController:
-    def __init__(self, script, user="robogonio", password="s3cret"):
+    def __init__(self, script, user="robogonio", password="s3cret", latency_s=0.0):
         self.script = list(script)
+        self.latency_s = float(latency_s)  # the controller's answer time per request
         self.user, self.password = user, password
         self.k, self._served = 0, 0
         self.requests: list[Request] = []
@@ -79,6 +81,7 @@ class ReplayController:
 
         class Handler(BaseHTTPRequestHandler):
             protocol_version = "HTTP/1.1"
+            disable_nagle_algorithm = True  # headers and body go out as two writes
 
             def log_message(self, *args):  # quiet
                 pass
@@ -86,6 +89,8 @@ class ReplayController:
             def _serve(self):
                 n = int(self.headers.get("Content-Length") or 0)
                 body = self.rfile.read(n) if n else b""
+                if owner.latency_s:
+                    time.sleep(owner.latency_s)
                 status, payload, extra = owner._answer(self.command, self.path, body, self.headers)
                 data = b"" if payload is None else json.dumps(payload).encode()
                 self.send_response(status)

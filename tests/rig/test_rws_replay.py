@@ -50,6 +50,11 @@ def test_a_move_is_the_documented_exchange(cfg, plan_q):
         assert isinstance(robot, Robot)
         robot.move_to_joints(plan_q[3])
         ctl.check()
+        n = len(ctl.requests)
+        # Standing still after a verified move: the reads are the verified ones, no requests.
+        np.testing.assert_allclose(robot.joints(), plan_q[3], atol=1e-6)
+        np.testing.assert_allclose(robot.flange_pose(), kin.forward(plan_q[3]), atol=1e-4)
+        assert len(ctl.requests) == n
         (program,) = ctl.uploads()
     assert ctl.requests[1].path == "/ctrl/$RAMDISK"
     assert any(r.path == PROGRAM for r in ctl.requests)

@@ -166,6 +166,7 @@ class ABBRobot:
         self.max_tcp_mm_s = float(max_tcp_mm_s)
         self.sent: list[str] = []
         self._q = None
+        self._stopped = None  # (joints, flange2base) read at the last verification
         if not dry_run and (client is None or rws is None):
             from abb_motion_program_exec import MotionProgramExecClient
 
@@ -196,6 +197,7 @@ class ABBRobot:
             log.info("robot (dry run): %s", text)
             self._q = q
             return
+        self._stopped = None  # from here on the robot may move
         rws_call(
             "controller refused the motion program",
             lambda: self.client.execute_motion_program(program, wait=False),
@@ -223,13 +225,20 @@ class ABBRobot:
             close()
 
     def joints(self) -> np.ndarray:
+        """The reported joints: read, or after a verified move the values read then (the
+        program has ended at a fine point: the robot stands still until the next move)."""
         if self.dry_run:
             return np.zeros(6) if self._q is None else self._q.copy()
+        if self._stopped is not None:
+            return self._stopped[0].copy()
         return read_joints(self.rws)
 
     def flange_pose(self) -> np.ndarray:
+        """The reported ``flange2base`` (read, or the one read at the last verification)."""
         if self.dry_run:
             return self.kin.forward(self.joints())
+        if self._stopped is not None:
+            return self._stopped[1].copy()
         return read_flange_pose(self.rws)
 
     # internals ----------------------------------------------------------------------
@@ -272,19 +281,20 @@ class ABBRobot:
         return mp, text
 
     def _verify(self, q):
-        got = self.joints()
+        got, pose = read_joints(self.rws), read_flange_pose(self.rws)
         dq = float(np.degrees(np.max(np.abs(got - q))))
         if dq > self.joint_tol_deg:
             raise HardwareFault(
                 f"robot reports joints {dq:.4f} deg from the target (tolerance "
                 f"{self.joint_tol_deg} deg)"
             )
-        dp = float(np.linalg.norm(self.flange_pose()[:3, 3] - self.kin.forward(q)[:3, 3]))
+        dp = float(np.linalg.norm(pose[:3, 3] - self.kin.forward(q)[:3, 3]))
         if dp > self.pose_tol_mm:
             raise HardwareFault(
                 f"robot reports a flange position {dp:.3f} mm from the target's (tolerance "
                 f"{self.pose_tol_mm} mm): check the controller's tool and base frames"
             )
+        self._stopped = (got, pose)
 
 
 class HandshakeRobot:
