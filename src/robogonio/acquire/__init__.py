@@ -219,7 +219,13 @@ def acquire_real(
 
     def write_module(session):
         if module is not None:
-            (session.root / "plan" / f"scan_{kind}.mod").write_text(module)
+            path = session.root / "plan" / f"scan_{kind}.mod"
+            path.write_text(module)
+            print(
+                f"robogonio acquire: load {path} on the controller and start it; waiting for "
+                f"{hw.in_position_signal}",
+                file=sys.stderr,
+            )
 
     if devices is None:
         from robogonio.rig.connect import connect_real
