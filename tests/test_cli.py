@@ -263,3 +263,15 @@ def test_a_cell_that_cannot_be_reached_is_a_device_error(tmp_path, capsys, monke
     assert main(args) == 4
     assert "check [hardware] lights_port" in capsys.readouterr().err
     assert not (tmp_path / "s").exists()  # no session for a cell that is not there
+
+
+def test_cell_check_names_what_is_missing(tmp_path, capsys, monkeypatch):
+    rig = tmp_path / "rig.toml"
+    assert main(["init", str(rig)]) == 0
+    monkeypatch.setenv("ROBOGONIO_RWS_USER", "lab")
+    monkeypatch.setenv("ROBOGONIO_RWS_PASSWORD", "pw")
+    assert main(["cell", "--config", str(rig)]) == 2
+    assert "camera_cti is not set" in capsys.readouterr().err
+    rig.write_text(rig.read_text().replace("/dev/ttyACM0", str(tmp_path / "no-such-port")))
+    assert main(["cell", "--config", str(rig), "--no-camera"]) == 4
+    assert "lights_port" in capsys.readouterr().err

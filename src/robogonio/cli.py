@@ -230,6 +230,27 @@ def cmd_acquire(args) -> int:
     return 0
 
 
+def cmd_cell(args) -> int:
+    from robogonio.acquire import close_devices
+    from robogonio.config import load_config
+    from robogonio.rig.check import check_cell
+    from robogonio.rig.connect import connect_real
+
+    plan = load_plan_dir(args.plan) if args.plan is not None else None
+    cfg = plan.config if plan is not None else load_config(args.config)
+    devices = connect_real(cfg, camera=not args.no_camera)
+    try:
+        report = check_cell(cfg, *devices, plan=plan, exposure_s=args.exposure)
+    finally:
+        close_devices(devices)
+    if args.json:
+        print(json.dumps(report.to_dict(), indent=2))
+    else:
+        print("robogonio cell: " + ("ready" if report.ok else "not ready"))
+        print("\n".join("  " + line for line in report.lines()))
+    return 0 if report.ok else EXIT_DEVICE
+
+
 def cmd_reduce(args) -> int:
     from robogonio.io.samples import write_samples
     from robogonio.reduce import load_calibration, reduce_sessions
@@ -682,6 +703,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     q.add_argument("--json", action="store_true", help="print the summary as JSON")
     q.set_defaults(func=cmd_acquire)
+
+    q = sub.add_parser(
+        "cell",
+        help="check the real cell's devices before a scan (moves nothing)",
+        description="Reads the robot's position and controller state, checks the move to the "
+        "plan's first stop, takes a dark frame and checks that every bulb brightens the image.",
+    )
+    q.add_argument("--config", type=Path, default=None, help="rig.toml with its [hardware]")
+    q.add_argument("--plan", type=Path, default=None, help="plan folder: check its first move")
+    q.add_argument("--no-camera", action="store_true", help="robot and lights only")
+    q.add_argument("--exposure", type=float, default=0.02, help="exposure of the checks, s")
+    q.add_argument("--json", action="store_true", help="print the report as JSON")
+    q.set_defaults(func=cmd_cell)
 
     q = sub.add_parser(
         "calibrate",

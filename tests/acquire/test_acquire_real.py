@@ -169,3 +169,23 @@ def test_calibration_through_the_drivers(cfg, tmp_path):
     assert "truth" not in out  # a real session has none; the test knows the twin's
     after = axis_error(r.cam2flange, twin.true_cam2flange)
     assert after[0] < AXIS_TOL_DEG and after[1] < OFFSET_TOL_MM
+
+
+def test_cell_check_finds_a_dead_bulb_and_a_robot_to_jog(cfg, coarse_plan):
+    from robogonio.rig.check import check_cell
+
+    twin, _, _, devices = _cell(cfg, coarse_plan, "spectralon")
+    report = check_cell(cfg, *devices, plan=coarse_plan)
+    assert report.ok, report.lines()
+    assert len(report.values["bulb_signal_dn"]) == cfg.lights.count
+    assert min(report.values["bulb_signal_dn"]) > 0
+    assert abs(report.values["dark_median_dn"] - PARAMS.black_level_dn) < 5
+    assert twin.lights.state() is None
+    # Bulb 4 dead and the robot left at the zero pose (the move from there crosses the arch).
+    twin, ctl, _, devices = _cell(cfg, coarse_plan, "spectralon", faults=Faults(dead_bulbs={4}))
+    ctl.q_deg = np.zeros(6)
+    report = check_cell(cfg, *devices, plan=coarse_plan)
+    faults = [f["text"] for f in report.findings if f["level"] == "fault"]
+    assert not report.ok and len(faults) == 2
+    assert "bulbs [4] do not brighten" in faults[1] and "jog the robot" in faults[0]
+    assert not ctl.programs  # the check moves nothing

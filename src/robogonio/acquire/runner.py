@@ -32,6 +32,7 @@ __all__ = [
     "AcquisitionError",
     "RetryPolicy",
     "Runner",
+    "brighter_than_dark",
     "kind_schedule",
     "mirror_views",
     "roi_mask",
@@ -141,6 +142,21 @@ def roi_mask(
     mask = np.zeros((h, w), np.uint8)
     cv2.fillPoly(mask, [np.round(uv.reshape(-1, 2)).astype(np.int32)], 1)
     return mask.astype(bool)
+
+
+def brighter_than_dark(image, dark) -> bool:
+    """Whether a frame differs from the dark frame of its exposure by more than its noise.
+
+    Either the whole image is brighter (light on the stand and sample), or some pixels
+    stand far above the noise (a highlight, or a bulb at grazing that lights only an edge).
+    For a dark frame the 99.9th percentile of the difference is about 4.4 robust sigmas;
+    ten are asked for. Green channel of (h, w, 3) images.
+    """
+    diff = np.asarray(image, float)[..., 1] - np.asarray(dark, float)[..., 1]
+    sigma = 1.4826 * float(np.median(np.abs(diff - np.median(diff)))) + 1e-9
+    mean_lit = float(np.mean(diff)) > 8.0 * sigma / np.sqrt(diff.size) + 0.05
+    peak_lit = float(np.percentile(diff, 99.9)) > 10.0 * sigma
+    return mean_lit or peak_lit
 
 
 @dataclass
@@ -319,19 +335,7 @@ class Runner:
         return frames, exposures
 
     def _bulb_lit(self, frame, exposure_s: float, light: int) -> bool:
-        """Whether the frame differs from the dark frame by more than its noise.
-
-        Either the whole image is brighter (light on the stand and sample), or
-        some pixels stand far above the noise (a highlight caught at a short
-        exposure). For a dark frame the 99.9th percentile of the difference is
-        about 4.4 robust sigmas; ten are asked for.
-        """
-        dark = self._dark(exposure_s, light).astype(float)
-        diff = frame.image.astype(float)[..., 1] - dark[..., 1]
-        sigma = 1.4826 * float(np.median(np.abs(diff - np.median(diff)))) + 1e-9
-        mean_lit = float(np.mean(diff)) > 8.0 * sigma / np.sqrt(diff.size) + 0.05
-        peak_lit = float(np.percentile(diff, 99.9)) > 10.0 * sigma
-        return mean_lit or peak_lit
+        return brighter_than_dark(frame.image, self._dark(exposure_s, light))
 
     def _preview(self, c: int, frames) -> None:
         import cv2
