@@ -139,3 +139,27 @@ def test_handshake_over_http(cfg, plan_q):
         ctl.check()
         sets = [r.body for r in ctl.requests if r.method == "POST"]
     assert sets == [b"lvalue=1", b"lvalue=0"]
+
+
+def test_cell_check_reads_the_controller_state_and_mode(cfg, plan_q, coarse_plan):
+    from rws_replay import ctrlstate, state
+
+    from robogonio.rig.check import check_cell
+
+    kin = Kinematics(cfg.robot)
+    q = plan_q[0]
+    script = [
+        *reads(np.degrees(q), kin.forward(q)),
+        Exchange("GET", "/rw/panel/ctrlstate", body=ctrlstate("motoroff")),
+        Exchange("GET", "/rw/panel/opmode", body=state({"_type": "pnl-opmode", "opmode": "MANR"})),
+    ]
+    with ReplayController(script, USER, PASSWORD) as ctl:
+        robot = _robot(cfg, ctl.url, plan_q)
+        report = check_cell(cfg, robot, None, None, plan=coarse_plan)
+        ctl.check()
+    text = report.lines()
+    assert not report.ok  # no program runs with the motors off
+    assert any("fault" in t and "controller state: motoroff" in t for t in text)
+    assert any("warning" in t and "operation mode: MANR" in t for t in text)
+    assert report.values["robot_joints_deg"] == pytest.approx(np.degrees(q).round(3).tolist())
+    assert not ctl.uploads()  # nothing moved

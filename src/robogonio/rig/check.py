@@ -50,7 +50,12 @@ def _robot(report, cfg, robot, plan):
     report.values["robot_flange_mm"] = T[:3, 3].round(2).tolist()
     report.add("ok", "robot", f"stands at {np.degrees(q).round(2).tolist()} deg")
     rws = getattr(robot, "rws", None)
-    for name, want in (("get_controller_state", "motoron"), ("get_operation_mode", "AUTO")):
+    # Motors off: no program runs, a fault. Manual mode: the online mode cannot start
+    # programs, but the offline module may run at reduced speed from the pendant: a warning.
+    for name, want, level_if_not in (
+        ("get_controller_state", "motoron", "fault"),
+        ("get_operation_mode", "AUTO", "warning"),
+    ):
         fn = getattr(rws, name, None)
         if fn is None:
             continue
@@ -60,7 +65,7 @@ def _robot(report, cfg, robot, plan):
             report.add("warning", "robot", f"{name.removeprefix('get_')}: not read ({exc})")
             continue
         report.values[name.removeprefix("get_")] = got
-        level = "ok" if got.lower() == want.lower() else "warning"
+        level = "ok" if got.lower() == want.lower() else level_if_not
         report.add(level, "robot", f"{name.removeprefix('get_').replace('_', ' ')}: {got}")
     if plan is not None:
         from robogonio.plan.kinematics import Kinematics
