@@ -845,10 +845,22 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _terminate(signum, frame):
+    """SIGTERM (a closed session, a batch system's kill) as an exit that runs the cleanup:
+    lights off, a moving robot stopped, the journal closed."""
+    raise SystemExit(128 + signum)
+
+
 def main(argv=None) -> int:
+    import signal
+    import threading
+
     from robogonio.rig.protocols import HardwareFault
 
     args = build_parser().parse_args(argv)
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         return args.func(args)
     except (ValueError, FileExistsError, FileNotFoundError, ImportError) as exc:
@@ -857,6 +869,9 @@ def main(argv=None) -> int:
     except HardwareFault as exc:  # a device of the cell cannot be reached or misbehaves
         print(f"robogonio {args.command}: device error: {exc}", file=sys.stderr)
         return EXIT_DEVICE
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

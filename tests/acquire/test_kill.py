@@ -93,3 +93,25 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
     assert not list(out.rglob("*.tmp"))
     on_disk = {str(p.relative_to(out)) for p in (out / "images").iterdir()}
     assert on_disk == journaled_images
+
+
+def test_sigterm_stops_cleanly_and_resumes(tmp_path):
+    """SIGTERM (a closed terminal, a batch system) runs the cleanup: the scan stops with exit
+    143, says so in the session's events, and a resume completes it."""
+    out = tmp_path / "term"
+    cmd = [sys.executable, "-m", "robogonio", "acquire", "--out", str(out), *ARGS]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    while proc.poll() is None and time.monotonic() < deadline and journaled(out) < 10:
+        time.sleep(0.005)
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(timeout=60)
+    proc.stderr.close()
+    assert proc.returncode == 128 + signal.SIGTERM
+    with Session.open(out) as s:
+        events = [m for _, level, m in s.events() if level == "warning"]
+    assert any(m.startswith("interrupted (SystemExit)") for m in events), events
+    done = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    with Session.open(out) as s:
+        assert s.verified_captures() == set(range(s.info["captures"]))

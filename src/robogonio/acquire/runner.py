@@ -371,6 +371,12 @@ class Runner:
                 if c % every == 0:
                     self._preview(c, frames)
                 bar.update(1)
+        except (KeyboardInterrupt, SystemExit) as exc:
+            n = len(self.session.verified_captures())
+            self.session.log(
+                "warning", f"interrupted ({type(exc).__name__}): {n} of {total} captures done"
+            )
+            raise
         finally:
             bar.close()
             self.lights.all_off()
