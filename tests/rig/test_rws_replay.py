@@ -126,7 +126,7 @@ def test_handshake_over_http(cfg, plan_q):
     script = [
         Exchange("GET", base + "doInPosition", body=signal("doInPosition", 0), times=2),
         Exchange("GET", base + "doInPosition", body=signal("doInPosition", 1)),
-        reads(np.degrees(q), kin.forward(q))[0],
+        *reads(np.degrees(q), kin.forward(q)),  # read once on arrival, then held
         Exchange("POST", base + "diCaptureDone?action=set", status=204),
         Exchange("GET", base + "doInPosition", body=signal("doInPosition", 0)),
         Exchange("POST", base + "diCaptureDone?action=set", status=204),
@@ -135,6 +135,8 @@ def test_handshake_over_http(cfg, plan_q):
         rws = open_rws(ctl.url, request_timeout_s=2.0, credentials=(USER, PASSWORD))
         robot = HandshakeRobot(cfg, rws, poll_s=0.001, timeout_s=2.0)
         robot.move_to_joints(q)
+        for _ in range(3):  # the acquisition's reads at the stop cost no requests
+            robot.joints(), robot.flange_pose()
         robot.finish()
         ctl.check()
         sets = [r.body for r in ctl.requests if r.method == "POST"]

@@ -335,6 +335,7 @@ class HandshakeRobot:
         self.visits = None if visits is None else np.asarray(visits, float).reshape(-1, 6)
         self._next = 0  # the first visit the module can still stand at
         self._holding = False
+        self._stopped = None  # (joints, flange2base) read on arrival at the held stop
         self.skipped = 0
 
     def _visit(self, q, start: int):
@@ -353,7 +354,9 @@ class HandshakeRobot:
             self.finish()
             self._wait(self.in_position, 1, "not in position at the next stop")
             self._holding = True
-            here = self.joints()
+            here = read_joints(self.rws)
+            # The module waits for capture-done: the robot stands still until released.
+            self._stopped = (here, read_flange_pose(self.rws))
             at = self._visit(here, self._next)
             if np.degrees(np.max(np.abs(here - q))) <= self.joint_tol_deg:
                 self._next = self._next if at is None else at + 1
@@ -384,16 +387,19 @@ class HandshakeRobot:
     def finish(self) -> None:
         """Let the module go on from the stop it waits at."""
         if self._holding:
+            self._stopped = None
             self._set(self.capture_done, 1)
             self._wait(self.in_position, 0, "the module did not take the capture-done signal")
             self._set(self.capture_done, 0)
             self._holding = False
 
     def joints(self) -> np.ndarray:
-        return read_joints(self.rws)
+        """The reported joints (while the module waits at a stop: the values read on arrival)."""
+        return self._stopped[0].copy() if self._stopped else read_joints(self.rws)
 
     def flange_pose(self) -> np.ndarray:
-        return read_flange_pose(self.rws)
+        """The reported ``flange2base`` (at a stop: the one read on arrival)."""
+        return self._stopped[1].copy() if self._stopped else read_flange_pose(self.rws)
 
     def close(self) -> None:
         """End the RWS session; the module keeps waiting at a stop not released."""
