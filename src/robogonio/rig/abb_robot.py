@@ -10,13 +10,20 @@ Safety:
 - only joints the driver was given (the stops of a checked plan, or targets
   that ``robogonio.plan.motion.checked_joints`` checked, through ``allow``)
   may be commanded; anything else is refused before a byte is sent;
+- the joint move from where the robot stands to the target is checked against
+  the keep-out volumes before it is sent (``SafetyError``: jog first);
 - the joint speed is the configured fraction of the slowest axis speed, and
   the TCP speed is capped at ``max_tcp_mm_s``;
-- every move is waited for (``timeout_s``; on timeout the program is stopped
-  and ``DeviceTimeout`` raised), then the reported joints and flange pose are
+- every move is waited for (``timeout_s``); a timeout, a lost controller or
+  Ctrl-C stops the program. Then the reported joints and flange pose are
   checked against the target (``joint_tol_deg``, ``pose_tol_mm``): a mismatch
   is a ``HardwareFault``;
+- every HTTP request times out (``request_timeout_s``); no answer is a
+  ``DeviceTimeout``, an HTTP or controller error a ``HardwareFault``;
 - ``dry_run`` logs every command and sends none.
+
+After a verified move the robot stands at a fine point until the next
+program, so ``joints`` and ``flange_pose`` return the values read then.
 
 Credentials come from the environment (``ROBOGONIO_RWS_USER``,
 ``ROBOGONIO_RWS_PASSWORD``) or from a JSON file named by
