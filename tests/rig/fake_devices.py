@@ -162,6 +162,7 @@ class FakeAcquirer:
 
     def fetch(self, timeout):
         self.fetched += 1
+        self.timeouts = [*getattr(self, "timeouts", []), timeout]
         if self.fail == "timeout":
             raise TimeoutError("no buffer")
         data = self.frames.pop(0)

@@ -102,3 +102,17 @@ def test_connect_real_in_dry_run_with_the_simulated_producer(cfg, coarse_plan):
         camera.close()
     with pytest.raises(ValueError, match="camera_cti"):
         connect_real(cfg, coarse_plan.ik.joints)
+
+
+def test_exposure_range_of_the_camera_and_long_exposures():
+    ia = FakeAcquirer([bayer_frame(v) for v in (1, 2, 3)])
+    nm = ia.remote_device.node_map
+    nm.ExposureTime.min, nm.ExposureTime.max = 20.0, 30e6  # us, as GenICam reports them
+    cam = GenICamCamera("x.cti", bits=14, harvester=FakeHarvester(ia), timeout_s=5.0)
+    with pytest.raises(ValueError, match="outside the camera's range"):
+        cam.set_exposure(1e-5)
+    with pytest.raises(ValueError, match="outside the camera's range"):
+        cam.set_exposure(40.0)
+    cam.set_exposure(12.0)  # a dark material: longer than the fetch timeout alone
+    cam.capture()
+    assert ia.timeouts == [17.0, 17.0]

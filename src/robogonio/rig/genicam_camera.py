@@ -76,7 +76,7 @@ class GenICamCamera:
     black_level_dn : float
         Black level of the output, DN (after the shift).
     timeout_s : float
-        Fetch timeout.
+        Fetch timeout beyond the exposure time.
     harvester : optional
         A ``harvesters.core.Harvester``-like object (tests); default a new one.
     """
@@ -158,6 +158,13 @@ class GenICamCamera:
     def set_exposure(self, exposure_s: float) -> None:
         if not 1e-6 <= exposure_s <= 60.0:
             raise ValueError(f"exposure must be in [1 us, 60 s], got {exposure_s}")
+        node = getattr(self.ia.remote_device.node_map, "ExposureTime", None)
+        lo, hi = getattr(node, "min", None), getattr(node, "max", None)
+        if lo is not None and hi is not None and not lo <= exposure_s * 1e6 <= hi:
+            raise ValueError(
+                f"exposure {exposure_s:g} s is outside the camera's range "
+                f"[{lo * 1e-6:g}, {hi * 1e-6:g}] s: narrow the exposure policy"
+            )
         if exposure_s != self.exposure_s:
             self._set("ExposureTime", float(exposure_s) * 1e6)
             self.exposure_s = float(exposure_s)
@@ -193,10 +200,11 @@ class GenICamCamera:
         nm = self.ia.remote_device.node_map
         if hasattr(nm, "TriggerSoftware"):
             nm.TriggerSoftware.execute()
+        wait = self.timeout_s + float(self.exposure_s or 0.0)  # a long exposure is no fault
         try:
-            buf_ctx = self.ia.fetch(timeout=self.timeout_s)
+            buf_ctx = self.ia.fetch(timeout=wait)
         except Exception as exc:  # harvesters raises its own timeout types
-            raise DeviceTimeout(f"camera: no frame within {self.timeout_s} s ({exc})") from exc
+            raise DeviceTimeout(f"camera: no frame within {wait:g} s ({exc})") from exc
         with buf_ctx as buf:
             c = buf.payload.components[0]
             h, w = int(c.height), int(c.width)
