@@ -65,3 +65,18 @@ def test_confdata_home_pose(default_plan):
 def test_unchecked_plan_is_refused(default_plan):
     with pytest.raises(ValueError, match="not checked"):
         rapid_module(dataclasses.replace(default_plan, checked=False))
+
+
+def test_module_of_a_calibration_kind_visits_its_stops_from_nfirstvisit(coarse_plan):
+    from robogonio.acquire import kind_visits
+
+    visits = kind_visits(coarse_plan, "mirror")
+    text = rapid_module(coarse_plan, visits=visits, kind="mirror")
+    assert f"{len(visits)} visits, order mirror" in text
+    body = text.split("CONST num nVisits")[1].split("];")[0]
+    listed = [int(v) for v in re.findall(r"\d+", body.split(":=")[1])]
+    assert listed == (visits + 1).tolist()  # RAPID arrays are 1-based
+    assert "PERS num nFirstVisit := 1;" in text
+    assert f"FOR i FROM nFirstVisit TO {len(visits)} DO" in text
+    with pytest.raises(ValueError, match="stops of the plan"):
+        rapid_module(coarse_plan, visits=[0, len(coarse_plan.stops)])
