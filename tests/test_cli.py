@@ -168,6 +168,22 @@ def test_calibrate_from_a_calibration_session(tmp_path, capsys):
         == 2
     )
     assert "checkerboard and artifact" in capsys.readouterr().err
+    # One calibration record for the reduction: the photometric result wins over hand-eye.
+    rec_path = tmp_path / "calib.json"
+    cal = ["calibrate", "combine", "--calibration", str(out / "calibration")]
+    assert main([*cal, "--out", str(rec_path)]) == 0
+    assert "bulbs stay at their nominal positions" in capsys.readouterr().out
+    rec = json.loads(rec_path.read_text())
+    assert rec["cam2flange"] == photo["cam2flange"]
+    assert rec["sources"]["cam2flange"].endswith("photometric.json") and "K" in rec
+    from robogonio.config import default_config
+    from robogonio.reduce import geometry_from
+
+    intr = json.loads((out / "calibration" / "intrinsics.json").read_text())
+    geo = geometry_from(default_config(), (intr["image_height"], intr["image_width"]), rec)
+    np.testing.assert_allclose(geo.cam2flange, photo["cam2flange"])
+    assert main([*cal, "--out", str(rec_path), "--bulbs", str(tmp_path / "none.json")]) == 2
+    assert main(["calibrate", "combine", "--out", str(rec_path)]) == 2
 
 
 def test_calibrate_handeye_from_a_poses_file(tmp_path, capsys, cfg, rng):

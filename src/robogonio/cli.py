@@ -385,8 +385,37 @@ def cmd_calibrate(args) -> int:
         "refine": _calibrate_refine,
         "poses": _calibrate_poses,
         "lights": _calibrate_lights,
+        "combine": _calibrate_combine,
     }[args.step]
     return step(args)
+
+
+def _calibrate_combine(args) -> int:
+    from robogonio.calib.session import combined_calibration
+
+    if args.calibration is None or args.out is None:
+        raise ValueError(
+            "calibrate combine needs --calibration (the checkerboard session's calibration "
+            "folder) and --out (the JSON for robogonio reduce --calibration)"
+        )
+    if not (args.calibration / "intrinsics.json").exists():
+        raise ValueError(f"{args.calibration} holds no intrinsics.json")
+    for given in (args.poses, args.bulbs):
+        if given is not None and not given.is_file():
+            raise ValueError(f"{given} does not exist")
+    rec = combined_calibration(args.calibration, poses=args.poses, bulbs=args.bulbs)
+    if "cam2flange" not in rec:
+        raise ValueError(f"{args.calibration} holds neither photometric.json nor handeye.json")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(rec, indent=1) + "\n")
+    print(f"robogonio calibrate combine: {args.out} from")
+    for key, src in rec["sources"].items():
+        print(f"  {key:<16} {src}")
+    if args.poses is None:
+        print("  (no poses.json: the camera poses come from the robot and the tool transform)")
+    if args.bulbs is None:
+        print("  (no bulbs.json: the bulbs stay at their nominal positions)")
+    return 0
 
 
 def _calibrate_board(args) -> int:
@@ -724,10 +753,13 @@ def build_parser() -> argparse.ArgumentParser:
             "intrinsics|handeye: from a checkerboard session (or --poses-json for hand-eye); "
             "refine: photometric optical axis on the rig of a checkerboard session; poses: "
             "camera poses from an artifact session; lights: bulbs from a mirror session. "
-            "Each writes JSON into the session's calibration folder."
+            "Each writes JSON into the session's calibration folder. combine: one JSON of "
+            "them all for robogonio reduce --calibration."
         ),
     )
-    q.add_argument("step", choices=("intrinsics", "handeye", "refine", "poses", "lights"))
+    q.add_argument(
+        "step", choices=("intrinsics", "handeye", "refine", "poses", "lights", "combine")
+    )
     q.add_argument("session", type=Path, nargs="?", help="the session to calibrate from")
     q.add_argument(
         "--method",
@@ -740,7 +772,9 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         help='handeye: {"flange2base": [4x4, ...], "target2cam": [4x4, ...]} in mm',
     )
-    q.add_argument("--out", type=Path, help="handeye --poses-json: result file")
+    q.add_argument(
+        "--out", type=Path, help="handeye --poses-json: result file; combine: the reduce JSON"
+    )
     q.add_argument(
         "--distances",
         type=float,
@@ -776,7 +810,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="poses/lights: folder with intrinsics.json and handeye.json "
         "(default: the session's calibration folder)",
     )
-    q.add_argument("--poses", type=Path, help="lights: poses.json of an artifact session")
+    q.add_argument("--poses", type=Path, help="lights, combine: poses.json of an artifact session")
+    q.add_argument("--bulbs", type=Path, help="combine: bulbs.json of a mirror session")
     q.add_argument(
         "--mirror-z", type=float, default=0.0, help="lights: mirror surface above the sample, mm"
     )
