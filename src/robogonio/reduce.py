@@ -75,7 +75,8 @@ def geometry_from(cfg, image_shape, calibration: dict | None = None) -> Geometry
             "bulbs_sample_mm",
             "stop_cam2sample",
         }
-        extra = set(calibration) - known - {"method", "residuals", "notes", "sources"}
+        bookkeeping = {"method", "residuals", "notes", "sources", "stop_cam2sample_plan_digest"}
+        extra = set(calibration) - known - bookkeeping
         if extra:
             raise ValueError(
                 f"calibration: unknown key(s) {sorted(extra)}; allowed {sorted(known)}"
@@ -145,6 +146,12 @@ def reduce_sessions(
             )
         if mi.get("plan_digest") != ri.get("plan_digest"):
             raise ValueError("the two sessions were acquired with different plans")
+        poses_plan = (calibration or {}).get("stop_cam2sample_plan_digest")
+        if poses_plan not in (None, mi.get("plan_digest")):
+            raise ValueError(
+                "the calibration's camera poses are by stop of another plan: take the artifact "
+                "session with the material's plan (acquire --plan)"
+            )
         cfg = load_config(material / "plan" / "rig.toml")
         pairs, missing = _pairs(mat, ref)
         if not pairs:

@@ -128,3 +128,11 @@ def test_reduce_refuses_swapped_sessions(twin_sessions):
 
     with pytest.raises(ValueError, match="material session and a spectralon"):
         reduce_sessions(twin_sessions[1], twin_sessions[0])
+
+
+def test_reduce_refuses_camera_poses_of_another_plan(twin_sessions):
+    from robogonio.reduce import reduce_sessions
+
+    calibration = {"stop_cam2sample": {}, "stop_cam2sample_plan_digest": "0" * 64}
+    with pytest.raises(ValueError, match="camera poses are by stop of another plan"):
+        reduce_sessions(*twin_sessions, calibration=calibration)

@@ -289,6 +289,12 @@ def pose_errors_against_truth(root, fits) -> dict:
     return {"angle_deg": np.array(ang), "position_mm": np.array(pos)}
 
 
+def poses_plan_digest(path) -> str | None:
+    """The plan digest of the artifact session a poses.json lies in (None if unknown)."""
+    info = Path(path).parent.parent / "session.json"
+    return json.loads(info.read_text()).get("plan_digest") if info.exists() else None
+
+
 def _stop_poses(path) -> dict:
     """``stop -> cam2sample`` from a poses.json of the artifact calibration (good poses)."""
     d = json.loads(Path(path).read_text())
@@ -325,13 +331,7 @@ def calibrate_mirror_session(root, calibration=None, poses=None, mirror_z_mm: fl
     by_stop = {}
     if poses is not None:
         poses = Path(poses)
-        art_root = poses.parent.parent
-        info = (
-            json.loads((art_root / "session.json").read_text())
-            if (art_root / "session.json").exists()
-            else {}
-        )
-        if info.get("plan_digest") not in (None, digest):
+        if poses_plan_digest(poses) not in (None, digest):
             raise ValueError(f"{poses} belongs to a session of another plan")
         by_stop = _stop_poses(poses)
         sources["poses"] = str(poses)
@@ -497,6 +497,7 @@ def combined_calibration(folder, poses=None, bulbs=None) -> dict:
         if d.get("K") is not None and d.get("refined_intrinsics"):
             out["K"] = d["K"]
         out["stop_cam2sample"] = {str(k): v.tolist() for k, v in _stop_poses(poses).items()}
+        out["stop_cam2sample_plan_digest"] = poses_plan_digest(poses)
         out["sources"]["stop_cam2sample"] = str(poses)
     if bulbs is not None:
         out["bulbs_sample_mm"] = json.loads(Path(bulbs).read_text())["bulbs_sample_mm"]
