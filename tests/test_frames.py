@@ -141,3 +141,18 @@ def test_translation_and_rotation_angle():
     np.testing.assert_allclose(transform_points(T, [0, 0, 0]), [1, 2, 3])
     Ra = transform_from_rotation(Rotation.from_euler("z", 0.3))
     assert rotation_angle_between(np.eye(4), Ra) == pytest.approx(0.3)
+
+
+def test_rotation_angle_between_keeps_tiny_angles():
+    # Independent construction: Rodrigues' formula about an oblique axis.
+    axis = np.array([1.0, -2.0, 0.5]) / np.linalg.norm([1.0, -2.0, 0.5])
+    Kx = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    for ang in (1e-8, 1e-5, 0.7, 3.0):
+        R = np.eye(3) + np.sin(ang) * Kx + (1 - np.cos(ang)) * Kx @ Kx
+        T = np.eye(4)
+        T[:3, :3] = R
+        base = transform_from_rotation(Rotation.from_euler("xyz", [0.3, -0.2, 1.1]))
+        got = rotation_angle_between(base, base @ T)
+        assert got == pytest.approx(ang, rel=1e-6)
+    batch = rotation_angle_between(np.broadcast_to(np.eye(4), (2, 3, 4, 4)), np.eye(4))
+    assert batch.shape == (2, 3) and np.all(batch == 0)

@@ -271,8 +271,13 @@ def look_at(eye, target, down) -> np.ndarray:
 
 
 def rotation_angle_between(A2B, C2B) -> np.ndarray:
-    """Angle (radians) of the relative rotation between two batches of transforms."""
+    """Angle (radians) of the relative rotation between two batches of transforms.
+
+    Taken from the rotation vector of ``R_A^T R_C``, which keeps its precision for small
+    angles (an arccos of the trace reads 1e-8 rad as 0).
+    """
     Ra = np.asarray(A2B, float)[..., :3, :3]
     Rc = np.asarray(C2B, float)[..., :3, :3]
-    tr = np.trace(np.swapaxes(Ra, -1, -2) @ Rc, axis1=-2, axis2=-1)
-    return np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
+    rel = np.swapaxes(Ra, -1, -2) @ Rc
+    ang = Rotation.from_matrix(rel.reshape(-1, 3, 3)).magnitude()
+    return ang.reshape(rel.shape[:-2]) if rel.ndim > 2 else ang[0]

@@ -132,3 +132,57 @@ def test_wrong_session_kind(cfg, tmp_path):
     s.close()
     with pytest.raises(ValueError, match="not an artifact"):
         calibrate_artifact_session(tmp_path / "x", np.zeros((5, 2)))
+
+
+def _outline_with_outliers(art2cam, art, K, frac, rng, n=72):
+    """Exact outline points of every sphere (projected tangent circles), a fraction ``frac``
+    of them moved radially by 0.5 to 6 px (edges of something else), all with 0.15 px noise."""
+    cam2art = invert_transform(art2cam)
+    rv = Rotation.from_matrix(art2cam[:3, :3]).as_rotvec()
+    pts, idx = [], []
+    for j in range(len(art.radii)):
+        x = _tangent_points(cam2art[:3, 3], art.centres[j], art.radii[j], n)
+        uv, _ = cv2.projectPoints(x, rv, art2cam[:3, 3], K, np.zeros(5))
+        uv = uv.reshape(-1, 2)
+        bad = rng.random(n) < frac
+        out = (uv - uv.mean(axis=0)) / np.linalg.norm(uv - uv.mean(axis=0), axis=1)[:, None]
+        uv += rng.normal(0, 0.15, uv.shape)
+        uv[bad] += (
+            out[bad]
+            * rng.choice([-1.0, 1.0], bad.sum())[:, None]
+            * rng.uniform(0.5, 6, (bad.sum(), 1))
+        )
+        pts.append(uv)
+        idx.append(np.full(n, j))
+    return np.concatenate(pts), np.concatenate(idx)
+
+
+@pytest.mark.parametrize("frac", [0.2, 0.3])
+def test_fit_pose_survives_outlier_outline_points(monkeypatch, frac):
+    """Trimming that does not converge ends on a fit of the points it kept (no crash)."""
+    import robogonio.calib.artifact as artifact_mod
+
+    art = Artifact.default()
+    K = np.array([[850.0, 0, 211], [0, 850.0, 169], [0, 0, 1]])
+    true = invert_transform(look_at([60.0, -150, 300], [0.0, 0, 0], [0, 0, -1.0]))
+    errs = []
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        outline = _outline_with_outliers(true, art, K, frac, rng)
+        monkeypatch.setattr(artifact_mod, "outline_points", lambda *a, o=outline, **k: o)
+        start = true @ np.block(
+            [
+                [
+                    Rotation.from_rotvec(rng.normal(0, 0.01, 3)).as_matrix(),
+                    rng.normal(0, 1, (3, 1)),
+                ],
+                [np.zeros((1, 3)), np.ones((1, 1))],
+            ]
+        )
+        fit = fit_pose(np.zeros((338, 422)), start, art, K, iterations=2)
+        assert fit.ok, fit.reason
+        assert fit.rejected_points > 0 and fit.points == len(fit.outline[0])
+        errs.append(
+            np.degrees(Rotation.from_matrix(fit.artifact2cam[:3, :3] @ true[:3, :3].T).magnitude())
+        )
+    assert np.median(errs) < 0.05

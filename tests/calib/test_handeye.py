@@ -97,3 +97,47 @@ def test_reprojection_refinement_recovers_x_and_the_board(rng):
     assert np.linalg.norm(Xr[:3, 3] - X[:3, 3]) < 1e-4
     assert np.linalg.norm(Wr[:3, 3] - W[:3, 3]) < 1e-4
     assert rms.max() < 1e-6
+
+
+def test_kronecker_rows_are_numpys_kron(rng):
+    from robogonio.calib.handeye import _kronecker_rows
+
+    RA = Rotation.random(4, random_state=1).as_matrix()
+    RB = Rotation.random(4, random_state=2).as_matrix()
+    M = _kronecker_rows(RA, RB)
+    eye = np.eye(3)
+    for m in range(4):
+        np.testing.assert_allclose(M[m], np.kron(RA[m], eye) - np.kron(eye, RB[m].T), atol=1e-15)
+    X = Rotation.random(random_state=3).as_matrix()
+    np.testing.assert_allclose(M[0] @ X.ravel(), (RA[0] @ X - X @ RB[0]).ravel(), atol=1e-14)
+
+
+def test_liang_mao_in_blocks_equals_the_stacked_system(rng, monkeypatch):
+    """Summed normal equations over blocks of pairs give the stacked SVD's answer."""
+    import robogonio.calib.handeye as he
+
+    F, T, _ = scene(rng, n=30, noise_deg=0.05, noise_mm=0.2)
+    # Independent construction: the full stacked Kronecker system and its SVD.
+    A, B = he.motion_pairs(F, T)
+    eye = np.eye(3)
+    RA, RB = A[:, :3, :3], B[:, :3, :3]
+    M = np.concatenate([np.kron(a, eye) - np.kron(eye, b.T) for a, b in zip(RA, RB, strict=True)])
+    v = np.linalg.svd(M, full_matrices=False)[2][-1].reshape(3, 3)
+    v /= np.cbrt(np.linalg.det(v))
+    U, _, W = np.linalg.svd(v)
+    R0 = U @ W
+
+    def cost(R):
+        return np.sum((A[:, :3, :3] @ R - R @ B[:, :3, :3]) ** 2)
+
+    monkeypatch.setattr(he, "PAIR_CHUNK", 37)  # many uneven blocks
+    X = he.hand_eye(F, T).cam2flange
+    # The refined rotation is no worse than the stacked null vector on the stacked cost...
+    assert cost(X[:3, :3]) <= cost(R0) + 1e-12
+    assert np.degrees(rotation_angle_between(X, transform_from_rotation(R0, np.zeros(3)))) < 0.05
+    # ...and the translation is the stacked least-squares solution for that rotation.
+    C = np.concatenate(eye - A[:, :3, :3])
+    d = np.concatenate(A[:, :3, 3] - B[:, :3, 3] @ X[:3, :3].T)
+    np.testing.assert_allclose(X[:3, 3], np.linalg.lstsq(C, d, rcond=None)[0], atol=1e-8)
+    monkeypatch.setattr(he, "PAIR_CHUNK", 10**6)
+    np.testing.assert_allclose(he.hand_eye(F, T).cam2flange, X, atol=1e-9)

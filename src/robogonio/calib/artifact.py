@@ -226,6 +226,10 @@ def initial_pose(centres_px, artifact: Artifact, K) -> np.ndarray:
     return T
 
 
+#: Fits of one outline measurement: the first on all points, then after each trimming.
+_TRIM_PASSES = 4
+
+
 def fit_pose(
     image,
     artifact2cam0,
@@ -251,8 +255,12 @@ def fit_pose(
     rejected = 0
     for _ in range(max(1, iterations)):
         uv, idx = outline_points(image, T, artifact, K)
+        rays_all = np.column_stack([uv, np.ones(len(uv))]) @ Kinv.T
+        rays_all /= np.linalg.norm(rays_all, axis=1, keepdims=True)
         keep = np.ones(len(uv), bool)
-        for _trim in range(3):
+        # Fit, trim outline points far off the fit (an edge of something else), refit: the
+        # last fit is always on the last set of points kept, converged or not.
+        for trim in range(_TRIM_PASSES):
             n_sph = len(np.unique(idx[keep]))
             if n_sph < min_spheres:
                 return PoseFit(
@@ -262,20 +270,16 @@ def fit_pose(
                     spheres=n_sph,
                     reason=f"outlines of {n_sph} sphere(s) found, {min_spheres} needed",
                 )
-            rays = np.column_stack([uv[keep], np.ones(int(keep.sum()))]) @ Kinv.T
-            rays /= np.linalg.norm(rays, axis=1, keepdims=True)
 
-            def res(x, rays=rays, idx=idx[keep]):
+            def res(x, rays=rays_all[keep], idx=idx[keep]):
                 return silhouette_residuals(_pose(x[:6]), artifact, rays, idx, f) + x[6]
 
             sol = least_squares(
                 res, np.r_[_params(T), bias], loss="soft_l1", f_scale=0.3, x_scale="jac"
             )
             T, bias = _pose(sol.x[:6]), float(sol.x[6])
-            # Trim outline points far off the fit (an edge of something else), then refit.
-            r_all = np.zeros(len(uv))
-            rays_all = np.column_stack([uv, np.ones(len(uv))]) @ Kinv.T
-            rays_all /= np.linalg.norm(rays_all, axis=1, keepdims=True)
+            if trim == _TRIM_PASSES - 1:
+                break
             r_all = silhouette_residuals(T, artifact, rays_all, idx, f) + bias
             mad = 1.4826 * float(np.median(np.abs(r_all[keep] - np.median(r_all[keep]))))
             new = np.abs(r_all) <= max(4.0 * mad, 0.5)

@@ -32,7 +32,7 @@ from scipy.spatial.transform import Rotation
 
 from robogonio.frames import check_transform, invert_transform, transform_from_rotation
 
-__all__ = ["METHODS", "HandEye", "check_motions", "hand_eye", "motion_pairs"]
+__all__ = ["METHODS", "PAIR_CHUNK", "HandEye", "check_motions", "hand_eye", "motion_pairs"]
 
 METHODS = ("liang-mao", "tsai", "park", "horaud", "andreff", "daniilidis")
 
@@ -70,8 +70,16 @@ class HandEye:
         }
 
 
-def motion_pairs(flange2base, target2cam):
-    """Relative motions ``A`` and ``B`` (m, 4, 4) of all pairs i < j."""
+#: Pairs of poses handled at once: the solver's memory is bounded by this, not by the pairs.
+PAIR_CHUNK = 16384
+
+
+def motion_pairs(flange2base, target2cam, chunk: int | None = None):
+    """Relative motions ``A`` and ``B`` (m, 4, 4) of all pairs i < j.
+
+    With ``chunk``, an iterator of ``(A, B)`` blocks of at most ``chunk`` pairs instead, so
+    that the ``n (n - 1) / 2`` motions of many poses never stand in memory at once.
+    """
     F = check_transform(flange2base, "flange2base")
     T = check_transform(target2cam, "target2cam")
     if F.shape != T.shape or F.ndim != 3:
@@ -79,26 +87,43 @@ def motion_pairs(flange2base, target2cam):
             f"need as many flange poses as board poses, got {F.shape[0]} and {T.shape[0]}"
         )
     i, j = np.triu_indices(len(F), k=1)
-    A = invert_transform(F[j]) @ F[i]
-    B = T[j] @ invert_transform(T[i])
-    return A, B
+
+    def block(a, b):
+        ii, jj = i[a:b], j[a:b]
+        return invert_transform(F[jj]) @ F[ii], T[jj] @ invert_transform(T[ii])
+
+    if chunk is None:
+        return block(0, len(i))
+    return (block(a, a + chunk) for a in range(0, len(i), chunk))
 
 
 def check_motions(A) -> None:
-    """Refuse motions that cannot determine X: too few, too small, or about one axis."""
-    if len(A) < 3:
-        raise ValueError(f"hand-eye needs at least 3 poses (3 motions), got {len(A)} motions")
-    rv = Rotation.from_matrix(A[:, :3, :3]).as_rotvec()
-    ang = np.linalg.norm(rv, axis=1)
-    big = ang > MIN_ROTATION
-    if big.sum() < 2:
+    """Refuse motions that cannot determine X: too few, too small, or about one axis.
+
+    ``A``: motions (m, 4, 4), or an iterable of such blocks.
+    """
+    blocks = [A] if isinstance(A, np.ndarray) else A
+    count, big, largest = 0, 0, 0.0
+    scatter = np.zeros((3, 3))  # sum of the outer products of the large motions' axes
+    for blk in blocks:
+        rv = Rotation.from_matrix(blk[:, :3, :3]).as_rotvec()
+        ang = np.linalg.norm(rv, axis=1)
+        count += len(ang)
+        largest = max(largest, float(ang.max(initial=0.0)))
+        sel = ang > MIN_ROTATION
+        big += int(sel.sum())
+        axes = rv[sel] / ang[sel, None]
+        scatter += axes.T @ axes
+    if count < 3:
+        raise ValueError(f"hand-eye needs at least 3 poses (3 motions), got {count} motions")
+    if big < 2:
         raise ValueError(
             f"hand-eye: the rotations between poses are tiny (largest "
-            f"{np.degrees(ang.max()):.2f} deg); rotate the flange by more than "
+            f"{np.degrees(largest):.2f} deg); rotate the flange by more than "
             f"{np.degrees(MIN_ROTATION):.0f} deg between poses"
         )
-    axes = rv[big] / ang[big, None]
-    spread = np.linalg.svd(axes, compute_uv=False)
+    # Singular values of the stacked axes, from the eigenvalues of their scatter.
+    spread = np.sqrt(np.clip(np.linalg.eigvalsh(scatter)[::-1], 0, None))
     if spread[1] / spread[0] < MIN_AXIS_SPREAD:
         raise ValueError(
             "hand-eye: all rotations between poses are about nearly parallel axes "
@@ -106,27 +131,46 @@ def check_motions(A) -> None:
         )
 
 
-def _liang_mao(A, B):
-    RA, RB = A[:, :3, :3], B[:, :3, :3]
+def _kronecker_rows(RA, RB):
+    """``R_A (x) I - I (x) R_B^T`` (m, 9, 9): ``M vec(R_X) = vec(R_A R_X - R_X R_B)``,
+    row-major ``vec``."""
     eye = np.eye(3)
-    M = np.concatenate(
-        [np.kron(ra, eye) - np.kron(eye, rb.T) for ra, rb in zip(RA, RB, strict=True)]
-    )
-    _, _, Vt = np.linalg.svd(M)
-    Rx = Vt[-1].reshape(3, 3)
+    left = np.einsum("mac,bd->mabcd", RA, eye)  # (R_A (x) I)[3a+b, 3c+d] = R_A[a,c] d_bd
+    right = np.einsum("ac,mdb->mabcd", eye, RB)  # (I (x) R_B^T)[3a+b, 3c+d] = d_ac R_B[d,b]
+    return (left - right).reshape(-1, 9, 9)
+
+
+def _liang_mao(F, T):
+    """Liang and Mao on all pairs of poses, from sums over blocks of pairs.
+
+    The stacked Kronecker system enters only through its 9 x 9 normal matrix ``N``: its
+    null vector is the eigenvector of ``N``'s smallest eigenvalue, and the refinement's
+    cost ``sum |R_A R - R R_B|^2`` is ``vec(R)^T N vec(R)``. The translation's normal
+    equations are summed the same way, so memory does not grow with the number of pairs.
+    """
+    N = np.zeros((9, 9))
+    for A, B in motion_pairs(F, T, PAIR_CHUNK):
+        M = _kronecker_rows(A[:, :3, :3], B[:, :3, :3])
+        N += np.einsum("mki,mkj->ij", M, M)
+    w, V = np.linalg.eigh(N)
+    Rx = V[:, 0].reshape(3, 3)
     Rx = Rx / np.cbrt(np.linalg.det(Rx))  # scale (and sign) so that det = 1
     U, _, Wt = np.linalg.svd(Rx)
     Rx = U @ np.diag([1, 1, np.linalg.det(U @ Wt)]) @ Wt
+    root = np.sqrt(np.clip(w, 0, None))[:, None] * V.T  # root.T @ root == N
 
     def res(r):
-        R = Rotation.from_rotvec(r).as_matrix()
-        return (RA @ R - R @ RB).ravel()
+        return root @ Rotation.from_rotvec(r).as_matrix().ravel()
 
     r = least_squares(res, Rotation.from_matrix(Rx).as_rotvec(), method="lm").x
     Rx = Rotation.from_rotvec(r).as_matrix()
-    C = np.concatenate(eye - RA)
-    d = np.concatenate(A[:, :3, 3] - np.einsum("ij,mj->mi", Rx, B[:, :3, 3]))
-    t, *_ = np.linalg.lstsq(C, d, rcond=None)
+    CtC, Ctd = np.zeros((3, 3)), np.zeros(3)
+    for A, B in motion_pairs(F, T, PAIR_CHUNK):
+        C = np.eye(3) - A[:, :3, :3]
+        d = A[:, :3, 3] - B[:, :3, 3] @ Rx.T
+        CtC += np.einsum("mki,mkj->ij", C, C)
+        Ctd += np.einsum("mki,mk->i", C, d)
+    t = np.linalg.lstsq(CtC, Ctd, rcond=None)[0]
     return transform_from_rotation(Rx, t)
 
 
@@ -165,9 +209,8 @@ def hand_eye(flange2base, target2cam, method: str = "liang-mao") -> HandEye:
         raise ValueError(f"hand-eye method must be one of {METHODS}, got {method!r}")
     F = check_transform(flange2base, "flange2base")
     T = check_transform(target2cam, "target2cam")
-    A, B = motion_pairs(F, T)
-    check_motions(A)
-    X = _liang_mao(A, B) if method == "liang-mao" else _opencv(F, T, method)
+    check_motions(A for A, _ in motion_pairs(F, T, PAIR_CHUNK))
+    X = _liang_mao(F, T) if method == "liang-mao" else _opencv(F, T, method)
     board = F @ X @ T  # target2base implied by each pose
     mean_R = Rotation.from_matrix(board[:, :3, :3]).mean().as_matrix()
     rot = np.degrees(Rotation.from_matrix(board[:, :3, :3] @ mean_R.T).magnitude())
