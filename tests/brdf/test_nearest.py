@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from robogonio.brdf.coords import half_diff_from_in_out
 from robogonio.brdf.merl import index_from_angles, lookup
@@ -60,22 +61,107 @@ def test_fill_below_horizon_is_nan_and_above_is_filled(samples):
     assert np.isfinite(cube[0, 0]).all()
 
 
-def test_fill_uses_the_nearest_valid_sample(samples):
-    from scipy.spatial import cKDTree
+def _config(wi, wo):
+    """An isotropic configuration as ``(sin ti, cos ti, sin to sin dphi, sin to cos dphi,
+    cos to)``: the five coordinates of the canonical point, built from the spherical angles
+    of the pair (``dphi`` the azimuth difference folded into [0, pi])."""
+    ti, to = np.arccos(np.clip(wi[..., 2], -1, 1)), np.arccos(np.clip(wo[..., 2], -1, 1))
+    dphi = np.abs(
+        np.angle(
+            np.exp(1j * (np.arctan2(wo[..., 1], wo[..., 0]) - np.arctan2(wi[..., 1], wi[..., 0])))
+        )
+    )
+    return np.stack(
+        [np.sin(ti), np.cos(ti), np.sin(to) * np.sin(dphi), np.sin(to) * np.cos(dphi), np.cos(to)],
+        -1,
+    )
 
-    from robogonio.brdf.nearest import cell_directions
 
+def _cell_pair(i, j, k):
+    """Directions of a MERL bin centre from the definitions (``phi_h = 0``): the difference
+    vector rotated by theta_h about y, the camera its mirror image about the half vector."""
+    th = ((i + 0.5) / 90) ** 2 * np.pi / 2
+    td, pd = (j + 0.5) / 90 * np.pi / 2, (k + 0.5) / 180 * np.pi
+    d = np.array([np.sin(td) * np.cos(pd), np.sin(td) * np.sin(pd), np.cos(td)])
+    wi = Rotation.from_euler("y", th).apply(d)
+    h = np.array([np.sin(th), 0.0, np.cos(th)])
+    return wi, 2 * (wi @ h) * h - wi
+
+
+def test_fill_takes_the_nearest_of_each_sample_and_its_reciprocal(samples):
+    """Independent construction: brute force over every sample as taken and swapped."""
     cube = fill_nearest(samples)
-    flat, x6 = cell_directions()
-    wi_c, wo_c = canonical(samples.wi, samples.wo)
+    th, _, td, pd = half_diff_from_in_out(samples.wi, samples.wo)
+    i, j, k = index_from_angles(th, td, pd)
+    occupied = set(zip(i, j, np.minimum(k, 179 - k), strict=True))
     ok = samples.valid[:, 2]
-    tree = cKDTree(np.hstack([wi_c, wo_c])[ok])
-    pick = np.random.default_rng(1).choice(len(flat), 200, replace=False)
-    _, nn = tree.query(x6[pick].astype(float))
-    got = cube.reshape(-1, 3)[flat[pick], 2]
-    own = np.isin(got, samples.rgb[ok, 2])
-    assert own.all()
-    assert np.mean(got == samples.rgb[ok, 2][nn]) > 0.97  # the rest are own-cell overrides
+    pts = np.concatenate([_config(samples.wi, samples.wo), _config(samples.wo, samples.wi)])
+    vals = np.concatenate([samples.rgb[:, 2], samples.rgb[:, 2]])
+    keep = np.concatenate([ok, ok])
+    pts, vals = pts[keep], vals[keep]
+    rng = np.random.default_rng(1)
+    checked = 0
+    while checked < 200:
+        ci, cj, ck = rng.integers(0, 90, 3)  # a cell with phi_d < 90 deg ...
+        wi, wo = _cell_pair(ci, cj, ck)
+        if wi[2] <= 0 or wo[2] <= 0 or (ci, cj, ck) in occupied:
+            continue
+        d = np.sum((pts - _config(wi, wo)) ** 2, axis=1)
+        if np.partition(d, 1)[1] - d.min() < 1e-9:
+            continue  # a tie: either sample is right
+        want = vals[np.argmin(d)]
+        assert cube[ci, cj, ck, 2] == want
+        assert cube[ci, cj, 179 - ck, 2] == want  # ... and its mirrored partner
+        checked += 1
+
+
+def test_partner_cells_hold_one_value(samples):
+    """(theta_h, theta_d, phi_d) and (theta_h, theta_d, pi - phi_d) are one configuration."""
+    cube = fill_nearest(samples)
+    np.testing.assert_array_equal(cube, cube[:, :, ::-1])
+
+
+def test_own_cell_choice_does_not_depend_on_sample_order(samples):
+    perm = np.random.default_rng(3).permutation(len(samples))
+    shuffled = Samples.from_arrays(
+        samples.wi[perm], samples.wo[perm], samples.rgb[perm], valid=samples.valid[perm]
+    )
+    np.testing.assert_array_equal(fill_nearest(shuffled), fill_nearest(samples))
+
+
+#: Mean relative error of the 1-NN cube over the cells above the horizon, Blinn-Phong
+#: (kd = 0.2, ks = 0.3, n = 40) from 300 random camera directions under the arch's 13 bulbs
+#: (3,900 pairs). Measured 0.086; the search without the reciprocal pairs gave 0.115.
+NN_BLINN_PHONG_MEAN_REL = 0.10
+
+
+def _blinn_phong(wi, wo, n=40.0):
+    h = wi + wo
+    h /= np.linalg.norm(h, axis=-1, keepdims=True)
+    v = 0.2 / np.pi + 0.3 * (n + 2) / (2 * np.pi) * np.clip(h[..., 2], 0, None) ** n
+    return np.repeat(v[..., None], 3, -1)
+
+
+def test_reciprocity_lowers_the_fill_error_under_the_arch(cfg):
+    from robogonio.brdf.reduction import directions
+    from robogonio.plan.lights import light_positions
+
+    bulbs = light_positions(cfg.lights)  # sample frame
+    rng = np.random.default_rng(0)
+    cam = cartesian_from_spherical(
+        350, np.arccos(rng.uniform(0.05, 1, 300)), rng.uniform(-np.pi, np.pi, 300)
+    )
+    ci, li = np.meshgrid(np.arange(300), np.arange(len(bulbs)), indexing="ij")
+    wi, wo = directions(cam[ci.ravel()], bulbs[li.ravel()])
+    up = (wi[:, 2] > 0) & (wo[:, 2] > 0)
+    cube = fill_nearest(Samples.from_arrays(wi[up], wo[up], _blinn_phong(wi[up], wo[up])))
+    i, j, k = np.nonzero(np.isfinite(cube[..., 0]))
+    pick = np.random.default_rng(2).choice(len(i), 20000, replace=False)
+    pairs = [_cell_pair(*c) for c in zip(i[pick], j[pick], k[pick], strict=True)]
+    cwi, cwo = np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
+    truth = _blinn_phong(cwi, cwo)[:, 0]
+    err = np.mean(np.abs(cube[i[pick], j[pick], k[pick], 0] - truth) / truth)
+    assert err < NN_BLINN_PHONG_MEAN_REL
 
 
 def test_channel_without_samples_is_an_error(samples):

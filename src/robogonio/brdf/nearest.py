@@ -3,8 +3,17 @@
 Every cell above the horizon takes, per channel, the value of the valid
 measurement nearest to it in the 6-D Euclidean space of (light vector, camera
 vector), both in the instrument's canonical configuration (``canonical``).
-Cells that hold a measurement take that measurement (the nearest of those
-inside the cell to its centre), so the fill reproduces the data at their own
+
+Reciprocity and bilateral symmetry: a measurement at ``(wi, wo)`` is also one
+at ``(wo, wi)``, so each sample enters the search twice, as it was taken and
+with light and camera swapped (the paper's two reciprocal configurations of
+one image). A cell ``(theta_h, theta_d, phi_d)`` and its partner at
+``pi - phi_d`` (index ``179 - k``) are the same configuration mirrored and
+swapped, so they hold one value: the search is made for the cells with
+``phi_d < pi / 2`` and its answer written to both.
+
+Cells that hold a measurement take that measurement (of those inside the cell,
+the one nearest its centre), so the fill reproduces the data at their own
 cells. Cells below the horizon stay NaN.
 """
 
@@ -15,12 +24,43 @@ import functools
 import numpy as np
 from scipy.spatial import cKDTree
 
-from robogonio.brdf.coords import half_diff_from_in_out, in_out_from_half_diff
-from robogonio.brdf.merl import angles_from_index, index_from_angles
+from robogonio.brdf.coords import half_diff_from_in_out
+from robogonio.brdf.merl import index_from_angles
 from robogonio.brdf.samples import Samples, canonical
 from robogonio.io.merl import MERL_SHAPE
 
 __all__ = ["cell_directions", "fill_nearest"]
+
+#: The half of the phi_d bins searched; the other half are their mirror images.
+_HALF = MERL_SHAPE[2] // 2
+
+
+def _canonical_at(i, j, k):
+    """Canonical ``(wi, wo)`` (..., 6) of the centres of bins ``(i, j, k)`` with
+    ``phi_h = 0``, in closed form, and whether the centre is above the horizon (...)."""
+    n_h, n_d, n_p = MERL_SHAPE
+    th = ((np.asarray(i, np.float64) + 0.5) / n_h) ** 2 * (np.pi / 2)
+    td = (np.asarray(j, np.float64) + 0.5) / n_d * (np.pi / 2)
+    pd = (np.asarray(k, np.float64) + 0.5) / n_p * np.pi
+    sth, cth, std, ctd = np.sin(th), np.cos(th), np.sin(td), np.cos(td)
+    dx, dy = std * np.cos(pd), std * np.sin(pd)
+    # wi = R_y(theta_h) d; wo = 2 (wi . h) h - wi with h = (sin th, 0, cos th), wi . h = cos td.
+    wix, wiz = cth * dx + sth * ctd, cth * ctd - sth * dx
+    wiy = np.broadcast_to(dy, np.broadcast_shapes(wix.shape, dy.shape))
+    wox, woy, woz = 2 * ctd * sth - wix, -wiy, 2 * ctd * cth - wiz
+    # Rotate about z to put wi at azimuth 90 deg, mirror wo onto x >= 0 (``canonical``).
+    rho = np.hypot(wix, wiy)
+    safe = np.where(rho > 0, rho, 1.0)
+    wo_cx = np.where(rho > 0, np.abs(wix * woy - wiy * wox) / safe, np.abs(woy))
+    wo_cy = np.where(rho > 0, (wix * wox + wiy * woy) / safe, wox)
+    x6 = np.stack([np.zeros_like(rho), rho, wiz, wo_cx, wo_cy, woz], -1)
+    return x6, (wiz > 0) & (woz > 0)
+
+
+def _grid(n_phi_d: int):
+    """Bin indices (90, 90, n_phi_d) of the first ``n_phi_d`` phi_d bins, broadcastable."""
+    n_h, n_d, _ = MERL_SHAPE
+    return np.arange(n_h)[:, None, None], np.arange(n_d)[None, :, None], np.arange(n_phi_d)
 
 
 @functools.lru_cache(maxsize=1)
@@ -34,34 +74,45 @@ def cell_directions():
     x6 : ndarray, shape (m, 6), float32
         Canonical ``(wi, wo)`` of those cells.
     """
-    i, j, k = np.meshgrid(*(np.arange(n) for n in MERL_SHAPE), indexing="ij")
-    th, td, pd = angles_from_index(i.ravel(), j.ravel(), k.ravel())
-    wi, wo = in_out_from_half_diff(th, 0.0, td, pd)
-    above = (wi[:, 2] > 0) & (wo[:, 2] > 0)
-    wi_c, wo_c = canonical(wi[above], wo[above])
-    x6 = np.hstack([wi_c, wo_c]).astype(np.float32)
-    x6.setflags(write=False)
+    x6, above = _canonical_at(*_grid(MERL_SHAPE[2]))
     flat = np.flatnonzero(above)
-    flat.setflags(write=False)
+    x6 = x6.reshape(-1, 6)[flat].astype(np.float32)
+    for a in (flat, x6):
+        a.setflags(write=False)
     return flat, x6
 
 
-def _nearest(points, queries, workers):
-    """Index of the nearest point of every query (exact).
+@functools.lru_cache(maxsize=1)
+def _half_cells():
+    """The searched cells (``phi_d`` bins below 90): flat index, partner's flat index, and
+    the five varying canonical coordinates (``wi_x = 0``)."""
+    x6, above = _canonical_at(*_grid(_HALF))
+    i, j, k = np.nonzero(above)
+    flat = np.ravel_multi_index((i, j, k), MERL_SHAPE)
+    partner = np.ravel_multi_index((i, j, MERL_SHAPE[2] - 1 - k), MERL_SHAPE)
+    x5 = np.ascontiguousarray(x6[i, j, k, 1:])
+    return flat, partner, x5
 
-    A first pass bounded by a few times the points' own spacing prunes the tree
-    search; the few queries it leaves unanswered are asked again without bound.
-    """
-    tree = cKDTree(points)
-    if len(points) > 2:
-        d_self, _ = tree.query(points, k=2)
-        bound = 2.0 * float(np.percentile(d_self[:, 1], 90)) + 1e-9
-        d, nn = tree.query(queries, k=1, workers=workers, distance_upper_bound=bound)
-        miss = ~np.isfinite(d)
-        if miss.any():
-            _, nn[miss] = tree.query(queries[miss], k=1, workers=workers)
-        return nn
-    return tree.query(queries, k=1, workers=workers)[1]
+
+def _own_cells(wi, wo, s5):
+    """For the samples' own cells (and their partners): the cells, and per cell the sample
+    nearest its centre (ties to the lower sample index), from the canonical points ``s5``
+    of the samples (first ``n``) and their swapped pairs (next ``n``)."""
+    n = len(wi)
+    th, _, td, pd = half_diff_from_in_out(wi, wo)
+    i, j, k = index_from_angles(th, td, pd)
+    k = np.minimum(k, MERL_SHAPE[2] - 1 - k)  # the searched half holds the cell's centre
+    x6, above = _canonical_at(i, j, k)
+    c5 = x6[:, 1:]
+    d = np.minimum(np.sum((s5[:n] - c5) ** 2, 1), np.sum((s5[n:] - c5) ** 2, 1))
+    d[~above] = np.inf  # a cell whose centre is below the horizon stays empty
+    cell = np.ravel_multi_index((i, j, k), MERL_SHAPE)
+    order = np.lexsort((np.arange(n), d, cell))  # by cell, then distance, then index
+    first = np.ones(n, bool)
+    first[1:] = cell[order][1:] != cell[order][:-1]
+    win = order[first & np.isfinite(d[order])]
+    partner = np.ravel_multi_index((i[win], j[win], MERL_SHAPE[2] - 1 - k[win]), MERL_SHAPE)
+    return np.concatenate([cell[win], partner]), np.concatenate([win, win])
 
 
 def fill_nearest(samples: Samples, workers: int = -1) -> np.ndarray:
@@ -72,34 +123,28 @@ def fill_nearest(samples: Samples, workers: int = -1) -> np.ndarray:
     ValueError
         If a channel has no valid sample.
     """
-    flat, x6 = cell_directions()
+    flat, partner, x5 = _half_cells()
     wi_c, wo_c = canonical(samples.wi, samples.wo)
-    s6 = np.hstack([wi_c, wo_c])
-    th, _, td, pd = half_diff_from_in_out(samples.wi, samples.wo)
-    own = np.ravel_multi_index(index_from_angles(th, td, pd), MERL_SHAPE)
-    cube = np.full((int(np.prod(MERL_SHAPE)), 3), np.nan)
-    pos = np.full(len(cube), -1)
-    pos[flat] = np.arange(len(flat))
-    ok_all = samples.valid & np.isfinite(samples.rgb)
+    sw_i, sw_o = canonical(samples.wo, samples.wi)  # the reciprocal configuration
+    n = len(samples)
     # Canonical light vectors have x = 0: the distance lives in the other five coordinates.
-    dims = [1, 2, 3, 4, 5]
+    s5 = np.concatenate([np.hstack([wi_c, wo_c]), np.hstack([sw_i, sw_o])])[:, 1:]
+    cube = np.full((int(np.prod(MERL_SHAPE)), 3), np.nan)
+    ok_all = samples.valid & np.isfinite(samples.rgb)
     done = {}
     for c in range(3):
         ok = ok_all[:, c]
         if not ok.any():
             raise ValueError(f"channel {'RGB'[c]} has no valid sample to fill from")
         key = ok.tobytes()
-        if key not in done:  # channels with the same valid samples share one query
-            done[key] = _nearest(s6[ok][:, dims], x6[:, dims], workers)
-        nn = done[key]
-        cube[flat, c] = samples.rgb[ok, c][nn]
-        # Cells holding measurements keep their own (the one nearest the cell centre).
-        cells = own[ok]
-        p = pos[cells]
-        d = np.full(len(cells), np.inf)
-        has = p >= 0
-        d[has] = np.sum((s6[ok][has] - x6[p[has]]) ** 2, axis=1)
-        order = np.argsort(-d, kind="stable")  # the nearest is written last and wins
-        order = order[np.isfinite(d[order])]
-        cube[cells[order], c] = samples.rgb[ok, c][order]
+        if key not in done:  # channels with the same valid samples share one answer
+            idx = np.flatnonzero(ok)
+            tree = cKDTree(s5[np.r_[idx, idx + n]])
+            nn = tree.query(x5, workers=workers)[1] % len(idx)
+            own, win = _own_cells(samples.wi[idx], samples.wo[idx], s5[np.r_[idx, idx + n]])
+            done[key] = idx[nn], own, idx[win]
+        nn, own, win = done[key]
+        cube[flat, c] = samples.rgb[nn, c]
+        cube[partner, c] = cube[flat, c]
+        cube[own, c] = samples.rgb[win, c]
     return cube.reshape(*MERL_SHAPE, 3)
