@@ -4,7 +4,7 @@ Run:  .venv/bin/python benchmarks/bench_brdf.py [--no-build]
 
 - 1-NN fill of 3,900 samples (goal: under 0.5 s);
 - PCA prior build from the 100 MERL fits, in a fresh process with an empty cache:
-  wall time and peak memory (must stay under 8 GB);
+  wall time and peak memory (goals: under 60 s and 1.5 GB);
 - reconstruction once the prior is loaded (goal: under 0.2 s), for the default plan's
   3,284 samples and for 20 samples;
 - errors against the truth: a training material from dense samples, and materials
@@ -109,7 +109,7 @@ def main() -> None:
         print(
             f"prior build (100 MERL fits, fresh process): {res['prior']['build_s']} s, "
             f"{res['prior']['components']} components, peak memory "
-            f"{res['prior']['peak_memory_gb']} GB (limit 8 GB)"
+            f"{res['prior']['peak_memory_gb']} GB (goals 60 s, 1.5 GB)"
         )
     prior = load_or_build_prior()
     # Default plan's directions.

@@ -298,7 +298,7 @@ def _prior(args):
     return load_or_build_prior(
         merl_dir=path,
         cache=getattr(args, "cache", None),
-        progress=_progress("prior: training materials"),
+        progress=_progress("prior build"),
     )
 
 

@@ -111,3 +111,55 @@ def test_reciprocity_pairs_and_coverage():
     assert np.nanmax(res) < 1e-9
     cov = coverage(s)
     assert 0 < cov["fraction"] < 0.01 and cov["theta_h_theta_d"].shape == (90, 90)
+
+
+def test_build_leaves_the_training_matrix_alone():
+    X = training_from_nbrdf(TRAIN[:2])
+    before = X.copy()
+    build_prior(X, TRAIN[:2])
+    np.testing.assert_array_equal(X, before)
+
+
+def test_training_values_are_the_fits_at_each_cells_own_centre():
+    from robogonio.brdf.coords import in_out_from_half_diff
+    from robogonio.brdf.merl import angles_from_index
+
+    flat, _ = cell_directions()
+    X = training_from_nbrdf(TRAIN[:1])
+    pick = np.random.default_rng(0).choice(len(flat), 500, replace=False)
+    th, td, pd = angles_from_index(*np.unravel_index(flat[pick], (90, 90, 180)))
+    wi, wo = in_out_from_half_diff(th, 0.3, td, pd)  # any phi_h: the fit is isotropic
+    np.testing.assert_allclose(X[pick], load_material(TRAIN[0])(wi, wo), rtol=1e-5, atol=1e-7)
+
+
+def test_streamed_build_matches_the_build_in_memory(prior, tmp_path):
+    from robogonio.brdf.pca import _nbrdf_source
+
+    out = tmp_path / "p"
+    streamed = build_prior(_nbrdf_source(TRAIN), TRAIN, out=out)
+    assert isinstance(streamed.pcs, np.memmap) and (out / "names.json").exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["p"]  # no scratch left behind
+    np.testing.assert_allclose(streamed.singular, prior.singular, rtol=1e-5)
+    # Components are defined up to sign.
+    sign = np.sign(np.sum(streamed.pcs * prior.pcs, axis=1))
+    np.testing.assert_allclose(
+        streamed.pcs * sign[:, None], prior.pcs, atol=1e-3 * prior.singular[0]
+    )
+    np.testing.assert_allclose(streamed.median, prior.median)
+
+
+def test_prior_from_a_folder_of_merl_files(tmp_path):
+    from robogonio.io.merl import write_merl
+
+    flat, _ = cell_directions()
+    X = training_from_nbrdf(TRAIN[:3])
+    (tmp_path / "m").mkdir()
+    for n, name in enumerate(TRAIN[:3]):
+        cube = np.full((90 * 90 * 180, 3), np.nan)
+        cube[flat] = X[:, 3 * n : 3 * n + 3]
+        write_merl(tmp_path / "m" / f"{name.split('/')[1]}.binary", cube.reshape(90, 90, 180, 3))
+    p = load_or_build_prior(merl_dir=tmp_path / "m", cache=tmp_path / "cache")
+    ref = build_prior(X, TRAIN[:3])
+    np.testing.assert_allclose(p.singular, ref.singular, rtol=1e-4)
+    assert p.names == tuple(sorted(n.split("/")[1] for n in TRAIN[:3]))
+    assert len(list((tmp_path / "cache").iterdir())) == 1

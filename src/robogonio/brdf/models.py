@@ -149,11 +149,14 @@ class NeuralBRDF:
             raise ValueError(f"{path}: layer shapes {[a.shape for a in w]}, expected {shapes}")
         return cls(weights=w, name=name or path.stem)
 
-    def __call__(self, wi, wo):
-        th, _, td, pd = half_diff_from_in_out(wi, wo)
-        # The fits were trained on MERL's domain, phi_d folded into [0, pi) by reciprocity.
-        pd = np.mod(pd, np.pi)
-        x = np.stack(
+    @staticmethod
+    def features(theta_h, theta_d, phi_d) -> np.ndarray:
+        """The network's input (..., 6) at Rusinkiewicz angles, ``phi_d`` folded into
+        [0, pi) as in the MERL data the fits were trained on (which makes the fit
+        reciprocal)."""
+        th, td = np.asarray(theta_h, float), np.asarray(theta_d, float)
+        pd = np.mod(np.asarray(phi_d, float), np.pi)
+        return np.stack(
             [
                 np.sin(th),
                 np.zeros_like(th),
@@ -164,11 +167,18 @@ class NeuralBRDF:
             ],
             axis=-1,
         )
+
+    def network(self, x) -> np.ndarray:
+        """RGB values (..., 3), 1/sr, of the network at inputs ``x`` (..., 6) (``features``)."""
         k1, b1, k2, b2, k3, b3 = self.weights
         y = np.maximum(x @ k1 + b1, 0.0)
         y = np.maximum(y @ k2 + b2, 0.0)
-        out = np.expm1(y @ k3 + b3)
-        return np.where(_above(wi, wo)[..., None], np.maximum(out, 0.0), 0.0)
+        return np.maximum(np.expm1(y @ k3 + b3), 0.0)
+
+    def __call__(self, wi, wo):
+        th, _, td, pd = half_diff_from_in_out(wi, wo)
+        out = self.network(self.features(th, td, pd))
+        return np.where(_above(wi, wo)[..., None], out, 0.0)
 
 
 def _features(wi, wo):

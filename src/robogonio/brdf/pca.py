@@ -49,7 +49,7 @@ __all__ = [
 EPS = 0.001
 ETA = 40.0
 COS_MIN = 0.01
-PRIOR_VERSION = 2
+PRIOR_VERSION = 3  # 3: training values at each cell's own angles
 
 
 @dataclass(frozen=True)
@@ -104,80 +104,233 @@ class Prior:
         return cls(names=tuple(json.loads((path / "names.json").read_text())), **arrs)
 
 
+def _cell_angles(flat):
+    """Bin-centre Rusinkiewicz angles ``(theta_h, theta_d, phi_d)`` of flat cube indices."""
+    return angles_from_index(*np.unravel_index(flat, MERL_SHAPE))
+
+
 def _cell_cos(flat) -> np.ndarray:
-    i, j, k = np.unravel_index(flat, MERL_SHAPE)
     from robogonio.brdf.coords import in_out_from_half_diff
 
-    th, td, pd = angles_from_index(i, j, k)
+    th, td, pd = _cell_angles(flat)
     wi, wo = in_out_from_half_diff(th, 0.0, td, pd)
     return np.clip(wi[:, 2] * wo[:, 2], COS_MIN, 1.0)
 
 
-def training_from_nbrdf(names, progress=None) -> np.ndarray:
-    """Training matrix (m, 3 n) of shipped neural fits at the bin centres above the horizon."""
-    from robogonio.brdf.models import load_material
+#: Cells per block of the streamed build: one block of a 300-column training set is 75 MB.
+BLOCK_CELLS = 65536
 
-    flat, x6 = cell_directions()
-    wi_c, wo_c = x6[:, :3].astype(float), x6[:, 3:].astype(float)
+
+def training_from_nbrdf(names, progress=None) -> np.ndarray:
+    """Training matrix (m, 3 n) float32 of shipped neural fits at the bin centres above the
+    horizon (``cell_directions()`` order). Memory: the whole matrix; the streamed build
+    (``load_or_build_prior``) evaluates the fits block by block instead."""
+    flat, _ = cell_directions()
+    source = _nbrdf_source(names)
     X = np.empty((len(flat), 3 * len(names)), dtype=np.float32)
-    for n, name in enumerate(names):
-        f = load_material(name)
-        for a in range(0, len(flat), 262144):
-            X[a : a + 262144, 3 * n : 3 * n + 3] = f(wi_c[a : a + 262144], wo_c[a : a + 262144])
+    for a in range(0, len(flat), BLOCK_CELLS):
+        X[a : a + BLOCK_CELLS] = source(flat[a : a + BLOCK_CELLS])
         if progress:
-            progress(n + 1, len(names))
+            progress(min(len(flat), a + BLOCK_CELLS), len(flat))
     return X
 
 
-def build_prior(X, names=(), k_max: int | None = None, progress=None) -> Prior:
-    """PCA prior from a training matrix ``X`` (m, columns) of BRDF values at the covered cells
-    (``cell_directions()`` order), each column one channel of one material.
+def _nbrdf_source(names):
+    """Training values (cells, 3 n) float32 of shipped neural fits at given flat cells: the
+    network's input depends on the cell only, so it is built once per block for all fits."""
+    from robogonio.brdf.models import NeuralBRDF, load_material
 
-    Uses the Gram matrix of the columns (accumulated in float64 over chunks of
-    cells), so memory stays near twice the size of ``X`` in float32.
-    """
-    X = np.asarray(X, dtype=np.float32)
+    fits = [load_material(n) for n in names]
+    for n, f in zip(names, fits, strict=True):
+        if not isinstance(f, NeuralBRDF):
+            raise ValueError(
+                f"{n!r} is not a neural fit; a prior trains on neural fits or MERL files"
+            )
+
+    def values(flat):
+        x = NeuralBRDF.features(*_cell_angles(flat))
+        return np.concatenate([f.network(x) for f in fits], axis=1).astype(np.float32)
+
+    return values
+
+
+def _merl_source(files, tmpdir: Path, progress=None):
+    """Training values of MERL files at given flat cells, from a scratch copy of their
+    above-horizon cells laid out block by block (each file is read once)."""
+    from robogonio.io.merl import read_merl
+
     flat, _ = cell_directions()
-    if X.shape[0] != len(flat):
-        raise ValueError(
-            f"training matrix has {X.shape[0]} rows, the cube has {len(flat)} "
-            "cells above the horizon"
-        )
-    if X.shape[1] < 2:
-        raise ValueError("a prior needs at least two training columns")
-    if not np.all(np.isfinite(X)):
-        raise ValueError("training matrix holds non-finite values")
+    n = len(files)
+    scratch = tmpdir / "merl-columns.f32"
+    with open(scratch, "wb") as f:
+        f.truncate(len(flat) * 3 * n * 4)
+    fd = os.open(scratch, os.O_WRONLY)
+    try:
+        for c, p in enumerate(files):
+            vals = np.nan_to_num(np.clip(read_merl(p).reshape(-1, 3)[flat], 0, None))
+            for a in range(0, len(flat), BLOCK_CELLS):
+                blk = np.ascontiguousarray(vals[a : a + BLOCK_CELLS], np.float32)
+                os.pwrite(fd, blk.tobytes(), (a * 3 * n + c * 3 * len(blk)) * 4)
+            if progress:
+                progress(c + 1, n)
+    finally:
+        os.close(fd)
+
+    def values(cells):  # the cells of one block of the build
+        a = int(np.searchsorted(flat, cells[0]))
+        rows = len(cells)
+        raw = np.fromfile(scratch, np.float32, rows * 3 * n, offset=a * 3 * n * 4)
+        return raw.reshape(n, rows, 3).transpose(1, 0, 2).reshape(rows, 3 * n)
+
+    return values
+
+
+def build_prior(X, names=(), k_max: int | None = None, progress=None, out=None) -> Prior:
+    """PCA prior from a training matrix ``X`` (m, columns) of BRDF values at the covered cells
+    (``cell_directions()`` order), each column one channel of one material; ``X`` is not
+    changed.
+
+    ``X`` may also be a callable giving the rows of given flat cells (the streamed build).
+    With ``out`` (a folder), the prior is written there and returned memory-mapped, its
+    components written block by block: memory stays at a few blocks of cells whatever the
+    size of the training set. Without it, the components are built in memory.
+    """
+    flat, _ = cell_directions()
+    if callable(X):
+        source = X
+    else:
+        X = np.asarray(X)
+        if X.ndim != 2 or X.shape[0] != len(flat):
+            raise ValueError(
+                f"training matrix has {X.shape[0] if X.ndim else 0} rows, the cube has "
+                f"{len(flat)} cells above the horizon"
+            )
+
+        def source(cells, X=X):
+            a = int(np.searchsorted(flat, cells[0]))
+            return X[a : a + len(cells)]
+
+    with _scratch_dir(out) as tmp:
+        return _build(source, flat, tuple(names), k_max, progress, tmp, out)
+
+
+class _scratch_dir:
+    """A scratch folder beside ``out`` (or a temporary one), removed on exit."""
+
+    def __init__(self, out):
+        self.out = Path(out) if out is not None else None
+
+    def __enter__(self) -> Path:
+        import tempfile
+
+        parent = None
+        if self.out is not None:
+            self.out.parent.mkdir(parents=True, exist_ok=True)
+            parent = self.out.parent
+        self.path = Path(tempfile.mkdtemp(prefix=".prior-scratch-", dir=parent))
+        return self.path
+
+    def __exit__(self, *exc):
+        import shutil
+
+        shutil.rmtree(self.path, ignore_errors=True)
+
+
+def _build(source, flat, names, k_max, progress, tmp: Path, out) -> Prior:
+    """The two passes: map every block, sum the Gram matrix of the mapped columns and keep
+    the mapped block on scratch disk; then project the blocks on the principal axes."""
+    m = len(flat)
     cos = _cell_cos(flat).astype(np.float32)
-    X *= cos[:, None]  # rho c
-    median = np.median(X, axis=1)
-    np.log((X + EPS) / (median[:, None] + EPS), out=X)
-    mean = X.mean(axis=1)
-    X -= mean[:, None]
-    n = X.shape[1]
-    G = np.zeros((n, n))
-    step = 131072
-    for a in range(0, len(X), step):
-        blk = X[a : a + step].astype(np.float64)
-        G += blk.T @ blk
-        if progress:
-            progress(min(len(X), a + step), len(X))
+    median = np.empty(m, np.float32)
+    mean = np.empty(m, np.float32)
+    mapped = tmp / "mapped.f32"
+    G, ncols = None, None
+    starts = range(0, m, BLOCK_CELLS)
+    with open(mapped, "wb") as f:
+        for a in starts:
+            b = min(m, a + BLOCK_CELLS)
+            blk = np.array(source(flat[a:b]), dtype=np.float32)  # a copy, mapped in place
+            if ncols is None:
+                ncols = blk.shape[1]
+                if ncols < 2:
+                    raise ValueError("a prior needs at least two training columns")
+                G = np.zeros((ncols, ncols))
+            if not np.all(np.isfinite(blk)):
+                raise ValueError("training matrix holds non-finite values")
+            blk *= cos[a:b, None]  # rho c
+            median[a:b] = np.median(blk, axis=1)
+            np.log((blk + EPS) / (median[a:b, None] + EPS), out=blk)
+            mean[a:b] = blk.mean(axis=1)
+            blk -= mean[a:b, None]
+            G += blk.T.astype(np.float64) @ blk.astype(np.float64)
+            f.write(blk.tobytes())
+            if progress:
+                progress(b, 2 * m)
     w, V = np.linalg.eigh(G)
     order = np.argsort(w)[::-1]
     w, V = np.clip(w[order], 0, None), V[:, order]
-    k = n if k_max is None else min(int(k_max), n)
+    k = ncols if k_max is None else min(int(k_max), ncols)
     keep = w[:k] > w[0] * 1e-12
-    V = V[:, :k][:, keep]
-    # Principal axes times singular values, one component per row.
-    pcs = np.ascontiguousarray((X @ V.astype(np.float32)).T, dtype=np.float32)
-    return Prior(
-        flat=flat.copy(),
-        cos=cos,
-        median=median.astype(np.float32),
-        mean=mean.astype(np.float32),
-        pcs=pcs,
-        singular=np.sqrt(w[:k][keep]),
-        names=tuple(names),
-    )
+    V = V[:, :k][:, keep].astype(np.float32)
+    singular = np.sqrt(w[:k][keep])
+    kk = V.shape[1]
+    # Principal axes times singular values, one component per row, written block by block.
+    if out is None:
+        pcs = np.empty((kk, m), np.float32)
+    else:
+        stage = tmp / "prior"
+        stage.mkdir()
+        pcs_path = stage / "pcs.npy"
+        header = _npy_header(pcs_path, (kk, m))
+        fd = os.open(pcs_path, os.O_WRONLY)
+    try:
+        for a in starts:
+            b = min(m, a + BLOCK_CELLS)
+            blk = np.fromfile(mapped, np.float32, (b - a) * ncols, offset=a * ncols * 4)
+            proj = (blk.reshape(b - a, ncols) @ V).T  # (kk, b - a)
+            if out is None:
+                pcs[:, a:b] = proj
+            else:
+                for c in range(kk):
+                    os.pwrite(fd, np.ascontiguousarray(proj[c]).tobytes(), header + (c * m + a) * 4)
+            if progress:
+                progress(m + b, 2 * m)
+    finally:
+        if out is not None:
+            os.fsync(fd)
+            os.close(fd)
+    parts = dict(flat=flat.copy(), cos=cos, median=median, mean=mean, singular=singular)
+    if out is None:
+        return Prior(pcs=pcs, names=names, **parts)
+    for name, arr in parts.items():
+        np.save(stage / f"{name}.npy", arr)
+    (stage / "names.json").write_text(json.dumps(list(names)))
+    return Prior.load(_publish(stage, Path(out)), mmap=True)
+
+
+def _npy_header(path: Path, shape) -> int:
+    """Create an .npy file of float32 ``shape`` (its data still zero); its header length."""
+    header = {"descr": "<f4", "fortran_order": False, "shape": tuple(shape)}
+    with open(path, "wb") as f:
+        np.lib.format.write_array_header_1_0(f, header)
+        n = f.tell()
+        f.truncate(n + int(np.prod(shape)) * 4)
+    return n
+
+
+def _publish(stage: Path, out: Path) -> Path:
+    """Move a finished prior folder to ``out`` in one rename; a prior another process
+    published there first is kept (the same inputs give the same prior)."""
+    import shutil
+
+    if out.exists() and not (out / "names.json").exists():
+        shutil.rmtree(out)  # the remains of a build that was interrupted
+    try:
+        os.replace(stage, out)
+    except OSError:
+        if not (out / "names.json").exists():
+            raise
+    return out
 
 
 def _cache_dir() -> Path:
@@ -187,7 +340,8 @@ def _cache_dir() -> Path:
 def load_or_build_prior(
     names=None, merl_dir=None, k_max: int | None = None, cache=None, progress=None
 ) -> Prior:
-    """The prior for a training set, built once and cached (keyed by its inputs).
+    """The prior for a training set, built once and cached (keyed by its inputs), and
+    returned with its components memory-mapped.
 
     ``names``: shipped neural fits (default: the 100 ``merl/*`` fits); or
     ``merl_dir``: a directory of MERL ``.binary`` files.
@@ -214,23 +368,12 @@ def load_or_build_prior(
         label = names
     path = (Path(cache) if cache else _cache_dir()) / f"prior-{h.hexdigest()[:16]}"
     if (path / "pcs.npy").exists() and (path / "names.json").exists():
-        return Prior.load(path)
-    if merl_dir is not None:
-        from robogonio.io.merl import read_merl
-
-        flat, _ = cell_directions()
-        X = np.empty((len(flat), 3 * len(files)), np.float32)
-        for n, p in enumerate(files):
-            cube = read_merl(p).reshape(-1, 3)[flat]
-            X[:, 3 * n : 3 * n + 3] = np.nan_to_num(np.clip(cube, 0, None))
-            if progress:
-                progress(n + 1, len(files))
-    else:
-        X = training_from_nbrdf(names, progress)
-    prior = build_prior(X, label, k_max)
-    del X
-    prior.save(path)
-    return prior
+        return Prior.load(path, mmap=True)
+    if merl_dir is None:
+        return build_prior(_nbrdf_source(names), label, k_max, progress, out=path)
+    with _scratch_dir(path) as tmp:
+        source = _merl_source(files, tmp, progress)
+        return build_prior(source, label, k_max, progress, out=path)
 
 
 def _rows(prior: Prior, wi, wo):
