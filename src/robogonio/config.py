@@ -523,8 +523,18 @@ class HardwareConfig(_Section):
     camera_serial: str = _f("", "serial number of the camera; empty: the first found")
     camera_bits: int = _f(14, "significant bits of the camera's samples", 8, 16)
     camera_black_level_dn: float = _f(64.0, "camera black level, DN", 0.0, 65535.0)
+    camera_gain_dn_per_e: float = _f(
+        1.56, "camera conversion gain at the bits used, DN per electron (data sheet)", 0.0, 100.0
+    )
+    camera_read_noise_dn: float = _f(4.7, "camera read noise, DN rms (data sheet)", 0.0, 1000.0)
 
     def _check(self):
+        if self.camera_black_level_dn >= 2**self.camera_bits - 1:
+            self._fail(
+                "camera_black_level_dn",
+                self.camera_black_level_dn,
+                f"below the {self.camera_bits}-bit range ({2**self.camera_bits - 1} DN)",
+            )
         ch = self.lights_channels
         if any(not float(c).is_integer() for c in ch) or len(set(ch)) != len(ch):
             self._fail("lights_channels", list(ch), "distinct integer relay channels")

@@ -16,9 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from robogonio.acquire.runner import roi_mask
-from robogonio.acquire.session import Session, read_image
-from robogonio.brdf.reduction import SensorModel, directions, ratio, roi_signal
+from robogonio.acquire import session_sensor
+from robogonio.acquire.runner import roi_window
+from robogonio.acquire.session import Session, open_image, read_image, read_image_window
+from robogonio.brdf.reduction import directions, ratio, roi_signal
 from robogonio.brdf.samples import Samples
 from robogonio.config import load_config
 from robogonio.frames import check_transform, invert_transform
@@ -105,6 +106,32 @@ def geometry_from(cfg, image_shape, calibration: dict | None = None) -> Geometry
     return Geometry(source=source, **g)
 
 
+class _Side:
+    """One session of the reduction: its sensor, and its frames and dark frames read through
+    windows (the dark frames kept open, memory-mapped where the file allows it)."""
+
+    def __init__(self, root: Path, session: Session):
+        self.root = root
+        self.sensor = session_sensor(session.info)
+        self.darks = {round(k, 12): v[0] for k, v in session.darks().items()}
+        self._open = {}
+
+    def window(self, rel, window) -> np.ndarray:
+        return read_image_window(self.root / rel, window)
+
+    def dark_window(self, rec, exposure_s: float, window) -> np.ndarray:
+        key = round(exposure_s, 12)
+        if key not in self.darks:
+            missing = [e for e in rec.exposures_s if round(e, 12) not in self.darks]
+            raise ValueError(
+                f"{self.root}: capture {rec.capture} has no dark frame for "
+                f"exposure(s) {missing} s; acquire it again"
+            )
+        if key not in self._open:
+            self._open[key] = open_image(self.root / self.darks[key])
+        return self._open[key][window]
+
+
 def _pairs(mat: Session, ref: Session):
     refs = {(c.stop, c.light): c for c in ref.captures()}
     out, missing = [], 0
@@ -124,10 +151,12 @@ def reduce_sessions(
     roi_radius_mm: float = 15.0,
     snr_min: float = 3.0,
     corrected_reference: bool = False,
-    sensor: SensorModel | None = None,
     progress=None,
 ):
     """Samples from a material session and a Spectralon session of the same plan.
+
+    Each session's frames are read through the window of their region of interest only,
+    and judged by the session's own sensor (bit depth, black level, noise).
 
     Returns
     -------
@@ -163,15 +192,14 @@ def reduce_sessions(
             from robogonio.brdf.models import spectralon
 
             ref_brdf = spectralon()
-        mdarks = {round(k, 12): v[0] for k, v in mat.darks().items()}
-        rdarks = {round(k, 12): v[0] for k, v in ref.darks().items()}
+        sides = [_Side(material, mat), _Side(reference, ref)]
         base2sample = invert_transform(geo.sample2base)
         rows = []
         for n, (cm, cr) in enumerate(pairs):
             sig = []
-            for rec, root, darks in ((cm, material, mdarks), (cr, reference, rdarks)):
+            for rec, side in zip((cm, cr), sides, strict=True):
                 cam2base = geo.cam2base(rec.stop, rec.flange2base)
-                mask = roi_mask(
+                window, mask = roi_window(
                     cfg,
                     shape,
                     cam2base @ invert_transform(geo.cam2flange),
@@ -181,18 +209,10 @@ def reduce_sessions(
                     geo.distortion,
                     geo.sample2base,
                 )
-                frames = [read_image(root / p) for p in rec.images]
-                missing = [e for e in rec.exposures_s if round(e, 12) not in darks]
-                if missing:
-                    raise ValueError(
-                        f"{root}: capture {rec.capture} has no dark frame for "
-                        f"exposure(s) {missing} s; acquire it again"
-                    )
-                dk = [read_image(root / darks[round(e, 12)]) for e in rec.exposures_s]
+                frames = [side.window(p, window) for p in rec.images]
+                dk = [side.dark_window(rec, e, window) for e in rec.exposures_s]
                 # Black level is in both frame and dark: the dark subtraction removes it.
-                sig.append(
-                    roi_signal(frames, dk, rec.exposures_s, mask, 0.0, 16383.0, sensor, snr_min)
-                )
+                sig.append(roi_signal(frames, dk, rec.exposures_s, mask, side.sensor, snr_min))
             cam = (base2sample @ geo.cam2base(cm.stop, cm.flange2base))[:3, 3]
             wi, wo = directions(cam, geo.bulbs_sample[cm.light])
             f, unc, ok = ratio(sig[0], sig[1], wi, wo, ref_brdf)
@@ -206,7 +226,10 @@ def reduce_sessions(
         "unpaired_material_captures": missing,
         "valid_per_channel": ok.sum(axis=0).tolist(),
         "masked_fraction_per_channel": (1 - ok.mean(axis=0)).round(4).tolist(),
-        "median_rel_unc": np.nanmedian(unc, axis=0).round(5).tolist(),
+        "median_rel_unc": [
+            round(float(np.median(u[np.isfinite(u)])), 5) if np.isfinite(u).any() else None
+            for u in unc.T
+        ],
         "geometry": geo.source,
         "measured_stop_poses": sum(
             1 for cm, _ in pairs if geo.stop_cam2sample and cm.stop in geo.stop_cam2sample

@@ -28,14 +28,27 @@ def test_roi_signal_merges_exposures_and_skips_saturated():
         img = np.minimum(dark + rate * t + rng.normal(0, 2, (20, 20, 3)), 16383)
         frames.append(img)
         darks.append(dark)
-    s = roi_signal(
-        frames, darks, ts, mask, 64, 16383, SensorModel(gain_dn_per_e=0.0, read_noise_dn=2.0)
-    )
+    s = roi_signal(frames, darks, ts, mask, SensorModel(gain_dn_per_e=0.0, read_noise_dn=2.0))
     np.testing.assert_allclose(s.rate, rate, rtol=0.02)
     assert s.valid.all()
     # Green saturates in the long exposure: its rate comes from the short one alone.
-    only_short = roi_signal(frames[:1], darks[:1], ts[:1], mask, 64, 16383)
+    only_short = roi_signal(frames[:1], darks[:1], ts[:1], mask, SensorModel())
     assert s.rate[1] == pytest.approx(only_short.rate[1], rel=1e-9)
+
+
+@pytest.mark.parametrize("bits", [8, 10, 12, 14, 16])
+def test_roi_signal_knows_the_sensors_range(bits):
+    """A channel clipped at the top of a sensor of ``bits`` is not a measurement."""
+    rng = np.random.default_rng(2)
+    top = 2**bits - 1
+    sensor = SensorModel(bits=bits, black_level_dn=0.004 * top, gain_dn_per_e=0.1, read_noise_dn=1)
+    mask = np.ones((20, 20), bool)
+    dark = np.full((20, 20, 3), sensor.black_level_dn) + rng.normal(0, 1, (20, 20, 3))
+    level = np.array([0.5, 1.5, 3.0]) * top  # red in range, green and blue far above it
+    img = np.clip(np.round(dark + level), 0, top)
+    s = roi_signal([img], [dark], [0.1], mask, sensor)
+    assert s.valid.tolist() == [True, False, False]
+    np.testing.assert_allclose(s.rate[0], level[0] / 0.1, rtol=0.01)
 
 
 def test_roi_signal_masks_noise():
@@ -43,11 +56,11 @@ def test_roi_signal_masks_noise():
     mask = np.ones((30, 30), bool)
     dark = 64 + rng.normal(0, 5, (30, 30, 3))
     img = dark + np.array([500.0, 0.5, 0.0]) + rng.normal(0, 5, (30, 30, 3))
-    s = roi_signal([img], [dark], [0.1], mask, 64, 16383)
+    s = roi_signal([img], [dark], [0.1], mask, SensorModel())
     assert s.valid.tolist() == [True, False, False]
     assert np.isnan(s.rate[1:]).all()
     with pytest.raises(ValueError, match="empty"):
-        roi_signal([img], [dark], [0.1], np.zeros((30, 30), bool), 64, 16383)
+        roi_signal([img], [dark], [0.1], np.zeros((30, 30), bool), SensorModel())
 
 
 def test_ratio_plain_and_corrected():
@@ -136,3 +149,42 @@ def test_reduce_refuses_camera_poses_of_another_plan(twin_sessions):
     calibration = {"stop_cam2sample": {}, "stop_cam2sample_plan_digest": "0" * 64}
     with pytest.raises(ValueError, match="camera poses are by stop of another plan"):
         reduce_sessions(*twin_sessions, calibration=calibration)
+
+
+def test_sensor_model_checks_and_round_trips():
+    from robogonio.sensor import SensorModel as S
+
+    s = S(bits=12, black_level_dn=40.0, gain_dn_per_e=0.4, read_noise_dn=1.2)
+    assert s.saturation_dn == 4095 and s.clip_dn == pytest.approx(40 + 0.98 * 4055)
+    assert S.from_dict(s.to_dict()) == s
+    np.testing.assert_allclose(s.snr(100.0), 100 / np.sqrt(0.4 * 100 + 1.2**2))
+    for bad in ({"bits": 7}, {"bits": 12, "black_level_dn": 5000.0}, {"read_noise_dn": -1.0}):
+        with pytest.raises(ValueError):
+            S(**bad)
+    with pytest.raises(ValueError, match="unknown key"):
+        S.from_dict({"bits": 12, "gain": 1.0})
+
+
+def test_a_12_bit_camera_clipped_at_its_range_gives_no_valid_sample(cfg, tmp_path):
+    """A 12-bit camera whose full well is beyond its range, held at long exposures: the
+    frames clip at 4095 DN and the reduction, reading the session's sensor, masks them."""
+    from robogonio.acquire import acquire_twin, session_sensor
+    from robogonio.acquire.exposure import ExposurePolicy
+    from robogonio.acquire.session import Session
+    from robogonio.plan import make_plan
+    from robogonio.reduce import reduce_sessions
+    from robogonio.rig.sim.twin import TwinParams
+
+    plan = make_plan(cfg, step_deg=30.0)
+    p = TwinParams(scale=0.05, bits=12, gain_dn_per_e=16383.0 / 10500.0)
+    hold = ExposurePolicy(start_s=0.1, min_s=0.1, max_bracket=1)  # cannot shorten
+    kw = dict(seed=4, params=p, progress=False, exposure=hold)
+    acquire_twin(plan, "material", tmp_path / "m", material="lambertian:0.8", **kw)
+    acquire_twin(plan, "spectralon", tmp_path / "s", **kw)
+    with Session.open(tmp_path / "m") as s:
+        assert session_sensor(s.info).saturation_dn == 4095
+    samples, rep = reduce_sessions(tmp_path / "m", tmp_path / "s", corrected_reference=True)
+    truth = load_material("lambertian:0.8")(samples.wi, samples.wo)
+    assert (~samples.valid).any()  # the clipped ones
+    rel = np.abs(samples.rgb / truth - 1)[samples.valid]
+    assert len(rel) and np.max(rel) < REDUCTION_P90_REL_ERR

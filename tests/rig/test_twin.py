@@ -73,11 +73,10 @@ def test_lambertian_roi_mean_matches_radiometry(cfg, plan15):
     inten = params.intensity * tw.bulb_intensity[bulb] * np.array(params.bulb_tint)
     L = albedo / np.pi * (cos_i / r2)[:, None] * inten
     e = L * params.electrons_per_unit * exposure + params.dark_current_e_s * exposure
-    expect = e * params.gain_dn_per_e + params.black_level_dn
+    gain = (2**params.bits - 1) / params.full_well_e  # the full well fills the bit depth
+    expect = e * gain + params.black_level_dn
     got = win.reshape(-1, 3).mean(axis=0)
-    sigma = (
-        params.gain_dn_per_e * np.sqrt(e.mean(axis=0) + params.read_noise_e**2) / np.sqrt(len(e))
-    )
+    sigma = gain * np.sqrt(e.mean(axis=0) + params.read_noise_e**2) / np.sqrt(len(e))
     assert np.all(e.mean(axis=0) > 500)  # a well exposed window, not noise
     np.testing.assert_array_less(np.abs(got - expect.mean(axis=0)), SIGMAS * sigma + 0.5)
 

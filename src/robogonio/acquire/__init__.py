@@ -14,6 +14,7 @@ import numpy as np
 from robogonio.acquire.exposure import ExposurePolicy
 from robogonio.acquire.runner import AcquisitionError, RetryPolicy, Runner, kind_schedule
 from robogonio.acquire.session import Session, SessionMismatch
+from robogonio.sensor import SensorModel
 
 __all__ = [
     "AcquisitionError",
@@ -29,6 +30,8 @@ __all__ = [
     "kind_schedule",
     "kind_visits",
     "rig_digest",
+    "sensor_from_hardware",
+    "session_sensor",
     "twin_from_session",
 ]
 
@@ -83,11 +86,49 @@ def _run(
             progress=progress,
             retry=retry or RetryPolicy(),
             exposure=exposure or ExposurePolicy(),
+            sensor=session_sensor(info),
             **kw,
         )
         return runner.run()
     finally:
         session.close()
+
+
+def sensor_from_hardware(hw) -> SensorModel:
+    """The real camera's sensor from ``[hardware]``."""
+    return SensorModel(
+        bits=int(hw.camera_bits),
+        black_level_dn=float(hw.camera_black_level_dn),
+        gain_dn_per_e=float(hw.camera_gain_dn_per_e),
+        read_noise_dn=float(hw.camera_read_noise_dn),
+    )
+
+
+def session_sensor(info: dict) -> SensorModel:
+    """The sensor a session was acquired with (its device description).
+
+    Sessions written before the sensor was recorded: the twin's from its parameters, a real
+    camera's from its recorded bit depth and black level.
+    """
+    dev = info.get("device") or {}
+    if not isinstance(dev, dict):
+        raise ValueError("session.json: 'device' must be a table")
+    if "sensor" in dev:
+        try:
+            return SensorModel.from_dict(dev["sensor"])
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"session.json: device.sensor: {exc}") from exc
+    if dev.get("rig") == "twin" and isinstance(dev.get("params"), dict):
+        from robogonio.rig.sim.twin import TwinParams
+
+        known = {f.name for f in dataclasses.fields(TwinParams)}
+        return TwinParams(**{k: v for k, v in dev["params"].items() if k in known}).sensor()
+    if "camera_bits" in dev:
+        return SensorModel(
+            bits=int(dev["camera_bits"]),
+            black_level_dn=float(dev.get("camera_black_level_dn", 0.0)),
+        )
+    raise ValueError("session.json records no camera (device.sensor); acquire it again")
 
 
 def _info(plan, kind, device) -> dict:
@@ -134,6 +175,7 @@ def acquire_twin(
             "seed": int(seed),
             "material": material if kind == "material" else None,
             "params": dataclasses.asdict(params),
+            "sensor": params.sensor().to_dict(),
         },
     )
     twin = make_twin(plan.config, kind, material, seed, params, faults)
@@ -203,6 +245,7 @@ def acquire_real(
         "camera_serial": hw.camera_serial,
         "camera_bits": hw.camera_bits,
         "camera_black_level_dn": hw.camera_black_level_dn,
+        "sensor": sensor_from_hardware(hw).to_dict(),
         "lights_channels": [int(c) for c in hw.lights_channels],
     }
     info = _info(plan, kind, device)

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from robogonio.sensor import SensorModel
+
 __all__ = ["ExposurePolicy", "RoiStats", "ladder", "roi_stats", "snap"]
 
 LADDER_BASE_S = 1e-4
@@ -40,23 +42,20 @@ class RoiStats:
     snr: np.ndarray  # (3,) estimated signal-to-noise of the ROI mean per pixel
 
 
-def roi_stats(
-    image, mask, black: float, saturation: float, gain: float = 1.5, read_noise_dn: float = 5.0
-) -> RoiStats:
+def roi_stats(image, mask, sensor: SensorModel) -> RoiStats:
     """Statistics of ``image`` (h, w, 3) inside ``mask`` (h, w) after black-level removal.
 
-    The per-pixel SNR uses a shot-plus-read noise model: ``s / sqrt(gain * s + r^2)``.
+    The per-pixel SNR is the sensor's shot-plus-read noise model (``SensorModel.snr``); a
+    pixel at the sensor's clipping level counts as saturated.
     """
     px = image[mask].astype(float)
     if len(px) == 0:
         raise ValueError("region of interest is empty (outside the image?)")
-    sig = px - black
+    sig = px - sensor.black_level_dn
     mean = sig.mean(axis=0)
     high = np.percentile(sig, 99.5, axis=0)
-    sat = float(np.mean(np.any(px >= saturation, axis=1)))
-    s = np.clip(mean, 0, None)
-    snr = s / np.sqrt(gain * s + read_noise_dn**2)
-    return RoiStats(mean=mean, high=high, saturated=sat, snr=snr)
+    sat = float(np.mean(np.any(px >= sensor.clip_dn, axis=1)))
+    return RoiStats(mean=mean, high=high, saturated=sat, snr=sensor.snr(mean))
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,7 @@ from robogonio.acquire.session import CaptureRecord, Session, read_image, write_
 from robogonio.frames import invert_transform, transform_points
 from robogonio.plan.planner import check_visits, visits_of
 from robogonio.rig.protocols import HardwareFault
+from robogonio.sensor import SensorModel
 
 __all__ = [
     "AcquisitionError",
@@ -105,7 +106,7 @@ def mirror_views(plan, mirror_half_mm: float = MIRROR_HALF_MM, margin: float = 0
     return s[order], k[order]
 
 
-def roi_mask(
+def roi_window(
     cfg,
     shape,
     flange2base,
@@ -114,9 +115,18 @@ def roi_mask(
     K=None,
     distortion=None,
     sample2base=None,
-) -> np.ndarray:
-    """Pixels (h, w) of the disk of ``radius_mm`` about the sample centre, projected from a
-    reported flange pose with the nominal camera model or the given (calibrated) one."""
+):
+    """The disk of ``radius_mm`` about the sample centre, projected from a reported flange
+    pose with the nominal camera model or the given (calibrated) one, as the smallest
+    window of the image that holds it.
+
+    Returns
+    -------
+    window : tuple of slice
+        ``(rows, columns)`` of the image (h, w) that hold the disk.
+    mask : ndarray of bool
+        The disk's pixels inside that window (empty when the disk is out of view).
+    """
     import cv2
 
     h, w = shape
@@ -139,9 +149,21 @@ def roi_mask(
         np.asarray(K, float),
         np.asarray(distortion, float),
     )
-    mask = np.zeros((h, w), np.uint8)
-    cv2.fillPoly(mask, [np.round(uv.reshape(-1, 2)).astype(np.int32)], 1)
-    return mask.astype(bool)
+    poly = np.round(uv.reshape(-1, 2)).astype(np.int64)
+    x0, y0 = (int(np.clip(v, 0, n)) for v, n in zip(poly.min(axis=0), (w, h), strict=True))
+    x1, y1 = (int(np.clip(v + 1, 0, n)) for v, n in zip(poly.max(axis=0), (w, h), strict=True))
+    mask = np.zeros((max(y1 - y0, 0), max(x1 - x0, 0)), np.uint8)
+    if mask.size:
+        cv2.fillPoly(mask, [(poly - [x0, y0]).astype(np.int32)], 1)
+    return (slice(y0, y1), slice(x0, x1)), mask.astype(bool)
+
+
+def roi_mask(cfg, shape, flange2base, radius_mm: float, *camera) -> np.ndarray:
+    """Pixels (h, w) of the region of interest (``roi_window``) in the whole image."""
+    window, inside = roi_window(cfg, shape, flange2base, radius_mm, *camera)
+    mask = np.zeros(shape, bool)
+    mask[window] = inside
+    return mask
 
 
 def brighter_than_dark(image, dark) -> bool:
@@ -177,6 +199,9 @@ class Runner:
     truth : callable, optional
         ``truth(capture) -> dict`` written to ``truth/captures.jsonl`` before each
         capture is journaled (the twin's true poses; None on a real rig).
+    sensor : SensorModel, optional
+        The camera's sensor (the session's); by default the camera's black level and
+        saturation with a nominal noise model.
     """
 
     session: Session
@@ -192,8 +217,12 @@ class Runner:
     progress: bool = True
     previews: int = 24
     sleep: object = time.sleep
+    sensor: SensorModel | None = None
 
     def __post_init__(self):
+        if self.sensor is None:
+            bits = round(float(np.log2(float(self.camera.saturation) + 1)))
+            self.sensor = SensorModel(bits=bits, black_level_dn=float(self.camera.black_level))
         if not getattr(self.plan, "checked", False):
             raise ValueError("refusing to drive the robot from a plan that was not checked")
         self.stops, self.lights_of = kind_schedule(self.plan, self.kind)
@@ -264,15 +293,15 @@ class Runner:
             # Targets measured by their edges (board, spheres, bulbs) must not saturate
             # anywhere in view: the whole image is the region of interest.
             mask = np.ones(self.camera.shape, bool)
-        black, sat = self.camera.black_level, self.camera.saturation
-        full = sat - black
+        sensor = self.sensor
+        full = sensor.full_range_dn
         for bulb_try in range(self.retry.retries + 1):
             frames, exposures, means = [], [], []
             e = snap(self.exposure.start_s)
             for _ in range(self.exposure.max_trials):
                 frame, a = self._frame(f"capture {c}", e)
                 attempts += a
-                st = roi_stats(frame.image, mask, black, sat)
+                st = roi_stats(frame.image, mask, sensor)
                 ok, nxt = self.exposure.next_exposure(e, st, full)
                 if ok:
                     break
@@ -286,7 +315,7 @@ class Runner:
                     break
                 frame, a = self._frame(f"capture {c} bracket", longer)
                 attempts += a
-                st = roi_stats(frame.image, mask, black, sat)
+                st = roi_stats(frame.image, mask, sensor)
                 frames.append(frame)
                 exposures.append(longer)
                 means.append(st.mean.tolist())
@@ -340,7 +369,7 @@ class Runner:
     def _preview(self, c: int, frames) -> None:
         import cv2
 
-        img = frames[0].image.astype(float) - self.camera.black_level
+        img = frames[0].image.astype(float) - self.sensor.black_level_dn
         top = max(np.percentile(img, 99.5), 1.0)
         png = (np.clip(img / top, 0, 1) ** (1 / 2.2) * 255).astype(np.uint8)
         cv2.imwrite(str(self.session.root / "previews" / f"c{c:05d}.png"), png[..., ::-1])

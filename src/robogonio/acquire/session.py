@@ -28,7 +28,15 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["CaptureRecord", "Session", "SessionMismatch", "read_image", "write_image_atomic"]
+__all__ = [
+    "CaptureRecord",
+    "Session",
+    "SessionMismatch",
+    "open_image",
+    "read_image",
+    "read_image_window",
+    "write_image_atomic",
+]
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -101,6 +109,22 @@ def read_image(path: Path) -> np.ndarray:
     import tifffile
 
     return tifffile.imread(path)
+
+
+def open_image(path: Path) -> np.ndarray:
+    """A frame, memory-mapped read-only when its data are stored uncompressed in one block
+    (only what is indexed is read from disk), else decoded whole."""
+    import tifffile
+
+    try:
+        return tifffile.memmap(path, mode="r")
+    except ValueError:  # compressed or not contiguous
+        return tifffile.imread(path)
+
+
+def read_image_window(path: Path, window) -> np.ndarray:
+    """The part ``image[window]`` of a frame (see ``open_image``), as an array of its own."""
+    return np.array(open_image(path)[window])
 
 
 @dataclass(frozen=True)

@@ -23,16 +23,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from robogonio.sensor import SensorModel
+
 __all__ = ["RoiSignal", "SensorModel", "directions", "ratio", "roi_signal"]
-
-
-@dataclass(frozen=True)
-class SensorModel:
-    """Noise model of the camera, in DN: ``var = gain * signal + read^2``."""
-
-    gain_dn_per_e: float = 1.56
-    read_noise_dn: float = 4.7
-    saturation_margin: float = 0.98  # pixels above this fraction of the range are clipped
 
 
 @dataclass(frozen=True)
@@ -57,14 +50,7 @@ class RoiSignal:
 
 
 def roi_signal(
-    frames,
-    darks,
-    exposures_s,
-    mask,
-    black: float,
-    saturation: float,
-    sensor: SensorModel | None = None,
-    snr_min: float = 3.0,
+    frames, darks, exposures_s, mask, sensor: SensorModel, snr_min: float = 3.0
 ) -> RoiSignal:
     """Merge the bracketed frames of one capture into a signal rate per channel.
 
@@ -75,16 +61,16 @@ def roi_signal(
     exposures_s : sequence of float
     mask : ndarray of bool, shape (h, w)
         The region of interest.
-    black, saturation : float
-        Sensor black level and clipping level, DN.
+    sensor : SensorModel
+        The camera's sensor (the session's): its clipping level and noise model.
     """
-    sensor = sensor or SensorModel()
+    if not isinstance(sensor, SensorModel):
+        raise TypeError(f"sensor must be a SensorModel, got {type(sensor).__name__}")
     if not np.any(mask):
         raise ValueError("region of interest is empty")
     if not (len(frames) == len(darks) == len(exposures_s)) or not len(frames):
         raise ValueError("need one dark frame and one exposure per frame")
-    g, r = sensor.gain_dn_per_e, sensor.read_noise_dn
-    clip = black + sensor.saturation_margin * (saturation - black)
+    clip = sensor.clip_dn
     n = int(mask.sum())
     num, den = np.zeros(3), np.zeros(3)
     best_snr = np.zeros(3)
@@ -93,8 +79,8 @@ def roi_signal(
         dk = dark[mask].astype(float)
         sat = (px >= clip).mean(axis=0) > 1e-3
         s = (px - dk).mean(axis=0)
-        var_px = g * np.clip(s, 0, None) + 2 * r * r  # frame and dark both carry read noise
-        snr = np.clip(s, 0, None) / np.sqrt(var_px)
+        var_px = sensor.variance(s, reads=2)  # frame and dark both carry read noise
+        snr = sensor.snr(s, reads=2)
         var_rate = var_px / n / (t * t)
         use = ~sat
         w = np.where(use, 1.0 / var_rate, 0.0)

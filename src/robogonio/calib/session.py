@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from robogonio.acquire import session_sensor
 from robogonio.acquire.session import Session, read_image
 from robogonio.calib.handeye import hand_eye, refine_reprojection
 from robogonio.calib.intrinsics import Board, CameraIntrinsics, calibrate_intrinsics, detect_corners
@@ -156,10 +157,10 @@ def camera_calibration(folder, cfg, image_shape):
     return intr, X, src
 
 
-def linear_image(root, rec, darks, intr, mask_saturated: bool = True):
+def linear_image(root, rec, darks, intr, sensor, mask_saturated: bool = True):
     """A capture's first exposure as a grey linear image: dark removed, undistorted, and NaN
-    where any channel saturated (and next to it) unless ``mask_saturated`` is False (a bulb's
-    saturated core still has the right centroid)."""
+    where any channel is clipped by the ``sensor`` (and next to it) unless
+    ``mask_saturated`` is False (a bulb's saturated core still has the right centroid)."""
     import cv2
 
     img = read_image(Path(root) / rec.images[0]).astype(np.float32)
@@ -167,7 +168,8 @@ def linear_image(root, rec, darks, intr, mask_saturated: bool = True):
     if key not in darks:
         raise ValueError(f"{root}: capture {rec.capture} has no dark frame; acquire it again")
     dark = read_image(Path(root) / darks[key]).astype(np.float32)
-    sat = np.any(img >= 2**14 - 1, axis=2) if img.ndim == 3 else img >= 2**14 - 1
+    clipped = img >= sensor.clip_dn
+    sat = np.any(clipped, axis=2) if img.ndim == 3 else clipped
     g = img - dark
     g = g.mean(axis=2) if g.ndim == 3 else g
     if mask_saturated:
@@ -224,6 +226,7 @@ def calibrate_artifact_session(
             raise ValueError(f"{root} is a {s.info.get('kind')!r} session, not an artifact one")
         recs = s.captures()
         darks = {round(k, 12): v[0] for k, v in s.darks().items()}
+        sensor = session_sensor(s.info)
     if not recs:
         raise ValueError(f"{root} holds no captures")
     cfg = load_config(root / "plan" / "rig.toml")
@@ -233,7 +236,7 @@ def calibrate_artifact_session(
     )
     F = np.array([r.flange2base for r in recs])
     fits = track_poses(
-        lambda i: linear_image(root, recs[i], darks, intr),
+        lambda i: linear_image(root, recs[i], darks, intr, sensor),
         F,
         X,
         intr.K,
@@ -321,6 +324,7 @@ def calibrate_mirror_session(root, calibration=None, poses=None, mirror_z_mm: fl
         recs = s.captures()
         darks = {round(k, 12): v[0] for k, v in s.darks().items()}
         digest = s.info.get("plan_digest")
+        sensor = session_sensor(s.info)
     if not recs:
         raise ValueError(f"{root} holds no captures")
     cfg = load_config(root / "plan" / "rig.toml")
@@ -351,7 +355,7 @@ def calibrate_mirror_session(root, calibration=None, poses=None, mirror_z_mm: fl
         uv = None
         if p[2] > 0:
             pred = (p[:2] / p[2]) * [intr.K[0, 0], intr.K[1, 1]] + intr.K[:2, 2]
-            uv = detect_bulb(linear_image(root, rec, darks, intr, False), pred)
+            uv = detect_bulb(linear_image(root, rec, darks, intr, sensor, False), pred)
         if uv is None:
             obs.append((rec.light, rec.capture, None, None))
             continue

@@ -12,7 +12,8 @@ real cell does, drawn from the seed:
 - camera: a true camera-to-flange transform millimetres and tenths of a degree
   away from the nominal one, true intrinsics with lens distortion, shot and
   read noise (one Gaussian of the Poisson-plus-read variance), dark current,
-  14-bit output with black level and saturation, vignetting;
+  output of ``bits`` (14) with black level and saturation (``TwinParams.sensor``),
+  vignetting;
 - lights: bulbs displaced by millimetres, with unknown, unequal intensities.
 
 Noise is drawn from a generator keyed by the physical state (pose, bulb,
@@ -36,6 +37,7 @@ from robogonio.plan.lights import light_positions
 from robogonio.plan.trajectory import sample2base_from_centre
 from robogonio.rig.protocols import DeviceTimeout, DroppedFrame, Frame
 from robogonio.rig.sim.scene import Scene
+from robogonio.sensor import SensorModel
 
 __all__ = ["Faults", "Twin", "TwinParams", "make_twin"]
 
@@ -60,13 +62,27 @@ class TwinParams:
     intensity: float = 1.0e6  # radiant intensity of a bulb, scene units
     electrons_per_unit: float = 3.0e5  # radiance to electrons per second at the pixel
     full_well_e: float = 10500.0
-    gain_dn_per_e: float = 16383.0 / 10500.0
+    gain_dn_per_e: float | None = None  # None: the full well fills the bit depth
     read_noise_e: float = 3.0
     dark_current_e_s: float = 8.0
     black_level_dn: float = 64.0
     bits: int = 14
     vignetting: float = 0.25  # relative fall-off at the image corner
     sample_size_mm: float = 100.0
+
+    def sensor(self) -> SensorModel:
+        """The sensor these parameters describe, as the acquisition and reduction see it."""
+        gain = (
+            (2**self.bits - 1) / self.full_well_e
+            if self.gain_dn_per_e is None
+            else self.gain_dn_per_e
+        )
+        return SensorModel(
+            bits=int(self.bits),
+            black_level_dn=self.black_level_dn,
+            gain_dn_per_e=gain,
+            read_noise_dn=self.read_noise_e * gain,
+        )
 
 
 @dataclass
@@ -182,11 +198,11 @@ class SimCamera:
 
     @property
     def black_level(self) -> float:
-        return self.twin.params.black_level_dn
+        return self.twin.sensor.black_level_dn
 
     @property
     def saturation(self) -> float:
-        return float(2**self.twin.params.bits - 1)
+        return self.twin.sensor.saturation_dn
 
     def set_exposure(self, exposure_s: float) -> None:
         if not 1e-6 <= exposure_s <= 60.0:
@@ -232,6 +248,7 @@ class Twin:
         from scipy.spatial.transform import Rotation
 
         self.cfg, self.scene, self.seed, self.params = cfg, scene, int(seed), params
+        self.sensor = params.sensor()
         self.faults = faults or Faults()
         rng = np.random.default_rng([self.seed, 1])
         self.robot = SimRobot(cfg, params, rng, self.faults, self.seed)
@@ -323,8 +340,9 @@ class Twin:
         sd = np.sqrt(np.clip(e, 0, None) + p.read_noise_e**2).astype(np.float32)
         e = e + g.standard_normal(e.shape, dtype=np.float32) * sd
         e = np.minimum(e, p.full_well_e)
-        dn = np.round(e * p.gain_dn_per_e + p.black_level_dn)
-        return np.clip(dn, 0, 2**p.bits - 1).astype(np.uint16)
+        sn = self.sensor
+        dn = np.round(e * sn.gain_dn_per_e + sn.black_level_dn)
+        return np.clip(dn, 0, sn.saturation_dn).astype(np.uint16)
 
     def project_sample(self, p_sample, cam2base=None):
         """True pixel coordinates (n, 2) of sample-frame points seen from a camera pose."""

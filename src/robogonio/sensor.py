@@ -1,0 +1,91 @@
+"""The camera's sensor as the software sees it: bit depth, black level, clipping and noise.
+
+One model serves the exposure control, the reduction and the digital twin, so that the
+three agree on when a pixel is clipped and how noisy a signal is. Values are in digital
+numbers (DN) of the camera's output, black level included:
+
+- ``saturation_dn = 2**bits - 1`` is the largest value a pixel can hold;
+- a pixel at or above ``clip_dn = black + saturation_margin (saturation - black)`` is
+  taken as clipped (a pixel near the top may be non-linear already);
+- the variance of a black-subtracted signal ``s`` is ``gain s + read^2`` (shot noise
+  through the conversion gain ``gain_dn_per_e``, plus read noise).
+
+A session records its sensor in its device description (``to_dict``); the twin's comes
+from its parameters, the real camera's from ``[hardware]`` (its data sheet, EMVA 1288).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+
+__all__ = ["SensorModel"]
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """A linear sensor: bit depth, black level (DN), conversion gain (DN per electron),
+    read noise (DN) and the fraction of the range above which a pixel counts as clipped."""
+
+    bits: int = 14
+    black_level_dn: float = 64.0
+    gain_dn_per_e: float = 16383.0 / 10500.0
+    read_noise_dn: float = 4.7
+    saturation_margin: float = 0.98
+
+    def __post_init__(self):
+        if not (isinstance(self.bits, int | np.integer) and 8 <= self.bits <= 16):
+            raise ValueError(f"sensor bits must be an integer from 8 to 16, got {self.bits!r}")
+        if not 0 <= self.black_level_dn < self.saturation_dn:
+            raise ValueError(
+                f"sensor black level {self.black_level_dn} DN must be in [0, "
+                f"{self.saturation_dn}) for a {self.bits}-bit sensor"
+            )
+        if not (self.gain_dn_per_e >= 0 and self.read_noise_dn >= 0):
+            raise ValueError("sensor gain and read noise must be non-negative")
+        if not 0 < self.saturation_margin <= 1:
+            raise ValueError(f"saturation_margin must be in (0, 1], got {self.saturation_margin}")
+
+    @property
+    def saturation_dn(self) -> float:
+        """The largest pixel value, DN."""
+        return float(2**self.bits - 1)
+
+    @property
+    def clip_dn(self) -> float:
+        """Pixels at or above this value (black included) are clipped, DN."""
+        return self.black_level_dn + self.saturation_margin * self.full_range_dn
+
+    @property
+    def full_range_dn(self) -> float:
+        """The signal range above the black level, DN."""
+        return self.saturation_dn - self.black_level_dn
+
+    def variance(self, signal_dn, reads: int = 1):
+        """Variance (DN^2) of a black-subtracted pixel signal; ``reads`` frames of read noise
+        (2 for a frame less its dark frame)."""
+        s = np.clip(np.asarray(signal_dn, float), 0, None)
+        return self.gain_dn_per_e * s + reads * self.read_noise_dn**2
+
+    def snr(self, signal_dn, reads: int = 1):
+        """Per-pixel signal-to-noise ratio of a black-subtracted signal."""
+        s = np.clip(np.asarray(signal_dn, float), 0, None)
+        return s / np.sqrt(np.maximum(self.variance(s, reads), 1e-300))
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> SensorModel:
+        """A sensor from ``to_dict``'s keys; unknown keys are an error."""
+        if not isinstance(d, dict):
+            raise ValueError(f"a sensor description must be a table, got {type(d).__name__}")
+        names = {f.name for f in fields(cls)}
+        extra = set(d) - names
+        if extra:
+            raise ValueError(f"sensor: unknown key(s) {sorted(extra)}; allowed {sorted(names)}")
+        kw = dict(d)
+        if "bits" in kw:
+            kw["bits"] = int(kw["bits"])
+        return cls(**kw)
