@@ -183,7 +183,7 @@ def test_a_12_bit_camera_clipped_at_its_range_gives_no_valid_sample(cfg, tmp_pat
     acquire_twin(plan, "spectralon", tmp_path / "s", **kw)
     with Session.open(tmp_path / "m") as s:
         assert session_sensor(s.info).saturation_dn == 4095
-    samples, rep = reduce_sessions(tmp_path / "m", tmp_path / "s", corrected_reference=True)
+    samples, _ = reduce_sessions(tmp_path / "m", tmp_path / "s", corrected_reference=True)
     truth = load_material("lambertian:0.8")(samples.wi, samples.wo)
     assert (~samples.valid).any()  # the clipped ones
     rel = np.abs(samples.rgb / truth - 1)[samples.valid]
