@@ -100,7 +100,7 @@ def trial(plan, seed, mode, work: Path):
     tb = np.array(truth["bulbs_sample_mm"])
     rows = []
     for f in fits:
-        if f.position is None:
+        if f.position is None or f.status == "nominal":
             continue
         e = f.position - tb[f.bulb]
         u = tb[f.bulb] / np.linalg.norm(tb[f.bulb])
@@ -108,16 +108,20 @@ def trial(plan, seed, mode, work: Path):
         rows.append(
             {
                 "bulb": f.bulb,
+                "status": f.status,
                 "error_mm": float(np.linalg.norm(e)),
                 "radial_mm": float(abs(e @ u)),
                 "tangential_mm": float(np.linalg.norm(e - (e @ u) * u)),
                 "direction_deg": float(np.degrees(np.arccos(np.clip(a @ u, -1, 1)))),
                 "rms_mm": f.rms_mm,
                 "std_mm": f.std_mm,
+                "radial_std_mm": f.radial_std_mm,
+                "tangential_std_mm": f.tangential_std_mm,
+                "direction_std_deg": f.direction_std_deg,
                 "views": len(f.views),
             }
         )
-    missing = [f.bulb for f in fits if f.position is None]
+    missing = [f.bulb for f in fits if f.status == "nominal"]
     return rows, missing
 
 
@@ -155,13 +159,36 @@ def main() -> None:
         ("direction_deg", "direction error deg"),
         ("rms_mm", "triangulation rms mm"),
         ("std_mm", "reported std mm"),
+        ("radial_std_mm", "  radial std mm"),
+        ("direction_std_deg", "  direction std deg"),
     ):
         v = np.array([x[key] for x in rows])
         table[key] = {
             "median": round(float(np.median(v)), 4),
             "p90": round(float(np.percentile(v, 90)), 4),
+            "max": round(float(np.max(v)), 4),
         }
-        print(f"{label:24s} median {table[key]['median']:8.3f}  p90 {table[key]['p90']:8.3f}")
+        print(
+            f"{label:24s} median {table[key]['median']:8.3f}  p90 {table[key]['p90']:8.3f}  "
+            f"max {table[key]['max']:8.3f}"
+        )
+    # Do the reported uncertainties cover the errors? (Within 2 std: 95 % for a Gaussian.)
+    cover = {
+        "radial_within_2_std": float(
+            np.mean([x["radial_mm"] <= 2 * x["radial_std_mm"] for x in rows])
+        ),
+        "direction_within_2_std": float(
+            np.mean([x["direction_deg"] <= 2 * x["direction_std_deg"] for x in rows])
+        ),
+    }
+    table["coverage"] = cover
+    statuses = [x["status"] for x in rows]
+    table["arch_constrained"] = statuses.count("arch-constrained")
+    print(
+        f"errors within two reported std: radial {cover['radial_within_2_std']:.0%}, direction "
+        f"{cover['direction_within_2_std']:.0%}; arch-constrained {table['arch_constrained']} of "
+        f"{len(rows)}; goal every bulb within 2 mm, median under 1 mm, direction under 0.05 deg"
+    )
     bulbs_missing = sorted(set(missing))
     print(
         f"bulbs triangulated: {len(rows)} of {len(rows) + len(missing)}; never seen in two "

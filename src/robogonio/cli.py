@@ -600,20 +600,30 @@ def _calibrate_lights(args) -> int:
     fits, out = calibrate_mirror_session(
         root, calibration=args.calibration, poses=args.poses, mirror_z_mm=args.mirror_z
     )
-    done = [f for f in fits if f.position is not None]
+    done = [f for f in fits if f.status != "nominal"]
+    arch = [f.bulb for f in fits if f.status == "arch-constrained"]
     print(
-        f"robogonio calibrate lights: {len(done)} of {len(fits)} bulbs triangulated "
+        f"robogonio calibrate lights: {len(done)} of {len(fits)} bulbs measured "
         f"(camera poses from {out['sources'].get('poses', 'the robot')})"
+        + (
+            f"; the distance of bulb(s) {arch} comes from the arch's radius within "
+            f"{out['prior_sigma_mm']} mm ([lights] position_sigma_mm): the mirror's rays fix "
+            "their direction, not their distance"
+            if arch
+            else ""
+        )
     )
     truth = root / "truth" / "truth.json"
     tb = np.array(json.loads(truth.read_text())["bulbs_sample_mm"]) if truth.exists() else None
     for f in fits:
-        if f.position is None:
+        if f.status == "nominal":
             print(f"  bulb {f.bulb:2d}: nominal kept: {f.reason}")
             continue
         line = (
             f"  bulb {f.bulb:2d}: {np.round(f.position, 2).tolist()} mm, {len(f.views)} views "
-            f"over {f.spread_deg:.1f} deg, rms {f.rms_mm:.3f} mm, std {f.std_mm:.2f} mm"
+            f"over {f.spread_deg:.1f} deg, rms {f.rms_mm:.3f} mm, std {f.std_mm:.2f} mm "
+            f"(direction {f.direction_std_deg:.3f} deg)"
+            + (f", {len(f.outlier_views)} outlier view(s) left out" if f.outlier_views else "")
         )
         if tb is not None:
             a, b = f.position / np.linalg.norm(f.position), tb[f.bulb] / np.linalg.norm(tb[f.bulb])

@@ -226,6 +226,14 @@ class LightsConfig(_Section):
     azimuth_deg: float = _f(
         90.0, "azimuth of the arc's plane in the sample frame, deg", -180.0, 180.0
     )
+    position_sigma_mm: float = _f(
+        1.5,
+        "placement tolerance of a bulb on the arc, 1 sigma per axis, mm (the mirror "
+        "calibration's prior)",
+        0.0,
+        100.0,
+        lo_open=True,
+    )
 
     def _check(self):
         last = self.first_elevation_deg + (self.count - 1) * self.spacing_deg

@@ -112,7 +112,7 @@ def test_bulbs_from_a_mirror_session(mirror_session):
     root, truth = mirror_session
     fits, _ = calibrate_mirror_session(root)
     tb = np.array(truth["bulbs_sample_mm"])
-    done = [f for f in fits if f.position is not None]
+    done = [f for f in fits if f.status != "nominal"]
     assert len(done) >= 3
     for f in done:
         a, b = f.position / np.linalg.norm(f.position), tb[f.bulb] / np.linalg.norm(tb[f.bulb])
@@ -120,8 +120,62 @@ def test_bulbs_from_a_mirror_session(mirror_session):
         assert f.rms_mm < 2.0 and np.isfinite(f.std_mm)
     saved = json.loads((root / "calibration" / "bulbs.json").read_text())
     assert len(saved["bulbs_sample_mm"]) == 13
-    assert set(saved["nominal_bulbs"]) == {f.bulb for f in fits if f.position is None}
+    assert set(saved["nominal_bulbs"]) == {f.bulb for f in fits if f.status == "nominal"}
     assert saved["sources"]["poses_from_robot"] > 0
+
+
+def _narrow_rays(rng, bulb, n, noise_mm):
+    """Rays from cameras about 350 mm over the sample through a 300 mm mirror to the bulb's
+    mirror image: they meet at small angles, as on the rig."""
+    virtual = bulb * np.array([1.0, 1.0, -1.0])
+    hits = np.column_stack([rng.uniform(-150, 150, (n, 2)), np.zeros(n)])
+    d = hits - virtual
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    o = hits + 400 * d  # the cameras, on the far side of the mirror
+    o += rng.normal(0, noise_mm, o.shape)  # pose errors move the rays sideways
+    return o, -d
+
+
+def test_the_arch_prior_fixes_the_distance_and_keeps_the_direction(rng):
+    nominal = np.array([[0.0, 707.1, 707.1]])
+    true = nominal[0] + rng.normal(0, 1.5, 3)
+    errs, z_rad, z_dir = [], [], []
+    for trial in range(200):
+        o, d = _narrow_rays(rng, true, 8, 0.5)
+        free = triangulate_bulbs([(0, i, o[i], d[i]) for i in range(8)], 1)[0]
+        fit = triangulate_bulbs(
+            [(0, i, o[i], d[i]) for i in range(8)], 1, nominal=nominal, prior_sigma_mm=1.5
+        )[0]
+        assert fit.status in ("triangulated", "arch-constrained")
+        u = true / np.linalg.norm(true)
+        e = fit.position - true
+        errs.append((np.linalg.norm(e), np.linalg.norm(free.position - true)))
+        z_rad.append(abs(e @ u) / fit.radial_std_mm)
+        a = fit.position / np.linalg.norm(fit.position)
+        z_dir.append(np.degrees(np.arccos(np.clip(a @ u, -1, 1))) / fit.direction_std_deg)
+    errs = np.array(errs)
+    assert np.median(errs[:, 0]) < 0.5 * np.median(errs[:, 1])  # the prior helps a lot
+    # The reported uncertainties cover the errors (within two std about 95 % of the time).
+    assert np.mean(np.array(z_rad) < 2) > 0.85 and np.mean(np.array(z_dir) < 2.5) > 0.85
+
+
+def test_rays_that_disagree_with_the_arch_keep_the_nominal_bulb(rng):
+    nominal = np.array([[0.0, 707.1, 707.1]])
+    o, d = _narrow_rays(rng, nominal[0] + [0, 120.0, 60.0], 6, 0.2)  # another light's image
+    fit = triangulate_bulbs(
+        [(0, i, o[i], d[i]) for i in range(6)], 1, nominal=nominal, prior_sigma_mm=1.5
+    )[0]
+    assert fit.status == "nominal" and "nominal position kept" in fit.reason
+    np.testing.assert_allclose(fit.position, nominal[0])
+    assert not fit.to_dict()["ok"]
+    # One wrong view among good ones is left out instead.
+    o, d = _narrow_rays(rng, nominal[0], 6, 0.2)
+    d[2] = (d[2] + [0.0, 0.05, 0.0]) / np.linalg.norm(d[2] + [0.0, 0.05, 0.0])
+    fit = triangulate_bulbs(
+        [(0, i, o[i], d[i]) for i in range(6)], 1, nominal=nominal, prior_sigma_mm=1.5
+    )[0]
+    assert fit.outlier_views == [2] and fit.status != "nominal"
+    assert np.linalg.norm(fit.position - nominal[0]) < 3.0
 
 
 def test_mirror_session_refuses_poses_of_another_plan(mirror_session, tmp_path):

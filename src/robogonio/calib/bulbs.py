@@ -96,9 +96,28 @@ def triangulate(origins, dirs):
     return x, rms, std
 
 
+#: Largest Mahalanobis distance squared (3 dof, 99.9 %) between a triangulation and the arch's
+#: nominal bulb before the triangulation is taken as wrong; the rays' covariance is taken
+#: ``CONSISTENT_INFLATION`` times larger for this test (a few rays estimate it poorly, and
+#: the camera poses' errors are not independent of the geometry).
+CONSISTENT_CHI2 = 16.27
+CONSISTENT_INFLATION = 4.0
+#: Smallest rms miss of a ray (mm) assumed when there are too few rays to estimate it.
+RAY_SIGMA_FLOOR_MM = 0.3
+
+
 @dataclass
 class BulbFit:
-    """One bulb's result; ``position`` is None when fewer than two views saw it."""
+    """One bulb's result; ``position`` is None when no estimate could be made.
+
+    ``status``: ``"triangulated"`` (the rays determine the bulb), ``"arch-constrained"`` (the
+    rays determine its direction but not its distance: the distance comes from the arch's
+    nominal radius within its tolerance), ``"nominal"`` (too few views, or rays that do not
+    agree with the arch: the nominal position is kept and ``reason`` says why).
+    ``std_mm`` and ``radial_std_mm`` / ``tangential_std_mm`` (along and across the direction
+    from the sample centre) are standard uncertainties of the position; ``direction_std_deg``
+    that of the bulb's direction from the sample centre.
+    """
 
     bulb: int
     position: np.ndarray | None
@@ -108,33 +127,140 @@ class BulbFit:
     rejected: list = field(default_factory=list)
     spread_deg: float = float("nan")
     reason: str = ""
+    status: str = "triangulated"
+    radial_std_mm: float = float("nan")
+    tangential_std_mm: float = float("nan")
+    direction_std_deg: float = float("nan")
+    outlier_views: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
         d = {
             "bulb": self.bulb,
-            "ok": self.position is not None,
+            "ok": self.position is not None and self.status != "nominal",
+            "status": self.status,
             "views": self.views,
             "rejected_views": self.rejected,
+            "outlier_views": self.outlier_views,
         }
         if self.position is not None:
             d.update(
                 position_mm=np.asarray(self.position).tolist(),
                 rms_mm=self.rms_mm,
                 std_mm=self.std_mm,
+                radial_std_mm=self.radial_std_mm,
+                tangential_std_mm=self.tangential_std_mm,
+                direction_std_deg=self.direction_std_deg,
                 spread_deg=self.spread_deg,
             )
-        else:
+        if self.reason:
             d["reason"] = self.reason
         return d
 
+    def _uncertainty(self, cov) -> None:
+        p = np.asarray(self.position, float)
+        u = p / np.linalg.norm(p)
+        self.std_mm = float(np.sqrt(np.trace(cov)))
+        self.radial_std_mm = float(np.sqrt(u @ cov @ u))
+        self.tangential_std_mm = float(np.sqrt(max(np.trace(cov) - u @ cov @ u, 0.0)))
+        self.direction_std_deg = float(np.degrees(self.tangential_std_mm / np.linalg.norm(p)))
 
-def triangulate_bulbs(observations, count: int, mirror_z_mm: float = 0.0) -> list[BulbFit]:
+
+def _normal_equations(o, d):
+    P = np.eye(3)[None] - d[:, :, None] * d[:, None, :]
+    return P, P.sum(axis=0), np.einsum("nij,nj->i", P, o)
+
+
+def _misses(P, o, x):
+    return np.linalg.norm(np.einsum("nij,nj->ni", P, x - o), axis=1)
+
+
+def _loo_misses(P, o, A, b, fallback):
+    """How far each ray passes from the point the other rays give (leave one out)."""
+    miss = np.empty(len(o))
+    for i in range(len(o)):
+        Ai, bi = A - P[i], b - P[i] @ o[i]
+        x = np.linalg.solve(Ai, bi) if np.linalg.cond(Ai) < 1e8 else fallback
+        miss[i] = np.linalg.norm(P[i] @ (x - o[i]))
+    return miss
+
+
+def _fit_one(fit: BulbFit, o, d, nominal_virtual, prior_sigma_mm):
+    """Triangulate one bulb's virtual image from rays, with the arch's prior when given.
+
+    A ray that misses the point the other rays give by more than four robust sigmas (an
+    edge or another light taken for the bulb) is left out, the worst first, and listed.
+    """
+    views = list(fit.views)
+    keep = np.ones(len(o), bool)
+    while True:
+        P, A, b = _normal_equations(o[keep], d[keep])
+        n = int(keep.sum())
+        x_u = np.linalg.solve(A, b) if np.linalg.cond(A) < 1e8 else None
+        ref = x_u if x_u is not None else nominal_virtual
+        if ref is None:
+            raise ValueError("the rays are parallel: the views are too close together")
+        miss = _misses(P, o[keep], ref)
+        dof = 2 * n - 3
+        sigma2 = max(float(miss @ miss) / dof if dof > 0 else 0.0, RAY_SIGMA_FLOOR_MM**2)
+        if n < 4:
+            break
+        loo = _loo_misses(P, o[keep], A, b, ref)
+        # Robust scale: a 2-D miss of sigma per axis has median 1.177 sigma.
+        robust = max(float(np.median(loo)) / 1.177, RAY_SIGMA_FLOOR_MM)
+        worst = int(np.argmax(loo))
+        if loo[worst] <= 4.0 * robust:
+            break
+        keep[np.flatnonzero(keep)[worst]] = False
+    fit.outlier_views = [v for v, k in zip(views, keep, strict=True) if not k]
+    fit.views = [v for v, k in zip(views, keep, strict=True) if k]
+    if nominal_virtual is None:  # the rays alone
+        if x_u is None:
+            raise ValueError("the rays are parallel: the views are too close together")
+        return x_u, sigma2 * np.linalg.inv(A), float(np.sqrt(np.mean(miss**2)))
+    prec0 = np.eye(3) / prior_sigma_mm**2
+    if x_u is not None:
+        C_u = sigma2 * np.linalg.inv(A)
+        diff = x_u - nominal_virtual
+        S = CONSISTENT_INFLATION * C_u + np.eye(3) * prior_sigma_mm**2
+        m2 = float(diff @ np.linalg.solve(S, diff))
+        if m2 > CONSISTENT_CHI2:
+            fit.status = "nominal"
+            fit.reason = (
+                f"the rays meet {np.linalg.norm(diff):.1f} mm from the arch's nominal bulb, "
+                f"beyond its tolerance and the rays' uncertainty: nominal position kept"
+            )
+            return nominal_virtual, np.eye(3) * prior_sigma_mm**2, float(np.sqrt(np.mean(miss**2)))
+        radial = nominal_virtual / np.linalg.norm(nominal_virtual)
+        if np.sqrt(radial @ C_u @ radial) > prior_sigma_mm:
+            fit.status = "arch-constrained"
+    else:
+        fit.status = "arch-constrained"
+    C = np.linalg.inv(A / sigma2 + prec0)
+    x = C @ (b / sigma2 + prec0 @ nominal_virtual)
+    return x, C, float(np.sqrt(np.mean(_misses(P, o[keep], x) ** 2)))
+
+
+def triangulate_bulbs(
+    observations,
+    count: int,
+    mirror_z_mm: float = 0.0,
+    nominal=None,
+    prior_sigma_mm: float | None = None,
+) -> list[BulbFit]:
     """Bulb positions in the sample frame from mirror observations.
 
     ``observations``: ``(bulb, capture, origin (3,), direction (3,))`` for each view where the
     bulb's disc was found (``capture`` None marks a rejected view). ``mirror_z_mm``: height of
-    the reflecting surface above the sample plane.
+    the reflecting surface above the sample plane. With ``nominal`` (count, 3) and
+    ``prior_sigma_mm``, each estimate combines the rays with the arch's nominal bulb
+    (a Gaussian prior of that standard deviation per axis): the rays through a mirror meet
+    at small angles and fix the bulb's direction far better than its distance, which then
+    comes from the arch; rays that do not agree with the arch keep the nominal bulb.
     """
+    if (nominal is None) != (prior_sigma_mm is None):
+        raise ValueError("give both nominal and prior_sigma_mm, or neither")
+    if prior_sigma_mm is not None and not prior_sigma_mm > 0:
+        raise ValueError(f"prior_sigma_mm must be positive, got {prior_sigma_mm}")
     out = []
     shift = np.array([0.0, 0.0, mirror_z_mm])
     for k in range(count):
@@ -142,19 +268,26 @@ def triangulate_bulbs(observations, count: int, mirror_z_mm: float = 0.0) -> lis
         good = [o for o in obs if o[2] is not None]
         bad = [o[1] for o in obs if o[2] is None]
         fit = BulbFit(k, None, views=[o[1] for o in good], rejected=bad)
+        prior = None if nominal is None else (np.asarray(nominal[k], float) - shift) * MIRROR
         if len(good) < 2:
             fit.reason = f"seen in {len(good)} view(s), two needed"
+            if prior is not None:
+                fit.status, fit.position = "nominal", np.asarray(nominal[k], float)
+                fit._uncertainty(np.eye(3) * prior_sigma_mm**2)
+            else:
+                fit.status = "nominal"
             out.append(fit)
             continue
         origins = np.array([o[2] for o in good]) - shift
         D = np.array([o[3] for o in good])
         try:
-            virtual, fit.rms_mm, fit.std_mm = triangulate(origins, D)
+            virtual, cov, fit.rms_mm = _fit_one(fit, origins, D, prior, prior_sigma_mm)
         except ValueError as exc:
-            fit.reason = str(exc)
+            fit.reason, fit.status = str(exc), "nominal"
             out.append(fit)
             continue
         fit.position = virtual * MIRROR + shift
+        fit._uncertainty(MIRROR[:, None] * cov * MIRROR[None, :])  # back from the mirror image
         ang = np.degrees(np.arccos(np.clip(D @ D.T, -1, 1)))
         fit.spread_deg = float(ang.max())
         out.append(fit)

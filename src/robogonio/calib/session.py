@@ -361,14 +361,18 @@ def calibrate_mirror_session(root, calibration=None, poses=None, mirror_z_mm: fl
             continue
         o, d = mirror_rays(c2s[None], uv[None], intr.K)
         obs.append((rec.light, rec.capture, o[0], d[0]))
-    fits = triangulate_bulbs(obs, cfg.lights.count, mirror_z_mm)
-    positions = np.array([f.position if f.position is not None else nominal[f.bulb] for f in fits])
+    fits = triangulate_bulbs(
+        obs, cfg.lights.count, mirror_z_mm, nominal, cfg.lights.position_sigma_mm
+    )
+    positions = np.array([f.position for f in fits])
     out = {
         "method": "mirror",
         "sources": {**sources, "poses_from_robot": from_robot},
         "mirror_z_mm": mirror_z_mm,
         "bulbs_sample_mm": positions.tolist(),
-        "nominal_bulbs": [f.bulb for f in fits if f.position is None],
+        "prior_sigma_mm": cfg.lights.position_sigma_mm,
+        "nominal_bulbs": [f.bulb for f in fits if f.status == "nominal"],
+        "arch_constrained_bulbs": [f.bulb for f in fits if f.status == "arch-constrained"],
         "bulbs": [f.to_dict() for f in fits],
     }
     cal = root / "calibration"
