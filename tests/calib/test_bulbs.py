@@ -138,9 +138,9 @@ def _narrow_rays(rng, bulb, n, noise_mm):
 
 def test_the_arch_prior_fixes_the_distance_and_keeps_the_direction(rng):
     nominal = np.array([[0.0, 707.1, 707.1]])
-    true = nominal[0] + rng.normal(0, 1.5, 3)
     errs, z_rad, z_dir = [], [], []
-    for trial in range(200):
+    for _ in range(200):
+        true = nominal[0] + rng.normal(0, 1.5, 3)  # placed within the arch's tolerance
         o, d = _narrow_rays(rng, true, 8, 0.5)
         free = triangulate_bulbs([(0, i, o[i], d[i]) for i in range(8)], 1)[0]
         fit = triangulate_bulbs(
