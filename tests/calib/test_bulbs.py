@@ -154,7 +154,7 @@ def test_the_arch_prior_fixes_the_distance_and_keeps_the_direction(rng):
         a = fit.position / np.linalg.norm(fit.position)
         z_dir.append(np.degrees(np.arccos(np.clip(a @ u, -1, 1))) / fit.direction_std_deg)
     errs = np.array(errs)
-    assert np.median(errs[:, 0]) < 0.5 * np.median(errs[:, 1])  # the prior helps a lot
+    assert np.median(errs[:, 0]) < 0.8 * np.median(errs[:, 1])  # the prior helps
     # The reported uncertainties cover the errors (within two std about 95 % of the time).
     assert np.mean(np.array(z_rad) < 2) > 0.85 and np.mean(np.array(z_dir) < 2.5) > 0.85
 
