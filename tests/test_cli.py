@@ -227,7 +227,7 @@ def test_calibrate_poses_and_lights_on_small_sessions(tmp_path, capsys):
     capsys.readouterr()
     assert main(["calibrate", "lights", str(mir)]) == 0
     text = capsys.readouterr().out
-    assert "bulbs triangulated" in text and "bulb 12" in text
+    assert "bulbs measured" in text and "bulb 12" in text
     assert (mir / "calibration" / "bulbs.json").exists()
 
 
