@@ -6,7 +6,8 @@ Run:  .venv/bin/python benchmarks/bench_reduce_speed.py [--scale 0.5] [--step-de
 Acquires a material and a Spectralon session on the twin at ``--scale`` (0.5: the real
 camera 2 x 2 binned, 1688 x 1352 px) into DIR (kept, so a second run reuses it), then
 times, each from a cold page cache (the files' cached pages dropped with
-``posix_fadvise``) and warm:
+``posix_fadvise``; how cold that is depends on the disk's own cache) and with every file in
+the page cache:
 
 - the raw read: every frame and dark frame of both sessions read whole with ``read()``;
 - the reduction (``reduce_sessions``, measured reference), which reads each frame through
@@ -100,6 +101,8 @@ def main() -> None:
     for cache in ("cold", "warm"):
         if cache == "cold":
             drop_cache(files)
+        else:
+            raw_read(files)  # every file in the page cache
         t_raw, nbytes = timed(lambda: raw_read(files))
         if cache == "cold":
             drop_cache(files)

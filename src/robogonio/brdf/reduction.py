@@ -49,6 +49,23 @@ class RoiSignal:
     valid: np.ndarray
 
 
+def _cv_image(a) -> np.ndarray:
+    """A frame (h, w, 3) as OpenCV takes it: contiguous, 16-bit unsigned or float64."""
+    a = np.asarray(a)
+    if a.ndim != 3 or a.shape[2] != 3:
+        raise ValueError(f"frames must have shape (h, w, 3), got {a.shape}")
+    if a.dtype not in (np.uint16, np.uint8, np.float32, np.float64):
+        a = a.astype(np.float64)
+    return np.ascontiguousarray(a)
+
+
+def _masked_mean(a, m8) -> np.ndarray:
+    """Per-channel mean (3,) of ``a`` (h, w, 3) over the non-zero pixels of ``m8`` (h, w)."""
+    import cv2
+
+    return np.array(cv2.mean(a, mask=m8)[:3])
+
+
 def roi_signal(
     frames, darks, exposures_s, mask, sensor: SensorModel, snr_min: float = 3.0
 ) -> RoiSignal:
@@ -72,13 +89,14 @@ def roi_signal(
         raise ValueError("need one dark frame and one exposure per frame")
     clip = sensor.clip_dn
     n = int(mask.sum())
+    m8 = np.ascontiguousarray(mask, dtype=np.uint8)
     num, den = np.zeros(3), np.zeros(3)
     best_snr = np.zeros(3)
     for img, dark, t in zip(frames, darks, exposures_s, strict=True):
-        px = img[mask].astype(float)
-        dk = dark[mask].astype(float)
-        sat = (px >= clip).mean(axis=0) > 1e-3
-        s = (px - dk).mean(axis=0)
+        img, dark = _cv_image(img), _cv_image(dark)
+        # Means over the region (OpenCV sums in double precision, without copying pixels).
+        sat = _masked_mean(np.ascontiguousarray(img >= clip).view(np.uint8), m8) > 1e-3
+        s = _masked_mean(img, m8) - _masked_mean(dark, m8)
         var_px = sensor.variance(s, reads=2)  # frame and dark both carry read noise
         snr = sensor.snr(s, reads=2)
         var_rate = var_px / n / (t * t)
