@@ -10,8 +10,12 @@ the nominal camera-to-flange. Two intrinsics: the true ones (as calibrated:
 the pose estimator's own accuracy) and the true ones with the focal lengths
 0.5 % and the principal point 2 px off (what Zhang's method reaches on these
 small images), followed by the joint intrinsics refinement over the artifact
-views. Reported: median and 90th percentile angular (deg) and position (mm)
-error of the camera poses against the truth, failed images, misfit.
+views (all four parameters, or the focal lengths alone with the principal point held),
+and a principal point 1 px off. Reported: median and 90th percentile angular (deg) and
+position (mm) error of the camera poses against the truth, the ray error (the largest angle
+between the camera rays through the middle half of the image from the estimated and the
+true (K, pose) pair: what the bulb calibration and the region of interest use), failed
+images, misfit.
 Writes benchmarks/results/artifact.json.
 """
 
@@ -46,24 +50,27 @@ def trial(plan, seed, scale, work: Path):
     K, dist = np.array(truth["K"]), np.array(truth["distortion"])
     h, w = truth["image_shape"]
     res = {}
-    for name, Kc in (
-        ("true K", K),
-        (
-            "K 0.5 % off, refined",
-            K + np.array([[0.005 * K[0, 0], 0, 2], [0, 0.005 * K[1, 1], -2], [0, 0, 0]]),
-        ),
+    off = K + np.array([[0.005 * K[0, 0], 0, 2], [0, 0.005 * K[1, 1], -2], [0, 0, 0]])
+    pp = K + np.array([[0, 0, 1.0], [0, 0, -1.0], [0, 0, 0]])
+    for name, Kc, refine in (
+        ("true K", K, None),
+        ("K 0.5 % off, refined", off, "all"),
+        ("K 0.5 % off, f refined", off, "focal"),
+        ("pp 1 px off", pp, None),
+        ("pp 1 px off, f refined", pp, "focal"),
     ):
         cal = work / f"cal{seed}"
         cal.mkdir(exist_ok=True)
         intr = CameraIntrinsics(K=Kc, distortion=dist, image_size=(w, h))
         (cal / "intrinsics.json").write_text(json.dumps(intr.to_dict()))
         fits, out = calibrate_artifact_session(root, twin_annotation(root), calibration=cal)
-        if name != "true K":
-            _, fits, _ = refine_intrinsics(fits, Kc)
-        e = pose_errors_against_truth(root, fits)
+        if refine:
+            Kc, fits, _ = refine_intrinsics(fits, Kc, principal_point=refine == "all")
+        e = pose_errors_against_truth(root, fits, Kc)
         res[name] = {
             "angle_deg": e["angle_deg"].tolist(),
             "position_mm": e["position_mm"].tolist(),
+            "ray_deg": e["ray_deg"].tolist(),
             "failed": len(out["failed"]),
             "rms_px": [f.rms_px for f in fits if f.ok],
             "std_deg": [f.std_deg for f in fits if f.ok],
@@ -98,12 +105,13 @@ def main() -> None:
     )
     print(
         f"{'intrinsics':24s} {'deg med':>8s} {'deg p90':>8s} {'mm med':>8s} {'mm p90':>8s} "
-        f"{'failed':>7s} {'rms px':>7s}"
+        f"{'ray med':>8s} {'ray p90':>8s} {'failed':>9s} {'rms px':>7s}"
     )
     table = {}
     for name in rows[0]:
         a = np.concatenate([r[name]["angle_deg"] for r in rows])
         p = np.concatenate([r[name]["position_mm"] for r in rows])
+        ray = np.concatenate([r[name]["ray_deg"] for r in rows])
         rms = np.concatenate([r[name]["rms_px"] for r in rows])
         failed = sum(r[name]["failed"] for r in rows)
         table[name] = {
@@ -111,6 +119,8 @@ def main() -> None:
             "angle_p90_deg": round(float(np.percentile(a, 90)), 4),
             "position_median_mm": round(float(np.median(p)), 3),
             "position_p90_mm": round(float(np.percentile(p, 90)), 3),
+            "ray_median_deg": round(float(np.median(ray)), 4),
+            "ray_p90_deg": round(float(np.percentile(ray, 90)), 4),
             "failed_images": failed,
             "images": len(a) + failed,
             "median_rms_px": round(float(np.median(rms)), 3),
@@ -119,6 +129,7 @@ def main() -> None:
         print(
             f"{name:24s} {t['angle_median_deg']:8.4f} {t['angle_p90_deg']:8.4f} "
             f"{t['position_median_mm']:8.3f} {t['position_p90_mm']:8.3f} "
+            f"{t['ray_median_deg']:8.4f} {t['ray_p90_deg']:8.4f} "
             f"{failed:4d}/{t['images']:<4d} {t['median_rms_px']:6.3f}"
         )
     print(f"{dt / args.trials:.1f} s per trial (acquisition included)")

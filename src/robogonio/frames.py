@@ -1,6 +1,6 @@
 """Rigid transforms and spherical coordinates.
 
-Conventions (see DESIGN.md):
+Conventions (docs/conventions.md):
 
 - A transform is a 4x4 homogeneous matrix named ``A2B``; it maps points given
   in frame A to frame B, ``p_B = A2B @ p_A``, and transforms compose as their

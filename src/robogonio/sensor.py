@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
-__all__ = ["SensorModel"]
+__all__ = ["SensorModel", "brighter_than_dark"]
 
 
 @dataclass(frozen=True)
@@ -89,3 +89,18 @@ class SensorModel:
         if "bits" in kw:
             kw["bits"] = int(kw["bits"])
         return cls(**kw)
+
+
+def brighter_than_dark(image, dark) -> bool:
+    """Whether a frame differs from the dark frame of its exposure by more than its noise.
+
+    Either the whole image is brighter (light on the stand and sample), or some pixels
+    stand far above the noise (a highlight, or a bulb at grazing that lights only an edge).
+    For a dark frame the 99.9th percentile of the difference is about 4.4 robust sigmas;
+    ten are asked for. Green channel of (h, w, 3) images.
+    """
+    diff = np.asarray(image, float)[..., 1] - np.asarray(dark, float)[..., 1]
+    sigma = 1.4826 * float(np.median(np.abs(diff - np.median(diff)))) + 1e-9
+    mean_lit = float(np.mean(diff)) > 8.0 * sigma / np.sqrt(diff.size) + 0.05
+    peak_lit = float(np.percentile(diff, 99.9)) > 10.0 * sigma
+    return mean_lit or peak_lit

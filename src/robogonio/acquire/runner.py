@@ -27,7 +27,8 @@ from robogonio.acquire.session import CaptureRecord, Session, read_image, write_
 from robogonio.frames import invert_transform, transform_points
 from robogonio.plan.planner import check_visits, visits_of
 from robogonio.rig.protocols import HardwareFault
-from robogonio.sensor import SensorModel
+from robogonio.sensor import SensorModel, brighter_than_dark
+from robogonio.targets import Mirror
 
 __all__ = [
     "AcquisitionError",
@@ -75,7 +76,7 @@ def kind_schedule(plan, kind: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 #: Half the side of the calibration mirror (a 300 mm front-surface mirror on the sample plane).
-MIRROR_HALF_MM = 150.0
+MIRROR_HALF_MM = Mirror().half_mm
 
 
 def mirror_views(plan, mirror_half_mm: float = MIRROR_HALF_MM, margin: float = 0.1):
@@ -164,21 +165,6 @@ def roi_mask(cfg, shape, flange2base, radius_mm: float, *camera) -> np.ndarray:
     mask = np.zeros(shape, bool)
     mask[window] = inside
     return mask
-
-
-def brighter_than_dark(image, dark) -> bool:
-    """Whether a frame differs from the dark frame of its exposure by more than its noise.
-
-    Either the whole image is brighter (light on the stand and sample), or some pixels
-    stand far above the noise (a highlight, or a bulb at grazing that lights only an edge).
-    For a dark frame the 99.9th percentile of the difference is about 4.4 robust sigmas;
-    ten are asked for. Green channel of (h, w, 3) images.
-    """
-    diff = np.asarray(image, float)[..., 1] - np.asarray(dark, float)[..., 1]
-    sigma = 1.4826 * float(np.median(np.abs(diff - np.median(diff)))) + 1e-9
-    mean_lit = float(np.mean(diff)) > 8.0 * sigma / np.sqrt(diff.size) + 0.05
-    peak_lit = float(np.percentile(diff, 99.9)) > 10.0 * sigma
-    return mean_lit or peak_lit
 
 
 @dataclass

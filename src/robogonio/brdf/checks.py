@@ -19,11 +19,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from robogonio.brdf.coords import half_diff_from_in_out
-from robogonio.brdf.merl import index_from_angles, lookup
+from robogonio.brdf.merl import MERL_SHAPE, index_from_angles, lookup
 from robogonio.brdf.nearest import cell_directions
 from robogonio.brdf.samples import Samples, canonical
 from robogonio.frames import cartesian_from_spherical
-from robogonio.io.merl import MERL_SHAPE
 
 __all__ = ["coverage", "directional_albedo", "reciprocity_residual"]
 

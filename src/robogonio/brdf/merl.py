@@ -14,7 +14,10 @@ import numpy as np
 
 from robogonio.brdf.coords import half_diff_from_in_out
 
-__all__ = ["MerlBRDF", "angles_from_index", "index_from_angles", "lookup"]
+__all__ = ["MERL_SHAPE", "MerlBRDF", "angles_from_index", "index_from_angles", "lookup"]
+
+#: Bins of the cube: (theta_h, theta_d, phi_d).
+MERL_SHAPE = (90, 90, 180)
 
 
 def index_from_angles(theta_h, theta_d, phi_d):

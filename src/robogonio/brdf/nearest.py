@@ -25,9 +25,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from robogonio.brdf.coords import half_diff_from_in_out
-from robogonio.brdf.merl import index_from_angles
+from robogonio.brdf.merl import MERL_SHAPE, index_from_angles
 from robogonio.brdf.samples import Samples, canonical
-from robogonio.io.merl import MERL_SHAPE
 
 __all__ = ["cell_directions", "fill_nearest"]
 

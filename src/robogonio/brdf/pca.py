@@ -31,9 +31,8 @@ from pathlib import Path
 import numpy as np
 
 from robogonio.brdf.coords import half_diff_from_in_out
-from robogonio.brdf.merl import angles_from_index, index_from_angles
+from robogonio.brdf.merl import MERL_SHAPE, angles_from_index, index_from_angles
 from robogonio.brdf.nearest import cell_directions
-from robogonio.io.merl import MERL_SHAPE
 
 __all__ = [
     "EPS",

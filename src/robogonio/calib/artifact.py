@@ -38,7 +38,7 @@ from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from robogonio.frames import check_transform, invert_transform, transform_from_rotation
-from robogonio.rig.sim.scene import ARTIFACT_SPHERES
+from robogonio.targets import ARTIFACT_SPHERES
 
 __all__ = [
     "Artifact",
@@ -365,8 +365,13 @@ def track_poses(
     return out
 
 
-def refine_intrinsics(fits, K, artifact: Artifact | None = None):
+def refine_intrinsics(fits, K, artifact: Artifact | None = None, principal_point: bool = True):
     """Joint refinement of the focal lengths and principal point with every good pose.
+
+    ``principal_point=False`` holds the principal point: a shift of it and a rotation of
+    every pose about the camera centre move the outlines almost alike, so the artifact
+    determines it only weakly (about a pixel on 422 x 338 px images, benchmarks/
+    bench_artifact.py), and a good checkerboard calibration may know it better.
 
     A 3D artifact seen from many directions is itself a calibration object: the spheres at
     different depths fix the perspective, and so the focal length apart from the distance,
@@ -388,8 +393,12 @@ def refine_intrinsics(fits, K, artifact: Artifact | None = None):
         x0 += [*_params(fits[i].artifact2cam), fits[i].edge_bias_px]
     x0 = np.array(x0)
 
+    held = np.array([K[0, 2], K[1, 2]])
+
     def residuals(x):
         fx, fy, cx, cy = x[:4]
+        if not principal_point:
+            cx, cy = held
         out = []
         for k, i in enumerate(good):
             uv, idx = fits[i].outline
@@ -402,13 +411,15 @@ def refine_intrinsics(fits, K, artifact: Artifact | None = None):
     J = lil_matrix((sum(sizes), len(x0)), dtype=int)
     row = 0
     for k, n in enumerate(sizes):
-        J[row : row + n, :4] = 1
+        J[row : row + n, : 4 if principal_point else 2] = 1
         J[row : row + n, 4 + 7 * k : 11 + 7 * k] = 1
         row += n
     sol = least_squares(
         residuals, x0, jac_sparsity=J, loss="soft_l1", f_scale=0.3, x_scale="jac", method="trf"
     )
     fx, fy, cx, cy = sol.x[:4]
+    if not principal_point:
+        cx, cy = held
     K1 = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])
     out = list(fits)
     r = sol.fun

@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from robogonio.targets import Board  # the checkerboard's geometry (re-exported here)
+
 __all__ = [
     "Board",
     "CameraIntrinsics",
@@ -28,27 +30,6 @@ __all__ = [
     "read_intrinsics",
     "write_intrinsics",
 ]
-
-
-@dataclass(frozen=True)
-class Board:
-    """A checkerboard target: inner corners ``cols x rows``, squares of ``square_mm``.
-
-    The target frame has its origin at the board centre, x along the columns, y
-    along the rows, z out of the board's face.
-    """
-
-    cols: int = 13
-    rows: int = 10
-    square_mm: float = 11.0
-
-    @property
-    def points(self) -> np.ndarray:
-        """Inner corners in the target frame, (cols * rows, 3), mm, row-major as OpenCV."""
-        j, i = np.mgrid[0 : self.rows, 0 : self.cols]
-        x = (i.ravel() - (self.cols - 1) / 2) * self.square_mm
-        y = (j.ravel() - (self.rows - 1) / 2) * self.square_mm
-        return np.column_stack([x, y, np.zeros_like(x)])
 
 
 @dataclass(frozen=True)

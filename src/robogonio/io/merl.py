@@ -16,9 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
+from robogonio.brdf.merl import MERL_SHAPE
+
 __all__ = ["MERL_SCALES", "MERL_SHAPE", "read_merl", "write_merl"]
 
-MERL_SHAPE = (90, 90, 180)
 MERL_SCALES = np.array([1.0 / 1500.0, 1.15 / 1500.0, 1.66 / 1500.0])
 _N = 90 * 90 * 180
 FILE_BYTES = 12 + 3 * _N * 8

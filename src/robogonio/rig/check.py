@@ -119,8 +119,8 @@ def _camera(report, camera, lights, exposure_s):
 
 
 def _lights(report, camera, lights, dark, exposure_s, used=None):
-    from robogonio.acquire.runner import brighter_than_dark
     from robogonio.rig.protocols import HardwareFault
+    from robogonio.sensor import brighter_than_dark
 
     gains, lit = [], []
     for i in range(lights.count):

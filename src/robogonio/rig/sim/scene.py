@@ -25,23 +25,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["ARTIFACT_SPHERES", "KINDS", "Scene"]
+from robogonio.targets import ARTIFACT_SPHERES, Board, Mirror
+
+__all__ = ["ARTIFACT_SPHERES", "KINDS", "Scene"]  # ARTIFACT_SPHERES: from robogonio.targets
 
 KINDS = ("material", "spectralon", "checkerboard", "artifact", "mirror")
-
-#: The sphere artifact (the paper's Fig. 7): (x_mm, y_mm, height of the centre above the
-#: base plate mm, radius_mm) in the artifact frame, which coincides with the sample frame
-#: (the sample surface is aligned with the base plate). Spheres at different heights and
-#: radii make the pose well conditioned from every direction of the hemisphere.
-ARTIFACT_SPHERES = np.array(
-    [
-        [0.0, 0.0, 15.0, 15.0],
-        [40.0, 10.0, 35.0, 10.0],
-        [-30.0, 35.0, 22.0, 12.5],
-        [-20.0, -40.0, 10.0, 10.0],
-        [35.0, -35.0, 45.0, 8.0],
-    ]
-)
 
 BLACK_ALBEDO = 0.02
 
@@ -66,10 +54,10 @@ class Scene:
     material: object = None
     reference: object = None
     sample_size_mm: float = 100.0
-    square_mm: float = 11.0
-    board_cols: int = 14
-    board_rows: int = 11
-    mirror_size_mm: float = 300.0
+    square_mm: float = Board.square_mm
+    board_cols: int = Board.cols + 1  # squares: one more than inner corners
+    board_rows: int = Board.rows + 1
+    mirror_size_mm: float = Mirror.size_mm
     mirror_reflectance: float = 0.9
     bulb_radius_mm: float = 4.0
     bulb_radiance: float = 2.0e3

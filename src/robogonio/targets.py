@@ -1,0 +1,65 @@
+"""The physical calibration targets: their geometry, shared by the calibration and the twin.
+
+- ``Board``: the checkerboard, counted by its inner corners as OpenCV counts them;
+- ``ARTIFACT_SPHERES``: the sphere artifact (the paper's Fig. 7);
+- ``Mirror``: the front-surface mirror laid on the sample plane for the bulb calibration.
+
+Lengths in mm. The artifact's and the mirror's frames coincide with the sample frame (both
+lie on the sample plane, centred), the board's has its origin at the board centre.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["ARTIFACT_SPHERES", "Board", "Mirror"]
+
+#: The sphere artifact: (x_mm, y_mm, height of the centre above the base plate mm,
+#: radius_mm) in the artifact frame, which coincides with the sample frame (the sample
+#: surface is aligned with the base plate). Spheres at different heights and radii make the
+#: pose well conditioned from every direction of the hemisphere.
+ARTIFACT_SPHERES = np.array(
+    [
+        [0.0, 0.0, 15.0, 15.0],
+        [40.0, 10.0, 35.0, 10.0],
+        [-30.0, 35.0, 22.0, 12.5],
+        [-20.0, -40.0, 10.0, 10.0],
+        [35.0, -35.0, 45.0, 8.0],
+    ]
+)
+ARTIFACT_SPHERES.setflags(write=False)
+
+
+@dataclass(frozen=True)
+class Board:
+    """A checkerboard target: inner corners ``cols x rows``, squares of ``square_mm``.
+
+    The target frame has its origin at the board centre, x along the columns, y
+    along the rows, z out of the board's face. The printed board has one square more
+    than inner corners each way.
+    """
+
+    cols: int = 13
+    rows: int = 10
+    square_mm: float = 11.0
+
+    @property
+    def points(self) -> np.ndarray:
+        """Inner corners in the target frame, (cols * rows, 3), mm, row-major as OpenCV."""
+        j, i = np.mgrid[0 : self.rows, 0 : self.cols]
+        x = (i.ravel() - (self.cols - 1) / 2) * self.square_mm
+        y = (j.ravel() - (self.rows - 1) / 2) * self.square_mm
+        return np.column_stack([x, y, np.zeros_like(x)])
+
+
+@dataclass(frozen=True)
+class Mirror:
+    """The square front-surface mirror on the sample plane, centred, of side ``size_mm``."""
+
+    size_mm: float = 300.0
+
+    @property
+    def half_mm(self) -> float:
+        return self.size_mm / 2

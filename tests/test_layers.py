@@ -1,0 +1,78 @@
+"""The layering of the package, read from its imports (docs/architecture.md).
+
+The numerical core (frames, config, sensor, targets, plan/, calib/, brdf/) imports nothing
+from the rig, the acquisition, the renderings, the CLI or the workflows; no two parts import
+each other in a cycle. Edges still to be removed by the structural step in progress are
+listed in ``PENDING`` with what removes them; one that is gone must leave the list.
+"""
+
+import ast
+from pathlib import Path
+
+import robogonio
+
+SRC = Path(robogonio.__file__).parent
+CORE = {"frames", "config", "sensor", "targets", "plan", "calib", "brdf"}
+#: What the core may not import.
+ABOVE_CORE = {"rig", "acquire", "render", "cli", "demo", "reduce", "score", "__main__"}
+PENDING = {
+    ("brdf", "io"): "MERL files and the prior's cache move behind io/ (materials, PCA prior)",
+    ("calib", "acquire"): "calib/session.py's workflows move to the workflow layer",
+    ("plan", "render"): "the plan folder's writer (and its plot) moves to io/ and the CLI",
+    ("plan", "robogonio"): "the plan folder's writer (the version it records) moves to io/",
+}
+
+
+def part(module: str) -> str:
+    """The part of the package a module belongs to: its subpackage or top-level module."""
+    bits = module.split(".")
+    return bits[1] if len(bits) > 1 else "robogonio"
+
+
+def edges() -> dict:
+    out = {}
+    for path in SRC.rglob("*.py"):
+        rel = path.relative_to(SRC.parent).with_suffix("")
+        mod = ".".join(rel.parts).removesuffix(".__init__")
+        src = part(mod) if mod != "robogonio" else "robogonio"
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = []
+            if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                names = [node.module]
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            for name in names:
+                if name == "robogonio" or name.startswith("robogonio."):
+                    dst = part(name) if name != "robogonio" else "robogonio"
+                    if dst != src:
+                        out.setdefault((src, dst), set()).add(mod)
+    return out
+
+
+def test_the_core_imports_nothing_above_it():
+    bad = {
+        e: sorted(m)
+        for e, m in edges().items()
+        if e[0] in CORE and (e[1] in ABOVE_CORE or e[1] == "robogonio") and e not in PENDING
+    }
+    assert not bad, f"the numerical core imports from above it: {bad}"
+
+
+def test_no_two_parts_import_each_other():
+    graph = {}
+    for a, b in edges():
+        if (a, b) not in PENDING:
+            graph.setdefault(a, set()).add(b)
+
+    def reaches(a, b, seen=()):
+        return any(
+            n == b or (n not in seen and reaches(n, b, (*seen, n))) for n in graph.get(a, ())
+        )
+
+    cycles = sorted({tuple(sorted((a, b))) for a in graph for b in graph[a] if reaches(b, a)})
+    assert not cycles, f"parts that import each other (directly or through others): {cycles}"
+
+
+def test_pending_edges_still_exist():
+    stale = sorted(set(PENDING) - set(edges()))
+    assert not stale, f"remove from PENDING, these imports are gone: {stale}"
