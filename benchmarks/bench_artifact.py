@@ -33,7 +33,7 @@ from _results import save_results
 from robogonio.acquire import acquire_twin
 from robogonio.calib.artifact import refine_intrinsics
 from robogonio.calib.intrinsics import CameraIntrinsics
-from robogonio.calib.session import (
+from robogonio.calibrate import (
     calibrate_artifact_session,
     pose_errors_against_truth,
     twin_annotation,

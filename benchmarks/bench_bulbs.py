@@ -34,7 +34,7 @@ from scipy.spatial.transform import Rotation
 from _results import save_results
 from robogonio.acquire import acquire_twin
 from robogonio.calib.intrinsics import CameraIntrinsics
-from robogonio.calib.session import (
+from robogonio.calibrate import (
     calibrate_artifact_session,
     calibrate_mirror_session,
     twin_annotation,

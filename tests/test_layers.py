@@ -14,10 +14,9 @@ import robogonio
 SRC = Path(robogonio.__file__).parent
 CORE = {"frames", "config", "sensor", "targets", "plan", "calib", "brdf"}
 #: What the core may not import.
-ABOVE_CORE = {"rig", "acquire", "render", "cli", "demo", "reduce", "score", "__main__"}
+ABOVE_CORE = {"rig", "acquire", "render", "cli", "demo", "reduce", "calibrate", "score", "__main__"}
 PENDING = {
     ("brdf", "io"): "MERL files and the prior's cache move behind io/ (materials, PCA prior)",
-    ("calib", "acquire"): "calib/session.py's workflows move to the workflow layer",
     ("plan", "render"): "the plan folder's writer (and its plot) moves to io/ and the CLI",
     ("plan", "robogonio"): "the plan folder's writer (the version it records) moves to io/",
 }

@@ -391,7 +391,7 @@ def cmd_calibrate(args) -> int:
 
 
 def _calibrate_combine(args) -> int:
-    from robogonio.calib.session import combined_calibration
+    from robogonio.calibrate import combined_calibration
 
     if args.calibration is None or args.out is None:
         raise ValueError(
@@ -419,7 +419,7 @@ def _calibrate_combine(args) -> int:
 
 
 def _calibrate_board(args) -> int:
-    from robogonio.calib.session import calibrate_checkerboard_session
+    from robogonio.calibrate import calibrate_checkerboard_session
     from robogonio.frames import rotation_angle_between
 
     if args.poses_json is not None:
@@ -493,7 +493,7 @@ def _need_session(args):
 
 
 def _calibrate_refine(args) -> int:
-    from robogonio.calib.session import refine_axis_session
+    from robogonio.calibrate import refine_axis_session
 
     root = _need_session(args)
     devices = None
@@ -533,7 +533,7 @@ def _calibrate_refine(args) -> int:
 
 
 def _annotation(args, root):
-    from robogonio.calib.session import read_annotation, twin_annotation
+    from robogonio.calibrate import read_annotation, twin_annotation
 
     if args.centres is not None:
         return read_annotation(args.centres)
@@ -561,7 +561,7 @@ def _annotation(args, root):
 
 
 def _calibrate_poses(args) -> int:
-    from robogonio.calib.session import calibrate_artifact_session, pose_errors_against_truth
+    from robogonio.calibrate import calibrate_artifact_session, pose_errors_against_truth
 
     root = _need_session(args)
     uv = _annotation(args, root)
@@ -594,7 +594,7 @@ def _calibrate_poses(args) -> int:
 
 
 def _calibrate_lights(args) -> int:
-    from robogonio.calib.session import calibrate_mirror_session
+    from robogonio.calibrate import calibrate_mirror_session
 
     root = _need_session(args)
     fits, out = calibrate_mirror_session(

@@ -79,7 +79,7 @@ def run_demo(
     from robogonio.brdf.models import load_material
     from robogonio.brdf.nearest import fill_nearest
     from robogonio.brdf.pca import load_or_build_prior, reconstruct
-    from robogonio.calib.session import (
+    from robogonio.calibrate import (
         calibrate_artifact_session,
         calibrate_checkerboard_session,
         calibrate_mirror_session,

@@ -152,7 +152,7 @@ def test_calibration_through_the_drivers(cfg, tmp_path):
     """Checkerboard captures, hand-eye and the photometric refinement, which drives the
     robot to targets of its own (each one checked and then allowed to the driver)."""
     from robogonio.calib.photometric import axis_error
-    from robogonio.calib.session import calibrate_checkerboard_session, refine_axis_session
+    from robogonio.calibrate import calibrate_checkerboard_session, refine_axis_session
     from robogonio.plan import make_plan
     from robogonio.plan.calibration import calibration_stops
 

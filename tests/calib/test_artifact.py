@@ -16,7 +16,7 @@ from robogonio.calib.artifact import (
     silhouette_residuals,
 )
 from robogonio.calib.intrinsics import CameraIntrinsics
-from robogonio.calib.session import (
+from robogonio.calibrate import (
     calibrate_artifact_session,
     pose_errors_against_truth,
     read_annotation,

@@ -11,7 +11,7 @@ from robogonio.acquire import acquire_twin
 from robogonio.acquire.runner import mirror_views
 from robogonio.calib.bulbs import detect_bulb, mirror_rays, triangulate, triangulate_bulbs
 from robogonio.calib.intrinsics import CameraIntrinsics
-from robogonio.calib.session import calibrate_mirror_session
+from robogonio.calibrate import calibrate_mirror_session
 from robogonio.frames import invert_transform, look_at
 from robogonio.plan import make_plan
 from robogonio.plan.trajectory import Stops

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from robogonio.acquire import acquire_twin
-from robogonio.calib.session import calibrate_checkerboard_session
+from robogonio.calibrate import calibrate_checkerboard_session
 from robogonio.frames import rotation_angle_between
 from robogonio.plan import make_plan
 from robogonio.plan.calibration import calibration_stops

@@ -5,20 +5,20 @@ from scipy.spatial.transform import Rotation
 
 from robogonio.calib.intrinsics import Board, CameraIntrinsics
 from robogonio.calib.photometric import (
-    RollRig,
     axis_delta,
     axis_error,
     counter_rotate,
-    plot_difference_images,
     predicted_displacement,
     refine_optical_axis,
     roll_energy,
     roll_pair_poses,
 )
+from robogonio.calibrate import RollRig
 from robogonio.frames import invert_transform, look_at
 from robogonio.plan.calibration import roll_views
 from robogonio.plan.kinematics import Kinematics, UnreachableError
 from robogonio.plan.motion import checked_joints
+from robogonio.render.plots import plot_difference_images
 from robogonio.rig.sim.twin import TwinParams, make_twin
 
 #: Optical-axis accuracy after the shift stage on small (338 x 270 px) twin images with an

@@ -46,13 +46,12 @@ from robogonio.plan.kinematics import roll_about_z
 
 __all__ = [
     "AxisRefinement",
-    "RollRig",
     "axis_delta",
     "axis_error",
     "counter_rotate",
-    "plot_difference_images",
     "predicted_displacement",
     "refine_optical_axis",
+    "roll_crops",
     "roll_displacement",
     "roll_energy",
     "roll_pair_poses",
@@ -81,7 +80,7 @@ def counter_rotate(image, pp) -> np.ndarray:
     )
 
 
-def _crops(m0, m90, pp, half_crop):
+def roll_crops(m0, m90, pp, half_crop):
     r = counter_rotate(m90, pp)
     u, v = round(float(pp[0])), round(float(pp[1]))
     a = np.asarray(m0, float)[v - half_crop : v + half_crop, u - half_crop : u + half_crop]
@@ -94,7 +93,7 @@ def _crops(m0, m90, pp, half_crop):
 def roll_energy(m0, m90, pp, half_crop: int, norm: str = "l1") -> float:
     """Mean absolute (``norm="l1"``, the paper's E) or squared (``"l2"``) difference of ``m0``
     and the counter-rotated ``m90`` in a square crop of side ``2 half_crop`` about ``pp``."""
-    a, b = _crops(m0, m90, pp, half_crop)
+    a, b = roll_crops(m0, m90, pp, half_crop)
     d = a - b
     return float(np.mean(np.abs(d)) if norm == "l1" else np.mean(d * d))
 
@@ -353,94 +352,3 @@ def refine_optical_axis(
         shift_residual_px=residual,
         std=np.sqrt(np.diag(cov)),
     )
-
-
-class RollRig:
-    """Drives a rig for ``refine_optical_axis``: checked moves, one bulb, averaged frames.
-
-    Parameters
-    ----------
-    robot, camera, lights : rig devices (the Protocols of ``robogonio.rig``).
-    cfg : RigConfig
-    intrinsics : CameraIntrinsics
-        Used to undistort every frame.
-    cams2base : sequence of ndarray (4, 4)
-        Camera poses facing the board, one per distance.
-    bulb : int
-        The bulb that lights the board.
-    exposure_s : float
-    frames : int
-        Frames averaged per image (sensor noise falls as 1/sqrt(frames)).
-    """
-
-    def __init__(
-        self, robot, camera, lights, cfg, intrinsics, cams2base, bulb, exposure_s, frames=2
-    ):
-        from robogonio.plan.kinematics import Kinematics
-
-        self.robot, self.camera, self.lights, self.cfg = robot, camera, lights, cfg
-        self.intr = intrinsics
-        self.cams2base = [check_transform(c, "cam2base") for c in cams2base]
-        self.bulb, self.exposure_s, self.frames = int(bulb), float(exposure_s), int(frames)
-        self.kin = Kinematics(cfg.robot)
-        self.moves = 0
-
-    def _image(self):
-        import cv2
-
-        acc = None
-        for _ in range(self.frames):
-            f = self.camera.capture()
-            img = np.asarray(f.image, float)
-            img = img.mean(axis=2) if img.ndim == 3 else img
-            if np.mean(img >= f.saturation) > 1e-3:
-                raise ValueError(
-                    "the board image saturates; lower the exposure of the photometric refinement"
-                )
-            acc = img - f.black_level if acc is None else acc + img - f.black_level
-        img = (acc / self.frames).astype(np.float32)
-        return cv2.undistort(img, self.intr.K, self.intr.distortion)
-
-    def __call__(self, cam2flange):
-        from robogonio.plan.motion import move_checked
-
-        self.lights.on(self.bulb)
-        self.camera.set_exposure(self.exposure_s)
-        pairs = []
-        for C in self.cams2base:
-            pair = []
-            for F in roll_pair_poses(C, cam2flange):
-                move_checked(self.robot, self.kin, self.cfg, F)
-                self.moves += 1
-                pair.append(self._image())
-            pairs.append(tuple(pair))
-        return pairs
-
-
-def plot_difference_images(result: AxisRefinement, K, half_crop: int, path) -> None:
-    """The paper's Fig. 6: |M0 - M90'| in the crop before and after the refinement, as PNG."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    pp = np.asarray(K, float)[:2, 2]
-    diffs = [
-        np.abs(np.subtract(*_crops(*imgs, pp, half_crop)))
-        for imgs in (result.images_before, result.images_after)
-    ]
-    vmax = float(np.percentile(diffs[0], 99.5))
-    fig, axes = plt.subplots(1, 2, figsize=(9, 4.4), constrained_layout=True)
-    for ax, d, title, e in zip(
-        axes,
-        diffs,
-        ("before", "after"),
-        (result.energy_before, result.energy_after),
-        strict=True,
-    ):
-        im = ax.imshow(d, cmap="magma", vmin=0, vmax=vmax)
-        ax.set_title(f"|M0 - M90'| {title}: E = {e:.1f} DN")
-        ax.set_axis_off()
-    fig.colorbar(im, ax=axes, shrink=0.8, label="DN")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)

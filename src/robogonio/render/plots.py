@@ -11,6 +11,7 @@ from robogonio.frames import transform_points
 __all__ = [
     "plot_albedo",
     "plot_coverage",
+    "plot_difference_images",
     "plot_half_diff",
     "plot_polar_slices",
     "plot_trajectory",
@@ -208,3 +209,35 @@ def sweep_image(images, path, crop: int | None = None):
         sheet[r * th : (r + 1) * th, c * tw : (c + 1) * tw] = t
     cv2.imwrite(str(path), sheet[..., ::-1])
     return Path(path)
+
+
+def plot_difference_images(result, K, half_crop: int, path) -> None:
+    """The paper's Fig. 6: |M0 - M90'| in the crop before and after the refinement
+    (``robogonio.calib.photometric.AxisRefinement``), as PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from robogonio.calib.photometric import roll_crops
+
+    pp = np.asarray(K, float)[:2, 2]
+    diffs = [
+        np.abs(np.subtract(*roll_crops(*imgs, pp, half_crop)))
+        for imgs in (result.images_before, result.images_after)
+    ]
+    vmax = float(np.percentile(diffs[0], 99.5))
+    fig, axes = plt.subplots(1, 2, figsize=(9, 4.4), constrained_layout=True)
+    for ax, d, title, e in zip(
+        axes,
+        diffs,
+        ("before", "after"),
+        (result.energy_before, result.energy_after),
+        strict=True,
+    ):
+        im = ax.imshow(d, cmap="magma", vmin=0, vmax=vmax)
+        ax.set_title(f"|M0 - M90'| {title}: E = {e:.1f} DN")
+        ax.set_axis_off()
+    fig.colorbar(im, ax=axes, shrink=0.8, label="DN")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

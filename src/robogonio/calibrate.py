@@ -18,9 +18,15 @@ from robogonio.acquire.session import Session, read_image
 from robogonio.calib.handeye import hand_eye, refine_reprojection
 from robogonio.calib.intrinsics import Board, CameraIntrinsics, calibrate_intrinsics, detect_corners
 from robogonio.config import load_config
-from robogonio.frames import invert_transform, transform_from_rotation, transform_points
+from robogonio.frames import (
+    check_transform,
+    invert_transform,
+    transform_from_rotation,
+    transform_points,
+)
 
 __all__ = [
+    "RollRig",
     "board_poses",
     "calibrate_artifact_session",
     "calibrate_checkerboard_session",
@@ -422,13 +428,9 @@ def refine_axis_session(
     with its truth.
     """
     from robogonio.acquire import twin_from_session
-    from robogonio.calib.photometric import (
-        RollRig,
-        axis_error,
-        plot_difference_images,
-        refine_optical_axis,
-    )
+    from robogonio.calib.photometric import axis_error, refine_optical_axis
     from robogonio.plan.calibration import roll_views
+    from robogonio.render.plots import plot_difference_images
 
     root = Path(root)
     cal = root / "calibration"
@@ -534,3 +536,66 @@ def combined_calibration(folder, poses=None, bulbs=None) -> dict:
         out["bulbs_sample_mm"] = json.loads(Path(bulbs).read_text())["bulbs_sample_mm"]
         out["sources"]["bulbs_sample_mm"] = str(bulbs)
     return out
+
+
+class RollRig:
+    """Drives a rig for ``refine_optical_axis``: checked moves, one bulb, averaged frames.
+
+    Parameters
+    ----------
+    robot, camera, lights : rig devices (the Protocols of ``robogonio.rig``).
+    cfg : RigConfig
+    intrinsics : CameraIntrinsics
+        Used to undistort every frame.
+    cams2base : sequence of ndarray (4, 4)
+        Camera poses facing the board, one per distance.
+    bulb : int
+        The bulb that lights the board.
+    exposure_s : float
+    frames : int
+        Frames averaged per image (sensor noise falls as 1/sqrt(frames)).
+    """
+
+    def __init__(
+        self, robot, camera, lights, cfg, intrinsics, cams2base, bulb, exposure_s, frames=2
+    ):
+        from robogonio.plan.kinematics import Kinematics
+
+        self.robot, self.camera, self.lights, self.cfg = robot, camera, lights, cfg
+        self.intr = intrinsics
+        self.cams2base = [check_transform(c, "cam2base") for c in cams2base]
+        self.bulb, self.exposure_s, self.frames = int(bulb), float(exposure_s), int(frames)
+        self.kin = Kinematics(cfg.robot)
+        self.moves = 0
+
+    def _image(self):
+        import cv2
+
+        acc = None
+        for _ in range(self.frames):
+            f = self.camera.capture()
+            img = np.asarray(f.image, float)
+            img = img.mean(axis=2) if img.ndim == 3 else img
+            if np.mean(img >= f.saturation) > 1e-3:
+                raise ValueError(
+                    "the board image saturates; lower the exposure of the photometric refinement"
+                )
+            acc = img - f.black_level if acc is None else acc + img - f.black_level
+        img = (acc / self.frames).astype(np.float32)
+        return cv2.undistort(img, self.intr.K, self.intr.distortion)
+
+    def __call__(self, cam2flange):
+        from robogonio.calib.photometric import roll_pair_poses
+        from robogonio.plan.motion import move_checked
+
+        self.lights.on(self.bulb)
+        self.camera.set_exposure(self.exposure_s)
+        pairs = []
+        for C in self.cams2base:
+            pair = []
+            for F in roll_pair_poses(C, cam2flange):
+                move_checked(self.robot, self.kin, self.cfg, F)
+                self.moves += 1
+                pair.append(self._image())
+            pairs.append(tuple(pair))
+        return pairs
