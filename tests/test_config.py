@@ -94,3 +94,20 @@ def test_step_override_never_adds_lower_rings(cfg, step, first):
     assert h.first_elevation_deg == first
     with pytest.raises(ConfigError, match="step-deg"):
         cfg.hemisphere.with_step(-1)
+
+
+def test_nominal_intrinsics_for_an_image_size_and_the_sample_frame(cfg):
+    from robogonio.plan.trajectory import sample2base_from_centre
+
+    cam = cfg.camera
+    np.testing.assert_allclose(cam.K_for((cam.height_px, cam.width_px)), cam.K)
+    # Independent construction: a 2 x 2 binned image sees a point at half the pixel
+    # coordinates (about the image corner) and half the focal length.
+    K2 = cam.K_for((cam.height_px // 2, cam.width_px // 2, 3))
+    assert K2[0, 0] == pytest.approx(cam.K[0, 0] / 2) and K2[2, 2] == 1.0
+    assert K2[0, 2] == pytest.approx(cam.K[0, 2] / 2)
+    np.testing.assert_allclose(
+        cfg.hemisphere.sample2base, sample2base_from_centre(cfg.hemisphere.centre)
+    )
+    p = cfg.hemisphere.sample2base @ np.array([0.0, 0.0, 0.0, 1.0])
+    np.testing.assert_allclose(p[:3], cfg.hemisphere.centre)

@@ -83,9 +83,8 @@ def calibrate_checkerboard_session(
     cfg = load_config(root / "plan" / "rig.toml")
     first = read_image(root / recs[0].images[0])
     h, w = first.shape[:2]
-    K0 = cfg.camera.K * np.array([[w / cfg.camera.width_px], [h / cfg.camera.height_px], [1.0]])
-    target2base = np.eye(4)
-    target2base[:3, 3] = cfg.hemisphere.centre  # the board lies where the sample does
+    K0 = cfg.camera.K_for((h, w))
+    target2base = cfg.hemisphere.sample2base  # the board lies where the sample does
     corners = []
     for rec in recs:
         img = read_image(root / rec.images[0])
@@ -151,7 +150,7 @@ def camera_calibration(folder, cfg, image_shape):
             )
         src["intrinsics"] = str(folder / "intrinsics.json")
     else:
-        K0 = cfg.camera.K * np.array([[w / cfg.camera.width_px], [h / cfg.camera.height_px], [1]])
+        K0 = cfg.camera.K_for((h, w))
         intr = CameraIntrinsics(K=K0, distortion=np.array(cfg.camera.distortion), image_size=(w, h))
         src["intrinsics"] = "nominal"
     X, src["cam2flange"] = cfg.camera.cam2flange, "nominal"
@@ -164,16 +163,14 @@ def camera_calibration(folder, cfg, image_shape):
 
 
 def linear_image(root, rec, darks, intr, sensor, mask_saturated: bool = True):
-    """A capture's first exposure as a grey linear image: dark removed, undistorted, and NaN
+    """A capture's first exposure as a grey linear image: dark removed (``darks``: the
+    session's ``DarkFiles``), undistorted, and NaN
     where any channel is clipped by the ``sensor`` (and next to it) unless
     ``mask_saturated`` is False (a bulb's saturated core still has the right centroid)."""
     import cv2
 
     img = read_image(Path(root) / rec.images[0]).astype(np.float32)
-    key = round(rec.exposures_s[0], 12)
-    if key not in darks:
-        raise ValueError(f"{root}: capture {rec.capture} has no dark frame; acquire it again")
-    dark = read_image(Path(root) / darks[key]).astype(np.float32)
+    dark = read_image(darks.path(rec, rec.exposures_s[0])).astype(np.float32)
     clipped = img >= sensor.clip_dn
     sat = np.any(clipped, axis=2) if img.ndim == 3 else clipped
     g = img - dark
@@ -231,7 +228,7 @@ def calibrate_artifact_session(
         if s.info.get("kind") != "artifact":
             raise ValueError(f"{root} is a {s.info.get('kind')!r} session, not an artifact one")
         recs = s.captures()
-        darks = {round(k, 12): v[0] for k, v in s.darks().items()}
+        darks = s.dark_files()
         sensor = session_sensor(s.info)
     if not recs:
         raise ValueError(f"{root} holds no captures")
@@ -351,7 +348,7 @@ def calibrate_mirror_session(root, calibration=None, poses=None, mirror_z_mm: fl
         if s.info.get("kind") != "mirror":
             raise ValueError(f"{root} is a {s.info.get('kind')!r} session, not a mirror one")
         recs = s.captures()
-        darks = {round(k, 12): v[0] for k, v in s.darks().items()}
+        darks = s.dark_files()
         digest = s.info.get("plan_digest")
         sensor = session_sensor(s.info)
     if not recs:
@@ -368,9 +365,7 @@ def calibrate_mirror_session(root, calibration=None, poses=None, mirror_z_mm: fl
             raise ValueError(f"{poses} belongs to a session of another plan")
         by_stop = _stop_poses(poses)
         sources["poses"] = str(poses)
-    s2b = np.eye(4)
-    s2b[:3, 3] = cfg.hemisphere.centre
-    base2sample = invert_transform(s2b)
+    base2sample = invert_transform(cfg.hemisphere.sample2base)
     nominal = light_positions(cfg.lights)
     obs, from_robot = [], 0
     for rec in recs:
@@ -454,8 +449,7 @@ def refine_axis_session(
         robot, camera, lights = twin.robot, twin.camera, twin.lights
     else:
         robot, camera, lights = devices
-    s2b = np.eye(4)
-    s2b[:3, 3] = cfg.hemisphere.centre
+    s2b = cfg.hemisphere.sample2base
     C = roll_views(cfg, distances_mm)
     rig = RollRig(
         robot,

@@ -185,6 +185,14 @@ class HemisphereConfig(_Section):
         """Hemisphere centre in the base frame, shape (3,), mm."""
         return np.array(self.centre_mm)
 
+    @property
+    def sample2base(self) -> np.ndarray:
+        """The sample frame in the base frame (4, 4): origin at the centre, axes parallel to
+        the base's."""
+        T = np.eye(4)
+        T[:3, 3] = self.centre
+        return T
+
     def with_step(self, step_deg: float) -> HemisphereConfig:
         """The same hemisphere on a grid of ``step_deg`` in elevation and azimuth.
 
@@ -287,6 +295,12 @@ class CameraConfig(_Section):
         return np.array(
             [[f, 0, (self.width_px - 1) / 2], [0, f, (self.height_px - 1) / 2], [0, 0, 1.0]]
         )
+
+    def K_for(self, image_shape) -> np.ndarray:
+        """The nominal intrinsic matrix (3, 3) for images of ``image_shape`` (h, w, ...) px:
+        ``K`` scaled from the full sensor (binned or downscaled images)."""
+        h, w = image_shape[:2]
+        return self.K * np.array([[w / self.width_px], [h / self.height_px], [1.0]])
 
     @property
     def cam2flange(self) -> np.ndarray:

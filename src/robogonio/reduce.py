@@ -56,9 +56,8 @@ def geometry_from(cfg, image_shape, calibration: dict | None = None) -> Geometry
     ``stop_cam2sample`` (``{stop: 4x4}``, the camera poses measured with the artifact).
     """
     h, w = image_shape
-    K = cfg.camera.K * np.array([[w / cfg.camera.width_px], [h / cfg.camera.height_px], [1.0]])
-    s2b = np.eye(4)
-    s2b[:3, 3] = cfg.hemisphere.centre
+    K = cfg.camera.K_for((h, w))
+    s2b = cfg.hemisphere.sample2base
     g = {
         "cam2flange": cfg.camera.cam2flange,
         "K": K,
@@ -113,23 +112,17 @@ class _Side:
     def __init__(self, root: Path, session: Session):
         self.root = root
         self.sensor = session_sensor(session.info)
-        self.darks = {round(k, 12): v[0] for k, v in session.darks().items()}
+        self.darks = session.dark_files()
         self._open = {}
 
     def window(self, rel, window) -> np.ndarray:
         return read_image_window(self.root / rel, window)
 
     def dark_window(self, rec, exposure_s: float, window) -> np.ndarray:
-        key = round(exposure_s, 12)
-        if key not in self.darks:
-            missing = [e for e in rec.exposures_s if round(e, 12) not in self.darks]
-            raise ValueError(
-                f"{self.root}: capture {rec.capture} has no dark frame for "
-                f"exposure(s) {missing} s; acquire it again"
-            )
-        if key not in self._open:
-            self._open[key] = open_image(self.root / self.darks[key])
-        return self._open[key][window]
+        path = self.darks.path(rec, exposure_s)
+        if path not in self._open:
+            self._open[path] = open_image(path)
+        return self._open[path][window]
 
 
 def _pairs(mat: Session, ref: Session):

@@ -23,7 +23,13 @@ from pathlib import Path
 import numpy as np
 
 from robogonio.acquire.exposure import ExposurePolicy, roi_stats, snap
-from robogonio.acquire.session import CaptureRecord, Session, read_image, write_image_atomic
+from robogonio.acquire.session import (
+    CaptureRecord,
+    Session,
+    exposure_key,
+    read_image,
+    write_image_atomic,
+)
 from robogonio.frames import invert_transform, transform_points
 from robogonio.plan.planner import check_visits, visits_of
 from robogonio.rig.protocols import HardwareFault
@@ -132,12 +138,11 @@ def roi_window(
 
     h, w = shape
     if K is None:
-        K = cfg.camera.K * np.array([[w / cfg.camera.width_px], [h / cfg.camera.height_px], [1.0]])
+        K = cfg.camera.K_for(shape)
     cam2flange = cfg.camera.cam2flange if cam2flange is None else cam2flange
     distortion = np.array(cfg.camera.distortion) if distortion is None else distortion
     if sample2base is None:
-        sample2base = np.eye(4)
-        sample2base[:3, 3] = cfg.hemisphere.centre
+        sample2base = cfg.hemisphere.sample2base
     ang = np.linspace(0, 2 * np.pi, 64, endpoint=False)
     disk = np.stack([radius_mm * np.cos(ang), radius_mm * np.sin(ang), np.zeros_like(ang)], -1)
     p_cam = transform_points(invert_transform(flange2base @ cam2flange) @ sample2base, disk)
@@ -248,12 +253,12 @@ class Runner:
 
     def _dark(self, exposure_s: float, light: int) -> np.ndarray:
         """The dark frame of an exposure (taken once per session, all bulbs off)."""
-        key = round(exposure_s, 12)
+        key = exposure_key(exposure_s)
         if key in self._darks:
             return self._darks[key]
-        known = {round(k, 12): v for k, v in self.session.darks().items()}
+        known = self.session.dark_files()
         if key in known:
-            img = read_image(self.session.root / known[key][0])
+            img = read_image(known.path(None, exposure_s))
         else:
             self.lights.all_off()
             frame, _ = self._frame(f"dark frame {exposure_s:.4g} s", exposure_s)

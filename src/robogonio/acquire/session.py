@@ -30,8 +30,10 @@ import numpy as np
 
 __all__ = [
     "CaptureRecord",
+    "DarkFiles",
     "Session",
     "SessionMismatch",
+    "exposure_key",
     "open_image",
     "read_image",
     "read_image_window",
@@ -125,6 +127,36 @@ def open_image(path: Path) -> np.ndarray:
 def read_image_window(path: Path, window) -> np.ndarray:
     """The part ``image[window]`` of a frame (see ``open_image``), as an array of its own."""
     return np.array(open_image(path)[window])
+
+
+def exposure_key(exposure_s: float) -> float:
+    """An exposure as the key of its dark frame: exposures come from a ladder, and are
+    compared to a picosecond."""
+    return round(float(exposure_s), 12)
+
+
+@dataclass(frozen=True)
+class DarkFiles:
+    """A session's dark frames: ``paths`` maps ``exposure_key`` to the frame's path relative
+    to the session folder ``root``."""
+
+    root: Path
+    paths: dict
+
+    def __contains__(self, exposure_s) -> bool:
+        return exposure_key(exposure_s) in self.paths
+
+    def path(self, rec, exposure_s: float) -> Path:
+        """The dark frame of one of capture ``rec``'s exposures; a clear error naming the
+        capture and the exposures without one when it is missing."""
+        rel = self.paths.get(exposure_key(exposure_s))
+        if rel is None:
+            missing = [e for e in rec.exposures_s if e not in self]
+            raise ValueError(
+                f"{self.root}: capture {rec.capture} has no dark frame for exposure(s) "
+                f"{missing} s; acquire it again"
+            )
+        return Path(self.root) / rel
 
 
 @dataclass(frozen=True)
@@ -276,6 +308,10 @@ class Session:
             r[0]: (r[1], r[2])
             for r in self.db.execute("SELECT exposure_s, image, sha256 FROM darks")
         }
+
+    def dark_files(self) -> DarkFiles:
+        """The session's dark frames by exposure (``DarkFiles``)."""
+        return DarkFiles(self.root, {exposure_key(k): v[0] for k, v in self.darks().items()})
 
     def verified_captures(self, check_sha: bool = True) -> set[int]:
         """Captures whose every image exists (and matches its checksum)."""

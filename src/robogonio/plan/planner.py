@@ -43,7 +43,7 @@ from robogonio.plan.schedule import (
     capture_pairs,
     schedule_duration_s,
 )
-from robogonio.plan.trajectory import Stops, hemisphere_stops, sample2base_from_centre
+from robogonio.plan.trajectory import Stops, hemisphere_stops
 
 __all__ = ["Plan", "check_visits", "make_plan", "optimise_centre", "visits_of", "write_plan"]
 
@@ -188,7 +188,7 @@ def make_plan(cfg: RigConfig, step_deg: float | None = None, stops: Stops | None
         cfg = cfg.replace(hemisphere=cfg.hemisphere.with_step(float(step_deg)))
     if stops is None:
         stops = hemisphere_stops(cfg.hemisphere)
-    s2b = sample2base_from_centre(cfg.hemisphere.centre)
+    s2b = cfg.hemisphere.sample2base
     kin = Kinematics(cfg.robot)
     r = cfg.robot
     labels = [
@@ -336,7 +336,7 @@ def optimise_centre(
         t = trial(x, z)
         if t is None:
             return -np.inf
-        s2b = sample2base_from_centre(t.hemisphere.centre)
+        s2b = t.hemisphere.sample2base
         best, _ = stop_margins(
             kin, s2b @ stops.cam2sample, c2f, roll_step, collides=_collision_test(kin, t)
         )

@@ -34,7 +34,6 @@ from robogonio.config import RigConfig
 from robogonio.frames import invert_transform, transform_from_rotation, transform_points
 from robogonio.plan.kinematics import Kinematics
 from robogonio.plan.lights import light_positions
-from robogonio.plan.trajectory import sample2base_from_centre
 from robogonio.rig.protocols import DeviceTimeout, DroppedFrame, Frame
 from robogonio.rig.sim.scene import Scene
 from robogonio.sensor import SensorModel
@@ -255,7 +254,7 @@ class Twin:
         dR = Rotation.from_rotvec(np.radians(rng.normal(0, params.cam_rotation_sigma_deg, 3)))
         dT = transform_from_rotation(dR, rng.normal(0, params.cam_offset_sigma_mm, 3))
         self.true_cam2flange = cfg.camera.cam2flange @ dT
-        self.sample2base = sample2base_from_centre(cfg.hemisphere.centre)
+        self.sample2base = cfg.hemisphere.sample2base
         lp = light_positions(cfg.lights)
         self.true_bulbs_sample = lp + rng.normal(0, params.bulb_sigma_mm, lp.shape)
         lo, hi = params.bulb_intensity_range
