@@ -156,3 +156,13 @@ def test_rotation_angle_between_keeps_tiny_angles():
         assert got == pytest.approx(ang, rel=1e-6)
     batch = rotation_angle_between(np.broadcast_to(np.eye(4), (2, 3, 4, 4)), np.eye(4))
     assert batch.shape == (2, 3) and np.all(batch == 0)
+
+
+def test_rotate_about_z_against_scipy(rng):
+    from robogonio.frames import rotate_about_z
+
+    v = rng.normal(size=(5, 3))
+    a = rng.uniform(-np.pi, np.pi, 5)
+    want = np.array([Rotation.from_euler("z", ai).apply(vi) for ai, vi in zip(a, v, strict=True)])
+    np.testing.assert_allclose(rotate_about_z(v, a), want, atol=1e-12)
+    np.testing.assert_allclose(rotate_about_z([1.0, 0, 0], np.pi / 2), [0, 1, 0], atol=1e-12)

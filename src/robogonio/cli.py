@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from robogonio import __version__
+from robogonio.targets import KINDS
 
 EXIT_BAD_INPUT = 2
 EXIT_SCAN_STOPPED = 3
@@ -724,7 +725,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument(
         "--kind",
         required=True,
-        choices=("material", "spectralon", "checkerboard", "artifact", "mirror"),
+        choices=KINDS,
         help="what stands in the sample's place",
     )
     q.add_argument("--out", type=Path, required=True, help="session folder")

@@ -24,6 +24,7 @@ __all__ = [
     "invert_transform",
     "look_at",
     "pq_from_transform",
+    "rotate_about_z",
     "rotation_angle_between",
     "spherical_basis",
     "spherical_from_cartesian",
@@ -281,3 +282,11 @@ def rotation_angle_between(A2B, C2B) -> np.ndarray:
     rel = np.swapaxes(Ra, -1, -2) @ Rc
     ang = Rotation.from_matrix(rel.reshape(-1, 3, 3)).magnitude()
     return ang.reshape(rel.shape[:-2]) if rel.ndim > 2 else ang[0]
+
+
+def rotate_about_z(v, angle) -> np.ndarray:
+    """Directions or points ``v`` (..., 3) rotated by ``angle`` (radians, broadcast against
+    ``v[..., 0]``) about +z, counter-clockwise seen from +z."""
+    v = np.asarray(v, float)
+    c, s = np.cos(angle), np.sin(angle)
+    return np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1], v[..., 2]], -1)

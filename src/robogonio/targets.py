@@ -2,7 +2,9 @@
 
 - ``Board``: the checkerboard, counted by its inner corners as OpenCV counts them;
 - ``ARTIFACT_SPHERES``: the sphere artifact (the paper's Fig. 7);
-- ``Mirror``: the front-surface mirror laid on the sample plane for the bulb calibration.
+- ``Mirror``: the front-surface mirror laid on the sample plane for the bulb calibration;
+- ``KINDS``: what stands in the sample's place in a session (a sample, the reference, or
+  one of the targets).
 
 Lengths in mm. The artifact's and the mirror's frames coincide with the sample frame (both
 lie on the sample plane, centred), the board's has its origin at the board centre.
@@ -14,7 +16,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ARTIFACT_SPHERES", "Board", "Mirror"]
+__all__ = ["ARTIFACT_SPHERES", "KINDS", "SCAN_KINDS", "Board", "Mirror"]
+
+#: What stands in the sample's place during an acquisition: the kinds of session.
+KINDS = ("material", "spectralon", "checkerboard", "artifact", "mirror")
+#: The kinds measured through the sample's region of interest (the BRDF scans); the others
+#: are calibration targets, exposed for the whole image.
+SCAN_KINDS = ("material", "spectralon")
 
 #: The sphere artifact: (x_mm, y_mm, height of the centre above the base plate mm,
 #: radius_mm) in the artifact frame, which coincides with the sample frame (the sample

@@ -15,6 +15,7 @@ from robogonio.acquire.exposure import ExposurePolicy
 from robogonio.acquire.runner import AcquisitionError, RetryPolicy, Runner, kind_schedule
 from robogonio.acquire.session import Session, SessionMismatch
 from robogonio.sensor import SensorModel
+from robogonio.targets import KINDS
 
 __all__ = [
     "AcquisitionError",
@@ -34,8 +35,6 @@ __all__ = [
     "session_sensor",
     "twin_from_session",
 ]
-
-KINDS = ("material", "spectralon", "checkerboard", "artifact", "mirror")
 
 
 def rig_digest(cfg) -> str:

@@ -34,7 +34,7 @@ from robogonio.frames import invert_transform, transform_points
 from robogonio.plan.planner import check_visits, visits_of
 from robogonio.rig.protocols import HardwareFault
 from robogonio.sensor import SensorModel, brighter_than_dark
-from robogonio.targets import Mirror
+from robogonio.targets import SCAN_KINDS, Mirror
 
 __all__ = [
     "AcquisitionError",
@@ -70,7 +70,7 @@ def kind_schedule(plan, kind: str) -> tuple[np.ndarray, np.ndarray]:
     lit by the zenith bulb. ``mirror``: each bulb from every stop where its
     reflection is in view (``mirror_views``).
     """
-    if kind in ("material", "spectralon"):
+    if kind in SCAN_KINDS:
         return plan.schedule.stop.copy(), plan.schedule.light.copy()
     n = len(plan.stops)
     if kind in KIND_LIGHTS:
@@ -278,7 +278,7 @@ class Runner:
         attempts = self._move(stop)
         self.lights.on(light)
         pose = np.asarray(self.robot.flange_pose())
-        if self.kind in ("material", "spectralon"):
+        if self.kind in SCAN_KINDS:
             mask = roi_mask(self.plan.config, self.camera.shape, pose, self.roi_radius_mm)
         else:
             # Targets measured by their edges (board, spheres, bulbs) must not saturate

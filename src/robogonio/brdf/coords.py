@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robogonio.frames import check_points
+from robogonio.frames import check_points, rotate_about_z
 
 __all__ = ["half_diff_from_in_out", "in_out_from_half_diff", "normalize"]
 
@@ -27,9 +27,7 @@ def normalize(v) -> np.ndarray:
     return v / n
 
 
-def _rot_z(v, a):
-    c, s = np.cos(a), np.sin(a)
-    return np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1], v[..., 2]], -1)
+_rot_z = rotate_about_z
 
 
 def _rot_y(v, a):

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from robogonio.frames import rotate_about_z
 from robogonio.sensor import SensorModel
 
 __all__ = ["RoiSignal", "SensorModel", "directions", "ratio", "roi_signal"]
@@ -142,14 +143,7 @@ def directions(cam_centre_sample, bulb_sample, point=(0.0, 0.0, 0.0)):
     wi = wi / np.linalg.norm(wi, axis=-1, keepdims=True)
     wo = wo / np.linalg.norm(wo, axis=-1, keepdims=True)
     a = np.pi / 2 - np.arctan2(wi[..., 1], wi[..., 0])
-    c, s = np.cos(a), np.sin(a)
-
-    def rot(v):
-        return np.stack(
-            [c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1], v[..., 2]], -1
-        )
-
-    return rot(wi), rot(wo)
+    return rotate_about_z(wi, a), rotate_about_z(wo, a)
 
 
 INTENSITY_COLUMNS = [

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robogonio.frames import check_points
+from robogonio.frames import check_points, rotate_about_z
 
 __all__ = ["Samples", "canonical"]
 
@@ -37,16 +37,8 @@ def canonical(wi, wo) -> tuple[np.ndarray, np.ndarray]:
     """
     wi = check_points(wi, "wi")
     wo = check_points(wo, "wo")
-    phi = np.arctan2(wi[..., 1], wi[..., 0])
-    a = np.pi / 2 - phi
-    c, s = np.cos(a), np.sin(a)
-
-    def rot(v):
-        return np.stack(
-            [c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1], v[..., 2]], -1
-        )
-
-    wi_c, wo_c = rot(wi), rot(wo)
+    a = np.pi / 2 - np.arctan2(wi[..., 1], wi[..., 0])
+    wi_c, wo_c = rotate_about_z(wi, a), rotate_about_z(wo, a)
     flip = wo_c[..., 0] < 0
     wo_c[..., 0] = np.where(flip, -wo_c[..., 0], wo_c[..., 0])
     wi_c[..., 0] = 0.0  # exactly in the arch plane

@@ -25,11 +25,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from robogonio.targets import ARTIFACT_SPHERES, Board, Mirror
+from robogonio.targets import ARTIFACT_SPHERES, KINDS, Board, Mirror
 
 __all__ = ["ARTIFACT_SPHERES", "KINDS", "Scene"]  # ARTIFACT_SPHERES: from robogonio.targets
 
-KINDS = ("material", "spectralon", "checkerboard", "artifact", "mirror")
 
 BLACK_ALBEDO = 0.02
 
