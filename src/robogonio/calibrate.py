@@ -24,6 +24,7 @@ from robogonio.frames import (
     transform_from_rotation,
     transform_points,
 )
+from robogonio.io.atomic import write_json
 
 __all__ = [
     "RollRig",
@@ -127,8 +128,8 @@ def calibrate_checkerboard_session(
         result.update(cam2flange=he.cam2flange)
     cal = root / "calibration"
     cal.mkdir(exist_ok=True)
-    (cal / "intrinsics.json").write_text(json.dumps(intr.to_dict(), indent=2) + "\n")
-    (cal / "handeye.json").write_text(json.dumps(out["handeye"], indent=2) + "\n")
+    write_json(cal / "intrinsics.json", intr.to_dict(), indent=2)
+    write_json(cal / "handeye.json", out["handeye"], indent=2)
     return result
 
 
@@ -257,7 +258,7 @@ def calibrate_artifact_session(
         refined = {"K": K_used.tolist(), "misfit_px": rms}
         sources["intrinsics"] += " (refined with the artifact views)"
         r = dataclasses.replace(intr, K=K_used)
-        (cal / "intrinsics_artifact.json").write_text(json.dumps(r.to_dict(), indent=2) + "\n")
+        write_json(cal / "intrinsics_artifact.json", r.to_dict(), indent=2)
     good = [f for f in fits if f.ok]
     out = {
         "method": "sphere-artifact",
@@ -271,7 +272,7 @@ def calibrate_artifact_session(
         "median_std_mm": float(np.median([f.std_mm for f in good])) if good else None,
         "poses": [{**f.to_dict(), "stop": int(r.stop)} for f, r in zip(fits, recs, strict=True)],
     }
-    (cal / "poses.json").write_text(json.dumps(out, indent=1) + "\n")
+    write_json(cal / "poses.json", out, indent=1)
     return fits, out
 
 
@@ -401,7 +402,7 @@ def calibrate_mirror_session(root, calibration=None, poses=None, mirror_z_mm: fl
     }
     cal = root / "calibration"
     cal.mkdir(exist_ok=True)
-    (cal / "bulbs.json").write_text(json.dumps(out, indent=1) + "\n")
+    write_json(cal / "bulbs.json", out, indent=1)
     return fits, out
 
 
@@ -475,7 +476,7 @@ def refine_axis_session(
             "axis_error_before": dict(zip(("deg", "mm"), axis_error(X0, Xt), strict=True)),
             "axis_error_after": dict(zip(("deg", "mm"), axis_error(r.cam2flange, Xt), strict=True)),
         }
-    (cal / "photometric.json").write_text(json.dumps(out, indent=1) + "\n")
+    write_json(cal / "photometric.json", out, indent=1)
     plot_difference_images(r, intr.K, half, cal / "fig6_difference.png")
     return r, out
 

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from robogonio import __version__
+from robogonio.io.atomic import write_json
 from robogonio.targets import KINDS
 
 EXIT_BAD_INPUT = 2
@@ -408,7 +409,7 @@ def _calibrate_combine(args) -> int:
     if "cam2flange" not in rec:
         raise ValueError(f"{args.calibration} holds neither photometric.json nor handeye.json")
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(rec, indent=1) + "\n")
+    write_json(args.out, rec, indent=1)
     print(f"robogonio calibrate combine: {args.out} from")
     for key, src in rec["sources"].items():
         print(f"  {key:<16} {src}")
@@ -476,7 +477,7 @@ def _handeye_from_json(args) -> int:
         ) from exc
     he = hand_eye(F, T, args.method)
     out = args.out or Path(args.poses_json).with_name("handeye.json")
-    out.write_text(json.dumps(he.to_dict(), indent=2) + "\n")
+    write_json(out, he.to_dict(), indent=2)
     X = he.cam2flange
     print(
         f"robogonio calibrate handeye ({args.method}, {len(F)} poses): t = "

@@ -15,11 +15,12 @@ plan (moves, settling, bulb switching, exposures).
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 import numpy as np
+
+from robogonio.io.atomic import write_json
 
 __all__ = ["DEFAULT_MATERIAL", "run_demo", "summary_table"]
 
@@ -151,7 +152,7 @@ def run_demo(
     calibration = combined_calibration(
         cal, poses=art / "calibration" / "poses.json", bulbs=mir / "calibration" / "bulbs.json"
     )
-    (out / "calibration.json").write_text(json.dumps(calibration, indent=1) + "\n")
+    write_json(out / "calibration.json", calibration, indent=1)
     samples, red = steps.run(
         "reduction to BRDF samples",
         lambda: reduce_sessions(mat, ref, calibration, corrected_reference=True),
@@ -196,7 +197,7 @@ def run_demo(
             "pca_cube": score.cube_errors(pca, truth_cube),
         },
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(out / "summary.json", summary, indent=2)
     figures = steps.run(
         "renderings, plots and report",
         lambda: _figures(out, plan, samples, brdf, truth_cube, nearest, pca, mat, cb),
@@ -205,7 +206,7 @@ def run_demo(
 
     summary["steps"] = steps.rows
     summary["totals"]["compute_s"] = round(sum(r["compute_s"] for r in steps.rows), 1)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(out / "summary.json", summary, indent=2)
     write_report(out / "report.html", summary, figures)
     return summary
 

@@ -20,13 +20,14 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import sqlite3
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from robogonio.io.atomic import atomic_write, fsync_dir, write_json
 
 __all__ = [
     "CaptureRecord",
@@ -75,12 +76,7 @@ class SessionMismatch(ValueError):
     """A session folder belongs to another plan, rig or kind."""
 
 
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+_fsync_dir = fsync_dir
 
 
 def write_image_atomic(path: Path, image: np.ndarray, metadata: dict | None = None) -> str:
@@ -88,13 +84,8 @@ def write_image_atomic(path: Path, image: np.ndarray, metadata: dict | None = No
     import tifffile
 
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
+    with atomic_write(path) as f:
         tifffile.imwrite(f, np.ascontiguousarray(image), metadata=metadata or {})
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    _fsync_dir(path.parent)
     return sha256_file(path)
 
 
@@ -204,10 +195,7 @@ class Session:
                 f"{root} already holds a session; resume it with --resume or choose another folder"
             )
         root.mkdir(parents=True, exist_ok=True)
-        tmp = root / "session.json.tmp"
-        tmp.write_text(json.dumps(info, indent=2, sort_keys=True) + "\n")
-        os.replace(tmp, root / "session.json")
-        _fsync_dir(root)
+        write_json(root / "session.json", info, sort_keys=True)
         return cls(root)
 
     @classmethod

@@ -11,12 +11,12 @@ is a float64 array (90, 90, 180, 3) in 1/sr with NaN where there is no data.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
 from robogonio.brdf.merl import MERL_SHAPE
+from robogonio.io.atomic import atomic_write
 
 __all__ = ["MERL_SCALES", "MERL_SHAPE", "read_merl", "write_merl"]
 
@@ -70,11 +70,7 @@ def write_merl(path, cube) -> Path:
         raise ValueError("MERL cube holds infinite values")
     stored = np.where(finite, cube / MERL_SCALES, -1.0)
     path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
+    with atomic_write(path) as f:
         f.write(np.array(MERL_SHAPE, dtype="<i4").tobytes())
         f.write(np.ascontiguousarray(np.moveaxis(stored, -1, 0), dtype="<f8").tobytes())
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
     return path

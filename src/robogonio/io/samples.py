@@ -9,13 +9,13 @@ from the sample's +x axis).
 from __future__ import annotations
 
 import csv
-import os
 from pathlib import Path
 
 import numpy as np
 
 from robogonio.brdf.samples import Samples
 from robogonio.frames import cartesian_from_spherical, spherical_from_cartesian
+from robogonio.io.atomic import atomic_write
 
 __all__ = ["COLUMNS", "read_samples", "write_samples"]
 
@@ -44,8 +44,7 @@ def write_samples(path, samples: Samples) -> Path:
     path = Path(path)
     _, ti, pi_ = spherical_from_cartesian(samples.wi)
     _, to, po = spherical_from_cartesian(samples.wo)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", newline="") as f:
+    with atomic_write(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(COLUMNS)
         for n in range(len(samples)):
@@ -60,9 +59,6 @@ def write_samples(path, samples: Samples) -> Path:
                     *(repr(float(v)) for v in samples.rel_unc[n]),
                 ]
             )
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
     return path
 
 

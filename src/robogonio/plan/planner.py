@@ -21,6 +21,7 @@ from scipy.optimize import minimize
 from robogonio import __version__
 from robogonio.config import RigConfig
 from robogonio.frames import pq_from_transform
+from robogonio.io.atomic import write_json
 from robogonio.plan.kinematics import (
     IKSolution,
     Kinematics,
@@ -488,7 +489,7 @@ def write_plan(plan: Plan, out: str | Path, plot: bool = True) -> dict[str, Path
     files["schedule"] = path
 
     path = out / "plan.json"
-    path.write_text(json.dumps(plan.summary(), indent=2) + "\n")
+    write_json(path, plan.summary(), indent=2)
     files["plan"] = path
     path = out / "rig.toml"
     path.write_text(render_toml(plan.config))

@@ -1,0 +1,56 @@
+"""Atomic, durable writes: a reader sees the old file or the whole new one, never half.
+
+The data go to a temporary file beside the target (same folder, so the rename cannot cross
+file systems), which is flushed and fsynced, renamed over the target, and the folder is
+fsynced so that the rename itself survives a crash.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+from pathlib import Path
+
+__all__ = ["atomic_write", "fsync_dir", "write_json"]
+
+
+def fsync_dir(path) -> None:
+    """Make a folder's entries (a rename into it) durable."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def atomic_write(path, mode: str = "wb", **kw):
+    """Open a temporary file to write ``path`` through; on a clean exit it replaces
+    ``path`` durably, on an error it is removed and ``path`` is left as it was.
+
+    >>> with atomic_write("out.csv", "w", newline="") as f:  # doctest: +SKIP
+    ...     f.write("a,b\\n")
+    """
+    if "w" not in mode:
+        raise ValueError(f"atomic_write writes a file, got mode {mode!r}")
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, mode, **kw) as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    fsync_dir(path.parent)
+
+
+def write_json(path, obj, indent: int = 2, sort_keys: bool = False) -> Path:
+    """Write ``obj`` as JSON (with a final newline) through ``atomic_write``."""
+    text = json.dumps(obj, indent=indent, sort_keys=sort_keys) + "\n"
+    with atomic_write(path, "w") as f:
+        f.write(text)
+    return Path(path)

@@ -1,0 +1,19 @@
+import json
+
+import pytest
+
+from robogonio.io.atomic import atomic_write, write_json
+
+
+def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path):
+    p = tmp_path / "a.json"
+    write_json(p, {"v": 1})
+    with pytest.raises(RuntimeError), atomic_write(p, "w") as f:
+        f.write('{"v": 2')  # half written when the error comes
+        raise RuntimeError("disk full")
+    assert json.loads(p.read_text()) == {"v": 1}
+    assert [q.name for q in tmp_path.iterdir()] == ["a.json"]
+    write_json(p, {"v": 3})
+    assert json.loads(p.read_text()) == {"v": 3}
+    with pytest.raises(ValueError, match="mode"), atomic_write(p, "r"):
+        pass
