@@ -137,6 +137,48 @@ def _pairs(mat: Session, ref: Session):
     return out, missing
 
 
+def _check_pair(mi: dict, ri: dict, calibration) -> None:
+    """Refuse sessions that cannot be reduced together, or a calibration of another plan."""
+    if mi.get("kind") != "material" or ri.get("kind") != "spectralon":
+        raise ValueError(
+            f"reduce needs a material session and a spectralon session, got "
+            f"{mi.get('kind')!r} and {ri.get('kind')!r}"
+        )
+    if mi.get("plan_digest") != ri.get("plan_digest"):
+        raise ValueError("the two sessions were acquired with different plans")
+    poses_plan = (calibration or {}).get("stop_cam2sample_plan_digest")
+    if poses_plan not in (None, mi.get("plan_digest")):
+        raise ValueError(
+            "the calibration's camera poses are by stop of another plan: take the artifact "
+            "session with the material's plan (acquire --plan)"
+        )
+
+
+@dataclass(frozen=True)
+class _Region:
+    """How a capture's region of interest is measured: the rig, the image size, the
+    geometry, the disk's radius and the noise floor."""
+
+    cfg: object
+    shape: tuple
+    geo: Geometry
+    radius_mm: float
+    snr_min: float
+
+    def signal(self, side: _Side, rec):
+        """The merged signal of one capture of ``side`` inside its region of interest."""
+        g = self.geo
+        flange2base = g.cam2base(rec.stop, rec.flange2base) @ invert_transform(g.cam2flange)
+        window, mask = roi_window(
+            self.cfg, self.shape, flange2base, self.radius_mm, g.cam2flange, g.K,
+            g.distortion, g.sample2base,
+        )  # fmt: skip
+        frames = [side.window(p, window) for p in rec.images]
+        darks = [side.dark_window(rec, e, window) for e in rec.exposures_s]
+        # Black level is in both frame and dark: the dark subtraction removes it.
+        return roi_signal(frames, darks, rec.exposures_s, mask, side.sensor, self.snr_min)
+
+
 def reduce_sessions(
     material,
     reference,
@@ -160,26 +202,14 @@ def reduce_sessions(
     """
     material, reference = Path(material), Path(reference)
     with Session.open(material) as mat, Session.open(reference) as ref:
-        mi, ri = mat.info, ref.info
-        if mi.get("kind") != "material" or ri.get("kind") != "spectralon":
-            raise ValueError(
-                f"reduce needs a material session and a spectralon session, got "
-                f"{mi.get('kind')!r} and {ri.get('kind')!r}"
-            )
-        if mi.get("plan_digest") != ri.get("plan_digest"):
-            raise ValueError("the two sessions were acquired with different plans")
-        poses_plan = (calibration or {}).get("stop_cam2sample_plan_digest")
-        if poses_plan not in (None, mi.get("plan_digest")):
-            raise ValueError(
-                "the calibration's camera poses are by stop of another plan: take the artifact "
-                "session with the material's plan (acquire --plan)"
-            )
+        _check_pair(mat.info, ref.info, calibration)
         cfg = load_config(material / "plan" / "rig.toml")
         pairs, missing = _pairs(mat, ref)
         if not pairs:
             raise ValueError("no (stop, light) pair is in both sessions")
         shape = read_image(material / pairs[0][0].images[0]).shape[:2]
         geo = geometry_from(cfg, shape, calibration)
+        region = _Region(cfg, shape, geo, roi_radius_mm, snr_min)
         ref_brdf = None
         if corrected_reference:
             from robogonio.brdf.models import spectralon
@@ -189,23 +219,7 @@ def reduce_sessions(
         base2sample = invert_transform(geo.sample2base)
         rows = []
         for n, (cm, cr) in enumerate(pairs):
-            sig = []
-            for rec, side in zip((cm, cr), sides, strict=True):
-                cam2base = geo.cam2base(rec.stop, rec.flange2base)
-                window, mask = roi_window(
-                    cfg,
-                    shape,
-                    cam2base @ invert_transform(geo.cam2flange),
-                    roi_radius_mm,
-                    geo.cam2flange,
-                    geo.K,
-                    geo.distortion,
-                    geo.sample2base,
-                )
-                frames = [side.window(p, window) for p in rec.images]
-                dk = [side.dark_window(rec, e, window) for e in rec.exposures_s]
-                # Black level is in both frame and dark: the dark subtraction removes it.
-                sig.append(roi_signal(frames, dk, rec.exposures_s, mask, side.sensor, snr_min))
+            sig = [region.signal(side, rec) for rec, side in zip((cm, cr), sides, strict=True)]
             cam = (base2sample @ geo.cam2base(cm.stop, cm.flange2base))[:3, 3]
             wi, wo = directions(cam, geo.bulbs_sample[cm.light])
             f, unc, ok = ratio(sig[0], sig[1], wi, wo, ref_brdf)
@@ -214,7 +228,12 @@ def reduce_sessions(
                 progress(n + 1, len(pairs))
     wi, wo, f, ok, unc, cap, st, li = (np.array(v) for v in zip(*rows, strict=True))
     samples = Samples(wi=wi, wo=wo, rgb=f, valid=ok, rel_unc=unc, capture=cap, stop=st, light=li)
-    report = {
+    return samples, _report(samples, pairs, missing, geo, corrected_reference, roi_radius_mm)
+
+
+def _report(samples, pairs, missing, geo, corrected_reference, roi_radius_mm) -> dict:
+    ok, unc = samples.valid, samples.rel_unc
+    return {
         "pairs": len(pairs),
         "unpaired_material_captures": missing,
         "valid_per_channel": ok.sum(axis=0).tolist(),
@@ -230,7 +249,6 @@ def reduce_sessions(
         "corrected_reference": corrected_reference,
         "roi_radius_mm": roi_radius_mm,
     }
-    return samples, report
 
 
 def load_calibration(path) -> dict:
