@@ -35,12 +35,12 @@ from robogonio.calib.artifact import refine_intrinsics
 from robogonio.calib.intrinsics import CameraIntrinsics
 from robogonio.calibrate import (
     calibrate_artifact_session,
-    pose_errors_against_truth,
     twin_annotation,
 )
 from robogonio.config import default_config
 from robogonio.plan import make_plan
 from robogonio.rig.sim.twin import TwinParams
+from robogonio.score import pose_errors_against_truth
 
 
 def trial(plan, seed, scale, work: Path):

@@ -35,7 +35,6 @@ __all__ = [
     "camera_calibration",
     "combined_calibration",
     "linear_image",
-    "pose_errors_against_truth",
     "read_annotation",
     "refine_axis_session",
     "twin_annotation",
@@ -274,49 +273,6 @@ def calibrate_artifact_session(
     }
     write_json(cal / "poses.json", out, indent=1)
     return fits, out
-
-
-def pose_errors_against_truth(root, fits, K=None) -> dict:
-    """Twin sessions: angle (deg) and position (mm) error of every good pose against the truth.
-
-    With the intrinsics ``K`` the poses were fitted with, also ``ray_deg``: per pose, the
-    largest angle (sample frame) between the camera rays through a 3 x 3 grid over the
-    middle half of the image, from (``K``, pose) and from the true pair. A principal point
-    error and the rotation it induces in the pose cancel there, as they do for the rays
-    that the bulb calibration and the region of interest use.
-    """
-    from robogonio.frames import rotation_angle_between
-
-    root = Path(root)
-    truth = json.loads((root / "truth" / "truth.json").read_text())
-    h, w = truth["image_shape"]
-    uu, vv = np.meshgrid(np.linspace(0.25, 0.75, 3) * w, np.linspace(0.25, 0.75, 3) * h)
-    px = np.column_stack([uu.ravel(), vv.ravel(), np.ones(9)])
-
-    def rays(Km, cam2sample):
-        r = px @ np.linalg.inv(Km).T @ cam2sample[:3, :3].T
-        return r / np.linalg.norm(r, axis=1, keepdims=True)
-
-    s2b = np.array(truth["sample2base"])
-    true = {
-        d["capture"]: invert_transform(s2b) @ np.array(d["cam2base"])
-        for d in map(json.loads, (root / "truth" / "captures.jsonl").read_text().splitlines())
-    }
-    ang, pos, ray = [], [], []
-    for f in fits:
-        if f.ok:
-            est = invert_transform(f.artifact2cam)
-            ang.append(float(np.degrees(rotation_angle_between(est, true[f.capture]))))
-            pos.append(float(np.linalg.norm(est[:3, 3] - true[f.capture][:3, 3])))
-            if K is not None:
-                c = np.sum(
-                    rays(np.asarray(K), est) * rays(np.array(truth["K"]), true[f.capture]), 1
-                )
-                ray.append(float(np.degrees(np.arccos(np.clip(c, -1, 1)).max())))
-    out = {"angle_deg": np.array(ang), "position_mm": np.array(pos)}
-    if K is not None:
-        out["ray_deg"] = np.array(ray)
-    return out
 
 
 def poses_plan_digest(path) -> str | None:

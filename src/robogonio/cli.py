@@ -563,7 +563,8 @@ def _annotation(args, root):
 
 
 def _calibrate_poses(args) -> int:
-    from robogonio.calibrate import calibrate_artifact_session, pose_errors_against_truth
+    from robogonio.calibrate import calibrate_artifact_session
+    from robogonio.score import pose_errors_against_truth
 
     root = _need_session(args)
     uv = _annotation(args, root)

@@ -19,6 +19,7 @@ __all__ = [
     "cube_errors",
     "handeye_errors",
     "pose_errors",
+    "pose_errors_against_truth",
     "sample_errors",
     "true_cube",
 ]
@@ -46,28 +47,58 @@ def handeye_errors(root, cam2flange) -> dict:
     }
 
 
-def pose_errors(root, poses_json) -> dict:
-    """Median and 90th percentile angle (deg) and position (mm) error of the artifact poses."""
+def pose_errors_against_truth(root, fits, K=None) -> dict:
+    """Angle (deg) and position (mm) error of every good pose of an artifact session.
+
+    ``fits``: the artifact calibration's ``PoseFit`` list, or ``{capture: cam2sample}``.
+    With the intrinsics ``K`` the poses were fitted with, also ``ray_deg``: per pose, the
+    largest angle (sample frame) between the camera rays through a 3 x 3 grid over the
+    middle half of the image, from (``K``, pose) and from the true pair. A principal point
+    error and the rotation it induces in the pose cancel there, as they do for the rays
+    that the bulb calibration and the region of interest use.
+    """
     t = _truth(root)
-    s2b = np.array(t["sample2base"])
-    true = _true_cam2base(root)
+    base2sample = invert_transform(np.array(t["sample2base"]))
+    true = {c: base2sample @ T for c, T in _true_cam2base(root).items()}
+    if not isinstance(fits, dict):
+        fits = {f.capture: invert_transform(f.artifact2cam) for f in fits if f.ok}
+    h, w = t["image_shape"]
+    uu, vv = np.meshgrid(np.linspace(0.25, 0.75, 3) * w, np.linspace(0.25, 0.75, 3) * h)
+    px = np.column_stack([uu.ravel(), vv.ravel(), np.ones(9)])
+
+    def rays(Km, cam2sample):
+        r = px @ np.linalg.inv(Km).T @ cam2sample[:3, :3].T
+        return r / np.linalg.norm(r, axis=1, keepdims=True)
+
+    ang, pos, ray = [], [], []
+    for c, est in fits.items():
+        est, tr = np.asarray(est, float), true[c]
+        ang.append(float(np.degrees(rotation_angle_between(est, tr))))
+        pos.append(float(np.linalg.norm(est[:3, 3] - tr[:3, 3])))
+        if K is not None:
+            cos = np.sum(rays(np.asarray(K, float), est) * rays(np.array(t["K"]), tr), axis=1)
+            ray.append(float(np.degrees(np.arccos(np.clip(cos, -1, 1)).max())))
+    out = {"angle_deg": np.array(ang), "position_mm": np.array(pos)}
+    if K is not None:
+        out["ray_deg"] = np.array(ray)
+    return out
+
+
+def pose_errors(root, poses_json) -> dict:
+    """Median and 90th percentile angle (deg), position (mm) and ray (deg, see
+    ``pose_errors_against_truth``) errors of the poses in an artifact calibration's file."""
     d = json.loads(Path(poses_json).read_text())
-    ang, pos = [], []
-    for p in d["poses"]:
-        if p.get("ok"):
-            tr = invert_transform(s2b) @ true[p["capture"]]
-            est = np.array(p["cam2sample"])
-            ang.append(float(np.degrees(rotation_angle_between(est, tr))))
-            pos.append(float(np.linalg.norm(est[:3, 3] - tr[:3, 3])))
-    if not ang:
+    fits = {p["capture"]: np.array(p["cam2sample"]) for p in d["poses"] if p.get("ok")}
+    if not fits:
         return {"images": 0}
-    return {
-        "images": len(ang),
-        "angle_median_deg": float(np.median(ang)),
-        "angle_p90_deg": float(np.percentile(ang, 90)),
-        "position_median_mm": float(np.median(pos)),
-        "position_p90_mm": float(np.percentile(pos, 90)),
-    }
+    e = pose_errors_against_truth(root, fits, d.get("K"))
+    out = {"images": len(fits)}
+    for key, name, unit in (("angle_deg", "angle", "deg"), ("position_mm", "position", "mm"),
+                            ("ray_deg", "ray", "deg")):  # fmt: skip
+        if key in e:
+            out[f"{name}_median_{unit}"] = float(np.median(e[key]))
+            out[f"{name}_p90_{unit}"] = float(np.percentile(e[key], 90))
+    return out
 
 
 def bulb_errors(root, bulbs_json) -> dict:

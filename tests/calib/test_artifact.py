@@ -18,13 +18,13 @@ from robogonio.calib.artifact import (
 from robogonio.calib.intrinsics import CameraIntrinsics
 from robogonio.calibrate import (
     calibrate_artifact_session,
-    pose_errors_against_truth,
     read_annotation,
     twin_annotation,
 )
 from robogonio.frames import invert_transform, look_at
 from robogonio.plan import make_plan
 from robogonio.rig.sim.twin import TwinParams
+from robogonio.score import pose_errors_against_truth
 
 #: Median pose error on 422 x 338 px twin images with calibrated intrinsics along a 30 deg
 #: trajectory (the issue's goals, 0.05 deg and 0.2 mm, hold in the benchmark).
