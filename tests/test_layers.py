@@ -75,3 +75,62 @@ def test_no_two_parts_import_each_other():
 def test_pending_edges_still_exist():
     stale = sorted(set(PENDING) - set(edges()))
     assert not stale, f"remove from PENDING, these imports are gone: {stale}"
+
+
+#: The goals of the structural step: no function over 80 lines or with more than 8
+#: parameters, a CLI under 400 lines. Those still over are listed (name: size now); none may
+#: grow, none may join, and one that meets the goal must leave the list.
+MAX_LINES, MAX_PARAMS, CLI_LINES = 80, 8, 400
+CLI_LINES_NOW = 926  # lowered as the CLI's logic moves down, until CLI_LINES
+OVER_LINES = {
+    "cli.build_parser": 235,
+    "demo.run_demo": 144,
+    "calib.photometric.refine_optical_axis": 129,
+    "calib.handeye.refine_reprojection": 114,
+    "plan.planner.optimise_centre": 100,
+    "plan.planner.make_plan": 98,
+    "plan.kinematics.solve_stops": 98,
+    "plan.rapid.rapid_module": 89,
+    "calib.artifact.fit_pose": 88,
+    "acquire.runner._capture": 81,
+}
+OVER_PARAMS = {
+    "rig.abb_robot.__init__": 12,
+    "acquire._run": 12,
+    "acquire.acquire_twin": 12,
+    "calib.photometric.refine_optical_axis": 10,
+    "calib.handeye.refine_reprojection": 10,
+    "acquire.acquire_real": 10,
+    "demo._figures": 9,
+    "calibrate.__init__": 9,
+}
+
+
+def sizes():
+    lines, params = {}, {}
+    for path in SRC.rglob("*.py"):
+        mod = ".".join(path.relative_to(SRC).with_suffix("").parts).removesuffix(".__init__")
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                name = f"{mod}.{node.name}"
+                a = node.args
+                n = len(a.posonlyargs) + len(a.args) + len(a.kwonlyargs)
+                n -= bool(a.args) and a.args[0].arg in ("self", "cls")
+                lines[name] = max(lines.get(name, 0), node.end_lineno - node.lineno + 1)
+                params[name] = max(params.get(name, 0), n)
+    return lines, params
+
+
+def test_functions_stay_small():
+    lines, params = sizes()
+    for measured, allowed, limit, what in (
+        (lines, OVER_LINES, MAX_LINES, "lines"),
+        (params, OVER_PARAMS, MAX_PARAMS, "parameters"),
+    ):
+        over = {k: v for k, v in measured.items() if v > limit}
+        grown = {k: v for k, v in over.items() if v > allowed.get(k, limit)}
+        assert not grown, f"functions over {limit} {what} (or grown): {grown}"
+        done = sorted(set(allowed) - set(over))
+        assert not done, f"these meet the goal now, take them off the list: {done}"
+    cli = len((SRC / "cli.py").read_text().splitlines())
+    assert cli <= max(CLI_LINES, CLI_LINES_NOW), f"cli.py has {cli} lines, goal {CLI_LINES}"
