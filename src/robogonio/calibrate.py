@@ -162,6 +162,40 @@ def camera_calibration(folder, cfg, image_shape):
     return intr, X, src
 
 
+@dataclasses.dataclass(frozen=True)
+class _TargetSession:
+    """A calibration target's session as its calibration reads it: the captures, the dark
+    frames, the sensor, the rig and the camera calibration to start from."""
+
+    recs: list
+    darks: object
+    sensor: object
+    plan_digest: str | None
+    cfg: object
+    intr: CameraIntrinsics
+    cam2flange: np.ndarray
+    sources: dict
+
+    @classmethod
+    def open(cls, root: Path, kind: str, calibration=None) -> _TargetSession:
+        with Session.open(root) as s:
+            if s.info.get("kind") != kind:
+                article = "an" if kind[0] in "aeiou" else "a"
+                raise ValueError(
+                    f"{root} is a {s.info.get('kind')!r} session, not {article} {kind} one"
+                )
+            recs, darks = s.captures(), s.dark_files()
+            sensor, digest = session_sensor(s.info), s.info.get("plan_digest")
+        if not recs:
+            raise ValueError(f"{root} holds no captures")
+        cfg = load_config(root / "plan" / "rig.toml")
+        shape = read_image(root / recs[0].images[0]).shape[:2]
+        intr, X, sources = camera_calibration(
+            calibration if calibration is not None else root / "calibration", cfg, shape
+        )
+        return cls(recs, darks, sensor, digest, cfg, intr, X, sources)
+
+
 def linear_image(root, rec, darks, intr, sensor, mask_saturated: bool = True):
     """A capture's first exposure as a grey linear image: dark removed (``darks``: the
     session's ``DarkFiles``), undistorted, and NaN
@@ -224,18 +258,14 @@ def calibrate_artifact_session(
 
     root = Path(root)
     artifact = artifact or Artifact.default()
-    with Session.open(root) as s:
-        if s.info.get("kind") != "artifact":
-            raise ValueError(f"{root} is a {s.info.get('kind')!r} session, not an artifact one")
-        recs = s.captures()
-        darks = s.dark_files()
-        sensor = session_sensor(s.info)
-    if not recs:
-        raise ValueError(f"{root} holds no captures")
-    cfg = load_config(root / "plan" / "rig.toml")
-    shape = read_image(root / recs[0].images[0]).shape[:2]
-    intr, X, sources = camera_calibration(
-        calibration if calibration is not None else root / "calibration", cfg, shape
+    t = _TargetSession.open(root, "artifact", calibration)
+    recs, darks, sensor, intr, X, sources = (
+        t.recs,
+        t.darks,
+        t.sensor,
+        t.intr,
+        t.cam2flange,
+        t.sources,
     )
     F = np.array([r.flange2base for r in recs])
     fits = track_poses(
@@ -301,19 +331,16 @@ def calibrate_mirror_session(root, calibration=None, poses=None, mirror_z_mm: fl
     from robogonio.plan.lights import light_positions
 
     root = Path(root)
-    with Session.open(root) as s:
-        if s.info.get("kind") != "mirror":
-            raise ValueError(f"{root} is a {s.info.get('kind')!r} session, not a mirror one")
-        recs = s.captures()
-        darks = s.dark_files()
-        digest = s.info.get("plan_digest")
-        sensor = session_sensor(s.info)
-    if not recs:
-        raise ValueError(f"{root} holds no captures")
-    cfg = load_config(root / "plan" / "rig.toml")
-    shape = read_image(root / recs[0].images[0]).shape[:2]
-    intr, X, sources = camera_calibration(
-        calibration if calibration is not None else root / "calibration", cfg, shape
+    t = _TargetSession.open(root, "mirror", calibration)
+    recs, darks, digest, sensor, cfg, intr, X, sources = (
+        t.recs,
+        t.darks,
+        t.plan_digest,
+        t.sensor,
+        t.cfg,
+        t.intr,
+        t.cam2flange,
+        t.sources,
     )
     by_stop = {}
     if poses is not None:
