@@ -319,6 +319,11 @@ def _stop_poses(path) -> dict:
     return {p["stop"]: np.array(p["cam2sample"]) for p in d["poses"] if p.get("ok")}
 
 
+#: Orientation uncertainty of camera poses from the robot and the hand-eye result, deg: the
+#: robot's own and the mounting's (a mirror calibration without the artifact's poses).
+ROBOT_POSE_SIGMA_DEG = 0.05
+
+
 def calibrate_mirror_session(root, calibration=None, poses=None, mirror_z_mm: float = 0.0):
     """Bulb positions from a mirror session; written to calibration/bulbs.json.
 
@@ -342,13 +347,14 @@ def calibrate_mirror_session(root, calibration=None, poses=None, mirror_z_mm: fl
         t.cam2flange,
         t.sources,
     )
-    by_stop = {}
+    by_stop, pose_sigma_deg = {}, ROBOT_POSE_SIGMA_DEG
     if poses is not None:
         poses = Path(poses)
         if poses_plan_digest(poses) not in (None, digest):
             raise ValueError(f"{poses} belongs to a session of another plan")
         by_stop = _stop_poses(poses)
         sources["poses"] = str(poses)
+        pose_sigma_deg = float(json.loads(poses.read_text()).get("median_std_deg") or 0.0)
     base2sample = invert_transform(cfg.hemisphere.sample2base)
     nominal = light_positions(cfg.lights)
     obs, from_robot = [], 0
@@ -370,12 +376,13 @@ def calibrate_mirror_session(root, calibration=None, poses=None, mirror_z_mm: fl
         o, d = mirror_rays(c2s[None], uv[None], intr.K)
         obs.append((rec.light, rec.capture, o[0], d[0]))
     fits = triangulate_bulbs(
-        obs, cfg.lights.count, mirror_z_mm, nominal, cfg.lights.position_sigma_mm
+        obs, cfg.lights.count, mirror_z_mm, nominal, cfg.lights.position_sigma_mm, pose_sigma_deg
     )
     positions = np.array([f.position for f in fits])
     out = {
         "method": "mirror",
         "sources": {**sources, "poses_from_robot": from_robot},
+        "pose_sigma_deg": pose_sigma_deg,
         "mirror_z_mm": mirror_z_mm,
         "bulbs_sample_mm": positions.tolist(),
         "prior_sigma_mm": cfg.lights.position_sigma_mm,

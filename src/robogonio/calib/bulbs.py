@@ -246,6 +246,7 @@ def triangulate_bulbs(
     mirror_z_mm: float = 0.0,
     nominal=None,
     prior_sigma_mm: float | None = None,
+    pose_sigma_deg: float = 0.0,
 ) -> list[BulbFit]:
     """Bulb positions in the sample frame from mirror observations.
 
@@ -256,6 +257,8 @@ def triangulate_bulbs(
     (a Gaussian prior of that standard deviation per axis): the rays through a mirror meet
     at small angles and fix the bulb's direction far better than its distance, which then
     comes from the arch; rays that do not agree with the arch keep the nominal bulb.
+    ``pose_sigma_deg``: an orientation error the camera poses share (their calibration's),
+    which more views do not average away: it is added to the direction's uncertainty.
     """
     if (nominal is None) != (prior_sigma_mm is None):
         raise ValueError("give both nominal and prior_sigma_mm, or neither")
@@ -287,7 +290,10 @@ def triangulate_bulbs(
             out.append(fit)
             continue
         fit.position = virtual * MIRROR + shift
-        fit._uncertainty(MIRROR[:, None] * cov * MIRROR[None, :])  # back from the mirror image
+        cov = MIRROR[:, None] * cov * MIRROR[None, :]  # back from the mirror image
+        u = fit.position / np.linalg.norm(fit.position)
+        shared = (np.linalg.norm(fit.position) * np.radians(pose_sigma_deg)) ** 2
+        fit._uncertainty(cov + shared * (np.eye(3) - np.outer(u, u)))
         ang = np.degrees(np.arccos(np.clip(D @ D.T, -1, 1)))
         fit.spread_deg = float(ang.max())
         out.append(fit)
