@@ -95,7 +95,6 @@ OVER_LINES = {
     "acquire.runner._capture": 81,
 }
 OVER_PARAMS = {
-    "rig.abb_robot.__init__": 12,
     "acquire._run": 12,
     "acquire.acquire_twin": 12,
     "calib.photometric.refine_optical_axis": 10,

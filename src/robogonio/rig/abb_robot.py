@@ -139,45 +139,48 @@ class ABBRobot:
     Parameters
     ----------
     cfg : RigConfig
-        The rig (kinematics for the pose check, axis speeds, speed fraction).
+        The rig (kinematics for the pose check, axis speeds, speed fraction) and its
+        ``[hardware]``: the controller's address, the move timeout, the joint and pose
+        tolerances of the check after a move, the TCP speed cap.
     allowed : ndarray (n, 6), optional
         Joints that may be commanded (a checked plan's ``plan.ik.joints``); more via ``allow``.
-    base_url : str
-        The controller's RWS address.
     client, rws : optional
         ``MotionProgramExecClient`` and ``abb_robot_client.rws.RWS`` objects (tests); by
-        default made from ``base_url`` and ``rws_credentials()``.
+        default made from ``[hardware] robot_url`` and ``rws_credentials()``.
+    dry_run : bool
+        Check and log every command, send none.
+    poll_s : float
+        Interval of the execution-state polls while a move runs.
+    timeout_s : float, optional
+        Longest wait for a move, s, instead of ``[hardware] robot_timeout_s``.
     """
 
     def __init__(
         self,
         cfg,
         allowed=None,
-        base_url: str = "http://192.168.125.1:80",
         client=None,
         rws=None,
         dry_run: bool = False,
-        timeout_s: float = 120.0,
-        joint_tol_deg: float = 0.01,
-        pose_tol_mm: float = 0.5,
-        max_tcp_mm_s: float = 250.0,
         poll_s: float = 0.05,
-        request_timeout_s: float = 10.0,
+        timeout_s: float | None = None,
     ):
         from robogonio.plan.kinematics import Kinematics
 
+        hw = cfg.hardware
         self.cfg, self.kin = cfg, Kinematics(cfg.robot)
         self._allowed = np.zeros((0, 6)) if allowed is None else np.array(allowed, float)
-        self.dry_run, self.timeout_s, self.poll_s = bool(dry_run), float(timeout_s), poll_s
-        self.joint_tol_deg, self.pose_tol_mm = float(joint_tol_deg), float(pose_tol_mm)
-        self.max_tcp_mm_s = float(max_tcp_mm_s)
+        self.dry_run, self.poll_s = bool(dry_run), poll_s
+        self.timeout_s = float(hw.robot_timeout_s if timeout_s is None else timeout_s)
+        self.joint_tol_deg, self.pose_tol_mm = float(hw.joint_tol_deg), float(hw.pose_tol_mm)
+        self.max_tcp_mm_s = float(hw.max_tcp_mm_s)
         self.sent: list[str] = []
         self._q = None
         self._stopped = None  # (joints, flange2base) read at the last verification
         if not dry_run and (client is None or rws is None):
             from abb_motion_program_exec import MotionProgramExecClient
 
-            rws = rws or open_rws(base_url, request_timeout_s)
+            rws = rws or open_rws(hw.robot_url)
             # One HTTP session for motion and reads: the controller allows few sessions.
             client = client or MotionProgramExecClient(abb_client=rws)
         self.client, self.rws = client, rws

@@ -38,16 +38,7 @@ def connect_real(
             visits=visits,
         )
     else:
-        robot = ABBRobot(
-            cfg,
-            allowed=allowed_joints,
-            base_url=hw.robot_url,
-            dry_run=dry_run,
-            timeout_s=hw.robot_timeout_s,
-            joint_tol_deg=hw.joint_tol_deg,
-            pose_tol_mm=hw.pose_tol_mm,
-            max_tcp_mm_s=hw.max_tcp_mm_s,
-        )
+        robot = ABBRobot(cfg, allowed=allowed_joints, dry_run=dry_run)
     channels = [int(c) for c in hw.lights_channels] or None
     lights = SerialLights(hw.lights_port, cfg.lights.count, channels=channels, dry_run=dry_run)
     cam = None
