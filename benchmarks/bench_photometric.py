@@ -64,7 +64,7 @@ def trial(cfg, seed, scale, evaluations, ideal):
         "E_shift": first_energy["energy"],
         "E_after": r.energy_after,
         "evaluations": r.evaluations,
-        "std_tilt_deg": float(r.std[0]),
+        "std_tilt_deg": float(r.tilt_std_deg[0]),
     }
 
 

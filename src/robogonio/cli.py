@@ -521,8 +521,9 @@ def _calibrate_refine(args) -> int:
     print(
         f"robogonio calibrate refine: E {r.energy_before:.1f} -> {r.energy_after:.1f} DN in "
         f"{r.evaluations} rig evaluations ({out['moves']} moves); model misfit "
-        f"{r.shift_residual_px:.3f} px, tilt std {r.std[0]:.4f} / {r.std[1]:.4f} deg, "
-        f"offset std {r.std[2]:.3f} / {r.std[3]:.3f} mm"
+        f"{r.shift_residual_px:.3f} px, tilt std {r.tilt_std_deg[0]:.4f} / "
+        f"{r.tilt_std_deg[1]:.4f} deg, offset std {r.offset_std_mm[0]:.3f} / "
+        f"{r.offset_std_mm[1]:.3f} mm"
     )
     if "truth" in out:
         b, a = out["truth"]["axis_error_before"], out["truth"]["axis_error_after"]

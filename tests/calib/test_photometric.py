@@ -106,7 +106,9 @@ def test_refinement_finds_the_true_axis(cfg, roll_twin, tmp_path):
     assert before[0] > 0.1 and before[1] > 1.0  # the nominal mounting starts well off
     assert after[0] < AXIS_TOL_DEG and after[1] < OFFSET_TOL_MM
     assert r.energy_after < 0.2 * r.energy_before
-    assert r.evaluations == 2 + 3 and np.all(r.std < [0.01, 0.01, 0.1, 0.1])
+    assert (
+        r.evaluations == 2 + 3 and np.all(r.tilt_std_deg < 0.01) and np.all(r.offset_std_mm < 0.1)
+    )
     assert r.shift_residual_px < 0.5
     plot_difference_images(r, tw.true_K, hc, tmp_path / "fig6.png")
     assert (tmp_path / "fig6.png").stat().st_size > 10_000

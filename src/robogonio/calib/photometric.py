@@ -190,8 +190,8 @@ class AxisRefinement:
     ``history`` holds one entry per rig evaluation: stage, parameters, energy
     (mean absolute difference, DN) and, in the shift stage, the mean corner
     displacement (px) per view. ``shift_residual_px`` is the rms misfit of the
-    displacement model at the last shift step and ``std`` the standard error of
-    the four parameters (tilts deg, offsets mm) it implies.
+    displacement model at the last shift step; ``tilt_std_deg`` (x, y) and
+    ``offset_std_mm`` (x, y) the standard errors of the four parameters it implies.
     """
 
     cam2flange: np.ndarray
@@ -202,7 +202,8 @@ class AxisRefinement:
     images_after: list
     history: list = field(default_factory=list)
     shift_residual_px: float = float("nan")
-    std: np.ndarray = field(default_factory=lambda: np.full(4, np.nan))
+    tilt_std_deg: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
+    offset_std_mm: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
 
     def to_dict(self) -> dict:
         return {
@@ -215,7 +216,7 @@ class AxisRefinement:
             "std": dict(
                 zip(
                     ("tilt_x_deg", "tilt_y_deg", "offset_x_mm", "offset_y_mm"),
-                    np.asarray(self.std).tolist(),
+                    [*np.asarray(self.tilt_std_deg), *np.asarray(self.offset_std_mm)],
                     strict=True,
                 )
             ),
@@ -350,5 +351,6 @@ def refine_optical_axis(
         images_after=list(images[best]),
         history=history,
         shift_residual_px=residual,
-        std=np.sqrt(np.diag(cov)),
+        tilt_std_deg=np.sqrt(np.diag(cov))[:2],
+        offset_std_mm=np.sqrt(np.diag(cov))[2:],
     )
