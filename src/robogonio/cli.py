@@ -1,7 +1,14 @@
 """Command line: one command per stage of the instrument.
 
+robogonio demo                   the whole instrument on the simulated rig
 robogonio init PATH              write a commented default rig.toml
-robogonio plan [--config ...]    plan and check a scan, write its files
+robogonio plan                   plan and check a scan, write its files
+robogonio acquire                a scan on the twin or the real cell (journaled, resumable)
+robogonio cell                   check the real cell's devices (moves nothing)
+robogonio calibrate STEP         intrinsics, handeye, refine, poses, lights, combine
+robogonio reduce                 material and Spectralon sessions to a samples table
+robogonio fill                   a MERL cube from a samples table (nearest or PCA)
+robogonio prior build|select     the PCA prior, the best directions to measure
 """
 
 from __future__ import annotations

@@ -311,6 +311,7 @@ def load_material(spec: str):
 
         return MerlBRDF(read_merl(p), name=p.stem)
     raise ValueError(
-        f"unknown material {spec!r}: not a name in available_materials() and not "
-        "an existing .h5 file"
+        f"unknown material {spec!r}: not a shipped fit (merl/NAME or rgl/NAME, listed by "
+        "robogonio.brdf.models.available_materials()), an analytic model (lambertian[:albedo], "
+        "plastic, conductor), nor an existing neural-fit .h5 or MERL .binary file"
     )

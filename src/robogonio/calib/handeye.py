@@ -227,7 +227,7 @@ def refine_reprojection(
     K,
     distortion,
     cam2flange0,
-    target2base0=None,
+    target2base0,
     robot_sigma_mm: float = 0.02,
     lever_mm: float = 1000.0,
     corner_sigma_px: float | None = None,
@@ -254,7 +254,7 @@ def refine_reprojection(
         Corners in the target frame, mm.
     K, distortion : camera matrix (3, 3) and OpenCV distortion.
     cam2flange0, target2base0 : ndarray, shape (4, 4)
-        Start (``target2base0`` is required).
+        Start: the hand-eye result and the board's pose in the base it implies.
     robot_sigma_mm : float
         Standard deviation of the reported flange position (the repeatability, or the
         accuracy where the robot's kinematic errors matter); 0 trusts the poses.
@@ -272,8 +272,6 @@ def refine_reprojection(
     if len(obs) != len(F):
         raise ValueError(f"need corners for every pose: {len(obs)} and {len(F)}")
     P = np.asarray(board_points, float)
-    if target2base0 is None:
-        raise ValueError("target2base0 is needed to start the refinement")
     n = len(F)
     if corner_sigma_px is None:
         per = []
