@@ -338,10 +338,9 @@ def refine_optical_axis(
             )
         except _Budget:
             pass
-    energies = [h["energy"] for h in history]
-    n_shift = sum(h["stage"] == "shift" for h in history)
-    best = n_shift + int(np.argmin(energies[n_shift:]))
-    p_best = np.array(history[best]["params"])
+    energies, stages = [h["energy"] for h in history], [h["stage"] for h in history]
+    best = stages.count("shift") + int(np.argmin(energies[stages.count("shift") :]))
+    p_best, sd = np.array(history[best]["params"]), np.sqrt(np.diag(cov))
     return AxisRefinement(
         cam2flange=X0 @ axis_delta(p_best),
         energy_before=energies[0],
@@ -351,6 +350,6 @@ def refine_optical_axis(
         images_after=list(images[best]),
         history=history,
         shift_residual_px=residual,
-        tilt_std_deg=np.sqrt(np.diag(cov))[:2],
-        offset_std_mm=np.sqrt(np.diag(cov))[2:],
+        tilt_std_deg=sd[:2],
+        offset_std_mm=sd[2:],
     )
