@@ -17,8 +17,6 @@ CORE = {"frames", "config", "sensor", "targets", "plan", "calib", "brdf"}
 ABOVE_CORE = {"rig", "acquire", "render", "cli", "demo", "reduce", "calibrate", "score", "__main__"}
 PENDING = {
     ("brdf", "io"): "MERL files and the prior's cache move behind io/ (materials, PCA prior)",
-    ("plan", "render"): "the plan folder's writer (and its plot) moves to io/ and the CLI",
-    ("plan", "robogonio"): "the plan folder's writer (the version it records) moves to io/",
 }
 
 

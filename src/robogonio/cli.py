@@ -24,6 +24,7 @@ import numpy as np
 
 from robogonio import __version__
 from robogonio.io.atomic import write_json
+from robogonio.io.plan import read_plan
 from robogonio.targets import KINDS
 
 EXIT_BAD_INPUT = 2
@@ -84,7 +85,8 @@ def cmd_init(args) -> int:
 
 def cmd_plan(args) -> int:
     from robogonio.config import load_config
-    from robogonio.plan import make_plan, optimise_centre, write_plan
+    from robogonio.io.plan import plan_summary, write_plan
+    from robogonio.plan import make_plan, optimise_centre
 
     cfg = load_config(args.config)
     if args.order:
@@ -99,9 +101,13 @@ def cmd_plan(args) -> int:
         )
     t0 = time.perf_counter()
     plan = make_plan(cfg)
-    files = write_plan(plan, args.out, plot=not args.no_plot)
+    files = write_plan(plan, args.out)
+    if not args.no_plot:
+        from robogonio.render.plots import plot_trajectory
+
+        files["trajectory"] = plot_trajectory(plan, Path(args.out) / "trajectory.png")
     elapsed = time.perf_counter() - t0
-    summary = plan.summary()
+    summary = plan_summary(plan)
     summary["planning_s"] = round(elapsed, 3)
     summary["files"] = {k: str(v) for k, v in files.items()}
     if search:
@@ -148,27 +154,6 @@ def cmd_plan(args) -> int:
     return 0
 
 
-def load_plan_dir(path: Path):
-    """Re-plan from a plan folder's rig.toml and check it is the plan its plan.json describes."""
-    from robogonio.config import load_config
-    from robogonio.plan import make_plan
-
-    path = Path(path)
-    for name in ("rig.toml", "plan.json"):
-        if not (path / name).is_file():
-            raise ValueError(
-                f"{path} is not a plan folder (no {name}); make one with robogonio plan --out DIR"
-            )
-    plan = make_plan(load_config(path / "rig.toml"))
-    digest = json.loads((path / "plan.json").read_text()).get("digest")
-    if digest != plan.digest():
-        raise ValueError(
-            f"{path}/plan.json does not match the plan its rig.toml gives "
-            "(edited or from another version); plan again"
-        )
-    return plan
-
-
 def cmd_acquire(args) -> int:
     from robogonio.acquire import AcquisitionError, acquire_twin
     from robogonio.config import load_config
@@ -183,7 +168,7 @@ def cmd_acquire(args) -> int:
         cfg = load_config(args.config)
         plan = make_plan(cfg, stops=calibration_stops(cfg, args.calibration_poses, seed=args.seed))
     elif args.plan is not None:
-        plan = load_plan_dir(args.plan)
+        plan = read_plan(args.plan)
     else:
         plan = make_plan(load_config(args.config), step_deg=args.step_deg)
     if args.rig == "twin" and (args.dry_run or args.offline):
@@ -245,7 +230,7 @@ def cmd_cell(args) -> int:
     from robogonio.rig.check import check_cell
     from robogonio.rig.connect import connect_real
 
-    plan = load_plan_dir(args.plan) if args.plan is not None else None
+    plan = read_plan(args.plan) if args.plan is not None else None
     cfg = plan.config if plan is not None else load_config(args.config)
     devices = connect_real(cfg, camera=not args.no_camera)
     try:

@@ -89,9 +89,9 @@ def run_demo(
         twin_annotation,
     )
     from robogonio.config import default_config
-    from robogonio.io.merl import write_merl
-    from robogonio.io.samples import write_samples
-    from robogonio.plan import make_plan, write_plan
+    from robogonio.io import write_merl, write_samples
+    from robogonio.io.plan import write_plan
+    from robogonio.plan import make_plan
     from robogonio.plan.calibration import calibration_stops
     from robogonio.reduce import reduce_sessions
     from robogonio.rig.sim.twin import TwinParams

@@ -4,8 +4,8 @@ import json
 import numpy as np
 import pytest
 
-from robogonio.plan import make_plan, write_plan
-from robogonio.plan.planner import TARGET_COLUMNS
+from robogonio.io.plan import TARGET_COLUMNS, write_plan
+from robogonio.plan import make_plan
 
 
 def test_default_plan_summary(default_plan):
@@ -22,8 +22,11 @@ def test_default_plan_summary(default_plan):
 
 
 def test_written_files(coarse_plan, tmp_path):
-    files = write_plan(coarse_plan, tmp_path, plot=True)
-    assert set(files) == {"targets", "schedule", "plan", "rig", "rapid", "trajectory"}
+    from robogonio.render.plots import plot_trajectory
+
+    files = write_plan(coarse_plan, tmp_path)
+    assert set(files) == {"targets", "schedule", "plan", "rig", "rapid"}
+    files["trajectory"] = plot_trajectory(coarse_plan, tmp_path / "trajectory.png")
     with files["targets"].open() as f:
         rows = list(csv.DictReader(f))
     assert list(rows[0]) == TARGET_COLUMNS

@@ -14,6 +14,8 @@ import numpy as np
 from robogonio.acquire.exposure import ExposurePolicy
 from robogonio.acquire.runner import AcquisitionError, RetryPolicy, Runner, kind_schedule
 from robogonio.acquire.session import Session, SessionMismatch
+from robogonio.io.atomic import atomic_write, write_json
+from robogonio.io.plan import plan_summary
 from robogonio.sensor import SensorModel
 from robogonio.targets import KINDS
 
@@ -67,8 +69,9 @@ def _run(
         session = Session.open(out, expect=info)
     else:
         session = Session.create(out, info)
-        (session.root / "plan" / "plan.json").write_text(json.dumps(plan.summary(), indent=2))
-        (session.root / "plan" / "rig.toml").write_text(render_toml(plan.config))
+        write_json(session.root / "plan" / "plan.json", plan_summary(plan))
+        with atomic_write(session.root / "plan" / "rig.toml", "w") as f:
+            f.write(render_toml(plan.config))
         if on_create is not None:
             on_create(session)
     robot, camera, lights = devices

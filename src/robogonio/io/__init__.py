@@ -1,10 +1,11 @@
 """File formats as read/write pairs, with one atomic-write helper (``robogonio.io.atomic``).
 
 - MERL binary cubes: ``read_merl``, ``write_merl`` (``robogonio.io.merl``);
-- samples tables (CSV): ``read_samples``, ``write_samples`` (``robogonio.io.samples``).
+- samples tables (CSV): ``read_samples``, ``write_samples`` (``robogonio.io.samples``);
+- the plan folder: ``write_plan``, ``read_plan`` (``robogonio.io.plan``).
 
-Formats still written beside their stage (the plan folder, the calibration JSON, the
-twin's truth, the PCA prior) come here in the structural step in progress.
+Formats still written beside their stage (the calibration JSON, the twin's truth, the PCA
+prior) come here in the structural step in progress.
 """
 
 from robogonio.io.merl import read_merl, write_merl

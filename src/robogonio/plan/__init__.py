@@ -7,7 +7,6 @@ from robogonio.plan.planner import (
     make_plan,
     optimise_centre,
     visits_of,
-    write_plan,
 )
 from robogonio.plan.safety import SafetyError
 
@@ -20,5 +19,4 @@ __all__ = [
     "make_plan",
     "optimise_centre",
     "visits_of",
-    "write_plan",
 ]

@@ -8,20 +8,15 @@ nothing else.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 from scipy.optimize import minimize
 
-from robogonio import __version__
 from robogonio.config import RigConfig
-from robogonio.frames import pq_from_transform
-from robogonio.io.atomic import write_json
 from robogonio.plan.kinematics import (
     IKSolution,
     Kinematics,
@@ -46,7 +41,7 @@ from robogonio.plan.schedule import (
 )
 from robogonio.plan.trajectory import Stops, hemisphere_stops
 
-__all__ = ["Plan", "check_visits", "make_plan", "optimise_centre", "visits_of", "write_plan"]
+__all__ = ["Plan", "check_visits", "make_plan", "optimise_centre", "visits_of"]
 
 
 @dataclass(frozen=True)
@@ -109,7 +104,6 @@ class Plan:
         jm = np.degrees(self.kinematics.joint_margins(ik.joints).min(axis=0))
         worst = int(np.argmin(ik.margin))
         return {
-            "version": __version__,
             "stops": len(self.stops),
             "lights": len(self.light_pos_sample),
             "captures": int(self.keep.sum()),
@@ -392,115 +386,3 @@ def optimise_centre(
             "evaluated": len(results),
         }
     raise ValueError("no centre in the searched range gives a plan that passes every check")
-
-
-TARGET_COLUMNS = [
-    "stop",
-    "elevation_deg",
-    "azimuth_deg",
-    "cam_x_mm",
-    "cam_y_mm",
-    "cam_z_mm",
-    "cam_qx",
-    "cam_qy",
-    "cam_qz",
-    "cam_qw",
-    "flange_x_mm",
-    "flange_y_mm",
-    "flange_z_mm",
-    "flange_qx",
-    "flange_qy",
-    "flange_qz",
-    "flange_qw",
-    "q1_deg",
-    "q2_deg",
-    "q3_deg",
-    "q4_deg",
-    "q5_deg",
-    "q6_deg",
-    "roll_deg",
-    "branch",
-    "wrist_margin_deg",
-    "joint_margin_deg",
-]
-
-
-def write_plan(plan: Plan, out: str | Path, plot: bool = True) -> dict[str, Path]:
-    """Write a checked plan's files into ``out``.
-
-    Files: ``targets.csv``, ``schedule.csv`` (the configured order),
-    ``plan.json``, ``rig.toml`` (the rig the plan is for), ``scan.mod`` (RAPID)
-    and, with matplotlib, ``trajectory.png``.
-    """
-    from robogonio.config import render_toml
-    from robogonio.plan.rapid import rapid_module
-
-    if not plan.checked:
-        raise ValueError("refusing to write an unchecked plan")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    files = {}
-    ik = plan.ik
-    cp, cq = pq_from_transform(ik.cam2base)
-    fp, fq = pq_from_transform(ik.flange2base)
-    qdeg = np.degrees(ik.joints)
-    path = out / "targets.csv"
-    with path.open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(TARGET_COLUMNS)
-        for i in range(len(plan.stops)):
-            w.writerow(
-                [
-                    i,
-                    f"{np.degrees(plan.stops.elevation[i]):.6f}",
-                    f"{np.degrees(plan.stops.azimuth[i]):.6f}",
-                    *(f"{v:.6f}" for v in cp[i]),
-                    *(f"{v:.9f}" for v in cq[i]),
-                    *(f"{v:.6f}" for v in fp[i]),
-                    *(f"{v:.9f}" for v in fq[i]),
-                    *(f"{v:.6f}" for v in qdeg[i]),
-                    f"{np.degrees(ik.roll[i]):.3f}",
-                    int(ik.branch[i]),
-                    f"{np.degrees(ik.wrist_margin[i]):.4f}",
-                    f"{np.degrees(ik.limit_margin[i]):.4f}",
-                ]
-            )
-    files["targets"] = path
-
-    sched = plan.schedule
-    lights_el = np.degrees(light_elevations(plan.config.lights))
-    path = out / "schedule.csv"
-    with path.open("w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(
-            ["capture", "stop", "light", "light_elevation_deg", "elevation_deg", "azimuth_deg"]
-        )
-        for k, (s, li) in enumerate(zip(sched.stop, sched.light, strict=True)):
-            w.writerow(
-                [
-                    k,
-                    int(s),
-                    int(li),
-                    f"{lights_el[li]:.3f}",
-                    f"{np.degrees(plan.stops.elevation[s]):.3f}",
-                    f"{np.degrees(plan.stops.azimuth[s]):.3f}",
-                ]
-            )
-    files["schedule"] = path
-
-    path = out / "plan.json"
-    write_json(path, plan.summary(), indent=2)
-    files["plan"] = path
-    path = out / "rig.toml"
-    path.write_text(render_toml(plan.config))
-    files["rig"] = path
-    path = out / "scan.mod"
-    path.write_text(rapid_module(plan))
-    files["rapid"] = path
-    if plot:
-        from robogonio.render.plots import plot_trajectory
-
-        path = out / "trajectory.png"
-        plot_trajectory(plan, path)
-        files["trajectory"] = path
-    return files
