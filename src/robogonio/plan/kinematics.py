@@ -59,12 +59,12 @@ class Kinematics:
     ----------
     robot : RobotConfig
         Link parameters, joint offsets and limits.
-    params_mm : dict, optional
-        Overrides of the OPW parameters (``a1``, ``a2``, ``b``, ``c1`` .. ``c4``)
-        and ``offsets`` (radians), used by the twin for perturbed links.
+    overrides : dict, optional
+        Overrides of the OPW link parameters (``a1``, ``a2``, ``b``, ``c1`` .. ``c4``, mm)
+        and of the joint ``offsets`` (radians), used by the twin for perturbed links.
     """
 
-    def __init__(self, robot: RobotConfig, params_mm: dict | None = None):
+    def __init__(self, robot: RobotConfig, overrides: dict | None = None):
         p = {
             "a1": robot.a1_mm,
             "a2": robot.a2_mm,
@@ -75,7 +75,7 @@ class Kinematics:
             "c4": robot.c4_mm,
             "offsets": tuple(np.radians(robot.offsets_deg)),
         }
-        p.update(params_mm or {})
+        p.update(overrides or {})
         self.params = p
         self.limits = robot.joint_limits
         model = KinematicModel(

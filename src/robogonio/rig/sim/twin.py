@@ -122,7 +122,7 @@ class SimRobot:
             np.asarray(p["offsets"]) + np.radians(rng.normal(0, params.offset_sigma_deg, 6))
         )
         self.true_params = true
-        self.true = Kinematics(cfg.robot, params_mm=true)
+        self.true = Kinematics(cfg.robot, overrides=true)
         self.params = params
         self.faults = faults
         self.seed = seed
