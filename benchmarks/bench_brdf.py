@@ -27,13 +27,14 @@ import numpy as np
 
 from _results import save_results
 from robogonio.brdf.merl import lookup
-from robogonio.brdf.models import load_material
 from robogonio.brdf.nearest import cell_directions, fill_nearest
-from robogonio.brdf.pca import load_or_build_prior, reconstruct, select_directions
+from robogonio.brdf.pca import reconstruct, select_directions
 from robogonio.brdf.reduction import directions
 from robogonio.brdf.samples import Samples
 from robogonio.config import default_config
 from robogonio.frames import cartesian_from_spherical
+from robogonio.io.materials import load_material
+from robogonio.io.prior import load_or_build_prior
 from robogonio.plan import make_plan
 
 MATERIALS = [
@@ -75,7 +76,7 @@ def errors(cube, f, wi, wo):
 def build_in_fresh_process() -> dict:
     with tempfile.TemporaryDirectory() as d:
         code = (
-            "import time, resource; from robogonio.brdf.pca import load_or_build_prior; "
+            "import time, resource; from robogonio.io.prior import load_or_build_prior; "
             f"t=time.perf_counter(); p=load_or_build_prior(cache={d!r}); "
             "print(time.perf_counter()-t, p.k, resource.getrusage(resource.RUSAGE_SELF)"
             ".ru_maxrss)"

@@ -78,9 +78,9 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=3900)
     ap.add_argument("--runs", type=int, default=5)
     args = ap.parse_args()
-    from robogonio.brdf.models import load_material
     from robogonio.brdf.samples import Samples
     from robogonio.frames import cartesian_from_spherical
+    from robogonio.io.materials import load_material
     from robogonio.io.samples import write_samples
 
     rng = np.random.default_rng(1)

@@ -20,8 +20,8 @@ import numpy as np
 
 from _results import save_results
 from robogonio.acquire import acquire_twin
-from robogonio.brdf.models import load_material
 from robogonio.config import default_config
+from robogonio.io.materials import load_material
 from robogonio.plan import make_plan
 from robogonio.reduce import reduce_sessions
 from robogonio.rig.sim.twin import TwinParams

@@ -15,7 +15,7 @@ import numpy as np
 
 from _results import save_results
 from robogonio.brdf.merl import MerlBRDF
-from robogonio.brdf.models import load_material
+from robogonio.io.materials import load_material
 from robogonio.io.merl import MERL_SHAPE
 from robogonio.render.shading import render
 

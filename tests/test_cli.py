@@ -92,11 +92,12 @@ def test_acquire_refuses_an_edited_plan(tmp_path, capsys):
 def test_fill_nearest_and_pca_with_a_saved_prior(tmp_path, capsys):
     import numpy as np
 
-    from robogonio.brdf.models import load_material
-    from robogonio.brdf.pca import build_prior, training_from_nbrdf
+    from robogonio.brdf.pca import build_prior, training_from_fits
     from robogonio.brdf.samples import Samples
     from robogonio.frames import cartesian_from_spherical
+    from robogonio.io.materials import load_material
     from robogonio.io.merl import read_merl
+    from robogonio.io.prior import write_prior
     from robogonio.io.samples import write_samples
 
     rng = np.random.default_rng(0)
@@ -108,7 +109,8 @@ def test_fill_nearest_and_pca_with_a_saved_prior(tmp_path, capsys):
     assert main(["fill", str(tmp_path / "s.csv"), "--out", str(tmp_path / "nn.binary")]) == 0
     assert "directional albedo" in capsys.readouterr().out
     names = ["merl/blue-acrylic", "merl/delrin"]
-    build_prior(training_from_nbrdf(names), names).save(tmp_path / "prior")
+    fits = [load_material(n) for n in names]
+    write_prior(build_prior(training_from_fits(fits), names), tmp_path / "prior")
 
     def fill(*extra):
         return main(["fill", str(tmp_path / "s.csv"), "--method", "pca", *extra])

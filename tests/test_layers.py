@@ -15,9 +15,7 @@ SRC = Path(robogonio.__file__).parent
 CORE = {"frames", "config", "sensor", "targets", "plan", "calib", "brdf"}
 #: What the core may not import.
 ABOVE_CORE = {"rig", "acquire", "render", "cli", "demo", "reduce", "calibrate", "score", "__main__"}
-PENDING = {
-    ("brdf", "io"): "MERL files and the prior's cache move behind io/ (materials, PCA prior)",
-}
+PENDING: dict = {}
 
 
 def part(module: str) -> str:
@@ -82,9 +80,8 @@ MAX_LINES, MAX_PARAMS, CLI_LINES = 80, 8, 400
 CLI_LINES_NOW = 934  # lowered as the CLI's logic moves down, until CLI_LINES
 OVER_LINES = {
     "cli.build_parser": 235,
-    "demo.run_demo": 144,
     "calib.photometric.refine_optical_axis": 129,
-    "calib.handeye.refine_reprojection": 114,
+    "calib.handeye.refine_reprojection": 112,
     "plan.planner.optimise_centre": 100,
     "plan.planner.make_plan": 98,
     "plan.kinematics.solve_stops": 98,
@@ -98,7 +95,6 @@ OVER_PARAMS = {
     "calib.photometric.refine_optical_axis": 10,
     "calib.handeye.refine_reprojection": 10,
     "acquire.acquire_real": 10,
-    "demo._figures": 9,
     "calibrate.__init__": 9,
 }
 

@@ -279,21 +279,9 @@ def cmd_reduce(args) -> int:
 def _prior(args):
     """The PCA prior: a saved prior folder or a MERL directory given by --prior, else the
     shipped MERL fits (built once, then cached)."""
-    from robogonio.brdf.pca import Prior, load_or_build_prior
+    from robogonio.io.prior import open_prior
 
-    path = getattr(args, "prior", None)
-    if path is not None:
-        if (Path(path) / "pcs.npy").exists():
-            return Prior.load(path)
-        if not Path(path).is_dir():
-            raise ValueError(
-                f"--prior {path}: neither a saved prior nor a folder of MERL .binary files"
-            )
-    return load_or_build_prior(
-        merl_dir=path,
-        cache=getattr(args, "cache", None),
-        progress=_progress("prior build"),
-    )
+    return open_prior(args.prior, cache=args.cache, progress=_progress("prior build"))
 
 
 def cmd_fill(args) -> int:

@@ -76,154 +76,204 @@ def run_demo(
     progress: bool = False,
 ) -> dict:
     """Run the instrument on the twin into ``out``; return the summary (also summary.json)."""
-    from robogonio.acquire import acquire_twin
-    from robogonio.brdf.models import load_material
-    from robogonio.brdf.nearest import fill_nearest
-    from robogonio.brdf.pca import load_or_build_prior, reconstruct
-    from robogonio.calibrate import (
-        calibrate_artifact_session,
-        calibrate_checkerboard_session,
-        calibrate_mirror_session,
-        combined_calibration,
-        refine_axis_session,
-        twin_annotation,
-    )
-    from robogonio.config import default_config
-    from robogonio.io import write_merl, write_samples
-    from robogonio.io.plan import write_plan
-    from robogonio.plan import make_plan
-    from robogonio.plan.calibration import calibration_stops
-    from robogonio.reduce import reduce_sessions
-    from robogonio.rig.sim.twin import TwinParams
+    from robogonio.io.materials import load_material
+    from robogonio.render.report import write_report
 
     out = Path(out)
     if (out / "summary.json").exists():
         raise ValueError(f"{out} already holds a demo run; choose another --out")
     brdf = load_material(material)  # fails early on an unknown material
     out.mkdir(parents=True, exist_ok=True)
-    ses = out / "sessions"
-    cfg = default_config()
-    params = TwinParams(scale=scale)
-    steps = _Steps(log)
-    kw = {"seed": seed, "params": params, "progress": progress}
-
-    def acquire(name, p, kind, root, **extra):
-        return steps.run(
-            name,
-            lambda: acquire_twin(p, kind, root, **kw, **extra),
-            robot=lambda _: _robot_seconds(p, kind, _exposures(root)),
-        )
-
-    plan = steps.run("plan the hemisphere", lambda: make_plan(cfg, step_deg=step_deg))
-    write_plan(plan, out / "plan")
-    cb_plan = make_plan(cfg, stops=calibration_stops(cfg, calibration_poses, seed=seed))
-    cb = ses / "checkerboard"
-    acquire("checkerboard captures", cb_plan, "checkerboard", cb)
-    board = steps.run(
-        "intrinsics and hand-eye (Liang-Mao, reprojection refinement)",
-        lambda: calibrate_checkerboard_session(cb, method="reprojection"),
-    )
-    refine, photo = steps.run(
-        "photometric refinement of the optical axis",
-        lambda: refine_axis_session(cb, max_evaluations=6),
-        robot=lambda r: (
-            r[1]["moves"] * (cfg.robot.settle_s + 1.0)
-            + 2 * r[1]["moves"] * (cfg.capture.exposure_s + cfg.capture.readout_s)
-        ),
-    )
-    cal = cb / "calibration"
-    art = ses / "artifact"
-    acquire("artifact captures", plan, "artifact", art)
-    _, poses = steps.run(
-        "camera poses from the artifact",
-        lambda: calibrate_artifact_session(art, twin_annotation(art), calibration=cal),
-    )
-    mir = ses / "mirror"
-    acquire("mirror captures", plan, "mirror", mir)
-    _, bulbs = steps.run(
-        "bulb positions through the mirror",
-        lambda: calibrate_mirror_session(
-            mir, calibration=cal, poses=art / "calibration" / "poses.json"
-        ),
-    )
-    ref, mat = ses / "spectralon", ses / "material"
-    acquire("Spectralon scan", plan, "spectralon", ref)
-    acquire(f"material scan ({material})", plan, "material", mat, material=material)
-    calibration = combined_calibration(
-        cal, poses=art / "calibration" / "poses.json", bulbs=mir / "calibration" / "bulbs.json"
-    )
-    write_json(out / "calibration.json", calibration, indent=1)
-    samples, red = steps.run(
-        "reduction to BRDF samples",
-        lambda: reduce_sessions(mat, ref, calibration, corrected_reference=True),
-    )
-    write_samples(out / "samples.csv", samples)
-    nearest = steps.run("nearest-neighbour fill", lambda: fill_nearest(samples))
-    write_merl(out / "brdf_nearest.binary", nearest)
-    prior = steps.run("PCA prior (cached after the first run)", load_or_build_prior)
-    pca = steps.run("PCA fill", lambda: reconstruct(prior, samples))
-    write_merl(out / "brdf_pca.binary", pca)
-
-    # Scoring against the truth (not part of the pipeline).
-    from robogonio import score
-
-    truth_cube = score.true_cube(brdf)
-    summary = {
-        "material": material,
-        "seed": seed,
-        "step_deg": step_deg,
-        "image_size": [round(cfg.camera.width_px * scale), round(cfg.camera.height_px * scale)],
-        "steps": steps.rows,
-        "totals": {
-            "compute_s": round(sum(r["compute_s"] for r in steps.rows), 1),
-            "robot_s": round(sum(r["robot_s"] or 0 for r in steps.rows), 1),
-        },
-        "plan": {"stops": len(plan.stops), "captures": int(plan.keep.sum())},
-        "calibration": {
-            "intrinsics_rms_px": board["intrinsics"].rms_px,
-            "photometric_energy": [refine.energy_before, refine.energy_after],
-            "pose_images_failed": len(poses["failed"]),
-            "bulbs_nominal_kept": bulbs["nominal_bulbs"],
-        },
-        "reduction": {k: red[k] for k in ("pairs", "valid_per_channel", "median_rel_unc")},
-        "errors": {
-            "handeye": score.handeye_errors(cb, board["cam2flange"]),
-            "handeye_after_photometric": score.handeye_errors(cb, refine.cam2flange),
-            "optical_axis_after_photometric": photo.get("truth", {}).get("axis_error_after"),
-            "camera_poses": score.pose_errors(art, art / "calibration" / "poses.json"),
-            "bulbs": score.bulb_errors(mir, mir / "calibration" / "bulbs.json"),
-            "samples": score.sample_errors(mat, samples, brdf),
-            "nearest_cube": score.cube_errors(nearest, truth_cube),
-            "pca_cube": score.cube_errors(pca, truth_cube),
-        },
-    }
+    run = _DemoRun(out, material, seed, scale, log, progress)
+    run.plan_scan(step_deg, calibration_poses)
+    calib = run.calibrate()
+    measured = run.measure(calib)
+    summary = run.summary(brdf, calib, measured)
     write_json(out / "summary.json", summary, indent=2)
-    figures = steps.run(
-        "renderings, plots and report",
-        lambda: _figures(out, plan, samples, brdf, truth_cube, nearest, pca, mat, cb),
-    )
-    from robogonio.render.report import write_report
-
-    summary["steps"] = steps.rows
-    summary["totals"]["compute_s"] = round(sum(r["compute_s"] for r in steps.rows), 1)
+    figures = run.steps.run("renderings, plots and report", lambda: _figures(run, measured, brdf))
+    summary["steps"] = run.steps.rows
+    summary["totals"]["compute_s"] = round(sum(r["compute_s"] for r in run.steps.rows), 1)
     write_json(out / "summary.json", summary, indent=2)
     write_report(out / "report.html", summary, figures)
     return summary
 
 
-def _figures(out, plan, samples, brdf, truth_cube, nearest, pca, mat_root, cb_root):
-    """Renderings (Fig. 9), BRDF plots, trajectory (Fig. 3), Fig. 6 and a sweep (Fig. 4)."""
+class _DemoRun:
+    """One demo run: the folder, the twin's settings and the steps taken so far."""
+
+    def __init__(self, out: Path, material, seed, scale, log, progress):
+        from robogonio.config import default_config
+        from robogonio.rig.sim.twin import TwinParams
+
+        self.out, self.ses, self.material, self.seed = out, out / "sessions", material, seed
+        self.cfg = default_config()
+        self.params = TwinParams(scale=scale)
+        self.steps = _Steps(log)
+        self.progress = progress
+
+    def acquire(self, name, plan, kind, root, **extra):
+        from robogonio.acquire import acquire_twin
+
+        kw = {"seed": self.seed, "params": self.params, "progress": self.progress}
+        return self.steps.run(
+            name,
+            lambda: acquire_twin(plan, kind, root, **kw, **extra),
+            robot=lambda _: _robot_seconds(plan, kind, _exposures(root)),
+        )
+
+    def plan_scan(self, step_deg, calibration_poses) -> None:
+        from robogonio.io.plan import write_plan
+        from robogonio.plan import make_plan
+        from robogonio.plan.calibration import calibration_stops
+
+        cfg = self.cfg
+        self.step_deg = step_deg
+        self.plan = self.steps.run("plan the hemisphere", lambda: make_plan(cfg, step_deg=step_deg))
+        write_plan(self.plan, self.out / "plan")
+        stops = calibration_stops(cfg, calibration_poses, seed=self.seed)
+        self.cb_plan = make_plan(cfg, stops=stops)
+
+    def calibrate(self) -> dict:
+        """Checkerboard, optical axis, artifact and mirror: each session and its result."""
+        from robogonio.calibrate import (
+            calibrate_artifact_session,
+            calibrate_checkerboard_session,
+            calibrate_mirror_session,
+            refine_axis_session,
+            twin_annotation,
+        )
+
+        cfg, steps = self.cfg, self.steps
+        cb, art, mir = self.ses / "checkerboard", self.ses / "artifact", self.ses / "mirror"
+        self.acquire("checkerboard captures", self.cb_plan, "checkerboard", cb)
+        board = steps.run(
+            "intrinsics and hand-eye (Liang-Mao, reprojection refinement)",
+            lambda: calibrate_checkerboard_session(cb, method="reprojection"),
+        )
+        refine, photo = steps.run(
+            "photometric refinement of the optical axis",
+            lambda: refine_axis_session(cb, max_evaluations=6),
+            robot=lambda r: (
+                r[1]["moves"] * (cfg.robot.settle_s + 1.0)
+                + 2 * r[1]["moves"] * (cfg.capture.exposure_s + cfg.capture.readout_s)
+            ),
+        )
+        cal = cb / "calibration"
+        self.acquire("artifact captures", self.plan, "artifact", art)
+        _, poses = steps.run(
+            "camera poses from the artifact",
+            lambda: calibrate_artifact_session(art, twin_annotation(art), calibration=cal),
+        )
+        self.acquire("mirror captures", self.plan, "mirror", mir)
+        _, bulbs = steps.run(
+            "bulb positions through the mirror",
+            lambda: calibrate_mirror_session(
+                mir, calibration=cal, poses=art / "calibration" / "poses.json"
+            ),
+        )
+        return {
+            "checkerboard": cb,
+            "artifact": art,
+            "mirror": mir,
+            "board": board,
+            "refine": refine,
+            "photo": photo,
+            "poses": poses,
+            "bulbs": bulbs,
+        }
+
+    def measure(self, calib: dict) -> dict:
+        """Spectralon and material scans, the reduction and both fills."""
+        from robogonio.brdf.nearest import fill_nearest
+        from robogonio.brdf.pca import reconstruct
+        from robogonio.calibrate import combined_calibration
+        from robogonio.io import write_merl, write_samples
+        from robogonio.io.prior import load_or_build_prior
+        from robogonio.reduce import reduce_sessions
+
+        out, steps = self.out, self.steps
+        ref, mat = self.ses / "spectralon", self.ses / "material"
+        self.acquire("Spectralon scan", self.plan, "spectralon", ref)
+        self.acquire(
+            f"material scan ({self.material})", self.plan, "material", mat, material=self.material
+        )
+        calibration = combined_calibration(
+            calib["checkerboard"] / "calibration",
+            poses=calib["artifact"] / "calibration" / "poses.json",
+            bulbs=calib["mirror"] / "calibration" / "bulbs.json",
+        )
+        write_json(out / "calibration.json", calibration, indent=1)
+        samples, red = steps.run(
+            "reduction to BRDF samples",
+            lambda: reduce_sessions(mat, ref, calibration, corrected_reference=True),
+        )
+        write_samples(out / "samples.csv", samples)
+        nearest = steps.run("nearest-neighbour fill", lambda: fill_nearest(samples))
+        write_merl(out / "brdf_nearest.binary", nearest)
+        prior = steps.run("PCA prior (cached after the first run)", load_or_build_prior)
+        pca = steps.run("PCA fill", lambda: reconstruct(prior, samples))
+        write_merl(out / "brdf_pca.binary", pca)
+        return {
+            "material": mat,
+            "samples": samples,
+            "reduction": red,
+            "nearest": nearest,
+            "pca": pca,
+        }
+
+    def summary(self, brdf, calib: dict, measured: dict) -> dict:
+        """The run's figures, and each result scored against the twin's truth."""
+        from robogonio import score
+
+        cfg, rows = self.cfg, self.steps.rows
+        board, refine = calib["board"], calib["refine"]
+        cb, art, mir = calib["checkerboard"], calib["artifact"], calib["mirror"]
+        measured["truth_cube"] = truth_cube = score.true_cube(brdf)
+        scale = self.params.scale
+        return {
+            "material": self.material,
+            "seed": self.seed,
+            "step_deg": self.step_deg,
+            "image_size": [round(cfg.camera.width_px * scale), round(cfg.camera.height_px * scale)],
+            "steps": rows,
+            "totals": {
+                "compute_s": round(sum(r["compute_s"] for r in rows), 1),
+                "robot_s": round(sum(r["robot_s"] or 0 for r in rows), 1),
+            },
+            "plan": {"stops": len(self.plan.stops), "captures": int(self.plan.keep.sum())},
+            "calibration": {
+                "intrinsics_rms_px": board["intrinsics"].rms_px,
+                "photometric_energy": [refine.energy_before, refine.energy_after],
+                "pose_images_failed": len(calib["poses"]["failed"]),
+                "bulbs_nominal_kept": calib["bulbs"]["nominal_bulbs"],
+            },
+            "reduction": {
+                k: measured["reduction"][k]
+                for k in ("pairs", "valid_per_channel", "median_rel_unc")
+            },
+            "errors": {
+                "handeye": score.handeye_errors(cb, board["cam2flange"]),
+                "handeye_after_photometric": score.handeye_errors(cb, refine.cam2flange),
+                "optical_axis_after_photometric": calib["photo"]
+                .get("truth", {})
+                .get("axis_error_after"),
+                "camera_poses": score.pose_errors(art, art / "calibration" / "poses.json"),
+                "bulbs": score.bulb_errors(mir, mir / "calibration" / "bulbs.json"),
+                "samples": score.sample_errors(measured["material"], measured["samples"], brdf),
+                "nearest_cube": score.cube_errors(measured["nearest"], truth_cube),
+                "pca_cube": score.cube_errors(measured["pca"], truth_cube),
+            },
+        }
+
+
+def _renderings(fig: Path, brdfs: dict) -> list:
+    """Truth and fills side by side: sphere and torus under a point light, a sphere under
+    the environment (Fig. 9)."""
     import cv2
 
-    from robogonio.acquire.session import Session, read_image
-    from robogonio.brdf.merl import MerlBRDF
-    from robogonio.render import plots
     from robogonio.render.shading import render, tonemap
 
-    fig = out / "figures"
-    fig.mkdir(exist_ok=True)
     items = []
-    brdfs = {"truth": brdf, "nearest": MerlBRDF(nearest), "PCA": MerlBRDF(pca)}
     for obj, light, size in (
         ("sphere", "point", 320),
         ("torus", "point", 320),
@@ -236,39 +286,48 @@ def _figures(out, plan, samples, brdf, truth_cube, nearest, pca, mat_root, cb_ro
         p = fig / f"render_{obj}_{light}.png"
         cv2.imwrite(str(p), row[..., ::-1])
         items.append(("Renderings", f"{obj}, {light} light: truth | nearest fill | PCA fill", p))
-    cubes = {"truth": truth_cube, "nearest": nearest, "PCA": pca}
-    items.append(
+    return items
+
+
+def _figures(run: _DemoRun, measured: dict, brdf) -> list:
+    """Renderings (Fig. 9), BRDF plots, trajectory (Fig. 3), Fig. 6 and a sweep (Fig. 4)."""
+    from robogonio.acquire.session import Session, read_image
+    from robogonio.brdf.merl import MerlBRDF
+    from robogonio.render import plots
+
+    fig = run.out / "figures"
+    fig.mkdir(exist_ok=True)
+    samples, nearest, pca = measured["samples"], measured["nearest"], measured["pca"]
+    brdfs = {"truth": brdf, "nearest": MerlBRDF(nearest), "PCA": MerlBRDF(pca)}
+    cubes = {"truth": measured["truth_cube"], "nearest": nearest, "PCA": pca}
+    items = _renderings(fig, brdfs)
+    items += [
         (
             "BRDF plots",
             "in-plane slices, measured samples over the fills (green)",
             plots.plot_polar_slices(samples, brdfs, fig / "polar.png"),
-        )
-    )
-    items.append(
+        ),
         (
             "BRDF plots",
             "theta_h x theta_d at phi_d = 90 deg",
             plots.plot_half_diff(cubes, fig / "half_diff.png"),
-        )
-    )
-    items.append(("BRDF plots", "directional albedo", plots.plot_albedo(cubes, fig / "albedo.png")))
-    items.append(
+        ),
+        ("BRDF plots", "directional albedo", plots.plot_albedo(cubes, fig / "albedo.png")),
         (
             "BRDF plots",
             "coverage of the measurements",
             plots.plot_coverage(samples, fig / "coverage.png"),
-        )
-    )
-    items.append(
+        ),
         (
             "Instrument",
             "trajectory (Fig. 3)",
-            plots.plot_trajectory(plan, fig / "trajectory.png"),
-        )
-    )
-    f6 = cb_root / "calibration" / "fig6_difference.png"
+            plots.plot_trajectory(run.plan, fig / "trajectory.png"),
+        ),
+    ]
+    f6 = run.ses / "checkerboard" / "calibration" / "fig6_difference.png"
     if f6.exists():
         items.append(("Instrument", "photometric refinement: difference images (Fig. 6)", f6))
+    mat_root = measured["material"]
     with Session.open(mat_root) as s:
         recs = s.captures()
     stop = recs[len(recs) // 2].stop

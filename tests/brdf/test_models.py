@@ -7,11 +7,10 @@ from robogonio.brdf.models import (
     Lambertian,
     RoughConductor,
     RoughPlastic,
-    available_materials,
-    load_material,
     spectralon,
 )
 from robogonio.frames import cartesian_from_spherical
+from robogonio.io.materials import available_materials, load_material
 
 SPECTRALON_FIT_RMS = 0.015  # 1/sr, against the PTFE measurements
 

@@ -4,10 +4,10 @@ from scipy.spatial.transform import Rotation
 
 from robogonio.brdf.coords import half_diff_from_in_out
 from robogonio.brdf.merl import index_from_angles, lookup
-from robogonio.brdf.models import load_material
 from robogonio.brdf.nearest import fill_nearest
 from robogonio.brdf.samples import Samples, canonical
 from robogonio.frames import cartesian_from_spherical
+from robogonio.io.materials import load_material
 from robogonio.io.samples import read_samples, write_samples
 
 

@@ -3,17 +3,18 @@ import pytest
 
 from robogonio.brdf.checks import coverage, directional_albedo, reciprocity_residual
 from robogonio.brdf.merl import lookup
-from robogonio.brdf.models import Lambertian, load_material
+from robogonio.brdf.models import Lambertian
 from robogonio.brdf.nearest import cell_directions, fill_nearest
-from robogonio.brdf.pca import (
-    build_prior,
-    load_or_build_prior,
-    reconstruct,
-    select_directions,
-    training_from_nbrdf,
-)
+from robogonio.brdf.pca import build_prior, reconstruct, select_directions, training_from_fits
 from robogonio.brdf.samples import Samples
 from robogonio.frames import cartesian_from_spherical
+from robogonio.io.materials import load_material
+from robogonio.io.prior import load_or_build_prior, read_prior, shipped_source, write_prior
+
+
+def training_from_nbrdf(names):
+    return training_from_fits([load_material(n) for n in names])
+
 
 TRAIN = ["merl/gold-metallic-paint", "merl/blue-acrylic", "merl/alum-bronze", "merl/delrin"]
 #: log-RMSE of cosine-weighted values for a training material from dense samples.
@@ -133,10 +134,10 @@ def test_training_values_are_the_fits_at_each_cells_own_centre():
 
 
 def test_streamed_build_matches_the_build_in_memory(prior, tmp_path):
-    from robogonio.brdf.pca import _nbrdf_source
+    from robogonio.io.prior import PriorFolderSink
 
     out = tmp_path / "p"
-    streamed = build_prior(_nbrdf_source(TRAIN), TRAIN, out=out)
+    streamed = build_prior(shipped_source(TRAIN), TRAIN, sink=PriorFolderSink(out))
     assert isinstance(streamed.pcs, np.memmap) and (out / "names.json").exists()
     assert [p.name for p in tmp_path.iterdir()] == ["p"]  # no scratch left behind
     np.testing.assert_allclose(streamed.singular, prior.singular, rtol=1e-5)
@@ -163,3 +164,25 @@ def test_prior_from_a_folder_of_merl_files(tmp_path):
     np.testing.assert_allclose(p.singular, ref.singular, rtol=1e-4)
     assert p.names == tuple(sorted(n.split("/")[1] for n in TRAIN[:3]))
     assert len(list((tmp_path / "cache").iterdir())) == 1
+
+
+def test_a_written_prior_reads_back_and_a_foreign_folder_is_refused(prior, tmp_path):
+    back = read_prior(write_prior(prior, tmp_path / "p"), mmap=True)
+    assert isinstance(back.pcs, np.memmap) and back.names == prior.names
+    np.testing.assert_array_equal(back.pcs, prior.pcs)
+    (tmp_path / "q").mkdir()
+    with pytest.raises(ValueError, match="not a prior folder"):
+        read_prior(tmp_path / "q")
+    (tmp_path / "p" / "pcs.npy").write_bytes(b"not an array")
+    with pytest.raises(ValueError, match="not a readable prior folder"):
+        read_prior(tmp_path / "p")
+
+
+def test_a_failed_build_leaves_no_folder(tmp_path):
+    from robogonio.io.prior import PriorFolderSink
+
+    flat, _ = cell_directions()
+    X = np.full((len(flat), 3), np.nan, np.float32)
+    with pytest.raises(ValueError, match="non-finite"):
+        build_prior(X, ["x"], sink=PriorFolderSink(tmp_path / "p"))
+    assert list(tmp_path.iterdir()) == []

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from robogonio.brdf.models import load_material, spectralon
+from robogonio.brdf.models import spectralon
 from robogonio.brdf.reduction import (
     INTENSITY_COLUMNS,
     SensorModel,
@@ -10,6 +10,7 @@ from robogonio.brdf.reduction import (
     roi_signal,
     samples_from_intensities,
 )
+from robogonio.io.materials import load_material
 
 #: Median relative error of reduced samples against the twin's truth, nominal geometry,
 #: measured (PTFE) reference.

@@ -5,7 +5,7 @@ import pytest
 
 from robogonio.brdf.coords import in_out_from_half_diff
 from robogonio.brdf.merl import MerlBRDF, angles_from_index, index_from_angles, lookup
-from robogonio.brdf.models import load_material
+from robogonio.io.materials import load_material
 from robogonio.io.merl import FILE_BYTES, MERL_SCALES, read_merl, write_merl
 
 

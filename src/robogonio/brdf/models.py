@@ -12,9 +12,9 @@ either direction is at or below the horizon.
 - ``spectralon()``: a smooth fit of real PTFE measurements (near-Lambertian,
   falling off at grazing angles), the white reference's truth.
 
-``load_material(spec)`` resolves a name (``"lambertian"``, ``"lambertian:0.5"``,
-``"plastic"``, ``"conductor"``, ``"spectralon"``, ``"merl/gold-metallic-paint"``,
-``"rgl/paper_white_rgb"``), a path to an ``.h5`` fit or to a MERL ``.binary`` file.
+The files behind them (the shipped neural fits, a lab's own ``.h5`` fits and MERL
+``.binary`` files) are read by ``robogonio.io.materials``, whose ``load_material(spec)``
+resolves a material's name or path.
 """
 
 from __future__ import annotations
@@ -23,7 +23,6 @@ import functools
 import gzip
 from dataclasses import dataclass, field
 from importlib import resources
-from pathlib import Path
 
 import numpy as np
 
@@ -36,8 +35,6 @@ __all__ = [
     "PolynomialBRDF",
     "RoughConductor",
     "RoughPlastic",
-    "available_materials",
-    "load_material",
     "spectralon",
 ]
 
@@ -132,22 +129,6 @@ class NeuralBRDF:
 
     weights: tuple = field(repr=False)
     name: str = "neural"
-
-    @classmethod
-    def from_h5(cls, path, name: str | None = None) -> NeuralBRDF:
-        import h5py
-
-        path = Path(path)
-        keys = [f"dense_{i}/dense_{i}/{k}:0" for i in (1, 2, 3) for k in ("kernel", "bias")]
-        try:
-            with h5py.File(path, "r") as f:
-                w = tuple(np.asarray(f[k], dtype=np.float64) for k in keys)
-        except (OSError, KeyError) as exc:
-            raise ValueError(f"{path}: not a neural BRDF fit ({exc})") from exc
-        shapes = [(6, 21), (21,), (21, 21), (21,), (21, 3), (3,)]
-        if [a.shape for a in w] != shapes:
-            raise ValueError(f"{path}: layer shapes {[a.shape for a in w]}, expected {shapes}")
-        return cls(weights=w, name=name or path.stem)
 
     @staticmethod
     def features(theta_h, theta_d, phi_d) -> np.ndarray:
@@ -264,54 +245,3 @@ def spectralon() -> PolynomialBRDF:
         coefs.append(c)
         rms.append(r)
     return PolynomialBRDF(coef=np.stack(coefs, -1), rms=np.array(rms), name="spectralon")
-
-
-def _nbrdf_dir():
-    return resources.files("robogonio") / "data" / "nbrdf"
-
-
-def available_materials() -> list[str]:
-    """Names of the shipped measured materials and the analytic ones."""
-    names = ["lambertian", "plastic", "conductor", "spectralon"]
-    for group in ("merl", "rgl"):
-        d = _nbrdf_dir() / group
-        names += sorted(f"{group}/{p.name[:-3]}" for p in d.iterdir() if p.name.endswith(".h5"))
-    return names
-
-
-def load_material(spec: str):
-    """A BRDF callable from a material name or a path (see the module docstring)."""
-    if not isinstance(spec, str) or not spec:
-        raise ValueError(f"material must be a name or a path, got {spec!r}")
-    base, _, arg = spec.partition(":")
-    if base == "lambertian":
-        a = float(arg) if arg else 0.8
-        if not 0 <= a <= 1:
-            raise ValueError(f"lambertian albedo must be in [0, 1], got {a}")
-        return Lambertian((a, a, a), name=spec)
-    if spec == "plastic":
-        return RoughPlastic()
-    if spec == "conductor":
-        return RoughConductor()
-    if spec == "spectralon":
-        return spectralon()
-    group, _, name = spec.partition("/")
-    if group in ("merl", "rgl") and name:
-        ref = _nbrdf_dir() / group / f"{name}.h5"
-        if not ref.is_file():
-            raise ValueError(f"unknown material {spec!r}; see available_materials()")
-        with resources.as_file(ref) as p:
-            return NeuralBRDF.from_h5(p, name=spec)
-    p = Path(spec)
-    if p.suffix == ".h5" and p.is_file():
-        return NeuralBRDF.from_h5(p)
-    if p.suffix == ".binary" and p.is_file():
-        from robogonio.brdf.merl import MerlBRDF
-        from robogonio.io.merl import read_merl
-
-        return MerlBRDF(read_merl(p), name=p.stem)
-    raise ValueError(
-        f"unknown material {spec!r}: not a shipped fit (merl/NAME or rgl/NAME, listed by "
-        "robogonio.brdf.models.available_materials()), an analytic model (lambertian[:albedo], "
-        "plastic, conductor), nor an existing neural-fit .h5 or MERL .binary file"
-    )

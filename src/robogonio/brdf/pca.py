@@ -22,9 +22,6 @@ directions to measure when the prior does the rest.
 
 from __future__ import annotations
 
-import hashlib
-import json
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -35,20 +32,21 @@ from robogonio.brdf.merl import MERL_SHAPE, angles_from_index, index_from_angles
 from robogonio.brdf.nearest import cell_directions
 
 __all__ = [
+    "BLOCK_CELLS",
     "EPS",
     "ETA",
+    "MemorySink",
     "Prior",
     "build_prior",
-    "load_or_build_prior",
+    "fits_source",
     "reconstruct",
     "select_directions",
-    "training_from_nbrdf",
+    "training_from_fits",
 ]
 
 EPS = 0.001
 ETA = 40.0
 COS_MIN = 0.01
-PRIOR_VERSION = 3  # 3: training values at each cell's own angles
 
 
 @dataclass(frozen=True)
@@ -83,25 +81,6 @@ class Prior:
     def k(self) -> int:
         return self.pcs.shape[0]
 
-    def save(self, path) -> Path:
-        path = Path(path)
-        path.mkdir(parents=True, exist_ok=True)
-        for name in ("flat", "cos", "median", "mean", "pcs", "singular"):
-            tmp = path / f"{name}.tmp.npy"
-            np.save(tmp, getattr(self, name))
-            os.replace(tmp, path / f"{name}.npy")
-        (path / "names.json").write_text(json.dumps(list(self.names)))
-        return path
-
-    @classmethod
-    def load(cls, path, mmap: bool = False) -> Prior:
-        path = Path(path)
-        arrs = {
-            n: np.load(path / f"{n}.npy", mmap_mode="r" if mmap and n == "pcs" else None)
-            for n in ("flat", "cos", "median", "mean", "pcs", "singular")
-        }
-        return cls(names=tuple(json.loads((path / "names.json").read_text())), **arrs)
-
 
 def _cell_angles(flat):
     """Bin-centre Rusinkiewicz angles ``(theta_h, theta_d, phi_d)`` of flat cube indices."""
@@ -120,13 +99,13 @@ def _cell_cos(flat) -> np.ndarray:
 BLOCK_CELLS = 65536
 
 
-def training_from_nbrdf(names, progress=None) -> np.ndarray:
-    """Training matrix (m, 3 n) float32 of shipped neural fits at the bin centres above the
-    horizon (``cell_directions()`` order). Memory: the whole matrix; the streamed build
-    (``load_or_build_prior``) evaluates the fits block by block instead."""
+def training_from_fits(fits, progress=None) -> np.ndarray:
+    """Training matrix (m, 3 n) float32 of neural fits at the bin centres above the horizon
+    (``cell_directions()`` order). Memory: the whole matrix; the streamed build evaluates
+    the fits block by block instead (``fits_source``)."""
     flat, _ = cell_directions()
-    source = _nbrdf_source(names)
-    X = np.empty((len(flat), 3 * len(names)), dtype=np.float32)
+    source = fits_source(fits)
+    X = np.empty((len(flat), 3 * len(fits)), dtype=np.float32)
     for a in range(0, len(flat), BLOCK_CELLS):
         X[a : a + BLOCK_CELLS] = source(flat[a : a + BLOCK_CELLS])
         if progress:
@@ -134,16 +113,16 @@ def training_from_nbrdf(names, progress=None) -> np.ndarray:
     return X
 
 
-def _nbrdf_source(names):
-    """Training values (cells, 3 n) float32 of shipped neural fits at given flat cells: the
+def fits_source(fits):
+    """Training values (cells, 3 n) float32 of neural fits at given flat cells: the
     network's input depends on the cell only, so it is built once per block for all fits."""
-    from robogonio.brdf.models import NeuralBRDF, load_material
+    from robogonio.brdf.models import NeuralBRDF
 
-    fits = [load_material(n) for n in names]
-    for n, f in zip(names, fits, strict=True):
+    for f in fits:
         if not isinstance(f, NeuralBRDF):
             raise ValueError(
-                f"{n!r} is not a neural fit; a prior trains on neural fits or MERL files"
+                f"{getattr(f, 'name', f)!r} is not a neural fit; a prior trains on neural fits "
+                "or MERL files"
             )
 
     def values(flat):
@@ -153,47 +132,19 @@ def _nbrdf_source(names):
     return values
 
 
-def _merl_source(files, tmpdir: Path, progress=None):
-    """Training values of MERL files at given flat cells, from a scratch copy of their
-    above-horizon cells laid out block by block (each file is read once)."""
-    from robogonio.io.merl import read_merl
-
-    flat, _ = cell_directions()
-    n = len(files)
-    scratch = tmpdir / "merl-columns.f32"
-    with open(scratch, "wb") as f:
-        f.truncate(len(flat) * 3 * n * 4)
-    fd = os.open(scratch, os.O_WRONLY)
-    try:
-        for c, p in enumerate(files):
-            vals = np.nan_to_num(np.clip(read_merl(p).reshape(-1, 3)[flat], 0, None))
-            for a in range(0, len(flat), BLOCK_CELLS):
-                blk = np.ascontiguousarray(vals[a : a + BLOCK_CELLS], np.float32)
-                os.pwrite(fd, blk.tobytes(), (a * 3 * n + c * 3 * len(blk)) * 4)
-            if progress:
-                progress(c + 1, n)
-    finally:
-        os.close(fd)
-
-    def values(cells):  # the cells of one block of the build
-        a = int(np.searchsorted(flat, cells[0]))
-        rows = len(cells)
-        raw = np.fromfile(scratch, np.float32, rows * 3 * n, offset=a * 3 * n * 4)
-        return raw.reshape(n, rows, 3).transpose(1, 0, 2).reshape(rows, 3 * n)
-
-    return values
-
-
-def build_prior(X, names=(), k_max: int | None = None, progress=None, out=None) -> Prior:
+def build_prior(X, names=(), k_max: int | None = None, progress=None, sink=None) -> Prior:
     """PCA prior from a training matrix ``X`` (m, columns) of BRDF values at the covered cells
     (``cell_directions()`` order), each column one channel of one material; ``X`` is not
     changed.
 
-    ``X`` may also be a callable giving the rows of given flat cells (the streamed build).
-    With ``out`` (a folder), the prior is written there and returned memory-mapped, its
-    components written block by block: memory stays at a few blocks of cells whatever the
-    size of the training set. Without it, the components are built in memory.
+    ``X`` may also be a callable giving the rows of given flat cells (the streamed build:
+    memory stays at a few blocks of cells whatever the size of the training set, the
+    mapped blocks kept in a scratch file). ``sink`` receives the components block by block
+    (``robogonio.io.prior`` writes them to a prior folder); by default they are kept in
+    memory.
     """
+    import tempfile
+
     flat, _ = cell_directions()
     if callable(X):
         source = X
@@ -209,44 +160,42 @@ def build_prior(X, names=(), k_max: int | None = None, progress=None, out=None) 
             a = int(np.searchsorted(flat, cells[0]))
             return X[a : a + len(cells)]
 
-    with _scratch_dir(out) as tmp:
-        return _build(source, flat, tuple(names), k_max, progress, tmp, out)
+    sink = sink if sink is not None else MemorySink()
+    with tempfile.TemporaryDirectory(prefix=".prior-scratch-", dir=sink.scratch_parent) as tmp:
+        try:
+            return _build(source, flat, tuple(names), k_max, progress, Path(tmp), sink)
+        except BaseException:
+            sink.abort()
+            raise
 
 
-class _scratch_dir:
-    """A scratch folder beside ``out`` (or a temporary one), removed on exit."""
+class MemorySink:
+    """Where the build puts the components: here, an array in memory."""
 
-    def __init__(self, out):
-        self.out = Path(out) if out is not None else None
+    scratch_parent = None  # the system's temporary folder
 
-    def __enter__(self) -> Path:
-        import tempfile
+    def start(self, k: int, m: int) -> None:
+        self.pcs = np.empty((k, m), np.float32)
 
-        parent = None
-        if self.out is not None:
-            self.out.parent.mkdir(parents=True, exist_ok=True)
-            parent = self.out.parent
-        self.path = Path(tempfile.mkdtemp(prefix=".prior-scratch-", dir=parent))
-        return self.path
+    def write(self, a: int, b: int, proj: np.ndarray) -> None:
+        self.pcs[:, a:b] = proj
 
-    def __exit__(self, *exc):
-        import shutil
+    def finish(self, names, **parts) -> Prior:
+        return Prior(pcs=self.pcs, names=names, **parts)
 
-        shutil.rmtree(self.path, ignore_errors=True)
+    def abort(self) -> None:
+        self.pcs = None
 
 
-def _build(source, flat, names, k_max, progress, tmp: Path, out) -> Prior:
-    """The two passes: map every block, sum the Gram matrix of the mapped columns and keep
-    the mapped block on scratch disk; then project the blocks on the principal axes."""
+def _gram(source, flat, cos, progress, mapped: Path):
+    """The first pass: map every block, keep it on scratch disk, sum the Gram matrix of the
+    mapped columns. Returns the per-cell median and mean, the Gram matrix and the columns."""
     m = len(flat)
-    cos = _cell_cos(flat).astype(np.float32)
     median = np.empty(m, np.float32)
     mean = np.empty(m, np.float32)
-    mapped = tmp / "mapped.f32"
     G, ncols = None, None
-    starts = range(0, m, BLOCK_CELLS)
     with open(mapped, "wb") as f:
-        for a in starts:
+        for a in range(0, m, BLOCK_CELLS):
             b = min(m, a + BLOCK_CELLS)
             blk = np.array(source(flat[a:b]), dtype=np.float32)  # a copy, mapped in place
             if ncols is None:
@@ -265,6 +214,16 @@ def _build(source, flat, names, k_max, progress, tmp: Path, out) -> Prior:
             f.write(blk.tobytes())
             if progress:
                 progress(b, 2 * m)
+    return median, mean, G, ncols
+
+
+def _build(source, flat, names, k_max, progress, tmp: Path, sink) -> Prior:
+    """The two passes: the Gram matrix of the mapped blocks (``_gram``), then the blocks
+    projected on the principal axes, into ``sink``."""
+    m = len(flat)
+    cos = _cell_cos(flat).astype(np.float32)
+    mapped = tmp / "mapped.f32"
+    median, mean, G, ncols = _gram(source, flat, cos, progress, mapped)
     w, V = np.linalg.eigh(G)
     order = np.argsort(w)[::-1]
     w, V = np.clip(w[order], 0, None), V[:, order]
@@ -272,107 +231,16 @@ def _build(source, flat, names, k_max, progress, tmp: Path, out) -> Prior:
     keep = w[:k] > w[0] * 1e-12
     V = V[:, :k][:, keep].astype(np.float32)
     singular = np.sqrt(w[:k][keep])
-    kk = V.shape[1]
-    # Principal axes times singular values, one component per row, written block by block.
-    if out is None:
-        pcs = np.empty((kk, m), np.float32)
-    else:
-        stage = tmp / "prior"
-        stage.mkdir()
-        pcs_path = stage / "pcs.npy"
-        header = _npy_header(pcs_path, (kk, m))
-        fd = os.open(pcs_path, os.O_WRONLY)
-    try:
-        for a in starts:
-            b = min(m, a + BLOCK_CELLS)
-            blk = np.fromfile(mapped, np.float32, (b - a) * ncols, offset=a * ncols * 4)
-            proj = (blk.reshape(b - a, ncols) @ V).T  # (kk, b - a)
-            if out is None:
-                pcs[:, a:b] = proj
-            else:
-                for c in range(kk):
-                    os.pwrite(fd, np.ascontiguousarray(proj[c]).tobytes(), header + (c * m + a) * 4)
-            if progress:
-                progress(m + b, 2 * m)
-    finally:
-        if out is not None:
-            os.fsync(fd)
-            os.close(fd)
+    # Principal axes times singular values, one component per row, block by block.
+    sink.start(V.shape[1], m)
+    for a in range(0, m, BLOCK_CELLS):
+        b = min(m, a + BLOCK_CELLS)
+        blk = np.fromfile(mapped, np.float32, (b - a) * ncols, offset=a * ncols * 4)
+        sink.write(a, b, (blk.reshape(b - a, ncols) @ V).T)
+        if progress:
+            progress(m + b, 2 * m)
     parts = dict(flat=flat.copy(), cos=cos, median=median, mean=mean, singular=singular)
-    if out is None:
-        return Prior(pcs=pcs, names=names, **parts)
-    for name, arr in parts.items():
-        np.save(stage / f"{name}.npy", arr)
-    (stage / "names.json").write_text(json.dumps(list(names)))
-    return Prior.load(_publish(stage, Path(out)), mmap=True)
-
-
-def _npy_header(path: Path, shape) -> int:
-    """Create an .npy file of float32 ``shape`` (its data still zero); its header length."""
-    header = {"descr": "<f4", "fortran_order": False, "shape": tuple(shape)}
-    with open(path, "wb") as f:
-        np.lib.format.write_array_header_1_0(f, header)
-        n = f.tell()
-        f.truncate(n + int(np.prod(shape)) * 4)
-    return n
-
-
-def _publish(stage: Path, out: Path) -> Path:
-    """Move a finished prior folder to ``out`` in one rename; a prior another process
-    published there first is kept (the same inputs give the same prior)."""
-    import shutil
-
-    if out.exists() and not (out / "names.json").exists():
-        shutil.rmtree(out)  # the remains of a build that was interrupted
-    try:
-        os.replace(stage, out)
-    except OSError:
-        if not (out / "names.json").exists():
-            raise
-    return out
-
-
-def _cache_dir() -> Path:
-    return Path(os.environ.get("ROBOGONIO_CACHE", Path.home() / ".cache" / "robogonio"))
-
-
-def load_or_build_prior(
-    names=None, merl_dir=None, k_max: int | None = None, cache=None, progress=None
-) -> Prior:
-    """The prior for a training set, built once and cached (keyed by its inputs), and
-    returned with its components memory-mapped.
-
-    ``names``: shipped neural fits (default: the 100 ``merl/*`` fits); or
-    ``merl_dir``: a directory of MERL ``.binary`` files.
-    """
-    from robogonio.brdf.models import available_materials
-
-    h = hashlib.sha256(f"v{PRIOR_VERSION} k{k_max} eps{EPS}".encode())
-    if merl_dir is not None:
-        files = sorted(Path(merl_dir).glob("*.binary"))
-        if not files:
-            raise ValueError(f"{merl_dir}: no .binary files")
-        for p in files:
-            h.update(p.name.encode())
-            h.update(str(p.stat().st_size).encode())
-            h.update(str(p.stat().st_mtime_ns).encode())
-        label = [p.stem for p in files]
-    else:
-        names = (
-            list(names)
-            if names is not None
-            else [n for n in available_materials() if n.startswith("merl/")]
-        )
-        h.update(json.dumps(names).encode())
-        label = names
-    path = (Path(cache) if cache else _cache_dir()) / f"prior-{h.hexdigest()[:16]}"
-    if (path / "pcs.npy").exists() and (path / "names.json").exists():
-        return Prior.load(path, mmap=True)
-    if merl_dir is None:
-        return build_prior(_nbrdf_source(names), label, k_max, progress, out=path)
-    with _scratch_dir(path) as tmp:
-        source = _merl_source(files, tmp, progress)
-        return build_prior(source, label, k_max, progress, out=path)
+    return sink.finish(names, **parts)
 
 
 def _rows(prior: Prior, wi, wo):

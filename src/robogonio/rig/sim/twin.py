@@ -386,10 +386,11 @@ def make_twin(
 ) -> Twin:
     """Build the simulated cell for one scene kind.
 
-    ``material`` is a name for ``robogonio.brdf.models.load_material`` or a BRDF
+    ``material`` is a name for ``robogonio.io.materials.load_material`` or a BRDF
     callable; the white reference is always the PTFE-based Spectralon model.
     """
-    from robogonio.brdf.models import load_material, spectralon
+    from robogonio.brdf.models import spectralon
+    from robogonio.io.materials import load_material
 
     params = params or TwinParams()
     if params.supersample == 0:

@@ -1,0 +1,274 @@
+"""Calibration files: each step's own file, and the combined one the reduction applies.
+
+Each calibration step writes one JSON into a session's ``calibration/`` folder
+(``docs/formats.md``): ``intrinsics.json`` (also OpenCV's YAML), ``handeye.json``,
+``photometric.json``, ``poses.json`` and ``bulbs.json``. The readers here check what they
+read and name the file and the field when it is wrong.
+
+``CellCalibration`` is the combined record that ``robogonio reduce --calibration`` takes:
+every field optional (the rig's nominal value is used for what is missing), each checked
+for its shape, units and sense when read.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from robogonio.calib.intrinsics import CameraIntrinsics
+from robogonio.frames import check_transform
+from robogonio.io.atomic import atomic_write, write_json
+
+__all__ = [
+    "CellCalibration",
+    "read_bulbs",
+    "read_cam2flange",
+    "read_calibration",
+    "read_intrinsics",
+    "read_json",
+    "read_stop_poses",
+    "write_calibration",
+    "write_intrinsics",
+]
+
+#: Distortion vector lengths OpenCV accepts.
+DISTORTION_LENGTHS = (4, 5, 8, 12, 14)
+#: A camera-to-flange translation shorter than this, in mm, is read as given in metres.
+CAM2FLANGE_MIN_MM = 5.0
+
+
+def read_json(path, what: str) -> dict:
+    """A JSON object from a file, or a ``ValueError`` that names the file and ``what`` it
+    should have been."""
+    path = Path(path)
+    try:
+        d = json.loads(path.read_text())
+    except FileNotFoundError as exc:
+        raise ValueError(f"{path}: no such file ({what})") from exc
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{path}: not a readable {what} ({exc})") from exc
+    if not isinstance(d, dict):
+        raise ValueError(f"{path}: a {what} is a JSON object, this is a {type(d).__name__}")
+    return d
+
+
+def check_camera_matrix(K, name: str = "K") -> np.ndarray:
+    """A 3 x 3 camera matrix with positive focal lengths and the last row (0, 0, 1)."""
+    try:
+        K = np.array(K, dtype=float).reshape(3, 3)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a 3 x 3 camera matrix ({exc})") from exc
+    if not np.all(np.isfinite(K)):
+        raise ValueError(f"{name} holds non-finite values")
+    if K[0, 0] <= 0 or K[1, 1] <= 0:
+        raise ValueError(f"{name}: focal lengths must be positive, got fx {K[0, 0]}, fy {K[1, 1]}")
+    if not np.allclose(K[2], [0, 0, 1]):
+        raise ValueError(f"{name}: the last row must be (0, 0, 1), got {K[2].tolist()}")
+    return K
+
+
+def check_distortion(d, name: str = "distortion") -> np.ndarray:
+    """Distortion coefficients in OpenCV's order, of a length OpenCV accepts."""
+    d = np.array(d, dtype=float).ravel()
+    if len(d) not in DISTORTION_LENGTHS or not np.all(np.isfinite(d)):
+        raise ValueError(
+            f"{name}: {len(d)} coefficients; OpenCV takes {DISTORTION_LENGTHS} "
+            "(k1, k2, p1, p2[, k3, ...]), finite"
+        )
+    return d
+
+
+def check_cam2flange(X, name: str = "cam2flange") -> np.ndarray:
+    """A camera-to-flange transform in mm (one whose offset is below
+    ``CAM2FLANGE_MIN_MM`` was almost certainly written in metres)."""
+    X = check_transform(X, name)
+    t = float(np.linalg.norm(X[:3, 3]))
+    if t < CAM2FLANGE_MIN_MM:
+        raise ValueError(
+            f"{name}: the camera is {t:.4g} mm from the flange; translations are in mm "
+            "(was it written in metres?)"
+        )
+    return X
+
+
+@dataclass(frozen=True)
+class CellCalibration:
+    """The calibration the reduction applies, in mm; ``None`` keeps the rig's nominal value.
+
+    Attributes
+    ----------
+    K : ndarray, shape (3, 3), optional
+        Camera matrix for the sessions' image size, px.
+    distortion : ndarray, optional
+        OpenCV's order.
+    cam2flange, sample2base : ndarray, shape (4, 4), optional
+    bulbs_sample_mm : ndarray, shape (n, 3), optional
+        Bulb positions in the sample frame.
+    stop_cam2sample : dict of int to ndarray (4, 4), optional
+        The camera pose measured with the artifact, per stop of the plan whose digest is
+        ``stop_plan_digest``.
+    sources : dict
+        Where each field came from.
+    """
+
+    K: np.ndarray | None = None
+    distortion: np.ndarray | None = None
+    cam2flange: np.ndarray | None = None
+    sample2base: np.ndarray | None = None
+    bulbs_sample_mm: np.ndarray | None = None
+    stop_cam2sample: dict | None = None
+    stop_plan_digest: str | None = None
+    sources: dict = field(default_factory=dict)
+
+    #: JSON keys besides the fields that a calibration file may carry and the reduction
+    #: ignores (bookkeeping of the tools that wrote it).
+    BOOKKEEPING = ("method", "residuals", "notes")
+
+    def to_dict(self) -> dict:
+        out: dict = {}
+        for key in ("K", "distortion", "cam2flange", "sample2base", "bulbs_sample_mm"):
+            v = getattr(self, key)
+            if v is not None:
+                out[key] = np.asarray(v).tolist()
+        if self.stop_cam2sample is not None:
+            out["stop_cam2sample"] = {
+                str(k): np.asarray(v).tolist() for k, v in sorted(self.stop_cam2sample.items())
+            }
+            out["stop_cam2sample_plan_digest"] = self.stop_plan_digest
+        out["sources"] = dict(self.sources)
+        return out
+
+    @classmethod
+    def from_dict(cls, d, where: str = "calibration") -> CellCalibration:
+        """Check and type a calibration record; errors name ``where`` and the field."""
+        if not isinstance(d, dict):
+            raise ValueError(f"{where}: a calibration is a JSON object, not {type(d).__name__}")
+        known = {f for f in cls.__dataclass_fields__ if f != "stop_plan_digest"}
+        extra = set(d) - known - {"stop_cam2sample_plan_digest", *cls.BOOKKEEPING}
+        if extra:
+            raise ValueError(f"{where}: unknown key(s) {sorted(extra)}; allowed {sorted(known)}")
+        kw: dict = {"sources": dict(d.get("sources") or {})}
+        if d.get("K") is not None:
+            kw["K"] = check_camera_matrix(d["K"], f"{where}: K")
+        if d.get("distortion") is not None:
+            kw["distortion"] = check_distortion(d["distortion"], f"{where}: distortion")
+        if d.get("cam2flange") is not None:
+            kw["cam2flange"] = check_cam2flange(d["cam2flange"], f"{where}: cam2flange")
+        if d.get("sample2base") is not None:
+            kw["sample2base"] = check_transform(d["sample2base"], f"{where}: sample2base")
+        if d.get("bulbs_sample_mm") is not None:
+            b = np.array(d["bulbs_sample_mm"], dtype=float)
+            if b.ndim != 2 or b.shape[1] != 3 or not np.all(np.isfinite(b)):
+                raise ValueError(f"{where}: bulbs_sample_mm must be (n, 3) finite, got {b.shape}")
+            kw["bulbs_sample_mm"] = b
+        if d.get("stop_cam2sample") is not None:
+            poses = d["stop_cam2sample"]
+            if not isinstance(poses, dict):
+                raise ValueError(f"{where}: stop_cam2sample must map stops to 4x4 poses")
+            kw["stop_cam2sample"] = {
+                int(k): check_transform(v, f"{where}: stop_cam2sample[{k}]")
+                for k, v in poses.items()
+            }
+            kw["stop_plan_digest"] = d.get("stop_cam2sample_plan_digest")
+        return cls(**kw)
+
+
+def write_calibration(path, cal: CellCalibration) -> Path:
+    """Write the combined calibration JSON (atomically)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return write_json(path, cal.to_dict(), indent=1)
+
+
+def read_calibration(path) -> CellCalibration:
+    """A combined calibration JSON, checked (``CellCalibration.from_dict``)."""
+    return CellCalibration.from_dict(read_json(path, "calibration JSON"), str(path))
+
+
+def write_intrinsics(path, intr: CameraIntrinsics) -> Path:
+    """Intrinsics as JSON (``.json``) or OpenCV's FileStorage YAML (``.yaml``/``.yml``)."""
+    path = Path(path)
+    if path.suffix in (".yaml", ".yml"):
+        import cv2
+
+        fs = cv2.FileStorage(path.name, cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_MEMORY)
+        fs.write("image_width", int(intr.image_size[0]))
+        fs.write("image_height", int(intr.image_size[1]))
+        fs.write("camera_matrix", intr.K)
+        fs.write("distortion_coefficients", intr.distortion.reshape(1, -1))
+        fs.write("avg_reprojection_error", float(intr.rms_px))
+        with atomic_write(path, "w") as f:
+            f.write(fs.releaseAndGetString())
+        return path
+    return write_json(path, intr.to_dict(), indent=2)
+
+
+def read_intrinsics(path) -> CameraIntrinsics:
+    """Intrinsics from JSON or OpenCV's YAML, checked (positive focal lengths, a
+    distortion vector OpenCV takes)."""
+    path = Path(path)
+    if path.suffix in (".yaml", ".yml"):
+        import cv2
+
+        if not path.is_file():
+            raise ValueError(f"{path}: no such file (intrinsics)")
+        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+        if not fs.isOpened():
+            raise ValueError(f"cannot read {path}")
+        K = fs.getNode("camera_matrix").mat()
+        dist = fs.getNode("distortion_coefficients").mat()
+        size = (int(fs.getNode("image_width").real()), int(fs.getNode("image_height").real()))
+        rms = fs.getNode("avg_reprojection_error").real()
+        fs.release()
+        if K is None or dist is None:
+            raise ValueError(f"{path}: no camera_matrix or distortion_coefficients")
+        intr = CameraIntrinsics(K=K, distortion=dist.ravel(), image_size=size, rms_px=rms)
+    else:
+        d = read_json(path, "intrinsics JSON")
+        try:
+            intr = CameraIntrinsics.from_dict(d)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from exc
+    check_camera_matrix(intr.K, f"{path}: camera_matrix")
+    check_distortion(intr.distortion, f"{path}: distortion_coefficients")
+    return intr
+
+
+def read_cam2flange(path) -> np.ndarray:
+    """``cam2flange`` (4, 4), mm, of a hand-eye or photometric calibration file."""
+    d = read_json(path, "hand-eye or photometric calibration")
+    if "cam2flange" not in d:
+        raise ValueError(f"{path}: no cam2flange")
+    return check_cam2flange(d["cam2flange"], f"{path}: cam2flange")
+
+
+def read_stop_poses(path) -> tuple[dict, np.ndarray | None]:
+    """The good camera poses of an artifact calibration's ``poses.json``: ``{stop:
+    cam2sample}``, and the camera matrix when the artifact views refined it (else None)."""
+    d = read_json(path, "poses file of the sphere artifact calibration")
+    if d.get("method") != "sphere-artifact":
+        raise ValueError(f"{path} is not a poses file of the sphere artifact calibration")
+    try:
+        poses = {
+            int(p["stop"]): check_transform(p["cam2sample"], f"{path}: pose of stop {p['stop']}")
+            for p in d["poses"]
+            if p.get("ok")
+        }
+    except (KeyError, TypeError) as exc:
+        raise ValueError(f"{path}: a pose without stop or cam2sample ({exc})") from exc
+    K = None
+    if d.get("K") is not None and d.get("refined_intrinsics"):
+        K = check_camera_matrix(d["K"], f"{path}: K")
+    return poses, K
+
+
+def read_bulbs(path) -> np.ndarray:
+    """``bulbs_sample_mm`` (n, 3) of a mirror calibration's ``bulbs.json``."""
+    d = read_json(path, "bulbs file of the mirror calibration")
+    b = np.array(d.get("bulbs_sample_mm", []), dtype=float)
+    if b.ndim != 2 or b.shape[1] != 3 or not np.all(np.isfinite(b)):
+        raise ValueError(f"{path}: bulbs_sample_mm must be (n, 3) finite, got {b.shape}")
+    return b
