@@ -15,9 +15,9 @@ import platform
 import time
 
 from _results import save_results
-from robogonio.cli import format_duration
 from robogonio.config import default_config
 from robogonio.plan import make_plan, optimise_centre
+from robogonio.render.text import format_duration
 
 
 def main() -> None:

@@ -20,9 +20,9 @@ from pathlib import Path
 
 from _results import save_results
 from robogonio.acquire import acquire_twin
-from robogonio.cli import format_duration
 from robogonio.config import default_config
 from robogonio.plan import make_plan
+from robogonio.render.text import format_duration
 from robogonio.rig.sim.twin import TwinParams, make_twin
 
 

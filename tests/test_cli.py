@@ -153,7 +153,9 @@ def test_calibrate_from_a_calibration_session(tmp_path, capsys):
     assert (
         photo["method"] == "photometric" and (out / "calibration" / "fig6_difference.png").exists()
     )
-    after = photo["truth"]["axis_error_after"]
+    from robogonio.score import axis_errors
+
+    after = axis_errors(out, photo)["axis_error_after"]
     assert after["deg"] < AXIS_DEG and after["mm"] < AXIS_MM
     assert (
         main(

@@ -77,9 +77,7 @@ def test_pending_edges_still_exist():
 #: parameters, a CLI under 400 lines. Those still over are listed (name: size now); none may
 #: grow, none may join, and one that meets the goal must leave the list.
 MAX_LINES, MAX_PARAMS, CLI_LINES = 80, 8, 400
-CLI_LINES_NOW = 934  # lowered as the CLI's logic moves down, until CLI_LINES
 OVER_LINES = {
-    "cli.build_parser": 235,
     "calib.photometric.refine_optical_axis": 129,
     "calib.handeye.refine_reprojection": 112,
     "plan.planner.optimise_centre": 100,
@@ -87,7 +85,6 @@ OVER_LINES = {
     "plan.kinematics.solve_stops": 98,
     "plan.rapid.rapid_module": 89,
     "calib.artifact.fit_pose": 88,
-    "acquire.runner._capture": 81,
 }
 OVER_PARAMS = {
     "acquire._run": 12,
@@ -126,4 +123,4 @@ def test_functions_stay_small():
         done = sorted(set(allowed) - set(over))
         assert not done, f"these meet the goal now, take them off the list: {done}"
     cli = len((SRC / "cli.py").read_text().splitlines())
-    assert cli <= max(CLI_LINES, CLI_LINES_NOW), f"cli.py has {cli} lines, goal {CLI_LINES}"
+    assert cli < CLI_LINES, f"cli.py has {cli} lines, the limit is {CLI_LINES}"

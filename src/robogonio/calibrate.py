@@ -8,7 +8,6 @@ are written as JSON into the session's ``calibration/`` folder.
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 
 import numpy as np
@@ -25,19 +24,33 @@ from robogonio.frames import (
     transform_points,
 )
 from robogonio.io.atomic import write_json
+from robogonio.io.calibration import (
+    CellCalibration,
+    read_bulbs,
+    read_cam2flange,
+    read_intrinsics,
+    read_json,
+    read_pose_pairs,
+    read_stop_poses,
+    write_intrinsics,
+)
+from robogonio.io.truth import read_capture_truth, read_truth
 
 __all__ = [
     "RollRig",
+    "annotation",
     "board_poses",
     "calibrate_artifact_session",
     "calibrate_checkerboard_session",
     "calibrate_mirror_session",
     "camera_calibration",
     "combined_calibration",
+    "handeye_from_pose_file",
     "linear_image",
     "read_annotation",
     "refine_axis_session",
     "twin_annotation",
+    "typed_annotation",
 ]
 
 
@@ -127,7 +140,7 @@ def calibrate_checkerboard_session(
         result.update(cam2flange=he.cam2flange)
     cal = root / "calibration"
     cal.mkdir(exist_ok=True)
-    write_json(cal / "intrinsics.json", intr.to_dict(), indent=2)
+    write_intrinsics(cal / "intrinsics.json", intr)
     write_json(cal / "handeye.json", out["handeye"], indent=2)
     return result
 
@@ -142,7 +155,7 @@ def camera_calibration(folder, cfg, image_shape):
     folder = Path(folder) if folder is not None else None
     src = {}
     if folder is not None and (folder / "intrinsics.json").exists():
-        intr = CameraIntrinsics.from_dict(json.loads((folder / "intrinsics.json").read_text()))
+        intr = read_intrinsics(folder / "intrinsics.json")
         if tuple(intr.image_size) != (w, h):
             raise ValueError(
                 f"{folder / 'intrinsics.json'} is for {intr.image_size[0]} x "
@@ -156,7 +169,7 @@ def camera_calibration(folder, cfg, image_shape):
     X, src["cam2flange"] = cfg.camera.cam2flange, "nominal"
     for name in ("photometric.json", "handeye.json"):
         if folder is not None and (folder / name).exists():
-            X = np.array(json.loads((folder / name).read_text())["cam2flange"], float)
+            X = read_cam2flange(folder / name)
             src["cam2flange"] = str(folder / name)
             break
     return intr, X, src
@@ -219,14 +232,12 @@ def twin_annotation(root, artifact=None) -> np.ndarray:
     its truth (what an operator would click)."""
     from robogonio.calib.artifact import Artifact
 
-    root = Path(root)
-    truth_file = root / "truth" / "truth.json"
-    if not truth_file.exists():
+    truth, captures = read_truth(root), read_capture_truth(root)
+    if truth is None or not captures:
         raise ValueError(f"{root} has no twin truth; annotate the sphere centres instead")
     artifact = artifact or Artifact.default()
-    truth = json.loads(truth_file.read_text())
-    first = json.loads((root / "truth" / "captures.jsonl").read_text().splitlines()[0])
-    cam2sample = invert_transform(np.array(truth["sample2base"])) @ np.array(first["cam2base"])
+    first = captures[min(captures)]
+    cam2sample = invert_transform(np.array(truth["sample2base"])) @ first["cam2base"]
     p = transform_points(invert_transform(cam2sample), artifact.centres)
     K = np.array(truth["K"])
     # Undistorted image coordinates: the fit works on undistorted images.
@@ -235,11 +246,48 @@ def twin_annotation(root, artifact=None) -> np.ndarray:
 
 def read_annotation(path) -> np.ndarray:
     """Sphere centres (n, 2) px from ``{"centres_px": [[u, v], ...]}`` (undistorted first image)."""
+    d = read_json(path, "annotation file with 'centres_px'")
     try:
-        d = json.loads(Path(path).read_text())
-        return np.asarray(d["centres_px"], float)
-    except (OSError, KeyError, TypeError, ValueError) as exc:
+        uv = np.asarray(d["centres_px"], float)
+    except (KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"{path}: not an annotation file with 'centres_px' ({exc})") from exc
+    if uv.ndim != 2 or uv.shape[1] != 2:
+        raise ValueError(f"{path}: centres_px must be a list of [u, v], got shape {uv.shape}")
+    return uv
+
+
+def annotation(root, centres=None, from_truth: bool = False, ask=None) -> np.ndarray:
+    """The sphere centres in an artifact session's first image: from a ``centres`` file
+    (``read_annotation``), from the twin's truth (``twin_annotation``), or typed by the
+    operator (``typed_annotation`` with ``ask``, the terminal's ``input``)."""
+    if centres is not None:
+        return read_annotation(centres)
+    if from_truth:
+        return twin_annotation(root)
+    if ask is None:
+        raise ValueError(
+            "calibrate poses needs the sphere centres in the first image: --centres FILE "
+            '({"centres_px": [[u, v], ...]} in the order of the artifact\'s spheres), '
+            "--from-truth on the simulated rig, or run it in a terminal to type them"
+        )
+    return typed_annotation(root, ask)
+
+
+def typed_annotation(root, ask=input, say=print) -> np.ndarray:
+    """Sphere centres (n, 2) px typed by the operator for the first artifact image: ``say``
+    shows where to look, ``ask(prompt)`` returns what was typed (``"u v"``) per sphere."""
+    from robogonio.targets import ARTIFACT_SPHERES
+
+    say(f"  look at {Path(root) / 'previews'} (first capture) and type each sphere's centre:")
+    pts = []
+    for j, centre in enumerate(ARTIFACT_SPHERES):
+        typed = ask(f"  sphere {j} (centre {centre[:3].tolist()} mm): u v = ")
+        try:
+            u, v = (float(t) for t in typed.replace(",", " ").split())
+        except ValueError as exc:
+            raise ValueError(f"expected two numbers 'u v', got {typed!r}") from exc
+        pts.append((u, v))
+    return np.array(pts)
 
 
 def calibrate_artifact_session(
@@ -286,11 +334,11 @@ def calibrate_artifact_session(
         K_used, fits, rms = art_mod.refine_intrinsics(fits, intr.K, artifact)
         refined = {"K": K_used.tolist(), "misfit_px": rms}
         sources["intrinsics"] += " (refined with the artifact views)"
-        r = dataclasses.replace(intr, K=K_used)
-        write_json(cal / "intrinsics_artifact.json", r.to_dict(), indent=2)
+        write_intrinsics(cal / "intrinsics_artifact.json", dataclasses.replace(intr, K=K_used))
     good = [f for f in fits if f.ok]
     out = {
         "method": "sphere-artifact",
+        "plan_digest": t.plan_digest,
         "sources": sources,
         "K": K_used.tolist(),
         "refined_intrinsics": refined,
@@ -303,20 +351,6 @@ def calibrate_artifact_session(
     }
     write_json(cal / "poses.json", out, indent=1)
     return fits, out
-
-
-def poses_plan_digest(path) -> str | None:
-    """The plan digest of the artifact session a poses.json lies in (None if unknown)."""
-    info = Path(path).parent.parent / "session.json"
-    return json.loads(info.read_text()).get("plan_digest") if info.exists() else None
-
-
-def _stop_poses(path) -> dict:
-    """``stop -> cam2sample`` from a poses.json of the artifact calibration (good poses)."""
-    d = json.loads(Path(path).read_text())
-    if d.get("method") != "sphere-artifact":
-        raise ValueError(f"{path} is not a poses file of the sphere artifact calibration")
-    return {p["stop"]: np.array(p["cam2sample"]) for p in d["poses"] if p.get("ok")}
 
 
 #: Orientation uncertainty of camera poses from the robot and the hand-eye result, deg: the
@@ -349,12 +383,11 @@ def calibrate_mirror_session(root, calibration=None, poses=None, mirror_z_mm: fl
     )
     by_stop, pose_sigma_deg = {}, ROBOT_POSE_SIGMA_DEG
     if poses is not None:
-        poses = Path(poses)
-        if poses_plan_digest(poses) not in (None, digest):
+        measured = read_stop_poses(poses)
+        if measured.plan_digest not in (None, digest):
             raise ValueError(f"{poses} belongs to a session of another plan")
-        by_stop = _stop_poses(poses)
+        by_stop, pose_sigma_deg = measured.cam2sample, measured.median_std_deg
         sources["poses"] = str(poses)
-        pose_sigma_deg = float(json.loads(poses.read_text()).get("median_std_deg") or 0.0)
     base2sample = invert_transform(cfg.hemisphere.sample2base)
     nominal = light_positions(cfg.lights)
     obs, from_robot = [], 0
@@ -403,21 +436,33 @@ def refine_axis_session(
     max_evaluations: int = 24,
     exposure_s: float | None = None,
     devices=None,
+    rig: str = "twin",
 ):
     """Photometric refinement of the optical axis on the rig a checkerboard session was taken
     on, from that session's intrinsics and hand-eye result; written to
     calibration/photometric.json with the difference images (fig6_difference.png).
 
-    The board must still lie where it was (on the sample plane, centred). ``devices``:
-    ``(robot, camera, lights)`` of the cell (``robogonio.rig.connect.connect_real``); by
-    default the simulated rig is rebuilt from a twin session, and the result is also compared
-    with its truth.
+    The board must still lie where it was (on the sample plane, centred). ``rig="real"``
+    drives the cell of the session's rig.toml (``robogonio.rig.connect.real_cell``, closed
+    afterwards); ``devices``: ``(robot, camera, lights)`` already open; by default the
+    simulated rig is rebuilt from a twin session (``robogonio.score.axis_errors``
+    compares the result with its truth).
     """
     from robogonio.acquire import twin_from_session
-    from robogonio.calib.photometric import axis_error, refine_optical_axis
+    from robogonio.calib.photometric import refine_optical_axis
     from robogonio.plan.calibration import roll_views
     from robogonio.render.plots import plot_difference_images
 
+    if rig not in ("twin", "real"):
+        raise ValueError(f"rig must be 'twin' or 'real', got {rig!r}")
+    if rig == "real" and devices is None:
+        from robogonio.rig.connect import real_cell
+
+        # Targets come from checked_joints one by one (the driver is told each one).
+        with real_cell(load_config(Path(root) / "plan" / "rig.toml")) as cell:
+            return refine_axis_session(
+                root, distances_mm, frames, max_evaluations, exposure_s, devices=cell
+            )
     root = Path(root)
     cal = root / "calibration"
     with Session.open(root) as s:
@@ -430,10 +475,10 @@ def refine_axis_session(
         )
     cfg = load_config(root / "plan" / "rig.toml")
     shape = read_image(root / recs[0].images[0]).shape[:2]
-    intr = CameraIntrinsics.from_dict(json.loads((cal / "intrinsics.json").read_text()))
+    intr = read_intrinsics(cal / "intrinsics.json")
     if tuple(intr.image_size) != (shape[1], shape[0]):
         raise ValueError("intrinsics.json is for another image size than this session's")
-    X0 = np.array(json.loads((cal / "handeye.json").read_text())["cam2flange"], float)
+    X0 = read_cam2flange(cal / "handeye.json")
     if devices is None:
         twin = twin_from_session(root, "checkerboard")
         twin.robot.move_to_joints(recs[-1].joints)  # the rig is where the session left it
@@ -459,13 +504,7 @@ def refine_axis_session(
     )
     out = {**r.to_dict(), "distances_mm": list(map(float, distances_mm)), "moves": rig.moves}
     out["started_from"] = str(cal / "handeye.json")
-    truth = root / "truth" / "truth.json"
-    if truth.exists():
-        Xt = np.array(json.loads(truth.read_text())["cam2flange"])
-        out["truth"] = {
-            "axis_error_before": dict(zip(("deg", "mm"), axis_error(X0, Xt), strict=True)),
-            "axis_error_after": dict(zip(("deg", "mm"), axis_error(r.cam2flange, Xt), strict=True)),
-        }
+    out["cam2flange_before"] = X0.tolist()
     write_json(cal / "photometric.json", out, indent=1)
     plot_difference_images(r, intr.K, half, cal / "fig6_difference.png")
     return r, out
@@ -492,35 +531,55 @@ def _board_exposure(robot, camera, lights, cfg, cam2base, cam2flange) -> float:
     return e
 
 
-def combined_calibration(folder, poses=None, bulbs=None) -> dict:
-    """One calibration record for the reduction (see ``robogonio.reduce.geometry_from``).
+def handeye_from_pose_file(path, method: str = "liang-mao", out=None):
+    """Hand-eye from a pose file (``robogonio.io.calibration.read_pose_pairs``) without a
+    session, by a pose-based method; written to ``out`` (default ``handeye.json`` beside
+    it). Returns the ``HandEye`` and the file written."""
+    from robogonio.calib.handeye import METHODS
+
+    if method not in METHODS:
+        raise ValueError(f"a pose file is solved by a pose-based method {METHODS}, not {method!r}")
+    F, T = read_pose_pairs(path)
+    he = hand_eye(F, T, method)
+    out = Path(out) if out is not None else Path(path).with_name("handeye.json")
+    write_json(out, he.to_dict(), indent=2)
+    return he, out
+
+
+def combined_calibration(folder, poses=None, bulbs=None) -> CellCalibration:
+    """The calibration the reduction applies, gathered from each step's file.
 
     ``folder``: intrinsics.json and photometric.json or handeye.json (the tool transform);
     ``poses``: an artifact calibration's poses.json (camera pose per stop); ``bulbs``: a
-    mirror calibration's bulbs.json.
+    mirror calibration's bulbs.json. Write it with ``robogonio.io.calibration.
+    write_calibration``.
     """
     folder = Path(folder)
-    out: dict = {"sources": {}}
-    if (folder / "intrinsics.json").exists():
-        intr = CameraIntrinsics.from_dict(json.loads((folder / "intrinsics.json").read_text()))
-        out["K"], out["distortion"] = intr.K.tolist(), intr.distortion.tolist()
-        out["sources"]["intrinsics"] = str(folder / "intrinsics.json")
+    if not (folder / "intrinsics.json").exists():
+        raise ValueError(f"{folder} holds no intrinsics.json")
+    for given in (poses, bulbs):
+        if given is not None and not Path(given).is_file():
+            raise ValueError(f"{given} does not exist")
+    intr = read_intrinsics(folder / "intrinsics.json")
+    kw: dict = {"K": intr.K, "distortion": intr.distortion}
+    sources = {"intrinsics": str(folder / "intrinsics.json")}
     for name in ("photometric.json", "handeye.json"):
         if (folder / name).exists():
-            out["cam2flange"] = json.loads((folder / name).read_text())["cam2flange"]
-            out["sources"]["cam2flange"] = str(folder / name)
+            kw["cam2flange"] = read_cam2flange(folder / name)
+            sources["cam2flange"] = str(folder / name)
             break
+    else:
+        raise ValueError(f"{folder} holds neither photometric.json nor handeye.json")
     if poses is not None:
-        d = json.loads(Path(poses).read_text())
-        if d.get("K") is not None and d.get("refined_intrinsics"):
-            out["K"] = d["K"]
-        out["stop_cam2sample"] = {str(k): v.tolist() for k, v in _stop_poses(poses).items()}
-        out["stop_cam2sample_plan_digest"] = poses_plan_digest(poses)
-        out["sources"]["stop_cam2sample"] = str(poses)
+        measured = read_stop_poses(poses)
+        if measured.K is not None:
+            kw["K"] = measured.K
+        kw["stop_cam2sample"], kw["stop_plan_digest"] = measured.cam2sample, measured.plan_digest
+        sources["stop_cam2sample"] = str(poses)
     if bulbs is not None:
-        out["bulbs_sample_mm"] = json.loads(Path(bulbs).read_text())["bulbs_sample_mm"]
-        out["sources"]["bulbs_sample_mm"] = str(bulbs)
-    return out
+        kw["bulbs_sample_mm"] = read_bulbs(bulbs)
+        sources["bulbs_sample_mm"] = str(bulbs)
+    return CellCalibration(sources=sources, **kw)
 
 
 class RollRig:

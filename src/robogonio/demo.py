@@ -188,6 +188,7 @@ class _DemoRun:
         from robogonio.brdf.pca import reconstruct
         from robogonio.calibrate import combined_calibration
         from robogonio.io import write_merl, write_samples
+        from robogonio.io.calibration import write_calibration
         from robogonio.io.prior import load_or_build_prior
         from robogonio.reduce import reduce_sessions
 
@@ -202,7 +203,7 @@ class _DemoRun:
             poses=calib["artifact"] / "calibration" / "poses.json",
             bulbs=calib["mirror"] / "calibration" / "bulbs.json",
         )
-        write_json(out / "calibration.json", calibration, indent=1)
+        write_calibration(out / "calibration.json", calibration)
         samples, red = steps.run(
             "reduction to BRDF samples",
             lambda: reduce_sessions(mat, ref, calibration, corrected_reference=True),
@@ -254,9 +255,9 @@ class _DemoRun:
             "errors": {
                 "handeye": score.handeye_errors(cb, board["cam2flange"]),
                 "handeye_after_photometric": score.handeye_errors(cb, refine.cam2flange),
-                "optical_axis_after_photometric": calib["photo"]
-                .get("truth", {})
-                .get("axis_error_after"),
+                "optical_axis_after_photometric": score.axis_errors(cb, calib["photo"])[
+                    "axis_error_after"
+                ],
                 "camera_poses": score.pose_errors(art, art / "calibration" / "poses.json"),
                 "bulbs": score.bulb_errors(mir, mir / "calibration" / "bulbs.json"),
                 "samples": score.sample_errors(measured["material"], measured["samples"], brdf),

@@ -10,7 +10,6 @@ rig the sessions were acquired with.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,10 +21,11 @@ from robogonio.acquire.session import Session, open_image, read_image, read_imag
 from robogonio.brdf.reduction import directions, ratio, roi_signal
 from robogonio.brdf.samples import Samples
 from robogonio.config import load_config
-from robogonio.frames import check_transform, invert_transform
+from robogonio.frames import invert_transform
+from robogonio.io.calibration import CellCalibration, read_calibration
 from robogonio.plan.lights import light_positions
 
-__all__ = ["Geometry", "geometry_from", "reduce_sessions"]
+__all__ = ["Geometry", "as_calibration", "geometry_from", "reduce_sessions"]
 
 
 @dataclass(frozen=True)
@@ -48,61 +48,40 @@ class Geometry:
         return np.asarray(flange2base) @ self.cam2flange
 
 
-def geometry_from(cfg, image_shape, calibration: dict | None = None) -> Geometry:
-    """Nominal geometry of a rig for images of ``image_shape``, overridden by a calibration.
+def as_calibration(calibration) -> CellCalibration | None:
+    """A ``CellCalibration`` from one, a calibration record (dict) or a JSON file's path."""
+    if calibration is None or isinstance(calibration, CellCalibration):
+        return calibration
+    if isinstance(calibration, str | Path):
+        return read_calibration(calibration)
+    return CellCalibration.from_dict(calibration)
 
-    Calibration keys (all optional): ``cam2flange`` (4x4), ``K`` (3x3, for this
-    image size), ``distortion`` (5), ``sample2base`` (4x4), ``bulbs_sample_mm`` (k x 3),
-    ``stop_cam2sample`` (``{stop: 4x4}``, the camera poses measured with the artifact).
-    """
+
+def geometry_from(cfg, image_shape, calibration=None) -> Geometry:
+    """Nominal geometry of a rig for images of ``image_shape``, overridden by a calibration
+    (``as_calibration``: every field it holds replaces the nominal one)."""
     h, w = image_shape
-    K = cfg.camera.K_for((h, w))
-    s2b = cfg.hemisphere.sample2base
+    cal = as_calibration(calibration)
     g = {
         "cam2flange": cfg.camera.cam2flange,
-        "K": K,
+        "K": cfg.camera.K_for((h, w)),
         "distortion": np.array(cfg.camera.distortion),
-        "sample2base": s2b,
+        "sample2base": cfg.hemisphere.sample2base,
         "bulbs_sample": light_positions(cfg.lights),
     }
-    source = "nominal"
-    if calibration:
-        known = {
-            "cam2flange",
-            "K",
-            "distortion",
-            "sample2base",
-            "bulbs_sample_mm",
-            "stop_cam2sample",
-        }
-        bookkeeping = {"method", "residuals", "notes", "sources", "stop_cam2sample_plan_digest"}
-        extra = set(calibration) - known - bookkeeping
-        if extra:
+    if cal is None:
+        return Geometry(source="nominal", **g)
+    for key in ("cam2flange", "K", "distortion", "sample2base"):
+        if getattr(cal, key) is not None:
+            g[key] = getattr(cal, key)
+    if cal.bulbs_sample_mm is not None:
+        if cal.bulbs_sample_mm.shape != g["bulbs_sample"].shape:
             raise ValueError(
-                f"calibration: unknown key(s) {sorted(extra)}; allowed {sorted(known)}"
+                f"calibration: bulbs_sample_mm has shape {cal.bulbs_sample_mm.shape}, the rig "
+                f"has {len(g['bulbs_sample'])} bulbs"
             )
-        for key in ("cam2flange", "sample2base"):
-            if key in calibration:
-                g[key] = check_transform(calibration[key], key)
-        if "K" in calibration:
-            g["K"] = np.asarray(calibration["K"], float).reshape(3, 3)
-        if "distortion" in calibration:
-            g["distortion"] = np.asarray(calibration["distortion"], float)
-        if "bulbs_sample_mm" in calibration:
-            b = np.asarray(calibration["bulbs_sample_mm"], float)
-            if b.shape != g["bulbs_sample"].shape:
-                raise ValueError(
-                    f"calibration: bulbs_sample_mm has shape {b.shape}, the rig "
-                    f"has {len(g['bulbs_sample'])} bulbs"
-                )
-            g["bulbs_sample"] = b
-        if "stop_cam2sample" in calibration:
-            g["stop_cam2sample"] = {
-                int(k): check_transform(v, f"stop_cam2sample[{k}]")
-                for k, v in calibration["stop_cam2sample"].items()
-            }
-        source = "calibration"
-    return Geometry(source=source, **g)
+        g["bulbs_sample"] = cal.bulbs_sample_mm
+    return Geometry(source="calibration", stop_cam2sample=cal.stop_cam2sample, **g)
 
 
 class _Side:
@@ -146,7 +125,7 @@ def _check_pair(mi: dict, ri: dict, calibration) -> None:
         )
     if mi.get("plan_digest") != ri.get("plan_digest"):
         raise ValueError("the two sessions were acquired with different plans")
-    poses_plan = (calibration or {}).get("stop_cam2sample_plan_digest")
+    poses_plan = calibration.stop_plan_digest if calibration is not None else None
     if poses_plan not in (None, mi.get("plan_digest")):
         raise ValueError(
             "the calibration's camera poses are by stop of another plan: take the artifact "
@@ -190,6 +169,9 @@ def reduce_sessions(
 ):
     """Samples from a material session and a Spectralon session of the same plan.
 
+    ``calibration``: a ``CellCalibration``, a calibration record or its JSON file (see
+    ``as_calibration``); the rig's nominal geometry without it.
+
     Each session's frames are read through the window of their region of interest only,
     and judged by the session's own sensor (bit depth, black level, noise).
 
@@ -201,6 +183,7 @@ def reduce_sessions(
         geometry source.
     """
     material, reference = Path(material), Path(reference)
+    calibration = as_calibration(calibration)
     with Session.open(material) as mat, Session.open(reference) as ref:
         _check_pair(mat.info, ref.info, calibration)
         cfg = load_config(material / "plan" / "rig.toml")
@@ -249,11 +232,3 @@ def _report(samples, pairs, missing, geo, corrected_reference, roi_radius_mm) ->
         "corrected_reference": corrected_reference,
         "roi_radius_mm": roi_radius_mm,
     }
-
-
-def load_calibration(path) -> dict:
-    """A calibration JSON (see ``geometry_from``)."""
-    try:
-        return json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ValueError(f"cannot read calibration {path}: {exc}") from exc

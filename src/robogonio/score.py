@@ -7,17 +7,20 @@ and the true material, and compare the pipeline's outputs with them.
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
 import numpy as np
 
 from robogonio.frames import invert_transform, rotation_angle_between
+from robogonio.io.calibration import read_json
+from robogonio.io.truth import read_capture_truth, read_truth
 
 __all__ = [
+    "axis_errors",
     "bulb_errors",
+    "bulb_errors_per_bulb",
     "cube_errors",
     "handeye_errors",
+    "has_truth",
+    "if_twin",
     "pose_errors",
     "pose_errors_against_truth",
     "sample_errors",
@@ -26,15 +29,59 @@ __all__ = [
 
 
 def _truth(root) -> dict:
-    p = Path(root) / "truth" / "truth.json"
-    if not p.exists():
+    t = read_truth(root)
+    if t is None:
         raise ValueError(f"{root} has no twin truth to score against")
-    return json.loads(p.read_text())
+    return t
 
 
 def _true_cam2base(root) -> dict:
-    lines = (Path(root) / "truth" / "captures.jsonl").read_text().splitlines()
-    return {d["capture"]: np.array(d["cam2base"]) for d in map(json.loads, lines)}
+    captures = read_capture_truth(root)
+    if captures is None:
+        raise ValueError(f"{root} has no twin truth to score against")
+    return {c: d["cam2base"] for c, d in captures.items()}
+
+
+def has_truth(root) -> bool:
+    """Whether a session is the twin's, with a truth to score against."""
+    return read_truth(root) is not None
+
+
+def if_twin(root, fn, *args):
+    """``fn(root, *args)`` for a twin session; None for a session of the real cell."""
+    return fn(root, *args) if has_truth(root) else None
+
+
+def axis_errors(root, photometric: dict) -> dict:
+    """Optical-axis errors (``deg``: the axis' direction, ``mm``: its lateral offset at the
+    sample) before and after a photometric refinement (its ``photometric.json`` record)."""
+    from robogonio.calib.photometric import axis_error
+
+    Xt = np.array(_truth(root)["cam2flange"])
+    out = {}
+    for key, X in (
+        ("before", photometric["cam2flange_before"]),
+        ("after", photometric["cam2flange"]),
+    ):
+        out[f"axis_error_{key}"] = dict(
+            zip(("deg", "mm"), axis_error(np.array(X), Xt), strict=True)
+        )
+    return out
+
+
+def bulb_errors_per_bulb(root, fits) -> dict:
+    """``{bulb: (position error mm, direction error deg)}`` of the measured bulbs among
+    bulb fits (``BulbFit``; the nominal ones are left out)."""
+    tb = np.array(_truth(root)["bulbs_sample_mm"])
+    out = {}
+    for f in (f for f in fits if f.status != "nominal"):
+        p, q = np.asarray(f.position, float), tb[f.bulb]
+        c = p @ q / (np.linalg.norm(p) * np.linalg.norm(q))
+        out[f.bulb] = (
+            float(np.linalg.norm(p - q)),
+            float(np.degrees(np.arccos(np.clip(c, -1, 1)))),
+        )
+    return out
 
 
 def handeye_errors(root, cam2flange) -> dict:
@@ -87,7 +134,7 @@ def pose_errors_against_truth(root, fits, K=None) -> dict:
 def pose_errors(root, poses_json) -> dict:
     """Median and 90th percentile angle (deg), position (mm) and ray (deg, see
     ``pose_errors_against_truth``) errors of the poses in an artifact calibration's file."""
-    d = json.loads(Path(poses_json).read_text())
+    d = read_json(poses_json, "poses file of the sphere artifact calibration")
     fits = {p["capture"]: np.array(p["cam2sample"]) for p in d["poses"] if p.get("ok")}
     if not fits:
         return {"images": 0}
@@ -104,7 +151,7 @@ def pose_errors(root, poses_json) -> dict:
 def bulb_errors(root, bulbs_json) -> dict:
     """Position (mm) and direction-from-the-centre (deg) errors of the triangulated bulbs."""
     tb = np.array(_truth(root)["bulbs_sample_mm"])
-    d = json.loads(Path(bulbs_json).read_text())
+    d = read_json(bulbs_json, "bulbs file of the mirror calibration")
     err, ang = [], []
     for b in d["bulbs"]:
         if b["ok"]:

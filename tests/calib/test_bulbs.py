@@ -183,6 +183,8 @@ def test_mirror_session_refuses_poses_of_another_plan(mirror_session, tmp_path):
     other = tmp_path / "a"
     (other / "calibration").mkdir(parents=True)
     (other / "session.json").write_text(json.dumps({"plan_digest": "x"}))
-    (other / "calibration" / "poses.json").write_text(json.dumps({"method": "sphere-artifact"}))
+    (other / "calibration" / "poses.json").write_text(
+        json.dumps({"method": "sphere-artifact", "poses": []})
+    )
     with pytest.raises(ValueError, match="another plan"):
         calibrate_mirror_session(root, poses=other / "calibration" / "poses.json")

@@ -7,9 +7,8 @@ from robogonio.calib.intrinsics import (
     CameraIntrinsics,
     calibrate_intrinsics,
     detect_corners,
-    read_intrinsics,
-    write_intrinsics,
 )
+from robogonio.io.calibration import read_intrinsics, write_intrinsics
 
 #: Zhang on exact synthetic corners from varied views.
 K_REL_TOL = 1e-4

@@ -16,6 +16,7 @@ from robogonio.acquire.runner import AcquisitionError, RetryPolicy, Runner, kind
 from robogonio.acquire.session import Session, SessionMismatch
 from robogonio.io.atomic import atomic_write, write_json
 from robogonio.io.plan import plan_summary
+from robogonio.rig.connect import close_devices
 from robogonio.sensor import SensorModel
 from robogonio.targets import KINDS
 
@@ -33,6 +34,7 @@ __all__ = [
     "kind_schedule",
     "kind_visits",
     "rig_digest",
+    "scan_plan",
     "sensor_from_hardware",
     "session_sensor",
     "twin_from_session",
@@ -166,6 +168,7 @@ def acquire_twin(
     continues it and refuses a session of another plan, rig, kind or twin.
     The twin's truth is written to ``truth/`` beside the session.
     """
+    from robogonio.io.truth import write_truth
     from robogonio.rig.sim.twin import TwinParams, make_twin
 
     params = params or TwinParams()
@@ -188,8 +191,8 @@ def acquire_twin(
             "flange2base": twin.robot.true_flange_pose().tolist(),
         }
 
-    def write_truth(session):
-        (session.root / "truth" / "truth.json").write_text(json.dumps(twin.truth(), indent=2))
+    def on_create(session):
+        write_truth(session.root, twin.truth())
 
     return _run(
         plan,
@@ -203,8 +206,36 @@ def acquire_twin(
         exposure=exposure,
         sleep=sleep,
         truth=truth,
-        on_create=write_truth,
+        on_create=on_create,
     )
+
+
+def scan_plan(
+    kind: str, config=None, plan_dir=None, step_deg=None, calibration_poses=None, seed: int = 0
+):
+    """The checked plan a session of ``kind`` is taken along.
+
+    ``plan_dir``: a plan folder of ``robogonio plan`` (read back and checked); else planned
+    here from ``config`` (a rig.toml, default the default rig) with ``step_deg``, or, for
+    the checkerboard and the artifact, ``calibration_poses`` seeded poses of varied distance
+    and placement instead of the hemisphere.
+    """
+    from robogonio.config import load_config
+    from robogonio.io.plan import read_plan
+    from robogonio.plan import make_plan
+
+    if calibration_poses:
+        from robogonio.plan.calibration import calibration_stops
+
+        if kind not in ("checkerboard", "artifact"):
+            raise ValueError("calibration poses are for checkerboard and artifact captures")
+        if plan_dir is not None:
+            raise ValueError("calibration poses are planned here: give no plan folder")
+        cfg = load_config(config)
+        return make_plan(cfg, stops=calibration_stops(cfg, calibration_poses, seed=seed))
+    if plan_dir is not None:
+        return read_plan(plan_dir)
+    return make_plan(load_config(config), step_deg=step_deg)
 
 
 def kind_visits(plan, kind: str) -> np.ndarray:
@@ -306,22 +337,11 @@ def _first_visit_to_capture(root, plan, kind) -> int:
     return int(np.cumsum(boundaries)[todo[0]])
 
 
-def close_devices(devices) -> None:
-    """Close every device that can be closed; the lights first (all off)."""
-    robot, camera, lights = devices
-    for dev in (lights, camera, robot):
-        close = getattr(dev, "close", None)
-        if close is not None:
-            try:
-                close()
-            except Exception as exc:  # closing must not hide the error that ended the scan
-                print(f"robogonio: closing {type(dev).__name__}: {exc}", file=sys.stderr)
-
-
 def dry_run(plan, kind: str, out=None, lights_port: str | None = None) -> dict:
     """Walk the schedule of ``kind`` with the real robot and lights drivers in dry-run mode:
     nothing is sent, every command is logged. Checks every move (the plan's and the robot's
-    own check from the previous target) and writes the commands to ``out`` (a text file)."""
+    own check from the previous target) and writes the commands to ``out`` (a ``.txt`` file,
+    or a folder to hold ``dry_run.txt``), atomically."""
     from robogonio.rig.connect import connect_real
 
     cfg = plan.config
@@ -342,8 +362,10 @@ def dry_run(plan, kind: str, out=None, lights_port: str | None = None) -> dict:
     lines.append(f"end: lights {lights.sent[-1]}")
     text = "\n".join(lines) + "\n"
     if out is not None:
-        Path(out).parent.mkdir(parents=True, exist_ok=True)
-        Path(out).write_text(text)
+        out = Path(out) if Path(out).suffix == ".txt" else Path(out) / "dry_run.txt"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_write(out, "w") as f:
+            f.write(text)
     moves = int(sum(1 for line in lines if " robot " in line))
     return {
         "kind": kind,

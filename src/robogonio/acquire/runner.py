@@ -14,7 +14,6 @@ captures as one that was never interrupted.
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from dataclasses import dataclass, field
@@ -31,6 +30,7 @@ from robogonio.acquire.session import (
     write_image_atomic,
 )
 from robogonio.frames import invert_transform, transform_points
+from robogonio.io.truth import append_capture_truth
 from robogonio.plan.planner import check_visits, visits_of
 from robogonio.rig.protocols import HardwareFault
 from robogonio.sensor import SensorModel, brighter_than_dark
@@ -335,8 +335,7 @@ class Runner:
             shas.append(write_image_atomic(self.session.root / rel, fr.image))
             names.append(rel)
         if self.truth is not None:
-            with open(self.session.root / "truth" / "captures.jsonl", "a") as f:
-                f.write(json.dumps({"capture": c, **self.truth(c)}) + "\n")
+            append_capture_truth(self.session.root, {"capture": c, **self.truth(c)})
         rec = CaptureRecord(
             capture=c,
             stop=stop,

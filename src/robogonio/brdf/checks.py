@@ -24,7 +24,7 @@ from robogonio.brdf.nearest import cell_directions
 from robogonio.brdf.samples import Samples, canonical
 from robogonio.frames import cartesian_from_spherical
 
-__all__ = ["coverage", "directional_albedo", "reciprocity_residual"]
+__all__ = ["coverage", "directional_albedo", "energy_check", "reciprocity_residual"]
 
 
 def directional_albedo(brdf, theta_i, n_theta: int = 90, n_phi: int = 180) -> np.ndarray:
@@ -92,4 +92,16 @@ def coverage(samples: Samples) -> dict:
         "cells_above_horizon": len(flat),
         "fraction": float(above.sum() / len(flat)),
         "theta_h_theta_d": frac_map,
+    }
+
+
+def energy_check(cube, step_deg: float = 5.0) -> dict:
+    """Directional albedo of a cube at incidences ``0, step, ... < 90`` deg: its maximum,
+    and the incidences (deg) where it exceeds 1 (a fill that creates energy)."""
+    theta = np.radians(np.arange(0, 90, step_deg))
+    albedo = directional_albedo(cube, theta)
+    over = theta[(albedo > 1).any(axis=1)]
+    return {
+        "albedo_max": float(albedo.max()),
+        "over_1_at_deg": [round(float(np.degrees(t)), 3) for t in over],
     }

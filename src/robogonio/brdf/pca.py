@@ -41,6 +41,7 @@ __all__ = [
     "fits_source",
     "reconstruct",
     "select_directions",
+    "select_directions_table",
     "training_from_fits",
 ]
 
@@ -336,3 +337,19 @@ def select_directions(prior: Prior, n: int, candidates: int = 3000, seed: int = 
     wi, wo = in_out_from_half_diff(th, 0.0, td, pd)
     wi, wo = canonical(wi, wo)
     return wi, wo, np.array(conds)
+
+
+def select_directions_table(prior: Prior, n: int):
+    """``select_directions`` as rows of spherical angles in degrees (``theta_i_deg``,
+    ``phi_i_deg``, ``theta_o_deg``, ``phi_o_deg``) and the condition numbers."""
+    from robogonio.frames import spherical_from_cartesian
+
+    wi, wo, cond = select_directions(prior, n)
+    _, ti, pi_ = spherical_from_cartesian(wi)
+    _, to, po = spherical_from_cartesian(wo)
+    keys = ("theta_i_deg", "phi_i_deg", "theta_o_deg", "phi_o_deg")
+    rows = [
+        {k: round(float(np.degrees(v)), 3) for k, v in zip(keys, r, strict=True)}
+        for r in zip(ti, pi_, to, po, strict=True)
+    ]
+    return rows, cond

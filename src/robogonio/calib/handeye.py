@@ -32,9 +32,20 @@ from scipy.spatial.transform import Rotation
 
 from robogonio.frames import check_transform, invert_transform, transform_from_rotation
 
-__all__ = ["METHODS", "PAIR_CHUNK", "HandEye", "check_motions", "hand_eye", "motion_pairs"]
+__all__ = [
+    "METHODS",
+    "PAIR_CHUNK",
+    "SESSION_METHODS",
+    "HandEye",
+    "check_motions",
+    "hand_eye",
+    "motion_pairs",
+]
 
 METHODS = ("liang-mao", "tsai", "park", "horaud", "andreff", "daniilidis")
+#: The methods a checkerboard session offers: the pose-based ones, and ``reprojection``
+#: (Liang and Mao refined on the board corners, ``refine_reprojection``).
+SESSION_METHODS = (*METHODS, "reprojection")
 
 #: Smallest useful rotation of a motion, rad, and smallest spread of motion axes.
 MIN_ROTATION = np.radians(2.0)

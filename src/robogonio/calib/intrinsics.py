@@ -14,9 +14,7 @@ as YAML through ``cv2.FileStorage``.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -27,8 +25,6 @@ __all__ = [
     "CameraIntrinsics",
     "calibrate_intrinsics",
     "detect_corners",
-    "read_intrinsics",
-    "write_intrinsics",
 ]
 
 
@@ -82,43 +78,6 @@ class CameraIntrinsics:
             used=tuple(d.get("used", ())),
             rejected=tuple(d.get("rejected", ())),
         )
-
-
-def write_intrinsics(path, intr: CameraIntrinsics) -> Path:
-    """JSON (``.json``) or OpenCV YAML (``.yaml``/``.yml``)."""
-    path = Path(path)
-    if path.suffix in (".yaml", ".yml"):
-        import cv2
-
-        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
-        fs.write("image_width", int(intr.image_size[0]))
-        fs.write("image_height", int(intr.image_size[1]))
-        fs.write("camera_matrix", intr.K)
-        fs.write("distortion_coefficients", intr.distortion.reshape(1, -1))
-        fs.write("avg_reprojection_error", float(intr.rms_px))
-        fs.release()
-    else:
-        path.write_text(json.dumps(intr.to_dict(), indent=2) + "\n")
-    return path
-
-
-def read_intrinsics(path) -> CameraIntrinsics:
-    path = Path(path)
-    if path.suffix in (".yaml", ".yml"):
-        import cv2
-
-        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-        if not fs.isOpened():
-            raise ValueError(f"cannot read {path}")
-        K = fs.getNode("camera_matrix").mat()
-        dist = fs.getNode("distortion_coefficients").mat()
-        size = (int(fs.getNode("image_width").real()), int(fs.getNode("image_height").real()))
-        rms = fs.getNode("avg_reprojection_error").real()
-        fs.release()
-        if K is None or dist is None:
-            raise ValueError(f"{path}: no camera_matrix or distortion_coefficients")
-        return CameraIntrinsics(K=K, distortion=dist.ravel(), image_size=size, rms_px=rms)
-    return CameraIntrinsics.from_dict(json.loads(path.read_text()))
 
 
 def _to_gray8(image, black: float = 0.0) -> np.ndarray:

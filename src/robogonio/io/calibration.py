@@ -24,11 +24,13 @@ from robogonio.io.atomic import atomic_write, write_json
 
 __all__ = [
     "CellCalibration",
+    "StopPoses",
     "read_bulbs",
-    "read_cam2flange",
     "read_calibration",
+    "read_cam2flange",
     "read_intrinsics",
     "read_json",
+    "read_pose_pairs",
     "read_stop_poses",
     "write_calibration",
     "write_intrinsics",
@@ -245,9 +247,31 @@ def read_cam2flange(path) -> np.ndarray:
     return check_cam2flange(d["cam2flange"], f"{path}: cam2flange")
 
 
-def read_stop_poses(path) -> tuple[dict, np.ndarray | None]:
-    """The good camera poses of an artifact calibration's ``poses.json``: ``{stop:
-    cam2sample}``, and the camera matrix when the artifact views refined it (else None)."""
+@dataclass(frozen=True)
+class StopPoses:
+    """The good camera poses of an artifact calibration (``poses.json``).
+
+    Attributes
+    ----------
+    cam2sample : dict of int to ndarray (4, 4)
+        Camera pose per stop of the plan.
+    plan_digest : str or None
+        The plan the stops belong to.
+    K : ndarray (3, 3) or None
+        The camera matrix when the artifact views refined it.
+    median_std_deg : float
+        Median orientation uncertainty of the poses.
+    """
+
+    cam2sample: dict
+    plan_digest: str | None
+    K: np.ndarray | None
+    median_std_deg: float
+
+
+def read_stop_poses(path) -> StopPoses:
+    """The good camera poses of an artifact calibration's ``poses.json``, by stop."""
+    path = Path(path)
     d = read_json(path, "poses file of the sphere artifact calibration")
     if d.get("method") != "sphere-artifact":
         raise ValueError(f"{path} is not a poses file of the sphere artifact calibration")
@@ -262,7 +286,26 @@ def read_stop_poses(path) -> tuple[dict, np.ndarray | None]:
     K = None
     if d.get("K") is not None and d.get("refined_intrinsics"):
         K = check_camera_matrix(d["K"], f"{path}: K")
-    return poses, K
+    digest = d.get("plan_digest")
+    info = path.parent.parent / "session.json"  # files written before the digest was kept
+    if digest is None and info.exists():
+        digest = read_json(info, "session description").get("plan_digest")
+    return StopPoses(poses, digest, K, float(d.get("median_std_deg") or 0.0))
+
+
+def read_pose_pairs(path) -> tuple[np.ndarray, np.ndarray]:
+    """``flange2base`` and ``target2cam`` (n, 4, 4), mm, of a pose file
+    ``{"flange2base": [4x4, ...], "target2cam": [4x4, ...]}`` (a hand-eye data set)."""
+    d = read_json(path, 'pose file {"flange2base": [4x4, ...], "target2cam": [4x4, ...]}')
+    try:
+        F, T = np.array(d["flange2base"], float), np.array(d["target2cam"], float)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(
+            f"{path}: need {{'flange2base': [4x4, ...], 'target2cam': [4x4, ...]}} in mm ({exc})"
+        ) from exc
+    if F.shape != T.shape or F.ndim != 3:
+        raise ValueError(f"{path}: flange2base {F.shape} and target2cam {T.shape} do not pair")
+    return check_transform(F, f"{path}: flange2base"), check_transform(T, f"{path}: target2cam")
 
 
 def read_bulbs(path) -> np.ndarray:

@@ -55,9 +55,10 @@ TARGET_COLUMNS = [
 ]
 
 
-def plan_summary(plan) -> dict:
-    """The plan's summary (``Plan.summary``) with the version of robogonio that wrote it."""
-    return {"version": __version__, **plan.summary()}
+def plan_summary(plan, **extra) -> dict:
+    """The plan's summary (``Plan.summary``) with the version of robogonio that wrote it,
+    and the ``extra`` items given (those that are not None)."""
+    return {"version": __version__, **plan.summary(), **{k: v for k, v in extra.items() if v}}
 
 
 def write_plan(plan, out) -> dict[str, Path]:

@@ -6,6 +6,7 @@ from robogonio.plan.planner import (
     check_visits,
     make_plan,
     optimise_centre,
+    plan_hemisphere,
     visits_of,
 )
 from robogonio.plan.safety import SafetyError
@@ -18,5 +19,6 @@ __all__ = [
     "check_visits",
     "make_plan",
     "optimise_centre",
+    "plan_hemisphere",
     "visits_of",
 ]

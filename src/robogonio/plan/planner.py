@@ -41,7 +41,7 @@ from robogonio.plan.schedule import (
 )
 from robogonio.plan.trajectory import Stops, hemisphere_stops
 
-__all__ = ["Plan", "check_visits", "make_plan", "optimise_centre", "visits_of"]
+__all__ = ["Plan", "check_visits", "make_plan", "optimise_centre", "plan_hemisphere", "visits_of"]
 
 
 @dataclass(frozen=True)
@@ -284,6 +284,24 @@ def check_visits(plan, visits) -> None:
     ]
     if bad:
         raise SafetyError(_refusal(bad, plan.labels), bad)
+
+
+def plan_hemisphere(
+    cfg: RigConfig, step_deg=None, order: str | None = None, search_centre=False, progress=None
+) -> tuple[Plan, dict | None]:
+    """The hemisphere scan of a rig, planned and checked, with the overrides a user gives:
+    the grid step, the capture order, and (``search_centre``) the hemisphere centre with
+    the best worst-case margins (``optimise_centre``, whose result is returned too)."""
+    if order is not None:
+        cfg = cfg.replace(schedule=dataclasses.replace(cfg.schedule, order=order))
+    if step_deg is not None:
+        cfg = cfg.replace(hemisphere=cfg.hemisphere.with_step(step_deg))
+    search = None
+    if search_centre:
+        search = optimise_centre(cfg, progress=progress)
+        centre = tuple(search["centre_mm"])
+        cfg = cfg.replace(hemisphere=dataclasses.replace(cfg.hemisphere, centre_mm=centre))
+    return make_plan(cfg), search
 
 
 def optimise_centre(

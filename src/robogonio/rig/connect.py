@@ -2,7 +2,55 @@
 
 from __future__ import annotations
 
-__all__ = ["connect_real"]
+import contextlib
+import sys
+
+__all__ = ["close_devices", "connect_real", "real_cell", "sigterm_as_exit"]
+
+
+def close_devices(devices) -> None:
+    """Close every device that can be closed; the lights first (all off)."""
+    robot, camera, lights = devices
+    for dev in (lights, camera, robot):
+        close = getattr(dev, "close", None)
+        if close is not None:
+            try:
+                close()
+            except Exception as exc:  # closing must not hide the error that ended the scan
+                print(f"robogonio: closing {type(dev).__name__}: {exc}", file=sys.stderr)
+
+
+def _terminate(signum, frame):
+    raise SystemExit(128 + signum)
+
+
+@contextlib.contextmanager
+def sigterm_as_exit():
+    """SIGTERM (a closed terminal, a batch system's kill) raised as ``SystemExit`` while in
+    the block, so that the cleanup runs: lights off, a moving robot stopped, the journal
+    closed. Outside the main thread (where signals cannot be set) it does nothing."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextlib.contextmanager
+def real_cell(cfg, **kw):
+    """``(robot, camera, lights)`` of the cell (``connect_real``), closed on exit whatever
+    happens (the lights off first)."""
+    devices = connect_real(cfg, **kw)
+    try:
+        yield devices
+    finally:
+        close_devices(devices)
 
 
 def connect_real(

@@ -1,0 +1,295 @@
+"""What a command prints: its result as a few lines of text, and progress on a terminal.
+
+Each function takes what a workflow returned and gives the lines the CLI prints (the same
+results are printed as JSON with ``--json``). Figures are rounded for reading; the files
+hold them in full.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+__all__ = [
+    "acquire_text",
+    "artifact_text",
+    "bulbs_text",
+    "cell_text",
+    "checkerboard_text",
+    "combine_text",
+    "dry_run_text",
+    "fill_text",
+    "format_duration",
+    "handeye_text",
+    "plan_text",
+    "prior_select_text",
+    "prior_text",
+    "reduce_text",
+    "refine_text",
+    "terminal_progress",
+]
+
+
+def terminal_progress(label: str):
+    """A ``progress(done, total)`` callback: one line on stderr with the elapsed time and an
+    estimate of the rest, rewritten in place (silent when stderr is not a terminal)."""
+    t0 = time.monotonic()
+
+    def report(done: int, total: int):
+        if not sys.stderr.isatty():
+            return
+        el = time.monotonic() - t0
+        eta = el / done * (total - done) if done else 0.0
+        sys.stderr.write(f"\r{label}: {done}/{total}  {el:5.0f} s elapsed, ETA {eta:4.0f} s ")
+        if done >= total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+    return report
+
+
+def format_duration(s: float) -> str:
+    """``1 h 05 min`` or ``4 min 07 s``."""
+    h, rem = divmod(round(s), 3600)
+    m, sec = divmod(rem, 60)
+    return f"{h} h {m:02d} min" if h else f"{m} min {sec:02d} s"
+
+
+def plan_text(s: dict, durations: dict) -> list[str]:
+    """A plan's summary (``robogonio.io.plan.plan_summary`` with ``planning_s``, ``files``
+    and, after a centre search, ``centre_search``) and its modeled durations per order."""
+    jm = ", ".join(f"J{i + 1} {v:.1f}" for i, v in enumerate(s["worst_joint_margin_per_axis_deg"]))
+    left = ", ".join(f"{n} {r}" for r, n in s["pairs_left_out"].items()) or "none"
+    lines = [
+        f"robogonio plan: {s['stops']} stops, {s['lights']} lights, {s['captures']} captures "
+        f"(left out: {left})",
+        f"  centre {s['centre_mm']} mm, radius {s['radius_mm']} mm, steps "
+        f"{s['step_deg']['elevation']} / {s['step_deg']['azimuth']} deg (elevation / azimuth)",
+        f"  reachable: every stop; worst wrist margin |q5| {s['worst_wrist_margin_deg']:.1f} deg,"
+        f" worst joint-limit margin {s['worst_joint_margin_deg']:.1f} deg at {s['worst_stop']}",
+        f"  worst margin per joint: {jm} deg",
+        f"  safety: every stop and move clear of the keep-out volumes; FK check "
+        f"{s['max_fk_error_mm']:.1e} mm",
+    ]
+    for order, d in durations.items():
+        mark = "*" if order == s["order"] else " "
+        lines.append(
+            f"  {mark} {order:9s} {format_duration(d['total_s']):>13s}  (moves "
+            f"{d['moves_s']:.0f} s, settle {d['settle_s']:.0f} s, lights {d['lights_s']:.0f} s,"
+            f" images {d['images_s']:.0f} s)"
+        )
+    if "centre_search" in s:
+        c = s["centre_search"]
+        lines.append(
+            f"  centre search: best {c['centre_mm']} mm, worst margin "
+            f"{c['worst_margin_deg']:.1f} deg over {c['evaluated']} centres"
+        )
+    names = ", ".join(str(p).rsplit("/", 1)[-1] for p in s["files"].values())
+    lines.append(f"  planned in {s['planning_s']:.2f} s; files: {names}")
+    return lines
+
+
+def dry_run_text(r: dict, kind: str) -> list[str]:
+    return [
+        f"robogonio acquire --dry-run: {r['captures']} {kind} captures, {r['moves']} robot "
+        f"moves, {r['light_commands']} light commands, all checked and none sent; the commands "
+        f"are in {r['commands_file']}"
+    ]
+
+
+def acquire_text(s: dict, kind: str) -> list[str]:
+    return [
+        f"robogonio acquire: {s['captures']} {kind} captures in {s['session']} ({s['acquired']} "
+        f"taken now, {s['already_done']} already done, {s['seconds']:.1f} s)"
+    ]
+
+
+def cell_text(report) -> list[str]:
+    """The cell check (``robogonio.rig.check.CellReport``)."""
+    head = "robogonio cell: " + ("ready" if report.ok else "not ready")
+    return [head] + ["  " + line for line in report.lines()]
+
+
+def prior_text(prior) -> list[str]:
+    size = f"{prior.k} components from {len(prior.names)} materials over {len(prior.flat)}"
+    return [f"robogonio prior: {size} cells (cached)"]
+
+
+def reduce_text(report: dict) -> list[str]:
+    masked = ", ".join(
+        f"{c} {100 * v:.1f} %"
+        for c, v in zip("RGB", report["masked_fraction_per_channel"], strict=True)
+    )
+    ref = "measured" if report["corrected_reference"] else "Lambertian"
+    return [
+        f"robogonio reduce: {report['pairs']} samples to {report['out']} ({report['geometry']} "
+        f"geometry, {ref} reference); masked by the noise floor: {masked}"
+    ]
+
+
+def fill_text(n_samples: int, out, method: str, cube, seconds: float) -> list:
+    """A filled cube: its cells, and its directional albedo (``energy_check``)."""
+    from robogonio.brdf.checks import energy_check
+
+    energy = energy_check(cube)
+    filled = int(np.isfinite(cube).all(axis=-1).sum())
+    over = energy["over_1_at_deg"]
+    return [
+        f"robogonio fill: {n_samples} samples -> {out} ({method}, {filled} of "
+        f"{cube[..., 0].size} cells filled, the rest below the horizon; {seconds:.2f} s)",
+        f"  directional albedo max {energy['albedo_max']:.3f}"
+        + (
+            f"; above 1 at incidence {', '.join(f'{t:.0f}' for t in over)} deg"
+            if over
+            else "; energy conserving at every incidence checked"
+        ),
+    ]
+
+
+def prior_select_text(rows: list, cond) -> list[str]:
+    head = f"the best {len(rows)} directions (condition number {cond[-1]:.1f})"
+    lines = [f"robogonio prior select: {head}"]
+    for n, r in enumerate(rows):
+        lines.append(
+            f"  {n:3d}  light theta {r['theta_i_deg']:6.2f} phi {r['phi_i_deg']:7.2f}   "
+            f"camera theta {r['theta_o_deg']:6.2f} phi {r['phi_o_deg']:7.2f}  deg"
+        )
+    return lines
+
+
+def _handeye_lines(X, method: str, he=None, rms=None) -> list[str]:
+    from robogonio.frames import rotation_angle_between
+
+    lines = [
+        f"  cam2flange ({method}): t = {np.round(X[:3, 3], 3).tolist()} mm, "
+        f"{np.degrees(rotation_angle_between(np.eye(4), X)):.3f} deg from the flange axes"
+    ]
+    if rms is not None:
+        lines.append(
+            f"  reprojection RMS per image: median {np.median(rms):.3f} px, max {rms.max():.3f} px"
+        )
+    elif he is not None:
+        lines.append(
+            f"  residuals per pose: rotation max {he.rotation_residual_deg.max():.3f} deg, "
+            f"translation max {he.translation_residual_mm.max():.3f} mm"
+        )
+    return lines
+
+
+def checkerboard_text(r: dict, step: str, method: str, folder) -> list[str]:
+    """A checkerboard session's calibration (``calibrate_checkerboard_session``)."""
+    intr = r["intrinsics"]
+    K = intr.K
+    lines = [
+        f"robogonio calibrate: board found in {len(intr.used)} of "
+        f"{len(intr.used) + len(intr.rejected)} captures"
+        + (f" (not found: {list(intr.rejected)})" if intr.rejected else ""),
+        f"  intrinsics: fx {K[0, 0]:.2f} fy {K[1, 1]:.2f} cx {K[0, 2]:.2f} cy {K[1, 2]:.2f} px, "
+        f"distortion {np.round(intr.distortion, 4).tolist()}, RMS {intr.rms_px:.3f} px",
+    ]
+    if step == "handeye":
+        lines += _handeye_lines(r["cam2flange"], method, r["handeye"], r.get("reprojection_rms_px"))
+    return [*lines, f"  written to {folder}"]
+
+
+def handeye_text(he, method: str, out) -> list[str]:
+    """Hand-eye from a pose file (``handeye_from_pose_file``)."""
+    n = len(he.rotation_residual_deg)
+    return [
+        f"robogonio calibrate handeye ({method}, {n} poses):",
+        *_handeye_lines(he.cam2flange, method, he),
+        f"  written to {out}",
+    ]
+
+
+def refine_text(r, out: dict, truth: dict | None, folder) -> list[str]:
+    """The photometric refinement (``refine_axis_session``), and its error against the
+    twin's truth when there is one (``robogonio.score.axis_errors``)."""
+    lines = [
+        f"robogonio calibrate refine: E {r.energy_before:.1f} -> {r.energy_after:.1f} DN in "
+        f"{r.evaluations} rig evaluations ({out['moves']} moves); model misfit "
+        f"{r.shift_residual_px:.3f} px, tilt std {r.tilt_std_deg[0]:.4f} / "
+        f"{r.tilt_std_deg[1]:.4f} deg, offset std {r.offset_std_mm[0]:.3f} / "
+        f"{r.offset_std_mm[1]:.3f} mm"
+    ]
+    if truth is not None:
+        b, a = truth["axis_error_before"], truth["axis_error_after"]
+        lines.append(
+            f"  against the twin's truth: optical axis {b['deg']:.4f} -> {a['deg']:.4f} deg, "
+            f"lateral offset {b['mm']:.3f} -> {a['mm']:.3f} mm"
+        )
+    return [*lines, f"  written to {folder / 'photometric.json'} and fig6_difference.png"]
+
+
+def artifact_text(fits, out: dict, truth: dict | None, folder) -> list[str]:
+    """Camera poses from the artifact (``calibrate_artifact_session``), and their errors
+    against the twin's truth (``robogonio.score.pose_errors_against_truth``)."""
+    lines = []
+    if out["refined_intrinsics"]:
+        K1 = np.array(out["K"])
+        lines.append(
+            f"  intrinsics refined with the artifact views: fx {K1[0, 0]:.2f} fy {K1[1, 1]:.2f}"
+            f" cx {K1[0, 2]:.2f} cy {K1[1, 2]:.2f} px"
+        )
+    good = [f for f in fits if f.ok]
+    lines.append(
+        f"robogonio calibrate poses: {len(good)} of {len(fits)} images fitted, median misfit "
+        f"{out['median_rms_px']:.3f} px, median std {out['median_std_deg']:.4f} deg / "
+        f"{out['median_std_mm']:.3f} mm (camera from {out['sources']['intrinsics']})"
+    )
+    lines += [f"  capture {f['capture']}: not used: {f['reason']}" for f in out["failed"]]
+    if truth is not None:
+        a, p = truth["angle_deg"], truth["position_mm"]
+        lines.append(
+            f"  against the twin's truth: median {np.median(a):.4f} deg, {np.median(p):.3f} mm "
+            f"(90 %: {np.percentile(a, 90):.4f} deg, {np.percentile(p, 90):.3f} mm)"
+        )
+    return [*lines, f"  written to {folder / 'poses.json'}"]
+
+
+def bulbs_text(fits, out: dict, truth: dict | None, folder) -> list[str]:
+    """Bulb positions through the mirror (``calibrate_mirror_session``), each with its error
+    against the twin's truth (``robogonio.score.bulb_errors_per_bulb``)."""
+    done = [f for f in fits if f.status != "nominal"]
+    arch = [f.bulb for f in fits if f.status == "arch-constrained"]
+    lines = [
+        f"robogonio calibrate lights: {len(done)} of {len(fits)} bulbs measured "
+        f"(camera poses from {out['sources'].get('poses', 'the robot')})"
+        + (
+            f"; the distance of bulb(s) {arch} comes from the arch's radius within "
+            f"{out['prior_sigma_mm']} mm ([lights] position_sigma_mm): the mirror's rays fix "
+            "their direction, not their distance"
+            if arch
+            else ""
+        )
+    ]
+    for f in fits:
+        if f.status == "nominal":
+            lines.append(f"  bulb {f.bulb:2d}: nominal kept: {f.reason}")
+            continue
+        line = (
+            f"  bulb {f.bulb:2d}: {np.round(f.position, 2).tolist()} mm, {len(f.views)} views "
+            f"over {f.spread_deg:.1f} deg, rms {f.rms_mm:.3f} mm, std {f.std_mm:.2f} mm "
+            f"(direction {f.direction_std_deg:.3f} deg)"
+            + (f", {len(f.outlier_views)} outlier view(s) left out" if f.outlier_views else "")
+        )
+        if truth is not None:
+            mm, deg = truth[f.bulb]
+            line += f"; truth: {mm:.2f} mm, direction {deg:.3f} deg"
+        lines.append(line)
+    return [*lines, f"  written to {folder / 'bulbs.json'}"]
+
+
+def combine_text(cal, out) -> list[str]:
+    """The combined calibration (``combined_calibration``) and where each part came from."""
+    lines = [f"robogonio calibrate combine: {out} from"]
+    lines += [f"  {key:<16} {src}" for key, src in cal.sources.items()]
+    if cal.stop_cam2sample is None:
+        lines.append(
+            "  (no poses.json: the camera poses come from the robot and the tool transform)"
+        )
+    if cal.bulbs_sample_mm is None:
+        lines.append("  (no bulbs.json: the bulbs stay at their nominal positions)")
+    return lines
