@@ -25,7 +25,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from _results import save_results
-from robogonio.calib.handeye import METHODS, hand_eye, refine_reprojection
+from robogonio.calib.handeye import METHODS, ReprojectionWeights, hand_eye, refine_reprojection
 from robogonio.calib.intrinsics import Board
 from robogonio.config import default_config
 from robogonio.frames import invert_transform, rotation_angle_between, transform_from_rotation
@@ -73,7 +73,7 @@ def trial(cfg, seed, n_poses, corner_px, systematic, robot_sigma):
     W0 = board_in_base[0].copy()
     W0[:3, 3] = board_in_base[:, :3, 3].mean(axis=0)
     Xr, _, _ = refine_reprojection(
-        F_rep, corners, board.points, K, dist, X0, W0, robot_sigma_mm=robot_sigma
+        F_rep, corners, board.points, K, dist, X0, W0, ReprojectionWeights(robot_sigma)
     )
     errs["reprojection"] = (
         float(np.degrees(rotation_angle_between(Xr, X))),

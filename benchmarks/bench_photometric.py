@@ -23,7 +23,7 @@ import numpy as np
 
 from _results import save_results
 from robogonio.calib.intrinsics import CameraIntrinsics
-from robogonio.calib.photometric import axis_delta, axis_error, refine_optical_axis
+from robogonio.calib.photometric import AxisStages, axis_delta, axis_error, refine_optical_axis
 from robogonio.calibrate import RollRig
 from robogonio.config import default_config
 from robogonio.frames import invert_transform
@@ -52,7 +52,7 @@ def trial(cfg, seed, scale, evaluations, ideal):
         tw.true_K,
         [invert_transform(c) for c in C],
         min(h, w) // 4,
-        max_evaluations=evaluations,
+        stages=AxisStages(max_evaluations=evaluations),
     )
     first_energy = next(hh for hh in r.history if hh["stage"] == "energy")
     X_shift = X0 @ axis_delta(first_energy["params"])

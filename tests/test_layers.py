@@ -78,10 +78,6 @@ def test_pending_edges_still_exist():
 #: grow, none may join, and one that meets the goal must leave the list.
 MAX_LINES, MAX_PARAMS, CLI_LINES = 80, 8, 400
 OVER_LINES = {
-    "calib.photometric.refine_optical_axis": 129,
-    "calib.handeye.refine_reprojection": 112,
-    "plan.planner.optimise_centre": 100,
-    "plan.planner.make_plan": 98,
     "plan.kinematics.solve_stops": 98,
     "plan.rapid.rapid_module": 89,
     "calib.artifact.fit_pose": 88,
@@ -89,8 +85,6 @@ OVER_LINES = {
 OVER_PARAMS = {
     "acquire._run": 12,
     "acquire.acquire_twin": 12,
-    "calib.photometric.refine_optical_axis": 10,
-    "calib.handeye.refine_reprojection": 10,
     "acquire.acquire_real": 10,
     "calibrate.__init__": 9,
 }

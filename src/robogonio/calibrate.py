@@ -449,7 +449,7 @@ def refine_axis_session(
     compares the result with its truth).
     """
     from robogonio.acquire import twin_from_session
-    from robogonio.calib.photometric import refine_optical_axis
+    from robogonio.calib.photometric import AxisStages, refine_optical_axis
     from robogonio.plan.calibration import roll_views
     from robogonio.render.plots import plot_difference_images
 
@@ -499,9 +499,8 @@ def refine_axis_session(
         frames=frames,
     )
     half = int(min(shape) // 4)
-    r = refine_optical_axis(
-        rig, X0, intr.K, [invert_transform(c) for c in C], half, max_evaluations=max_evaluations
-    )
+    stages = AxisStages(max_evaluations=max_evaluations)
+    r = refine_optical_axis(rig, X0, intr.K, [invert_transform(c) for c in C], half, stages=stages)
     out = {**r.to_dict(), "distances_mm": list(map(float, distances_mm)), "moves": rig.moves}
     out["started_from"] = str(cal / "handeye.json")
     out["cam2flange_before"] = X0.tolist()

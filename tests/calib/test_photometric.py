@@ -5,6 +5,7 @@ from scipy.spatial.transform import Rotation
 
 from robogonio.calib.intrinsics import Board, CameraIntrinsics
 from robogonio.calib.photometric import (
+    AxisStages,
     axis_delta,
     axis_error,
     counter_rotate,
@@ -101,7 +102,8 @@ def test_refinement_finds_the_true_axis(cfg, roll_twin, tmp_path):
     X0 = cfg.camera.cam2flange
     before = axis_error(X0, tw.true_cam2flange)
     hc = min(tw.image_shape) // 4
-    r = refine_optical_axis(rig, X0, tw.true_K, views, hc, shift_steps=2, max_evaluations=3)
+    stages = AxisStages(shift_steps=2, max_evaluations=3)
+    r = refine_optical_axis(rig, X0, tw.true_K, views, hc, stages=stages)
     after = axis_error(r.cam2flange, tw.true_cam2flange)
     assert before[0] > 0.1 and before[1] > 1.0  # the nominal mounting starts well off
     assert after[0] < AXIS_TOL_DEG and after[1] < OFFSET_TOL_MM

@@ -37,9 +37,11 @@ __all__ = [
     "PAIR_CHUNK",
     "SESSION_METHODS",
     "HandEye",
+    "ReprojectionWeights",
     "check_motions",
     "hand_eye",
     "motion_pairs",
+    "refine_reprojection",
 ]
 
 METHODS = ("liang-mao", "tsai", "park", "horaud", "andreff", "daniilidis")
@@ -231,6 +233,65 @@ def hand_eye(flange2base, target2cam, method: str = "liang-mao") -> HandEye:
     )
 
 
+@dataclass(frozen=True)
+class ReprojectionWeights:
+    """How ``refine_reprojection`` weighs the robot's poses against the corners.
+
+    Attributes
+    ----------
+    robot_sigma_mm : float
+        Standard deviation of the reported flange position (the repeatability, or the
+        accuracy where the robot's kinematic errors matter); 0 trusts the poses.
+    lever_mm : float
+        The lever that turns it into a rotation: the robot's rotation error is
+        ``robot_sigma_mm / lever_mm`` rad.
+    corner_sigma_px : float, optional
+        Standard deviation of a detected corner (default: estimated from the per-image PnP
+        residuals).
+    """
+
+    robot_sigma_mm: float = 0.02
+    lever_mm: float = 1000.0
+    corner_sigma_px: float | None = None
+
+
+def _corner_sigma(P, obs, K, distortion) -> float:
+    """A corner's standard deviation, px, from the residuals of PnP on each image."""
+    import cv2
+
+    per = []
+    for o in obs:
+        _, rv, tv = cv2.solvePnP(P, o.reshape(-1, 1, 2), K, distortion)
+        uv, _ = cv2.projectPoints(P, rv, tv, K, distortion)
+        r = uv.reshape(-1, 2) - o
+        per.append(np.sum(r * r) / max(1, 2 * len(o) - 6))
+    return max(float(np.sqrt(np.median(per))), 0.01)
+
+
+def _pack(X, W) -> np.ndarray:
+    rv = [Rotation.from_matrix(T[:3, :3]).as_rotvec() for T in (X, W)]
+    return np.concatenate([rv[0], X[:3, 3], rv[1], W[:3, 3]])
+
+
+def _unpack(x):
+    X = transform_from_rotation(Rotation.from_rotvec(x[:3]), x[3:6])
+    W = transform_from_rotation(Rotation.from_rotvec(x[6:9]), x[9:12])
+    return X, W
+
+
+def _correction_sparsity(n: int, m: int, size: int):
+    """Each image's ``m`` residuals depend on the 12 shared parameters and its own six of
+    the robot's correction; each correction's prior on those six alone."""
+    from scipy.sparse import lil_matrix
+
+    s = lil_matrix((n * m + 6 * n, size), dtype=int)
+    for i in range(n):
+        s[i * m : (i + 1) * m, :12] = 1
+        s[i * m : (i + 1) * m, 12 + 6 * i : 18 + 6 * i] = 1
+        s[n * m + 6 * i : n * m + 6 * i + 6, 12 + 6 * i : 18 + 6 * i] = np.eye(6)
+    return s
+
+
 def refine_reprojection(
     flange2base,
     corners,
@@ -239,9 +300,7 @@ def refine_reprojection(
     distortion,
     cam2flange0,
     target2base0,
-    robot_sigma_mm: float = 0.02,
-    lever_mm: float = 1000.0,
-    corner_sigma_px: float | None = None,
+    weights: ReprojectionWeights | None = None,
 ):
     """Joint maximum-likelihood refinement of camera-to-flange and target-to-base.
 
@@ -249,12 +308,11 @@ def refine_reprojection(
     parameters of ``cam2flange`` and ``target2base`` together (intrinsics
     fixed), started from a pose-based estimate such as Liang and Mao's. The
     robot's reported poses are not taken as exact: each gets a small
-    correction (rotation and translation) held to the robot's uncertainty
-    ``robot_sigma_mm`` by a prior (rotation: that over ``lever_mm``), and the
-    corners are weighted by ``corner_sigma_px`` (default: estimated from the
-    per-image PnP residuals). A camera translation and a tilt look alike in a
-    narrow field of view; without the corrections a tenth of a pixel of robot
-    error would be read as a tilt of the camera.
+    correction (rotation and translation) held to the robot's uncertainty by a
+    prior, and the corners are weighted by their own (``weights``). A camera
+    translation and a tilt look alike in a narrow field of view; without the
+    corrections a tenth of a pixel of robot error would be read as a tilt of
+    the camera.
 
     Parameters
     ----------
@@ -266,9 +324,8 @@ def refine_reprojection(
     K, distortion : camera matrix (3, 3) and OpenCV distortion.
     cam2flange0, target2base0 : ndarray, shape (4, 4)
         Start: the hand-eye result and the board's pose in the base it implies.
-    robot_sigma_mm : float
-        Standard deviation of the reported flange position (the repeatability, or the
-        accuracy where the robot's kinematic errors matter); 0 trusts the poses.
+    weights : ReprojectionWeights
+        The robot's and the corners' uncertainties (default ``ReprojectionWeights()``).
 
     Returns
     -------
@@ -278,68 +335,40 @@ def refine_reprojection(
     """
     import cv2
 
+    w = weights or ReprojectionWeights()
     F = check_transform(flange2base, "flange2base")
     obs = [np.asarray(c, float).reshape(-1, 2) for c in corners]
     if len(obs) != len(F):
         raise ValueError(f"need corners for every pose: {len(obs)} and {len(F)}")
     P = np.asarray(board_points, float)
-    n = len(F)
-    if corner_sigma_px is None:
-        per = []
-        for o in obs:
-            _, rv, tv = cv2.solvePnP(P, o.reshape(-1, 1, 2), K, distortion)
-            uv, _ = cv2.projectPoints(P, rv, tv, K, distortion)
-            r = uv.reshape(-1, 2) - o
-            per.append(np.sum(r * r) / max(1, 2 * len(o) - 6))
-        corner_sigma_px = max(float(np.sqrt(np.median(per))), 0.01)
-
-    def unpack(x):
-        X = transform_from_rotation(Rotation.from_rotvec(x[:3]), x[3:6])
-        W = transform_from_rotation(Rotation.from_rotvec(x[6:9]), x[9:12])
-        return X, W
+    n, m = len(F), 2 * len(P)
+    sigma_px = w.corner_sigma_px or _corner_sigma(P, obs, K, distortion)
 
     def residuals(x, free):
-        X, W = unpack(x)
+        X, W = _unpack(x)
         out = []
         for i, (f, o) in enumerate(zip(F, obs, strict=True)):
             if free:
                 d = x[12 + 6 * i : 18 + 6 * i]
-                f = f @ transform_from_rotation(Rotation.from_rotvec(d[:3] / lever_mm), d[3:])
+                f = f @ transform_from_rotation(Rotation.from_rotvec(d[:3] / w.lever_mm), d[3:])
             t2c = invert_transform(f @ X) @ W
             rvec = Rotation.from_matrix(t2c[:3, :3]).as_rotvec()
             uv, _ = cv2.projectPoints(P, rvec, t2c[:3, 3], K, distortion)
-            out.append((uv.reshape(-1, 2) - o).ravel() / corner_sigma_px)
+            out.append((uv.reshape(-1, 2) - o).ravel() / sigma_px)
         if free:
-            out.append(x[12:] / robot_sigma_mm)
+            out.append(x[12:] / w.robot_sigma_mm)
         return np.concatenate(out)
 
-    x0 = np.concatenate(
-        [
-            Rotation.from_matrix(cam2flange0[:3, :3]).as_rotvec(),
-            cam2flange0[:3, 3],
-            Rotation.from_matrix(target2base0[:3, :3]).as_rotvec(),
-            target2base0[:3, 3],
-        ]
-    )
     # First with the robot poses as reported (converges from a degree off), then with the
     # corrections, from there.
+    x0 = _pack(check_transform(cam2flange0), check_transform(target2base0))
     sol = least_squares(residuals, x0, method="lm", x_scale="jac", args=(False,))
-    free = robot_sigma_mm > 0
-    x0 = np.concatenate([sol.x, np.zeros(6 * n)]) if free else sol.x
-    m = len(P) * 2
-    sparsity = None
-    if free:  # each image's residuals depend on the 12 shared parameters and its correction
-        from scipy.sparse import lil_matrix
-
-        sparsity = lil_matrix((n * m + 6 * n, len(x0)), dtype=int)
-        for i in range(n):
-            sparsity[i * m : (i + 1) * m, :12] = 1
-            sparsity[i * m : (i + 1) * m, 12 + 6 * i : 18 + 6 * i] = 1
-            sparsity[n * m + 6 * i : n * m + 6 * i + 6, 12 + 6 * i : 18 + 6 * i] = np.eye(6)
-    if free:
+    if w.robot_sigma_mm > 0:
+        x0 = np.concatenate([sol.x, np.zeros(6 * n)])
+        sparsity = _correction_sparsity(n, m, len(x0))
         sol = least_squares(
             residuals, x0, method="trf", x_scale="jac", jac_sparsity=sparsity, args=(True,)
         )
-    X, W = unpack(sol.x)
-    r = sol.fun[: n * m].reshape(n, len(P), 2) * corner_sigma_px
+    X, W = _unpack(sol.x)
+    r = sol.fun[: n * m].reshape(n, len(P), 2) * sigma_px
     return X, W, np.sqrt(np.mean(np.sum(r * r, axis=-1), axis=1))

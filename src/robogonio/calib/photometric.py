@@ -46,6 +46,7 @@ from robogonio.plan.kinematics import roll_about_z
 
 __all__ = [
     "AxisRefinement",
+    "AxisStages",
     "axis_delta",
     "axis_error",
     "counter_rotate",
@@ -224,6 +225,110 @@ class AxisRefinement:
         }
 
 
+@dataclass(frozen=True)
+class AxisStages:
+    """How far each stage of ``refine_optical_axis`` may go.
+
+    Attributes
+    ----------
+    shift_steps : int
+        Rig evaluations of the shift stage (the model of the rolled image's translation).
+    bfgs_maxiter : int
+        BFGS iterations of the energy stage (0 skips it).
+    max_evaluations : int
+        The energy stage's budget of rig evaluations (each two captures per view).
+    eps : float
+        BFGS finite-difference step (deg for tilts, mm for offsets).
+    """
+
+    shift_steps: int = 3
+    bfgs_maxiter: int = 6
+    max_evaluations: int = 24
+    eps: float = 0.02
+
+
+class _RollEvaluations:
+    """The rig's evaluations of axis corrections ``p`` (tilt x, y in deg; offset x, y in
+    mm): each drives the roll pairs and records the energy (and, in the shift stage, the
+    board corners' displacement)."""
+
+    def __init__(self, capture_pairs, X0, pp, half_crop, board, n_views):
+        self.capture_pairs, self.X0, self.pp, self.half_crop = capture_pairs, X0, pp, half_crop
+        self.board, self.n_views = board, n_views
+        self.history, self.images, self.corners = [], {}, {}
+
+    def __call__(self, p, stage: str) -> float:
+        pairs = self.capture_pairs(self.X0 @ axis_delta(p))
+        if len(pairs) != self.n_views:
+            raise ValueError(
+                f"capture_pairs returned {len(pairs)} pairs for {self.n_views} distances"
+            )
+        pp, hc = self.pp, self.half_crop
+        e = float(np.mean([roll_energy(a, b, pp, hc) for a, b in pairs]))
+        e2 = float(np.mean([roll_energy(a, b, pp, hc, "l2") for a, b in pairs]))
+        rec = {"stage": stage, "params": np.round(p, 6).tolist(), "energy": e}
+        if stage == "shift":
+            found = [roll_displacement(a, b, pp, self.board) for a, b in pairs]
+            self.corners[len(self.history)] = found
+            rec["shift_px"] = [d.mean(axis=0).round(4).tolist() for _, d in found]
+        self.history.append(rec)
+        self.images[len(self.history) - 1] = pairs[0]
+        return e2
+
+
+def _shift_stage(evaluate: _RollEvaluations, K, views, steps: int):
+    """Fit the model of the rolled image's translation to the corners' displacement, step by
+    step; the correction, the model's rms misfit (px) and the covariance of the correction."""
+    p = np.zeros(4)
+    residual, cov = float("nan"), np.full((4, 4), np.nan)
+    for _ in range(max(1, steps)):
+        evaluate(p, "shift")
+        found = evaluate.corners[len(evaluate.history) - 1]
+
+        def misfit(dp, found=found):
+            return np.concatenate(
+                [
+                    (predicted_displacement(dp, K, v, c) - d).ravel()
+                    for v, (c, d) in zip(views, found, strict=True)
+                ]
+            )
+
+        # The displacements measured are those of the current estimate: find the correction
+        # that explains them (corrections this small compose by addition to 1e-5 deg).
+        sol = least_squares(misfit, np.zeros(4), x_scale=[0.1, 0.1, 1.0, 1.0])
+        residual = float(np.sqrt(np.mean(sol.fun**2)))
+        dof = max(1, sol.fun.size - 4)
+        cov = np.linalg.pinv(sol.jac.T @ sol.jac) * float(sol.fun @ sol.fun) / dof
+        p = p + sol.x
+    return p, residual, cov
+
+
+class _Budget(Exception):
+    """The energy stage spent its rig evaluations."""
+
+
+def _energy_stage(evaluate: _RollEvaluations, p, stages: AxisStages) -> None:
+    """The paper's energy, minimised by BFGS from ``p`` within the budget of evaluations
+    (every evaluation is kept in the history; the best is chosen from there)."""
+    cache = {}
+
+    def energy(x):
+        key = tuple(np.round(x, 9))
+        if key not in cache:
+            if len(cache) >= max(1, stages.max_evaluations):
+                raise _Budget
+            cache[key] = evaluate(x, "energy")
+        return cache[key]
+
+    scale = energy(p)
+    if stages.bfgs_maxiter > 0:
+        options = {"eps": stages.eps, "maxiter": stages.bfgs_maxiter, "gtol": 1e-8}
+        try:
+            minimize(lambda x: energy(x) / scale, p, method="BFGS", options=options)
+        except _Budget:
+            pass
+
+
 def refine_optical_axis(
     capture_pairs,
     cam2flange0,
@@ -231,10 +336,7 @@ def refine_optical_axis(
     boards2cam,
     half_crop: int,
     board=None,
-    shift_steps: int = 3,
-    bfgs_maxiter: int = 6,
-    max_evaluations: int = 24,
-    eps: float = 0.02,
+    stages: AxisStages | None = None,
 ) -> AxisRefinement:
     """Refine the optical axis of camera-to-flange (shift stage, then BFGS on the energy).
 
@@ -255,14 +357,14 @@ def refine_optical_axis(
         Half the side of the square crop about the principal point, px.
     board : Board
         The checkerboard (default ``Board()``); the whole board must be in view.
-    shift_steps, bfgs_maxiter, max_evaluations : int
-        Rig evaluations of the shift stage; BFGS iterations of the energy stage (0 skips it)
-        and its budget of rig evaluations (each two captures per view).
-    eps : float
-        BFGS finite-difference step (deg for tilts, mm for offsets).
+    stages : AxisStages
+        The evaluations each stage may take (default ``AxisStages()``).
     """
+    from robogonio.calib.intrinsics import Board
+
     X0 = check_transform(cam2flange0, "cam2flange0")
     K = np.asarray(K, float)
+    stages = stages or AxisStages()
     views = [check_transform(b, "board2cam") for b in boards2cam]
     Z = np.array([b[2, 3] for b in views])
     if len(Z) < 2 or np.ptp(Z) < 0.2 * Z.min():
@@ -270,84 +372,20 @@ def refine_optical_axis(
             "the optical axis needs roll pairs at two or more distances at least 20 % apart "
             f"(a tilt and an offset look alike at one distance), got {Z.round(1).tolist()} mm"
         )
-    from robogonio.calib.intrinsics import Board
-
-    board = board or Board()
-    pp = K[:2, 2]
-    history, images, corners = [], {}, {}
-
-    def evaluate(p, stage):
-        pairs = capture_pairs(X0 @ axis_delta(p))
-        if len(pairs) != len(Z):
-            raise ValueError(f"capture_pairs returned {len(pairs)} pairs for {len(Z)} distances")
-        e = float(np.mean([roll_energy(a, b, pp, half_crop) for a, b in pairs]))
-        e2 = float(np.mean([roll_energy(a, b, pp, half_crop, "l2") for a, b in pairs]))
-        rec = {"stage": stage, "params": np.round(p, 6).tolist(), "energy": e}
-        if stage == "shift":
-            found = [roll_displacement(a, b, pp, board) for a, b in pairs]
-            corners[len(history)] = found
-            rec["shift_px"] = [d.mean(axis=0).round(4).tolist() for _, d in found]
-        history.append(rec)
-        images[len(history) - 1] = pairs[0]
-        return e2, rec
-
-    # Stage 1: fit the model of the rolled image's translation.
-    p = np.zeros(4)
-    residual, cov = float("nan"), np.full((4, 4), np.nan)
-    for _ in range(max(1, shift_steps)):
-        evaluate(p, "shift")
-        found = corners[len(history) - 1]
-
-        def misfit(dp, found=found):
-            return np.concatenate(
-                [
-                    (predicted_displacement(dp, K, v, c) - d).ravel()
-                    for v, (c, d) in zip(views, found, strict=True)
-                ]
-            )
-
-        # The displacements measured are those of the current estimate: find the correction
-        # that explains them (corrections this small compose by addition to 1e-5 deg).
-        sol = least_squares(misfit, np.zeros(4), x_scale=[0.1, 0.1, 1.0, 1.0])
-        residual = float(np.sqrt(np.mean(sol.fun**2)))
-        dof = max(1, sol.fun.size - 4)
-        cov = np.linalg.pinv(sol.jac.T @ sol.jac) * float(sol.fun @ sol.fun) / dof
-        p = p + sol.x
-    # Stage 2: the paper's energy, BFGS from there (best evaluation kept).
-    cache = {}
-
-    class _Budget(Exception):
-        pass
-
-    def energy(x):
-        key = tuple(np.round(x, 9))
-        if key not in cache:
-            if len(cache) >= max(1, max_evaluations):
-                raise _Budget
-            cache[key] = evaluate(x, "energy")[0]
-        return cache[key]
-
-    scale = energy(p)
-    if bfgs_maxiter > 0:
-        try:
-            minimize(
-                lambda x: energy(x) / scale,
-                p,
-                method="BFGS",
-                options={"eps": eps, "maxiter": bfgs_maxiter, "gtol": 1e-8},
-            )
-        except _Budget:
-            pass
-    energies, stages = [h["energy"] for h in history], [h["stage"] for h in history]
-    best = stages.count("shift") + int(np.argmin(energies[stages.count("shift") :]))
+    evaluate = _RollEvaluations(capture_pairs, X0, K[:2, 2], half_crop, board or Board(), len(Z))
+    p, residual, cov = _shift_stage(evaluate, K, views, stages.shift_steps)
+    _energy_stage(evaluate, p, stages)
+    history = evaluate.history
+    energies, kinds = [h["energy"] for h in history], [h["stage"] for h in history]
+    best = kinds.count("shift") + int(np.argmin(energies[kinds.count("shift") :]))
     p_best, sd = np.array(history[best]["params"]), np.sqrt(np.diag(cov))
     return AxisRefinement(
         cam2flange=X0 @ axis_delta(p_best),
         energy_before=energies[0],
         energy_after=energies[best],
         evaluations=len(history),
-        images_before=list(images[0]),
-        images_after=list(images[best]),
+        images_before=list(evaluate.images[0]),
+        images_after=list(evaluate.images[best]),
         history=history,
         shift_residual_px=residual,
         tilt_std_deg=sd[:2],

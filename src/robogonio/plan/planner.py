@@ -160,6 +160,52 @@ def _collision_test(kin, cfg, zones=None):
     return collides
 
 
+def _stop_labels(stops) -> list[str]:
+    el, az = np.degrees(stops.elevation), np.degrees(stops.azimuth)
+    pairs = enumerate(zip(el, az, strict=True))
+    return [f"stop {i} (el {e:.1f}, az {a:.1f} deg)" for i, (e, a) in pairs]
+
+
+def _solve(kin, cfg: RigConfig, cam2base, labels, zones):
+    """The joints of every stop (``solve_stops``); a stop blocked only by a keep-out volume
+    is refused naming what its best pose runs into."""
+    r = cfg.robot
+    speed = np.radians(r.axis_speed_deg_s) * r.speed_fraction
+    accel = np.radians(r.axis_accel_deg_s2)
+    roll = np.radians(r.roll_step_deg)
+    try:
+        collides = _collision_test(kin, cfg, zones)
+        return solve_stops(
+            kin, cam2base, cfg.camera.cam2flange, roll, speed, accel, labels, collides
+        )
+    except UnreachableError as exc:
+        if not exc.by_collision:
+            raise
+        # Name what each blocked stop runs into: check its best pose within the limits.
+        _, q = stop_margins(kin, cam2base[exc.stops], cfg.camera.cam2flange, roll)
+        bad = [
+            dataclasses.replace(v, stop=int(exc.stops[v.stop]))
+            for v in check_poses(kin, q, cfg, zones)
+        ]
+        raise SafetyError(_refusal(bad, labels), bad) from exc
+
+
+def _check_safety(kin, cfg: RigConfig, joints, schedules, zones, labels) -> None:
+    """Every stop, and every move of every order's schedule, clear of the keep-out volumes."""
+    bad = check_poses(kin, joints, cfg, zones)
+    seen = set()
+    for o in ORDERS:
+        visits = schedules[o].robot_visits()
+        for v in check_moves(kin, joints[visits], cfg, zones):
+            v = dataclasses.replace(v, stop=int(visits[v.stop]), to_stop=int(visits[v.to_stop]))
+            key = (v.stop, v.to_stop, v.zone, v.part)
+            if key not in seen:
+                seen.add(key)
+                bad.append(v)
+    if bad:
+        raise SafetyError(_refusal(bad, labels), bad)
+
+
 def make_plan(cfg: RigConfig, step_deg: float | None = None, stops: Stops | None = None) -> Plan:
     """Plan a scan and check it.
 
@@ -185,41 +231,9 @@ def make_plan(cfg: RigConfig, step_deg: float | None = None, stops: Stops | None
         stops = hemisphere_stops(cfg.hemisphere)
     s2b = cfg.hemisphere.sample2base
     kin = Kinematics(cfg.robot)
-    r = cfg.robot
-    labels = [
-        f"stop {i} (el {e:.1f}, az {a:.1f} deg)"
-        for i, (e, a) in enumerate(
-            zip(np.degrees(stops.elevation), np.degrees(stops.azimuth), strict=True)
-        )
-    ]
-    speed = np.radians(r.axis_speed_deg_s) * r.speed_fraction
-    accel = np.radians(r.axis_accel_deg_s2)
+    labels = _stop_labels(stops)
     zones = zones_from_config(cfg)
-    cam2base = s2b @ stops.cam2sample
-    try:
-        ik = solve_stops(
-            kin,
-            cam2base,
-            cfg.camera.cam2flange,
-            np.radians(r.roll_step_deg),
-            speed,
-            accel,
-            labels=labels,
-            collides=_collision_test(kin, cfg, zones),
-        )
-    except UnreachableError as exc:
-        if not exc.by_collision:
-            raise
-        # Name what each blocked stop runs into: check its best pose within the limits.
-        _, q = stop_margins(
-            kin, cam2base[exc.stops], cfg.camera.cam2flange, np.radians(r.roll_step_deg)
-        )
-        bad = [
-            dataclasses.replace(v, stop=int(exc.stops[v.stop]))
-            for v in check_poses(kin, q, cfg, zones)
-        ]
-        raise SafetyError(_refusal(bad, labels), bad) from exc
-
+    ik = _solve(kin, cfg, s2b @ stops.cam2sample, labels, zones)
     lp = light_positions(cfg.lights)
     wi = lp / np.linalg.norm(lp, axis=-1, keepdims=True)
     keep, reason = capture_pairs(
@@ -230,20 +244,7 @@ def make_plan(cfg: RigConfig, step_deg: float | None = None, stops: Stops | None
         np.radians(cfg.schedule.min_light_elevation_deg),
     )
     schedules = {o: build_schedule(keep, o) for o in ORDERS}
-
-    bad = check_poses(kin, ik.joints, cfg, zones)
-    seen = set()
-    for o in ORDERS:
-        visits = schedules[o].robot_visits()
-        for v in check_moves(kin, ik.joints[visits], cfg, zones):
-            v = dataclasses.replace(v, stop=int(visits[v.stop]), to_stop=int(visits[v.to_stop]))
-            key = (v.stop, v.to_stop, v.zone, v.part)
-            if key not in seen:
-                seen.add(key)
-                bad.append(v)
-    if bad:
-        raise SafetyError(_refusal(bad, labels), bad)
-
+    _check_safety(kin, cfg, ik.joints, schedules, zones, labels)
     durations = {o: schedule_duration_s(schedules[o], ik.joints, cfg) for o in ORDERS}
     return Plan(
         config=cfg,
@@ -304,6 +305,57 @@ def plan_hemisphere(
     return make_plan(cfg), search
 
 
+class _CentreScore:
+    """The worst per-stop margin (rad) of the hemisphere about a centre (x, y_mm, z):
+    ``-inf`` where the configuration refuses the centre or a stop cannot be reached."""
+
+    def __init__(self, cfg: RigConfig, y_mm: float):
+        self.cfg, self.y_mm = cfg, y_mm
+        self.kin = Kinematics(cfg.robot)
+        self.stops = hemisphere_stops(cfg.hemisphere)
+        self.results = []  # (score, x, z) of every centre scored
+
+    def config(self, x, z) -> RigConfig | None:
+        try:
+            centre = (x, self.y_mm, z)
+            return self.cfg.replace(
+                hemisphere=dataclasses.replace(self.cfg.hemisphere, centre_mm=centre)
+            )
+        except ValueError:
+            return None
+
+    def __call__(self, x, z) -> float:
+        t = self.config(x, z)
+        s = -np.inf
+        if t is not None:
+            cam2base = t.hemisphere.sample2base @ self.stops.cam2sample
+            roll = np.radians(t.robot.roll_step_deg)
+            collides = _collision_test(self.kin, t)
+            best, _ = stop_margins(self.kin, cam2base, t.camera.cam2flange, roll, collides=collides)
+            s = float(best.min())
+        self.results.append((s, float(x), float(z)))
+        return s
+
+
+def _simplex(score: _CentreScore, start, x_range_mm, z_range_mm, step_mm: float) -> None:
+    """Refine from the best grid point; the figure is a minimum over stops, piecewise
+    smooth, so a derivative-free simplex suits it."""
+
+    def cost(v):
+        sc = score(float(v[0]), float(v[1]))
+        return -sc if np.isfinite(sc) else 1e3
+
+    x, z = start
+    simplex = [[x, z], [x + step_mm, z], [x, z + step_mm]]
+    minimize(
+        cost,
+        [x, z],
+        method="Nelder-Mead",
+        bounds=[x_range_mm, z_range_mm],
+        options={"xatol": 1.0, "fatol": 1e-4, "initial_simplex": simplex},
+    )
+
+
 def optimise_centre(
     cfg: RigConfig,
     x_range_mm=(400.0, 900.0),
@@ -332,75 +384,27 @@ def optimise_centre(
     ValueError
         If no centre in the range gives a plan that passes.
     """
-    kin = Kinematics(cfg.robot)
-    stops = hemisphere_stops(cfg.hemisphere)
-    roll_step = np.radians(cfg.robot.roll_step_deg)
-    c2f = cfg.camera.cam2flange
-
-    def trial(x, z):
-        try:
-            return cfg.replace(
-                hemisphere=dataclasses.replace(cfg.hemisphere, centre_mm=(x, y_mm, z))
-            )
-        except ValueError:
-            return None
-
-    def score(x, z):
-        t = trial(x, z)
-        if t is None:
-            return -np.inf
-        s2b = t.hemisphere.sample2base
-        best, _ = stop_margins(
-            kin, s2b @ stops.cam2sample, c2f, roll_step, collides=_collision_test(kin, t)
-        )
-        return float(best.min())
-
-    def grid(xs, zs):
-        out = []
-        for i, x in enumerate(xs):
-            out += [(score(x, z), float(x), float(z)) for z in zs]
-            if progress:
-                progress(i + 1, len(xs))
-        return out
-
-    results = grid(
-        np.arange(x_range_mm[0], x_range_mm[1] + 1e-9, grid_mm),
-        np.arange(z_range_mm[0], z_range_mm[1] + 1e-9, grid_mm),
-    )
-    top = max(results)
+    score = _CentreScore(cfg, y_mm)
+    xs = np.arange(x_range_mm[0], x_range_mm[1] + 1e-9, grid_mm)
+    zs = np.arange(z_range_mm[0], z_range_mm[1] + 1e-9, grid_mm)
+    for i, x in enumerate(xs):
+        for z in zs:
+            score(float(x), float(z))
+        if progress:
+            progress(i + 1, len(xs))
+    top = max(score.results)
     if np.isfinite(top[0]):
-        # Refine from the best grid point; the figure is a minimum over stops, piecewise
-        # smooth, so a derivative-free simplex suits it.
-        def cost(v):
-            sc = score(float(v[0]), float(v[1]))
-            results.append((sc, float(v[0]), float(v[1])))
-            return -sc if np.isfinite(sc) else 1e3
-
-        minimize(
-            cost,
-            [top[1], top[2]],
-            method="Nelder-Mead",
-            bounds=[x_range_mm, z_range_mm],
-            options={
-                "xatol": 1.0,
-                "fatol": 1e-4,
-                "initial_simplex": [
-                    [top[1], top[2]],
-                    [top[1] + grid_mm / 2, top[2]],
-                    [top[1], top[2] + grid_mm / 2],
-                ],
-            },
-        )
-    for s, x, z in sorted(results, reverse=True)[:20]:
+        _simplex(score, top[1:], x_range_mm, z_range_mm, grid_mm / 2)
+    for s, x, z in sorted(score.results, reverse=True)[:20]:
         if not np.isfinite(s):
             break
         try:
-            plan = make_plan(trial(x, z))
+            plan = make_plan(score.config(x, z))
         except ValueError:
             continue
         return {
             "centre_mm": [round(x, 1), y_mm, round(z, 1)],
             "worst_margin_deg": float(np.degrees(plan.ik.margin.min())),
-            "evaluated": len(results),
+            "evaluated": len(score.results),
         }
     raise ValueError("no centre in the searched range gives a plan that passes every check")
