@@ -77,11 +77,7 @@ def test_pending_edges_still_exist():
 #: parameters, a CLI under 400 lines. Those still over are listed (name: size now); none may
 #: grow, none may join, and one that meets the goal must leave the list.
 MAX_LINES, MAX_PARAMS, CLI_LINES = 80, 8, 400
-OVER_LINES = {
-    "plan.kinematics.solve_stops": 98,
-    "plan.rapid.rapid_module": 89,
-    "calib.artifact.fit_pose": 88,
-}
+OVER_LINES: dict = {}
 OVER_PARAMS = {
     "acquire._run": 12,
     "acquire.acquire_twin": 12,

@@ -230,6 +230,38 @@ def initial_pose(centres_px, artifact: Artifact, K) -> np.ndarray:
 _TRIM_PASSES = 4
 
 
+def _trimmed_fit(rays, idx, T, bias, artifact, f, min_spheres):
+    """Fit, trim outline points far off the fit (an edge of something else), refit: the
+    last fit is always on the last set of points kept, converged or not.
+
+    Returns the solution (or None with fewer than ``min_spheres`` spheres left), its
+    residual function, the pose and edge bias, the points kept and the spheres outlined.
+    """
+    keep = np.ones(len(rays), bool)
+    sol = None
+    for trim in range(_TRIM_PASSES):
+        n_sph = len(np.unique(idx[keep]))
+        if n_sph < min_spheres:
+            return None, None, T, bias, keep, n_sph
+
+        def res(x, rays=rays[keep], idx=idx[keep]):
+            return silhouette_residuals(_pose(x[:6]), artifact, rays, idx, f) + x[6]
+
+        sol = least_squares(
+            res, np.r_[_params(T), bias], loss="soft_l1", f_scale=0.3, x_scale="jac"
+        )
+        T, bias = _pose(sol.x[:6]), float(sol.x[6])
+        if trim == _TRIM_PASSES - 1:
+            break
+        r_all = silhouette_residuals(T, artifact, rays, idx, f) + bias
+        mad = 1.4826 * float(np.median(np.abs(r_all[keep] - np.median(r_all[keep]))))
+        new = np.abs(r_all) <= max(4.0 * mad, 0.5)
+        if np.array_equal(new, keep):
+            break
+        keep = new
+    return sol, res, T, bias, keep, n_sph
+
+
 def fit_pose(
     image,
     artifact2cam0,
@@ -252,48 +284,19 @@ def fit_pose(
     Kinv = np.linalg.inv(K)
     f = float(K[0, 0])
     bias = 0.0
-    rejected = 0
     for _ in range(max(1, iterations)):
         uv, idx = outline_points(image, T, artifact, K)
-        rays_all = np.column_stack([uv, np.ones(len(uv))]) @ Kinv.T
-        rays_all /= np.linalg.norm(rays_all, axis=1, keepdims=True)
-        keep = np.ones(len(uv), bool)
-        # Fit, trim outline points far off the fit (an edge of something else), refit: the
-        # last fit is always on the last set of points kept, converged or not.
-        for trim in range(_TRIM_PASSES):
-            n_sph = len(np.unique(idx[keep]))
-            if n_sph < min_spheres:
-                return PoseFit(
-                    capture,
-                    None,
-                    points=int(keep.sum()),
-                    spheres=n_sph,
-                    reason=f"outlines of {n_sph} sphere(s) found, {min_spheres} needed",
-                )
-
-            def res(x, rays=rays_all[keep], idx=idx[keep]):
-                return silhouette_residuals(_pose(x[:6]), artifact, rays, idx, f) + x[6]
-
-            sol = least_squares(
-                res, np.r_[_params(T), bias], loss="soft_l1", f_scale=0.3, x_scale="jac"
-            )
-            T, bias = _pose(sol.x[:6]), float(sol.x[6])
-            if trim == _TRIM_PASSES - 1:
-                break
-            r_all = silhouette_residuals(T, artifact, rays_all, idx, f) + bias
-            mad = 1.4826 * float(np.median(np.abs(r_all[keep] - np.median(r_all[keep]))))
-            new = np.abs(r_all) <= max(4.0 * mad, 0.5)
-            if np.array_equal(new, keep):
-                break
-            keep = new
-        rejected = int((~keep).sum())
+        rays = np.column_stack([uv, np.ones(len(uv))]) @ Kinv.T
+        rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+        sol, res, T, bias, keep, n_sph = _trimmed_fit(rays, idx, T, bias, artifact, f, min_spheres)
+        if sol is None:
+            reason = f"outlines of {n_sph} sphere(s) found, {min_spheres} needed"
+            return PoseFit(capture, None, points=int(keep.sum()), spheres=n_sph, reason=reason)
     uv, idx = uv[keep], idx[keep]
     r = res(sol.x)
     rms = float(np.sqrt(np.mean(r**2)))
-    dof = max(1, len(r) - 7)
     J = sol.jac[:, :6]
-    cov = np.linalg.pinv(J.T @ J) * float(r @ r) / dof
-    sd = np.sqrt(np.abs(np.diag(cov)))
+    sd = np.sqrt(np.abs(np.diag(np.linalg.pinv(J.T @ J) * float(r @ r) / max(1, len(r) - 7))))
     per = [
         {
             "sphere": int(j),
@@ -312,7 +315,7 @@ def fit_pose(
         std_mm=float(np.linalg.norm(sd[3:])),
         edge_bias_px=bias,
         per_sphere=per,
-        rejected_points=rejected,
+        rejected_points=int((~keep).sum()),
         outline=(uv, idx),
     )
     if rms > max_rms_px:

@@ -271,6 +271,37 @@ def stop_margins(
     return best, np.where(np.isfinite(best)[:, None], q[np.arange(len(q)), k], np.nan)
 
 
+def _path_choice(q, score, best, speed, accel) -> np.ndarray:
+    """The candidate of each stop: within ``MARGIN_SLACK`` of its best margin (never below
+    the plan's worst stop), the shortest move from the previous stop's choice."""
+    n = len(q)
+    threshold = np.maximum(best - MARGIN_SLACK, np.minimum(best, best.min()))
+    choice = np.empty(n, dtype=int)
+    prev = None
+    for i in range(n):
+        ok = np.flatnonzero(score[i] >= threshold[i] - 1e-12)
+        if prev is None:
+            k = ok[np.argmax(score[i, ok] - 1e-6 * np.abs(q[i, ok]).sum(axis=-1))]
+        else:
+            t = move_time_s(prev, q[i, ok], speed, accel)
+            k = ok[np.argmin(t - 1e-6 * score[i, ok])]
+        choice[i] = k
+        prev = q[i, k]
+    return choice
+
+
+def _fk_check(kin: Kinematics, joints, flange2base) -> np.ndarray:
+    """Forward kinematics of the chosen joints against the flange poses asked for: the
+    position error per stop, mm (an error past ``FK_CHECK_TOL_MM`` is a bug, raised)."""
+    fk = kin.forward(joints)
+    err = np.linalg.norm(fk[:, :3, 3] - flange2base[:, :3, 3], axis=-1)
+    rot_err = np.abs(fk[:, :3, :3] - flange2base[:, :3, :3]).max(axis=(1, 2))
+    if err.max() > FK_CHECK_TOL_MM or rot_err.max() > 1e-9:
+        i = int(np.argmax(err))
+        raise RuntimeError(f"forward kinematics check failed at stop {i}: {err[i]:.3g} mm")
+    return err
+
+
 def solve_stops(
     kin: Kinematics,
     cam2base,
@@ -335,30 +366,12 @@ def solve_stops(
             bad,
             by_collision=by_collision,
         )
-    worst = best.min()
-    threshold = np.maximum(best - MARGIN_SLACK, np.minimum(best, worst))
-    choice = np.empty(n, dtype=int)
-    prev = None
-    for i in range(n):
-        ok = np.flatnonzero(score[i] >= threshold[i] - 1e-12)
-        if prev is None:
-            k = ok[np.argmax(score[i, ok] - 1e-6 * np.abs(q[i, ok]).sum(axis=-1))]
-        else:
-            t = move_time_s(prev, q[i, ok], speed, accel)
-            k = ok[np.argmin(t - 1e-6 * score[i, ok])]
-        choice[i] = k
-        prev = q[i, k]
-    idx = np.arange(n)
-    joints = q[idx, choice]
+    choice = _path_choice(q, score, best, speed, accel)
+    joints = q[np.arange(n), choice]
     roll = roll_of[choice]
     cam2base_r = cam2base @ roll_about_z(roll)
     flange2base = cam2base_r @ invert_transform(cam2flange)
-    fk = kin.forward(joints)
-    err = np.linalg.norm(fk[:, :3, 3] - flange2base[:, :3, 3], axis=-1)
-    rot_err = np.abs(fk[:, :3, :3] - flange2base[:, :3, :3]).max(axis=(1, 2))
-    if err.max() > FK_CHECK_TOL_MM or rot_err.max() > 1e-9:
-        i = int(np.argmax(err))
-        raise RuntimeError(f"forward kinematics check failed at stop {i}: {err[i]:.3g} mm")
+    err = _fk_check(kin, joints, flange2base)
     return IKSolution(
         joints=joints,
         roll=roll,

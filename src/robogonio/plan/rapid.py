@@ -74,6 +74,62 @@ def _robtarget(T, conf) -> str:
     )
 
 
+def _header(name: str, n: int, n_visits: int, order: str, c2f) -> list[str]:
+    """The module's head: what it is, the camera as its tool, the handshake's variables."""
+    tool_q = abb_quaternion(c2f)
+    return [
+        f"MODULE {name}",
+        f"    ! robogonio scan: {n} stops, {n_visits} visits, order {order}.",
+        "    ! Generated from a checked plan: every target is reachable and outside the",
+        "    ! keep-out volumes, and so is every MoveJ between consecutive visits.",
+        "    ! Run first at reduced speed. Positions in mm in wobj0, quaternions [w,x,y,z].",
+        "    PERS tooldata tCamera := [TRUE,[["
+        + ", ".join(_num(v) for v in c2f[:3, 3])
+        + "],["
+        + ", ".join(f"{v:.8f}" for v in tool_q)
+        + "]],[1.2,[0,0,60],[1,0,0,0],0,0,0]];",
+        "    CONST speeddata vScan := [200,90,5000,1000];",
+        "    PERS num nStop := 0;",
+        "    PERS num nVisit := 0;",
+        "    PERS num nFirstVisit := 1;",
+    ]
+
+
+def _targets(ik, conf) -> list[str]:
+    """One robtarget per stop, with its joints in a comment."""
+    n = len(ik.joints)
+    lines = [f"    CONST robtarget pStop{{{n}}} := ["]
+    for i in range(n):
+        sep = "," if i < n - 1 else ""
+        deg = ", ".join(f"{v:.3f}" for v in np.degrees(ik.joints[i]))
+        lines.append(f"        {_robtarget(ik.cam2base[i], conf[i])}{sep}  ! stop {i}: q [{deg}]")
+    return [*lines, "    ];"]
+
+
+def _procedures(n_visits: int) -> list[str]:
+    """The visit loop from ``nFirstVisit``, and the capture handshake at each visit."""
+    return [
+        "    PROC main()",
+        "        ConfJ \\On;",
+        "        ConfL \\On;",
+        f"        FOR i FROM nFirstVisit TO {n_visits} DO",
+        "            nVisit := i;",
+        "            nStop := nVisits{i} - 1;",
+        "            MoveJ pStop{nVisits{i}}, vScan, fine, tCamera \\WObj:=wobj0;",
+        "            Capture;",
+        "        ENDFOR",
+        "    ENDPROC",
+        "",
+        "    PROC Capture()",
+        "        ! Hand over to the capture computer and wait until the images are stored.",
+        "        SetDO doInPosition, 1;",
+        "        WaitDI diCaptureDone, 1 \\MaxTime:=600;",
+        "        SetDO doInPosition, 0;",
+        "        WaitDI diCaptureDone, 0 \\MaxTime:=60;",
+        "    ENDPROC",
+    ]
+
+
 def rapid_module(
     plan, order: str | None = None, name: str = "robogonio_scan", visits=None, kind: str = ""
 ) -> str:
@@ -108,58 +164,12 @@ def rapid_module(
         check_visits(plan, visits)
         order = kind or "custom"
     ik = plan.ik
-    conf = confdata(plan.kinematics, ik.joints)
     c2f = cfg.camera.cam2flange
-    tool_q = abb_quaternion(c2f)
-    n = len(ik.joints)
-    lines = [
-        f"MODULE {name}",
-        f"    ! robogonio scan: {n} stops, {len(visits)} visits, order {order}.",
-        "    ! Generated from a checked plan: every target is reachable and outside the",
-        "    ! keep-out volumes, and so is every MoveJ between consecutive visits.",
-        "    ! Run first at reduced speed. Positions in mm in wobj0, quaternions [w,x,y,z].",
-        "    PERS tooldata tCamera := [TRUE,[["
-        + ", ".join(_num(v) for v in c2f[:3, 3])
-        + "],["
-        + ", ".join(f"{v:.8f}" for v in tool_q)
-        + "]],[1.2,[0,0,60],[1,0,0,0],0,0,0]];",
-        "    CONST speeddata vScan := [200,90,5000,1000];",
-        "    PERS num nStop := 0;",
-        "    PERS num nVisit := 0;",
-        "    PERS num nFirstVisit := 1;",
-        f"    CONST robtarget pStop{{{n}}} := [",
-    ]
-    for i in range(n):
-        sep = "," if i < n - 1 else ""
-        deg = ", ".join(f"{v:.3f}" for v in np.degrees(ik.joints[i]))
-        lines.append(f"        {_robtarget(ik.cam2base[i], conf[i])}{sep}  ! stop {i}: q [{deg}]")
-    lines.append("    ];")
+    lines = _header(name, len(ik.joints), len(visits), order, c2f)
+    lines += _targets(ik, confdata(plan.kinematics, ik.joints))
     lines.append(f"    CONST num nVisits{{{len(visits)}}} := [")
     for k in range(0, len(visits), 20):
         chunk = ", ".join(str(int(v) + 1) for v in visits[k : k + 20])
         lines.append(f"        {chunk}{',' if k + 20 < len(visits) else ''}")
-    lines += [
-        "    ];",
-        "",
-        "    PROC main()",
-        "        ConfJ \\On;",
-        "        ConfL \\On;",
-        f"        FOR i FROM nFirstVisit TO {len(visits)} DO",
-        "            nVisit := i;",
-        "            nStop := nVisits{i} - 1;",
-        "            MoveJ pStop{nVisits{i}}, vScan, fine, tCamera \\WObj:=wobj0;",
-        "            Capture;",
-        "        ENDFOR",
-        "    ENDPROC",
-        "",
-        "    PROC Capture()",
-        "        ! Hand over to the capture computer and wait until the images are stored.",
-        "        SetDO doInPosition, 1;",
-        "        WaitDI diCaptureDone, 1 \\MaxTime:=600;",
-        "        SetDO doInPosition, 0;",
-        "        WaitDI diCaptureDone, 0 \\MaxTime:=60;",
-        "    ENDPROC",
-        "ENDMODULE",
-        "",
-    ]
+    lines += ["    ];", "", *_procedures(len(visits)), "ENDMODULE", ""]
     return "\n".join(lines)
