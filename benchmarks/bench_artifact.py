@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from _results import save_results
-from robogonio.acquire import acquire_twin
+from robogonio.acquire import AcquireOptions, acquire_twin
 from robogonio.calib.artifact import refine_intrinsics
 from robogonio.calib.intrinsics import CameraIntrinsics
 from robogonio.calibrate import (
@@ -45,7 +45,14 @@ from robogonio.score import pose_errors_against_truth
 
 def trial(plan, seed, scale, work: Path):
     root = work / f"a{seed}"
-    acquire_twin(plan, "artifact", root, seed=seed, params=TwinParams(scale=scale), progress=False)
+    acquire_twin(
+        plan,
+        "artifact",
+        root,
+        seed=seed,
+        params=TwinParams(scale=scale),
+        options=AcquireOptions(progress=False),
+    )
     truth = json.loads((root / "truth" / "truth.json").read_text())
     K, dist = np.array(truth["K"]), np.array(truth["distortion"])
     h, w = truth["image_shape"]

@@ -32,7 +32,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from _results import save_results
-from robogonio.acquire import acquire_twin
+from robogonio.acquire import AcquireOptions, acquire_twin
 from robogonio.calib.intrinsics import CameraIntrinsics
 from robogonio.calibrate import (
     calibrate_artifact_session,
@@ -83,13 +83,22 @@ def _perturbed_poses(root, seed, path):
 
 def trial(plan, seed, mode, work: Path):
     m = work / f"m{seed}"
-    acquire_twin(plan, "mirror", m, seed=seed, params=TwinParams(), progress=False)
+    acquire_twin(
+        plan, "mirror", m, seed=seed, params=TwinParams(), options=AcquireOptions(progress=False)
+    )
     truth = json.loads((m / "truth" / "truth.json").read_text())
     _calibration(m, truth, handeye=(mode == "robot"))
     poses = None
     if mode == "artifact":
         a = work / f"a{seed}"
-        acquire_twin(plan, "artifact", a, seed=seed, params=TwinParams(), progress=False)
+        acquire_twin(
+            plan,
+            "artifact",
+            a,
+            seed=seed,
+            params=TwinParams(),
+            options=AcquireOptions(progress=False),
+        )
         _calibration(a, truth)
         calibrate_artifact_session(a, twin_annotation(a))
         poses = a / "calibration" / "poses.json"

@@ -45,7 +45,7 @@ def trial(cfg, seed, scale, evaluations, ideal):
     tw.robot.move_to_joints(q0)
     h, w = tw.image_shape
     intr = CameraIntrinsics(K=tw.true_K, distortion=tw.true_distortion, image_size=(w, h))
-    rig = RollRig(tw.robot, tw.camera, tw.lights, cfg, intr, tw.sample2base @ C, 12, 0.08)
+    rig = RollRig((tw.robot, tw.camera, tw.lights), cfg, intr, tw.sample2base @ C, 12, 0.08)
     r = refine_optical_axis(
         rig,
         X0,

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from _results import save_results
-from robogonio.acquire import acquire_twin
+from robogonio.acquire import AcquireOptions, acquire_twin
 from robogonio.config import default_config
 from robogonio.io.materials import load_material
 from robogonio.plan import make_plan
@@ -48,9 +48,16 @@ def main() -> None:
             material=args.material,
             seed=args.seed,
             params=params,
-            progress=False,
+            options=AcquireOptions(progress=False),
         )
-        acquire_twin(plan, "spectralon", s, seed=args.seed, params=params, progress=False)
+        acquire_twin(
+            plan,
+            "spectralon",
+            s,
+            seed=args.seed,
+            params=params,
+            options=AcquireOptions(progress=False),
+        )
         out["acquire_s"] = round(time.perf_counter() - t0, 1)
         for corrected in (False, True):
             t0 = time.perf_counter()

@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 from _results import save_results
-from robogonio.acquire import acquire_twin
+from robogonio.acquire import AcquireOptions, acquire_twin
 from robogonio.acquire.session import Session
 from robogonio.config import default_config
 from robogonio.plan import make_plan
@@ -91,10 +91,11 @@ def main() -> None:
             material=args.material,
             seed=3,
             params=params,
-            resume=(m / "session.json").exists(),
-            progress=False,
+            options=AcquireOptions(resume=(m / "session.json").exists(), progress=False),
         )
-        acquire_twin(plan, "spectralon", s, seed=3, params=params, progress=False)
+        acquire_twin(
+            plan, "spectralon", s, seed=3, params=params, options=AcquireOptions(progress=False)
+        )
         print(f"acquired both sessions in {time.perf_counter() - t0:.0f} s")
     files = session_files(m) + session_files(s)
     res = {"scale": args.scale, "step_deg": args.step_deg, "files": len(files)}

@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 from _results import save_results
-from robogonio.acquire import acquire_twin
+from robogonio.acquire import AcquireOptions, acquire_twin
 from robogonio.config import default_config
 from robogonio.plan import make_plan
 from robogonio.render.text import format_duration
@@ -73,7 +73,7 @@ def main() -> None:
                 material=args.material,
                 seed=1,
                 params=params,
-                progress=True,
+                options=AcquireOptions(progress=True),
             )
             el = time.perf_counter() - t0
         out.update(

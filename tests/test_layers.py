@@ -73,17 +73,12 @@ def test_pending_edges_still_exist():
     assert not stale, f"remove from PENDING, these imports are gone: {stale}"
 
 
-#: The goals of the structural step: no function over 80 lines or with more than 8
-#: parameters, a CLI under 400 lines. Those still over are listed (name: size now); none may
-#: grow, none may join, and one that meets the goal must leave the list.
+#: The limits the structural step (issue 13) reached: no function over 80 lines or with more
+#: than 8 parameters, a CLI under 400 lines. A function allowed over them would be listed
+#: (name: size now), could only shrink, and would leave the list once within them.
 MAX_LINES, MAX_PARAMS, CLI_LINES = 80, 8, 400
 OVER_LINES: dict = {}
-OVER_PARAMS = {
-    "acquire._run": 12,
-    "acquire.acquire_twin": 12,
-    "acquire.acquire_real": 10,
-    "calibrate.__init__": 9,
-}
+OVER_PARAMS: dict = {}
 
 
 def sizes():

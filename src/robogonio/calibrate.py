@@ -488,9 +488,7 @@ def refine_axis_session(
     s2b = cfg.hemisphere.sample2base
     C = roll_views(cfg, distances_mm)
     rig = RollRig(
-        robot,
-        camera,
-        lights,
+        (robot, camera, lights),
         cfg,
         intr,
         s2b @ C,
@@ -522,10 +520,10 @@ def _board_exposure(robot, camera, lights, cfg, cam2base, cam2flange) -> float:
     for _ in range(8):
         camera.set_exposure(e)
         f = camera.capture()
-        top = float(np.percentile(f.image, 99.5)) - f.black_level
-        if 0.3 < top / (f.saturation - f.black_level) < 0.8:
+        top = float(np.percentile(f.image, 99.5)) - f.black_level_dn
+        if 0.3 < top / (f.saturation - f.black_level_dn) < 0.8:
             break
-        e *= 0.55 / max(top / (f.saturation - f.black_level), 1e-3)
+        e *= 0.55 / max(top / (f.saturation - f.black_level_dn), 1e-3)
         e = float(np.clip(e, 1e-4, 10.0))
     return e
 
@@ -586,7 +584,8 @@ class RollRig:
 
     Parameters
     ----------
-    robot, camera, lights : rig devices (the Protocols of ``robogonio.rig``).
+    devices : Devices
+        ``(robot, camera, lights)``, the Protocols of ``robogonio.rig``.
     cfg : RigConfig
     intrinsics : CameraIntrinsics
         Used to undistort every frame.
@@ -599,12 +598,11 @@ class RollRig:
         Frames averaged per image (sensor noise falls as 1/sqrt(frames)).
     """
 
-    def __init__(
-        self, robot, camera, lights, cfg, intrinsics, cams2base, bulb, exposure_s, frames=2
-    ):
+    def __init__(self, devices, cfg, intrinsics, cams2base, bulb, exposure_s, frames=2):
         from robogonio.plan.kinematics import Kinematics
 
-        self.robot, self.camera, self.lights, self.cfg = robot, camera, lights, cfg
+        self.robot, self.camera, self.lights = devices
+        self.cfg = cfg
         self.intr = intrinsics
         self.cams2base = [check_transform(c, "cam2base") for c in cams2base]
         self.bulb, self.exposure_s, self.frames = int(bulb), float(exposure_s), int(frames)
@@ -623,7 +621,7 @@ class RollRig:
                 raise ValueError(
                     "the board image saturates; lower the exposure of the photometric refinement"
                 )
-            acc = img - f.black_level if acc is None else acc + img - f.black_level
+            acc = img - f.black_level_dn if acc is None else acc + img - f.black_level_dn
         img = (acc / self.frames).astype(np.float32)
         return cv2.undistort(img, self.intr.K, self.intr.distortion)
 

@@ -73,24 +73,24 @@ def cmd_plan(args) -> int:
 
 
 def cmd_acquire(args) -> int:
-    from robogonio.acquire import AcquisitionError, acquire_real, acquire_twin, dry_run, scan_plan
+    import robogonio.acquire as acq
     from robogonio.rig.sim.twin import TwinParams
 
     if args.rig == "twin" and (args.dry_run or args.offline):
         raise ValueError("--dry-run and --offline are for the real cell (--rig real)")
     where = _pick(args, "config", "plan_dir", "step_deg", "calibration_poses", "seed")
-    plan = scan_plan(args.kind, **where)
+    plan = acq.scan_plan(args.kind, **where)
     if args.dry_run:
-        r = dry_run(plan, args.kind, args.out)
+        r = acq.dry_run(plan, args.kind, args.out)
         return _json(r) if args.json else _say(text.dry_run_text(r, args.kind))
-    kw = {"resume": args.resume, "progress": not args.json}
+    kw = {"options": acq.AcquireOptions(resume=args.resume, progress=not args.json)}
     try:
         if args.rig == "real":
-            summary = acquire_real(plan, args.kind, args.out, offline=args.offline, **kw)
+            summary = acq.acquire_real(plan, args.kind, args.out, offline=args.offline, **kw)
         else:
             twin = {"material": args.material, "seed": args.seed, "params": TwinParams(args.scale)}
-            summary = acquire_twin(plan, args.kind, args.out, **twin, **kw)
-    except AcquisitionError as exc:
+            summary = acq.acquire_twin(plan, args.kind, args.out, **twin, **kw)
+    except acq.AcquisitionError as exc:
         print(f"robogonio acquire: scan stopped: {exc}", file=sys.stderr)
         return EXIT_SCAN_STOPPED
     return _json(summary) if args.json else _say(text.acquire_text(summary, args.kind))

@@ -112,9 +112,10 @@ class _DemoRun:
         self.progress = progress
 
     def acquire(self, name, plan, kind, root, **extra):
-        from robogonio.acquire import acquire_twin
+        from robogonio.acquire import AcquireOptions, acquire_twin
 
-        kw = {"seed": self.seed, "params": self.params, "progress": self.progress}
+        options = AcquireOptions(progress=self.progress)
+        kw = {"seed": self.seed, "params": self.params, "options": options}
         return self.steps.run(
             name,
             lambda: acquire_twin(plan, kind, root, **kw, **extra),

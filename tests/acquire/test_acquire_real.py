@@ -14,6 +14,7 @@ from fake_devices import (
 )
 
 from robogonio.acquire import (
+    AcquireOptions,
     AcquisitionError,
     Session,
     acquire_real,
@@ -69,7 +70,14 @@ def _journal(root):
 @pytest.fixture(scope="module")
 def reference(coarse_plan, tmp_path_factory):
     root = tmp_path_factory.mktemp("twin") / "s"
-    acquire_twin(coarse_plan, "spectralon", root, seed=SEED, params=PARAMS, progress=False)
+    acquire_twin(
+        coarse_plan,
+        "spectralon",
+        root,
+        seed=SEED,
+        params=PARAMS,
+        options=AcquireOptions(progress=False),
+    )
     return root
 
 
@@ -97,7 +105,13 @@ def _compare(ref_root, root):
 def test_online_scan_through_the_drivers_matches_the_twin(cfg, coarse_plan, reference, tmp_path):
     channels = [12, *range(1, 12), 0]  # two bulbs swapped on the relay board
     twin, ctl, board, devices = _cell(cfg, coarse_plan, "spectralon", channels=channels)
-    s = acquire_real(coarse_plan, "spectralon", tmp_path / "s", devices=devices, progress=False)
+    s = acquire_real(
+        coarse_plan,
+        "spectralon",
+        tmp_path / "s",
+        devices=devices,
+        options=AcquireOptions(progress=False),
+    )
     assert s["acquired"] == s["captures"]
     _compare(reference, tmp_path / "s")
     assert len(ctl.programs) == len(kind_visits(coarse_plan, "spectralon"))
@@ -117,8 +131,7 @@ def test_offline_scan_follows_the_module_and_resumes(cfg, coarse_plan, reference
             root,
             offline=True,
             devices=devices,
-            progress=False,
-            sleep=lambda s: None,
+            options=AcquireOptions(progress=False, sleep=lambda s: None),
         )
     assert (root / "plan" / "scan_spectralon.mod").read_text().startswith("MODULE")
     assert board.mask == 0  # all off after the failure
@@ -128,7 +141,12 @@ def test_offline_scan_follows_the_module_and_resumes(cfg, coarse_plan, reference
     # The operator restarts the module from its first visit; the captured ones are passed.
     _, ctl, board, devices = _cell(cfg, coarse_plan, "spectralon", offline=True)
     s = acquire_real(
-        coarse_plan, "spectralon", root, offline=True, devices=devices, resume=True, progress=False
+        coarse_plan,
+        "spectralon",
+        root,
+        offline=True,
+        devices=devices,
+        options=AcquireOptions(resume=True, progress=False),
     )
     assert s["already_done"] == len(done) and s["acquired"] == s["captures"] - len(done)
     assert devices[0].skipped > 0 and ctl.k == len(ctl.visits)  # released after the last stop
@@ -160,7 +178,9 @@ def test_calibration_through_the_drivers(cfg, tmp_path):
     plan = make_plan(cfg, stops=calibration_stops(cfg, 14, seed=0))
     root = tmp_path / "board"
     twin, _, _, devices = _cell(cfg, plan, "checkerboard", params=params)
-    acquire_real(plan, "checkerboard", root, devices=devices, progress=False)
+    acquire_real(
+        plan, "checkerboard", root, devices=devices, options=AcquireOptions(progress=False)
+    )
     calibrate_checkerboard_session(root)
     twin, _, _, devices = _cell(cfg, plan, "checkerboard", params=params)
     n_allowed = len(devices[0]._allowed)

@@ -3,7 +3,7 @@
 import pytest
 
 from conftest import no_sleep
-from robogonio.acquire import AcquisitionError, RetryPolicy, Session, acquire_twin
+from robogonio.acquire import AcquireOptions, AcquisitionError, RetryPolicy, Session, acquire_twin
 from robogonio.rig.sim.twin import Faults
 
 RETRY = RetryPolicy(retries=2, backoff_s=0.0)
@@ -18,10 +18,7 @@ def run(plan, out, tiny, faults=None, resume=False):
         seed=7,
         params=tiny,
         faults=faults,
-        resume=resume,
-        progress=False,
-        retry=RETRY,
-        sleep=no_sleep,
+        options=AcquireOptions(resume=resume, progress=False, retry=RETRY, sleep=no_sleep),
     )
 
 

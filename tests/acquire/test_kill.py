@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-from robogonio.acquire import Session, acquire_twin
+from robogonio.acquire import AcquireOptions, Session, acquire_twin
 from robogonio.config import default_config
 from robogonio.plan import make_plan
 from robogonio.rig.sim.twin import TwinParams
@@ -54,7 +54,7 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
         material="plastic",
         seed=11,
         params=TwinParams(scale=0.03),
-        progress=False,
+        options=AcquireOptions(progress=False),
     )
     with Session.open(ref) as s:
         expect = {c.capture: (c.sha256, c.exposures_s) for c in s.captures()}

@@ -1,14 +1,20 @@
 import numpy as np
 import pytest
 
-from robogonio.acquire import Session, SessionMismatch, acquire_twin
+from robogonio.acquire import AcquireOptions, Session, SessionMismatch, acquire_twin
 from robogonio.acquire.runner import kind_schedule, roi_mask
 
 
 def test_scan_journals_every_capture(cfg, coarse_plan, tiny, tmp_path):
     out = tmp_path / "s"
     r = acquire_twin(
-        coarse_plan, "material", out, material="plastic", seed=1, params=tiny, progress=False
+        coarse_plan,
+        "material",
+        out,
+        material="plastic",
+        seed=1,
+        params=tiny,
+        options=AcquireOptions(progress=False),
     )
     stops, lights = kind_schedule(coarse_plan, "material")
     assert r["captures"] == r["acquired"] == len(stops)
@@ -33,7 +39,9 @@ def test_scan_journals_every_capture(cfg, coarse_plan, tiny, tmp_path):
 
 def test_exposure_control_keeps_roi_in_range(coarse_plan, tiny, tmp_path):
     out = tmp_path / "s"
-    acquire_twin(coarse_plan, "spectralon", out, seed=2, params=tiny, progress=False)
+    acquire_twin(
+        coarse_plan, "spectralon", out, seed=2, params=tiny, options=AcquireOptions(progress=False)
+    )
     with Session.open(out) as s:
         for c in s.captures():
             top = max(c.roi_mean_dn[0])
@@ -43,20 +51,43 @@ def test_exposure_control_keeps_roi_in_range(coarse_plan, tiny, tmp_path):
 
 def test_new_session_refuses_existing_and_resume_refuses_other_rig(coarse_plan, tiny, tmp_path):
     out = tmp_path / "s"
-    acquire_twin(coarse_plan, "spectralon", out, seed=2, params=tiny, progress=False)
+    acquire_twin(
+        coarse_plan, "spectralon", out, seed=2, params=tiny, options=AcquireOptions(progress=False)
+    )
     with pytest.raises(FileExistsError, match="--resume"):
-        acquire_twin(coarse_plan, "spectralon", out, seed=2, params=tiny, progress=False)
+        acquire_twin(
+            coarse_plan,
+            "spectralon",
+            out,
+            seed=2,
+            params=tiny,
+            options=AcquireOptions(progress=False),
+        )
     with pytest.raises(SessionMismatch, match="kind"):
-        acquire_twin(coarse_plan, "material", out, seed=2, params=tiny, resume=True, progress=False)
+        acquire_twin(
+            coarse_plan,
+            "material",
+            out,
+            seed=2,
+            params=tiny,
+            options=AcquireOptions(resume=True, progress=False),
+        )
     with pytest.raises(SessionMismatch, match="device"):
         acquire_twin(
-            coarse_plan, "spectralon", out, seed=3, params=tiny, resume=True, progress=False
+            coarse_plan,
+            "spectralon",
+            out,
+            seed=3,
+            params=tiny,
+            options=AcquireOptions(resume=True, progress=False),
         )
 
 
 def test_corrupted_image_is_taken_again_on_resume(coarse_plan, tiny, tmp_path):
     out = tmp_path / "s"
-    acquire_twin(coarse_plan, "spectralon", out, seed=2, params=tiny, progress=False)
+    acquire_twin(
+        coarse_plan, "spectralon", out, seed=2, params=tiny, options=AcquireOptions(progress=False)
+    )
     with Session.open(out) as s:
         rec = s.captures()[7]
         sha = rec.sha256[0]
@@ -65,7 +96,12 @@ def test_corrupted_image_is_taken_again_on_resume(coarse_plan, tiny, tmp_path):
     data[-10] ^= 0xFF
     path.write_bytes(bytes(data))
     r = acquire_twin(
-        coarse_plan, "spectralon", out, seed=2, params=tiny, resume=True, progress=False
+        coarse_plan,
+        "spectralon",
+        out,
+        seed=2,
+        params=tiny,
+        options=AcquireOptions(resume=True, progress=False),
     )
     assert r["acquired"] == 1
     with Session.open(out) as s:
@@ -97,7 +133,7 @@ def test_every_kept_exposure_has_its_dark_frame(coarse_plan, tiny, tmp_path):
         material="merl/black-obsidian",
         seed=5,
         params=tiny,
-        progress=False,
+        options=AcquireOptions(progress=False),
     )
     with Session.open(out) as s:
         darks = {round(e, 12) for e in s.darks()}

@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from robogonio.acquire import AcquireOptions
 from robogonio.brdf.models import spectralon
 from robogonio.brdf.reduction import (
     INTENSITY_COLUMNS,
@@ -117,9 +118,11 @@ def twin_sessions(cfg, tmp_path_factory):
         material="merl/blue-metallic-paint",
         seed=4,
         params=p,
-        progress=False,
+        options=AcquireOptions(progress=False),
     )
-    acquire_twin(plan, "spectralon", d / "s", seed=4, params=p, progress=False)
+    acquire_twin(
+        plan, "spectralon", d / "s", seed=4, params=p, options=AcquireOptions(progress=False)
+    )
     return d / "m", d / "s"
 
 
@@ -179,7 +182,7 @@ def test_a_12_bit_camera_clipped_at_its_range_gives_no_valid_sample(cfg, tmp_pat
     plan = make_plan(cfg, step_deg=30.0)
     p = TwinParams(scale=0.05, bits=12, gain_dn_per_e=16383.0 / 10500.0)
     hold = ExposurePolicy(start_s=0.1, min_s=0.1, max_bracket=1)  # cannot shorten
-    kw = dict(seed=4, params=p, progress=False, exposure=hold)
+    kw = dict(seed=4, params=p, options=AcquireOptions(progress=False, exposure=hold))
     acquire_twin(plan, "material", tmp_path / "m", material="lambertian:0.8", **kw)
     acquire_twin(plan, "spectralon", tmp_path / "s", **kw)
     with Session.open(tmp_path / "m") as s:

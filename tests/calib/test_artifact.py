@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from robogonio.acquire import acquire_twin
+from robogonio.acquire import AcquireOptions, acquire_twin
 from robogonio.calib.artifact import (
     Artifact,
     fit_pose,
@@ -77,7 +77,9 @@ def test_tangent_cone_model_against_projected_tangent_points():
 def artifact_session(cfg, tmp_path_factory):
     plan = make_plan(cfg, step_deg=30.0)
     root = tmp_path_factory.mktemp("art") / "s"
-    acquire_twin(plan, "artifact", root, seed=3, params=TwinParams(), progress=False)
+    acquire_twin(
+        plan, "artifact", root, seed=3, params=TwinParams(), options=AcquireOptions(progress=False)
+    )
     truth = json.loads((root / "truth" / "truth.json").read_text())
     h, w = truth["image_shape"]
     intr = CameraIntrinsics(

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from robogonio.acquire import acquire_twin
+from robogonio.acquire import AcquireOptions, acquire_twin
 from robogonio.acquire.runner import mirror_views
 from robogonio.calib.bulbs import detect_bulb, mirror_rays, triangulate, triangulate_bulbs
 from robogonio.calib.intrinsics import CameraIntrinsics
@@ -95,7 +95,9 @@ def mirror_session(cfg, tmp_path_factory):
     stops = Stops(st.elevation[pick], st.azimuth[pick], st.cam2sample[pick])
     plan = make_plan(cfg, stops=stops)
     root = tmp_path_factory.mktemp("mir") / "m"
-    acquire_twin(plan, "mirror", root, seed=5, params=TwinParams(), progress=False)
+    acquire_twin(
+        plan, "mirror", root, seed=5, params=TwinParams(), options=AcquireOptions(progress=False)
+    )
     truth = json.loads((root / "truth" / "truth.json").read_text())
     h, w = truth["image_shape"]
     cal = root / "calibration"

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from robogonio.acquire import acquire_twin
+from robogonio.acquire import AcquireOptions, acquire_twin
 from robogonio.calibrate import calibrate_checkerboard_session
 from robogonio.frames import rotation_angle_between
 from robogonio.plan import make_plan
@@ -33,7 +33,14 @@ def test_calibration_poses_are_planned_and_varied(cfg):
 def session(cfg, tmp_path_factory):
     plan = make_plan(cfg, stops=calibration_stops(cfg, 24, seed=2))
     out = tmp_path_factory.mktemp("cb") / "s"
-    acquire_twin(plan, "checkerboard", out, seed=6, params=TwinParams(scale=0.1), progress=False)
+    acquire_twin(
+        plan,
+        "checkerboard",
+        out,
+        seed=6,
+        params=TwinParams(scale=0.1),
+        options=AcquireOptions(progress=False),
+    )
     return out
 
 
@@ -55,6 +62,12 @@ def test_intrinsics_and_hand_eye_against_the_truth(session, method):
 
 def test_wrong_session_kind_is_refused(tmp_path, coarse_plan):
     out = tmp_path / "s"
-    acquire_twin(coarse_plan, "spectralon", out, params=TwinParams(scale=0.03), progress=False)
+    acquire_twin(
+        coarse_plan,
+        "spectralon",
+        out,
+        params=TwinParams(scale=0.03),
+        options=AcquireOptions(progress=False),
+    )
     with pytest.raises(ValueError, match="not a checkerboard"):
         calibrate_checkerboard_session(out)

@@ -70,11 +70,13 @@ def test_detected_corners_match_the_twins_projection(cfg):
     truth = tw.project_sample(board.points)
     # A rough prediction: the truth rotated by a few degrees and shifted a few pixels.
     pred = truth + 4.0
-    c = detect_corners(img, board, black=tw.camera.black_level, predicted=pred)
+    c = detect_corners(img, board, black_level_dn=tw.camera.black_level_dn, predicted=pred)
     assert c is not None
     err = np.linalg.norm(c - truth, axis=1)
     assert np.median(err) < CORNER_TOL_PX
     # A prediction from the other side of the board gives the half-turned order.
-    flipped = detect_corners(img, board, black=tw.camera.black_level, predicted=truth[::-1])
+    flipped = detect_corners(
+        img, board, black_level_dn=tw.camera.black_level_dn, predicted=truth[::-1]
+    )
     np.testing.assert_allclose(flipped, c[::-1])
     assert detect_corners(np.zeros_like(img), board) is None

@@ -93,7 +93,7 @@ def roll_twin(cfg):
     tw.robot.move_to_joints(q0)
     h, w = tw.image_shape
     intr = CameraIntrinsics(K=tw.true_K, distortion=tw.true_distortion, image_size=(w, h))
-    rig = RollRig(tw.robot, tw.camera, tw.lights, cfg, intr, tw.sample2base @ C, 12, 0.08)
+    rig = RollRig((tw.robot, tw.camera, tw.lights), cfg, intr, tw.sample2base @ C, 12, 0.08)
     return tw, rig, [invert_transform(c) for c in C]
 
 
@@ -128,7 +128,7 @@ def test_refinement_refuses_bad_views(cfg, roll_twin):
 
 def test_board_out_of_view_is_a_clear_error(cfg, roll_twin):
     tw, rig, views = roll_twin
-    dark = RollRig(tw.robot, tw.camera, tw.lights, cfg, rig.intr, rig.cams2base, 0, 1e-5)
+    dark = RollRig((tw.robot, tw.camera, tw.lights), cfg, rig.intr, rig.cams2base, 0, 1e-5)
     with pytest.raises(ValueError, match="not found"):
         refine_optical_axis(dark, cfg.camera.cam2flange, tw.true_K, views, 40)
 

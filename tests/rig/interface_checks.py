@@ -43,14 +43,14 @@ def check_camera(camera, exposure_s=0.01):
     """A frame of the announced shape and type, in [0, saturation], at the set exposure."""
     assert isinstance(camera, Camera)
     h, w = camera.shape
-    assert 0 <= camera.black_level < camera.saturation <= 65535
+    assert 0 <= camera.black_level_dn < camera.saturation <= 65535
     camera.set_exposure(exposure_s)
     f = camera.capture()
     assert isinstance(f, Frame)
     assert f.image.shape == (h, w, 3) and f.image.dtype == np.uint16
     assert f.image.max() <= camera.saturation
     assert f.exposure_s == pytest.approx(exposure_s, rel=1e-3)
-    assert (f.black_level, f.saturation) == (camera.black_level, camera.saturation)
+    assert (f.black_level_dn, f.saturation) == (camera.black_level_dn, camera.saturation)
     with pytest.raises(ValueError, match="exposure"):
         camera.set_exposure(0.0)
     return f

@@ -126,7 +126,7 @@ def test_exposure_scales_signal_and_saturation_clips(cfg, plan15):
     means = []
     for e in (0.01, 0.02):
         tw.camera.set_exposure(e)
-        img = tw.camera.capture().image.astype(float) - tw.camera.black_level
+        img = tw.camera.capture().image.astype(float) - tw.camera.black_level_dn
         means.append(img.mean())
     assert means[1] / means[0] == pytest.approx(2.0, rel=0.05)
     tw.camera.set_exposure(10.0)

@@ -17,10 +17,12 @@ from robogonio.acquire.session import Session, SessionMismatch
 from robogonio.io.atomic import atomic_write, write_json
 from robogonio.io.plan import plan_summary
 from robogonio.rig.connect import close_devices
+from robogonio.rig.protocols import Devices
 from robogonio.sensor import SensorModel
 from robogonio.targets import KINDS
 
 __all__ = [
+    "AcquireOptions",
     "AcquisitionError",
     "ExposurePolicy",
     "RetryPolicy",
@@ -48,26 +50,38 @@ def rig_digest(cfg) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _run(
-    plan,
-    kind,
-    out,
-    info,
-    devices,
-    *,
-    resume,
-    progress,
-    retry,
-    exposure,
-    sleep,
-    truth=None,
-    on_create=None,
-) -> dict:
+@dataclasses.dataclass(frozen=True)
+class AcquireOptions:
+    """How an acquisition runs, on the twin or the real cell.
+
+    Attributes
+    ----------
+    resume : bool
+        Continue the session in the folder (refused if it is of another plan, rig, kind or
+        twin) instead of creating one (refused if the folder holds one).
+    progress : bool
+        A progress line on stderr.
+    retry : RetryPolicy, optional
+        Retries of a device fault (default ``RetryPolicy()``).
+    exposure : ExposurePolicy, optional
+        Exposure control (default ``ExposurePolicy()``).
+    sleep : callable, optional
+        ``sleep(seconds)`` between retries (``time.sleep``; tests pass a no-op).
+    """
+
+    resume: bool = False
+    progress: bool = True
+    retry: RetryPolicy | None = None
+    exposure: ExposurePolicy | None = None
+    sleep: object = None
+
+
+def _run(plan, kind, out, info, devices, options: AcquireOptions, truth=None, on_create=None):
     """Create (or resume) the session and run the schedule of ``kind`` on ``devices``."""
     from robogonio.config import render_toml
 
     out = Path(out)
-    if resume:
+    if options.resume:
         session = Session.open(out, expect=info)
     else:
         session = Session.create(out, info)
@@ -77,7 +91,7 @@ def _run(
         if on_create is not None:
             on_create(session)
     robot, camera, lights = devices
-    kw = {} if sleep is None else {"sleep": sleep}
+    kw = {} if options.sleep is None else {"sleep": options.sleep}
     try:
         runner = Runner(
             session=session,
@@ -87,9 +101,9 @@ def _run(
             lights=lights,
             kind=kind,
             truth=truth,
-            progress=progress,
-            retry=retry or RetryPolicy(),
-            exposure=exposure or ExposurePolicy(),
+            progress=options.progress,
+            retry=options.retry or RetryPolicy(),
+            exposure=options.exposure or ExposurePolicy(),
             sensor=session_sensor(info),
             **kw,
         )
@@ -156,17 +170,15 @@ def acquire_twin(
     seed: int = 0,
     params=None,
     faults=None,
-    resume: bool = False,
-    progress: bool = True,
-    retry: RetryPolicy | None = None,
-    exposure: ExposurePolicy | None = None,
-    sleep=None,
+    options: AcquireOptions | None = None,
 ) -> dict:
     """Acquire a session of ``kind`` on the simulated rig with a checked plan.
 
-    A new session refuses a folder that already holds one; ``resume=True``
-    continues it and refuses a session of another plan, rig, kind or twin.
-    The twin's truth is written to ``truth/`` beside the session.
+    ``material``, ``seed``, ``params`` (``TwinParams``) and ``faults`` make the twin;
+    ``options``: how the acquisition runs (``AcquireOptions``: resume, progress, retries,
+    exposure control). A new session refuses a folder that already holds one; a resumed
+    one refuses a session of another plan, rig, kind or twin. The twin's truth is written
+    to ``truth/`` beside the session.
     """
     from robogonio.io.truth import write_truth
     from robogonio.rig.sim.twin import TwinParams, make_twin
@@ -199,12 +211,8 @@ def acquire_twin(
         kind,
         out,
         info,
-        (twin.robot, twin.camera, twin.lights),
-        resume=resume,
-        progress=progress,
-        retry=retry,
-        exposure=exposure,
-        sleep=sleep,
+        Devices(twin.robot, twin.camera, twin.lights),
+        options or AcquireOptions(),
         truth=truth,
         on_create=on_create,
     )
@@ -252,11 +260,7 @@ def acquire_real(
     *,
     offline: bool = False,
     devices=None,
-    resume: bool = False,
-    progress: bool = True,
-    retry: RetryPolicy | None = None,
-    exposure: ExposurePolicy | None = None,
-    sleep=None,
+    options: AcquireOptions | None = None,
 ) -> dict:
     """Acquire a session of ``kind`` on the real cell of ``plan.config`` (its ``[hardware]``).
 
@@ -265,7 +269,8 @@ def acquire_real(
     ``plan/scan_<kind>.mod`` in the session, and to be loaded on the controller before the
     scan starts) and the acquisition follows its in-position handshake. ``devices``:
     ``(robot, camera, lights)`` to use instead of connecting (tests, a custom cell). The
-    devices are closed at the end, all lights off, whatever happens.
+    devices are closed at the end, all lights off, whatever happens. ``options``: how the
+    acquisition runs (``AcquireOptions``).
     """
     from robogonio.plan.rapid import rapid_module
 
@@ -283,7 +288,8 @@ def acquire_real(
     }
     info = _info(plan, kind, device)
     module = rapid_module(plan, visits=visits, kind=kind) if offline else None
-    if resume and offline:
+    options = options or AcquireOptions()
+    if options.resume and offline:
         first = _first_visit_to_capture(out, plan, kind)
         if first > 1:
             print(
@@ -314,11 +320,7 @@ def acquire_real(
             out,
             info,
             devices,
-            resume=resume,
-            progress=progress,
-            retry=retry,
-            exposure=exposure,
-            sleep=sleep,
+            options,
             on_create=write_module,
         )
     finally:

@@ -213,7 +213,7 @@ class Runner:
     def __post_init__(self):
         if self.sensor is None:
             bits = round(float(np.log2(float(self.camera.saturation) + 1)))
-            self.sensor = SensorModel(bits=bits, black_level_dn=float(self.camera.black_level))
+            self.sensor = SensorModel(bits=bits, black_level_dn=float(self.camera.black_level_dn))
         if not getattr(self.plan, "checked", False):
             raise ValueError("refusing to drive the robot from a plan that was not checked")
         self.stops, self.lights_of = kind_schedule(self.plan, self.kind)

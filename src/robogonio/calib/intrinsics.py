@@ -80,16 +80,16 @@ class CameraIntrinsics:
         )
 
 
-def _to_gray8(image, black: float = 0.0) -> np.ndarray:
+def _to_gray8(image, black_level_dn: float = 0.0) -> np.ndarray:
     img = np.asarray(image, float)
     if img.ndim == 3:
         img = img.mean(axis=2)
-    img = img - black
+    img = img - black_level_dn
     top = max(float(np.percentile(img, 99.5)), 1e-9)
     return (np.clip(img / top, 0, 1) * 255).astype(np.uint8)
 
 
-def detect_corners(image, board: Board, black: float = 0.0, predicted=None):
+def detect_corners(image, board: Board, black_level_dn: float = 0.0, predicted=None):
     """Sub-pixel inner corners (n, 2) in OpenCV's order, or None if the board is not found.
 
     ``predicted`` (n, 2): expected corner positions; of the orderings the
@@ -97,7 +97,7 @@ def detect_corners(image, board: Board, black: float = 0.0, predicted=None):
     """
     import cv2
 
-    gray = _to_gray8(image, black)
+    gray = _to_gray8(image, black_level_dn)
     flags = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
     # Histogram normalisation helps unevenly lit boards but loses small squares: try both.
     for extra in (0, cv2.CALIB_CB_NORMALIZE_IMAGE):

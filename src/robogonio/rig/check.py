@@ -101,18 +101,18 @@ def _camera(report, camera, lights, exposure_s):
     except HardwareFault as exc:
         report.add("fault", "camera", f"no frame: {exc}")
         return None
-    level, black = float(np.median(dark)), camera.black_level
+    level, black_dn = float(np.median(dark)), camera.black_level_dn
     report.values["dark_median_dn"] = level
-    off = level - black
-    if abs(off) > max(5.0, 0.002 * (camera.saturation - black)):
+    off = level - black_dn
+    if abs(off) > max(5.0, 0.002 * (camera.saturation - black_dn)):
         report.add(
             "warning",
             "camera",
-            f"dark frame at {level:.1f} DN, black level configured {black:.1f} DN: set "
+            f"dark frame at {level:.1f} DN, black level configured {black_dn:.1f} DN: set "
             "[hardware] camera_black_level_dn (or cover the lens: is there light in the cell?)",
         )
     else:
-        report.add("ok", "camera", f"dark frame at {level:.1f} DN (black level {black:.1f})")
+        report.add("ok", "camera", f"dark frame at {level:.1f} DN (black level {black_dn:.1f})")
     if np.mean(dark >= camera.saturation) > 1e-4:
         report.add("fault", "camera", "the dark frame saturates: the camera is not linear raw")
     return dark

@@ -5,6 +5,8 @@ from __future__ import annotations
 import contextlib
 import sys
 
+from robogonio.rig.protocols import Devices
+
 __all__ = ["close_devices", "connect_real", "real_cell", "sigterm_as_exit"]
 
 
@@ -103,4 +105,4 @@ def connect_real(
         except BaseException:
             lights.close()  # all off before the error goes up
             raise
-    return robot, cam, lights
+    return Devices(robot, cam, lights)

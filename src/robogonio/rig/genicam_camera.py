@@ -148,7 +148,7 @@ class GenICamCamera:
         return self._shape
 
     @property
-    def black_level(self) -> float:
+    def black_level_dn(self) -> float:
         return self._black
 
     @property
@@ -178,7 +178,7 @@ class GenICamCamera:
         return Frame(
             image=img,
             exposure_s=float(self.exposure_s or 0.0),
-            black_level=self.black_level,
+            black_level_dn=self.black_level_dn,
             saturation=self.saturation,
             meta=meta,
         )

@@ -9,13 +9,14 @@ numbers (DN) on the sensor's native bit depth.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
 __all__ = [
     "Camera",
     "DeviceTimeout",
+    "Devices",
     "DroppedFrame",
     "Frame",
     "HardwareFault",
@@ -45,7 +46,7 @@ class Frame:
     image : ndarray, shape (h, w, 3), uint16
         Linear RGB digital numbers including the black level.
     exposure_s : float
-    black_level : float
+    black_level_dn : float
         DN added by the sensor to every pixel.
     saturation : float
         DN at and above which a pixel is clipped.
@@ -55,7 +56,7 @@ class Frame:
 
     image: np.ndarray
     exposure_s: float
-    black_level: float
+    black_level_dn: float
     saturation: float
     meta: dict = field(default_factory=dict)
 
@@ -86,7 +87,7 @@ class Camera(Protocol):
         """Image height and width, px."""
 
     @property
-    def black_level(self) -> float: ...
+    def black_level_dn(self) -> float: ...
 
     @property
     def saturation(self) -> float: ...
@@ -112,3 +113,11 @@ class Lights(Protocol):
 
     def state(self) -> int | None:
         """The bulb that is on, or None."""
+
+
+class Devices(NamedTuple):
+    """The cell's three devices, as the acquisition and the calibration drive them."""
+
+    robot: Robot
+    camera: Camera | None
+    lights: Lights

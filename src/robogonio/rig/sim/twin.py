@@ -196,7 +196,7 @@ class SimCamera:
         return self.twin.image_shape
 
     @property
-    def black_level(self) -> float:
+    def black_level_dn(self) -> float:
         return self.twin.sensor.black_level_dn
 
     @property
@@ -227,7 +227,7 @@ class SimCamera:
         return Frame(
             image=img,
             exposure_s=self.exposure_s,
-            black_level=self.black_level,
+            black_level_dn=self.black_level_dn,
             saturation=self.saturation,
             meta={"frame": n, "bulb_state": t.lights.state()},
         )
