@@ -1,3 +1,5 @@
+"""``python -m robogonio``: the command line (``robogonio.cli``)."""
+
 import sys
 
 from robogonio.cli import main

@@ -178,7 +178,8 @@ def camera_calibration(folder, cfg, image_shape):
 @dataclasses.dataclass(frozen=True)
 class _TargetSession:
     """A calibration target's session as its calibration reads it: the captures, the dark
-    frames, the sensor, the rig and the camera calibration to start from."""
+    frames, the sensor, the rig and the camera calibration to start from.
+    """
 
     recs: list
     darks: object
@@ -213,7 +214,8 @@ def linear_image(root, rec, darks, intr, sensor, mask_saturated: bool = True):
     """A capture's first exposure as a grey linear image: dark removed (``darks``: the
     session's ``DarkFiles``), undistorted, and NaN
     where any channel is clipped by the ``sensor`` (and next to it) unless
-    ``mask_saturated`` is False (a bulb's saturated core still has the right centroid)."""
+    ``mask_saturated`` is False (a bulb's saturated core still has the right centroid).
+    """
     import cv2
 
     img = read_image(Path(root) / rec.images[0]).astype(np.float32)
@@ -229,7 +231,8 @@ def linear_image(root, rec, darks, intr, sensor, mask_saturated: bool = True):
 
 def twin_annotation(root, artifact=None) -> np.ndarray:
     """Image positions (n, 2) of the sphere centres in a twin session's first capture, from
-    its truth (what an operator would click)."""
+    its truth (what an operator would click).
+    """
     from robogonio.calib.artifact import Artifact
 
     truth, captures = read_truth(root), read_capture_truth(root)
@@ -259,7 +262,8 @@ def read_annotation(path) -> np.ndarray:
 def annotation(root, centres=None, from_truth: bool = False, ask=None) -> np.ndarray:
     """The sphere centres in an artifact session's first image: from a ``centres`` file
     (``read_annotation``), from the twin's truth (``twin_annotation``), or typed by the
-    operator (``typed_annotation`` with ``ask``, the terminal's ``input``)."""
+    operator (``typed_annotation`` with ``ask``, the terminal's ``input``).
+    """
     if centres is not None:
         return read_annotation(centres)
     if from_truth:
@@ -275,7 +279,8 @@ def annotation(root, centres=None, from_truth: bool = False, ask=None) -> np.nda
 
 def typed_annotation(root, ask=input, say=print) -> np.ndarray:
     """Sphere centres (n, 2) px typed by the operator for the first artifact image: ``say``
-    shows where to look, ``ask(prompt)`` returns what was typed (``"u v"``) per sphere."""
+    shows where to look, ``ask(prompt)`` returns what was typed (``"u v"``) per sphere.
+    """
     from robogonio.targets import ARTIFACT_SPHERES
 
     say(f"  look at {Path(root) / 'previews'} (first capture) and type each sphere's centre:")
@@ -531,7 +536,8 @@ def _board_exposure(robot, camera, lights, cfg, cam2base, cam2flange) -> float:
 def handeye_from_pose_file(path, method: str = "liang-mao", out=None):
     """Hand-eye from a pose file (``robogonio.io.calibration.read_pose_pairs``) without a
     session, by a pose-based method; written to ``out`` (default ``handeye.json`` beside
-    it). Returns the ``HandEye`` and the file written."""
+    it). Returns the ``HandEye`` and the file written.
+    """
     from robogonio.calib.handeye import METHODS
 
     if method not in METHODS:
@@ -626,6 +632,7 @@ class RollRig:
         return cv2.undistort(img, self.intr.K, self.intr.distortion)
 
     def __call__(self, cam2flange):
+        """The roll pairs ``[(m0, m90), ...]`` of every view for a camera-to-flange estimate."""
         from robogonio.calib.photometric import roll_pair_poses
         from robogonio.plan.motion import move_checked
 

@@ -37,6 +37,7 @@ def _say(lines) -> int:
 
 
 def cmd_demo(args) -> int:
+    """The whole instrument on the twin (``robogonio.demo.run_demo``)."""
     from robogonio.demo import run_demo, summary_table
 
     t0 = time.perf_counter()
@@ -46,12 +47,14 @@ def cmd_demo(args) -> int:
 
 
 def cmd_init(args) -> int:
+    """A commented default rig.toml."""
     from robogonio.config import write_default_config
 
     return _say([f"wrote {write_default_config(args.path, overwrite=args.force)}"])
 
 
 def cmd_plan(args) -> int:
+    """Plan and check a scan; its files, a plot and the summary."""
     from robogonio.config import load_config
     from robogonio.io.plan import plan_summary, write_plan
     from robogonio.plan import plan_hemisphere
@@ -73,6 +76,7 @@ def cmd_plan(args) -> int:
 
 
 def cmd_acquire(args) -> int:
+    """A session on the twin or the real cell (or the real cell's dry run)."""
     import robogonio.acquire as acq
     from robogonio.rig.sim.twin import TwinParams
 
@@ -97,6 +101,7 @@ def cmd_acquire(args) -> int:
 
 
 def cmd_cell(args) -> int:
+    """The real cell's check (``robogonio.rig.check.check_cell``)."""
     from robogonio.config import load_config
     from robogonio.io.plan import read_plan
     from robogonio.rig.check import check_cell
@@ -111,6 +116,7 @@ def cmd_cell(args) -> int:
 
 
 def cmd_reduce(args) -> int:
+    """Material and Spectralon sessions to a samples table."""
     from robogonio.io.samples import write_samples
     from robogonio.reduce import reduce_sessions
 
@@ -123,6 +129,7 @@ def cmd_reduce(args) -> int:
 
 
 def cmd_fill(args) -> int:
+    """A MERL cube from a samples table."""
     from robogonio.brdf import fill_cube
     from robogonio.io import read_samples, write_merl
     from robogonio.io.prior import open_prior
@@ -138,6 +145,7 @@ def cmd_fill(args) -> int:
 
 
 def cmd_prior(args) -> int:
+    """The PCA prior built (and cached), or its best directions."""
     from robogonio.brdf.pca import select_directions_table
     from robogonio.io.prior import open_prior
 
@@ -150,6 +158,7 @@ def cmd_prior(args) -> int:
 
 
 def cmd_calibrate_board(args) -> int:
+    """Intrinsics and hand-eye from a checkerboard session, or hand-eye from a pose file."""
     from robogonio.calibrate import calibrate_checkerboard_session, handeye_from_pose_file
 
     if getattr(args, "poses_json", None) is not None:
@@ -163,6 +172,7 @@ def cmd_calibrate_board(args) -> int:
 
 
 def cmd_calibrate_refine(args) -> int:
+    """The photometric refinement of the optical axis."""
     from robogonio import score
     from robogonio.calibrate import refine_axis_session
 
@@ -175,6 +185,7 @@ def cmd_calibrate_refine(args) -> int:
 
 
 def cmd_calibrate_poses(args) -> int:
+    """Camera poses from an artifact session."""
     from robogonio import score
     from robogonio.calibrate import annotation, calibrate_artifact_session
 
@@ -188,6 +199,7 @@ def cmd_calibrate_poses(args) -> int:
 
 
 def cmd_calibrate_lights(args) -> int:
+    """Bulb positions from a mirror session."""
     from robogonio import score
     from robogonio.calibrate import calibrate_mirror_session
 
@@ -197,6 +209,7 @@ def cmd_calibrate_lights(args) -> int:
 
 
 def cmd_calibrate_combine(args) -> int:
+    """One calibration JSON for the reduction."""
     from robogonio.calibrate import combined_calibration
     from robogonio.io.calibration import write_calibration
 
@@ -365,6 +378,7 @@ def _parsers_brdf(sub) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The parser of every command."""
     p = argparse.ArgumentParser(prog="robogonio", description="A robot-arm gonioreflectometer.")
     p.add_argument("--version", action="version", version=f"robogonio {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
@@ -375,6 +389,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """Run a command line; its exit code (2 bad input, 3 scan stopped, 4 device error)."""
     from robogonio.rig.connect import sigterm_as_exit
     from robogonio.rig.protocols import HardwareFault
 

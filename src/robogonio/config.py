@@ -134,6 +134,8 @@ def _divides(span: float, step: float) -> bool:
 
 @dataclass(frozen=True)
 class HemisphereConfig(_Section):
+    """The ``[hemisphere]`` section: the camera stops around the sample."""
+
     _name: ClassVar[str] = "hemisphere"
     _doc: ClassVar[str] = (
         "Camera stops on a hemisphere around the sample (paper sec. 4.1). The centre is the\n"
@@ -188,7 +190,8 @@ class HemisphereConfig(_Section):
     @property
     def sample2base(self) -> np.ndarray:
         """The sample frame in the base frame (4, 4): origin at the centre, axes parallel to
-        the base's."""
+        the base's.
+        """
         T = np.eye(4)
         T[:3, 3] = self.centre
         return T
@@ -218,6 +221,8 @@ class HemisphereConfig(_Section):
 
 @dataclass(frozen=True)
 class LightsConfig(_Section):
+    """The ``[lights]`` section: the arch of bulbs."""
+
     _name: ClassVar[str] = "lights"
     _doc: ClassVar[str] = (
         "Point lights on a fixed quarter arc in the vertical plane through the hemisphere\n"
@@ -256,6 +261,8 @@ class LightsConfig(_Section):
 
 @dataclass(frozen=True)
 class CameraConfig(_Section):
+    """The ``[camera]`` section: the nominal camera and its mounting."""
+
     _name: ClassVar[str] = "camera"
     _doc: ClassVar[str] = (
         "Nominal camera: a Grasshopper3 9.1 MP behind a fixed lens, and its mounting on the\n"
@@ -298,7 +305,8 @@ class CameraConfig(_Section):
 
     def K_for(self, image_shape) -> np.ndarray:
         """The nominal intrinsic matrix (3, 3) for images of ``image_shape`` (h, w, ...) px:
-        ``K`` scaled from the full sensor (binned or downscaled images)."""
+        ``K`` scaled from the full sensor (binned or downscaled images).
+        """
         h, w = image_shape[:2]
         return self.K * np.array([[w / self.width_px], [h / self.height_px], [1.0]])
 
@@ -315,6 +323,8 @@ class CameraConfig(_Section):
 
 @dataclass(frozen=True)
 class RobotConfig(_Section):
+    """The ``[robot]`` section: kinematics, limits, speeds."""
+
     _name: ClassVar[str] = "robot"
     _doc: ClassVar[str] = (
         "ABB IRB 1600-10/1.45: OPW kinematic parameters, joint limits and axis speeds\n"
@@ -400,6 +410,8 @@ class RobotConfig(_Section):
 
 @dataclass(frozen=True)
 class CaptureConfig(_Section):
+    """The ``[capture]`` section: exposure and read-out."""
+
     _name: ClassVar[str] = "capture"
     _doc: ClassVar[str] = "Per-capture times used by the time model."
     exposure_s: float = _f(0.05, "typical exposure time, s", 0.0, 60.0, lo_open=True)
@@ -410,6 +422,8 @@ class CaptureConfig(_Section):
 
 @dataclass(frozen=True)
 class ScheduleConfig(_Section):
+    """The ``[schedule]`` section: which (stop, light) pairs, in what order."""
+
     _name: ClassVar[str] = "schedule"
     _doc: ClassVar[str] = (
         "Which (stop, light) pairs are captured and in what order. 'per-light' is the\n"
@@ -435,6 +449,8 @@ class ScheduleConfig(_Section):
 
 @dataclass(frozen=True)
 class SafetyConfig(_Section):
+    """The ``[safety]`` section: keep-out volumes and the workspace."""
+
     _name: ClassVar[str] = "safety"
     _doc: ClassVar[str] = (
         "Keep-out volumes checked for the camera body, the flange and the arm at every stop\n"
@@ -521,6 +537,8 @@ class SafetyConfig(_Section):
 
 @dataclass(frozen=True)
 class HardwareConfig(_Section):
+    """The ``[hardware]`` section: how the real cell's devices are reached."""
+
     _name: ClassVar[str] = "hardware"
     _doc: ClassVar[str] = (
         "The real cell's devices (docs/hardware.md). Credentials never go here: the robot's\n"
@@ -607,7 +625,8 @@ class RigConfig:
     def measurement_dict(self) -> dict[str, dict[str, Any]]:
         """``to_dict`` without the ``[hardware]`` section: what the measurement depends on.
         How the devices are reached (address, port, producer path, timeouts) may change
-        between a plan and its scans, or within a resumed scan, without changing either."""
+        between a plan and its scans, or within a resumed scan, without changing either.
+        """
         d = self.to_dict()
         d.pop("hardware")
         return d

@@ -270,7 +270,8 @@ class _DemoRun:
 
 def _renderings(fig: Path, brdfs: dict) -> list:
     """Truth and fills side by side: sphere and torus under a point light, a sphere under
-    the environment (Fig. 9)."""
+    the environment (Fig. 9).
+    """
     import cv2
 
     from robogonio.render.shading import render, tonemap

@@ -286,7 +286,8 @@ def rotation_angle_between(A2B, C2B) -> np.ndarray:
 
 def rotate_about_z(v, angle) -> np.ndarray:
     """Directions or points ``v`` (..., 3) rotated by ``angle`` (radians, broadcast against
-    ``v[..., 0]``) about +z, counter-clockwise seen from +z."""
+    ``v[..., 0]``) about +z, counter-clockwise seen from +z.
+    """
     v = np.asarray(v, float)
     c, s = np.cos(angle), np.sin(angle)
     return np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1], v[..., 2]], -1)

@@ -42,7 +42,8 @@ class Geometry:
 
     def cam2base(self, stop: int, flange2base) -> np.ndarray:
         """The camera pose of a capture: measured for its stop when known, else from the
-        reported flange pose and camera-to-flange."""
+        reported flange pose and camera-to-flange.
+        """
         if self.stop_cam2sample and int(stop) in self.stop_cam2sample:
             return self.sample2base @ self.stop_cam2sample[int(stop)]
         return np.asarray(flange2base) @ self.cam2flange
@@ -59,7 +60,8 @@ def as_calibration(calibration) -> CellCalibration | None:
 
 def geometry_from(cfg, image_shape, calibration=None) -> Geometry:
     """Nominal geometry of a rig for images of ``image_shape``, overridden by a calibration
-    (``as_calibration``: every field it holds replaces the nominal one)."""
+    (``as_calibration``: every field it holds replaces the nominal one).
+    """
     h, w = image_shape
     cal = as_calibration(calibration)
     g = {
@@ -86,7 +88,8 @@ def geometry_from(cfg, image_shape, calibration=None) -> Geometry:
 
 class _Side:
     """One session of the reduction: its sensor, and its frames and dark frames read through
-    windows (the dark frames kept open, memory-mapped where the file allows it)."""
+    windows (the dark frames kept open, memory-mapped where the file allows it).
+    """
 
     def __init__(self, root: Path, session: Session):
         self.root = root
@@ -136,7 +139,8 @@ def _check_pair(mi: dict, ri: dict, calibration) -> None:
 @dataclass(frozen=True)
 class _Region:
     """How a capture's region of interest is measured: the rig, the image size, the
-    geometry, the disk's radius and the noise floor."""
+    geometry, the disk's radius and the noise floor.
+    """
 
     cfg: object
     shape: tuple

@@ -54,7 +54,8 @@ def if_twin(root, fn, *args):
 
 def axis_errors(root, photometric: dict) -> dict:
     """Optical-axis errors (``deg``: the axis' direction, ``mm``: its lateral offset at the
-    sample) before and after a photometric refinement (its ``photometric.json`` record)."""
+    sample) before and after a photometric refinement (its ``photometric.json`` record).
+    """
     from robogonio.calib.photometric import axis_error
 
     Xt = np.array(_truth(root)["cam2flange"])
@@ -71,7 +72,8 @@ def axis_errors(root, photometric: dict) -> dict:
 
 def bulb_errors_per_bulb(root, fits) -> dict:
     """``{bulb: (position error mm, direction error deg)}`` of the measured bulbs among
-    bulb fits (``BulbFit``; the nominal ones are left out)."""
+    bulb fits (``BulbFit``; the nominal ones are left out).
+    """
     tb = np.array(_truth(root)["bulbs_sample_mm"])
     out = {}
     for f in (f for f in fits if f.status != "nominal"):
@@ -133,7 +135,8 @@ def pose_errors_against_truth(root, fits, K=None) -> dict:
 
 def pose_errors(root, poses_json) -> dict:
     """Median and 90th percentile angle (deg), position (mm) and ray (deg, see
-    ``pose_errors_against_truth``) errors of the poses in an artifact calibration's file."""
+    ``pose_errors_against_truth``) errors of the poses in an artifact calibration's file.
+    """
     d = read_json(poses_json, "poses file of the sphere artifact calibration")
     fits = {p["capture"]: np.array(p["cam2sample"]) for p in d["poses"] if p.get("ok")}
     if not fits:
@@ -173,7 +176,8 @@ def bulb_errors(root, bulbs_json) -> dict:
 
 def sample_errors(material_root, samples, brdf) -> dict:
     """Relative error of the valid samples against the true BRDF at the true directions of
-    each capture (true camera pose, true bulb position, sample centre), per channel."""
+    each capture (true camera pose, true bulb position, sample centre), per channel.
+    """
     t = _truth(material_root)
     s2b = np.array(t["sample2base"])
     bulbs = np.array(t["bulbs_sample_mm"])

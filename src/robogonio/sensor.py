@@ -26,7 +26,8 @@ __all__ = ["SensorModel", "brighter_than_dark"]
 @dataclass(frozen=True)
 class SensorModel:
     """A linear sensor: bit depth, black level (DN), conversion gain (DN per electron),
-    read noise (DN) and the fraction of the range above which a pixel counts as clipped."""
+    read noise (DN) and the fraction of the range above which a pixel counts as clipped.
+    """
 
     bits: int = 14
     black_level_dn: float = 64.0
@@ -64,7 +65,8 @@ class SensorModel:
 
     def variance(self, signal_dn, reads: int = 1):
         """Variance (DN^2) of a black-subtracted pixel signal; ``reads`` frames of read noise
-        (2 for a frame less its dark frame)."""
+        (2 for a frame less its dark frame).
+        """
         s = np.clip(np.asarray(signal_dn, float), 0, None)
         return self.gain_dn_per_e * s + reads * self.read_noise_dn**2
 
@@ -74,6 +76,7 @@ class SensorModel:
         return s / np.sqrt(np.maximum(self.variance(s, reads), 1e-300))
 
     def to_dict(self) -> dict:
+        """The sensor as JSON-ready values (a session's ``sensor`` table)."""
         return asdict(self)
 
     @classmethod

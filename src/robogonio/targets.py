@@ -70,4 +70,5 @@ class Mirror:
 
     @property
     def half_mm(self) -> float:
+        """Half the mirror's side, mm."""
         return self.size_mm / 2

@@ -1,5 +1,6 @@
 """Acquisition on the real cell's drivers, with the twin behind their protocol boundaries:
-ABB motion programs and RWS reads, a Numato-style relay board, a GenICam Bayer camera."""
+ABB motion programs and RWS reads, a Numato-style relay board, a GenICam Bayer camera.
+"""
 
 from pathlib import Path
 
@@ -168,7 +169,8 @@ def test_dry_run_lists_every_command_and_sends_none(cfg, coarse_plan, tmp_path):
 
 def test_calibration_through_the_drivers(cfg, tmp_path):
     """Checkerboard captures, hand-eye and the photometric refinement, which drives the
-    robot to targets of its own (each one checked and then allowed to the driver)."""
+    robot to targets of its own (each one checked and then allowed to the driver).
+    """
     from robogonio.calib.photometric import axis_error
     from robogonio.calibrate import calibrate_checkerboard_session, refine_axis_session
     from robogonio.plan import make_plan

@@ -1,5 +1,6 @@
 """Kill a scan with SIGKILL at random points, resume, and end with the captures of an
-uninterrupted scan: none lost, none twice, byte for byte."""
+uninterrupted scan: none lost, none twice, byte for byte.
+"""
 
 import signal
 import sqlite3
@@ -97,7 +98,8 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
 
 def test_sigterm_stops_cleanly_and_resumes(tmp_path):
     """SIGTERM (a closed terminal, a batch system) runs the cleanup: the scan stops with exit
-    143, says so in the session's events, and a resume completes it."""
+    143, says so in the session's events, and a resume completes it.
+    """
     out = tmp_path / "term"
     cmd = [sys.executable, "-m", "robogonio", "acquire", "--out", str(out), *ARGS]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)

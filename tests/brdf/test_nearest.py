@@ -64,7 +64,8 @@ def test_fill_below_horizon_is_nan_and_above_is_filled(samples):
 def _config(wi, wo):
     """An isotropic configuration as ``(sin ti, cos ti, sin to sin dphi, sin to cos dphi,
     cos to)``: the five coordinates of the canonical point, built from the spherical angles
-    of the pair (``dphi`` the azimuth difference folded into [0, pi])."""
+    of the pair (``dphi`` the azimuth difference folded into [0, pi]).
+    """
     ti, to = np.arccos(np.clip(wi[..., 2], -1, 1)), np.arccos(np.clip(wo[..., 2], -1, 1))
     dphi = np.abs(
         np.angle(
@@ -79,7 +80,8 @@ def _config(wi, wo):
 
 def _cell_pair(i, j, k):
     """Directions of a MERL bin centre from the definitions (``phi_h = 0``): the difference
-    vector rotated by theta_h about y, the camera its mirror image about the half vector."""
+    vector rotated by theta_h about y, the camera its mirror image about the half vector.
+    """
     th = ((i + 0.5) / 90) ** 2 * np.pi / 2
     td, pd = (j + 0.5) / 90 * np.pi / 2, (k + 0.5) / 180 * np.pi
     d = np.array([np.sin(td) * np.cos(pd), np.sin(td) * np.sin(pd), np.cos(td)])

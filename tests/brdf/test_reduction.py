@@ -171,7 +171,8 @@ def test_sensor_model_checks_and_round_trips():
 
 def test_a_12_bit_camera_clipped_at_its_range_gives_no_valid_sample(cfg, tmp_path):
     """A 12-bit camera whose full well is beyond its range, held at long exposures: the
-    frames clip at 4095 DN and the reduction, reading the session's sensor, masks them."""
+    frames clip at 4095 DN and the reduction, reading the session's sensor, masks them.
+    """
     from robogonio.acquire import acquire_twin, session_sensor
     from robogonio.acquire.exposure import ExposurePolicy
     from robogonio.acquire.session import Session

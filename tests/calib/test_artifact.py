@@ -138,7 +138,8 @@ def test_wrong_session_kind(cfg, tmp_path):
 
 def _outline_with_outliers(art2cam, art, K, frac, rng, n=72):
     """Exact outline points of every sphere (projected tangent circles), a fraction ``frac``
-    of them moved radially by 0.5 to 6 px (edges of something else), all with 0.15 px noise."""
+    of them moved radially by 0.5 to 6 px (edges of something else), all with 0.15 px noise.
+    """
     cam2art = invert_transform(art2cam)
     rv = Rotation.from_matrix(art2cam[:3, :3]).as_rotvec()
     pts, idx = [], []

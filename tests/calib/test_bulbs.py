@@ -128,7 +128,8 @@ def test_bulbs_from_a_mirror_session(mirror_session):
 
 def _narrow_rays(rng, bulb, n, noise_mm):
     """Rays from cameras about 350 mm over the sample through a 300 mm mirror to the bulb's
-    mirror image: they meet at small angles, as on the rig."""
+    mirror image: they meet at small angles, as on the rig.
+    """
     virtual = bulb * np.array([1.0, 1.0, -1.0])
     hits = np.column_stack([rng.uniform(-150, 150, (n, 2)), np.zeros(n)])
     d = hits - virtual

@@ -53,7 +53,8 @@ def test_intrinsics_files_round_trip(tmp_path, rng):
 
 def test_detected_corners_match_the_twins_projection(cfg):
     """The twin knows where the board corners land; detection (with the orientation taken
-    from a rough prediction) must agree with that independent projection."""
+    from a rough prediction) must agree with that independent projection.
+    """
     from robogonio.plan import make_plan
     from robogonio.plan.calibration import calibration_stops
     from robogonio.rig.sim.twin import TwinParams, make_twin

@@ -29,7 +29,8 @@ AXIS_TOL_DEG, OFFSET_TOL_MM = 0.02, 0.15
 
 def test_roll_energy_vanishes_for_a_true_quarter_turn(rng):
     """A camera rolled by +90 deg about its axis sees the image turned as np.rot90 does
-    (independent construction on a square image centred on the principal point)."""
+    (independent construction on a square image centred on the principal point).
+    """
     m0 = rng.uniform(0, 100, (61, 61))
     c = (30.0, 30.0)
     assert roll_energy(m0, np.rot90(m0, 1), c, 20) < 1e-4
@@ -55,7 +56,8 @@ def test_roll_pair_turns_the_camera_about_its_estimated_axis(cfg):
 
 def test_displacement_model_matches_projected_corners():
     """Independent construction: project board corners with OpenCV from the two true camera
-    poses C E and C roll(90) E and counter-rotate the second set."""
+    poses C E and C roll(90) E and counter-rotate the second set.
+    """
     K = np.array([[800.0, 0, 320], [0, 800.0, 250], [0, 0, 1]])
     C = look_at([0.0, -200, 350], [0, 0, 0], [0, 1.0, 0])  # board2cam = inv(C), board at z=0
     board2cam = invert_transform(C)

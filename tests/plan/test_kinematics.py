@@ -19,7 +19,8 @@ def kin():
 
 def wrist_by_hand(q, a1=150.0, c1=486.5, c2=700.0, c3=600.0):
     """Wrist centre of the IRB 1600 from its geometry: lower arm leans forward by q2 from
-    vertical, the upper arm is horizontal at q3 = 0 and tilts down with q2 + q3."""
+    vertical, the upper arm is horizontal at q3 = 0 and tilts down with q2 + q3.
+    """
     r = a1 + c2 * np.sin(q[..., 1]) + c3 * np.cos(q[..., 1] + q[..., 2])
     z = c1 + c2 * np.cos(q[..., 1]) - c3 * np.sin(q[..., 1] + q[..., 2])
     return np.stack([r * np.cos(q[..., 0]), r * np.sin(q[..., 0]), z], -1)

@@ -44,7 +44,8 @@ def test_abb_quaternion_scalar_first():
 
 def test_confdata_encodes_the_eight_branches(default_plan):
     """Slot s = 4 wrist_flip + 2 shoulder + elbow of the IK; cfx bits: 4 behind axis 1,
-    2 behind the lower arm, 1 negative q5. Every branch of a pose gets its own cfx."""
+    2 behind the lower arm, 1 negative q5. Every branch of a pose gets its own cfx.
+    """
     kin = default_plan.kinematics
     T = default_plan.ik.flange2base[100:101]
     br = kin.branches(T)[0]

@@ -45,7 +45,8 @@ def test_every_optical_axis_passes_through_centre_at_radius(cfg):
 
 def test_orientation_is_the_papers_pitch_and_yaw(cfg):
     """Independent construction: Rz(p) Ry(pi/2 + t) orients a forward-x tool; our camera frame
-    is that tool with axes renamed (camera z = tool x, camera x = tool y, camera y = tool z)."""
+    is that tool with axes renamed (camera z = tool x, camera x = tool y, camera y = tool z).
+    """
     s = hemisphere_stops(cfg.hemisphere)
     t, p = s.inclination, s.azimuth
     for i in range(len(s)):

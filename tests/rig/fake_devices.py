@@ -2,7 +2,8 @@
 a motion-program client and RWS (``FakeController``), a controller running ``scan.mod``
 (``ModuleController``), a serial port replaying command/response pairs (``Replay``), an
 emulated relay board (``Board``), and a GenICam acquirer with the full feature set
-(``FakeAcquirer``, ``FakeHarvester``)."""
+(``FakeAcquirer``, ``FakeHarvester``).
+"""
 
 import os
 from contextlib import contextmanager
@@ -216,7 +217,8 @@ class TwinController(FakeController):
 
 class TwinModuleController(TwinController):
     """A controller running the acquisition's RAPID module on the twin's robot: it moves to
-    each visit in turn (from ``first``, 0-based) and hands over through the two signals."""
+    each visit in turn (from ``first``, 0-based) and hands over through the two signals.
+    """
 
     def __init__(self, twin, visits, first=0):
         super().__init__(twin)
@@ -252,7 +254,8 @@ class TwinBoard(Board):
 
 class TwinAcquirer(FakeAcquirer):
     """A GenICam acquirer whose sensor is the twin's camera, mosaicked to Bayer RG with 14-bit
-    data left-aligned in 16 bits (each 2x2 cell holds one RGB pixel of the twin)."""
+    data left-aligned in 16 bits (each 2x2 cell holds one RGB pixel of the twin).
+    """
 
     def __init__(self, camera):
         super().__init__([])

@@ -1,5 +1,6 @@
 """What the acquisition relies on from each rig Protocol, checked on any implementation: the
-twin's devices and every real driver (behind its stand-in) pass the same checks."""
+twin's devices and every real driver (behind its stand-in) pass the same checks.
+"""
 
 import numpy as np
 import pytest
@@ -23,7 +24,8 @@ def check_lights(lights):
 
 def check_robot(robot, targets, kin, joint_tol=1e-6, pose_tol_mm=1e-3):
     """Moves to each target (n, 6); the reported joints are the target and the reported
-    flange pose is the rig's kinematics at the reported joints."""
+    flange pose is the rig's kinematics at the reported joints.
+    """
     assert isinstance(robot, Robot)
     for q in targets:
         robot.move_to_joints(q)

@@ -255,7 +255,8 @@ PROGRAM = f"/fileservice/{RAMDISK}/motion_program.bin"
 
 def motion_start(ctrl: str = "motoron") -> list[Exchange]:
     """What ``MotionProgramExecClient.execute_motion_program(wait=False)`` asks, up to the
-    start of the RAPID task (all of it when the controller is in ``motoron``)."""
+    start of the RAPID task (all of it when the controller is in ``motoron``).
+    """
     head = [
         Exchange("GET", "/ctrl/$RAMDISK", body=state({"_title": "$RAMDISK", "_value": RAMDISK})),
         Exchange("GET", "/rw/rapid/execution", body=execution("stopped")),
@@ -287,7 +288,8 @@ def reads(q_deg, flange2base) -> list[Exchange]:
 def decode_move_abs_j(program: bytes):
     """(joints deg (6,), speeddata (4,), fine) of the single MoveAbsJ in an uploaded motion
     program, read with the library's own layout: header, then command number, opcode,
-    jointtarget (12 float32), speeddata (4), zonedata (7)."""
+    jointtarget (12 float32), speeddata (4), zonedata (7).
+    """
     from abb_motion_program_exec import MotionProgram
 
     header = len(MotionProgram(timestamp="2026-12-12-18-00-00-0000").get_program_bytes())

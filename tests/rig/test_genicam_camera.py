@@ -1,5 +1,6 @@
 """The GenICam camera: against the simulated GenTL producer of the genicam wheel, and a fake
-node map for the features that producer lacks (exposure, gain, trigger, Bayer 16 bit)."""
+node map for the features that producer lacks (exposure, gain, trigger, Bayer 16 bit).
+"""
 
 import os
 

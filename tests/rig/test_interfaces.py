@@ -1,5 +1,6 @@
 """The twin's devices and the real drivers pass the same Protocol checks (the real drivers
-behind their stand-ins at the protocol boundary; see fake_devices.py)."""
+behind their stand-ins at the protocol boundary; see fake_devices.py).
+"""
 
 import numpy as np
 import pytest

@@ -1,5 +1,6 @@
 """Opt-in checks on real equipment (``pytest --hardware``), configured by the environment:
-``ROBOGONIO_LIGHTS_PORT`` (and ``ROBOGONIO_LIGHTS_COUNT``), ``ROBOGONIO_CTI``."""
+``ROBOGONIO_LIGHTS_PORT`` (and ``ROBOGONIO_LIGHTS_COUNT``), ``ROBOGONIO_CTI``.
+"""
 
 import os
 

@@ -1,5 +1,6 @@
 """The serial relay-board lights: replayed command/response pairs, an emulated board, and the
-same interface checks as the twin's lights."""
+same interface checks as the twin's lights.
+"""
 
 import pytest
 from fake_devices import Board, Replay

@@ -46,7 +46,8 @@ def test_twin_differs_from_nominal_like_a_real_cell(cfg, plan15):
 
 def test_lambertian_roi_mean_matches_radiometry(cfg, plan15):
     """Head-on bulb (zenith), camera at 60 deg elevation: mean of a pixel window at the
-    sample centre against f_r I cos(theta_i) / d^2 computed from the truth by hand."""
+    sample centre against f_r I cos(theta_i) / d^2 computed from the truth by hand.
+    """
     albedo = 0.5
     params = TwinParams(scale=0.1, vignetting=0.0)
     tw = make_twin(cfg, "material", f"lambertian:{albedo}", seed=4, params=params)

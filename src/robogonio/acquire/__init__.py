@@ -1,5 +1,6 @@
 """Acquisition: sessions with a crash-safe journal, exposure control, the runner, on the
-simulated rig or the real cell."""
+simulated rig or the real cell.
+"""
 
 from __future__ import annotations
 
@@ -45,7 +46,8 @@ __all__ = [
 
 def rig_digest(cfg) -> str:
     """SHA-256 of a rig configuration without its ``[hardware]`` section (the camera's
-    identity, bit depth and black level are in a real session's device description)."""
+    identity, bit depth and black level are in a real session's device description).
+    """
     text = json.dumps(cfg.measurement_dict(), sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -343,7 +345,8 @@ def dry_run(plan, kind: str, out=None, lights_port: str | None = None) -> dict:
     """Walk the schedule of ``kind`` with the real robot and lights drivers in dry-run mode:
     nothing is sent, every command is logged. Checks every move (the plan's and the robot's
     own check from the previous target) and writes the commands to ``out`` (a ``.txt`` file,
-    or a folder to hold ``dry_run.txt``), atomically."""
+    or a folder to hold ``dry_run.txt``), atomically.
+    """
     from robogonio.rig.connect import connect_real
 
     cfg = plan.config
@@ -381,7 +384,8 @@ def dry_run(plan, kind: str, out=None, lights_port: str | None = None) -> dict:
 
 def twin_from_session(root, kind: str | None = None):
     """The simulated cell a twin session was acquired on (same seed and parameters), for
-    procedures that drive the rig again (the photometric refinement)."""
+    procedures that drive the rig again (the photometric refinement).
+    """
     from robogonio.config import load_config
     from robogonio.rig.sim.twin import TwinParams, make_twin
 

@@ -55,10 +55,13 @@ class AcquisitionError(RuntimeError):
 
 @dataclass(frozen=True)
 class RetryPolicy:
+    """How often a device fault is retried, and the waits between the tries (doubled each)."""
+
     retries: int = 3
     backoff_s: float = 0.5  # doubled after every failed attempt
 
     def delays(self):
+        """The waits before each retry, s."""
         return [self.backoff_s * 2**k for k in range(self.retries)]
 
 
@@ -89,7 +92,8 @@ def mirror_views(plan, mirror_half_mm: float = MIRROR_HALF_MM, margin: float = 0
     """Stops and bulbs (m,) where a bulb's reflection in the mirror is in view: the reflection
     point lies on the mirror (10 mm inside its edge) and the bulb's mirror image projects
     inside the nominal image (``margin`` of the width and height inside the border). Ordered
-    by stop, so the robot visits each stop once."""
+    by stop, so the robot visits each stop once.
+    """
     cfg = plan.config
     C = plan.stops.cam2sample
     c = C[:, :3, 3]

@@ -106,7 +106,8 @@ def read_image(path: Path) -> np.ndarray:
 
 def open_image(path: Path) -> np.ndarray:
     """A frame, memory-mapped read-only when its data are stored uncompressed in one block
-    (only what is indexed is read from disk), else decoded whole."""
+    (only what is indexed is read from disk), else decoded whole.
+    """
     import tifffile
 
     try:
@@ -122,14 +123,16 @@ def read_image_window(path: Path, window) -> np.ndarray:
 
 def exposure_key(exposure_s: float) -> float:
     """An exposure as the key of its dark frame: exposures come from a ladder, and are
-    compared to a picosecond."""
+    compared to a picosecond.
+    """
     return round(float(exposure_s), 12)
 
 
 @dataclass(frozen=True)
 class DarkFiles:
     """A session's dark frames: ``paths`` maps ``exposure_key`` to the frame's path relative
-    to the session folder ``root``."""
+    to the session folder ``root``.
+    """
 
     root: Path
     paths: dict
@@ -139,7 +142,8 @@ class DarkFiles:
 
     def path(self, rec, exposure_s: float) -> Path:
         """The dark frame of one of capture ``rec``'s exposures; a clear error naming the
-        capture and the exposures without one when it is missing."""
+        capture and the exposures without one when it is missing.
+        """
         rel = self.paths.get(exposure_key(exposure_s))
         if rel is None:
             missing = [e for e in rec.exposures_s if e not in self]
@@ -220,9 +224,11 @@ class Session:
 
     @property
     def info(self) -> dict:
+        """The session's description (``session.json``)."""
         return json.loads((self.root / "session.json").read_text())
 
     def close(self) -> None:
+        """Close the journal."""
         self.db.close()
 
     def __enter__(self):
@@ -234,11 +240,13 @@ class Session:
     # Journal -------------------------------------------------------------------------
 
     def log(self, level: str, message: str) -> None:
+        """Journal an event (a retry, a fault, a resume) with its time."""
         self.db.execute(
             "INSERT INTO events (t, level, message) VALUES (?, ?, ?)", (time.time(), level, message)
         )
 
     def events(self) -> list[tuple[float, str, str]]:
+        """The journaled events: ``(unix time, level, message)`` in order."""
         return self.db.execute("SELECT t, level, message FROM events ORDER BY id").fetchall()
 
     def commit_capture(self, rec: CaptureRecord) -> None:
@@ -264,6 +272,7 @@ class Session:
             )
 
     def commit_dark(self, exposure_s: float, image: str, sha: str) -> None:
+        """Journal the dark frame of an exposure time (its file already durable)."""
         with self.db:
             self.db.execute("BEGIN IMMEDIATE")
             self.db.execute(
@@ -272,6 +281,7 @@ class Session:
             )
 
     def captures(self) -> list[CaptureRecord]:
+        """Every journaled capture, in capture order."""
         rows = self.db.execute("SELECT * FROM captures ORDER BY capture").fetchall()
         return [
             CaptureRecord(
@@ -292,6 +302,7 @@ class Session:
         ]
 
     def darks(self) -> dict[float, tuple[str, str]]:
+        """The dark frames: ``{exposure_s: (file, sha256)}``."""
         return {
             r[0]: (r[1], r[2])
             for r in self.db.execute("SELECT exposure_s, image, sha256 FROM darks")

@@ -18,7 +18,8 @@ FILL_METHODS = {
 def fill_cube(samples, method: str = "nearest", prior=None, k: int | None = None, eta=None):
     """The MERL cube (90, 90, 180, 3), 1/sr, filled from ``samples`` by ``method``
     (``FILL_METHODS``); ``pca`` needs a ``prior`` and takes ``k`` components and the
-    ridge weight ``eta``."""
+    ridge weight ``eta``.
+    """
     if method not in FILL_METHODS:
         raise ValueError(f"fill method must be one of {sorted(FILL_METHODS)}, got {method!r}")
     if method == "nearest":

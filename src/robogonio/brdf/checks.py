@@ -97,7 +97,8 @@ def coverage(samples: Samples) -> dict:
 
 def energy_check(cube, step_deg: float = 5.0) -> dict:
     """Directional albedo of a cube at incidences ``0, step, ... < 90`` deg: its maximum,
-    and the incidences (deg) where it exceeds 1 (a fill that creates energy)."""
+    and the incidences (deg) where it exceeds 1 (a fill that creates energy).
+    """
     theta = np.radians(np.arange(0, 90, step_deg))
     albedo = directional_albedo(cube, theta)
     over = theta[(albedo > 1).any(axis=1)]

@@ -60,6 +60,7 @@ class MerlBRDF:
     name: str = "merl"
 
     def __call__(self, wi, wo):
+        """RGB values (..., 3), 1/sr, of the cube's cells at direction pairs (..., 3)."""
         v = lookup(self.cube, wi, wo)
         above = (np.asarray(wi)[..., 2] > 0) & (np.asarray(wo)[..., 2] > 0)
         return np.where(above[..., None] & np.isfinite(v), np.nan_to_num(v), 0.0)

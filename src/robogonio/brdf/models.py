@@ -55,6 +55,7 @@ class Lambertian:
     name: str = "lambertian"
 
     def __call__(self, wi, wo):
+        """Lambertian: ``albedo / pi``."""
         m = _above(wi, wo)[..., None]
         return np.where(m, np.asarray(self.albedo) / np.pi, 0.0)
 
@@ -91,6 +92,7 @@ class RoughConductor:
     name: str = "conductor"
 
     def __call__(self, wi, wo):
+        """Rough conductor: GGX microfacets, Schlick Fresnel."""
         spec, cd = _microfacet(wi, wo, self.alpha)
         f0 = np.asarray(self.f0)
         fres = f0 + (1.0 - f0) * (1.0 - cd[..., None]) ** 5
@@ -107,6 +109,7 @@ class RoughPlastic:
     name: str = "plastic"
 
     def __call__(self, wi, wo):
+        """Rough plastic: a Lambertian base under a GGX coat."""
         spec, cd = _microfacet(wi, wo, self.alpha)
         f0 = ((self.ior - 1) / (self.ior + 1)) ** 2
         fres = f0 + (1 - f0) * (1 - cd) ** 5
@@ -134,7 +137,8 @@ class NeuralBRDF:
     def features(theta_h, theta_d, phi_d) -> np.ndarray:
         """The network's input (..., 6) at Rusinkiewicz angles, ``phi_d`` folded into
         [0, pi) as in the MERL data the fits were trained on (which makes the fit
-        reciprocal)."""
+        reciprocal).
+        """
         th, td = np.asarray(theta_h, float), np.asarray(theta_d, float)
         pd = np.mod(np.asarray(phi_d, float), np.pi)
         return np.stack(
@@ -157,6 +161,7 @@ class NeuralBRDF:
         return np.maximum(np.expm1(y @ k3 + b3), 0.0)
 
     def __call__(self, wi, wo):
+        """The network at the direction pairs' Rusinkiewicz angles."""
         th, _, td, pd = half_diff_from_in_out(wi, wo)
         out = self.network(self.features(th, td, pd))
         return np.where(_above(wi, wo)[..., None], out, 0.0)
@@ -195,6 +200,7 @@ class PolynomialBRDF:
     name: str = "polynomial"
 
     def __call__(self, wi, wo):
+        """The fit at direction pairs; zero where either is below the horizon."""
         out = _features(wi, wo) @ self.coef
         return np.where(_above(wi, wo)[..., None], np.maximum(out, 0.0), 0.0)
 

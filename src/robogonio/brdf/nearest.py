@@ -36,7 +36,8 @@ _HALF = MERL_SHAPE[2] // 2
 
 def _canonical_at(i, j, k):
     """Canonical ``(wi, wo)`` (..., 6) of the centres of bins ``(i, j, k)`` with
-    ``phi_h = 0``, in closed form, and whether the centre is above the horizon (...)."""
+    ``phi_h = 0``, in closed form, and whether the centre is above the horizon (...).
+    """
     n_h, n_d, n_p = MERL_SHAPE
     th = ((np.asarray(i, np.float64) + 0.5) / n_h) ** 2 * (np.pi / 2)
     td = (np.asarray(j, np.float64) + 0.5) / n_d * (np.pi / 2)
@@ -84,7 +85,8 @@ def cell_directions():
 @functools.lru_cache(maxsize=1)
 def _half_cells():
     """The searched cells (``phi_d`` bins below 90): flat index, partner's flat index, and
-    the five varying canonical coordinates (``wi_x = 0``)."""
+    the five varying canonical coordinates (``wi_x = 0``).
+    """
     x6, above = _canonical_at(*_grid(_HALF))
     i, j, k = np.nonzero(above)
     flat = np.ravel_multi_index((i, j, k), MERL_SHAPE)
@@ -96,7 +98,8 @@ def _half_cells():
 def _own_cells(wi, wo, s5):
     """For the samples' own cells (and their partners): the cells, and per cell the sample
     nearest its centre (ties to the lower sample index), from the canonical points ``s5``
-    of the samples (first ``n``) and their swapped pairs (next ``n``)."""
+    of the samples (first ``n``) and their swapped pairs (next ``n``).
+    """
     n = len(wi)
     th, _, td, pd = half_diff_from_in_out(wi, wo)
     i, j, k = index_from_angles(th, td, pd)

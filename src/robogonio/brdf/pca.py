@@ -80,6 +80,7 @@ class Prior:
 
     @property
     def k(self) -> int:
+        """The number of components."""
         return self.pcs.shape[0]
 
 
@@ -103,7 +104,8 @@ BLOCK_CELLS = 65536
 def training_from_fits(fits, progress=None) -> np.ndarray:
     """Training matrix (m, 3 n) float32 of neural fits at the bin centres above the horizon
     (``cell_directions()`` order). Memory: the whole matrix; the streamed build evaluates
-    the fits block by block instead (``fits_source``)."""
+    the fits block by block instead (``fits_source``).
+    """
     flat, _ = cell_directions()
     source = fits_source(fits)
     X = np.empty((len(flat), 3 * len(fits)), dtype=np.float32)
@@ -116,7 +118,8 @@ def training_from_fits(fits, progress=None) -> np.ndarray:
 
 def fits_source(fits):
     """Training values (cells, 3 n) float32 of neural fits at given flat cells: the
-    network's input depends on the cell only, so it is built once per block for all fits."""
+    network's input depends on the cell only, so it is built once per block for all fits.
+    """
     from robogonio.brdf.models import NeuralBRDF
 
     for f in fits:
@@ -176,21 +179,26 @@ class MemorySink:
     scratch_parent = None  # the system's temporary folder
 
     def start(self, k: int, m: int) -> None:
+        """Make room for ``k`` components over ``m`` cells."""
         self.pcs = np.empty((k, m), np.float32)
 
     def write(self, a: int, b: int, proj: np.ndarray) -> None:
+        """Store the components (k, b - a) of cells ``a`` to ``b``."""
         self.pcs[:, a:b] = proj
 
     def finish(self, names, **parts) -> Prior:
+        """The finished prior, from the components and the other fields ``parts``."""
         return Prior(pcs=self.pcs, names=names, **parts)
 
     def abort(self) -> None:
+        """Drop what a failed build wrote."""
         self.pcs = None
 
 
 def _gram(source, flat, cos, progress, mapped: Path):
     """The first pass: map every block, keep it on scratch disk, sum the Gram matrix of the
-    mapped columns. Returns the per-cell median and mean, the Gram matrix and the columns."""
+    mapped columns. Returns the per-cell median and mean, the Gram matrix and the columns.
+    """
     m = len(flat)
     median = np.empty(m, np.float32)
     mean = np.empty(m, np.float32)
@@ -220,7 +228,8 @@ def _gram(source, flat, cos, progress, mapped: Path):
 
 def _build(source, flat, names, k_max, progress, tmp: Path, sink) -> Prior:
     """The two passes: the Gram matrix of the mapped blocks (``_gram``), then the blocks
-    projected on the principal axes, into ``sink``."""
+    projected on the principal axes, into ``sink``.
+    """
     m = len(flat)
     cos = _cell_cos(flat).astype(np.float32)
     mapped = tmp / "mapped.f32"
@@ -255,7 +264,8 @@ def _rows(prior: Prior, wi, wo):
 
 def _ridge(A, B, eta):
     """``x = argmin |A x - b|^2 + eta |x|^2`` for each column of B (the SVD form
-    ``V diag(s / (s^2 + eta)) U^T b``, solved through the normal equations)."""
+    ``V diag(s / (s^2 + eta)) U^T b``, solved through the normal equations).
+    """
     G = A.T @ A
     G[np.diag_indices_from(G)] += eta
     return np.linalg.solve(G, A.T @ B)
@@ -341,7 +351,8 @@ def select_directions(prior: Prior, n: int, candidates: int = 3000, seed: int = 
 
 def select_directions_table(prior: Prior, n: int):
     """``select_directions`` as rows of spherical angles in degrees (``theta_i_deg``,
-    ``phi_i_deg``, ``theta_o_deg``, ``phi_o_deg``) and the condition numbers."""
+    ``phi_i_deg``, ``theta_o_deg``, ``phi_o_deg``) and the condition numbers.
+    """
     from robogonio.frames import spherical_from_cartesian
 
     wi, wo, cond = select_directions(prior, n)

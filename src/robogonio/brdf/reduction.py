@@ -136,7 +136,8 @@ def ratio(material: RoiSignal, reference: RoiSignal, wi=None, wo=None, reference
 
 def directions(cam_centre_sample, bulb_sample, point=(0.0, 0.0, 0.0)):
     """``wi``, ``wo`` (..., 3) from a surface point to the bulb and the camera centre,
-    rotated about the normal so that ``wi`` lies at azimuth 90 deg."""
+    rotated about the normal so that ``wi`` lies at azimuth 90 deg.
+    """
     x = np.asarray(point, float)
     wi = np.asarray(bulb_sample, float) - x
     wo = np.asarray(cam_centre_sample, float) - x

@@ -60,6 +60,7 @@ class Artifact:
 
     @classmethod
     def default(cls) -> Artifact:
+        """The shipped artifact (``robogonio.targets.ARTIFACT_SPHERES``)."""
         s = ARTIFACT_SPHERES
         return cls(centres=s[:, :3].copy(), radii=s[:, 3].copy())
 
@@ -90,9 +91,11 @@ class PoseFit:
 
     @property
     def ok(self) -> bool:
+        """Whether the pose was fitted."""
         return self.artifact2cam is not None
 
     def to_dict(self) -> dict:
+        """The fit as JSON-ready values (``poses.json``), without the outline points."""
         d = {
             "capture": self.capture,
             "ok": self.ok,
@@ -121,7 +124,8 @@ def _params(T):
 
 def silhouette_residuals(artifact2cam, artifact: Artifact, rays, sphere_index, f_px: float):
     """Tangent-cone misfit (n,) px of outline rays (n, 3) (unit, camera frame) assigned to
-    spheres ``sphere_index`` (n,): ``f (angle(r, c) - asin(R / |c|))``."""
+    spheres ``sphere_index`` (n,): ``f (angle(r, c) - asin(R / |c|))``.
+    """
     c = (artifact.centres @ artifact2cam[:3, :3].T + artifact2cam[:3, 3])[sphere_index]
     R = artifact.radii[sphere_index]
     d = np.linalg.norm(c, axis=1)
@@ -202,7 +206,8 @@ def outline_points(image, artifact2cam, artifact: Artifact, K, angles: int = 72,
 
 def initial_pose(centres_px, artifact: Artifact, K) -> np.ndarray:
     """``artifact2cam`` from annotated image positions (n, 2) of the sphere centres (PnP; the
-    projected centre is near enough the centre of the outline to start the fit)."""
+    projected centre is near enough the centre of the outline to start the fit).
+    """
     import cv2
 
     uv = np.asarray(centres_px, float)

@@ -67,7 +67,8 @@ def detect_bulb(image, predicted_px=None, window_px: float = 30.0, min_snr: floa
 
 def mirror_rays(cam2sample, uv, K):
     """Origins (n, 3) and unit directions (n, 3), sample frame, of the camera rays through the
-    pixels ``uv`` (n, 2) of undistorted images taken from ``cam2sample`` (n, 4, 4)."""
+    pixels ``uv`` (n, 2) of undistorted images taken from ``cam2sample`` (n, 4, 4).
+    """
     C = check_transform(cam2sample, "cam2sample")
     uv = np.asarray(uv, float).reshape(-1, 2)
     r = np.column_stack([uv, np.ones(len(uv))]) @ np.linalg.inv(np.asarray(K, float)).T
@@ -77,7 +78,8 @@ def mirror_rays(cam2sample, uv, K):
 
 def triangulate(origins, dirs):
     """Least-squares point nearest the lines (origins, unit dirs) (n, 3): the point, the rms
-    distance of the lines from it (mm) and its standard error (mm) from the lines' geometry."""
+    distance of the lines from it (mm) and its standard error (mm) from the lines' geometry.
+    """
     o, d = np.asarray(origins, float), np.asarray(dirs, float)
     if len(o) < 2:
         raise ValueError("triangulation needs two or more rays")
@@ -134,6 +136,7 @@ class BulbFit:
     outlier_views: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
+        """The bulb's result as JSON-ready values (``bulbs.json``)."""
         d = {
             "bulb": self.bulb,
             "ok": self.position is not None and self.status != "nominal",

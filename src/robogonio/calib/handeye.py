@@ -73,6 +73,7 @@ class HandEye:
     translation_residual_mm: np.ndarray
 
     def to_dict(self) -> dict:
+        """The result as JSON-ready values (``handeye.json``)."""
         return {
             "cam2flange": self.cam2flange.tolist(),
             "method": self.method,
@@ -146,7 +147,8 @@ def check_motions(A) -> None:
 
 def _kronecker_rows(RA, RB):
     """``R_A (x) I - I (x) R_B^T`` (m, 9, 9): ``M vec(R_X) = vec(R_A R_X - R_X R_B)``,
-    row-major ``vec``."""
+    row-major ``vec``.
+    """
     eye = np.eye(3)
     left = np.einsum("mac,bd->mabcd", RA, eye)  # (R_A (x) I)[3a+b, 3c+d] = R_A[a,c] d_bd
     right = np.einsum("ac,mdb->mabcd", eye, RB)  # (I (x) R_B^T)[3a+b, 3c+d] = d_ac R_B[d,b]
@@ -281,7 +283,8 @@ def _unpack(x):
 
 def _correction_sparsity(n: int, m: int, size: int):
     """Each image's ``m`` residuals depend on the 12 shared parameters and its own six of
-    the robot's correction; each correction's prior on those six alone."""
+    the robot's correction; each correction's prior on those six alone.
+    """
     from scipy.sparse import lil_matrix
 
     s = lil_matrix((n * m + 6 * n, size), dtype=int)

@@ -46,6 +46,7 @@ class CameraIntrinsics:
     rejected: tuple = ()
 
     def to_dict(self) -> dict:
+        """The intrinsics in OpenCV's JSON layout (``intrinsics.json``)."""
         return {
             "camera_matrix": {"rows": 3, "cols": 3, "data": self.K.ravel().tolist()},
             "distortion_coefficients": {
@@ -63,6 +64,7 @@ class CameraIntrinsics:
 
     @classmethod
     def from_dict(cls, d: dict) -> CameraIntrinsics:
+        """Intrinsics from OpenCV's JSON layout; a ``ValueError`` names what is missing."""
         try:
             K = np.array(d["camera_matrix"]["data"], float).reshape(3, 3)
             dist = np.array(d["distortion_coefficients"]["data"], float).ravel()

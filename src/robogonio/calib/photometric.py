@@ -67,7 +67,8 @@ def _rotation_matrix(pp):
 
 def counter_rotate(image, pp) -> np.ndarray:
     """``image`` (h, w) turned by -90 deg in the image plane about the point ``pp`` (u, v),
-    undoing a +90 deg roll of the camera about its optical axis."""
+    undoing a +90 deg roll of the camera about its optical axis.
+    """
     import cv2
 
     h, w = image.shape[:2]
@@ -82,6 +83,9 @@ def counter_rotate(image, pp) -> np.ndarray:
 
 
 def roll_crops(m0, m90, pp, half_crop):
+    """The square crops of side ``2 half_crop`` about ``pp`` of ``m0`` and of the
+    counter-rotated ``m90``; a ``ValueError`` if the crop leaves the image.
+    """
     r = counter_rotate(m90, pp)
     u, v = round(float(pp[0])), round(float(pp[1]))
     a = np.asarray(m0, float)[v - half_crop : v + half_crop, u - half_crop : u + half_crop]
@@ -93,7 +97,8 @@ def roll_crops(m0, m90, pp, half_crop):
 
 def roll_energy(m0, m90, pp, half_crop: int, norm: str = "l1") -> float:
     """Mean absolute (``norm="l1"``, the paper's E) or squared (``"l2"``) difference of ``m0``
-    and the counter-rotated ``m90`` in a square crop of side ``2 half_crop`` about ``pp``."""
+    and the counter-rotated ``m90`` in a square crop of side ``2 half_crop`` about ``pp``.
+    """
     a, b = roll_crops(m0, m90, pp, half_crop)
     d = a - b
     return float(np.mean(np.abs(d)) if norm == "l1" else np.mean(d * d))
@@ -135,7 +140,8 @@ def roll_displacement(m0, m90, pp, board) -> tuple[np.ndarray, np.ndarray]:
 
 def axis_delta(p) -> np.ndarray:
     """Correction of camera-to-flange, in the camera frame, from the four observable parameters
-    ``p = (tilt about x, tilt about y (deg), offset along x, offset along y (mm))``."""
+    ``p = (tilt about x, tilt about y (deg), offset along x, offset along y (mm))``.
+    """
     p = np.asarray(p, float)
     R = Rotation.from_rotvec(np.radians([p[0], p[1], 0.0]))
     return transform_from_rotation(R, [p[2], p[3], 0.0])
@@ -170,7 +176,8 @@ def predicted_displacement(p, K, board2cam, pixels) -> np.ndarray:
 
 def axis_error(cam2flange, true_cam2flange) -> tuple[float, float]:
     """Optical-axis error of an estimate against the truth: the angle between the optical axes
-    (deg) and the lateral offset of the estimated optical centre from the true axis (mm)."""
+    (deg) and the lateral offset of the estimated optical centre from the true axis (mm).
+    """
     a, b = np.asarray(cam2flange)[:3, 2], np.asarray(true_cam2flange)[:3, 2]
     ang = float(np.degrees(np.arccos(np.clip(a @ b, -1.0, 1.0))))
     d = np.asarray(cam2flange)[:3, 3] - np.asarray(true_cam2flange)[:3, 3]
@@ -179,7 +186,8 @@ def axis_error(cam2flange, true_cam2flange) -> tuple[float, float]:
 
 def roll_pair_poses(cam2base, cam2flange):
     """Flange poses (2, 4, 4) putting the camera (per the estimate) at ``cam2base`` and at
-    ``cam2base`` rolled by +90 deg about its optical axis."""
+    ``cam2base`` rolled by +90 deg about its optical axis.
+    """
     flange2cam = invert_transform(cam2flange)
     return np.stack([cam2base @ flange2cam, cam2base @ roll_about_z(np.pi / 2) @ flange2cam])
 
@@ -207,6 +215,7 @@ class AxisRefinement:
     offset_std_mm: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
 
     def to_dict(self) -> dict:
+        """The result as JSON-ready values (``photometric.json``)."""
         return {
             "cam2flange": np.asarray(self.cam2flange).tolist(),
             "method": "photometric",
@@ -250,7 +259,8 @@ class AxisStages:
 class _RollEvaluations:
     """The rig's evaluations of axis corrections ``p`` (tilt x, y in deg; offset x, y in
     mm): each drives the roll pairs and records the energy (and, in the shift stage, the
-    board corners' displacement)."""
+    board corners' displacement).
+    """
 
     def __init__(self, capture_pairs, X0, pp, half_crop, board, n_views):
         self.capture_pairs, self.X0, self.pp, self.half_crop = capture_pairs, X0, pp, half_crop
@@ -278,7 +288,8 @@ class _RollEvaluations:
 
 def _shift_stage(evaluate: _RollEvaluations, K, views, steps: int):
     """Fit the model of the rolled image's translation to the corners' displacement, step by
-    step; the correction, the model's rms misfit (px) and the covariance of the correction."""
+    step; the correction, the model's rms misfit (px) and the covariance of the correction.
+    """
     p = np.zeros(4)
     residual, cov = float("nan"), np.full((4, 4), np.nan)
     for _ in range(max(1, steps)):
@@ -309,7 +320,8 @@ class _Budget(Exception):
 
 def _energy_stage(evaluate: _RollEvaluations, p, stages: AxisStages) -> None:
     """The paper's energy, minimised by BFGS from ``p`` within the budget of evaluations
-    (every evaluation is kept in the history; the best is chosen from there)."""
+    (every evaluation is kept in the history; the best is chosen from there).
+    """
     cache = {}
 
     def energy(x):

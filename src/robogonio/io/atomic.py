@@ -26,11 +26,11 @@ def fsync_dir(path) -> None:
 
 @contextlib.contextmanager
 def atomic_write(path, mode: str = "wb", **kw):
-    """Open a temporary file to write ``path`` through; on a clean exit it replaces
+    r"""Open a temporary file to write ``path`` through; on a clean exit it replaces
     ``path`` durably, on an error it is removed and ``path`` is left as it was.
 
     >>> with atomic_write("out.csv", "w", newline="") as f:  # doctest: +SKIP
-    ...     f.write("a,b\\n")
+    ...     f.write("a,b\n")
     """
     if "w" not in mode:
         raise ValueError(f"atomic_write writes a file, got mode {mode!r}")

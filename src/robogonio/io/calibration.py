@@ -44,7 +44,8 @@ CAM2FLANGE_MIN_MM = 5.0
 
 def read_json(path, what: str) -> dict:
     """A JSON object from a file, or a ``ValueError`` that names the file and ``what`` it
-    should have been."""
+    should have been.
+    """
     path = Path(path)
     try:
         d = json.loads(path.read_text())
@@ -85,7 +86,8 @@ def check_distortion(d, name: str = "distortion") -> np.ndarray:
 
 def check_cam2flange(X, name: str = "cam2flange") -> np.ndarray:
     """A camera-to-flange transform in mm (one whose offset is below
-    ``CAM2FLANGE_MIN_MM`` was almost certainly written in metres)."""
+    ``CAM2FLANGE_MIN_MM`` was almost certainly written in metres).
+    """
     X = check_transform(X, name)
     t = float(np.linalg.norm(X[:3, 3]))
     if t < CAM2FLANGE_MIN_MM:
@@ -130,6 +132,7 @@ class CellCalibration:
     BOOKKEEPING = ("method", "residuals", "notes")
 
     def to_dict(self) -> dict:
+        """The record as JSON-ready values (the fields set, and ``sources``)."""
         out: dict = {}
         for key in ("K", "distortion", "cam2flange", "sample2base", "bulbs_sample_mm"):
             v = getattr(self, key)
@@ -210,7 +213,8 @@ def write_intrinsics(path, intr: CameraIntrinsics) -> Path:
 
 def read_intrinsics(path) -> CameraIntrinsics:
     """Intrinsics from JSON or OpenCV's YAML, checked (positive focal lengths, a
-    distortion vector OpenCV takes)."""
+    distortion vector OpenCV takes).
+    """
     path = Path(path)
     if path.suffix in (".yaml", ".yml"):
         import cv2
@@ -295,7 +299,8 @@ def read_stop_poses(path) -> StopPoses:
 
 def read_pose_pairs(path) -> tuple[np.ndarray, np.ndarray]:
     """``flange2base`` and ``target2cam`` (n, 4, 4), mm, of a pose file
-    ``{"flange2base": [4x4, ...], "target2cam": [4x4, ...]}`` (a hand-eye data set)."""
+    ``{"flange2base": [4x4, ...], "target2cam": [4x4, ...]}`` (a hand-eye data set).
+    """
     d = read_json(path, 'pose file {"flange2base": [4x4, ...], "target2cam": [4x4, ...]}')
     try:
         F, T = np.array(d["flange2base"], float), np.array(d["target2cam"], float)

@@ -57,7 +57,8 @@ TARGET_COLUMNS = [
 
 def plan_summary(plan, **extra) -> dict:
     """The plan's summary (``Plan.summary``) with the version of robogonio that wrote it,
-    and the ``extra`` items given (those that are not None)."""
+    and the ``extra`` items given (those that are not None).
+    """
     return {"version": __version__, **plan.summary(), **{k: v for k, v in extra.items() if v}}
 
 
@@ -136,7 +137,8 @@ def write_plan(plan, out) -> dict[str, Path]:
 
 def read_plan(path):
     """Plan again from a plan folder's ``rig.toml`` and check that it is the plan its
-    ``plan.json`` describes (same digest)."""
+    ``plan.json`` describes (same digest).
+    """
     from robogonio.plan import make_plan
 
     path = Path(path)

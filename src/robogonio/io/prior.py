@@ -77,7 +77,8 @@ def read_prior(path, mmap: bool = False) -> Prior:
 
 class PriorFolderSink:
     """The build's components written straight into a prior folder: a staging folder
-    beside ``out``, filled block by block and moved to ``out`` in one rename."""
+    beside ``out``, filled block by block and moved to ``out`` in one rename.
+    """
 
     def __init__(self, out):
         self.out = Path(out)
@@ -86,6 +87,7 @@ class PriorFolderSink:
         self.stage, self.fd = None, None
 
     def start(self, k: int, m: int) -> None:
+        """Create the staging folder and ``pcs.npy`` for ``k`` components over ``m`` cells."""
         self.m = m
         self.stage = Path(tempfile.mkdtemp(prefix=".prior-stage-", dir=self.scratch_parent))
         path = self.stage / "pcs.npy"
@@ -97,6 +99,7 @@ class PriorFolderSink:
         self.fd = os.open(path, os.O_WRONLY)
 
     def write(self, a: int, b: int, proj: np.ndarray) -> None:
+        """Write the components (k, b - a) of cells ``a`` to ``b`` into ``pcs.npy``."""
         for c in range(len(proj)):
             row = np.ascontiguousarray(proj[c], np.float32)
             os.pwrite(self.fd, row.tobytes(), self.header + (c * self.m + a) * 4)
@@ -108,11 +111,13 @@ class PriorFolderSink:
             self.fd = None
 
     def abort(self) -> None:
+        """Remove the staging folder of a failed build."""
         self._close()
         if self.stage is not None:
             shutil.rmtree(self.stage, ignore_errors=True)
 
     def finish(self, names, **parts) -> Prior:
+        """Write the other arrays and ``names.json``, publish the folder, map it back."""
         self._close()
         try:
             for name, arr in parts.items():
@@ -124,7 +129,8 @@ class PriorFolderSink:
 
     def _publish(self) -> Path:
         """Move the finished folder to ``out`` in one rename; a prior another process
-        published there first is kept (the same inputs give the same prior)."""
+        published there first is kept (the same inputs give the same prior).
+        """
         out = self.out
         if out.exists() and not (out / "names.json").exists():
             shutil.rmtree(out)  # the remains of a build that was interrupted
@@ -139,13 +145,15 @@ class PriorFolderSink:
 
 def shipped_source(names):
     """The training values of shipped neural fits (``merl/NAME``, ``rgl/NAME``) or fit
-    files, evaluated block by block (``robogonio.brdf.pca.fits_source``)."""
+    files, evaluated block by block (``robogonio.brdf.pca.fits_source``).
+    """
     return fits_source([load_material(n) for n in names])
 
 
 def merl_source(files, tmpdir: Path, progress=None):
     """Training values of MERL files at given flat cells, from a scratch copy of their
-    above-horizon cells laid out block by block (each file is read once)."""
+    above-horizon cells laid out block by block (each file is read once).
+    """
     flat, _ = cell_directions()
     n = len(files)
     scratch = Path(tmpdir) / "merl-columns.f32"
@@ -212,7 +220,8 @@ def load_or_build_prior(
 
 def open_prior(path=None, cache=None, progress=None) -> Prior:
     """The prior a command names: a saved prior folder, a folder of MERL ``.binary`` files
-    to train on (built once, cached), or, without ``path``, the shipped MERL fits."""
+    to train on (built once, cached), or, without ``path``, the shipped MERL fits.
+    """
     if path is not None:
         path = Path(path)
         if (path / "pcs.npy").exists():

@@ -45,7 +45,8 @@ def append_capture_truth(root, record: dict) -> None:
 
 def read_capture_truth(root) -> dict | None:
     """``{capture: {"cam2base": (4, 4), "flange2base": (4, 4)}}`` of a twin session (None
-    without one)."""
+    without one).
+    """
     p = Path(root) / "truth" / "captures.jsonl"
     if not p.exists():
         return None

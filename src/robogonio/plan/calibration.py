@@ -58,7 +58,8 @@ def roll_views(
     """Camera poses (n, 4, 4) in the sample frame for the photometric axis refinement: aimed at
     the sample centre from ``distances_mm`` along one direction, so that a tilt of the axis and
     an offset of it can be told apart. The default direction stays clear of the light arch (a
-    view from the zenith at 650 mm would bring the wrist under the top bulb)."""
+    view from the zenith at 650 mm would bring the wrist under the top bulb).
+    """
     d = np.asarray(distances_mm, float)
     if d.ndim != 1 or len(d) < 2 or np.ptp(d) < 0.2 * d.min():
         raise ValueError(

@@ -273,7 +273,8 @@ def stop_margins(
 
 def _path_choice(q, score, best, speed, accel) -> np.ndarray:
     """The candidate of each stop: within ``MARGIN_SLACK`` of its best margin (never below
-    the plan's worst stop), the shortest move from the previous stop's choice."""
+    the plan's worst stop), the shortest move from the previous stop's choice.
+    """
     n = len(q)
     threshold = np.maximum(best - MARGIN_SLACK, np.minimum(best, best.min()))
     choice = np.empty(n, dtype=int)
@@ -292,7 +293,8 @@ def _path_choice(q, score, best, speed, accel) -> np.ndarray:
 
 def _fk_check(kin: Kinematics, joints, flange2base) -> np.ndarray:
     """Forward kinematics of the chosen joints against the flange poses asked for: the
-    position error per stop, mm (an error past ``FK_CHECK_TOL_MM`` is a bug, raised)."""
+    position error per stop, mm (an error past ``FK_CHECK_TOL_MM`` is a bug, raised).
+    """
     fk = kin.forward(joints)
     err = np.linalg.norm(fk[:, :3, 3] - flange2base[:, :3, 3], axis=-1)
     rot_err = np.abs(fk[:, :3, :3] - flange2base[:, :3, :3]).max(axis=(1, 2))

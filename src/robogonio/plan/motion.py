@@ -53,7 +53,8 @@ def checked_joints(kin: Kinematics, cfg, flange2base, q_from) -> np.ndarray:
 def move_checked(robot, kin: Kinematics, cfg, flange2base) -> np.ndarray:
     """Move ``robot`` (a rig Protocol robot) to ``flange2base`` through ``checked_joints`` from
     where it stands; a driver that only takes checked targets is told this one (``allow``).
-    Returns the joints (6,)."""
+    Returns the joints (6,).
+    """
     q = checked_joints(kin, cfg, flange2base, robot.joints())
     allow = getattr(robot, "allow", None)
     if allow is not None:

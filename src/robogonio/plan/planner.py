@@ -133,7 +133,8 @@ class Plan:
 
     def digest(self) -> str:
         """SHA-256 of the targets and the rig (without how its devices are reached), so a
-        session can tell its plan from another."""
+        session can tell its plan from another.
+        """
         h = hashlib.sha256()
         h.update(json.dumps(self.config.measurement_dict(), sort_keys=True).encode())
         h.update(np.round(self.ik.joints, 9).tobytes())
@@ -168,7 +169,8 @@ def _stop_labels(stops) -> list[str]:
 
 def _solve(kin, cfg: RigConfig, cam2base, labels, zones):
     """The joints of every stop (``solve_stops``); a stop blocked only by a keep-out volume
-    is refused naming what its best pose runs into."""
+    is refused naming what its best pose runs into.
+    """
     r = cfg.robot
     speed = np.radians(r.axis_speed_deg_s) * r.speed_fraction
     accel = np.radians(r.axis_accel_deg_s2)
@@ -272,7 +274,8 @@ def visits_of(stops) -> np.ndarray:
 def check_visits(plan, visits) -> None:
     """Refuse (``SafetyError``) a visit order of ``plan``'s stops whose joint moves enter a
     keep-out volume. The orders of ``plan.schedules`` were checked when it was made; any
-    other order (a calibration kind's, a subset) is checked here."""
+    other order (a calibration kind's, a subset) is checked here.
+    """
     visits = np.asarray(visits, int)
     if len(visits) and (visits.min() < 0 or visits.max() >= len(plan.ik.joints)):
         raise ValueError(f"visits must be stops of the plan, in [0, {len(plan.ik.joints)})")
@@ -292,7 +295,8 @@ def plan_hemisphere(
 ) -> tuple[Plan, dict | None]:
     """The hemisphere scan of a rig, planned and checked, with the overrides a user gives:
     the grid step, the capture order, and (``search_centre``) the hemisphere centre with
-    the best worst-case margins (``optimise_centre``, whose result is returned too)."""
+    the best worst-case margins (``optimise_centre``, whose result is returned too).
+    """
     if order is not None:
         cfg = cfg.replace(schedule=dataclasses.replace(cfg.schedule, order=order))
     if step_deg is not None:
@@ -307,7 +311,8 @@ def plan_hemisphere(
 
 class _CentreScore:
     """The worst per-stop margin (rad) of the hemisphere about a centre (x, y_mm, z):
-    ``-inf`` where the configuration refuses the centre or a stop cannot be reached."""
+    ``-inf`` where the configuration refuses the centre or a stop cannot be reached.
+    """
 
     def __init__(self, cfg: RigConfig, y_mm: float):
         self.cfg, self.y_mm = cfg, y_mm
@@ -339,7 +344,8 @@ class _CentreScore:
 
 def _simplex(score: _CentreScore, start, x_range_mm, z_range_mm, step_mm: float) -> None:
     """Refine from the best grid point; the figure is a minimum over stops, piecewise
-    smooth, so a derivative-free simplex suits it."""
+    smooth, so a derivative-free simplex suits it.
+    """
 
     def cost(v):
         sc = score(float(v[0]), float(v[1]))

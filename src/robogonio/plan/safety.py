@@ -64,6 +64,7 @@ class Violation:
     to_stop: int | None = None
 
     def describe(self, labels=None) -> str:
+        """The violation in one line, stops named by ``labels`` when given."""
         name = labels[self.stop] if labels is not None else f"stop {self.stop}"
         if self.to_stop is not None:
             to = labels[self.to_stop] if labels is not None else f"stop {self.to_stop}"

@@ -57,7 +57,8 @@ class Stops:
 
 def sample2base_from_centre(centre_mm) -> np.ndarray:
     """Sample frame in the base frame: origin at the centre, axes parallel to the base's
-    (``HemisphereConfig.sample2base`` of a rig)."""
+    (``HemisphereConfig.sample2base`` of a rig).
+    """
     return translation(np.asarray(centre_mm, dtype=float))
 
 

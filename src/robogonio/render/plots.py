@@ -90,7 +90,8 @@ def _f(brdf):
 def plot_polar_slices(samples, brdfs: dict, path, thetas_deg=(0, 30, 60), channel: int = 1):
     """In-plane slices: BRDF against the signed outgoing angle (positive: forward, the
     mirror side) for several incidence angles, the measured samples near the plane of
-    incidence as dots over each BRDF of ``brdfs`` (name -> cube or callable)."""
+    incidence as dots over each BRDF of ``brdfs`` (name -> cube or callable).
+    """
     from robogonio.frames import cartesian_from_spherical, spherical_from_cartesian
 
     plt = require_matplotlib()
@@ -189,7 +190,8 @@ def plot_coverage(samples, path):
 
 def sweep_image(images, path, crop: int | None = None):
     """One stop's captures under the sweep of bulbs, cropped about the image centre and
-    tiled in bulb order (like the paper's Fig. 4, right); ``images``: linear (h, w, 3)."""
+    tiled in bulb order (like the paper's Fig. 4, right); ``images``: linear (h, w, 3).
+    """
     import cv2
 
     tiles = []
@@ -213,7 +215,8 @@ def sweep_image(images, path, crop: int | None = None):
 
 def plot_difference_images(result, K, half_crop: int, path) -> None:
     """The paper's Fig. 6: |M0 - M90'| in the crop before and after the refinement
-    (``robogonio.calib.photometric.AxisRefinement``), as PNG."""
+    (``robogonio.calib.photometric.AxisRefinement``), as PNG.
+    """
     import matplotlib
 
     matplotlib.use("Agg")

@@ -1,5 +1,6 @@
 """A self-contained HTML report of a run: tables, errors, renderings and plots (images inlined
-as base64 PNG, so the file can be mailed or archived alone)."""
+as base64 PNG, so the file can be mailed or archived alone).
+"""
 
 from __future__ import annotations
 

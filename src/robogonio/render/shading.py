@@ -122,7 +122,8 @@ def render(brdf, obj: str = "sphere", size: int = 512, light: str = "point", lig
 
 def tonemap(img, white: float | None = None) -> np.ndarray:
     """8-bit sRGB-like image: exposure to ``white`` (default the 99th percentile), Reinhard,
-    gamma 2.2."""
+    gamma 2.2.
+    """
     x = np.asarray(img, float)
     if white is None:
         lit = x[x.max(axis=-1) > 0]

@@ -34,7 +34,8 @@ __all__ = [
 
 def terminal_progress(label: str):
     """A ``progress(done, total)`` callback: one line on stderr with the elapsed time and an
-    estimate of the rest, rewritten in place (silent when stderr is not a terminal)."""
+    estimate of the rest, rewritten in place (silent when stderr is not a terminal).
+    """
     t0 = time.monotonic()
 
     def report(done: int, total: int):
@@ -59,7 +60,8 @@ def format_duration(s: float) -> str:
 
 def plan_text(s: dict, durations: dict) -> list[str]:
     """A plan's summary (``robogonio.io.plan.plan_summary`` with ``planning_s``, ``files``
-    and, after a centre search, ``centre_search``) and its modeled durations per order."""
+    and, after a centre search, ``centre_search``) and its modeled durations per order.
+    """
     jm = ", ".join(f"J{i + 1} {v:.1f}" for i, v in enumerate(s["worst_joint_margin_per_axis_deg"]))
     left = ", ".join(f"{n} {r}" for r, n in s["pairs_left_out"].items()) or "none"
     lines = [
@@ -92,6 +94,7 @@ def plan_text(s: dict, durations: dict) -> list[str]:
 
 
 def dry_run_text(r: dict, kind: str) -> list[str]:
+    """A dry run of the real cell (``robogonio.acquire.dry_run``)."""
     return [
         f"robogonio acquire --dry-run: {r['captures']} {kind} captures, {r['moves']} robot "
         f"moves, {r['light_commands']} light commands, all checked and none sent; the commands "
@@ -100,6 +103,7 @@ def dry_run_text(r: dict, kind: str) -> list[str]:
 
 
 def acquire_text(s: dict, kind: str) -> list[str]:
+    """An acquisition's summary."""
     return [
         f"robogonio acquire: {s['captures']} {kind} captures in {s['session']} ({s['acquired']} "
         f"taken now, {s['already_done']} already done, {s['seconds']:.1f} s)"
@@ -113,11 +117,13 @@ def cell_text(report) -> list[str]:
 
 
 def prior_text(prior) -> list[str]:
+    """The PCA prior's size."""
     size = f"{prior.k} components from {len(prior.names)} materials over {len(prior.flat)}"
     return [f"robogonio prior: {size} cells (cached)"]
 
 
 def reduce_text(report: dict) -> list[str]:
+    """A reduction's report (``robogonio.reduce.reduce_sessions``)."""
     masked = ", ".join(
         f"{c} {100 * v:.1f} %"
         for c, v in zip("RGB", report["masked_fraction_per_channel"], strict=True)
@@ -149,6 +155,7 @@ def fill_text(n_samples: int, out, method: str, cube, seconds: float) -> list:
 
 
 def prior_select_text(rows: list, cond) -> list[str]:
+    """The selected directions (``select_directions_table``), one per line."""
     head = f"the best {len(rows)} directions (condition number {cond[-1]:.1f})"
     lines = [f"robogonio prior select: {head}"]
     for n, r in enumerate(rows):
@@ -206,7 +213,8 @@ def handeye_text(he, method: str, out) -> list[str]:
 
 def refine_text(r, out: dict, truth: dict | None, folder) -> list[str]:
     """The photometric refinement (``refine_axis_session``), and its error against the
-    twin's truth when there is one (``robogonio.score.axis_errors``)."""
+    twin's truth when there is one (``robogonio.score.axis_errors``).
+    """
     lines = [
         f"robogonio calibrate refine: E {r.energy_before:.1f} -> {r.energy_after:.1f} DN in "
         f"{r.evaluations} rig evaluations ({out['moves']} moves); model misfit "
@@ -225,7 +233,8 @@ def refine_text(r, out: dict, truth: dict | None, folder) -> list[str]:
 
 def artifact_text(fits, out: dict, truth: dict | None, folder) -> list[str]:
     """Camera poses from the artifact (``calibrate_artifact_session``), and their errors
-    against the twin's truth (``robogonio.score.pose_errors_against_truth``)."""
+    against the twin's truth (``robogonio.score.pose_errors_against_truth``).
+    """
     lines = []
     if out["refined_intrinsics"]:
         K1 = np.array(out["K"])
@@ -251,7 +260,8 @@ def artifact_text(fits, out: dict, truth: dict | None, folder) -> list[str]:
 
 def bulbs_text(fits, out: dict, truth: dict | None, folder) -> list[str]:
     """Bulb positions through the mirror (``calibrate_mirror_session``), each with its error
-    against the twin's truth (``robogonio.score.bulb_errors_per_bulb``)."""
+    against the twin's truth (``robogonio.score.bulb_errors_per_bulb``).
+    """
     done = [f for f in fits if f.status != "nominal"]
     arch = [f.bulb for f in fits if f.status == "arch-constrained"]
     lines = [

@@ -1,0 +1,1 @@
+"""The cell's devices: their Protocols, the real drivers and the digital twin (``sim``)."""

@@ -73,7 +73,8 @@ def rws_credentials(env=None) -> tuple[str, str]:
 
 def _timeout_adapter(timeout_s: float):
     """A ``requests`` transport adapter with a default timeout: the RWS client sets none, and a
-    controller that stops answering must not hang the scan."""
+    controller that stops answering must not hang the scan.
+    """
     from requests.adapters import HTTPAdapter
 
     class TimeoutAdapter(HTTPAdapter):
@@ -87,7 +88,8 @@ def _timeout_adapter(timeout_s: float):
 
 def open_rws(base_url: str, request_timeout_s: float = 10.0, credentials=None):
     """An ``abb_robot_client.rws.RWS`` client whose every HTTP request times out after
-    ``request_timeout_s``; credentials from ``rws_credentials()`` unless given."""
+    ``request_timeout_s``; credentials from ``rws_credentials()`` unless given.
+    """
     from abb_robot_client.rws import RWS
 
     user, password = credentials or rws_credentials()
@@ -100,7 +102,8 @@ def open_rws(base_url: str, request_timeout_s: float = 10.0, credentials=None):
 def rws_call(what: str, fn):
     """``fn()``, with the RWS client's failures as the Protocol's faults: no answer in time is
     a ``DeviceTimeout``, an HTTP or controller error a ``HardwareFault`` (both retried by the
-    acquisition)."""
+    acquisition).
+    """
     try:
         import requests
 
@@ -192,6 +195,7 @@ class ABBRobot:
     # Protocol -----------------------------------------------------------------------
 
     def move_to_joints(self, joints) -> None:
+        """Move to checked joints (rad) and return once the robot stands there."""
         q = np.asarray(joints, float)
         if q.shape != (6,):
             raise ValueError(f"joints must have shape (6,), got {q.shape}")
@@ -236,7 +240,8 @@ class ABBRobot:
 
     def joints(self) -> np.ndarray:
         """The reported joints: read, or after a verified move the values read then (the
-        program has ended at a fine point: the robot stands still until the next move)."""
+        program has ended at a fine point: the robot stands still until the next move).
+        """
         if self.dry_run:
             return np.zeros(6) if self._q is None else self._q.copy()
         if self._stopped is not None:
@@ -256,7 +261,8 @@ class ABBRobot:
     def _check_move(self, q):
         """Refuse a joint move from where the robot stands to ``q`` that enters a keep-out
         volume: the first move of a scan, of a resumed one, or after a jog was never part
-        of a checked order."""
+        of a checked order.
+        """
         from robogonio.plan.safety import SafetyError, check_moves
 
         if self.dry_run and self._q is None:
@@ -357,6 +363,9 @@ class HandshakeRobot:
         return start + int(hit[0]) if len(hit) else None
 
     def move_to_joints(self, joints) -> None:
+        """Wait until the controller's module stands at these joints (rad): the visits it
+        passes on the way, captured before, are released at once.
+        """
         q = np.asarray(joints, float)
         if q.shape != (6,):
             raise ValueError(f"joints must have shape (6,), got {q.shape}")

@@ -19,20 +19,26 @@ __all__ = ["CellReport", "check_cell"]
 
 @dataclass
 class CellReport:
+    """The findings of a cell check, and the values read."""
+
     findings: list = field(default_factory=list)
     values: dict = field(default_factory=dict)
 
     def add(self, level: str, device: str, text: str) -> None:
+        """Add a finding: ``ok``, ``warning`` or ``fault`` of a device."""
         self.findings.append({"level": level, "device": device, "text": text})
 
     @property
     def ok(self) -> bool:
+        """Whether the scan can run: no finding is a fault."""
         return not any(f["level"] == "fault" for f in self.findings)
 
     def lines(self) -> list[str]:
+        """One line per finding."""
         return [f"{f['level']:>7}  {f['device']:<7} {f['text']}" for f in self.findings]
 
     def to_dict(self) -> dict:
+        """The report as JSON-ready values."""
         return {"ok": self.ok, "findings": self.findings, "values": self.values}
 
 

@@ -30,7 +30,8 @@ def _terminate(signum, frame):
 def sigterm_as_exit():
     """SIGTERM (a closed terminal, a batch system's kill) raised as ``SystemExit`` while in
     the block, so that the cleanup runs: lights off, a moving robot stopped, the journal
-    closed. Outside the main thread (where signals cannot be set) it does nothing."""
+    closed. Outside the main thread (where signals cannot be set) it does nothing.
+    """
     import signal
     import threading
 
@@ -47,7 +48,8 @@ def sigterm_as_exit():
 @contextlib.contextmanager
 def real_cell(cfg, **kw):
     """``(robot, camera, lights)`` of the cell (``connect_real``), closed on exit whatever
-    happens (the lights off first)."""
+    happens (the lights off first).
+    """
     devices = connect_real(cfg, **kw)
     try:
         yield devices

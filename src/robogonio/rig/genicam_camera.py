@@ -145,17 +145,21 @@ class GenICamCamera:
 
     @property
     def shape(self) -> tuple[int, int]:
+        """The image size ``(h, w)``, px."""
         return self._shape
 
     @property
     def black_level_dn(self) -> float:
+        """DN the sensor adds to every pixel."""
         return self._black
 
     @property
     def saturation(self) -> float:
+        """DN at and above which a pixel is clipped."""
         return float(2**self.bits - 1)
 
     def set_exposure(self, exposure_s: float) -> None:
+        """Set the exposure time, s (the camera's own limits apply)."""
         if not 1e-6 <= exposure_s <= 60.0:
             raise ValueError(f"exposure must be in [1 us, 60 s], got {exposure_s}")
         node = getattr(self.ia.remote_device.node_map, "ExposureTime", None)
@@ -171,6 +175,7 @@ class GenICamCamera:
             self._discard = True
 
     def capture(self) -> Frame:
+        """One frame; ``DroppedFrame`` if none or an incomplete one arrives."""
         if self._discard:
             self._grab()  # exposed with the previous setting
             self._discard = False
@@ -184,6 +189,7 @@ class GenICamCamera:
         )
 
     def close(self) -> None:
+        """Stop the acquisition and release the camera."""
         self.ia.stop()
         self.ia.destroy()
         self.h.reset()

@@ -87,10 +87,12 @@ class Camera(Protocol):
         """Image height and width, px."""
 
     @property
-    def black_level_dn(self) -> float: ...
+    def black_level_dn(self) -> float:
+        """DN the sensor adds to every pixel."""
 
     @property
-    def saturation(self) -> float: ...
+    def saturation(self) -> float:
+        """DN at and above which a pixel is clipped."""
 
     def set_exposure(self, exposure_s: float) -> None:
         """Set the exposure time; the next frame uses it."""
@@ -104,12 +106,14 @@ class Lights(Protocol):
     """An arch of point lights of which at most one is on."""
 
     @property
-    def count(self) -> int: ...
+    def count(self) -> int:
+        """The number of bulbs."""
 
     def on(self, index: int) -> None:
         """Switch bulb ``index`` on and every other bulb off."""
 
-    def all_off(self) -> None: ...
+    def all_off(self) -> None:
+        """Switch every bulb off."""
 
     def state(self) -> int | None:
         """The bulb that is on, or None."""

@@ -1,7 +1,7 @@
-"""The light arch on a serial relay board (``pyserial``), behind the ``Lights`` Protocol.
+r"""The light arch on a serial relay board (``pyserial``), behind the ``Lights`` Protocol.
 
 Line protocol (Numato Lab's USB relay boards; a microcontroller that speaks
-the same few commands works as well). Every command ends with ``\\r``; the
+the same few commands works as well). Every command ends with ``\r``; the
 board echoes it, prints its answer if any, and ends with the prompt ``>``:
 
 ====================  ==================================  =========================
@@ -39,7 +39,8 @@ PROMPT = b">"
 
 def open_serial(port: str, baudrate: int = 19200, timeout_s: float = 0.5):
     """A pyserial port from a device name (``/dev/ttyACM0``, ``COM3``) or a URL
-    (``loop://``, ``socket://host:port``)."""
+    (``loop://``, ``socket://host:port``).
+    """
     import serial
 
     try:
@@ -91,24 +92,29 @@ class SerialLights:
 
     @property
     def count(self) -> int:
+        """The number of bulbs."""
         return self._count
 
     def state(self):
+        """The bulb that is on, or None."""
         return self._on
 
     def on(self, index: int) -> None:
+        """Switch bulb ``index`` on, every other off."""
         if not 0 <= int(index) < self._count:
             raise ValueError(f"bulb index must be in [0, {self._count}), got {index}")
         self._set(1 << self.channels[int(index)])
         self._on = int(index)
 
     def all_off(self) -> None:
+        """Switch every bulb off."""
         self._set(0)
         self._on = None
 
     # Lifetime ---------------------------------------------------------------------
 
     def close(self) -> None:
+        """Switch every bulb off and close the port."""
         try:
             self.all_off()
         finally:

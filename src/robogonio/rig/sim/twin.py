@@ -290,6 +290,7 @@ class Twin:
 
     @cached_property
     def vignette(self) -> np.ndarray:
+        """The lens's fall-off (h, w): 1 at the centre, ``1 - vignetting`` in the corners."""
         h, w = self.image_shape
         v, u = np.mgrid[0:h, 0:w].astype(float)
         r2 = ((u - (w - 1) / 2) ** 2 + (v - (h - 1) / 2) ** 2) / (
@@ -298,6 +299,7 @@ class Twin:
         return 1.0 - self.params.vignetting * r2
 
     def true_cam2base(self) -> np.ndarray:
+        """The camera's true pose now (the robot's true flange and the true mounting)."""
         return self.robot.true_flange_pose() @ self.true_cam2flange
 
     def radiance_image(self, cam2base, bulb) -> np.ndarray:
