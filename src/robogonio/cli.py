@@ -36,8 +36,7 @@ def _say(lines) -> int:
     return 0
 
 
-def cmd_demo(args) -> int:
-    """The whole instrument on the twin (``robogonio.demo.run_demo``)."""
+def _cmd_demo(args) -> int:
     from robogonio.demo import run_demo, summary_table
 
     t0 = time.perf_counter()
@@ -46,15 +45,13 @@ def cmd_demo(args) -> int:
     return _say([summary_table(s), f"  wrote {args.out} in {time.perf_counter() - t0:.0f} s"])
 
 
-def cmd_init(args) -> int:
-    """A commented default rig.toml."""
+def _cmd_init(args) -> int:
     from robogonio.config import write_default_config
 
     return _say([f"wrote {write_default_config(args.path, overwrite=args.force)}"])
 
 
-def cmd_plan(args) -> int:
-    """Plan and check a scan; its files, a plot and the summary."""
+def _cmd_plan(args) -> int:
     from robogonio.config import load_config
     from robogonio.io.plan import plan_summary, write_plan
     from robogonio.plan import plan_hemisphere
@@ -75,8 +72,7 @@ def cmd_plan(args) -> int:
     return _json(s) if args.json else _say(text.plan_text(s, plan.durations))
 
 
-def cmd_acquire(args) -> int:
-    """A session on the twin or the real cell (or the real cell's dry run)."""
+def _cmd_acquire(args) -> int:
     import robogonio.acquire as acq
     from robogonio.rig.sim.twin import TwinParams
 
@@ -100,8 +96,7 @@ def cmd_acquire(args) -> int:
     return _json(summary) if args.json else _say(text.acquire_text(summary, args.kind))
 
 
-def cmd_cell(args) -> int:
-    """The real cell's check (``robogonio.rig.check.check_cell``)."""
+def _cmd_cell(args) -> int:
     from robogonio.config import load_config
     from robogonio.io.plan import read_plan
     from robogonio.rig.check import check_cell
@@ -115,8 +110,7 @@ def cmd_cell(args) -> int:
     return 0 if report.ok else EXIT_DEVICE
 
 
-def cmd_reduce(args) -> int:
-    """Material and Spectralon sessions to a samples table."""
+def _cmd_reduce(args) -> int:
     from robogonio.io.samples import write_samples
     from robogonio.reduce import reduce_sessions
 
@@ -128,8 +122,7 @@ def cmd_reduce(args) -> int:
     return _json(report) if args.json else _say(text.reduce_text(report))
 
 
-def cmd_fill(args) -> int:
-    """A MERL cube from a samples table."""
+def _cmd_fill(args) -> int:
     from robogonio.brdf import fill_cube
     from robogonio.io import read_samples, write_merl
     from robogonio.io.prior import open_prior
@@ -144,8 +137,7 @@ def cmd_fill(args) -> int:
     return _say(text.fill_text(len(samples), args.out, args.method, cube, seconds))
 
 
-def cmd_prior(args) -> int:
-    """The PCA prior built (and cached), or its best directions."""
+def _cmd_prior(args) -> int:
     from robogonio.brdf.pca import select_directions_table
     from robogonio.io.prior import open_prior
 
@@ -157,8 +149,7 @@ def cmd_prior(args) -> int:
     return _json(table) if args.json else _say(text.prior_select_text(rows, cond))
 
 
-def cmd_calibrate_board(args) -> int:
-    """Intrinsics and hand-eye from a checkerboard session, or hand-eye from a pose file."""
+def _cmd_calibrate_board(args) -> int:
     from robogonio.calibrate import calibrate_checkerboard_session, handeye_from_pose_file
 
     if getattr(args, "poses_json", None) is not None:
@@ -171,8 +162,7 @@ def cmd_calibrate_board(args) -> int:
     return _say(text.checkerboard_text(r, args.step, method, args.session / "calibration"))
 
 
-def cmd_calibrate_refine(args) -> int:
-    """The photometric refinement of the optical axis."""
+def _cmd_calibrate_refine(args) -> int:
     from robogonio import score
     from robogonio.calibrate import refine_axis_session
 
@@ -184,8 +174,7 @@ def cmd_calibrate_refine(args) -> int:
     return _say(text.refine_text(r, out, truth, args.session / "calibration"))
 
 
-def cmd_calibrate_poses(args) -> int:
-    """Camera poses from an artifact session."""
+def _cmd_calibrate_poses(args) -> int:
     from robogonio import score
     from robogonio.calibrate import annotation, calibrate_artifact_session
 
@@ -198,8 +187,7 @@ def cmd_calibrate_poses(args) -> int:
     return _say(text.artifact_text(fits, out, truth, args.session / "calibration"))
 
 
-def cmd_calibrate_lights(args) -> int:
-    """Bulb positions from a mirror session."""
+def _cmd_calibrate_lights(args) -> int:
     from robogonio import score
     from robogonio.calibrate import calibrate_mirror_session
 
@@ -208,8 +196,7 @@ def cmd_calibrate_lights(args) -> int:
     return _say(text.bulbs_text(fits, out, truth, args.session / "calibration"))
 
 
-def cmd_calibrate_combine(args) -> int:
-    """One calibration JSON for the reduction."""
+def _cmd_calibrate_combine(args) -> int:
     from robogonio.calibrate import combined_calibration
     from robogonio.io.calibration import write_calibration
 
@@ -258,15 +245,15 @@ def _parsers_scan(sub) -> None:
     from robogonio.plan.schedule import ORDERS
     from robogonio.targets import KINDS
 
-    q = _add(sub, "demo", cmd_demo, "the whole instrument on the simulated rig")
+    q = _add(sub, "demo", _cmd_demo, "the whole instrument on the simulated rig")
     _common(q, "twin")
     q.set_defaults(material="rgl/paper_blue_rgb")
     q.add_argument("--step-deg", type=float, default=15.0, help="grid step, deg (7.5: full)")
     q.add_argument("--out", type=Path, default=Path("demo"), help="output folder")
-    q = _add(sub, "init", cmd_init, "write a commented default rig.toml")
+    q = _add(sub, "init", _cmd_init, "write a commented default rig.toml")
     q.add_argument("path", type=Path, help="file (or folder) to write")
     q.add_argument("--force", action="store_true", help="overwrite an existing file")
-    q = _add(sub, "plan", cmd_plan, "plan and check a scan; write its files and a plot")
+    q = _add(sub, "plan", _cmd_plan, "plan and check a scan; write its files and a plot")
     _common(q, "config", "json")
     q.add_argument("--out", type=Path, default=Path("plan"), help="output folder")
     q.add_argument("--step-deg", type=float, help="grid step in elevation and azimuth, deg")
@@ -276,7 +263,7 @@ def _parsers_scan(sub) -> None:
     q = _add(
         sub,
         "acquire",
-        cmd_acquire,
+        _cmd_acquire,
         "a scan on the twin or the real cell (journaled)",
         "The real cell is the [hardware] section of the rig.toml (docs/hardware.md); "
         "run it with --dry-run first.",
@@ -299,7 +286,7 @@ def _parsers_scan(sub) -> None:
     q = _add(
         sub,
         "cell",
-        cmd_cell,
+        _cmd_cell,
         "check the real cell's devices (moves nothing)",
         "Reads the robot's position and state, checks the move to the plan's first "
         "stop, takes a dark frame and checks that every bulb brightens the image.",
@@ -315,9 +302,9 @@ def _parsers_calibrate(sub) -> None:
 
     cal = sub.add_parser("calibrate", help="intrinsics, hand-eye, optical axis, poses, bulbs")
     steps = cal.add_subparsers(dest="step", required=True)
-    q = _add(steps, "intrinsics", cmd_calibrate_board, "Zhang on a checkerboard session")
+    q = _add(steps, "intrinsics", _cmd_calibrate_board, "Zhang on a checkerboard session")
     _common(q, "session")
-    q = _add(steps, "handeye", cmd_calibrate_board, "hand-eye: a checkerboard session, poses")
+    q = _add(steps, "handeye", _cmd_calibrate_board, "hand-eye: a checkerboard session, poses")
     q.add_argument("session", type=Path, nargs="?", help="the checkerboard session")
     q.add_argument(
         "--method",
@@ -327,22 +314,22 @@ def _parsers_calibrate(sub) -> None:
     )
     q.add_argument("--poses-json", type=Path, help='{"flange2base": [...], "target2cam": [...]}')
     q.add_argument("--out", type=Path, help="--poses-json: the result (default: beside it)")
-    q = _add(steps, "refine", cmd_calibrate_refine, "photometric refinement of the optical axis")
+    q = _add(steps, "refine", _cmd_calibrate_refine, "photometric refinement of the optical axis")
     _common(q, "session")
     q.add_argument("--distances", type=float, nargs="+", default=[400.0, 650.0], help="mm")
     q.add_argument("--frames", type=int, default=2, help="frames averaged per image")
     q.add_argument("--rig", choices=("twin", "real"), default="twin", help="twin or real cell")
     q.add_argument("--evaluations", type=int, default=24, help="rig evaluations of the energy")
-    q = _add(steps, "poses", cmd_calibrate_poses, "camera poses from an artifact session")
+    q = _add(steps, "poses", _cmd_calibrate_poses, "camera poses from an artifact session")
     _common(q, "session", "calibration")
     q.add_argument("--centres", type=Path, help='{"centres_px": [[u, v], ...]}, first image')
     q.add_argument("--from-truth", action="store_true", help="sphere centres from the twin")
     q.add_argument("--refine-intrinsics", action="store_true", help="with the artifact views")
-    q = _add(steps, "lights", cmd_calibrate_lights, "bulb positions from a mirror session")
+    q = _add(steps, "lights", _cmd_calibrate_lights, "bulb positions from a mirror session")
     _common(q, "session", "calibration")
     q.add_argument("--poses", type=Path, help="poses.json of an artifact session, same plan")
     q.add_argument("--mirror-z", type=float, default=0.0, help="mirror surface height, mm")
-    q = _add(steps, "combine", cmd_calibrate_combine, "one calibration JSON for the reduction")
+    q = _add(steps, "combine", _cmd_calibrate_combine, "one calibration JSON for the reduction")
     q.add_argument("--calibration", type=Path, required=True, help="checkerboard calibration/")
     q.add_argument("--poses", type=Path, help="poses.json of an artifact session")
     q.add_argument("--bulbs", type=Path, help="bulbs.json of a mirror session")
@@ -352,7 +339,7 @@ def _parsers_calibrate(sub) -> None:
 def _parsers_brdf(sub) -> None:
     from robogonio.brdf import FILL_METHODS
 
-    q = _add(sub, "reduce", cmd_reduce, "material and Spectralon sessions to a samples table")
+    q = _add(sub, "reduce", _cmd_reduce, "material and Spectralon sessions to a samples table")
     _common(q, "json")
     q.add_argument("session", type=Path, help="material session")
     q.add_argument("--reference", type=Path, required=True, help="Spectralon session")
@@ -361,7 +348,7 @@ def _parsers_brdf(sub) -> None:
     q.add_argument("--corrected-reference", action="store_true", help="PTFE's BRDF, not 1/pi")
     q.add_argument("--roi-radius-mm", type=float, default=15.0)
     q.add_argument("--snr-min", type=float, default=3.0, help="per-pixel SNR of the noise floor")
-    q = _add(sub, "fill", cmd_fill, "fill a MERL cube from a samples table")
+    q = _add(sub, "fill", _cmd_fill, "fill a MERL cube from a samples table")
     _common(q, "cache")
     q.add_argument("samples", type=Path)
     help = "; ".join(f"{k}: {v}" for k, v in FILL_METHODS.items())
@@ -370,7 +357,7 @@ def _parsers_brdf(sub) -> None:
     q.add_argument("--prior", type=Path, help="a prior folder, or a folder of MERL files")
     q.add_argument("--k", type=int, help="components used (default: all)")
     q.add_argument("--eta", type=float, default=40.0, help="ridge regularisation")
-    q = _add(sub, "prior", cmd_prior, "build the PCA prior, or select the best directions")
+    q = _add(sub, "prior", _cmd_prior, "build the PCA prior, or select the best directions")
     _common(q, "cache", "json")
     q.add_argument("action", choices=("build", "select"))
     q.add_argument("--from", dest="prior", type=Path, help="a folder of MERL .binary files")
