@@ -5,6 +5,7 @@ robogonio init PATH              write a commented default rig.toml
 robogonio plan                   plan and check a scan, write its files
 robogonio acquire                a scan on the twin or the real cell (journaled, resumable)
 robogonio cell                   check the real cell's devices (moves nothing)
+robogonio session check|repair   a session's soundness; its journal rebuilt from the frames
 robogonio calibrate STEP         intrinsics, handeye, refine, poses, lights, combine
 robogonio reduce                 material and Spectralon sessions to a samples table
 robogonio fill                   a MERL cube from a samples table (nearest or PCA)
@@ -24,11 +25,8 @@ import time
 from pathlib import Path
 
 from robogonio import __version__
+from robogonio.exits import EXIT_BAD_INPUT, EXIT_DEVICE
 from robogonio.render import text
-
-EXIT_BAD_INPUT = 2
-EXIT_SCAN_STOPPED = 3
-EXIT_DEVICE = 4
 
 
 def _say(lines) -> int:
@@ -84,15 +82,11 @@ def _cmd_acquire(args) -> int:
         r = acq.dry_run(plan, args.kind, args.out)
         return _json(r) if args.json else _say(text.dry_run_text(r, args.kind))
     kw = {"options": acq.AcquireOptions(resume=args.resume, progress=not args.json)}
-    try:
-        if args.rig == "real":
-            summary = acq.acquire_real(plan, args.kind, args.out, offline=args.offline, **kw)
-        else:
-            twin = {"material": args.material, "seed": args.seed, "params": TwinParams(args.scale)}
-            summary = acq.acquire_twin(plan, args.kind, args.out, **twin, **kw)
-    except acq.AcquisitionError as exc:
-        print(f"robogonio acquire: scan stopped: {exc}", file=sys.stderr)
-        return EXIT_SCAN_STOPPED
+    if args.rig == "real":  # a scan stopped by the rig is exit code 3 (robogonio.exits)
+        summary = acq.acquire_real(plan, args.kind, args.out, offline=args.offline, **kw)
+    else:
+        twin = {"material": args.material, "seed": args.seed, "params": TwinParams(args.scale)}
+        summary = acq.acquire_twin(plan, args.kind, args.out, **twin, **kw)
     return _json(summary) if args.json else _say(text.acquire_text(summary, args.kind))
 
 
@@ -108,6 +102,14 @@ def _cmd_cell(args) -> int:
         report = check_cell(cfg, *devices, plan=plan, exposure_s=args.exposure)
     _json(report.to_dict()) if args.json else _say(text.cell_text(report))
     return 0 if report.ok else EXIT_DEVICE
+
+
+def _cmd_session(args) -> int:
+    from robogonio.acquire.repair import check_session, repair_session
+
+    report = (repair_session if args.action == "repair" else check_session)(args.session)
+    _json(report.to_dict()) if args.json else _say(text.session_text(report, args.action))
+    return 0 if report.ok else EXIT_BAD_INPUT
 
 
 def _cmd_reduce(args) -> int:
@@ -166,10 +168,8 @@ def _cmd_calibrate_refine(args) -> int:
     from robogonio import score
     from robogonio.calibrate import refine_axis_session
 
-    kw = _pick(args, "frames", "rig")
-    r, out = refine_axis_session(
-        args.session, args.distances, max_evaluations=args.evaluations, **kw
-    )
+    kw = _pick(args, "frames", "max_evaluations", "rig")
+    r, out = refine_axis_session(args.session, args.distances, **kw)
     truth = score.if_twin(args.session, score.axis_errors, out)
     return _say(text.refine_text(r, out, truth, args.session / "calibration"))
 
@@ -178,9 +178,8 @@ def _cmd_calibrate_poses(args) -> int:
     from robogonio import score
     from robogonio.calibrate import annotation, calibrate_artifact_session
 
-    uv = annotation(
-        args.session, args.centres, args.from_truth, input if sys.stdin.isatty() else None
-    )
+    ask = input if sys.stdin.isatty() else None
+    uv = annotation(args.session, args.centres, args.from_truth, ask)
     kw = _pick(args, "calibration", "refine_intrinsics")
     fits, out = calibrate_artifact_session(args.session, uv, **kw)
     truth = score.if_twin(args.session, score.pose_errors_against_truth, fits)
@@ -220,25 +219,24 @@ def _add(sub, name: str, func, help: str, description: str | None = None):
     return q
 
 
+_MATERIAL = "a shipped name (merl/..., rgl/..., lambertian, plastic), an .h5 fit or a MERL file"
+#: Arguments several commands share, by name.
+_SHARED = {
+    "config": [("--config", {"type": Path, "help": "rig.toml (the default rig if omitted)"})],
+    "json": [("--json", {"action": "store_true", "help": "print the result as JSON"})],
+    "twin": [("--seed", {"type": int, "default": 0, "help": "seed of the simulated cell"}),
+             ("--scale", {"type": float, "default": 0.125, "help": "image size / the sensor's"}),
+             ("--material", {"default": "lambertian", "help": _MATERIAL})],
+    "session": [("session", {"type": Path, "help": "the session folder"})],
+    "calibration": [("--calibration", {"type": Path, "help": "folder of intrinsics.json etc."})],
+    "cache": [("--cache", {"type": Path, "help": "prior cache folder"})],
+}  # fmt: skip
+
+
 def _common(q, *names) -> None:
-    """Arguments several commands share, by name."""
-    a = q.add_argument
     for n in names:
-        if n == "config":
-            a("--config", type=Path, help="rig.toml (the default rig if omitted)")
-        elif n == "json":
-            a("--json", action="store_true", help="print the result as JSON")
-        elif n == "twin":
-            a("--seed", type=int, default=0, help="seed of the simulated cell")
-            a("--scale", type=float, default=0.125, help="image size, relative to the sensor's")
-            material = "a shipped name (merl/..., rgl/..., lambertian, plastic), an .h5 fit"
-            a("--material", default="lambertian", help=material + " or a MERL .binary file")
-        elif n == "session":
-            a("session", type=Path, help="the session to calibrate from")
-        elif n == "calibration":
-            a("--calibration", type=Path, help="intrinsics.json, handeye.json: their folder")
-        elif n == "cache":
-            a("--cache", type=Path, help="prior cache folder")
+        for flag, kw in _SHARED[n]:
+            q.add_argument(flag, **kw)
 
 
 def _parsers_scan(sub) -> None:
@@ -260,14 +258,8 @@ def _parsers_scan(sub) -> None:
     q.add_argument("--order", choices=ORDERS, help="capture order of schedule.csv and RAPID")
     q.add_argument("--optimise-centre", action="store_true", help="search the best centre first")
     q.add_argument("--no-plot", action="store_true", help="skip trajectory.png")
-    q = _add(
-        sub,
-        "acquire",
-        _cmd_acquire,
-        "a scan on the twin or the real cell (journaled)",
-        "The real cell is the [hardware] section of the rig.toml (docs/hardware.md); "
-        "run it with --dry-run first.",
-    )
+    real = "The real cell is the rig.toml's [hardware] (docs/hardware.md); --dry-run it first."
+    q = _add(sub, "acquire", _cmd_acquire, "a scan on the twin or the real cell", real)
     _common(q, "config", "json", "twin")
     q.add_argument("--kind", required=True, choices=KINDS, help="what stands at the sample")
     q.add_argument("--out", type=Path, required=True, help="session folder")
@@ -277,24 +269,20 @@ def _parsers_scan(sub) -> None:
     q.add_argument("--rig", choices=("twin", "real"), default="twin", help="twin or real cell")
     q.add_argument("--dry-run", action="store_true", help="real: log every command, send none")
     q.add_argument("--offline", action="store_true", help="real: follow the RAPID handshake")
-    q.add_argument(
-        "--calibration-poses",
-        type=int,
-        metavar="N",
-        help="checkerboard/artifact: N seeded poses instead of the hemisphere",
+    poses = "checkerboard, artifact: N seeded poses, not the hemisphere"
+    q.add_argument("--calibration-poses", type=int, metavar="N", help=poses)
+    what = (
+        "Reads the robot's position and state, checks the move to the plan's first stop, "
+        "takes a dark frame and checks that every bulb brightens the image."
     )
-    q = _add(
-        sub,
-        "cell",
-        _cmd_cell,
-        "check the real cell's devices (moves nothing)",
-        "Reads the robot's position and state, checks the move to the plan's first "
-        "stop, takes a dark frame and checks that every bulb brightens the image.",
-    )
+    q = _add(sub, "cell", _cmd_cell, "check the real cell's devices (moves nothing)", what)
     _common(q, "config", "json")
     q.add_argument("--plan", type=Path, help="plan folder: check its first move")
     q.add_argument("--no-camera", action="store_true", help="robot and lights only")
     q.add_argument("--exposure", type=float, default=0.02, help="exposure of the checks, s")
+    q = _add(sub, "session", _cmd_session, "check a session, or rebuild its journal (repair)")
+    q.add_argument("action", choices=("check", "repair"))
+    _common(q, "session", "json")
 
 
 def _parsers_calibrate(sub) -> None:
@@ -306,12 +294,8 @@ def _parsers_calibrate(sub) -> None:
     _common(q, "session")
     q = _add(steps, "handeye", _cmd_calibrate_board, "hand-eye: a checkerboard session, poses")
     q.add_argument("session", type=Path, nargs="?", help="the checkerboard session")
-    q.add_argument(
-        "--method",
-        default="liang-mao",
-        choices=SESSION_METHODS,
-        help="reprojection: Liang and Mao refined on the corners",
-    )
+    methods = "reprojection: Liang and Mao refined on the corners"
+    q.add_argument("--method", default="liang-mao", choices=SESSION_METHODS, help=methods)
     q.add_argument("--poses-json", type=Path, help='{"flange2base": [...], "target2cam": [...]}')
     q.add_argument("--out", type=Path, help="--poses-json: the result (default: beside it)")
     q = _add(steps, "refine", _cmd_calibrate_refine, "photometric refinement of the optical axis")
@@ -319,7 +303,8 @@ def _parsers_calibrate(sub) -> None:
     q.add_argument("--distances", type=float, nargs="+", default=[400.0, 650.0], help="mm")
     q.add_argument("--frames", type=int, default=2, help="frames averaged per image")
     q.add_argument("--rig", choices=("twin", "real"), default="twin", help="twin or real cell")
-    q.add_argument("--evaluations", type=int, default=24, help="rig evaluations of the energy")
+    evaluations = {"dest": "max_evaluations", "type": int, "default": 24}
+    q.add_argument("--evaluations", **evaluations, help="rig evaluations of the energy")
     q = _add(steps, "poses", _cmd_calibrate_poses, "camera poses from an artifact session")
     _common(q, "session", "calibration")
     q.add_argument("--centres", type=Path, help='{"centres_px": [[u, v], ...]}, first image')
@@ -376,9 +361,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    """Run a command line; its exit code (2 bad input, 3 scan stopped, 4 device error)."""
+    """Run a command line; its exit code (``robogonio.exits``)."""
+    from robogonio.exits import exit_for
     from robogonio.rig.connect import sigterm_as_exit
-    from robogonio.rig.protocols import HardwareFault
 
     try:  # a usage error is exit code 2, returned like the others
         args = build_parser().parse_args(argv)
@@ -387,12 +372,11 @@ def main(argv=None) -> int:
     try:
         with sigterm_as_exit():
             return args.func(args)
-    except (ValueError, FileExistsError, FileNotFoundError, ImportError) as exc:
-        print(f"robogonio {args.command}: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except HardwareFault as exc:  # a device of the cell cannot be reached or misbehaves
-        print(f"robogonio {args.command}: device error: {exc}", file=sys.stderr)
-        return EXIT_DEVICE
+    except BaseException as exc:  # every end of a command is an exit code and one line
+        code, line = exit_for(exc, args.command)
+        if line:
+            print(line, file=sys.stderr)
+        return code
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -84,7 +84,7 @@ def _run(plan, kind, out, info, devices, options: AcquireOptions, truth=None, on
 
     out = Path(out)
     if options.resume:
-        session = Session.open(out, expect=info)
+        session = Session.open(out, expect=info, write=True)
     else:
         session = Session.create(out, info)
         write_json(session.root / "plan" / "plan.json", plan_summary(plan))

@@ -27,6 +27,7 @@ from robogonio.acquire.session import (
     Session,
     exposure_key,
     read_image,
+    sha256_file,
     write_image_atomic,
 )
 from robogonio.frames import invert_transform, transform_points
@@ -177,6 +178,21 @@ def roi_mask(cfg, shape, flange2base, radius_mm: float, *camera) -> np.ndarray:
 
 
 @dataclass
+class _Shot:
+    """The frames of one capture, their exposures and region-of-interest means."""
+
+    frames: list = field(default_factory=list)
+    exposures: list = field(default_factory=list)
+    means: list = field(default_factory=list)
+    attempts: int = 0
+
+    def add(self, frame, exposure_s: float, stats) -> None:
+        self.frames.append(frame)
+        self.exposures.append(exposure_s)
+        self.means.append(stats.mean.tolist())
+
+
+@dataclass
 class Runner:
     """Acquire one session.
 
@@ -267,9 +283,12 @@ class Runner:
             self.lights.all_off()
             frame, _ = self._frame(f"dark frame {exposure_s:.4g} s", exposure_s)
             rel = f"darks/dark_{exposure_s:.6e}.tiff"
-            sha = write_image_atomic(self.session.root / rel, frame.image)
+            self.session.set_aside(rel, "a dark frame the journal does not know")
+            meta = {"dark": True, "exposure_s": float(exposure_s)}
+            sha = write_image_atomic(self.session.root / rel, frame.image, meta)
             self.session.commit_dark(exposure_s, rel, sha)
-            self.lights.on(light)
+            if light is not None:
+                self.lights.on(light)
             img = frame.image
         self._darks[key] = img
         return img
@@ -288,39 +307,53 @@ class Runner:
             # Targets measured by their edges (board, spheres, bulbs) must not saturate
             # anywhere in view: the whole image is the region of interest.
             mask = np.ones(self.camera.shape, bool)
-        sensor = self.sensor
-        full = sensor.full_range_dn
+        shot = self._expose(c, stop, light, mask)
+        shot.attempts += attempts
+        self._store(c, stop, light, pose, t0, shot)
+        return shot.frames, shot.exposures
+
+    def _bracket(self, c: int, mask) -> _Shot:
+        """The frames of one capture: an exposure that keeps the region of interest in
+        range, then longer ones for channels under the noise floor.
+        """
+        sensor, full = self.sensor, self.sensor.full_range_dn
+        shot = _Shot()
+        e = snap(self.exposure.start_s)
+        for _ in range(self.exposure.max_trials):
+            frame, a = self._frame(f"capture {c}", e)
+            shot.attempts += a
+            st = roi_stats(frame.image, mask, sensor)
+            ok, nxt = self.exposure.next_exposure(e, st, full)
+            if ok:
+                break
+            e = nxt
+        shot.add(frame, e, st)
+        while len(shot.frames) < self.exposure.max_bracket:
+            longer = self.exposure.bracket(shot.exposures[-1], st)
+            if longer is None:
+                break
+            frame, a = self._frame(f"capture {c} bracket", longer)
+            shot.attempts += a
+            st = roi_stats(frame.image, mask, sensor)
+            shot.add(frame, longer, st)
+        return shot
+
+    def _expose(self, c: int, stop: int, light: int, mask) -> _Shot:
+        """The frames of one capture, taken again (with a pause) while the bulb does not
+        light; every kept exposure gets its dark frame.
+        """
+        attempts = 0
         for bulb_try in range(self.retry.retries + 1):
-            frames, exposures, means = [], [], []
-            e = snap(self.exposure.start_s)
-            for _ in range(self.exposure.max_trials):
-                frame, a = self._frame(f"capture {c}", e)
-                attempts += a
-                st = roi_stats(frame.image, mask, sensor)
-                ok, nxt = self.exposure.next_exposure(e, st, full)
-                if ok:
-                    break
-                e = nxt
-            frames.append(frame)
-            exposures.append(e)
-            means.append(st.mean.tolist())
-            while len(frames) < self.exposure.max_bracket:
-                longer = self.exposure.bracket(exposures[-1], st)
-                if longer is None:
-                    break
-                frame, a = self._frame(f"capture {c} bracket", longer)
-                attempts += a
-                st = roi_stats(frame.image, mask, sensor)
-                frames.append(frame)
-                exposures.append(longer)
-                means.append(st.mean.tolist())
+            shot = self._bracket(c, mask)
+            attempts += shot.attempts
             # In the mirror the lit bulb is a few pixels, and its reflection may fall just out
             # of view: a dark image there does not tell a dead bulb (the calibration rejects
             # the view instead).
-            if self.kind == "mirror" or self._bulb_lit(frames[-1], exposures[-1], light):
-                for e_k in exposures:  # every kept exposure needs its dark frame
+            if self.kind == "mirror" or self._bulb_lit(shot.frames[-1], shot.exposures[-1], light):
+                for e_k in shot.exposures:  # every kept exposure needs its dark frame
                     self._dark(e_k, light)
-                break
+                shot.attempts = attempts
+                return shot
             self.session.log(
                 "warning", f"capture {c}: bulb {light} did not light (attempt {bulb_try + 1})"
             )
@@ -333,10 +366,30 @@ class Runner:
             self.lights.all_off()
             self.sleep(self.retry.delays()[bulb_try])
             self.lights.on(light)
+        raise AssertionError("unreachable")
+
+    def _store(self, c: int, stop: int, light: int, pose, t0: float, shot: _Shot) -> None:
+        """Write the frames durably (each with what the journal records in its metadata,
+        nothing written over), then journal the capture.
+        """
         names, shas = [], []
-        for k, fr in enumerate(frames):
+        joints = np.asarray(self.robot.joints())
+        for k, fr in enumerate(shot.frames):
             rel = f"images/c{c:05d}_e{k}.tiff"
-            shas.append(write_image_atomic(self.session.root / rel, fr.image))
+            self.session.set_aside(rel, f"capture {c} is taken again")
+            # What the journal records of the capture (times and retries aside, so that the
+            # same capture gives the same file), for rebuilding a lost journal.
+            meta = {
+                "capture": c,
+                "stop": stop,
+                "light": light,
+                "exposure_s": shot.exposures[k],
+                "flange2base": pose.tolist(),
+                "joints": joints.tolist(),
+                "roi_mean_dn": shot.means[k],
+                "exposures_s": list(shot.exposures),
+            }
+            shas.append(write_image_atomic(self.session.root / rel, fr.image, meta))
             names.append(rel)
         if self.truth is not None:
             append_capture_truth(self.session.root, {"capture": c, **self.truth(c)})
@@ -344,18 +397,37 @@ class Runner:
             capture=c,
             stop=stop,
             light=light,
-            exposures_s=exposures,
+            exposures_s=shot.exposures,
             images=names,
             sha256=shas,
             flange2base=pose,
-            joints=np.asarray(self.robot.joints()),
-            roi_mean_dn=means,
-            attempts=attempts,
+            joints=joints,
+            roi_mean_dn=shot.means,
+            attempts=shot.attempts,
             t_start=t0,
             t_end=time.time(),
         )
         self.session.commit_capture(rec)
-        return frames, exposures
+
+    def _verify_darks(self, done) -> None:
+        """Check every journaled dark frame against its checksum, and take again (lights off)
+        those missing or damaged that a capture already done needs.
+        """
+        needed = {
+            exposure_key(e)
+            for r in self.session.captures()
+            if r.capture in done
+            for e in r.exposures_s
+        }
+        for e, (rel, sha) in self.session.darks().items():
+            path = self.session.root / rel
+            if not path.is_file() or sha256_file(path) != sha:
+                self.session.set_aside(rel, "the dark frame failed its checksum")
+                self.session.forget_dark(e)
+        have = {exposure_key(e) for e in self.session.darks()}
+        for e in sorted(needed - have):
+            self.session.log("warning", f"dark frame of {e:.6g} s missing: taken again")
+            self._dark(e, None)
 
     def _bulb_lit(self, frame, exposure_s: float, light: int) -> bool:
         return brighter_than_dark(frame.image, self._dark(exposure_s, light))
@@ -376,6 +448,7 @@ class Runner:
 
         total = len(self.stops)
         done = self.session.verified_captures()
+        self._verify_darks(done)
         todo = [c for c in range(total) if c not in done]
         self.session.log("info", f"start: {len(done)} of {total} captures done, {len(todo)} to go")
         every = max(1, total // max(self.previews, 1))

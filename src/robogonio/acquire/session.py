@@ -12,15 +12,27 @@ Layout of a session folder::
 
 A frame is written to a temporary file, flushed and fsynced, renamed into
 place and its folder fsynced before its journal row commits, in one
-transaction per capture; so a crash loses at most the capture in flight, and a
-file without a row is simply taken again.
+transaction per capture; so a crash loses at most the capture in flight. No
+frame is ever written over: a file in the way (the capture in flight when a
+run stopped, or a frame that failed its checksum) is set aside in
+``set_aside/`` first.
+
+A session is written by one process at a time: the acquisition holds an
+exclusive lock (``session.lock``, with ``session.owner`` saying who holds it)
+for its whole run. Opened to write, a session whose journal does not match the
+frames on disk (an emptied, deleted or foreign journal) is refused:
+``check_session`` says what is wrong, ``repair_session`` rebuilds the journal
+from the frames, whose TIFF metadata carry what the journal records.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import os
+import socket
 import sqlite3
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +45,8 @@ __all__ = [
     "CaptureRecord",
     "DarkFiles",
     "Session",
+    "SessionBusy",
+    "SessionDamaged",
     "SessionMismatch",
     "exposure_key",
     "open_image",
@@ -76,6 +90,70 @@ class SessionMismatch(ValueError):
     """A session folder belongs to another plan, rig or kind."""
 
 
+class SessionBusy(ValueError):
+    """Another process is writing the session."""
+
+
+class SessionDamaged(ValueError):
+    """A session's description, journal or frames are not what they should be."""
+
+
+def _read_info(root: Path) -> dict:
+    """``session.json``, or a ``SessionDamaged`` naming what is wrong with it."""
+    path = root / "session.json"
+    try:
+        info = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{root} holds no session (no session.json)") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise SessionDamaged(f"{path} is not readable ({exc})") from exc
+    if not isinstance(info, dict) or "kind" not in info:
+        raise SessionDamaged(f"{path} is not a session description (a JSON object with a kind)")
+    return info
+
+
+class _Lock:
+    """The exclusive lock of a session folder, held while it is written.
+
+    ``fcntl.flock`` through ``filelock``: the system releases it when the process ends, even
+    by SIGKILL, so a crashed scan never leaves the session locked.
+    """
+
+    def __init__(self, root: Path):
+        from filelock import FileLock
+
+        self.root = root
+        self.lock = FileLock(root / "session.lock", timeout=0, thread_local=False)
+
+    def acquire(self) -> _Lock:
+        from filelock import Timeout
+
+        try:
+            self.lock.acquire()
+        except Timeout:
+            raise SessionBusy(f"{self.root} is being written by {self._holder()}") from None
+        owner = {
+            "pid": os.getpid(),
+            "host": socket.gethostname(),
+            "since": time.time(),
+            "command": " ".join(sys.argv),
+        }
+        write_json(self.root / "session.owner", owner)
+        return self
+
+    def _holder(self) -> str:
+        try:
+            o = json.loads((self.root / "session.owner").read_text())
+            since = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(o["since"]))
+            return f"process {o['pid']} on {o['host']} since {since} ({o['command']})"
+        except (OSError, ValueError, KeyError, TypeError):
+            return "another process"
+
+    def release(self) -> None:
+        (self.root / "session.owner").unlink(missing_ok=True)
+        self.lock.release()
+
+
 _fsync_dir = fsync_dir
 
 
@@ -87,6 +165,14 @@ def write_image_atomic(path: Path, image: np.ndarray, metadata: dict | None = No
     with atomic_write(path) as f:
         tifffile.imwrite(f, np.ascontiguousarray(image), metadata=metadata or {})
     return sha256_file(path)
+
+
+def _capture_of(name: str) -> int:
+    """The capture a frame file belongs to (``c00012_e0.tiff`` -> 12); -1 if not a frame."""
+    try:
+        return int(name.split("_")[0][1:])
+    except ValueError:
+        return -1
 
 
 def sha256_file(path: Path) -> str:
@@ -178,40 +264,65 @@ class Session:
     Use ``Session.create`` for a new scan and ``Session.open`` to resume or read one.
     """
 
-    def __init__(self, root: Path):
+    def __init__(self, root: Path, lock: _Lock | None = None):
         self.root = Path(root)
-        self.db = sqlite3.connect(self.root / "journal.sqlite", isolation_level=None, timeout=30.0)
-        self.db.execute("PRAGMA journal_mode=WAL")
-        self.db.execute("PRAGMA synchronous=FULL")
-        self.db.executescript(SCHEMA)
-        for sub in ("images", "darks", "previews", "plan", "truth"):
-            (self.root / sub).mkdir(exist_ok=True)
+        self.lock = lock  # held: the session is open to write
+        path = self.root / "journal.sqlite"
+        try:
+            if lock is None:  # to read: the journal must exist, and is not changed
+                self.db = sqlite3.connect(f"file:{path}?mode=rw", uri=True, isolation_level=None)
+                self.db.execute("SELECT count(*) FROM captures").fetchone()
+            else:
+                self.db = sqlite3.connect(path, isolation_level=None, timeout=30.0)
+                self.db.execute("PRAGMA journal_mode=WAL")
+                self.db.execute("PRAGMA synchronous=FULL")
+                self.db.executescript(SCHEMA)
+        except sqlite3.Error as exc:
+            if lock is not None:
+                lock.release()
+            raise SessionDamaged(
+                f"{path} is not a readable journal ({exc}): `robogonio session repair "
+                f"{self.root}` rebuilds it from the frames"
+            ) from exc
+        if lock is not None:
+            for sub in ("images", "darks", "previews", "plan", "truth", "set_aside"):
+                (self.root / sub).mkdir(exist_ok=True)
 
     @classmethod
     def create(cls, root, info: dict) -> Session:
-        """A new session folder with its description ``info`` (JSON-ready).
+        """A new session folder with its description ``info`` (JSON-ready), locked to write.
 
-        Raises ``FileExistsError`` if the folder already holds a session.
+        Raises ``FileExistsError`` if the folder already holds a session, ``SessionBusy``
+        if another process is creating or writing one there.
         """
         root = Path(root)
-        if (root / "session.json").exists():
-            raise FileExistsError(
-                f"{root} already holds a session; resume it with --resume or choose another folder"
-            )
+        if root.exists() and not root.is_dir():
+            raise FileExistsError(f"{root} is a file, not a session folder")
         root.mkdir(parents=True, exist_ok=True)
-        write_json(root / "session.json", info, sort_keys=True)
-        return cls(root)
+        lock = _Lock(root).acquire()
+        try:
+            if (root / "session.json").exists() or (root / "journal.sqlite").exists():
+                raise FileExistsError(
+                    f"{root} already holds a session; resume it with --resume or choose "
+                    "another folder"
+                )
+            write_json(root / "session.json", info, sort_keys=True)
+        except BaseException:
+            lock.release()
+            raise
+        return cls(root, lock)
 
     @classmethod
-    def open(cls, root, expect: dict | None = None) -> Session:
-        """Open an existing session; with ``expect``, refuse one whose description differs.
+    def open(cls, root, expect: dict | None = None, write: bool = False) -> Session:
+        """Open an existing session to read, or (``write``) to resume it, locked.
 
-        Raises ``SessionMismatch`` naming the differing keys.
+        With ``expect``, refuse one whose description differs (``SessionMismatch`` naming
+        the differing keys). To write, also refuse a session another process is writing
+        (``SessionBusy``) and one whose journal does not match its frames
+        (``SessionDamaged``).
         """
         root = Path(root)
-        if not (root / "session.json").exists():
-            raise FileNotFoundError(f"{root} holds no session (no session.json)")
-        info = json.loads((root / "session.json").read_text())
+        info = _read_info(root)
         if expect is not None:
             expect = json.loads(json.dumps(expect))  # compare as stored (tuples -> lists)
             diff = sorted(k for k in set(info) | set(expect) if info.get(k) != expect.get(k))
@@ -220,16 +331,77 @@ class Session:
                     f"{root} was acquired with a different {', '.join(diff)}; refusing to "
                     "resume it with this plan and rig"
                 )
-        return cls(root)
+        if not write:
+            return cls(root)
+        session = cls(root, _Lock(root).acquire())
+        try:
+            session.check_journal_matches_frames()
+        except BaseException:
+            session.close()
+            raise
+        return session
 
     @property
     def info(self) -> dict:
         """The session's description (``session.json``)."""
-        return json.loads((self.root / "session.json").read_text())
+        return _read_info(self.root)
 
     def close(self) -> None:
-        """Close the journal."""
+        """Close the journal (and release the lock of a session open to write)."""
         self.db.close()
+        if self.lock is not None:
+            self.lock.release()
+            self.lock = None
+
+    def set_aside(self, rel: str, why: str) -> Path | None:
+        """Move the file ``rel`` (if there) into ``set_aside/`` instead of writing over it;
+        journal why. Returns where it went.
+        """
+        src = self.root / rel
+        if not src.exists():
+            return None
+        dst = self.root / "set_aside" / f"{time.strftime('%Y%m%dT%H%M%S')}_{src.name}"
+        n = 1
+        while dst.exists():
+            dst = dst.with_name(f"{dst.stem}_{n}{dst.suffix}")
+            n += 1
+        os.replace(src, dst)
+        fsync_dir(dst.parent)
+        self.log("warning", f"{rel} set aside as {dst.relative_to(self.root)}: {why}")
+        return dst
+
+    def unjournaled_frames(self) -> tuple[dict, list]:
+        """Frames on disk the journal does not know: ``{capture: [files]}`` of images and
+        the list of dark frames (paths relative to the session folder).
+        """
+        known = {p for rec in self.captures() for p in rec.images}
+        known |= {v[0] for v in self.darks().values()}
+        images: dict = {}
+        for p in sorted((self.root / "images").glob("*.tiff")):
+            rel = f"images/{p.name}"
+            if rel not in known:
+                images.setdefault(_capture_of(p.name), []).append(rel)
+        darks = [
+            f"darks/{p.name}"
+            for p in sorted((self.root / "darks").glob("*.tiff"))
+            if f"darks/{p.name}" not in known
+        ]
+        return images, darks
+
+    def check_journal_matches_frames(self) -> None:
+        """Refuse (``SessionDamaged``) a journal that does not know the frames on disk: more
+        than the one capture that can be in flight when a run stops (an emptied, deleted or
+        foreign journal would otherwise have every capture taken again over the originals).
+        """
+        images, darks = self.unjournaled_frames()
+        if len(images) > 1 or len(darks) > 1:
+            n = len(self.captures())
+            raise SessionDamaged(
+                f"{self.root}: the journal knows {n} capture(s), but images/ holds frames of "
+                f"{len(images)} more (and {len(darks)} unknown dark frame(s)): the journal is "
+                f"not this session's. `robogonio session check {self.root}` lists them, "
+                f"`robogonio session repair {self.root}` rebuilds the journal from the frames"
+            )
 
     def __enter__(self):
         return self
@@ -280,26 +452,43 @@ class Session:
                 (exposure_s, image, sha, time.time()),
             )
 
+    def forget_dark(self, exposure_s: float) -> None:
+        """Remove a dark frame's row (its file failed its checksum; it is taken again)."""
+        with self.db:
+            self.db.execute("BEGIN IMMEDIATE")
+            self.db.execute("DELETE FROM darks WHERE exposure_s = ?", (exposure_s,))
+
     def captures(self) -> list[CaptureRecord]:
         """Every journaled capture, in capture order."""
         rows = self.db.execute("SELECT * FROM captures ORDER BY capture").fetchall()
-        return [
-            CaptureRecord(
-                r[0],
-                r[1],
-                r[2],
+        return [self._record(r) for r in rows]
+
+    def _record(self, r) -> CaptureRecord:
+        try:
+            rec = CaptureRecord(
+                int(r[0]),
+                int(r[1]),
+                int(r[2]),
                 json.loads(r[3]),
                 json.loads(r[4]),
                 json.loads(r[5]),
-                np.array(json.loads(r[6])),
-                np.array(json.loads(r[7])),
+                np.array(json.loads(r[6]), float),
+                np.array(json.loads(r[7]), float),
                 json.loads(r[8]),
-                r[9],
-                r[10],
-                r[11],
+                int(r[9]),
+                float(r[10]),
+                float(r[11]),
             )
-            for r in rows
-        ]
+            if rec.flange2base.shape != (4, 4) or len(rec.images) != len(rec.exposures_s):
+                raise ValueError("pose or images malformed")
+            if len(rec.sha256) != len(rec.images):
+                raise ValueError("one checksum per image expected")
+        except (TypeError, ValueError) as exc:
+            raise SessionDamaged(
+                f"{self.root}/journal.sqlite: the row of capture {r[0]} is damaged ({exc}); "
+                f"`robogonio session repair {self.root}` rebuilds the journal from the frames"
+            ) from exc
+        return rec
 
     def darks(self) -> dict[float, tuple[str, str]]:
         """The dark frames: ``{exposure_s: (file, sha256)}``."""

@@ -28,6 +28,7 @@ __all__ = [
     "prior_text",
     "reduce_text",
     "refine_text",
+    "session_text",
     "terminal_progress",
 ]
 
@@ -114,6 +115,16 @@ def cell_text(report) -> list[str]:
     """The cell check (``robogonio.rig.check.CellReport``)."""
     head = "robogonio cell: " + ("ready" if report.ok else "not ready")
     return [head] + ["  " + line for line in report.lines()]
+
+
+def session_text(report, action: str) -> list[str]:
+    """A session's check or repair (``robogonio.acquire.repair``)."""
+    head = {"check": "sound" if report.ok else "damaged", "repair": "repaired"}[action]
+    if action == "repair" and not report.ok:
+        head = "repaired in part"
+    return [f"robogonio session {action}: {report.root} {head}"] + [
+        "  " + line for line in report.lines()
+    ]
 
 
 def prior_text(prior) -> list[str]:

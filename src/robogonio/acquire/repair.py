@@ -1,0 +1,261 @@
+"""Checking a session folder, and rebuilding its journal from the frames.
+
+``check_session`` reads a session and says, finding by finding, what is sound and what is
+not: its description, its journal, every journaled frame and dark frame against its
+checksum, the frames the journal does not know, and whether a process is writing it. It
+changes nothing.
+
+``repair_session`` rebuilds a lost, emptied or damaged journal from the frames on disk: each
+frame's TIFF metadata carry what the journal records of its capture (capture, stop, light,
+exposures, flange pose, joints), and its checksum is computed from the file. The old journal
+is set aside, never deleted; a frame that does not decode is set aside too (a resumed scan
+takes its capture again), and one without metadata is left where it is and named.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from robogonio.acquire.session import (
+    CaptureRecord,
+    Session,
+    SessionBusy,
+    SessionDamaged,
+    _capture_of,
+    _Lock,
+    _read_info,
+    exposure_key,
+    sha256_file,
+)
+
+__all__ = ["SessionReport", "check_session", "repair_session"]
+
+
+@dataclass
+class SessionReport:
+    """The findings on a session folder (``ok``, ``warning`` or ``fault``) and its counts."""
+
+    root: str
+    findings: list = field(default_factory=list)
+    counts: dict = field(default_factory=dict)
+
+    def add(self, level: str, text: str) -> None:
+        """Add a finding."""
+        self.findings.append({"level": level, "text": text})
+
+    @property
+    def ok(self) -> bool:
+        """Whether no finding is a fault."""
+        return not any(f["level"] == "fault" for f in self.findings)
+
+    def lines(self) -> list[str]:
+        """One line per finding."""
+        return [f"{f['level']:>7}  {f['text']}" for f in self.findings]
+
+    def to_dict(self) -> dict:
+        """The report as JSON-ready values."""
+        return {"session": self.root, "ok": self.ok, "findings": self.findings, **self.counts}
+
+
+def _frame_faults(root: Path, rec: CaptureRecord) -> list[str]:
+    out = []
+    for rel, sha in zip(rec.images, rec.sha256, strict=True):
+        path = root / rel
+        if not path.is_file():
+            out.append(f"{rel} is missing")
+        elif sha256_file(path) != sha:
+            out.append(f"{rel} fails its checksum")
+    return out
+
+
+def check_session(root) -> SessionReport:
+    """What is sound and what is not in a session folder (read only)."""
+    root = Path(root)
+    report = SessionReport(str(root))
+    try:
+        info = _read_info(root)
+    except (FileNotFoundError, SessionDamaged) as exc:
+        report.add("fault", str(exc))
+        return report
+    report.add("ok", f"session.json: a {info['kind']} session of {info.get('captures')} captures")
+    try:
+        session = Session.open(root)
+        captures = session.captures()
+    except SessionDamaged as exc:
+        report.add("fault", str(exc))
+        return report
+    with session:
+        bad = {r.capture: _frame_faults(root, r) for r in captures}
+        bad = {c: f for c, f in bad.items() if f}
+        good = len(captures) - len(bad)
+        report.add(
+            "ok" if not bad else "fault",
+            f"{good} of {len(captures)} journaled captures "
+            "have every frame, each matching its checksum",
+        )
+        for c, faults in sorted(bad.items())[:20]:
+            report.add("fault", f"capture {c}: " + "; ".join(faults) + " (resume takes it again)")
+        _check_darks(report, root, session, captures)
+        images, darks = session.unjournaled_frames()
+        if images or darks:
+            level = "fault" if len(images) > 1 or len(darks) > 1 else "warning"
+            report.add(
+                level,
+                f"frames the journal does not know: {len(images)} capture(s) "
+                f"{sorted(images)[:10]}, {len(darks)} dark frame(s)"
+                + (
+                    "; `robogonio session repair` rebuilds the journal from the frames"
+                    if level == "fault"
+                    else " (the capture in flight when a run stopped)"
+                ),
+            )
+        total = info.get("captures")
+        if total is not None and good < total:
+            report.add(
+                "warning",
+                f"incomplete: {total - good} of {total} captures to take (acquire --resume)",
+            )
+        report.counts = {"captures": total, "journaled": len(captures), "verified": good}
+    try:
+        _Lock(root).acquire().release()
+    except SessionBusy as exc:
+        report.add("warning", str(exc))
+    return report
+
+
+def _check_darks(report: SessionReport, root: Path, session: Session, captures) -> None:
+    darks = session.darks()
+    have = set()
+    for e, (rel, sha) in sorted(darks.items()):
+        path = root / rel
+        if not path.is_file() or sha256_file(path) != sha:
+            report.add(
+                "fault",
+                f"dark frame {rel} is missing or fails its checksum (resume takes it again)",
+            )
+        else:
+            have.add(exposure_key(e))
+    needed = {exposure_key(e) for r in captures for e in r.exposures_s}
+    missing = sorted(needed - have)
+    report.add(
+        "ok" if not missing else "fault",
+        f"{len(have)} dark frames sound"
+        + (f"; none for exposure(s) {missing} s" if missing else ", one for every exposure"),
+    )
+
+
+def _frame_metadata(path: Path) -> dict | None:
+    """The journal's fields stored with a frame, None if it has none; raises ``ValueError``
+    for a file that does not decode.
+    """
+    import tifffile
+
+    try:
+        with tifffile.TiffFile(path) as tif:
+            tif.pages[0].asarray()
+            meta = tif.shaped_metadata[0] if tif.shaped_metadata else {}
+    except Exception as exc:  # any decoding failure: a damaged file
+        raise ValueError(f"{path.name} does not decode ({exc})") from exc
+    return meta if "capture" in meta or meta.get("dark") else None
+
+
+def _rebuilt_record(c: int, frames: dict, root: Path) -> CaptureRecord | None:
+    """The journal row of capture ``c`` from its frames' metadata (``{k: (rel, meta)}``);
+    None if a frame of it is missing.
+    """
+    first = frames[min(frames)][1]
+    exposures = first.get("exposures_s") or [frames[k][1]["exposure_s"] for k in sorted(frames)]
+    if sorted(frames) != list(range(len(exposures))):
+        return None
+    rels = [frames[k][0] for k in range(len(exposures))]
+    t = (root / rels[0]).stat().st_mtime
+    return CaptureRecord(
+        capture=c,
+        stop=int(first["stop"]),
+        light=int(first["light"]),
+        exposures_s=[float(e) for e in exposures],
+        images=rels,
+        sha256=[sha256_file(root / r) for r in rels],
+        flange2base=np.array(first["flange2base"], float),
+        joints=np.array(first["joints"], float),
+        roi_mean_dn=[frames[k][1].get("roi_mean_dn") for k in range(len(exposures))],
+        attempts=0,
+        t_start=t,
+        t_end=t,
+    )
+
+
+def repair_session(root) -> SessionReport:
+    """Rebuild a session's journal from its frames (see the module docstring)."""
+    root = Path(root)
+    _read_info(root)  # a session folder with a readable description
+    lock = _Lock(root).acquire()
+    report = SessionReport(str(root))
+    stamp = time.strftime("%Y%m%dT%H%M%S")
+    try:
+        (root / "set_aside").mkdir(exist_ok=True)
+        for suffix in ("", "-wal", "-shm"):
+            old = root / f"journal.sqlite{suffix}"
+            if old.exists():
+                old.replace(root / "set_aside" / f"{stamp}_journal.sqlite{suffix}")
+        report.add("ok", f"old journal (if any) set aside in set_aside/{stamp}_journal.sqlite")
+        session = Session(root, lock)
+        _rebuild(session, report)
+    finally:
+        lock.release()
+    return report
+
+
+def _rebuild(session: Session, report: SessionReport) -> None:
+    root = session.root
+    groups: dict = {}
+    plain, damaged = [], []
+    for path in sorted((root / "images").glob("*.tiff")):
+        try:
+            meta = _frame_metadata(path)
+        except ValueError as exc:
+            damaged.append(str(exc))
+            session.set_aside(f"images/{path.name}", "does not decode (repair)")
+            continue
+        if meta is None:
+            plain.append(path.name)
+            continue
+        k = int(path.stem.split("_e")[-1])
+        groups.setdefault(_capture_of(path.name), {})[k] = (f"images/{path.name}", meta)
+    rebuilt, partial = 0, []
+    for c, frames in sorted(groups.items()):
+        rec = _rebuilt_record(c, frames, root)
+        if rec is None:
+            partial.append(c)
+            continue
+        session.commit_capture(rec)
+        rebuilt += 1
+    darks = 0
+    for path in sorted((root / "darks").glob("*.tiff")):
+        try:
+            meta = _frame_metadata(path)
+        except ValueError as exc:
+            damaged.append(str(exc))
+            session.set_aside(f"darks/{path.name}", "does not decode (repair)")
+            continue
+        e = meta["exposure_s"] if meta else float(path.stem.removeprefix("dark_"))
+        session.commit_dark(float(e), f"darks/{path.name}", sha256_file(path))
+        darks += 1
+    session.log("warning", f"journal rebuilt from the frames: {rebuilt} captures, {darks} darks")
+    session.db.close()
+    report.add("ok", f"journal rebuilt: {rebuilt} capture(s) and {darks} dark frame(s)")
+    if partial:
+        report.add("warning", f"captures with frames missing, left to take again: {partial}")
+    if damaged:
+        report.add("warning", f"{len(damaged)} frame(s) set aside: " + "; ".join(damaged[:5]))
+    if plain:
+        report.add(
+            "fault",
+            f"{len(plain)} frame(s) without metadata (written before it was "
+            f"kept) could not be journaled: {plain[:5]}",
+        )
+    report.counts = {"rebuilt": rebuilt, "darks": darks, "set_aside": len(damaged)}
