@@ -23,7 +23,7 @@ from robogonio.frames import (
     transform_from_rotation,
     transform_points,
 )
-from robogonio.io.atomic import write_json
+from robogonio.io.atomic import check_output, write_json
 from robogonio.io.calibration import (
     CellCalibration,
     read_bulbs,
@@ -545,7 +545,9 @@ def handeye_from_pose_file(path, method: str = "liang-mao", out=None):
     F, T = read_pose_pairs(path)
     he = hand_eye(F, T, method)
     out = Path(out) if out is not None else Path(path).with_name("handeye.json")
-    write_json(out, he.to_dict(), indent=2)
+    if out.exists() and out.resolve() == Path(path).resolve():
+        out = Path(path).with_name("handeye_result.json")  # never over the input
+    write_json(check_output(out, path), he.to_dict(), indent=2)
     return he, out
 
 

@@ -26,6 +26,7 @@ from pathlib import Path
 
 from robogonio import __version__
 from robogonio.exits import EXIT_BAD_INPUT, EXIT_DEVICE
+from robogonio.io.atomic import check_output
 from robogonio.render import text
 
 
@@ -116,8 +117,9 @@ def _cmd_reduce(args) -> int:
     from robogonio.io.samples import write_samples
     from robogonio.reduce import reduce_sessions
 
-    kw = _pick(args, "calibration", "roi_radius_mm", "snr_min", "corrected_reference")
+    kw = _pick(args, "calibration", "roi_radius_mm", "snr_min", "corrected_reference", "partial")
     progress = None if args.json else text.terminal_progress("reduce")
+    check_output(args.out, args.calibration)
     samples, report = reduce_sessions(args.session, args.reference, **kw, progress=progress)
     write_samples(args.out, samples)
     report["out"] = str(args.out)
@@ -129,6 +131,7 @@ def _cmd_fill(args) -> int:
     from robogonio.io import read_samples, write_merl
     from robogonio.io.prior import open_prior
 
+    check_output(args.out, args.samples)
     samples = read_samples(args.samples)
     pca = args.method == "pca"
     prior = open_prior(args.prior, args.cache, text.terminal_progress("prior")) if pca else None
@@ -199,6 +202,7 @@ def _cmd_calibrate_combine(args) -> int:
     from robogonio.calibrate import combined_calibration
     from robogonio.io.calibration import write_calibration
 
+    check_output(args.out, args.poses, args.bulbs)
     cal = combined_calibration(args.calibration, poses=args.poses, bulbs=args.bulbs)
     return _say(text.combine_text(cal, write_calibration(args.out, cal)))
 
@@ -332,6 +336,7 @@ def _parsers_brdf(sub) -> None:
     q.add_argument("--calibration", type=Path, help="calibration JSON (calibrate combine)")
     q.add_argument("--corrected-reference", action="store_true", help="PTFE's BRDF, not 1/pi")
     q.add_argument("--roi-radius-mm", type=float, default=15.0)
+    q.add_argument("--partial", action="store_true", help="reduce incomplete sessions too")
     q.add_argument("--snr-min", type=float, default=3.0, help="per-pixel SNR of the noise floor")
     q = _add(sub, "fill", _cmd_fill, "fill a MERL cube from a samples table")
     _common(q, "cache")

@@ -17,11 +17,17 @@ import numpy as np
 
 from robogonio.acquire import session_sensor
 from robogonio.acquire.runner import roi_window
-from robogonio.acquire.session import Session, open_image, read_image, read_image_window
+from robogonio.acquire.session import (
+    Session,
+    SessionDamaged,
+    open_image,
+    read_image_window,
+    sha256_file,
+)
 from robogonio.brdf.reduction import directions, ratio, roi_signal
 from robogonio.brdf.samples import Samples
 from robogonio.config import load_config
-from robogonio.frames import invert_transform
+from robogonio.frames import invert_transform, rotation_angle_between
 from robogonio.io.calibration import CellCalibration, read_calibration
 from robogonio.plan.lights import light_positions
 
@@ -95,16 +101,36 @@ class _Side:
         self.root = root
         self.sensor = session_sensor(session.info)
         self.darks = session.dark_files()
+        for rel, sha in session.darks().values():
+            _verify(root, rel, sha)
         self._open = {}
 
     def window(self, rel, window) -> np.ndarray:
         return read_image_window(self.root / rel, window)
+
+    def verify(self, rec) -> None:
+        """Every frame of a capture against its checksum: a frame changed since it was
+        taken gives no sample at all, rather than a wrong one.
+        """
+        for rel, sha in zip(rec.images, rec.sha256, strict=True):
+            _verify(self.root, rel, sha)
 
     def dark_window(self, rec, exposure_s: float, window) -> np.ndarray:
         path = self.darks.path(rec, exposure_s)
         if path not in self._open:
             self._open[path] = open_image(path)
         return self._open[path][window]
+
+
+def _verify(root: Path, rel: str, sha: str) -> None:
+    path = root / rel
+    if not path.is_file():
+        raise SessionDamaged(f"{path} is missing: `robogonio session check {root}`")
+    if sha256_file(path) != sha:
+        raise SessionDamaged(
+            f"{path} fails its checksum (it changed since it was taken): resume the session "
+            f"to take it again (`robogonio session check {root}` lists every damaged frame)"
+        )
 
 
 def _pairs(mat: Session, ref: Session):
@@ -119,6 +145,27 @@ def _pairs(mat: Session, ref: Session):
     return out, missing
 
 
+#: How far a measured camera pose may lie from where the robot put the camera (the robot's
+#: accuracy and the hand-eye's are a millimetre and a few hundredths of a degree).
+POSE_AGREEMENT_MM, POSE_AGREEMENT_DEG = 10.0, 2.0
+
+
+def _device(info: dict) -> dict:
+    """What the two sessions of a reduction must share of their device: everything but the
+    material and how the robot was driven.
+    """
+    return {k: v for k, v in (info.get("device") or {}).items() if k not in ("material", "mode")}
+
+
+def _check_complete(root: Path, session: Session, partial: bool) -> None:
+    done, total = len(session.verified_captures(check_sha=False)), session.info.get("captures")
+    if total is not None and done < total and not partial:
+        raise ValueError(
+            f"{root} is incomplete: {done} of {total} captures; resume it (acquire --resume) "
+            "or reduce what there is with --partial"
+        )
+
+
 def _check_pair(mi: dict, ri: dict, calibration) -> None:
     """Refuse sessions that cannot be reduced together, or a calibration of another plan."""
     if mi.get("kind") != "material" or ri.get("kind") != "spectralon":
@@ -128,6 +175,15 @@ def _check_pair(mi: dict, ri: dict, calibration) -> None:
         )
     if mi.get("plan_digest") != ri.get("plan_digest"):
         raise ValueError("the two sessions were acquired with different plans")
+    if mi.get("rig_digest") != ri.get("rig_digest"):
+        raise ValueError("the two sessions were acquired on different rigs (rig.toml differs)")
+    dm, dr = _device(mi), _device(ri)
+    if dm != dr:
+        diff = sorted(k for k in set(dm) | set(dr) if dm.get(k) != dr.get(k))
+        raise ValueError(
+            f"the reference was taken with another device ({', '.join(diff)} differ): a "
+            "ratio of two cameras or two twins is not a BRDF"
+        )
     poses_plan = calibration.stop_plan_digest if calibration is not None else None
     if poses_plan not in (None, mi.get("plan_digest")):
         raise ValueError(
@@ -156,10 +212,33 @@ class _Region:
             self.cfg, self.shape, flange2base, self.radius_mm, g.cam2flange, g.K,
             g.distortion, g.sample2base,
         )  # fmt: skip
+        side.verify(rec)
         frames = [side.window(p, window) for p in rec.images]
         darks = [side.dark_window(rec, e, window) for e in rec.exposures_s]
         # Black level is in both frame and dark: the dark subtraction removes it.
         return roi_signal(frames, darks, rec.exposures_s, mask, side.sensor, self.snr_min)
+
+
+def _check_stop_poses(geo: Geometry, pairs) -> None:
+    """Refuse measured camera poses that are not where the robot put the camera (poses of
+    another plan, of another sample frame).
+    """
+    if not geo.stop_cam2sample:
+        return
+    base2sample = invert_transform(geo.sample2base)
+    for cm, _ in pairs:
+        measured = geo.stop_cam2sample.get(int(cm.stop))
+        if measured is None:
+            continue
+        robot = base2sample @ np.asarray(cm.flange2base) @ geo.cam2flange
+        mm = float(np.linalg.norm(measured[:3, 3] - robot[:3, 3]))
+        deg = float(np.degrees(rotation_angle_between(measured, robot)))
+        if mm > POSE_AGREEMENT_MM or deg > POSE_AGREEMENT_DEG:
+            raise ValueError(
+                f"the calibration's camera pose of stop {cm.stop} is {mm:.0f} mm and "
+                f"{deg:.1f} deg from where the robot put the camera: poses of another plan or "
+                "sample frame? (take the artifact session with the material's plan)"
+            )
 
 
 def reduce_sessions(
@@ -170,6 +249,7 @@ def reduce_sessions(
     snr_min: float = 3.0,
     corrected_reference: bool = False,
     progress=None,
+    partial: bool = False,
 ):
     """Samples from a material session and a Spectralon session of the same plan.
 
@@ -177,7 +257,10 @@ def reduce_sessions(
     ``as_calibration``); the rig's nominal geometry without it.
 
     Each session's frames are read through the window of their region of interest only,
-    and judged by the session's own sensor (bit depth, black level, noise).
+    after their checksum is verified, and judged by the session's own sensor (bit depth,
+    black level, noise). Refused: sessions of different plans, rigs or devices, an
+    incomplete session unless ``partial``, measured camera poses that disagree with the
+    robot's, and a region or noise floor that is not a positive number.
 
     Returns
     -------
@@ -187,15 +270,24 @@ def reduce_sessions(
         geometry source.
     """
     material, reference = Path(material), Path(reference)
+    if not (np.isfinite(roi_radius_mm) and roi_radius_mm > 0):
+        raise ValueError(
+            f"the region's radius must be a positive number of mm, not {roi_radius_mm}"
+        )
+    if not (np.isfinite(snr_min) and snr_min >= 0):
+        raise ValueError(f"the noise floor's SNR must be a number >= 0, not {snr_min}")
     calibration = as_calibration(calibration)
     with Session.open(material) as mat, Session.open(reference) as ref:
         _check_pair(mat.info, ref.info, calibration)
+        _check_complete(material, mat, partial)
+        _check_complete(reference, ref, partial)
         cfg = load_config(material / "plan" / "rig.toml")
         pairs, missing = _pairs(mat, ref)
         if not pairs:
             raise ValueError("no (stop, light) pair is in both sessions")
-        shape = read_image(material / pairs[0][0].images[0]).shape[:2]
+        shape = open_image(material / pairs[0][0].images[0]).shape[:2]
         geo = geometry_from(cfg, shape, calibration)
+        _check_stop_poses(geo, pairs)
         region = _Region(cfg, shape, geo, roi_radius_mm, snr_min)
         ref_brdf = None
         if corrected_reference:

@@ -190,12 +190,33 @@ def read_image(path: Path) -> np.ndarray:
     return tifffile.imread(path)
 
 
+#: The largest frame a session may hold: a 3376 x 2704 RGB sensor at 16 bits is 55 MB.
+MAX_FRAME_BYTES = 1 << 30
+
+
 def open_image(path: Path) -> np.ndarray:
     """A frame, memory-mapped read-only when its data are stored uncompressed in one block
     (only what is indexed is read from disk), else decoded whole.
+
+    A file whose header claims more data than it holds, or a frame over
+    ``MAX_FRAME_BYTES``, is refused (``SessionDamaged``) before anything is allocated.
     """
     import tifffile
 
+    path = Path(path)
+    try:
+        with tifffile.TiffFile(path) as tif:
+            page = tif.pages[0]
+            need = int(np.prod(page.shape)) * page.dtype.itemsize
+            compressed = page.compression != 1
+    except Exception as exc:  # any decoding failure: not a frame
+        raise SessionDamaged(f"{path} is not a readable frame ({exc})") from exc
+    size = path.stat().st_size
+    if need > MAX_FRAME_BYTES or (not compressed and need > size):
+        raise SessionDamaged(
+            f"{path}: its header claims a {'x'.join(map(str, page.shape))} frame "
+            f"({need / 1e6:.0f} MB) in a file of {size / 1e6:.1f} MB: the file is damaged"
+        )
     try:
         return tifffile.memmap(path, mode="r")
     except ValueError:  # compressed or not contiguous

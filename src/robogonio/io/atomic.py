@@ -12,7 +12,7 @@ import json
 import os
 from pathlib import Path
 
-__all__ = ["atomic_write", "fsync_dir", "write_json"]
+__all__ = ["atomic_write", "check_output", "fsync_dir", "write_json"]
 
 
 def fsync_dir(path) -> None:
@@ -54,3 +54,23 @@ def write_json(path, obj, indent: int = 2, sort_keys: bool = False) -> Path:
     with atomic_write(path, "w") as f:
         f.write(text)
     return Path(path)
+
+
+def check_output(out, *inputs) -> Path:
+    """Refuse an output path that would destroy data: one of the command's ``inputs``, a
+    file inside a session folder (a folder holding ``session.json``: its files belong to
+    the acquisition), an existing folder, or a path under a file. Returns ``out``.
+    """
+    out = Path(out)
+    if out.is_dir():
+        raise IsADirectoryError(f"--out {out} is a folder; name the file to write")
+    for parent in out.parents:
+        if parent.exists() and not parent.is_dir():
+            raise NotADirectoryError(f"--out {out}: {parent} is a file, not a folder")
+        if (parent / "session.json").is_file():
+            raise ValueError(f"--out {out} lies in the session {parent}; write elsewhere")
+    target = out.resolve()
+    for given in inputs:
+        if given is not None and Path(given).resolve() == target:
+            raise ValueError(f"--out {out} is one of the command's inputs; write elsewhere")
+    return out

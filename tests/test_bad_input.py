@@ -1,0 +1,231 @@
+"""Bad input through the command line, as a new user gives it: each case exits with its
+documented code and one line naming the cause, never a traceback, and leaves every input
+file byte-identical.
+"""
+
+import hashlib
+import json
+import re
+import shutil
+import sqlite3
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from robogonio.acquire import AcquireOptions, Session, acquire_twin
+from robogonio.cli import main
+from robogonio.rig.sim.twin import TwinParams
+
+TINY = TwinParams(scale=0.03)
+QUIET = AcquireOptions(progress=False)
+
+
+@pytest.fixture(scope="module")
+def sessions(coarse_plan, tmp_path_factory):
+    d = tmp_path_factory.mktemp("sessions")
+    for name, kind, seed in (("m", "material", 4), ("s", "spectralon", 4), ("s5", "spectralon", 5)):
+        acquire_twin(
+            coarse_plan,
+            kind,
+            d / name,
+            material="lambertian:0.5",
+            seed=seed,
+            params=TINY,
+            options=QUIET,
+        )
+    return d
+
+
+@pytest.fixture
+def work(sessions, tmp_path):
+    for name in ("m", "s", "s5"):
+        shutil.copytree(sessions / name, tmp_path / name)
+    return tmp_path
+
+
+def digest(paths) -> dict:
+    out = {}
+    for p in paths:
+        for f in [p] if p.is_file() else sorted(x for x in p.rglob("*") if x.is_file()):
+            if not f.name.startswith("journal.sqlite-"):  # SQLite's own WAL files
+                out[str(f)] = hashlib.sha256(f.read_bytes()).hexdigest()
+    return out
+
+
+def first_frame(root):
+    with Session.open(root) as s:
+        return root / s.captures()[0].images[0], root / s.captures()[3].images[0]
+
+
+def calib(work, **fields):
+    path = work / "calib.json"
+    path.write_text(json.dumps(fields))
+    return path
+
+
+def halve(path):
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+
+
+def reduce_args(work, *extra):
+    return [
+        "reduce",
+        str(work / "m"),
+        "--reference",
+        str(work / "s"),
+        "--out",
+        str(work / "out.csv"),
+        *extra,
+    ]
+
+
+def _incomplete(work):
+    db = sqlite3.connect(work / "s" / "journal.sqlite")
+    db.execute("DELETE FROM captures WHERE capture >= 40")
+    db.commit()
+    db.close()
+    return reduce_args(work)
+
+
+def _other_plan_poses(work):
+    with Session.open(work / "m") as s:
+        stops = sorted({c.stop for c in s.captures()})
+    shifted = np.eye(4)
+    shifted[:3, 3] = [0.0, 0.0, 350.0]  # every stop at the zenith: poses of another plan
+    return reduce_args(
+        work,
+        "--calibration",
+        str(calib(work, stop_cam2sample={str(k): shifted.tolist() for k in stops})),
+    )
+
+
+CASES = {
+    # reduce trusts nothing on disk
+    "a frame halved in place": (
+        lambda w: (halve(first_frame(w / "m")[1]), reduce_args(w))[1],
+        "fails its checksum",
+    ),
+    "a header that claims a huge frame": (
+        lambda w: (
+            first_frame(w / "m")[0].write_bytes(first_frame(w / "m")[0].read_bytes()[:400]),
+            reduce_args(w),
+        )[1],
+        "not a readable frame|header claims",
+    ),
+    "a reference of another twin": (
+        lambda w: ["reduce", str(w / "m"), "--reference", str(w / "s5"), "--out", str(w / "o.csv")],
+        "another device",
+    ),
+    "an incomplete reference": (_incomplete, "incomplete"),
+    "camera poses of another plan": (_other_plan_poses, "from where the robot put the camera"),
+    "a region of radius 0": (lambda w: reduce_args(w, "--roi-radius-mm", "0"), "positive"),
+    "a negative region": (lambda w: reduce_args(w, "--roi-radius-mm", "-15"), "positive"),
+    "a calibration that is a list": (
+        lambda w: reduce_args(w, "--calibration", str(_list(w))),
+        "JSON object",
+    ),
+    "a camera matrix of zeros": (
+        lambda w: reduce_args(w, "--calibration", str(calib(w, K=np.zeros((3, 3)).tolist()))),
+        "focal lengths must be positive",
+    ),
+    "three distortion coefficients": (
+        lambda w: reduce_args(w, "--calibration", str(calib(w, distortion=[0.1, 0.0, 0.0]))),
+        "3 coefficients",
+    ),
+    "camera-to-flange in metres": (
+        lambda w: reduce_args(w, "--calibration", str(calib(w, cam2flange=_metres()))),
+        "metres",
+    ),
+    # outputs that would destroy data
+    "reduce into the session": (
+        lambda w: [
+            "reduce",
+            str(w / "m"),
+            "--reference",
+            str(w / "s"),
+            "--out",
+            str(w / "m" / "session.json"),
+        ],
+        "lies in the session",
+    ),
+    "reduce into a folder": (
+        lambda w: ["reduce", str(w / "m"), "--reference", str(w / "s"), "--out", str(w)],
+        "is a folder",
+    ),
+    "fill over its input": (
+        lambda w: ["fill", str(_csv(w)), "--out", str(_csv(w))],
+        "one of the command's inputs",
+    ),
+    "fill under a file": (
+        lambda w: ["fill", str(_csv(w)), "--out", str(_csv(w) / "x.binary")],
+        "is a file, not a folder",
+    ),
+    "plan into a file": (lambda w: ["plan", "--out", str(_csv(w)), "--no-plot"], "exists"),
+}
+
+
+def _list(w):
+    p = w / "list.json"
+    p.write_text("[1, 2, 3]")
+    return p
+
+
+def _metres():
+    X = np.eye(4)
+    X[:3, 3] = [0.0, 0.06, 0.1]
+    return X.tolist()
+
+
+def _csv(w):
+    p = w / "samples.csv"
+    if not p.exists():
+        p.write_text("theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg,r,g,b\n10,90,20,0,0.1,0.1,0.1\n")
+    return p
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_bad_input_is_one_line_with_exit_code_2(case, work, capsys):
+    make, message = CASES[case]
+    argv = make(work)
+    before = digest(
+        [work / n for n in ("m", "s", "s5")] + list(work.glob("*.json")) + list(work.glob("*.csv"))
+    )
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert re.search(message, err), err
+    assert digest([Path(p) for p in before]) == before
+
+
+def test_partial_reduces_an_incomplete_session(work, capsys):
+    assert main([*_incomplete(work), "--partial", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["pairs"] == 40
+
+
+def test_an_unexpected_error_is_a_bug_with_its_log(tmp_path, monkeypatch, capsys):
+    import robogonio.cli as cli
+
+    monkeypatch.setenv("ROBOGONIO_CACHE", str(tmp_path))
+
+    def broken(args):
+        raise RuntimeError("something robogonio did not expect")
+
+    monkeypatch.setattr(cli, "_cmd_init", broken)
+    assert main(["init", str(tmp_path / "rig.toml")]) == 1
+    err = capsys.readouterr().err
+    assert "internal error (a bug)" in err and len(err.strip().splitlines()) == 1
+    log = next((tmp_path / "logs").iterdir())
+    assert "RuntimeError" in log.read_text() and str(log) in err
+
+
+def test_ctrl_c_is_exit_130_in_one_line(monkeypatch, capsys, tmp_path):
+    import robogonio.cli as cli
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "_cmd_init", interrupted)
+    assert main(["init", str(tmp_path / "rig.toml")]) == 130
+    assert capsys.readouterr().err.strip() == "robogonio init: interrupted"
