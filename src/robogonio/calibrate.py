@@ -535,15 +535,19 @@ def _board_exposure(robot, camera, lights, cfg, cam2base, cam2flange) -> float:
 
 def handeye_from_pose_file(path, method: str = "liang-mao", out=None):
     """Hand-eye from a pose file (``robogonio.io.calibration.read_pose_pairs``) without a
-    session, by a pose-based method; written to ``out`` (default ``handeye.json`` beside
-    it). Returns the ``HandEye`` and the file written.
+    session, by a pose-based method, refused with the likely mistake when the poses do not
+    fit together (``robogonio.calib.handeye.diagnose``); written to ``out`` (default
+    ``handeye.json`` beside it, never over the pose file). Returns the ``HandEye`` and the
+    file written.
     """
     from robogonio.calib.handeye import METHODS
 
     if method not in METHODS:
         raise ValueError(f"a pose file is solved by a pose-based method {METHODS}, not {method!r}")
+    from robogonio.calib.handeye import diagnose
+
     F, T = read_pose_pairs(path)
-    he = hand_eye(F, T, method)
+    he = diagnose(F, T, method)
     out = Path(out) if out is not None else Path(path).with_name("handeye.json")
     if out.exists() and out.resolve() == Path(path).resolve():
         out = Path(path).with_name("handeye_result.json")  # never over the input

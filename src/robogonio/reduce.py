@@ -307,6 +307,11 @@ def reduce_sessions(
                 progress(n + 1, len(pairs))
     wi, wo, f, ok, unc, cap, st, li = (np.array(v) for v in zip(*rows, strict=True))
     samples = Samples(wi=wi, wo=wo, rgb=f, valid=ok, rel_unc=unc, capture=cap, stop=st, light=li)
+    if not ok.any():
+        raise ValueError(
+            f"every sample of {material} is under the noise floor or clipped (SNR < {snr_min}): "
+            "no BRDF value to deliver; check the exposure, the bulbs and the reference"
+        )
     return samples, _report(samples, pairs, missing, geo, corrected_reference, roi_radius_mm)
 
 

@@ -22,10 +22,10 @@ def test_a_table_from_another_instrument_needs_only_angles_and_values(tmp_path):
 def test_bad_tables_name_the_row_and_column(tmp_path):
     p = tmp_path / "bad.csv"
     p.write_text("theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg,r,g,b\n30,90,45,0,0.1,x,0.3\n")
-    with pytest.raises(ValueError, match=r"row 2, column 'g': 'x' is not a number"):
+    with pytest.raises(ValueError, match=r"line 2, column 'g': 'x' is not a number"):
         read_samples(p)
     p.write_text("theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg,r,g,b\n30,90,45,0,0.1\n")
-    with pytest.raises(ValueError, match=r"row 2, column 'g': nothing"):
+    with pytest.raises(ValueError, match=r"line 2 has 5 fields, the header 7"):
         read_samples(p)
     p.write_text("theta_i_deg,phi_i_deg,r,g,b\n")
     with pytest.raises(ValueError, match=r"missing column.*theta_o_deg"):
@@ -47,3 +47,51 @@ def test_fill_takes_the_minimal_table(tmp_path, capsys):
     assert main(["fill", str(tmp_path / "s.csv"), "--method", "nearest", "--out", str(out)]) == 0
     cube = read_merl(out)
     assert np.nanmax(np.abs(cube - 0.2)) < 1e-12 and "200 samples" in capsys.readouterr().out
+
+
+HEAD = "theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg,r,g,b"
+FULL = "capture,stop,light," + HEAD + ",valid_r,valid_g,valid_b,rel_unc_r,rel_unc_g,rel_unc_b"
+BAD_TABLES = {
+    "theta above 90": (f"{HEAD}\n95,90,45,0,0.1,0.1,0.1\n", r"line 2, column 'theta_i_deg'"),
+    "negative theta": (f"{HEAD}\n30,90,-5,0,0.1,0.1,0.1\n", r"column 'theta_o_deg'.*\[0, 90\]"),
+    "phi of 1e6": (f"{HEAD}\n30,1e6,45,0,0.1,0.1,0.1\n", r"column 'phi_i_deg'.*azimuth"),
+    "inf marked valid": (f"{FULL}\n0,0,0,30,90,45,0,inf,0.1,0.1,1,1,1,0,0,0\n", r"column 'r'"),
+    "nan marked valid": (f"{FULL}\n0,0,0,30,90,45,0,0.1,nan,0.1,1,1,1,0,0,0\n", r"column 'g'"),
+    "valid = 7": (f"{FULL}\n0,0,0,30,90,45,0,0.1,0.1,0.1,7,1,1,0,0,0\n", r"'valid_r'.*0 or 1"),
+    "capture = 1.5": (f"{FULL}\n1.5,0,0,30,90,45,0,0.1,0.1,0.1,1,1,1,0,0,0\n", r"'capture'"),
+    "1e300": (f"{HEAD}\n30,90,45,0,1e300,0.1,0.1\n", r"column 'r'.*BRDF value"),
+    "negative uncertainty": (
+        f"{FULL}\n0,0,0,30,90,45,0,0.1,0.1,0.1,1,1,1,-1,0,0\n",
+        r"'rel_unc_r'",
+    ),
+    "conflicting duplicates": (
+        f"{HEAD}\n30,90,45,0,0.1,0.1,0.1\n30,90,45,0,8.6,0.1,0.1\n",
+        r"lines 2 and 3 hold the same directions",
+    ),
+    "header only": (f"{HEAD}\n", r"no samples"),
+    "a column twice": (f"{HEAD},r\n30,90,45,0,0.1,0.1,0.1,0.2\n", r"appear twice"),
+    "not text": ("\xff\xfe\x00garbage", r"not a text CSV|missing column"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_TABLES))
+def test_every_bad_value_names_its_line_and_column(case, tmp_path):
+    text, message = BAD_TABLES[case]
+    p = tmp_path / "bad.csv"
+    p.write_bytes(text.encode("latin-1"))
+    with pytest.raises(ValueError, match=message):
+        read_samples(p)
+
+
+def test_a_byte_order_mark_and_blank_lines_are_read(tmp_path):
+    p = tmp_path / "bom.csv"
+    p.write_bytes(("\ufeff" + HEAD + "\n\n30,90,45,0,0.1,0.2,0.3\n\n").encode("utf-8"))
+    s = read_samples(p)
+    assert len(s) == 1 and s.rgb[0].tolist() == [0.1, 0.2, 0.3]
+
+
+def test_a_huge_field_is_an_error_not_a_traceback(tmp_path):
+    p = tmp_path / "huge.csv"
+    p.write_text(HEAD + "\n" + "1" * 200_000 + ",0,0,0,0,0,0\n")
+    with pytest.raises(ValueError, match=r"not a CSV row"):
+        read_samples(p)

@@ -234,7 +234,7 @@ def scan_plan(
     from robogonio.io.plan import read_plan
     from robogonio.plan import make_plan
 
-    if calibration_poses:
+    if calibration_poses is not None:
         from robogonio.plan.calibration import calibration_stops
 
         if kind not in ("checkerboard", "artifact"):

@@ -75,6 +75,11 @@ def kind_schedule(plan, kind: str) -> tuple[np.ndarray, np.ndarray]:
     reflection is in view (``mirror_views``).
     """
     if kind in SCAN_KINDS:
+        if not len(plan.schedule.stop):
+            raise ValueError(
+                "the plan has no (stop, light) pair to capture: every pair is excluded "
+                "(see plan.json's pairs_left_out and [schedule] in rig.toml)"
+            )
         return plan.schedule.stop.copy(), plan.schedule.light.copy()
     n = len(plan.stops)
     if kind in KIND_LIGHTS:

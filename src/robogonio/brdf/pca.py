@@ -278,8 +278,10 @@ def reconstruct(prior: Prior, samples, k: int | None = None, eta: float = ETA) -
     the coefficients of the first ``min(k, n_samples)`` components solve the
     ridge problem; the cube is ``mean + pcs @ x`` mapped back.
     """
-    if eta <= 0:
-        raise ValueError(f"eta must be positive, got {eta}")
+    if not (np.isfinite(eta) and eta > 0):
+        raise ValueError(f"eta must be a positive finite number, got {eta}")
+    if k is not None and int(k) < 1:
+        raise ValueError(f"k (components used) must be at least 1, got {k}")
     rows = _rows(prior, samples.wi, samples.wo)
     coefs = np.zeros((prior.k, 3))
     groups = {}

@@ -39,6 +39,7 @@ __all__ = [
     "HandEye",
     "ReprojectionWeights",
     "check_motions",
+    "diagnose",
     "hand_eye",
     "motion_pairs",
     "refine_reprojection",
@@ -232,6 +233,71 @@ def hand_eye(flange2base, target2cam, method: str = "liang-mao") -> HandEye:
     trans = np.linalg.norm(board[:, :3, 3] - board[:, :3, 3].mean(axis=0), axis=1)
     return HandEye(
         cam2flange=X, method=method, rotation_residual_deg=rot, translation_residual_mm=trans
+    )
+
+
+#: Consistency a hand-eye result must show: the board's pose in the base, as each pose pair
+#: implies it, within these of the mean (a real cell: a few mm and a few tenths of a degree).
+PLAUSIBLE_MM, PLAUSIBLE_DEG = 20.0, 2.0
+#: Flange translations shorter than this (mm) at every pose were given in metres.
+METRES_BELOW_MM = 5.0
+#: The farthest a camera is mounted from the flange, mm: a result beyond it is the board's
+#: pose in the base (what swapped lists solve for), not a mounting.
+MAX_MOUNT_MM = 500.0
+
+
+def _worst(he: HandEye) -> tuple[float, float]:
+    return float(he.translation_residual_mm.max()), float(he.rotation_residual_deg.max())
+
+
+def diagnose(flange2base, target2cam, method: str = "liang-mao") -> HandEye:
+    """``hand_eye``, refusing a result whose residuals show that the data do not fit together,
+    and saying the likely mistake: translations in metres, poses given inverted (base to
+    flange, or camera to target), or the two lists swapped.
+    """
+    F = check_transform(flange2base, "flange2base")
+    T = check_transform(target2cam, "target2cam")
+    for name, A in (("flange2base", F), ("target2cam", T)):
+        if np.linalg.norm(A[:, :3, 3], axis=1).max() < METRES_BELOW_MM:
+            raise ValueError(
+                f"{name}: every translation is under {METRES_BELOW_MM} mm: the poses look like "
+                "metres; give them in mm"
+            )
+    he = hand_eye(F, T, method)
+    mm, deg = _worst(he)
+    reach = float(np.linalg.norm(he.cam2flange[:3, 3]))
+    if mm <= PLAUSIBLE_MM and deg <= PLAUSIBLE_DEG:
+        if reach > MAX_MOUNT_MM:
+            raise ValueError(
+                f"the camera would sit {reach:.0f} mm from the flange (at most {MAX_MOUNT_MM:g} "
+                "mm on a real mount): are the two lists swapped (target2cam given as "
+                "flange2base)?"
+            )
+        return he
+    alternatives = {
+        "the flange poses inverted (base to flange given)": (invert_transform(F), T),
+        "the board poses inverted (camera to target given)": (F, invert_transform(T)),
+        "both inverted": (invert_transform(F), invert_transform(T)),
+        "the two lists swapped": (T, F),
+    }
+    fits = []
+    for mistake, (Fa, Ta) in alternatives.items():
+        try:
+            alt = _worst(hand_eye(Fa, Ta, method))
+        except ValueError:
+            continue
+        if alt[0] <= PLAUSIBLE_MM and alt[1] <= PLAUSIBLE_DEG:
+            fits.append(f"{mistake} ({alt[0]:.2f} mm / {alt[1]:.3f} deg)")
+    if fits:
+        raise ValueError(
+            f"the poses do not fit together (board in the base spread {mm:.1f} mm / "
+            f"{deg:.2f} deg); they do with " + " or with ".join(fits) + ": check the pose "
+            "convention"
+        )
+    raise ValueError(
+        f"the poses do not fit together: the board's pose in the base spreads {mm:.1f} mm / "
+        f"{deg:.2f} deg over the poses (at most {PLAUSIBLE_MM} mm / {PLAUSIBLE_DEG} deg on a "
+        "real cell); are the robot poses and the images paired in the same order?"
     )
 
 

@@ -98,6 +98,26 @@ def check_cam2flange(X, name: str = "cam2flange") -> np.ndarray:
     return X
 
 
+def _check_bulbs(b, name: str) -> np.ndarray:
+    b = np.array(b, dtype=float)
+    if b.ndim != 2 or b.shape[1] != 3 or not np.all(np.isfinite(b)):
+        raise ValueError(f"{name} must be (n, 3) finite, got {b.shape}")
+    return b
+
+
+def _check_stop_poses(poses, name: str) -> dict:
+    if not isinstance(poses, dict):
+        raise ValueError(f"{name} must map stops to 4x4 poses")
+    out = {}
+    for k, v in poses.items():
+        try:
+            stop = int(k)
+        except ValueError:
+            raise ValueError(f"{name}: {k!r} is not a stop number") from None
+        out[stop] = check_transform(v, f"{name}[{k}]")
+    return out
+
+
 @dataclass(frozen=True)
 class CellCalibration:
     """The calibration the reduction applies, in mm; ``None`` keeps the rig's nominal value.
@@ -155,29 +175,32 @@ class CellCalibration:
         extra = set(d) - known - {"stop_cam2sample_plan_digest", *cls.BOOKKEEPING}
         if extra:
             raise ValueError(f"{where}: unknown key(s) {sorted(extra)}; allowed {sorted(known)}")
-        kw: dict = {"sources": dict(d.get("sources") or {})}
-        if d.get("K") is not None:
-            kw["K"] = check_camera_matrix(d["K"], f"{where}: K")
-        if d.get("distortion") is not None:
-            kw["distortion"] = check_distortion(d["distortion"], f"{where}: distortion")
-        if d.get("cam2flange") is not None:
-            kw["cam2flange"] = check_cam2flange(d["cam2flange"], f"{where}: cam2flange")
-        if d.get("sample2base") is not None:
-            kw["sample2base"] = check_transform(d["sample2base"], f"{where}: sample2base")
-        if d.get("bulbs_sample_mm") is not None:
-            b = np.array(d["bulbs_sample_mm"], dtype=float)
-            if b.ndim != 2 or b.shape[1] != 3 or not np.all(np.isfinite(b)):
-                raise ValueError(f"{where}: bulbs_sample_mm must be (n, 3) finite, got {b.shape}")
-            kw["bulbs_sample_mm"] = b
-        if d.get("stop_cam2sample") is not None:
-            poses = d["stop_cam2sample"]
-            if not isinstance(poses, dict):
-                raise ValueError(f"{where}: stop_cam2sample must map stops to 4x4 poses")
-            kw["stop_cam2sample"] = {
-                int(k): check_transform(v, f"{where}: stop_cam2sample[{k}]")
-                for k, v in poses.items()
-            }
-            kw["stop_plan_digest"] = d.get("stop_cam2sample_plan_digest")
+        checks = {
+            "K": check_camera_matrix,
+            "distortion": check_distortion,
+            "cam2flange": check_cam2flange,
+            "sample2base": check_transform,
+            "bulbs_sample_mm": _check_bulbs,
+            "stop_cam2sample": _check_stop_poses,
+        }
+        kw: dict = {}
+        for key, check in checks.items():
+            if d.get(key) is None:
+                continue
+            try:
+                kw[key] = check(d[key], f"{where}: {key}")
+            except (TypeError, ValueError, OverflowError) as exc:
+                msg = str(exc) if str(exc).startswith(where) else f"{where}: {key}: {exc}"
+                raise ValueError(msg) from None
+        sources = d.get("sources") or {}
+        if not isinstance(sources, dict):
+            raise ValueError(f"{where}: sources must map fields to where they came from")
+        digest = d.get("stop_cam2sample_plan_digest")
+        if digest is not None and not isinstance(digest, str):
+            raise ValueError(f"{where}: stop_cam2sample_plan_digest must be a digest string")
+        kw["sources"] = {str(k): str(v) for k, v in sources.items()}
+        if "stop_cam2sample" in kw:
+            kw["stop_plan_digest"] = digest
         return cls(**kw)
 
 

@@ -23,6 +23,8 @@ __all__ = ["MERL_SCALES", "MERL_SHAPE", "read_merl", "write_merl"]
 MERL_SCALES = np.array([1.0 / 1500.0, 1.15 / 1500.0, 1.66 / 1500.0])
 _N = 90 * 90 * 180
 FILE_BYTES = 12 + 3 * _N * 8
+#: The largest BRDF value a file may hold, 1/sr (a mirror-like peak is a few thousand).
+MAX_BRDF = 1e7
 
 
 def read_merl(path) -> np.ndarray:
@@ -35,10 +37,10 @@ def read_merl(path) -> np.ndarray:
     """
     path = Path(path)
     size = path.stat().st_size
+    if size < 12:
+        raise ValueError(f"{path}: truncated MERL file ({size} bytes, no header)")
     with open(path, "rb") as f:
         head = np.frombuffer(f.read(12), dtype="<i4")
-        if head.size != 3:
-            raise ValueError(f"{path}: truncated MERL file ({size} bytes, no header)")
         if tuple(head) != MERL_SHAPE:
             raise ValueError(
                 f"{path}: MERL header {tuple(int(v) for v in head)}, expected {MERL_SHAPE}"
@@ -50,8 +52,10 @@ def read_merl(path) -> np.ndarray:
             )
         data = np.frombuffer(f.read(), dtype="<f8")
     stored = data.reshape(3, *MERL_SHAPE)
+    if np.isinf(stored).any():
+        raise ValueError(f"{path}: holds {int(np.isinf(stored).sum())} infinite values")
     cube = np.moveaxis(stored, 0, -1) * MERL_SCALES
-    return np.where(np.moveaxis(stored, 0, -1) < 0, np.nan, cube)
+    return np.where(np.moveaxis(stored, 0, -1) < 0, np.nan, cube)  # NaN stays NaN
 
 
 def write_merl(path, cube) -> Path:
@@ -60,6 +64,8 @@ def write_merl(path, cube) -> Path:
     The file is written to a temporary name and renamed, so a reader never
     sees half a file.
     """
+    if np.iscomplexobj(cube):
+        raise ValueError("MERL cube holds complex values")
     cube = np.asarray(cube, dtype=float)
     if cube.shape != (*MERL_SHAPE, 3):
         raise ValueError(f"MERL cube must have shape {(*MERL_SHAPE, 3)}, got {cube.shape}")
@@ -68,6 +74,8 @@ def write_merl(path, cube) -> Path:
         raise ValueError("MERL cube holds negative BRDF values")
     if np.any(np.isinf(cube)):
         raise ValueError("MERL cube holds infinite values")
+    if finite.any() and cube[finite].max() > MAX_BRDF:
+        raise ValueError(f"MERL cube holds values above {MAX_BRDF:g} 1/sr (max {cube.max():.3g})")
     stored = np.where(finite, cube / MERL_SCALES, -1.0)
     path = Path(path)
     with atomic_write(path) as f:

@@ -70,38 +70,128 @@ _DEFAULTS = {"capture": -1.0, "stop": -1.0, "light": -1.0, "rel_unc_r": 0.0, "re
              "rel_unc_b": 0.0}  # fmt: skip
 
 
-def read_samples(path) -> Samples:
-    """Read a samples CSV; a missing column or a bad value names the row and column.
+#: The largest BRDF value a valid sample may hold, 1/sr (as in a MERL file).
+MAX_BRDF = 1e7
 
-    Only the angles and ``r, g, b`` are required. Without ``valid_*`` a value is valid
-    where it is finite; without ``rel_unc_*`` its uncertainty is 0 (not stated); without
-    ``capture, stop, light`` they are -1.
+
+def _rows(path: Path):
+    """The header and the data rows (blank lines skipped, a UTF-8 byte-order mark allowed),
+    each with its line number.
     """
-    path = Path(path)
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as f:
+            reader = csv.reader(f)
+            rows = [(reader.line_num, r) for r in reader if any(c.strip() for c in r)]
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not a text CSV file ({exc})") from exc
+    except csv.Error as exc:
+        raise ValueError(f"{path}: line {reader.line_num}: not a CSV row ({exc})") from exc
     if not rows:
         raise ValueError(f"{path}: empty samples file")
-    header = [h.strip() for h in rows[0]]
+    return [h.strip() for h in rows[0][1]], rows[1:]
+
+
+def _table(path: Path, header, rows) -> np.ndarray:
+    """The table's numbers in ``COLUMNS`` order (the defaults where a column is absent)."""
     missing = [c for c in REQUIRED if c not in header]
     if missing:
         raise ValueError(f"{path}: missing column(s) {missing}; required {REQUIRED}")
-    data = np.full((len(rows) - 1, len(COLUMNS)), np.nan)
-    for j, name in enumerate(COLUMNS):
-        if name not in header:
-            data[:, j] = _DEFAULTS.get(name, np.nan)
-            continue
-        i = header.index(name)
-        for n, r in enumerate(rows[1:]):
+    dup = sorted({h for h in header if header.count(h) > 1})
+    if dup:
+        raise ValueError(f"{path}: column(s) {dup} appear twice")
+    if not rows:
+        raise ValueError(f"{path}: no samples (a header and at least one row are needed)")
+    data = np.full((len(rows), len(COLUMNS)), np.nan)
+    where = {name: header.index(name) for name in COLUMNS if name in header}
+    for n, (line, r) in enumerate(rows):
+        if len(r) != len(header):
+            raise ValueError(f"{path}: line {line} has {len(r)} fields, the header {len(header)}")
+        for j, name in enumerate(COLUMNS):
+            if name not in where:
+                data[n, j] = _DEFAULTS.get(name, np.nan)
+                continue
+            text = r[where[name]].strip()
             try:
-                data[n, j] = float(r[i])
-            except (ValueError, IndexError):
-                got = repr(r[i]) if i < len(r) else "nothing"
+                data[n, j] = float(text) if text else np.nan
+            except ValueError:
                 raise ValueError(
-                    f"{path}: row {n + 2}, column {name!r}: {got} is not a number"
+                    f"{path}: line {line}, column {name!r}: {text!r} is not a number"
                 ) from None
-    rgb = data[:, 7:10]
+    return data
+
+
+def _check(path: Path, data, rows, has_valid: bool) -> None:
+    """Every value within its range, naming the line and column of the first that is not."""
+    lines = np.array([line for line, _ in rows])
+
+    def refuse(bad, col, what):
+        n = int(np.flatnonzero(bad)[0])
+        raise ValueError(
+            f"{path}: line {lines[n]}, column {COLUMNS[col]!r}: {data[n, col]!r} {what}"
+        )
+
+    for col in (3, 5):
+        bad = ~((data[:, col] >= 0) & (data[:, col] <= 90))
+        if bad.any():
+            refuse(bad, col, "is not a polar angle in [0, 90] deg")
+    for col in (4, 6):
+        bad = ~(np.abs(data[:, col]) <= 360)
+        if bad.any():
+            refuse(bad, col, "is not an azimuth in [-360, 360] deg")
+    for col in (0, 1, 2):
+        v = data[:, col]
+        bad = ~(np.isfinite(v) & (v == np.round(v)) & (v >= -1))
+        if bad.any():
+            refuse(bad, col, "is not an index (an integer, -1 when unknown)")
+    for col in (10, 11, 12):
+        if has_valid:
+            bad = ~np.isin(data[:, col], (0.0, 1.0))
+            if bad.any():
+                refuse(bad, col, "is not 0 or 1")
+    valid = data[:, 10:13] > 0.5 if has_valid else np.isfinite(data[:, 7:10])
+    for c, col in enumerate((7, 8, 9)):
+        v = data[:, col]
+        bad = valid[:, c] & ~(np.isfinite(v) & (v >= 0) & (v <= MAX_BRDF))
+        if bad.any():
+            refuse(bad, col, f"is marked valid but is not a BRDF value in [0, {MAX_BRDF:g}] 1/sr")
+    for col in (13, 14, 15):
+        bad = ~(np.isfinite(data[:, col]) & (data[:, col] >= 0))
+        if bad.any():
+            refuse(bad, col, "is not a relative uncertainty >= 0")
+
+
+def _check_duplicates(path: Path, data, rows) -> None:
+    """The same direction pair twice with different values is refused (which is right?)."""
+    key = np.round(data[:, 3:7], 9)
+    order = np.lexsort(key.T[::-1])
+    same = np.all(key[order][1:] == key[order][:-1], axis=1)
+    vals = np.nan_to_num(data[:, 7:10], nan=-1.0)
+    for k in np.flatnonzero(same):
+        a, b = order[k], order[k + 1]
+        if not np.allclose(vals[a], vals[b], rtol=1e-9, atol=0):
+            raise ValueError(
+                f"{path}: lines {rows[a][0]} and {rows[b][0]} hold the same directions with "
+                "different values"
+            )
+
+
+def read_samples(path) -> Samples:
+    """Read a samples CSV, every value checked; an error names the line and column.
+
+    Only the angles and ``r, g, b`` are required. Without ``valid_*`` a value is valid
+    where it is finite; without ``rel_unc_*`` its uncertainty is 0 (not stated); without
+    ``capture, stop, light`` they are -1. Refused: polar angles outside [0, 90] deg,
+    azimuths beyond 360 deg, indices that are not integers, validity other than 0 or 1, a
+    valid value that is not finite or outside [0, ``MAX_BRDF``], a negative or non-finite
+    uncertainty, and the same directions twice with different values.
+    """
+    path = Path(path)
+    header, rows = _rows(path)
+    data = _table(path, header, rows)
     has_valid = all(c in header for c in ("valid_r", "valid_g", "valid_b"))
+    _check(path, data, rows, has_valid)
+    _check_duplicates(path, data, rows)
+    rgb = data[:, 7:10]
     valid = data[:, 10:13] > 0.5 if has_valid else np.isfinite(rgb)
     ang = np.radians(data[:, 3:7])
     wi = cartesian_from_spherical(1.0, ang[:, 0], ang[:, 1])

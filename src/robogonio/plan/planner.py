@@ -229,7 +229,8 @@ def make_plan(cfg: RigConfig, step_deg: float | None = None, stops: Stops | None
     """
     if step_deg is not None:
         cfg = cfg.replace(hemisphere=cfg.hemisphere.with_step(float(step_deg)))
-    if stops is None:
+    hemisphere = stops is None
+    if hemisphere:
         stops = hemisphere_stops(cfg.hemisphere)
     s2b = cfg.hemisphere.sample2base
     kin = Kinematics(cfg.robot)
@@ -245,6 +246,11 @@ def make_plan(cfg: RigConfig, step_deg: float | None = None, stops: Stops | None
         np.radians(cfg.schedule.exclusion_deg),
         np.radians(cfg.schedule.min_light_elevation_deg),
     )
+    if hemisphere and not keep.any():
+        raise ValueError(
+            "the plan has no (stop, light) pair to capture: every pair is excluded by "
+            "[schedule] exclusion_deg / min_light_elevation_deg or the bulbs' elevations"
+        )
     schedules = {o: build_schedule(keep, o) for o in ORDERS}
     _check_safety(kin, cfg, ik.joints, schedules, zones, labels)
     durations = {o: schedule_duration_s(schedules[o], ik.joints, cfg) for o in ORDERS}

@@ -69,6 +69,12 @@ class TwinParams:
     vignetting: float = 0.25  # relative fall-off at the image corner
     sample_size_mm: float = 100.0
 
+    def __post_init__(self):
+        if not (np.isfinite(self.scale) and 0.01 <= self.scale <= 1.0):
+            raise ValueError(f"the twin's image scale must be in [0.01, 1], got {self.scale}")
+        if not 8 <= int(self.bits) <= 16:
+            raise ValueError(f"the twin's sensor has 8 to 16 bits, got {self.bits}")
+
     def sensor(self) -> SensorModel:
         """The sensor these parameters describe, as the acquisition and reduction see it."""
         gain = (

@@ -1,0 +1,63 @@
+"""The mistakes users of hand-eye tools make most: poses in metres, inverted conventions,
+swapped lists. Each is refused with what it likely is, never solved into a confident wrong
+answer.
+"""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from robogonio.calib.handeye import diagnose
+from robogonio.frames import invert_transform, transform_from_rotation
+
+X_TRUE = transform_from_rotation(
+    Rotation.from_euler("xyz", [2, -3, 91], degrees=True), [40.0, -25.0, 120.0]
+)
+W_TRUE = transform_from_rotation(Rotation.identity(), [700.0, 50.0, 20.0])
+
+
+def pairs(n=12, noise_mm=0.05, seed=0):
+    rng = np.random.default_rng(seed)
+    F = []
+    for _ in range(n):
+        R = Rotation.from_euler(
+            "xyz", [180 + rng.normal(0, 15), rng.normal(0, 15), rng.uniform(-90, 90)], degrees=True
+        )
+        F.append(transform_from_rotation(R, W_TRUE[:3, 3] + rng.normal(0, 60, 3) + [0, 0, 450]))
+    F = np.array(F)
+    T = np.array([invert_transform(f @ X_TRUE) @ W_TRUE for f in F])
+    T[:, :3, 3] += rng.normal(0, noise_mm, (n, 3))
+    return F, T
+
+
+def test_good_poses_pass():
+    F, T = pairs()
+    he = diagnose(F, T)
+    assert np.linalg.norm(he.cam2flange[:3, 3] - X_TRUE[:3, 3]) < 1.0
+
+
+def test_poses_in_metres_are_refused():
+    F, T = pairs()
+    F[:, :3, 3] /= 1000.0
+    with pytest.raises(ValueError, match="metres"):
+        diagnose(F, T)
+
+
+def test_inverted_flange_poses_are_named():
+    F, T = pairs()
+    with pytest.raises(ValueError, match="flange poses inverted"):
+        diagnose(invert_transform(F), T)
+
+
+def test_inverted_board_poses_are_named():
+    F, T = pairs()
+    with pytest.raises(ValueError, match="board poses inverted"):  # or the flange poses
+        diagnose(F, invert_transform(T))
+
+
+def test_swapped_or_shuffled_lists_are_refused():
+    F, T = pairs()
+    with pytest.raises(ValueError, match="lists swapped"):
+        diagnose(T, F)
+    with pytest.raises(ValueError, match="do not fit together"):
+        diagnose(F, T[np.random.default_rng(1).permutation(len(T))])
