@@ -134,15 +134,18 @@ def _verify(root: Path, rel: str, sha: str) -> None:
 
 
 def _pairs(mat: Session, ref: Session):
+    """The (material, reference) captures of the same (stop, light), and the material
+    captures without a reference capture.
+    """
     refs = {(c.stop, c.light): c for c in ref.captures()}
-    out, missing = [], 0
+    out, unpaired = [], []
     for c in mat.captures():
         r = refs.get((c.stop, c.light))
         if r is None:
-            missing += 1
+            unpaired.append(int(c.capture))
         else:
             out.append((c, r))
-    return out, missing
+    return out, unpaired
 
 
 #: How far a measured camera pose may lie from where the robot put the camera (the robot's

@@ -339,7 +339,7 @@ def read_pose_pairs(path) -> tuple[np.ndarray, np.ndarray]:
 def read_bulbs(path) -> np.ndarray:
     """``bulbs_sample_mm`` (n, 3) of a mirror calibration's ``bulbs.json``."""
     d = read_json(path, "bulbs file of the mirror calibration")
-    b = np.array(d.get("bulbs_sample_mm", []), dtype=float)
-    if b.ndim != 2 or b.shape[1] != 3 or not np.all(np.isfinite(b)):
-        raise ValueError(f"{path}: bulbs_sample_mm must be (n, 3) finite, got {b.shape}")
-    return b
+    try:
+        return _check_bulbs(d.get("bulbs_sample_mm", []), f"{path}: bulbs_sample_mm")
+    except (TypeError, ValueError) as exc:
+        raise ValueError(str(exc) if str(path) in str(exc) else f"{path}: {exc}") from None

@@ -72,6 +72,15 @@ def read_prior(path, mmap: bool = False) -> Prior:
     m = len(arrs["flat"])
     if arrs["pcs"].ndim != 2 or arrs["pcs"].shape[1] != m:
         raise ValueError(f"{path}: components of shape {arrs['pcs'].shape} for {m} cells")
+    for name in ("cos", "median", "mean"):
+        if arrs[name].shape != (m,):
+            raise ValueError(f"{path}: {name}.npy has shape {arrs[name].shape}, expected ({m},)")
+    if arrs["singular"].shape != (arrs["pcs"].shape[0],):
+        raise ValueError(
+            f"{path}: singular.npy does not match the {arrs['pcs'].shape[0]} components"
+        )
+    if m and (arrs["flat"].min() < 0 or arrs["flat"].max() >= 90 * 90 * 180):
+        raise ValueError(f"{path}: flat.npy holds cells outside the MERL cube")
     return Prior(names=names, **arrs)
 
 
