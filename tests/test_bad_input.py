@@ -162,7 +162,102 @@ CASES = {
         "is a file, not a folder",
     ),
     "plan into a file": (lambda w: ["plan", "--out", str(_csv(w)), "--no-plot"], "exists"),
+    # useless results
+    "a plan without captures": (
+        lambda w: ["plan", "--config", str(_no_pairs(w)), "--out", str(w / "p"), "--no-plot"],
+        "no .stop, light. pair",
+    ),
+    "fill with eta nan": (
+        lambda w: [
+            "fill",
+            str(_csv(w)),
+            "--method",
+            "pca",
+            "--prior",
+            str(w / "nothing"),
+            "--eta",
+            "nan",
+        ],
+        "prior|eta",
+    ),
+    "calibration poses 0": (
+        lambda w: [
+            "acquire",
+            "--kind",
+            "artifact",
+            "--out",
+            str(w / "a"),
+            "--calibration-poses",
+            "0",
+        ],
+        "at least 3 poses",
+    ),
+    "a twin of scale 0": (
+        lambda w: ["acquire", "--kind", "spectralon", "--out", str(w / "z"), "--scale", "0"],
+        "scale must be",
+    ),
+    # calibration inputs
+    "combine a malformed bulbs file": (
+        lambda w: [
+            "calibrate",
+            "combine",
+            "--calibration",
+            str(_cal_folder(w)),
+            "--bulbs",
+            str(_bulbs(w)),
+            "--out",
+            str(w / "c.json"),
+        ],
+        "bulbs_sample_mm",
+    ),
+    "hand-eye poses in metres": (
+        lambda w: ["calibrate", "handeye", "--poses-json", str(_poses_in_metres(w))],
+        "metres",
+    ),
 }
+
+
+def _no_pairs(w):
+    p = w / "rig.toml"
+    p.write_text("[schedule]\nmin_light_elevation_deg = 90.0\n")
+    return p
+
+
+def _cal_folder(w):
+    from robogonio.calib.intrinsics import CameraIntrinsics
+    from robogonio.io.calibration import write_intrinsics
+
+    d = w / "cal"
+    d.mkdir(exist_ok=True)
+    K = np.array([[800.0, 0, 320], [0, 800.0, 240], [0, 0, 1]])
+    write_intrinsics(d / "intrinsics.json", CameraIntrinsics(K, np.zeros(5), (640, 480)))
+    X = np.eye(4)
+    X[:3, 3] = [0.0, 60.0, 100.0]
+    (d / "handeye.json").write_text(json.dumps({"cam2flange": X.tolist()}))
+    return d
+
+
+def _bulbs(w):
+    p = w / "bulbs.json"
+    p.write_text(json.dumps({"bulbs_sample_mm": {"a": 1}}))
+    return p
+
+
+def _poses_in_metres(w):
+    from scipy.spatial.transform import Rotation
+
+    from robogonio.frames import transform_from_rotation
+
+    rng = np.random.default_rng(0)
+    F = [
+        transform_from_rotation(Rotation.from_rotvec(rng.normal(0, 0.5, 3)), rng.normal(0, 0.1, 3))
+        for _ in range(6)
+    ]
+    p = w / "poses.json"
+    p.write_text(
+        json.dumps({"flange2base": [f.tolist() for f in F], "target2cam": [f.tolist() for f in F]})
+    )
+    return p
 
 
 def _list(w):

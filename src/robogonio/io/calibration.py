@@ -342,4 +342,5 @@ def read_bulbs(path) -> np.ndarray:
     try:
         return _check_bulbs(d.get("bulbs_sample_mm", []), f"{path}: bulbs_sample_mm")
     except (TypeError, ValueError) as exc:
-        raise ValueError(str(exc) if str(path) in str(exc) else f"{path}: {exc}") from None
+        msg = str(exc) if str(path) in str(exc) else f"{path}: bulbs_sample_mm: {exc}"
+        raise ValueError(msg) from None
