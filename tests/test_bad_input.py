@@ -214,7 +214,73 @@ CASES = {
         lambda w: ["calibrate", "handeye", "--poses-json", str(_poses_in_metres(w))],
         "metres",
     ),
+    # readers through the commands
+    "samples with theta 95": (
+        lambda w: ["fill", str(_text(w, "t.csv", CSV_BAD)), "--out", str(w / "f.binary")],
+        r"line 2, column 'theta_i_deg'",
+    ),
+    "a MERL file of 7 bytes": (
+        lambda w: [
+            "acquire",
+            "--kind",
+            "material",
+            "--out",
+            str(w / "x"),
+            "--material",
+            str(_text(w, "x.binary", "1234567")),
+        ],
+        "truncated MERL file",
+    ),
+    "a prior with a wrong-size array": (
+        lambda w: [
+            "fill",
+            str(_csv(w)),
+            "--method",
+            "pca",
+            "--prior",
+            str(_bad_prior(w)),
+            "--out",
+            str(w / "f.binary"),
+        ],
+        "shape",
+    ),
+    "a rig.toml with a bad value": (
+        lambda w: [
+            "plan",
+            "--out",
+            str(w / "p"),
+            "--config",
+            str(_text(w, "r.toml", "[hemisphere]\nradius_mm = -3\n")),
+        ],
+        "radius_mm",
+    ),
 }
+
+
+CSV_BAD = "theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg,r,g,b\n95,90,45,0,0.1,0.1,0.1\n"
+
+
+def _text(w, name, text):
+    p = w / name
+    p.write_text(text)
+    return p
+
+
+def _bad_prior(w):
+    d = w / "prior"
+    d.mkdir(exist_ok=True)
+    arrays = {
+        "flat": np.arange(10),
+        "cos": np.ones(10),
+        "median": np.ones(9),
+        "mean": np.ones(10),
+        "pcs": np.ones((2, 10), np.float32),
+        "singular": np.ones(2),
+    }
+    for name, arr in arrays.items():
+        np.save(d / f"{name}.npy", arr)
+    (d / "names.json").write_text('["a", "b"]')
+    return d
 
 
 def _no_pairs(w):
