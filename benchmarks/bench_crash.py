@@ -85,16 +85,21 @@ def kill_trial(work: Path, ref: dict, total: int, rng) -> dict:
     return {"frames_lost_or_changed": lost, "extra_frames": len(set(got) - set(ref))}
 
 
-def flip(path: Path) -> None:
+def flip(path: Path) -> Path:
     data = bytearray(path.read_bytes())
     data[len(data) // 2] ^= 0xFF
     path.write_bytes(bytes(data))
+    return path
 
 
+def truncate(path: Path) -> Path:
+    path.write_bytes(path.read_bytes()[:2000])
+    return path
+
+
+#: Each damage, and the frame it destroys (None: the frame data are intact).
 DAMAGE = {
-    "truncated frame": lambda m: (lambda p: p.write_bytes(p.read_bytes()[:2000]))(
-        sorted((m / "images").glob("*.tiff"))[7]
-    ),
+    "truncated frame": lambda m: truncate(sorted((m / "images").glob("*.tiff"))[7]),
     "flipped byte in a frame": lambda m: flip(sorted((m / "images").glob("*.tiff"))[11]),
     "flipped byte in a dark": lambda m: flip(sorted((m / "darks").glob("*.tiff"))[0]),
     "emptied journal": lambda m: (m / "journal.sqlite").write_bytes(b""),
@@ -104,12 +109,23 @@ DAMAGE = {
 }
 
 
+def _sound(root: Path) -> set:
+    """The frames of a session that its journal holds with a matching checksum."""
+    from robogonio.acquire.session import Session, sha256_file
+
+    with Session.open(root) as s:
+        files = [(p, h) for c in s.captures() for p, h in zip(c.images, c.sha256, strict=True)]
+        files += list(s.darks().values())
+    return {p for p, h in files if (root / p).is_file() and sha256_file(root / p) == h}
+
+
 def corruption_trial(name, work: Path, mat: Path, spec: Path, ref_frames, ref_samples) -> dict:
     m = work / "m"
     shutil.copytree(mat, m)
     for suffix in ("-wal", "-shm"):
         (m / f"journal.sqlite{suffix}").unlink(missing_ok=True)
-    DAMAGE[name](m)
+    destroyed = DAMAGE[name](m)
+    destroyed = str(destroyed.relative_to(m)) if isinstance(destroyed, Path) else None
     red = run("reduce", str(m), "--reference", str(spec), "--out", str(work / "s.csv"), check=False)
     wrong = False
     if red.returncode == 0:
@@ -123,11 +139,16 @@ def corruption_trial(name, work: Path, mat: Path, spec: Path, ref_frames, ref_sa
     if name == "truncated session.json":  # the description is not in the frames: restore it
         shutil.copy(mat / "session.json", m / "session.json")
         resume = run("acquire", "--out", str(m), *MATERIAL, *ARGS, "--resume", check=False)
-    got = frames(m)
-    lost = sum(1 for f, h in ref_frames.items() if got.get(f) != h)
+    # Lost: a frame that was sound and is not the same now, or the destroyed one not taken
+    # again (a retaken frame is a new measurement of the same capture, sound by its checksum).
+    got, sound = frames(m), _sound(m)
+    lost = sum(1 for f, h in ref_frames.items() if f != destroyed and got.get(f) != h)
+    lost += destroyed is not None and destroyed not in sound
+    retaken = destroyed is not None and destroyed in sound
     shutil.rmtree(m)
     return {
         "damage": name,
+        "retaken": bool(retaken),
         "reduce_exit": red.returncode,
         "silently_wrong": wrong,
         "repaired": repaired,
@@ -194,11 +215,15 @@ def main() -> None:
         f"changed {sum(k['frames_lost_or_changed'] for k in kills)}, extra "
         f"{sum(k['extra_frames'] for k in kills)}"
     )
-    print(f"{'damage':26s} {'reduce':>6s} {'wrong':>6s} {'repair':>6s} {'resume':>6s} {'lost':>5s}")
+    print(
+        f"{'damage':26s} {'reduce':>6s} {'wrong':>6s} {'repair':>6s} {'resume':>6s} "
+        f"{'retaken':>7s} {'lost':>5s}"
+    )
     for c in damage:
         print(
             f"{c['damage']:26s} {c['reduce_exit']:6d} {int(c['silently_wrong']):6d} "
-            f"{int(c['repaired']):6d} {c['resume_exit']:6d} {c['frames_lost']:5d}"
+            f"{int(c['repaired']):6d} {c['resume_exit']:6d} {int(c['retaken']):7d} "
+            f"{c['frames_lost']:5d}"
         )
     print(
         f"races: {races['race_loser_refused']} of {races['races']} second scans refused; "
