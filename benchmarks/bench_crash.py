@@ -24,7 +24,6 @@ import argparse
 import hashlib
 import shutil
 import signal
-import sqlite3
 import subprocess
 import sys
 import tempfile
@@ -34,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from _results import save_results
+from robogonio.acquire.session import journaled_captures
 
 ARGS = ["--step-deg", "30", "--scale", "0.03", "--seed", "11", "--json"]
 MATERIAL = ["--kind", "material", "--material", "plastic"]
@@ -56,17 +56,6 @@ def frames(root: Path) -> dict:
     }
 
 
-def journaled(root: Path) -> int:
-    try:
-        con = sqlite3.connect(f"file:{root / 'journal.sqlite'}?mode=ro", uri=True, timeout=1)
-        try:
-            return con.execute("SELECT COUNT(*) FROM captures").fetchone()[0]
-        finally:
-            con.close()
-    except sqlite3.Error:
-        return 0
-
-
 def kill_trial(work: Path, ref: dict, total: int, rng) -> dict:
     out = work / "killed"
     cmd = [sys.executable, "-m", "robogonio", "acquire", "--out", str(out), *MATERIAL, *ARGS]
@@ -74,7 +63,7 @@ def kill_trial(work: Path, ref: dict, total: int, rng) -> dict:
         p = subprocess.Popen(
             cmd + (["--resume"] if k else []), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
         )
-        while p.poll() is None and journaled(out) < target:
+        while p.poll() is None and journaled_captures(out) < target:
             time.sleep(0.002)
         p.send_signal(signal.SIGKILL)
         p.wait()
@@ -177,7 +166,7 @@ def race_trials(work: Path, n: int) -> dict:
         out = work / f"held{k}"
         cmd = [sys.executable, "-m", "robogonio", "acquire", "--out", str(out), *MATERIAL, *ARGS]
         p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        while p.poll() is None and journaled(out) < 5:
+        while p.poll() is None and journaled_captures(out) < 5:
             time.sleep(0.002)
         second = run("acquire", "--out", str(out), *MATERIAL, *ARGS, "--resume", check=False)
         held += second.returncode == 2 and "being written by" in second.stderr
@@ -204,7 +193,7 @@ def main() -> None:
         run("acquire", "--out", str(spec), "--kind", "spectralon", *ARGS)
         run("reduce", str(mat), "--reference", str(spec), "--out", str(work / "ref.csv"))
         ref_frames, ref_samples = frames(mat), (work / "ref.csv").read_bytes()
-        total = journaled(mat)
+        total = journaled_captures(mat)
         kills = [kill_trial(work, ref_frames, total, rng) for _ in range(args.kills)]
         damage = [corruption_trial(n, work, mat, spec, ref_frames, ref_samples) for n in DAMAGE]
         races = race_trials(work, args.races)

@@ -3,7 +3,6 @@ uninterrupted scan: none lost, none twice, byte for byte.
 """
 
 import signal
-import sqlite3
 import subprocess
 import sys
 import time
@@ -11,6 +10,7 @@ import time
 import numpy as np
 
 from robogonio.acquire import AcquireOptions, Session, acquire_twin
+from robogonio.acquire.session import journaled_captures
 from robogonio.config import default_config
 from robogonio.plan import make_plan
 from robogonio.rig.sim.twin import TwinParams
@@ -29,20 +29,6 @@ ARGS = [
     "0.03",
     "--json",
 ]
-
-
-def journaled(out) -> int:
-    db = out / "journal.sqlite"
-    if not db.exists():
-        return 0
-    try:
-        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=1.0)
-        try:
-            return con.execute("SELECT COUNT(*) FROM captures").fetchone()[0]
-        finally:
-            con.close()
-    except sqlite3.OperationalError:
-        return 0
 
 
 def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
@@ -72,7 +58,7 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
         killed = False
         deadline = time.monotonic() + 120
         while proc.poll() is None and time.monotonic() < deadline:
-            if journaled(out) >= target:
+            if journaled_captures(out) >= target:
                 proc.send_signal(signal.SIGKILL)
                 killed = True
                 break
@@ -82,7 +68,7 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
         proc.stderr.close()
         assert killed, err
         assert proc.returncode == -signal.SIGKILL
-        n = journaled(out)
+        n = journaled_captures(out)
         assert target <= n < total
     done = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
@@ -104,7 +90,7 @@ def test_sigterm_stops_cleanly_and_resumes(tmp_path):
     cmd = [sys.executable, "-m", "robogonio", "acquire", "--out", str(out), *ARGS]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 120
-    while proc.poll() is None and time.monotonic() < deadline and journaled(out) < 10:
+    while proc.poll() is None and time.monotonic() < deadline and journaled_captures(out) < 10:
         time.sleep(0.005)
     proc.send_signal(signal.SIGTERM)
     proc.wait(timeout=60)

@@ -210,17 +210,25 @@ def repair_session(root) -> SessionReport:
     return report
 
 
-def _rebuild(session: Session, report: SessionReport) -> None:
-    root = session.root
-    groups: dict = {}
-    plain, damaged = [], []
-    for path in sorted((root / "images").glob("*.tiff")):
+def _frames_with_metadata(session: Session, sub: str, damaged: list):
+    """``(path, metadata)`` of the frames in ``sub``; those that do not decode are set aside
+    (and named in ``damaged``).
+    """
+    for path in sorted((session.root / sub).glob("*.tiff")):
         try:
             meta = _frame_metadata(path)
         except ValueError as exc:
             damaged.append(str(exc))
-            session.set_aside(f"images/{path.name}", "does not decode (repair)")
+            session.set_aside(f"{sub}/{path.name}", "does not decode (repair)")
             continue
+        yield path, meta
+
+
+def _rebuild(session: Session, report: SessionReport) -> None:
+    root = session.root
+    groups: dict = {}
+    plain, damaged = [], []
+    for path, meta in _frames_with_metadata(session, "images", damaged):
         if meta is None:
             plain.append(path.name)
             continue
@@ -235,13 +243,7 @@ def _rebuild(session: Session, report: SessionReport) -> None:
         session.commit_capture(rec)
         rebuilt += 1
     darks = 0
-    for path in sorted((root / "darks").glob("*.tiff")):
-        try:
-            meta = _frame_metadata(path)
-        except ValueError as exc:
-            damaged.append(str(exc))
-            session.set_aside(f"darks/{path.name}", "does not decode (repair)")
-            continue
+    for path, meta in _frames_with_metadata(session, "darks", damaged):
         e = meta["exposure_s"] if meta else float(path.stem.removeprefix("dark_"))
         session.commit_dark(float(e), f"darks/{path.name}", sha256_file(path))
         darks += 1

@@ -49,6 +49,7 @@ __all__ = [
     "SessionDamaged",
     "SessionMismatch",
     "exposure_key",
+    "journaled_captures",
     "open_image",
     "read_image",
     "read_image_window",
@@ -165,6 +166,23 @@ def write_image_atomic(path: Path, image: np.ndarray, metadata: dict | None = No
     with atomic_write(path) as f:
         tifffile.imwrite(f, np.ascontiguousarray(image), metadata=metadata or {})
     return sha256_file(path)
+
+
+def journaled_captures(root) -> int:
+    """How many captures a session's journal holds, read without a lock while a scan may be
+    writing it (0 when there is no readable journal yet): for watching a scan's progress.
+    """
+    db = Path(root) / "journal.sqlite"
+    if not db.exists():
+        return 0
+    try:
+        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=1.0)
+        try:
+            return int(con.execute("SELECT COUNT(*) FROM captures").fetchone()[0])
+        finally:
+            con.close()
+    except sqlite3.Error:
+        return 0
 
 
 def _capture_of(name: str) -> int:
