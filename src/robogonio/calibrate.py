@@ -533,6 +533,93 @@ def _board_exposure(robot, camera, lights, cfg, cam2base, cam2flange) -> float:
     return e
 
 
+#: The image files ``calibrate intrinsics --images`` reads from a folder.
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".pgm")
+
+
+def image_files(images) -> list[Path]:
+    """The images a glob pattern or a folder names, in name order."""
+    import glob
+
+    p = Path(images)
+    files = (
+        sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
+        if p.is_dir()
+        else sorted(Path(f) for f in glob.glob(str(images)))
+    )
+    if not files:
+        raise ValueError(f"--images {images}: no image files")
+    return files
+
+
+def _grey8(img) -> np.ndarray:
+    """A lab image as 8-bit grey for the corner detector: luminance of a colour image (BGR,
+    as OpenCV reads it), an 8-bit grey image as it is, deeper images scaled.
+    """
+    import cv2
+
+    from robogonio.calib.intrinsics import _to_gray8
+
+    if img.ndim == 3:
+        img = cv2.cvtColor(img[..., :3], cv2.COLOR_BGR2GRAY)
+    return img if img.dtype == np.uint8 else _to_gray8(img)
+
+
+def calibrate_images(images, board: Board, out=None, progress=None):
+    """Zhang on a lab's own images of a checkerboard (``image_files``); written to ``out``
+    (``.json``, or ``.yml``/``.yaml`` in OpenCV's FileStorage format) when given.
+
+    Returns the ``CameraIntrinsics`` and the record written: ``K``, ``dist`` (OpenCV order),
+    ``image_size`` [w, h], ``rms_px``, the error of each image used, and each image not used
+    with the reason.
+    """
+    import cv2
+
+    from robogonio.io.calibration import write_intrinsics
+
+    files = image_files(images)
+    corners, not_used, size = [], {}, None
+    for n, f in enumerate(files):
+        img = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
+        c = None
+        if img is None:
+            not_used[f.name] = "not an image OpenCV reads"
+        elif size is not None and img.shape[1::-1] != size:
+            not_used[f.name] = (
+                f"{img.shape[1]} x {img.shape[0]} px, the others {size[0]} x {size[1]}"
+            )
+        else:
+            size = img.shape[1::-1]
+            c = detect_corners(_grey8(img), board)
+            if c is None:
+                not_used[f.name] = f"board of {board.cols} x {board.rows} inner corners not found"
+        corners.append(c)
+        if progress:
+            progress(n + 1, len(files))
+    if size is None:
+        raise ValueError(f"--images {images}: none of the files is an image")
+    intr = calibrate_intrinsics(corners, size, board)
+    used = [files[i].name for i in intr.used]
+    record = {
+        **intr.to_dict(),
+        "K": intr.K.tolist(),
+        "dist": intr.distortion.tolist(),
+        "image_size": list(size),
+        "rms_px": intr.rms_px,
+        "board": {"cols": board.cols, "rows": board.rows, "square_mm": board.square_mm},
+        "images": dict(zip(used, np.asarray(intr.per_image_rms_px).tolist(), strict=True)),
+        "not_used": not_used,
+    }
+    if out is not None:
+        out = check_output(out, *files)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        if out.suffix.lower() in (".yml", ".yaml"):
+            write_intrinsics(out, intr)
+        else:
+            write_json(out, record, indent=2)
+    return intr, record
+
+
 def handeye_from_pose_file(path, method: str = "liang-mao", out=None):
     """Hand-eye from a pose file (``robogonio.io.calibration.read_pose_pairs``) without a
     session, by a pose-based method, refused with the likely mistake when the poses do not

@@ -11,8 +11,7 @@ robogonio reduce                 material and Spectralon sessions to a samples t
 robogonio fill                   a MERL cube from a samples table (nearest or PCA)
 robogonio prior build|select     the PCA prior, the best directions to measure
 
-Each command calls the library, which checks its input, and prints what it returned
-(``robogonio.render.text``).
+Each command calls the library, which checks its input, and prints it (``render.text``).
 """
 
 from __future__ import annotations
@@ -155,15 +154,21 @@ def _cmd_prior(args) -> int:
 
 
 def _cmd_calibrate_board(args) -> int:
-    from robogonio.calibrate import calibrate_checkerboard_session, handeye_from_pose_file
+    from robogonio import calibrate as cal
+    from robogonio.targets import Board
 
     if getattr(args, "poses_json", None) is not None:
-        he, out = handeye_from_pose_file(args.poses_json, args.method, args.out)
+        he, out = cal.handeye_from_pose_file(args.poses_json, args.method, args.out)
         return _say(text.handeye_text(he, args.method, out))
+    board = Board.from_spec(args.board, args.square_mm) if args.board else None
+    if getattr(args, "images", None) is not None:
+        progress = text.terminal_progress("images")
+        intr, rec = cal.calibrate_images(args.images, board or Board(), args.out, progress)
+        return _json(rec) if args.json else _say(text.images_text(intr, rec, args.out))
     if args.session is None:
         raise ValueError(f"calibrate {args.step} needs a checkerboard session (or --poses-json)")
     method = getattr(args, "method", "liang-mao")
-    r = calibrate_checkerboard_session(args.session, method=method)
+    r = cal.calibrate_checkerboard_session(args.session, board, method)
     return _say(text.checkerboard_text(r, args.step, method, args.session / "calibration"))
 
 
@@ -234,6 +239,8 @@ _SHARED = {
     "session": [("session", {"type": Path, "help": "the session folder"})],
     "calibration": [("--calibration", {"type": Path, "help": "folder of intrinsics.json etc."})],
     "cache": [("--cache", {"type": Path, "help": "prior cache folder"})],
+    "board": [("--board", {"metavar": "COLSxROWS", "help": "inner corners (default 13x10)"}),
+              ("--square-mm", {"type": float, "default": 11.0, "help": "square size, mm"})],
 }  # fmt: skip
 
 
@@ -294,10 +301,14 @@ def _parsers_calibrate(sub) -> None:
 
     cal = sub.add_parser("calibrate", help="intrinsics, hand-eye, optical axis, poses, bulbs")
     steps = cal.add_subparsers(dest="step", required=True)
-    q = _add(steps, "intrinsics", _cmd_calibrate_board, "Zhang on a checkerboard session")
-    _common(q, "session")
+    q = _add(steps, "intrinsics", _cmd_calibrate_board, "Zhang: a checkerboard session, images")
+    q.add_argument("session", type=Path, nargs="?", help="the checkerboard session")
+    q.add_argument("--images", help="a folder or glob of a lab's own board images, instead")
+    q.add_argument("--out", type=Path, help="--images: the result, .json or .yml (OpenCV)")
+    _common(q, "board", "json")
     q = _add(steps, "handeye", _cmd_calibrate_board, "hand-eye: a checkerboard session, poses")
     q.add_argument("session", type=Path, nargs="?", help="the checkerboard session")
+    _common(q, "board")
     methods = "reprojection: Liang and Mao refined on the corners"
     q.add_argument("--method", default="liang-mao", choices=SESSION_METHODS, help=methods)
     q.add_argument("--poses-json", type=Path, help='{"flange2base": [...], "target2cam": [...]}')

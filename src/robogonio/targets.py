@@ -53,6 +53,25 @@ class Board:
     rows: int = 10
     square_mm: float = 11.0
 
+    def __post_init__(self):
+        if int(self.cols) < 3 or int(self.rows) < 3:
+            raise ValueError(
+                f"a board needs 3 x 3 inner corners or more, got {self.cols} x {self.rows}"
+            )
+        if not (np.isfinite(self.square_mm) and self.square_mm > 0):
+            raise ValueError(f"the board's square must be a positive size, got {self.square_mm} mm")
+
+    @classmethod
+    def from_spec(cls, spec: str, square_mm: float) -> Board:
+        """A board from ``"COLSxROWS"`` (inner corners, as OpenCV counts them) and its square."""
+        try:
+            cols, rows = (int(v) for v in str(spec).lower().split("x"))
+        except ValueError:
+            raise ValueError(
+                f"--board must be COLSxROWS inner corners (24x17), got {spec!r}"
+            ) from None
+        return cls(cols, rows, float(square_mm))
+
     @property
     def points(self) -> np.ndarray:
         """Inner corners in the target frame, (cols * rows, 3), mm, row-major as OpenCV."""

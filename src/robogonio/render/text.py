@@ -23,6 +23,7 @@ __all__ = [
     "fill_text",
     "format_duration",
     "handeye_text",
+    "images_text",
     "plan_text",
     "prior_select_text",
     "prior_text",
@@ -210,6 +211,21 @@ def checkerboard_text(r: dict, step: str, method: str, folder) -> list[str]:
     if step == "handeye":
         lines += _handeye_lines(r["cam2flange"], method, r["handeye"], r.get("reprojection_rms_px"))
     return [*lines, f"  written to {folder}"]
+
+
+def images_text(intr, rec: dict, out) -> list[str]:
+    """Intrinsics from a lab's own images (``calibrate_images``)."""
+    K = intr.K
+    lines = [
+        f"robogonio calibrate intrinsics: board found in {len(rec['images'])} of "
+        f"{len(rec['images']) + len(rec['not_used'])} images; RMS {intr.rms_px:.3f} px",
+        f"  fx {K[0, 0]:.2f} fy {K[1, 1]:.2f} cx {K[0, 2]:.2f} cy {K[1, 2]:.2f} px, distortion "
+        f"{np.round(intr.distortion, 4).tolist()}",
+    ]
+    lines += [f"  {name}: not used: {why}" for name, why in rec["not_used"].items()]
+    worst = sorted(rec["images"].items(), key=lambda kv: -kv[1])[:3]
+    lines.append("  largest errors: " + ", ".join(f"{n} {v:.3f} px" for n, v in worst))
+    return [*lines, f"  written to {out}" if out else "  (not written: --out F.json or F.yml)"]
 
 
 def handeye_text(he, method: str, out) -> list[str]:

@@ -1,0 +1,88 @@
+"""Intrinsics from a lab's own images (a real camera's, ``tests/data/kuka_2``), against plain
+OpenCV on the same images.
+"""
+
+import json
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from robogonio.calibrate import calibrate_images
+from robogonio.cli import main
+from robogonio.io.calibration import read_intrinsics
+from robogonio.targets import Board
+
+DATA = Path(__file__).parents[1] / "data" / "kuka_2"
+BOARD = Board(24, 17, 15.0)
+#: The intrinsics' RMS may exceed plain OpenCV's on the same images by at most this.
+RMS_SLACK_PX = 0.005
+
+
+def plain_opencv(files):
+    obj, img = [], []
+    for f in files:
+        g = cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)
+        ok, c = cv2.findChessboardCornersSB(
+            g, (24, 17), flags=cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+        )
+        assert ok
+        obj.append(BOARD.points.astype(np.float32))
+        img.append(c)
+    rms, K, _, _, _ = cv2.calibrateCamera(
+        obj, img, g.shape[::-1], None, None, flags=cv2.CALIB_FIX_K3
+    )
+    return rms, K
+
+
+def test_real_images_match_plain_opencv(tmp_path):
+    files = sorted(DATA.glob("im_*.png"))
+    intr, rec = calibrate_images(DATA, BOARD, tmp_path / "c.json")
+    rms, K = plain_opencv(files)
+    assert len(rec["images"]) == len(files) and not rec["not_used"]
+    assert intr.rms_px <= rms + RMS_SLACK_PX
+    np.testing.assert_allclose(intr.K, K, rtol=2e-3)
+    d = json.loads((tmp_path / "c.json").read_text())
+    assert (
+        d["image_size"] == [960, 600] and len(d["dist"]) == 5 and np.array(d["K"]).shape == (3, 3)
+    )
+    np.testing.assert_allclose(read_intrinsics(tmp_path / "c.json").K, intr.K)
+
+
+def test_images_not_used_are_named_and_yaml_is_opencvs(tmp_path):
+    for f in sorted(DATA.glob("im_*.png"))[:5]:
+        shutil.copy(f, tmp_path / f.name)
+    (tmp_path / "notes.png").write_text("not an image")
+    cv2.imwrite(str(tmp_path / "blank.png"), np.full((600, 960), 128, np.uint8))
+    cv2.imwrite(str(tmp_path / "small.png"), np.full((60, 96), 128, np.uint8))
+    intr, rec = calibrate_images(tmp_path / "*.png", BOARD, tmp_path / "out" / "c.yml")
+    assert set(rec["not_used"]) == {"notes.png", "blank.png", "small.png"}
+    assert "not found" in rec["not_used"]["blank.png"]
+    fs = cv2.FileStorage(str(tmp_path / "out" / "c.yml"), cv2.FILE_STORAGE_READ)
+    np.testing.assert_allclose(fs.getNode("camera_matrix").mat(), intr.K)
+    fs.release()
+
+
+def test_the_command(tmp_path, capsys):
+    out = tmp_path / "c.json"
+    argv = [
+        "calibrate",
+        "intrinsics",
+        "--images",
+        str(DATA),
+        "--board",
+        "24x17",
+        "--square-mm",
+        "15",
+        "--out",
+        str(out),
+    ]
+    assert main(argv) == 0
+    assert "board found in 7 of 7 images" in capsys.readouterr().out and out.exists()
+    assert main([*argv[:-1], str(DATA / "im_01.png")]) == 2  # never over an input
+    assert main(["calibrate", "intrinsics", "--images", str(DATA), "--board", "24-17"]) == 2
+    assert "COLSxROWS" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="3 x 3 inner corners"):
+        Board(2, 17, 15.0)
