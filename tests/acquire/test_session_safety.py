@@ -224,3 +224,14 @@ def test_a_frame_in_flight_is_set_aside_not_overwritten(session, coarse_plan):
     db.close()
     with pytest.raises(SessionDamaged, match="2 more"):
         scan(coarse_plan, session, RESUME)
+
+
+def test_an_unfinished_write_is_set_aside_on_resume(session, coarse_plan):
+    """A run killed while writing a frame leaves its temporary file: the resume moves it into
+    set_aside/, where nothing is lost and nothing is mistaken for a frame."""
+    tmp = session / "images" / ".c00003_e0.tiff.999.tmp"
+    tmp.write_bytes(b"half a frame")
+    assert scan(coarse_plan, session, RESUME)["acquired"] == 0
+    assert not tmp.exists()
+    kept = [p for p in (session / "set_aside").iterdir() if p.name.endswith(".999.tmp")]
+    assert [p.read_bytes() for p in kept] == [b"half a frame"]

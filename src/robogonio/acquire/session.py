@@ -374,6 +374,7 @@ class Session:
             return cls(root)
         session = cls(root, _Lock(root).acquire())
         try:
+            session.set_aside_partial_writes()
             session.check_journal_matches_frames()
         except BaseException:
             session.close()
@@ -408,6 +409,14 @@ class Session:
         fsync_dir(dst.parent)
         self.log("warning", f"{rel} set aside as {dst.relative_to(self.root)}: {why}")
         return dst
+
+    def set_aside_partial_writes(self) -> None:
+        """Move the temporary files of writes a killed run left unfinished (never renamed
+        into place, so never journaled) into ``set_aside/``.
+        """
+        for sub in (".", "images", "darks", "plan", "truth"):
+            for tmp in sorted((self.root / sub).glob(".*.tmp")):
+                self.set_aside(str(tmp.relative_to(self.root)), "an unfinished write")
 
     def unjournaled_frames(self) -> tuple[dict, list]:
         """Frames on disk the journal does not know: ``{capture: [files]}`` of images and
