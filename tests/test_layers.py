@@ -74,8 +74,8 @@ def test_pending_edges_still_exist():
 
 
 #: The limits the structural step (issue 13) reached: no function over 80 lines or with more
-#: than 8 parameters, a CLI under 400 lines. A function allowed over them would be listed
-#: (name: size now), could only shrink, and would leave the list once within them.
+#: than 8 parameters, each module of the CLI under 400 lines. A function allowed over them
+#: would be listed (name: size now), could only shrink, and would leave the list once within.
 MAX_LINES, MAX_PARAMS, CLI_LINES = 80, 8, 400
 OVER_LINES: dict = {}
 OVER_PARAMS: dict = {}
@@ -107,5 +107,6 @@ def test_functions_stay_small():
         assert not grown, f"functions over {limit} {what} (or grown): {grown}"
         done = sorted(set(allowed) - set(over))
         assert not done, f"these meet the goal now, take them off the list: {done}"
-    cli = len((SRC / "cli.py").read_text().splitlines())
-    assert cli < CLI_LINES, f"cli.py has {cli} lines, the limit is {CLI_LINES}"
+    for path in sorted((SRC / "cli").glob("*.py")):
+        n = len(path.read_text().splitlines())
+        assert n < CLI_LINES, f"cli/{path.name} has {n} lines, the limit is {CLI_LINES}"

@@ -538,9 +538,11 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".pgm")
 
 
 def image_files(images) -> list[Path]:
-    """The images a glob pattern or a folder names, in name order."""
+    """The images a glob pattern or a folder names (or a list of files), in name order."""
     import glob
 
+    if isinstance(images, list | tuple):
+        return [Path(f) for f in images]
     p = Path(images)
     files = (
         sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES)
@@ -618,6 +620,81 @@ def calibrate_images(images, board: Board, out=None, progress=None):
         else:
             write_json(out, record, indent=2)
     return intr, record
+
+
+def _pair_images(files, flange2base, names) -> tuple[list, np.ndarray, dict]:
+    """Images and robot poses paired: by name when the pose file names its lines, else by
+    order. Returns the paired files, their poses and the images left out (why).
+    """
+    if all(n is not None for n in names):
+        by_name = {}
+        for n, T in zip(names, flange2base, strict=True):
+            by_name[n] = by_name[Path(n).stem] = T
+        paired = [f for f in files if f.name in by_name or f.stem in by_name]
+        left = {f.name: "no robot pose of that name" for f in files if f not in paired}
+        if not paired:
+            raise ValueError("no image is named in the robot pose file")
+        return paired, np.array([by_name.get(f.name, by_name.get(f.stem)) for f in paired]), left
+    if len(files) != len(flange2base):
+        raise ValueError(
+            f"{len(files)} images and {len(flange2base)} robot poses: pairing by order needs as "
+            "many of each (or name each pose's image at the start of its line)"
+        )
+    return list(files), np.asarray(flange2base), {}
+
+
+def handeye_from_images(images, robot_poses, board, intrinsics=None, method="liang-mao", out=None):
+    """Camera-to-flange from a lab's own board images and robot poses, without a session.
+
+    ``robot_poses``: ``(flange2base (n, 4, 4) mm, names)`` as ``robogonio.io.poses.
+    read_robot_poses`` gives them, paired with the images by name or by order.
+    ``intrinsics``: an intrinsics file; by default Zhang on the same images. ``method``: any
+    of ``SESSION_METHODS``; the pose-based result is refused with the likely mistake when the
+    poses do not fit together (``diagnose``). Written to ``out`` (JSON) when given.
+    """
+    import cv2
+
+    from robogonio.calib.handeye import SESSION_METHODS, diagnose
+
+    if method not in SESSION_METHODS:
+        raise ValueError(f"hand-eye method must be one of {SESSION_METHODS}, got {method!r}")
+    files, F, left = _pair_images(image_files(images), *robot_poses)
+    intr = read_intrinsics(intrinsics) if intrinsics else calibrate_images(files, board)[0]
+    corners = []
+    for f in files:
+        img = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
+        c = None if img is None else detect_corners(_grey8(img), board)
+        corners.append(c)
+        if c is None:
+            left[f.name] = "board not found"
+    used = [i for i, c in enumerate(corners) if c is not None]
+    F, corners = F[used], [corners[i] for i in used]
+    T = board_poses(corners, intr, board)
+    he = diagnose(F, T, "liang-mao" if method == "reprojection" else method)
+    record = {
+        **he.to_dict(),
+        "units": "mm",
+        "images": [files[i].name for i in used],
+        "not_used": left,
+        "intrinsics": str(intrinsics or "Zhang on the same images"),
+    }
+    if method == "reprojection":
+        board_in_base = F @ he.cam2flange @ T
+        W0 = board_in_base[0].copy()
+        W0[:3, 3] = board_in_base[:, :3, 3].mean(axis=0)
+        X, W, rms = refine_reprojection(
+            F, corners, board.points, intr.K, intr.distortion, he.cam2flange, W0
+        )
+        record.update(
+            cam2flange=X.tolist(),
+            method="reprojection",
+            target2base=W.tolist(),
+            started_from=he.to_dict(),
+            reprojection_rms_px=rms.tolist(),
+        )
+    if out is not None:
+        write_json(check_output(out, *files), record, indent=2)
+    return record
 
 
 def handeye_from_pose_file(path, method: str = "liang-mao", out=None):

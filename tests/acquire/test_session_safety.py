@@ -228,7 +228,8 @@ def test_a_frame_in_flight_is_set_aside_not_overwritten(session, coarse_plan):
 
 def test_an_unfinished_write_is_set_aside_on_resume(session, coarse_plan):
     """A run killed while writing a frame leaves its temporary file: the resume moves it into
-    set_aside/, where nothing is lost and nothing is mistaken for a frame."""
+    set_aside/, where nothing is lost and nothing is mistaken for a frame.
+    """
     tmp = session / "images" / ".c00003_e0.tiff.999.tmp"
     tmp.write_bytes(b"half a frame")
     assert scan(coarse_plan, session, RESUME)["acquired"] == 0

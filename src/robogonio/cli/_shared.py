@@ -1,0 +1,57 @@
+"""What the command line's modules share: printing a result, and the arguments several
+commands take.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+__all__ = ["add", "common", "pick", "say", "show_json"]
+
+
+def say(lines) -> int:
+    """Print a result's lines; exit code 0."""
+    print("\n".join(lines))
+    return 0
+
+
+def show_json(obj) -> int:
+    """Print a result as JSON; exit code 0."""
+    print(json.dumps(obj, indent=2))
+    return 0
+
+
+def pick(args, *names) -> dict:
+    """The parsed arguments of these names, as keywords for a library call."""
+    return {n: getattr(args, n) for n in names}
+
+
+def add(sub, name: str, func, help: str, description: str | None = None):
+    """A command's parser, run by ``func``."""
+    q = sub.add_parser(name, help=help, description=description or help)
+    q.set_defaults(func=func)
+    return q
+
+
+_MATERIAL = "a shipped name (merl/..., rgl/..., lambertian, plastic), an .h5 fit or a MERL file"
+#: Arguments several commands share, by name.
+_SHARED = {
+    "config": [("--config", {"type": Path, "help": "rig.toml (the default rig if omitted)"})],
+    "json": [("--json", {"action": "store_true", "help": "print the result as JSON"})],
+    "twin": [("--seed", {"type": int, "default": 0, "help": "seed of the simulated cell"}),
+             ("--scale", {"type": float, "default": 0.125, "help": "image size / the sensor's"}),
+             ("--material", {"default": "lambertian", "help": _MATERIAL})],
+    "session": [("session", {"type": Path, "help": "the session folder"})],
+    "calibration": [("--calibration", {"type": Path, "help": "folder of intrinsics.json etc."})],
+    "cache": [("--cache", {"type": Path, "help": "prior cache folder"})],
+    "board": [("--board", {"metavar": "COLSxROWS", "help": "inner corners (default 13x10)"}),
+              ("--square-mm", {"type": float, "default": 11.0, "help": "square size, mm"})],
+}  # fmt: skip
+
+
+def common(q, *names) -> None:
+    """Add the shared arguments of these names (``_SHARED``) to a parser."""
+    for n in names:
+        for flag, kw in _SHARED[n]:
+            q.add_argument(flag, **kw)

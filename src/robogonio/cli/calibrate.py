@@ -1,0 +1,112 @@
+"""``robogonio calibrate STEP``: one parser per calibration step, and what each prints."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from robogonio.cli._shared import add, common, pick, say, show_json
+from robogonio.io.atomic import check_output
+from robogonio.render import text
+
+__all__ = ["parsers"]
+
+
+def _cmd_calibrate_board(args) -> int:
+    from robogonio import calibrate as cal
+    from robogonio.targets import Board
+
+    if getattr(args, "poses_json", None) is not None:
+        he, out = cal.handeye_from_pose_file(args.poses_json, args.method, args.out)
+        return say(text.handeye_text(he, args.method, out))
+    board = Board.from_spec(args.board, args.square_mm) if args.board else None
+    if getattr(args, "images", None) is not None:
+        progress = text.terminal_progress("images")
+        intr, rec = cal.calibrate_images(args.images, board or Board(), args.out, progress)
+        return show_json(rec) if args.json else say(text.images_text(intr, rec, args.out))
+    if args.session is None:
+        raise ValueError(f"calibrate {args.step} needs a checkerboard session (or --poses-json)")
+    method = getattr(args, "method", "liang-mao")
+    r = cal.calibrate_checkerboard_session(args.session, board, method)
+    return say(text.checkerboard_text(r, args.step, method, args.session / "calibration"))
+
+
+def _cmd_calibrate_refine(args) -> int:
+    from robogonio import score
+    from robogonio.calibrate import refine_axis_session
+
+    kw = pick(args, "frames", "max_evaluations", "rig")
+    r, out = refine_axis_session(args.session, args.distances, **kw)
+    truth = score.if_twin(args.session, score.axis_errors, out)
+    return say(text.refine_text(r, out, truth, args.session / "calibration"))
+
+
+def _cmd_calibrate_poses(args) -> int:
+    from robogonio import score
+    from robogonio.calibrate import annotation, calibrate_artifact_session
+
+    ask = input if sys.stdin.isatty() else None
+    uv = annotation(args.session, args.centres, args.from_truth, ask)
+    kw = pick(args, "calibration", "refine_intrinsics")
+    fits, out = calibrate_artifact_session(args.session, uv, **kw)
+    truth = score.if_twin(args.session, score.pose_errors_against_truth, fits)
+    return say(text.artifact_text(fits, out, truth, args.session / "calibration"))
+
+
+def _cmd_calibrate_lights(args) -> int:
+    from robogonio import score
+    from robogonio.calibrate import calibrate_mirror_session
+
+    fits, out = calibrate_mirror_session(args.session, args.calibration, args.poses, args.mirror_z)
+    truth = score.if_twin(args.session, score.bulb_errors_per_bulb, fits)
+    return say(text.bulbs_text(fits, out, truth, args.session / "calibration"))
+
+
+def _cmd_calibrate_combine(args) -> int:
+    from robogonio.calibrate import combined_calibration
+    from robogonio.io.calibration import write_calibration
+
+    check_output(args.out, args.poses, args.bulbs)
+    cal = combined_calibration(args.calibration, poses=args.poses, bulbs=args.bulbs)
+    return say(text.combine_text(cal, write_calibration(args.out, cal)))
+
+
+def parsers(sub) -> None:
+    """Add ``calibrate`` and a parser per step to the command line's subparsers."""
+    from robogonio.calib.handeye import SESSION_METHODS
+
+    cal = sub.add_parser("calibrate", help="intrinsics, hand-eye, optical axis, poses, bulbs")
+    steps = cal.add_subparsers(dest="step", required=True)
+    q = add(steps, "intrinsics", _cmd_calibrate_board, "Zhang: a checkerboard session, images")
+    q.add_argument("session", type=Path, nargs="?", help="the checkerboard session")
+    q.add_argument("--images", help="a folder or glob of a lab's own board images, instead")
+    q.add_argument("--out", type=Path, help="--images: the result, .json or .yml (OpenCV)")
+    common(q, "board", "json")
+    q = add(steps, "handeye", _cmd_calibrate_board, "hand-eye: a checkerboard session, poses")
+    q.add_argument("session", type=Path, nargs="?", help="the checkerboard session")
+    common(q, "board")
+    methods = "reprojection: Liang and Mao refined on the corners"
+    q.add_argument("--method", default="liang-mao", choices=SESSION_METHODS, help=methods)
+    q.add_argument("--poses-json", type=Path, help='{"flange2base": [...], "target2cam": [...]}')
+    q.add_argument("--out", type=Path, help="--poses-json: the result (default: beside it)")
+    q = add(steps, "refine", _cmd_calibrate_refine, "photometric refinement of the optical axis")
+    common(q, "session")
+    q.add_argument("--distances", type=float, nargs="+", default=[400.0, 650.0], help="mm")
+    q.add_argument("--frames", type=int, default=2, help="frames averaged per image")
+    q.add_argument("--rig", choices=("twin", "real"), default="twin", help="twin or real cell")
+    evaluations = {"dest": "max_evaluations", "type": int, "default": 24}
+    q.add_argument("--evaluations", **evaluations, help="rig evaluations of the energy")
+    q = add(steps, "poses", _cmd_calibrate_poses, "camera poses from an artifact session")
+    common(q, "session", "calibration")
+    q.add_argument("--centres", type=Path, help='{"centres_px": [[u, v], ...]}, first image')
+    q.add_argument("--from-truth", action="store_true", help="sphere centres from the twin")
+    q.add_argument("--refine-intrinsics", action="store_true", help="with the artifact views")
+    q = add(steps, "lights", _cmd_calibrate_lights, "bulb positions from a mirror session")
+    common(q, "session", "calibration")
+    q.add_argument("--poses", type=Path, help="poses.json of an artifact session, same plan")
+    q.add_argument("--mirror-z", type=float, default=0.0, help="mirror surface height, mm")
+    q = add(steps, "combine", _cmd_calibrate_combine, "one calibration JSON for the reduction")
+    q.add_argument("--calibration", type=Path, required=True, help="checkerboard calibration/")
+    q.add_argument("--poses", type=Path, help="poses.json of an artifact session")
+    q.add_argument("--bulbs", type=Path, help="bulbs.json of a mirror session")
+    q.add_argument("--out", type=Path, required=True, help="the JSON to write")
