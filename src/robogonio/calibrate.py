@@ -685,6 +685,7 @@ def handeye_from_images(images, robot_poses, board, intrinsics=None, method="lia
         X, W, rms = refine_reprojection(
             F, corners, board.points, intr.K, intr.distortion, he.cam2flange, W0
         )
+        record["residuals"] = {"reprojection_rms_px": rms.tolist()}
         record.update(
             cam2flange=X.tolist(),
             method="reprojection",

@@ -86,3 +86,65 @@ def test_the_command(tmp_path, capsys):
     assert "COLSxROWS" in capsys.readouterr().err
     with pytest.raises(ValueError, match="3 x 3 inner corners"):
         Board(2, 17, 15.0)
+
+
+def named_pose_file(tmp_path):
+    """The seven images' poses, each line led by its image's name (pairing by name)."""
+    lines = (DATA / "RobotPosesVec.txt").read_text().splitlines()
+    p = tmp_path / "poses.txt"
+    p.write_text(
+        "".join(f"{f.name} {lines[int(f.stem[3:]) - 1]}\n" for f in sorted(DATA.glob("im_*.png")))
+    )
+    return p
+
+
+@pytest.mark.parametrize("method", ["liang-mao", "reprojection"])
+def test_handeye_from_real_images_and_robot_poses(method, tmp_path, capsys):
+    out = tmp_path / "h.json"
+    argv = [
+        "calibrate",
+        "handeye",
+        "--images",
+        str(DATA),
+        "--board",
+        "24x17",
+        "--square-mm",
+        "15",
+        "--robot-poses",
+        str(named_pose_file(tmp_path)),
+        "--units",
+        "m",
+        "--method",
+        method,
+        "--out",
+        str(out),
+    ]
+    assert main(argv) == 0, capsys.readouterr().err
+    rec = json.loads(out.read_text())
+    X = np.array(rec["cam2flange"])
+    assert len(rec["images"]) == 7 and rec["units"] == "mm"
+    # The data set's own consistency (README): the board's pose in the base agrees to about
+    # a millimetre and a tenth of a degree over the poses; the camera sits ~0.14 m from the flange.
+    start = rec.get("started_from", rec)["residuals"]
+    assert max(start["translation_mm"]) < 3.0 and max(start["rotation_deg"]) < 0.3
+    assert 100 < np.linalg.norm(X[:3, 3]) < 200
+    assert "image and pose pairs used" in capsys.readouterr().out
+
+
+def test_handeye_from_images_refuses_poses_given_in_metres_as_mm(tmp_path, capsys):
+    argv = [
+        "calibrate",
+        "handeye",
+        "--images",
+        str(DATA),
+        "--board",
+        "24x17",
+        "--square-mm",
+        "15",
+        "--robot-poses",
+        str(named_pose_file(tmp_path)),
+    ]
+    assert main(argv) == 2
+    assert "look like metres" in capsys.readouterr().err
+    assert main(argv[:-2]) == 2
+    assert "needs --robot-poses" in capsys.readouterr().err

@@ -45,6 +45,7 @@ _SHARED = {
     "session": [("session", {"type": Path, "help": "the session folder"})],
     "calibration": [("--calibration", {"type": Path, "help": "folder of intrinsics.json etc."})],
     "cache": [("--cache", {"type": Path, "help": "prior cache folder"})],
+    "images": [("--images", {"help": "a folder or glob of a lab's own board images"})],
     "board": [("--board", {"metavar": "COLSxROWS", "help": "inner corners (default 13x10)"}),
               ("--square-mm", {"type": float, "default": 11.0, "help": "square size, mm"})],
 }  # fmt: skip

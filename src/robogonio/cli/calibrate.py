@@ -12,23 +12,43 @@ from robogonio.render import text
 __all__ = ["parsers"]
 
 
-def _cmd_calibrate_board(args) -> int:
-    from robogonio import calibrate as cal
+def _board(args):
     from robogonio.targets import Board
 
-    if getattr(args, "poses_json", None) is not None:
-        he, out = cal.handeye_from_pose_file(args.poses_json, args.method, args.out)
-        return say(text.handeye_text(he, args.method, out))
-    board = Board.from_spec(args.board, args.square_mm) if args.board else None
-    if getattr(args, "images", None) is not None:
+    return Board.from_spec(args.board, args.square_mm) if args.board else Board()
+
+
+def _cmd_calibrate_intrinsics(args) -> int:
+    from robogonio import calibrate as cal
+
+    if args.images is not None:
         progress = text.terminal_progress("images")
-        intr, rec = cal.calibrate_images(args.images, board or Board(), args.out, progress)
+        intr, rec = cal.calibrate_images(args.images, _board(args), args.out, progress)
         return show_json(rec) if args.json else say(text.images_text(intr, rec, args.out))
     if args.session is None:
-        raise ValueError(f"calibrate {args.step} needs a checkerboard session (or --poses-json)")
-    method = getattr(args, "method", "liang-mao")
-    r = cal.calibrate_checkerboard_session(args.session, board, method)
-    return say(text.checkerboard_text(r, args.step, method, args.session / "calibration"))
+        raise ValueError("calibrate intrinsics needs a checkerboard session or --images")
+    r = cal.calibrate_checkerboard_session(args.session, _board(args))
+    return say(text.checkerboard_text(r, "intrinsics", "", args.session / "calibration"))
+
+
+def _cmd_calibrate_handeye(args) -> int:
+    from robogonio import calibrate as cal
+    from robogonio.io.poses import read_robot_poses
+
+    if args.poses_json is not None:
+        he, out = cal.handeye_from_pose_file(args.poses_json, args.method, args.out)
+        return say(text.handeye_text(he, args.method, out))
+    if args.images is not None:
+        if args.robot_poses is None:
+            raise ValueError("calibrate handeye --images needs --robot-poses FILE")
+        poses = read_robot_poses(args.robot_poses, args.pose_format, args.units)
+        kw = pick(args, "intrinsics", "method", "out")
+        rec = cal.handeye_from_images(args.images, poses, _board(args), **kw)
+        return show_json(rec) if args.json else say(text.handeye_images_text(rec, args.out))
+    if args.session is None:
+        raise ValueError("calibrate handeye needs a checkerboard session, --images or --poses")
+    r = cal.calibrate_checkerboard_session(args.session, _board(args), args.method)
+    return say(text.checkerboard_text(r, "handeye", args.method, args.session / "calibration"))
 
 
 def _cmd_calibrate_refine(args) -> int:
@@ -74,21 +94,26 @@ def _cmd_calibrate_combine(args) -> int:
 def parsers(sub) -> None:
     """Add ``calibrate`` and a parser per step to the command line's subparsers."""
     from robogonio.calib.handeye import SESSION_METHODS
+    from robogonio.io.poses import POSE_FORMATS
 
     cal = sub.add_parser("calibrate", help="intrinsics, hand-eye, optical axis, poses, bulbs")
     steps = cal.add_subparsers(dest="step", required=True)
-    q = add(steps, "intrinsics", _cmd_calibrate_board, "Zhang: a checkerboard session, images")
+    q = add(steps, "intrinsics", _cmd_calibrate_intrinsics, "Zhang: a session or images")
     q.add_argument("session", type=Path, nargs="?", help="the checkerboard session")
-    q.add_argument("--images", help="a folder or glob of a lab's own board images, instead")
     q.add_argument("--out", type=Path, help="--images: the result, .json or .yml (OpenCV)")
-    common(q, "board", "json")
-    q = add(steps, "handeye", _cmd_calibrate_board, "hand-eye: a checkerboard session, poses")
+    common(q, "images", "board", "json")
+    q = add(steps, "handeye", _cmd_calibrate_handeye, "hand-eye: a session, images, a pose file")
     q.add_argument("session", type=Path, nargs="?", help="the checkerboard session")
-    common(q, "board")
+    common(q, "images", "board", "json")
     methods = "reprojection: Liang and Mao refined on the corners"
     q.add_argument("--method", default="liang-mao", choices=SESSION_METHODS, help=methods)
-    q.add_argument("--poses-json", type=Path, help='{"flange2base": [...], "target2cam": [...]}')
-    q.add_argument("--out", type=Path, help="--poses-json: the result (default: beside it)")
+    q.add_argument("--robot-poses", type=Path, help="--images: the flange poses, one per line")
+    q.add_argument("--pose-format", default="matrix", choices=POSE_FORMATS, help="of the file")
+    q.add_argument("--units", default="mm", choices=("mm", "m"), help="of the poses' translations")
+    q.add_argument("--intrinsics", type=Path, help="--images: intrinsics (default: from them)")
+    poses = '{"flange2base": [4x4, ...], "target2cam": [4x4, ...]} in mm, no images'
+    q.add_argument("--poses-json", "--poses", dest="poses_json", type=Path, help=poses)
+    q.add_argument("--out", type=Path, help="the result (--poses: default beside it)")
     q = add(steps, "refine", _cmd_calibrate_refine, "photometric refinement of the optical axis")
     common(q, "session")
     q.add_argument("--distances", type=float, nargs="+", default=[400.0, 650.0], help="mm")

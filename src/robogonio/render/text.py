@@ -22,6 +22,7 @@ __all__ = [
     "dry_run_text",
     "fill_text",
     "format_duration",
+    "handeye_images_text",
     "handeye_text",
     "images_text",
     "plan_text",
@@ -226,6 +227,30 @@ def images_text(intr, rec: dict, out) -> list[str]:
     worst = sorted(rec["images"].items(), key=lambda kv: -kv[1])[:3]
     lines.append("  largest errors: " + ", ".join(f"{n} {v:.3f} px" for n, v in worst))
     return [*lines, f"  written to {out}" if out else "  (not written: --out F.json or F.yml)"]
+
+
+def handeye_images_text(rec: dict, out) -> list[str]:
+    """Hand-eye from a lab's images and robot poses (``handeye_from_images``)."""
+    X = np.array(rec["cam2flange"])
+    res = rec["residuals"]
+    lines = [
+        f"robogonio calibrate handeye ({rec['method']}): {len(rec['images'])} image and "
+        f"pose pairs used, {len(rec['not_used'])} left out"
+    ]
+    lines += [f"  cam2flange: t = {np.round(X[:3, 3], 3).tolist()} mm"]
+    if "reprojection_rms_px" in res:
+        r = np.array(res["reprojection_rms_px"])
+        lines.append(
+            f"  reprojection RMS per image: median {np.median(r):.3f} px, max {r.max():.3f}"
+        )
+    else:
+        lines.append(
+            f"  board in the base, spread over the poses: rotation max "
+            f"{max(res['rotation_deg']):.3f} deg, translation max "
+            f"{max(res['translation_mm']):.3f} mm"
+        )
+    lines += [f"  {n}: not used: {why}" for n, why in rec["not_used"].items()]
+    return [*lines, f"  written to {out}" if out else "  (not written: --out H.json)"]
 
 
 def handeye_text(he, method: str, out) -> list[str]:
