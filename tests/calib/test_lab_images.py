@@ -148,3 +148,24 @@ def test_handeye_from_images_refuses_poses_given_in_metres_as_mm(tmp_path, capsy
     assert "look like metres" in capsys.readouterr().err
     assert main(argv[:-2]) == 2
     assert "needs --robot-poses" in capsys.readouterr().err
+
+
+def test_the_quality_report_flags_a_bad_robot_pose():
+    from robogonio.calib.handeye_report import quality
+    from robogonio.calib.intrinsics import detect_corners
+    from robogonio.calibrate import board_poses, calibrate_images
+    from robogonio.io.poses import read_robot_poses
+
+    files = sorted(DATA.glob("im_*.png"))
+    F_all, _ = read_robot_poses(DATA / "RobotPosesVec.txt", "matrix", "m")
+    F = F_all[[int(f.stem[3:]) - 1 for f in files]].copy()
+    intr, _ = calibrate_images(files, BOARD)
+    corners = [detect_corners(cv2.imread(str(f), cv2.IMREAD_GRAYSCALE), BOARD) for f in files]
+    T = board_poses(corners, intr, BOARD)
+    good = quality(F, T, corners, BOARD.points, intr.K, intr.distortion, "liang-mao", folds=3)
+    assert good["outlier_images"] == [] and good["board_spread_mm_max"] < 3.0
+    assert np.isfinite(good["cross_validated_px_median"])
+    assert good["cross_validated_px_median"] >= good["reprojection_px_median"] * 0.5
+    F[3, :3, 3] += [30.0, 0.0, 0.0]  # one pose 30 mm off, as a bad robot reading
+    bad = quality(F, T, corners, BOARD.points, intr.K, intr.distortion, "liang-mao", folds=3)
+    assert bad["outlier_images"] == [3]

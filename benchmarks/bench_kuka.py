@@ -1,0 +1,123 @@
+"""Benchmark: hand-eye on a real eye-in-hand data set, every method against plain OpenCV.
+
+Run:  .venv/bin/python benchmarks/bench_kuka.py [--folds 4]
+
+Data: ``../shared/data/handeye/kuka_2`` (28 images 1920 x 1200 of a 24 x 17 board of 15 mm
+squares, and the KUKA's flange poses in metres; Ali et al., Sensors 2019). There is no
+truth: each method is judged by the figures of ``robogonio.calib.handeye_report``: AX = XB
+residuals over pose pairs, the spread of the board's pose in the base, the reprojection
+error through the reported poses and its 4-fold cross-validated value, and outlier images.
+
+``plain OpenCV``: the same images through ``findChessboardCornersSB``, ``calibrateCamera``,
+``solvePnP`` and ``calibrateHandEye`` (Park), nothing of robogonio's; its intrinsics RMS and
+detection time are printed next to robogonio's. Writes benchmarks/results/kuka.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from _results import save_results
+from robogonio.calib.handeye import SESSION_METHODS
+from robogonio.calib.handeye_report import quality
+from robogonio.calib.intrinsics import calibrate_intrinsics, detect_corners
+from robogonio.calibrate import board_poses
+from robogonio.io.poses import read_robot_poses
+from robogonio.targets import Board
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "handeye" / "kuka_2"
+BOARD = Board(24, 17, 15.0)
+
+
+def plain_opencv(files):
+    t0 = time.perf_counter()
+    corners = []
+    for f in files:
+        g = cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)
+        ok, c = cv2.findChessboardCornersSB(
+            g, (24, 17), flags=cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+        )
+        corners.append(c if ok else None)
+    detect_s = time.perf_counter() - t0
+    obj = [BOARD.points.astype(np.float32)] * len(corners)
+    rms, K, dist, _, _ = cv2.calibrateCamera(
+        obj, corners, g.shape[::-1], None, None, flags=cv2.CALIB_FIX_K3
+    )
+    return corners, detect_s, rms, K, dist
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--folds", type=int, default=4)
+    ap.add_argument("--data", type=Path, default=DATA, help="the kuka_2 folder")
+    args = ap.parse_args()
+    files = sorted(args.data.glob("im_*.png"))
+    F, _ = read_robot_poses(args.data / "RobotPosesVec.txt", "matrix", "m")
+    oc, oc_s, oc_rms, oc_K, oc_dist = plain_opencv(files)
+    t0 = time.perf_counter()
+    corners = [detect_corners(cv2.imread(str(f), cv2.IMREAD_GRAYSCALE), BOARD) for f in files]
+    ours_s = time.perf_counter() - t0
+    intr = calibrate_intrinsics(corners, (1920, 1200), BOARD)
+    print(
+        f"{len(files)} images; corners found: robogonio {sum(c is not None for c in corners)}, "
+        f"OpenCV {sum(c is not None for c in oc)}"
+    )
+    print(
+        f"intrinsics RMS: robogonio {intr.rms_px:.4f} px ({ours_s:.1f} s detection), plain "
+        f"OpenCV {oc_rms:.4f} px ({oc_s:.1f} s)"
+    )
+    T = board_poses(corners, intr, BOARD)
+    rows = [
+        quality(F, T, corners, BOARD.points, intr.K, intr.distortion, m, args.folds)
+        for m in SESSION_METHODS
+    ]
+    oc_T = []
+    for c in oc:
+        _, rv, tv = cv2.solvePnP(BOARD.points, c, oc_K, oc_dist)
+        M = np.eye(4)
+        M[:3, :3], M[:3, 3] = cv2.Rodrigues(rv)[0], tv.ravel()
+        oc_T.append(M)
+    plain = quality(
+        F,
+        np.array(oc_T),
+        [c.reshape(-1, 2) for c in oc],
+        BOARD.points,
+        oc_K,
+        oc_dist,
+        "park",
+        args.folds,
+    )
+    plain["method"] = "plain OpenCV (park)"
+    rows.append(plain)
+    head = (
+        f"{'method':22s} {'AX=XB deg':>9s} {'mm':>6s} {'spread deg':>10s} {'mm':>6s} "
+        f"{'reproj px':>9s} {'CV px':>7s}  outliers"
+    )
+    print(head)
+    for r in rows:
+        print(
+            f"{r['method']:22s} {r['ax_xb_deg_median']:9.4f} {r['ax_xb_mm_median']:6.3f} "
+            f"{r['board_spread_deg_max']:10.4f} {r['board_spread_mm_max']:6.3f} "
+            f"{r['reprojection_px_median']:9.3f} {r['cross_validated_px_median']:7.3f}  "
+            f"{r['outlier_images']}"
+        )
+    save_results(
+        "kuka",
+        {
+            "folds": args.folds,
+            "intrinsics_rms_px": intr.rms_px,
+            "opencv_intrinsics_rms_px": oc_rms,
+            "detect_s": ours_s,
+            "opencv_detect_s": oc_s,
+            "methods": rows,
+        },
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,109 @@
+"""How good a hand-eye result is on real data, where there is no truth to compare with.
+
+For a camera-to-flange ``X`` from robot poses ``F`` (flange2base) and board poses ``T``
+(target2cam, by PnP), the figures a lab can judge it by:
+
+- the AX = XB residuals over pose pairs (rotation, deg; translation, mm);
+- the spread of the board's pose in the base that each pose pair implies (``F X T``);
+- the reprojection error of the board's corners through the poses the robot reported (not
+  through poses the solver adjusted), px;
+- a k-fold cross-validated reprojection error: solved without a fold's images, measured on
+  them, px. What generalises to the next scan, and the figure a refinement that adjusts
+  the robot's poses must not make worse;
+- outlier poses: images whose reprojection error through the reported poses is far above
+  the others' (above the median by ``OUTLIER_MAD`` robust sigmas, by 1.5 medians and by
+  1 px: a gross error such as a pose of the wrong line, not a robot's ordinary inaccuracy).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from robogonio.calib.handeye import (
+    hand_eye,
+    motion_pairs,
+    refine_reprojection,
+)
+from robogonio.frames import invert_transform
+
+__all__ = ["OUTLIER_MAD", "board_in_base", "quality", "reprojection_rms", "solve"]
+
+OUTLIER_MAD = 5.0
+
+
+def board_in_base(F, T, X):
+    """The board's mean pose in the base, and each pose pair's departure from it (deg, mm)."""
+    B = F @ X @ T
+    R = Rotation.from_matrix(B[:, :3, :3])
+    mean = Rotation.mean(R)
+    W = np.eye(4)
+    W[:3, :3], W[:3, 3] = mean.as_matrix(), B[:, :3, 3].mean(axis=0)
+    rot = np.degrees((R * mean.inv()).magnitude())
+    return W, rot, np.linalg.norm(B[:, :3, 3] - W[:3, 3], axis=1)
+
+
+def _ax_xb(F, T, X):
+    """The AX = XB residuals of every pose pair: rotation (deg) and translation (mm)."""
+    A, B = motion_pairs(F, T)
+    L, R = A @ X, X @ B
+    rot = Rotation.from_matrix(L[:, :3, :3] @ np.swapaxes(R[:, :3, :3], 1, 2)).magnitude()
+    return np.degrees(rot), np.linalg.norm(L[:, :3, 3] - R[:, :3, 3], axis=1)
+
+
+def reprojection_rms(F, corners, points, K, dist, X, W) -> np.ndarray:
+    """RMS (px) per image of the board's corners projected through the reported poses."""
+    import cv2
+
+    out = []
+    for f, c in zip(F, corners, strict=True):
+        t2c = invert_transform(f @ X) @ W
+        rvec = Rotation.from_matrix(t2c[:3, :3]).as_rotvec()
+        uv, _ = cv2.projectPoints(points, rvec, t2c[:3, 3], K, dist)
+        out.append(float(np.sqrt(np.mean(np.sum((uv.reshape(-1, 2) - c) ** 2, axis=1)))))
+    return np.array(out)
+
+
+def solve(F, T, corners, points, K, dist, method: str, weights=None):
+    """``(X, W)`` by a pose-based method, or by ``reprojection`` (Liang and Mao refined on
+    the corners with ``weights``).
+    """
+    X = hand_eye(F, T, "liang-mao" if method == "reprojection" else method).cam2flange
+    W, _, _ = board_in_base(F, T, X)
+    if method == "reprojection":
+        X, W, _ = refine_reprojection(F, corners, points, K, dist, X, W, weights)
+    return X, W
+
+
+def quality(F, T, corners, points, K, dist, method: str, folds: int = 4, weights=None) -> dict:
+    """Every figure of the module docstring for ``method`` on this data."""
+    F, T = np.asarray(F, float), np.asarray(T, float)
+    corners = [np.asarray(c, float).reshape(-1, 2) for c in corners]
+    X, W = solve(F, T, corners, points, K, dist, method, weights)
+    _, spread_deg, spread_mm = board_in_base(F, T, X)
+    pair_deg, pair_mm = _ax_xb(F, T, X)
+    rms = reprojection_rms(F, corners, points, K, dist, X, W)
+    held = np.full(len(F), np.nan)
+    order = np.random.default_rng(0).permutation(len(F))
+    for k in range(folds):
+        test = order[k::folds]
+        train = np.setdiff1d(order, test)
+        Xk, Wk = solve(
+            F[train], T[train], [corners[i] for i in train], points, K, dist, method, weights
+        )
+        held[test] = reprojection_rms(F[test], [corners[i] for i in test], points, K, dist, Xk, Wk)
+    med = float(np.median(rms))
+    mad = 1.4826 * float(np.median(np.abs(rms - med)))
+    outliers = np.flatnonzero(rms > med + max(OUTLIER_MAD * mad, 1.5 * med, 1.0)).tolist()
+    return {
+        "method": method,
+        "cam2flange": X.tolist(),
+        "ax_xb_deg_median": float(np.median(pair_deg)),
+        "ax_xb_mm_median": float(np.median(pair_mm)),
+        "board_spread_deg_max": float(spread_deg.max()),
+        "board_spread_mm_max": float(spread_mm.max()),
+        "reprojection_px_median": med,
+        "cross_validated_px_median": float(np.median(held)),
+        "cross_validated_px_mean": float(np.mean(held)),
+        "outlier_images": outliers,
+    }
