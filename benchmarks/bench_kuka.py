@@ -25,7 +25,7 @@ import numpy as np
 from _results import save_results
 from robogonio.calib.handeye import SESSION_METHODS
 from robogonio.calib.handeye_report import quality
-from robogonio.calib.intrinsics import calibrate_intrinsics, detect_corners
+from robogonio.calib.intrinsics import CameraIntrinsics, calibrate_intrinsics, detect_corners
 from robogonio.calibrate import board_poses
 from robogonio.io.poses import read_robot_poses
 from robogonio.targets import Board
@@ -72,26 +72,16 @@ def main() -> None:
         f"OpenCV {oc_rms:.4f} px ({oc_s:.1f} s)"
     )
     T = board_poses(corners, intr, BOARD)
-    rows = [
-        quality(F, T, corners, BOARD.points, intr.K, intr.distortion, m, args.folds)
-        for m in SESSION_METHODS
-    ]
+    rows = [quality(F, T, corners, BOARD.points, intr, m, args.folds) for m in SESSION_METHODS]
     oc_T = []
     for c in oc:
         _, rv, tv = cv2.solvePnP(BOARD.points, c, oc_K, oc_dist)
         M = np.eye(4)
         M[:3, :3], M[:3, 3] = cv2.Rodrigues(rv)[0], tv.ravel()
         oc_T.append(M)
-    plain = quality(
-        F,
-        np.array(oc_T),
-        [c.reshape(-1, 2) for c in oc],
-        BOARD.points,
-        oc_K,
-        oc_dist,
-        "park",
-        args.folds,
-    )
+    camera = CameraIntrinsics(K=oc_K, distortion=oc_dist.ravel(), image_size=(1920, 1200))
+    oc_corners = [c.reshape(-1, 2) for c in oc]
+    plain = quality(F, np.array(oc_T), oc_corners, BOARD.points, camera, "park", args.folds)
     plain["method"] = "plain OpenCV (park)"
     rows.append(plain)
     head = (

@@ -643,22 +643,17 @@ def _pair_images(files, flange2base, names) -> tuple[list, np.ndarray, dict]:
     return list(files), np.asarray(flange2base), {}
 
 
-def handeye_from_images(images, robot_poses, board, intrinsics=None, method="liang-mao", out=None):
-    """Camera-to-flange from a lab's own board images and robot poses, without a session.
+#: The robot uncertainties the reprojection refinement is tried with, mm; the one that
+#: generalises best to held-out images is taken. Looser ones let the per-pose corrections
+#: absorb what the images say (on the KUKA data they generalise worse than Liang and Mao
+#: from 0.1 mm on) and make the refinement slow (a minute for 7 images at 0.2 mm).
+ROBOT_SIGMAS_MM = (0.01, 0.02, 0.05)
 
-    ``robot_poses``: ``(flange2base (n, 4, 4) mm, names)`` as ``robogonio.io.poses.
-    read_robot_poses`` gives them, paired with the images by name or by order.
-    ``intrinsics``: an intrinsics file; by default Zhang on the same images. ``method``: any
-    of ``SESSION_METHODS``; the pose-based result is refused with the likely mistake when the
-    poses do not fit together (``diagnose``). Written to ``out`` (JSON) when given.
-    """
+
+def _board_views(files, F, board, intrinsics, left):
+    """Corners, board poses and robot poses of the images where the board is found."""
     import cv2
 
-    from robogonio.calib.handeye import SESSION_METHODS, diagnose
-
-    if method not in SESSION_METHODS:
-        raise ValueError(f"hand-eye method must be one of {SESSION_METHODS}, got {method!r}")
-    files, F, left = _pair_images(image_files(images), *robot_poses)
     intr = read_intrinsics(intrinsics) if intrinsics else calibrate_images(files, board)[0]
     corners = []
     for f in files:
@@ -668,31 +663,79 @@ def handeye_from_images(images, robot_poses, board, intrinsics=None, method="lia
         if c is None:
             left[f.name] = "board not found"
     used = [i for i, c in enumerate(corners) if c is not None]
-    F, corners = F[used], [corners[i] for i in used]
-    T = board_poses(corners, intr, board)
-    he = diagnose(F, T, "liang-mao" if method == "reprojection" else method)
+    corners = [corners[i] for i in used]
+    return [files[i] for i in used], F[used], board_poses(corners, intr, board), corners, intr
+
+
+def _best_reprojection(F, T, corners, board, intr, sigma_mm, folds):
+    """The reprojection refinement with the given robot sigma, or the one of
+    ``ROBOT_SIGMAS_MM`` whose cross-validated error is least; its quality and the trials.
+    """
+    from robogonio.calib.handeye import ReprojectionWeights
+    from robogonio.calib.handeye_report import quality
+
+    trials = {}
+    for sigma in [sigma_mm] if sigma_mm is not None else ROBOT_SIGMAS_MM:
+        w = ReprojectionWeights(robot_sigma_mm=float(sigma))
+        trials[float(sigma)] = quality(F, T, corners, board.points, intr, "reprojection", folds, w)
+    best = min(trials, key=lambda k: trials[k]["cross_validated_px_mean"])
+    cv = {k: round(v["cross_validated_px_mean"], 4) for k, v in trials.items()}
+    return trials[best], best, cv
+
+
+def handeye_from_images(
+    images,
+    robot_poses,
+    board,
+    intrinsics=None,
+    method="liang-mao",
+    out=None,
+    robot_sigma_mm=None,
+    folds: int = 4,
+):
+    """Camera-to-flange from a lab's own board images and robot poses, without a session.
+
+    ``robot_poses``: ``(flange2base (n, 4, 4) mm, names)`` as ``robogonio.io.poses.
+    read_robot_poses`` gives them, paired with the images by name or by order.
+    ``intrinsics``: an intrinsics file; by default Zhang on the same images. ``method``: any
+    of ``SESSION_METHODS``; the poses are first checked to fit together (``diagnose``, which
+    names the likely mistake). ``reprojection`` takes ``robot_sigma_mm`` or, without it, the
+    value of ``ROBOT_SIGMAS_MM`` that generalises best to held-out images; a refinement that
+    generalises worse than Liang and Mao is not used, and the result says so. The record
+    holds the quality figures of ``robogonio.calib.handeye_report`` (outlier poses named).
+    """
+    from robogonio.calib.handeye import SESSION_METHODS, diagnose
+    from robogonio.calib.handeye_report import quality
+
+    if method not in SESSION_METHODS:
+        raise ValueError(f"hand-eye method must be one of {SESSION_METHODS}, got {method!r}")
+    files, F, left = _pair_images(image_files(images), *robot_poses)
+    used, F, T, corners, intr = _board_views(files, F, board, intrinsics, left)
+    base = "liang-mao" if method == "reprojection" else method
+    he = diagnose(F, T, base)
+    q = quality(F, T, corners, board.points, intr, base, folds)
     record = {
-        **he.to_dict(),
+        "method": base,
         "units": "mm",
-        "images": [files[i].name for i in used],
+        "images": [f.name for f in used],
         "not_used": left,
         "intrinsics": str(intrinsics or "Zhang on the same images"),
+        "residuals": he.to_dict()["residuals"],
     }
     if method == "reprojection":
-        board_in_base = F @ he.cam2flange @ T
-        W0 = board_in_base[0].copy()
-        W0[:3, 3] = board_in_base[:, :3, 3].mean(axis=0)
-        X, W, rms = refine_reprojection(
-            F, corners, board.points, intr.K, intr.distortion, he.cam2flange, W0
-        )
-        record["residuals"] = {"reprojection_rms_px": rms.tolist()}
-        record.update(
-            cam2flange=X.tolist(),
-            method="reprojection",
-            target2base=W.tolist(),
-            started_from=he.to_dict(),
-            reprojection_rms_px=rms.tolist(),
-        )
+        r, sigma, cv = _best_reprojection(F, T, corners, board, intr, robot_sigma_mm, folds)
+        record["reprojection"] = {"robot_sigma_mm": sigma, "cross_validated_px_by_sigma": cv}
+        if r["cross_validated_px_mean"] <= q["cross_validated_px_mean"]:
+            q, record["method"] = r, "reprojection"
+        else:
+            record["reprojection"]["not_used"] = (
+                "generalises worse than Liang and Mao on held-out images "
+                f"({r['cross_validated_px_mean']:.3f} px against "
+                f"{q['cross_validated_px_mean']:.3f} px): Liang and Mao's result kept"
+            )
+    record["cam2flange"] = q.pop("cam2flange")
+    record["quality"] = q
+    record["outlier_images"] = [used[i].name for i in q["outlier_images"]]
     if out is not None:
         write_json(check_output(out, *files), record, indent=2)
     return record

@@ -119,16 +119,20 @@ def test_handeye_from_real_images_and_robot_poses(method, tmp_path, capsys):
         "--out",
         str(out),
     ]
+    if method == "reprojection":
+        argv += ["--robot-sigma-mm", "0.02"]  # one trial: the test's time
     assert main(argv) == 0, capsys.readouterr().err
     rec = json.loads(out.read_text())
-    X = np.array(rec["cam2flange"])
-    assert len(rec["images"]) == 7 and rec["units"] == "mm"
+    X, q = np.array(rec["cam2flange"]), rec["quality"]
+    assert len(rec["images"]) == 7 and rec["units"] == "mm" and rec["outlier_images"] == []
     # The data set's own consistency (README): the board's pose in the base agrees to about
     # a millimetre and a tenth of a degree over the poses; the camera sits ~0.14 m from the flange.
-    start = rec.get("started_from", rec)["residuals"]
-    assert max(start["translation_mm"]) < 3.0 and max(start["rotation_deg"]) < 0.3
+    assert max(rec["residuals"]["translation_mm"]) < 3.0
+    assert q["board_spread_mm_max"] < 3.0 and q["board_spread_deg_max"] < 0.3
     assert 100 < np.linalg.norm(X[:3, 3]) < 200
-    assert "image and pose pairs used" in capsys.readouterr().out
+    if method == "reprojection":  # used only when it generalises no worse than Liang and Mao
+        assert rec["method"] == "reprojection" or "not_used" in rec["reprojection"]
+    assert "cross-validated on held-out images" in capsys.readouterr().out
 
 
 def test_handeye_from_images_refuses_poses_given_in_metres_as_mm(tmp_path, capsys):
@@ -162,10 +166,10 @@ def test_the_quality_report_flags_a_bad_robot_pose():
     intr, _ = calibrate_images(files, BOARD)
     corners = [detect_corners(cv2.imread(str(f), cv2.IMREAD_GRAYSCALE), BOARD) for f in files]
     T = board_poses(corners, intr, BOARD)
-    good = quality(F, T, corners, BOARD.points, intr.K, intr.distortion, "liang-mao", folds=3)
+    good = quality(F, T, corners, BOARD.points, intr, "liang-mao", folds=3)
     assert good["outlier_images"] == [] and good["board_spread_mm_max"] < 3.0
     assert np.isfinite(good["cross_validated_px_median"])
     assert good["cross_validated_px_median"] >= good["reprojection_px_median"] * 0.5
     F[3, :3, 3] += [30.0, 0.0, 0.0]  # one pose 30 mm off, as a bad robot reading
-    bad = quality(F, T, corners, BOARD.points, intr.K, intr.distortion, "liang-mao", folds=3)
+    bad = quality(F, T, corners, BOARD.points, intr, "liang-mao", folds=3)
     assert bad["outlier_images"] == [3]

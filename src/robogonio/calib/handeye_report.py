@@ -75,8 +75,11 @@ def solve(F, T, corners, points, K, dist, method: str, weights=None):
     return X, W
 
 
-def quality(F, T, corners, points, K, dist, method: str, folds: int = 4, weights=None) -> dict:
-    """Every figure of the module docstring for ``method`` on this data."""
+def quality(F, T, corners, points, camera, method: str, folds: int = 4, weights=None) -> dict:
+    """Every figure of the module docstring for ``method`` on this data; ``camera`` holds
+    the intrinsics (``K``, ``distortion``: a ``CameraIntrinsics``).
+    """
+    K, dist = np.asarray(camera.K, float), np.asarray(camera.distortion, float)
     F, T = np.asarray(F, float), np.asarray(T, float)
     corners = [np.asarray(c, float).reshape(-1, 2) for c in corners]
     X, W = solve(F, T, corners, points, K, dist, method, weights)

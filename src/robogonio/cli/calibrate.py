@@ -42,7 +42,7 @@ def _cmd_calibrate_handeye(args) -> int:
         if args.robot_poses is None:
             raise ValueError("calibrate handeye --images needs --robot-poses FILE")
         poses = read_robot_poses(args.robot_poses, args.pose_format, args.units)
-        kw = pick(args, "intrinsics", "method", "out")
+        kw = pick(args, "intrinsics", "method", "out", "robot_sigma_mm")
         rec = cal.handeye_from_images(args.images, poses, _board(args), **kw)
         return show_json(rec) if args.json else say(text.handeye_images_text(rec, args.out))
     if args.session is None:
@@ -111,6 +111,8 @@ def parsers(sub) -> None:
     q.add_argument("--pose-format", default="matrix", choices=POSE_FORMATS, help="of the file")
     q.add_argument("--units", default="mm", choices=("mm", "m"), help="of the poses' translations")
     q.add_argument("--intrinsics", type=Path, help="--images: intrinsics (default: from them)")
+    sigma = "reprojection: the robot's position uncertainty (default: chosen on held-out images)"
+    q.add_argument("--robot-sigma-mm", type=float, help=sigma)
     poses = '{"flange2base": [4x4, ...], "target2cam": [4x4, ...]} in mm, no images'
     q.add_argument("--poses-json", "--poses", dest="poses_json", type=Path, help=poses)
     q.add_argument("--out", type=Path, help="the result (--poses: default beside it)")

@@ -230,24 +230,32 @@ def images_text(intr, rec: dict, out) -> list[str]:
 
 
 def handeye_images_text(rec: dict, out) -> list[str]:
-    """Hand-eye from a lab's images and robot poses (``handeye_from_images``)."""
-    X = np.array(rec["cam2flange"])
-    res = rec["residuals"]
+    """Hand-eye from a lab's images and robot poses (``handeye_from_images``), with the
+    quality figures of ``robogonio.calib.handeye_report``.
+    """
+    X, q = np.array(rec["cam2flange"]), rec["quality"]
     lines = [
-        f"robogonio calibrate handeye ({rec['method']}): {len(rec['images'])} image and "
-        f"pose pairs used, {len(rec['not_used'])} left out"
+        f"robogonio calibrate handeye ({rec['method']}): {len(rec['images'])} image and pose "
+        f"pairs used, {len(rec['not_used'])} left out; cam2flange t = "
+        f"{np.round(X[:3, 3], 3).tolist()} mm",
+        f"  AX = XB over pose pairs: median {q['ax_xb_deg_median']:.4f} deg, "
+        f"{q['ax_xb_mm_median']:.3f} mm; board in the base: spread max "
+        f"{q['board_spread_deg_max']:.4f} deg, {q['board_spread_mm_max']:.3f} mm",
+        f"  reprojection through the reported poses: median {q['reprojection_px_median']:.3f} "
+        f"px; cross-validated on held-out images: median {q['cross_validated_px_median']:.3f} "
+        f"px, mean {q['cross_validated_px_mean']:.3f} px",
     ]
-    lines += [f"  cam2flange: t = {np.round(X[:3, 3], 3).tolist()} mm"]
-    if "reprojection_rms_px" in res:
-        r = np.array(res["reprojection_rms_px"])
+    rp = rec.get("reprojection")
+    if rp:
         lines.append(
-            f"  reprojection RMS per image: median {np.median(r):.3f} px, max {r.max():.3f}"
+            f"  reprojection refinement: robot sigma {rp['robot_sigma_mm']} mm "
+            f"(held-out error by sigma {rp['cross_validated_px_by_sigma']})"
         )
-    else:
+        if "not_used" in rp:
+            lines.append(f"  {rp['not_used']}")
+    if rec["outlier_images"]:
         lines.append(
-            f"  board in the base, spread over the poses: rotation max "
-            f"{max(res['rotation_deg']):.3f} deg, translation max "
-            f"{max(res['translation_mm']):.3f} mm"
+            f"  outlier poses (check them, or leave their images out): {rec['outlier_images']}"
         )
     lines += [f"  {n}: not used: {why}" for n, why in rec["not_used"].items()]
     return [*lines, f"  written to {out}" if out else "  (not written: --out H.json)"]
