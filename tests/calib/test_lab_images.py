@@ -98,27 +98,16 @@ def named_pose_file(tmp_path):
     return p
 
 
+def handeye_argv(tmp_path):
+    board = ["--board", "24x17", "--square-mm", "15"]
+    poses = ["--robot-poses", str(named_pose_file(tmp_path))]
+    return ["calibrate", "handeye", "--images", str(DATA), *board, *poses]
+
+
 @pytest.mark.parametrize("method", ["liang-mao", "reprojection"])
 def test_handeye_from_real_images_and_robot_poses(method, tmp_path, capsys):
     out = tmp_path / "h.json"
-    argv = [
-        "calibrate",
-        "handeye",
-        "--images",
-        str(DATA),
-        "--board",
-        "24x17",
-        "--square-mm",
-        "15",
-        "--robot-poses",
-        str(named_pose_file(tmp_path)),
-        "--units",
-        "m",
-        "--method",
-        method,
-        "--out",
-        str(out),
-    ]
+    argv = [*handeye_argv(tmp_path), "--units", "m", "--method", method, "--out", str(out)]
     if method == "reprojection":
         argv += ["--robot-sigma-mm", "0.02"]  # one trial: the test's time
     assert main(argv) == 0, capsys.readouterr().err
@@ -136,18 +125,7 @@ def test_handeye_from_real_images_and_robot_poses(method, tmp_path, capsys):
 
 
 def test_handeye_from_images_refuses_poses_given_in_metres_as_mm(tmp_path, capsys):
-    argv = [
-        "calibrate",
-        "handeye",
-        "--images",
-        str(DATA),
-        "--board",
-        "24x17",
-        "--square-mm",
-        "15",
-        "--robot-poses",
-        str(named_pose_file(tmp_path)),
-    ]
+    argv = handeye_argv(tmp_path)
     assert main(argv) == 2
     assert "look like metres" in capsys.readouterr().err
     assert main(argv[:-2]) == 2
