@@ -77,7 +77,8 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
         assert s.verified_captures() == set(range(total))
         journaled_images = {p for c in s.captures() for p in c.images}
     assert got == expect
-    assert not list(out.rglob("*.tmp"))
+    # The unfinished writes of the killed runs are kept aside, none left among the frames.
+    assert not [p for p in out.rglob("*.tmp") if "set_aside" not in p.relative_to(out).parts]
     on_disk = {str(p.relative_to(out)) for p in (out / "images").iterdir()}
     assert on_disk == journaled_images
 
