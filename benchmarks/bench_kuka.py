@@ -72,7 +72,7 @@ def main() -> None:
         f"OpenCV {oc_rms:.4f} px ({oc_s:.1f} s)"
     )
     T = board_poses(corners, intr, BOARD)
-    rows = [quality(F, T, corners, BOARD.points, intr, m, args.folds) for m in SESSION_METHODS]
+    rows = [quality(F, T, corners, BOARD, intr, m, args.folds) for m in SESSION_METHODS]
     oc_T = []
     for c in oc:
         _, rv, tv = cv2.solvePnP(BOARD.points, c, oc_K, oc_dist)
@@ -81,7 +81,7 @@ def main() -> None:
         oc_T.append(M)
     camera = CameraIntrinsics(K=oc_K, distortion=oc_dist.ravel(), image_size=(1920, 1200))
     oc_corners = [c.reshape(-1, 2) for c in oc]
-    plain = quality(F, np.array(oc_T), oc_corners, BOARD.points, camera, "park", args.folds)
+    plain = quality(F, np.array(oc_T), oc_corners, BOARD, camera, "park", args.folds)
     plain["method"] = "plain OpenCV (park)"
     rows.append(plain)
     head = (

@@ -66,11 +66,14 @@ def board_poses(corners, intr: CameraIntrinsics, board: Board) -> np.ndarray:
     import cv2
     from scipy.spatial.transform import Rotation
 
+    from robogonio.calib.intrinsics import view_points
+
     out = []
     for c in corners:
+        obj, uv = view_points(board, c)
         ok, rvec, tvec = cv2.solvePnP(
-            board.points,
-            np.asarray(c, float).reshape(-1, 1, 2),
+            obj,
+            uv.reshape(-1, 1, 2),
             intr.K,
             intr.distortion,
             flags=cv2.SOLVEPNP_ITERATIVE,
@@ -677,7 +680,7 @@ def _best_reprojection(F, T, corners, board, intr, sigma_mm, folds):
     trials = {}
     for sigma in [sigma_mm] if sigma_mm is not None else ROBOT_SIGMAS_MM:
         w = ReprojectionWeights(robot_sigma_mm=float(sigma))
-        trials[float(sigma)] = quality(F, T, corners, board.points, intr, "reprojection", folds, w)
+        trials[float(sigma)] = quality(F, T, corners, board, intr, "reprojection", folds, w)
     best = min(trials, key=lambda k: trials[k]["cross_validated_px_mean"])
     cv = {k: round(v["cross_validated_px_mean"], 4) for k, v in trials.items()}
     return trials[best], best, cv
@@ -709,11 +712,13 @@ def handeye_from_images(
 
     if method not in SESSION_METHODS:
         raise ValueError(f"hand-eye method must be one of {SESSION_METHODS}, got {method!r}")
+    if method == "reprojection" and not isinstance(board, Board):
+        raise ValueError("the reprojection refinement takes full checkerboard views, not ChArUco")
     files, F, left = _pair_images(image_files(images), *robot_poses)
     used, F, T, corners, intr = _board_views(files, F, board, intrinsics, left)
     base = "liang-mao" if method == "reprojection" else method
     he = diagnose(F, T, base)
-    q = quality(F, T, corners, board.points, intr, base, folds)
+    q = quality(F, T, corners, board, intr, base, folds)
     record = {
         "method": base,
         "units": "mm",

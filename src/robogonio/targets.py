@@ -16,7 +16,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ARTIFACT_SPHERES", "KINDS", "SCAN_KINDS", "Board", "Mirror"]
+__all__ = [
+    "ARTIFACT_SPHERES",
+    "KINDS",
+    "SCAN_KINDS",
+    "Board",
+    "CharucoBoard",
+    "Mirror",
+    "board_from_spec",
+]
 
 #: What stands in the sample's place during an acquisition: the kinds of session.
 KINDS = ("material", "spectralon", "checkerboard", "artifact", "mirror")
@@ -79,6 +87,72 @@ class Board:
         x = (i.ravel() - (self.cols - 1) / 2) * self.square_mm
         y = (j.ravel() - (self.rows - 1) / 2) * self.square_mm
         return np.column_stack([x, y, np.zeros_like(x)])
+
+
+@dataclass(frozen=True)
+class CharucoBoard:
+    """A ChArUco target: ``cols x rows`` squares (as OpenCV's ``CharucoBoard`` counts them) of
+    ``square_mm``, ArUco markers of ``marker_mm`` from ``dictionary`` in the white squares.
+
+    Its corners are the inner chessboard corners, ``(cols - 1) * (rows - 1)`` of them,
+    identified by the markers: a partly visible board still gives corners. The target frame
+    is OpenCV's (origin at the board's corner, x along the columns, y along the rows).
+    """
+
+    cols: int
+    rows: int
+    square_mm: float
+    marker_mm: float
+    dictionary: str = "DICT_5X5_100"
+
+    def __post_init__(self):
+        if int(self.cols) < 3 or int(self.rows) < 3:
+            raise ValueError(
+                f"a ChArUco board needs 3 x 3 squares or more, got {self.cols} x {self.rows}"
+            )
+        if not 0 < self.marker_mm < self.square_mm:
+            raise ValueError(
+                f"the markers ({self.marker_mm} mm) must be smaller than the squares "
+                f"({self.square_mm} mm)"
+            )
+
+    @property
+    def points(self) -> np.ndarray:
+        """The inner corners, ``((cols - 1) * (rows - 1), 3)`` mm, in OpenCV's id order."""
+        j, i = np.mgrid[0 : self.rows - 1, 0 : self.cols - 1]
+        x, y = (i.ravel() + 1) * self.square_mm, (j.ravel() + 1) * self.square_mm
+        return np.column_stack([x, y, np.zeros_like(x)]).astype(float)
+
+    def opencv(self):
+        """The board as OpenCV's ``cv2.aruco.CharucoBoard``."""
+        import cv2
+
+        name = getattr(cv2.aruco, self.dictionary, None)
+        if not isinstance(name, int) or not self.dictionary.startswith("DICT_"):
+            raise ValueError(f"unknown ArUco dictionary {self.dictionary!r} (e.g. DICT_5X5_100)")
+        d = cv2.aruco.getPredefinedDictionary(name)
+        return cv2.aruco.CharucoBoard((self.cols, self.rows), self.square_mm, self.marker_mm, d)
+
+
+def board_from_spec(spec: str, square_mm: float, marker_mm=None, dictionary="DICT_5X5_100"):
+    """A checkerboard from ``"COLSxROWS"`` (inner corners), or a ChArUco board from
+    ``"charuco:COLSxROWS"`` (squares, with ``marker_mm`` and ``dictionary``).
+    """
+    text = str(spec)
+    if text.lower().startswith("charuco:"):
+        if marker_mm is None:
+            raise ValueError("a ChArUco board needs --marker-mm")
+        cols, rows = _dims(text[8:])
+        return CharucoBoard(cols, rows, float(square_mm), float(marker_mm), dictionary)
+    return Board.from_spec(text, square_mm)
+
+
+def _dims(text: str) -> tuple[int, int]:
+    try:
+        cols, rows = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"--board must be COLSxROWS (24x17), got {text!r}") from None
+    return cols, rows
 
 
 @dataclass(frozen=True)

@@ -144,10 +144,66 @@ def test_the_quality_report_flags_a_bad_robot_pose():
     intr, _ = calibrate_images(files, BOARD)
     corners = [detect_corners(cv2.imread(str(f), cv2.IMREAD_GRAYSCALE), BOARD) for f in files]
     T = board_poses(corners, intr, BOARD)
-    good = quality(F, T, corners, BOARD.points, intr, "liang-mao", folds=3)
+    good = quality(F, T, corners, BOARD, intr, "liang-mao", folds=3)
     assert good["outlier_images"] == [] and good["board_spread_mm_max"] < 3.0
     assert np.isfinite(good["cross_validated_px_median"])
     assert good["cross_validated_px_median"] >= good["reprojection_px_median"] * 0.5
     F[3, :3, 3] += [30.0, 0.0, 0.0]  # one pose 30 mm off, as a bad robot reading
-    bad = quality(F, T, corners, BOARD.points, intr, "liang-mao", folds=3)
+    bad = quality(F, T, corners, BOARD, intr, "liang-mao", folds=3)
     assert bad["outlier_images"] == [3]
+
+
+def charuco_views(tmp_path, n=10, seed=0):
+    """Synthetic views of a ChArUco board through a known camera, some with part of the
+    board out of the image (what a steep view of the hemisphere does to a checkerboard).
+    """
+    from scipy.spatial.transform import Rotation
+
+    from robogonio.targets import CharucoBoard
+
+    board = CharucoBoard(8, 6, 30.0, 22.0)
+    s = 8.0  # board image px per mm
+    art = board.opencv().generateImage((int(8 * 30 * s), int(6 * 30 * s)), marginSize=0)
+    K = np.array([[900.0, 0, 480], [0, 900.0, 300], [0, 0, 1]])
+    rng = np.random.default_rng(seed)
+    for k in range(n):
+        R = Rotation.from_euler(
+            "xyz", [rng.uniform(-30, 30), rng.uniform(-30, 30), rng.uniform(-20, 20)], degrees=True
+        ).as_matrix()
+        centre = np.array([120.0, 90.0, 0.0])
+        shift = [rng.choice([-1, 1]) * 230.0 if k % 3 == 0 else 0.0, 0.0, rng.uniform(450, 650)]
+        t = np.array(shift) - R @ centre
+        H = K @ np.column_stack([R[:, 0], R[:, 1], t]) @ np.diag([1 / s, 1 / s, 1])
+        img = cv2.warpPerspective(art, H, (960, 600), borderValue=255)
+        cv2.imwrite(str(tmp_path / f"v{k:02d}.png"), img)
+    return board, K
+
+
+def test_a_charuco_board_calibrates_from_partial_views(tmp_path):
+    board, K = charuco_views(tmp_path)
+    intr, rec = calibrate_images(tmp_path, board, tmp_path / "c.json")
+    assert len(rec["images"]) >= 8
+    np.testing.assert_allclose(
+        intr.K[[0, 1, 0, 1], [0, 1, 2, 2]], K[[0, 1, 0, 1], [0, 1, 2, 2]], rtol=0.01
+    )
+    from robogonio.calib.intrinsics import detect_corners
+
+    counts = [
+        len(detect_corners(cv2.imread(str(f), cv2.IMREAD_GRAYSCALE), board)[0])
+        for f in sorted(tmp_path.glob("v*.png"))
+    ]
+    assert min(counts) < len(board.points) <= max(counts)  # partial views were used
+    argv = [
+        "calibrate",
+        "intrinsics",
+        "--images",
+        str(tmp_path / "v*.png"),
+        "--board",
+        "charuco:8x6",
+        "--square-mm",
+        "30",
+        "--marker-mm",
+        "22",
+    ]
+    assert main(argv) == 0
+    assert main(argv[:-2]) == 2  # a ChArUco board needs its markers' size

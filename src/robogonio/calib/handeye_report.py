@@ -25,6 +25,7 @@ from robogonio.calib.handeye import (
     motion_pairs,
     refine_reprojection,
 )
+from robogonio.calib.intrinsics import view_points
 from robogonio.frames import invert_transform
 
 __all__ = ["OUTLIER_MAD", "board_in_base", "quality", "reprojection_rms", "solve"]
@@ -51,50 +52,50 @@ def _ax_xb(F, T, X):
     return np.degrees(rot), np.linalg.norm(L[:, :3, 3] - R[:, :3, 3], axis=1)
 
 
-def reprojection_rms(F, corners, points, K, dist, X, W) -> np.ndarray:
+def reprojection_rms(F, corners, board, K, dist, X, W) -> np.ndarray:
     """RMS (px) per image of the board's corners projected through the reported poses."""
     import cv2
 
     out = []
     for f, c in zip(F, corners, strict=True):
+        obj, seen = view_points(board, c)
         t2c = invert_transform(f @ X) @ W
         rvec = Rotation.from_matrix(t2c[:3, :3]).as_rotvec()
-        uv, _ = cv2.projectPoints(points, rvec, t2c[:3, 3], K, dist)
-        out.append(float(np.sqrt(np.mean(np.sum((uv.reshape(-1, 2) - c) ** 2, axis=1)))))
+        uv, _ = cv2.projectPoints(obj, rvec, t2c[:3, 3], K, dist)
+        out.append(float(np.sqrt(np.mean(np.sum((uv.reshape(-1, 2) - seen) ** 2, axis=1)))))
     return np.array(out)
 
 
-def solve(F, T, corners, points, K, dist, method: str, weights=None):
+def solve(F, T, corners, board, K, dist, method: str, weights=None):
     """``(X, W)`` by a pose-based method, or by ``reprojection`` (Liang and Mao refined on
     the corners with ``weights``).
     """
     X = hand_eye(F, T, "liang-mao" if method == "reprojection" else method).cam2flange
     W, _, _ = board_in_base(F, T, X)
     if method == "reprojection":
-        X, W, _ = refine_reprojection(F, corners, points, K, dist, X, W, weights)
+        X, W, _ = refine_reprojection(F, corners, board.points, K, dist, X, W, weights)
     return X, W
 
 
-def quality(F, T, corners, points, camera, method: str, folds: int = 4, weights=None) -> dict:
+def quality(F, T, corners, board, camera, method: str, folds: int = 4, weights=None) -> dict:
     """Every figure of the module docstring for ``method`` on this data; ``camera`` holds
     the intrinsics (``K``, ``distortion``: a ``CameraIntrinsics``).
     """
     K, dist = np.asarray(camera.K, float), np.asarray(camera.distortion, float)
     F, T = np.asarray(F, float), np.asarray(T, float)
-    corners = [np.asarray(c, float).reshape(-1, 2) for c in corners]
-    X, W = solve(F, T, corners, points, K, dist, method, weights)
+    X, W = solve(F, T, corners, board, K, dist, method, weights)
     _, spread_deg, spread_mm = board_in_base(F, T, X)
     pair_deg, pair_mm = _ax_xb(F, T, X)
-    rms = reprojection_rms(F, corners, points, K, dist, X, W)
+    rms = reprojection_rms(F, corners, board, K, dist, X, W)
     held = np.full(len(F), np.nan)
     order = np.random.default_rng(0).permutation(len(F))
     for k in range(folds):
         test = order[k::folds]
         train = np.setdiff1d(order, test)
         Xk, Wk = solve(
-            F[train], T[train], [corners[i] for i in train], points, K, dist, method, weights
+            F[train], T[train], [corners[i] for i in train], board, K, dist, method, weights
         )
-        held[test] = reprojection_rms(F[test], [corners[i] for i in test], points, K, dist, Xk, Wk)
+        held[test] = reprojection_rms(F[test], [corners[i] for i in test], board, K, dist, Xk, Wk)
     med = float(np.median(rms))
     mad = 1.4826 * float(np.median(np.abs(rms - med)))
     outliers = np.flatnonzero(rms > med + max(OUTLIER_MAD * mad, 1.5 * med, 1.0)).tolist()

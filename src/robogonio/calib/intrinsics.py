@@ -25,6 +25,7 @@ __all__ = [
     "CameraIntrinsics",
     "calibrate_intrinsics",
     "detect_corners",
+    "view_points",
 ]
 
 
@@ -82,6 +83,29 @@ class CameraIntrinsics:
         )
 
 
+#: The fewest ChArUco corners a view must show to be used.
+MIN_CHARUCO_CORNERS = 6
+
+
+def view_points(board, corners) -> tuple[np.ndarray, np.ndarray]:
+    """The target points (n, 3) mm and image points (n, 2) px of one view: every corner of a
+    checkerboard, or the corners a ChArUco view shows (``(ids, uv)``).
+    """
+    if isinstance(corners, tuple):
+        ids, uv = corners
+        return board.points[np.asarray(ids, int)], np.asarray(uv, float).reshape(-1, 2)
+    return board.points, np.asarray(corners, float).reshape(-1, 2)
+
+
+def _detect_charuco(gray, board):
+    import cv2
+
+    cc, ci, _, _ = cv2.aruco.CharucoDetector(board.opencv()).detectBoard(gray)
+    if cc is None or ci is None or len(ci) < MIN_CHARUCO_CORNERS:
+        return None
+    return np.asarray(ci, int).ravel(), np.asarray(cc, float).reshape(-1, 2)
+
+
 def _to_gray8(image, black_level_dn: float = 0.0) -> np.ndarray:
     img = np.asarray(image, float)
     if img.ndim == 3:
@@ -95,11 +119,16 @@ def detect_corners(image, board: Board, black_level_dn: float = 0.0, predicted=N
     """Sub-pixel inner corners (n, 2) in OpenCV's order, or None if the board is not found.
 
     ``predicted`` (n, 2): expected corner positions; of the orderings the
-    board's symmetry allows, the one closest to them is returned.
+    board's symmetry allows, the one closest to them is returned. A ChArUco board
+    (``robogonio.targets.CharucoBoard``) gives ``(ids, uv)`` of the corners in view instead
+    (None under ``MIN_CHARUCO_CORNERS``).
     """
     import cv2
 
-    gray = _to_gray8(image, black_level_dn)
+    gray = image if np.asarray(image).dtype == np.uint8 and np.ndim(image) == 2 else None
+    gray = _to_gray8(image, black_level_dn) if gray is None or black_level_dn else gray
+    if not isinstance(board, Board):
+        return _detect_charuco(gray, board)
     flags = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
     # Histogram normalisation helps unevenly lit boards but loses small squares: try both.
     for extra in (0, cv2.CALIB_CB_NORMALIZE_IMAGE):
@@ -141,8 +170,9 @@ def calibrate_intrinsics(
             f"intrinsics need the board in at least 3 images, found it in "
             f"{len(used)} of {len(corners)}"
         )
-    obj = [board.points.astype(np.float32) for _ in used]
-    img = [np.asarray(corners[i], np.float32).reshape(-1, 1, 2) for i in used]
+    views = [view_points(board, corners[i]) for i in used]
+    obj = [o.astype(np.float32) for o, _ in views]
+    img = [uv.astype(np.float32).reshape(-1, 1, 2) for _, uv in views]
     flags = cv2.CALIB_FIX_K3 if fix_k3 else 0
     if K0 is not None:
         flags |= cv2.CALIB_USE_INTRINSIC_GUESS

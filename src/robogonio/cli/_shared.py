@@ -47,7 +47,9 @@ _SHARED = {
     "cache": [("--cache", {"type": Path, "help": "prior cache folder"})],
     "images": [("--images", {"help": "a folder or glob of a lab's own board images"})],
     "board": [("--board", {"metavar": "COLSxROWS", "help": "inner corners (default 13x10)"}),
-              ("--square-mm", {"type": float, "default": 11.0, "help": "square size, mm"})],
+              ("--square-mm", {"type": float, "default": 11.0, "help": "square size, mm"}),
+              ("--marker-mm", {"type": float, "help": "charuco:COLSxROWS (squares): markers, mm"}),
+              ("--dictionary", {"default": "DICT_5X5_100", "help": "the ArUco dictionary"})],
 }  # fmt: skip
 
 

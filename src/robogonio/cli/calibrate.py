@@ -13,9 +13,11 @@ __all__ = ["parsers"]
 
 
 def _board(args):
-    from robogonio.targets import Board
+    from robogonio.targets import Board, board_from_spec
 
-    return Board.from_spec(args.board, args.square_mm) if args.board else Board()
+    if not args.board:
+        return Board()
+    return board_from_spec(args.board, args.square_mm, args.marker_mm, args.dictionary)
 
 
 def _cmd_calibrate_intrinsics(args) -> int:
