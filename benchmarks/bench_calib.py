@@ -72,9 +72,9 @@ def trial(cfg, seed, n_poses, corner_px, systematic, robot_sigma):
     board_in_base = F_rep @ X0 @ T
     W0 = board_in_base[0].copy()
     W0[:3, 3] = board_in_base[:, :3, 3].mean(axis=0)
-    Xr, _, _ = refine_reprojection(
+    Xr = refine_reprojection(
         F_rep, corners, board.points, K, dist, X0, W0, ReprojectionWeights(robot_sigma)
-    )
+    ).cam2flange
     errs["reprojection"] = (
         float(np.degrees(rotation_angle_between(Xr, X))),
         float(np.linalg.norm(Xr[:3, 3] - X[:3, 3])),

@@ -10,7 +10,10 @@ error through the reported poses and its 4-fold cross-validated value, and outli
 
 ``plain OpenCV``: the same images through ``findChessboardCornersSB``, ``calibrateCamera``,
 ``solvePnP`` and ``calibrateHandEye`` (Park), nothing of robogonio's; its intrinsics RMS and
-detection time are printed next to robogonio's. Writes benchmarks/results/kuka.json.
+detection time are printed next to robogonio's. Then the reprojection refinement at each
+robot sigma ``calibrate handeye`` tries (its own fit through the poses it corrected, the
+error through the reported poses, held out, and the corrections), and the outlier rule on
+the data with one pose moved. Writes benchmarks/results/kuka.json.
 """
 
 from __future__ import annotations
@@ -23,10 +26,10 @@ import cv2
 import numpy as np
 
 from _results import save_results
-from robogonio.calib.handeye import SESSION_METHODS
+from robogonio.calib.handeye import SESSION_METHODS, ReprojectionWeights
 from robogonio.calib.handeye_report import quality
 from robogonio.calib.intrinsics import CameraIntrinsics, calibrate_intrinsics, detect_corners
-from robogonio.calibrate import board_poses
+from robogonio.calibrate import ROBOT_SIGMAS_MM, board_poses
 from robogonio.io.poses import read_robot_poses
 from robogonio.targets import Board
 
@@ -49,6 +52,35 @@ def plain_opencv(files):
         obj, corners, g.shape[::-1], None, None, flags=cv2.CALIB_FIX_K3
     )
     return corners, detect_s, rms, K, dist
+
+
+#: The pose corrupted to show the outlier rule, and by how much (x, mm).
+BAD_POSE, BAD_MM = 11, 8.0
+
+
+def reprojection_by_sigma(F, T, corners, intr, folds) -> list[dict]:
+    """The reprojection refinement at every robot sigma ``handeye_from_images`` tries: its
+    own fit, the error through the reported poses, held out, and the corrections it took.
+    """
+    print(
+        f"{'robot sigma mm':>14s} {'fit px':>7s} {'reported px':>11s} {'CV px mean':>10s} "
+        f"{'median':>7s} {'corr. mm med':>12s} {'max':>6s} {'s':>6s}"
+    )
+    out = []
+    for sigma in ROBOT_SIGMAS_MM:
+        t0 = time.perf_counter()
+        w = ReprojectionWeights(robot_sigma_mm=sigma)
+        q = quality(F, T, corners, BOARD, intr, "reprojection", folds, w)
+        s = time.perf_counter() - t0
+        print(
+            f"{sigma:14.2f} {q['fit_px_median']:7.3f} {q['reprojection_px_median']:11.3f} "
+            f"{q['cross_validated_px_mean']:10.3f} {q['cross_validated_px_median']:7.3f} "
+            f"{q['robot_correction_mm_median']:12.3f} {q['robot_correction_mm_max']:6.3f} "
+            f"{s:6.1f}"
+        )
+        q = {k: v for k, v in q.items() if k not in ("robot_corrections", "cam2flange")}
+        out.append({"robot_sigma_mm": sigma, "seconds": s, **q})
+    return out
 
 
 def main() -> None:
@@ -96,9 +128,16 @@ def main() -> None:
             f"{r['reprojection_px_median']:9.3f} {r['cross_validated_px_median']:7.3f}  "
             f"{r['outlier_images']}"
         )
+    sigmas = reprojection_by_sigma(F, T, corners, intr, args.folds)
+    bad = F.copy()
+    bad[BAD_POSE, :3, 3] += [BAD_MM, 0.0, 0.0]
+    flagged = quality(bad, T, corners, BOARD, intr, "liang-mao", args.folds)["outlier_images"]
+    print(f"one pose ({BAD_POSE}) {BAD_MM} mm off: outlier poses flagged {flagged}")
     save_results(
         "kuka",
         {
+            "reprojection_by_robot_sigma": sigmas,
+            "bad_pose": {"index": BAD_POSE, "offset_mm": BAD_MM, "flagged": flagged},
             "folds": args.folds,
             "intrinsics_rms_px": intr.rms_px,
             "opencv_intrinsics_rms_px": oc_rms,

@@ -63,6 +63,13 @@ def test_missing_keys_take_defaults():
         ),
         ({"safety": {"box_names": ["a", "b"]}}, "safety.box_names", "as many"),
         ({"hemisphere": {"radius_mm": float("nan")}}, "hemisphere.radius_mm", "finite"),
+        ({"calibration": {"board": {"kind": "circles"}}}, "calibration.board.kind", "charuco"),
+        ({"calibration": {"board": {"cols": 2}}}, "calibration.board.cols", r"\[3, 200\]"),
+        (
+            {"calibration": {"board": {"kind": "charuco", "marker_mm": 12}}},
+            "calibration.board.marker_mm",
+            "below square_mm",
+        ),
     ],
 )
 def test_bad_values_name_key_and_allowed_range(data, key, allowed):
@@ -76,6 +83,25 @@ def test_unknown_keys_and_sections_are_errors():
         config_from_dict({"hemisphere": {"radius": 350}})
     with pytest.raises(ConfigError, match="unknown section"):
         config_from_dict({"hemisfere": {}})
+
+
+def test_the_calibration_board_is_read_written_and_left_out_of_the_digest(cfg, tmp_path):
+    from robogonio.acquire import rig_digest
+    from robogonio.targets import Board, CharucoBoard
+
+    text = "[calibration.board]\nkind = 'charuco'\ncols = 14\nrows = 11\nsquare_mm = 20.0\n"
+    (tmp_path / "rig.toml").write_text(text)
+    rig = load_config(tmp_path / "rig.toml")
+    board = rig.board.board
+    assert isinstance(board, CharucoBoard) and (board.cols, board.rows) == (14, 11)
+    assert board.square_mm == 20.0 and board.marker_mm == 8.0
+    assert "[calibration.board]" in render_toml(rig)
+    assert config_from_dict(tomllib.loads(render_toml(rig))) == rig
+    # A session planned before the section existed, or with another board, resumes.
+    assert rig_digest(rig) == rig_digest(cfg)
+    assert cfg.board.board == Board(13, 10, 11.0)
+    with pytest.raises(ConfigError, match=r"calibration\.lights"):
+        config_from_dict({"calibration": {"lights": {}}})
 
 
 def test_unreadable_and_malformed_files(tmp_path):

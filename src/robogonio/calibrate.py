@@ -37,6 +37,7 @@ from robogonio.io.calibration import (
 from robogonio.io.truth import read_capture_truth, read_truth
 
 __all__ = [
+    "HandEyeOptions",
     "RollRig",
     "annotation",
     "board_poses",
@@ -87,9 +88,11 @@ def board_poses(corners, intr: CameraIntrinsics, board: Board) -> np.ndarray:
 def calibrate_checkerboard_session(
     root, board: Board | None = None, method: str = "liang-mao"
 ) -> dict:
-    """Intrinsics and camera-to-flange from a checkerboard session; written to calibration/."""
+    """Intrinsics and camera-to-flange from a checkerboard session; written to calibration/.
+
+    ``board``: the target (default: the ``[calibration.board]`` of the session's rig.toml).
+    """
     root = Path(root)
-    board = board or Board()
     with Session.open(root) as s:
         if s.info.get("kind") != "checkerboard":
             raise ValueError(f"{root} is a {s.info.get('kind')!r} session, not a checkerboard one")
@@ -97,6 +100,9 @@ def calibrate_checkerboard_session(
     if not recs:
         raise ValueError(f"{root} holds no captures")
     cfg = load_config(root / "plan" / "rig.toml")
+    board = board or cfg.board.board
+    if method == "reprojection" and not isinstance(board, Board):
+        raise ValueError("the reprojection refinement takes full checkerboard views, not ChArUco")
     first = read_image(root / recs[0].images[0])
     h, w = first.shape[:2]
     K0 = cfg.camera.K_for((h, w))
@@ -108,7 +114,7 @@ def calibrate_checkerboard_session(
         p_cam = transform_points(invert_transform(cam2base) @ target2base, board.points)
         pred = (
             _project(K0, np.array(cfg.camera.distortion), p_cam)
-            if np.all(p_cam[:, 2] > 0)
+            if np.all(p_cam[:, 2] > 0) and isinstance(board, Board)
             else None
         )
         corners.append(detect_corners(img, board, predicted=pred))
@@ -128,15 +134,23 @@ def calibrate_checkerboard_session(
         board_in_base = F @ he.cam2flange @ T
         W0 = board_in_base[0].copy()
         W0[:3, 3] = board_in_base[:, :3, 3].mean(axis=0)
-        X, W, rms = refine_reprojection(
+        fit = refine_reprojection(
             F, [corners[i] for i in used], board.points, intr.K, intr.distortion, he.cam2flange, W0
         )
+        X, W, rms = fit.cam2flange, fit.target2base, fit.rms_px
+        deg, mm = fit.correction_sizes()
         out["handeye"] = {
             "cam2flange": X.tolist(),
             "method": "reprojection",
             "started_from": he.to_dict(),
             "target2base": W.tolist(),
             "residuals": {"reprojection_rms_px": rms.tolist()},
+            "robot_corrections": {
+                "captures": [recs[i].capture for i in used],
+                "deg": deg.tolist(),
+                "mm": mm.tolist(),
+                "flange": fit.robot_corrections.tolist(),
+            },
         }
         result.update(cam2flange=X, target2base=W, reprojection_rms_px=rms)
     else:
@@ -482,6 +496,11 @@ def refine_axis_session(
             f"{cal} needs intrinsics.json and handeye.json: run robogonio calibrate handeye first"
         )
     cfg = load_config(root / "plan" / "rig.toml")
+    if not isinstance(cfg.board.board, Board):
+        raise ValueError(
+            "the photometric refinement needs the whole checkerboard in view: "
+            "[calibration.board] kind = 'checkerboard'"
+        )
     shape = read_image(root / recs[0].images[0]).shape[:2]
     intr = read_intrinsics(cal / "intrinsics.json")
     if tuple(intr.image_size) != (shape[1], shape[0]):
@@ -506,7 +525,8 @@ def refine_axis_session(
     )
     half = int(min(shape) // 4)
     stages = AxisStages(max_evaluations=max_evaluations)
-    r = refine_optical_axis(rig, X0, intr.K, [invert_transform(c) for c in C], half, stages=stages)
+    views = [invert_transform(c) for c in C]
+    r = refine_optical_axis(rig, X0, intr.K, views, half, board=cfg.board.board, stages=stages)
     out = {**r.to_dict(), "distances_mm": list(map(float, distances_mm)), "moves": rig.moves}
     out["started_from"] = str(cal / "handeye.json")
     out["cam2flange_before"] = X0.tolist()
@@ -646,11 +666,10 @@ def _pair_images(files, flange2base, names) -> tuple[list, np.ndarray, dict]:
     return list(files), np.asarray(flange2base), {}
 
 
-#: The robot uncertainties the reprojection refinement is tried with, mm; the one that
-#: generalises best to held-out images is taken. Looser ones let the per-pose corrections
-#: absorb what the images say (on the KUKA data they generalise worse than Liang and Mao
-#: from 0.1 mm on) and make the refinement slow (a minute for 7 images at 0.2 mm).
-ROBOT_SIGMAS_MM = (0.01, 0.02, 0.05)
+#: The robot uncertainties the reprojection refinement is tried with, mm, from an ABB's
+#: repeatability to a robot's absolute accuracy; the one that generalises best to held-out
+#: images is taken (looser ones let the per-pose corrections absorb what the images say).
+ROBOT_SIGMAS_MM = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
 
 
 def _board_views(files, F, board, intrinsics, left):
@@ -686,61 +705,131 @@ def _best_reprojection(F, T, corners, board, intr, sigma_mm, folds):
     return trials[best], best, cv
 
 
-def handeye_from_images(
-    images,
-    robot_poses,
-    board,
-    intrinsics=None,
-    method="liang-mao",
-    out=None,
-    robot_sigma_mm=None,
-    folds: int = 4,
-):
+@dataclasses.dataclass(frozen=True)
+class HandEyeOptions:
+    """How ``handeye_from_images`` solves.
+
+    ``method``: any of ``robogonio.calib.handeye.SESSION_METHODS``. ``robot_sigma_mm``: the
+    reprojection refinement's robot uncertainty (None: the value of ``ROBOT_SIGMAS_MM`` that
+    generalises best to held-out images). ``folds``: of the cross-validation.
+    ``drop_outliers``: solve again without the images the quality report flags as outlier
+    poses (they are named in the result's ``not_used``).
+    """
+
+    method: str = "liang-mao"
+    robot_sigma_mm: float | None = None
+    folds: int = 4
+    drop_outliers: bool = False
+
+    def __post_init__(self):
+        from robogonio.calib.handeye import SESSION_METHODS
+
+        if self.method not in SESSION_METHODS:
+            raise ValueError(
+                f"hand-eye method must be one of {SESSION_METHODS}, got {self.method!r}"
+            )
+        if self.robot_sigma_mm is not None and not self.robot_sigma_mm > 0:
+            raise ValueError(f"--robot-sigma-mm must be positive, got {self.robot_sigma_mm}")
+        if int(self.folds) < 2:
+            raise ValueError(f"cross-validation needs 2 folds or more, got {self.folds}")
+
+
+def _solve_images(F, T, corners, board, intr, o: HandEyeOptions) -> tuple[dict, dict]:
+    """The quality record of the chosen method (``reprojection``: only where it generalises
+    no worse than Liang and Mao) and what the refinement's trials showed.
+    """
+    from robogonio.calib.handeye_report import quality
+
+    q = quality(F, T, corners, board, intr, _base(o.method), o.folds)
+    if o.method != "reprojection":
+        return q, {}
+    r, sigma, cv = _best_reprojection(F, T, corners, board, intr, o.robot_sigma_mm, o.folds)
+    trials = {"robot_sigma_mm": sigma, "cross_validated_px_by_sigma": cv}
+    if r["cross_validated_px_mean"] <= q["cross_validated_px_mean"]:
+        return r, trials
+    trials["not_used"] = (
+        "generalises worse than Liang and Mao on held-out images "
+        f"({r['cross_validated_px_mean']:.3f} px against "
+        f"{q['cross_validated_px_mean']:.3f} px): Liang and Mao's result kept"
+    )
+    return q, trials
+
+
+def _without(views, drop):
+    """``_board_views``' result without the views of these indices."""
+    used, F, T, corners, intr = views
+    keep = [i for i in range(len(used)) if i not in set(drop)]
+    return [used[i] for i in keep], F[keep], T[keep], [corners[i] for i in keep], intr
+
+
+def _diagnosed(views, o: HandEyeOptions, left: dict):
+    """``diagnose`` on the views; with ``o.drop_outliers`` a pose it finds alone not to fit
+    is left out (named in ``left``) and the rest tried again. Returns the ``HandEye``, the
+    views kept and the image files left out.
+    """
+    from robogonio.calib.handeye import PoseOutlier, diagnose
+
+    dropped = []
+    while True:
+        used = views[0]
+        try:
+            return diagnose(views[1], views[2], _base(o.method)), views, dropped
+        except PoseOutlier as exc:
+            name = used[exc.index].name
+            if not o.drop_outliers:
+                raise PoseOutlier(f"{name}: {exc}", exc.index) from None
+            left[name] = f"outlier pose: {exc}"
+            dropped.append(used[exc.index])
+            views = _without(views, [exc.index])
+
+
+def _base(method: str) -> str:
+    """The pose-based method a hand-eye method starts from."""
+    return "liang-mao" if method == "reprojection" else method
+
+
+def handeye_from_images(images, robot_poses, board, intrinsics=None, out=None, options=None):
     """Camera-to-flange from a lab's own board images and robot poses, without a session.
 
     ``robot_poses``: ``(flange2base (n, 4, 4) mm, names)`` as ``robogonio.io.poses.
     read_robot_poses`` gives them, paired with the images by name or by order.
-    ``intrinsics``: an intrinsics file; by default Zhang on the same images. ``method``: any
-    of ``SESSION_METHODS``; the poses are first checked to fit together (``diagnose``, which
-    names the likely mistake). ``reprojection`` takes ``robot_sigma_mm`` or, without it, the
-    value of ``ROBOT_SIGMAS_MM`` that generalises best to held-out images; a refinement that
-    generalises worse than Liang and Mao is not used, and the result says so. The record
-    holds the quality figures of ``robogonio.calib.handeye_report`` (outlier poses named).
+    ``intrinsics``: an intrinsics file; by default Zhang on the same images. ``options``: a
+    ``HandEyeOptions``. The poses are first checked to fit together (``diagnose``, which
+    names the likely mistake). A reprojection refinement that generalises worse than Liang
+    and Mao is not used, and the result says so. The record holds the quality figures of
+    ``robogonio.calib.handeye_report`` (outlier poses named, or left out on request).
     """
-    from robogonio.calib.handeye import SESSION_METHODS, diagnose
-    from robogonio.calib.handeye_report import quality
-
-    if method not in SESSION_METHODS:
-        raise ValueError(f"hand-eye method must be one of {SESSION_METHODS}, got {method!r}")
-    if method == "reprojection" and not isinstance(board, Board):
+    o = options or HandEyeOptions()
+    if o.method == "reprojection" and not isinstance(board, Board):
         raise ValueError("the reprojection refinement takes full checkerboard views, not ChArUco")
     files, F, left = _pair_images(image_files(images), *robot_poses)
-    used, F, T, corners, intr = _board_views(files, F, board, intrinsics, left)
-    base = "liang-mao" if method == "reprojection" else method
-    he = diagnose(F, T, base)
-    q = quality(F, T, corners, board, intr, base, folds)
+    views = _board_views(files, F, board, intrinsics, left)
+    he, views, dropped = _diagnosed(views, o, left)
+    used, F, T, corners, intr = views
+    q, trials = _solve_images(F, T, corners, board, intr, o)
+    if o.drop_outliers and q["outlier_images"]:
+        med = q["reprojection_px_median"]
+        for i in q["outlier_images"]:
+            left[used[i].name] = f"outlier pose (flagged at median {med:.3f} px), left out"
+        dropped += [used[i] for i in q["outlier_images"]]
+        views = _without(views, q["outlier_images"])
+        he, views, _ = _diagnosed(views, o, left)
+        used, F, T, corners, intr = views
+        q, trials = _solve_images(F, T, corners, board, intr, o)
     record = {
-        "method": base,
+        "method": q["method"],
         "units": "mm",
         "images": [f.name for f in used],
         "not_used": left,
+        "dropped_outliers": [f.name for f in dropped],
         "intrinsics": str(intrinsics or "Zhang on the same images"),
         "residuals": he.to_dict()["residuals"],
+        "cam2flange": q.pop("cam2flange"),
+        "quality": q,
+        "outlier_images": [used[i].name for i in q["outlier_images"]],
     }
-    if method == "reprojection":
-        r, sigma, cv = _best_reprojection(F, T, corners, board, intr, robot_sigma_mm, folds)
-        record["reprojection"] = {"robot_sigma_mm": sigma, "cross_validated_px_by_sigma": cv}
-        if r["cross_validated_px_mean"] <= q["cross_validated_px_mean"]:
-            q, record["method"] = r, "reprojection"
-        else:
-            record["reprojection"]["not_used"] = (
-                "generalises worse than Liang and Mao on held-out images "
-                f"({r['cross_validated_px_mean']:.3f} px against "
-                f"{q['cross_validated_px_mean']:.3f} px): Liang and Mao's result kept"
-            )
-    record["cam2flange"] = q.pop("cam2flange")
-    record["quality"] = q
-    record["outlier_images"] = [used[i].name for i in q["outlier_images"]]
+    if trials:
+        record["reprojection"] = trials
     if out is not None:
         write_json(check_output(out, *files), record, indent=2)
     return record

@@ -580,6 +580,43 @@ class HardwareConfig(_Section):
             self._fail("lights_channels", list(ch), "distinct integer relay channels")
 
 
+@dataclass(frozen=True)
+class BoardConfig(_Section):
+    """The ``[calibration.board]`` section: the calibration target the checkerboard steps see."""
+
+    _name: ClassVar[str] = "calibration.board"
+    _doc: ClassVar[str] = (
+        "The board of the checkerboard session and of calibrate intrinsics / handeye when no\n"
+        "--board is given. checkerboard: cols x rows inner corners (as OpenCV counts them);\n"
+        "charuco: cols x rows squares with ArUco markers of marker_mm from dictionary.\n"
+        "Not part of the rig's digest: sessions taken before this section existed resume."
+    )
+    kind: str = _f("checkerboard", "board kind", choices=("checkerboard", "charuco"))
+    cols: int = _f(13, "inner corners (checkerboard) or squares (charuco) along x", 3, 200)
+    rows: int = _f(10, "inner corners (checkerboard) or squares (charuco) along y", 3, 200)
+    square_mm: float = _f(11.0, "square size, mm", 0.0, 1000.0, lo_open=True)
+    marker_mm: float = _f(8.0, "charuco: marker size, mm", 0.0, 1000.0, lo_open=True)
+    dictionary: str = _f("DICT_5X5_100", "charuco: the ArUco dictionary")
+
+    def _check(self):
+        if self.kind == "charuco" and self.marker_mm >= self.square_mm:
+            self._fail("marker_mm", self.marker_mm, f"below square_mm {self.square_mm}")
+
+    @property
+    def board(self):
+        """The target: a ``robogonio.targets.Board`` or ``CharucoBoard``."""
+        from robogonio.targets import Board, CharucoBoard
+
+        if self.kind == "checkerboard":
+            return Board(self.cols, self.rows, self.square_mm)
+        try:
+            b = (self.cols, self.rows, self.square_mm, self.marker_mm, self.dictionary)
+            return CharucoBoard(*b)
+        except ValueError as exc:
+            raise ConfigError(f"[calibration.board]: {exc}") from exc
+
+
+#: The sections by attribute of ``RigConfig``; each class's ``_name`` is its TOML table.
 _SECTIONS = {
     "hemisphere": HemisphereConfig,
     "lights": LightsConfig,
@@ -589,7 +626,17 @@ _SECTIONS = {
     "schedule": ScheduleConfig,
     "safety": SafetyConfig,
     "hardware": HardwareConfig,
+    "board": BoardConfig,
 }
+#: Sections the measurement does not depend on (left out of the rig's and plan's digests).
+_NOT_MEASURED = ("hardware", "board")
+
+
+def _table(data: dict, path: str):
+    """The table at a dotted TOML path of a parsed document ({} when absent)."""
+    for part in path.split("."):
+        data = data.get(part, {}) if isinstance(data, dict) else data
+    return data
 
 
 @dataclass(frozen=True)
@@ -604,6 +651,7 @@ class RigConfig:
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     hardware: HardwareConfig = field(default_factory=HardwareConfig)
+    board: BoardConfig = field(default_factory=BoardConfig)
 
     def __post_init__(self):
         self._check_centre_reach()
@@ -623,20 +671,26 @@ class RigConfig:
             )
 
     def measurement_dict(self) -> dict[str, dict[str, Any]]:
-        """``to_dict`` without the ``[hardware]`` section: what the measurement depends on.
-        How the devices are reached (address, port, producer path, timeouts) may change
-        between a plan and its scans, or within a resumed scan, without changing either.
+        """``to_dict`` without ``[hardware]`` and ``[calibration.board]``: what the
+        measurement depends on. How the devices are reached (address, port, producer path,
+        timeouts) may change between a plan and its scans, or within a resumed scan, without
+        changing either; the board is read by the calibration, not by the scan.
         """
         d = self.to_dict()
-        d.pop("hardware")
+        for name in _NOT_MEASURED:
+            d.pop(_SECTIONS[name]._name.split(".")[0])
         return d
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """Plain nested dict (lists, floats), the TOML structure."""
-        out = {}
-        for name in _SECTIONS:
+        out: dict = {}
+        for name, cls in _SECTIONS.items():
             sec = getattr(self, name)
-            out[name] = {f.name: _plain(getattr(sec, f.name)) for f in dataclasses.fields(sec)}
+            *parents, leaf = cls._name.split(".")
+            table = out
+            for part in parents:
+                table = table.setdefault(part, {})
+            table[leaf] = {f.name: _plain(getattr(sec, f.name)) for f in dataclasses.fields(sec)}
         return out
 
     def replace(self, **sections) -> RigConfig:
@@ -659,19 +713,24 @@ def config_from_dict(data: dict) -> RigConfig:
     """Build and validate a rig from a nested dict (the parsed TOML)."""
     if not isinstance(data, dict):
         raise ConfigError(f"rig configuration must be a table, got {type(data).__name__}")
-    unknown = set(data) - set(_SECTIONS)
+    tables = [cls._name for cls in _SECTIONS.values()]
+    unknown = set(data) - {t.split(".")[0] for t in tables}
+    nested = data.get("calibration", {})
+    if isinstance(nested, dict):
+        unknown |= {f"calibration.{k}" for k in set(nested) - {"board"}}
     if unknown:
-        raise ConfigError(f"unknown section(s) {sorted(unknown)}; allowed {list(_SECTIONS)}")
+        raise ConfigError(f"unknown section(s) {sorted(unknown)}; allowed {tables}")
     sections = {}
     for name, cls in _SECTIONS.items():
-        values = data.get(name, {})
+        values = _table(data, cls._name)
         if not isinstance(values, dict):
-            raise ConfigError(f"[{name}] must be a table, got {values!r}")
+            raise ConfigError(f"[{cls._name}] must be a table, got {values!r}")
         known = {f.name for f in dataclasses.fields(cls)}
         extra = set(values) - known
         if extra:
             raise ConfigError(
-                f"unknown key(s) {sorted(f'{name}.{k}' for k in extra)}; allowed {sorted(known)}"
+                f"unknown key(s) {sorted(f'{cls._name}.{k}' for k in extra)}; "
+                f"allowed {sorted(known)}"
             )
         sections[name] = cls(**values)
     return RigConfig(**sections)
@@ -725,7 +784,7 @@ def render_toml(config: RigConfig | None = None) -> str:
     for name, cls in _SECTIONS.items():
         sec = getattr(config, name)
         lines += ["# " + line for line in cls._doc.splitlines()]
-        lines.append(f"[{name}]")
+        lines.append(f"[{cls._name}]")
         for f in dataclasses.fields(sec):
             m = f.metadata
             lines.append(f"# {m['doc']}; allowed {_range_text(m)}")

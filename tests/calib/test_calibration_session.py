@@ -1,5 +1,6 @@
 """Calibration from a twin checkerboard session, against the twin's truth."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -10,7 +11,8 @@ from robogonio.calibrate import calibrate_checkerboard_session
 from robogonio.frames import rotation_angle_between
 from robogonio.plan import make_plan
 from robogonio.plan.calibration import calibration_stops
-from robogonio.rig.sim.twin import TwinParams
+from robogonio.rig.sim.twin import TwinParams, make_twin
+from robogonio.targets import Board
 
 #: What this first step reaches on small (338 x 270 px) twin images; the issue's goals are
 #: tighter and come with the calibration benchmark.
@@ -58,6 +60,24 @@ def test_intrinsics_and_hand_eye_against_the_truth(session, method):
     saved = json.loads((session / "calibration" / "handeye.json").read_text())
     assert saved["method"] == method
     np.testing.assert_allclose(saved["cam2flange"], X)
+
+
+def test_the_board_comes_from_the_sessions_rig(cfg, tmp_path):
+    """A lab's own board in rig.toml: the twin prints it and the calibration reads it there."""
+    rig = cfg.replace(board=dataclasses.replace(cfg.board, cols=9, rows=7, square_mm=14.0))
+    plan = make_plan(rig, stops=calibration_stops(rig, 12, seed=3))
+    out = tmp_path / "s"
+    options = AcquireOptions(progress=False)
+    acquire_twin(plan, "checkerboard", out, seed=2, params=TwinParams(scale=0.1), options=options)
+    r = calibrate_checkerboard_session(out)
+    truth = json.loads((out / "truth" / "truth.json").read_text())
+    assert len(r["intrinsics"].used) >= 8
+    assert abs(r["intrinsics"].K[0, 0] / truth["K"][0][0] - 1) < 2 * FX_REL_TOL
+    with pytest.raises(ValueError, match=r"not found|at least"):
+        calibrate_checkerboard_session(out, Board(13, 10, 11.0))
+    charuco = rig.replace(board=dataclasses.replace(rig.board, kind="charuco"))
+    with pytest.raises(ValueError, match="checkerboards only"):
+        make_twin(charuco, "checkerboard")
 
 
 def test_wrong_session_kind_is_refused(tmp_path, coarse_plan):

@@ -92,7 +92,8 @@ def test_reprojection_refinement_recovers_x_and_the_board(rng):
         corners.append(uv.reshape(-1, 2))
     X0 = X @ transform_from_rotation(Rotation.from_rotvec([0.01, -0.01, 0.02]), [1.0, -1, 2])
     W0 = W @ transform_from_rotation(Rotation.from_rotvec([0.0, 0.01, 0.0]), [2.0, 1, -1])
-    Xr, Wr, rms = refine_reprojection(F, corners, board.points, K, dist, X0, W0)
+    Xr, Wr, rms, corrections = refine_reprojection(F, corners, board.points, K, dist, X0, W0)
+    np.testing.assert_allclose(corrections, np.broadcast_to(np.eye(4), (len(F), 4, 4)), atol=1e-5)
     assert np.degrees(rotation_angle_between(Xr, X)) < 1e-5
     assert np.linalg.norm(Xr[:3, 3] - X[:3, 3]) < 1e-4
     assert np.linalg.norm(Wr[:3, 3] - W[:3, 3]) < 1e-4
@@ -141,3 +142,45 @@ def test_liang_mao_in_blocks_equals_the_stacked_system(rng, monkeypatch):
     np.testing.assert_allclose(X[:3, 3], np.linalg.lstsq(C, d, rcond=None)[0], atol=1e-8)
     monkeypatch.setattr(he, "PAIR_CHUNK", 10**6)
     np.testing.assert_allclose(he.hand_eye(F, T).cam2flange, X, atol=1e-9)
+
+
+def test_reprojection_refinement_returns_the_robots_errors(rng):
+    """Poses reported with errors: through the corrections it returns (in the flange frame,
+    ``F @ c``) each image's board pose is the true one, through the reported poses it is not.
+    The corrections are the robot's errors only up to what ``X`` and ``W`` absorb (a common
+    shift of the camera or of the board), so the test checks the poses, not the errors.
+    """
+    import cv2
+
+    from robogonio.calib.handeye import ReprojectionWeights, refine_reprojection
+    from robogonio.calib.handeye_report import reprojection_rms
+    from robogonio.calib.intrinsics import Board
+
+    F, _, X = scene(rng, n=12)
+    W = transform_from_rotation(Rotation.from_rotvec([0, 0, 0.3]), [550.0, 0, 75])
+    K = np.array([[1500.0, 0, 640], [0, 1500.0, 480], [0, 0, 1]])
+    dist, board = np.zeros(5), Board()
+    corners = []
+    for f in F:
+        t2c = invert_transform(f @ X) @ W
+        uv, _ = cv2.projectPoints(
+            board.points, Rotation.from_matrix(t2c[:3, :3]).as_rotvec(), t2c[:3, 3], K, dist
+        )
+        corners.append(uv.reshape(-1, 2))
+    err = [transform_from_rotation(Rotation.identity(), t) for t in rng.normal(0, 0.3, (12, 3))]
+    F_reported = F @ np.array(err)
+    w = ReprojectionWeights(robot_sigma_mm=0.3, corner_sigma_px=0.05)
+    fit = refine_reprojection(F_reported, corners, board.points, K, dist, X, W, w)
+    Xf, Wf = fit.cam2flange, fit.target2base
+    for f_true, f_rep, c in zip(F, F_reported, fit.robot_corrections, strict=True):
+        seen = invert_transform(f_rep @ c @ Xf) @ Wf
+        true = invert_transform(f_true @ X) @ W
+        # Exact corners: what is left is the optimiser's tolerance (a planar board's pose is
+        # least certain in its tilt), far under the 0.1 deg / 0.3 mm the errors would leave.
+        assert np.degrees(rotation_angle_between(seen, true)) < 0.02
+        assert np.linalg.norm(seen[:3, 3] - true[:3, 3]) < 0.05
+    assert fit.rms_px.max() < 0.01
+    reported = reprojection_rms(F_reported, corners, board, K, dist, Xf, Wf)
+    assert np.median(reported) > 0.2
+    deg, mm = fit.correction_sizes()
+    assert deg.shape == mm.shape == (12,) and np.median(mm) > 0.1

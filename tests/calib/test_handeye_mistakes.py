@@ -61,3 +61,15 @@ def test_swapped_or_shuffled_lists_are_refused():
         diagnose(T, F)
     with pytest.raises(ValueError, match="do not fit together"):
         diagnose(F, T[np.random.default_rng(1).permutation(len(T))])
+
+
+def test_one_bad_pose_is_named_not_the_whole_set():
+    from robogonio.calib.handeye import PoseOutlier
+
+    F, T = pairs()
+    F[5, :3, 3] += [40.0, -30.0, 0.0]  # one reading of the wrong line, or a typo
+    with pytest.raises(PoseOutlier, match=r"pose 5 .* without it they fit") as info:
+        diagnose(F, T)
+    assert info.value.index == 5
+    keep = np.arange(len(F)) != 5
+    assert np.linalg.norm(diagnose(F[keep], T[keep]).cam2flange[:3, 3] - X_TRUE[:3, 3]) < 1.0

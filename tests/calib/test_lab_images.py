@@ -121,6 +121,9 @@ def test_handeye_from_real_images_and_robot_poses(method, tmp_path, capsys):
     assert 100 < np.linalg.norm(X[:3, 3]) < 200
     if method == "reprojection":  # used only when it generalises no worse than Liang and Mao
         assert rec["method"] == "reprojection" or "not_used" in rec["reprojection"]
+    if rec["method"] == "reprojection":  # its own fit and the corrections it took, reported
+        assert q["fit_px_median"] < q["reprojection_px_median"]
+        assert len(q["robot_corrections_mm"]) == 7 and q["robot_correction_mm_max"] > 0
     assert "cross-validated on held-out images" in capsys.readouterr().out
 
 
@@ -130,6 +133,36 @@ def test_handeye_from_images_refuses_poses_given_in_metres_as_mm(tmp_path, capsy
     assert "look like metres" in capsys.readouterr().err
     assert main(argv[:-2]) == 2
     assert "needs --robot-poses" in capsys.readouterr().err
+
+
+def test_a_bad_robot_pose_is_flagged_and_left_out_on_request(tmp_path, capsys):
+    good = tmp_path / "good.json"
+    argv = [*handeye_argv(tmp_path), "--units", "m", "--out", str(good)]
+    assert main(argv) == 0
+    lines = named_pose_file(tmp_path).read_text().splitlines()
+    name, *m = lines[3].split()
+    m[3] = str(float(m[3]) + 0.008)  # its x 8 mm off (the file is in metres)
+    lines[3] = " ".join([name, *m])
+    (tmp_path / "poses.txt").write_text("\n".join(lines) + "\n")
+    assert main([*argv[:-1], str(tmp_path / "flagged.json")]) == 0
+    assert "--drop-outliers" in capsys.readouterr().out
+    flagged = json.loads((tmp_path / "flagged.json").read_text())
+    assert flagged["outlier_images"] == [name] and flagged["dropped_outliers"] == []
+    assert main([*argv[:-1], str(tmp_path / "dropped.json"), "--drop-outliers"]) == 0
+    dropped = json.loads((tmp_path / "dropped.json").read_text())
+    assert dropped["dropped_outliers"] == [name] and name in dropped["not_used"]
+    assert len(dropped["images"]) == 6 and dropped["outlier_images"] == []
+    t_good = np.array(json.loads(good.read_text())["cam2flange"])[:3, 3]
+    off = [np.linalg.norm(np.array(r["cam2flange"])[:3, 3] - t_good) for r in (dropped, flagged)]
+    assert off[0] < 0.5 * off[1]  # without the bad pose, closer to the clean data's result
+    m[3] = str(float(m[3]) + 0.022)  # 30 mm off: the poses no longer fit together
+    lines[3] = " ".join([name, *m])
+    (tmp_path / "poses.txt").write_text("\n".join(lines) + "\n")
+    capsys.readouterr()
+    assert main([*argv[:-1], str(tmp_path / "refused.json")]) == 2
+    assert f"{name}: pose 3 (0-based) does not fit" in capsys.readouterr().err
+    assert main([*argv[:-1], str(tmp_path / "gross.json"), "--drop-outliers"]) == 0
+    assert json.loads((tmp_path / "gross.json").read_text())["dropped_outliers"] == [name]
 
 
 def test_the_quality_report_flags_a_bad_robot_pose():

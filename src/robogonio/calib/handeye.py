@@ -25,6 +25,7 @@ residuals: the spread of the implied board pose in the base frame.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -37,6 +38,8 @@ __all__ = [
     "PAIR_CHUNK",
     "SESSION_METHODS",
     "HandEye",
+    "PoseOutlier",
+    "ReprojectionFit",
     "ReprojectionWeights",
     "check_motions",
     "diagnose",
@@ -250,10 +253,37 @@ def _worst(he: HandEye) -> tuple[float, float]:
     return float(he.translation_residual_mm.max()), float(he.rotation_residual_deg.max())
 
 
+class PoseOutlier(ValueError):
+    """The poses fit together but for one: ``index``, the pose (and image) that does not."""
+
+    def __init__(self, message: str, index: int):
+        super().__init__(message)
+        self.index = int(index)
+
+
+def _single_bad_pose(F, T, method: str):
+    """The one pose without which the others fit together, with their worst residuals, or
+    None (fewer than 5 poses, none such, or more than one).
+    """
+    if len(F) < 5:
+        return None
+    fits = []
+    for k in range(len(F)):
+        keep = np.arange(len(F)) != k
+        try:
+            mm, deg = _worst(hand_eye(F[keep], T[keep], method))
+        except ValueError:
+            continue
+        if mm <= PLAUSIBLE_MM and deg <= PLAUSIBLE_DEG:
+            fits.append((k, mm, deg))
+    return fits[0] if len(fits) == 1 else None
+
+
 def diagnose(flange2base, target2cam, method: str = "liang-mao") -> HandEye:
     """``hand_eye``, refusing a result whose residuals show that the data do not fit together,
     and saying the likely mistake: translations in metres, poses given inverted (base to
-    flange, or camera to target), or the two lists swapped.
+    flange, or camera to target), the two lists swapped, or one bad pose (``PoseOutlier``,
+    which names it).
     """
     F = check_transform(flange2base, "flange2base")
     T = check_transform(target2cam, "target2cam")
@@ -294,10 +324,22 @@ def diagnose(flange2base, target2cam, method: str = "liang-mao") -> HandEye:
             f"{deg:.2f} deg); they do with " + " or with ".join(fits) + ": check the pose "
             "convention"
         )
+    spread = (
+        f"the board's pose in the base spreads {mm:.1f} mm / {deg:.2f} deg over the poses (at "
+        f"most {PLAUSIBLE_MM} mm / {PLAUSIBLE_DEG} deg on a real cell)"
+    )
+    bad = _single_bad_pose(F, T, method)
+    if bad is not None:
+        k, mm_k, deg_k = bad
+        raise PoseOutlier(
+            f"pose {k} (0-based) does not fit with the others: {spread}; without it they fit "
+            f"({mm_k:.2f} mm / {deg_k:.3f} deg). Check that pose, or leave it out "
+            "(--drop-outliers)",
+            k,
+        )
     raise ValueError(
-        f"the poses do not fit together: the board's pose in the base spreads {mm:.1f} mm / "
-        f"{deg:.2f} deg over the poses (at most {PLAUSIBLE_MM} mm / {PLAUSIBLE_DEG} deg on a "
-        "real cell); are the robot poses and the images paired in the same order?"
+        f"the poses do not fit together: {spread}; are the robot poses and the images paired "
+        "in the same order?"
     )
 
 
@@ -347,18 +389,23 @@ def _unpack(x):
     return X, W
 
 
-def _correction_sparsity(n: int, m: int, size: int):
-    """Each image's ``m`` residuals depend on the 12 shared parameters and its own six of
-    the robot's correction; each correction's prior on those six alone.
-    """
-    from scipy.sparse import lil_matrix
+class ReprojectionFit(NamedTuple):
+    """What ``refine_reprojection`` found.
 
-    s = lil_matrix((n * m + 6 * n, size), dtype=int)
-    for i in range(n):
-        s[i * m : (i + 1) * m, :12] = 1
-        s[i * m : (i + 1) * m, 12 + 6 * i : 18 + 6 * i] = 1
-        s[n * m + 6 * i : n * m + 6 * i + 6, 12 + 6 * i : 18 + 6 * i] = np.eye(6)
-    return s
+    ``robot_corrections`` (n, 4, 4): the correction of each reported robot pose, in the
+    flange frame: the refinement's pose of image ``i`` is ``flange2base[i] @
+    robot_corrections[i]`` (identity when the robot's poses were held exact).
+    """
+
+    cam2flange: np.ndarray
+    target2base: np.ndarray
+    rms_px: np.ndarray
+    robot_corrections: np.ndarray
+
+    def correction_sizes(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each pose's correction: rotation (deg) and translation (mm)."""
+        R = Rotation.from_matrix(self.robot_corrections[:, :3, :3])
+        return np.degrees(R.magnitude()), np.linalg.norm(self.robot_corrections[:, :3, 3], axis=1)
 
 
 def refine_reprojection(
@@ -398,9 +445,10 @@ def refine_reprojection(
 
     Returns
     -------
-    cam2flange, target2base : ndarray, shape (4, 4)
-    rms_px : ndarray, shape (n,)
-        Reprojection error per image after refinement.
+    ReprojectionFit
+        ``cam2flange``, ``target2base``, the reprojection error per image through the
+        corrected poses (``rms_px``; through the reported ones it is larger: see
+        ``robogonio.calib.handeye_report.reprojection_rms``) and the corrections.
     """
     import cv2
 
@@ -433,11 +481,15 @@ def refine_reprojection(
     x0 = _pack(check_transform(cam2flange0), check_transform(target2base0))
     sol = least_squares(residuals, x0, method="lm", x_scale="jac", args=(False,))
     if w.robot_sigma_mm > 0:
+        # Dense Levenberg-Marquardt: 12 + 6 n unknowns are few, and a sparse trust-region
+        # solve (LSMR) crawls along the directions X, W and the corrections share (minutes
+        # for a dozen images at a loose robot sigma, against a second).
         x0 = np.concatenate([sol.x, np.zeros(6 * n)])
-        sparsity = _correction_sparsity(n, m, len(x0))
-        sol = least_squares(
-            residuals, x0, method="trf", x_scale="jac", jac_sparsity=sparsity, args=(True,)
-        )
+        sol = least_squares(residuals, x0, method="lm", x_scale="jac", args=(True,))
     X, W = _unpack(sol.x)
     r = sol.fun[: n * m].reshape(n, len(P), 2) * sigma_px
-    return X, W, np.sqrt(np.mean(np.sum(r * r, axis=-1), axis=1))
+    d = sol.x[12:].reshape(n, 6) if len(sol.x) > 12 else np.zeros((n, 6))
+    corrections = np.array(
+        [transform_from_rotation(Rotation.from_rotvec(c[:3] / w.lever_mm), c[3:]) for c in d]
+    )
+    return ReprojectionFit(X, W, np.sqrt(np.mean(np.sum(r * r, axis=-1), axis=1)), corrections)

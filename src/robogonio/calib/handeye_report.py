@@ -6,13 +6,18 @@ For a camera-to-flange ``X`` from robot poses ``F`` (flange2base) and board pose
 - the AX = XB residuals over pose pairs (rotation, deg; translation, mm);
 - the spread of the board's pose in the base that each pose pair implies (``F X T``);
 - the reprojection error of the board's corners through the poses the robot reported (not
-  through poses the solver adjusted), px;
+  through poses the solver adjusted), px; for the reprojection refinement also its own fit
+  through the poses it corrected (``fit_px_median``) and the corrections (mm, deg per pose:
+  what the refinement took the robot's error to be);
 - a k-fold cross-validated reprojection error: solved without a fold's images, measured on
   them, px. What generalises to the next scan, and the figure a refinement that adjusts
   the robot's poses must not make worse;
-- outlier poses: images whose reprojection error through the reported poses is far above
-  the others' (above the median by ``OUTLIER_MAD`` robust sigmas, by 1.5 medians and by
-  1 px: a gross error such as a pose of the wrong line, not a robot's ordinary inaccuracy).
+- outlier poses (``outlier_poses``): a pose without which the others' reprojection error
+  falls by a factor ``OUTLIER_GAIN`` (and by ``OUTLIER_MIN_PX``) where leaving out any other
+  changes it little. A bad pose drags the solution toward itself and raises every image's
+  error, so its own error alone does not single it out among a few images; what leaving it
+  out does to the others does. A gross error such as a pose of the wrong line, not a
+  robot's ordinary inaccuracy.
 """
 
 from __future__ import annotations
@@ -28,9 +33,21 @@ from robogonio.calib.handeye import (
 from robogonio.calib.intrinsics import view_points
 from robogonio.frames import invert_transform
 
-__all__ = ["OUTLIER_MAD", "board_in_base", "quality", "reprojection_rms", "solve"]
+__all__ = [
+    "OUTLIER_GAIN",
+    "OUTLIER_MIN_PX",
+    "board_in_base",
+    "outlier_poses",
+    "quality",
+    "reprojection_rms",
+    "solve",
+]
 
-OUTLIER_MAD = 5.0
+#: Leaving out an outlier pose lowers the others' median reprojection error by this factor
+#: against leaving out any other pose, and by at least ``OUTLIER_MIN_PX``.
+OUTLIER_GAIN, OUTLIER_MIN_PX = 1.5, 0.3
+#: The fewest poses kept, and the largest share flagged.
+OUTLIER_KEEP, OUTLIER_SHARE = 5, 0.25
 
 
 def board_in_base(F, T, X):
@@ -67,14 +84,51 @@ def reprojection_rms(F, corners, board, K, dist, X, W) -> np.ndarray:
 
 
 def solve(F, T, corners, board, K, dist, method: str, weights=None):
-    """``(X, W)`` by a pose-based method, or by ``reprojection`` (Liang and Mao refined on
-    the corners with ``weights``).
+    """``(X, W, fit)`` by a pose-based method (``fit`` None), or by ``reprojection`` (Liang
+    and Mao refined on the corners with ``weights``; ``fit`` its ``ReprojectionFit``).
     """
     X = hand_eye(F, T, "liang-mao" if method == "reprojection" else method).cam2flange
     W, _, _ = board_in_base(F, T, X)
-    if method == "reprojection":
-        X, W, _ = refine_reprojection(F, corners, board.points, K, dist, X, W, weights)
-    return X, W
+    if method != "reprojection":
+        return X, W, None
+    fit = refine_reprojection(F, corners, board.points, K, dist, X, W, weights)
+    return fit.cam2flange, fit.target2base, fit
+
+
+def _corrections(fit) -> dict:
+    """What the refinement changed in the robot's poses: its own fit and the corrections."""
+    deg, mm = fit.correction_sizes()
+    return {
+        "fit_px_median": float(np.median(fit.rms_px)),
+        "robot_correction_mm_median": float(np.median(mm)),
+        "robot_correction_mm_max": float(mm.max()),
+        "robot_correction_deg_median": float(np.median(deg)),
+        "robot_correction_deg_max": float(deg.max()),
+        "robot_corrections_mm": mm.tolist(),
+        "robot_corrections_deg": deg.tolist(),
+        "robot_corrections": fit.robot_corrections.tolist(),
+    }
+
+
+def outlier_poses(F, T, corners, board, K, dist, method: str = "liang-mao") -> list[int]:
+    """The poses the module docstring's rule flags, found one at a time (each round leaves
+    out every remaining pose in turn and solves by the pose-based ``method``).
+    """
+    idx, out = list(range(len(F))), []
+    while len(idx) > OUTLIER_KEEP and len(out) < OUTLIER_SHARE * len(F):
+        rest = {}
+        for i in idx:
+            keep = [j for j in idx if j != i]
+            seen = [corners[j] for j in keep]
+            X, W, _ = solve(F[keep], T[keep], seen, board, K, dist, method)
+            rest[i] = float(np.median(reprojection_rms(F[keep], seen, board, K, dist, X, W)))
+        k = min(rest, key=rest.get)
+        others = float(np.median([v for i, v in rest.items() if i != k]))
+        if others < OUTLIER_GAIN * rest[k] or others - rest[k] < OUTLIER_MIN_PX:
+            break
+        out.append(k)
+        idx.remove(k)
+    return sorted(out)
 
 
 def quality(F, T, corners, board, camera, method: str, folds: int = 4, weights=None) -> dict:
@@ -83,7 +137,7 @@ def quality(F, T, corners, board, camera, method: str, folds: int = 4, weights=N
     """
     K, dist = np.asarray(camera.K, float), np.asarray(camera.distortion, float)
     F, T = np.asarray(F, float), np.asarray(T, float)
-    X, W = solve(F, T, corners, board, K, dist, method, weights)
+    X, W, fit = solve(F, T, corners, board, K, dist, method, weights)
     _, spread_deg, spread_mm = board_in_base(F, T, X)
     pair_deg, pair_mm = _ax_xb(F, T, X)
     rms = reprojection_rms(F, corners, board, K, dist, X, W)
@@ -92,16 +146,17 @@ def quality(F, T, corners, board, camera, method: str, folds: int = 4, weights=N
     for k in range(folds):
         test = order[k::folds]
         train = np.setdiff1d(order, test)
-        Xk, Wk = solve(
+        Xk, Wk, _ = solve(
             F[train], T[train], [corners[i] for i in train], board, K, dist, method, weights
         )
         held[test] = reprojection_rms(F[test], [corners[i] for i in test], board, K, dist, Xk, Wk)
     med = float(np.median(rms))
-    mad = 1.4826 * float(np.median(np.abs(rms - med)))
-    outliers = np.flatnonzero(rms > med + max(OUTLIER_MAD * mad, 1.5 * med, 1.0)).tolist()
+    base = "liang-mao" if method == "reprojection" else method
+    outliers = outlier_poses(F, T, corners, board, K, dist, base)
     return {
         "method": method,
         "cam2flange": X.tolist(),
+        **(_corrections(fit) if fit is not None else {}),
         "ax_xb_deg_median": float(np.median(pair_deg)),
         "ax_xb_mm_median": float(np.median(pair_mm)),
         "board_spread_deg_max": float(spread_deg.max()),

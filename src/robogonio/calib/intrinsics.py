@@ -106,10 +106,18 @@ def _detect_charuco(gray, board):
     return np.asarray(ci, int).ravel(), np.asarray(cc, float).reshape(-1, 2)
 
 
+#: Luminance weights of R, G, B (ITU-R BT.601, as OpenCV's RGB2GRAY): a colour camera's
+#: grey for the corner detector. The equal-weight mean lets the noisier blue channel in.
+LUMA_RGB = np.array([0.299, 0.587, 0.114])
+
+
 def _to_gray8(image, black_level_dn: float = 0.0) -> np.ndarray:
+    """A frame as 8-bit grey: luminance of an RGB frame, black level removed, the top 0.5 %
+    of the range at full scale.
+    """
     img = np.asarray(image, float)
     if img.ndim == 3:
-        img = img.mean(axis=2)
+        img = img[..., :3] @ LUMA_RGB if img.shape[2] >= 3 else img[..., 0]
     img = img - black_level_dn
     top = max(float(np.percentile(img, 99.5)), 1e-9)
     return (np.clip(img / top, 0, 1) * 255).astype(np.uint8)

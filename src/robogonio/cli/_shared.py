@@ -35,6 +35,7 @@ def add(sub, name: str, func, help: str, description: str | None = None):
 
 
 _MATERIAL = "a shipped name (merl/..., rgl/..., lambertian, plastic), an .h5 fit or a MERL file"
+_BOARD = "inner corners, or charuco:COLSxROWS squares (default: rig.toml [calibration.board])"
 #: Arguments several commands share, by name.
 _SHARED = {
     "config": [("--config", {"type": Path, "help": "rig.toml (the default rig if omitted)"})],
@@ -46,8 +47,8 @@ _SHARED = {
     "calibration": [("--calibration", {"type": Path, "help": "folder of intrinsics.json etc."})],
     "cache": [("--cache", {"type": Path, "help": "prior cache folder"})],
     "images": [("--images", {"help": "a folder or glob of a lab's own board images"})],
-    "board": [("--board", {"metavar": "COLSxROWS", "help": "inner corners (default 13x10)"}),
-              ("--square-mm", {"type": float, "default": 11.0, "help": "square size, mm"}),
+    "board": [("--board", {"metavar": "COLSxROWS", "help": _BOARD}),
+              ("--square-mm", {"type": float, "help": "square size, mm (default 11)"}),
               ("--marker-mm", {"type": float, "help": "charuco:COLSxROWS (squares): markers, mm"}),
               ("--dictionary", {"default": "DICT_5X5_100", "help": "the ArUco dictionary"})],
 }  # fmt: skip

@@ -13,11 +13,20 @@ __all__ = ["parsers"]
 
 
 def _board(args):
-    from robogonio.targets import Board, board_from_spec
+    """The board of ``--board``; else None for a session (its rig.toml's
+    ``[calibration.board]``), or that section of ``--config`` (the default rig's) for images.
+    """
+    from robogonio.config import load_config
+    from robogonio.targets import board_from_spec
 
-    if not args.board:
-        return Board()
-    return board_from_spec(args.board, args.square_mm, args.marker_mm, args.dictionary)
+    if args.board:
+        square = args.square_mm if args.square_mm is not None else 11.0
+        return board_from_spec(args.board, square, args.marker_mm, args.dictionary)
+    if args.square_mm is not None or args.marker_mm is not None:
+        raise ValueError("--square-mm and --marker-mm go with --board COLSxROWS")
+    if args.images is None:
+        return None
+    return load_config(args.config).board.board
 
 
 def _cmd_calibrate_intrinsics(args) -> int:
@@ -44,8 +53,9 @@ def _cmd_calibrate_handeye(args) -> int:
         if args.robot_poses is None:
             raise ValueError("calibrate handeye --images needs --robot-poses FILE")
         poses = read_robot_poses(args.robot_poses, args.pose_format, args.units)
-        kw = pick(args, "intrinsics", "method", "out", "robot_sigma_mm")
-        rec = cal.handeye_from_images(args.images, poses, _board(args), **kw)
+        o = cal.HandEyeOptions(**pick(args, "method", "robot_sigma_mm", "folds", "drop_outliers"))
+        board = _board(args)
+        rec = cal.handeye_from_images(args.images, poses, board, args.intrinsics, args.out, o)
         return show_json(rec) if args.json else say(text.handeye_images_text(rec, args.out))
     if args.session is None:
         raise ValueError("calibrate handeye needs a checkerboard session, --images or --poses")
@@ -103,10 +113,10 @@ def parsers(sub) -> None:
     q = add(steps, "intrinsics", _cmd_calibrate_intrinsics, "Zhang: a session or images")
     q.add_argument("session", type=Path, nargs="?", help="the checkerboard session")
     q.add_argument("--out", type=Path, help="--images: the result, .json or .yml (OpenCV)")
-    common(q, "images", "board", "json")
+    common(q, "images", "board", "config", "json")
     q = add(steps, "handeye", _cmd_calibrate_handeye, "hand-eye: a session, images, a pose file")
     q.add_argument("session", type=Path, nargs="?", help="the checkerboard session")
-    common(q, "images", "board", "json")
+    common(q, "images", "board", "config", "json")
     methods = "reprojection: Liang and Mao refined on the corners"
     q.add_argument("--method", default="liang-mao", choices=SESSION_METHODS, help=methods)
     q.add_argument("--robot-poses", type=Path, help="--images: the flange poses, one per line")
@@ -115,6 +125,9 @@ def parsers(sub) -> None:
     q.add_argument("--intrinsics", type=Path, help="--images: intrinsics (default: from them)")
     sigma = "reprojection: the robot's position uncertainty (default: chosen on held-out images)"
     q.add_argument("--robot-sigma-mm", type=float, help=sigma)
+    q.add_argument("--folds", type=int, default=4, help="--images: of the cross-validation")
+    drop = "--images: solve again without the poses flagged as outliers"
+    q.add_argument("--drop-outliers", action="store_true", help=drop)
     poses = '{"flange2base": [4x4, ...], "target2cam": [4x4, ...]} in mm, no images'
     q.add_argument("--poses-json", "--poses", dest="poses_json", type=Path, help=poses)
     q.add_argument("--out", type=Path, help="the result (--poses: default beside it)")

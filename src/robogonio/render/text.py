@@ -253,9 +253,19 @@ def handeye_images_text(rec: dict, out) -> list[str]:
         )
         if "not_used" in rp:
             lines.append(f"  {rp['not_used']}")
+    if "fit_px_median" in q:
+        lines.append(
+            f"  its own fit through the poses it corrected: median {q['fit_px_median']:.3f} px; "
+            f"robot corrections median {q['robot_correction_mm_median']:.3f} mm / "
+            f"{q['robot_correction_deg_median']:.4f} deg, max {q['robot_correction_mm_max']:.3f}"
+            f" mm / {q['robot_correction_deg_max']:.4f} deg (per pose in the file written)"
+        )
+    if rec.get("dropped_outliers"):
+        lines.append(f"  outlier poses left out (--drop-outliers): {rec['dropped_outliers']}")
     if rec["outlier_images"]:
         lines.append(
-            f"  outlier poses (check them, or leave their images out): {rec['outlier_images']}"
+            f"  outlier poses (check them, or leave them out with --drop-outliers): "
+            f"{rec['outlier_images']}"
         )
     lines += [f"  {n}: not used: {why}" for n, why in rec["not_used"].items()]
     return [*lines, f"  written to {out}" if out else "  (not written: --out H.json)"]

@@ -406,7 +406,20 @@ def make_twin(
         ss = 3 if kind in ("checkerboard", "artifact", "mirror") else 1
         params = dataclasses.replace(params, supersample=ss)
     brdf = load_material(material) if isinstance(material, str) else material
+    board = {}
+    if kind == "checkerboard":
+        if cfg.board.kind != "checkerboard":
+            raise ValueError(
+                "the simulated rig renders checkerboards only: [calibration.board] kind = "
+                f"{cfg.board.kind!r} needs the real cell"
+            )
+        b = cfg.board  # the printed board has one square more than inner corners
+        board = {"square_mm": b.square_mm, "board_cols": b.cols + 1, "board_rows": b.rows + 1}
     scene = Scene(
-        kind=kind, material=brdf, reference=spectralon(), sample_size_mm=params.sample_size_mm
+        kind=kind,
+        material=brdf,
+        reference=spectralon(),
+        sample_size_mm=params.sample_size_mm,
+        **board,
     )
     return Twin(cfg, scene, seed, params, faults)
