@@ -12,11 +12,14 @@ For a camera-to-flange ``X`` from robot poses ``F`` (flange2base) and board pose
 - a k-fold cross-validated reprojection error: solved without a fold's images, measured on
   them, px. What generalises to the next scan, and the figure a refinement that adjusts
   the robot's poses must not make worse;
-- outlier poses (``outlier_poses``): a pose without which the others' reprojection error
-  falls by a factor ``OUTLIER_GAIN`` (and by ``OUTLIER_MIN_PX``) where leaving out any other
-  changes it little. A bad pose drags the solution toward itself and raises every image's
-  error, so its own error alone does not single it out among a few images; what leaving it
-  out does to the others does. A gross error such as a pose of the wrong line, not a
+- outlier poses (``outlier_poses``), by either of two rules. Among many images (from
+  ``GROSS_MIN_IMAGES``; among fewer the median and its spread are too uncertain), one whose
+  reprojection error through its reported pose is far above the others' (above the median
+  by ``OUTLIER_MAD`` robust sigmas, by 1.5 medians and by 1 px). Among a few, a bad pose
+  drags the solution toward itself and raises every image's error, so its own error does
+  not single it out; a pose without which the others' median error falls by a factor
+  ``OUTLIER_GAIN`` (and by ``OUTLIER_MIN_PX``), where leaving out any other changes it
+  little, is flagged. Both look for a gross error such as a pose of the wrong line, not a
   robot's ordinary inaccuracy.
 """
 
@@ -34,9 +37,12 @@ from robogonio.calib.intrinsics import view_points
 from robogonio.frames import invert_transform
 
 __all__ = [
+    "GROSS_MIN_IMAGES",
     "OUTLIER_GAIN",
+    "OUTLIER_MAD",
     "OUTLIER_MIN_PX",
     "board_in_base",
+    "gross_errors",
     "outlier_poses",
     "quality",
     "reprojection_rms",
@@ -46,6 +52,10 @@ __all__ = [
 #: Leaving out an outlier pose lowers the others' median reprojection error by this factor
 #: against leaving out any other pose, and by at least ``OUTLIER_MIN_PX``.
 OUTLIER_GAIN, OUTLIER_MIN_PX = 1.5, 0.3
+#: An image whose own error is above the median by this many robust sigmas (and by 1.5
+#: medians and 1 px) is an outlier.
+OUTLIER_MAD = 5.0
+GROSS_MIN_IMAGES = 10
 #: The fewest poses kept, and the largest share flagged.
 OUTLIER_KEEP, OUTLIER_SHARE = 5, 0.25
 
@@ -110,9 +120,21 @@ def _corrections(fit) -> dict:
     }
 
 
+def gross_errors(rms) -> list[int]:
+    """The images whose own reprojection error ``rms`` (px, per image) is far above the
+    others' (the first rule of the module docstring).
+    """
+    rms = np.asarray(rms, float)
+    if len(rms) < GROSS_MIN_IMAGES:
+        return []
+    med = float(np.median(rms))
+    mad = 1.4826 * float(np.median(np.abs(rms - med)))
+    return np.flatnonzero(rms > med + max(OUTLIER_MAD * mad, 1.5 * med, 1.0)).tolist()
+
+
 def outlier_poses(F, T, corners, board, K, dist, method: str = "liang-mao") -> list[int]:
-    """The poses the module docstring's rule flags, found one at a time (each round leaves
-    out every remaining pose in turn and solves by the pose-based ``method``).
+    """The poses the second rule of the module docstring flags, found one at a time (each
+    round leaves out every remaining pose in turn and solves by the pose-based ``method``).
     """
     idx, out = list(range(len(F))), []
     while len(idx) > OUTLIER_KEEP and len(out) < OUTLIER_SHARE * len(F):
@@ -152,7 +174,9 @@ def quality(F, T, corners, board, camera, method: str, folds: int = 4, weights=N
         held[test] = reprojection_rms(F[test], [corners[i] for i in test], board, K, dist, Xk, Wk)
     med = float(np.median(rms))
     base = "liang-mao" if method == "reprojection" else method
-    outliers = outlier_poses(F, T, corners, board, K, dist, base)
+    outliers = sorted(
+        set(gross_errors(rms)) | set(outlier_poses(F, T, corners, board, K, dist, base))
+    )
     return {
         "method": method,
         "cam2flange": X.tolist(),
