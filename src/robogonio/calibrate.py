@@ -487,20 +487,7 @@ def refine_axis_session(
             )
     root = Path(root)
     cal = root / "calibration"
-    with Session.open(root) as s:
-        if s.info.get("kind") != "checkerboard":
-            raise ValueError(f"{root} is a {s.info.get('kind')!r} session, not a checkerboard one")
-        recs = s.captures()
-    if not (cal / "intrinsics.json").exists() or not (cal / "handeye.json").exists():
-        raise ValueError(
-            f"{cal} needs intrinsics.json and handeye.json: run robogonio calibrate handeye first"
-        )
-    cfg = load_config(root / "plan" / "rig.toml")
-    if not isinstance(cfg.board.board, Board):
-        raise ValueError(
-            "the photometric refinement needs the whole checkerboard in view: "
-            "[calibration.board] kind = 'checkerboard'"
-        )
+    recs, cfg = _refinable(root)
     shape = read_image(root / recs[0].images[0]).shape[:2]
     intr = read_intrinsics(cal / "intrinsics.json")
     if tuple(intr.image_size) != (shape[1], shape[0]):
@@ -533,6 +520,28 @@ def refine_axis_session(
     write_json(cal / "photometric.json", out, indent=1)
     plot_difference_images(r, intr.K, half, cal / "fig6_difference.png")
     return r, out
+
+
+def _refinable(root: Path):
+    """The captures and rig of a checkerboard session the photometric refinement can start
+    from (calibrated, with a whole checkerboard); a clear error otherwise.
+    """
+    cal = root / "calibration"
+    with Session.open(root) as s:
+        if s.info.get("kind") != "checkerboard":
+            raise ValueError(f"{root} is a {s.info.get('kind')!r} session, not a checkerboard one")
+        recs = s.captures()
+    if not (cal / "intrinsics.json").exists() or not (cal / "handeye.json").exists():
+        raise ValueError(
+            f"{cal} needs intrinsics.json and handeye.json: run robogonio calibrate handeye first"
+        )
+    cfg = load_config(root / "plan" / "rig.toml")
+    if not isinstance(cfg.board.board, Board):
+        raise ValueError(
+            "the photometric refinement needs the whole checkerboard in view: "
+            "[calibration.board] kind = 'checkerboard'"
+        )
+    return recs, cfg
 
 
 def _board_exposure(robot, camera, lights, cfg, cam2base, cam2flange) -> float:

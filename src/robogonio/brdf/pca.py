@@ -39,6 +39,7 @@ __all__ = [
     "Prior",
     "build_prior",
     "fits_source",
+    "prior_rows",
     "reconstruct",
     "select_directions",
     "select_directions_table",
@@ -253,7 +254,7 @@ def _build(source, flat, names, k_max, progress, tmp: Path, sink) -> Prior:
     return sink.finish(names, **parts)
 
 
-def _rows(prior: Prior, wi, wo):
+def prior_rows(prior: Prior, wi, wo):
     """Row of the prior (or -1) of each direction pair's cell."""
     th, _, td, pd = half_diff_from_in_out(wi, wo)
     cell = np.ravel_multi_index(index_from_angles(th, td, pd), MERL_SHAPE)
@@ -282,7 +283,7 @@ def reconstruct(prior: Prior, samples, k: int | None = None, eta: float = ETA) -
         raise ValueError(f"eta must be a positive finite number, got {eta}")
     if k is not None and int(k) < 1:
         raise ValueError(f"k (components used) must be at least 1, got {k}")
-    rows = _rows(prior, samples.wi, samples.wo)
+    rows = prior_rows(prior, samples.wi, samples.wo)
     coefs = np.zeros((prior.k, 3))
     groups = {}
     for c in range(3):

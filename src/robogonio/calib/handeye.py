@@ -486,10 +486,15 @@ def refine_reprojection(
         # for a dozen images at a loose robot sigma, against a second).
         x0 = np.concatenate([sol.x, np.zeros(6 * n)])
         sol = least_squares(residuals, x0, method="lm", x_scale="jac", args=(True,))
+    return _fit(sol, n, m, sigma_px, w.lever_mm)
+
+
+def _fit(sol, n: int, m: int, sigma_px: float, lever_mm: float) -> ReprojectionFit:
+    """The ``ReprojectionFit`` of a solution: X, W, each image's RMS and the corrections."""
     X, W = _unpack(sol.x)
-    r = sol.fun[: n * m].reshape(n, len(P), 2) * sigma_px
+    r = sol.fun[: n * m].reshape(n, m // 2, 2) * sigma_px
     d = sol.x[12:].reshape(n, 6) if len(sol.x) > 12 else np.zeros((n, 6))
     corrections = np.array(
-        [transform_from_rotation(Rotation.from_rotvec(c[:3] / w.lever_mm), c[3:]) for c in d]
+        [transform_from_rotation(Rotation.from_rotvec(c[:3] / lever_mm), c[3:]) for c in d]
     )
     return ReprojectionFit(X, W, np.sqrt(np.mean(np.sum(r * r, axis=-1), axis=1)), corrections)

@@ -53,15 +53,40 @@ def _cmd_plan(args) -> int:
     t0 = time.perf_counter()
     progress = None if args.json else text.terminal_progress("centre search")
     cfg = load_config(args.config)
-    plan, found = plan_hemisphere(cfg, args.step_deg, args.order, args.optimise_centre, progress)
-    files = write_plan(plan, args.out)
+    design = None
+    if args.captures is not None:
+        from robogonio.io.prior import open_prior
+        from robogonio.plan.captures import plan_captures
+
+        if args.step_deg is not None or args.order is not None or args.optimise_centre:
+            raise ValueError(
+                "--captures chooses its own stops and order: no --step-deg, "
+                "--order or --optimise-centre with it"
+            )
+        prior = open_prior(
+            args.prior, args.cache, None if args.json else text.terminal_progress("prior")
+        )
+        plan, design = plan_captures(cfg, args.captures, prior)
+        found = None
+    else:
+        if args.prior is not None:
+            raise ValueError("--prior goes with --captures N")
+        plan, found = plan_hemisphere(
+            cfg, args.step_deg, args.order, args.optimise_centre, progress
+        )
+    extra = {"design": design.to_dict()} if design is not None else None
+    files = write_plan(plan, args.out, extra)
     if not args.no_plot:
         from robogonio.render.plots import plot_trajectory
 
         files["trajectory"] = plot_trajectory(plan, Path(args.out) / "trajectory.png")
     paths = {k: str(v) for k, v in files.items()}
     s = plan_summary(
-        plan, planning_s=round(time.perf_counter() - t0, 3), files=paths, centre_search=found
+        plan,
+        planning_s=round(time.perf_counter() - t0, 3),
+        files=paths,
+        centre_search=found,
+        **(extra or {}),
     )
     return show_json(s) if args.json else say(text.plan_text(s, plan.durations))
 
@@ -168,6 +193,10 @@ def _parsers_scan(sub) -> None:
     q.add_argument("--order", choices=ORDERS, help="capture order of schedule.csv and RAPID")
     q.add_argument("--optimise-centre", action="store_true", help="search the best centre first")
     q.add_argument("--no-plot", action="store_true", help="skip trajectory.png")
+    few = "a few-capture plan: N (stop, bulb) captures chosen for the PCA fill, in a short tour"
+    q.add_argument("--captures", type=int, metavar="N", help=few)
+    q.add_argument("--prior", type=Path, help="--captures: a prior folder or MERL files")
+    common(q, "cache")
     real = "The real cell is the rig.toml's [hardware] (docs/hardware.md); --dry-run it first."
     q = add(sub, "acquire", _cmd_acquire, "a scan on the twin or the real cell", real)
     common(q, "config", "json", "twin")

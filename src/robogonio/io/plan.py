@@ -3,8 +3,10 @@
 ``targets.csv`` (one row per stop: camera and flange poses as position and scalar-last
 quaternion, joints in degrees, IK branch and margins), ``schedule.csv`` (one row per
 capture), ``plan.json`` (``plan_summary``: the figures and the plan's digest), ``rig.toml``
-and ``scan.mod``. ``read_plan`` plans again from the folder's ``rig.toml`` and refuses a
-folder whose ``plan.json`` is not that plan.
+and ``scan.mod``. A plan of listed stops and captures (a few-capture plan) has
+``stops.json`` too: each stop's ``cam2sample`` (4x4, mm), elevation and azimuth (deg) and
+the bulbs captured there. ``read_plan`` plans again from the folder's ``rig.toml`` (and
+``stops.json``) and refuses a folder whose ``plan.json`` is not that plan.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from robogonio.io.atomic import atomic_write, write_json
 from robogonio.plan.lights import light_elevations
 from robogonio.plan.rapid import rapid_module
 
-__all__ = ["TARGET_COLUMNS", "plan_summary", "read_plan", "write_plan"]
+__all__ = ["TARGET_COLUMNS", "listed_stops", "plan_summary", "read_plan", "write_plan"]
 
 TARGET_COLUMNS = [
     "stop",
@@ -62,12 +64,42 @@ def plan_summary(plan, **extra) -> dict:
     return {"version": __version__, **plan.summary(), **{k: v for k, v in extra.items() if v}}
 
 
-def write_plan(plan, out) -> dict[str, Path]:
+def listed_stops(plan) -> dict:
+    """A listed plan's stops and captures as ``stops.json`` holds them."""
+    return {
+        "cam2sample": plan.stops.cam2sample.tolist(),
+        "elevation_deg": np.degrees(plan.stops.elevation).tolist(),
+        "azimuth_deg": np.degrees(plan.stops.azimuth).tolist(),
+        "lights": [np.flatnonzero(k).tolist() for k in plan.keep],
+    }
+
+
+def _read_listed(path: Path, n_lights: int):
+    """The stops and the capture mask of a ``stops.json``."""
+    from robogonio.io.calibration import read_json
+    from robogonio.plan.trajectory import Stops
+
+    d = read_json(path, "stops.json of a few-capture plan")
+    try:
+        T = np.asarray(d["cam2sample"], float)
+        el, az = np.radians(d["elevation_deg"]), np.radians(d["azimuth_deg"])
+        keep = np.zeros((len(T), n_lights), bool)
+        for i, lights in enumerate(d["lights"]):
+            keep[i, np.asarray(lights, int)] = True
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise ValueError(f"{path}: not the stops of a plan ({exc}); plan again") from exc
+    if T.ndim != 3 or T.shape[1:] != (4, 4) or not (len(T) == len(el) == len(az) == len(keep)):
+        raise ValueError(f"{path}: stops of inconsistent lengths or shapes; plan again")
+    return Stops(el, az, T), keep
+
+
+def write_plan(plan, out, extra: dict | None = None) -> dict[str, Path]:
     """Write a checked plan's files into the folder ``out``.
 
     Files: ``targets.csv``, ``schedule.csv`` (the configured order), ``plan.json``
-    (``plan_summary``), ``rig.toml`` (the rig the plan is for) and ``scan.mod`` (RAPID);
-    each written atomically. Returns their paths by name.
+    (``plan_summary`` with ``extra``), ``rig.toml`` (the rig the plan is for), ``scan.mod``
+    (RAPID) and, for a listed plan, ``stops.json``; each written atomically. Returns their
+    paths by name.
     """
     if not plan.checked:
         raise ValueError("refusing to write an unchecked plan")
@@ -122,8 +154,12 @@ def write_plan(plan, out) -> dict[str, Path]:
             )
     files["schedule"] = path
 
+    if plan.listed:
+        path = out / "stops.json"
+        write_json(path, listed_stops(plan), indent=1)
+        files["stops"] = path
     path = out / "plan.json"
-    write_json(path, plan_summary(plan), indent=2)
+    write_json(path, plan_summary(plan, **(extra or {})), indent=2)
     files["plan"] = path
     for name, path, text in (
         ("rig", out / "rig.toml", render_toml(plan.config)),
@@ -147,7 +183,12 @@ def read_plan(path):
             raise ValueError(
                 f"{path} is not a plan folder (no {name}); make one with robogonio plan --out DIR"
             )
-    plan = make_plan(load_config(path / "rig.toml"))
+    cfg = load_config(path / "rig.toml")
+    if (path / "stops.json").is_file():
+        stops, keep = _read_listed(path / "stops.json", cfg.lights.count)
+        plan = make_plan(cfg, stops=stops, captures=keep)
+    else:
+        plan = make_plan(cfg)
     try:
         digest = json.loads((path / "plan.json").read_text()).get("digest")
     except (json.JSONDecodeError, AttributeError) as exc:

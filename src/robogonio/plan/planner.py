@@ -69,6 +69,8 @@ class Plan:
         Modeled duration of each order, broken down, s.
     checked : bool
         True: reachability, FK and safety checks passed.
+    listed : bool
+        True: the captured pairs were listed (a few-capture plan), not all those allowed.
     """
 
     config: RigConfig
@@ -82,6 +84,7 @@ class Plan:
     durations: dict[str, dict[str, float]]
     kinematics: Kinematics
     checked: bool = False
+    listed: bool = False
 
     @property
     def labels(self) -> list[str]:
@@ -139,6 +142,8 @@ class Plan:
         h.update(json.dumps(self.config.measurement_dict(), sort_keys=True).encode())
         h.update(np.round(self.ik.joints, 9).tobytes())
         h.update(np.round(self.stops.cam2sample, 9).tobytes())
+        if self.listed:
+            h.update(np.packbits(self.keep).tobytes())
         return h.hexdigest()
 
 
@@ -196,8 +201,8 @@ def _check_safety(kin, cfg: RigConfig, joints, schedules, zones, labels) -> None
     """Every stop, and every move of every order's schedule, clear of the keep-out volumes."""
     bad = check_poses(kin, joints, cfg, zones)
     seen = set()
-    for o in ORDERS:
-        visits = schedules[o].robot_visits()
+    for sched in schedules.values():
+        visits = sched.robot_visits()
         for v in check_moves(kin, joints[visits], cfg, zones):
             v = dataclasses.replace(v, stop=int(visits[v.stop]), to_stop=int(visits[v.to_stop]))
             key = (v.stop, v.to_stop, v.zone, v.part)
@@ -208,7 +213,26 @@ def _check_safety(kin, cfg: RigConfig, joints, schedules, zones, labels) -> None
         raise SafetyError(_refusal(bad, labels), bad)
 
 
-def make_plan(cfg: RigConfig, step_deg: float | None = None, stops: Stops | None = None) -> Plan:
+def _listed(keep, reason, captures, labels):
+    """The listed captures as the plan's pairs, each checked to be one the schedule allows."""
+    captures = np.asarray(captures, bool)
+    if captures.shape != keep.shape:
+        raise ValueError(f"captures must be of shape {keep.shape}, got {captures.shape}")
+    if np.any(captures & ~keep):
+        s, li = np.argwhere(captures & ~keep)[0]
+        raise ValueError(
+            f"captures lists a pair the schedule leaves out: {reason[s, li]} at {labels[s]}, "
+            f"bulb {li}"
+        )
+    return captures, np.where(~captures & keep, "not listed", reason)
+
+
+def make_plan(
+    cfg: RigConfig,
+    step_deg: float | None = None,
+    stops: Stops | None = None,
+    captures: np.ndarray | None = None,
+) -> Plan:
     """Plan a scan and check it.
 
     Parameters
@@ -219,6 +243,9 @@ def make_plan(cfg: RigConfig, step_deg: float | None = None, stops: Stops | None
     stops : Stops, optional
         Camera poses to plan instead of the hemisphere (for example
         ``calibration_stops``); checked in the same way.
+    captures : ndarray of bool, shape (n_stops, n_lights), optional
+        The pairs to capture (a few-capture plan, ``robogonio.plan.captures``); each must
+        be one the schedule allows. Default: every allowed pair.
 
     Raises
     ------
@@ -246,14 +273,19 @@ def make_plan(cfg: RigConfig, step_deg: float | None = None, stops: Stops | None
         np.radians(cfg.schedule.exclusion_deg),
         np.radians(cfg.schedule.min_light_elevation_deg),
     )
+    if captures is not None:
+        keep, reason = _listed(keep, reason, captures, labels)
     if hemisphere and not keep.any():
         raise ValueError(
             "the plan has no (stop, light) pair to capture: every pair is excluded by "
             "[schedule] exclusion_deg / min_light_elevation_deg or the bulbs' elevations"
         )
-    schedules = {o: build_schedule(keep, o) for o in ORDERS}
+    # A listed plan is captured in its own order (its stops are ordered for it); a grid
+    # plan offers both.
+    orders = (cfg.schedule.order,) if captures is not None else ORDERS
+    schedules = {o: build_schedule(keep, o) for o in orders}
     _check_safety(kin, cfg, ik.joints, schedules, zones, labels)
-    durations = {o: schedule_duration_s(schedules[o], ik.joints, cfg) for o in ORDERS}
+    durations = {o: schedule_duration_s(schedules[o], ik.joints, cfg) for o in orders}
     return Plan(
         config=cfg,
         stops=stops,
@@ -266,6 +298,7 @@ def make_plan(cfg: RigConfig, step_deg: float | None = None, stops: Stops | None
         durations=durations,
         kinematics=kin,
         checked=True,
+        listed=captures is not None,
     )
 
 

@@ -78,6 +78,14 @@ def plan_text(s: dict, durations: dict) -> list[str]:
         f"  safety: every stop and move clear of the keep-out volumes; FK check "
         f"{s['max_fk_error_mm']:.1e} mm",
     ]
+    if "design" in s:
+        d = s["design"]
+        first, last = d["expected_rms_first_last"]
+        lines[1] = (
+            f"  few-capture design: {d['captures']} captures at {d['stops']} stops, chosen from "
+            f"{d['candidates']} for the PCA fill (expected error of the mapped cube "
+            f"{first:.3f} after the first, {last:.3f} after the last); centre {s['centre_mm']} mm"
+        )
     for order, d in durations.items():
         mark = "*" if order == s["order"] else " "
         lines.append(

@@ -1,0 +1,191 @@
+"""Few-capture plans: chosen for the prior, reachable and checked, in a short tour, and kept
+through the plan folder like any plan.
+"""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from robogonio.brdf.pca import ETA, build_prior, prior_rows, reconstruct, training_from_fits
+from robogonio.brdf.reduction import directions
+from robogonio.brdf.samples import Samples
+from robogonio.io.materials import load_material
+from robogonio.io.plan import read_plan, write_plan
+from robogonio.plan import make_plan
+from robogonio.plan.captures import (
+    MIN_MARGIN_DEG,
+    candidate_stops,
+    design_captures,
+    plan_captures,
+    short_tour,
+    toured_plan,
+)
+from robogonio.plan.kinematics import move_time_s
+from robogonio.plan.lights import light_elevations
+from robogonio.plan.schedule import capture_pairs
+
+TRAIN = ["merl/gold-metallic-paint", "merl/blue-acrylic", "merl/alum-bronze", "merl/delrin"]
+N = 8
+
+
+@pytest.fixture(scope="module")
+def prior():
+    return build_prior(training_from_fits([load_material(n) for n in TRAIN]), TRAIN)
+
+
+@pytest.fixture(scope="module")
+def few(cfg, prior):
+    return plan_captures(cfg, N, prior)
+
+
+def plan_samples(plan, f):
+    cam = plan.ik.cam2base[:, :3, 3] - plan.sample2base[:3, 3]
+    wi, wo = directions(cam[plan.schedule.stop], plan.light_pos_sample[plan.schedule.light])
+    return Samples.from_arrays(wi, wo, f(wi, wo))
+
+
+def test_the_plan_has_the_captures_asked_reachable_and_checked(few, cfg):
+    plan, design = few
+    assert plan.checked and plan.listed and int(plan.keep.sum()) == N == design.captures
+    assert plan.config.schedule.order == "per-stop"
+    assert np.degrees(plan.ik.margin.min()) >= MIN_MARGIN_DEG - 1e-6
+    # Every capture is one the schedule allows there.
+    allowed, _ = capture_pairs(
+        plan.stops.wo,
+        plan.light_pos_sample / np.linalg.norm(plan.light_pos_sample, axis=1, keepdims=True),
+        light_elevations(cfg.lights),
+        np.radians(cfg.schedule.exclusion_deg),
+        np.radians(cfg.schedule.min_light_elevation_deg),
+    )
+    assert not np.any(plan.keep & ~allowed)
+    # Stops are on the hemisphere, camera looking at the centre.
+    r = np.linalg.norm(plan.stops.cam2sample[:, :3, 3], axis=1)
+    np.testing.assert_allclose(r, cfg.hemisphere.radius_mm)
+    np.testing.assert_allclose(plan.stops.wo, plan.stops.cam2sample[:, :3, 3] / r[:, None])
+    assert np.all(np.diff(design.expected_rms) <= 1e-9)
+    assert plan.durations["per-stop"]["total_s"] < 60
+
+
+def test_the_design_beats_random_captures_of_the_same_count(few, cfg, prior):
+    from robogonio.plan.captures import _candidate_rows
+
+    plan, design = few
+    stops, _ = candidate_stops(cfg)
+    _, _, rows = _candidate_rows(prior, cfg, stops)
+    P = np.asarray(prior.pcs[:N], float)
+
+    def expected_rms(r):
+        A = P[:, r].T
+        Sigma = np.linalg.inv(A.T @ A + ETA * np.eye(N))
+        return np.sqrt(np.sum(Sigma * (P @ P.T)) / P.shape[1])
+
+    chosen = prior_rows(prior, *_plan_directions(plan))
+    # The same captures (a sample on a cell boundary may fall in the neighbour cell).
+    assert expected_rms(chosen) == pytest.approx(design.expected_rms[-1], rel=0.01)
+    rng = np.random.default_rng(0)
+    random = [expected_rms(rng.choice(rows, N, replace=False)) for _ in range(20)]
+    assert design.expected_rms[-1] < np.min(random)
+
+
+def _plan_directions(plan):
+    cam = plan.ik.cam2base[:, :3, 3] - plan.sample2base[:3, 3]
+    return directions(cam[plan.schedule.stop], plan.light_pos_sample[plan.schedule.light])
+
+
+def test_a_material_is_reconstructed_better_than_from_random_captures(few, cfg, prior):
+    """A material outside the training set, from the design's captures and from random
+    captures of the same count (same rig, same allowed pairs).
+    """
+    from robogonio.score import cube_errors, true_cube
+
+    plan, design = few
+    f = load_material("merl/red-plastic")
+    truth = true_cube(f)
+
+    def err(p):
+        return float(
+            np.mean(cube_errors(reconstruct(prior, plan_samples(p, f)), truth)["log_rmse"])
+        )
+
+    stops, joints = candidate_stops(cfg, step_deg=7.5)
+    allowed, _ = capture_pairs(
+        stops.wo,
+        plan.light_pos_sample / np.linalg.norm(plan.light_pos_sample, axis=1, keepdims=True),
+        light_elevations(cfg.lights),
+        np.radians(cfg.schedule.exclusion_deg),
+        np.radians(cfg.schedule.min_light_elevation_deg),
+    )
+    rng = np.random.default_rng(1)
+    random = []
+    for _ in range(6):
+        pick = np.argwhere(allowed)[rng.choice(int(allowed.sum()), N, replace=False)]
+        at = np.unique(pick[:, 0])
+        keep = np.zeros((len(at), cfg.lights.count), bool)
+        for s_, b in pick:
+            keep[np.searchsorted(at, s_), b] = True
+        sub = type(stops)(stops.elevation[at], stops.azimuth[at], stops.cam2sample[at])
+        d = dataclasses.replace(design, stops=sub, keep=keep, joints=joints[at])
+        random.append(err(toured_plan(plan.config, d)[0]))
+    assert err(plan) < np.median(random)
+
+
+def test_the_tour_is_short(cfg):
+    rng = np.random.default_rng(3)
+    _, joints = candidate_stops(cfg, step_deg=7.5)
+    q = joints[rng.choice(len(joints), 15, replace=False)]
+    speed = np.radians(cfg.robot.axis_speed_deg_s) * cfg.robot.speed_fraction
+    accel = np.radians(cfg.robot.axis_accel_deg_s2)
+
+    def length(order):
+        return float(move_time_s(q[order[:-1]], q[order[1:]], speed, accel).sum())
+
+    tour = short_tour(q, cfg)
+    assert sorted(tour) == list(range(15))
+    random = [length(rng.permutation(15)) for _ in range(50)]
+    assert length(tour) < 0.6 * np.median(random)
+    assert length(tour) <= length(np.arange(15)) + 1e-9
+
+
+def test_the_plan_folder_keeps_the_listed_captures(few, tmp_path):
+    plan, design = few
+    write_plan(plan, tmp_path, {"design": design.to_dict()})
+    back = read_plan(tmp_path)
+    assert back.digest() == plan.digest() and np.array_equal(back.keep, plan.keep)
+    assert json.loads((tmp_path / "plan.json").read_text())["design"]["captures"] == N
+    d = json.loads((tmp_path / "stops.json").read_text())
+    d["lights"][0] = d["lights"][0][:-1] or [6]  # a different capture at the first stop
+    (tmp_path / "stops.json").write_text(json.dumps(d))
+    with pytest.raises(ValueError, match=r"does not match|leaves out"):
+        read_plan(tmp_path)
+    (tmp_path / "stops.json").write_text("{}")
+    with pytest.raises(ValueError, match="not the stops of a plan"):
+        read_plan(tmp_path)
+
+
+def test_listed_captures_are_checked(coarse_plan, cfg):
+    keep = coarse_plan.keep.copy()
+    with pytest.raises(ValueError, match="shape"):
+        make_plan(cfg, step_deg=30.0, stops=coarse_plan.stops, captures=keep[:, :3])
+    excluded = np.argwhere(~coarse_plan.keep)[0]
+    keep[tuple(excluded)] = True
+    with pytest.raises(ValueError, match="leaves out"):
+        make_plan(cfg, step_deg=30.0, stops=coarse_plan.stops, captures=keep)
+    with pytest.raises(ValueError, match="between 1 and"):
+        design_captures(None, cfg, 0)
+
+
+def test_the_command(tmp_path, prior, capsys):
+    from robogonio.cli import main
+    from robogonio.io.prior import write_prior
+
+    write_prior(prior, tmp_path / "prior")
+    argv = ["plan", "--captures", "6", "--prior", str(tmp_path / "prior"), "--no-plot"]
+    assert main([*argv, "--out", str(tmp_path / "p")]) == 0
+    out = capsys.readouterr().out
+    assert "few-capture design: 6 captures" in out and "stops.json" in out
+    assert read_plan(tmp_path / "p").keep.sum() == 6
+    assert main([*argv, "--out", str(tmp_path / "q"), "--step-deg", "15"]) == 2
+    assert "chooses its own stops" in capsys.readouterr().err
+    assert main(["plan", "--prior", str(tmp_path / "prior"), "--out", str(tmp_path / "r")]) == 2
