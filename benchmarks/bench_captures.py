@@ -4,9 +4,10 @@ Run:  .venv/bin/python benchmarks/bench_captures.py [--captures 10 20 40 80] [--
 
 For N captures (``robogonio plan --captures N``: chosen for the PCA prior of the 100 MERL
 fits, in a short tour) and for the dense 7.5 deg plan, the samples are the true BRDF at
-each capture's nominal directions (the plan's camera stop and bulb, the sample centre),
-times ``1 + noise`` drawn per sample and channel (``--noise``: relative, k = 1; the
-reduction's own errors on the twin are 0.05 % to 0.2 % median). The materials are RGL fits
+each capture's nominal directions (``robogonio.score.plan_samples``: the plan's camera
+stop and bulb, the sample centre), times ``1 + noise`` drawn per sample and channel
+(``--noise``: relative, k = 1; the reduction's own errors on the twin are 0.05 % to 0.2 %
+median). The materials are RGL fits
 outside the prior's training set, diffuse and glossy. Each fill is scored by the cube
 log-RMSE of ``robogonio.score.cube_errors`` (mean over channels) against the true cube.
 The dense scan is scored by the better of its two fills (1-NN and PCA).
@@ -31,14 +32,12 @@ import numpy as np
 from _results import save_results
 from robogonio.brdf.nearest import fill_nearest
 from robogonio.brdf.pca import reconstruct
-from robogonio.brdf.reduction import directions
-from robogonio.brdf.samples import Samples
 from robogonio.config import default_config
 from robogonio.io.materials import load_material
 from robogonio.io.prior import load_or_build_prior
 from robogonio.plan import make_plan
 from robogonio.plan.captures import plan_captures
-from robogonio.score import cube_errors, true_cube
+from robogonio.score import cube_errors, plan_samples, true_cube
 
 MATERIALS = [
     "rgl/paper_blue_rgb",
@@ -57,15 +56,6 @@ MATERIALS = [
 #: The goal: 40 captures, material scan under this many modeled minutes, PCA fill within
 #: this factor of the dense scan's log-RMSE.
 GOAL_CAPTURES, GOAL_MINUTES, GOAL_RATIO = 40, 3.0, 1.5
-
-
-def plan_samples(plan, f, noise, rng) -> Samples:
-    """The true BRDF at the plan's captures, with relative noise."""
-    cam = plan.ik.cam2base[:, :3, 3] - plan.sample2base[:3, 3]
-    wi, wo = directions(cam[plan.schedule.stop], plan.light_pos_sample[plan.schedule.light])
-    rgb = np.asarray(f(wi, wo), float)
-    rgb = rgb * (1 + noise * rng.standard_normal(rgb.shape))
-    return Samples.from_arrays(wi, wo, rgb)
 
 
 def score(cube, truth) -> float:
@@ -141,13 +131,12 @@ def main() -> None:
     for name in MATERIALS:
         f = load_material(name)
         truth = true_cube(f)
-        rng = np.random.default_rng(0)
-        s = plan_samples(dense, f, args.noise, rng)
+        s = plan_samples(dense, f, args.noise)
         dense_err = min(score(fill_nearest(s), truth), score(reconstruct(prior, s), truth))
         row = {"material": name, "dense": dense_err, "dense_minutes": dense_min, "pca": {}}
         for n in args.captures:
             row["pca"][str(n)] = score(
-                reconstruct(prior, plan_samples(plans[n], f, args.noise, rng)), truth
+                reconstruct(prior, plan_samples(plans[n], f, args.noise, seed=n)), truth
             )
         rows.append(row)
         cells = "".join(

@@ -108,3 +108,20 @@ def test_report_renders_in_headless_chromium(run, tmp_path):
     m = re.search(r'data-images="(\d+)/(\d+)"', r.stdout)
     assert m, f"chromium did not render the report: {r.stderr[-500:]}"
     assert m.group(1) == m.group(2) and int(m.group(2)) >= 9
+
+
+def test_a_few_capture_demo(tmp_path):
+    """The whole workflow on a few-capture plan, its fills set beside a dense scan's."""
+    out = tmp_path / "few"
+    s = run_demo(
+        out, material="lambertian:0.5", calibration_poses=12, log=lambda m: None, captures=12
+    )
+    assert s["captures"] == 12 and s["plan"]["captures"] == 12
+    assert (out / "plan" / "stops.json").exists()
+    assert s["plan"]["modeled_s"] < 60
+    sl = s["errors"]["sample_level"]
+    assert sl["this_plan"]["captures"] == 12 and sl["dense_7.5deg"]["captures"] > 3000
+    assert max(s["errors"]["samples"]["rel_err_median"]) < SAMPLE_REL_ERR
+    # A Lambertian is what the prior reconstructs well from a dozen samples.
+    assert max(s["errors"]["pca_cube"]["log_rmse"]) < 2 * max(sl["dense_7.5deg"]["pca"]) + 0.05
+    assert "12 captures" in summary_table(s) and "dense 7.5 deg scan" in summary_table(s)

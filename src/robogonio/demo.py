@@ -73,9 +73,15 @@ def run_demo(
     scale: float = 0.125,
     calibration_poses: int = 20,
     log=print,
-    progress: bool = False,
+    captures: int | None = None,
 ) -> dict:
-    """Run the instrument on the twin into ``out``; return the summary (also summary.json)."""
+    """Run the instrument on the twin into ``out``; return the summary (also summary.json).
+
+    ``captures``: a few-capture plan of that many captures (``robogonio.plan.captures``)
+    instead of the ``step_deg`` grid, for the material, reference, artifact and mirror
+    scans alike; the summary then sets the fills' errors beside those of a dense 7.5 deg
+    scan of the same material at sample level (``robogonio.score.sample_level_errors``).
+    """
     from robogonio.io.materials import load_material
     from robogonio.render.report import write_report
 
@@ -84,8 +90,8 @@ def run_demo(
         raise ValueError(f"{out} already holds a demo run; choose another --out")
     brdf = load_material(material)  # fails early on an unknown material
     out.mkdir(parents=True, exist_ok=True)
-    run = _DemoRun(out, material, seed, scale, log, progress)
-    run.plan_scan(step_deg, calibration_poses)
+    run = _DemoRun(out, material, seed, scale, log)
+    run.plan_scan(step_deg, calibration_poses, captures)
     calib = run.calibrate()
     measured = run.measure(calib)
     summary = run.summary(brdf, calib, measured)
@@ -101,7 +107,7 @@ def run_demo(
 class _DemoRun:
     """One demo run: the folder, the twin's settings and the steps taken so far."""
 
-    def __init__(self, out: Path, material, seed, scale, log, progress):
+    def __init__(self, out: Path, material, seed, scale, log):
         from robogonio.config import default_config
         from robogonio.rig.sim.twin import TwinParams
 
@@ -109,7 +115,7 @@ class _DemoRun:
         self.cfg = default_config()
         self.params = TwinParams(scale=scale)
         self.steps = _Steps(log)
-        self.progress = progress
+        self.progress = False  # the steps' lines are the demo's progress
 
     def acquire(self, name, plan, kind, root, **extra):
         from robogonio.acquire import AcquireOptions, acquire_twin
@@ -122,15 +128,28 @@ class _DemoRun:
             robot=lambda _: _robot_seconds(plan, kind, _exposures(root)),
         )
 
-    def plan_scan(self, step_deg, calibration_poses) -> None:
+    def plan_scan(self, step_deg, calibration_poses, captures=None) -> None:
         from robogonio.io.plan import write_plan
         from robogonio.plan import make_plan
         from robogonio.plan.calibration import calibration_stops
 
         cfg = self.cfg
-        self.step_deg = step_deg
-        self.plan = self.steps.run("plan the hemisphere", lambda: make_plan(cfg, step_deg=step_deg))
-        write_plan(self.plan, self.out / "plan")
+        self.step_deg, self.captures, extra = step_deg, captures, None
+        if captures is None:
+            self.plan = self.steps.run(
+                "plan the hemisphere", lambda: make_plan(cfg, step_deg=step_deg)
+            )
+        else:
+            from robogonio.io.prior import load_or_build_prior
+            from robogonio.plan.captures import plan_captures
+
+            prior = load_or_build_prior()
+            self.plan, design = self.steps.run(
+                f"plan {captures} captures for the PCA fill",
+                lambda: plan_captures(cfg, captures, prior),
+            )
+            extra = {"design": design.to_dict()}
+        write_plan(self.plan, self.out / "plan", extra)
         stops = calibration_stops(cfg, calibration_poses, seed=self.seed)
         self.cb_plan = make_plan(cfg, stops=stops)
 
@@ -242,7 +261,17 @@ class _DemoRun:
                 "compute_s": round(sum(r["compute_s"] for r in rows), 1),
                 "robot_s": round(sum(r["robot_s"] or 0 for r in rows), 1),
             },
-            "plan": {"stops": len(self.plan.stops), "captures": int(self.plan.keep.sum())},
+            "captures": self.captures,
+            "plan": {
+                "stops": len(self.plan.stops),
+                "captures": int(self.plan.keep.sum()),
+                "modeled_s": round(
+                    self.plan.durations[
+                        cfg.schedule.order if self.captures is None else "per-stop"
+                    ]["total_s"],
+                    1,
+                ),
+            },
             "calibration": {
                 "intrinsics_rms_px": board["intrinsics"].rms_px,
                 "photometric_energy": [refine.energy_before, refine.energy_after],
@@ -264,7 +293,26 @@ class _DemoRun:
                 "samples": score.sample_errors(measured["material"], measured["samples"], brdf),
                 "nearest_cube": score.cube_errors(measured["nearest"], truth_cube),
                 "pca_cube": score.cube_errors(measured["pca"], truth_cube),
+                **self._dense_comparison(brdf, truth_cube),
             },
+        }
+
+    def _dense_comparison(self, brdf, truth) -> dict:
+        """A few-capture run's fills beside a dense 7.5 deg scan's, both at sample level."""
+        if self.captures is None:
+            return {}
+        from robogonio import score
+        from robogonio.io.prior import load_or_build_prior
+        from robogonio.plan import make_plan
+
+        prior = load_or_build_prior()
+        dense = make_plan(self.cfg, step_deg=7.5)
+        return {
+            "sample_level": {
+                "this_plan": score.sample_level_errors(self.plan, brdf, prior, truth),
+                "dense_7.5deg": score.sample_level_errors(dense, brdf, prior, truth),
+                "dense_7.5deg_modeled_s": round(dense.durations["per-stop"]["total_s"], 1),
+            }
         }
 
 
@@ -347,7 +395,8 @@ def _figures(run: _DemoRun, measured: dict, brdf) -> list:
 
 def summary_table(s: dict) -> str:
     """The summary as a short terminal table."""
-    lines = [f"robogonio demo: {s['material']} (seed {s['seed']}, {s['step_deg']:g} deg grid)"]
+    plan = f"{s['step_deg']:g} deg grid" if not s.get("captures") else f"{s['captures']} captures"
+    lines = [f"robogonio demo: {s['material']} (seed {s['seed']}, {plan})"]
     lines.append(f"  {'step':58s} {'compute':>9s} {'robot':>9s}")
     for r in s["steps"]:
         rob = f"{r['robot_s'] / 60:6.1f} min" if r["robot_s"] else ""
@@ -385,5 +434,20 @@ def summary_table(s: dict) -> str:
         lines.append(
             f"    {k.replace('_', ' ')}: log-RMSE "
             + " / ".join(f"{v:.3f}" for v in e[k]["log_rmse"])
+        )
+    if "sample_level" in e:
+        sl = e["sample_level"]
+        for key, label in (("this_plan", "this plan"), ("dense_7.5deg", "dense 7.5 deg scan")):
+            r = sl[key]
+            lines.append(
+                f"    at sample level ({r['captures']} captures, {r['noise']:.0%} noise), "
+                f"{label}: PCA "
+                + " / ".join(f"{v:.3f}" for v in r["pca"])
+                + ", nearest "
+                + " / ".join(f"{v:.3f}" for v in r["nearest"])
+            )
+        lines.append(
+            f"    modeled material scan: this plan {s['plan']['modeled_s'] / 60:.1f} min, dense "
+            f"7.5 deg {sl['dense_7.5deg_modeled_s'] / 60:.1f} min"
         )
     return "\n".join(lines)

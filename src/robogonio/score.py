@@ -21,9 +21,11 @@ __all__ = [
     "handeye_errors",
     "has_truth",
     "if_twin",
+    "plan_samples",
     "pose_errors",
     "pose_errors_against_truth",
     "sample_errors",
+    "sample_level_errors",
     "true_cube",
 ]
 
@@ -233,4 +235,39 @@ def cube_errors(cube, truth) -> dict:
         "log_rmse": np.sqrt(np.mean(lr * lr, axis=0)).round(4).tolist(),
         "rel_err_median": np.median(rel, axis=0).round(4).tolist(),
         "cells": int(ok.sum()),
+    }
+
+
+#: Relative noise (k = 1) of the sample-level comparison: above the reduction's own errors on
+#: the twin (0.05 % to 0.2 % median), so that it does not flatter a plan.
+SAMPLE_LEVEL_NOISE = 0.01
+
+
+def plan_samples(plan, brdf, noise: float = SAMPLE_LEVEL_NOISE, seed: int = 0):
+    """The true BRDF at a plan's captures (nominal camera stop and bulb, the sample centre),
+    times ``1 + noise`` drawn per sample and channel: a plan's samples without the images.
+    """
+    from robogonio.brdf.reduction import directions
+    from robogonio.brdf.samples import Samples
+
+    cam = plan.ik.cam2base[:, :3, 3] - plan.sample2base[:3, 3]
+    wi, wo = directions(cam[plan.schedule.stop], plan.light_pos_sample[plan.schedule.light])
+    rgb = np.asarray(brdf(wi, wo), float)
+    rgb = rgb * (1 + noise * np.random.default_rng(seed).standard_normal(rgb.shape))
+    return Samples.from_arrays(wi, wo, rgb)
+
+
+def sample_level_errors(plan, brdf, prior, truth, noise: float = SAMPLE_LEVEL_NOISE) -> dict:
+    """Cube log-RMSE (per channel, ``cube_errors``) of the 1-NN and the PCA fill of a
+    plan's samples at sample level (``plan_samples``): what the plan's directions allow.
+    """
+    from robogonio.brdf.nearest import fill_nearest
+    from robogonio.brdf.pca import reconstruct
+
+    s = plan_samples(plan, brdf, noise)
+    return {
+        "captures": len(s),
+        "noise": noise,
+        "nearest": cube_errors(fill_nearest(s), truth)["log_rmse"],
+        "pca": cube_errors(reconstruct(prior, s), truth)["log_rmse"],
     }

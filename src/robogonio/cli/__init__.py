@@ -34,7 +34,7 @@ def _cmd_demo(args) -> int:
     from robogonio.demo import run_demo, summary_table
 
     t0 = time.perf_counter()
-    kw = pick(args, "material", "seed", "step_deg", "scale")
+    kw = pick(args, "material", "seed", "step_deg", "scale", "captures")
     s = run_demo(args.out, **kw, log=functools.partial(print, flush=True))
     return say([summary_table(s), f"  wrote {args.out} in {time.perf_counter() - t0:.0f} s"])
 
@@ -182,6 +182,8 @@ def _parsers_scan(sub) -> None:
     common(q, "twin")
     q.set_defaults(material="rgl/paper_blue_rgb")
     q.add_argument("--step-deg", type=float, default=15.0, help="grid step, deg (7.5: full)")
+    few = "a few-capture plan of N captures instead of the grid (robogonio plan --captures)"
+    q.add_argument("--captures", type=int, metavar="N", help=few)
     q.add_argument("--out", type=Path, default=Path("demo"), help="output folder")
     q = add(sub, "init", _cmd_init, "write a commented default rig.toml")
     q.add_argument("path", type=Path, help="file (or folder) to write")
