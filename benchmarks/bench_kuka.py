@@ -29,7 +29,7 @@ from _results import save_results
 from robogonio.calib.handeye import SESSION_METHODS, ReprojectionWeights
 from robogonio.calib.handeye_report import quality
 from robogonio.calib.intrinsics import CameraIntrinsics, calibrate_intrinsics, detect_corners
-from robogonio.calibrate import ROBOT_SIGMAS_MM, board_poses
+from robogonio.calibrate import ROBOT_SIGMAS_MM, _grey8, board_poses
 from robogonio.io.poses import read_robot_poses
 from robogonio.targets import Board
 
@@ -92,7 +92,10 @@ def main() -> None:
     F, _ = read_robot_poses(args.data / "RobotPosesVec.txt", "matrix", "m")
     oc, oc_s, oc_rms, oc_K, oc_dist = plain_opencv(files)
     t0 = time.perf_counter()
-    corners = [detect_corners(cv2.imread(str(f), cv2.IMREAD_GRAYSCALE), BOARD) for f in files]
+    # As robogonio calibrate --images reads them: the file as it is, grey by luminance.
+    corners = [
+        detect_corners(_grey8(cv2.imread(str(f), cv2.IMREAD_UNCHANGED)), BOARD) for f in files
+    ]
     ours_s = time.perf_counter() - t0
     intr = calibrate_intrinsics(corners, (1920, 1200), BOARD)
     print(
