@@ -10,7 +10,9 @@ stop and bulb, the sample centre), times ``1 + noise`` drawn per sample and chan
 median). The materials are RGL fits
 outside the prior's training set, diffuse and glossy. Each fill is scored by the cube
 log-RMSE of ``robogonio.score.cube_errors`` (mean over channels) against the true cube.
-The dense scan is scored by the better of its two fills (1-NN and PCA).
+The PCA fill is ``robogonio.brdf.blend.fill_pca`` (the prior held to the samples where
+they are dense); the dense scan is scored by the better of its 1-NN and PCA fills, and
+the prior's reconstruction alone is printed beside them.
 
 What this leaves out: the image chain (exposure, calibration, ROI), which the demo runs
 (``robogonio demo --captures N``); the sample-level errors it adds are an order of
@@ -30,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from _results import save_results
+from robogonio.brdf.blend import fill_pca
 from robogonio.brdf.nearest import fill_nearest
 from robogonio.brdf.pca import reconstruct
 from robogonio.config import default_config
@@ -132,18 +135,28 @@ def main() -> None:
         f = load_material(name)
         truth = true_cube(f)
         s = plan_samples(dense, f, args.noise)
-        dense_err = min(score(fill_nearest(s), truth), score(reconstruct(prior, s), truth))
+        fills = {
+            "nearest": score(fill_nearest(s), truth),
+            "pca-prior": score(reconstruct(prior, s), truth),
+            "pca": score(fill_pca(prior, s), truth),
+        }
+        dense_err = min(fills["nearest"], fills["pca"])
         row = {"material": name, "dense": dense_err, "dense_minutes": dense_min, "pca": {}}
+        row["dense_fills"] = fills
         for n in args.captures:
             row["pca"][str(n)] = score(
-                reconstruct(prior, plan_samples(plans[n], f, args.noise, seed=n)), truth
+                fill_pca(prior, plan_samples(plans[n], f, args.noise, seed=n)), truth
             )
         rows.append(row)
         cells = "".join(
             f" {row['pca'][str(n)]:7.3f} {row['pca'][str(n)] / dense_err:6.2f}"
             for n in args.captures
         )
-        print(f"{name:30s} {dense_err:7.3f}{cells}", flush=True)
+        print(
+            f"{name:30s} {dense_err:7.3f}{cells}   dense: nearest {fills['nearest']:.3f}, "
+            f"prior alone {fills['pca-prior']:.3f}, pca {fills['pca']:.3f}",
+            flush=True,
+        )
     goal = None
     if GOAL_CAPTURES in plans:
         ratios = [r["pca"][str(GOAL_CAPTURES)] / r["dense"] for r in rows]

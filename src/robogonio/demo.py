@@ -204,8 +204,8 @@ class _DemoRun:
 
     def measure(self, calib: dict) -> dict:
         """Spectralon and material scans, the reduction and both fills."""
+        from robogonio.brdf.blend import fill_pca
         from robogonio.brdf.nearest import fill_nearest
-        from robogonio.brdf.pca import reconstruct
         from robogonio.calibrate import combined_calibration
         from robogonio.io import write_merl, write_samples
         from robogonio.io.calibration import write_calibration
@@ -232,7 +232,7 @@ class _DemoRun:
         nearest = steps.run("nearest-neighbour fill", lambda: fill_nearest(samples))
         write_merl(out / "brdf_nearest.binary", nearest)
         prior = steps.run("PCA prior (cached after the first run)", load_or_build_prior)
-        pca = steps.run("PCA fill", lambda: reconstruct(prior, samples))
+        pca = steps.run("PCA fill", lambda: fill_pca(prior, samples))
         write_merl(out / "brdf_pca.binary", pca)
         return {
             "material": mat,

@@ -258,16 +258,17 @@ def plan_samples(plan, brdf, noise: float = SAMPLE_LEVEL_NOISE, seed: int = 0):
 
 
 def sample_level_errors(plan, brdf, prior, truth, noise: float = SAMPLE_LEVEL_NOISE) -> dict:
-    """Cube log-RMSE (per channel, ``cube_errors``) of the 1-NN and the PCA fill of a
+    """Cube log-RMSE (per channel, ``cube_errors``) of the 1-NN and the PCA fill (held to
+    the samples, ``robogonio.brdf.blend.fill_pca``) of a
     plan's samples at sample level (``plan_samples``): what the plan's directions allow.
     """
+    from robogonio.brdf.blend import fill_pca
     from robogonio.brdf.nearest import fill_nearest
-    from robogonio.brdf.pca import reconstruct
 
     s = plan_samples(plan, brdf, noise)
     return {
         "captures": len(s),
         "noise": noise,
         "nearest": cube_errors(fill_nearest(s), truth)["log_rmse"],
-        "pca": cube_errors(reconstruct(prior, s), truth)["log_rmse"],
+        "pca": cube_errors(fill_pca(prior, s), truth)["log_rmse"],
     }

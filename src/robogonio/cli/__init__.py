@@ -153,7 +153,7 @@ def _cmd_fill(args) -> int:
 
     check_output(args.out, args.samples)
     samples = read_samples(args.samples)
-    pca = args.method == "pca"
+    pca = args.method.startswith("pca")
     prior = open_prior(args.prior, args.cache, text.terminal_progress("prior")) if pca else None
     t0 = time.perf_counter()
     cube = fill_cube(samples, args.method, prior, k=args.k, eta=args.eta)
