@@ -27,25 +27,11 @@ __all__ = ["DEFAULT_MATERIAL", "run_demo", "summary_table"]
 DEFAULT_MATERIAL = "rgl/paper_blue_rgb"  # not in the PCA prior's training set
 
 
-def _robot_seconds(plan, kind, exposures=None) -> float:
-    """Modeled robot time of one session of ``kind`` along ``plan``."""
-    from robogonio.acquire.runner import kind_schedule
-    from robogonio.plan.schedule import Schedule, schedule_duration_s
+def _robot_seconds(plan, kind, root) -> float:
+    """Modeled robot time of one session of ``kind`` along ``plan``, trial frames counted."""
+    from robogonio.acquire import modeled_robot_time
 
-    s, k = kind_schedule(plan, kind)
-    d = schedule_duration_s(Schedule("per-stop", s, k), plan.ik.joints, plan.config)
-    if exposures is not None:  # the exposures actually taken instead of the nominal ones
-        c = plan.config.capture
-        d["images_s"] = float(sum(exposures)) + c.readout_s * len(exposures)
-        d["total_s"] = d["moves_s"] + d["settle_s"] + d["lights_s"] + d["images_s"]
-    return float(d["total_s"])
-
-
-def _exposures(root) -> list:
-    from robogonio.acquire.session import Session
-
-    with Session.open(root) as s:
-        return [e for r in s.captures() for e in r.exposures_s]
+    return float(modeled_robot_time(plan, kind, root)["total_s"])
 
 
 class _Steps:
@@ -125,7 +111,7 @@ class _DemoRun:
         return self.steps.run(
             name,
             lambda: acquire_twin(plan, kind, root, **kw, **extra),
-            robot=lambda _: _robot_seconds(plan, kind, _exposures(root)),
+            robot=lambda _: _robot_seconds(plan, kind, root),
         )
 
     def plan_scan(self, step_deg, calibration_poses, captures=None) -> None:

@@ -122,8 +122,9 @@ def test_online_scan_through_the_drivers_matches_the_twin(cfg, coarse_plan, refe
 
 def test_offline_scan_follows_the_module_and_resumes(cfg, coarse_plan, reference, tmp_path):
     root = tmp_path / "s"
-    # The camera drops every frame from the 40th on: the scan stops, the module waits.
-    faults = Faults(dropped_frame=set(range(40, 10_000)))
+    # The camera drops every frame from the 120th on (a few stops in): the scan stops, the
+    # module waits.
+    faults = Faults(dropped_frame=set(range(120, 10_000)))
     _, ctl, board, devices = _cell(cfg, coarse_plan, "spectralon", offline=True, faults=faults)
     with pytest.raises(AcquisitionError, match="capture"):
         acquire_real(

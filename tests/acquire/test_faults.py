@@ -38,7 +38,8 @@ def test_transient_fault_is_retried(kind, coarse_plan, tiny, tmp_path, clean):
     with Session.open(out) as s:
         assert {c.capture: c.sha256 for c in s.captures()} == clean
         assert any("attempt 1" in m for _, lvl, m in s.events() if lvl == "warning")
-        assert max(c.attempts for c in s.captures()) == 1
+        # The retried frame may be a capture's (counted in its attempts) or a dark frame's.
+        assert max(c.attempts for c in s.captures()) <= 1
 
 
 @pytest.mark.parametrize(

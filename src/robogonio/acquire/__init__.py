@@ -36,6 +36,7 @@ __all__ = [
     "dry_run",
     "kind_schedule",
     "kind_visits",
+    "modeled_robot_time",
     "rig_digest",
     "scan_plan",
     "sensor_from_hardware",
@@ -50,6 +51,31 @@ def rig_digest(cfg) -> str:
     """
     text = json.dumps(cfg.measurement_dict(), sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
+
+
+def modeled_robot_time(plan, kind: str, root) -> dict:
+    """The modeled robot time of a session of ``kind`` along ``plan`` (in ``root``), s, by
+    part: the plan's moves, settling and bulb switching, and every frame the session took
+    (kept and trial exposures, each with its readout).
+    """
+    from robogonio.plan.schedule import Schedule, schedule_duration_s
+
+    s, k = kind_schedule(plan, kind)
+    d = schedule_duration_s(Schedule("per-stop", s, k), plan.ik.joints, plan.config)
+    with Session.open(root) as session:
+        kept = [e for r in session.captures() for e in r.exposures_s]
+        trials = [e for t in session.trial_exposures().values() for e in t]
+    readout = plan.config.capture.readout_s
+    out = {k: d[k] for k in ("moves_s", "settle_s", "lights_s")}
+    out["exposure_s"] = float(sum(kept))
+    out["trial_exposure_s"] = float(sum(trials))
+    out["readout_s"] = readout * (len(kept) + len(trials))
+    out["frames"], out["trial_frames"] = len(kept), len(trials)
+    out["total_s"] = sum(
+        out[k]
+        for k in ("moves_s", "settle_s", "lights_s", "exposure_s", "trial_exposure_s", "readout_s")
+    )
+    return out
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,11 +1,19 @@
-"""Exposure control: keep the region of interest below saturation and above the noise floor.
+"""Exposure control: keep the region of interest below saturation and its mean precise.
 
 Exposures come from a ladder of steps of a factor ``sqrt(2)`` (so dark frames
-can be shared between captures). For one capture the controller starts from a
-fixed guess, shortens the exposure while the region saturates, lengthens it
-while its brightest channel sits low, and then brackets longer exposures while
-its darkest channel is below the signal-to-noise target (the dark channels and
-grazing Spectralon views that make a plain ratio "noise divided by noise").
+can be shared between captures). What a sample needs is a precise mean over its region of
+interest, not a precise pixel: the target is the relative standard uncertainty of the ROI
+mean in every channel (``mean_rel_unc``, from the sensor's shot-and-read noise model and
+the ROI's pixel count), so a large ROI on the real sensor (tens of thousands of pixels)
+needs far less light than the twin's few thousand.
+
+For one capture the controller starts from a prediction (``predict``: the exposure the
+previous capture of the same bulb would have needed, else a fixed guess), shortens the
+exposure while the region saturates, lengthens it toward the target while no channel is
+near saturation, and then brackets longer exposures while the darkest channel's mean is
+above the target (the dark channels and grazing Spectralon views that make a plain ratio
+"noise divided by noise"). Trial frames cost robot time like kept ones; the journal keeps
+their exposures (``CaptureRecord.trial_exposures_s``).
 """
 
 from __future__ import annotations
@@ -20,6 +28,9 @@ __all__ = ["ExposurePolicy", "RoiStats", "ladder", "roi_stats", "snap"]
 
 LADDER_BASE_S = 1e-4
 LADDER_STEP = np.sqrt(2.0)
+#: The ROI's 99.5th percentile over its mean, as a prediction from the mean assumes it (a
+#: textured or glossy ROI has more; the trial that follows shortens a prediction too long).
+HIGH_OVER_MEAN = 1.5
 
 
 def ladder(exposure_s: float) -> int:
@@ -40,6 +51,13 @@ class RoiStats:
     high: np.ndarray  # (3,) 99.5th percentile DN
     saturated: float  # fraction of ROI pixels at saturation in any channel
     snr: np.ndarray  # (3,) estimated signal-to-noise of the ROI mean per pixel
+    pixels: int = 1  # pixels in the region
+
+    @property
+    def mean_rel_unc(self) -> np.ndarray:
+        """Relative standard uncertainty of the ROI mean per channel (3,)."""
+        with np.errstate(divide="ignore"):
+            return 1.0 / (np.maximum(self.snr, 1e-12) * np.sqrt(self.pixels))
 
 
 def roi_stats(image, mask, sensor: SensorModel) -> RoiStats:
@@ -55,7 +73,7 @@ def roi_stats(image, mask, sensor: SensorModel) -> RoiStats:
     mean = sig.mean(axis=0)
     high = np.percentile(sig, 99.5, axis=0)
     sat = float(np.mean(np.any(px >= sensor.clip_dn, axis=1)))
-    return RoiStats(mean=mean, high=high, saturated=sat, snr=sensor.snr(mean))
+    return RoiStats(mean=mean, high=high, saturated=sat, snr=sensor.snr(mean), pixels=len(px))
 
 
 @dataclass(frozen=True)
@@ -66,26 +84,53 @@ class ExposurePolicy:
     min_s: float = 1e-4
     max_s: float = 4.0
     target_high: float = 0.7  # brightest channel's 99.5th percentile, fraction of range
-    low_high: float = 0.2  # below this the exposure is lengthened
     max_saturated: float = 1e-3
-    snr_target: float = 20.0  # per-pixel SNR wanted in every channel
+    #: Relative standard uncertainty wanted of the ROI mean, every channel (0.1 %: what a
+    #: per-pixel SNR of 20 gives over the twin's ROI of 1,000 to 4,000 pixels).
+    mean_rel_unc: float = 1e-3
     max_bracket: int = 3
     max_trials: int = 8
 
+    def _needed(self, stats: RoiStats) -> float:
+        """The factor on the exposure that brings the darkest channel's mean to the target
+        (shot-noise limited: the uncertainty falls as the square root of the light).
+        """
+        worst = float(np.max(stats.mean_rel_unc))
+        return (worst / self.mean_rel_unc) ** 2
+
+    def _headroom(self, stats: RoiStats, full_range: float) -> float:
+        """The factor on the exposure that puts the brightest channel at ``target_high``."""
+        return self.target_high / max(float(np.max(stats.high)) / full_range, 1e-3)
+
     def next_exposure(self, exposure_s: float, stats: RoiStats, full_range: float):
-        """``(accept, next_exposure_s)`` after a trial at ``exposure_s``."""
+        """``(accept, next_exposure_s)`` after a trial at ``exposure_s``: accepted when it
+        does not saturate and either meets the target or is within a ladder step of the
+        brightest channel's headroom (the darker channels are then bracketed).
+        """
         if stats.saturated > self.max_saturated:
             nxt = max(self.min_s, exposure_s / 4)
             return nxt >= exposure_s, snap(nxt)
-        top = float(np.max(stats.high)) / full_range
-        if top < self.low_high and exposure_s < self.max_s:
-            factor = self.target_high / max(top, 1e-3)
-            return False, snap(min(self.max_s, exposure_s * min(factor, 64.0)))
-        return True, exposure_s
+        factor = min(self._needed(stats), self._headroom(stats, full_range), 64.0)
+        if factor <= LADDER_STEP or exposure_s >= self.max_s:
+            return True, exposure_s
+        return False, snap(min(self.max_s, exposure_s * factor))
 
     def bracket(self, exposure_s: float, stats: RoiStats) -> float | None:
-        """A longer exposure for the darkest channel, or None when it is good enough."""
-        worst = float(np.min(stats.snr))
-        if worst >= self.snr_target or exposure_s >= self.max_s:
+        """A longer exposure for the darkest channel, or None when its mean is good enough."""
+        need = self._needed(stats)
+        if need <= LADDER_STEP or exposure_s >= self.max_s:
             return None
-        return snap(min(self.max_s, exposure_s * 4))
+        return snap(min(self.max_s, exposure_s * min(4.0, need)))
+
+    def predict(self, exposure_s: float, mean_dn, sensor: SensorModel, pixels: int) -> float:
+        """The exposure to start a capture from, after an earlier capture of the same bulb
+        kept ``exposure_s`` with ROI means ``mean_dn`` (3,) (as the journal holds them), for
+        a region of ``pixels``: what that capture would have needed. From journaled values
+        only, so that a resumed scan starts each capture where an uninterrupted one would.
+        """
+        mean = np.maximum(np.asarray(mean_dn, float), 0.0)
+        unc = 1.0 / (np.maximum(sensor.snr(mean), 1e-12) * np.sqrt(max(int(pixels), 1)))
+        needed = (float(np.max(unc)) / self.mean_rel_unc) ** 2
+        top = float(np.max(mean)) * HIGH_OVER_MEAN / sensor.full_range_dn
+        factor = min(needed, self.target_high / max(top, 1e-3), 64.0)
+        return snap(float(np.clip(exposure_s * factor, self.min_s, self.max_s)))

@@ -7,15 +7,17 @@ dropped frame, a bulb that does not light) are retried with exponential
 backoff; when the retries run out the scan stops with an ``AcquisitionError``
 that says what failed, and the journal holds every capture completed before.
 
-A capture's frames depend only on the capture itself (the exposure search
-starts from the same guess every time), so a resumed scan ends with the same
-captures as one that was never interrupted.
+A capture's frames depend only on the capture itself and on what the journal holds of
+the captures before it (the exposure search starts from a prediction made of the latest
+journaled capture of the same bulb), so a resumed scan ends with the same captures as
+one that was never interrupted.
 """
 
 from __future__ import annotations
 
 import sys
 import time
+from bisect import insort as bisect_insort
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -190,6 +192,7 @@ class _Shot:
     exposures: list = field(default_factory=list)
     means: list = field(default_factory=list)
     attempts: int = 0
+    trials: list = field(default_factory=list)  # exposures of frames taken and not kept
 
     def add(self, frame, exposure_s: float, stats) -> None:
         self.frames.append(frame)
@@ -246,6 +249,7 @@ class Runner:
         check_visits(self.plan, visits_of(self.stops))
         self._at_stop = None
         self._darks = {}
+        self._by_light = {}  # bulb -> [(capture, exposure, ROI means)] journaled, sorted
 
     # Device calls with retries --------------------------------------------------
 
@@ -323,14 +327,15 @@ class Runner:
         """
         sensor, full = self.sensor, self.sensor.full_range_dn
         shot = _Shot()
-        e = snap(self.exposure.start_s)
-        for _ in range(self.exposure.max_trials):
+        e = self._start_exposure(c, int(mask.sum()))
+        for trial in range(self.exposure.max_trials):
             frame, a = self._frame(f"capture {c}", e)
             shot.attempts += a
             st = roi_stats(frame.image, mask, sensor)
             ok, nxt = self.exposure.next_exposure(e, st, full)
-            if ok:
-                break
+            if ok or trial == self.exposure.max_trials - 1:
+                break  # the last trial is kept as it is (labelled with its own exposure)
+            shot.trials.append(e)
             e = nxt
         shot.add(frame, e, st)
         while len(shot.frames) < self.exposure.max_bracket:
@@ -342,6 +347,29 @@ class Runner:
             st = roi_stats(frame.image, mask, sensor)
             shot.add(frame, longer, st)
         return shot
+
+    def _start_exposure(self, c: int, pixels: int) -> float:
+        """The exposure capture ``c`` starts from: predicted from the latest journaled
+        capture of the same bulb before it (``ExposurePolicy.predict``), else the fixed
+        guess. Journaled values only, so a resumed scan takes the frames an uninterrupted
+        one would.
+        """
+        import bisect
+
+        earlier = self._by_light.get(int(self.lights_of[c]), [])
+        k = bisect.bisect_left(earlier, (c,))
+        if k == 0:
+            return snap(self.exposure.start_s)
+        _, e, mean = earlier[k - 1]
+        return self.exposure.predict(e, mean, self.sensor, pixels)
+
+    def _journaled(self, rec) -> None:
+        """Keep a journaled capture's first exposure and ROI means for the predictions."""
+        if self.kind not in SCAN_KINDS:
+            return  # calibration targets expose for the whole image: no prediction
+        lst = self._by_light.setdefault(int(rec.light), [])
+        item = (int(rec.capture), float(rec.exposures_s[0]), list(rec.roi_mean_dn[0]))
+        bisect_insort(lst, item)
 
     def _expose(self, c: int, stop: int, light: int, mask) -> _Shot:
         """The frames of one capture, taken again (with a pause) while the bulb does not
@@ -411,8 +439,10 @@ class Runner:
             attempts=shot.attempts,
             t_start=t0,
             t_end=time.time(),
+            trial_exposures_s=tuple(shot.trials),
         )
         self.session.commit_capture(rec)
+        self._journaled(rec)
 
     def _verify_darks(self, done) -> None:
         """Check every journaled dark frame against its checksum, and take again (lights off)
@@ -454,6 +484,9 @@ class Runner:
         total = len(self.stops)
         done = self.session.verified_captures()
         self._verify_darks(done)
+        for rec in self.session.captures():
+            if rec.capture in done:
+                self._journaled(rec)
         todo = [c for c in range(total) if c not in done]
         self.session.log("info", f"start: {len(done)} of {total} captures done, {len(todo)} to go")
         every = max(1, total // max(self.previews, 1))

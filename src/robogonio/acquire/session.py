@@ -78,6 +78,10 @@ CREATE TABLE IF NOT EXISTS darks (
     sha256 TEXT NOT NULL,
     t REAL NOT NULL
 );
+CREATE TABLE IF NOT EXISTS trials (
+    capture INTEGER PRIMARY KEY,
+    exposures_s TEXT NOT NULL
+);
 CREATE TABLE IF NOT EXISTS events (
     id INTEGER PRIMARY KEY AUTOINCREMENT,
     t REAL NOT NULL,
@@ -295,6 +299,9 @@ class CaptureRecord:
     attempts: int
     t_start: float
     t_end: float
+    #: Exposures of the trial frames the exposure control took and did not keep, s (robot
+    #: time spent, journaled beside the capture; not kept in the frames' metadata).
+    trial_exposures_s: tuple = ()
 
 
 class Session:
@@ -490,6 +497,10 @@ class Session:
                     rec.t_end,
                 ),
             )
+            self.db.execute(
+                "INSERT OR REPLACE INTO trials VALUES (?,?)",
+                (rec.capture, json.dumps(list(rec.trial_exposures_s))),
+            )
 
     def commit_dark(self, exposure_s: float, image: str, sha: str) -> None:
         """Journal the dark frame of an exposure time (its file already durable)."""
@@ -505,6 +516,16 @@ class Session:
         with self.db:
             self.db.execute("BEGIN IMMEDIATE")
             self.db.execute("DELETE FROM darks WHERE exposure_s = ?", (exposure_s,))
+
+    def trial_exposures(self) -> dict[int, list]:
+        """The trial exposures of each capture, s ({} for a journal from before they were
+        kept, or rebuilt from the frames).
+        """
+        try:
+            rows = self.db.execute("SELECT capture, exposures_s FROM trials").fetchall()
+        except sqlite3.OperationalError:
+            return {}
+        return {int(c): json.loads(e) for c, e in rows}
 
     def captures(self) -> list[CaptureRecord]:
         """Every journaled capture, in capture order."""
