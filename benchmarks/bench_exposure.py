@@ -42,7 +42,8 @@ def run(plan, material, params, policy, seed) -> dict:
         times = {k: modeled_robot_time(plan, k, r) for k, r in (("material", m), ("spectralon", s))}
         samples, report = reduce_sessions(m, s, corrected_reference=True)
     ok = samples.valid
-    rel = np.abs(samples.rgb / truth(samples.wi, samples.wo) - 1)
+    with np.errstate(divide="ignore"):  # a true value of 0 (a channel of a dark fit)
+        rel = np.abs(samples.rgb / truth(samples.wi, samples.wo) - 1)
     return {
         "mean_rel_unc": policy.mean_rel_unc,
         "compute_s": round(compute_s, 1),

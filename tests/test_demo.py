@@ -122,6 +122,8 @@ def test_a_few_capture_demo(tmp_path):
     sl = s["errors"]["sample_level"]
     assert sl["this_plan"]["captures"] == 12 and sl["dense_7.5deg"]["captures"] > 3000
     assert max(s["errors"]["samples"]["rel_err_median"]) < SAMPLE_REL_ERR
-    # A Lambertian is what the prior reconstructs well from a dozen samples.
-    assert max(s["errors"]["pca_cube"]["log_rmse"]) < 2 * max(sl["dense_7.5deg"]["pca"]) + 0.05
+    # The image chain adds little to what the plan's directions allow (the sample-level
+    # figure the few-capture benchmark rests on).
+    measured, directions = s["errors"]["pca_cube"]["log_rmse"], sl["this_plan"]["pca"]
+    assert max(measured) < 1.25 * max(directions) + 0.03, (measured, directions)
     assert "12 captures" in summary_table(s) and "dense 7.5 deg scan" in summary_table(s)
