@@ -211,14 +211,17 @@ def true_cube(brdf) -> np.ndarray:
     return cube.reshape(*MERL_SHAPE, 3)
 
 
-def cube_errors(cube, truth) -> dict:
+def cube_errors(cube, truth, theta_h_below_deg: float | None = None) -> dict:
     """Errors of a filled cube against the true one over the cells above the horizon.
 
     ``log_rmse``: the rms of ``ln((f c + eps) / (f_true c + eps))``, ``c = cos theta_i cos
     theta_o`` (clipped at 0.01), ``eps = 0.001``: the mapping of the PCA prior (Nielsen et al.),
     which weighs grazing cells by the light they reflect. ``rel_err_median``: median relative
     error where both directions are within 75 deg of the normal, per channel.
+    ``theta_h_below_deg``: only the cells whose half vector is that close to the normal
+    (the highlight: within that angle of the mirror direction).
     """
+    from robogonio.brdf.merl import MERL_SHAPE
     from robogonio.brdf.nearest import cell_directions
     from robogonio.brdf.pca import EPS, _cell_cos
 
@@ -227,6 +230,9 @@ def cube_errors(cube, truth) -> dict:
     t = np.asarray(truth, float).reshape(-1, 3)[flat]
     w = _cell_cos(flat)[:, None]
     ok = np.all(np.isfinite(c), axis=1) & np.all(np.isfinite(t), axis=1)
+    if theta_h_below_deg is not None:
+        i = np.unravel_index(flat, MERL_SHAPE)[0]
+        ok &= ((i + 0.5) / MERL_SHAPE[0]) ** 2 * 90.0 < theta_h_below_deg
     lr = np.log((np.clip(c[ok], 0, None) * w[ok] + EPS) / (np.clip(t[ok], 0, None) * w[ok] + EPS))
     x6 = np.asarray(x6, float)
     inner = ok & (x6[:, 2] > np.cos(np.radians(75))) & (x6[:, 5] > np.cos(np.radians(75)))

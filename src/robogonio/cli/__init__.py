@@ -66,11 +66,11 @@ def _cmd_plan(args) -> int:
         prior = open_prior(
             args.prior, args.cache, None if args.json else text.terminal_progress("prior")
         )
-        plan, design = plan_captures(cfg, args.captures, prior)
+        plan, design = plan_captures(cfg, args.captures, prior, args.highlight_minutes)
         found = None
     else:
-        if args.prior is not None:
-            raise ValueError("--prior goes with --captures N")
+        if args.prior is not None or args.highlight_minutes:
+            raise ValueError("--prior and --highlight-minutes go with --captures N")
         plan, found = plan_hemisphere(
             cfg, args.step_deg, args.order, args.optimise_centre, progress
         )
@@ -198,6 +198,8 @@ def _parsers_scan(sub) -> None:
     few = "a few-capture plan: N (stop, bulb) captures chosen for the PCA fill, in a short tour"
     q.add_argument("--captures", type=int, metavar="N", help=few)
     q.add_argument("--prior", type=Path, help="--captures: a prior folder or MERL files")
+    hl = "--captures: then captures for the highlight, within M minutes of robot time"
+    q.add_argument("--highlight-minutes", type=float, default=0.0, metavar="M", help=hl)
     common(q, "cache")
     real = "The real cell is the rig.toml's [hardware] (docs/hardware.md); --dry-run it first."
     q = add(sub, "acquire", _cmd_acquire, "a scan on the twin or the real cell", real)

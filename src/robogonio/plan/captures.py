@@ -31,10 +31,13 @@ from robogonio.plan.trajectory import Stops, hemisphere_stops
 
 __all__ = [
     "CANDIDATE_STEP_DEG",
+    "HIGHLIGHT_DEG",
     "MIN_MARGIN_DEG",
     "CaptureDesign",
     "candidate_stops",
     "design_captures",
+    "highlight_cells",
+    "highlight_pass",
     "plan_captures",
     "short_tour",
     "toured_plan",
@@ -59,7 +62,7 @@ class CaptureDesign:
         The bulbs captured at each stop.
     expected_rms : ndarray, shape (N,)
         The prior's expected RMS error of the mapped cube (about the log error) after each
-        capture joined, in the order chosen.
+        capture joined, in the order chosen (a highlight pass's captures: of the highlight).
     cost_s : ndarray, shape (N,)
         The modeled robot time each capture added when it was chosen, s.
     candidates : int
@@ -171,54 +174,127 @@ def _candidate_rows(prior, cfg: RigConfig, stops: Stops):
     return s[ok], b[ok], rows[ok]
 
 
+class _Greedy:
+    """The greedy design's state: the candidates' rows of the prior, the posterior
+    covariance of the coefficients, the objective's matrix, what is chosen and the cost.
+    """
+
+    def __init__(self, prior, cfg: RigConfig, k: int, step_deg: float, cells=None):
+        from robogonio.brdf.pca import ETA
+
+        self.stops, self.joints = candidate_stops(cfg, step_deg)
+        self.s, self.b, self.rows = _candidate_rows(prior, cfg, self.stops)
+        P = np.asarray(prior.pcs[:k], float)  # (k, m)
+        self.A = np.ascontiguousarray(P[:, self.rows].T)  # (candidates, k)
+        Q = P if cells is None else P[:, cells]  # the cells whose error counts
+        self.M, self.m = Q @ Q.T, Q.shape[1]
+        self.Sigma = np.eye(k) / ETA
+        self.stop_cost = _stop_cost_s(cfg, self.joints, self.stops.wo)
+        self.capture_cost = _capture_cost_s(cfg)
+        self.used = np.zeros(len(self.s), bool)
+        self.at_stop = np.zeros(len(self.stops), bool)
+
+    def expected_rms(self) -> float:
+        """sqrt(trace(Sigma M) / m): the expected RMS error of the mapped cells counted."""
+        return float(np.sqrt(max(np.sum(self.Sigma * self.M), 0.0) / self.m))
+
+    def take(self, j: int) -> None:
+        """Candidate ``j`` joins the captures: the posterior's rank-one update."""
+        a = self.Sigma @ self.A[j]
+        self.Sigma -= np.outer(a, a) / (1.0 + self.A[j] @ a)
+        self.used[j], self.at_stop[self.s[j]] = True, True
+
+    def step(self) -> tuple[int, float]:
+        """The candidate that lowers the expected error most per second, and its cost."""
+        U = self.A @ self.Sigma
+        gain = np.einsum("ij,ij->i", U @ self.M, U) / (1.0 + np.einsum("ij,ij->i", U, self.A))
+        c = self.capture_cost + np.where(self.at_stop[self.s], 0.0, self.stop_cost)
+        best = int(np.argmax(np.where(self.used, -np.inf, gain / c)))
+        return best, float(c[best])
+
+    def design(self, chosen, rms, cost, n_lights: int) -> CaptureDesign:
+        picked = np.unique(self.s[chosen])
+        keep = np.zeros((len(picked), n_lights), bool)
+        keep[np.searchsorted(picked, self.s[chosen]), self.b[chosen]] = True
+        return CaptureDesign(
+            stops=_subset(self.stops, picked),
+            keep=keep,
+            expected_rms=np.array(rms),
+            cost_s=np.array(cost),
+            candidates=len(self.s),
+            joints=self.joints[picked],
+        )
+
+
 def design_captures(
     prior, cfg: RigConfig, n: int, step_deg: float = CANDIDATE_STEP_DEG, progress=None
 ) -> CaptureDesign:
     """Choose ``n`` captures for the prior's fill (module docstring) and order them."""
-    from robogonio.brdf.pca import ETA
-
     if not 1 <= int(n) <= 2000:
         raise ValueError(f"--captures must be between 1 and 2000, got {n}")
     n = int(n)
-    stops, joints = candidate_stops(cfg, step_deg)
-    s, b, rows = _candidate_rows(prior, cfg, stops)
-    if len(s) < n:
-        raise ValueError(f"only {len(s)} captures are possible on this rig, {n} asked")
-    k = min(n, prior.k)
-    P = np.asarray(prior.pcs[:k], float)  # (k, m)
-    A = np.ascontiguousarray(P[:, rows].T)  # (candidates, k)
-    M = P @ P.T
-    Sigma = np.eye(k) / ETA
-    stop_cost, capture_cost = _stop_cost_s(cfg, joints, stops.wo), _capture_cost_s(cfg)
-    chosen, at_stop = [], np.zeros(len(stops), bool)
-    used = np.zeros(len(s), bool)
-    rms, cost = [], []
-    m = P.shape[1]
+    g = _Greedy(prior, cfg, min(n, prior.k), step_deg)
+    if len(g.s) < n:
+        raise ValueError(f"only {len(g.s)} captures are possible on this rig, {n} asked")
+    chosen, rms, cost = [], [], []
     for t in range(n):
-        U = A @ Sigma
-        gain = np.einsum("ij,ij->i", U @ M, U) / (1.0 + np.einsum("ij,ij->i", U, A))
-        c = capture_cost + np.where(at_stop[s], 0.0, stop_cost)
-        score = np.where(used, -np.inf, gain / c)
-        best = int(np.argmax(score))
-        a = Sigma @ A[best]
-        Sigma -= np.outer(a, a) / (1.0 + A[best] @ a)
-        used[best], at_stop[s[best]] = True, True
+        best, c = g.step()
+        g.take(best)
         chosen.append(best)
-        cost.append(float(c[best]))
-        rms.append(float(np.sqrt(max(np.sum(Sigma * M), 0.0) / m)))  # trace(Sigma M) / m
+        cost.append(c)
+        rms.append(g.expected_rms())
         if progress:
             progress(t + 1, n)
-    picked = np.unique(s[chosen])
-    keep = np.zeros((len(picked), cfg.lights.count), bool)
-    keep[np.searchsorted(picked, s[chosen]), b[chosen]] = True
-    return CaptureDesign(
-        stops=_subset(stops, picked),
-        keep=keep,
-        expected_rms=np.array(rms),
-        cost_s=np.array(cost),
-        candidates=len(s),
-        joints=joints[picked],
-    )
+    return g.design(chosen, rms, cost, cfg.lights.count)
+
+
+#: The highlight: the cells within this half-angle of the mirror direction (theta_h).
+HIGHLIGHT_DEG = 10.0
+
+
+def highlight_cells(prior, deg: float = HIGHLIGHT_DEG) -> np.ndarray:
+    """The prior's rows (indices) of the cells with ``theta_h`` under ``deg``."""
+    from robogonio.brdf.merl import MERL_SHAPE
+
+    i = np.unravel_index(prior.flat, MERL_SHAPE)[0]
+    theta_h = ((i + 0.5) / MERL_SHAPE[0]) ** 2 * 90.0  # MERL's square-root bins, deg
+    return np.flatnonzero(theta_h < deg)
+
+
+def highlight_pass(
+    prior, cfg: RigConfig, n: int, minutes: float, step_deg: float = CANDIDATE_STEP_DEG
+) -> CaptureDesign:
+    """``n`` captures chosen for the whole cube (``design_captures``), then more where the
+    reconstruction of the highlight (``highlight_cells``) is least certain under the
+    prior, until ``minutes`` of modeled robot time are spent (Dupuy and Jakob's point:
+    sample where the BRDF concentrates its energy).
+    """
+    if not (np.isfinite(minutes) and minutes >= 0):
+        raise ValueError(f"--highlight-minutes must be a number >= 0, got {minutes}")
+    k = min(prior.k, 2 * int(n))
+    g = _Greedy(prior, cfg, k, step_deg)
+    chosen, rms, cost = [], [], []
+    for _ in range(int(n)):
+        best, c = g.step()
+        g.take(best)
+        chosen.append(best)
+        cost.append(c)
+        rms.append(g.expected_rms())
+    whole = (g.M, g.m)
+    P = np.asarray(prior.pcs[:k], float)[:, highlight_cells(prior)]
+    g.M, g.m = P @ P.T, P.shape[1]  # from here on only the highlight's error counts
+    budget = 60.0 * float(minutes)
+    while not g.used.all():
+        best, c = g.step()
+        if c > budget:
+            break
+        budget -= c
+        g.take(best)
+        chosen.append(best)
+        cost.append(c)
+        rms.append(g.expected_rms())
+    g.M, g.m = whole
+    return g.design(chosen, rms, cost, cfg.lights.count)
 
 
 def short_tour(joints, cfg: RigConfig, forbidden=()) -> np.ndarray:
@@ -260,14 +336,18 @@ def short_tour(joints, cfg: RigConfig, forbidden=()) -> np.ndarray:
     return np.array(tour, int)
 
 
-def plan_captures(cfg: RigConfig, n: int, prior, progress=None):
-    """A checked few-capture plan of ``n`` captures for ``prior`` (``design_captures``),
-    captured stop by stop in a short tour; the plan and the design (in the tour's order).
+def plan_captures(cfg: RigConfig, n: int, prior, highlight_minutes: float = 0.0):
+    """A checked few-capture plan of ``n`` captures for ``prior`` (``design_captures``;
+    with ``highlight_minutes``, ``highlight_pass``), captured stop by stop in a short tour;
+    the plan and the design (in the tour's order).
     """
     import dataclasses
 
     cfg = cfg.replace(schedule=dataclasses.replace(cfg.schedule, order="per-stop"))
-    design = design_captures(prior, cfg, n, progress=progress)
+    if highlight_minutes:
+        design = highlight_pass(prior, cfg, n, highlight_minutes)
+    else:
+        design = design_captures(prior, cfg, n)
     return toured_plan(cfg, design)
 
 
