@@ -72,17 +72,16 @@ def test_degenerate_inputs_name_the_cause(rng):
         hand_eye(F, T, "magic")
 
 
-def test_reprojection_refinement_recovers_x_and_the_board(rng):
+def board_views(rng):
+    """Twelve exact views of the default board: poses, X, W, the camera and the corners."""
     import cv2
 
-    from robogonio.calib.handeye import refine_reprojection
     from robogonio.calib.intrinsics import Board
 
     F, _, X = scene(rng, n=12)
     W = transform_from_rotation(Rotation.from_rotvec([0, 0, 0.3]), [550.0, 0, 75])
     K = np.array([[1500.0, 0, 640], [0, 1500.0, 480], [0, 0, 1]])
-    dist = np.zeros(5)
-    board = Board()
+    dist, board = np.zeros(5), Board()
     corners = []
     for f in F:
         t2c = invert_transform(f @ X) @ W
@@ -90,6 +89,14 @@ def test_reprojection_refinement_recovers_x_and_the_board(rng):
             board.points, Rotation.from_matrix(t2c[:3, :3]).as_rotvec(), t2c[:3, 3], K, dist
         )
         corners.append(uv.reshape(-1, 2))
+    return F, X, W, K, dist, board, corners
+
+
+def test_reprojection_refinement_recovers_x_and_the_board(rng):
+
+    from robogonio.calib.handeye import refine_reprojection
+
+    F, X, W, K, dist, board, corners = board_views(rng)
     X0 = X @ transform_from_rotation(Rotation.from_rotvec([0.01, -0.01, 0.02]), [1.0, -1, 2])
     W0 = W @ transform_from_rotation(Rotation.from_rotvec([0.0, 0.01, 0.0]), [2.0, 1, -1])
     Xr, Wr, rms, corrections = refine_reprojection(F, corners, board.points, K, dist, X0, W0)
@@ -150,23 +157,10 @@ def test_reprojection_refinement_returns_the_robots_errors(rng):
     The corrections are the robot's errors only up to what ``X`` and ``W`` absorb (a common
     shift of the camera or of the board), so the test checks the poses, not the errors.
     """
-    import cv2
-
     from robogonio.calib.handeye import ReprojectionWeights, refine_reprojection
     from robogonio.calib.handeye_report import reprojection_rms
-    from robogonio.calib.intrinsics import Board
 
-    F, _, X = scene(rng, n=12)
-    W = transform_from_rotation(Rotation.from_rotvec([0, 0, 0.3]), [550.0, 0, 75])
-    K = np.array([[1500.0, 0, 640], [0, 1500.0, 480], [0, 0, 1]])
-    dist, board = np.zeros(5), Board()
-    corners = []
-    for f in F:
-        t2c = invert_transform(f @ X) @ W
-        uv, _ = cv2.projectPoints(
-            board.points, Rotation.from_matrix(t2c[:3, :3]).as_rotvec(), t2c[:3, 3], K, dist
-        )
-        corners.append(uv.reshape(-1, 2))
+    F, X, W, K, dist, board, corners = board_views(rng)
     err = [transform_from_rotation(Rotation.identity(), t) for t in rng.normal(0, 0.3, (12, 3))]
     F_reported = F @ np.array(err)
     w = ReprojectionWeights(robot_sigma_mm=0.3, corner_sigma_px=0.05)

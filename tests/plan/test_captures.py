@@ -23,8 +23,7 @@ from robogonio.plan.captures import (
     toured_plan,
 )
 from robogonio.plan.kinematics import move_time_s
-from robogonio.plan.lights import light_elevations
-from robogonio.plan.schedule import capture_pairs
+from robogonio.plan.schedule import allowed_pairs
 
 TRAIN = ["merl/gold-metallic-paint", "merl/blue-acrylic", "merl/alum-bronze", "merl/delrin"]
 N = 8
@@ -52,13 +51,7 @@ def test_the_plan_has_the_captures_asked_reachable_and_checked(few, cfg):
     assert plan.config.schedule.order == "per-stop"
     assert np.degrees(plan.ik.margin.min()) >= MIN_MARGIN_DEG - 1e-6
     # Every capture is one the schedule allows there.
-    allowed, _ = capture_pairs(
-        plan.stops.wo,
-        plan.light_pos_sample / np.linalg.norm(plan.light_pos_sample, axis=1, keepdims=True),
-        light_elevations(cfg.lights),
-        np.radians(cfg.schedule.exclusion_deg),
-        np.radians(cfg.schedule.min_light_elevation_deg),
-    )
+    allowed, _, _ = allowed_pairs(cfg, plan.stops.wo)
     assert not np.any(plan.keep & ~allowed)
     # Stops are on the hemisphere, camera looking at the centre.
     r = np.linalg.norm(plan.stops.cam2sample[:, :3, 3], axis=1)
@@ -110,13 +103,7 @@ def test_a_material_is_reconstructed_better_than_from_random_captures(few, cfg, 
         )
 
     stops, joints = candidate_stops(cfg, step_deg=7.5)
-    allowed, _ = capture_pairs(
-        stops.wo,
-        plan.light_pos_sample / np.linalg.norm(plan.light_pos_sample, axis=1, keepdims=True),
-        light_elevations(cfg.lights),
-        np.radians(cfg.schedule.exclusion_deg),
-        np.radians(cfg.schedule.min_light_elevation_deg),
-    )
+    allowed, _, _ = allowed_pairs(cfg, stops.wo)
     rng = np.random.default_rng(1)
     random = []
     for _ in range(6):
@@ -189,3 +176,57 @@ def test_the_command(tmp_path, prior, capsys):
     assert main([*argv, "--out", str(tmp_path / "q"), "--step-deg", "15"]) == 2
     assert "chooses its own stops" in capsys.readouterr().err
     assert main(["plan", "--prior", str(tmp_path / "prior"), "--out", str(tmp_path / "r")]) == 2
+    assert main(["plan", "--highlight-minutes", "1", "--out", str(tmp_path / "r")]) == 2
+    assert "go with --captures" in capsys.readouterr().err
+
+
+def test_a_highlight_pass_adds_captures_for_the_highlight_within_its_budget(cfg, prior):
+    from robogonio.plan.captures import _Greedy, highlight_cells, highlight_pass
+
+    minutes = 0.2
+    design = highlight_pass(prior, cfg, N, minutes)
+    assert design.captures > N
+    assert sum(design.cost_s[N:]) <= 60 * minutes + 1e-9
+    # The highlight's expected error after the pass is below that of as many captures
+    # chosen for the whole cube.
+    cells = highlight_cells(prior)
+    assert 0 < len(cells) < len(prior.flat)
+
+    def highlight_rms(d):
+        g = _Greedy(prior, cfg, min(prior.k, 2 * N), 2.5, cells=cells)
+        rows = {(int(s), int(b)) for s, b in zip(g.s, g.b, strict=True)}
+        assert rows  # candidates exist
+        chosen = []
+        for i, keep in enumerate(d.keep):
+            stop = int(
+                np.argmin(
+                    np.linalg.norm(
+                        g.stops.cam2sample[:, :3, 3] - d.stops.cam2sample[i, :3, 3], axis=1
+                    )
+                )
+            )
+            for b in np.flatnonzero(keep):
+                chosen.append(int(np.flatnonzero((g.s == stop) & (g.b == b))[0]))
+        for j in chosen:
+            g.take(j)
+        return g.expected_rms()
+
+    plain = design_captures(prior, cfg, design.captures)
+    assert highlight_rms(design) < highlight_rms(plain)
+    with pytest.raises(ValueError, match="highlight-minutes"):
+        highlight_pass(prior, cfg, N, -1.0)
+
+
+def test_cube_errors_of_the_highlight_alone():
+    from robogonio.score import cube_errors, true_cube
+
+    f = load_material("merl/red-plastic")
+    truth = true_cube(f)
+    off = truth.copy()
+    from robogonio.brdf.merl import MERL_SHAPE
+
+    i = np.arange(MERL_SHAPE[0])
+    far = ((i + 0.5) / MERL_SHAPE[0]) ** 2 * 90.0 >= 10.0
+    off[far] *= 2.0  # wrong only away from the highlight
+    assert max(cube_errors(off, truth, theta_h_below_deg=10.0)["log_rmse"]) == 0.0
+    assert min(cube_errors(off, truth)["log_rmse"]) > 0.1

@@ -25,8 +25,7 @@ import numpy as np
 
 from robogonio.config import RigConfig
 from robogonio.plan.kinematics import Kinematics, move_time_s, stop_margins
-from robogonio.plan.lights import light_elevations, light_positions
-from robogonio.plan.schedule import capture_pairs
+from robogonio.plan.schedule import allowed_pairs
 from robogonio.plan.trajectory import Stops, hemisphere_stops
 
 __all__ = [
@@ -159,15 +158,7 @@ def _candidate_rows(prior, cfg: RigConfig, stops: Stops):
     """The allowed (stop, bulb) pairs of the candidates and the prior's row of each."""
     from robogonio.brdf.pca import prior_rows
 
-    lp = light_positions(cfg.lights)
-    wi = lp / np.linalg.norm(lp, axis=-1, keepdims=True)
-    keep, _ = capture_pairs(
-        stops.wo,
-        wi,
-        light_elevations(cfg.lights),
-        np.radians(cfg.schedule.exclusion_deg),
-        np.radians(cfg.schedule.min_light_elevation_deg),
-    )
+    keep, _, wi = allowed_pairs(cfg, stops.wo)
     s, b = np.nonzero(keep)
     rows = prior_rows(prior, wi[b], stops.wo[s])
     ok = rows >= 0

@@ -24,7 +24,7 @@ from robogonio.plan.kinematics import (
     solve_stops,
     stop_margins,
 )
-from robogonio.plan.lights import light_elevations, light_positions
+from robogonio.plan.lights import light_positions
 from robogonio.plan.safety import (
     SafetyError,
     check_moves,
@@ -35,8 +35,8 @@ from robogonio.plan.safety import (
 from robogonio.plan.schedule import (
     ORDERS,
     Schedule,
+    allowed_pairs,
     build_schedule,
-    capture_pairs,
     schedule_duration_s,
 )
 from robogonio.plan.trajectory import Stops, hemisphere_stops
@@ -265,14 +265,7 @@ def make_plan(
     zones = zones_from_config(cfg)
     ik = _solve(kin, cfg, s2b @ stops.cam2sample, labels, zones)
     lp = light_positions(cfg.lights)
-    wi = lp / np.linalg.norm(lp, axis=-1, keepdims=True)
-    keep, reason = capture_pairs(
-        stops.wo,
-        wi,
-        light_elevations(cfg.lights),
-        np.radians(cfg.schedule.exclusion_deg),
-        np.radians(cfg.schedule.min_light_elevation_deg),
-    )
+    keep, reason, _ = allowed_pairs(cfg, stops.wo)
     if captures is not None:
         keep, reason = _listed(keep, reason, captures, labels)
     if hemisphere and not keep.any():

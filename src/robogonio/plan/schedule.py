@@ -26,7 +26,14 @@ import numpy as np
 from robogonio.config import RigConfig
 from robogonio.plan.kinematics import move_time_s
 
-__all__ = ["ORDERS", "Schedule", "build_schedule", "capture_pairs", "schedule_duration_s"]
+__all__ = [
+    "ORDERS",
+    "Schedule",
+    "allowed_pairs",
+    "build_schedule",
+    "capture_pairs",
+    "schedule_duration_s",
+]
 
 ORDERS = ("per-stop", "per-light")
 
@@ -58,6 +65,24 @@ def capture_pairs(wo, wi, light_elevation, exclusion: float, min_elevation: floa
     low = np.broadcast_to(np.asarray(light_elevation) <= min_elevation + 1e-12, shadow.shape)
     reason = np.where(low, "light below the sample plane", np.where(shadow, "camera shadow", ""))
     return ~(shadow | low), reason
+
+
+def allowed_pairs(cfg: RigConfig, wo):
+    """``capture_pairs`` of camera directions ``wo`` (n, 3) with a rig's bulbs and schedule:
+    ``keep``, ``reason`` (n, k) and the bulbs' unit directions ``wi`` (k, 3).
+    """
+    from robogonio.plan.lights import light_elevations, light_positions
+
+    lp = light_positions(cfg.lights)
+    wi = lp / np.linalg.norm(lp, axis=-1, keepdims=True)
+    keep, reason = capture_pairs(
+        wo,
+        wi,
+        light_elevations(cfg.lights),
+        np.radians(cfg.schedule.exclusion_deg),
+        np.radians(cfg.schedule.min_light_elevation_deg),
+    )
+    return keep, reason, wi
 
 
 @dataclass(frozen=True)
