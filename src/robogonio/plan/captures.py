@@ -14,7 +14,11 @@ takes the capture that lowers the expected squared error over the cube's cells (
 Sigma P^T)``, P the prior's components) the most per second of robot time: a bulb at a stop
 already chosen costs its switch and image; a new stop costs its move and settle as well.
 The chosen stops are then visited in a short tour (nearest neighbour, then 2-opt, on the
-modeled joint-move times), all their bulbs at each.
+modeled joint-move times), all their bulbs at each; a move the plan's safety check refuses
+is left out of the next tour (``toured_plan``).
+
+A highlight pass (``highlight_pass``) continues the same design with only the highlight's
+cells counting (``theta_h`` under ``HIGHLIGHT_DEG``), within a budget of robot time.
 """
 
 from __future__ import annotations
