@@ -30,6 +30,19 @@ def default_plan(cfg):
     return make_plan(cfg)
 
 
+#: The small PCA prior the tests share: four MERL fits of different kinds.
+TRAIN = ["merl/gold-metallic-paint", "merl/blue-acrylic", "merl/alum-bronze", "merl/delrin"]
+
+
+@pytest.fixture(scope="session")
+def prior():
+    """A PCA prior of the four ``TRAIN`` fits (a module may define its own)."""
+    from robogonio.brdf.pca import build_prior, training_from_fits
+    from robogonio.io.materials import load_material
+
+    return build_prior(training_from_fits([load_material(n) for n in TRAIN]), TRAIN)
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(20261212)

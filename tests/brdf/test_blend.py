@@ -8,19 +8,13 @@ import pytest
 from robogonio.brdf.blend import LENGTH_RANGE, fill_pca, sample_spacing
 from robogonio.brdf.merl import MERL_SHAPE, lookup
 from robogonio.brdf.nearest import _half_cells
-from robogonio.brdf.pca import build_prior, reconstruct, training_from_fits
+from robogonio.brdf.pca import reconstruct
 from robogonio.io.materials import load_material
 from robogonio.plan import make_plan
 from robogonio.score import cube_errors, plan_samples, true_cube
 
-TRAIN = ["merl/gold-metallic-paint", "merl/blue-acrylic", "merl/alum-bronze", "merl/delrin"]
 #: At its own samples the fill of a dense scan reproduces them to this (relative, median).
 AT_SAMPLES = 0.03
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return build_prior(training_from_fits([load_material(n) for n in TRAIN]), TRAIN)
 
 
 @pytest.fixture(scope="module")

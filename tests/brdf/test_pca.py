@@ -11,12 +11,14 @@ from robogonio.frames import cartesian_from_spherical
 from robogonio.io.materials import load_material
 from robogonio.io.prior import load_or_build_prior, read_prior, shipped_source, write_prior
 
+#: The fits of the shared ``prior`` fixture (tests/conftest.py).
+TRAIN = ["merl/gold-metallic-paint", "merl/blue-acrylic", "merl/alum-bronze", "merl/delrin"]
+
 
 def training_from_nbrdf(names):
     return training_from_fits([load_material(n) for n in names])
 
 
-TRAIN = ["merl/gold-metallic-paint", "merl/blue-acrylic", "merl/alum-bronze", "merl/delrin"]
 #: log-RMSE of cosine-weighted values for a training material from dense samples.
 PCA_TRAINING_LOGRMSE = 0.005
 ALBEDO_TOL = 0.02
@@ -37,11 +39,6 @@ def log_rmse(cube, f, rng):
     cw = (wi[:, 2] * wo[:, 2])[:, None]
     est, tr = lookup(cube, wi, wo), f(wi, wo)
     return float(np.sqrt(np.nanmean((np.log1p(est * cw) - np.log1p(tr * cw)) ** 2)))
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return build_prior(training_from_nbrdf(TRAIN), TRAIN)
 
 
 def test_prior_shape(prior):

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from robogonio.brdf.pca import ETA, build_prior, prior_rows, reconstruct, training_from_fits
+from robogonio.brdf.pca import ETA, prior_rows, reconstruct
 from robogonio.brdf.reduction import directions
 from robogonio.brdf.samples import Samples
 from robogonio.io.materials import load_material
@@ -25,13 +25,7 @@ from robogonio.plan.captures import (
 from robogonio.plan.kinematics import move_time_s
 from robogonio.plan.schedule import allowed_pairs
 
-TRAIN = ["merl/gold-metallic-paint", "merl/blue-acrylic", "merl/alum-bronze", "merl/delrin"]
 N = 8
-
-
-@pytest.fixture(scope="module")
-def prior():
-    return build_prior(training_from_fits([load_material(n) for n in TRAIN]), TRAIN)
 
 
 @pytest.fixture(scope="module")
