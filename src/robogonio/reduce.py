@@ -6,6 +6,13 @@ with the camera pose), and applies ``robogonio.brdf.reduction``. The camera
 model (camera-to-flange, intrinsics, distortion), the sample frame and the
 bulb positions come from a calibration JSON when given, else from the nominal
 rig the sessions were acquired with.
+
+A reference for the day (``DayReference``): the Spectralon scanned once, with another plan
+(the dense one), serves every few-capture material scan of the day. Per bulb and channel
+the reference's rate over the reference's BRDF (the PTFE model, or 1/pi) is what the bulb
+and the camera give whatever the view; it is interpolated over the reference's views of
+that bulb (``DayFit``) at each material capture's. Its leave-one-out error is reported and
+enters the samples' uncertainty.
 """
 
 from __future__ import annotations
@@ -31,7 +38,98 @@ from robogonio.frames import invert_transform, rotation_angle_between
 from robogonio.io.calibration import CellCalibration, read_calibration
 from robogonio.plan.lights import light_positions
 
-__all__ = ["Geometry", "as_calibration", "geometry_from", "reduce_sessions"]
+__all__ = [
+    "DayFit",
+    "DayReference",
+    "Geometry",
+    "as_calibration",
+    "geometry_from",
+    "reduce_sessions",
+]
+
+
+@dataclass(frozen=True)
+class DayReference:
+    """A Spectralon session of another plan, interpolated at the material's captures."""
+
+    root: Path
+
+
+class DayFit:
+    """Per bulb, a reference's normalised rate (rate over the reference's BRDF, per channel)
+    over the view direction (projected on the sample plane): a quadratic fitted to the
+    reference's views of that bulb, with its residuals interpolated linearly among them
+    (``_interpolator``); with each bulb's leave-one-out relative error.
+
+    ``rows``: ``(light, wo (3,), normalised rate (3,), valid (3,))`` of every reference
+    capture.
+    """
+
+    def __init__(self, rows, n_lights: int):
+        self.interp = [None] * n_lights
+        self.loo = np.full((n_lights, 3), np.nan)
+        light = np.array([r[0] for r in rows], int)
+        wo = np.array([r[1] for r in rows], float)
+        y = np.array([r[2] for r in rows], float)
+        ok = np.array([r[3] for r in rows], bool).all(axis=1) & np.all(np.isfinite(y), 1)
+        for b in range(n_lights):
+            m = (light == b) & ok & np.all(y > 0, axis=1)
+            if m.any():
+                xy, v = wo[m, :2], y[m]
+                self.interp[b] = _interpolator(xy, v)
+                self.loo[b] = _leave_one_out(xy, v)
+
+    def at(self, light: int, wo) -> tuple[np.ndarray, np.ndarray]:
+        """The normalised rate (3,) at a view direction and its relative error (3,)."""
+        f = self.interp[int(light)]
+        if f is None:
+            return np.full(3, np.nan), np.full(3, np.nan)
+        return f(np.asarray(wo, float)[None, :2])[0], self.loo[int(light)]
+
+    def summary(self, root) -> dict:
+        """What the report says of the fit: the session and the leave-one-out errors."""
+        loo = self.loo[np.isfinite(self.loo)]
+        return {
+            "session": str(root),
+            "fit": "per bulb: a quadratic in the view, its residuals interpolated linearly",
+            "leave_one_out_rel_rms_median": float(np.median(loo)) if len(loo) else None,
+            "leave_one_out_rel_rms_max": float(np.max(loo)) if len(loo) else None,
+            "per_bulb": [
+                [None if not np.isfinite(v) else round(float(v), 5) for v in row]
+                for row in self.loo
+            ],
+        }
+
+
+def _interpolator(xy, v):
+    """``f(points (m, 2)) -> (m, 3)``: a quadratic in the point fitted to the views (smooth,
+    and what holds outside them), plus its residuals interpolated linearly over the views'
+    triangulation (so that it passes through them inside).
+    """
+    from scipy.interpolate import LinearNDInterpolator
+
+    def terms(p):
+        x, y = p[:, 0], p[:, 1]
+        return np.column_stack([np.ones_like(x), x, y, x * x, y * y, x * y])
+
+    A = terms(xy)
+    if len(xy) < 2 * A.shape[1]:
+        med = np.median(v, axis=0)
+        return lambda p: np.broadcast_to(med, (len(p), 3)).copy()
+    coef, *_ = np.linalg.lstsq(A, v, rcond=None)
+    lin = LinearNDInterpolator(xy, v - A @ coef, fill_value=0.0)
+    return lambda p: terms(p) @ coef + lin(p)
+
+
+def _leave_one_out(xy, v) -> np.ndarray:
+    """RMS relative error (3,) of each view predicted from the others."""
+    if len(xy) < 2:
+        return np.full(3, np.nan)
+    err = []
+    for i in range(len(xy)):
+        keep = np.arange(len(xy)) != i
+        err.append(_interpolator(xy[keep], v[keep])(xy[i : i + 1])[0] / v[i] - 1)
+    return np.sqrt(np.mean(np.square(err), axis=0))
 
 
 @dataclass(frozen=True)
@@ -169,16 +267,21 @@ def _check_complete(root: Path, session: Session, partial: bool) -> None:
         )
 
 
-def _check_pair(mi: dict, ri: dict, calibration) -> None:
-    """Refuse sessions that cannot be reduced together, or a calibration of another plan."""
+def _check_pair(mi: dict, ri: dict, calibration, same_plan: bool = True) -> None:
+    """Refuse sessions that cannot be reduced together, or a calibration of another plan
+    (``same_plan`` False: a reference for the day, of any plan of the same rig).
+    """
     if mi.get("kind") != "material" or ri.get("kind") != "spectralon":
         raise ValueError(
             f"reduce needs a material session and a spectralon session, got "
             f"{mi.get('kind')!r} and {ri.get('kind')!r}"
         )
-    if mi.get("plan_digest") != ri.get("plan_digest"):
-        raise ValueError("the two sessions were acquired with different plans")
-    if mi.get("rig_digest") != ri.get("rig_digest"):
+    if same_plan and mi.get("plan_digest") != ri.get("plan_digest"):
+        raise ValueError(
+            "the two sessions were acquired with different plans (a Spectralon scan of "
+            "another plan serves as the reference for the day: reduce --reference-of-day)"
+        )
+    if same_plan and mi.get("rig_digest") != ri.get("rig_digest"):
         raise ValueError("the two sessions were acquired on different rigs (rig.toml differs)")
     dm, dr = _device(mi), _device(ri)
     if dm != dr:
@@ -192,6 +295,25 @@ def _check_pair(mi: dict, ri: dict, calibration) -> None:
         raise ValueError(
             "the calibration's camera poses are by stop of another plan: take the artifact "
             "session with the material's plan (acquire --plan)"
+        )
+
+
+#: What a reference for the day must share with the material's rig: the camera, the bulbs,
+#: the robot and where the sample stands (the grid and the schedule may differ).
+SAME_CELL = ("camera", "lights", "robot")
+
+
+def _same_cell(cfg, cfg_ref) -> None:
+    """Refuse a reference for the day taken on another cell (``SAME_CELL``, the centre)."""
+    a, b = cfg.measurement_dict(), cfg_ref.measurement_dict()
+    diff = [f"{sec}.{k}" for sec in SAME_CELL for k in a[sec] if a[sec][k] != b[sec].get(k)]
+    if a["hemisphere"]["centre_mm"] != b["hemisphere"]["centre_mm"]:
+        diff.append("hemisphere.centre_mm")
+    if diff:
+        raise ValueError(
+            "the reference for the day was taken on another cell: "
+            + ", ".join(diff)
+            + " differ (the grid and the schedule may, these may not)"
         )
 
 
@@ -272,7 +394,8 @@ def reduce_sessions(
         Counts of pairs, of valid samples per channel, of masked ones, and the
         geometry source.
     """
-    material, reference = Path(material), Path(reference)
+    day = isinstance(reference, DayReference)
+    material, reference = Path(material), Path(reference.root if day else reference)
     if not (np.isfinite(roi_radius_mm) and roi_radius_mm > 0):
         raise ValueError(
             f"the region's radius must be a positive number of mm, not {roi_radius_mm}"
@@ -281,11 +404,13 @@ def reduce_sessions(
         raise ValueError(f"the noise floor's SNR must be a number >= 0, not {snr_min}")
     calibration = as_calibration(calibration)
     with Session.open(material) as mat, Session.open(reference) as ref:
-        _check_pair(mat.info, ref.info, calibration)
+        _check_pair(mat.info, ref.info, calibration, same_plan=not day)
         _check_complete(material, mat, partial)
         _check_complete(reference, ref, partial)
         cfg = load_config(material / "plan" / "rig.toml")
-        pairs, missing = _pairs(mat, ref)
+        if day:
+            _same_cell(cfg, load_config(reference / "plan" / "rig.toml"))
+        pairs, missing = ([(c, None) for c in mat.captures()], []) if day else _pairs(mat, ref)
         if not pairs:
             raise ValueError("no (stop, light) pair is in both sessions")
         shape = open_image(material / pairs[0][0].images[0]).shape[:2]
@@ -298,14 +423,10 @@ def reduce_sessions(
 
             ref_brdf = spectralon()
         sides = [_Side(material, mat), _Side(reference, ref)]
-        base2sample = invert_transform(geo.sample2base)
+        fit = _day_fit(sides[1], ref, region, ref_brdf, cfg.lights.count) if day else None
         rows = []
         for n, (cm, cr) in enumerate(pairs):
-            sig = [region.signal(side, rec) for rec, side in zip((cm, cr), sides, strict=True)]
-            cam = (base2sample @ geo.cam2base(cm.stop, cm.flange2base))[:3, 3]
-            wi, wo = directions(cam, geo.bulbs_sample[cm.light])
-            f, unc, ok = ratio(sig[0], sig[1], wi, wo, ref_brdf)
-            rows.append((wi, wo, f, ok, unc, cm.capture, cm.stop, cm.light))
+            rows.append(_sample(region, sides, cm, cr, ref_brdf, fit))
             if progress:
                 progress(n + 1, len(pairs))
     wi, wo, f, ok, unc, cap, st, li = (np.array(v) for v in zip(*rows, strict=True))
@@ -315,7 +436,59 @@ def reduce_sessions(
             f"every sample of {material} is under the noise floor or clipped (SNR < {snr_min}): "
             "no BRDF value to deliver; check the exposure, the bulbs and the reference"
         )
-    return samples, _report(samples, pairs, missing, geo, corrected_reference, roi_radius_mm)
+    report = _report(samples, pairs, missing, geo, corrected_reference, roi_radius_mm)
+    if fit is not None:
+        report["reference_of_another_plan"] = fit.summary(reference)
+    return samples, report
+
+
+def _directions(geo: Geometry, rec):
+    """A capture's light and view directions (each (3,)) at the sample centre."""
+    cam = (invert_transform(geo.sample2base) @ geo.cam2base(rec.stop, rec.flange2base))[:3, 3]
+    return directions(cam, geo.bulbs_sample[rec.light])
+
+
+def _model(ref_brdf, wi, wo) -> np.ndarray:
+    """The reference's BRDF (3,) at a direction pair: the PTFE model, or 1/pi."""
+    if ref_brdf is None:
+        return np.full(3, 1 / np.pi)
+    return np.asarray(ref_brdf(np.asarray(wi)[None], np.asarray(wo)[None]))[0]
+
+
+def _sample(region, sides, cm, cr, ref_brdf, fit):
+    """One sample's row: directions, value, validity, uncertainty and where it came from.
+    ``cr`` None: the reference comes from ``fit`` (a reference of another plan).
+    """
+    from robogonio.brdf.reduction import RoiSignal
+
+    wi, wo = _directions(region.geo, cm)
+    sig_m = region.signal(sides[0], cm)
+    if fit is None:
+        sig_r = region.signal(sides[1], cr)
+    else:
+        norm, err = fit.at(cm.light, wo)
+        ok = np.isfinite(norm) & (norm > 0)
+        rate = norm * _model(ref_brdf, wi, wo)
+        sig_r = RoiSignal(rate=rate, rel_unc=err, snr=np.full(3, np.inf), valid=ok)
+    f, unc, ok = ratio(sig_m, sig_r, wi, wo, ref_brdf)
+    return wi, wo, f, ok, unc, cm.capture, cm.stop, cm.light
+
+
+def _day_fit(side, ref: Session, region, ref_brdf, n_lights: int) -> DayFit:
+    """The ``DayFit`` of a reference session of another plan: its camera poses from the
+    robot (the calibration's poses by stop are the material plan's), each capture's rate
+    over the reference's BRDF.
+    """
+    import dataclasses
+
+    geo = dataclasses.replace(region.geo, stop_cam2sample=None)
+    own = dataclasses.replace(region, geo=geo)
+    rows = []
+    for rec in ref.captures():
+        sig = own.signal(side, rec)
+        wi, wo = _directions(geo, rec)
+        rows.append((rec.light, wo, sig.rate / _model(ref_brdf, wi, wo), sig.valid))
+    return DayFit(rows, n_lights)
 
 
 def _report(samples, pairs, missing, geo, corrected_reference, roi_radius_mm) -> dict:

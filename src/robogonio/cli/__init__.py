@@ -135,12 +135,15 @@ def _cmd_session(args) -> int:
 
 def _cmd_reduce(args) -> int:
     from robogonio.io.samples import write_samples
-    from robogonio.reduce import reduce_sessions
+    from robogonio.reduce import DayReference, reduce_sessions
 
     kw = pick(args, "calibration", "roi_radius_mm", "snr_min", "corrected_reference", "partial")
     progress = None if args.json else text.terminal_progress("reduce")
     check_output(args.out, args.calibration)
-    samples, report = reduce_sessions(args.session, args.reference, **kw, progress=progress)
+    if (args.reference is None) == (args.reference_of_day is None):
+        raise ValueError("reduce needs --reference SESSION (same plan) or --reference-of-day")
+    reference = args.reference or DayReference(args.reference_of_day)
+    samples, report = reduce_sessions(args.session, reference, **kw, progress=progress)
     write_samples(args.out, samples)
     report["out"] = str(args.out)
     return show_json(report) if args.json else say(text.reduce_text(report))
@@ -234,7 +237,9 @@ def _parsers_brdf(sub) -> None:
     q = add(sub, "reduce", _cmd_reduce, "material and Spectralon sessions to a samples table")
     common(q, "json")
     q.add_argument("session", type=Path, help="material session")
-    q.add_argument("--reference", type=Path, required=True, help="Spectralon session")
+    q.add_argument("--reference", type=Path, help="Spectralon session of the same plan")
+    day = "Spectralon session of another plan (the day's), interpolated at each capture"
+    q.add_argument("--reference-of-day", type=Path, help=day)
     q.add_argument("--out", type=Path, default=Path("samples.csv"))
     q.add_argument("--calibration", type=Path, help="calibration JSON (calibrate combine)")
     q.add_argument("--corrected-reference", action="store_true", help="PTFE's BRDF, not 1/pi")

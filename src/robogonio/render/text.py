@@ -150,10 +150,18 @@ def reduce_text(report: dict) -> list[str]:
         for c, v in zip("RGB", report["masked_fraction_per_channel"], strict=True)
     )
     ref = "measured" if report["corrected_reference"] else "Lambertian"
-    return [
+    lines = [
         f"robogonio reduce: {report['pairs']} samples to {report['out']} ({report['geometry']} "
         f"geometry, {ref} reference); masked by the noise floor: {masked}"
     ]
+    day = report.get("reference_of_another_plan")
+    if day:
+        lines.append(
+            f"  reference of another plan ({day['session']}), fitted per bulb: leave-one-out "
+            f"error median {day['leave_one_out_rel_rms_median']:.3%}, max "
+            f"{day['leave_one_out_rel_rms_max']:.3%} (in the samples' uncertainty)"
+        )
+    return lines
 
 
 def fill_text(n_samples: int, out, method: str, cube, seconds: float) -> list:
