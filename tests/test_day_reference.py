@@ -1,0 +1,68 @@
+"""A reference for the day: a few-capture material scan reduced against a Spectralon scan
+of another plan, against the same scan reduced with its own plan's reference.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from robogonio.acquire import AcquireOptions, acquire_twin
+from robogonio.cli import main
+from robogonio.plan import make_plan
+from robogonio.plan.captures import plan_captures
+from robogonio.reduce import DayReference, reduce_sessions
+from robogonio.rig.sim.twin import TwinParams
+
+TINY, QUIET = TwinParams(scale=0.04), AcquireOptions(progress=False)
+#: The day's reference (a 15 deg grid) against the same plan's, median over the samples.
+AGREEMENT = 0.01
+
+
+@pytest.fixture(scope="module")
+def day(cfg, prior, tmp_path_factory):
+    d = tmp_path_factory.mktemp("day")
+    few, _ = plan_captures(cfg, 12, prior)
+    for plan, kind, name in ((few, "material", "m"), (few, "spectralon", "s")):
+        acquire_twin(plan, kind, d / name, material="lambertian:0.5", seed=2, params=TINY,
+                     options=QUIET)  # fmt: skip
+    dense = make_plan(cfg, step_deg=15.0)
+    acquire_twin(dense, "spectralon", d / "day", seed=2, params=TINY, options=QUIET)
+    return d
+
+
+def test_the_days_reference_agrees_with_the_plans_own(day):
+    own, _ = reduce_sessions(day / "m", day / "s", corrected_reference=True)
+    ref, report = reduce_sessions(day / "m", DayReference(day / "day"), corrected_reference=True)
+    assert len(ref) == len(own) == 12
+    diff = np.abs(ref.rgb / own.rgb - 1)
+    assert np.nanmedian(diff) < AGREEMENT, np.nanmedian(diff, axis=0)
+    fit = report["reference_of_another_plan"]
+    assert 0 < fit["leave_one_out_rel_rms_median"] < 0.05
+    # The interpolation's error is in the samples' uncertainty.
+    assert np.nanmedian(ref.rel_unc) > np.nanmedian(own.rel_unc)
+    with pytest.raises(ValueError, match=r"different plans.*reference-of-day"):
+        reduce_sessions(day / "m", day / "day")
+
+
+def test_a_reference_of_another_cell_is_refused(day, tmp_path):
+    import shutil
+
+    from robogonio.config import load_config, render_toml
+
+    other = tmp_path / "other"
+    shutil.copytree(day / "day", other)
+    cfg = load_config(other / "plan" / "rig.toml")
+    moved = dataclasses.replace(cfg.camera, focal_length_mm=cfg.camera.focal_length_mm + 1)
+    (other / "plan" / "rig.toml").write_text(render_toml(cfg.replace(camera=moved)))
+    with pytest.raises(ValueError, match=r"another cell: camera\.focal_length_mm"):
+        reduce_sessions(day / "m", DayReference(other))
+
+
+def test_the_command(day, tmp_path, capsys):
+    out = tmp_path / "x.csv"
+    argv = ["reduce", str(day / "m"), "--out", str(out), "--corrected-reference"]
+    assert main([*argv, "--reference-of-day", str(day / "day")]) == 0
+    assert "reference of another plan" in capsys.readouterr().out
+    assert main(argv) == 2
+    assert "--reference SESSION" in capsys.readouterr().err
