@@ -20,7 +20,10 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
-__all__ = ["SensorModel", "brighter_than_dark"]
+__all__ = ["QUANTISATION_SIGMA_DN", "SensorModel", "brighter_than_dark"]
+
+#: Standard deviation of the difference of two frames rounded to whole DN, sqrt(2 / 12).
+QUANTISATION_SIGMA_DN = float(np.sqrt(2 / 12))
 
 
 @dataclass(frozen=True)
@@ -100,10 +103,13 @@ def brighter_than_dark(image, dark) -> bool:
     Either the whole image is brighter (light on the stand and sample), or some pixels
     stand far above the noise (a highlight, or a bulb at grazing that lights only an edge).
     For a dark frame the 99.9th percentile of the difference is about 4.4 robust sigmas;
-    ten are asked for. Green channel of (h, w, 3) images.
+    ten are asked for. The noise is at least the rounding to whole DN of both frames
+    (``QUANTISATION_SIGMA_DN``): a sensor quieter than 1 DN gives a difference of mostly
+    zeros, whose robust spread is zero. Green channel of (h, w, 3) images.
     """
     diff = np.asarray(image, float)[..., 1] - np.asarray(dark, float)[..., 1]
-    sigma = 1.4826 * float(np.median(np.abs(diff - np.median(diff)))) + 1e-9
+    mad = 1.4826 * float(np.median(np.abs(diff - np.median(diff))))
+    sigma = max(mad, QUANTISATION_SIGMA_DN)
     mean_lit = float(np.mean(diff)) > 8.0 * sigma / np.sqrt(diff.size) + 0.05
     peak_lit = float(np.percentile(diff, 99.9)) > 10.0 * sigma
     return mean_lit or peak_lit

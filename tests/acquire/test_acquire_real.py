@@ -2,6 +2,7 @@
 ABB motion programs and RWS reads, a Numato-style relay board, a GenICam Bayer camera.
 """
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -63,6 +64,19 @@ def _cell(cfg, plan, kind, offline=False, faults=None, first_visit=0, channels=N
     return twin, ctl, board, (robot, camera, lights)
 
 
+def _twin_data_sheet(plan, params=PARAMS):
+    """``plan`` with the camera's data sheet of the twin behind the drivers: its pixel is the
+    mean of ``1 / scale**2`` sensor pixels, so its gain and read noise are the binned ones.
+    """
+    sensor = params.sensor()
+    hw = dataclasses.replace(
+        plan.config.hardware,
+        camera_gain_dn_per_e=sensor.gain_dn_per_e,
+        camera_read_noise_dn=sensor.read_noise_dn,
+    )
+    return dataclasses.replace(plan, config=plan.config.replace(hardware=hw))
+
+
 def _journal(root):
     with Session.open(root) as s:
         return s.info, s.captures()
@@ -107,7 +121,7 @@ def test_online_scan_through_the_drivers_matches_the_twin(cfg, coarse_plan, refe
     channels = [12, *range(1, 12), 0]  # two bulbs swapped on the relay board
     twin, ctl, board, devices = _cell(cfg, coarse_plan, "spectralon", channels=channels)
     s = acquire_real(
-        coarse_plan,
+        _twin_data_sheet(coarse_plan),
         "spectralon",
         tmp_path / "s",
         devices=devices,
@@ -128,7 +142,7 @@ def test_offline_scan_follows_the_module_and_resumes(cfg, coarse_plan, reference
     _, ctl, board, devices = _cell(cfg, coarse_plan, "spectralon", offline=True, faults=faults)
     with pytest.raises(AcquisitionError, match="capture"):
         acquire_real(
-            coarse_plan,
+            _twin_data_sheet(coarse_plan),
             "spectralon",
             root,
             offline=True,
@@ -143,7 +157,7 @@ def test_offline_scan_follows_the_module_and_resumes(cfg, coarse_plan, reference
     # The operator restarts the module from its first visit; the captured ones are passed.
     _, ctl, board, devices = _cell(cfg, coarse_plan, "spectralon", offline=True)
     s = acquire_real(
-        coarse_plan,
+        _twin_data_sheet(coarse_plan),
         "spectralon",
         root,
         offline=True,
@@ -182,7 +196,11 @@ def test_calibration_through_the_drivers(cfg, tmp_path):
     root = tmp_path / "board"
     twin, _, _, devices = _cell(cfg, plan, "checkerboard", params=params)
     acquire_real(
-        plan, "checkerboard", root, devices=devices, options=AcquireOptions(progress=False)
+        _twin_data_sheet(plan, params),
+        "checkerboard",
+        root,
+        devices=devices,
+        options=AcquireOptions(progress=False),
     )
     calibrate_checkerboard_session(root)
     twin, _, _, devices = _cell(cfg, plan, "checkerboard", params=params)

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from robogonio.acquire import AcquireOptions, Session, SessionMismatch, acquire_twin
+from robogonio.acquire.exposure import ExposurePolicy
 from robogonio.acquire.runner import kind_schedule, roi_mask
 
 
@@ -133,7 +134,8 @@ def test_every_kept_exposure_has_its_dark_frame(coarse_plan, tiny, tmp_path):
         material="merl/black-obsidian",
         seed=5,
         params=tiny,
-        options=AcquireOptions(progress=False),
+        # A target that the darkest channel meets only with a longer bracket.
+        options=AcquireOptions(progress=False, exposure=ExposurePolicy(mean_rel_unc=1e-4)),
     )
     with Session.open(out) as s:
         darks = {round(e, 12) for e in s.darks()}

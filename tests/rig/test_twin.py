@@ -6,7 +6,7 @@ import pytest
 
 from robogonio.frames import invert_transform, transform_points
 from robogonio.rig.protocols import Camera, Lights, Robot
-from robogonio.rig.sim.twin import TwinParams, make_twin
+from robogonio.rig.sim.twin import DITHER_DN, TwinParams, make_twin
 
 SIGMAS = 4.0  # tolerance of a noisy mean against its analytic value
 HIGHLIGHT_TOL_PX = 2.0
@@ -77,7 +77,9 @@ def test_lambertian_roi_mean_matches_radiometry(cfg, plan15):
     gain = (2**params.bits - 1) / params.full_well_e  # the full well fills the bit depth
     expect = e * gain + params.black_level_dn
     got = win.reshape(-1, 3).mean(axis=0)
-    sigma = gain * np.sqrt(e.mean(axis=0) + params.read_noise_e**2) / np.sqrt(len(e))
+    # Each twin pixel is the mean of 1 / scale**2 sensor pixels.
+    n_sensor = len(e) / params.scale**2
+    sigma = gain * np.sqrt(e.mean(axis=0) + params.read_noise_e**2) / np.sqrt(n_sensor)
     assert np.all(e.mean(axis=0) > 500)  # a well exposed window, not noise
     np.testing.assert_array_less(np.abs(got - expect.mean(axis=0)), SIGMAS * sigma + 0.5)
 
@@ -164,3 +166,26 @@ def test_edges_are_antialiased_where_they_matter(cfg):
         ).params.supersample
         == 1
     )
+
+
+def test_pixel_noise_is_the_mean_of_the_sensor_pixels_it_covers(cfg, plan15):
+    # A twin pixel at scale s averages 1 / s**2 sensor pixels: the variance of the
+    # difference of two frames is 2 (gain s + read^2) / (1 / s**2) in one sensor pixel's
+    # terms, and the sensor model the reduction uses says the same.
+    params = TwinParams(scale=0.05, vignetting=0.0, dark_current_e_s=0.0)
+    tw = make_twin(cfg, "spectralon", seed=3, params=params)
+    tw.robot.move_to_joints(plan15.ik.joints[stop_index(plan15, 60, 0)])
+    tw.lights.on(12)
+    tw.camera.set_exposure(0.02)
+    a, b = (tw.camera.capture().image[..., 1].astype(float) for _ in range(2))
+    h, w = a.shape
+    win = np.s_[h // 2 - 6 : h // 2 + 6, w // 2 - 6 : w // 2 + 6]
+    signal = 0.5 * (a[win] + b[win]).mean() - params.black_level_dn
+    got = np.var(a[win] - b[win])
+    gain = params.pixel_gain_dn_per_e
+    one_sensor_pixel = gain * signal + (gain * params.read_noise_e) ** 2
+    rounding = DITHER_DN**2 + 1 / 12  # the dither and the rounding to whole DN
+    expect = 2 * (one_sensor_pixel * params.scale**2 + rounding)
+    assert signal > 1000
+    assert 0.7 * expect < got < 1.3 * expect  # 144 pixel pairs: about 12 % spread
+    np.testing.assert_allclose(2 * tw.sensor.variance(signal), expect, rtol=1e-9)

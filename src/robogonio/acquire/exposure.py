@@ -10,7 +10,8 @@ needs far less light than the twin's few thousand.
 For one capture the controller starts from a prediction (``predict``: the exposure the
 previous capture of the same bulb would have needed, else a fixed guess), shortens the
 exposure while the region saturates, lengthens it toward the target while no channel is
-near saturation, and then brackets longer exposures while the darkest channel's mean is
+near saturation (and at least until the brightest channel reaches ``min_high`` of the
+range), and then brackets longer exposures while the darkest channel's mean is
 above the target (the dark channels and grazing Spectralon views that make a plain ratio
 "noise divided by noise"). Trial frames cost robot time like kept ones; the journal keeps
 their exposures (``CaptureRecord.trial_exposures_s``).
@@ -84,9 +85,12 @@ class ExposurePolicy:
     min_s: float = 1e-4
     max_s: float = 4.0
     target_high: float = 0.7  # brightest channel's 99.5th percentile, fraction of range
+    #: The brightest channel's 99.5th percentile at least this fraction of the range, even
+    #: when the noise target is met lower: the black level's drift and the response's
+    #: non-linearity weigh on a faint image (the uncertainty budget's terms).
+    min_high: float = 0.1
     max_saturated: float = 1e-3
-    #: Relative standard uncertainty wanted of the ROI mean, every channel (0.1 %: what a
-    #: per-pixel SNR of 20 gives over the twin's ROI of 1,000 to 4,000 pixels).
+    #: Relative standard uncertainty wanted of the ROI mean, every channel (0.1 %).
     mean_rel_unc: float = 1e-3
     max_bracket: int = 3
     max_trials: int = 8
@@ -110,7 +114,9 @@ class ExposurePolicy:
         if stats.saturated > self.max_saturated:
             nxt = max(self.min_s, exposure_s / 4)
             return nxt >= exposure_s, snap(nxt)
-        factor = min(self._needed(stats), self._headroom(stats, full_range), 64.0)
+        headroom = self._headroom(stats, full_range)
+        floor = headroom * self.min_high / self.target_high
+        factor = min(max(self._needed(stats), floor), headroom, 64.0)
         if factor <= LADDER_STEP or exposure_s >= self.max_s:
             return True, exposure_s
         return False, snap(min(self.max_s, exposure_s * factor))
@@ -131,6 +137,6 @@ class ExposurePolicy:
         mean = np.maximum(np.asarray(mean_dn, float), 0.0)
         unc = 1.0 / (np.maximum(sensor.snr(mean), 1e-12) * np.sqrt(max(int(pixels), 1)))
         needed = (float(np.max(unc)) / self.mean_rel_unc) ** 2
-        top = float(np.max(mean)) * HIGH_OVER_MEAN / sensor.full_range_dn
-        factor = min(needed, self.target_high / max(top, 1e-3), 64.0)
+        top = max(float(np.max(mean)) * HIGH_OVER_MEAN / sensor.full_range_dn, 1e-3)
+        factor = min(max(needed, self.min_high / top), self.target_high / top, 64.0)
         return snap(float(np.clip(exposure_s * factor, self.min_s, self.max_s)))

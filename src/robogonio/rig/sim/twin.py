@@ -13,7 +13,10 @@ real cell does, drawn from the seed:
   away from the nominal one, true intrinsics with lens distortion, shot and
   read noise (one Gaussian of the Poisson-plus-read variance), dark current,
   output of ``bits`` (14) with black level and saturation (``TwinParams.sensor``),
-  vignetting;
+  vignetting. A twin pixel at ``scale`` < 1 stands for the ``1 / scale**2`` sensor
+  pixels it covers and holds their mean, so a region of the sample averages as many
+  electrons as on the full sensor (its noise is the real camera's, not ``1 / scale``
+  times larger);
 - lights: bulbs displaced by millimetres, with unknown, unequal intensities.
 
 Noise is drawn from a generator keyed by the physical state (pose, bulb,
@@ -38,7 +41,12 @@ from robogonio.rig.protocols import DeviceTimeout, DroppedFrame, Frame
 from robogonio.rig.sim.scene import Scene
 from robogonio.sensor import SensorModel
 
-__all__ = ["Faults", "Twin", "TwinParams", "make_twin"]
+__all__ = ["DITHER_DN", "Faults", "Twin", "TwinParams", "make_twin"]
+
+#: Gaussian dither (DN rms) added to a twin pixel before it is rounded to whole DN: a pixel
+#: that averages many sensor pixels is quieter than 1 DN, and rounding it without a dither
+#: would bias the ROI means by up to half a DN.
+DITHER_DN = 0.5
 
 
 @dataclass(frozen=True)
@@ -75,18 +83,32 @@ class TwinParams:
         if not 8 <= int(self.bits) <= 16:
             raise ValueError(f"the twin's sensor has 8 to 16 bits, got {self.bits}")
 
+    @property
+    def pixel_gain_dn_per_e(self) -> float:
+        """The conversion gain of one sensor pixel, DN per electron."""
+        if self.gain_dn_per_e is None:
+            return (2**self.bits - 1) / self.full_well_e
+        return self.gain_dn_per_e
+
+    @property
+    def binned(self) -> float:
+        """How many sensor pixels one twin pixel averages: ``1 / scale**2``."""
+        return 1.0 / self.scale**2
+
     def sensor(self) -> SensorModel:
-        """The sensor these parameters describe, as the acquisition and reduction see it."""
-        gain = (
-            (2**self.bits - 1) / self.full_well_e
-            if self.gain_dn_per_e is None
-            else self.gain_dn_per_e
-        )
+        """The sensor these parameters describe, as the acquisition and reduction see it:
+        a pixel that is the mean of ``binned`` sensor pixels, so its shot-noise variance per
+        DN and its read noise fall by ``binned`` and its square root. The mean is rounded to
+        whole DN after a dither of ``DITHER_DN`` (so that the ROI mean of a quiet image is
+        not biased by the rounding); both count as read noise.
+        """
+        gain = self.pixel_gain_dn_per_e
+        read2 = (self.read_noise_e * gain) ** 2 / self.binned + DITHER_DN**2 + 1 / 12
         return SensorModel(
             bits=int(self.bits),
             black_level_dn=self.black_level_dn,
-            gain_dn_per_e=gain,
-            read_noise_dn=self.read_noise_e * gain,
+            gain_dn_per_e=gain / self.binned,
+            read_noise_dn=float(np.sqrt(read2)),
         )
 
 
@@ -341,14 +363,15 @@ class Twin:
         p = self.params
         L = self._radiance_cached(cam2base, bulb)
         e = L * p.electrons_per_unit * exposure_s + p.dark_current_e_s * exposure_s
-        # Shot noise (variance = mean electrons) plus read noise, drawn as one Gaussian of the
-        # same mean and variance: the Poisson law is indistinguishable from it at the counts
-        # that matter, where read noise dominates the rest.
-        sd = np.sqrt(np.clip(e, 0, None) + p.read_noise_e**2).astype(np.float32)
+        # Shot noise (variance = mean electrons) plus read noise of the mean of the `binned`
+        # sensor pixels, drawn as one Gaussian of the same mean and variance: the Poisson law
+        # is indistinguishable from it at the counts that matter.
+        sd = np.sqrt((np.clip(e, 0, None) + p.read_noise_e**2) / p.binned).astype(np.float32)
         e = e + g.standard_normal(e.shape, dtype=np.float32) * sd
         e = np.minimum(e, p.full_well_e)
         sn = self.sensor
-        dn = np.round(e * sn.gain_dn_per_e + sn.black_level_dn)
+        dither = g.standard_normal(e.shape, dtype=np.float32) * DITHER_DN
+        dn = np.round(e * p.pixel_gain_dn_per_e + sn.black_level_dn + dither)
         return np.clip(dn, 0, sn.saturation_dn).astype(np.uint16)
 
     def project_sample(self, p_sample, cam2base=None):
