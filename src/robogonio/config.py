@@ -616,6 +616,50 @@ class BoardConfig(_Section):
             raise ConfigError(f"[calibration.board]: {exc}") from exc
 
 
+@dataclass(frozen=True)
+class UncertaintyConfig(_Section):
+    """The ``[uncertainty]`` section: the stated levels of the reduction's uncertainty budget."""
+
+    _name: ClassVar[str] = "uncertainty"
+    _doc: ClassVar[str] = (
+        "Standard uncertainties (k = 1) the reduction's budget assumes for what the images do\n"
+        "not measure: the reference panel's calibration certificate, the positions of the\n"
+        "camera and the bulbs (calibrated, or the nominal rig's tolerance when a sample is\n"
+        "reduced without that calibration), the surfaces' heights, the bulbs' size, stray\n"
+        "light, the sensor's non-linearity and black-level drift. Not part of the rig's digest."
+    )
+    reference_rel_unc: float = _f(
+        0.01, "reference panel's calibration at normal incidence, relative", 0.0, 1.0
+    )
+    reference_grazing: float = _f(
+        2.0, "its rise: times 1 + g ((1 - cos_i)^2 + (1 - cos_o)^2)", 0.0, 100.0
+    )
+    camera_position_mm: float = _f(
+        0.2, "camera centre, calibrated with the artifact, per axis, mm", 0.0, 100.0
+    )
+    camera_position_nominal_mm: float = _f(
+        2.5, "camera centre from the nominal rig (robot and mounting), per axis, mm", 0.0, 100.0
+    )
+    bulb_position_mm: float = _f(
+        0.3, "bulb, calibrated through the mirror, per axis, mm", 0.0, 100.0
+    )
+    bulb_position_nominal_mm: float = _f(
+        1.5, "bulb from the arch's drawing, per axis, mm", 0.0, 100.0
+    )
+    sample_height_mm: float = _f(0.1, "each surface's height against the stand, mm", 0.0, 100.0)
+    bulb_radius_mm: float = _f(4.0, "radius of a bulb's emitting sphere, mm", 0.0, 100.0)
+    stray_fraction: float = _f(
+        3e-4,
+        "stray light (bulb flare) over a white diffuser's radiance at normal incidence",
+        0.0,
+        1.0,
+    )
+    nonlinearity: float = _f(2e-3, "largest departure of the response from linear", 0.0, 1.0)
+    black_level_dn: float = _f(
+        0.1, "black level's drift between a frame and its dark, DN", 0.0, 1e4
+    )
+
+
 #: The sections by attribute of ``RigConfig``; each class's ``_name`` is its TOML table.
 _SECTIONS = {
     "hemisphere": HemisphereConfig,
@@ -627,9 +671,10 @@ _SECTIONS = {
     "safety": SafetyConfig,
     "hardware": HardwareConfig,
     "board": BoardConfig,
+    "uncertainty": UncertaintyConfig,
 }
 #: Sections the measurement does not depend on (left out of the rig's and plan's digests).
-_NOT_MEASURED = ("hardware", "board")
+_NOT_MEASURED = ("hardware", "board", "uncertainty")
 
 
 def _table(data: dict, path: str):
@@ -652,6 +697,7 @@ class RigConfig:
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     hardware: HardwareConfig = field(default_factory=HardwareConfig)
     board: BoardConfig = field(default_factory=BoardConfig)
+    uncertainty: UncertaintyConfig = field(default_factory=UncertaintyConfig)
 
     def __post_init__(self):
         self._check_centre_reach()

@@ -17,6 +17,7 @@ enters the samples' uncertainty.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,7 +32,8 @@ from robogonio.acquire.session import (
     read_image_window,
     sha256_file,
 )
-from robogonio.brdf.reduction import directions, ratio, roi_signal
+from robogonio.brdf.budget import BudgetInputs, UncertaintyLevels, budget, budget_summary
+from robogonio.brdf.reduction import directions, log_ratio_slope, ratio, roi_signal
 from robogonio.brdf.samples import Samples
 from robogonio.config import load_config
 from robogonio.frames import invert_transform, rotation_angle_between
@@ -43,6 +45,7 @@ __all__ = [
     "DayReference",
     "Geometry",
     "as_calibration",
+    "budget_levels",
     "geometry_from",
     "reduce_sessions",
 ]
@@ -340,8 +343,24 @@ class _Region:
         side.verify(rec)
         frames = [side.window(p, window) for p in rec.images]
         darks = [side.dark_window(rec, e, window) for e in rec.exposures_s]
+        xy = _plane_xy(window, mask, g, g.cam2base(rec.stop, rec.flange2base))
         # Black level is in both frame and dark: the dark subtraction removes it.
-        return roi_signal(frames, darks, rec.exposures_s, mask, side.sensor, self.snr_min)
+        return roi_signal(frames, darks, rec.exposures_s, mask, side.sensor, self.snr_min, xy)
+
+
+def _plane_xy(window, mask, geo: Geometry, cam2base) -> np.ndarray:
+    """Sample-plane position (m, 2), mm, of each pixel of ``mask`` (row-major) in
+    ``window``: its ray through the camera model, met with the plane z = 0.
+    """
+    import cv2
+
+    v, u = np.nonzero(mask)
+    uv = np.column_stack([u + window[1].start, v + window[0].start]).astype(float)
+    xy = cv2.undistortPoints(uv.reshape(-1, 1, 2), geo.K, geo.distortion).reshape(-1, 2)
+    cam2sample = invert_transform(geo.sample2base) @ cam2base
+    rays = np.column_stack([xy, np.ones(len(xy))]) @ cam2sample[:3, :3].T
+    o = cam2sample[:3, 3]
+    return (o - (o[2] / rays[:, 2])[:, None] * rays)[:, :2]
 
 
 def _check_stop_poses(geo: Geometry, pairs) -> None:
@@ -429,14 +448,17 @@ def reduce_sessions(
             rows.append(_sample(region, sides, cm, cr, ref_brdf, fit))
             if progress:
                 progress(n + 1, len(pairs))
-    wi, wo, f, ok, unc, cap, st, li = (np.array(v) for v in zip(*rows, strict=True))
+    wi, wo, f, ok, unc, cap, st, li = (np.array(v) for v in zip(*(r[0] for r in rows), strict=True))
     samples = Samples(wi=wi, wo=wo, rgb=f, valid=ok, rel_unc=unc, capture=cap, stop=st, light=li)
     if not ok.any():
         raise ValueError(
             f"every sample of {material} is under the noise floor or clipped (SNR < {snr_min}): "
             "no BRDF value to deliver; check the exposure, the bulbs and the reference"
         )
+    levels = budget_levels(cfg.uncertainty, calibration, roi_radius_mm)
+    samples = _with_budget(samples, [r[1] for r in rows], sides[0].sensor, ref_brdf, levels)
     report = _report(samples, pairs, missing, geo, corrected_reference, roi_radius_mm)
+    report["uncertainty"] = budget_summary(wi, wo, samples.budget, levels)
     if fit is not None:
         report["reference_of_another_plan"] = fit.summary(reference)
     return samples, report
@@ -449,19 +471,65 @@ def _directions(geo: Geometry, rec):
 
 
 def _model(ref_brdf, wi, wo) -> np.ndarray:
-    """The reference's BRDF (3,) at a direction pair: the PTFE model, or 1/pi."""
+    """The reference's BRDF at direction pairs ((3,) or (n, 3)): the PTFE model, or 1/pi."""
+    wi, wo = np.asarray(wi, float), np.asarray(wo, float)
     if ref_brdf is None:
-        return np.full(3, 1 / np.pi)
-    return np.asarray(ref_brdf(np.asarray(wi)[None], np.asarray(wo)[None]))[0]
+        return np.full(wi.shape, 1 / np.pi)
+    if wi.ndim == 1:
+        return np.asarray(ref_brdf(wi[None], wo[None]))[0]
+    return np.asarray(ref_brdf(wi, wo))
+
+
+def _with_budget(samples: Samples, extras, sensor, ref_brdf, levels) -> Samples:
+    """``samples`` with their uncertainty budget: ``rel_unc`` its combined uncertainty."""
+    cam, bulb, lm, lr, g, H = (np.array(v) for v in zip(*extras, strict=True))
+    s = samples
+    f_ref, ptfe = _model(ref_brdf, s.wi, s.wo), _model(_ptfe(), s.wi, s.wo)
+    inputs = BudgetInputs(s.wi, s.wo, cam, bulb, s.rgb, s.valid, s.rel_unc, lm, lr,
+                          sensor.full_range_dn, f_ref, ptfe, g, H)  # fmt: skip
+    b = budget(inputs, levels)
+    return dataclasses.replace(s, rel_unc=b.combined, budget=b)
+
+
+def _ptfe():
+    from robogonio.brdf.models import spectralon
+
+    return spectralon()
+
+
+def budget_levels(u, calibration, roi_radius_mm: float) -> UncertaintyLevels:
+    """The budget's levels from ``[uncertainty]`` (``u``): the calibrated positions'
+    uncertainties where the calibration measured the camera poses or the bulbs, else the
+    nominal rig's tolerances.
+    """
+    cal = as_calibration(calibration)
+    poses = cal is not None and bool(cal.stop_cam2sample)
+    bulbs = cal is not None and cal.bulbs_sample_mm is not None
+    return UncertaintyLevels(
+        reference_rel_unc=u.reference_rel_unc,
+        reference_grazing=u.reference_grazing,
+        camera_position_mm=u.camera_position_mm if poses else u.camera_position_nominal_mm,
+        bulb_position_mm=u.bulb_position_mm if bulbs else u.bulb_position_nominal_mm,
+        sample_height_mm=u.sample_height_mm,
+        roi_radius_mm=roi_radius_mm,
+        bulb_radius_mm=u.bulb_radius_mm,
+        stray_fraction=u.stray_fraction,
+        nonlinearity=u.nonlinearity,
+        black_level_dn=u.black_level_dn,
+    )
 
 
 def _sample(region, sides, cm, cr, ref_brdf, fit):
-    """One sample's row: directions, value, validity, uncertainty and where it came from.
+    """One sample's row: directions, value, validity, noise, where it came from, and what
+    its uncertainty budget needs (camera and bulb positions, both signals' levels).
     ``cr`` None: the reference comes from ``fit`` (a reference of another plan).
     """
     from robogonio.brdf.reduction import RoiSignal
 
-    wi, wo = _directions(region.geo, cm)
+    geo = region.geo
+    cam = (invert_transform(geo.sample2base) @ geo.cam2base(cm.stop, cm.flange2base))[:3, 3]
+    bulb = geo.bulbs_sample[cm.light]
+    wi, wo = directions(cam, bulb)
     sig_m = region.signal(sides[0], cm)
     if fit is None:
         sig_r = region.signal(sides[1], cr)
@@ -471,7 +539,8 @@ def _sample(region, sides, cm, cr, ref_brdf, fit):
         rate = norm * _model(ref_brdf, wi, wo)
         sig_r = RoiSignal(rate=rate, rel_unc=err, snr=np.full(3, np.inf), valid=ok)
     f, unc, ok = ratio(sig_m, sig_r, wi, wo, ref_brdf)
-    return wi, wo, f, ok, unc, cm.capture, cm.stop, cm.light
+    extra = (cam, bulb, sig_m.level, sig_r.level, *log_ratio_slope(sig_m.shape, sig_r.shape))
+    return (wi, wo, f, ok, unc, cm.capture, cm.stop, cm.light), extra
 
 
 def _day_fit(side, ref: Session, region, ref_brdf, n_lights: int) -> DayFit:

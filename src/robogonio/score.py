@@ -197,6 +197,37 @@ def sample_errors(material_root, samples, brdf) -> dict:
     return out
 
 
+def coverage(samples, brdf, k: float = 2.0) -> dict:
+    """How often the truth lies within ``k`` standard uncertainties of the valid samples:
+    ``|f - f_true| <= k u f`` with ``f_true`` the true BRDF at the reported directions
+    (what a user of the samples relies on), per channel, overall and per region of the
+    budget (``robogonio.brdf.budget.regions``), with the median expanded uncertainty.
+    """
+    from robogonio.brdf.budget import regions
+
+    f_true = np.asarray(brdf(samples.wi, samples.wo), float)
+    ok = samples.valid & np.isfinite(samples.rel_unc) & (f_true > 0)
+    inside = np.abs(samples.rgb - f_true) <= k * samples.rel_unc * np.abs(samples.rgb)
+    out = {"k": k, "valid": int(ok.sum())}
+
+    def frac(m):
+        return [round(float(inside[m[:, c], c].mean()), 4) if m[:, c].any() else None
+                for c in range(3)]  # fmt: skip
+
+    out["fraction"] = frac(ok)
+    out["fraction_all_channels"] = round(float(inside[ok].mean()), 4)
+    out["median_expanded"] = [
+        round(float(k * np.median(samples.rel_unc[ok[:, c], c])), 5) for c in range(3)
+    ]
+    rel = np.abs(samples.rgb / np.where(f_true > 0, f_true, np.nan) - 1)
+    out["median_rel_err"] = [round(float(np.median(rel[ok[:, c], c])), 5) for c in range(3)]
+    out["regions"] = {}
+    for name, m in regions(samples.wi, samples.wo).items():
+        mm = ok & m[:, None]
+        out["regions"][name] = {"samples": int(m.sum()), "fraction": frac(mm)}
+    return out
+
+
 def true_cube(brdf) -> np.ndarray:
     """The true BRDF tabulated at the MERL cells' centres (NaN below the horizon)."""
     from robogonio.brdf.nearest import cell_directions

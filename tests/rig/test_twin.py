@@ -49,8 +49,10 @@ def test_lambertian_roi_mean_matches_radiometry(cfg, plan15):
     sample centre against f_r I cos(theta_i) / d^2 computed from the truth by hand.
     """
     albedo = 0.5
-    params = TwinParams(scale=0.1, vignetting=0.0)
+    params = TwinParams(scale=0.1, vignetting=0.0).without_error_sources()
     tw = make_twin(cfg, "material", f"lambertian:{albedo}", seed=4, params=params)
+    height = 3.0  # the surface raised well above a real misalignment: its sign shows
+    tw.scene.surface_z_mm = height
     tw.robot.move_to_joints(plan15.ik.joints[stop_index(plan15, 60, 30)])
     bulb = cfg.lights.count - 1
     tw.lights.on(bulb)
@@ -67,7 +69,7 @@ def test_lambertian_roi_mean_matches_radiometry(cfg, plan15):
     cam2sample = invert_transform(tw.sample2base) @ tw.true_cam2base()
     o = cam2sample[:3, 3]
     d = (cam2sample[:3, :3] @ np.column_stack([xy, np.ones(len(xy))]).T).T
-    x = o - (o[2] / d[:, 2])[:, None] * d
+    x = o - ((o[2] - height) / d[:, 2])[:, None] * d
     b = tw.true_bulbs_sample[bulb]
     r2 = np.sum((b - x) ** 2, axis=1)
     cos_i = (b - x)[:, 2] / np.sqrt(r2)
@@ -172,7 +174,7 @@ def test_pixel_noise_is_the_mean_of_the_sensor_pixels_it_covers(cfg, plan15):
     # A twin pixel at scale s averages 1 / s**2 sensor pixels: the variance of the
     # difference of two frames is 2 (gain s + read^2) / (1 / s**2) in one sensor pixel's
     # terms, and the sensor model the reduction uses says the same.
-    params = TwinParams(scale=0.05, vignetting=0.0, dark_current_e_s=0.0)
+    params = TwinParams(scale=0.05, vignetting=0.0, dark_current_e_s=0.0).without_error_sources()
     tw = make_twin(cfg, "spectralon", seed=3, params=params)
     tw.robot.move_to_joints(plan15.ik.joints[stop_index(plan15, 60, 0)])
     tw.lights.on(12)
@@ -189,3 +191,46 @@ def test_pixel_noise_is_the_mean_of_the_sensor_pixels_it_covers(cfg, plan15):
     assert signal > 1000
     assert 0.7 * expect < got < 1.3 * expect  # 144 pixel pairs: about 12 % spread
     np.testing.assert_allclose(2 * tw.sensor.variance(signal), expect, rtol=1e-9)
+
+
+def test_panel_departs_from_the_ptfe_model_smoothly_at_its_stated_level():
+    from robogonio.brdf.budget import reference_rel_unc
+    from robogonio.brdf.models import spectralon
+    from robogonio.frames import cartesian_from_spherical
+    from robogonio.rig.sim.twin import PanelDeviation
+
+    base = spectralon()
+    panel = PanelDeviation(base, 0.01, 2.0, seed=7)
+    g = np.random.default_rng(0)
+    t, p = np.radians(g.uniform(0, 75, (2, 3000))), g.uniform(0, 2 * np.pi, (2, 3000))
+    wi, wo = cartesian_from_spherical(1.0, t[0], p[0]), cartesian_from_spherical(1.0, t[1], p[1])
+    rel = panel(wi, wo)[:, 1] / base(wi, wo)[:, 1] - 1
+    z = rel / reference_rel_unc(wi, wo, 0.01, 2.0)
+    assert 0.8 < np.sqrt(np.mean(z**2)) < 1.25  # the stated level, as a standard deviation
+    np.testing.assert_allclose(panel(wo, wi), panel(wi, wo), rtol=1e-12)  # reciprocal
+    a = 0.7  # isotropic: both directions turned about the normal
+    turn = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    np.testing.assert_allclose(panel(wi @ turn.T, wo @ turn.T), panel(wi, wo), rtol=1e-9)
+    # Smooth: a degree apart, the departure changes by a small part of its level.
+    wo2 = cartesian_from_spherical(1.0, t[1] + np.radians(1), p[1])
+    rel2 = panel(wi, wo2)[:, 1] / base(wi, wo2)[:, 1] - 1
+    assert np.median(np.abs(rel2 - rel)) < 0.1 * 0.01
+    other = PanelDeviation(base, 0.01, 2.0, seed=8)
+    assert not np.allclose(other(wi, wo), panel(wi, wo))
+
+
+def test_stray_light_is_a_uniform_veil_while_a_bulb_is_lit(cfg, plan15):
+    params = TwinParams(scale=0.03, vignetting=0.0)
+    tw = make_twin(cfg, "material", "lambertian:0.5", seed=4, params=params)
+    tw.robot.move_to_joints(plan15.ik.joints[stop_index(plan15, 60, 30)])
+    cam = tw.true_cam2base()
+    lit = tw.radiance_image(cam, 12)
+    level = tw.stray
+    tw.stray = 0.0
+    veil = lit - tw.radiance_image(cam, 12)
+    b = tw.true_bulbs_sample[12]
+    inten = params.intensity * tw.bulb_intensity[12] * np.array(params.bulb_tint)
+    white_normal = inten / np.pi / float(b @ b)  # a white diffuser lit head-on from there
+    np.testing.assert_allclose(veil, np.broadcast_to(level * white_normal, veil.shape), rtol=1e-9)
+    assert 0.5 * params.stray_fraction <= level <= 1.5 * params.stray_fraction
+    assert not tw.radiance_image(cam, None).any()  # no bulb, no stray light

@@ -19,14 +19,23 @@ from noise divided by noise.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from robogonio.frames import rotate_about_z
 from robogonio.sensor import SensorModel
 
-__all__ = ["RoiSignal", "SensorModel", "directions", "ratio", "roi_signal"]
+__all__ = [
+    "SURFACE_TERMS",
+    "RoiSignal",
+    "SensorModel",
+    "directions",
+    "log_ratio_slope",
+    "ratio",
+    "roi_signal",
+    "surface_fit",
+]
 
 
 @dataclass(frozen=True)
@@ -42,12 +51,53 @@ class RoiSignal:
     snr : ndarray, shape (3,)
         Per-pixel signal-to-noise ratio of the best exposure.
     valid : ndarray of bool, shape (3,)
+    level : ndarray, shape (3,)
+        The best exposure's mean signal as a fraction of the sensor's range (NaN when not
+        from an image).
     """
 
     rate: np.ndarray
     rel_unc: np.ndarray
     snr: np.ndarray
     valid: np.ndarray
+    level: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    shape: np.ndarray = field(default_factory=lambda: np.full((3, 6), np.nan))
+
+
+#: The terms of the quadratic ``surface_fit`` fits over a region, in the sample plane.
+SURFACE_TERMS = ("1", "x", "y", "x^2/2", "xy", "y^2/2")
+
+
+def surface_fit(values, xy) -> np.ndarray:
+    """Least-squares quadratic ``a + b.x + x'Hx/2`` of pixel values (m, 3) over their
+    sample-plane positions ``xy`` (m, 2), mm: coefficients (3, 6) in ``SURFACE_TERMS``'s
+    order (``a, b_x, b_y, H_xx, H_xy, H_yy``). NaN with fewer than 12 pixels.
+    """
+    xy = np.asarray(xy, float)
+    if len(xy) < 12:
+        return np.full((3, 6), np.nan)
+    x, y = xy[:, 0], xy[:, 1]
+    A = np.column_stack([np.ones_like(x), x, y, 0.5 * x * x, x * y, 0.5 * y * y])
+    c, *_ = np.linalg.lstsq(A, np.asarray(values, float), rcond=None)
+    return c.T
+
+
+def log_ratio_slope(shape_m, shape_r) -> tuple[np.ndarray, np.ndarray]:
+    """Gradient (3, 2) per mm and Hessian (3, 2, 2) of ``ln(S_m / S_r)`` at the region's
+    centre, from both images' ``surface_fit`` coefficients: what the images say of how the
+    ratio (the BRDF, the irradiance cancelled) varies across the region.
+    """
+
+    def ln_parts(c):
+        a = c[:, 0]
+        b = c[:, 1:3] / a[:, None]
+        H = np.stack([np.stack([c[:, 3], c[:, 4]], -1), np.stack([c[:, 4], c[:, 5]], -1)], 1)
+        return b, H / a[:, None, None] - b[:, :, None] * b[:, None, :]
+
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gm, hm = ln_parts(np.asarray(shape_m, float))
+        gr, hr = ln_parts(np.asarray(shape_r, float))
+    return gm - gr, hm - hr
 
 
 def _cv_image(a) -> np.ndarray:
@@ -68,7 +118,7 @@ def _masked_mean(a, m8) -> np.ndarray:
 
 
 def roi_signal(
-    frames, darks, exposures_s, mask, sensor: SensorModel, snr_min: float = 3.0
+    frames, darks, exposures_s, mask, sensor: SensorModel, snr_min: float = 3.0, xy=None
 ) -> RoiSignal:
     """Merge the bracketed frames of one capture into a signal rate per channel.
 
@@ -81,6 +131,9 @@ def roi_signal(
         The region of interest.
     sensor : SensorModel
         The camera's sensor (the session's): its clipping level and noise model.
+    xy : ndarray, shape (m, 2), optional
+        Sample-plane position (mm) of each pixel of the mask in row-major order: the
+        signal's ``shape`` is then the ``surface_fit`` of the best unclipped frame's rate.
     """
     if not isinstance(sensor, SensorModel):
         raise TypeError(f"sensor must be a SensorModel, got {type(sensor).__name__}")
@@ -92,7 +145,7 @@ def roi_signal(
     n = int(mask.sum())
     m8 = np.ascontiguousarray(mask, dtype=np.uint8)
     num, den = np.zeros(3), np.zeros(3)
-    best_snr = np.zeros(3)
+    best_snr, level, shape = np.zeros(3), np.full(3, np.nan), np.full((3, 6), np.nan)
     for img, dark, t in zip(frames, darks, exposures_s, strict=True):
         img, dark = _cv_image(img), _cv_image(dark)
         # Means over the region (OpenCV sums in double precision, without copying pixels).
@@ -105,7 +158,12 @@ def roi_signal(
         w = np.where(use, 1.0 / var_rate, 0.0)
         num += w * s / t
         den += w
-        best_snr = np.where(use, np.maximum(best_snr, snr), best_snr)
+        better = use & (snr > best_snr)
+        if xy is not None and better.any():
+            px = (img[mask].astype(float) - dark[mask]) / t
+            shape = np.where(better[:, None], surface_fit(px, xy), shape)
+        level = np.where(better, s / sensor.full_range_dn, level)
+        best_snr = np.where(better, snr, best_snr)
     with np.errstate(divide="ignore", invalid="ignore"):
         rate = num / den
         rel = 1.0 / np.sqrt(den) / np.abs(rate)
@@ -115,6 +173,8 @@ def roi_signal(
         rel_unc=np.where(valid, rel, np.nan),
         snr=best_snr,
         valid=valid,
+        level=level,
+        shape=shape,
     )
 
 

@@ -61,6 +61,8 @@ class Samples:
         Relative standard uncertainty per channel.
     capture, stop, light : ndarray of int, shape (n,)
         Where each sample came from (-1 when not from a session).
+    budget : Budget, optional
+        The terms behind ``rel_unc`` (``robogonio.brdf.budget``), when the reduction made it.
     """
 
     wi: np.ndarray
@@ -71,6 +73,7 @@ class Samples:
     capture: np.ndarray
     stop: np.ndarray
     light: np.ndarray
+    budget: object = None
 
     def __post_init__(self):
         n = len(self.wi)

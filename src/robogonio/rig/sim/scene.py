@@ -16,7 +16,11 @@ Everything is given in the sample frame (origin at the sample surface centre,
 
 Radiance along a camera ray hitting a surface point x lit by bulb k at b_k:
 ``L = f_r(wi, wo) I_k cos(theta_i) / |b_k - x|^2`` with ``wi`` toward the bulb
-and ``wo`` toward the camera, in the surface's local frame.
+and ``wo`` toward the camera, in the surface's local frame. The bulb may be given per
+ray (points spread over its extent), and a uniform veiling radiance (``stray``, stray
+light of the enclosure) adds to every ray while a bulb is lit. The material's or the
+Spectralon's surface stands ``surface_z_mm`` above the sample plane (its mechanical
+alignment on the stand).
 """
 
 from __future__ import annotations
@@ -61,6 +65,7 @@ class Scene:
     bulb_radius_mm: float = 4.0
     bulb_radiance: float = 2.0e3
     spheres: np.ndarray = field(default_factory=lambda: ARTIFACT_SPHERES.copy())
+    surface_z_mm: float = 0.0
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -70,7 +75,7 @@ class Scene:
         if self.kind == "spectralon" and self.reference is None:
             raise ValueError("scene kind 'spectralon' needs the reference BRDF")
 
-    def radiance(self, origin, rays, bulb, intensity):
+    def radiance(self, origin, rays, bulb, intensity, stray=0.0):
         """Radiance along rays, shape (n, 3).
 
         Parameters
@@ -79,32 +84,37 @@ class Scene:
             Camera optical centre, sample frame, mm.
         rays : ndarray, shape (n, 3)
             Unit ray directions, sample frame.
-        bulb : ndarray, shape (3,) or None
-            Position of the lit bulb, sample frame, mm; None when all are off.
+        bulb : ndarray, shape (3,) or (n, 3), or None
+            Position of the lit bulb (or the point of it each ray sees lit), sample frame,
+            mm; None when all are off.
         intensity : ndarray, shape (3,)
             RGB radiant intensity of the lit bulb (arbitrary units).
+        stray : float or ndarray (3,)
+            Uniform veiling radiance added to every ray while the bulb is lit.
         """
         n = len(rays)
         out = np.zeros((n, 3))
         if bulb is None:
             return out
         intensity = np.asarray(intensity, float)
+        bulb = np.broadcast_to(np.asarray(bulb, float), (n, 3))
         if self.kind == "artifact":
             t_sph, centre, _ = self._hit_spheres(origin, rays)
         else:
             t_sph = np.full(n, np.inf)
+        z0 = self.surface_z_mm if self.kind in ("material", "spectralon") else 0.0
         with np.errstate(divide="ignore", invalid="ignore"):
-            t_pl = np.where(rays[:, 2] < 0, -origin[2] / rays[:, 2], np.inf)
+            t_pl = np.where(rays[:, 2] < 0, (z0 - origin[2]) / rays[:, 2], np.inf)
         plane = np.isfinite(t_pl) & (t_pl < t_sph)
         sph = np.isfinite(t_sph) & ~plane
         if plane.any():
             x = origin + t_pl[plane, None] * rays[plane]
-            out[plane] = self._plane_radiance(x, origin, rays[plane], bulb, intensity)
+            out[plane] = self._plane_radiance(x, origin, rays[plane], bulb[plane], intensity)
         if sph.any():
             x = origin + t_sph[sph, None] * rays[sph]
             nrm = (x - centre[sph]) / np.linalg.norm(x - centre[sph], axis=1, keepdims=True)
-            out[sph] = _lambert(0.7, x, nrm, origin, bulb, intensity)
-        return out
+            out[sph] = _lambert(0.7, x, nrm, origin, bulb[sph], intensity)
+        return out + stray
 
     def _hit_spheres(self, origin, rays):
         c = np.column_stack([self.spheres[:, 0], self.spheres[:, 1], self.spheres[:, 2]])
@@ -129,8 +139,10 @@ class Scene:
         if self.kind in ("material", "spectralon"):
             brdf = self.material if self.kind == "material" else self.reference
             if inside.any():
-                out[inside] = _shade(brdf, x[inside], origin, bulb, intensity)
-            out[~inside] = _lambert(BLACK_ALBEDO, x[~inside], nrm[~inside], origin, bulb, intensity)
+                out[inside] = _shade(brdf, x[inside], origin, bulb[inside], intensity)
+            out[~inside] = _lambert(
+                BLACK_ALBEDO, x[~inside], nrm[~inside], origin, bulb[~inside], intensity
+            )
         elif self.kind == "checkerboard":
             w, h = self.board_cols * self.square_mm, self.board_rows * self.square_mm
             on = (np.abs(x[:, 0]) <= w / 2) & (np.abs(x[:, 1]) <= h / 2)
@@ -145,11 +157,11 @@ class Scene:
             m = (np.abs(x[:, 0]) <= self.mirror_size_mm / 2) & (
                 np.abs(x[:, 1]) <= self.mirror_size_mm / 2
             )
-            out[~m] = _lambert(BLACK_ALBEDO, x[~m], nrm[~m], origin, bulb, intensity)
+            out[~m] = _lambert(BLACK_ALBEDO, x[~m], nrm[~m], origin, bulb[~m], intensity)
             if m.any():
                 refl = rays[m] * np.array([1.0, 1.0, -1.0])
                 # Closest approach of the reflected ray to the bulb centre.
-                v = bulb - x[m]
+                v = bulb[m] - x[m]
                 t = np.sum(v * refl, axis=1)
                 d2 = np.sum(v * v, axis=1) - t * t
                 seen = (t > 0) & (d2 <= self.bulb_radius_mm**2)

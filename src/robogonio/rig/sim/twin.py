@@ -17,7 +17,17 @@ real cell does, drawn from the seed:
   pixels it covers and holds their mean, so a region of the sample averages as many
   electrons as on the full sensor (its noise is the real camera's, not ``1 / scale``
   times larger);
-- lights: bulbs displaced by millimetres, with unknown, unequal intensities.
+- lights: bulbs displaced by millimetres, with unknown, unequal intensities, each a
+  sphere of ``bulb_radius_mm`` (on the sample and the Spectralon every pixel sees a point
+  of it lit, so a region's mean averages over its extent);
+- the error sources the reduction does not model, each at a stated level
+  (``TwinParams``): the Spectralon panel's true BRDF departs from the PTFE model the
+  reduction divides by (``PanelDeviation``, a smooth seeded field of relative rms
+  ``reference_rel_unc``, rising toward grazing); each surface stands a seeded height
+  off the sample plane (``sample_height_sigma_mm``); the artifact's spheres and the
+  printed board depart from their nominal geometry by a machining and printing
+  tolerance; a uniform stray light stays while a bulb is lit; the sensor's response is
+  slightly non-linear and its black level drifts from frame to frame.
 
 Noise is drawn from a generator keyed by the physical state (pose, bulb,
 exposure and the number of frames taken in that state), so the same
@@ -30,6 +40,7 @@ import dataclasses
 import hashlib
 from dataclasses import asdict, dataclass, field
 from functools import cached_property
+from typing import ClassVar
 
 import numpy as np
 
@@ -76,6 +87,32 @@ class TwinParams:
     bits: int = 14
     vignetting: float = 0.25  # relative fall-off at the image corner
     sample_size_mm: float = 100.0
+    # The error sources the reduction does not model (its uncertainty budget states them):
+    reference_rel_unc: float = 0.01  # the panel against the PTFE model, k = 1, at normal
+    reference_grazing: float = 2.0  # its rise: times 1 + g ((1 - cos_i)^2 + (1 - cos_o)^2)
+    sample_height_sigma_mm: float = 0.1  # each surface against the sample plane
+    sphere_sigma_mm: float = 0.01  # the artifact's sphere centres and radii (machining)
+    board_scale_sigma: float = 5e-4  # the printed board's scale
+    bulb_radius_mm: float = 4.0  # lit bulbs are spheres
+    stray_fraction: float = 3e-4  # veiling radiance (bulb flare) over a white diffuser at normal
+    nonlinearity: float = 2e-3  # largest departure of the response from linear
+    black_drift_dn: float = 0.1  # black level's drift between frames, DN rms
+
+    #: The fields of the error sources the reduction does not model.
+    ERROR_SOURCES: ClassVar[tuple] = (
+        "reference_rel_unc",
+        "sample_height_sigma_mm",
+        "sphere_sigma_mm",
+        "board_scale_sigma",
+        "bulb_radius_mm",
+        "stray_fraction",
+        "nonlinearity",
+        "black_drift_dn",
+    )
+
+    def without_error_sources(self) -> TwinParams:
+        """These parameters with every ``ERROR_SOURCES`` level at zero (exact radiometry)."""
+        return dataclasses.replace(self, **dict.fromkeys(self.ERROR_SOURCES, 0.0))
 
     def __post_init__(self):
         if not (np.isfinite(self.scale) and 0.01 <= self.scale <= 1.0):
@@ -110,6 +147,47 @@ class TwinParams:
             gain_dn_per_e=gain / self.binned,
             read_noise_dn=float(np.sqrt(read2)),
         )
+
+
+class PanelDeviation:
+    """The Spectralon panel's true BRDF: the PTFE model times ``1 + u(wi, wo) z(wi, wo)``.
+
+    ``u`` is the panel's stated calibration uncertainty (``reference_rel_unc`` of the budget,
+    rising toward grazing) and ``z`` a smooth, reciprocal, isotropic random field of unit
+    rms over the hemisphere, drawn from ``seed``: a sum of random Fourier features of
+    ``cos_i + cos_o``, ``cos_i cos_o`` and ``wi . wo``.
+    """
+
+    FEATURES = 64
+    LENGTH = 0.6  # correlation length of z in those coordinates
+
+    def __init__(self, base, level: float, grazing: float, seed: int):
+        self.base, self.level, self.grazing, self.seed = base, float(level), float(grazing), seed
+        self.name = getattr(base, "name", "spectralon")
+        rng = np.random.default_rng([int(seed), 4])
+        self._w = rng.normal(0, 1 / self.LENGTH, (self.FEATURES, 3))
+        self._phase = rng.uniform(0, 2 * np.pi, self.FEATURES)
+        self._scale = 1.0
+        t = np.radians(rng.uniform(0, 80, (2, 4000)))
+        p = rng.uniform(0, 2 * np.pi, (2, 4000))
+        wi = np.stack([np.sin(t[0]) * np.cos(p[0]), np.sin(t[0]) * np.sin(p[0]), np.cos(t[0])], -1)
+        wo = np.stack([np.sin(t[1]) * np.cos(p[1]), np.sin(t[1]) * np.sin(p[1]), np.cos(t[1])], -1)
+        self._scale = 1.0 / float(np.sqrt(np.mean(self.field(wi, wo) ** 2)))
+
+    def field(self, wi, wo) -> np.ndarray:
+        """The unit-rms deviation field ``z`` at pairs (..., 3) -> (...)."""
+        wi, wo = np.asarray(wi, float), np.asarray(wo, float)
+        ci, co = wi[..., 2], wo[..., 2]
+        v = np.stack([ci + co, ci * co, np.sum(wi * wo, axis=-1)], -1)
+        arg = v @ self._w.T + self._phase
+        return self._scale * np.sqrt(2.0 / self.FEATURES) * np.cos(arg).sum(-1)
+
+    def __call__(self, wi, wo):
+        """The panel's true BRDF (..., 3), 1/sr."""
+        from robogonio.brdf.budget import reference_rel_unc
+
+        u = reference_rel_unc(wi, wo, self.level, self.grazing)
+        return np.asarray(self.base(wi, wo)) * (1 + u * self.field(wi, wo))[..., None]
 
 
 @dataclass
@@ -299,6 +377,31 @@ class Twin:
         self.true_distortion = np.array(params.distortion, float)
         self.lights = SimLights(cfg.lights.count, self.faults)
         self.camera = SimCamera(self)
+        self._draw_error_sources()
+
+    def _draw_error_sources(self) -> None:
+        """The departures of the scene and the sensor that the reduction does not model."""
+        p, sc = self.params, self.scene
+        rng = np.random.default_rng([self.seed, 2])
+        sc.spheres = np.array(sc.spheres, float)
+        sc.spheres[:, :3] += rng.normal(0, p.sphere_sigma_mm, (len(sc.spheres), 3))
+        sc.spheres[:, 3] += rng.normal(0, p.sphere_sigma_mm, len(sc.spheres))
+        sc.square_mm = sc.square_mm * (1 + rng.normal(0, p.board_scale_sigma))
+        self.stray = p.stray_fraction * rng.uniform(0.5, 1.5)
+        self.nonlinearity = p.nonlinearity * rng.uniform(-1, 1)
+        # Each piece on the stand sits at its own height: keyed by the scene kind.
+        kind = sum(map(ord, sc.kind))
+        sc.surface_z_mm = float(np.random.default_rng([self.seed, 3, kind]).normal(
+            0, p.sample_height_sigma_mm
+        ))  # fmt: skip
+
+    @cached_property
+    def bulb_points(self) -> np.ndarray:
+        """Each ray's offset (n, 2) in a lit bulb's disc, in bulb radii: a fixed pattern."""
+        rng = np.random.default_rng([self.seed, 5])
+        n = len(self.rays_cam)
+        r, a = np.sqrt(rng.uniform(0, 1, n)), rng.uniform(0, 2 * np.pi, n)
+        return np.column_stack([r * np.cos(a), r * np.sin(a)])
 
     @cached_property
     def rays_cam(self) -> np.ndarray:
@@ -344,7 +447,18 @@ class Twin:
             inten = (
                 self.params.intensity * self.bulb_intensity[bulb] * np.array(self.params.bulb_tint)
             )
-        L = self.scene.radiance(origin, rays, b, inten)
+        stray = 0.0
+        if b is not None:
+            # Stray light: a fraction of a white diffuser's radiance at normal incidence.
+            stray = self.stray / np.pi * inten / float(b @ b)
+            if self.scene.kind in ("material", "spectralon") and self.params.bulb_radius_mm > 0:
+                d = b / np.linalg.norm(b)
+                e1 = np.cross(d, [0.0, 0.0, 1.0] if abs(d[2]) < 0.9 else [1.0, 0.0, 0.0])
+                e1 /= np.linalg.norm(e1)
+                e2 = np.cross(d, e1)
+                o = self.params.bulb_radius_mm * self.bulb_points
+                b = b + o[:, :1] * e1 + o[:, 1:] * e2
+        L = self.scene.radiance(origin, rays, b, inten, stray)
         return L.reshape(h, w, ss * ss, 3).mean(axis=2)
 
     def _radiance_cached(self, cam2base, bulb) -> np.ndarray:
@@ -371,7 +485,10 @@ class Twin:
         e = np.minimum(e, p.full_well_e)
         sn = self.sensor
         dither = g.standard_normal(e.shape, dtype=np.float32) * DITHER_DN
-        dn = np.round(e * p.pixel_gain_dn_per_e + sn.black_level_dn + dither)
+        sig = e * p.pixel_gain_dn_per_e
+        sig = sig * (1 + self.nonlinearity * (sig / sn.full_range_dn - 0.5))
+        black = sn.black_level_dn + g.normal(0, p.black_drift_dn)
+        dn = np.round(sig + black + dither)
         return np.clip(dn, 0, sn.saturation_dn).astype(np.uint16)
 
     def project_sample(self, p_sample, cam2base=None):
@@ -404,6 +521,11 @@ class Twin:
             "bulbs_sample_mm": self.true_bulbs_sample.tolist(),
             "bulb_intensity": self.bulb_intensity.tolist(),
             "sample2base": self.sample2base.tolist(),
+            "spheres": np.asarray(self.scene.spheres).tolist(),
+            "square_mm": float(self.scene.square_mm),
+            "surface_z_mm": float(self.scene.surface_z_mm),
+            "stray_fraction": self.stray,
+            "nonlinearity": self.nonlinearity,
         }
 
 
@@ -418,7 +540,8 @@ def make_twin(
     """Build the simulated cell for one scene kind.
 
     ``material`` is a name for ``robogonio.io.materials.load_material`` or a BRDF
-    callable; the white reference is always the PTFE-based Spectralon model.
+    callable; the white reference is the PTFE-based Spectralon model with the panel's own
+    seeded departure from it (``PanelDeviation``).
     """
     from robogonio.brdf.models import spectralon
     from robogonio.io.materials import load_material
@@ -441,7 +564,9 @@ def make_twin(
     scene = Scene(
         kind=kind,
         material=brdf,
-        reference=spectralon(),
+        reference=PanelDeviation(
+            spectralon(), params.reference_rel_unc, params.reference_grazing, seed
+        ),
         sample_size_mm=params.sample_size_mm,
         **board,
     )

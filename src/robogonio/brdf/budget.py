@@ -1,0 +1,359 @@
+"""The uncertainty budget of BRDF samples, after the GUM: each source's relative standard
+uncertainty per sample and channel, and their combination.
+
+A sample is ``f = (S_m / S_r) f_ref(wi, wo)``: the ratio of the material's and the
+reference's region-of-interest signals times the reference's BRDF, assigned to the
+directions from the sample centre to the camera and to the bulb. Its sources
+(``TERMS``), each a relative standard uncertainty (k = 1):
+
+- ``noise``: shot and read noise of both images and their darks (from the reduction);
+- ``reference``: the reference panel's calibration (``reference_rel_unc``), plus, with a
+  Lambertian reference, its known departure from the PTFE model;
+- ``camera_direction`` and ``bulb_direction``: the camera's and the bulb's position
+  uncertainty, through the BRDF's local gradient;
+- ``sample_height``: each surface's height against the stand (the irradiance's distance
+  and cosine, and the material's directions);
+- ``roi_average``: the sample averages the BRDF over the region of interest's directions
+  and over the bulb's extent; the second-order bias of that average against the value at
+  the centre directions, from the BRDF's local curvature;
+- ``stray_light``: a uniform veiling radiance at ``stray_fraction`` of a white diffuser's
+  radiance, which the dark frame (bulb off) does not remove;
+- ``nonlinearity``: the sensor's response departs from linear by up to ``nonlinearity``
+  across its range; the ratio of two images at different levels carries it;
+- ``black_level``: drift of the black level between a frame and its dark.
+
+The sensitivities to positions are the BRDF's local log-gradient and log-Hessian in the
+isotropic coordinates ``q = (theta_i, wo_x, wo_y)`` of the canonical configuration,
+fitted over the nearest valid samples (a local quadratic), times numerical Jacobians of
+``q`` with respect to the camera, bulb and surface point. The terms are taken as
+uncorrelated and combined in quadrature; a sample also gets the term that dominates it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from robogonio.brdf.samples import canonical
+
+__all__ = [
+    "TERMS",
+    "Budget",
+    "BudgetInputs",
+    "UncertaintyLevels",
+    "budget",
+    "budget_summary",
+    "local_log_quadratic",
+    "reference_rel_unc",
+    "regions",
+]
+
+#: The regions the budget is summarised over: the highlight (half vector within 10 deg of
+#: the normal), grazing (light or view beyond 70 deg), and the diffuse rest.
+HIGHLIGHT_DEG, GRAZING_DEG = 10.0, 70.0
+
+TERMS = (
+    "noise",
+    "reference",
+    "camera_direction",
+    "bulb_direction",
+    "sample_height",
+    "roi_average",
+    "stray_light",
+    "nonlinearity",
+    "black_level",
+)
+
+#: Neighbours of a local quadratic fit of ln f (10 coefficients in 3 coordinates).
+NEIGHBOURS = 20
+#: The nearest neighbours whose steepest change floors the gradient's magnitude.
+STEEPEST_OF = 6
+#: Step of the numerical position derivatives, mm.
+STEP_MM = 0.5
+
+
+@dataclass(frozen=True)
+class UncertaintyLevels:
+    """The stated levels the budget assumes (``[uncertainty]`` in ``rig.toml``).
+
+    Attributes
+    ----------
+    reference_rel_unc : float
+        The reference panel's calibration, relative, k = 1, at normal incidence and view.
+    reference_grazing : float
+        Its rise toward grazing: times ``1 + reference_grazing ((1 - cos_i)^2 + (1 - cos_o)^2)``.
+    camera_position_mm, bulb_position_mm : float
+        Standard uncertainty of the camera's centre and of a bulb, per axis, mm.
+    sample_height_mm : float
+        Standard uncertainty of each surface's height against the stand, mm.
+    roi_radius_mm, bulb_radius_mm : float
+        Radius of the region of interest on the sample and of a bulb, mm.
+    stray_fraction : float
+        Veiling radiance as a fraction of a white diffuser's at normal incidence.
+    nonlinearity : float
+        Largest relative departure of the response from linear across the range.
+    black_level_dn : float
+        Standard uncertainty of the black level between a frame and its dark, DN.
+    """
+
+    reference_rel_unc: float = 0.01
+    reference_grazing: float = 2.0
+    camera_position_mm: float = 0.3
+    bulb_position_mm: float = 0.5
+    sample_height_mm: float = 0.1
+    roi_radius_mm: float = 15.0
+    bulb_radius_mm: float = 4.0
+    stray_fraction: float = 3e-4
+    nonlinearity: float = 2e-3
+    black_level_dn: float = 0.1
+
+
+def reference_rel_unc(wi, wo, level: float = 0.01, grazing: float = 2.0) -> np.ndarray:
+    """The reference panel's calibration uncertainty (relative, k = 1) at pairs (..., 3)."""
+    ci = np.clip(np.asarray(wi, float)[..., 2], 0, 1)
+    co = np.clip(np.asarray(wo, float)[..., 2], 0, 1)
+    return level * (1 + grazing * ((1 - ci) ** 2 + (1 - co) ** 2))
+
+
+@dataclass(frozen=True)
+class BudgetInputs:
+    """What the budget needs of each of n samples (sample frame, mm).
+
+    Attributes
+    ----------
+    wi, wo : (n, 3) directions at the sample centre;  cam, bulb : (n, 3) positions.
+    rgb, valid : (n, 3) the values and their validity.
+    noise : (n, 3) relative noise of the ratio.
+    level_m, level_r : (n, 3) the material's and reference's ROI signal as a fraction of
+        the sensor's range; ``range_dn``: that range, DN.
+    f_ref : (n, 3) the reference BRDF the reduction divided by; ``ptfe``: (n, 3) the PTFE
+        model at the same pairs (differs from ``f_ref`` with a Lambertian reference).
+    roi_gradient, roi_hessian : (n, 3, 2) per mm and (n, 3, 2, 2) per mm^2, optional
+        How ``ln(S_m / S_r)`` varies across each region of interest on the sample plane,
+        as the images show it (``robogonio.brdf.reduction.log_ratio_slope``): the BRDF's
+        slope at the scale of the region, which the neighbouring samples cannot resolve.
+    """
+
+    wi: np.ndarray
+    wo: np.ndarray
+    cam: np.ndarray
+    bulb: np.ndarray
+    rgb: np.ndarray
+    valid: np.ndarray
+    noise: np.ndarray
+    level_m: np.ndarray
+    level_r: np.ndarray
+    range_dn: float
+    f_ref: np.ndarray
+    ptfe: np.ndarray
+    roi_gradient: np.ndarray | None = None
+    roi_hessian: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Budget:
+    """Each term's relative standard uncertainty (n, 3), their combination and the
+    dominant term's index into ``TERMS`` per sample and channel.
+    """
+
+    terms: dict
+    combined: np.ndarray
+    dominant: np.ndarray
+
+    def medians(self, select=None) -> dict:
+        """Median of each term and of the combination over the finite (selected) samples,
+        per channel: ``{term: [r, g, b]}``.
+        """
+        out = {}
+        for name, u in [*self.terms.items(), ("combined", self.combined)]:
+            sel = np.isfinite(u) & (True if select is None else select)
+            out[name] = [
+                float(np.median(u[sel[:, c], c])) if sel[:, c].any() else None for c in range(3)
+            ]
+        return out
+
+
+def _q(wi, wo) -> np.ndarray:
+    """Isotropic coordinates (..., 3) of pairs: theta_i and the canonical wo's x and y."""
+    wi_c, wo_c = canonical(wi, wo)
+    return np.stack([np.arccos(np.clip(wi_c[..., 2], -1, 1)), wo_c[..., 0], wo_c[..., 1]], -1)
+
+
+def _unit(v):
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _jacobians(cam, bulb) -> dict:
+    """The derivatives of q by the camera, bulb and surface point, each (n, 3, 3), per mm."""
+    q0 = _q(_unit(bulb), _unit(cam))
+    out = {k: np.zeros((len(cam), 3, 3)) for k in ("cam", "bulb", "point")}
+    for a in range(3):
+        d = np.zeros(3)
+        d[a] = STEP_MM
+        out["cam"][:, :, a] = (_q(_unit(bulb), _unit(cam + d)) - q0) / STEP_MM
+        out["bulb"][:, :, a] = (_q(_unit(bulb + d), _unit(cam)) - q0) / STEP_MM
+        out["point"][:, :, a] = (_q(_unit(bulb - d), _unit(cam - d)) - q0) / STEP_MM
+    return out
+
+
+def local_log_quadratic(q, logf, ok, k: int = NEIGHBOURS, ridge: float = 1e-6):
+    """Gradient (n, 3) and Hessian (n, 3, 3) of ``logf`` (n,) at each point ``q`` (n, 3)
+    from a least-squares quadratic over its ``k`` nearest valid neighbours (``ok``, n).
+    NaN where fewer than ``k`` valid points exist.
+    """
+    from scipy.spatial import cKDTree
+
+    n = len(q)
+    g, H = np.full((n, 3), np.nan), np.full((n, 3, 3), np.nan)
+    idx = np.flatnonzero(ok)
+    if len(idx) < k:
+        return g, H
+    _, nb = cKDTree(q[idx]).query(q, k=k)
+    d = q[idx][nb] - q[:, None, :]  # (n, k, 3)
+    iu = np.triu_indices(3)
+    quad = d[..., iu[0]] * d[..., iu[1]] * np.where(iu[0] == iu[1], 0.5, 1.0)
+    X = np.concatenate([np.ones((n, k, 1)), d, quad], axis=-1)  # (n, k, 10)
+    y = logf[idx][nb]
+    scale = np.maximum(np.abs(d).max(axis=(1, 2)), 1e-6)  # per point: condition the solve
+    s = np.concatenate([np.ones(1), np.ones(3), np.ones(6)])[None, :] * np.concatenate(
+        [np.ones((n, 1)), np.repeat(scale[:, None], 3, 1), np.repeat(scale[:, None] ** 2, 6, 1)],
+        axis=1,
+    )
+    Xs = X / s[:, None, :]
+    A = np.einsum("nki,nkj->nij", Xs, Xs) + ridge * np.eye(10)
+    b = np.einsum("nki,nk->ni", Xs, y)
+    c = np.linalg.solve(A, b[..., None])[..., 0] / s
+    g = c[:, 1:4]
+    # A quadratic over a coarse grid flattens a steep lobe: the gradient is taken at least
+    # as steep as the steepest change to the nearest neighbours (its direction kept).
+    near = min(STEEPEST_OF, k - 1)
+    dist = np.linalg.norm(d[:, 1 : near + 1], axis=-1)
+    secant = np.abs(y[:, 1 : near + 1] - logf[:, None]) / np.maximum(dist, 1e-9)
+    steep = np.nan_to_num(np.max(secant, axis=1), nan=0.0)
+    norm = np.linalg.norm(g, axis=1)
+    g = g * np.where(norm > 0, np.maximum(1.0, steep / np.maximum(norm, 1e-300)), 1.0)[:, None]
+    h = c[:, 4:]
+    H = np.zeros((n, 3, 3))
+    H[:, iu[0], iu[1]] = h
+    H[:, iu[1], iu[0]] = h
+    return g, H
+
+
+def _irradiance_height(bulb) -> np.ndarray:
+    """The derivative of ln(cos_i / r^2) by the surface point's height, (n,), per mm."""
+    z = np.array([0.0, 0.0, STEP_MM])
+
+    def ln_e(x):
+        v = bulb - x
+        r2 = np.sum(v * v, axis=-1)
+        return np.log(v[..., 2] / np.sqrt(r2) / r2)
+
+    return (ln_e(z) - ln_e(np.zeros(3))) / STEP_MM
+
+
+def _from_the_images(terms, c: int, inp: BudgetInputs, levels: UncertaintyLevels) -> None:
+    """Raise channel ``c``'s direction and averaging terms to what the region's own slope
+    gives. A point of the surface moved by ``dx`` changes the view and the light direction
+    as a camera and a bulb moved by ``-dx`` do (each over its own distance), so a position
+    error of the camera or of a bulb of ``sigma`` per axis changes ``ln f`` by about
+    ``sigma |G|`` at most, ``G`` the region's gradient per mm; the region's mean departs
+    from the value at its centre by ``tr((H + G G') R^2 / 4) / 2``.
+    """
+    G = np.nan_to_num(inp.roi_gradient[:, c], nan=0.0)
+    H = np.nan_to_num(inp.roi_hessian[:, c], nan=0.0)
+    slope = np.linalg.norm(G, axis=1)
+    for name, sigma in (
+        ("camera_direction", levels.camera_position_mm),
+        ("bulb_direction", levels.bulb_position_mm),
+    ):
+        terms[name][:, c] = np.fmax(terms[name][:, c], sigma * slope)
+    curv = H + G[:, :, None] * G[:, None, :]
+    own = 0.5 * np.abs(np.trace(curv, axis1=1, axis2=2)) * levels.roi_radius_mm**2 / 4
+    terms["roi_average"][:, c] = np.fmax(terms["roi_average"][:, c], own)
+
+
+def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
+    """The budget of every sample and channel (see the module's description)."""
+    n = len(inp.wi)
+    J = _jacobians(inp.cam, inp.bulb)
+    q = _q(inp.wi, inp.wo)
+    ci = np.clip(inp.wi[:, 2], 1e-3, 1)
+    terms = {t: np.full((n, 3), np.nan) for t in TERMS}
+    terms["noise"] = np.asarray(inp.noise, float)
+    ref = reference_rel_unc(inp.wi, inp.wo, levels.reference_rel_unc, levels.reference_grazing)
+    model = np.abs(inp.f_ref / np.where(inp.ptfe > 0, inp.ptfe, np.nan) - 1)
+    terms["reference"] = np.sqrt(ref[:, None] ** 2 + model**2)
+    dlne = _irradiance_height(inp.bulb)
+    # The region of interest: a disc of radius R on the surface has a per-axis variance
+    # R^2 / 4; a bulb's disc r^2 / 4 across its direction.
+    cov_x = np.diag([1.0, 1.0, 0.0]) * levels.roi_radius_mm**2 / 4
+    rb = _unit(inp.bulb)
+    cov_b = (np.eye(3)[None] - rb[:, :, None] * rb[:, None, :]) * levels.bulb_radius_mm**2 / 4
+    Jx, Jb, Jc = J["point"], J["bulb"], J["cam"]
+    cov_q = Jx @ cov_x @ Jx.transpose(0, 2, 1) + Jb @ cov_b @ Jb.transpose(0, 2, 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        logf = np.log(np.where(inp.valid & (inp.rgb > 0), inp.rgb, np.nan))
+    for c in range(3):
+        g, H = local_log_quadratic(q, logf[:, c], inp.valid[:, c] & np.isfinite(logf[:, c]))
+        terms["camera_direction"][:, c] = levels.camera_position_mm * np.linalg.norm(
+            np.einsum("nij,ni->nj", Jc, g), axis=1
+        )
+        terms["bulb_direction"][:, c] = levels.bulb_position_mm * np.linalg.norm(
+            np.einsum("nij,ni->nj", Jb, g), axis=1
+        )
+        dq_h = Jx[:, :, 2]  # a surface raised by h moves the point up: q(x + h z)
+        own = np.einsum("ni,ni->n", g, dq_h) + dlne
+        terms["sample_height"][:, c] = levels.sample_height_mm * np.sqrt(own**2 + dlne**2)
+        curv = H + g[:, :, None] * g[:, None, :]
+        terms["roi_average"][:, c] = 0.5 * np.abs(np.einsum("nij,nji->n", curv, cov_q))
+        if inp.roi_gradient is not None:
+            _from_the_images(terms, c, inp, levels)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        white = 1 / np.pi
+        stray = levels.stray_fraction * white / ci[:, None]
+        terms["stray_light"] = stray * np.abs(1 / inp.rgb - 1 / inp.f_ref)
+        terms["nonlinearity"] = levels.nonlinearity * np.abs(inp.level_m - inp.level_r)
+        bl = levels.black_level_dn / inp.range_dn
+        terms["black_level"] = bl * np.sqrt(1 / inp.level_m**2 + 1 / inp.level_r**2)
+    ok = np.asarray(inp.valid, bool)
+    for t in TERMS:
+        terms[t] = np.where(ok, np.nan_to_num(terms[t], nan=0.0, posinf=0.0), np.nan)
+    stack = np.stack([terms[t] for t in TERMS])
+    combined = np.sqrt(np.sum(stack**2, axis=0))
+    dominant = np.where(ok, np.argmax(np.nan_to_num(stack, nan=-1.0), axis=0), -1)
+    return Budget(terms=terms, combined=combined, dominant=dominant)
+
+
+def regions(wi, wo) -> dict:
+    """Masks (n,) of the ``highlight``, ``grazing`` and ``diffuse`` regions of pairs."""
+    wi, wo = np.asarray(wi, float), np.asarray(wo, float)
+    h = _unit(wi + wo)
+    th = np.degrees(np.arccos(np.clip(h[:, 2], -1, 1)))
+    graze = np.degrees(np.arccos(np.clip(np.minimum(wi[:, 2], wo[:, 2]), -1, 1)))
+    hi = th < HIGHLIGHT_DEG
+    gr = ~hi & (graze > GRAZING_DEG)
+    return {"diffuse": ~hi & ~gr, "highlight": hi, "grazing": gr}
+
+
+def budget_summary(wi, wo, b: Budget, levels: UncertaintyLevels) -> dict:
+    """JSON-ready: each term's median per region and channel, how often each term dominates,
+    the median combined and expanded (k = 2) uncertainty, and the levels assumed.
+    """
+    from dataclasses import asdict
+
+    out = {"levels": asdict(levels), "regions": {}}
+    for name, m in regions(wi, wo).items():
+        med = b.medians(m[:, None])
+        out["regions"][name] = {
+            "samples": int(m.sum()),
+            "median": {
+                k: [None if v is None else round(v, 6) for v in vs] for k, vs in med.items()
+            },
+        }
+    dom = b.dominant[b.dominant >= 0]
+    out["dominant"] = {t: int(np.sum(dom == i)) for i, t in enumerate(TERMS) if np.any(dom == i)}
+    fin = b.combined[np.isfinite(b.combined)]
+    out["median_combined"] = round(float(np.median(fin)), 6) if fin.size else None
+    out["median_expanded_k2"] = round(2 * float(np.median(fin)), 6) if fin.size else None
+    return out
