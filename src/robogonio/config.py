@@ -632,7 +632,7 @@ class UncertaintyConfig(_Section):
         0.01, "reference panel's calibration at normal incidence, relative", 0.0, 1.0
     )
     reference_grazing: float = _f(
-        2.0, "its rise: times 1 + g ((1 - cos_i)^2 + (1 - cos_o)^2)", 0.0, 100.0
+        1.0, "its rise: times 1 + g ((1 - cos_i)^2 + (1 - cos_o)^2)", 0.0, 100.0
     )
     camera_position_mm: float = _f(
         0.2, "camera centre, calibrated with the artifact, per axis, mm", 0.0, 100.0

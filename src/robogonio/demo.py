@@ -196,6 +196,7 @@ class _DemoRun:
         from robogonio.io import write_merl, write_samples
         from robogonio.io.calibration import write_calibration
         from robogonio.io.prior import load_or_build_prior
+        from robogonio.io.samples import write_budget
         from robogonio.reduce import reduce_sessions
 
         out, steps = self.out, self.steps
@@ -215,6 +216,7 @@ class _DemoRun:
             lambda: reduce_sessions(mat, ref, calibration, corrected_reference=True),
         )
         write_samples(out / "samples.csv", samples)
+        write_budget(out / "budget.csv", samples)
         nearest = steps.run("nearest-neighbour fill", lambda: fill_nearest(samples))
         write_merl(out / "brdf_nearest.binary", nearest)
         prior = steps.run("PCA prior (cached after the first run)", load_or_build_prior)
@@ -266,7 +268,7 @@ class _DemoRun:
             },
             "reduction": {
                 k: measured["reduction"][k]
-                for k in ("pairs", "valid_per_channel", "median_rel_unc")
+                for k in ("pairs", "valid_per_channel", "median_rel_unc", "uncertainty")
             },
             "errors": {
                 "handeye": score.handeye_errors(cb, board["cam2flange"]),
@@ -277,6 +279,7 @@ class _DemoRun:
                 "camera_poses": score.pose_errors(art, art / "calibration" / "poses.json"),
                 "bulbs": score.bulb_errors(mir, mir / "calibration" / "bulbs.json"),
                 "samples": score.sample_errors(measured["material"], measured["samples"], brdf),
+                "coverage": score.coverage(measured["samples"], brdf),
                 "nearest_cube": score.cube_errors(measured["nearest"], truth_cube),
                 "pca_cube": score.cube_errors(measured["pca"], truth_cube),
                 **self._dense_comparison(brdf, truth_cube),
@@ -356,6 +359,11 @@ def _figures(run: _DemoRun, measured: dict, brdf) -> list:
             plots.plot_coverage(samples, fig / "coverage.png"),
         ),
         (
+            "Uncertainty",
+            "the samples' expanded uncertainty over (theta_h, theta_d) and its dominant term",
+            plots.plot_uncertainty(samples, fig / "uncertainty.png"),
+        ),
+        (
             "Instrument",
             "trajectory (Fig. 3)",
             plots.plot_trajectory(run.plan, fig / "trajectory.png"),
@@ -416,6 +424,13 @@ def summary_table(s: dict) -> str:
         + ", masked "
         + " / ".join(f"{v:.1%}" for v in sm["masked_fraction"])
     )
+    cov = e.get("coverage")
+    if cov:
+        lines.append(
+            f"    uncertainty: truth within 2 u for {cov['fraction_all_channels']:.1%} of the "
+            "valid samples, median U (k = 2) "
+            + " / ".join(f"{v:.2%}" for v in cov["median_expanded"])
+        )
     for k in ("nearest_cube", "pca_cube"):
         lines.append(
             f"    {k.replace('_', ' ')}: log-RMSE "

@@ -95,3 +95,25 @@ def test_a_huge_field_is_an_error_not_a_traceback(tmp_path):
     p.write_text(HEAD + "\n" + "1" * 200_000 + ",0,0,0,0,0,0\n")
     with pytest.raises(ValueError, match=r"not a CSV row"):
         read_samples(p)
+
+
+def test_a_reduced_table_with_a_masked_channel_reads_back(tmp_path):
+    # The reduction writes NaN value and uncertainty for a masked channel.
+    from robogonio.brdf.samples import Samples
+    from robogonio.io.samples import read_samples, write_samples
+
+    wo = np.array([[0, 0.6, 0.8], [0.6, 0, 0.8]])
+    s = Samples.from_arrays(
+        np.array([[0, 0, 1.0]] * 2),
+        wo,
+        [[0.1, np.nan, 0.1], [0.1, 0.1, 0.1]],
+        valid=[[1, 0, 1], [1, 1, 1]],
+        rel_unc=[[0.01, np.nan, 0.01], [0.01] * 3],
+    )
+    back = read_samples(write_samples(tmp_path / "s.csv", s))
+    np.testing.assert_array_equal(back.valid, s.valid)
+    np.testing.assert_allclose(back.rel_unc, s.rel_unc)  # NaN where masked
+    bad = (tmp_path / "s.csv").read_text().replace("1,1,1,0.01,0.01,0.01", "1,1,1,0.01,nan,0.01")
+    (tmp_path / "bad.csv").write_text(bad)
+    with pytest.raises(ValueError, match="rel_unc_g"):  # a valid value needs its uncertainty
+        read_samples(tmp_path / "bad.csv")

@@ -98,7 +98,7 @@ class UncertaintyLevels:
     """
 
     reference_rel_unc: float = 0.01
-    reference_grazing: float = 2.0
+    reference_grazing: float = 1.0
     camera_position_mm: float = 0.3
     bulb_position_mm: float = 0.5
     sample_height_mm: float = 0.1
@@ -109,7 +109,7 @@ class UncertaintyLevels:
     black_level_dn: float = 0.1
 
 
-def reference_rel_unc(wi, wo, level: float = 0.01, grazing: float = 2.0) -> np.ndarray:
+def reference_rel_unc(wi, wo, level: float = 0.01, grazing: float = 1.0) -> np.ndarray:
     """The reference panel's calibration uncertainty (relative, k = 1) at pairs (..., 3)."""
     ci = np.clip(np.asarray(wi, float)[..., 2], 0, 1)
     co = np.clip(np.asarray(wo, float)[..., 2], 0, 1)
@@ -252,22 +252,34 @@ def _irradiance_height(bulb) -> np.ndarray:
     return (ln_e(z) - ln_e(np.zeros(3))) / STEP_MM
 
 
+def _across(G, w) -> np.ndarray:
+    """The slope (n,) across the direction ``w`` (n, 3) that a slope ``G`` (n, 2) per mm
+    of the surface shows: the surface's x and y, seen from ``w``, are foreshortened to
+    ``T = (I - w w')[:, :2]``, so a slope along them is ``T (T'T)^-1 G`` across ``w``
+    (``1 / cos`` larger along the tilt).
+    """
+    T = (np.eye(3)[None] - w[:, :, None] * w[:, None, :])[:, :, :2]
+    TtT = np.einsum("nki,nkj->nij", T, T)
+    x = np.linalg.solve(TtT + 1e-9 * np.eye(2), G[..., None])[..., 0]
+    return np.linalg.norm(np.einsum("nki,ni->nk", T, x), axis=1)
+
+
 def _from_the_images(terms, c: int, inp: BudgetInputs, levels: UncertaintyLevels) -> None:
     """Raise channel ``c``'s direction and averaging terms to what the region's own slope
     gives. A point of the surface moved by ``dx`` changes the view and the light direction
     as a camera and a bulb moved by ``-dx`` do (each over its own distance), so a position
     error of the camera or of a bulb of ``sigma`` per axis changes ``ln f`` by about
-    ``sigma |G|`` at most, ``G`` the region's gradient per mm; the region's mean departs
+    ``sigma`` times the region's gradient per mm taken across that direction (``_across``),
+    the whole slope counted for each; the region's mean departs
     from the value at its centre by ``tr((H + G G') R^2 / 4) / 2``.
     """
     G = np.nan_to_num(inp.roi_gradient[:, c], nan=0.0)
     H = np.nan_to_num(inp.roi_hessian[:, c], nan=0.0)
-    slope = np.linalg.norm(G, axis=1)
-    for name, sigma in (
-        ("camera_direction", levels.camera_position_mm),
-        ("bulb_direction", levels.bulb_position_mm),
+    for name, sigma, w in (
+        ("camera_direction", levels.camera_position_mm, inp.wo),
+        ("bulb_direction", levels.bulb_position_mm, inp.wi),
     ):
-        terms[name][:, c] = np.fmax(terms[name][:, c], sigma * slope)
+        terms[name][:, c] = np.fmax(terms[name][:, c], sigma * _across(G, w))
     curv = H + G[:, :, None] * G[:, None, :]
     own = 0.5 * np.abs(np.trace(curv, axis1=1, axis2=2)) * levels.roi_radius_mm**2 / 4
     terms["roi_average"][:, c] = np.fmax(terms["roi_average"][:, c], own)

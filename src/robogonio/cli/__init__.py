@@ -134,7 +134,7 @@ def _cmd_session(args) -> int:
 
 
 def _cmd_reduce(args) -> int:
-    from robogonio.io.samples import write_samples
+    from robogonio.io.samples import write_budget, write_samples
     from robogonio.reduce import DayReference, reduce_sessions
 
     kw = pick(args, "calibration", "roi_radius_mm", "snr_min", "corrected_reference", "partial")
@@ -146,6 +146,8 @@ def _cmd_reduce(args) -> int:
     samples, report = reduce_sessions(args.session, reference, **kw, progress=progress)
     write_samples(args.out, samples)
     report["out"] = str(args.out)
+    budget_out = Path(args.out).with_name(Path(args.out).stem + "_budget.csv")
+    report["budget_out"] = str(write_budget(budget_out, samples))
     return show_json(report) if args.json else say(text.reduce_text(report))
 
 

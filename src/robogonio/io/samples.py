@@ -17,7 +17,7 @@ from robogonio.brdf.samples import Samples
 from robogonio.frames import cartesian_from_spherical, spherical_from_cartesian
 from robogonio.io.atomic import atomic_write
 
-__all__ = ["COLUMNS", "REQUIRED", "read_samples", "write_samples"]
+__all__ = ["COLUMNS", "REQUIRED", "read_samples", "write_budget", "write_samples"]
 
 COLUMNS = [
     "capture",
@@ -37,6 +37,32 @@ COLUMNS = [
     "rel_unc_g",
     "rel_unc_b",
 ]
+
+
+def write_budget(path, samples: Samples) -> Path:
+    """Write the samples' uncertainty budget as CSV: per sample ``capture, stop, light``,
+    each term's relative standard uncertainty per channel (``<term>_r, _g, _b``), the
+    combined one and the dominant term per channel (``robogonio.brdf.budget.TERMS``).
+    """
+    from robogonio.brdf.budget import TERMS
+
+    b = samples.budget
+    if b is None:
+        raise ValueError("these samples carry no uncertainty budget (reduce them to get one)")
+    path = Path(path)
+    names = [*TERMS, "combined"]
+    cols = ["capture", "stop", "light"]
+    cols += [f"{t}_{c}" for t in names for c in "rgb"] + [f"dominant_{c}" for c in "rgb"]
+    with atomic_write(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(cols)
+        for n in range(len(samples)):
+            ids = [int(samples.capture[n]), int(samples.stop[n]), int(samples.light[n])]
+            vals = [repr(float(v)) for t in TERMS for v in b.terms[t][n]]
+            vals += [repr(float(v)) for v in b.combined[n]]
+            dom = [TERMS[d] if d >= 0 else "" for d in b.dominant[n]]
+            w.writerow([*ids, *vals, *dom])
+    return path
 
 
 def write_samples(path, samples: Samples) -> Path:
@@ -154,8 +180,10 @@ def _check(path: Path, data, rows, has_valid: bool) -> None:
         bad = valid[:, c] & ~(np.isfinite(v) & (v >= 0) & (v <= MAX_BRDF))
         if bad.any():
             refuse(bad, col, f"is marked valid but is not a BRDF value in [0, {MAX_BRDF:g}] 1/sr")
-    for col in (13, 14, 15):
-        bad = ~(np.isfinite(data[:, col]) & (data[:, col] >= 0))
+    for c, col in enumerate((13, 14, 15)):
+        # A masked channel holds no value and no uncertainty (NaN), as the reduction writes.
+        u = data[:, col]
+        bad = (valid[:, c] & ~np.isfinite(u)) | (u < 0)
         if bad.any():
             refuse(bad, col, "is not a relative uncertainty >= 0")
 
@@ -182,8 +210,8 @@ def read_samples(path) -> Samples:
     where it is finite; without ``rel_unc_*`` its uncertainty is 0 (not stated); without
     ``capture, stop, light`` they are -1. Refused: polar angles outside [0, 90] deg,
     azimuths beyond 360 deg, indices that are not integers, validity other than 0 or 1, a
-    valid value that is not finite or outside [0, ``MAX_BRDF``], a negative or non-finite
-    uncertainty, and the same directions twice with different values.
+    valid value that is not finite or outside [0, ``MAX_BRDF``], a negative uncertainty or a
+    valid value's that is not finite, and the same directions twice with different values.
     """
     path = Path(path)
     header, rows = _rows(path)

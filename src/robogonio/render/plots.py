@@ -188,6 +188,48 @@ def plot_coverage(samples, path):
     return Path(path)
 
 
+def plot_uncertainty(samples, path, channel: int = 1):
+    """The budget over (theta_h, theta_d): the median expanded uncertainty U (k = 2) of the
+    valid samples per cell, and which term dominates each sample.
+    """
+    from scipy.stats import binned_statistic_2d
+
+    from robogonio.brdf.budget import TERMS
+    from robogonio.brdf.coords import half_diff_from_in_out
+
+    plt = require_matplotlib()
+    th, _, td, _ = half_diff_from_in_out(samples.wi, samples.wo)
+    th, td = np.degrees(th), np.degrees(td)
+    ok = samples.valid[:, channel] & np.isfinite(samples.rel_unc[:, channel])
+    U = 200 * samples.rel_unc[ok, channel]
+    name = "RGB"[channel]
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10.5, 4.2))
+    st = binned_statistic_2d(th[ok], td[ok], U, "median", bins=18, range=[[0, 90], [0, 90]])
+    im = a.imshow(st.statistic.T, origin="lower", extent=(0, 90, 0, 90), aspect="equal",
+                  cmap="viridis")  # fmt: skip
+    fig.colorbar(im, ax=a, label=f"median U (k = 2), %, {name}")
+    a.set_title("expanded uncertainty")
+    if samples.budget is not None:
+        dom = samples.budget.dominant[ok, channel]
+        cmap = plt.get_cmap("tab10")
+        for i, t in enumerate(TERMS):
+            m = dom == i
+            if m.any():
+                b.scatter(th[ok][m], td[ok][m], s=6, color=cmap(i), label=t.replace("_", " "))
+        b.legend(fontsize=7, markerscale=2, loc="upper right")
+    b.set_title(f"dominant term, {name}")
+    b.set_xlim(0, 90)
+    b.set_ylim(0, 90)
+    b.set_aspect("equal")
+    for ax in (a, b):
+        ax.set_xlabel("theta_h, deg")
+        ax.set_ylabel("theta_d, deg")
+    fig.tight_layout()
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return Path(path)
+
+
 def sweep_image(images, path, crop: int | None = None):
     """One stop's captures under the sweep of bulbs, cropped about the image centre and
     tiled in bulb order (like the paper's Fig. 4, right); ``images``: linear (h, w, 3).

@@ -44,6 +44,55 @@ def _fmt(v, digits=4):
     return "" if v is None else str(v)
 
 
+def _budget_section(s: dict) -> list:
+    """The uncertainty budget: each term's median (green, %) per region, and the coverage."""
+    u = s.get("reduction", {}).get("uncertainty")
+    if not u:
+        return []
+    regions = u["regions"]
+    names = list(next(iter(regions.values()))["median"])
+    rows = []
+    for t in names:
+        cells = []
+        for r in regions.values():
+            v = r["median"][t][1]
+            cells.append("" if v is None else f"{100 * v:.3f}")
+        rows.append((t.replace("_", " "), *cells))
+    head = ("term (relative, k = 1, green, %)",
+            *(f"{k} ({r['samples']} samples)" for k, r in regions.items()))  # fmt: skip
+    out = ["<h2>Uncertainty budget</h2>",
+           "<p>Median of each term's relative standard uncertainty over the valid samples of "
+           "each region: diffuse, highlight (half vector within 10 deg of the normal) and "
+           "grazing (light or view beyond 70 deg). The terms are combined in quadrature into "
+           "the samples' rel_unc_r/g/b; budget.csv has every sample's terms.</p>",
+           _table(rows, head)]  # fmt: skip
+    cov = s.get("errors", {}).get("coverage")
+    if cov:
+        rows = [
+            (
+                "valid samples and channels within 2 u of the truth",
+                f"{100 * cov['fraction_all_channels']:.1f} %",
+            )
+        ]
+        rows += [(f"  {k}", " / ".join("" if v is None else f"{100 * v:.1f} %"
+                                       for v in r["fraction"]))
+                 for k, r in cov["regions"].items()]  # fmt: skip
+        rows.append(
+            (
+                "median expanded uncertainty U (k = 2), R / G / B",
+                " / ".join(f"{100 * v:.2f} %" for v in cov["median_expanded"]),
+            )
+        )
+        rows.append(
+            (
+                "median true error, R / G / B",
+                " / ".join(f"{100 * v:.2f} %" for v in cov["median_rel_err"]),
+            )
+        )
+        out.append(_table(rows, ("coverage against the twin's truth", "value")))
+    return out
+
+
 def write_report(path, summary: dict, figures: list[tuple[str, str, Path]]) -> Path:
     """Write ``report.html``. ``figures``: (section, caption, PNG path) in order."""
     s = summary
@@ -95,6 +144,7 @@ def write_report(path, summary: dict, figures: list[tuple[str, str, Path]]) -> P
             ("quantity", "value"),
         )
     )
+    parts += _budget_section(s)
     section = None
     for sec, cap, p in figures:
         if sec != section:

@@ -154,6 +154,20 @@ def reduce_text(report: dict) -> list[str]:
         f"robogonio reduce: {report['pairs']} samples to {report['out']} ({report['geometry']} "
         f"geometry, {ref} reference); masked by the noise floor: {masked}"
     ]
+    u = report.get("uncertainty")
+    if u:
+        reg = ", ".join(
+            f"{k} {100 * r['median']['combined'][1]:.2f} %"
+            for k, r in u["regions"].items()
+            if r["median"]["combined"][1] is not None
+        )
+        dom = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in u["dominant"].items())
+        lines.append(
+            f"  uncertainty (k = 1, green, median): {reg}; expanded (k = 2) "
+            f"{100 * u['median_expanded_k2']:.2f} % over all channels; dominant term: {dom}"
+        )
+        if report.get("budget_out"):
+            lines.append(f"  every sample's budget: {report['budget_out']}")
     day = report.get("reference_of_another_plan")
     if day:
         lines.append(

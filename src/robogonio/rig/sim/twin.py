@@ -89,7 +89,7 @@ class TwinParams:
     sample_size_mm: float = 100.0
     # The error sources the reduction does not model (its uncertainty budget states them):
     reference_rel_unc: float = 0.01  # the panel against the PTFE model, k = 1, at normal
-    reference_grazing: float = 2.0  # its rise: times 1 + g ((1 - cos_i)^2 + (1 - cos_o)^2)
+    reference_grazing: float = 1.0  # its rise: times 1 + g ((1 - cos_i)^2 + (1 - cos_o)^2)
     sample_height_sigma_mm: float = 0.1  # each surface against the sample plane
     sphere_sigma_mm: float = 0.01  # the artifact's sphere centres and radii (machining)
     board_scale_sigma: float = 5e-4  # the printed board's scale
@@ -154,32 +154,33 @@ class PanelDeviation:
 
     ``u`` is the panel's stated calibration uncertainty (``reference_rel_unc`` of the budget,
     rising toward grazing) and ``z`` a smooth, reciprocal, isotropic random field of unit
-    rms over the hemisphere, drawn from ``seed``: a sum of random Fourier features of
-    ``cos_i + cos_o``, ``cos_i cos_o`` and ``wi . wo``.
+    rms over the hemisphere, one per channel (a certificate's wavelengths), drawn from
+    ``seed``: a sum of random Fourier features of ``cos_i + cos_o``, ``cos_i cos_o`` and
+    ``wi . wo``.
     """
 
     FEATURES = 64
-    LENGTH = 0.6  # correlation length of z in those coordinates
+    LENGTH = 0.4  # correlation length of z in those coordinates
 
     def __init__(self, base, level: float, grazing: float, seed: int):
         self.base, self.level, self.grazing, self.seed = base, float(level), float(grazing), seed
         self.name = getattr(base, "name", "spectralon")
         rng = np.random.default_rng([int(seed), 4])
-        self._w = rng.normal(0, 1 / self.LENGTH, (self.FEATURES, 3))
-        self._phase = rng.uniform(0, 2 * np.pi, self.FEATURES)
-        self._scale = 1.0
+        self._w = rng.normal(0, 1 / self.LENGTH, (3, self.FEATURES, 3))
+        self._phase = rng.uniform(0, 2 * np.pi, (3, self.FEATURES))
+        self._scale = np.ones(3)
         t = np.radians(rng.uniform(0, 80, (2, 4000)))
         p = rng.uniform(0, 2 * np.pi, (2, 4000))
         wi = np.stack([np.sin(t[0]) * np.cos(p[0]), np.sin(t[0]) * np.sin(p[0]), np.cos(t[0])], -1)
         wo = np.stack([np.sin(t[1]) * np.cos(p[1]), np.sin(t[1]) * np.sin(p[1]), np.cos(t[1])], -1)
-        self._scale = 1.0 / float(np.sqrt(np.mean(self.field(wi, wo) ** 2)))
+        self._scale = 1.0 / np.sqrt(np.mean(self.field(wi, wo) ** 2, axis=0))
 
     def field(self, wi, wo) -> np.ndarray:
-        """The unit-rms deviation field ``z`` at pairs (..., 3) -> (...)."""
+        """The unit-rms deviation field ``z`` per channel at pairs (..., 3) -> (..., 3)."""
         wi, wo = np.asarray(wi, float), np.asarray(wo, float)
         ci, co = wi[..., 2], wo[..., 2]
         v = np.stack([ci + co, ci * co, np.sum(wi * wo, axis=-1)], -1)
-        arg = v @ self._w.T + self._phase
+        arg = np.einsum("...k,cfk->...cf", v, self._w) + self._phase
         return self._scale * np.sqrt(2.0 / self.FEATURES) * np.cos(arg).sum(-1)
 
     def __call__(self, wi, wo):
@@ -187,7 +188,7 @@ class PanelDeviation:
         from robogonio.brdf.budget import reference_rel_unc
 
         u = reference_rel_unc(wi, wo, self.level, self.grazing)
-        return np.asarray(self.base(wi, wo)) * (1 + u * self.field(wi, wo))[..., None]
+        return np.asarray(self.base(wi, wo)) * (1 + u[..., None] * self.field(wi, wo))
 
 
 @dataclass
