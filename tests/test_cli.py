@@ -1,6 +1,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from robogonio.cli import main
 
@@ -295,3 +296,22 @@ def test_cell_check_names_what_is_missing(tmp_path, capsys, monkeypatch):
     rig.write_text(rig.read_text().replace("/dev/ttyACM0", str(tmp_path / "no-such-port")))
     assert main(["cell", "--config", str(rig), "--no-camera"]) == 4
     assert "lights_port" in capsys.readouterr().err
+
+
+def test_materials_lists_what_acquire_takes(capsys):
+    assert main(["materials"]) == 0
+    out = capsys.readouterr().out
+    assert "rgl/paper_blue_rgb" in out and "merl/alum-bronze" in out and "lambertian" in out
+    assert main(["materials", "--json"]) == 0
+    names = json.loads(capsys.readouterr().out)
+    assert "rgl/satin_gold_rgb" in names
+    from robogonio.cli import build_parser
+    from robogonio.cli._shared import DEFAULT_MATERIAL
+
+    assert DEFAULT_MATERIAL in names  # the demo's and plain acquire's default is shipped
+    for cmd in (["demo"], ["acquire", "--kind", "material", "--out", "s"]):
+        assert build_parser().parse_args(cmd).material == DEFAULT_MATERIAL
+    from robogonio.io.materials import load_material
+
+    with pytest.raises(ValueError, match="robogonio materials"):
+        load_material("rgl/no_such_fit")

@@ -15,8 +15,10 @@ from robogonio.reduce import DayReference, reduce_sessions
 from robogonio.rig.sim.twin import TwinParams
 
 TINY, QUIET = TwinParams(scale=0.04), AcquireOptions(progress=False)
-#: The day's reference (a 15 deg grid) against the same plan's, median over the samples.
-AGREEMENT = 0.01
+#: The day's reference (a 15 deg grid) against the same plan's, median over the samples: the
+#: fit interpolates the panel's own departure from the PTFE model (1 % rms, smooth) between
+#: the day's views.
+AGREEMENT = 0.02
 
 
 @pytest.fixture(scope="module")
@@ -66,3 +68,19 @@ def test_the_command(day, tmp_path, capsys):
     assert "reference of another plan" in capsys.readouterr().out
     assert main(argv) == 2
     assert "--reference SESSION" in capsys.readouterr().err
+
+
+def test_the_measured_reference_is_the_default(day, tmp_path, capsys):
+    import json
+
+    out = tmp_path / "x.csv"
+    argv = ["reduce", str(day / "m"), "--reference", str(day / "s"), "--out", str(out), "--json"]
+    assert main(argv) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["corrected_reference"] is True
+    assert (tmp_path / "x_budget.csv").read_text().startswith("capture,stop,light,noise_r")
+    assert main([*argv, "--lambertian-reference"]) == 0
+    lam = json.loads(capsys.readouterr().out)
+    assert lam["corrected_reference"] is False
+    # The ideal diffuser's departure from the panel is in the Lambertian samples' budget.
+    assert lam["uncertainty"]["median_combined"] > rep["uncertainty"]["median_combined"]

@@ -845,7 +845,7 @@ def write_default_config(path: str | Path, overwrite: bool = False) -> Path:
     if path.is_dir():
         path = path / "rig.toml"
     if path.exists() and not overwrite:
-        raise FileExistsError(f"{path} exists; pass overwrite=True (--force) to replace it")
+        raise FileExistsError(f"{path} exists; add --force to replace it")
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(render_toml(), encoding="utf-8")
     return path

@@ -391,7 +391,7 @@ def reduce_sessions(
     calibration=None,
     roi_radius_mm: float = 15.0,
     snr_min: float = 3.0,
-    corrected_reference: bool = False,
+    corrected_reference: bool = True,
     progress=None,
     partial: bool = False,
 ):

@@ -91,6 +91,17 @@ CREATE TABLE IF NOT EXISTS events (
 """
 
 
+#: How a session description's keys read in a message.
+_DESCRIBED = {
+    "plan_digest": "plan",
+    "rig_digest": "rig configuration (rig.toml)",
+    "captures": "number of captures",
+    "kind": "kind of scan",
+    "device": "device (twin or real cell, its seed and camera)",
+    "twin": "simulated cell",
+}
+
+
 class SessionMismatch(ValueError):
     """A session folder belongs to another plan, rig or kind."""
 
@@ -373,9 +384,11 @@ class Session:
             expect = json.loads(json.dumps(expect))  # compare as stored (tuples -> lists)
             diff = sorted(k for k in set(info) | set(expect) if info.get(k) != expect.get(k))
             if diff:
+                words = ", ".join(_DESCRIBED.get(k, k.replace("_", " ")) for k in diff)
                 raise SessionMismatch(
-                    f"{root} was acquired with a different {', '.join(diff)}; refusing to "
-                    "resume it with this plan and rig"
+                    f"{root} was taken with another {words} than this one: it is not resumed. "
+                    "Resume it with the plan and rig.toml it was taken with (its plan/ folder), "
+                    "or start this scan in a new folder (--out)"
                 )
         if not write:
             return cls(root)

@@ -10,6 +10,7 @@ robogonio calibrate STEP         intrinsics, handeye, refine, poses, lights, com
 robogonio reduce                 material and Spectralon sessions to a samples table
 robogonio fill                   a MERL cube from a samples table (nearest or PCA)
 robogonio prior build|select     the PCA prior, the best directions to measure
+robogonio materials              the shipped materials the twin can be given
 
 Each command calls the library, which checks its input, and prints it (``render.text``).
 """
@@ -179,13 +180,19 @@ def _cmd_prior(args) -> int:
     return show_json(table) if args.json else say(text.prior_select_text(rows, cond))
 
 
+def _cmd_materials(args) -> int:
+    from robogonio.io.materials import available_materials
+
+    names = available_materials()
+    return show_json(names) if args.json else say(text.materials_text(names))
+
+
 def _parsers_scan(sub) -> None:
     from robogonio.plan.schedule import ORDERS
     from robogonio.targets import KINDS
 
     q = add(sub, "demo", _cmd_demo, "the whole instrument on the simulated rig")
     common(q, "twin")
-    q.set_defaults(material="rgl/paper_blue_rgb")
     q.add_argument("--step-deg", type=float, default=15.0, help="grid step, deg (7.5: full)")
     few = "a few-capture plan of N captures instead of the grid (robogonio plan --captures)"
     q.add_argument("--captures", type=int, metavar="N", help=few)
@@ -244,7 +251,20 @@ def _parsers_brdf(sub) -> None:
     q.add_argument("--reference-of-day", type=Path, help=day)
     q.add_argument("--out", type=Path, default=Path("samples.csv"))
     q.add_argument("--calibration", type=Path, help="calibration JSON (calibrate combine)")
-    q.add_argument("--corrected-reference", action="store_true", help="PTFE's BRDF, not 1/pi")
+    ref = q.add_mutually_exclusive_group()
+    ref.add_argument(
+        "--lambertian-reference",
+        dest="corrected_reference",
+        action="store_false",
+        help="divide by 1/pi (an ideal diffuser), not the Spectralon's measured BRDF",
+    )
+    ref.add_argument(
+        "--corrected-reference",
+        dest="corrected_reference",
+        action="store_true",
+        help="the Spectralon's measured (PTFE) BRDF: the default",
+    )
+    q.set_defaults(corrected_reference=True)
     q.add_argument("--roi-radius-mm", type=float, default=15.0)
     q.add_argument("--partial", action="store_true", help="reduce incomplete sessions too")
     q.add_argument("--snr-min", type=float, default=3.0, help="per-pixel SNR of the noise floor")
@@ -257,6 +277,8 @@ def _parsers_brdf(sub) -> None:
     q.add_argument("--prior", type=Path, help="a prior folder, or a folder of MERL files")
     q.add_argument("--k", type=int, help="components used (default: all)")
     q.add_argument("--eta", type=float, default=40.0, help="ridge regularisation")
+    q = add(sub, "materials", _cmd_materials, "list the shipped materials (--material NAME)")
+    common(q, "json")
     q = add(sub, "prior", _cmd_prior, "build the PCA prior, or select the best directions")
     common(q, "cache", "json")
     q.add_argument("action", choices=("build", "select"))

@@ -34,7 +34,12 @@ def add(sub, name: str, func, help: str, description: str | None = None):
     return q
 
 
-_MATERIAL = "a shipped name (merl/..., rgl/..., lambertian, plastic), an .h5 fit or a MERL file"
+#: The twin's material when none is named (the demo's and plain acquire's alike).
+DEFAULT_MATERIAL = "rgl/paper_blue_rgb"
+_MATERIAL = (
+    "a shipped name (robogonio materials lists them), an .h5 fit or a MERL .binary file "
+    f"(default {DEFAULT_MATERIAL})"
+)
 _BOARD = "inner corners, or charuco:COLSxROWS squares (default: rig.toml [calibration.board])"
 #: Arguments several commands share, by name.
 _SHARED = {
@@ -42,7 +47,7 @@ _SHARED = {
     "json": [("--json", {"action": "store_true", "help": "print the result as JSON"})],
     "twin": [("--seed", {"type": int, "default": 0, "help": "seed of the simulated cell"}),
              ("--scale", {"type": float, "default": 0.125, "help": "image size / the sensor's"}),
-             ("--material", {"default": "lambertian", "help": _MATERIAL})],
+             ("--material", {"default": DEFAULT_MATERIAL, "help": _MATERIAL})],
     "session": [("session", {"type": Path, "help": "the session folder"})],
     "calibration": [("--calibration", {"type": Path, "help": "folder of intrinsics.json etc."})],
     "cache": [("--cache", {"type": Path, "help": "prior cache folder"})],

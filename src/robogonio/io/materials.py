@@ -80,7 +80,7 @@ def load_material(spec: str):
     if group in ("merl", "rgl") and name:
         ref = _nbrdf_dir() / group / f"{name}.h5"
         if not ref.is_file():
-            raise ValueError(f"unknown material {spec!r}; see available_materials()")
+            raise ValueError(f"unknown material {spec!r}; robogonio materials lists them")
         with resources.as_file(ref) as p:
             return read_nbrdf(p, name=spec)
     p = Path(spec)
@@ -90,6 +90,6 @@ def load_material(spec: str):
         return MerlBRDF(read_merl(p), name=p.stem)
     raise ValueError(
         f"unknown material {spec!r}: not a shipped fit (merl/NAME or rgl/NAME, listed by "
-        "robogonio.io.materials.available_materials()), an analytic model (lambertian[:albedo], "
+        "robogonio materials), an analytic model (lambertian[:albedo], "
         "plastic, conductor, spectralon), nor an existing neural-fit .h5 or MERL .binary file"
     )

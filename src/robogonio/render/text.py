@@ -143,6 +143,27 @@ def prior_text(prior) -> list[str]:
     return [f"robogonio prior: {size} cells (cached)"]
 
 
+def materials_text(names) -> list[str]:
+    """The shipped materials by group, several to a line."""
+    groups: dict = {}
+    for n in names:
+        g, _, rest = n.partition("/")
+        groups.setdefault(g if rest else "analytic", []).append(n)
+    what = {
+        "analytic": "analytic models (lambertian:ALBEDO takes an albedo)",
+        "merl": "neural fits of MERL measurements (the PCA prior's training set)",
+        "rgl": "neural fits of RGL measurements (outside the prior's training set)",
+    }
+    lines = []
+    for g, items in groups.items():
+        lines.append(f"{what.get(g, g)}: {len(items)}")
+        width = max(len(i) for i in items) + 2
+        per = max(1, 96 // width)
+        for k in range(0, len(items), per):
+            lines.append("  " + "".join(i.ljust(width) for i in items[k : k + per]).rstrip())
+    return lines
+
+
 def reduce_text(report: dict) -> list[str]:
     """A reduction's report (``robogonio.reduce.reduce_sessions``)."""
     masked = ", ".join(
