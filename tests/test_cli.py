@@ -306,7 +306,7 @@ def test_materials_lists_what_acquire_takes(capsys):
     names = json.loads(capsys.readouterr().out)
     assert "rgl/satin_gold_rgb" in names
     from robogonio.cli import build_parser
-    from robogonio.cli._shared import DEFAULT_MATERIAL
+    from robogonio.io.materials import DEFAULT_MATERIAL
 
     assert DEFAULT_MATERIAL in names  # the demo's and plain acquire's default is shipped
     for cmd in (["demo"], ["acquire", "--kind", "material", "--out", "s"]):

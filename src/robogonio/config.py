@@ -637,6 +637,12 @@ class UncertaintyConfig(_Section):
     camera_position_mm: float = _f(
         0.2, "camera centre, calibrated with the artifact, per axis, mm", 0.0, 100.0
     )
+    camera_angle_deg: float = _f(
+        0.1, "camera pointing, calibrated with the artifact, per axis, deg", 0.0, 10.0
+    )
+    camera_angle_nominal_deg: float = _f(
+        0.35, "camera pointing from the nominal rig (mounting and robot), per axis, deg", 0.0, 10.0
+    )
     camera_position_nominal_mm: float = _f(
         2.5, "camera centre from the nominal rig (robot and mounting), per axis, mm", 0.0, 100.0
     )

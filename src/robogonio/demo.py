@@ -21,10 +21,9 @@ from pathlib import Path
 import numpy as np
 
 from robogonio.io.atomic import write_json
+from robogonio.io.materials import DEFAULT_MATERIAL
 
 __all__ = ["DEFAULT_MATERIAL", "run_demo", "summary_table"]
-
-DEFAULT_MATERIAL = "rgl/paper_blue_rgb"  # not in the PCA prior's training set
 
 
 def _robot_seconds(plan, kind, root) -> float:
@@ -391,12 +390,13 @@ def summary_table(s: dict) -> str:
     """The summary as a short terminal table."""
     plan = f"{s['step_deg']:g} deg grid" if not s.get("captures") else f"{s['captures']} captures"
     lines = [f"robogonio demo: {s['material']} (seed {s['seed']}, {plan})"]
-    lines.append(f"  {'step':58s} {'compute':>9s} {'robot':>9s}")
+    w = max(len(r["step"]) for r in s["steps"])
+    lines.append(f"  {'step':{w}s} {'compute':>9s} {'robot (modeled)':>15s}")
     for r in s["steps"]:
         rob = f"{r['robot_s'] / 60:6.1f} min" if r["robot_s"] else ""
-        lines.append(f"  {r['step'][:58]:58s} {r['compute_s']:7.1f} s {rob:>9s}")
+        lines.append(f"  {r['step']:{w}s} {r['compute_s']:7.1f} s {rob:>15s}")
     t = s["totals"]
-    lines.append(f"  {'total':58s} {t['compute_s']:7.1f} s {t['robot_s'] / 60:6.1f} min")
+    lines.append(f"  {'total':{w}s} {t['compute_s']:7.1f} s {t['robot_s'] / 60:11.1f} min")
     e = s["errors"]
     he, cp, bu = e["handeye"], e["camera_poses"], e["bulbs"]
     lines.append("  against the twin's truth:")

@@ -509,6 +509,7 @@ def budget_levels(u, calibration, roi_radius_mm: float) -> UncertaintyLevels:
         reference_rel_unc=u.reference_rel_unc,
         reference_grazing=u.reference_grazing,
         camera_position_mm=u.camera_position_mm if poses else u.camera_position_nominal_mm,
+        camera_angle_deg=u.camera_angle_deg if poses else u.camera_angle_nominal_deg,
         bulb_position_mm=u.bulb_position_mm if bulbs else u.bulb_position_nominal_mm,
         sample_height_mm=u.sample_height_mm,
         roi_radius_mm=roi_radius_mm,

@@ -16,6 +16,10 @@ directions from the sample centre to the camera and to the bulb. Its sources
 - ``roi_average``: the sample averages the BRDF over the region of interest's directions
   and over the bulb's extent; the second-order bias of that average against the value at
   the centre directions, from the BRDF's local curvature;
+- ``roi_position``: the camera's pointing error moves the region of interest on the
+  sample (``d tan(sigma)`` across the view, ``1 / cos`` longer along its tilt), so the
+  sample is the BRDF of a region off the centre whose directions it is assigned; from the
+  region's own slope;
 - ``stray_light``: a uniform veiling radiance at ``stray_fraction`` of a white diffuser's
   radiance, which the dark frame (bulb off) does not remove;
 - ``nonlinearity``: the sensor's response departs from linear by up to ``nonlinearity``
@@ -60,6 +64,7 @@ TERMS = (
     "bulb_direction",
     "sample_height",
     "roi_average",
+    "roi_position",
     "stray_light",
     "nonlinearity",
     "black_level",
@@ -85,6 +90,8 @@ class UncertaintyLevels:
         Its rise toward grazing: times ``1 + reference_grazing ((1 - cos_i)^2 + (1 - cos_o)^2)``.
     camera_position_mm, bulb_position_mm : float
         Standard uncertainty of the camera's centre and of a bulb, per axis, mm.
+    camera_angle_deg : float
+        Standard uncertainty of the camera's pointing, per axis, deg.
     sample_height_mm : float
         Standard uncertainty of each surface's height against the stand, mm.
     roi_radius_mm, bulb_radius_mm : float
@@ -100,6 +107,7 @@ class UncertaintyLevels:
     reference_rel_unc: float = 0.01
     reference_grazing: float = 1.0
     camera_position_mm: float = 0.3
+    camera_angle_deg: float = 0.1
     bulb_position_mm: float = 0.5
     sample_height_mm: float = 0.1
     roi_radius_mm: float = 15.0
@@ -280,6 +288,8 @@ def _from_the_images(terms, c: int, inp: BudgetInputs, levels: UncertaintyLevels
         ("bulb_direction", levels.bulb_position_mm, inp.wi),
     ):
         terms[name][:, c] = np.fmax(terms[name][:, c], sigma * _across(G, w))
+    miss = np.linalg.norm(inp.cam, axis=1) * np.tan(np.radians(levels.camera_angle_deg))
+    terms["roi_position"][:, c] = miss * _across(G, inp.wo)
     curv = H + G[:, :, None] * G[:, None, :]
     own = 0.5 * np.abs(np.trace(curv, axis1=1, axis2=2)) * levels.roi_radius_mm**2 / 4
     terms["roi_average"][:, c] = np.fmax(terms["roi_average"][:, c], own)

@@ -37,7 +37,17 @@ def _cmd_demo(args) -> int:
     t0 = time.perf_counter()
     kw = pick(args, "material", "seed", "step_deg", "scale", "captures")
     s = run_demo(args.out, **kw, log=functools.partial(print, flush=True))
-    return say([summary_table(s), f"  wrote {args.out} in {time.perf_counter() - t0:.0f} s"])
+    out = args.out
+    return say(
+        [
+            summary_table(s),
+            f"  the report: {out / 'report.html'} (open it in a browser)",
+            f"  beside it in {out}/: summary.json, samples.csv, budget.csv (each sample's "
+            "uncertainty terms), brdf_nearest.binary, brdf_pca.binary (MERL), calibration.json, "
+            "figures/, and the sessions in sessions/",
+            f"  done in {time.perf_counter() - t0:.0f} s",
+        ]
+    )
 
 
 def _cmd_init(args) -> int:

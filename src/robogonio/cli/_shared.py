@@ -7,6 +7,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from robogonio.io.materials import DEFAULT_MATERIAL
+
 __all__ = ["add", "common", "pick", "say", "show_json"]
 
 
@@ -34,8 +36,6 @@ def add(sub, name: str, func, help: str, description: str | None = None):
     return q
 
 
-#: The twin's material when none is named (the demo's and plain acquire's alike).
-DEFAULT_MATERIAL = "rgl/paper_blue_rgb"
 _MATERIAL = (
     "a shipped name (robogonio materials lists them), an .h5 fit or a MERL .binary file "
     f"(default {DEFAULT_MATERIAL})"

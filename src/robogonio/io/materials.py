@@ -57,6 +57,10 @@ def shipped_fits(group: str) -> list[str]:
     return sorted(f"{group}/{p.name[:-3]}" for p in d.iterdir() if p.name.endswith(".h5"))
 
 
+#: The twin's material when none is named (demo and acquire): not in the PCA prior's training set.
+DEFAULT_MATERIAL = "rgl/paper_blue_rgb"
+
+
 def available_materials() -> list[str]:
     """Names of the shipped measured materials and the analytic ones."""
     analytic = ["lambertian", "plastic", "conductor", "spectralon"]
