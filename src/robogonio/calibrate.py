@@ -15,7 +15,13 @@ import numpy as np
 from robogonio.acquire import session_sensor
 from robogonio.acquire.session import Session, read_image
 from robogonio.calib.handeye import hand_eye, refine_reprojection
-from robogonio.calib.intrinsics import Board, CameraIntrinsics, calibrate_intrinsics, detect_corners
+from robogonio.calib.intrinsics import (
+    Board,
+    CameraIntrinsics,
+    calibrate_intrinsics,
+    detect_corners,
+    why_not_found,
+)
 from robogonio.config import load_config
 from robogonio.frames import (
     check_transform,
@@ -96,7 +102,7 @@ def calibrate_checkerboard_session(
     with Session.open(root) as s:
         if s.info.get("kind") != "checkerboard":
             raise ValueError(f"{root} is a {s.info.get('kind')!r} session, not a checkerboard one")
-        recs = s.captures()
+        recs, info = s.captures(), s.info
     if not recs:
         raise ValueError(f"{root} holds no captures")
     cfg = load_config(root / "plan" / "rig.toml")
@@ -107,7 +113,7 @@ def calibrate_checkerboard_session(
     h, w = first.shape[:2]
     K0 = cfg.camera.K_for((h, w))
     target2base = cfg.hemisphere.sample2base  # the board lies where the sample does
-    corners = []
+    corners, why = [], {}
     for rec in recs:
         img = read_image(root / rec.images[0])
         cam2base = rec.flange2base @ cfg.camera.cam2flange
@@ -118,6 +124,8 @@ def calibrate_checkerboard_session(
             else None
         )
         corners.append(detect_corners(img, board, predicted=pred))
+        if corners[-1] is None:
+            why[rec.capture] = why_not_found(img, board, session_sensor(info).black_level_dn)
     intr = calibrate_intrinsics(corners, (w, h), board, K0=K0)
     used = list(intr.used)
     T = board_poses([corners[i] for i in used], intr, board)
@@ -128,6 +136,7 @@ def calibrate_checkerboard_session(
         "handeye": he.to_dict(),
         "captures_used": [recs[i].capture for i in used],
         "captures_rejected": [recs[i].capture for i in intr.rejected],
+        "why_rejected": {str(c): w for c, w in why.items()},
     }
     result = {"intrinsics": intr, "handeye": he, "report": out}
     if method == "reprojection":
@@ -626,7 +635,7 @@ def calibrate_images(images, board: Board, out=None, progress=None):
             size = img.shape[1::-1]
             c = detect_corners(_grey8(img), board)
             if c is None:
-                not_used[f.name] = f"board of {board.cols} x {board.rows} inner corners not found"
+                not_used[f.name] = f"board not found: {why_not_found(img, board)}"
         corners.append(c)
         if progress:
             progress(n + 1, len(files))
@@ -692,7 +701,9 @@ def _board_views(files, F, board, intrinsics, left):
         c = None if img is None else detect_corners(_grey8(img), board)
         corners.append(c)
         if c is None:
-            left[f.name] = "board not found"
+            left[f.name] = "board not found" + (
+                f": {why_not_found(img, board)}" if img is not None else ""
+            )
     used = [i for i, c in enumerate(corners) if c is not None]
     corners = [corners[i] for i in used]
     return [files[i] for i in used], F[used], board_poses(corners, intr, board), corners, intr

@@ -81,3 +81,34 @@ def test_detected_corners_match_the_twins_projection(cfg):
     )
     np.testing.assert_allclose(flipped, c[::-1])
     assert detect_corners(np.zeros_like(img), board) is None
+
+
+def _board_image(cols, rows, sq=24, margin=40):
+    """A flat, sharp image of a checkerboard of cols x rows inner corners, 8-bit."""
+    h, w = (rows + 1) * sq + 2 * margin, (cols + 1) * sq + 2 * margin
+    img = np.full((h, w), 230, np.uint8)
+    for j in range(rows + 1):
+        for i in range(cols + 1):
+            if (i + j) % 2 == 0:
+                y, x = margin + j * sq, margin + i * sq
+                img[y : y + sq, x : x + sq] = 25
+    return img
+
+
+def test_a_board_not_found_is_told_why():
+    from robogonio.calib.intrinsics import Board, detect_corners, why_not_found
+
+    board = Board(9, 6, 10.0)
+    img = _board_image(9, 6)
+    assert detect_corners(img, board) is not None  # the construction is a findable board
+    assert "too dark" in why_not_found(np.zeros_like(img), board)
+    clipped = np.where(img > 100, 255, img).astype(np.uint8)
+    clipped[:, : img.shape[1] // 2] = 255
+    assert "clipped" in why_not_found(clipped, board)
+    cut = img[:, : img.shape[1] - 40 - 24 * 2]  # two columns of squares out of view
+    assert detect_corners(cut, board) is None
+    assert "partly out of view" in why_not_found(cut, board)
+    small = why_not_found(_board_image(4, 3), Board(12, 8, 10.0))
+    assert "4 x 3 inner corners seen of 12 x 8" in small and "--board" in small
+    noise = np.random.default_rng(0).integers(0, 255, img.shape).astype(np.uint8)
+    assert "no 9 x 6 inner corners in view" in why_not_found(noise, board)

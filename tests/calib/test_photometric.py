@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -145,3 +147,19 @@ def test_checked_joints(cfg, coarse_plan):
     far[:3, 3] += [2000.0, 0, 0]
     with pytest.raises(UnreachableError):
         checked_joints(kin, cfg, far, q_from)
+
+
+def test_a_refinement_that_finds_no_lower_energy_says_so():
+    from robogonio.calib.photometric import AxisRefinement
+    from robogonio.render.text import refine_text
+
+    r = AxisRefinement(
+        cam2flange=np.eye(4), energy_before=187.2, energy_after=187.2, evaluations=9,
+        images_before=[], images_after=[],
+    )  # fmt: skip
+    assert not r.improved and r.to_dict()["improved"] is False
+    lines = refine_text(r, {"moves": 4}, None, Path("cal"))
+    assert any("estimate is kept unchanged" in line for line in lines)
+    better = AxisRefinement(np.eye(4), 187.2, 150.0, 9, [], [])
+    assert better.improved
+    assert not any("kept" in line for line in refine_text(better, {"moves": 4}, None, Path("c")))

@@ -156,6 +156,42 @@ def detect_corners(image, board: Board, black_level_dn: float = 0.0, predicted=N
     return np.ascontiguousarray(c.reshape(-1, 2), dtype=np.float64)
 
 
+def why_not_found(image, board, black_level_dn: float = 0.0) -> str:
+    """Why ``detect_corners`` finds no board in ``image``, in words: too dark or flat, too
+    many clipped pixels, the board partly out of view (a smaller grid of it is found), or
+    no board of that size in view (a wrong board size, blur).
+    """
+    import cv2
+
+    img = np.asarray(image)
+    gray = _to_gray8(img, black_level_dn)
+    raw = img[..., :3] @ LUMA_RGB if img.ndim == 3 else img.astype(float)
+    top = float(np.iinfo(img.dtype).max) if np.issubdtype(img.dtype, np.integer) else raw.max()
+    lo, hi = np.percentile(raw, [1, 99])
+    if hi - lo < 0.02 * (top - black_level_dn):
+        return f"too dark or flat (contrast {hi - lo:.0f} of {top:.0f}): check exposure and light"
+    clipped = float(np.mean(raw >= 0.99 * top))
+    if clipped > 0.05:
+        return f"{clipped:.0%} of the pixels clipped: shorten the exposure"
+    if isinstance(board, Board):
+        # Any grid of 3 x 3 inner corners or more (CALIB_CB_LARGER): a part of the board?
+        flags = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_LARGER
+        ok, c, meta = cv2.findChessboardCornersSBWithMeta(gray, (3, 3), flags=flags)
+        if ok:
+            cols, rows = meta.shape[:2]  # meta is indexed (x, y) here
+            seen = f"{cols} x {rows}" if c is not None else "a part"
+            return (
+                f"the board is partly out of view or covered ({seen} inner corners seen of "
+                f"{board.cols} x {board.rows}), or --board is not the printed one"
+            )
+    what = (
+        f"{board.cols} x {board.rows} inner corners"
+        if isinstance(board, Board)
+        else f"ChArUco board with {MIN_CHARUCO_CORNERS} corners or more"
+    )
+    return f"no {what} in view: is --board the printed one? is the image sharp?"
+
+
 def calibrate_intrinsics(
     corners, image_size, board: Board, K0=None, fix_k3: bool = True
 ) -> CameraIntrinsics:

@@ -214,6 +214,11 @@ class AxisRefinement:
     tilt_std_deg: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
     offset_std_mm: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
 
+    @property
+    def improved(self) -> bool:
+        """Whether the refinement lowered the energy (else it kept the starting estimate)."""
+        return bool(self.energy_after < self.energy_before)
+
     def to_dict(self) -> dict:
         """The result as JSON-ready values (``photometric.json``)."""
         return {
@@ -221,6 +226,7 @@ class AxisRefinement:
             "method": "photometric",
             "energy_before": self.energy_before,
             "energy_after": self.energy_after,
+            "improved": self.improved,
             "evaluations": self.evaluations,
             "shift_residual_px": self.shift_residual_px,
             "std": dict(
@@ -390,6 +396,8 @@ def refine_optical_axis(
     history = evaluate.history
     energies, kinds = [h["energy"] for h in history], [h["stage"] for h in history]
     best = kinds.count("shift") + int(np.argmin(energies[kinds.count("shift") :]))
+    if energies[best] >= energies[0]:
+        best = 0  # no lower energy than the start's: the starting estimate is kept
     p_best, sd = np.array(history[best]["params"]), np.sqrt(np.diag(cov))
     return AxisRefinement(
         cam2flange=X0 @ axis_delta(p_best),

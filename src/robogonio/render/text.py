@@ -257,6 +257,7 @@ def checkerboard_text(r: dict, step: str, method: str, folder) -> list[str]:
         f"robogonio calibrate: board found in {len(intr.used)} of "
         f"{len(intr.used) + len(intr.rejected)} captures"
         + (f" (not found: {list(intr.rejected)})" if intr.rejected else ""),
+        *(f"  capture {c}: {w}" for c, w in r["report"].get("why_rejected", {}).items()),
         f"  intrinsics: fx {K[0, 0]:.2f} fy {K[1, 1]:.2f} cx {K[0, 2]:.2f} cy {K[1, 2]:.2f} px, "
         f"distortion {np.round(intr.distortion, 4).tolist()}, RMS {intr.rms_px:.3f} px",
     ]
@@ -343,6 +344,11 @@ def refine_text(r, out: dict, truth: dict | None, folder) -> list[str]:
         f"{r.tilt_std_deg[1]:.4f} deg, offset std {r.offset_std_mm[0]:.3f} / "
         f"{r.offset_std_mm[1]:.3f} mm"
     ]
+    if not r.improved:
+        lines.append(
+            "  the refinement found no lower energy than the hand-eye estimate's: that "
+            "estimate is kept unchanged (more frames per image, --frames, lower the noise)"
+        )
     if truth is not None:
         b, a = truth["axis_error_before"], truth["axis_error_after"]
         lines.append(
