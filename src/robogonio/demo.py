@@ -100,7 +100,7 @@ class _DemoRun:
         self.cfg = default_config()
         self.params = TwinParams(scale=scale)
         self.steps = _Steps(log)
-        self.progress = False  # the steps' lines are the demo's progress
+        self.progress = True  # a bar under a long step's line (robogonio.progress)
 
     def acquire(self, name, plan, kind, root, **extra):
         from robogonio.acquire import AcquireOptions, acquire_twin
@@ -196,6 +196,7 @@ class _DemoRun:
         from robogonio.io.calibration import write_calibration
         from robogonio.io.prior import load_or_build_prior
         from robogonio.io.samples import write_budget
+        from robogonio.progress import terminal_progress
         from robogonio.reduce import reduce_sessions
 
         out, steps = self.out, self.steps
@@ -212,13 +213,16 @@ class _DemoRun:
         write_calibration(out / "calibration.json", calibration)
         samples, red = steps.run(
             "reduction to BRDF samples",
-            lambda: reduce_sessions(mat, ref, calibration, corrected_reference=True),
+            lambda: reduce_sessions(mat, ref, calibration, progress=terminal_progress("reduction")),
         )
         write_samples(out / "samples.csv", samples)
         write_budget(out / "budget.csv", samples)
         nearest = steps.run("nearest-neighbour fill", lambda: fill_nearest(samples))
         write_merl(out / "brdf_nearest.binary", nearest)
-        prior = steps.run("PCA prior (cached after the first run)", load_or_build_prior)
+        prior = steps.run(
+            "PCA prior (cached after the first run)",
+            lambda: load_or_build_prior(progress=terminal_progress("prior build")),
+        )
         pca = steps.run("PCA fill", lambda: fill_pca(prior, samples))
         write_merl(out / "brdf_pca.binary", pca)
         return {

@@ -35,6 +35,7 @@ from robogonio.acquire.session import (
 from robogonio.frames import invert_transform, transform_points
 from robogonio.io.truth import append_capture_truth
 from robogonio.plan.planner import check_visits, visits_of
+from robogonio.progress import progress_shown
 from robogonio.rig.protocols import HardwareFault
 from robogonio.sensor import SensorModel, brighter_than_dark
 from robogonio.targets import SCAN_KINDS, Mirror
@@ -496,7 +497,7 @@ class Runner:
             initial=total - len(todo),
             unit="capture",
             file=sys.stderr,
-            disable=not self.progress or not sys.stderr.isatty(),
+            disable=not self.progress or not progress_shown(),
             desc=self.kind,
         )
         try:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import os
 import sys
 import time
 from pathlib import Path
@@ -300,6 +301,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The parser of every command."""
     p = argparse.ArgumentParser(prog="robogonio", description="A robot-arm gonioreflectometer.")
     p.add_argument("--version", action="version", version=f"robogonio {__version__}")
+    p.add_argument("--quiet", action="store_true", help="no progress bars (robogonio --quiet CMD)")
     sub = p.add_subparsers(dest="command", required=True)
     _parsers_scan(sub)
     calibrate_parsers(sub)
@@ -316,6 +318,10 @@ def main(argv=None) -> int:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:
         return exc.code
+    if args.quiet:
+        from robogonio.progress import QUIET_ENV
+
+        os.environ[QUIET_ENV] = "1"
     try:
         with sigterm_as_exit():
             return args.func(args)

@@ -7,10 +7,9 @@ hold them in full.
 
 from __future__ import annotations
 
-import sys
-import time
-
 import numpy as np
+
+from robogonio.progress import terminal_progress
 
 __all__ = [
     "acquire_text",
@@ -33,25 +32,6 @@ __all__ = [
     "session_text",
     "terminal_progress",
 ]
-
-
-def terminal_progress(label: str):
-    """A ``progress(done, total)`` callback: one line on stderr with the elapsed time and an
-    estimate of the rest, rewritten in place (silent when stderr is not a terminal).
-    """
-    t0 = time.monotonic()
-
-    def report(done: int, total: int):
-        if not sys.stderr.isatty():
-            return
-        el = time.monotonic() - t0
-        eta = el / done * (total - done) if done else 0.0
-        sys.stderr.write(f"\r{label}: {done}/{total}  {el:5.0f} s elapsed, ETA {eta:4.0f} s ")
-        if done >= total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
-
-    return report
 
 
 def format_duration(s: float) -> str:
