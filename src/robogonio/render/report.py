@@ -103,7 +103,11 @@ def write_report(path, summary: dict, figures: list[tuple[str, str, Path]]) -> P
         f"<h1>robogonio: {html.escape(s['material'])}</h1>",
         f"<p>Simulated cell, seed {s['seed']}, {s['step_deg']:g} deg hemisphere grid, "
         f"{s['plan']['stops']} stops, {s['plan']['captures']} captures per scan, images "
-        f"{s['image_size'][0]} x {s['image_size'][1]} px.</p>",
+        f"{s['image_size'][0]} x {s['image_size'][1]} px. The workflow follows Lyngby, "
+        "Matthiassen, Frisvad, Dahl and Aan&aelig;s, <i>Using a Robotic Arm for Measuring "
+        "BRDFs</i> (SCIA 2019). The twin's truth is used once during the run (the sphere "
+        "centres of the first artifact image, which an operator clicks on the real cell); "
+        "everything below is scored against it afterwards.</p>",
         "<h2>Workflow</h2>",
         _table(
             [
