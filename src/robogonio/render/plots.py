@@ -44,7 +44,7 @@ def plot_trajectory(plan, path: str | Path, axis_mm: float = 60.0) -> Path:
     z = ik.cam2base[:, :3, 2]
     centre = plan.sample2base[:3, 3]
     lights = transform_points(plan.sample2base, plan.light_pos_sample)
-    fig = plt.figure(figsize=(8, 7), dpi=110)
+    fig = plt.figure(figsize=(8, 7), dpi=150)
     ax = fig.add_subplot(projection="3d")
     ax.plot(*p.T, color="0.75", lw=0.6, label="path")
     ax.scatter(
@@ -118,31 +118,43 @@ def plot_polar_slices(samples, brdfs: dict, path, thetas_deg=(0, 30, 60), channe
     axes[0].set_ylabel("BRDF, 1/sr (green)")
     axes[0].legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=150, bbox_inches="tight")
     plt.close(fig)
     return Path(path)
 
 
 def plot_half_diff(cubes: dict, path, channel: int = 1, phi_d_deg: float = 90.0):
-    """theta_h x theta_d images of log10 BRDF at one phi_d, one per cube."""
+    """theta_h x theta_d images of log10 BRDF at one phi_d, one per cube, on axes in degrees
+    (theta_h on the cube's square-root scale, ticks labelled in degrees), every panel masked
+    where any cube has no value, one colour scale for all.
+    """
     from robogonio.brdf.merl import index_from_angles
 
     plt = require_matplotlib()
-    fig, axes = plt.subplots(1, len(cubes), figsize=(3.6 * len(cubes), 3.4))
-    axes = np.atleast_1d(axes)
+    fig, axes = plt.subplots(1, len(cubes), figsize=(3.8 * len(cubes), 3.8), squeeze=False)
+    axes = axes[0]
     _, _, k = index_from_angles(0.0, 0.0, np.radians(phi_d_deg))
-    imgs = [
-        np.log10(np.clip(np.asarray(c)[:, :, int(k), channel], 1e-4, None)) for c in cubes.values()
-    ]
+    raw = [np.asarray(c, float)[:, :, int(k), channel] for c in cubes.values()]
+    masked = np.zeros(raw[0].shape, bool)
+    for r in raw:
+        masked |= ~np.isfinite(r) | (r <= 0)
+    imgs = [np.where(masked, np.nan, np.log10(np.clip(r, 1e-4, None))) for r in raw]
     lo = min(np.nanpercentile(i, 1) for i in imgs)
     hi = max(np.nanpercentile(i, 99.5) for i in imgs)
+    n_h = raw[0].shape[0]
+    cmap = plt.get_cmap("viridis").with_extremes(bad="0.6")
+    ticks_deg = np.array([0, 2, 10, 25, 45, 90])
+    ticks = np.sqrt(ticks_deg / 90.0) * n_h  # the cube's theta_h index: sqrt(theta_h / 90) n
     for ax, (name, img) in zip(axes, zip(cubes, imgs, strict=True), strict=True):
-        im = ax.imshow(img.T, origin="lower", vmin=lo, vmax=hi, cmap="viridis", aspect="auto")
+        im = ax.imshow(img.T, origin="lower", vmin=lo, vmax=hi, cmap=cmap,
+                       extent=(0, n_h, 0, 90), aspect=n_h / 90)  # fmt: skip
         ax.set_title(name)
-        ax.set_xlabel("theta_h index (sqrt-spaced)")
-    axes[0].set_ylabel("theta_d index")
-    fig.colorbar(im, ax=list(axes), label="log10 BRDF (green)")
-    fig.savefig(path, dpi=100)
+        ax.set_xticks(ticks, [f"{t:g}" for t in ticks_deg])
+        ax.set_xlabel("theta_h, deg (square-root scale)")
+    axes[0].set_ylabel("theta_d, deg")
+    fig.colorbar(im, ax=list(axes), label=f"log10 BRDF, 1/sr ({'RGB'[channel]})", shrink=0.8)
+    fig.suptitle(f"phi_d = {phi_d_deg:g} deg; grey: no value in some cube", fontsize=9)
+    fig.savefig(path, dpi=150, bbox_inches="tight")
     plt.close(fig)
     return Path(path)
 
@@ -162,7 +174,7 @@ def plot_albedo(brdfs: dict, path):
     ax.legend()
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=150, bbox_inches="tight")
     plt.close(fig)
     return Path(path)
 
@@ -183,7 +195,7 @@ def plot_coverage(samples, path):
     ax.set_ylabel("theta_d, deg")
     ax.set_title(f"{int(ok.sum())} valid samples")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=150, bbox_inches="tight")
     plt.close(fig)
     return Path(path)
 
@@ -284,5 +296,5 @@ def plot_difference_images(result, K, half_crop: int, path) -> None:
         ax.set_title(f"|M0 - M90'| {title}: E = {e:.1f} DN")
         ax.set_axis_off()
     fig.colorbar(im, ax=axes, shrink=0.8, label="DN")
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=150)
     plt.close(fig)
