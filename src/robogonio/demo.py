@@ -308,13 +308,19 @@ class _DemoRun:
         }
 
 
+#: The renderings' background (8-bit grey) and the relative error at full scale in the error
+#: images beneath them.
+BACKGROUND, ERROR_FULL_SCALE = 70, 0.5
+
+
 def _renderings(fig: Path, brdfs: dict) -> list:
-    """Truth and fills side by side: sphere and torus under a point light, a sphere under
-    the environment (Fig. 9).
+    """Truth and fills side by side (Fig. 9): sphere and torus under a key light with a fill
+    light, a sphere under the environment; beneath each fill its relative error image
+    against the truth.
     """
     import cv2
 
-    from robogonio.render.shading import render, tonemap
+    from robogonio.render.shading import KEY_LIGHT, render, surface, tonemap
 
     items = []
     for obj, light, size in (
@@ -322,13 +328,38 @@ def _renderings(fig: Path, brdfs: dict) -> list:
         ("torus", "point", 320),
         ("sphere", "environment", 192),
     ):
-        imgs = {k: render(b, obj, size, light) for k, b in brdfs.items()}
-        lit = imgs["truth"][imgs["truth"].max(axis=-1) > 0]
+        imgs = {k: render(b, obj, size, light, fill=0.2) for k, b in brdfs.items()}
+        mask = surface(obj, size)[1]
+        lit = imgs["truth"][mask]
         white = float(np.percentile(lit, 99)) if len(lit) else 1.0
-        row = np.hstack([tonemap(imgs[k], white) for k in brdfs])
+        tiles, errs = [], []
+        for k, img in imgs.items():
+            t = tonemap(img, white)
+            t[~mask] = BACKGROUND
+            tiles.append(t)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                rel = np.abs(img / imgs["truth"] - 1).mean(axis=-1)
+            e = np.clip(np.nan_to_num(rel) / ERROR_FULL_SCALE, 0, 1)
+            heat = cv2.applyColorMap((e * 255).astype(np.uint8), cv2.COLORMAP_INFERNO)[..., ::-1]
+            heat[~mask] = BACKGROUND
+            errs.append(heat if k != "truth" else np.full_like(heat, BACKGROUND))
+        row = np.vstack([np.hstack(tiles), np.hstack(errs)])
         p = fig / f"render_{obj}_{light}.png"
         cv2.imwrite(str(p), row[..., ::-1])
-        items.append(("Renderings", f"{obj}, {light} light: truth | nearest fill | PCA fill", p))
+        how = (
+            f"key light toward {list(KEY_LIGHT)} (camera frame: upper left, in front), fill "
+            "light at 20 % from the opposite side"
+            if light == "point"
+            else "sky and ground environment"
+        )
+        items.append(
+            (
+                "Renderings",
+                f"{obj}, {how}. Top: truth | nearest fill | PCA fill. Bottom: each fill's "
+                f"relative error against the truth, black 0 to yellow {ERROR_FULL_SCALE:.0%}.",
+                p,
+            )
+        )
     return items
 
 

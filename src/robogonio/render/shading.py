@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["environment_lights", "render", "surface", "tonemap"]
+__all__ = ["KEY_LIGHT", "environment_lights", "render", "surface", "tonemap"]
 
 
 def surface(obj: str, size: int):
@@ -97,15 +97,29 @@ def _view_tilt():
     return np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
 
 
-def render(brdf, obj: str = "sphere", size: int = 512, light: str = "point", light_dir=None):
-    """Linear RGB image (size, size, 3) of ``obj`` shaded with ``brdf`` (0 outside)."""
+#: The point lighting's key light (toward the light, camera frame: upper left, in front).
+KEY_LIGHT = (-0.5, 0.6, 0.62)
+
+
+def render(
+    brdf, obj: str = "sphere", size: int = 512, light: str = "point", light_dir=None, fill=0.0
+):
+    """Linear RGB image (size, size, 3) of ``obj`` shaded with ``brdf`` (0 outside).
+
+    ``fill``: with the point light, a second one from the opposite side (mirrored through the
+    view axis) at that fraction of the key's irradiance, so that the unlit side reads.
+    """
     n, mask = surface(obj, size)
     wo = _local(n, np.array([0.0, 0.0, 1.0]))
     img = np.zeros((size, size, 3))
     acc = np.zeros((len(n), 3))
     if light == "point":
-        ld = np.asarray(light_dir if light_dir is not None else [-0.5, 0.6, 0.62], float)
-        dirs, rad = (ld / np.linalg.norm(ld))[None], np.ones((1, 3))
+        ld = np.asarray(light_dir if light_dir is not None else KEY_LIGHT, float)
+        ld = ld / np.linalg.norm(ld)
+        dirs, rad = ld[None], np.ones((1, 3))
+        if fill > 0:
+            dirs = np.stack([ld, ld * [-1.0, -1.0, 1.0]])
+            rad = np.array([[1.0] * 3, [fill] * 3])
     elif light == "environment":
         dirs, rad = environment_lights()
     else:
