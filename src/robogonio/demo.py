@@ -365,6 +365,7 @@ def _renderings(fig: Path, brdfs: dict) -> list:
 
 def _figures(run: _DemoRun, measured: dict, brdf) -> list:
     """Renderings (Fig. 9), BRDF plots, trajectory (Fig. 3), Fig. 6 and a sweep (Fig. 4)."""
+    from robogonio.acquire import session_sensor
     from robogonio.acquire.session import Session, read_image
     from robogonio.brdf.merl import MerlBRDF
     from robogonio.render import plots
@@ -378,7 +379,8 @@ def _figures(run: _DemoRun, measured: dict, brdf) -> list:
     items += [
         (
             "BRDF plots",
-            "in-plane slices, measured samples over the fills (green)",
+            "In-plane slices of the truth and both fills (lines), with the measured samples "
+            "within 4 deg of each incidence angle and 12 deg of the plane (dots); rows R, G, B",
             plots.plot_polar_slices(samples, brdfs, fig / "polar.png"),
         ),
         (
@@ -408,14 +410,23 @@ def _figures(run: _DemoRun, measured: dict, brdf) -> list:
         items.append(("Instrument", "photometric refinement: difference images (Fig. 6)", f6))
     mat_root = measured["material"]
     with Session.open(mat_root) as s:
-        recs = s.captures()
+        recs, info = s.captures(), s.info
     stop = recs[len(recs) // 2].stop
-    sweep = [read_image(mat_root / r.images[0]) for r in recs if r.stop == stop]
+    at = [r for r in recs if r.stop == stop]
+    sweep = [read_image(mat_root / r.images[0]) for r in at]
+    black = float(session_sensor(info).black_level_dn)
     items.append(
         (
             "Instrument",
-            f"the material under the sweep of bulbs from stop {stop} (Fig. 4)",
-            plots.sweep_image(sweep, fig / "sweep.png"),
+            f"the material under the sweep of bulbs from stop {stop} (Fig. 4), each tile its "
+            "bulb's number, all on one scale (signal per second of exposure)",
+            plots.sweep_image(
+                sweep,
+                fig / "sweep.png",
+                exposures_s=[r.exposures_s[0] for r in at],
+                black_dn=black,
+                labels=[f"bulb {r.light}" for r in at],
+            ),
         )
     )
     return items

@@ -47,9 +47,10 @@ def plot_trajectory(plan, path: str | Path, axis_mm: float = 60.0) -> Path:
     fig = plt.figure(figsize=(8, 7), dpi=150)
     ax = fig.add_subplot(projection="3d")
     ax.plot(*p.T, color="0.75", lw=0.6, label="path")
-    ax.scatter(
+    sc = ax.scatter(
         *p.T, c=np.degrees(ik.margin), cmap="viridis", s=12, label="camera stops (colour: margin)"
     )
+    fig.colorbar(sc, ax=ax, shrink=0.6, pad=0.1, label="stop's joint-limit margin, deg")
     tips = p + axis_mm * z
     for a, b in zip(p, tips, strict=True):
         ax.plot(*np.stack([a, b]).T, color="tab:red", lw=0.5)
@@ -87,36 +88,42 @@ def _f(brdf):
     return (lambda wi, wo: lookup(brdf, wi, wo)) if isinstance(brdf, np.ndarray) else brdf
 
 
-def plot_polar_slices(samples, brdfs: dict, path, thetas_deg=(0, 30, 60), channel: int = 1):
+def plot_polar_slices(samples, brdfs: dict, path, thetas_deg=(0, 30, 60), channels=(0, 1, 2)):
     """In-plane slices: BRDF against the signed outgoing angle (positive: forward, the
-    mirror side) for several incidence angles, the measured samples near the plane of
-    incidence as dots over each BRDF of ``brdfs`` (name -> cube or callable).
+    mirror side) for several incidence angles (columns) and channels (rows), the measured
+    samples near the plane of incidence as dots over each BRDF of ``brdfs`` (name -> cube
+    or callable).
     """
     from robogonio.frames import cartesian_from_spherical, spherical_from_cartesian
 
     plt = require_matplotlib()
-    fig, axes = plt.subplots(1, len(thetas_deg), figsize=(4.2 * len(thetas_deg), 3.6))
-    axes = np.atleast_1d(axes)
+    nr, nc = len(channels), len(thetas_deg)
+    fig, axes = plt.subplots(nr, nc, figsize=(4.0 * nc, 2.9 * nr), squeeze=False, sharex=True)
     to = np.radians(np.linspace(-89, 89, 357))
     _, ti, pi_ = spherical_from_cartesian(samples.wi)
     _, tso, pso = spherical_from_cartesian(samples.wo)
     dphi = np.angle(np.exp(1j * (pso - pi_)))  # outgoing azimuth relative to the incoming
-    for ax, t in zip(axes, thetas_deg, strict=True):
+    for col, t in enumerate(thetas_deg):
         wi = np.broadcast_to(cartesian_from_spherical(1.0, np.radians(t), np.pi), (len(to), 3))
         wo = cartesian_from_spherical(1.0, np.abs(to), np.where(to >= 0, 0.0, np.pi))
-        for name, b in brdfs.items():
-            ax.semilogy(np.degrees(to), np.clip(_f(b)(wi, wo)[:, channel], 1e-4, None), label=name)
-        near = (np.abs(np.degrees(ti) - t) < 4) & samples.valid[:, channel]
-        fwd = near & (np.abs(np.abs(dphi) - np.pi) < np.radians(12))
-        back = near & (np.abs(dphi) < np.radians(12))
-        x = np.concatenate([np.degrees(tso[fwd]), -np.degrees(tso[back])])
-        y = np.concatenate([samples.rgb[fwd, channel], samples.rgb[back, channel]])
-        ax.semilogy(x, np.clip(y, 1e-4, None), "k.", ms=4, label="measured")
-        ax.set_title(f"theta_i = {t} deg")
-        ax.set_xlabel("theta_o, deg (+ forward)")
-        ax.grid(alpha=0.3)
-    axes[0].set_ylabel("BRDF, 1/sr (green)")
-    axes[0].legend(fontsize=8)
+        curves = {name: _f(b)(wi, wo) for name, b in brdfs.items()}
+        for row, ch in enumerate(channels):
+            ax = axes[row, col]
+            for name, v in curves.items():
+                ax.semilogy(np.degrees(to), np.clip(v[:, ch], 1e-4, None), label=name)
+            near = (np.abs(np.degrees(ti) - t) < 4) & samples.valid[:, ch]
+            fwd = near & (np.abs(np.abs(dphi) - np.pi) < np.radians(12))
+            back = near & (np.abs(dphi) < np.radians(12))
+            x = np.concatenate([np.degrees(tso[fwd]), -np.degrees(tso[back])])
+            y = np.concatenate([samples.rgb[fwd, ch], samples.rgb[back, ch]])
+            ax.semilogy(x, np.clip(y, 1e-4, None), "k.", ms=4, label="measured samples")
+            ax.set_title(f"{'RGB'[ch]}, theta_i = {t} deg", fontsize=9)
+            ax.grid(alpha=0.3)
+            if col == 0:
+                ax.set_ylabel(f"BRDF {'RGB'[ch]}, 1/sr")
+            if row == nr - 1:
+                ax.set_xlabel("theta_o, deg (+ forward)")
+    axes[0, 0].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=150, bbox_inches="tight")
     plt.close(fig)
@@ -242,20 +249,30 @@ def plot_uncertainty(samples, path, channel: int = 1):
     return Path(path)
 
 
-def sweep_image(images, path, crop: int | None = None):
+def sweep_image(images, path, crop: int | None = None, exposures_s=None, black_dn=0.0, labels=None):
     """One stop's captures under the sweep of bulbs, cropped about the image centre and
-    tiled in bulb order (like the paper's Fig. 4, right); ``images``: linear (h, w, 3).
+    tiled in bulb order (like the paper's Fig. 4, right), on one common scale: each frame
+    as its rate (DN/s, black removed, over ``exposures_s``) against the brightest tile's, in
+    display colour (gamma 2.2), each tile labelled (``labels``, e.g. the bulb).
     """
     import cv2
 
-    tiles = []
-    for img in images:
-        x = np.asarray(img, float)
+    rates = []
+    for n, img in enumerate(images):
+        x = np.asarray(img, float) - black_dn
         h, w = x.shape[:2]
         c = crop or min(h, w) // 2
         x = x[h // 2 - c // 2 : h // 2 + c // 2, w // 2 - c // 2 : w // 2 + c // 2]
-        top = max(np.percentile(x, 99.5), 1e-9)
-        tiles.append((np.clip(x / top, 0, 1) ** (1 / 2.2) * 255).astype(np.uint8))
+        rates.append(x / (exposures_s[n] if exposures_s is not None else 1.0))
+    top = max(max(float(np.percentile(r, 99.5)) for r in rates), 1e-12)
+    tiles = []
+    for n, r in enumerate(rates):
+        t = np.ascontiguousarray((np.clip(r / top, 0, 1) ** (1 / 2.2) * 255).astype(np.uint8))
+        text = str(labels[n]) if labels is not None else str(n)
+        scale = max(0.35, t.shape[0] / 160)
+        cv2.putText(t, text, (4, int(18 * scale)), cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale,
+                    (255, 255, 255), 1, cv2.LINE_AA)  # fmt: skip
+        tiles.append(t)
     cols = int(np.ceil(np.sqrt(len(tiles))))
     rows = int(np.ceil(len(tiles) / cols))
     th, tw = tiles[0].shape[:2]
