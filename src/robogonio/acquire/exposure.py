@@ -34,6 +34,11 @@ LADDER_STEP = np.sqrt(2.0)
 HIGH_OVER_MEAN = 1.5
 
 
+#: A predicted exposure aims this many times above ``min_high``, so that a capture somewhat
+#: darker than the one it is predicted from is still accepted without a trial.
+PREDICT_MARGIN = 2.0
+
+
 def ladder(exposure_s: float) -> int:
     """Index of the ladder step nearest to ``exposure_s``."""
     return round(float(np.log(exposure_s / LADDER_BASE_S) / np.log(LADDER_STEP)))
@@ -85,10 +90,11 @@ class ExposurePolicy:
     min_s: float = 1e-4
     max_s: float = 4.0
     target_high: float = 0.7  # brightest channel's 99.5th percentile, fraction of range
-    #: The brightest channel's 99.5th percentile at least this fraction of the range, even
+    #: The brightest channel's 99.5th percentile at least this fraction of the range (5 %:
+    #: 800 DN on 14 bits, where a 0.1 DN black drift is 0.01 %), even
     #: when the noise target is met lower: the black level's drift and the response's
     #: non-linearity weigh on a faint image (the uncertainty budget's terms).
-    min_high: float = 0.1
+    min_high: float = 0.05
     max_saturated: float = 1e-3
     #: Relative standard uncertainty wanted of the ROI mean, every channel (0.1 %).
     mean_rel_unc: float = 1e-3
@@ -138,5 +144,7 @@ class ExposurePolicy:
         unc = 1.0 / (np.maximum(sensor.snr(mean), 1e-12) * np.sqrt(max(int(pixels), 1)))
         needed = (float(np.max(unc)) / self.mean_rel_unc) ** 2
         top = max(float(np.max(mean)) * HIGH_OVER_MEAN / sensor.full_range_dn, 1e-3)
-        factor = min(max(needed, self.min_high / top), self.target_high / top, 64.0)
+        # Aim at twice the floor: the next view of the bulb may be darker than the last.
+        floor = PREDICT_MARGIN * self.min_high / top
+        factor = min(max(needed, floor), self.target_high / top, 64.0)
         return snap(float(np.clip(exposure_s * factor, self.min_s, self.max_s)))
