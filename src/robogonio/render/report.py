@@ -44,6 +44,28 @@ def _fmt(v, digits=4):
     return "" if v is None else str(v)
 
 
+def _pct(v) -> str:
+    """Fractions as percent, R / G / B."""
+    return " / ".join(f"{100 * x:.2f} %" for x in v) if isinstance(v, list) else f"{100 * v:.2f} %"
+
+
+def _verdicts(e: dict) -> str:
+    """In words, what a reader should notice in the fills' errors."""
+    near, pca = e["nearest_cube"], e["pca_cube"]
+    says = []
+    for name, a, b in (("log-RMSE", near["log_rmse"], pca["log_rmse"]),
+                       ("median relative error", near["rel_err_median"],
+                        pca["rel_err_median"])):  # fmt: skip
+        wins = [c for c, x, y in zip("RGB", a, b, strict=True) if y < x]
+        if len(wins) == 3:
+            says.append(f"the PCA fill is better than the nearest fill in {name} in every channel")
+        elif not wins:
+            says.append(f"the nearest fill is better than the PCA fill in {name} in every channel")
+        else:
+            says.append(f"the PCA fill wins {name} in {', '.join(wins)} only")
+    return "<p>" + html.escape("; ".join(says)) + ".</p>"
+
+
 def _budget_section(s: dict) -> list:
     """The uncertainty budget: each term's median (green, %) per region, and the coverage."""
     u = s.get("reduction", {}).get("uncertainty")
@@ -135,19 +157,26 @@ def write_report(path, summary: dict, figures: list[tuple[str, str, Path]]) -> P
     parts.append("<h2>BRDF against the truth</h2>")
     e = s["errors"]
     parts.append(
+        "<p>Relative errors in percent, R / G / B. Log-RMSE: the rms over the MERL cube's "
+        "cells above the horizon of ln((f c + 0.001) / (f<sub>true</sub> c + 0.001)), "
+        "c = cos &theta;<sub>i</sub> cos &theta;<sub>o</sub> (the PCA prior's mapping, which "
+        "weighs grazing cells by the light they reflect); lower is better.</p>"
+    )
+    parts.append(
         _table(
             [
-                ("samples: median relative error (R/G/B)", _fmt(e["samples"]["rel_err_median"])),
-                ("samples: 90th percentile relative error", _fmt(e["samples"]["rel_err_p90"])),
-                ("samples: masked by the noise floor", _fmt(e["samples"]["masked_fraction"])),
-                ("nearest fill: log-RMSE", _fmt(e["nearest_cube"]["log_rmse"])),
-                ("nearest fill: median relative error", _fmt(e["nearest_cube"]["rel_err_median"])),
-                ("PCA fill: log-RMSE", _fmt(e["pca_cube"]["log_rmse"])),
-                ("PCA fill: median relative error", _fmt(e["pca_cube"]["rel_err_median"])),
+                ("samples: median relative error", _pct(e["samples"]["rel_err_median"])),
+                ("samples: 90th percentile relative error", _pct(e["samples"]["rel_err_p90"])),
+                ("samples: masked by the noise floor", _pct(e["samples"]["masked_fraction"])),
+                ("nearest fill: log-RMSE", _fmt(e["nearest_cube"]["log_rmse"], 3)),
+                ("nearest fill: median relative error", _pct(e["nearest_cube"]["rel_err_median"])),
+                ("PCA fill: log-RMSE", _fmt(e["pca_cube"]["log_rmse"], 3)),
+                ("PCA fill: median relative error", _pct(e["pca_cube"]["rel_err_median"])),
             ],
-            ("quantity", "value"),
+            ("quantity (R / G / B)", "value"),
         )
     )
+    parts.append(_verdicts(e))
     parts += _budget_section(s)
     section = None
     for sec, cap, p in figures:
