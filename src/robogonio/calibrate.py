@@ -468,6 +468,7 @@ def refine_axis_session(
     exposure_s: float | None = None,
     devices=None,
     rig: str = "twin",
+    progress=None,
 ):
     """Photometric refinement of the optical axis on the rig a checkerboard session was taken
     on, from that session's intrinsics and hand-eye result; written to
@@ -492,7 +493,13 @@ def refine_axis_session(
         # Targets come from checked_joints one by one (the driver is told each one).
         with real_cell(load_config(Path(root) / "plan" / "rig.toml")) as cell:
             return refine_axis_session(
-                root, distances_mm, frames, max_evaluations, exposure_s, devices=cell
+                root,
+                distances_mm,
+                frames,
+                max_evaluations,
+                exposure_s,
+                devices=cell,
+                progress=progress,
             )
     root = Path(root)
     cal = root / "calibration"
@@ -521,8 +528,11 @@ def refine_axis_session(
     )
     half = int(min(shape) // 4)
     stages = AxisStages(max_evaluations=max_evaluations)
+    rig.progress, rig.budget = progress, stages.shift_steps + stages.max_evaluations
     views = [invert_transform(c) for c in C]
     r = refine_optical_axis(rig, X0, intr.K, views, half, board=cfg.board.board, stages=stages)
+    if progress:
+        progress(rig.budget, rig.budget)  # the energy stage may stop before its budget
     out = {**r.to_dict(), "distances_mm": list(map(float, distances_mm)), "moves": rig.moves}
     out["started_from"] = str(cal / "handeye.json")
     out["cam2flange_before"] = X0.tolist()
@@ -935,6 +945,9 @@ class RollRig:
     def __init__(self, devices, cfg, intrinsics, cams2base, bulb, exposure_s, frames=2):
         from robogonio.plan.kinematics import Kinematics
 
+        #: ``progress(evaluations, budget)`` after each evaluation, when set.
+        self.progress, self.budget = None, 0
+
         self.robot, self.camera, self.lights = devices
         self.cfg = cfg
         self.intr = intrinsics
@@ -974,4 +987,7 @@ class RollRig:
                 self.moves += 1
                 pair.append(self._image())
             pairs.append(tuple(pair))
+        self.evaluations = getattr(self, "evaluations", 0) + 1
+        if self.progress:
+            self.progress(min(self.evaluations, self.budget), self.budget)
         return pairs

@@ -147,6 +147,7 @@ class _DemoRun:
             refine_axis_session,
             twin_annotation,
         )
+        from robogonio.progress import terminal_progress
 
         cfg, steps = self.cfg, self.steps
         cb, art, mir = self.ses / "checkerboard", self.ses / "artifact", self.ses / "mirror"
@@ -157,7 +158,9 @@ class _DemoRun:
         )
         refine, photo = steps.run(
             "photometric refinement of the optical axis",
-            lambda: refine_axis_session(cb, max_evaluations=6),
+            lambda: refine_axis_session(
+                cb, max_evaluations=6, progress=terminal_progress("rig evaluations (at most)")
+            ),
             robot=lambda r: (
                 r[1]["moves"] * (cfg.robot.settle_s + 1.0)
                 + 2 * r[1]["moves"] * (cfg.capture.exposure_s + cfg.capture.readout_s)
@@ -167,7 +170,9 @@ class _DemoRun:
         self.acquire("artifact captures", self.plan, "artifact", art)
         _, poses = steps.run(
             "camera poses from the artifact",
-            lambda: calibrate_artifact_session(art, twin_annotation(art), calibration=cal),
+            lambda: calibrate_artifact_session(
+                art, twin_annotation(art), calibration=cal, progress=terminal_progress("images")
+            ),
         )
         self.acquire("mirror captures", self.plan, "mirror", mir)
         _, bulbs = steps.run(

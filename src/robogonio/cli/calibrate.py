@@ -68,7 +68,8 @@ def _cmd_calibrate_refine(args) -> int:
     from robogonio.calibrate import refine_axis_session
 
     kw = pick(args, "frames", "max_evaluations", "rig")
-    r, out = refine_axis_session(args.session, args.distances, **kw)
+    progress = text.terminal_progress("rig evaluations (at most)")
+    r, out = refine_axis_session(args.session, args.distances, **kw, progress=progress)
     truth = score.if_twin(args.session, score.axis_errors, out)
     return say(text.refine_text(r, out, truth, args.session / "calibration"))
 
