@@ -36,12 +36,18 @@ def _table(rows, head) -> str:
     return f"<table><tr>{h}</tr>{body}</table>"
 
 
-def _fmt(v, digits=4):
+def _fmt(v, digits=4, sep=" / "):
+    """A value for a table cell: lists joined by ``sep`` (" / " for R / G / B triples)."""
     if isinstance(v, float):
         return f"{v:.{digits}g}"
     if isinstance(v, list):
-        return " / ".join(_fmt(x, digits) for x in v)
+        return sep.join(_fmt(x, digits) for x in v) if v else "none"
     return "" if v is None else str(v)
+
+
+def _sep(key: str) -> str:
+    """Lists of bulbs, images or captures are lists, not R / G / B triples."""
+    return ", " if any(w in key for w in ("bulb", "image", "capture", "per_")) else " / "
 
 
 def _pct(v) -> str:
@@ -150,9 +156,9 @@ def write_report(path, summary: dict, figures: list[tuple[str, str, Path]]) -> P
         if k in ("samples", "nearest_cube", "pca_cube") or not isinstance(v, dict):
             continue
         for kk, vv in v.items():
-            rows.append((f"{k.replace('_', ' ')}: {kk.replace('_', ' ')}", _fmt(vv)))
+            rows.append((f"{k.replace('_', ' ')}: {kk.replace('_', ' ')}", _fmt(vv, sep=_sep(kk))))
     for k, v in s["calibration"].items():
-        rows.append((f"residual: {k.replace('_', ' ')}", _fmt(v)))
+        rows.append((f"residual: {k.replace('_', ' ')}", _fmt(v, sep=_sep(k))))
     parts.append(_table(rows, ("quantity", "value")))
     parts.append("<h2>BRDF against the truth</h2>")
     e = s["errors"]
