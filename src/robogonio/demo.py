@@ -405,6 +405,12 @@ def _figures(run: _DemoRun, measured: dict, brdf) -> list:
             plots.plot_uncertainty(samples, fig / "uncertainty.png"),
         ),
         (
+            "Uncertainty",
+            "each sample's measured over true value at its reported directions, and that "
+            "error over its expanded uncertainty (the twin's truth, after the run)",
+            plots.plot_ratio_to_truth(samples, brdf, fig / "ratio_to_truth.png"),
+        ),
+        (
             "Instrument",
             "trajectory (Fig. 3)",
             plots.plot_trajectory(run.plan, fig / "trajectory.png"),

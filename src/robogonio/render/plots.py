@@ -249,6 +249,41 @@ def plot_uncertainty(samples, path, channel: int = 1):
     return Path(path)
 
 
+def plot_ratio_to_truth(samples, brdf, path, channel: int = 1, full_scale: float = 0.1):
+    """Measured over true BRDF at the reported directions, each valid sample a dot over
+    (theta_h, theta_d), and the same divided by the sample's expanded uncertainty (2 u):
+    where the budget covers the error (|z| <= 1) and where it does not.
+    """
+    from robogonio.brdf.coords import half_diff_from_in_out
+
+    plt = require_matplotlib()
+    th, _, td, _ = half_diff_from_in_out(samples.wi, samples.wo)
+    th, td = np.degrees(th), np.degrees(td)
+    f_true = np.asarray(brdf(samples.wi, samples.wo), float)[:, channel]
+    ok = samples.valid[:, channel] & (f_true > 0)
+    r = samples.rgb[ok, channel] / f_true[ok] - 1
+    z = r / (2 * samples.rel_unc[ok, channel])
+    name = "RGB"[channel]
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10.5, 4.2))
+    sa = a.scatter(th[ok], td[ok], c=100 * r, s=7, cmap="RdBu_r", vmin=-100 * full_scale,
+                   vmax=100 * full_scale)  # fmt: skip
+    fig.colorbar(sa, ax=a, label=f"measured / true - 1, %, {name}")
+    a.set_title("samples against the truth")
+    sb = b.scatter(th[ok], td[ok], c=z, s=7, cmap="RdBu_r", vmin=-2, vmax=2)
+    fig.colorbar(sb, ax=b, label="error / (2 u)")
+    b.set_title(f"error over its expanded uncertainty: {np.mean(np.abs(z) <= 1):.1%} within")
+    for ax in (a, b):
+        ax.set_xlim(0, 90)
+        ax.set_ylim(0, 90)
+        ax.set_aspect("equal")
+        ax.set_xlabel("theta_h, deg")
+        ax.set_ylabel("theta_d, deg")
+    fig.tight_layout()
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return Path(path)
+
+
 def sweep_image(images, path, crop: int | None = None, exposures_s=None, black_dn=0.0, labels=None):
     """One stop's captures under the sweep of bulbs, cropped about the image centre and
     tiled in bulb order (like the paper's Fig. 4, right), on one common scale: each frame
