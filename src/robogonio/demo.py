@@ -170,9 +170,7 @@ class _DemoRun:
         self.acquire("artifact captures", self.plan, "artifact", art)
         _, poses = steps.run(
             "camera poses from the artifact",
-            lambda: calibrate_artifact_session(
-                art, twin_annotation(art), calibration=cal, progress=terminal_progress("images")
-            ),
+            lambda: calibrate_artifact_session(art, twin_annotation(art), calibration=cal),
         )
         self.acquire("mirror captures", self.plan, "mirror", mir)
         _, bulbs = steps.run(
