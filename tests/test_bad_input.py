@@ -390,3 +390,22 @@ def test_ctrl_c_is_exit_130_in_one_line(monkeypatch, capsys, tmp_path):
     monkeypatch.setattr(cli, "_cmd_init", interrupted)
     assert main(["init", str(tmp_path / "rig.toml")]) == 130
     assert capsys.readouterr().err.strip() == "robogonio init: interrupted"
+
+
+def test_a_deleted_working_folder_is_named(tmp_path, monkeypatch):
+    from robogonio.exits import exit_for
+
+    gone = tmp_path / "gone"
+    gone.mkdir()
+    monkeypatch.chdir(gone)
+    gone.rmdir()
+    try:
+        Path("x.csv").resolve(strict=False).parent.stat()
+        import os
+
+        os.getcwd()
+    except FileNotFoundError as exc:
+        code, line = exit_for(exc, "fill")
+    else:
+        pytest.skip("this system keeps a deleted working folder readable")
+    assert code == 2 and "working folder no longer exists" in line

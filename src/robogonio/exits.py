@@ -84,4 +84,16 @@ def _one_line(exc: BaseException) -> str:
     """An error's message (an OSError's with the file it names first)."""
     if isinstance(exc, OSError) and exc.filename and exc.strerror:
         return f"{exc.filename}: {exc.strerror}"
+    if isinstance(exc, FileNotFoundError) and not exc.filename and not _cwd_exists():
+        return "the working folder no longer exists: change to an existing one (cd) and run again"
     return str(exc)
+
+
+def _cwd_exists() -> bool:
+    import os
+
+    try:
+        os.getcwd()
+    except FileNotFoundError:
+        return False
+    return True
