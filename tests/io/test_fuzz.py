@@ -179,3 +179,20 @@ def test_frames(tmp_path, data, cut):
     except SessionDamaged:
         return
     assert int(np.asarray(img, np.int64).sum()) >= 0  # what opens can be read whole
+
+
+@FUZZ
+@given(data=st.binary(max_size=400), cut=st.integers(0, 4000))
+def test_compressed_frames(tmp_path, data, cut):
+    from robogonio.acquire.session import write_image_atomic
+
+    p = tmp_path / "f.tiff"
+    g = np.random.default_rng(0)
+    write_image_atomic(p, g.integers(0, 16000, (20, 30, 3)).astype(np.uint16))
+    raw = p.read_bytes()
+    p.write_bytes(raw[: cut % (len(raw) + 1)] + data)
+    try:
+        img = open_image(p)
+    except SessionDamaged:
+        return
+    assert int(np.asarray(img, np.int64).sum()) >= 0  # what opens can be read whole

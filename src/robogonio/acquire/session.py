@@ -173,13 +173,22 @@ class _Lock:
 _fsync_dir = fsync_dir
 
 
+#: Frames are stored losslessly compressed: deflate after horizontal differencing (a third
+#: of the raw size on the twin's frames; decoding a frame takes about 10 ms at 422 x 338).
+FRAME_COMPRESSION = {"compression": "zlib", "predictor": True}
+
+
 def write_image_atomic(path: Path, image: np.ndarray, metadata: dict | None = None) -> str:
-    """Write a 16-bit TIFF durably (temp file, fsync, rename, fsync folder); return its SHA-256."""
+    """Write a 16-bit TIFF durably (temp file, fsync, rename, fsync folder), compressed
+    losslessly (``FRAME_COMPRESSION``); return its SHA-256.
+    """
     import tifffile
 
     path = Path(path)
     with atomic_write(path) as f:
-        tifffile.imwrite(f, np.ascontiguousarray(image), metadata=metadata or {})
+        tifffile.imwrite(
+            f, np.ascontiguousarray(image), metadata=metadata or {}, **FRAME_COMPRESSION
+        )
     return sha256_file(path)
 
 
@@ -252,8 +261,12 @@ def open_image(path: Path) -> np.ndarray:
         )
     try:
         return tifffile.memmap(path, mode="r")
-    except ValueError:  # compressed or not contiguous
+    except ValueError:  # compressed or not contiguous: decoded whole
+        pass
+    try:
         return tifffile.imread(path)
+    except Exception as exc:  # a damaged compressed stream
+        raise SessionDamaged(f"{path} is not a readable frame ({exc})") from exc
 
 
 def read_image_window(path: Path, window) -> np.ndarray:
