@@ -173,9 +173,10 @@ class _Lock:
 _fsync_dir = fsync_dir
 
 
-#: Frames are stored losslessly compressed: deflate after horizontal differencing (a third
-#: of the raw size on the twin's frames; decoding a frame takes about 10 ms at 422 x 338).
-FRAME_COMPRESSION = {"compression": "zlib", "predictor": True}
+#: Frames are stored losslessly compressed: deflate after horizontal differencing, at its
+#: fastest level (writing a 422 x 338 frame takes 20 ms, against 60 ms at the default level
+#: for 2 % less size; decoding one takes about 10 ms).
+FRAME_COMPRESSION = {"compression": "zlib", "predictor": True, "compressionargs": {"level": 1}}
 
 
 def write_image_atomic(path: Path, image: np.ndarray, metadata: dict | None = None) -> str:
