@@ -161,6 +161,7 @@ class PanelDeviation:
 
     FEATURES = 64
     LENGTH = 0.4  # correlation length of z in those coordinates
+    CHUNK = 4096  # rays evaluated at once
 
     def __init__(self, base, level: float, grazing: float, seed: int):
         self.base, self.level, self.grazing, self.seed = base, float(level), float(grazing), seed
@@ -179,9 +180,22 @@ class PanelDeviation:
         """The unit-rms deviation field ``z`` per channel at pairs (..., 3) -> (..., 3)."""
         wi, wo = np.asarray(wi, float), np.asarray(wo, float)
         ci, co = wi[..., 2], wo[..., 2]
-        v = np.stack([ci + co, ci * co, np.sum(wi * wo, axis=-1)], -1)
-        arg = np.einsum("...k,cfk->...cf", v, self._w) + self._phase
-        return self._scale * np.sqrt(2.0 / self.FEATURES) * np.cos(arg).sum(-1)
+        v = np.stack([ci + co, ci * co, np.sum(wi * wo, axis=-1)], -1).astype(np.float32)
+        # Every channel's features at once, in float32 and in chunks of rays (the twin
+        # evaluates this for every ray of every Spectralon frame; one array of all rays'
+        # features costs more to allocate than to compute).
+        w = self._w.reshape(-1, 3).T.astype(np.float32)  # (3, channels * features)
+        phase = self._phase.reshape(-1).astype(np.float32)
+        flat = v.reshape(-1, 3)
+        z = np.empty((len(flat), 3))
+        for a in range(0, len(flat), self.CHUNK):
+            part = flat[a : a + self.CHUNK]
+            arg = phase + part[:, :1] * w[0]
+            arg += part[:, 1:2] * w[1]
+            arg += part[:, 2:3] * w[2]
+            z[a : a + len(part)] = np.cos(arg).reshape(len(part), 3, -1).sum(-1)
+        z = z.reshape(*v.shape[:-1], 3)
+        return self._scale * np.sqrt(2.0 / self.FEATURES) * z
 
     def __call__(self, wi, wo):
         """The panel's true BRDF (..., 3), 1/sr."""
