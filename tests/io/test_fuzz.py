@@ -172,13 +172,20 @@ def test_frames(tmp_path, data, cut):
 
     p = tmp_path / "f.tiff"
     tifffile.imwrite(p, np.zeros((20, 30, 3), np.uint16))
+    _damaged_or_whole(p, data, cut)
+
+
+def _damaged_or_whole(p, data, cut):
+    """A frame file cut at ``cut`` and followed by ``data`` is refused as damaged, or what
+    opens can be read whole.
+    """
     raw = p.read_bytes()
     p.write_bytes(raw[: cut % (len(raw) + 1)] + data)
     try:
         img = open_image(p)
     except SessionDamaged:
         return
-    assert int(np.asarray(img, np.int64).sum()) >= 0  # what opens can be read whole
+    assert int(np.asarray(img, np.int64).sum()) >= 0
 
 
 @FUZZ
@@ -189,10 +196,4 @@ def test_compressed_frames(tmp_path, data, cut):
     p = tmp_path / "f.tiff"
     g = np.random.default_rng(0)
     write_image_atomic(p, g.integers(0, 16000, (20, 30, 3)).astype(np.uint16))
-    raw = p.read_bytes()
-    p.write_bytes(raw[: cut % (len(raw) + 1)] + data)
-    try:
-        img = open_image(p)
-    except SessionDamaged:
-        return
-    assert int(np.asarray(img, np.int64).sum()) >= 0  # what opens can be read whole
+    _damaged_or_whole(p, data, cut)

@@ -237,16 +237,7 @@ def plot_uncertainty(samples, path, channel: int = 1):
                 b.scatter(th[ok][m], td[ok][m], s=6, color=cmap(i), label=t.replace("_", " "))
         b.legend(fontsize=7, markerscale=2, loc="upper right")
     b.set_title(f"dominant term, {name}")
-    b.set_xlim(0, 90)
-    b.set_ylim(0, 90)
-    b.set_aspect("equal")
-    for ax in (a, b):
-        ax.set_xlabel("theta_h, deg")
-        ax.set_ylabel("theta_d, deg")
-    fig.tight_layout()
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
-    return Path(path)
+    return _save_half_diff_pair(fig, (a, b), path)
 
 
 def plot_ratio_to_truth(samples, brdf, path, channel: int = 1, full_scale: float = 0.1):
@@ -272,7 +263,12 @@ def plot_ratio_to_truth(samples, brdf, path, channel: int = 1, full_scale: float
     sb = b.scatter(th[ok], td[ok], c=z, s=7, cmap="RdBu_r", vmin=-2, vmax=2)
     fig.colorbar(sb, ax=b, label="error / (2 u)")
     b.set_title(f"error over its expanded uncertainty: {np.mean(np.abs(z) <= 1):.1%} within")
-    for ax in (a, b):
+    return _save_half_diff_pair(fig, (a, b), path)
+
+
+def _save_half_diff_pair(fig, axes, path) -> Path:
+    """Both panels on (theta_h, theta_d) in degrees, equal scales; saved at 150 dpi."""
+    for ax in axes:
         ax.set_xlim(0, 90)
         ax.set_ylim(0, 90)
         ax.set_aspect("equal")
@@ -280,6 +276,9 @@ def plot_ratio_to_truth(samples, brdf, path, channel: int = 1, full_scale: float
         ax.set_ylabel("theta_d, deg")
     fig.tight_layout()
     fig.savefig(path, dpi=150)
+    fig.clf()
+    import matplotlib.pyplot as plt
+
     plt.close(fig)
     return Path(path)
 
