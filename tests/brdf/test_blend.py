@@ -1,5 +1,6 @@
 """The PCA fill held to the samples: it takes them where they are, stays the prior's far
-from them, and is never worse than the prior alone on a dense scan.
+from them, is never worse than the prior alone on a dense scan, and a smooth material
+comes out smooth.
 """
 
 import numpy as np
@@ -7,7 +8,7 @@ import pytest
 
 from robogonio.brdf.blend import LENGTH_RANGE, fill_pca, sample_spacing
 from robogonio.brdf.merl import MERL_SHAPE, lookup
-from robogonio.brdf.nearest import _half_cells
+from robogonio.brdf.nearest import _half_cells, fill_nearest
 from robogonio.brdf.pca import reconstruct
 from robogonio.io.materials import load_material
 from robogonio.plan import make_plan
@@ -58,3 +59,33 @@ def test_far_from_every_sample_the_prior_stands(prior, cfg):
     sym = 0.5 * (alone.reshape(-1, 3)[flat] + alone.reshape(-1, 3)[partner])
     np.testing.assert_allclose(held.reshape(-1, 3)[flat][far], sym[far], rtol=1e-6)
     assert held.shape == (*MERL_SHAPE, 3)
+
+
+#: A smooth material's in-plane slice at theta_i = 30 deg, filled from a 15 deg scan: the
+#: largest relative error, and the rms second difference of ln(fill / truth) over 5 deg
+#: steps (the wiggle). The fill held only to the prior's residuals gave 29 % and 17 % with
+#: the tests' four-material prior; the nearest fill gives 9.2 % and 4.6 %.
+SMOOTH_MAX, SMOOTH_WIGGLE = 0.08, 0.03
+
+
+def _in_plane(cube, theta_i_deg):
+    ti, to = np.radians(theta_i_deg), np.radians(np.arange(-85.0, 85.5, 1.0))
+    wi = np.broadcast_to([-np.sin(ti), 0.0, np.cos(ti)], (len(to), 3))
+    wo = np.stack([np.sin(to), np.zeros_like(to), np.cos(to)], axis=-1)
+    return lookup(cube, wi, wo)
+
+
+def test_a_smooth_material_comes_out_smooth(prior, cfg):
+    f = load_material("rgl/paper_white_rgb")  # diffuse, far from the training set
+    s = plan_samples(make_plan(cfg, step_deg=15.0), f)
+    truth = true_cube(f)
+    held = fill_pca(prior, s)
+    ratio = _in_plane(held, 30.0) / _in_plane(truth, 30.0)
+    lr = np.log(ratio[::5])
+    wiggle = np.sqrt(np.mean((lr[2:] - 2 * lr[1:-1] + lr[:-2]) ** 2, axis=0))
+    assert np.max(np.abs(ratio - 1)) < SMOOTH_MAX, np.max(np.abs(ratio - 1), axis=0)
+    assert np.all(wiggle < SMOOTH_WIGGLE), wiggle
+    # and it is the better fill of the cube than the nearest and the prior alone
+    e = cube_errors(held, truth)["log_rmse"]
+    for other in (fill_nearest(s), reconstruct(prior, s)):
+        assert all(a < b for a, b in zip(e, cube_errors(other, truth)["log_rmse"], strict=True))

@@ -2,13 +2,28 @@
 
 The prior's reconstruction (``robogonio.brdf.pca.reconstruct``) is a few coefficients of
 the training set's components: with thousands of samples it still cannot follow what the
-training set does not span (the in-plane slice of a material outside it, say), and a dense
-scan's nearest fill beats it. Here the prior constrains only what the samples do not: the
-residual of each valid sample against the reconstruction, in the prior's mapping
-(``ln(rho c + eps)``, ``c = cos theta_i cos theta_o``), is spread to the cells around it
-with a Gaussian kernel of width ``length`` in the 6-D space of the nearest fill, and the
-prior's pseudo-weight ``PRIOR_WEIGHT`` decides how far: next to a sample the fill takes
-the sample, far from every sample the reconstruction stands.
+training set does not span (the in-plane slice of a material outside it, say), and it
+carries the training set's fine structure (the specular peaks of its glossy materials near
+``theta_h = 0``) into cells no sample sees. Here the prior constrains only what the samples
+do not. Each cell has two estimates from the samples around it, both kernel averages
+(a Gaussian of width ``length`` in the 6-D space of the nearest fill, over the
+``NEIGHBOURS`` nearest sampled points within ``3 length``):
+
+- **held**: the reconstruction, corrected by the residuals of the samples against it (in
+  the prior's mapping ``ln(rho c + eps)``, ``c = cos theta_i cos theta_o``); the prior's
+  pseudo-weight ``PRIOR_WEIGHT`` decides how far: next to a sample the correction is the
+  sample's, far from every sample the reconstruction stands;
+- **local**: the samples' own values (``ln(rho + eps / c)``), which keep no trace of the
+  prior: smooth where the material is, but blurred where it changes within the kernel
+  (a highlight).
+
+Each estimate's error is measured where it matters, at the samples: each sample predicted
+from its neighbours without it (leave one out), the squared errors averaged over the
+cell's neighbours with the same kernel. The cell takes the two estimates' weighted mean in
+the log, by inverse error variance (``ERROR_FLOOR`` keeps the weights finite), and fades
+to the held estimate where the samples are sparse (with the same ``PRIOR_WEIGHT``). A
+diffuse material is thus filled from its own samples, a glossy one's highlight from the
+prior held to them.
 
 ``length`` defaults to the samples' own spacing (the median distance from a sample to its
 nearest neighbour), clipped to ``LENGTH_RANGE``: a dense scan's samples join up, a sparse
@@ -25,14 +40,26 @@ from robogonio.brdf.nearest import _half_cells
 from robogonio.brdf.pca import COS_MIN, EPS, reconstruct
 from robogonio.brdf.samples import Samples, canonical
 
-__all__ = ["LENGTH_RANGE", "NEIGHBOURS", "PRIOR_WEIGHT", "fill_pca", "sample_spacing"]
+__all__ = [
+    "ERROR_FLOOR",
+    "LENGTH_RANGE",
+    "NEIGHBOURS",
+    "PRIOR_WEIGHT",
+    "fill_pca",
+    "sample_spacing",
+]
 
 #: The kernel's width in the 6-D space of (light, view) unit vectors (0.13 is 7.5 deg).
 LENGTH_RANGE = (0.03, 0.15)
-#: Samples a cell's correction is drawn from.
+#: Sampled points a cell's estimates are drawn from.
 NEIGHBOURS = 12
 #: The reconstruction's weight against a sample's kernel weight (1 at the sample).
 PRIOR_WEIGHT = 0.05
+#: The leave-one-out error (log) of a sample without neighbours: the local estimate
+#: has nothing to stand on there.
+NO_ESTIMATE = 10.0
+#: Added to both estimates' local error variances (log, squared): a 1 % error.
+ERROR_FLOOR = 1e-4
 
 
 def _points(samples: Samples) -> np.ndarray:
@@ -60,10 +87,32 @@ def _cos(wi, wo):
     return np.clip(wi[:, 2] * wo[:, 2], COS_MIN, 1.0)
 
 
+def _kernel(tree, x, m: int, length: float, k: int, own=None):
+    """The kernel weights (len(x), k) of the sampled points near ``x`` and their samples'
+    indices (a point ``j`` of the tree is sample ``j % m``); ``own``: the sample each row
+    is, left out with its reciprocal point.
+    """
+    k = min(k + (2 if own is not None else 0), 2 * m)
+    d, j = tree.query(x, k=k, distance_upper_bound=3 * length)
+    d, j = d.reshape(len(x), k), j.reshape(len(x), k)
+    near = np.isfinite(d)
+    if own is not None:
+        near &= j % m != own[:, None]
+    w = np.where(near, np.exp(-((np.where(near, d, 0.0) / length) ** 2)), 0.0)
+    return w, np.where(near, j % m, 0)
+
+
+def _mean(w, v):
+    """Kernel means of ``v`` (per row of ``w``; 0 where a row has no weight)."""
+    s = w.sum(axis=1)
+    return np.sum(w * v, axis=1) / np.where(s > 0, s, 1.0)
+
+
 def fill_pca(prior, samples: Samples, k=None, eta=None, length: float | None = None):
-    """The cube (90, 90, 180, 3), 1/sr: the prior's reconstruction, corrected toward the
-    samples where they are near (module docstring). ``length``: the kernel's width (6-D);
-    None: ``sample_spacing`` within ``LENGTH_RANGE``; 0: the reconstruction alone.
+    """The cube (90, 90, 180, 3), 1/sr: the prior's reconstruction, held to the samples
+    where they are near and replaced by them where they predict each other better (module
+    docstring). ``length``: the kernel's width (6-D); None: ``sample_spacing`` within
+    ``LENGTH_RANGE``; 0: the reconstruction alone.
     """
     from robogonio.brdf.pca import ETA
 
@@ -89,16 +138,26 @@ def fill_pca(prior, samples: Samples, k=None, eta=None, length: float | None = N
         if not ok.any():
             continue  # the reconstruction raised already for a channel without samples
         idx = np.flatnonzero(ok)
+        m = len(idx)
         rho = np.clip(samples.rgb[idx, ch], 0, None)
         r = np.log((rho * c_s[idx] + EPS) / (np.clip(at[idx, ch], 0, None) * c_s[idx] + EPS))
-        tree = cKDTree(p[np.r_[idx, idx + n]])
-        kk = min(NEIGHBOURS, 2 * len(idx))
-        d, j = tree.query(x5, k=kk, distance_upper_bound=3 * length)
-        d, j = d.reshape(len(x5), kk), j.reshape(len(x5), kk)
-        w = np.where(np.isfinite(d), np.exp(-((d / length) ** 2)), 0.0)
-        rr = np.where(np.isfinite(d), r[np.minimum(j, 2 * len(idx) - 1) % len(idx)], 0.0)
-        corr = np.sum(w * rr, axis=1) / (np.sum(w, axis=1) + PRIOR_WEIGHT)
-        base = np.clip(out[flat, ch], 0, None) * c_cell + EPS
-        val = (base * np.exp(corr) - EPS) / c_cell
+        q = np.log(rho + EPS / c_s[idx])  # the local estimate's values
+        pts = p[np.r_[idx, idx + n]]
+        tree = cKDTree(pts)
+        # Leave one out: each sample predicted by both estimates from its neighbours.
+        w, j = _kernel(tree, pts[:m], m, length, NEIGHBOURS, own=np.arange(m))
+        sw = w.sum(axis=1)
+        err_held = r - np.sum(w * r[j], axis=1) / (sw + PRIOR_WEIGHT)
+        err_local = np.where(sw > 0, q - _mean(w, q[j]), NO_ESTIMATE)
+        # The cells.
+        w, j = _kernel(tree, x5, m, length, NEIGHBOURS)
+        sw = w.sum(axis=1)
+        corr = np.sum(w * r[j], axis=1) / (sw + PRIOR_WEIGHT)
+        held = (np.clip(out[flat, ch], 0, None) * c_cell + EPS) * np.exp(corr) - EPS
+        held = np.log(np.clip(held / c_cell, 0, None) + EPS / c_cell)
+        var_held = _mean(w, err_held[j] ** 2) + ERROR_FLOOR
+        var_local = _mean(w, err_local[j] ** 2) + ERROR_FLOOR
+        beta = var_held / (var_held + var_local) * sw / (sw + PRIOR_WEIGHT)  # local's share
+        val = np.exp((1 - beta) * held + beta * _mean(w, q[j])) - EPS / c_cell
         out[flat, ch] = out[partner, ch] = np.clip(val, 0, None)
     return out.reshape(*MERL_SHAPE, 3)
