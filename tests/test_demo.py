@@ -41,7 +41,7 @@ def test_demo_writes_every_output(run):
     assert len(s["steps"]) == 15 and all(r["compute_s"] >= 0 for r in s["steps"])
     assert s["totals"]["robot_s"] > 60
     text = summary_table(s)
-    assert "against the twin's truth" in text and "log-RMSE" in text
+    assert "against the twin's truth" in text and "log-RMSE" in text and "to notice:" in text
     with pytest.raises(ValueError, match="already holds"):
         run_demo(out)
 

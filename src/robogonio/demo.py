@@ -15,6 +15,7 @@ plan (moves, settling, bulb switching, exposures).
 
 from __future__ import annotations
 
+import textwrap
 import time
 from pathlib import Path
 
@@ -22,6 +23,7 @@ import numpy as np
 
 from robogonio.io.atomic import write_json
 from robogonio.io.materials import DEFAULT_MATERIAL
+from robogonio.render.notices import notices
 
 __all__ = ["DEFAULT_MATERIAL", "run_demo", "summary_table"]
 
@@ -271,6 +273,7 @@ class _DemoRun:
                 "photometric_energy": [refine.energy_before, refine.energy_after],
                 "pose_images_failed": len(calib["poses"]["failed"]),
                 "bulbs_nominal_kept": calib["bulbs"]["nominal_bulbs"],
+                "bulbs_from_nominal": self._bulbs_from_nominal(calib["bulbs"]),
             },
             "reduction": {
                 k: measured["reduction"][k]
@@ -291,6 +294,22 @@ class _DemoRun:
                 **self._dense_comparison(brdf, truth_cube),
             },
         }
+
+    def _bulbs_from_nominal(self, bulbs: dict) -> list:
+        """Each calibrated bulb's distance from its nominal position, mm, and its standard
+        uncertainty.
+        """
+        nominal = self.plan.light_pos_sample
+        return [
+            {
+                "bulb": b["bulb"],
+                "offset_mm": float(np.linalg.norm(np.subtract(b["position_mm"], nominal[i]))),
+                "std_mm": float(b["std_mm"]),
+            }
+            for b in bulbs["bulbs"]
+            if b["status"] != "nominal"
+            for i in [b["bulb"]]
+        ]
 
     def _dense_comparison(self, brdf, truth) -> dict:
         """A few-capture run's fills beside a dense 7.5 deg scan's, both at sample level."""
@@ -413,6 +432,12 @@ def _figures(run: _DemoRun, measured: dict, brdf) -> list:
             "trajectory (Fig. 3)",
             plots.plot_trajectory(run.plan, fig / "trajectory.png"),
         ),
+        (
+            "Instrument",
+            "the material scan's captures on the hemisphere, seen from above the sample "
+            "(polar angle from the normal as radius)",
+            plots.plot_captures(run.plan, fig / "captures.png"),
+        ),
     ]
     f6 = run.ses / "checkerboard" / "calibration" / "fig6_difference.png"
     if f6.exists():
@@ -506,4 +531,9 @@ def summary_table(s: dict) -> str:
             f"    modeled material scan: this plan {s['plan']['modeled_s'] / 60:.1f} min, dense "
             f"7.5 deg {sl['dense_7.5deg_modeled_s'] / 60:.1f} min"
         )
+    says = notices(s)
+    if says:
+        lines.append("  to notice:")
+        for t in says:
+            lines += textwrap.wrap(t, 96, initial_indent="    - ", subsequent_indent="      ")
     return "\n".join(lines)

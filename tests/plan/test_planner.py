@@ -22,11 +22,12 @@ def test_default_plan_summary(default_plan):
 
 
 def test_written_files(coarse_plan, tmp_path):
-    from robogonio.render.plots import plot_trajectory
+    from robogonio.render.plots import plot_captures, plot_trajectory
 
     files = write_plan(coarse_plan, tmp_path)
     assert set(files) == {"targets", "schedule", "plan", "rig", "rapid"}
     files["trajectory"] = plot_trajectory(coarse_plan, tmp_path / "trajectory.png")
+    assert plot_captures(coarse_plan, tmp_path / "captures.png").stat().st_size > 10_000
     with files["targets"].open() as f:
         rows = list(csv.DictReader(f))
     assert list(rows[0]) == TARGET_COLUMNS
@@ -58,3 +59,15 @@ def test_written_files(coarse_plan, tmp_path):
 def test_digest_tells_plans_apart(cfg, coarse_plan):
     assert make_plan(cfg, step_deg=30.0).digest() == coarse_plan.digest()
     assert make_plan(cfg, step_deg=15.0).digest() != coarse_plan.digest()
+
+
+def test_the_hemisphere_map_of_the_captures_plot(rng):
+    """Polar angle as radius, azimuth as angle: against points built from their angles."""
+    from robogonio.frames import cartesian_from_spherical
+    from robogonio.render.plots import _hemisphere_xy
+
+    theta, phi = rng.uniform(0, np.pi / 2, 50), rng.uniform(-np.pi, np.pi, 50)
+    p = cartesian_from_spherical(rng.uniform(100, 1000, 50), theta, phi)
+    xy = _hemisphere_xy(p)
+    np.testing.assert_allclose(np.hypot(*xy.T), np.degrees(theta), atol=1e-9)
+    np.testing.assert_allclose(np.arctan2(xy[:, 1], xy[:, 0]), phi, atol=1e-9)

@@ -6,10 +6,11 @@ from pathlib import Path
 
 import numpy as np
 
-from robogonio.frames import transform_points
+from robogonio.frames import invert_transform, transform_points
 
 __all__ = [
     "plot_albedo",
+    "plot_captures",
     "plot_coverage",
     "plot_difference_images",
     "plot_half_diff",
@@ -76,6 +77,66 @@ def plot_trajectory(plan, path: str | Path, axis_mm: float = 60.0) -> Path:
     )
     ax.legend(loc="upper left", fontsize=7)
     ax.view_init(elev=25, azim=-60)
+    path = Path(path)
+    fig.savefig(path, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def _hemisphere_xy(p_sample):
+    """Directions from the sample centre to points (sample frame, mm) on a flat map of the
+    hemisphere: polar angle from the normal as radius (deg), azimuth as angle.
+    """
+    d = p_sample / np.linalg.norm(p_sample, axis=-1, keepdims=True)
+    theta = np.degrees(np.arccos(np.clip(d[..., 2], -1, 1)))
+    phi = np.arctan2(d[..., 1], d[..., 0])
+    return np.stack([theta * np.cos(phi), theta * np.sin(phi)], axis=-1)
+
+
+def plot_captures(plan, path: str | Path) -> Path:
+    """The plan's captures on the hemisphere, seen from above the sample: each camera stop
+    coloured by the bulbs it captures with, the tour through the stops, and each bulb of
+    the arch sized by the captures that use it. Polar angle from the normal as radius.
+    """
+    plt = require_matplotlib()
+    base2sample = invert_transform(plan.sample2base)
+    cam = _hemisphere_xy(transform_points(base2sample, plan.ik.cam2base[:, :3, 3]))
+    bulbs = _hemisphere_xy(plan.light_pos_sample)
+    per_stop = plan.keep.sum(axis=1)
+    per_bulb = plan.keep.sum(axis=0)
+    _, first = np.unique(plan.schedule.stop, return_index=True)
+    tour = plan.schedule.stop[np.sort(first)]  # the stops in the order of their first visit
+    fig, ax = plt.subplots(figsize=(6.2, 5.4), dpi=150)
+    for r in (30, 60, 90):
+        t = np.linspace(0, 2 * np.pi, 200)
+        ax.plot(r * np.cos(t), r * np.sin(t), color="0.85", lw=0.6)
+        ax.annotate(f"{r} deg", (r * np.cos(0.3), r * np.sin(0.3)), fontsize=7, color="0.5")
+    ax.plot(*cam[tour].T, color="0.6", lw=0.6, label="tour (first visits)")
+    sc = ax.scatter(*cam.T, c=per_stop, cmap="viridis", s=22, zorder=3, label="camera stops")
+    fig.colorbar(sc, ax=ax, shrink=0.8, label="captures at the stop (bulbs lit)")
+    used = per_bulb > 0
+    ax.scatter(*bulbs[~used].T, marker="*", color="0.7", s=40, label="bulbs not used")
+    ax.scatter(
+        *bulbs[used].T,
+        marker="*",
+        color="tab:orange",
+        s=40 + 160 * per_bulb[used] / max(1, per_bulb.max()),
+        edgecolor="k",
+        lw=0.4,
+        zorder=4,
+        label="bulbs (size: captures)",
+    )
+    ax.set_aspect("equal")
+    ax.set_xlim(-95, 95)
+    ax.set_ylim(-95, 95)
+    ax.set_xlabel("theta cos phi, deg (sample frame x)")
+    ax.set_ylabel("theta sin phi, deg (sample frame y)")
+    ax.set_title(
+        f"{int(plan.keep.sum())} captures at {len(plan.stops)} stops, "
+        f"{int(used.sum())} of {len(used)} bulbs",
+        fontsize=9,
+    )
+    ax.legend(loc="lower left", fontsize=7, framealpha=0.9)
     path = Path(path)
     fig.savefig(path, bbox_inches="tight")
     plt.close(fig)

@@ -8,6 +8,8 @@ import base64
 import html
 from pathlib import Path
 
+from robogonio.render.notices import notices
+
 __all__ = ["write_report"]
 
 _CSS = """
@@ -53,23 +55,6 @@ def _sep(key: str) -> str:
 def _pct(v) -> str:
     """Fractions as percent, R / G / B."""
     return " / ".join(f"{100 * x:.2f} %" for x in v) if isinstance(v, list) else f"{100 * v:.2f} %"
-
-
-def _verdicts(e: dict) -> str:
-    """In words, what a reader should notice in the fills' errors."""
-    near, pca = e["nearest_cube"], e["pca_cube"]
-    says = []
-    for name, a, b in (("log-RMSE", near["log_rmse"], pca["log_rmse"]),
-                       ("median relative error", near["rel_err_median"],
-                        pca["rel_err_median"])):  # fmt: skip
-        wins = [c for c, x, y in zip("RGB", a, b, strict=True) if y < x]
-        if len(wins) == 3:
-            says.append(f"the PCA fill is better than the nearest fill in {name} in every channel")
-        elif not wins:
-            says.append(f"the nearest fill is better than the PCA fill in {name} in every channel")
-        else:
-            says.append(f"the PCA fill wins {name} in {', '.join(wins)} only")
-    return "<p>" + html.escape("; ".join(says)) + ".</p>"
 
 
 def _budget_section(s: dict) -> list:
@@ -149,8 +134,13 @@ def write_report(path, summary: dict, figures: list[tuple[str, str, Path]]) -> P
             + [("total", f"{s['totals']['compute_s']:.1f}", f"{s['totals']['robot_s'] / 60:.1f}")],
             ("step", "compute, s (measured)", "robot, min (modeled)"),
         ),
-        "<h2>Calibration against the truth</h2>",
     ]
+    says = notices(s)
+    if says:
+        parts.append("<h2>What to notice</h2><ul>")
+        parts += [f"<li>{html.escape(t)}</li>" for t in says]
+        parts.append("</ul>")
+    parts.append("<h2>Calibration against the truth</h2>")
     rows = []
     for k, v in s["errors"].items():
         if k in ("samples", "nearest_cube", "pca_cube") or not isinstance(v, dict):
@@ -182,7 +172,6 @@ def write_report(path, summary: dict, figures: list[tuple[str, str, Path]]) -> P
             ("quantity (R / G / B)", "value"),
         )
     )
-    parts.append(_verdicts(e))
     parts += _budget_section(s)
     section = None
     for sec, cap, p in figures:

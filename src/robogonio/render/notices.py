@@ -1,0 +1,127 @@
+"""What a reader of a run's summary should notice, in words.
+
+``notices(summary)`` reads a demo's ``summary.json`` and gives short sentences: a step that
+made a result worse, a bulb far from its nominal position, images or samples left out, an
+uncertainty that does not cover the error, a fill that wins on one metric and loses on
+another. The terminal prints them under the step table and the report under its workflow.
+"""
+
+from __future__ import annotations
+
+__all__ = ["BULB_FAR_SIGMA", "COVERAGE_LOW", "MASKED_HIGH", "notices"]
+
+#: A calibrated bulb this many of its standard uncertainties from its nominal position is
+#: worth a look at the arch.
+BULB_FAR_SIGMA = 3.0
+#: Below this fraction of the valid samples within 2 u of the truth, the budget misses an
+#: error source.
+COVERAGE_LOW = 0.9
+#: Above this fraction of a channel's samples under the noise floor, the fill of that
+#: channel leans on few samples.
+MASKED_HIGH = 0.05
+
+
+def _ranges(ids) -> str:
+    """``[0, 1, 2, 5, 7, 8]`` as ``0-2, 5, 7-8``."""
+    ids = sorted(int(i) for i in ids)
+    out, start = [], None
+    for a, b in zip(ids, [*ids[1:], None], strict=True):
+        start = a if start is None else start
+        if b != a + 1:
+            out.append(f"{start}" if start == a else f"{start}-{a}")
+            start = None
+    return ", ".join(out)
+
+
+def _calibration(s: dict) -> list[str]:
+    says = []
+    cal, e = s.get("calibration", {}), s.get("errors", {})
+    energy = cal.get("photometric_energy")
+    if energy and not energy[1] < energy[0]:
+        says.append(
+            f"The photometric refinement found no lower energy ({energy[0]:.1f} -> "
+            f"{energy[1]:.1f} DN) and kept the hand-eye estimate."
+        )
+    before, after = e.get("handeye"), e.get("handeye_after_photometric")
+    if before and after and (not energy or energy[1] < energy[0]):
+        worse = [
+            f"{label} ({before[k]:.4g} -> {after[k]:.4g} {unit})"
+            for k, label, unit in (
+                ("rotation_deg", "rotation", "deg"),
+                ("translation_mm", "translation", "mm"),
+            )
+            if after[k] > before[k]
+        ]
+        if worse:
+            says.append(
+                "Against the truth, the photometric refinement made the hand-eye estimate "
+                f"worse in {' and '.join(worse)}, although it lowered the shading energy."
+            )
+    failed = cal.get("pose_images_failed")
+    if failed:
+        says.append(f"{failed} artifact image(s) gave no camera pose and were left out.")
+    for b in cal.get("bulbs_from_nominal", []):
+        if b["offset_mm"] > BULB_FAR_SIGMA * b["std_mm"]:
+            says.append(
+                f"Bulb {b['bulb']} is {b['offset_mm']:.1f} mm from its nominal position, "
+                f"{b['offset_mm'] / b['std_mm']:.0f} times its uncertainty "
+                f"({b['std_mm']:.1f} mm): the arch's drawing or mounting may be off there. "
+                "The calibrated position is used."
+            )
+    kept = cal.get("bulbs_nominal_kept")
+    if kept:
+        says.append(
+            f"Bulbs {_ranges(kept)} kept their nominal positions: the mirror scan did not "
+            "see them in two views (bulbs.json says why, bulb by bulb)."
+        )
+    return says
+
+
+def _fills(e: dict) -> list[str]:
+    near, pca = e.get("nearest_cube"), e.get("pca_cube")
+    if not (near and pca):
+        return []
+    wins = {}
+    for name, key in (("log-RMSE", "log_rmse"), ("median relative error", "rel_err_median")):
+        wins[name] = [c for c, x, y in zip("RGB", near[key], pca[key], strict=True) if y < x]
+    parts = []
+    for name, w in wins.items():
+        if len(w) == 3:
+            parts.append(f"the PCA fill is better than the nearest fill in {name}")
+        elif not w:
+            parts.append(f"the nearest fill is better than the PCA fill in {name}")
+        else:
+            parts.append(f"the PCA fill wins {name} in {', '.join(w)} only")
+    text = "; ".join(parts)
+    counts = [len(w) for w in wins.values()]
+    if not (all(c == 3 for c in counts) or all(c == 0 for c in counts)):
+        text += (
+            ": the two metrics weigh the cube differently (the log-RMSE its grazing cells by "
+            "the light they reflect, the median the directions within 75 deg)"
+        )
+    return [text[0].upper() + text[1:] + "."]
+
+
+def _samples(e: dict) -> list[str]:
+    says = []
+    masked = e.get("samples", {}).get("masked_fraction")
+    if masked:
+        high = [f"{c} {m:.0%}" for c, m in zip("RGB", masked, strict=True) if m > MASKED_HIGH]
+        if high:
+            says.append(
+                f"Many samples lie under the noise floor and are masked ({', '.join(high)}): "
+                "those channels are filled from fewer samples."
+            )
+    cov = e.get("coverage")
+    if cov and cov["fraction_all_channels"] < COVERAGE_LOW:
+        says.append(
+            f"The truth lies within 2 u for only {cov['fraction_all_channels']:.0%} of the "
+            "valid samples: the uncertainty budget misses an error of this run."
+        )
+    return says
+
+
+def notices(summary: dict) -> list[str]:
+    """Sentences on what a reader of ``summary`` should notice (module docstring)."""
+    e = summary.get("errors", {})
+    return _calibration(summary) + _samples(e) + _fills(e)

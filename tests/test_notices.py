@@ -1,0 +1,75 @@
+"""What a reader should notice: each sentence appears when its condition holds, and not
+otherwise.
+"""
+
+import copy
+
+from robogonio.render.notices import BULB_FAR_SIGMA, notices
+
+QUIET = {
+    "calibration": {
+        "photometric_energy": [187.2, 173.4],
+        "pose_images_failed": 0,
+        "bulbs_nominal_kept": [],
+        "bulbs_from_nominal": [{"bulb": 8, "offset_mm": 0.5, "std_mm": 0.5}],
+    },
+    "errors": {
+        "handeye": {"rotation_deg": 0.09, "translation_mm": 2.1},
+        "handeye_after_photometric": {"rotation_deg": 0.05, "translation_mm": 0.3},
+        "samples": {"masked_fraction": [0.0, 0.01, 0.0]},
+        "coverage": {"fraction_all_channels": 0.95},
+        "nearest_cube": {"log_rmse": [0.3, 0.3, 0.3], "rel_err_median": [0.02, 0.02, 0.02]},
+        "pca_cube": {"log_rmse": [0.2, 0.2, 0.2], "rel_err_median": [0.01, 0.01, 0.01]},
+    },
+}
+
+
+def _with(path, value):
+    s = copy.deepcopy(QUIET)
+    d = s
+    for k in path[:-1]:
+        d = d[k]
+    d[path[-1]] = value
+    return s
+
+
+def test_a_run_without_surprises_says_only_which_fill_wins():
+    (says,) = notices(QUIET)
+    assert "PCA fill is better than the nearest fill in log-RMSE" in says
+    assert "weigh" not in says  # no mixed verdict to explain
+
+
+def test_each_surprise_is_said():
+    cases = [
+        (("calibration", "photometric_energy"), [187.2, 187.3], "found no lower energy"),
+        (
+            ("errors", "handeye_after_photometric"),
+            {"rotation_deg": 0.1, "translation_mm": 0.3},
+            "worse in rotation (0.09 -> 0.1 deg)",
+        ),
+        (("calibration", "pose_images_failed"), 2, "2 artifact image(s) gave no camera pose"),
+        (
+            ("calibration", "bulbs_from_nominal"),
+            [{"bulb": 8, "offset_mm": 0.5 * (BULB_FAR_SIGMA + 1), "std_mm": 0.5}],
+            "Bulb 8 is 2.0 mm from its nominal position, 4 times",
+        ),
+        (("calibration", "bulbs_nominal_kept"), [0, 1, 2, 5, 7, 8], "Bulbs 0-2, 5, 7-8 kept"),
+        (("errors", "samples", "masked_fraction"), [0.2, 0.0, 0.0], "masked (R 20%)"),
+        (("errors", "coverage", "fraction_all_channels"), 0.7, "within 2 u for only 70%"),
+        (
+            ("errors", "pca_cube", "rel_err_median"),
+            [0.03, 0.01, 0.03],
+            "wins median relative error in G only: the two metrics weigh",
+        ),
+    ]
+    for path, value, expected in cases:
+        said = " ".join(notices(_with(path, value)))
+        assert expected in said, (path, said)
+    # no refinement worse than the truth is claimed when the refinement did not run through
+    s = _with(("calibration", "photometric_energy"), [187.2, 187.3])
+    s["errors"]["handeye_after_photometric"] = {"rotation_deg": 0.1, "translation_mm": 2.2}
+    assert not any("worse in" in t for t in notices(s))
+
+
+def test_a_summary_without_errors_says_nothing():
+    assert notices({}) == []
