@@ -127,3 +127,19 @@ def test_a_few_capture_demo(tmp_path):
     measured, directions = s["errors"]["pca_cube"]["log_rmse"], sl["this_plan"]["pca"]
     assert max(measured) < 1.25 * max(directions) + 0.03, (measured, directions)
     assert "12 captures" in summary_table(s) and "dense 7.5 deg scan" in summary_table(s)
+
+
+def test_the_error_image_of_a_render_is_quiet_where_the_truth_is_black():
+    """A pixel black in the truth: off the scale if the fill lit it, none if dark too (the
+    fresh-clone demo once warned of an overflow there).
+    """
+    from robogonio.demo import ERROR_FULL_SCALE, error_heat
+
+    truth = np.array([[[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [1.0, 1.0, 1.0]]])
+    top = 1 + ERROR_FULL_SCALE
+    img = np.array([[[0.0, 0.0, 0.0], [0.5, 0.5, 0.5], [1.0, 1.0, 1.0], [top, top, top]]])
+    heat = error_heat(img, truth)
+    assert heat.shape == (1, 4, 3) and heat.dtype == np.uint8
+    np.testing.assert_array_equal(heat[0, 0], heat[0, 2])  # no error: the scale's black
+    np.testing.assert_array_equal(heat[0, 1], heat[0, 3])  # off the scale: its top
+    assert heat[0, 3].sum() > heat[0, 0].sum()

@@ -335,6 +335,19 @@ class _DemoRun:
 BACKGROUND, ERROR_FULL_SCALE = 70, 0.5
 
 
+def error_heat(img, truth) -> np.ndarray:
+    """An RGB uint8 image of the mean relative error of ``img`` against ``truth`` over the
+    channels, black at 0 to yellow at ``ERROR_FULL_SCALE`` and beyond (a pixel dark in the
+    truth and lit in ``img`` is off the scale; dark in both, no error).
+    """
+    import cv2
+
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.abs(img / truth - 1).mean(axis=-1)
+    e = np.clip(np.nan_to_num(rel, nan=0.0, posinf=ERROR_FULL_SCALE) / ERROR_FULL_SCALE, 0, 1)
+    return cv2.applyColorMap((e * 255).astype(np.uint8), cv2.COLORMAP_INFERNO)[..., ::-1].copy()
+
+
 def _renderings(fig: Path, brdfs: dict) -> list:
     """Truth and fills side by side (Fig. 9): sphere and torus under a key light with a fill
     light, a sphere under the environment; beneath each fill its relative error image
@@ -359,10 +372,7 @@ def _renderings(fig: Path, brdfs: dict) -> list:
             t = tonemap(img, white)
             t[~mask] = BACKGROUND
             tiles.append(t)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                rel = np.abs(img / imgs["truth"] - 1).mean(axis=-1)
-            e = np.clip(np.nan_to_num(rel) / ERROR_FULL_SCALE, 0, 1)
-            heat = cv2.applyColorMap((e * 255).astype(np.uint8), cv2.COLORMAP_INFERNO)[..., ::-1]
+            heat = error_heat(img, imgs["truth"])
             heat[~mask] = BACKGROUND
             errs.append(heat if k != "truth" else np.full_like(heat, BACKGROUND))
         row = np.vstack([np.hstack(tiles), np.hstack(errs)])
