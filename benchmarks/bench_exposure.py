@@ -7,9 +7,10 @@ For each exposure target (``ExposurePolicy.mean_rel_unc``: the relative standard
 uncertainty wanted of the ROI mean), acquires a material and a Spectralon session of the
 grid plan on the twin, and prints the modeled robot time of each by part
 (``robogonio.acquire.modeled_robot_time``: moves, settling, bulb switching, kept and trial
-exposures, readouts) and the reduced samples' error against the truth at their nominal
-directions (median and 90th percentile per channel; nominal geometry, as
-``bench_reduce``). Writes benchmarks/results/exposure.json.
+exposures, readouts, and the readouts hidden behind the next bulb's switch) and the
+reduced samples' error against the truth at their nominal directions (median and 90th
+percentile per channel; nominal geometry, as ``bench_reduce``). Writes
+benchmarks/results/exposure.json (exposure_7.5deg.json for ``--step-deg 7.5``).
 """
 
 from __future__ import annotations
@@ -77,7 +78,8 @@ def main() -> None:
                 f"{t['moves_s']:.0f} s + settle {t['settle_s']:.0f} s + bulbs {t['lights_s']:.0f} "
                 f"s + exposures {t['exposure_s']:.0f} s ({t['frames']} frames, "
                 f"{t['frames'] / n:.2f} per capture) + trials {t['trial_exposure_s']:.0f} s "
-                f"({t['trial_frames']} frames) + readouts {t['readout_s']:.0f} s"
+                f"({t['trial_frames']} frames) + readouts {t['readout_s']:.0f} s, of which "
+                f"{-t['overlap_s']:.0f} s hidden behind the next bulb's switch"
             )
         print(
             "    samples: median error "
@@ -89,7 +91,7 @@ def main() -> None:
             flush=True,
         )
     save_results(
-        "exposure",
+        "exposure" if args.step_deg == 15 else f"exposure_{args.step_deg:g}deg",
         {"material": args.material, "step_deg": args.step_deg, "scale": args.scale, "runs": rows},
     )
 

@@ -418,6 +418,11 @@ class CaptureConfig(_Section):
     exposures_per_capture: int = _f(1, "bracketed exposures per capture", 1, 16)
     readout_s: float = _f(0.12, "frame readout and transfer, s", 0.0, 60.0)
     light_switch_s: float = _f(0.3, "switching a bulb and letting it stabilise, s", 0.0, 60.0)
+    switch_during_readout: bool = _f(
+        True,
+        "switch the next bulb while a frame reads out (a triggered global-shutter camera: the "
+        "exposure has ended)",
+    )
 
 
 @dataclass(frozen=True)

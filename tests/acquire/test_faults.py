@@ -74,3 +74,34 @@ def test_dead_bulb_is_detected_from_the_image(coarse_plan, tiny, tmp_path, clean
         assert all(c.light != 5 for c in done)
         assert all(clean[c.capture] == c.sha256 for c in done)
         assert sum("did not light" in m for _, _, m in s.events()) == RETRY.retries + 1
+
+
+def test_the_next_bulb_is_switched_on_while_a_frame_reads_out(
+    coarse_plan, tiny, tmp_path, clean, monkeypatch
+):
+    """Every frame is exposed under its own bulb whether or not the next one is switched on
+    during its readout: the same files both ways, and the switch does happen in between.
+    """
+    import dataclasses
+
+    from robogonio.rig.sim.twin import SimCamera, SimLights
+
+    events = []
+    for cls, name in ((SimCamera, "trigger"), (SimCamera, "fetch"), (SimLights, "on")):
+        orig = getattr(cls, name)
+
+        def logged(self, *a, _orig=orig, _name=name):
+            events.append(_name)
+            return _orig(self, *a)
+
+        monkeypatch.setattr(cls, name, logged)
+    run(coarse_plan, tmp_path / "on", tiny)
+    between = sum(events[i : i + 3] == ["trigger", "on", "fetch"] for i in range(len(events) - 2))
+    assert between >= len(clean) - len(coarse_plan.stops)  # all but each stop's last capture
+    cap = dataclasses.replace(coarse_plan.config.capture, switch_during_readout=False)
+    off = dataclasses.replace(coarse_plan, config=coarse_plan.config.replace(capture=cap))
+    events.clear()
+    run(off, tmp_path / "off", tiny)
+    assert not any(events[i : i + 3] == ["trigger", "on", "fetch"] for i in range(len(events) - 2))
+    with Session.open(tmp_path / "off") as s:
+        assert {c.capture: c.sha256 for c in s.captures()} == clean

@@ -1,7 +1,14 @@
 import numpy as np
 import pytest
 
-from robogonio.plan.schedule import build_schedule, capture_pairs, schedule_duration_s
+from robogonio.plan.schedule import (
+    Schedule,
+    build_schedule,
+    capture_pairs,
+    readout_overlap_s,
+    schedule_duration_s,
+    switched_ahead,
+)
 
 
 def test_pairs_left_out_by_independent_angle(default_plan, cfg):
@@ -34,8 +41,17 @@ def test_duration_model(default_plan, cfg):
     for order in ("per-stop", "per-light"):
         parts = d[order]
         assert parts["total_s"] == pytest.approx(
-            parts["moves_s"] + parts["settle_s"] + parts["lights_s"] + parts["images_s"]
+            parts["moves_s"]
+            + parts["settle_s"]
+            + parts["lights_s"]
+            + parts["images_s"]
+            + parts["overlap_s"]
         )
+    # per-stop: every capture but each stop's last switches the next bulb during its readout
+    c = cfg.capture
+    n_ahead = default_plan.keep.sum() - len(default_plan.stops)
+    hidden = min(c.readout_s, c.light_switch_s)
+    assert d["per-stop"]["overlap_s"] == pytest.approx(-n_ahead * hidden)
     images = default_plan.keep.sum() * (cfg.capture.exposure_s + cfg.capture.readout_s)
     assert d["per-stop"]["images_s"] == pytest.approx(images)
     assert d["per-light"]["moves_s"] > d["per-stop"]["moves_s"]
@@ -58,3 +74,20 @@ def test_capture_pairs_small_case(cfg):
     s = build_schedule(keep, "per-stop")
     d = schedule_duration_s(s, np.zeros((2, 6)), cfg)
     assert d["moves_s"] == 0.0 and d["images_s"] > 0
+
+
+def test_switching_during_readout_by_hand(cfg):
+    """Two stops: bulbs 0, 1, 2 at the first, 2 and 3 at the second. Captures 0, 1 and 3 are
+    followed by another bulb at their stop; capture 1 takes two frames and loses its bet.
+    """
+    s = Schedule("per-stop", np.array([0, 0, 0, 1, 1]), np.array([0, 1, 2, 2, 3]))
+    np.testing.assert_array_equal(switched_ahead(s), [True, True, False, True, False])
+    r, sw = 0.12, 0.3
+    c = cfg.capture.__class__(readout_s=r, light_switch_s=sw)
+    frames = [1, 2, 1, 1, 1]
+    assert readout_overlap_s(s, frames, c) == pytest.approx(-2 * r + (sw - r + sw))
+    assert readout_overlap_s(s, [1, 2, 1, 0, 1], c) == pytest.approx(-r + (sw - r + sw))
+    slow = c.__class__(readout_s=0.5, light_switch_s=sw)  # a readout longer than the switch
+    assert readout_overlap_s(s, frames, slow) == pytest.approx(-2 * sw + sw)
+    off = c.__class__(readout_s=r, light_switch_s=sw, switch_during_readout=False)
+    assert readout_overlap_s(s, frames, off) == 0.0

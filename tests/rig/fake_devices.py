@@ -125,6 +125,8 @@ class Board(Replay):
 class Node(SimpleNamespace):
     def execute(self):
         self.executed = getattr(self, "executed", 0) + 1
+        if getattr(self, "on_execute", None):
+            self.on_execute()
 
 
 class FakeAcquirer:
@@ -263,6 +265,13 @@ class TwinAcquirer(FakeAcquirer):
         h, w = camera.shape
         nm = self.remote_device.node_map
         nm.Width.value, nm.Height.value = 2 * w, 2 * h
+        nm.TriggerSoftware.on_execute = self._expose  # the frame is exposed at the trigger
+        self.pending = []
+
+    def _expose(self):
+        self.camera.set_exposure(self.remote_device.node_map.ExposureTime.value * 1e-6)
+        self.camera.trigger()
+        self.pending.append(self.camera.fetch().image)
 
     @contextmanager
     def _buf(self, data):
@@ -272,8 +281,9 @@ class TwinAcquirer(FakeAcquirer):
 
     def fetch(self, timeout):
         self.fetched += 1
-        self.camera.set_exposure(self.remote_device.node_map.ExposureTime.value * 1e-6)
-        rgb = self.camera.capture().image
+        if not self.pending:
+            raise TimeoutError("no buffer: nothing was triggered")
+        rgb = self.pending.pop(0)
         h, w = rgb.shape[:2]
         raw = np.empty((2 * h, 2 * w), np.uint16)
         raw[0::2, 0::2], raw[0::2, 1::2] = rgb[..., 0], rgb[..., 1]

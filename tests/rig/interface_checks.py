@@ -53,6 +53,11 @@ def check_camera(camera, exposure_s=0.01):
     assert f.image.max() <= camera.saturation
     assert f.exposure_s == pytest.approx(exposure_s, rel=1e-3)
     assert (f.black_level_dn, f.saturation) == (camera.black_level_dn, camera.saturation)
+    # The same frame in two calls: the exposure, then its readout.
+    assert isinstance(camera.triggered, bool)
+    camera.trigger()
+    g = camera.fetch()
+    assert g.image.shape == f.image.shape and g.exposure_s == f.exposure_s
     with pytest.raises(ValueError, match="exposure"):
         camera.set_exposure(0.0)
     return f

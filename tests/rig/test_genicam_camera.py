@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from fake_devices import FakeAcquirer, FakeHarvester, bayer_frame
 
-from robogonio.rig.genicam_camera import GenICamCamera, bin_bayer
+from robogonio.rig.genicam_camera import EXPOSURE_END_MARGIN_S, GenICamCamera, bin_bayer
 from robogonio.rig.protocols import Camera, DeviceTimeout, DroppedFrame
 
 
@@ -109,7 +109,10 @@ def test_exposure_range_of_the_camera_and_long_exposures():
     ia = FakeAcquirer([bayer_frame(v) for v in (1, 2, 3)])
     nm = ia.remote_device.node_map
     nm.ExposureTime.min, nm.ExposureTime.max = 20.0, 30e6  # us, as GenICam reports them
-    cam = GenICamCamera("x.cti", bits=14, harvester=FakeHarvester(ia), timeout_s=5.0)
+    slept = []
+    cam = GenICamCamera(
+        "x.cti", bits=14, harvester=FakeHarvester(ia), timeout_s=5.0, sleep=slept.append
+    )
     with pytest.raises(ValueError, match="outside the camera's range"):
         cam.set_exposure(1e-5)
     with pytest.raises(ValueError, match="outside the camera's range"):
@@ -117,3 +120,22 @@ def test_exposure_range_of_the_camera_and_long_exposures():
     cam.set_exposure(12.0)  # a dark material: longer than the fetch timeout alone
     cam.capture()
     assert ia.timeouts == [17.0, 17.0]
+    assert slept == [12.0 + EXPOSURE_END_MARGIN_S]  # the kept frame's trigger waits it out
+
+
+def test_trigger_returns_when_the_exposure_has_ended_and_fetch_reads_it():
+    ia = FakeAcquirer([bayer_frame(v) for v in (1, 2, 3)])
+    nm = ia.remote_device.node_map
+    slept = []
+    cam = GenICamCamera("x.cti", bits=14, harvester=FakeHarvester(ia), sleep=slept.append)
+    assert cam.triggered
+    cam.set_exposure(0.05)
+    cam.trigger()  # the frame exposed with the old setting is dropped, then one triggered
+    assert nm.TriggerSoftware.executed == 2 and ia.fetched == 1
+    assert slept == [0.05 + EXPOSURE_END_MARGIN_S]
+    assert np.all(cam.fetch().image == 2) and ia.fetched == 2
+    # A camera without a software trigger runs free: a frame may be exposed any time.
+    free = FakeAcquirer([bayer_frame(1)])
+    del free.remote_device.node_map.TriggerMode
+    cam = GenICamCamera("x.cti", bits=14, harvester=FakeHarvester(free), sleep=slept.append)
+    assert not cam.triggered and "TriggerMode" in cam.missing_features

@@ -65,3 +65,20 @@ def test_dry_run_logs_the_commands(caplog):
     lights.close()
     assert lights.sent == ["relay writeall 0000", "relay writeall 1000", "relay writeall 0000"]
     assert "dry run" in caplog.text
+
+
+def test_a_switch_waits_for_the_bulb_and_the_lit_bulb_is_not_switched_again():
+    board, slept = Board(), []
+    lights = SerialLights(board, 13, settle_s=0.3, sleep=slept.append)
+    assert slept == [0.3]  # the arch's state was unknown: switched off, and dark after it
+    sent = len(board.log)
+    lights.on(3)
+    assert slept == [0.3] * 2 and len(board.log) > sent
+    sent = len(board.log)
+    lights.on(3)  # already on: nothing sent, nothing to wait for
+    assert slept == [0.3] * 2 and len(board.log) == sent
+    lights.on(4)
+    lights.all_off()
+    assert slept == [0.3] * 4 and board.mask == 0
+    with pytest.raises(ValueError, match="settle_s"):
+        SerialLights(Board(), 13, settle_s=-1.0)

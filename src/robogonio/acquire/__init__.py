@@ -55,26 +55,34 @@ def rig_digest(cfg) -> str:
 
 def modeled_robot_time(plan, kind: str, root) -> dict:
     """The modeled robot time of a session of ``kind`` along ``plan`` (in ``root``), s, by
-    part: the plan's moves, settling and bulb switching, and every frame the session took
-    (kept and trial exposures, each with its readout).
+    part: the plan's moves, settling and bulb switching, every frame the session took
+    (kept and trial exposures, each with its readout), and what switching the next bulb
+    during a readout saved or cost (``overlap_s``, ``robogonio.plan.schedule.
+    readout_overlap_s``).
     """
-    from robogonio.plan.schedule import Schedule, schedule_duration_s
+    from robogonio.plan.schedule import Schedule, readout_overlap_s, schedule_duration_s
 
     s, k = kind_schedule(plan, kind)
-    d = schedule_duration_s(Schedule("per-stop", s, k), plan.ik.joints, plan.config)
+    schedule = Schedule("per-stop", s, k)
+    d = schedule_duration_s(schedule, plan.ik.joints, plan.config)
     with Session.open(root) as session:
-        kept = [e for r in session.captures() for e in r.exposures_s]
-        trials = [e for t in session.trial_exposures().values() for e in t]
+        records = {r.capture: r for r in session.captures()}
+        trial_of = session.trial_exposures()
+    kept = [e for r in records.values() for e in r.exposures_s]
+    trials = [e for t in trial_of.values() for e in t]
+    frames = [
+        len(records[c].exposures_s) + len(trial_of.get(c, [])) if c in records else 0
+        for c in range(len(schedule))
+    ]
     readout = plan.config.capture.readout_s
     out = {k: d[k] for k in ("moves_s", "settle_s", "lights_s")}
     out["exposure_s"] = float(sum(kept))
     out["trial_exposure_s"] = float(sum(trials))
     out["readout_s"] = readout * (len(kept) + len(trials))
+    out["overlap_s"] = readout_overlap_s(schedule, frames, plan.config.capture)
     out["frames"], out["trial_frames"] = len(kept), len(trials)
-    out["total_s"] = sum(
-        out[k]
-        for k in ("moves_s", "settle_s", "lights_s", "exposure_s", "trial_exposure_s", "readout_s")
-    )
+    parts = ("moves_s", "settle_s", "lights_s", "exposure_s", "trial_exposure_s", "readout_s")
+    out["total_s"] = sum(out[k] for k in (*parts, "overlap_s"))
     return out
 
 

@@ -277,11 +277,41 @@ class Runner:
         self._at_stop = stop
         return attempts
 
-    def _frame(self, what: str, exposure_s: float):
+    def _frame(self, what: str, exposure_s: float, light=None, ahead=None):
+        """One frame, retried on faults. ``light``: the bulb it needs lit (lit again first
+        when a try before switched ahead); ``ahead()``: run once the exposure has ended,
+        while the frame reads out.
+        """
         self.camera.set_exposure(exposure_s)
-        return self._retrying(what, self.camera.capture)
 
-    def _dark(self, exposure_s: float, light: int) -> np.ndarray:
+        def take():
+            if light is not None and self.lights.state() != light:
+                self.lights.on(light)
+            self.camera.trigger()
+            if ahead is not None:
+                ahead()
+            return self.camera.fetch()
+
+        return self._retrying(what, take)
+
+    def _ahead(self, c: int):
+        """What to do while capture ``c``'s first frame reads out: switch on the next
+        capture's bulb when it is at the same stop (``[capture] switch_during_readout``, a
+        triggered camera). Should the frame call for another, its own bulb is lit again.
+        """
+        if not self.plan.config.capture.switch_during_readout:
+            return None
+        if not getattr(self.camera, "triggered", False):
+            return None
+        n = c + 1
+        if n >= len(self.stops) or self.stops[n] != self.stops[c]:
+            return None
+        nxt = int(self.lights_of[n])
+        if nxt == int(self.lights_of[c]):
+            return None
+        return lambda: self.lights.on(nxt)
+
+    def _dark(self, exposure_s: float) -> np.ndarray:
         """The dark frame of an exposure (taken once per session, all bulbs off)."""
         key = exposure_key(exposure_s)
         if key in self._darks:
@@ -290,6 +320,7 @@ class Runner:
         if key in known:
             img = read_image(known.path(None, exposure_s))
         else:
+            lit = self.lights.state()  # this capture's bulb, or the next one's already
             self.lights.all_off()
             frame, _ = self._frame(f"dark frame {exposure_s:.4g} s", exposure_s)
             rel = f"darks/dark_{exposure_s:.6e}.tiff"
@@ -297,8 +328,8 @@ class Runner:
             meta = {"dark": True, "exposure_s": float(exposure_s)}
             sha = write_image_atomic(self.session.root / rel, frame.image, meta)
             self.session.commit_dark(exposure_s, rel, sha)
-            if light is not None:
-                self.lights.on(light)
+            if lit is not None:
+                self.lights.on(lit)
             img = frame.image
         self._darks[key] = img
         return img
@@ -309,7 +340,8 @@ class Runner:
         stop, light = int(self.stops[c]), int(self.lights_of[c])
         t0 = time.time()
         attempts = self._move(stop)
-        self.lights.on(light)
+        if self.lights.state() != light:  # switched on while the capture before read out
+            self.lights.on(light)
         pose = np.asarray(self.robot.flange_pose())
         if self.kind in SCAN_KINDS:
             mask = roi_mask(self.plan.config, self.camera.shape, pose, self.roi_radius_mm)
@@ -329,8 +361,10 @@ class Runner:
         sensor, full = self.sensor, self.sensor.full_range_dn
         shot = _Shot()
         e = self._start_exposure(c, int(mask.sum()))
+        light = int(self.lights_of[c])
         for trial in range(self.exposure.max_trials):
-            frame, a = self._frame(f"capture {c}", e)
+            ahead = self._ahead(c) if trial == 0 else None
+            frame, a = self._frame(f"capture {c}", e, light, ahead)
             shot.attempts += a
             st = roi_stats(frame.image, mask, sensor)
             ok, nxt = self.exposure.next_exposure(e, st, full)
@@ -343,7 +377,7 @@ class Runner:
             longer = self.exposure.bracket(shot.exposures[-1], st)
             if longer is None:
                 break
-            frame, a = self._frame(f"capture {c} bracket", longer)
+            frame, a = self._frame(f"capture {c} bracket", longer, light)
             shot.attempts += a
             st = roi_stats(frame.image, mask, sensor)
             shot.add(frame, longer, st)
@@ -383,9 +417,9 @@ class Runner:
             # In the mirror the lit bulb is a few pixels, and its reflection may fall just out
             # of view: a dark image there does not tell a dead bulb (the calibration rejects
             # the view instead).
-            if self.kind == "mirror" or self._bulb_lit(shot.frames[-1], shot.exposures[-1], light):
+            if self.kind == "mirror" or self._bulb_lit(shot.frames[-1], shot.exposures[-1]):
                 for e_k in shot.exposures:  # every kept exposure needs its dark frame
-                    self._dark(e_k, light)
+                    self._dark(e_k)
                 shot.attempts = attempts
                 return shot
             self.session.log(
@@ -463,10 +497,10 @@ class Runner:
         have = {exposure_key(e) for e in self.session.darks()}
         for e in sorted(needed - have):
             self.session.log("warning", f"dark frame of {e:.6g} s missing: taken again")
-            self._dark(e, None)
+            self._dark(e)
 
-    def _bulb_lit(self, frame, exposure_s: float, light: int) -> bool:
-        return brighter_than_dark(frame.image, self._dark(exposure_s, light))
+    def _bulb_lit(self, frame, exposure_s: float) -> bool:
+        return brighter_than_dark(frame.image, self._dark(exposure_s))
 
     def _preview(self, c: int, frames) -> None:
         import cv2

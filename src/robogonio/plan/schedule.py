@@ -32,7 +32,9 @@ __all__ = [
     "allowed_pairs",
     "build_schedule",
     "capture_pairs",
+    "readout_overlap_s",
     "schedule_duration_s",
+    "switched_ahead",
 ]
 
 ORDERS = ("per-stop", "per-light")
@@ -163,11 +165,47 @@ def schedule_duration_s(schedule: Schedule, joints, cfg: RigConfig) -> dict[str,
     )
     lights = c.light_switch_s * n_switch
     images = len(schedule) * c.exposures_per_capture * (c.exposure_s + c.readout_s)
-    total = moves + settle + lights + images
+    frames = np.full(len(schedule), c.exposures_per_capture)
+    overlap = readout_overlap_s(schedule, frames, c)
+    total = moves + settle + lights + images + overlap
     return {
         "moves_s": moves,
         "settle_s": settle,
         "lights_s": lights,
         "images_s": images,
+        "overlap_s": overlap,
         "total_s": total,
     }
+
+
+def switched_ahead(schedule: Schedule) -> np.ndarray:
+    """Captures (bool, per capture) whose next capture is at the same stop with another
+    bulb: the acquisition switches that bulb on while their first frame reads out
+    (``[capture] switch_during_readout``).
+    """
+    out = np.zeros(len(schedule), bool)
+    if len(schedule) > 1:
+        out[:-1] = (schedule.stop[1:] == schedule.stop[:-1]) & (
+            schedule.light[1:] != schedule.light[:-1]
+        )
+    return out
+
+
+def readout_overlap_s(schedule: Schedule, frames, capture_cfg) -> float:
+    """The time switching the next bulb during a readout changes, s (negative: saved).
+
+    ``frames``: per capture, the frames it took (kept and trial; 0 for one not taken). A
+    capture switched ahead (``switched_ahead``) whose first frame is its only one hides
+    ``min(readout, switch)`` of the next capture's switch. One that takes more frames lost
+    its bet: the first frame's readout is ``max(readout, switch)``, and its own bulb is
+    switched on again, ``switch`` more. Zero when ``switch_during_readout`` is off.
+    """
+    c = capture_cfg
+    if not c.switch_during_readout:
+        return 0.0
+    ahead = switched_ahead(schedule)
+    frames = np.asarray(frames)
+    r, sw = c.readout_s, c.light_switch_s
+    won = int(np.count_nonzero(ahead & (frames == 1)))  # 0: not taken
+    lost = int(np.count_nonzero(ahead & (frames > 1)))
+    return float(-won * min(r, sw) + lost * (max(r, sw) - r + sw))

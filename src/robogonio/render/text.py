@@ -71,7 +71,7 @@ def plan_text(s: dict, durations: dict) -> list[str]:
         lines.append(
             f"  {mark} {order:9s} {format_duration(d['total_s']):>13s}  (moves "
             f"{d['moves_s']:.0f} s, settle {d['settle_s']:.0f} s, lights {d['lights_s']:.0f} s,"
-            f" images {d['images_s']:.0f} s)"
+            f" images {d['images_s']:.0f} s, readouts hidden {-d.get('overlap_s', 0.0):.0f} s)"
         )
     if "centre_search" in s:
         c = s["centre_search"]

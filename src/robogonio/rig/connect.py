@@ -92,7 +92,13 @@ def connect_real(
     else:
         robot = ABBRobot(cfg, allowed=allowed_joints, dry_run=dry_run)
     channels = [int(c) for c in hw.lights_channels] or None
-    lights = SerialLights(hw.lights_port, cfg.lights.count, channels=channels, dry_run=dry_run)
+    lights = SerialLights(
+        hw.lights_port,
+        cfg.lights.count,
+        channels=channels,
+        dry_run=dry_run,
+        settle_s=cfg.capture.light_switch_s,
+    )
     cam = None
     if camera and hw.camera_cti:
         from robogonio.rig.genicam_camera import GenICamCamera

@@ -21,14 +21,19 @@ a ``DroppedFrame``.
 from __future__ import annotations
 
 import logging
+import time
 
 import numpy as np
 
 from robogonio.rig.protocols import DeviceTimeout, DroppedFrame, Frame
 
-__all__ = ["PIXEL_FORMATS", "GenICamCamera", "bin_bayer"]
+__all__ = ["EXPOSURE_END_MARGIN_S", "PIXEL_FORMATS", "GenICamCamera", "bin_bayer"]
 
 log = logging.getLogger(__name__)
+
+#: Beyond its exposure time, how long a triggered exposure is given to end before the
+#: scene may change (the trigger's latency), s.
+EXPOSURE_END_MARGIN_S = 0.002
 
 #: Preferred pixel formats, best first: (name, bits per sample container, Bayer pattern).
 PIXEL_FORMATS = (
@@ -79,6 +84,8 @@ class GenICamCamera:
         Fetch timeout beyond the exposure time.
     harvester : optional
         A ``harvesters.core.Harvester``-like object (tests); default a new one.
+    sleep : callable
+        ``sleep(seconds)``: how ``trigger`` waits for the end of the exposure.
     """
 
     def __init__(
@@ -89,6 +96,7 @@ class GenICamCamera:
         black_level_dn: float = 64.0,
         timeout_s: float = 5.0,
         harvester=None,
+        sleep=time.sleep,
     ):
         if harvester is None:
             from harvesters.core import Harvester
@@ -103,7 +111,13 @@ class GenICamCamera:
         self.timeout_s = float(timeout_s)
         self._black = float(black_level_dn)
         self.missing_features: list[str] = []
+        self.sleep = sleep
         self.pixel_format, container, self.pattern = self._configure()
+        # Software-triggered: an exposure starts at ``trigger`` and nowhere else, so the
+        # scene may change once it has ended. Free-running, a frame may be exposed any time.
+        self.triggered = "TriggerMode" not in self.missing_features and hasattr(
+            self.ia.remote_device.node_map, "TriggerSoftware"
+        )
         self.bits = min(int(bits), container)
         self._shift = container - self.bits
         nm = self.ia.remote_device.node_map
@@ -174,12 +188,22 @@ class GenICamCamera:
             self.exposure_s = float(exposure_s)
             self._discard = True
 
-    def capture(self) -> Frame:
-        """One frame; ``DroppedFrame`` if none or an incomplete one arrives."""
+    def trigger(self) -> None:
+        """Start one exposure; triggered, return once it has ended (its exposure time and
+        ``EXPOSURE_END_MARGIN_S``), while the frame reads out.
+        """
         if self._discard:
             self._grab()  # exposed with the previous setting
             self._discard = False
-        img, meta = self._grab()
+        self._software_trigger()
+        if self.triggered:
+            self.sleep(float(self.exposure_s or 0.0) + EXPOSURE_END_MARGIN_S)
+
+    def fetch(self) -> Frame:
+        """The frame of the last ``trigger``; ``DroppedFrame`` if none or an incomplete one
+        arrives.
+        """
+        img, meta = self._fetch()
         return Frame(
             image=img,
             exposure_s=float(self.exposure_s or 0.0),
@@ -187,6 +211,11 @@ class GenICamCamera:
             saturation=self.saturation,
             meta=meta,
         )
+
+    def capture(self) -> Frame:
+        """One frame: ``trigger``, then ``fetch``."""
+        self.trigger()
+        return self.fetch()
 
     def close(self) -> None:
         """Stop the acquisition and release the camera."""
@@ -202,10 +231,16 @@ class GenICamCamera:
 
     # frames -------------------------------------------------------------------------
 
-    def _grab(self):
+    def _software_trigger(self) -> None:
         nm = self.ia.remote_device.node_map
         if hasattr(nm, "TriggerSoftware"):
             nm.TriggerSoftware.execute()
+
+    def _grab(self):
+        self._software_trigger()
+        return self._fetch()
+
+    def _fetch(self):
         wait = self.timeout_s + float(self.exposure_s or 0.0)  # a long exposure is no fault
         try:
             buf_ctx = self.ia.fetch(timeout=wait)

@@ -82,6 +82,10 @@ class Robot(Protocol):
 class Camera(Protocol):
     """A linear machine-vision camera."""
 
+    #: True when an exposure starts at ``trigger`` and nowhere else (a software-triggered
+    #: global shutter): the cell may then change between ``trigger`` and ``fetch``.
+    triggered: bool
+
     @property
     def shape(self) -> tuple[int, int]:
         """Image height and width, px."""
@@ -97,8 +101,18 @@ class Camera(Protocol):
     def set_exposure(self, exposure_s: float) -> None:
         """Set the exposure time; the next frame uses it."""
 
+    def trigger(self) -> None:
+        """Start one exposure and return when it has ended: the scene may change while the
+        frame reads out (``fetch``).
+        """
+
+    def fetch(self) -> Frame:
+        """The frame of the last ``trigger``; ``DroppedFrame`` or ``DeviceTimeout`` on
+        failure.
+        """
+
     def capture(self) -> Frame:
-        """Trigger and return one frame; ``DroppedFrame`` or ``DeviceTimeout`` on failure."""
+        """``trigger`` then ``fetch``: one frame."""
 
 
 @runtime_checkable

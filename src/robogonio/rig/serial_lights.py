@@ -66,9 +66,24 @@ class SerialLights:
         How long to wait for the prompt after a command.
     dry_run : bool
         Log every command instead of sending it (no port is opened).
+    settle_s : float
+        How long a switched bulb takes to stabilise (``[capture] light_switch_s``): ``on``
+        and ``all_off`` return after it when they change the arch. Switching the lit bulb on
+        again sends nothing and returns at once.
+    sleep : callable
+        ``sleep(seconds)`` for the settling.
     """
 
-    def __init__(self, port, count: int, channels=None, timeout_s: float = 1.0, dry_run=False):
+    def __init__(
+        self,
+        port,
+        count: int,
+        channels=None,
+        timeout_s: float = 1.0,
+        dry_run=False,
+        settle_s: float = 0.0,
+        sleep=time.sleep,
+    ):
         if count < 1:
             raise ValueError(f"the arch needs at least one bulb, got {count}")
         self._count = int(count)
@@ -78,6 +93,9 @@ class SerialLights:
         if min(self.channels) < 0 or max(self.channels) > 31:
             raise ValueError("relay channels must be in [0, 31]")
         self.timeout_s = float(timeout_s)
+        if not settle_s >= 0:
+            raise ValueError(f"settle_s must be >= 0, got {settle_s}")
+        self.settle_s, self.sleep = float(settle_s), sleep
         self.dry_run = bool(dry_run)
         self.sent: list[str] = []
         self._width = 8 if max(self.channels) > 15 else 4
@@ -86,6 +104,7 @@ class SerialLights:
         else:
             self._port = open_serial(port) if isinstance(port, str) else port
         self._on = None
+        self._mask = None
         self.all_off()
 
     # Protocol ---------------------------------------------------------------------
@@ -131,9 +150,13 @@ class SerialLights:
     # The wire ---------------------------------------------------------------------
 
     def _set(self, mask: int) -> None:
+        if mask == self._mask:
+            return  # the arch is as asked: nothing to send, nothing to settle
+        self._mask = None  # unknown until the board confirms
         try:
             self.command(f"relay writeall {mask:0{self._width}x}")
             if self.dry_run:
+                self._mask = mask
                 return
             back = self.command("relay readall")
             if len(back) != 1 or int(back[0], 16) != mask:
@@ -143,6 +166,9 @@ class SerialLights:
         except Exception:
             self._emergency_off(mask)
             raise
+        self._mask = mask
+        if self.settle_s:
+            self.sleep(self.settle_s)
 
     def _emergency_off(self, mask: int) -> None:
         if mask == 0 or self._port is None:

@@ -306,11 +306,15 @@ class SimLights:
 class SimCamera:
     """Pinhole camera with distortion and a linear 14-bit sensor, on the robot's flange."""
 
+    #: An exposure starts at ``trigger`` and has ended when it returns.
+    triggered = True
+
     def __init__(self, twin: Twin):
         self.twin = twin
         self.exposure_s = 0.01
         self._state = None
         self._count_in_state = 0
+        self._pending = None
 
     @property
     def shape(self):
@@ -329,13 +333,33 @@ class SimCamera:
             raise ValueError(f"exposure must be in [1 us, 60 s], got {exposure_s}")
         self.exposure_s = float(exposure_s)
 
-    def capture(self) -> Frame:
+    def trigger(self) -> None:
+        """Expose a frame of the scene as it is now (the cell may change before ``fetch``)."""
         t = self.twin
         f = t.faults
         n = f.frames
         f.frames += 1
         if n in f.dropped_frame:
-            raise DroppedFrame(f"frame {n} incomplete")
+            self._pending = DroppedFrame(f"frame {n} incomplete")
+            return
+        self._pending = self._expose(n)
+
+    def fetch(self) -> Frame:
+        """The frame of the last ``trigger``."""
+        frame, self._pending = self._pending, None
+        if frame is None:
+            raise DeviceTimeout("camera: no frame was triggered")
+        if isinstance(frame, DroppedFrame):
+            raise frame
+        return frame
+
+    def capture(self) -> Frame:
+        """``trigger``, then ``fetch``."""
+        self.trigger()
+        return self.fetch()
+
+    def _expose(self, n: int) -> Frame:
+        t = self.twin
         cam2base = t.true_cam2base()
         bulb = t.lights.emitting()
         state = (np.round(cam2base, 6).tobytes(), bulb, round(self.exposure_s, 9))
