@@ -142,3 +142,23 @@ def test_every_kept_exposure_has_its_dark_frame(coarse_plan, tiny, tmp_path):
         used = {round(e, 12) for c in s.captures() for e in c.exposures_s}
         assert any(len(c.exposures_s) > 1 for c in s.captures())
     assert used <= darks
+
+
+def test_resume_refuses_a_session_of_another_capture_order(coarse_plan, tiny, tmp_path):
+    """A session begun by a version that ordered each stop's bulbs otherwise maps its
+    capture indices to other (stop, bulb) pairs: resuming it would take some twice and
+    miss others.
+    """
+    import sqlite3
+
+    out = tmp_path / "s"
+    opts = AcquireOptions(progress=False)
+    acquire_twin(coarse_plan, "spectralon", out, seed=2, params=tiny, options=opts)
+    stops, lights = kind_schedule(coarse_plan, "spectralon")
+    assert stops[0] == stops[1] and lights[0] != lights[1]
+    with sqlite3.connect(out / "journal.sqlite") as db:  # the two captures' bulbs swapped
+        db.execute("UPDATE captures SET light = ? WHERE capture = 0", (int(lights[1]),))
+        db.execute("UPDATE captures SET light = ? WHERE capture = 1", (int(lights[0]),))
+    resume = AcquireOptions(resume=True, progress=False)
+    with pytest.raises(SessionMismatch, match=r"capture 0 is journaled at stop \d+ with bulb"):
+        acquire_twin(coarse_plan, "spectralon", out, seed=2, params=tiny, options=resume)

@@ -91,3 +91,47 @@ def test_switching_during_readout_by_hand(cfg):
     assert readout_overlap_s(s, frames, slow) == pytest.approx(-2 * sw + sw)
     off = c.__class__(readout_s=r, light_switch_s=sw, switch_during_readout=False)
     assert readout_overlap_s(s, frames, off) == 0.0
+
+
+def _switches(schedule) -> int:
+    light = schedule.light
+    return 1 + int(np.count_nonzero(light[1:] != light[:-1])) if len(light) else 0
+
+
+def _fewest_switches(keep) -> int:
+    """Every order of every stop's bulbs, tried."""
+    from itertools import permutations, product
+
+    per_stop = [list(permutations(np.flatnonzero(row).tolist())) for row in keep if row.any()]
+    if not per_stop:
+        return 0
+    best = None
+    for orders in product(*per_stop):
+        seq = [b for order in orders for b in order]
+        n = 1 + sum(a != b for a, b in zip(seq, seq[1:], strict=False))
+        best = n if best is None else min(best, n)
+    return best
+
+
+def test_per_stop_bulbs_switch_as_few_times_as_any_order():
+    rng = np.random.default_rng(7)
+    for _ in range(150):
+        n, k = rng.integers(1, 5), rng.integers(1, 5)
+        keep = rng.random((n, k)) < 0.7
+        s = build_schedule(keep, "per-stop")
+        assert sorted(zip(s.stop, s.light, strict=True)) == sorted(zip(*np.nonzero(keep)))
+        assert np.all(np.diff(s.stop) >= 0)  # each stop visited once, in path order
+        assert _switches(s) == _fewest_switches(keep), keep
+
+
+def test_per_stop_sweeps_the_arch_up_and_down():
+    s = build_schedule(np.ones((3, 4), bool), "per-stop")
+    np.testing.assert_array_equal(s.light, [3, 2, 1, 0, 0, 1, 2, 3, 3, 2, 1, 0])
+
+
+def test_bulb_lit_across_the_move_in_the_default_plan(default_plan, cfg):
+    s = default_plan.schedules["per-stop"]
+    boundaries = len(s.robot_visits()) - 1
+    assert _switches(s) == default_plan.keep.sum() - boundaries
+    d = default_plan.durations["per-stop"]
+    assert d["lights_s"] == pytest.approx(cfg.capture.light_switch_s * _switches(s))

@@ -27,6 +27,7 @@ from robogonio.acquire.exposure import ExposurePolicy, roi_stats, snap
 from robogonio.acquire.session import (
     CaptureRecord,
     Session,
+    SessionMismatch,
     exposure_key,
     read_image,
     sha256_file,
@@ -502,6 +503,22 @@ class Runner:
     def _bulb_lit(self, frame, exposure_s: float) -> bool:
         return brighter_than_dark(frame.image, self._dark(exposure_s))
 
+    def _check_schedule(self, rec) -> None:
+        """A journaled capture must be the (stop, bulb) the schedule has at its index: a
+        session begun by a version that ordered the captures otherwise is not resumed.
+        """
+        c = int(rec.capture)
+        want = (int(self.stops[c]), int(self.lights_of[c])) if c < len(self.stops) else None
+        if want != (int(rec.stop), int(rec.light)):
+            raise SessionMismatch(
+                f"{self.session.root}: capture {c} is journaled at stop {rec.stop} with bulb "
+                f"{rec.light}, where this plan's schedule has "
+                + ("no such capture" if want is None else f"stop {want[0]} with bulb {want[1]}")
+                + ". The session was begun with another capture order (an earlier robogonio, "
+                "or another schedule.order): it is not resumed. Start this scan in a new "
+                "folder (--out)"
+            )
+
     def _preview(self, c: int, frames) -> None:
         import cv2
 
@@ -520,6 +537,7 @@ class Runner:
         done = self.session.verified_captures()
         self._verify_darks(done)
         for rec in self.session.captures():
+            self._check_schedule(rec)
             if rec.capture in done:
                 self._journaled(rec)
         todo = [c for c in range(total) if c not in done]

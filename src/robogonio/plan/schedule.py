@@ -10,7 +10,8 @@ Two orders:
 - ``per-light`` (the paper's): one bulb at a time, the robot sweeping the whole
   path for each, forward and back on alternate bulbs;
 - ``per-stop``: the robot visits every stop once, on the serpentine path, and
-  all bulbs are captured there.
+  all bulbs are captured there; a stop starts with the bulb the stop before ended with,
+  still lit (with every bulb kept, up the arch at one stop and down at the next).
 
 The time model sums synchronised joint moves (trapezoidal axis profiles at
 ``speed_fraction`` of the axis speeds), the settle time after each move, the
@@ -122,10 +123,9 @@ def build_schedule(keep, order: str) -> Schedule:
     n, k = keep.shape
     stops, lights = [], []
     if order == "per-stop":
-        for s in range(n):
-            ls = np.flatnonzero(keep[s])
+        for s, ls in _stop_orders(keep):
             stops += [s] * len(ls)
-            lights += ls.tolist()
+            lights += ls
     else:
         sweep = 0
         for light in range(k):
@@ -137,6 +137,43 @@ def build_schedule(keep, order: str) -> Schedule:
             stops += ss.tolist()
             lights += [light] * len(ss)
     return Schedule(order, np.array(stops, int), np.array(lights, int))
+
+
+def _stop_orders(keep) -> list[tuple[int, list[int]]]:
+    """Each visited stop with its bulbs in the order of the fewest bulb switches.
+
+    A bulb still lit from the stop before need not be switched again, so each stop
+    chooses its first and last bulb (a dynamic programme over the last bulb of each stop);
+    between them its bulbs run in order. Ties go to the longest sweep along the arch: with
+    every bulb kept, stops go up the arch and down in turn.
+    """
+    visited = [s for s in range(len(keep)) if keep[s].any()]
+    table, prev = [], {None: (0, 0)}
+    for s in visited:
+        bulbs = np.flatnonzero(keep[s]).tolist()
+        cur = {}
+        for last in bulbs:
+            for lit, (switches, sweep) in prev.items():
+                if lit in bulbs and (lit != last or len(bulbs) == 1):
+                    first, add = lit, len(bulbs) - 1  # still lit
+                else:
+                    others = [b for b in bulbs if b != last] or [last]
+                    first, add = max(others, key=lambda b, e=last: abs(b - e)), len(bulbs)
+                score = (switches + add, sweep - abs(last - first))
+                if last not in cur or score < cur[last][0]:
+                    cur[last] = (score, lit, first)
+        table.append(cur)
+        prev = {b: v[0] for b, v in cur.items()}
+    out = []
+    last = min(prev, key=prev.get) if table else None
+    for s, cur in zip(visited[::-1], table[::-1], strict=True):
+        _, lit, first = cur[last]
+        bulbs = np.flatnonzero(keep[s]).tolist()
+        middle = [b for b in bulbs if b not in (first, last)]
+        middle = middle if first < last else middle[::-1]
+        out.append((s, [first, *middle] + ([last] if last != first else [])))
+        last = lit
+    return out[::-1]
 
 
 def schedule_duration_s(schedule: Schedule, joints, cfg: RigConfig) -> dict[str, float]:
