@@ -100,7 +100,7 @@ def _switches(schedule) -> int:
 
 def _fewest_switches(keep) -> int:
     """Every order of every stop's bulbs, tried."""
-    from itertools import permutations, product
+    from itertools import pairwise, permutations, product
 
     per_stop = [list(permutations(np.flatnonzero(row).tolist())) for row in keep if row.any()]
     if not per_stop:
@@ -108,7 +108,7 @@ def _fewest_switches(keep) -> int:
     best = None
     for orders in product(*per_stop):
         seq = [b for order in orders for b in order]
-        n = 1 + sum(a != b for a, b in zip(seq, seq[1:], strict=False))
+        n = 1 + sum(a != b for a, b in pairwise(seq))
         best = n if best is None else min(best, n)
     return best
 
@@ -119,7 +119,8 @@ def test_per_stop_bulbs_switch_as_few_times_as_any_order():
         n, k = rng.integers(1, 5), rng.integers(1, 5)
         keep = rng.random((n, k)) < 0.7
         s = build_schedule(keep, "per-stop")
-        assert sorted(zip(s.stop, s.light, strict=True)) == sorted(zip(*np.nonzero(keep)))
+        pairs = sorted(zip(*np.nonzero(keep), strict=True))
+        assert sorted(zip(s.stop, s.light, strict=True)) == pairs
         assert np.all(np.diff(s.stop) >= 0)  # each stop visited once, in path order
         assert _switches(s) == _fewest_switches(keep), keep
 

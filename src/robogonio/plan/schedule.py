@@ -120,7 +120,7 @@ def build_schedule(keep, order: str) -> Schedule:
     if order not in ORDERS:
         raise ValueError(f"schedule order must be one of {ORDERS}, got {order!r}")
     keep = np.asarray(keep, bool)
-    n, k = keep.shape
+    k = keep.shape[1]
     stops, lights = [], []
     if order == "per-stop":
         for s, ls in _stop_orders(keep):
