@@ -89,3 +89,33 @@ def test_a_smooth_material_comes_out_smooth(prior, cfg):
     e = cube_errors(held, truth)["log_rmse"]
     for other in (fill_nearest(s), reconstruct(prior, s)):
         assert all(a < b for a, b in zip(e, cube_errors(other, truth)["log_rmse"], strict=True))
+
+
+def _turned(v, deg: float, rng):
+    """Unit vectors ``v`` turned by ``deg`` about random axes across them."""
+    t = np.cross(v, rng.standard_normal(v.shape))
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    a = np.radians(deg)
+    return v * np.cos(a) + t * np.sin(a)
+
+
+#: The spacing of a grid whose directions a calibration moved by tenths of a degree keeps
+#: to this of the nominal grid's (a pair measured in both configurations is one point).
+SPACING_KEPT = 0.15
+
+
+def test_calibrated_directions_keep_the_grid_spacing(prior, cfg):
+    """Through a calibrated geometry a pair measured in both configurations is two points a
+    few tenths of a degree apart: the kernel must still span the grid's spacing, or the
+    fill falls back to the prior between samples (seen in a 7.5 deg demo: log-RMSE 0.355
+    against the nearest fill's 0.312 in red).
+    """
+    from robogonio.brdf.samples import Samples
+
+    f = load_material("rgl/paper_blue_rgb")
+    nominal = plan_samples(make_plan(cfg, step_deg=7.5), f)
+    rng = np.random.default_rng(3)
+    wi, wo = _turned(nominal.wi, 0.2, rng), _turned(nominal.wo, 0.2, rng)
+    moved = Samples.from_arrays(wi, wo, f(wi, wo))
+    a, b = sample_spacing(nominal), sample_spacing(moved)
+    assert abs(b / a - 1) < SPACING_KEPT, (a, b)

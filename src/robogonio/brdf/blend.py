@@ -45,12 +45,15 @@ __all__ = [
     "LENGTH_RANGE",
     "NEIGHBOURS",
     "PRIOR_WEIGHT",
+    "SAME_POINT",
     "fill_pca",
     "sample_spacing",
 ]
 
 #: The kernel's width in the 6-D space of (light, view) unit vectors (0.13 is 7.5 deg).
 LENGTH_RANGE = (0.03, 0.15)
+#: Sampled points closer than this (6-D; about 1.1 deg) are one point to ``sample_spacing``.
+SAME_POINT = 0.02
 #: Sampled points a cell's estimates are drawn from.
 NEIGHBOURS = 12
 #: The reconstruction's weight against a sample's kernel weight (1 at the sample).
@@ -72,15 +75,18 @@ def _points(samples: Samples) -> np.ndarray:
 
 
 def sample_spacing(samples: Samples) -> float:
-    """Median distance from a sample to the nearest other sampled point (6-D, both
-    reciprocal configurations, repeated points once: a dense grid measures some pairs in
-    both configurations), the natural kernel width of a scan.
+    """Median distance from a sample to the nearest other sampled point farther than
+    ``SAME_POINT`` (6-D, both reciprocal configurations), the natural kernel width of a
+    scan. A dense grid measures some pairs in both configurations; through a calibrated
+    geometry the two lie a few tenths of a degree apart, and are one point here.
     """
-    p = np.unique(np.round(_points(samples), 6), axis=0)
+    p = _points(samples)
     if len(p) < 2:
         return float(LENGTH_RANGE[1])
-    d, _ = cKDTree(p).query(p, k=2)
-    return float(np.median(d[:, 1]))
+    d, _ = cKDTree(p).query(p, k=min(len(p), 16))
+    d = np.where(d > SAME_POINT, d, np.inf).min(axis=1)
+    d = d[np.isfinite(d)]
+    return float(np.median(d)) if len(d) else float(LENGTH_RANGE[1])
 
 
 def _cos(wi, wo):
