@@ -35,7 +35,7 @@ def _with(path, value):
 
 def test_a_run_without_surprises_says_only_which_fill_wins():
     (says,) = notices(QUIET)
-    assert "PCA fill is better than the nearest fill in log-RMSE" in says
+    assert "PCA fill is better than the nearest fill in every channel, in log-RMSE and" in says
     assert "weigh" not in says  # no mixed verdict to explain
 
 
@@ -60,6 +60,11 @@ def test_each_surprise_is_said():
             ("errors", "pca_cube", "rel_err_median"),
             [0.03, 0.01, 0.03],
             "wins median relative error in G only: the two metrics weigh",
+        ),
+        (
+            ("errors", "pca_cube"),
+            {"log_rmse": [9.0, 9.0, 9.0], "rel_err_median": [9.0, 9.0, 9.0]},
+            "The nearest fill is better than the PCA fill in every channel, in log-RMSE and",
         ),
     ]
     for path, value, expected in cases:

@@ -84,6 +84,13 @@ def _fills(e: dict) -> list[str]:
     wins = {}
     for name, key in (("log-RMSE", "log_rmse"), ("median relative error", "rel_err_median")):
         wins[name] = [c for c, x, y in zip("RGB", near[key], pca[key], strict=True) if y < x]
+    counts = [len(w) for w in wins.values()]
+    if counts in ([3, 3], [0, 0]):
+        a, b = ("PCA", "nearest") if counts[0] else ("nearest", "PCA")
+        return [
+            f"The {a} fill is better than the {b} fill in every channel, in log-RMSE and in "
+            "median relative error."
+        ]
     parts = []
     for name, w in wins.items():
         if len(w) == 3:
@@ -92,13 +99,10 @@ def _fills(e: dict) -> list[str]:
             parts.append(f"the nearest fill is better than the PCA fill in {name}")
         else:
             parts.append(f"the PCA fill wins {name} in {', '.join(w)} only")
-    text = "; ".join(parts)
-    counts = [len(w) for w in wins.values()]
-    if not (all(c == 3 for c in counts) or all(c == 0 for c in counts)):
-        text += (
-            ": the two metrics weigh the cube differently (the log-RMSE its grazing cells by "
-            "the light they reflect, the median the directions within 75 deg)"
-        )
+    text = "; ".join(parts) + (
+        ": the two metrics weigh the cube differently (the log-RMSE its grazing cells by "
+        "the light they reflect, the median the directions within 75 deg)"
+    )
     return [text[0].upper() + text[1:] + "."]
 
 
