@@ -70,6 +70,12 @@ def test_each_surprise_is_said():
     for path, value, expected in cases:
         said = " ".join(notices(_with(path, value)))
         assert expected in said, (path, said)
+    # a bulb that no capture lights is not said to be kept nominal
+    s = _with(("calibration", "bulbs_nominal_kept"), [0, 5])
+    s["calibration"]["bulbs_used"] = list(range(1, 13))
+    assert "Bulb 5 kept its nominal position" in " ".join(notices(s))
+    s["calibration"]["bulbs_nominal_kept"] = [0]
+    assert not any("kept their nominal" in t for t in notices(s))
     # no refinement worse than the truth is claimed when the refinement did not run through
     s = _with(("calibration", "photometric_energy"), [187.2, 187.3])
     s["errors"]["handeye_after_photometric"] = {"rotation_deg": 0.1, "translation_mm": 2.2}

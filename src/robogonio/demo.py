@@ -273,6 +273,7 @@ class _DemoRun:
                 "photometric_energy": [refine.energy_before, refine.energy_after],
                 "pose_images_failed": len(calib["poses"]["failed"]),
                 "bulbs_nominal_kept": calib["bulbs"]["nominal_bulbs"],
+                "bulbs_used": np.flatnonzero(self.plan.keep.any(axis=0)).tolist(),
                 "bulbs_from_nominal": self._bulbs_from_nominal(calib["bulbs"]),
             },
             "reduction": {

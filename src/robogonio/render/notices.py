@@ -69,7 +69,15 @@ def _calibration(s: dict) -> list[str]:
                 "The calibrated position is used."
             )
     kept = cal.get("bulbs_nominal_kept")
-    if kept:
+    used = cal.get("bulbs_used")
+    if kept and used is not None:  # a bulb no capture lights matters to no sample
+        kept = [b for b in kept if b in used]
+    if len(kept or []) == 1:
+        says.append(
+            f"Bulb {kept[0]} kept its nominal position: the mirror scan did not see it in "
+            "two views (bulbs.json says why)."
+        )
+    elif kept:
         says.append(
             f"Bulbs {_ranges(kept)} kept their nominal positions: the mirror scan did not "
             "see them in two views (bulbs.json says why, bulb by bulb)."
