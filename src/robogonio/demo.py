@@ -57,7 +57,7 @@ def run_demo(
     material: str = DEFAULT_MATERIAL,
     seed: int = 0,
     step_deg: float = 15.0,
-    scale: float = 0.125,
+    params=None,
     calibration_poses: int = 20,
     log=print,
     captures: int | None = None,
@@ -68,6 +68,8 @@ def run_demo(
     instead of the ``step_deg`` grid, for the material, reference, artifact and mirror
     scans alike; the summary then sets the fills' errors beside those of a dense 7.5 deg
     scan of the same material at sample level (``robogonio.score.sample_level_errors``).
+    ``params``: the twin's world (``TwinParams``, e.g. from a twin file; default its
+    defaults, at image scale 0.125).
     """
     from robogonio.io.materials import load_material
     from robogonio.render.report import write_report
@@ -77,7 +79,11 @@ def run_demo(
         raise ValueError(f"{out} already holds a demo run; choose another --out")
     brdf = load_material(material)  # fails early on an unknown material
     out.mkdir(parents=True, exist_ok=True)
-    run = _DemoRun(out, material, seed, scale, log)
+    if params is None:
+        from robogonio.rig.sim.twin import TwinParams
+
+        params = TwinParams()
+    run = _DemoRun(out, material, seed, params, log)
     run.plan_scan(step_deg, calibration_poses, captures)
     calib = run.calibrate()
     measured = run.measure(calib)
@@ -94,13 +100,12 @@ def run_demo(
 class _DemoRun:
     """One demo run: the folder, the twin's settings and the steps taken so far."""
 
-    def __init__(self, out: Path, material, seed, scale, log):
+    def __init__(self, out: Path, material, seed, params, log):
         from robogonio.config import default_config
-        from robogonio.rig.sim.twin import TwinParams
 
         self.out, self.ses, self.material, self.seed = out, out / "sessions", material, seed
         self.cfg = default_config()
-        self.params = TwinParams(scale=scale)
+        self.params = params
         self.steps = _Steps(log)
         self.progress = True  # a bar under a long step's line (robogonio.progress)
 

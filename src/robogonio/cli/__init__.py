@@ -4,6 +4,7 @@ robogonio demo                   the whole instrument on the simulated rig
 robogonio init PATH              write a commented default rig.toml
 robogonio plan                   plan and check a scan, write its files
 robogonio acquire                a scan on the twin or the real cell (journaled, resumable)
+robogonio twin --write F.toml    the twin's world: its error sources, documented
 robogonio cell                   check the real cell's devices (moves nothing)
 robogonio session check|repair   a session's soundness; its journal rebuilt from the frames
 robogonio calibrate STEP         intrinsics, handeye, refine, poses, lights, combine
@@ -25,7 +26,7 @@ import time
 from pathlib import Path
 
 from robogonio import __version__
-from robogonio.cli._shared import add, common, pick, say, show_json
+from robogonio.cli._shared import add, common, pick, say, show_json, twin_params
 from robogonio.cli.calibrate import parsers as calibrate_parsers
 from robogonio.exits import EXIT_BAD_INPUT, EXIT_DEVICE
 from robogonio.io.atomic import check_output
@@ -36,8 +37,9 @@ def _cmd_demo(args) -> int:
     from robogonio.demo import run_demo, summary_table
 
     t0 = time.perf_counter()
-    kw = pick(args, "material", "seed", "step_deg", "scale", "captures")
-    s = run_demo(args.out, **kw, log=functools.partial(print, flush=True))
+    kw = pick(args, "material", "seed", "step_deg", "captures")
+    log = functools.partial(print, flush=True)
+    s = run_demo(args.out, **kw, params=twin_params(args), log=log)
     out = args.out
     return say(
         [
@@ -105,7 +107,6 @@ def _cmd_plan(args) -> int:
 
 def _cmd_acquire(args) -> int:
     import robogonio.acquire as acq
-    from robogonio.rig.sim.twin import TwinParams
 
     if args.rig == "twin" and (args.dry_run or args.offline):
         raise ValueError("--dry-run and --offline are for the real cell (--rig real)")
@@ -118,9 +119,22 @@ def _cmd_acquire(args) -> int:
     if args.rig == "real":  # a scan stopped by the rig is exit code 3 (robogonio.exits)
         summary = acq.acquire_real(plan, args.kind, args.out, offline=args.offline, **kw)
     else:
-        twin = {"material": args.material, "seed": args.seed, "params": TwinParams(args.scale)}
+        twin = {"material": args.material, "seed": args.seed, "params": twin_params(args)}
         summary = acq.acquire_twin(plan, args.kind, args.out, **twin, **kw)
     return show_json(summary) if args.json else say(text.acquire_text(summary, args.kind))
+
+
+def _cmd_twin(args) -> int:
+    from robogonio.io.atomic import atomic_write
+    from robogonio.rig.sim.world import load_twin_file, twin_file_text
+
+    if args.check is not None:
+        params = load_twin_file(args.check)
+        return say([f"{args.check}: a sound twin file", twin_file_text(params).rstrip()])
+    check_output(args.write)
+    with atomic_write(args.write, "w") as f:
+        f.write(twin_file_text())
+    return say([f"wrote {args.write} (the twin's defaults; edit it, then --twin {args.write})"])
 
 
 def _cmd_cell(args) -> int:
@@ -208,6 +222,14 @@ def _parsers_scan(sub) -> None:
     few = "a few-capture plan of N captures instead of the grid (robogonio plan --captures)"
     q.add_argument("--captures", type=int, metavar="N", help=few)
     q.add_argument("--out", type=Path, default=Path("demo"), help="output folder")
+    what = (
+        "The twin's world: how far the simulated cell departs from the nominal rig, and in "
+        "what distribution. Independent of the reduction's stated levels ([uncertainty])."
+    )
+    q = add(sub, "twin", _cmd_twin, "write or check the twin's file of error sources", what)
+    g = q.add_mutually_exclusive_group(required=True)
+    g.add_argument("--write", type=Path, metavar="FILE.toml", help="write the defaults there")
+    g.add_argument("--check", type=Path, metavar="FILE.toml", help="read a twin file, print it")
     q = add(sub, "init", _cmd_init, "write a commented default rig.toml")
     q.add_argument("path", type=Path, help="file (or folder) to write")
     q.add_argument("--force", action="store_true", help="overwrite an existing file")

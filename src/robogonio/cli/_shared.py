@@ -9,7 +9,7 @@ from pathlib import Path
 
 from robogonio.io.materials import DEFAULT_MATERIAL
 
-__all__ = ["add", "common", "pick", "say", "show_json"]
+__all__ = ["add", "common", "pick", "say", "show_json", "twin_params"]
 
 
 def say(lines) -> int:
@@ -29,6 +29,15 @@ def pick(args, *names) -> dict:
     return {n: getattr(args, n) for n in names}
 
 
+def twin_params(args):
+    """The ``TwinParams`` of ``--twin FILE.toml`` and ``--scale`` (which wins over the file)."""
+    from robogonio.rig.sim.twin import TwinParams
+    from robogonio.rig.sim.world import load_twin_file
+
+    scale = {} if args.scale is None else {"scale": args.scale}
+    return TwinParams(**scale) if args.twin is None else load_twin_file(args.twin, **scale)
+
+
 def add(sub, name: str, func, help: str, description: str | None = None):
     """A command's parser, run by ``func``."""
     q = sub.add_parser(name, help=help, description=description or help)
@@ -46,7 +55,11 @@ _SHARED = {
     "config": [("--config", {"type": Path, "help": "rig.toml (the default rig if omitted)"})],
     "json": [("--json", {"action": "store_true", "help": "print the result as JSON"})],
     "twin": [("--seed", {"type": int, "default": 0, "help": "seed of the simulated cell"}),
-             ("--scale", {"type": float, "default": 0.125, "help": "image size / the sensor's"}),
+             ("--scale", {"type": float, "help": "image size / the sensor's (default: the twin "
+                          "file's, else 0.125)"}),
+             ("--twin", {"type": Path, "metavar": "FILE.toml", "help": "the twin's world: its "
+                         "error sources (robogonio twin --write FILE.toml; default: the twin's "
+                         "defaults)"}),
              ("--material", {"default": DEFAULT_MATERIAL, "help": _MATERIAL})],
     "session": [("session", {"type": Path, "help": "the session folder"})],
     "calibration": [("--calibration", {"type": Path, "help": "folder of intrinsics.json etc."})],

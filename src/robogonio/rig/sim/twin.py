@@ -50,6 +50,7 @@ from robogonio.plan.kinematics import Kinematics
 from robogonio.plan.lights import light_positions
 from robogonio.rig.protocols import DeviceTimeout, DroppedFrame, Frame
 from robogonio.rig.sim.scene import Scene
+from robogonio.rig.sim.world import TAILS, draw
 from robogonio.sensor import SensorModel
 
 __all__ = ["DITHER_DN", "Faults", "Twin", "TwinParams", "make_twin"]
@@ -87,21 +88,30 @@ class TwinParams:
     bits: int = 14
     vignetting: float = 0.25  # relative fall-off at the image corner
     sample_size_mm: float = 100.0
-    # The error sources the reduction does not model (its uncertainty budget states them):
-    reference_rel_unc: float = 0.01  # the panel against the PTFE model, k = 1, at normal
+    # The error sources the reduction does not model (its budget states levels of its own;
+    # these are the twin's, read from its file: robogonio.rig.sim.world):
+    reference_rel_unc: float = 0.01  # the panel against the PTFE model, rms, at normal
     reference_grazing: float = 1.0  # its rise: times 1 + g ((1 - cos_i)^2 + (1 - cos_o)^2)
+    certificate_offset_rel: float = 0.0  # the whole panel's scale error, one per twin
     sample_height_sigma_mm: float = 0.1  # each surface against the sample plane
+    sample_height_bias_mm: float = 0.0  # a height common to every surface
+    arch_shift_mm: float = 0.0  # the whole arch displaced, one vector per twin, per axis
     sphere_sigma_mm: float = 0.01  # the artifact's sphere centres and radii (machining)
     board_scale_sigma: float = 5e-4  # the printed board's scale
     bulb_radius_mm: float = 4.0  # lit bulbs are spheres
     stray_fraction: float = 3e-4  # veiling radiance (bulb flare) over a white diffuser at normal
     nonlinearity: float = 2e-3  # largest departure of the response from linear
     black_drift_dn: float = 0.1  # black level's drift between frames, DN rms
+    tails: str = "normal"  # the distribution of every drawn error (robogonio.rig.sim.world)
+    tail_dof: float = 3.0  # its degrees of freedom with student-t tails
 
     #: The fields of the error sources the reduction does not model.
     ERROR_SOURCES: ClassVar[tuple] = (
         "reference_rel_unc",
+        "certificate_offset_rel",
         "sample_height_sigma_mm",
+        "sample_height_bias_mm",
+        "arch_shift_mm",
         "sphere_sigma_mm",
         "board_scale_sigma",
         "bulb_radius_mm",
@@ -119,6 +129,23 @@ class TwinParams:
             raise ValueError(f"the twin's image scale must be in [0.01, 1], got {self.scale}")
         if not 8 <= int(self.bits) <= 16:
             raise ValueError(f"the twin's sensor has 8 to 16 bits, got {self.bits}")
+        if self.tails not in TAILS:
+            raise ValueError(f"the twin's tails must be one of {TAILS}, got {self.tails!r}")
+        if not (np.isfinite(self.tail_dof) and self.tail_dof > 2):
+            raise ValueError(f"the twin's student-t tails need dof above 2, got {self.tail_dof}")
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if f.name in ("tails", "gain_dn_per_e") or v is None:
+                continue
+            arr = np.asarray(v, float)
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"the twin's {f.name} must be finite, got {v!r}")
+            if f.name not in ("sample_height_bias_mm", "distortion") and np.any(arr < 0):
+                raise ValueError(f"the twin's {f.name} must be >= 0, got {v!r}")
+
+    def draw(self, rng, sigma, size=None):
+        """Errors of rms ``sigma`` in this world's distribution (``tails``)."""
+        return draw(rng, sigma, size, self.tails, self.tail_dof)
 
     @property
     def pixel_gain_dn_per_e(self) -> float:
@@ -152,19 +179,21 @@ class TwinParams:
 class PanelDeviation:
     """The Spectralon panel's true BRDF: the PTFE model times ``1 + u(wi, wo) z(wi, wo)``.
 
-    ``u`` is the panel's stated calibration uncertainty (``reference_rel_unc`` of the budget,
-    rising toward grazing) and ``z`` a smooth, reciprocal, isotropic random field of unit
-    rms over the hemisphere, one per channel (a certificate's wavelengths), drawn from
-    ``seed``: a sum of random Fourier features of ``cos_i + cos_o``, ``cos_i cos_o`` and
-    ``wi . wo``.
+    ``u`` is the panel's departure rms (``level`` at normal incidence and view, rising
+    toward grazing by ``grazing``: ``panel_rms``), ``z`` a smooth, reciprocal, isotropic
+    random field of unit rms over the hemisphere, one per channel (a certificate's
+    wavelengths), drawn from ``seed``: a sum of random Fourier features of
+    ``cos_i + cos_o``, ``cos_i cos_o`` and ``wi . wo``. ``offset`` scales the whole panel
+    (a certificate's error common to every sample).
     """
 
     FEATURES = 64
     LENGTH = 0.4  # correlation length of z in those coordinates
     CHUNK = 4096  # rays evaluated at once
 
-    def __init__(self, base, level: float, grazing: float, seed: int):
+    def __init__(self, base, level: float, grazing: float, seed: int, offset: float = 0.0):
         self.base, self.level, self.grazing, self.seed = base, float(level), float(grazing), seed
+        self.offset = float(offset)
         self.name = getattr(base, "name", "spectralon")
         rng = np.random.default_rng([int(seed), 4])
         self._w = rng.normal(0, 1 / self.LENGTH, (3, self.FEATURES, 3))
@@ -197,12 +226,17 @@ class PanelDeviation:
         z = z.reshape(*v.shape[:-1], 3)
         return self._scale * np.sqrt(2.0 / self.FEATURES) * z
 
+    def panel_rms(self, wi, wo) -> np.ndarray:
+        """The departure's rms (...,) at pairs (..., 3): the twin's own law of the panel."""
+        ci = np.clip(np.asarray(wi, float)[..., 2], 0, 1)
+        co = np.clip(np.asarray(wo, float)[..., 2], 0, 1)
+        return self.level * (1 + self.grazing * ((1 - ci) ** 2 + (1 - co) ** 2))
+
     def __call__(self, wi, wo):
         """The panel's true BRDF (..., 3), 1/sr."""
-        from robogonio.brdf.budget import reference_rel_unc
-
-        u = reference_rel_unc(wi, wo, self.level, self.grazing)
-        return np.asarray(self.base(wi, wo)) * (1 + u[..., None] * self.field(wi, wo))
+        u = self.panel_rms(wi, wo)
+        dev = 1 + u[..., None] * self.field(wi, wo)
+        return np.asarray(self.base(wi, wo)) * dev * (1 + self.offset)
 
 
 @dataclass
@@ -236,11 +270,11 @@ class SimRobot:
         self.nominal = Kinematics(cfg.robot)
         p = self.nominal.params
         true = {
-            k: p[k] + (rng.normal(0, params.link_sigma_mm) if k != "b" else 0.0)
+            k: p[k] + (params.draw(rng, params.link_sigma_mm) if k != "b" else 0.0)
             for k in ("a1", "a2", "b", "c1", "c2", "c3", "c4")
         }
         true["offsets"] = tuple(
-            np.asarray(p["offsets"]) + np.radians(rng.normal(0, params.offset_sigma_deg, 6))
+            np.asarray(p["offsets"]) + np.radians(params.draw(rng, params.offset_sigma_deg, 6))
         )
         self.true_params = true
         self.true = Kinematics(cfg.robot, overrides=true)
@@ -396,12 +430,12 @@ class Twin:
         self.faults = faults or Faults()
         rng = np.random.default_rng([self.seed, 1])
         self.robot = SimRobot(cfg, params, rng, self.faults, self.seed)
-        dR = Rotation.from_rotvec(np.radians(rng.normal(0, params.cam_rotation_sigma_deg, 3)))
-        dT = transform_from_rotation(dR, rng.normal(0, params.cam_offset_sigma_mm, 3))
+        dR = Rotation.from_rotvec(np.radians(params.draw(rng, params.cam_rotation_sigma_deg, 3)))
+        dT = transform_from_rotation(dR, params.draw(rng, params.cam_offset_sigma_mm, 3))
         self.true_cam2flange = cfg.camera.cam2flange @ dT
         self.sample2base = cfg.hemisphere.sample2base
         lp = light_positions(cfg.lights)
-        self.true_bulbs_sample = lp + rng.normal(0, params.bulb_sigma_mm, lp.shape)
+        self.true_bulbs_sample = lp + params.draw(rng, params.bulb_sigma_mm, lp.shape)
         lo, hi = params.bulb_intensity_range
         self.bulb_intensity = rng.uniform(lo, hi, cfg.lights.count)
         cam = cfg.camera
@@ -423,16 +457,21 @@ class Twin:
         p, sc = self.params, self.scene
         rng = np.random.default_rng([self.seed, 2])
         sc.spheres = np.array(sc.spheres, float)
-        sc.spheres[:, :3] += rng.normal(0, p.sphere_sigma_mm, (len(sc.spheres), 3))
-        sc.spheres[:, 3] += rng.normal(0, p.sphere_sigma_mm, len(sc.spheres))
-        sc.square_mm = sc.square_mm * (1 + rng.normal(0, p.board_scale_sigma))
+        sc.spheres[:, :3] += p.draw(rng, p.sphere_sigma_mm, (len(sc.spheres), 3))
+        sc.spheres[:, 3] += p.draw(rng, p.sphere_sigma_mm, len(sc.spheres))
+        sc.square_mm = sc.square_mm * (1 + p.draw(rng, p.board_scale_sigma))
         self.stray = p.stray_fraction * rng.uniform(0.5, 1.5)
         self.nonlinearity = p.nonlinearity * rng.uniform(-1, 1)
         # Each piece on the stand sits at its own height: keyed by the scene kind.
         kind = sum(map(ord, sc.kind))
-        sc.surface_z_mm = float(np.random.default_rng([self.seed, 3, kind]).normal(
-            0, p.sample_height_sigma_mm
-        ))  # fmt: skip
+        g = np.random.default_rng([self.seed, 3, kind])
+        sc.surface_z_mm = float(p.draw(g, p.sample_height_sigma_mm) + p.sample_height_bias_mm)
+        # The sources common to a whole twin, each from a generator of its own (so that a
+        # world without them draws what it always drew).
+        shift = p.draw(np.random.default_rng([self.seed, 6]), p.arch_shift_mm, 3)
+        self.true_bulbs_sample = self.true_bulbs_sample + shift
+        offset = p.draw(np.random.default_rng([self.seed, 7]), p.certificate_offset_rel)
+        sc.reference.offset = float(offset)
 
     @cached_property
     def bulb_points(self) -> np.ndarray:
@@ -565,6 +604,7 @@ class Twin:
             "surface_z_mm": float(self.scene.surface_z_mm),
             "stray_fraction": self.stray,
             "nonlinearity": self.nonlinearity,
+            "certificate_offset": float(self.scene.reference.offset),
         }
 
 
