@@ -52,14 +52,113 @@ def test_jacobians_match_a_direct_construction():
     cam = np.array([[100.0, -50.0, 320.0]])
     bulb = np.array([[0.0, 300.0, 350.0]])
     J = B._jacobians(cam, bulb)
-    # The surface point x raised by h: theta_i from the normal to the bulb seen from x.
+
+    def q(c, b, x):  # cos_i, cos_o, wi . wo from a point x, written out
+        wi, wo = (b - x) / np.linalg.norm(b - x), (c - x) / np.linalg.norm(c - x)
+        return np.array([wi[2], wo[2], wi @ wo])
+
     h = 1e-3
+    for a in range(3):
+        d = np.eye(3)[a] * h
+        c, b, o = cam[0], bulb[0], np.zeros(3)
+        np.testing.assert_allclose(J["cam"][0, :, a], (q(c + d, b, o) - q(c - d, b, o)) / (2 * h),
+                                   atol=1e-9)  # fmt: skip
+        np.testing.assert_allclose(J["bulb"][0, :, a], (q(c, b + d, o) - q(c, b - d, o)) / (2 * h),
+                                   atol=1e-9)  # fmt: skip
+        np.testing.assert_allclose(J["point"][0, :, a], (q(c, b, d) - q(c, b, -d)) / (2 * h),
+                                   atol=1e-9)  # fmt: skip
+    # The surface raised by h: cos theta_i from the normal to the bulb seen from x.
+    ti = lambda x: (bulb - x)[0, 2] / np.linalg.norm(bulb - x)  # noqa: E731
     x = np.array([0.0, 0.0, h])
-    ti = lambda x: np.arccos((bulb - x)[0, 2] / np.linalg.norm(bulb - x))  # noqa: E731
-    dti = (ti(x) - ti(-x)) / (2 * h)  # central difference, independent of the budget's
-    assert J["point"][0, 0, 2] == pytest.approx(dti, rel=1e-2)
-    # Moving the point is moving camera and bulb the other way.
-    np.testing.assert_allclose(J["point"], -(J["cam"] + J["bulb"]), atol=1e-5)
+    assert J["point"][0, 0, 2] == pytest.approx((ti(x) - ti(-x)) / (2 * h), rel=1e-6)
+
+
+def _grid_inputs(material: str, step_deg: float = 15.0):
+    """Budget inputs of every (stop, bulb) pair of a nominal plan, valued by the truth."""
+    from robogonio.brdf.reduction import directions
+    from robogonio.config import default_config
+    from robogonio.io.materials import load_material
+    from robogonio.plan import make_plan
+    from robogonio.plan.lights import light_positions
+
+    cfg = default_config()
+    cams = make_plan(cfg, step_deg=step_deg).stops.cam2sample[:, :3, 3]
+    bulbs = light_positions(cfg.lights)
+    ci, bi = (a.ravel() for a in np.meshgrid(range(len(cams)), range(len(bulbs)), indexing="ij"))
+    cam, bulb = cams[ci], bulbs[bi]
+    truth = load_material(material)
+    wi, wo = directions(cam, bulb)
+    f = truth(wi, wo)
+    ok = (wi[:, 2] > 0.05) & (wo[:, 2] > 0.05) & np.all(f > 0, axis=1)
+    n = len(f)
+    inp = B.BudgetInputs(
+        wi, wo, cam, bulb, f, np.repeat(ok[:, None], 3, 1), np.full((n, 3), 1e-3),
+        np.full((n, 3), 0.3), np.full((n, 3), 0.5), 16000.0, np.full((n, 3), 1 / np.pi),
+        np.full((n, 3), 1 / np.pi),
+    )  # fmt: skip
+
+    def direct(which, sigma, h=0.05):
+        """The term sigma |d ln f / d position| by central differences of the truth."""
+        g = np.zeros((n, 3, 3))
+        for a in range(3):
+            d = np.eye(3)[a] * h
+            p, m = ((cam + d, bulb), (cam - d, bulb)) if which == "cam" else (
+                (cam, bulb + d), (cam, bulb - d))  # fmt: skip
+            with np.errstate(divide="ignore", invalid="ignore"):
+                lp, lm = np.log(truth(*directions(*p))), np.log(truth(*directions(*m)))
+            g[:, :, a] = (lp - lm) / (2 * h)
+        return sigma * np.linalg.norm(g, axis=2)
+
+    return inp, ok, bi, direct
+
+
+#: The zenith bulb's direction terms against their direct construction (the truth's own
+#: gradient through the positions): within this factor for every sample of a smooth lobe.
+ZENITH_FACTOR = {"bulb_direction": 2.0, "camera_direction": 4.0}
+
+
+def test_the_zenith_bulb_gets_the_uncertainty_of_its_neighbours():
+    inp, ok, bulb, direct = _grid_inputs("conductor")
+    lv = B.UncertaintyLevels()
+    b = B.budget(inp, lv)
+    zen, next_ = ok & (bulb == bulb.max()), ok & (bulb == bulb.max() - 1)
+    assert zen.sum() > 30
+    # Where a frame built on the azimuths swung, every zenith sample was 10^2 to 10^4 over.
+    assert np.median(b.combined[zen, 0]) < 1.5 * np.median(b.combined[next_, 0])
+    for term, sigma, which in (("bulb_direction", lv.bulb_position_mm, "bulb"),
+                               ("camera_direction", lv.camera_position_mm, "cam")):  # fmt: skip
+        est, want = b.terms[term][zen, 0], direct(which, sigma)[zen, 0]
+        flat = want < 1e-9  # camera and bulb both at the zenith: no slope, by symmetry
+        assert np.all(est[flat] < 1e-6)
+        ratio = est[~flat] / want[~flat]
+        k = ZENITH_FACTOR[term]
+        assert np.all((ratio > 1 / k) & (ratio < k)), (term, ratio.min(), ratio.max())
+
+
+def test_the_image_slope_is_shared_by_camera_and_bulb_by_their_distances():
+    # One sample, a steep slope across the region and no neighbours' gradient: the floors
+    # are the slope's shares, (1 / r) / (1 / r_b + 1 / r_c) of it each.
+    n = 30
+    g = np.random.default_rng(5)
+    t = np.radians(g.uniform(5, 60, (2, n)))
+    p = g.uniform(0, 2 * np.pi, (2, n))
+    wi, wo = cartesian_from_spherical(1.0, t[0], p[0]), cartesian_from_spherical(1.0, t[1], p[1])
+    rb, rc = 1000.0, 350.0
+    slope = np.zeros((n, 3, 2))
+    slope[:, :, 1] = 0.05  # per mm along y: across the tilt, so not foreshortened...
+    wi[:, 1], wo[:, 1] = 0.0, 0.0  # ...when both directions lie in the x-z plane
+    wi, wo = wi / np.linalg.norm(wi, axis=1)[:, None], wo / np.linalg.norm(wo, axis=1)[:, None]
+    inp = B.BudgetInputs(
+        wi, wo, rc * wo, rb * wi, np.full((n, 3), 0.1), np.ones((n, 3), bool),
+        np.full((n, 3), 1e-3), np.full((n, 3), 0.3), np.full((n, 3), 0.5), 16000.0,
+        np.full((n, 3), 1 / np.pi), np.full((n, 3), 1 / np.pi), slope, np.zeros((n, 3, 2, 2)),
+    )  # fmt: skip
+    lv = B.UncertaintyLevels()
+    b = B.budget(inp, lv)
+    share_b = (1 / rb) / (1 / rb + 1 / rc)
+    np.testing.assert_allclose(b.terms["bulb_direction"], lv.bulb_position_mm * 0.05 * share_b)
+    np.testing.assert_allclose(b.terms["camera_direction"],
+                               lv.camera_position_mm * 0.05 * (1 - share_b))  # fmt: skip
 
 
 def test_budget_terms_respond_to_their_levels():

@@ -27,9 +27,9 @@ directions from the sample centre to the camera and to the bulb. Its sources
 - ``black_level``: drift of the black level between a frame and its dark.
 
 The sensitivities to positions are the BRDF's local log-gradient and log-Hessian in the
-isotropic coordinates ``q = (theta_i, wo_x, wo_y)`` of the canonical configuration,
-fitted over the nearest valid samples (a local quadratic), times numerical Jacobians of
-``q`` with respect to the camera, bulb and surface point. The terms are taken as
+isotropic coordinates ``q = (cos theta_i, cos theta_o, wi . wo)``, which stay smooth at
+the zenith, fitted over the nearest valid samples (a local quadratic), times the analytic
+Jacobians of ``q`` with respect to the camera, bulb and surface point. The terms are taken as
 uncorrelated and combined in quadrature; a sample also gets the term that dominates it.
 """
 
@@ -38,8 +38,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from robogonio.brdf.samples import canonical
 
 __all__ = [
     "TERMS",
@@ -183,26 +181,38 @@ class Budget:
 
 
 def _q(wi, wo) -> np.ndarray:
-    """Isotropic coordinates (..., 3) of pairs: theta_i and the canonical wo's x and y."""
-    wi_c, wo_c = canonical(wi, wo)
-    return np.stack([np.arccos(np.clip(wi_c[..., 2], -1, 1)), wo_c[..., 0], wo_c[..., 1]], -1)
+    """Isotropic coordinates (..., 3) of pairs: ``cos theta_i``, ``cos theta_o`` and
+    ``wi . wo``. An isotropic BRDF is a function of them, and a smooth one wherever it is
+    smooth in the directions, the zenith included (where the angles' azimuths, and a frame
+    built on them, swing with the slightest move).
+    """
+    wi, wo = np.asarray(wi, float), np.asarray(wo, float)
+    return np.stack([wi[..., 2], wo[..., 2], np.sum(wi * wo, axis=-1)], -1)
 
 
 def _unit(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
-def _jacobians(cam, bulb) -> dict:
-    """The derivatives of q by the camera, bulb and surface point, each (n, 3, 3), per mm."""
-    q0 = _q(_unit(bulb), _unit(cam))
-    out = {k: np.zeros((len(cam), 3, 3)) for k in ("cam", "bulb", "point")}
-    for a in range(3):
-        d = np.zeros(3)
-        d[a] = STEP_MM
-        out["cam"][:, :, a] = (_q(_unit(bulb), _unit(cam + d)) - q0) / STEP_MM
-        out["bulb"][:, :, a] = (_q(_unit(bulb + d), _unit(cam)) - q0) / STEP_MM
-        out["point"][:, :, a] = (_q(_unit(bulb - d), _unit(cam - d)) - q0) / STEP_MM
-    return out
+def _jacobians(cam, bulb, point=None) -> dict:
+    """The derivatives of q by the camera, bulb and surface point, each (n, 3, 3), per mm:
+    with ``w = p / |p|``, ``dw/dp = (I - w w') / |p|``, so ``d cos/dp = (z - cos w) / |p|``
+    and ``d (wi . wo) / d p_bulb = (wo - (wi . wo) wi) / |p_bulb|`` (and the camera's
+    alike); a point moved by ``dx`` moves both directions as camera and bulb moved by
+    ``-dx``.
+    """
+    x = np.zeros(3) if point is None else np.asarray(point, float)
+    b, c = np.asarray(bulb, float) - x, np.asarray(cam, float) - x
+    rb, rc = np.linalg.norm(b, axis=-1), np.linalg.norm(c, axis=-1)
+    wi, wo = b / rb[:, None], c / rc[:, None]
+    d = np.sum(wi * wo, axis=-1)
+    z = np.array([0.0, 0.0, 1.0])
+    Jb, Jc = np.zeros((len(b), 3, 3)), np.zeros((len(b), 3, 3))
+    Jb[:, 0] = (z - wi[:, 2:] * wi) / rb[:, None]
+    Jb[:, 2] = (wo - d[:, None] * wi) / rb[:, None]
+    Jc[:, 1] = (z - wo[:, 2:] * wo) / rc[:, None]
+    Jc[:, 2] = (wi - d[:, None] * wo) / rc[:, None]
+    return {"cam": Jc, "bulb": Jb, "point": -(Jb + Jc)}
 
 
 def local_log_quadratic(q, logf, ok, k: int = NEIGHBOURS, ridge: float = 1e-6):
@@ -257,7 +267,8 @@ def _irradiance_height(bulb) -> np.ndarray:
         r2 = np.sum(v * v, axis=-1)
         return np.log(v[..., 2] / np.sqrt(r2) / r2)
 
-    return (ln_e(z) - ln_e(np.zeros(3))) / STEP_MM
+    with np.errstate(invalid="ignore", divide="ignore"):  # a bulb at the horizon: no term
+        return (ln_e(z) - ln_e(np.zeros(3))) / STEP_MM
 
 
 def _across(G, w) -> np.ndarray:
@@ -274,20 +285,24 @@ def _across(G, w) -> np.ndarray:
 
 def _from_the_images(terms, c: int, inp: BudgetInputs, levels: UncertaintyLevels) -> None:
     """Raise channel ``c``'s direction and averaging terms to what the region's own slope
-    gives. A point of the surface moved by ``dx`` changes the view and the light direction
-    as a camera and a bulb moved by ``-dx`` do (each over its own distance), so a position
-    error of the camera or of a bulb of ``sigma`` per axis changes ``ln f`` by about
-    ``sigma`` times the region's gradient per mm taken across that direction (``_across``),
-    the whole slope counted for each; the region's mean departs
-    from the value at its centre by ``tr((H + G G') R^2 / 4) / 2``.
+    gives. A point of the surface moved by ``dx`` turns the light direction by ``dx / r_b``
+    and the view by ``dx / r_c`` (each over its own distance): the region's slope is the
+    sum of the two, and the images cannot tell them apart. With the BRDF about as steep in
+    either direction (as it is where it is steep: a lobe about the half vector), the bulb's
+    share of the slope is ``(1 / r_b) / (1 / r_b + 1 / r_c)`` and the camera's the rest; a
+    position error of ``sigma`` per axis then changes ``ln f`` by ``sigma`` times that share
+    of the gradient per mm taken across its direction (``_across``). The region's mean
+    departs from the value at its centre by ``tr((H + G G') R^2 / 4) / 2``.
     """
     G = np.nan_to_num(inp.roi_gradient[:, c], nan=0.0)
     H = np.nan_to_num(inp.roi_hessian[:, c], nan=0.0)
-    for name, sigma, w in (
-        ("camera_direction", levels.camera_position_mm, inp.wo),
-        ("bulb_direction", levels.bulb_position_mm, inp.wi),
+    inv_b = 1 / np.linalg.norm(inp.bulb, axis=1)
+    inv_c = 1 / np.linalg.norm(inp.cam, axis=1)
+    for name, sigma, w, share in (
+        ("camera_direction", levels.camera_position_mm, inp.wo, inv_c / (inv_b + inv_c)),
+        ("bulb_direction", levels.bulb_position_mm, inp.wi, inv_b / (inv_b + inv_c)),
     ):
-        terms[name][:, c] = np.fmax(terms[name][:, c], sigma * _across(G, w))
+        terms[name][:, c] = np.fmax(terms[name][:, c], sigma * share * _across(G, w))
     miss = np.linalg.norm(inp.cam, axis=1) * np.tan(np.radians(levels.camera_angle_deg))
     terms["roi_position"][:, c] = miss * _across(G, inp.wo)
     curv = H + G[:, :, None] * G[:, None, :]
