@@ -32,7 +32,13 @@ from robogonio.acquire.session import (
     read_image_window,
     sha256_file,
 )
-from robogonio.brdf.budget import BudgetInputs, UncertaintyLevels, budget, budget_summary
+from robogonio.brdf.budget import (
+    BudgetInputs,
+    UncertaintyLevels,
+    budget,
+    budget_summary,
+    mean_uncertainty,
+)
 from robogonio.brdf.reduction import directions, log_ratio_slope, ratio, roi_signal
 from robogonio.brdf.samples import Samples
 from robogonio.config import load_config
@@ -459,6 +465,8 @@ def reduce_sessions(
     samples = _with_budget(samples, [r[1] for r in rows], sides[0].sensor, ref_brdf, levels)
     report = _report(samples, pairs, missing, geo, corrected_reference, roi_radius_mm)
     report["uncertainty"] = budget_summary(wi, wo, samples.budget, levels)
+    groups = {"stop": st, "bulb": li, "capture": cap, "configuration": cap}
+    report["uncertainty"]["mean_value"] = mean_uncertainty(samples.budget, groups)
     if fit is not None:
         report["reference_of_another_plan"] = fit.summary(reference)
     return samples, report

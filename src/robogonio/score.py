@@ -201,7 +201,8 @@ def coverage(samples, brdf, k: float = 2.0) -> dict:
     """How often the truth lies within ``k`` standard uncertainties of the valid samples:
     ``|f - f_true| <= k u f`` with ``f_true`` the true BRDF at the reported directions
     (what a user of the samples relies on), per channel, overall and per region of the
-    budget (``robogonio.brdf.budget.regions``), with the median expanded uncertainty.
+    budget (``robogonio.brdf.budget.regions``), with the median expanded uncertainty and
+    the median of ``|f - f_true| / (u f)`` (``median_abs_z``: 0.674 where u is right).
     """
     from robogonio.brdf.budget import regions
 
@@ -221,6 +222,11 @@ def coverage(samples, brdf, k: float = 2.0) -> dict:
     ]
     rel = np.abs(samples.rgb / np.where(f_true > 0, f_true, np.nan) - 1)
     out["median_rel_err"] = [round(float(np.median(rel[ok[:, c], c])), 5) for c in range(3)]
+    # |error| / u: 0.674 at the median for a stated u that is right (a Gaussian); a u too
+    # large gives a small value, a u too small a large one (coverage alone sees only that).
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = np.abs(samples.rgb - f_true) / (samples.rel_unc * np.abs(samples.rgb))
+    out["median_abs_z"] = round(float(np.median(z[ok])), 4)
     out["regions"] = {}
     for name, m in regions(samples.wi, samples.wo).items():
         mm = ok & m[:, None]

@@ -206,3 +206,63 @@ def test_regions_split_every_pair_once(level):
     r = B.regions(wi, wo)
     total = r["diffuse"].astype(int) + r["highlight"] + r["grazing"]
     assert np.all(total == 1)
+
+
+def _smooth_inputs(n=300, seed=3):
+    g = np.random.default_rng(seed)
+    t = np.radians(g.uniform(0, 70, (2, n)))
+    p = g.uniform(0, 2 * np.pi, (2, n))
+    wi, wo = cartesian_from_spherical(1.0, t[0], p[0]), cartesian_from_spherical(1.0, t[1], p[1])
+    rgb = np.exp(2 * wo[:, :1] * wi[:, 2:3]) * [0.05, 0.1, 0.2]
+    return B.BudgetInputs(
+        wi, wo, 350 * wo, 450 * wi, rgb, np.ones((n, 3), bool), np.full((n, 3), 1e-3),
+        np.full((n, 3), 0.3), np.full((n, 3), 0.5), 16000.0, np.full((n, 3), 1 / np.pi),
+        np.full((n, 3), 1 / np.pi),
+    )  # fmt: skip
+
+
+def test_a_term_that_cannot_be_computed_is_conservative_and_flagged():
+    inp = _smooth_inputs()
+    full = B.budget(inp, B.UncertaintyLevels())
+    assert not full.flagged().any()
+    # Green has too few valid neighbours for a local fit: its position terms fall back.
+    valid = inp.valid.copy()
+    valid[12:, 1] = False
+    few = B.budget(B.BudgetInputs(**{**inp.__dict__, "valid": valid}), B.UncertaintyLevels())
+    flagged = few.flagged()
+    assert flagged[:12, 1].all() and not flagged[:, [0, 2]].any()
+    for t in ("camera_direction", "bulb_direction", "sample_height", "roi_average"):
+        assert t in few.fallback
+        # Not zero, as it was: at least what a steep slope gives, over the computed value.
+        assert np.all(few.terms[t][:12, 1] > 0)
+        assert np.median(few.terms[t][:12, 1]) >= np.median(full.terms[t][:, 1])
+    # A region fit that failed for one sample takes the other samples' 95th percentile.
+    n = len(inp.wi)
+    G = np.random.default_rng(1).normal(0, 0.01, (n, 3, 2))
+    G[5, 0] = np.nan
+    img = B.budget(B.BudgetInputs(**{**inp.__dict__, "roi_gradient": G,
+                                     "roi_hessian": np.zeros((n, 3, 2, 2))}),
+                   B.UncertaintyLevels())  # fmt: skip
+    pos = img.terms["roi_position"]
+    assert img.fallback["roi_position"][5, 0] and img.fallback["roi_position"].sum() == 1
+    assert pos[5, 0] == pytest.approx(np.percentile(np.delete(pos[:, 0], 5), 95))
+
+
+def test_the_mean_of_correlated_terms_does_not_average_down():
+    inp = _smooth_inputs()
+    b = B.budget(inp, B.UncertaintyLevels())
+    n = len(inp.wi)
+    stop, bulb = np.arange(n) // 10, np.arange(n) % 13
+    m = B.mean_uncertainty(b, {"stop": stop, "bulb": bulb, "capture": np.arange(n),
+                               "configuration": np.arange(n)})  # fmt: skip
+    # A term common to every sample: the mean keeps its mean level.
+    ref = b.terms["reference"][:, 0]
+    assert m["reference"][0] == pytest.approx(ref.mean())
+    # A random term averages down by sqrt(n).
+    assert m["noise"][0] == pytest.approx(np.sqrt(np.sum(b.terms["noise"][:, 0] ** 2)) / n)
+    # Per stop: the sum within each stop, independent across stops.
+    cam = b.terms["camera_direction"][:, 0]
+    want = np.sqrt(np.sum(np.bincount(stop, cam) ** 2)) / n
+    assert m["camera_direction"][0] == pytest.approx(want)
+    assert m["systematic"][0] > 10 * m["random"][0]
+    assert set(B.COMMON_TO) == set(B.TERMS)

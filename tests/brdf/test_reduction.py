@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -20,6 +22,9 @@ REDUCTION_P90_REL_ERR = 0.15
 #: Fraction of the valid samples (30 deg grid) whose truth lies within twice their stated
 #: uncertainty (the benchmark asks 95 +- 3 % at 15 and 7.5 deg).
 COVERAGE_K2_MIN = 0.9
+#: The median of |error| / u, two-sided: 0.674 for a right u; a u three times too large
+#: gives about 0.22 and one three times too small about 2.
+MEDIAN_Z = (0.4, 1.2)
 #: No valid sample further from the truth than this many of its standard uncertainties.
 MAX_Z = 4.0
 
@@ -146,7 +151,14 @@ def test_reduced_samples_match_the_truth(twin_sessions):
     from robogonio.score import coverage
 
     for samples in (s, plain):  # the Lambertian reference's departure is in its budget
-        assert coverage(samples, truth)["fraction_all_channels"] >= COVERAGE_K2_MIN
+        cov = coverage(samples, truth)
+        assert cov["fraction_all_channels"] >= COVERAGE_K2_MIN
+        assert MEDIAN_Z[0] <= cov["median_abs_z"] <= MEDIAN_Z[1]
+        # The check is two-sided: a u three times too large fails it as one too small does.
+        for k in (3.0, 1 / 3):
+            wrong = dataclasses.replace(samples, rel_unc=k * samples.rel_unc)
+            z = coverage(wrong, truth)["median_abs_z"]
+            assert not MEDIAN_Z[0] <= z <= MEDIAN_Z[1], (k, z)
     assert np.median(plain.rel_unc[plain.valid]) > np.median(s.rel_unc[s.valid])
 
 

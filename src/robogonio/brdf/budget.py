@@ -35,11 +35,14 @@ uncorrelated and combined in quadrature; a sample also gets the term that domina
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
 __all__ = [
+    "COMMON_TO",
+    "RANDOM",
     "TERMS",
     "Budget",
     "BudgetInputs",
@@ -47,6 +50,7 @@ __all__ = [
     "budget",
     "budget_summary",
     "local_log_quadratic",
+    "mean_uncertainty",
     "reference_rel_unc",
     "regions",
 ]
@@ -68,8 +72,38 @@ TERMS = (
     "black_level",
 )
 
+#: What each term is common to: the samples that share one draw of its error. A term of
+#: ``"capture"`` is random (independent from sample to sample); the others are systematic
+#: over their group, which a fit or a rendering of the samples must treat as correlated.
+COMMON_TO = {
+    "noise": "capture",
+    "reference": "every sample",
+    "camera_direction": "stop",
+    "bulb_direction": "bulb",
+    "sample_height": "every sample",
+    "roi_average": "configuration",
+    "roi_position": "stop",
+    "stray_light": "every sample",
+    "nonlinearity": "every sample",
+    "black_level": "capture",
+}
+#: The terms that scatter from capture to capture: what repeats and neighbours can check.
+RANDOM = tuple(t for t, g in COMMON_TO.items() if g == "capture")
+
+#: A term that could not be computed for a sample (too few valid neighbours for the local
+#: fit, a region of too few pixels) takes this percentile of the same term over the samples
+#: where it could (in any channel when none of its own), or with none anywhere, the position
+#: terms of a log-slope of ``FALLBACK_SLOPE`` per unit of q; the sample is flagged
+#: (``Budget.fallback``).
+FALLBACK_PERCENTILE = 95.0
+FALLBACK_SLOPE = 50.0
+
 #: Neighbours of a local quadratic fit of ln f (10 coefficients in 3 coordinates).
 NEIGHBOURS = 20
+#: The local fit's ridge, in its normal equations scaled by the neighbours' extent.
+RIDGE = 1e-6
+#: The shortest distance in q over which a change to a neighbour counts as a slope.
+SECANT_MIN_Q = 0.005
 #: The nearest neighbours whose steepest change floors the gradient's magnitude.
 STEEPEST_OF = 6
 #: Step of the numerical position derivatives, mm.
@@ -159,13 +193,22 @@ class BudgetInputs:
 
 @dataclass(frozen=True)
 class Budget:
-    """Each term's relative standard uncertainty (n, 3), their combination and the
-    dominant term's index into ``TERMS`` per sample and channel.
+    """Each term's relative standard uncertainty (n, 3), their combination, the dominant
+    term's index into ``TERMS`` per sample and channel, and ``fallback``: per term, the
+    (n, 3) samples whose value is the conservative fallback (``FALLBACK_PERCENTILE``).
     """
 
     terms: dict
     combined: np.ndarray
     dominant: np.ndarray
+    fallback: dict = dataclasses.field(default_factory=dict)
+
+    def flagged(self) -> np.ndarray:
+        """(n, 3): the samples with any term at its fallback."""
+        out = np.zeros(self.combined.shape, bool)
+        for m in self.fallback.values():
+            out |= m
+        return out
 
     def medians(self, select=None) -> dict:
         """Median of each term and of the combination over the finite (selected) samples,
@@ -215,7 +258,7 @@ def _jacobians(cam, bulb, point=None) -> dict:
     return {"cam": Jc, "bulb": Jb, "point": -(Jb + Jc)}
 
 
-def local_log_quadratic(q, logf, ok, k: int = NEIGHBOURS, ridge: float = 1e-6):
+def local_log_quadratic(q, logf, ok, k: int = NEIGHBOURS, ridge: float = RIDGE):
     """Gradient (n, 3) and Hessian (n, 3, 3) of ``logf`` (n,) at each point ``q`` (n, 3)
     from a least-squares quadratic over its ``k`` nearest valid neighbours (``ok``, n).
     NaN where fewer than ``k`` valid points exist.
@@ -234,7 +277,7 @@ def local_log_quadratic(q, logf, ok, k: int = NEIGHBOURS, ridge: float = 1e-6):
     X = np.concatenate([np.ones((n, k, 1)), d, quad], axis=-1)  # (n, k, 10)
     y = logf[idx][nb]
     scale = np.maximum(np.abs(d).max(axis=(1, 2)), 1e-6)  # per point: condition the solve
-    s = np.concatenate([np.ones(1), np.ones(3), np.ones(6)])[None, :] * np.concatenate(
+    s = np.concatenate(
         [np.ones((n, 1)), np.repeat(scale[:, None], 3, 1), np.repeat(scale[:, None] ** 2, 6, 1)],
         axis=1,
     )
@@ -247,7 +290,8 @@ def local_log_quadratic(q, logf, ok, k: int = NEIGHBOURS, ridge: float = 1e-6):
     # as steep as the steepest change to the nearest neighbours (its direction kept).
     near = min(STEEPEST_OF, k - 1)
     dist = np.linalg.norm(d[:, 1 : near + 1], axis=-1)
-    secant = np.abs(y[:, 1 : near + 1] - logf[:, None]) / np.maximum(dist, 1e-9)
+    # Neighbours of (nearly) the same configuration measure the noise, not a slope.
+    secant = np.abs(y[:, 1 : near + 1] - logf[:, None]) / np.maximum(dist, SECANT_MIN_Q)
     steep = np.nan_to_num(np.max(secant, axis=1), nan=0.0)
     norm = np.linalg.norm(g, axis=1)
     g = g * np.where(norm > 0, np.maximum(1.0, steep / np.maximum(norm, 1e-300)), 1.0)[:, None]
@@ -317,6 +361,7 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
     q = _q(inp.wi, inp.wo)
     ci = np.clip(inp.wi[:, 2], 1e-3, 1)
     terms = {t: np.full((n, 3), np.nan) for t in TERMS}
+    missing = {t: np.zeros((n, 3), bool) for t in _FITTED}
     terms["noise"] = np.asarray(inp.noise, float)
     ref = reference_rel_unc(inp.wi, inp.wo, levels.reference_rel_unc, levels.reference_grazing)
     model = np.abs(inp.f_ref / np.where(inp.ptfe > 0, inp.ptfe, np.nan) - 1)
@@ -344,8 +389,14 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
         terms["sample_height"][:, c] = levels.sample_height_mm * np.sqrt(own**2 + dlne**2)
         curv = H + g[:, :, None] * g[:, None, :]
         terms["roi_average"][:, c] = 0.5 * np.abs(np.einsum("nij,nji->n", curv, cov_q))
+        missing["camera_direction"][:, c] = missing["bulb_direction"][:, c] = ~np.isfinite(g).all(
+            axis=1
+        )
+        missing["sample_height"][:, c] = missing["camera_direction"][:, c]
+        missing["roi_average"][:, c] = ~np.isfinite(H).all(axis=(1, 2))
         if inp.roi_gradient is not None:
             _from_the_images(terms, c, inp, levels)
+            missing["roi_position"][:, c] = ~np.isfinite(inp.roi_gradient[:, c]).all(axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         white = 1 / np.pi
         stray = levels.stray_fraction * white / ci[:, None]
@@ -356,10 +407,85 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
     ok = np.asarray(inp.valid, bool)
     for t in TERMS:
         terms[t] = np.where(ok, np.nan_to_num(terms[t], nan=0.0, posinf=0.0), np.nan)
+    fallback = _fall_back(terms, missing, ok, J, levels)
     stack = np.stack([terms[t] for t in TERMS])
     combined = np.sqrt(np.sum(stack**2, axis=0))
     dominant = np.where(ok, np.argmax(np.nan_to_num(stack, nan=-1.0), axis=0), -1)
-    return Budget(terms=terms, combined=combined, dominant=dominant)
+    return Budget(terms=terms, combined=combined, dominant=dominant, fallback=fallback)
+
+
+#: The terms that rest on a fit (the neighbours' or the region's) and can fail to.
+_FITTED = ("camera_direction", "bulb_direction", "sample_height", "roi_average", "roi_position")
+
+
+def _fall_back(terms, missing, ok, J, levels) -> dict:
+    """Give every valid sample whose fitted term could not be computed a conservative value:
+    the ``FALLBACK_PERCENTILE`` of the term where it was computed in the same channel (else
+    in any channel), or, with none, the positions' change of q times ``FALLBACK_SLOPE``. Returns the flags.
+    """
+    slope = {
+        "camera_direction": levels.camera_position_mm * np.linalg.norm(J["cam"], axis=(1, 2)),
+        "bulb_direction": levels.bulb_position_mm * np.linalg.norm(J["bulb"], axis=(1, 2)),
+        "sample_height": levels.sample_height_mm * np.linalg.norm(J["point"][:, :, 2], axis=1),
+        "roi_average": levels.roi_radius_mm**2 / 8 * np.linalg.norm(J["point"], axis=(1, 2)) ** 2,
+        "roi_position": np.full(len(ok), levels.sample_height_mm),
+    }
+    out = {}
+    for t, miss in missing.items():
+        flag = miss & ok
+        if not flag.any():
+            continue
+        anywhere = ok & ~miss
+        for c in range(3):
+            good = ok[:, c] & ~miss[:, c]
+            if good.any():
+                value = np.percentile(terms[t][good, c], FALLBACK_PERCENTILE)
+            elif anywhere.any():  # the same geometry in the other channels
+                value = np.percentile(terms[t][anywhere], FALLBACK_PERCENTILE)
+            else:
+                value = FALLBACK_SLOPE * slope[t][flag[:, c]]
+            terms[t][flag[:, c], c] = np.fmax(terms[t][flag[:, c], c], value)
+        out[t] = flag
+    return out
+
+
+def mean_uncertainty(b: Budget, groups: dict, select=None) -> dict:
+    """The relative standard uncertainty of the samples' mean (a cube's mean albedo, say),
+    per term and channel, with each term's errors correlated as ``COMMON_TO`` says: fully
+    within a group and independent across groups. ``groups`` maps a group name
+    (``"stop"``, ``"bulb"``, ``"capture"``, ``"configuration"``) to each sample's label (n,);
+    ``"every sample"`` is one group. Returns ``{term: [r, g, b], "combined": [...],
+    "random": [...], "systematic": [...]}``.
+    """
+    n = len(b.combined)
+    labels = {"every sample": np.zeros(n, int), **{k: np.asarray(v) for k, v in groups.items()}}
+    out = {}
+    for t in TERMS:
+        lab = labels[COMMON_TO[t]]
+        vals = []
+        for c in range(3):
+            m = np.isfinite(b.terms[t][:, c]) & (True if select is None else select)
+            if not m.any():
+                vals.append(None)
+                continue
+            # Var of the mean of relative errors: sum over groups of (sum of u in group)^2 / N^2.
+            _, inv = np.unique(lab[m], return_inverse=True)
+            s = np.bincount(inv, weights=b.terms[t][m, c])
+            vals.append(float(np.sqrt(np.sum(s**2)) / m.sum()))
+        out[t] = vals
+
+    def quad(names):
+        return [
+            None
+            if any(out[t][c] is None for t in names)
+            else float(np.sqrt(sum(out[t][c] ** 2 for t in names)))
+            for c in range(3)
+        ]
+
+    out["random"] = quad(RANDOM)
+    out["systematic"] = quad([t for t in TERMS if t not in RANDOM])
+    out["combined"] = quad(TERMS)
+    return out
 
 
 def regions(wi, wo) -> dict:
@@ -390,6 +516,8 @@ def budget_summary(wi, wo, b: Budget, levels: UncertaintyLevels) -> dict:
         }
     dom = b.dominant[b.dominant >= 0]
     out["dominant"] = {t: int(np.sum(dom == i)) for i, t in enumerate(TERMS) if np.any(dom == i)}
+    out["common_to"] = dict(COMMON_TO)
+    out["fallback"] = {t: int(m.sum()) for t, m in b.fallback.items()}
     fin = b.combined[np.isfinite(b.combined)]
     out["median_combined"] = round(float(np.median(fin)), 6) if fin.size else None
     out["median_expanded_k2"] = round(2 * float(np.median(fin)), 6) if fin.size else None

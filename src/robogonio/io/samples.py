@@ -42,7 +42,10 @@ COLUMNS = [
 def write_budget(path, samples: Samples) -> Path:
     """Write the samples' uncertainty budget as CSV: per sample ``capture, stop, light``,
     each term's relative standard uncertainty per channel (``<term>_r, _g, _b``), the
-    combined one and the dominant term per channel (``robogonio.brdf.budget.TERMS``).
+    combined one, the dominant term per channel (``robogonio.brdf.budget.TERMS``), and
+    ``fallback_r, _g, _b``: the terms (``;``-separated) that could not be computed for the
+    sample and hold a conservative value. What each term is common to (its correlation
+    group) is ``robogonio.brdf.budget.COMMON_TO``, also in the reduction's report.
     """
     from robogonio.brdf.budget import TERMS
 
@@ -53,6 +56,8 @@ def write_budget(path, samples: Samples) -> Path:
     names = [*TERMS, "combined"]
     cols = ["capture", "stop", "light"]
     cols += [f"{t}_{c}" for t in names for c in "rgb"] + [f"dominant_{c}" for c in "rgb"]
+    cols += [f"fallback_{c}" for c in "rgb"]
+    fb = b.fallback or {}
     with atomic_write(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(cols)
@@ -61,7 +66,8 @@ def write_budget(path, samples: Samples) -> Path:
             vals = [repr(float(v)) for t in TERMS for v in b.terms[t][n]]
             vals += [repr(float(v)) for v in b.combined[n]]
             dom = [TERMS[d] if d >= 0 else "" for d in b.dominant[n]]
-            w.writerow([*ids, *vals, *dom])
+            flags = [";".join(t for t, m in fb.items() if m[n, c]) for c in range(3)]
+            w.writerow([*ids, *vals, *dom, *flags])
     return path
 
 
