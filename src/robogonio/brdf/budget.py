@@ -421,7 +421,8 @@ _FITTED = ("camera_direction", "bulb_direction", "sample_height", "roi_average",
 def _fall_back(terms, missing, ok, J, levels) -> dict:
     """Give every valid sample whose fitted term could not be computed a conservative value:
     the ``FALLBACK_PERCENTILE`` of the term where it was computed in the same channel (else
-    in any channel), or, with none, the positions' change of q times ``FALLBACK_SLOPE``. Returns the flags.
+    in any channel), or, with none, the positions' change of q times ``FALLBACK_SLOPE``.
+    Returns the flags.
     """
     slope = {
         "camera_direction": levels.camera_position_mm * np.linalg.norm(J["cam"], axis=(1, 2)),
