@@ -39,6 +39,7 @@ from robogonio.brdf.budget import (
     budget_summary,
     mean_uncertainty,
 )
+from robogonio.brdf.consistency import consistency
 from robogonio.brdf.reduction import directions, log_ratio_slope, ratio, roi_signal
 from robogonio.brdf.samples import Samples
 from robogonio.config import load_config
@@ -467,6 +468,7 @@ def reduce_sessions(
     report["uncertainty"] = budget_summary(wi, wo, samples.budget, levels)
     groups = {"stop": st, "bulb": li, "capture": cap, "configuration": cap}
     report["uncertainty"]["mean_value"] = mean_uncertainty(samples.budget, groups)
+    report["uncertainty"]["check"] = consistency(samples)
     if fit is not None:
         report["reference_of_another_plan"] = fit.summary(reference)
     return samples, report

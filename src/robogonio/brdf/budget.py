@@ -49,6 +49,7 @@ __all__ = [
     "UncertaintyLevels",
     "budget",
     "budget_summary",
+    "isotropic_q",
     "local_log_quadratic",
     "mean_uncertainty",
     "reference_rel_unc",
@@ -223,7 +224,7 @@ class Budget:
         return out
 
 
-def _q(wi, wo) -> np.ndarray:
+def isotropic_q(wi, wo) -> np.ndarray:
     """Isotropic coordinates (..., 3) of pairs: ``cos theta_i``, ``cos theta_o`` and
     ``wi . wo``. An isotropic BRDF is a function of them, and a smooth one wherever it is
     smooth in the directions, the zenith included (where the angles' azimuths, and a frame
@@ -358,7 +359,7 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
     """The budget of every sample and channel (see the module's description)."""
     n = len(inp.wi)
     J = _jacobians(inp.cam, inp.bulb)
-    q = _q(inp.wi, inp.wo)
+    q = isotropic_q(inp.wi, inp.wo)
     ci = np.clip(inp.wi[:, 2], 1e-3, 1)
     terms = {t: np.full((n, 3), np.nan) for t in TERMS}
     missing = {t: np.zeros((n, 3), bool) for t in _FITTED}

@@ -167,6 +167,12 @@ def reduce_text(report: dict) -> list[str]:
             f"  uncertainty (k = 1, green, median): {reg}; expanded (k = 2) "
             f"{100 * u['median_expanded_k2']:.2f} % over all channels; dominant term: {dom}"
         )
+        fb = {k: v for k, v in u.get("fallback", {}).items() if v}
+        if fb:
+            what = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in fb.items())
+            lines.append(f"  terms at their conservative fallback (samples x channels): {what}")
+        if u.get("check"):
+            lines.append(f"  check on the repeated measurements: {u['check']['says']}")
         if report.get("budget_out"):
             lines.append(f"  every sample's budget: {report['budget_out']}")
     day = report.get("reference_of_another_plan")

@@ -1,0 +1,138 @@
+"""Benchmark: the stated uncertainty against twins whose errors are not the stated ones.
+
+Run:  .venv/bin/python benchmarks/bench_mismatch.py [--step-deg 30] [--scale 0.03]
+          [--twins 20] [--levels 0.5,1,1.5,2] [--sources all,bulbs,camera,...]
+          [--materials rgl/paper_white_rgb,...] [--out mismatch_30deg]
+
+Each point of the sweep is a world (``robogonio.rig.sim.world``) whose error sources of one
+group (``SOURCES``), or of all together, are the twin's defaults times a level, while the
+reduction keeps its stated levels (``[uncertainty]``, nominal geometry). For each of
+``--twins`` seeds (its own panel, mounting, bulbs, robot and error draws; the certificate's
+error drawn once per twin and common to all its samples) the Spectralon and every material
+are scanned and reduced. Printed per point: the per-twin coverage (truth within 2 u, over
+the materials' valid samples) as its median and 10th to 90th percentile across twins, the
+pooled coverage, the median |error| / u, and how often the truth-free check
+(``robogonio.brdf.consistency``) says the stated levels are too small. Writes
+benchmarks/results/<out>.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from _results import save_results
+from robogonio.acquire import AcquireOptions, acquire_twin
+from robogonio.brdf.consistency import consistency
+from robogonio.config import default_config
+from robogonio.io.materials import load_material
+from robogonio.plan import make_plan
+from robogonio.reduce import reduce_sessions
+from robogonio.rig.sim.twin import TwinParams
+
+MATERIALS = [
+    "rgl/paper_white_rgb",
+    "rgl/paper_blue_rgb",
+    "rgl/acrylic_felt_green_rgb",
+    "rgl/satin_gold_rgb",
+    "merl/blue-metallic-paint",
+]
+#: The twin's fields scaled together for each source group.
+SOURCES = {
+    "bulbs": ("bulb_sigma_mm", "arch_shift_mm"),
+    "camera": ("cam_offset_sigma_mm", "cam_rotation_sigma_deg", "link_sigma_mm",
+               "offset_sigma_deg"),
+    "reference": ("reference_rel_unc", "certificate_offset_rel"),
+    "height": ("sample_height_sigma_mm",),
+    "stray": ("stray_fraction",),
+    "sensor": ("nonlinearity", "black_drift_dn", "read_noise_e"),
+}  # fmt: skip
+SOURCES["all"] = tuple(f for fs in SOURCES.values() for f in fs)
+
+
+def world(base: TwinParams, source: str, level: float) -> TwinParams:
+    """``base`` with the fields of ``source`` times ``level``."""
+    return dataclasses.replace(base, **{f: getattr(base, f) * level for f in SOURCES[source]})
+
+
+def one_twin(plan, params, seed, materials, d: Path) -> dict:
+    opts = AcquireOptions(progress=False)
+    ref = d / f"s{seed}"
+    acquire_twin(plan, "spectralon", ref, seed=seed, params=params, options=opts)
+    inside, n, z, flags = 0, 0, [], []
+    for name in materials:
+        root = d / f"{name.replace('/', '_')}_{seed}"
+        acquire_twin(plan, "material", root, seed=seed, params=params, options=opts,
+                     material=name)  # fmt: skip
+        s, _ = reduce_sessions(root, ref, corrected_reference=True)
+        f = load_material(name)(s.wi, s.wo)
+        ok = s.valid & np.isfinite(s.rel_unc) & (f > 0)
+        zz = np.abs(s.rgb / np.where(f > 0, f, np.nan) - 1) / s.rel_unc
+        inside += int(np.sum(zz[ok] <= 2))
+        n += int(ok.sum())
+        z.append(zz[ok])
+        flags.append(bool(consistency(s)["flagged"]))
+    return {"coverage": inside / n, "z": np.concatenate(z), "flagged": flags}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--step-deg", type=float, default=30.0)
+    ap.add_argument("--scale", type=float, default=0.03)
+    ap.add_argument("--twins", type=int, default=20)
+    ap.add_argument("--levels", default="0.5,1,1.5,2")
+    ap.add_argument("--sources", default="all")
+    ap.add_argument("--materials", default=",".join(MATERIALS))
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args()
+    materials, levels = args.materials.split(","), [float(v) for v in args.levels.split(",")]
+    plan = make_plan(default_config(), step_deg=args.step_deg)
+    # The certificate's error drawn once per twin, common to every sample: half the panel's
+    # stated variance as that offset, half as the smooth field.
+    base = TwinParams(scale=args.scale, reference_rel_unc=0.01 / np.sqrt(2),
+                      certificate_offset_rel=0.01 / np.sqrt(2))  # fmt: skip
+    res = {"step_deg": args.step_deg, "scale": args.scale, "twins": args.twins,
+           "materials": materials, "points": []}  # fmt: skip
+    print(f"{'source':10s} {'level':>5s} {'per-twin coverage: median [p10, p90]':>38s} "
+          f"{'pooled':>7s} {'med |z|':>8s} {'check flags':>12s}")  # fmt: skip
+    t0 = time.perf_counter()
+    for source in args.sources.split(","):
+        for level in levels:
+            params = world(base, source, level)
+            with tempfile.TemporaryDirectory() as d:
+                runs = [one_twin(plan, params, 100 + k, materials, Path(d))
+                        for k in range(args.twins)]  # fmt: skip
+            cov = np.array([r["coverage"] for r in runs])
+            z = np.concatenate([r["z"] for r in runs])
+            flags = np.array([r["flagged"] for r in runs])  # (twins, materials)
+            p = {
+                "source": source, "level": level,
+                "coverage_per_twin": [round(float(c), 4) for c in cov],
+                "coverage_median": round(float(np.median(cov)), 4),
+                "coverage_p10_p90": [round(float(v), 4) for v in np.percentile(cov, [10, 90])],
+                "coverage_pooled": round(float(np.mean(z <= 2)), 4),
+                "median_abs_z": round(float(np.median(z)), 4),
+                "flag_rate_per_scan": round(float(flags.mean()), 4),
+                "flag_rate_per_twin_any": round(float(flags.any(axis=1).mean()), 4),
+            }  # fmt: skip
+            res["points"].append(p)
+            lo, hi = p["coverage_p10_p90"]
+            print(f"{source:10s} {level:5.2f} {100 * p['coverage_median']:20.1f} % "
+                  f"[{100 * lo:5.1f}, {100 * hi:5.1f}] {100 * p['coverage_pooled']:6.1f}% "
+                  f"{p['median_abs_z']:8.3f} {100 * p['flag_rate_per_scan']:10.1f} %",
+                  flush=True)  # fmt: skip
+    res["compute_s"] = round(time.perf_counter() - t0, 1)
+    save_results(args.out or f"mismatch_{args.step_deg:g}deg", res)
+    print(
+        f"({res['compute_s']:.0f} s; check flags: share of scans whose repeated "
+        "measurements scatter beyond the stated uncertainty)"
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,133 @@
+"""The samples' uncertainty checked on the data themselves, without the truth.
+
+A scan measures many isotropic configurations more than once: the zenith bulb seen from
+every stop of one elevation, a configuration and its reciprocal (light and view swapped),
+the same configuration from two stops that the grid's symmetry maps onto each other. Two
+such samples differ by the errors they do not share, and the budget says how large those
+are: the random terms (``robogonio.brdf.budget.RANDOM``), the stop's pose terms when the
+stops differ, the bulb's when the bulbs differ. What they share (the certificate, stray
+light, the sensor's non-linearity, the surface height, the region's averaging over the
+same configuration) cancels, and no check of this kind can see it.
+
+For each such pair and channel, ``z = (ln f_1 - ln f_2) / sqrt(u_1^2 + u_2^2)`` over the
+unshared terms; their ``chi2 / dof`` (with its p-value for independent pairs) and a robust
+ratio ``sqrt(median(z^2) / 0.455)`` (1 where the stated levels are right; 0.455 is the
+median of a chi-square of one degree of freedom) are reported per region and overall. A
+region whose robust ratio exceeds ``FLAG_RATIO`` is flagged: the stated levels are too
+small for what the data show (one under ``1 / FLAG_RATIO`` is reported as conservative).
+Pairs that share a sample or a stop are not independent, so the p-value is a guide and the
+flag rests on the robust ratio, whose false-alarm and detection rates are measured on
+synthetic repeats (``tests/brdf/test_consistency.py``) and on the twin
+(``benchmarks/bench_mismatch.py``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from robogonio.brdf.budget import RANDOM, isotropic_q, regions
+
+__all__ = ["FLAG_RATIO", "PAIR_TOL_Q", "consistency", "repeated_pairs"]
+
+#: Two samples measure the same configuration when their isotropic coordinates
+#: ``(cos_i, cos_o, wi . wo)`` (or the reciprocal's) lie within this distance.
+PAIR_TOL_Q = 0.003
+#: The robust ratio above which a region's stated levels are called too small.
+FLAG_RATIO = 1.3
+#: Fewest pairs a region needs for a verdict.
+MIN_PAIRS = 20
+#: Median of a chi-square of one degree of freedom.
+CHI2_1_MEDIAN = 0.4549364
+
+
+def repeated_pairs(wi, wo, tol: float = PAIR_TOL_Q) -> np.ndarray:
+    """Index pairs (m, 2) of samples that measure the same isotropic configuration, or each
+    other's reciprocal, within ``tol`` in ``(cos_i, cos_o, wi . wo)``.
+    """
+    from scipy.spatial import cKDTree
+
+    q = isotropic_q(wi, wo)
+    fin = np.flatnonzero(np.isfinite(q).all(axis=1))
+    if len(fin) < 2:
+        return np.zeros((0, 2), int)
+    t = cKDTree(q[fin])
+    same = t.query_pairs(tol, output_type="ndarray")
+    rec = np.array(list(t.sparse_distance_matrix(cKDTree(q[fin][:, [1, 0, 2]]), tol).keys()))
+    rec = rec.reshape(-1, 2).astype(int)
+    pairs = np.concatenate([same.reshape(-1, 2).astype(int), np.sort(rec, axis=1)])
+    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    return fin[np.unique(pairs, axis=0)] if len(pairs) else np.zeros((0, 2), int)
+
+
+def _unshared_var(terms, i, j, stop, light) -> np.ndarray:
+    """(m, 3) the variance of ``ln f_i - ln f_j`` from the terms the two do not share."""
+    var = sum(terms[t][i] ** 2 + terms[t][j] ** 2 for t in RANDOM)
+    other_stop = (stop[i] != stop[j])[:, None]
+    for t in ("camera_direction", "roi_position"):
+        var = var + other_stop * (terms[t][i] ** 2 + terms[t][j] ** 2)
+    other_bulb = (light[i] != light[j])[:, None]
+    return var + other_bulb * (terms["bulb_direction"][i] ** 2 + terms["bulb_direction"][j] ** 2)
+
+
+def _verdict(z: np.ndarray) -> dict:
+    from scipy.stats import chi2
+
+    z = z[np.isfinite(z)]
+    if len(z) < MIN_PAIRS:
+        return {"pairs": len(z), "verdict": "too few pairs"}
+    c2 = float(np.sum(z**2))
+    ratio = float(np.sqrt(np.median(z**2) / CHI2_1_MEDIAN))
+    return {
+        "pairs": len(z),
+        "chi2_per_dof": round(c2 / len(z), 4),
+        "p_value": float(chi2.sf(c2, len(z))),
+        "robust_ratio": round(ratio, 4),
+        "verdict": "stated levels too small"
+        if ratio > FLAG_RATIO
+        else "stated levels larger than the scatter"
+        if ratio < 1 / FLAG_RATIO
+        else "consistent",
+    }
+
+
+def consistency(samples, tol: float = PAIR_TOL_Q) -> dict:
+    """The check of the samples' stated uncertainty on their repeated configurations (see
+    the module's description): per region and overall, JSON-ready, with ``flagged`` (the
+    regions whose stated levels the data show too small) and a sentence ``says``.
+    """
+    b = samples.budget
+    if b is None:
+        raise ValueError("these samples carry no uncertainty budget (reduce them to get one)")
+    pairs = repeated_pairs(samples.wi, samples.wo, tol)
+    i, j = pairs[:, 0], pairs[:, 1]
+    pairs = pairs[samples.capture[i] != samples.capture[j]]
+    i, j = pairs[:, 0], pairs[:, 1]
+    ok = samples.valid[i] & samples.valid[j] & (samples.rgb[i] > 0) & (samples.rgb[j] > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.log(samples.rgb[i]) - np.log(samples.rgb[j])
+        z = np.where(ok, d / np.sqrt(_unshared_var(b.terms, i, j, samples.stop, samples.light)),
+                     np.nan)  # fmt: skip
+    out = {"tolerance_q": tol, "flag_ratio": FLAG_RATIO, "all": _verdict(z.ravel())}
+    reg = regions(samples.wi[i], samples.wo[i]) if len(i) else {}
+    out["regions"] = {name: _verdict(z[m].ravel()) for name, m in reg.items()}
+    flagged = [k for k, v in {"all": out["all"], **out["regions"]}.items()
+               if v["verdict"] == "stated levels too small"]  # fmt: skip
+    out["flagged"] = flagged
+    a = out["all"]
+    if a["verdict"] == "too few pairs":
+        out["says"] = (f"only {a['pairs']} repeated measurements: too few to check the stated "
+                       "uncertainty on the data")  # fmt: skip
+    elif flagged:
+        out["says"] = (
+            f"the repeated measurements scatter {a['robust_ratio']:.2f} times as much as the "
+            f"stated uncertainty says ({', '.join(flagged)}): the stated levels are too small"
+        )
+    elif a["robust_ratio"] < 1 / FLAG_RATIO:
+        out["says"] = (
+            f"the repeated measurements scatter {a['robust_ratio']:.2f} times the stated "
+            f"uncertainty's unshared part ({a['pairs']} pairs): it is conservative there"
+        )
+    else:
+        out["says"] = (f"the repeated measurements scatter as the stated uncertainty says "
+                       f"(ratio {a['robust_ratio']:.2f}, {a['pairs']} pairs)")  # fmt: skip
+    return out

@@ -1,0 +1,68 @@
+"""The truth-free check of the stated uncertainty, on samples whose scatter is known."""
+
+import numpy as np
+import pytest
+
+from robogonio.brdf import budget as B
+from robogonio.brdf.consistency import FLAG_RATIO, consistency, repeated_pairs
+from robogonio.brdf.samples import Samples
+from robogonio.frames import cartesian_from_spherical, rotate_about_z
+
+
+def _repeated(scatter: float, stated: float, n: int = 200, seed: int = 0):
+    """N configurations, each measured from two stops (the pair rotated about the normal,
+    which an isotropic BRDF cannot tell apart), with a random scatter ``scatter`` and a
+    stated noise ``stated``.
+    """
+    g = np.random.default_rng(seed)
+    t = np.radians(g.uniform(5, 70, (2, n)))
+    wi = cartesian_from_spherical(1.0, t[0], np.full(n, np.pi / 2))
+    wo = cartesian_from_spherical(1.0, t[1], g.uniform(0, 2 * np.pi, n))
+    a = g.uniform(0.3, 2.0, n)
+    wi2, wo2 = rotate_about_z(wi, a), rotate_about_z(wo, a)
+    f = (0.1 + wi[:, 2:] * wo[:, 2:]) * [1.0, 0.8, 0.5]
+    rgb = np.concatenate([f, f]) * np.exp(g.normal(0, scatter, (2 * n, 3)))
+    terms = {k: np.zeros((2 * n, 3)) for k in B.TERMS}
+    terms["noise"][:] = stated
+    b = B.Budget(terms=terms, combined=np.full((2 * n, 3), stated), dominant=np.zeros((2 * n, 3)))
+    ids = np.arange(2 * n)
+    return Samples(
+        np.concatenate([wi, wi2]), np.concatenate([wo, wo2]), rgb, np.ones((2 * n, 3), bool),
+        b.combined, ids, ids % n // 10 + 100 * (ids >= n), np.zeros(2 * n, int), budget=b,
+    )  # fmt: skip
+
+
+def test_the_pairs_are_the_same_configuration_or_its_reciprocal():
+    s = _repeated(0.01, 0.01, n=50)
+    pairs = repeated_pairs(s.wi, s.wo)
+    assert {tuple(p) for p in pairs} >= {(k, k + 50) for k in range(50)}
+    # The reciprocal (light and view swapped) is found as well.
+    rec = repeated_pairs(np.concatenate([s.wi[:5], s.wo[:5]]), np.concatenate([s.wo[:5], s.wi[:5]]))
+    assert {tuple(p) for p in rec} >= {(k, k + 5) for k in range(5)}
+
+
+@pytest.mark.parametrize(
+    ("scatter", "verdict"),
+    [(0.01, "consistent"), (0.015, "stated levels too small"), (0.02, "stated levels too small"),
+     (0.0033, "stated levels larger than the scatter")],
+)  # fmt: skip
+def test_the_check_tells_a_stated_level_from_the_scatter(scatter, verdict):
+    c = consistency(_repeated(scatter, 0.01))
+    assert c["all"]["verdict"] == verdict
+    assert c["all"]["robust_ratio"] == pytest.approx(scatter / 0.01, rel=0.2)
+    assert (c["flagged"] != []) == (verdict == "stated levels too small")
+    assert ("too small" in c["says"]) == (verdict == "stated levels too small")
+
+
+def test_the_check_flags_1_5x_in_most_worlds_and_1x_rarely():
+    flagged = {k: [bool(consistency(_repeated(0.01 * k, 0.01, seed=s))["flagged"])
+                   for s in range(20)] for k in (1.0, 1.5)}  # fmt: skip
+    assert sum(flagged[1.0]) <= 1
+    assert sum(flagged[1.5]) >= 18
+    assert FLAG_RATIO < 1.5
+
+
+def test_a_sample_set_without_repeats_says_so():
+    s = _repeated(0.01, 0.01, n=10)
+    c = consistency(Samples(**{**s.__dict__, "capture": np.zeros(len(s), int)}))
+    assert c["all"]["verdict"] == "too few pairs" and "too few" in c["says"]
