@@ -743,13 +743,16 @@ class HandEyeOptions:
     reprojection refinement's robot uncertainty (None: the value of ``ROBOT_SIGMAS_MM`` that
     generalises best to held-out images). ``folds``: of the cross-validation.
     ``drop_outliers``: solve again without the images the quality report flags as outlier
-    poses (they are named in the result's ``not_used``).
+    poses (they are named in the result's ``not_used``). ``accept_poor_fit``: poses that do
+    not fit together as on a real cell (noisy robot or camera poses) are solved all the same,
+    the diagnosis written in the result (``diagnosis``) instead of refusing them.
     """
 
     method: str = "liang-mao"
     robot_sigma_mm: float | None = None
     folds: int = 4
     drop_outliers: bool = False
+    accept_poor_fit: bool = False
 
     def __post_init__(self):
         from robogonio.calib.handeye import SESSION_METHODS
@@ -797,7 +800,7 @@ def _diagnosed(views, o: HandEyeOptions, left: dict):
     is left out (named in ``left``) and the rest tried again. Returns the ``HandEye``, the
     views kept and the image files left out.
     """
-    from robogonio.calib.handeye import PoseOutlier, diagnose
+    from robogonio.calib.handeye import PoorFit, PoseOutlier, diagnose
 
     dropped = []
     while True:
@@ -807,10 +810,18 @@ def _diagnosed(views, o: HandEyeOptions, left: dict):
         except PoseOutlier as exc:
             name = used[exc.index].name
             if not o.drop_outliers:
-                raise PoseOutlier(f"{name}: {exc}", exc.index) from None
+                if o.accept_poor_fit:
+                    left["(diagnosis)"] = f"{name}: {exc}"
+                    return exc.handeye, views, dropped
+                raise PoseOutlier(f"{name}: {exc}", exc.index, exc.handeye) from None
             left[name] = f"outlier pose: {exc}"
             dropped.append(used[exc.index])
             views = _without(views, [exc.index])
+        except PoorFit as exc:
+            if not o.accept_poor_fit:
+                raise
+            left["(diagnosis)"] = str(exc)
+            return exc.handeye, views, dropped
 
 
 def _base(method: str) -> str:
@@ -846,9 +857,11 @@ def handeye_from_images(images, robot_poses, board, intrinsics=None, out=None, o
         he, views, _ = _diagnosed(views, o, left)
         used, F, T, corners, intr = views
         q, trials = _solve_images(F, T, corners, board, intr, o)
+    diagnosis = left.pop("(diagnosis)", None)
     record = {
         "method": q["method"],
         "units": "mm",
+        **({"diagnosis": f"accepted a poor fit: {diagnosis}"} if diagnosis else {}),
         "images": [f.name for f in used],
         "not_used": left,
         "dropped_outliers": [f.name for f in dropped],
@@ -865,26 +878,32 @@ def handeye_from_images(images, robot_poses, board, intrinsics=None, out=None, o
     return record
 
 
-def handeye_from_pose_file(path, method: str = "liang-mao", out=None):
+def handeye_from_pose_file(path, method: str = "liang-mao", out=None, accept_poor_fit=False):
     """Hand-eye from a pose file (``robogonio.io.calibration.read_pose_pairs``) without a
     session, by a pose-based method, refused with the likely mistake when the poses do not
-    fit together (``robogonio.calib.handeye.diagnose``); written to ``out`` (default
-    ``handeye.json`` beside it, never over the pose file). Returns the ``HandEye`` and the
-    file written.
+    fit together (``robogonio.calib.handeye.diagnose``) unless ``accept_poor_fit`` (then the
+    diagnosis is written in the result as ``diagnosis``); written to ``out`` (default
+    ``handeye.json`` beside it, never over the pose file). Returns the ``HandEye``, the
+    file written and the diagnosis (None for a sound fit).
     """
-    from robogonio.calib.handeye import METHODS
+    from robogonio.calib.handeye import METHODS, PoorFit, diagnose
 
     if method not in METHODS:
         raise ValueError(f"a pose file is solved by a pose-based method {METHODS}, not {method!r}")
-    from robogonio.calib.handeye import diagnose
-
     F, T = read_pose_pairs(path)
-    he = diagnose(F, T, method)
+    diagnosis = None
+    try:
+        he = diagnose(F, T, method)
+    except PoorFit as exc:
+        if not accept_poor_fit or exc.handeye is None:
+            raise
+        he, diagnosis = exc.handeye, f"accepted a poor fit: {exc}"
     out = Path(out) if out is not None else Path(path).with_name("handeye.json")
     if out.exists() and out.resolve() == Path(path).resolve():
         out = Path(path).with_name("handeye_result.json")  # never over the input
-    write_json(check_output(out, path), he.to_dict(), indent=2)
-    return he, out
+    record = he.to_dict() | ({"diagnosis": diagnosis} if diagnosis else {})
+    write_json(check_output(out, path), record, indent=2)
+    return he, out, diagnosis
 
 
 def combined_calibration(folder, poses=None, bulbs=None) -> CellCalibration:

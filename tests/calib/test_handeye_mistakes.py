@@ -73,3 +73,35 @@ def test_one_bad_pose_is_named_not_the_whole_set():
     assert info.value.index == 5
     keep = np.arange(len(F)) != 5
     assert np.linalg.norm(diagnose(F[keep], T[keep]).cam2flange[:3, 3] - X_TRUE[:3, 3]) < 1.0
+
+
+def test_noisy_poses_can_be_solved_on_request_with_the_diagnosis(tmp_path, capsys):
+    import json
+
+    from robogonio.calib.handeye import PoorFit
+    from robogonio.cli import main
+
+    # Camera poses noisier than a real cell gives (a peer benchmark refused at 46 mm / 2.3 deg).
+    F, T = pairs(n=15, noise_mm=12.0, seed=3)
+    rng = np.random.default_rng(4)
+    for k in range(len(T)):
+        dR = Rotation.from_rotvec(np.radians(rng.normal(0, 1.2, 3))).as_matrix()
+        T[k, :3, :3] = dR @ T[k, :3, :3]
+    with pytest.raises(PoorFit, match="do not fit together") as info:
+        diagnose(F, T)
+    assert info.value.handeye is not None
+    src = tmp_path / "poses.json"
+    src.write_text(json.dumps({"flange2base": F.tolist(), "target2cam": T.tolist()}))
+    out = tmp_path / "he.json"
+    assert main(["calibrate", "handeye", "--poses-json", str(src), "--out", str(out)]) == 2
+    assert not out.exists()
+    capsys.readouterr()
+    code = main(["calibrate", "handeye", "--poses-json", str(src), "--out", str(out),
+                 "--accept-poor-fit"])  # fmt: skip
+    assert code == 0
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "warning: accepted a poor fit" in err
+    rec = json.loads(out.read_text())
+    assert "do not fit together" in rec["diagnosis"]
+    # Solved, not invented: within the noise of the true mounting.
+    assert np.linalg.norm(np.array(rec["cam2flange"])[:3, 3] - X_TRUE[:3, 3]) < 30.0

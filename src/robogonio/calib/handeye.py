@@ -38,6 +38,7 @@ __all__ = [
     "PAIR_CHUNK",
     "SESSION_METHODS",
     "HandEye",
+    "PoorFit",
     "PoseOutlier",
     "ReprojectionFit",
     "ReprojectionWeights",
@@ -253,11 +254,21 @@ def _worst(he: HandEye) -> tuple[float, float]:
     return float(he.translation_residual_mm.max()), float(he.rotation_residual_deg.max())
 
 
-class PoseOutlier(ValueError):
+class PoorFit(ValueError):
+    """The poses do not fit together as on a real cell; ``handeye`` holds the solution all
+    the same (for a caller that accepts a poor fit, with the message as its diagnosis).
+    """
+
+    def __init__(self, message: str, handeye=None):
+        super().__init__(message)
+        self.handeye = handeye
+
+
+class PoseOutlier(PoorFit):
     """The poses fit together but for one: ``index``, the pose (and image) that does not."""
 
-    def __init__(self, message: str, index: int):
-        super().__init__(message)
+    def __init__(self, message: str, index: int, handeye=None):
+        super().__init__(message, handeye)
         self.index = int(index)
 
 
@@ -336,10 +347,12 @@ def diagnose(flange2base, target2cam, method: str = "liang-mao") -> HandEye:
             f"({mm_k:.2f} mm / {deg_k:.3f} deg). Check that pose, or leave it out "
             "(--drop-outliers)",
             k,
+            he,
         )
-    raise ValueError(
+    raise PoorFit(
         f"the poses do not fit together: {spread}; are the robot poses and the images paired "
-        "in the same order?"
+        "in the same order? (--accept-poor-fit solves all the same)",
+        he,
     )
 
 

@@ -42,20 +42,31 @@ def _cmd_calibrate_intrinsics(args) -> int:
     return say(text.checkerboard_text(r, "intrinsics", "", args.session / "calibration"))
 
 
+def _warn(diagnosis) -> None:
+    """One warning line on stderr for a result that was accepted with a poor fit."""
+    if diagnosis:
+        print(f"robogonio calibrate handeye: warning: {diagnosis}", file=sys.stderr)
+
+
 def _cmd_calibrate_handeye(args) -> int:
     from robogonio import calibrate as cal
     from robogonio.io.poses import read_robot_poses
 
     if args.poses_json is not None:
-        he, out = cal.handeye_from_pose_file(args.poses_json, args.method, args.out)
+        he, out, diagnosis = cal.handeye_from_pose_file(
+            args.poses_json, args.method, args.out, args.accept_poor_fit
+        )
+        _warn(diagnosis)
         return say(text.handeye_text(he, args.method, out))
     if args.images is not None:
         if args.robot_poses is None:
             raise ValueError("calibrate handeye --images needs --robot-poses FILE")
         poses = read_robot_poses(args.robot_poses, args.pose_format, args.units)
-        o = cal.HandEyeOptions(**pick(args, "method", "robot_sigma_mm", "folds", "drop_outliers"))
+        keys = ("method", "robot_sigma_mm", "folds", "drop_outliers", "accept_poor_fit")
+        o = cal.HandEyeOptions(**pick(args, *keys))
         board = _board(args)
         rec = cal.handeye_from_images(args.images, poses, board, args.intrinsics, args.out, o)
+        _warn(rec.get("diagnosis"))
         return show_json(rec) if args.json else say(text.handeye_images_text(rec, args.out))
     if args.session is None:
         raise ValueError("calibrate handeye needs a checkerboard session, --images or --poses")
@@ -129,6 +140,9 @@ def parsers(sub) -> None:
     q.add_argument("--folds", type=int, default=4, help="--images: of the cross-validation")
     drop = "--images: solve again without the poses flagged as outliers"
     q.add_argument("--drop-outliers", action="store_true", help=drop)
+    poor = ("--images, --poses: poses that do not fit together as on a real cell are solved "
+            "all the same, the diagnosis written in the result, a warning printed")  # fmt: skip
+    q.add_argument("--accept-poor-fit", action="store_true", help=poor)
     poses = '{"flange2base": [4x4, ...], "target2cam": [4x4, ...]} in mm, no images'
     q.add_argument("--poses-json", "--poses", dest="poses_json", type=Path, help=poses)
     q.add_argument("--out", type=Path, help="the result (--poses: default beside it)")

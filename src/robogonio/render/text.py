@@ -283,6 +283,8 @@ def handeye_images_text(rec: dict, out) -> list[str]:
         f"px; cross-validated on held-out images: median {q['cross_validated_px_median']:.3f} "
         f"px, mean {q['cross_validated_px_mean']:.3f} px",
     ]
+    if rec.get("diagnosis"):
+        lines.append(f"  {rec['diagnosis']}")
     rp = rec.get("reprojection")
     if rp:
         lines.append(
