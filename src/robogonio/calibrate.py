@@ -528,9 +528,13 @@ def refine_axis_session(
     )
     half = int(min(shape) // 4)
     stages = AxisStages(max_evaluations=max_evaluations)
-    rig.progress, rig.budget = progress, stages.shift_steps + stages.max_evaluations
+    rig.progress = progress
+    rig.budget = stages.shift_steps + stages.max_evaluations + stages.repeats
     views = [invert_transform(c) for c in C]
-    r = refine_optical_axis(rig, X0, intr.K, views, half, board=cfg.board.board, stages=stages)
+    robot = (cfg.uncertainty.robot_relative_deg, cfg.uncertainty.robot_relative_mm)
+    r = refine_optical_axis(
+        rig, X0, intr.K, views, half, board=cfg.board.board, stages=stages, robot_error=robot
+    )
     if progress:
         progress(rig.budget, rig.budget)  # the energy stage may stop before its budget
     out = {**r.to_dict(), "distances_mm": list(map(float, distances_mm)), "moves": rig.moves}

@@ -657,6 +657,12 @@ class UncertaintyConfig(_Section):
     bulb_position_nominal_mm: float = _f(
         1.5, "bulb from the arch's drawing, per axis, mm", 0.0, 100.0
     )
+    robot_relative_deg: float = _f(
+        0.01, "robot: the flange's rotation error between two poses a roll apart, deg", 0.0, 10.0
+    )
+    robot_relative_mm: float = _f(
+        0.05, "robot: the flange's position error between two poses a roll apart, mm", 0.0, 100.0
+    )
     sample_height_mm: float = _f(0.1, "each surface's height against the stand, mm", 0.0, 100.0)
     bulb_radius_mm: float = _f(4.0, "radius of a bulb's emitting sphere, mm", 0.0, 100.0)
     stray_fraction: float = _f(

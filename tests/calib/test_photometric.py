@@ -113,13 +113,32 @@ def test_refinement_finds_the_true_axis(cfg, roll_twin, tmp_path):
     assert after[0] < AXIS_TOL_DEG and after[1] < OFFSET_TOL_MM
     assert r.energy_after < 0.2 * r.energy_before
     assert (
-        r.evaluations == 2 + 3 and np.all(r.tilt_std_deg < 0.01) and np.all(r.offset_std_mm < 0.1)
+        r.evaluations == 2 + 3 + stages.repeats
+        and np.all(r.tilt_std_deg < 0.01)
+        and np.all(r.offset_std_mm < 0.1)
     )
+    assert r.chosen in ("shift", "energy") and r.energy_noise > 0
     assert r.shift_residual_px < 0.5
     plot_difference_images(r, tw.true_K, hc, tmp_path / "fig6.png")
     assert (tmp_path / "fig6.png").stat().st_size > 10_000
     d = r.to_dict()
     assert d["method"] == "photometric" and len(d["history"]) == r.evaluations
+
+
+def test_a_start_at_the_true_axis_is_not_made_worse(roll_twin):
+    # Started where it should end, every energy the search finds lower is noise: the
+    # estimate must stay within its stated std of the start (the energy stage alone, which
+    # chases the lowest of noisy evaluations, moved off it).
+    tw, rig, views = roll_twin
+    X0 = tw.true_cam2flange
+    robot = (0.01, 0.05)
+    stages = AxisStages(shift_steps=1, max_evaluations=6)
+    r = refine_optical_axis(rig, X0, tw.true_K, views, min(tw.image_shape) // 4,
+                            stages=stages, robot_error=robot)  # fmt: skip
+    deg, mm = axis_error(r.cam2flange, tw.true_cam2flange)
+    assert deg <= 2 * np.hypot(*r.tilt_std_deg) and mm <= 2 * np.hypot(*r.offset_std_mm)
+    # The robot's error between the rolls is in the stated std.
+    assert np.all(r.tilt_std_deg >= robot[0]) and np.all(r.offset_std_mm >= robot[1])
 
 
 def test_refinement_refuses_bad_views(cfg, roll_twin):
@@ -160,6 +179,6 @@ def test_a_refinement_that_finds_no_lower_energy_says_so():
     assert not r.improved and r.to_dict()["improved"] is False
     lines = refine_text(r, {"moves": 4}, None, Path("cal"))
     assert any("estimate is kept unchanged" in line for line in lines)
-    better = AxisRefinement(np.eye(4), 187.2, 150.0, 9, [], [])
+    better = AxisRefinement(np.eye(4), 187.2, 150.0, 9, [], [], chosen="energy")
     assert better.improved
     assert not any("kept" in line for line in refine_text(better, {"moves": 4}, None, Path("c")))

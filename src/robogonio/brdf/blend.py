@@ -46,6 +46,7 @@ __all__ = [
     "NEIGHBOURS",
     "PRIOR_WEIGHT",
     "SAME_POINT",
+    "WEIGHTS",
     "fill_pca",
     "sample_spacing",
 ]
@@ -114,13 +115,43 @@ def _mean(w, v):
     return np.sum(w * v, axis=1) / np.where(s > 0, s, 1.0)
 
 
-def fill_pca(prior, samples: Samples, k=None, eta=None, length: float | None = None):
+#: How a cell weighs its two estimates: ``"covariance"``, the least-variance mean of two
+#: correlated errors (the default); ``"inverse-variance"``, as if they were independent; and
+#: the ablations ``"held"`` and ``"local"`` (one estimate alone).
+WEIGHTS = ("covariance", "inverse-variance", "held", "local")
+
+
+def _share(weights: str, w, e_held, e_local) -> np.ndarray:
+    """The local estimate's share per cell from the kernel-weighted leave-one-out errors of
+    both estimates at the neighbouring samples. Their errors correlate (both stand on the
+    same neighbours): the least-variance mean of two estimates whose errors have variances
+    ``V_h``, ``V_l`` and covariance ``C`` gives the local one ``(V_h - C) / (V_h + V_l - 2C)``.
+    """
+    n = len(w)
+    if weights == "held":
+        return np.zeros(n)
+    if weights == "local":
+        return np.ones(n)
+    v_h = _mean(w, e_held**2) + ERROR_FLOOR
+    v_l = _mean(w, e_local**2) + ERROR_FLOOR
+    if weights == "inverse-variance":
+        return v_h / (v_h + v_l)
+    c = _mean(w, e_held * e_local)
+    den = v_h + v_l - 2 * c
+    return np.clip((v_h - c) / np.where(den > 0, den, 1.0), 0.0, 1.0)
+
+
+def fill_pca(prior, samples: Samples, k=None, eta=None, length=None, weights="covariance"):
     """The cube (90, 90, 180, 3), 1/sr: the prior's reconstruction, held to the samples
     where they are near and replaced by them where they predict each other better (module
     docstring). ``length``: the kernel's width (6-D); None: ``sample_spacing`` within
-    ``LENGTH_RANGE``; 0: the reconstruction alone.
+    ``LENGTH_RANGE``; 0: the reconstruction alone. ``weights``: how the two estimates are
+    weighed (``WEIGHTS``).
     """
     from robogonio.brdf.pca import ETA
+
+    if weights not in WEIGHTS:
+        raise ValueError(f"weights must be one of {WEIGHTS}, got {weights!r}")
 
     cube = reconstruct(prior, samples, k=k, eta=ETA if eta is None else eta)
     if length is None:
@@ -161,9 +192,7 @@ def fill_pca(prior, samples: Samples, k=None, eta=None, length: float | None = N
         corr = np.sum(w * r[j], axis=1) / (sw + PRIOR_WEIGHT)
         held = (np.clip(out[flat, ch], 0, None) * c_cell + EPS) * np.exp(corr) - EPS
         held = np.log(np.clip(held / c_cell, 0, None) + EPS / c_cell)
-        var_held = _mean(w, err_held[j] ** 2) + ERROR_FLOOR
-        var_local = _mean(w, err_local[j] ** 2) + ERROR_FLOOR
-        beta = var_held / (var_held + var_local) * sw / (sw + PRIOR_WEIGHT)  # local's share
+        beta = _share(weights, w, err_held[j], err_local[j]) * sw / (sw + PRIOR_WEIGHT)
         val = np.exp((1 - beta) * held + beta * _mean(w, q[j])) - EPS / c_cell
         out[flat, ch] = out[partner, ch] = np.clip(val, 0, None)
     return out.reshape(*MERL_SHAPE, 3)

@@ -26,8 +26,21 @@ The refinement runs in two stages:
    distance) converge. This stage is not in the paper; it makes the search
    robust to the sensor noise that defeats finite differences on ``E``.
 2. *Energy stage* (the paper's): BFGS on ``E`` over the four parameters from
-   the shift-stage result, every evaluation driving the rig. It keeps the best
-   evaluation seen, so it can only lower ``E``.
+   the shift-stage result, every evaluation driving the rig.
+
+One energy is minimised and compared: the mean squared difference (the paper's ``E``, the
+mean absolute difference, is reported beside it). The estimate moves on only where the
+energy drops by more than its own noise: the shift stage's result is evaluated
+``AxisStages.repeats`` more times, the spread of those evaluations is the energy's noise
+``sigma_E``, and a later estimate replaces an earlier one only when its energy lies
+``NOISE_MARGIN sigma_E`` below (the start against the shift stage's result, that against the
+energy stage's best). A minimum of noisy evaluations otherwise chases the noise (and the
+robot's pose errors) away from the axis.
+
+The stated standard errors combine the shift model's (image noise) with the robot's pose
+error between the two rolls (``robot_deg``, ``robot_mm``: a rotation of the flange between
+the rolls turns the rolled image like a tilt of the axis, a translation shifts it like an
+offset), which no number of images averages away.
 
 Images are undistorted with the calibrated intrinsics before they are
 compared, so that the counter-rotation is a rigid turn of a pinhole image.
@@ -197,10 +210,13 @@ class AxisRefinement:
     """Result of ``refine_optical_axis``.
 
     ``history`` holds one entry per rig evaluation: stage, parameters, energy
-    (mean absolute difference, DN) and, in the shift stage, the mean corner
-    displacement (px) per view. ``shift_residual_px`` is the rms misfit of the
-    displacement model at the last shift step; ``tilt_std_deg`` (x, y) and
-    ``offset_std_mm`` (x, y) the standard errors of the four parameters it implies.
+    (mean absolute difference, DN, and ``energy_l2``, the mean squared one that is
+    minimised and compared) and, in the shift stage, the mean corner displacement (px) per
+    view. ``shift_residual_px`` is the rms misfit of the displacement model at the last
+    shift step; ``tilt_std_deg`` (x, y) and ``offset_std_mm`` (x, y) the standard errors of
+    the four parameters (the model's and the robot's between the rolls). ``chosen``: which
+    estimate was kept (``"start"``, ``"shift"`` or ``"energy"``); ``energy_noise``: the
+    squared energy's noise, DN^2.
     """
 
     cam2flange: np.ndarray
@@ -213,11 +229,15 @@ class AxisRefinement:
     shift_residual_px: float = float("nan")
     tilt_std_deg: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
     offset_std_mm: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
+    chosen: str = "start"
+    energy_noise: float = float("nan")
 
     @property
     def improved(self) -> bool:
-        """Whether the refinement lowered the energy (else it kept the starting estimate)."""
-        return bool(self.energy_after < self.energy_before)
+        """Whether the refinement moved off the starting estimate (its energy dropped by more
+        than the energy's noise).
+        """
+        return self.chosen != "start"
 
     def to_dict(self) -> dict:
         """The result as JSON-ready values (``photometric.json``)."""
@@ -227,6 +247,8 @@ class AxisRefinement:
             "energy_before": self.energy_before,
             "energy_after": self.energy_after,
             "improved": self.improved,
+            "chosen": self.chosen,
+            "energy_noise_l2": self.energy_noise,
             "evaluations": self.evaluations,
             "shift_residual_px": self.shift_residual_px,
             "std": dict(
@@ -254,12 +276,15 @@ class AxisStages:
         The energy stage's budget of rig evaluations (each two captures per view).
     eps : float
         BFGS finite-difference step (deg for tilts, mm for offsets).
+    repeats : int
+        Further evaluations of the shift stage's result that measure the energy's noise.
     """
 
     shift_steps: int = 3
     bfgs_maxiter: int = 6
     max_evaluations: int = 24
     eps: float = 0.02
+    repeats: int = 2
 
 
 class _RollEvaluations:
@@ -282,7 +307,7 @@ class _RollEvaluations:
         pp, hc = self.pp, self.half_crop
         e = float(np.mean([roll_energy(a, b, pp, hc) for a, b in pairs]))
         e2 = float(np.mean([roll_energy(a, b, pp, hc, "l2") for a, b in pairs]))
-        rec = {"stage": stage, "params": np.round(p, 6).tolist(), "energy": e}
+        rec = {"stage": stage, "params": np.round(p, 6).tolist(), "energy": e, "energy_l2": e2}
         if stage == "shift":
             found = [roll_displacement(a, b, pp, self.board) for a, b in pairs]
             self.corners[len(self.history)] = found
@@ -339,6 +364,8 @@ def _energy_stage(evaluate: _RollEvaluations, p, stages: AxisStages) -> None:
         return cache[key]
 
     scale = energy(p)
+    for _ in range(max(0, stages.repeats)):  # the energy's noise, at the same estimate
+        evaluate(p, "repeat")
     if stages.bfgs_maxiter > 0:
         options = {"eps": stages.eps, "maxiter": stages.bfgs_maxiter, "gtol": 1e-8}
         try:
@@ -355,6 +382,7 @@ def refine_optical_axis(
     half_crop: int,
     board=None,
     stages: AxisStages | None = None,
+    robot_error=(0.0, 0.0),
 ) -> AxisRefinement:
     """Refine the optical axis of camera-to-flange (shift stage, then BFGS on the energy).
 
@@ -377,6 +405,9 @@ def refine_optical_axis(
         The checkerboard (default ``Board()``); the whole board must be in view.
     stages : AxisStages
         The evaluations each stage may take (default ``AxisStages()``).
+    robot_error : (float, float)
+        The robot's pose error between the two rolls, per axis: rotation (deg) and
+        translation (mm), added to the stated standard errors.
     """
     from robogonio.calib.intrinsics import Board
 
@@ -390,19 +421,18 @@ def refine_optical_axis(
             "the optical axis needs roll pairs at two or more distances at least 20 % apart "
             f"(a tilt and an offset look alike at one distance), got {Z.round(1).tolist()} mm"
         )
+    robot_deg, robot_mm = (float(v) for v in robot_error)
     evaluate = _RollEvaluations(capture_pairs, X0, K[:2, 2], half_crop, board or Board(), len(Z))
     p, residual, cov = _shift_stage(evaluate, K, views, stages.shift_steps)
     _energy_stage(evaluate, p, stages)
     history = evaluate.history
-    energies, kinds = [h["energy"] for h in history], [h["stage"] for h in history]
-    best = kinds.count("shift") + int(np.argmin(energies[kinds.count("shift") :]))
-    if energies[best] >= energies[0]:
-        best = 0  # no lower energy than the start's: the starting estimate is kept
-    p_best, sd = np.array(history[best]["params"]), np.sqrt(np.diag(cov))
+    best, chosen, noise = _choose(history)
+    p_best = np.array(history[best]["params"])
+    sd = np.sqrt(np.diag(cov) + np.array([robot_deg, robot_deg, robot_mm, robot_mm]) ** 2)
     return AxisRefinement(
         cam2flange=X0 @ axis_delta(p_best),
-        energy_before=energies[0],
-        energy_after=energies[best],
+        energy_before=history[0]["energy"],
+        energy_after=history[best]["energy"],
         evaluations=len(history),
         images_before=list(evaluate.images[0]),
         images_after=list(evaluate.images[best]),
@@ -410,4 +440,36 @@ def refine_optical_axis(
         shift_residual_px=residual,
         tilt_std_deg=sd[:2],
         offset_std_mm=sd[2:],
+        chosen=chosen,
+        energy_noise=noise,
     )
+
+
+#: How many of its own noise's standard deviations an energy must drop by to move on.
+NOISE_MARGIN = 2.0
+
+
+def _choose(history) -> tuple[int, str, float]:
+    """The evaluation kept (index), which stage it is of, and the squared energy's noise:
+    the start, unless the shift stage's result lies ``NOISE_MARGIN`` noise below it, and
+    that, unless the energy stage's best lies as far below it.
+    """
+    kinds = [h["stage"] for h in history]
+    e = np.array([h["energy_l2"] for h in history])
+    at_shift = [i for i, k in enumerate(kinds) if k in ("energy", "repeat")][:1] + [
+        i for i, k in enumerate(kinds) if k == "repeat"
+    ]
+    if not at_shift:  # no energy stage: the shift stage's last evaluation stands for it
+        return (len(e) - 1, "shift", float("nan")) if len(e) > 1 else (0, "start", float("nan"))
+    shift = at_shift[0]
+    noise = float(np.std(e[at_shift], ddof=1)) if len(at_shift) > 1 else 0.0
+    mean_shift = float(np.mean(e[at_shift]))
+    gap = NOISE_MARGIN * noise
+    if not mean_shift < e[0] - gap:
+        return 0, "start", noise
+    energy = [i for i, k in enumerate(kinds) if k == "energy" and i != shift]
+    if energy:
+        best = energy[int(np.argmin(e[energy]))]
+        if e[best] < mean_shift - gap:
+            return best, "energy", noise
+    return shift, "shift", noise

@@ -334,8 +334,14 @@ def refine_text(r, out: dict, truth: dict | None, folder) -> list[str]:
     ]
     if not r.improved:
         lines.append(
-            "  the refinement found no lower energy than the hand-eye estimate's: that "
-            "estimate is kept unchanged (more frames per image, --frames, lower the noise)"
+            "  the refinement found no energy lower than the hand-eye estimate's by more than "
+            "the energy's own noise: that estimate is kept unchanged (more frames per image, "
+            "--frames, lower the noise)"
+        )
+    elif r.chosen == "shift":
+        lines.append(
+            "  kept the shift stage's estimate: the energy stage lowered the energy by no more "
+            "than its noise"
         )
     if truth is not None:
         b, a = truth["axis_error_before"], truth["axis_error_after"]

@@ -30,8 +30,9 @@ real cell does, drawn from the seed:
   slightly non-linear and its black level drifts from frame to frame.
 
 Noise is drawn from a generator keyed by the physical state (pose, bulb,
-exposure and the number of frames taken in that state), so the same
-acquisition gives the same frames whether or not it was interrupted.
+exposure, the number of frames taken in that state and, for a state entered again,
+the number of times it was entered), so the same acquisition gives the same frames
+whether or not it was interrupted, and a procedure that returns to a pose sees new noise.
 """
 
 from __future__ import annotations
@@ -348,6 +349,7 @@ class SimCamera:
         self.exposure_s = 0.01
         self._state = None
         self._count_in_state = 0
+        self._visits = {}
         self._pending = None
 
     @property
@@ -399,9 +401,14 @@ class SimCamera:
         state = (np.round(cam2base, 6).tobytes(), bulb, round(self.exposure_s, 9))
         if state != self._state:
             self._state, self._count_in_state = state, 0
+            # A state entered again later (a procedure that returns to a pose) gets new
+            # noise, as a camera's would; a scan enters each state once (visit 0).
+            self._visits[state] = self._visits.get(state, -1) + 1
         else:
             self._count_in_state += 1
-        g = _key(t.seed, "frame", *state, self._count_in_state)
+        visit = self._visits[state]
+        extra = (visit,) if visit else ()
+        g = _key(t.seed, "frame", *state, self._count_in_state, *extra)
         img = t.render_electrons(cam2base, bulb, self.exposure_s, g)
         return Frame(
             image=img,
