@@ -699,9 +699,10 @@ def _pair_images(files, flange2base, names) -> tuple[list, np.ndarray, dict]:
 
 
 #: The robot uncertainties the reprojection refinement is tried with, mm, from an ABB's
-#: repeatability to a robot's absolute accuracy; the one that generalises best to held-out
-#: images is taken (looser ones let the per-pose corrections absorb what the images say).
-ROBOT_SIGMAS_MM = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5)
+#: repeatability to a robot's absolute accuracy; the one its corrections are consistent with
+#: is taken (cross-validation picked the smallest: a held-out image's reprojection cannot
+#: use a correction, so it always prefers the prior that allows none).
+ROBOT_SIGMAS_MM = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
 
 
 def _board_views(files, F, board, intrinsics, left):
@@ -724,19 +725,31 @@ def _board_views(files, F, board, intrinsics, left):
 
 
 def _best_reprojection(F, T, corners, board, intr, sigma_mm, folds):
-    """The reprojection refinement with the given robot sigma, or the one of
-    ``ROBOT_SIGMAS_MM`` whose cross-validated error is least; its quality and the trials.
+    """The reprojection refinement with the given robot sigma, or the one consistent with
+    its own corrections (``robogonio.calib.handeye.consistent_robot_sigma`` over
+    ``ROBOT_SIGMAS_MM``); its quality and what the choice saw.
     """
-    from robogonio.calib.handeye import ReprojectionWeights
-    from robogonio.calib.handeye_report import quality
+    from robogonio.calib.handeye import ReprojectionWeights, consistent_robot_sigma
+    from robogonio.calib.handeye_report import board_in_base, quality
 
-    trials = {}
-    for sigma in [sigma_mm] if sigma_mm is not None else ROBOT_SIGMAS_MM:
-        w = ReprojectionWeights(robot_sigma_mm=float(sigma))
-        trials[float(sigma)] = quality(F, T, corners, board, intr, "reprojection", folds, w)
-    best = min(trials, key=lambda k: trials[k]["cross_validated_px_mean"])
-    cv = {k: round(v["cross_validated_px_mean"], 4) for k, v in trials.items()}
-    return trials[best], best, cv
+    trials: dict = {}
+    if sigma_mm is None:
+        X0 = hand_eye(F, T, "liang-mao").cam2flange
+        W0, _, _ = board_in_base(F, T, X0)
+        K, dist = np.asarray(intr.K, float), np.asarray(intr.distortion, float)
+        sigma_mm, ratios, edge = consistent_robot_sigma(
+            F, corners, board.points, K, dist, X0, W0, ROBOT_SIGMAS_MM
+        )
+        trials["prior_chi2_per_dof_by_sigma"] = {k: round(v, 4) for k, v in ratios.items()}
+        if edge:
+            trials["edge"] = (
+                f"the corrections are consistent with no robot sigma of {ROBOT_SIGMAS_MM} mm: "
+                f"the {edge} is taken"
+            )
+    w = ReprojectionWeights(robot_sigma_mm=float(sigma_mm))
+    q = quality(F, T, corners, board, intr, "reprojection", folds, w)
+    trials["cross_validated_px"] = round(q["cross_validated_px_mean"], 4)
+    return q, round(float(sigma_mm), 5), trials
 
 
 @dataclasses.dataclass(frozen=True)
@@ -744,8 +757,9 @@ class HandEyeOptions:
     """How ``handeye_from_images`` solves.
 
     ``method``: any of ``robogonio.calib.handeye.SESSION_METHODS``. ``robot_sigma_mm``: the
-    reprojection refinement's robot uncertainty (None: the value of ``ROBOT_SIGMAS_MM`` that
-    generalises best to held-out images). ``folds``: of the cross-validation.
+    reprojection refinement's robot uncertainty (None: the one its own corrections are
+    consistent with, ``robogonio.calib.handeye.consistent_robot_sigma``). ``folds``: of the
+    cross-validation.
     ``drop_outliers``: solve again without the images the quality report flags as outlier
     poses (they are named in the result's ``not_used``). ``accept_poor_fit``: poses that do
     not fit together as on a real cell (noisy robot or camera poses) are solved all the same,
@@ -780,8 +794,8 @@ def _solve_images(F, T, corners, board, intr, o: HandEyeOptions) -> tuple[dict, 
     q = quality(F, T, corners, board, intr, _base(o.method), o.folds)
     if o.method != "reprojection":
         return q, {}
-    r, sigma, cv = _best_reprojection(F, T, corners, board, intr, o.robot_sigma_mm, o.folds)
-    trials = {"robot_sigma_mm": sigma, "cross_validated_px_by_sigma": cv}
+    r, sigma, seen = _best_reprojection(F, T, corners, board, intr, o.robot_sigma_mm, o.folds)
+    trials = {"robot_sigma_mm": sigma, **seen}
     if r["cross_validated_px_mean"] <= q["cross_validated_px_mean"]:
         return r, trials
     trials["not_used"] = (

@@ -119,3 +119,20 @@ def test_calibrated_directions_keep_the_grid_spacing(prior, cfg):
     moved = Samples.from_arrays(wi, wo, f(wi, wo))
     a, b = sample_spacing(nominal), sample_spacing(moved)
     assert abs(b / a - 1) < SPACING_KEPT, (a, b)
+
+
+#: On a glossy material's dense scan the local estimate alone blurs the highlight: the fill's
+#: cube log-RMSE must stay under this fraction of the local estimate's (0.64 measured).
+GLOSSY_VS_LOCAL = 0.8
+
+
+def test_the_weighting_keeps_a_glossy_highlight_from_the_local_blur(prior, cfg):
+    f = load_material("rgl/satin_gold_rgb")  # not in the training set
+    s = plan_samples(make_plan(cfg, step_deg=15.0), f)
+    truth = true_cube(f)
+    err = {w: cube_errors(fill_pca(prior, s, weights=w), truth)["log_rmse"][0]
+           for w in ("covariance", "local", "held")}  # fmt: skip
+    assert err["covariance"] < GLOSSY_VS_LOCAL * err["local"], err
+    assert err["covariance"] <= err["held"], err
+    with pytest.raises(ValueError, match="weights"):
+        fill_pca(prior, s, weights="median")

@@ -178,3 +178,28 @@ def test_reprojection_refinement_returns_the_robots_errors(rng):
     assert np.median(reported) > 0.2
     deg, mm = fit.correction_sizes()
     assert deg.shape == mm.shape == (12,) and np.median(mm) > 0.1
+
+
+def test_the_robot_sigma_is_the_one_its_corrections_are_consistent_with(rng):
+    """Robot poses off by 0.3 mm (and 0.3 mm over a 1 m lever): the refinement's prior is
+    consistent (chi2 / dof = 1) at about that sigma, not at the grid's smallest, which a
+    held-out reprojection prefers; a grid that cannot reach it says which end was taken.
+    """
+    from robogonio.calib.handeye import consistent_robot_sigma
+
+    F, X, W, K, dist, board, corners = board_views(rng)
+    n, true = 8, 0.3
+    err = [
+        transform_from_rotation(Rotation.from_rotvec(r), t)
+        for r, t in zip(
+            rng.normal(0, true / 1000, (n, 3)), rng.normal(0, true, (n, 3)), strict=True
+        )
+    ]
+    F_reported = F[:n] @ np.array(err)
+    noisy = [c + rng.normal(0, 0.05, c.shape) for c in corners[:n]]
+    args = (F_reported, noisy, board.points, K, dist, X, W)
+    sigma, ratios, edge = consistent_robot_sigma(*args, (0.03, 0.3, 3.0))
+    assert edge is None and true / 2 < sigma < 2 * true, (sigma, ratios)
+    assert ratios[0.03] > 1 > ratios[3.0]
+    sigma, _, edge = consistent_robot_sigma(*args, (1.0, 3.0))
+    assert edge == "smallest" and sigma == 1.0

@@ -117,8 +117,8 @@ def _mean(w, v):
 
 #: How a cell weighs its two estimates: ``"covariance"``, the least-variance mean of two
 #: correlated errors (the default); ``"inverse-variance"``, as if they were independent; and
-#: the ablations ``"held"`` and ``"local"`` (one estimate alone).
-WEIGHTS = ("covariance", "inverse-variance", "held", "local")
+#: the ablations ``"even"`` (half each), ``"held"`` and ``"local"`` (one estimate alone).
+WEIGHTS = ("covariance", "inverse-variance", "even", "held", "local")
 
 
 def _share(weights: str, w, e_held, e_local) -> np.ndarray:
@@ -132,6 +132,8 @@ def _share(weights: str, w, e_held, e_local) -> np.ndarray:
         return np.zeros(n)
     if weights == "local":
         return np.ones(n)
+    if weights == "even":
+        return np.full(n, 0.5)
     v_h = _mean(w, e_held**2) + ERROR_FLOOR
     v_l = _mean(w, e_local**2) + ERROR_FLOOR
     if weights == "inverse-variance":

@@ -43,6 +43,7 @@ __all__ = [
     "ReprojectionFit",
     "ReprojectionWeights",
     "check_motions",
+    "consistent_robot_sigma",
     "diagnose",
     "hand_eye",
     "motion_pairs",
@@ -415,6 +416,16 @@ class ReprojectionFit(NamedTuple):
     rms_px: np.ndarray
     robot_corrections: np.ndarray
 
+    def prior_chi2_per_dof(self, weights: ReprojectionWeights) -> float:
+        """The robot prior's chi-square over its degrees of freedom (6 per pose): the
+        corrections against the sigma they were held to; near 1 where that sigma is the
+        robot's own.
+        """
+        c = self.robot_corrections
+        rv = Rotation.from_matrix(c[:, :3, :3]).as_rotvec() * weights.lever_mm
+        x = np.concatenate([rv, c[:, :3, 3]], axis=1) / weights.robot_sigma_mm
+        return float(np.sum(x * x) / x.size)
+
     def correction_sizes(self) -> tuple[np.ndarray, np.ndarray]:
         """Each pose's correction: rotation (deg) and translation (mm)."""
         R = Rotation.from_matrix(self.robot_corrections[:, :3, :3])
@@ -511,3 +522,26 @@ def _fit(sol, n: int, m: int, sigma_px: float, lever_mm: float) -> ReprojectionF
         [transform_from_rotation(Rotation.from_rotvec(c[:3] / lever_mm), c[3:]) for c in d]
     )
     return ReprojectionFit(X, W, np.sqrt(np.mean(np.sum(r * r, axis=-1), axis=1)), corrections)
+
+
+def consistent_robot_sigma(F, corners, board_points, K, distortion, X0, W0, sigmas):
+    """The robot sigma at which the reprojection refinement's corrections are as large as
+    the prior holds them to (the prior term's chi-square per degree of freedom is 1): each
+    of ``sigmas`` (mm, ascending) is fitted, and the crossing of ``ln(chi2 / dof)`` through
+    0 interpolated in ``ln sigma``. Returns ``(sigma, {sigma: chi2 / dof}, edge)``; ``edge``
+    names the grid's end when no sigma of it crosses (the sigma is then that end's).
+    """
+    ratios = {}
+    for sigma in sigmas:
+        w = ReprojectionWeights(robot_sigma_mm=float(sigma))
+        fit = refine_reprojection(F, corners, board_points, K, distortion, X0, W0, w)
+        ratios[float(sigma)] = fit.prior_chi2_per_dof(w)
+    s = np.log(np.array(list(ratios)))
+    r = np.log(np.maximum(np.array(list(ratios.values())), 1e-12))
+    for k in range(len(s) - 1):
+        if r[k] >= 0 >= r[k + 1]:
+            t = r[k] / (r[k] - r[k + 1]) if r[k] != r[k + 1] else 0.0
+            return float(np.exp(s[k] + t * (s[k + 1] - s[k]))), ratios, None
+    if r[-1] > 0:  # corrections larger than every sigma: the robot is worse than the grid
+        return float(np.exp(s[-1])), ratios, "largest"
+    return float(np.exp(s[0])), ratios, "smallest"

@@ -287,10 +287,14 @@ def handeye_images_text(rec: dict, out) -> list[str]:
         lines.append(f"  {rec['diagnosis']}")
     rp = rec.get("reprojection")
     if rp:
+        seen = rp.get("prior_chi2_per_dof_by_sigma")
+        how = f" (the robot prior's chi2/dof by sigma {seen})" if seen else ""
         lines.append(
-            f"  reprojection refinement: robot sigma {rp['robot_sigma_mm']} mm "
-            f"(held-out error by sigma {rp['cross_validated_px_by_sigma']})"
+            f"  reprojection refinement: robot sigma {rp['robot_sigma_mm']} mm, its "
+            f"corrections consistent with it{how}; held-out error {rp['cross_validated_px']} px"
         )
+        if "edge" in rp:
+            lines.append(f"  {rp['edge']}")
         if "not_used" in rp:
             lines.append(f"  {rp['not_used']}")
     if "fit_px_median" in q:
