@@ -66,7 +66,7 @@ def test_the_design_beats_random_captures_of_the_same_count(few, cfg, prior):
     def expected_rms(r):
         A = P[:, r].T
         Sigma = np.linalg.inv(A.T @ A + ETA * np.eye(N))
-        return np.sqrt(np.sum(Sigma * (P @ P.T)) / P.shape[1])
+        return np.sqrt(ETA / (3 * len(prior.names)) * np.sum(Sigma * (P @ P.T)) / P.shape[1])
 
     chosen = prior_rows(prior, *_plan_directions(plan))
     # The same captures (a sample on a cell boundary may fall in the neighbour cell).
@@ -224,3 +224,22 @@ def test_cube_errors_of_the_highlight_alone():
     off[far] *= 2.0  # wrong only away from the highlight
     assert max(cube_errors(off, truth, theta_h_below_deg=10.0)["log_rmse"]) == 0.0
     assert min(cube_errors(off, truth)["log_rmse"]) > 0.1
+
+
+def test_the_expected_error_is_what_reconstructions_of_the_prior_show(few, prior):
+    """Cubes drawn from the model the ridge assumes (coefficients of the training columns'
+    spread, mean square 1 / N over the N = 3 x materials columns, and the noise the ridge
+    implies, eta / N), reconstructed from the design's rows: their RMS error over the cells
+    is the design's expected one (it was sqrt(N / eta) times too large).
+    """
+    plan, design = few
+    P = np.asarray(prior.pcs[:N], float)
+    ncol = 3 * len(prior.names)
+    rows = prior_rows(prior, *_plan_directions(plan))
+    rng = np.random.default_rng(1)
+    x = rng.normal(0, np.sqrt(1 / ncol), (N, 400))
+    b = P[:, rows].T @ x + rng.normal(0, np.sqrt(ETA / ncol), (len(rows), 400))
+    A = P[:, rows].T
+    x_hat = np.linalg.solve(A.T @ A + ETA * np.eye(N), A.T @ b)  # the fill's ridge
+    err = P.T @ (x_hat - x)
+    assert np.sqrt(np.mean(err**2)) == pytest.approx(design.expected_rms[-1], rel=0.1)

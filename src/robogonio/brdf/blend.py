@@ -118,7 +118,7 @@ def _mean(w, v):
 #: How a cell weighs its two estimates: ``"covariance"``, the least-variance mean of two
 #: correlated errors (the default); ``"inverse-variance"``, as if they were independent; and
 #: the ablations ``"even"`` (half each), ``"held"`` and ``"local"`` (one estimate alone).
-WEIGHTS = ("covariance", "inverse-variance", "even", "held", "local")
+WEIGHTS = ("covariance", "inverse-variance", "loo", "even", "held", "local")
 
 
 def _share(weights: str, w, e_held, e_local) -> np.ndarray:
@@ -134,6 +134,11 @@ def _share(weights: str, w, e_held, e_local) -> np.ndarray:
         return np.ones(n)
     if weights == "even":
         return np.full(n, 0.5)
+    if weights == "loo":  # one share for the channel: the least leave-one-out error
+        d = (e_held - e_local)[w > 0]
+        den = float(np.sum(d * d))
+        share = float(np.sum(e_held[w > 0] * d)) / den if den > 0 else 0.5
+        return np.full(n, np.clip(share, 0.0, 1.0))
     v_h = _mean(w, e_held**2) + ERROR_FLOOR
     v_l = _mean(w, e_local**2) + ERROR_FLOOR
     if weights == "inverse-variance":

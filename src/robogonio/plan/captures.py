@@ -9,7 +9,10 @@ collision, each with every bulb the schedule allows there.
 
 The choice (``design_captures``) is greedy and Bayesian: the fill solves a ridge problem
 for the first ``k`` coefficients of the prior (``robogonio.brdf.pca.reconstruct``), whose
-posterior covariance after the captures' rows ``A`` is ``(A^T A + eta I)^-1``. Each step
+posterior covariance after the captures' rows ``A`` is ``s^2 (A^T A + eta I)^-1``. The
+prior's basis is its components scaled by their singular values, so the ``N`` training
+columns (three channels of each material) have coefficients of mean square ``1 / N``; the
+ridge's prior ``N(0, s^2 / eta)`` is that at ``s^2 = eta / N``, the noise it implies. Each step
 takes the capture that lowers the expected squared error over the cube's cells (``trace(P
 Sigma P^T)``, P the prior's components) the most per second of robot time: a bulb at a stop
 already chosen costs its switch and image; a new stop costs its move and settle as well.
@@ -184,14 +187,17 @@ class _Greedy:
         Q = P if cells is None else P[:, cells]  # the cells whose error counts
         self.M, self.m = Q @ Q.T, Q.shape[1]
         self.Sigma = np.eye(k) / ETA
+        self.noise2 = ETA / (3 * max(1, len(prior.names)))  # s^2: the training columns' scale
         self.stop_cost = _stop_cost_s(cfg, self.joints, self.stops.wo)
         self.capture_cost = _capture_cost_s(cfg)
         self.used = np.zeros(len(self.s), bool)
         self.at_stop = np.zeros(len(self.stops), bool)
 
     def expected_rms(self) -> float:
-        """sqrt(trace(Sigma M) / m): the expected RMS error of the mapped cells counted."""
-        return float(np.sqrt(max(np.sum(self.Sigma * self.M), 0.0) / self.m))
+        """sqrt(s^2 trace(Sigma M) / m): the expected RMS error of the mapped cells counted
+        (``s^2 = eta / N``, module docstring).
+        """
+        return float(np.sqrt(self.noise2 * max(np.sum(self.Sigma * self.M), 0.0) / self.m))
 
     def take(self, j: int) -> None:
         """Candidate ``j`` joins the captures: the posterior's rank-one update."""
