@@ -20,10 +20,10 @@ do not. Each cell has two estimates from the samples around it, both kernel aver
 Each estimate's error is measured where it matters, at the samples: each sample predicted
 from its neighbours without it (leave one out), the squared errors averaged over the
 cell's neighbours with the same kernel. The cell takes the two estimates' weighted mean in
-the log, by inverse error variance (``ERROR_FLOOR`` keeps the weights finite), and fades
-to the held estimate where the samples are sparse (with the same ``PRIOR_WEIGHT``). A
-diffuse material is thus filled from its own samples, a glossy one's highlight from the
-prior held to them.
+the log, the least-variance weights of two estimates whose errors correlate (both stand on
+the same neighbours; ``WEIGHTS``; ``ERROR_FLOOR`` keeps them finite), and fades to the held
+estimate where the samples are sparse (with the same ``PRIOR_WEIGHT``). A diffuse material
+is thus filled from its own samples, a glossy one's highlight from the prior held to them.
 
 ``length`` defaults to the samples' own spacing (the median distance from a sample to its
 nearest neighbour), clipped to ``LENGTH_RANGE``: a dense scan's samples join up, a sparse
@@ -115,10 +115,17 @@ def _mean(w, v):
     return np.sum(w * v, axis=1) / np.where(s > 0, s, 1.0)
 
 
-#: How a cell weighs its two estimates: ``"covariance"``, the least-variance mean of two
-#: correlated errors (the default); ``"inverse-variance"``, as if they were independent; and
-#: the ablations ``"even"`` (half each), ``"held"`` and ``"local"`` (one estimate alone).
-WEIGHTS = ("covariance", "inverse-variance", "loo", "even", "held", "local")
+#: How a cell weighs its two estimates: ``"covariance"``, per cell, the least-variance
+#: weights of two correlated errors from the neighbours' leave-one-out errors (the default);
+#: ``"loo"``, one share per channel, the one whose blend predicts the samples best left out
+#: in turn; ``"inverse-variance"``, per cell as if the errors were independent (they
+#: correlate at 0.6 to 0.9); and the ablations ``"even"`` (half each), ``"held"`` and
+#: ``"local"`` (one alone). On dense 7.5 deg scans (full prior, red log-RMSE of the cube)
+#: ``covariance`` gives paper_blue 0.321, satin_gold 0.239, red-plastic 0.051; ``loo`` 0.300 /
+#: 0.240 / 0.048; inverse variance 0.314 / 0.241 / 0.054; half each 0.276 / 0.274 / 0.079. One
+#: share per channel cannot follow a material that is smooth in places: on a 15 deg scan of
+#: paper_white with a small prior its in-plane slice is off by 10.7 % where per cell it is not.
+WEIGHTS = ("covariance", "loo", "inverse-variance", "even", "held", "local")
 
 
 def _share(weights: str, w, e_held, e_local) -> np.ndarray:
