@@ -266,3 +266,114 @@ def test_the_mean_of_correlated_terms_does_not_average_down():
     assert m["camera_direction"][0] == pytest.approx(want)
     assert m["systematic"][0] > 10 * m["random"][0]
     assert set(B.COMMON_TO) == set(B.TERMS)
+
+
+#: A term against its direct construction (a simulation of its cause): within this factor,
+#: so that a term set to zero or scaled by ten fails.
+DIRECT_FACTOR = 1.3
+
+
+def _one_sided(inp, lv):
+    """The budget of ``inp`` and a mask of its valid, finite samples (channel 0)."""
+    b = B.budget(inp, lv)
+    return b, inp.valid[:, 0]
+
+
+def _close(est, want):
+    ratio = est / want
+    return bool(np.all((ratio > 1 / DIRECT_FACTOR) & (ratio < DIRECT_FACTOR))), ratio
+
+
+def test_the_radiometric_terms_are_what_their_causes_do_to_the_ratio():
+    inp = _smooth_inputs()
+    lv = B.UncertaintyLevels(stray_fraction=1e-3, nonlinearity=5e-3, black_level_dn=0.5)
+    b, _ = _one_sided(inp, lv)
+    f, fr, wi = inp.rgb, inp.f_ref, inp.wi
+    # Stray light: both images gain the same veiling radiance s over the reference's white;
+    # the ratio times f_ref is then (f + s) / (fr + s) fr, and its relative error is the term.
+    s = lv.stray_fraction / np.pi / np.clip(wi[:, 2:], 1e-3, 1)
+    ok, r = _close(b.terms["stray_light"], np.abs((f + s) / (fr + s) * fr / f - 1))
+    assert ok, r.min()
+    # Non-linearity: each image's level L read as L (1 + a (L - 1/2)).
+    a, lm, lr = lv.nonlinearity, inp.level_m, inp.level_r
+    ok, r = _close(b.terms["nonlinearity"], np.abs((1 + a * (lm - 0.5)) / (1 + a * (lr - 0.5)) - 1))
+    assert ok, r
+    # Black level: a drift d DN of each frame's black against its dark, independent.
+    g = np.random.default_rng(7)
+    d = g.normal(0, lv.black_level_dn, (2, 4000)) / inp.range_dn
+    sim = np.std(np.log((lm[0, 0] + d[0]) / (lr[0, 0] + d[1])) - np.log(lm[0, 0] / lr[0, 0]))
+    ok, r = _close(b.terms["black_level"][0, 0], sim)
+    assert ok, r
+    # The certificate: its stated level where view and light are normal, rising toward grazing.
+    np.testing.assert_allclose(b.terms["reference"][:, 0], B.reference_rel_unc(wi, inp.wo, 0.01))
+    np.testing.assert_array_equal(b.terms["noise"], inp.noise)
+
+
+def test_the_region_and_height_terms_are_what_their_causes_do():
+    from robogonio.brdf.reduction import directions
+
+    inp, ok, _, _ = _grid_inputs("conductor", 7.5)
+    lv = B.UncertaintyLevels()
+    n = len(inp.wi)
+    G = np.zeros((n, 3, 2))
+    G[:, :, 0] = 0.02  # per mm along x
+    b = B.budget(B.BudgetInputs(**{**inp.__dict__, "roi_gradient": G,
+                                   "roi_hessian": np.zeros((n, 3, 2, 2))}), lv)  # fmt: skip
+    # The region's position: the camera's pointing error moves the region by d tan(sigma)
+    # per axis across the view; the ln f change is the slope times that move, an ellipse's
+    # semi-axis along x of d tan(sigma) / cos(theta_o) when the view tilts along x.
+    d = np.linalg.norm(inp.cam, axis=1)
+    miss = d * np.tan(np.radians(lv.camera_angle_deg))
+    wo = inp.wo
+    # The move across the view, mapped onto the sample: x' = x - (x.w) w projected back.
+    T = (np.eye(3)[None] - wo[:, :, None] * wo[:, None, :])[:, :, :2]
+    along_x = np.linalg.norm(np.linalg.pinv(T)[:, 0, :], axis=1)  # sample mm per view mm
+    want = miss * 0.02 * along_x
+    good, r = _close(b.terms["roi_position"][ok, 0], want[ok])
+    assert good, (r.min(), r.max())
+    # The surface height: the material raised by h changes its irradiance (cos / r^2) and its
+    # directions, the reference raised by an independent h its irradiance alone.
+    truth = load_material_for_test("conductor")
+    h = 0.05
+    x = np.array([0.0, 0.0, h])
+
+    def ln_e(p):
+        v = inp.bulb - p
+        return np.log(v[:, 2] / np.linalg.norm(v, axis=1) ** 3)
+
+    with np.errstate(invalid="ignore", divide="ignore"):
+        lf = lambda p: np.log(truth(*directions(inp.cam, inp.bulb, p))[:, 0]) + ln_e(p)  # noqa: E731
+        dm = (lf(x) - lf(-x)) / (2 * h)
+        dr = (ln_e(x) - ln_e(-x)) / (2 * h)
+    want = lv.sample_height_mm * np.sqrt(dm**2 + dr**2)
+    good, r = _close(b.terms["sample_height"][ok, 0], want[ok])
+    # The material's part rests on the neighbours' gradient: each sample within 2x is not to
+    # be had on a 7.5 deg grid (p5 0.44, p95 5.5); the median is the term's own.
+    assert np.mean((r > 1 / 2) & (r < 2)) > 0.6, np.percentile(r, [5, 50, 95])
+    assert 1 / DIRECT_FACTOR < np.median(r) < DIRECT_FACTOR
+
+
+def load_material_for_test(name):
+    from robogonio.io.materials import load_material
+
+    return load_material(name)
+
+
+def test_the_region_average_is_the_mean_over_the_disc_against_its_centre():
+    inp = _smooth_inputs()
+    n, lv = len(inp.wi), B.UncertaintyLevels()
+    H = np.zeros((n, 3, 2, 2))
+    H[:, :, 0, 0], H[:, :, 1, 1] = 4e-3, 2e-3  # per mm^2: a curved ratio across the region
+    b = B.budget(B.BudgetInputs(**{**inp.__dict__, "roi_gradient": np.zeros((n, 3, 2)),
+                                   "roi_hessian": H}), lv)  # fmt: skip
+    # The disc's mean of exp(x'Hx / 2) against its centre's value (1), by sampling.
+    g = np.random.default_rng(2)
+    r, a = lv.roi_radius_mm * np.sqrt(g.uniform(0, 1, 200_000)), g.uniform(0, 2 * np.pi, 200_000)
+    x, y = r * np.cos(a), r * np.sin(a)
+    want = np.log(np.mean(np.exp(0.5 * (4e-3 * x**2 + 2e-3 * y**2))))
+    # Where the neighbours' curvature and the bulb's extent give less (they are kept when
+    # larger), the term is the disc's.
+    own = B.budget(inp, lv).terms["roi_average"][:, 0] < 0.1 * want
+    assert own.mean() > 0.5
+    ok, ratio = _close(b.terms["roi_average"][own, 0], want)
+    assert ok, (ratio.min(), ratio.max())
