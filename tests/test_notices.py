@@ -84,3 +84,12 @@ def test_each_surprise_is_said():
 
 def test_a_summary_without_errors_says_nothing():
     assert notices({}) == []
+
+
+def test_the_truth_free_check_is_said_when_it_flags_the_statement():
+    says = "the repeated measurements scatter 1.62 times as much as the stated uncertainty says"
+    s = copy.deepcopy(QUIET)
+    s["reduction"] = {"uncertainty": {"check": {"flagged": ["all"], "says": says}}}
+    assert any(says in line for line in notices(s))
+    s["reduction"]["uncertainty"]["check"]["flagged"] = []
+    assert not any(says in line for line in notices(s))

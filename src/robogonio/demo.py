@@ -527,6 +527,9 @@ def summary_table(s: dict) -> str:
             "valid samples, median U (k = 2) "
             + " / ".join(f"{v:.2%}" for v in cov["median_expanded"])
         )
+    check = s.get("reduction", {}).get("uncertainty", {}).get("check")
+    if check:
+        lines.append(f"    without the truth: {check['says']}")
     for k in ("nearest_cube", "pca_cube"):
         lines.append(
             f"    {k.replace('_', ' ')}: log-RMSE "

@@ -133,7 +133,15 @@ def _samples(e: dict) -> list[str]:
     return says
 
 
+def _check(summary: dict) -> list[str]:
+    """The truth-free check of the stated uncertainty, when it calls the levels too small."""
+    check = summary.get("reduction", {}).get("uncertainty", {}).get("check")
+    if not check or not check.get("flagged"):
+        return []
+    return [f"Without the truth, the data say: {check['says']}."]
+
+
 def notices(summary: dict) -> list[str]:
     """Sentences on what a reader of ``summary`` should notice (module docstring)."""
     e = summary.get("errors", {})
-    return _calibration(summary) + _samples(e) + _fills(e)
+    return _calibration(summary) + _samples(e) + _check(summary) + _fills(e)
