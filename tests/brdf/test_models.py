@@ -97,3 +97,38 @@ def test_material_names_and_errors():
         load_material("merl/unobtainium")
     with pytest.raises(ValueError, match="albedo"):
         load_material("lambertian:2")
+
+
+def _fits_own(fit, wi, wo):
+    """A neural fit evaluated in its training's convention, built here from rotations (the
+    difference vector: wi turned by -phi_h about z, then by -theta_h about y; the network's
+    input (sin th, 0, cos th, d)), unfolded, and averaged with light and view swapped.
+    """
+    out = []
+    for a, b in ((wi, wo), (wo, wi)):
+        h = (a + b) / np.linalg.norm(a + b, axis=1, keepdims=True)
+        th, ph = np.arccos(h[:, 2]), np.arctan2(h[:, 1], h[:, 0])
+        turn = Rotation.from_euler("y", -th[:, None]) * Rotation.from_euler("z", -ph[:, None])
+        d = turn.apply(a)
+        x = np.column_stack([np.sin(th), np.zeros_like(th), np.cos(th), d])
+        out.append(fit.network(x))
+    return 0.5 * (out[0] + out[1])
+
+
+def test_a_neural_fit_is_its_training_convention_continuous_and_reciprocal(rng):
+    fit = load_material("rgl/paper_blue_rgb")
+    t = np.radians(rng.uniform(0, 80, (2, 500)))
+    p = rng.uniform(0, 2 * np.pi, (2, 500))
+    wi, wo = cartesian_from_spherical(1.0, t[0], p[0]), cartesian_from_spherical(1.0, t[1], p[1])
+    np.testing.assert_allclose(fit(wi, wo), _fits_own(fit, wi, wo), rtol=1e-9)
+    np.testing.assert_allclose(fit(wi, wo), fit(wo, wi), rtol=1e-12)
+    # In-plane configurations (phi_d at 0 = pi) and the zenith: no jump under a tiny turn.
+    r = np.radians
+    pairs = [((30, 0), (50, 0)), ((30, 0), (50, 180)), ((0, 0), (30, 0)), ((60, 90), (20, 270))]
+    for (ti, pi_), (to, po) in pairs:
+        a = fit(cartesian_from_spherical(1.0, r(ti), r(pi_))[None],
+                cartesian_from_spherical(1.0, r(to), r(po))[None])  # fmt: skip
+        for d in ((0.001, 0.0), (0.0, 0.001), (-0.001, 0.0)):
+            wi_ = cartesian_from_spherical(1.0, r(ti + abs(d[1])), r(pi_ + d[0] + 90 * d[1]))
+            b = fit(wi_[None], cartesian_from_spherical(1.0, r(to), r(po))[None])
+            np.testing.assert_allclose(a, b, rtol=2e-3)

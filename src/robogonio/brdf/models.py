@@ -124,10 +124,14 @@ class RoughPlastic:
 class NeuralBRDF:
     """A neural fit of a measured BRDF: 6 -> 21 -> 21 -> 3 with ReLU, then ``exp(y) - 1``.
 
-    Input is the Rusinkiewicz half vector rotated to ``phi_h = 0`` and the
-    difference vector, ``(sin th, 0, cos th, sin td cos pd, sin td sin pd, cos td)``,
-    with ``phi_d`` folded into [0, pi) as in the MERL data the fits were trained on
-    (which makes the callable reciprocal).
+    Input is the Rusinkiewicz half vector rotated to ``phi_h = 0`` and the difference
+    vector, ``(sin th, 0, cos th, sin td cos pd, sin td sin pd, cos td)``, in the fits' own
+    convention (``robogonio.brdf.coords``: ``wi`` turned by ``-phi_h`` about z, then by
+    ``-theta_h`` about y), ``phi_d`` over the whole circle as the fits were trained. The
+    network is not symmetric under ``phi_d -> phi_d + pi`` (light and view swapped), so the
+    material is the mean of the two (``at_angles``): one continuous, reciprocal function.
+    Folding ``phi_d`` into [0, pi) instead made every material jump where ``phi_d`` crosses
+    0 = pi, which every in-plane configuration does (up to 43 % on paper_blue).
     """
 
     weights: tuple = field(repr=False)
@@ -135,12 +139,9 @@ class NeuralBRDF:
 
     @staticmethod
     def features(theta_h, theta_d, phi_d) -> np.ndarray:
-        """The network's input (..., 6) at Rusinkiewicz angles, ``phi_d`` folded into
-        [0, pi) as in the MERL data the fits were trained on (which makes the fit
-        reciprocal).
-        """
+        """The network's input (..., 6) at Rusinkiewicz angles (``phi_d`` as given)."""
         th, td = np.asarray(theta_h, float), np.asarray(theta_d, float)
-        pd = np.mod(np.asarray(phi_d, float), np.pi)
+        pd = np.asarray(phi_d, float)
         return np.stack(
             [
                 np.sin(th),
@@ -153,6 +154,13 @@ class NeuralBRDF:
             axis=-1,
         )
 
+    @staticmethod
+    def reciprocal_features(theta_h, theta_d, phi_d) -> tuple[np.ndarray, np.ndarray]:
+        """The inputs at ``phi_d`` and at ``phi_d + pi`` (light and view swapped)."""
+        pd = np.asarray(phi_d, float)
+        return (NeuralBRDF.features(theta_h, theta_d, pd),
+                NeuralBRDF.features(theta_h, theta_d, pd + np.pi))  # fmt: skip
+
     def network(self, x) -> np.ndarray:
         """RGB values (..., 3), 1/sr, of the network at inputs ``x`` (..., 6) (``features``)."""
         k1, b1, k2, b2, k3, b3 = self.weights
@@ -160,11 +168,17 @@ class NeuralBRDF:
         y = np.maximum(y @ k2 + b2, 0.0)
         return np.maximum(np.expm1(y @ k3 + b3), 0.0)
 
+    def at_angles(self, theta_h, theta_d, phi_d) -> np.ndarray:
+        """The material (..., 3) at Rusinkiewicz angles: the network's mean at ``phi_d`` and
+        ``phi_d + pi``.
+        """
+        a, b = self.reciprocal_features(theta_h, theta_d, phi_d)
+        return 0.5 * (self.network(a) + self.network(b))
+
     def __call__(self, wi, wo):
-        """The network at the direction pairs' Rusinkiewicz angles."""
+        """The material at the direction pairs' Rusinkiewicz angles."""
         th, _, td, pd = half_diff_from_in_out(wi, wo)
-        out = self.network(self.features(th, td, pd))
-        return np.where(_above(wi, wo)[..., None], out, 0.0)
+        return np.where(_above(wi, wo)[..., None], self.at_angles(th, td, pd), 0.0)
 
 
 def _features(wi, wo):

@@ -131,8 +131,9 @@ def fits_source(fits):
             )
 
     def values(flat):
-        x = NeuralBRDF.features(*_cell_angles(flat))
-        return np.concatenate([f.network(x) for f in fits], axis=1).astype(np.float32)
+        a, b = NeuralBRDF.reciprocal_features(*_cell_angles(flat))
+        out = [0.5 * (f.network(a) + f.network(b)) for f in fits]  # NeuralBRDF.at_angles
+        return np.concatenate(out, axis=1).astype(np.float32)
 
     return values
 

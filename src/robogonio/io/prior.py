@@ -40,7 +40,7 @@ __all__ = [
     "write_prior",
 ]
 
-PRIOR_VERSION = 3  # 3: training values at each cell's own angles
+PRIOR_VERSION = 4  # 3: training values at each cell's own angles; 4: continuous fits
 _ARRAYS = ("flat", "cos", "median", "mean", "pcs", "singular")
 
 
