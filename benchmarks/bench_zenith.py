@@ -9,9 +9,9 @@ bulb next to it, and the zenith samples' camera- and bulb-direction terms over t
 construction (the position's sigma times the truth's own gradient by central differences),
 as the 5th, 50th and 95th percentiles. Writes benchmarks/results/zenith.json.
 
-The direct construction is meaningful for the analytic materials: the neural fits fold
-phi_d into [0, pi) and jump where it crosses 0 = pi, which every move of the zenith bulb
-does, so their truth's gradient there is the jump's (issue 26), not the material's.
+The neural fits are one continuous function since their phi_d is no longer folded (a fold
+made every zenith move jump, and their direct values meaningless): paper_white's bulb term
+over its direct value p5 0.97, p50 1.09, p95 3.65; satin_gold 0.75 / 0.94 / 1.36.
 
 Measured at the session start's budget (coordinates on the canonical frame, numerical
 Jacobians), 15 deg: zenith u median conductor 1108, plastic 190, satin_gold 350,
@@ -31,17 +31,9 @@ from robogonio.brdf.reduction import directions
 from robogonio.config import default_config
 from robogonio.io.materials import load_material
 from robogonio.plan import make_plan
-from robogonio.plan.lights import light_positions
+from robogonio.score import plan_budget_inputs
 
 MATERIALS = ["conductor", "plastic", "rgl/satin_gold_rgb", "rgl/paper_white_rgb"]
-
-
-def grid(step_deg):
-    cfg = default_config()
-    cams = make_plan(cfg, step_deg=step_deg).stops.cam2sample[:, :3, 3]
-    bulbs = light_positions(cfg.lights)
-    ci, bi = (a.ravel() for a in np.meshgrid(range(len(cams)), range(len(bulbs)), indexing="ij"))
-    return cams[ci], bulbs[bi], bi
 
 
 def direct(truth, cam, bulb, which, sigma, h=0.05):
@@ -61,22 +53,15 @@ def main() -> None:
     ap.add_argument("--step-deg", type=float, default=15.0)
     ap.add_argument("--materials", default=",".join(MATERIALS))
     args = ap.parse_args()
-    cam, bulb, bi = grid(args.step_deg)
-    wi, wo = directions(cam, bulb)
+    plan = make_plan(default_config(), step_deg=args.step_deg)
     lv = B.UncertaintyLevels()
     res = {"step_deg": args.step_deg, "materials": {}}
     print(f"{'material':24s} {'zenith u':>9s} {'next u':>8s}  "
           f"{'bulb term / direct p5 p50 p95':>30s}  {'camera term / direct':>22s}")  # fmt: skip
     for name in args.materials.split(","):
         truth = load_material(name)
-        f = truth(wi, wo)
-        ok = (wi[:, 2] > 0.05) & (wo[:, 2] > 0.05) & np.all(f > 0, axis=1)
-        n = len(f)
-        inp = B.BudgetInputs(
-            wi, wo, cam, bulb, f, np.repeat(ok[:, None], 3, 1), np.full((n, 3), 1e-3),
-            np.full((n, 3), 0.3), np.full((n, 3), 0.5), 16000.0, np.full((n, 3), 1 / np.pi),
-            np.full((n, 3), 1 / np.pi),
-        )  # fmt: skip
+        inp, bi = plan_budget_inputs(plan, truth)
+        cam, bulb, ok = inp.cam, inp.bulb, inp.valid[:, 0]
         b = B.budget(inp, lv)
         zen, nxt = ok & (bi == bi.max()), ok & (bi == bi.max() - 1)
         row = {"zenith_u_median": float(np.median(b.combined[zen, 0])),

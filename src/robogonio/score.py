@@ -300,6 +300,30 @@ def plan_samples(plan, brdf, noise: float = SAMPLE_LEVEL_NOISE, seed: int = 0):
     return Samples.from_arrays(wi, wo, rgb)
 
 
+def plan_budget_inputs(plan, brdf):
+    """The uncertainty budget's inputs (``robogonio.brdf.budget.BudgetInputs``) of a plan's
+    captures valued by the truth (nominal camera stops and bulbs, the sample centre; noise
+    0.1 %, the two signals at 30 and 50 % of a 16,000 DN range, a 1/pi reference), and each
+    capture's bulb: what the budget makes of a scan's geometry without its images.
+    """
+    from robogonio.brdf.budget import BudgetInputs
+    from robogonio.brdf.reduction import directions
+
+    cam = (plan.ik.cam2base[:, :3, 3] - plan.sample2base[:3, 3])[plan.schedule.stop]
+    bulb = plan.light_pos_sample[plan.schedule.light]
+    wi, wo = directions(cam, bulb)
+    f = np.asarray(brdf(wi, wo), float)
+    ok = (wi[:, 2] > 0.05) & (wo[:, 2] > 0.05) & np.all(f > 0, axis=1)
+    n = len(f)
+
+    def full(v):
+        return np.full((n, 3), v)
+
+    inp = BudgetInputs(wi, wo, cam, bulb, f, np.repeat(ok[:, None], 3, 1), full(1e-3), full(0.3),
+                       full(0.5), 16000.0, full(1 / np.pi), full(1 / np.pi))  # fmt: skip
+    return inp, np.asarray(plan.schedule.light)
+
+
 def sample_level_errors(plan, brdf, prior, truth, noise: float = SAMPLE_LEVEL_NOISE) -> dict:
     """Cube log-RMSE (per channel, ``cube_errors``) of the 1-NN and the PCA fill (held to
     the samples, ``robogonio.brdf.blend.fill_pca``) of a

@@ -74,28 +74,18 @@ def test_jacobians_match_a_direct_construction():
 
 
 def _grid_inputs(material: str, step_deg: float = 15.0):
-    """Budget inputs of every (stop, bulb) pair of a nominal plan, valued by the truth."""
+    """Budget inputs of a nominal plan's captures, valued by the truth, and a direct
+    construction of the position terms.
+    """
     from robogonio.brdf.reduction import directions
     from robogonio.config import default_config
     from robogonio.io.materials import load_material
     from robogonio.plan import make_plan
-    from robogonio.plan.lights import light_positions
+    from robogonio.score import plan_budget_inputs
 
-    cfg = default_config()
-    cams = make_plan(cfg, step_deg=step_deg).stops.cam2sample[:, :3, 3]
-    bulbs = light_positions(cfg.lights)
-    ci, bi = (a.ravel() for a in np.meshgrid(range(len(cams)), range(len(bulbs)), indexing="ij"))
-    cam, bulb = cams[ci], bulbs[bi]
     truth = load_material(material)
-    wi, wo = directions(cam, bulb)
-    f = truth(wi, wo)
-    ok = (wi[:, 2] > 0.05) & (wo[:, 2] > 0.05) & np.all(f > 0, axis=1)
-    n = len(f)
-    inp = B.BudgetInputs(
-        wi, wo, cam, bulb, f, np.repeat(ok[:, None], 3, 1), np.full((n, 3), 1e-3),
-        np.full((n, 3), 0.3), np.full((n, 3), 0.5), 16000.0, np.full((n, 3), 1 / np.pi),
-        np.full((n, 3), 1 / np.pi),
-    )  # fmt: skip
+    inp, bi = plan_budget_inputs(make_plan(default_config(), step_deg=step_deg), truth)
+    ok, cam, bulb, n = inp.valid[:, 0], inp.cam, inp.bulb, len(inp.wi)
 
     def direct(which, sigma, h=0.05):
         """The term sigma |d ln f / d position| by central differences of the truth."""
