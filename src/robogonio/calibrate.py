@@ -528,13 +528,10 @@ def refine_axis_session(
     )
     half = int(min(shape) // 4)
     stages = AxisStages(max_evaluations=max_evaluations)
-    rig.progress = progress
-    rig.budget = stages.shift_steps + stages.max_evaluations + stages.repeats
-    views = [invert_transform(c) for c in C]
-    robot = (cfg.uncertainty.robot_relative_deg, cfg.uncertainty.robot_relative_mm)
-    r = refine_optical_axis(
-        rig, X0, intr.K, views, half, board=cfg.board.board, stages=stages, robot_error=robot
-    )
+    rig.progress, rig.budget = progress, stages.budget
+    u, views = cfg.uncertainty, [invert_transform(c) for c in C]
+    robot = (u.robot_relative_deg, u.robot_relative_mm)
+    r = refine_optical_axis(rig, X0, intr.K, views, half, cfg.board.board, stages, robot)
     if progress:
         progress(rig.budget, rig.budget)  # the energy stage may stop before its budget
     out = {**r.to_dict(), "distances_mm": list(map(float, distances_mm)), "moves": rig.moves}

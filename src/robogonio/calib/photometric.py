@@ -286,6 +286,11 @@ class AxisStages:
     eps: float = 0.02
     repeats: int = 2
 
+    @property
+    def budget(self) -> int:
+        """The rig evaluations of both stages at most."""
+        return self.shift_steps + self.max_evaluations + self.repeats
+
 
 class _RollEvaluations:
     """The rig's evaluations of axis corrections ``p`` (tilt x, y in deg; offset x, y in
