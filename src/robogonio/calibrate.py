@@ -8,6 +8,7 @@ are written as JSON into the session's ``calibration/`` folder.
 from __future__ import annotations
 
 import dataclasses
+import os
 from pathlib import Path
 
 import numpy as np
@@ -619,6 +620,46 @@ def _grey8(img) -> np.ndarray:
     return img if img.dtype == np.uint8 else _to_gray8(img)
 
 
+def _read_and_detect(f, board):
+    """One image file: its image (None if OpenCV cannot read it) and the board's corners."""
+    import cv2
+
+    img = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
+    return img, (None if img is None else detect_corners(_grey8(img), board))
+
+
+def detect_images(files, board: Board, progress=None):
+    """The board's corners in each of a lab's image files (None where not found), why each
+    image without them was not used, and the image size (w, h) they share: an image of
+    another size than the first readable one is not used. The detector (sub-pixel, about a
+    second on a 2-megapixel image) runs on every core.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    corners, not_used, size = [], {}, None
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        jobs = [pool.submit(_read_and_detect, f, board) for f in files]
+        for n, (f, job) in enumerate(zip(files, jobs, strict=True)):
+            img, c = job.result()
+            if img is None:
+                not_used[f.name] = "not an image OpenCV reads"
+            elif size is not None and img.shape[1::-1] != size:
+                c = None
+                not_used[f.name] = (
+                    f"{img.shape[1]} x {img.shape[0]} px, the others {size[0]} x {size[1]}"
+                )
+            else:
+                size = img.shape[1::-1]
+                if c is None:
+                    not_used[f.name] = f"board not found: {why_not_found(img, board)}"
+            corners.append(c)
+            if progress:
+                progress(n + 1, len(files))
+    if size is None:
+        raise ValueError(f"{files[0].parent}: none of the image files is an image OpenCV reads")
+    return corners, not_used, size
+
+
 def calibrate_images(images, board: Board, out=None, progress=None):
     """Zhang on a lab's own images of a checkerboard (``image_files``); written to ``out``
     (``.json``, or ``.yml``/``.yaml`` in OpenCV's FileStorage format) when given.
@@ -627,31 +668,15 @@ def calibrate_images(images, board: Board, out=None, progress=None):
     ``image_size`` [w, h], ``rms_px``, the error of each image used, and each image not used
     with the reason.
     """
-    import cv2
+    files = image_files(images)
+    corners, not_used, size = detect_images(files, board, progress)
+    return _intrinsics_record(files, corners, not_used, size, board, out)
 
+
+def _intrinsics_record(files, corners, not_used, size, board, out):
+    """Zhang on detected corners: the intrinsics and their record, written to ``out``."""
     from robogonio.io.calibration import write_intrinsics
 
-    files = image_files(images)
-    corners, not_used, size = [], {}, None
-    for n, f in enumerate(files):
-        img = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
-        c = None
-        if img is None:
-            not_used[f.name] = "not an image OpenCV reads"
-        elif size is not None and img.shape[1::-1] != size:
-            not_used[f.name] = (
-                f"{img.shape[1]} x {img.shape[0]} px, the others {size[0]} x {size[1]}"
-            )
-        else:
-            size = img.shape[1::-1]
-            c = detect_corners(_grey8(img), board)
-            if c is None:
-                not_used[f.name] = f"board not found: {why_not_found(img, board)}"
-        corners.append(c)
-        if progress:
-            progress(n + 1, len(files))
-    if size is None:
-        raise ValueError(f"--images {images}: none of the files is an image")
     intr = calibrate_intrinsics(corners, size, board)
     used = [files[i].name for i in intr.used]
     record = {
@@ -702,22 +727,18 @@ def _pair_images(files, flange2base, names) -> tuple[list, np.ndarray, dict]:
 ROBOT_SIGMAS_MM = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
 
 
-def _board_views(files, F, board, intrinsics, left):
-    """Corners, board poses and robot poses of the images where the board is found."""
-    import cv2
-
-    intr = read_intrinsics(intrinsics) if intrinsics else calibrate_images(files, board)[0]
-    corners = []
-    for f in files:
-        img = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
-        c = None if img is None else detect_corners(_grey8(img), board)
-        corners.append(c)
-        if c is None:
-            left[f.name] = "board not found" + (
-                f": {why_not_found(img, board)}" if img is not None else ""
-            )
-    used = [i for i, c in enumerate(corners) if c is not None]
-    corners = [corners[i] for i in used]
+def _board_views(files, F, board, intrinsics, left, progress=None):
+    """Corners, board poses and robot poses of the images where the board is found, the
+    corners detected once (Zhang on them unless ``intrinsics`` names a file).
+    """
+    found, not_used, size = detect_images(files, board, progress)
+    left.update(not_used)
+    if intrinsics:
+        intr = read_intrinsics(intrinsics)
+    else:
+        intr = _intrinsics_record(files, found, not_used, size, board, None)[0]
+    used = [i for i, c in enumerate(found) if c is not None]
+    corners = [found[i] for i in used]
     return [files[i] for i in used], F[used], board_poses(corners, intr, board), corners, intr
 
 
@@ -844,7 +865,9 @@ def _base(method: str) -> str:
     return "liang-mao" if method == "reprojection" else method
 
 
-def handeye_from_images(images, robot_poses, board, intrinsics=None, out=None, options=None):
+def handeye_from_images(
+    images, robot_poses, board, intrinsics=None, out=None, options=None, progress=None
+):
     """Camera-to-flange from a lab's own board images and robot poses, without a session.
 
     ``robot_poses``: ``(flange2base (n, 4, 4) mm, names)`` as ``robogonio.io.poses.
@@ -854,12 +877,13 @@ def handeye_from_images(images, robot_poses, board, intrinsics=None, out=None, o
     names the likely mistake). A reprojection refinement that generalises worse than Liang
     and Mao is not used, and the result says so. The record holds the quality figures of
     ``robogonio.calib.handeye_report`` (outlier poses named, or left out on request).
+    ``progress(done, total)`` follows the corner detection.
     """
     o = options or HandEyeOptions()
     if o.method == "reprojection" and not isinstance(board, Board):
         raise ValueError("the reprojection refinement takes full checkerboard views, not ChArUco")
     files, F, left = _pair_images(image_files(images), *robot_poses)
-    views = _board_views(files, F, board, intrinsics, left)
+    views = _board_views(files, F, board, intrinsics, left, progress)
     he, views, dropped = _diagnosed(views, o, left)
     used, F, T, corners, intr = views
     q, trials = _solve_images(F, T, corners, board, intr, o)

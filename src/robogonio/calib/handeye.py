@@ -397,10 +397,90 @@ def _pack(X, W) -> np.ndarray:
     return np.concatenate([rv[0], X[:3, 3], rv[1], W[:3, 3]])
 
 
+def _rigid(rotvec, t) -> np.ndarray:
+    """Transforms (..., 4, 4) of rotation vectors and translations (..., 3), unchecked."""
+    rotvec = np.asarray(rotvec, float)
+    R = Rotation.from_rotvec(rotvec.reshape(-1, 3)).as_matrix().reshape(*rotvec.shape, 3)
+    return transform_from_rotation(R, t)
+
+
 def _unpack(x):
-    X = transform_from_rotation(Rotation.from_rotvec(x[:3]), x[3:6])
-    W = transform_from_rotation(Rotation.from_rotvec(x[6:9]), x[9:12])
-    return X, W
+    return _rigid(x[:3], x[3:6]), _rigid(x[6:9], x[9:12])
+
+
+def _rigid_inverse(T) -> np.ndarray:
+    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
+    return transform_from_rotation(Rt, -np.einsum("...ij,...j->...i", Rt, T[..., :3, 3]))
+
+
+class _BoardViews:
+    """The reprojection refinement's model: the corners of every image as a function of
+    the unknowns ``x`` (``X``'s and ``W``'s rotation vector and translation, then, with the
+    robot's poses free, a correction ``(rotation * lever, translation)`` per pose), and its
+    Jacobian. Image ``i`` depends on the 12 shared unknowns and its own 6 only, so the
+    Jacobian takes 18 central differences of the board-to-camera transforms (each over
+    every image at once) and the projection's own derivative (OpenCV's).
+    """
+
+    #: Central-difference step of the transforms' unknowns (rad, mm).
+    STEP = 1e-6
+
+    def __init__(self, F, obs, P, K, distortion, sigma_px, w: ReprojectionWeights):
+        self.F, self.obs, self.P = F, np.asarray(obs), P
+        self.K, self.dist = K, np.asarray(distortion, float)
+        self.sigma_px, self.w = sigma_px, w
+
+    def target2cam(self, x) -> np.ndarray:
+        """Board-to-camera transforms (n, 4, 4) of the unknowns."""
+        X, W = _unpack(x)
+        F = self.F
+        if len(x) > 12:
+            d = x[12:].reshape(-1, 6)
+            F = F @ _rigid(d[:, :3] / self.w.lever_mm, d[:, 3:])
+        return _rigid_inverse(F @ X) @ W
+
+    def _camera_points(self, T) -> np.ndarray:
+        return np.einsum("...ij,mj->...mi", T[..., :3, :3], self.P) + T[..., None, :3, 3]
+
+    def _project(self, pc, jacobian: bool):
+        """Pixels (n, m, 2) of camera-frame points and, asked, their derivative (n, m, 2, 3)."""
+        import cv2
+
+        zero = np.zeros(3)
+        uv, du = [], []
+        for p in pc:
+            u, j = cv2.projectPoints(p, zero, zero, self.K, self.dist)
+            uv.append(u.reshape(-1, 2))
+            du.append(j[:, 3:6].reshape(-1, 2, 3) if jacobian else None)
+        return np.array(uv), (np.array(du) if jacobian else None)
+
+    def residuals(self, x) -> np.ndarray:
+        uv, _ = self._project(self._camera_points(self.target2cam(x)), False)
+        r = ((uv - self.obs) / self.sigma_px).ravel()
+        return r if len(x) == 12 else np.concatenate([r, x[12:] / self.w.robot_sigma_mm])
+
+    def jacobian(self, x) -> np.ndarray:
+        n, m = len(self.F), self.P.shape[0]
+        free = len(x) > 12
+        k = 18 if free else 12
+        steps = np.zeros((k, len(x)))
+        steps[np.arange(12), np.arange(12)] = self.STEP
+        if free:  # one correction component of every pose at once: images are independent
+            for c in range(6):
+                steps[12 + c, 12 + c :: 6] = self.STEP
+        dT = np.array([self.target2cam(x + s) - self.target2cam(x - s) for s in steps])
+        dpc = self._camera_points(dT / (2 * self.STEP))  # (k, n, m, 3)
+        _, du = self._project(self._camera_points(self.target2cam(x)), True)
+        blocks = np.einsum("nmab,knmb->nmak", du, dpc).reshape(n, 2 * m, k) / self.sigma_px
+        J = np.zeros((n * 2 * m + (6 * n if free else 0), len(x)))
+        for i in range(n):
+            rows = slice(i * 2 * m, (i + 1) * 2 * m)
+            J[rows, :12] = blocks[i, :, :12]
+            if free:
+                J[rows, 12 + 6 * i : 18 + 6 * i] = blocks[i, :, 12:]
+        if free:
+            J[n * 2 * m :, 12:] = np.eye(6 * n) / self.w.robot_sigma_mm
+        return J
 
 
 class ReprojectionFit(NamedTuple):
@@ -474,43 +554,67 @@ def refine_reprojection(
         corrected poses (``rms_px``; through the reported ones it is larger: see
         ``robogonio.calib.handeye_report.reprojection_rms``) and the corrections.
     """
-    import cv2
-
     w = weights or ReprojectionWeights()
     F = check_transform(flange2base, "flange2base")
     obs = [np.asarray(c, float).reshape(-1, 2) for c in corners]
     if len(obs) != len(F):
         raise ValueError(f"need corners for every pose: {len(obs)} and {len(F)}")
     P = np.asarray(board_points, float)
+    if len({len(o) for o in obs}) != 1 or len(obs[0]) != len(P):
+        raise ValueError(f"need all {len(P)} board corners in every image")
     n, m = len(F), 2 * len(P)
     sigma_px = w.corner_sigma_px or _corner_sigma(P, obs, K, distortion)
-
-    def residuals(x, free):
-        X, W = _unpack(x)
-        out = []
-        for i, (f, o) in enumerate(zip(F, obs, strict=True)):
-            if free:
-                d = x[12 + 6 * i : 18 + 6 * i]
-                f = f @ transform_from_rotation(Rotation.from_rotvec(d[:3] / w.lever_mm), d[3:])
-            t2c = invert_transform(f @ X) @ W
-            rvec = Rotation.from_matrix(t2c[:3, :3]).as_rotvec()
-            uv, _ = cv2.projectPoints(P, rvec, t2c[:3, 3], K, distortion)
-            out.append((uv.reshape(-1, 2) - o).ravel() / sigma_px)
-        if free:
-            out.append(x[12:] / w.robot_sigma_mm)
-        return np.concatenate(out)
-
+    model = _BoardViews(F, obs, P, K, distortion, sigma_px, w)
     # First with the robot poses as reported (converges from a degree off), then with the
     # corrections, from there.
-    x0 = _pack(check_transform(cam2flange0), check_transform(target2base0))
-    sol = least_squares(residuals, x0, method="lm", x_scale="jac", args=(False,))
+    sol = _levenberg_marquardt(
+        model, _pack(check_transform(cam2flange0), check_transform(target2base0))
+    )
     if w.robot_sigma_mm > 0:
-        # Dense Levenberg-Marquardt: 12 + 6 n unknowns are few, and a sparse trust-region
-        # solve (LSMR) crawls along the directions X, W and the corrections share (minutes
-        # for a dozen images at a loose robot sigma, against a second).
-        x0 = np.concatenate([sol.x, np.zeros(6 * n)])
-        sol = least_squares(residuals, x0, method="lm", x_scale="jac", args=(True,))
+        sol = _levenberg_marquardt(model, np.concatenate([sol.x, np.zeros(6 * n)]))
     return _fit(sol, n, m, sigma_px, w.lever_mm)
+
+
+class _Solution(NamedTuple):
+    x: np.ndarray
+    fun: np.ndarray
+    iterations: int
+
+
+def _levenberg_marquardt(model, x0, max_iterations: int = 200, rtol: float = 1e-10):
+    """Levenberg-Marquardt on the normal equations, scaled by their diagonal (Marquardt's
+    ``x_scale="jac"``): ``model.residuals(x)``, ``model.jacobian(x)`` dense.
+
+    SciPy's ``least_squares`` does the same through MINPACK's unblocked QR of the whole
+    Jacobian, a second per step at 28 images of 408 corners (23,000 rows by 180 unknowns),
+    and its sparse solver (LSMR) crawls along the directions ``X``, ``W`` and the
+    corrections share; the 180 x 180 normal equations take a twentieth of that. Stops when
+    a step lowers the cost by less than ``rtol`` of it or moves ``x`` by less than ``rtol``
+    of its size.
+    """
+    x, r = np.asarray(x0, float), model.residuals(x0)
+    cost, damping = float(r @ r), 1e-3
+    for it in range(1, max_iterations + 1):
+        J = model.jacobian(x)
+        A, g = J.T @ J, J.T @ r
+        scale = np.maximum(np.diag(A), 1e-12 * max(np.diag(A).max(), 1e-300))
+        while True:
+            try:
+                step = np.linalg.solve(A + damping * np.diag(scale), -g)
+            except np.linalg.LinAlgError:
+                step = None
+            r_new = model.residuals(x + step) if step is not None else None
+            new = float(r_new @ r_new) if r_new is not None else np.inf
+            if new <= cost:
+                break
+            damping *= 10.0
+            if damping > 1e16:  # no step lowers the cost: x is the minimum to precision
+                return _Solution(x, r, it)
+        x, r, gain = x + step, r_new, cost - new
+        cost, damping = new, max(damping / 10.0, 1e-12)
+        if gain <= rtol * cost or np.linalg.norm(step) <= rtol * (np.linalg.norm(x) + rtol):
+            return _Solution(x, r, it)
+    return _Solution(x, r, max_iterations)
 
 
 def _fit(sol, n: int, m: int, sigma_px: float, lever_mm: float) -> ReprojectionFit:

@@ -65,7 +65,10 @@ def _cmd_calibrate_handeye(args) -> int:
         keys = ("method", "robot_sigma_mm", "folds", "drop_outliers", "accept_poor_fit")
         o = cal.HandEyeOptions(**pick(args, *keys))
         board = _board(args)
-        rec = cal.handeye_from_images(args.images, poses, board, args.intrinsics, args.out, o)
+        progress = text.terminal_progress("images")
+        rec = cal.handeye_from_images(
+            args.images, poses, board, args.intrinsics, args.out, o, progress
+        )
         _warn(rec.get("diagnosis"))
         return show_json(rec) if args.json else say(text.handeye_images_text(rec, args.out))
     if args.session is None:
