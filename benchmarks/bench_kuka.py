@@ -13,7 +13,10 @@ error through the reported poses and its 4-fold cross-validated value, and outli
 detection time are printed next to robogonio's. Then the reprojection refinement at each
 robot sigma ``calibrate handeye`` tries (its own fit through the poses it corrected, the
 error through the reported poses, held out, and the corrections), and the outlier rule on
-the data with one pose moved. Writes benchmarks/results/kuka.json.
+the data with one pose moved. ``--command``: instead, times the whole step a user runs,
+``robogonio calibrate handeye --images ... --method reprojection`` (detection, Zhang, the
+robot sigma its corrections are consistent with, the cross-validated choice), with the load.
+Writes benchmarks/results/kuka.json (kuka_command.json).
 """
 
 from __future__ import annotations
@@ -83,11 +86,48 @@ def reprojection_by_sigma(F, T, corners, intr, folds) -> list[dict]:
     return out
 
 
+def time_command(data: Path) -> None:
+    """The whole ``calibrate handeye --method reprojection`` step on the data, timed."""
+    import json
+    import os
+    import tempfile
+
+    from robogonio.cli import main as cli
+
+    with tempfile.TemporaryDirectory() as tmp:
+        lines = (data / "RobotPosesVec.txt").read_text().splitlines()
+        poses = Path(tmp) / "poses.txt"
+        named = [f"{f.name} {lines[int(f.stem[3:]) - 1]}\n" for f in sorted(data.glob("im_*.png"))]
+        poses.write_text("".join(named))
+        out = Path(tmp) / "handeye.json"
+        argv = ["calibrate", "handeye", "--images", str(data), "--board", "24x17"]
+        argv += ["--square-mm", "15", "--robot-poses", str(poses), "--units", "m"]
+        load = os.getloadavg()
+        t0 = time.perf_counter()
+        assert cli([*argv, "--method", "reprojection", "--out", str(out)]) == 0
+        seconds = time.perf_counter() - t0
+        rec = json.loads(out.read_text())
+    print(f"calibrate handeye --method reprojection: {seconds:.1f} s (load before {load})")
+    save_results(
+        "kuka_command",
+        {
+            "seconds": seconds,
+            "load_1_5_15": load,
+            "cpus": os.cpu_count(),
+            "method_kept": rec["method"],
+            "robot_sigma_mm": rec["reprojection"]["robot_sigma_mm"],
+        },
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--folds", type=int, default=4)
     ap.add_argument("--data", type=Path, default=DATA, help="the kuka_2 folder")
+    ap.add_argument("--command", action="store_true", help="time the whole CLI step only")
     args = ap.parse_args()
+    if args.command:
+        return time_command(args.data)
     files = sorted(args.data.glob("im_*.png"))
     F, _ = read_robot_poses(args.data / "RobotPosesVec.txt", "matrix", "m")
     oc, oc_s, oc_rms, oc_K, oc_dist = plain_opencv(files)

@@ -440,7 +440,7 @@ class _BoardViews:
         return _rigid_inverse(F @ X) @ W
 
     def _camera_points(self, T) -> np.ndarray:
-        return np.einsum("...ij,mj->...mi", T[..., :3, :3], self.P) + T[..., None, :3, 3]
+        return np.swapaxes(T[..., :3, :3] @ self.P.T, -1, -2) + T[..., None, :3, 3]
 
     def _project(self, pc, jacobian: bool):
         """Pixels (n, m, 2) of camera-frame points and, asked, their derivative (n, m, 2, 3)."""
@@ -471,7 +471,7 @@ class _BoardViews:
         dT = np.array([self.target2cam(x + s) - self.target2cam(x - s) for s in steps])
         dpc = self._camera_points(dT / (2 * self.STEP))  # (k, n, m, 3)
         _, du = self._project(self._camera_points(self.target2cam(x)), True)
-        blocks = np.einsum("nmab,knmb->nmak", du, dpc).reshape(n, 2 * m, k) / self.sigma_px
+        blocks = (du @ np.moveaxis(dpc, 0, -1)).reshape(n, 2 * m, k) / self.sigma_px
         J = np.zeros((n * 2 * m + (6 * n if free else 0), len(x)))
         for i in range(n):
             rows = slice(i * 2 * m, (i + 1) * 2 * m)
@@ -506,6 +506,13 @@ class ReprojectionFit(NamedTuple):
         x = np.concatenate([rv, c[:, :3, 3]], axis=1) / weights.robot_sigma_mm
         return float(np.sum(x * x) / x.size)
 
+    def unknowns(self, lever_mm: float) -> np.ndarray:
+        """The fit as the refinement's unknowns: ``X``, ``W``, then each correction."""
+        c = self.robot_corrections
+        rv = Rotation.from_matrix(c[:, :3, :3]).as_rotvec() * lever_mm
+        d = np.concatenate([rv, c[:, :3, 3]], axis=1)
+        return np.concatenate([_pack(self.cam2flange, self.target2base), d.ravel()])
+
     def correction_sizes(self) -> tuple[np.ndarray, np.ndarray]:
         """Each pose's correction: rotation (deg) and translation (mm)."""
         R = Rotation.from_matrix(self.robot_corrections[:, :3, :3])
@@ -521,6 +528,7 @@ def refine_reprojection(
     cam2flange0,
     target2base0,
     weights: ReprojectionWeights | None = None,
+    start: ReprojectionFit | None = None,
 ):
     """Joint maximum-likelihood refinement of camera-to-flange and target-to-base.
 
@@ -546,6 +554,9 @@ def refine_reprojection(
         Start: the hand-eye result and the board's pose in the base it implies.
     weights : ReprojectionWeights
         The robot's and the corners' uncertainties (default ``ReprojectionWeights()``).
+    start : ReprojectionFit, optional
+        A fit of the same views (at another robot sigma) to start from, corrections and all,
+        instead of ``cam2flange0`` and ``target2base0``.
 
     Returns
     -------
@@ -565,6 +576,9 @@ def refine_reprojection(
     n, m = len(F), 2 * len(P)
     sigma_px = w.corner_sigma_px or _corner_sigma(P, obs, K, distortion)
     model = _BoardViews(F, obs, P, K, distortion, sigma_px, w)
+    if start is not None and w.robot_sigma_mm > 0:
+        sol = _levenberg_marquardt(model, start.unknowns(w.lever_mm))
+        return _fit(sol, n, m, sigma_px, w.lever_mm)
     # First with the robot poses as reported (converges from a degree off), then with the
     # corrections, from there.
     sol = _levenberg_marquardt(
@@ -635,10 +649,10 @@ def consistent_robot_sigma(F, corners, board_points, K, distortion, X0, W0, sigm
     0 interpolated in ``ln sigma``. Returns ``(sigma, {sigma: chi2 / dof}, edge)``; ``edge``
     names the grid's end when no sigma of it crosses (the sigma is then that end's).
     """
-    ratios = {}
-    for sigma in sigmas:
+    ratios, fit = {}, None
+    for sigma in sigmas:  # each from the last one's fit: a few steps each
         w = ReprojectionWeights(robot_sigma_mm=float(sigma))
-        fit = refine_reprojection(F, corners, board_points, K, distortion, X0, W0, w)
+        fit = refine_reprojection(F, corners, board_points, K, distortion, X0, W0, w, fit)
         ratios[float(sigma)] = fit.prior_chi2_per_dof(w)
     s = np.log(np.array(list(ratios)))
     r = np.log(np.maximum(np.array(list(ratios.values())), 1e-12))
