@@ -189,3 +189,44 @@ def test_fit_pose_survives_outlier_outline_points(monkeypatch, frac):
             np.degrees(Rotation.from_matrix(fit.artifact2cam[:3, :3] @ true[:3, :3].T).magnitude())
         )
     assert np.median(errs) < 0.05
+
+
+def test_a_fit_far_from_where_the_other_views_put_the_artifact_is_set_aside(rng):
+    """Twelve views whose poses agree to a tenth of a millimetre with the robot's motion,
+    one of them fitted 17 mm and 2.7 deg away (a wrong local minimum with a small misfit):
+    that one fails with how far it was, the others stay; noise alone sets none aside.
+    """
+    from robogonio.calib.artifact import PoseFit, flag_inconsistent
+
+    X = look_at([0.0, 80.0, 60.0], [0.0, 80.0, 500.0], [1.0, 0.0, 0.0])
+    A = np.eye(4)
+    A[:3, 3] = [600.0, 0.0, 50.0]  # the artifact in the base
+    F = []
+    for k in range(12):
+        cam = look_at(
+            [600 + 300 * np.cos(k), 300 * np.sin(k), 350.0], [600.0, 0.0, 50.0], [0, 0, -1]
+        )
+        F.append(cam @ invert_transform(X))
+    F = np.array(F)
+
+    def fits(bad: bool):
+        out = []
+        for k, f in enumerate(F):
+            wobble = np.eye(4)
+            wobble[:3, :3] = Rotation.from_rotvec(rng.normal(0, 2e-4, 3)).as_matrix()
+            wobble[:3, 3] = rng.normal(0, 0.1, 3)
+            if bad and k == 3:
+                wobble[:3, :3] = Rotation.from_rotvec([0, np.radians(2.7), 0]).as_matrix()
+                wobble[:3, 3] = [17.0, 0.0, 0.0]
+            out.append(PoseFit(k, invert_transform(f @ X) @ A @ wobble, rms_px=0.1))
+        return out
+
+    assert all(f.ok for f in flag_inconsistent(fits(False), F, X))
+    checked = flag_inconsistent(fits(True), F, X)
+    assert [f.capture for f in checked if not f.ok] == [3]
+    mm, deg = (
+        float(v)
+        for v in checked[3].reason.split(" mm and ")[0:1]
+        + [checked[3].reason.split(" mm and ")[1].split(" deg")[0]]
+    )
+    assert abs(mm - 17) < 0.5 and abs(deg - 2.7) < 0.05 and "wrong local fit" in checked[3].reason

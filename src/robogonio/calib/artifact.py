@@ -37,7 +37,12 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
-from robogonio.frames import check_transform, invert_transform, transform_from_rotation
+from robogonio.frames import (
+    check_transform,
+    invert_transform,
+    rotation_angle_between,
+    transform_from_rotation,
+)
 from robogonio.targets import ARTIFACT_SPHERES
 
 __all__ = [
@@ -370,7 +375,46 @@ def track_poses(
         out.append(fit)
         if progress is not None:
             progress(fit)
-    return out
+    return flag_inconsistent(out, F, X)
+
+
+#: A pose fit is set aside when the artifact's pose in the base it implies lies this many
+#: robust standard deviations (and at least the floor, mm and deg) from the other views'.
+POSE_OUTLIER_SIGMAS = 6.0
+POSE_OUTLIER_FLOOR_MM, POSE_OUTLIER_FLOOR_DEG = 2.0, 0.3
+
+
+def flag_inconsistent(fits, flange2base, cam2flange) -> list[PoseFit]:
+    """Set aside the fits that disagree with the others: every good fit implies the
+    artifact's pose in the base, ``flange2base @ cam2flange @ artifact2cam``, the same for
+    all up to the robot's, the hand-eye's and the fits' errors. A fit caught in a wrong
+    local minimum (an outline given to the wrong sphere, a sphere at the image edge) lands
+    millimetres away with a small misfit; here it fails, with how far it was, and the
+    reduction takes the robot's pose for its stop.
+    """
+    good = [i for i, f in enumerate(fits) if f.ok]
+    if len(good) < 4:
+        return fits
+    A = np.array([flange2base[i] @ cam2flange @ fits[i].artifact2cam for i in good])
+    keep = np.ones(len(A), bool)
+    for _ in range(2):  # the centre of all, then of those kept
+        centre = transform_from_rotation(
+            Rotation.from_matrix(A[keep, :3, :3]).mean(), np.median(A[keep, :3, 3], axis=0)
+        )
+        mm = np.linalg.norm(A[:, :3, 3] - centre[:3, 3], axis=1)
+        deg = np.degrees(rotation_angle_between(A, centre))
+        scale = POSE_OUTLIER_SIGMAS * 1.4826
+        far_mm = mm > max(POSE_OUTLIER_FLOOR_MM, scale * float(np.median(mm[keep])))
+        far_deg = deg > max(POSE_OUTLIER_FLOOR_DEG, scale * float(np.median(deg[keep])))
+        keep = ~(far_mm | far_deg)
+    for i, d_mm, d_deg, k in zip(good, mm, deg, keep, strict=True):
+        if not k:
+            fits[i].artifact2cam = None
+            fits[i].reason = (
+                f"{d_mm:.1f} mm and {d_deg:.2f} deg from where the other views and the robot's "
+                "motion put the artifact: a wrong local fit, set aside"
+            )
+    return fits
 
 
 def refine_intrinsics(fits, K, artifact: Artifact | None = None, principal_point: bool = True):
