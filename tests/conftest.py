@@ -1,17 +1,27 @@
 """Shared fixtures: the default rig, a coarse plan and the default plan."""
 
+import os
 import sys
 from pathlib import Path
 
-import numpy as np
-import pytest
+# One thread per test process: the suite runs a process per core (pytest-xdist), and
+# BLAS's or OpenCV's own threads on top of it spin against each other (half the machine's
+# time went to the kernel). Set before NumPy loads; the workers inherit it.
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+cv2.setNumThreads(1)
 
 # The device stand-ins (tests/rig/fake_devices.py, rws_replay.py, interface_checks.py) are
 # shared by the driver and the acquisition tests.
 sys.path.insert(0, str(Path(__file__).parent / "rig"))
 
-from robogonio.config import default_config
-from robogonio.plan import make_plan
+from robogonio.config import default_config  # noqa: E402
+from robogonio.plan import make_plan  # noqa: E402
 
 
 @pytest.fixture(scope="session")

@@ -17,6 +17,9 @@ from robogonio.acquire import AcquireOptions, Session, acquire_twin
 from robogonio.cli import main
 from robogonio.rig.sim.twin import TwinParams
 
+#: One worker runs this module: its module fixtures are built once.
+pytestmark = pytest.mark.xdist_group("test_bad_input")
+
 TINY = TwinParams(scale=0.03)
 QUIET = AcquireOptions(progress=False)
 
@@ -80,6 +83,10 @@ def reduce_args(work, *extra):
     ]
 
 
+def _reduce_to(work, out):
+    return ["reduce", str(work / "m"), "--reference", str(work / "s"), "--out", str(out)]
+
+
 def _incomplete(work):
     db = sqlite3.connect(work / "s" / "journal.sqlite")
     db.execute("DELETE FROM captures WHERE capture >= 40")
@@ -119,6 +126,53 @@ CASES = {
     ),
     "an incomplete reference": (_incomplete, "incomplete"),
     "camera poses of another plan": (_other_plan_poses, "from where the robot put the camera"),
+    "intrinsics of images of another size": (
+        lambda w: reduce_args(
+            w, "--calibration", str(calib(w, K=_K_844().tolist(), image_size=[844, 676]))
+        ),
+        "camera matrix is for 844 x 676 px images",
+    ),
+    "intrinsics of other images, their size not recorded": (
+        lambda w: reduce_args(w, "--calibration", str(calib(w, K=_K_844().tolist()))),
+        "principal point .* lies far from the centre",
+    ),
+    # outputs never land on inputs, and are checked before the work
+    "a reduction whose budget file is the calibration": (
+        lambda w: [
+            *_reduce_to(w, w / "x.csv"),
+            "--calibration",
+            str(_json_named(w, "x_budget.csv")),
+        ],
+        "is one of the command's inputs",
+    ),
+    "a reduction into a folder that does not exist": (
+        lambda w: _reduce_to(w, w / "no-such-folder" / "s.csv"),
+        "there is no folder",
+    ),
+    "hand-eye written over its robot poses": (
+        lambda w: [
+            "calibrate",
+            "handeye",
+            "--images",
+            str(w),
+            "--robot-poses",
+            str(_json_named(w, "robot_poses.csv")),
+            "--out",
+            str(w / "robot_poses.csv"),
+        ],
+        "is one of the command's inputs",
+    ),
+    "a combined calibration over its intrinsics": (
+        lambda w: [
+            "calibrate",
+            "combine",
+            "--calibration",
+            str(_cal_folder(w)),
+            "--out",
+            str(w / "cal" / "intrinsics.json"),
+        ],
+        "is one of the command's inputs",
+    ),
     "a region of radius 0": (lambda w: reduce_args(w, "--roi-radius-mm", "0"), "positive"),
     "a negative region": (lambda w: reduce_args(w, "--roi-radius-mm", "-15"), "positive"),
     "a calibration that is a list": (
@@ -323,6 +377,17 @@ def _poses_in_metres(w):
     p.write_text(
         json.dumps({"flange2base": [f.tolist() for f in F], "target2cam": [f.tolist() for f in F]})
     )
+    return p
+
+
+def _K_844():
+    """A camera matrix of 844 x 676 px images (the sessions' frames are far smaller)."""
+    return np.array([[1700.0, 0, 422.0], [0, 1700.0, 338.0], [0, 0, 1]])
+
+
+def _json_named(w, name: str):
+    p = w / name
+    p.write_text("{}")
     return p
 
 

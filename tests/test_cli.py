@@ -315,3 +315,37 @@ def test_materials_lists_what_acquire_takes(capsys):
 
     with pytest.raises(ValueError, match="robogonio materials"):
         load_material("rgl/no_such_fit")
+
+
+def _parsers(parser, path=()):
+    import argparse
+
+    yield path, parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from _parsers(sub, (*path, name))
+
+
+def test_every_help_text_states_its_default(capsys):
+    """Each option with a default says it in ``--help`` (a flag or an option the command
+    works out has none); every subcommand has its own help.
+    """
+    from robogonio.cli import build_parser
+
+    seen = 0
+    for path, parser in _parsers(build_parser()):
+        text = parser.format_help()
+        for action in parser._actions:
+            if not action.option_strings or action.default in (None, False, True, "==SUPPRESS=="):
+                continue
+            seen += 1
+            i = text.index(action.option_strings[-1], text.index("options:"))
+            j = min([text.find("\n  -", i + 1) % (len(text) + 1), len(text)])
+            assert "default" in text[i:j], (path, action.option_strings)
+    assert seen > 20
+    from robogonio.cli import main
+
+    capsys.readouterr()
+    assert main(["prior", "select", "--help"]) == 0
+    assert "--n N" in capsys.readouterr().out

@@ -14,6 +14,9 @@ from robogonio.plan.captures import plan_captures
 from robogonio.reduce import DayReference, reduce_sessions
 from robogonio.rig.sim.twin import TwinParams
 
+#: One worker runs this module: its module fixtures are built once.
+pytestmark = pytest.mark.xdist_group("test_day_reference")
+
 TINY, QUIET = TwinParams(scale=0.04), AcquireOptions(progress=False)
 #: The day's reference (a 15 deg grid) against the same plan's, median over the samples: the
 #: fit interpolates the panel's own departure from the PTFE model (1 % rms, smooth) between

@@ -9,6 +9,9 @@ from robogonio.demo import run_demo, summary_table
 from robogonio.io.merl import read_merl
 from robogonio.io.samples import read_samples
 
+#: One worker runs this module: its module fixtures are built once.
+pytestmark = pytest.mark.xdist_group("test_demo")
+
 #: A 30 deg grid on 422 x 338 px images: what this coarse run reaches (the full-density run
 #: is in the demo's note); each bound is several times the error seen.
 SAMPLE_REL_ERR = 0.10  # median relative error of the valid samples, per channel
@@ -108,25 +111,6 @@ def test_report_renders_in_headless_chromium(run, tmp_path):
     m = re.search(r'data-images="(\d+)/(\d+)"', r.stdout)
     assert m, f"chromium did not render the report: {r.stderr[-500:]}"
     assert m.group(1) == m.group(2) and int(m.group(2)) >= 9
-
-
-def test_a_few_capture_demo(tmp_path):
-    """The whole workflow on a few-capture plan, its fills set beside a dense scan's."""
-    out = tmp_path / "few"
-    s = run_demo(
-        out, material="lambertian:0.5", calibration_poses=12, log=lambda m: None, captures=12
-    )
-    assert s["captures"] == 12 and s["plan"]["captures"] == 12
-    assert (out / "plan" / "stops.json").exists()
-    assert s["plan"]["modeled_s"] < 60
-    sl = s["errors"]["sample_level"]
-    assert sl["this_plan"]["captures"] == 12 and sl["dense_7.5deg"]["captures"] > 3000
-    assert max(s["errors"]["samples"]["rel_err_median"]) < SAMPLE_REL_ERR
-    # The image chain adds little to what the plan's directions allow (the sample-level
-    # figure the few-capture benchmark rests on).
-    measured, directions = s["errors"]["pca_cube"]["log_rmse"], sl["this_plan"]["pca"]
-    assert max(measured) < 1.25 * max(directions) + 0.03, (measured, directions)
-    assert "12 captures" in summary_table(s) and "dense 7.5 deg scan" in summary_table(s)
 
 
 def test_the_error_image_of_a_render_is_quiet_where_the_truth_is_black():

@@ -960,7 +960,7 @@ def combined_calibration(folder, poses=None, bulbs=None) -> CellCalibration:
         if given is not None and not Path(given).is_file():
             raise ValueError(f"{given} does not exist")
     intr = read_intrinsics(folder / "intrinsics.json")
-    kw: dict = {"K": intr.K, "distortion": intr.distortion}
+    kw: dict = {"K": intr.K, "distortion": intr.distortion, "image_size": intr.image_size}
     sources = {"intrinsics": str(folder / "intrinsics.json")}
     for name in ("photometric.json", "handeye.json"):
         if (folder / name).exists():

@@ -187,6 +187,7 @@ def geometry_from(cfg, image_shape, calibration=None) -> Geometry:
     }
     if cal is None:
         return Geometry(source="nominal", **g)
+    _check_camera_fits(cal, w, h)
     for key in ("cam2flange", "K", "distortion", "sample2base"):
         if getattr(cal, key) is not None:
             g[key] = getattr(cal, key)
@@ -198,6 +199,27 @@ def geometry_from(cfg, image_shape, calibration=None) -> Geometry:
             )
         g["bulbs_sample"] = cal.bulbs_sample_mm
     return Geometry(source="calibration", stop_cam2sample=cal.stop_cam2sample, **g)
+
+
+def _check_camera_fits(cal, w: int, h: int) -> None:
+    """Refuse a calibration's camera matrix made for images of another size than the
+    sessions' frames (another camera, binning or region): by the size it records, else by
+    a principal point far from the frames' centre.
+    """
+    if cal.K is None:
+        return
+    size = cal.image_size
+    if size is not None and tuple(size) != (w, h):
+        raise ValueError(
+            f"calibration: its camera matrix is for {size[0]} x {size[1]} px images, the "
+            f"sessions' frames are {w} x {h} px (intrinsics of another camera or binning?)"
+        )
+    cx, cy = float(cal.K[0, 2]), float(cal.K[1, 2])
+    if abs(cx - w / 2) > w / 4 or abs(cy - h / 2) > h / 4:
+        raise ValueError(
+            f"calibration: its principal point ({cx:.0f}, {cy:.0f}) px lies far from the "
+            f"centre of the sessions' {w} x {h} px frames (intrinsics of other images?)"
+        )
 
 
 class _Side:

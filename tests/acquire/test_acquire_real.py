@@ -27,6 +27,9 @@ from robogonio.acquire import (
 from robogonio.acquire.session import read_image
 from robogonio.rig.sim.twin import Faults, TwinParams, make_twin
 
+#: One worker runs this module: its module fixtures are built once.
+pytestmark = pytest.mark.xdist_group("test_acquire_real")
+
 pytest.importorskip("abb_motion_program_exec")
 
 PARAMS = TwinParams(scale=0.02)

@@ -6,6 +6,9 @@ from conftest import no_sleep
 from robogonio.acquire import AcquireOptions, AcquisitionError, RetryPolicy, Session, acquire_twin
 from robogonio.rig.sim.twin import Faults
 
+#: One worker runs this module: its module fixtures are built once.
+pytestmark = pytest.mark.xdist_group("test_faults")
+
 RETRY = RetryPolicy(retries=2, backoff_s=0.0)
 
 

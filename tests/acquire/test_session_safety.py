@@ -21,6 +21,9 @@ from robogonio.acquire.session import Session, SessionBusy, SessionDamaged, sha2
 from robogonio.cli import main
 from robogonio.rig.sim.twin import TwinParams
 
+#: One worker runs this module: its module fixtures are built once.
+pytestmark = pytest.mark.xdist_group("test_session_safety")
+
 QUIET = AcquireOptions(progress=False)
 RESUME = AcquireOptions(progress=False, resume=True)
 TINY = TwinParams(scale=0.03)

@@ -14,6 +14,9 @@ from robogonio.io.materials import load_material
 from robogonio.plan import make_plan
 from robogonio.score import cube_errors, plan_samples, true_cube
 
+#: One worker runs this module: its module fixtures are built once.
+pytestmark = pytest.mark.xdist_group("test_blend")
+
 #: At its own samples the fill of a dense scan reproduces them to this (relative, median).
 AT_SAMPLES = 0.03
 

@@ -10,6 +10,9 @@ from robogonio.frames import cartesian_from_spherical
 from robogonio.io.materials import load_material
 from robogonio.io.samples import read_samples, write_samples
 
+#: One worker runs this module: its module fixtures are built once.
+pytestmark = pytest.mark.xdist_group("test_nearest")
+
 
 def random_pairs(rng, n):
     wi = cartesian_from_spherical(

@@ -15,6 +15,9 @@ from robogonio.brdf.reduction import (
 )
 from robogonio.io.materials import load_material
 
+#: One worker runs this module: its module fixtures are built once.
+pytestmark = pytest.mark.xdist_group("test_reduction")
+
 #: Median relative error of reduced samples against the twin's truth, nominal geometry,
 #: measured (PTFE) reference.
 REDUCTION_MEDIAN_REL_ERR = 0.05

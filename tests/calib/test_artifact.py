@@ -1,6 +1,7 @@
 """Camera poses from the sphere artifact, against independent constructions and the truth."""
 
 import json
+import re
 
 import cv2
 import numpy as np
@@ -25,6 +26,9 @@ from robogonio.frames import invert_transform, look_at
 from robogonio.plan import make_plan
 from robogonio.rig.sim.twin import TwinParams
 from robogonio.score import pose_errors_against_truth
+
+#: One worker runs this module: its module fixtures are built once.
+pytestmark = pytest.mark.xdist_group("test_artifact")
 
 #: Median pose error on 422 x 338 px twin images with calibrated intrinsics along a 30 deg
 #: trajectory (the issue's goals, 0.05 deg and 0.2 mm, hold in the benchmark).
@@ -224,9 +228,6 @@ def test_a_fit_far_from_where_the_other_views_put_the_artifact_is_set_aside(rng)
     assert all(f.ok for f in flag_inconsistent(fits(False), F, X))
     checked = flag_inconsistent(fits(True), F, X)
     assert [f.capture for f in checked if not f.ok] == [3]
-    mm, deg = (
-        float(v)
-        for v in checked[3].reason.split(" mm and ")[0:1]
-        + [checked[3].reason.split(" mm and ")[1].split(" deg")[0]]
-    )
+    m = re.match(r"([\d.]+) mm and ([\d.]+) deg", checked[3].reason)
+    mm, deg = float(m.group(1)), float(m.group(2))
     assert abs(mm - 17) < 0.5 and abs(deg - 2.7) < 0.05 and "wrong local fit" in checked[3].reason

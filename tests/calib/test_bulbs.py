@@ -17,6 +17,9 @@ from robogonio.plan import make_plan
 from robogonio.plan.trajectory import Stops
 from robogonio.rig.sim.twin import TwinParams
 
+#: One worker runs this module: its module fixtures are built once.
+pytestmark = pytest.mark.xdist_group("test_bulbs")
+
 #: Twin, 422 x 338 px, six stops, the robot's own poses with the true mounting: the
 #: direction of each bulb seen from the sample centre (what the BRDF uses); its distance is
 #: the weak direction of a triangulation through a 300 mm mirror (see the benchmark).

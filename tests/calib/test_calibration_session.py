@@ -14,6 +14,9 @@ from robogonio.plan.calibration import calibration_stops
 from robogonio.rig.sim.twin import TwinParams, make_twin
 from robogonio.targets import Board
 
+#: One worker runs this module: its module fixtures are built once.
+pytestmark = pytest.mark.xdist_group("test_calibration_session")
+
 #: What this first step reaches on small (338 x 270 px) twin images; the issue's goals are
 #: tighter and come with the calibration benchmark.
 FX_REL_TOL = 0.01

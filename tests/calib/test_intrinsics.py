@@ -112,3 +112,63 @@ def test_a_board_not_found_is_told_why():
     assert "4 x 3 inner corners seen of 12 x 8" in small and "--board" in small
     noise = np.random.default_rng(0).integers(0, 255, img.shape).astype(np.uint8)
     assert "no 9 x 6 inner corners in view" in why_not_found(noise, board)
+
+
+#: A ROS camera_info file as camera_calibration writes one (its own layout and order).
+ROS_FILE = """image_width: 640
+image_height: 480
+camera_name: narrow_stereo
+camera_matrix:
+  rows: 3
+  cols: 3
+  data: [801.5, 0.0, 321.25, 0.0, 802.5, 241.75, 0.0, 0.0, 1.0]
+distortion_model: plumb_bob
+distortion_coefficients:
+  rows: 1
+  cols: 5
+  data: [-0.1, 0.02, 0.001, -0.002, 0.0]
+rectification_matrix:
+  rows: 3
+  cols: 3
+  data: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+projection_matrix:
+  rows: 3
+  cols: 4
+  data: [790.0, 0.0, 320.0, 0.0, 0.0, 790.0, 240.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+"""
+
+
+def test_a_yaml_file_is_a_ros_camera_info_and_yml_stays_opencv(tmp_path):
+    import cv2
+    import yaml
+
+    intr = CameraIntrinsics(K=K_TRUE, distortion=DIST_TRUE, image_size=(660, 500), rms_px=0.2)
+    d = yaml.safe_load(write_intrinsics(tmp_path / "c.yaml", intr).read_text())
+    keys = ["image_width", "image_height", "camera_name", "camera_matrix", "distortion_model",
+            "distortion_coefficients", "rectification_matrix", "projection_matrix"]  # fmt: skip
+    assert list(d) == keys and (d["image_width"], d["image_height"]) == (660, 500)
+    assert d["camera_matrix"]["rows"] == d["camera_matrix"]["cols"] == 3
+    np.testing.assert_allclose(np.reshape(d["camera_matrix"]["data"], (3, 3)), K_TRUE)
+    np.testing.assert_allclose(d["distortion_coefficients"]["data"], DIST_TRUE)
+    assert d["distortion_model"] == "plumb_bob"
+    np.testing.assert_allclose(np.reshape(d["rectification_matrix"]["data"], (3, 3)), np.eye(3))
+    P = np.reshape(d["projection_matrix"]["data"], (3, 4))
+    np.testing.assert_allclose(P, np.column_stack([K_TRUE, np.zeros(3)]))
+    # A lab's own ROS file, read as it is (K from camera_matrix, not the projection).
+    (tmp_path / "ros.yaml").write_text(ROS_FILE)
+    back = read_intrinsics(tmp_path / "ros.yaml")
+    np.testing.assert_allclose(back.K, [[801.5, 0, 321.25], [0, 802.5, 241.75], [0, 0, 1]])
+    np.testing.assert_allclose(back.distortion, [-0.1, 0.02, 0.001, -0.002, 0.0])
+    assert back.image_size == (640, 480)
+    # .yml: OpenCV's FileStorage, and an OpenCV file named .yaml is still read as one.
+    yml = write_intrinsics(tmp_path / "c.yml", intr)
+    assert "!!opencv-matrix" in yml.read_text()
+    fs = cv2.FileStorage(str(yml), cv2.FILE_STORAGE_READ)
+    np.testing.assert_allclose(fs.getNode("camera_matrix").mat(), K_TRUE)
+    (tmp_path / "opencv.yaml").write_text(yml.read_text())
+    np.testing.assert_allclose(read_intrinsics(tmp_path / "opencv.yaml").K, K_TRUE)
+    with pytest.raises(ValueError, match="5 or 8 distortion coefficients"):
+        write_intrinsics(tmp_path / "d.yaml", CameraIntrinsics(K_TRUE, np.zeros(4), (660, 500)))
+    (tmp_path / "bad.yaml").write_text("camera_matrix: 3\n")
+    with pytest.raises(ValueError, match="not a ROS camera_info file"):
+        read_intrinsics(tmp_path / "bad.yaml")

@@ -24,6 +24,9 @@ from robogonio.plan.motion import checked_joints
 from robogonio.render.plots import plot_difference_images
 from robogonio.rig.sim.twin import TwinParams, make_twin
 
+#: One worker runs this module: its module fixtures are built once.
+pytestmark = pytest.mark.xdist_group("test_photometric")
+
 #: Optical-axis accuracy after the shift stage on small (338 x 270 px) twin images with an
 #: ideal robot (what is left is the corners' noise); the benchmark covers the real robot.
 AXIS_TOL_DEG, OFFSET_TOL_MM = 0.02, 0.15

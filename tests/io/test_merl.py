@@ -8,6 +8,9 @@ from robogonio.brdf.merl import MerlBRDF, angles_from_index, index_from_angles, 
 from robogonio.io.materials import load_material
 from robogonio.io.merl import FILE_BYTES, MERL_SCALES, read_merl, write_merl
 
+#: One worker runs this module: its module fixtures are built once.
+pytestmark = pytest.mark.xdist_group("test_merl")
+
 
 def independent_writer(path, stored):
     """A MERL file written with struct, as the original C code does (stored values)."""

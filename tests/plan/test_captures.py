@@ -25,6 +25,9 @@ from robogonio.plan.captures import (
 from robogonio.plan.kinematics import move_time_s
 from robogonio.plan.schedule import allowed_pairs
 
+#: One worker runs this module: its module fixtures are built once.
+pytestmark = pytest.mark.xdist_group("test_captures")
+
 N = 8
 
 

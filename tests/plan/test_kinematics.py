@@ -11,6 +11,9 @@ from robogonio.plan.kinematics import (
     solve_stops,
 )
 
+#: One worker runs this module: its module fixtures are built once.
+pytestmark = pytest.mark.xdist_group("test_kinematics")
+
 
 @pytest.fixture(scope="module")
 def kin():

@@ -18,6 +18,9 @@ from interface_checks import check_camera, check_lights, check_robot
 from robogonio.plan.kinematics import Kinematics
 from robogonio.rig.sim.twin import TwinParams, make_twin
 
+#: One worker runs this module: its module fixtures are built once.
+pytestmark = pytest.mark.xdist_group("test_interfaces")
+
 
 @pytest.fixture(scope="module")
 def twin(cfg):

@@ -8,6 +8,9 @@ from robogonio.frames import invert_transform, transform_points
 from robogonio.rig.protocols import Camera, Lights, Robot
 from robogonio.rig.sim.twin import DITHER_DN, TwinParams, make_twin
 
+#: One worker runs this module: its module fixtures are built once.
+pytestmark = pytest.mark.xdist_group("test_twin")
+
 SIGMAS = 4.0  # tolerance of a noisy mean against its analytic value
 HIGHLIGHT_TOL_PX = 2.0
 

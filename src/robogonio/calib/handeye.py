@@ -48,6 +48,7 @@ __all__ = [
     "hand_eye",
     "motion_pairs",
     "refine_reprojection",
+    "refine_reprojection_from",
 ]
 
 METHODS = ("liang-mao", "tsai", "park", "horaud", "andreff", "daniilidis")
@@ -459,6 +460,15 @@ class _BoardViews:
         r = ((uv - self.obs) / self.sigma_px).ravel()
         return r if len(x) == 12 else np.concatenate([r, x[12:] / self.w.robot_sigma_mm])
 
+    def fit(self, sol) -> ReprojectionFit:
+        """The ``ReprojectionFit`` of a solution: X, W, each image's RMS, the corrections."""
+        n, lever = len(self.F), self.w.lever_mm
+        X, W = _unpack(sol.x)
+        r = sol.fun[: n * 2 * len(self.P)].reshape(n, len(self.P), 2) * self.sigma_px
+        d = sol.x[12:].reshape(n, 6) if len(sol.x) > 12 else np.zeros((n, 6))
+        corrections = _rigid(d[:, :3] / lever, d[:, 3:])
+        return ReprojectionFit(X, W, np.sqrt(np.mean(np.sum(r * r, axis=-1), axis=1)), corrections)
+
     def jacobian(self, x) -> np.ndarray:
         n, m = len(self.F), self.P.shape[0]
         free = len(x) > 12
@@ -528,7 +538,6 @@ def refine_reprojection(
     cam2flange0,
     target2base0,
     weights: ReprojectionWeights | None = None,
-    start: ReprojectionFit | None = None,
 ):
     """Joint maximum-likelihood refinement of camera-to-flange and target-to-base.
 
@@ -554,9 +563,6 @@ def refine_reprojection(
         Start: the hand-eye result and the board's pose in the base it implies.
     weights : ReprojectionWeights
         The robot's and the corners' uncertainties (default ``ReprojectionWeights()``).
-    start : ReprojectionFit, optional
-        A fit of the same views (at another robot sigma) to start from, corrections and all,
-        instead of ``cam2flange0`` and ``target2base0``.
 
     Returns
     -------
@@ -566,6 +572,32 @@ def refine_reprojection(
         ``robogonio.calib.handeye_report.reprojection_rms``) and the corrections.
     """
     w = weights or ReprojectionWeights()
+    model = _board_model(flange2base, corners, board_points, K, distortion, w)
+    # First with the robot poses as reported (converges from a degree off), then with the
+    # corrections, from there.
+    sol = _levenberg_marquardt(
+        model, _pack(check_transform(cam2flange0), check_transform(target2base0))
+    )
+    if w.robot_sigma_mm > 0:
+        sol = _levenberg_marquardt(model, np.concatenate([sol.x, np.zeros(6 * len(model.F))]))
+    return model.fit(sol)
+
+
+def refine_reprojection_from(
+    fit: ReprojectionFit, flange2base, corners, board_points, K, distortion, weights
+) -> ReprojectionFit:
+    """``refine_reprojection`` of the same views at other ``weights`` (a robot sigma
+    greater than 0), started from an earlier ``fit`` of them, corrections and all: a few
+    steps where a fresh start takes many.
+    """
+    model = _board_model(flange2base, corners, board_points, K, distortion, weights)
+    if weights.robot_sigma_mm <= 0:
+        raise ValueError("refine_reprojection_from refines the robot's poses: a sigma above 0")
+    return model.fit(_levenberg_marquardt(model, fit.unknowns(weights.lever_mm)))
+
+
+def _board_model(flange2base, corners, board_points, K, distortion, w) -> _BoardViews:
+    """The checked views of ``refine_reprojection`` as its model."""
     F = check_transform(flange2base, "flange2base")
     obs = [np.asarray(c, float).reshape(-1, 2) for c in corners]
     if len(obs) != len(F):
@@ -573,20 +605,8 @@ def refine_reprojection(
     P = np.asarray(board_points, float)
     if len({len(o) for o in obs}) != 1 or len(obs[0]) != len(P):
         raise ValueError(f"need all {len(P)} board corners in every image")
-    n, m = len(F), 2 * len(P)
     sigma_px = w.corner_sigma_px or _corner_sigma(P, obs, K, distortion)
-    model = _BoardViews(F, obs, P, K, distortion, sigma_px, w)
-    if start is not None and w.robot_sigma_mm > 0:
-        sol = _levenberg_marquardt(model, start.unknowns(w.lever_mm))
-        return _fit(sol, n, m, sigma_px, w.lever_mm)
-    # First with the robot poses as reported (converges from a degree off), then with the
-    # corrections, from there.
-    sol = _levenberg_marquardt(
-        model, _pack(check_transform(cam2flange0), check_transform(target2base0))
-    )
-    if w.robot_sigma_mm > 0:
-        sol = _levenberg_marquardt(model, np.concatenate([sol.x, np.zeros(6 * n)]))
-    return _fit(sol, n, m, sigma_px, w.lever_mm)
+    return _BoardViews(F, obs, P, K, distortion, sigma_px, w)
 
 
 class _Solution(NamedTuple):
@@ -631,17 +651,6 @@ def _levenberg_marquardt(model, x0, max_iterations: int = 200, rtol: float = 1e-
     return _Solution(x, r, max_iterations)
 
 
-def _fit(sol, n: int, m: int, sigma_px: float, lever_mm: float) -> ReprojectionFit:
-    """The ``ReprojectionFit`` of a solution: X, W, each image's RMS and the corrections."""
-    X, W = _unpack(sol.x)
-    r = sol.fun[: n * m].reshape(n, m // 2, 2) * sigma_px
-    d = sol.x[12:].reshape(n, 6) if len(sol.x) > 12 else np.zeros((n, 6))
-    corrections = np.array(
-        [transform_from_rotation(Rotation.from_rotvec(c[:3] / lever_mm), c[3:]) for c in d]
-    )
-    return ReprojectionFit(X, W, np.sqrt(np.mean(np.sum(r * r, axis=-1), axis=1)), corrections)
-
-
 def consistent_robot_sigma(F, corners, board_points, K, distortion, X0, W0, sigmas):
     """The robot sigma at which the reprojection refinement's corrections are as large as
     the prior holds them to (the prior term's chi-square per degree of freedom is 1): each
@@ -652,7 +661,10 @@ def consistent_robot_sigma(F, corners, board_points, K, distortion, X0, W0, sigm
     ratios, fit = {}, None
     for sigma in sigmas:  # each from the last one's fit: a few steps each
         w = ReprojectionWeights(robot_sigma_mm=float(sigma))
-        fit = refine_reprojection(F, corners, board_points, K, distortion, X0, W0, w, fit)
+        if fit is None:
+            fit = refine_reprojection(F, corners, board_points, K, distortion, X0, W0, w)
+        else:
+            fit = refine_reprojection_from(fit, F, corners, board_points, K, distortion, w)
         ratios[float(sigma)] = fit.prior_chi2_per_dof(w)
     s = np.log(np.array(list(ratios)))
     r = np.log(np.maximum(np.array(list(ratios.values())), 1e-12))

@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 from robogonio import __version__
-from robogonio.cli._shared import add, common, pick, say, show_json, twin_params
+from robogonio.cli._shared import HelpWithDefaults, add, common, pick, say, show_json, twin_params
 from robogonio.cli.calibrate import parsers as calibrate_parsers
 from robogonio.exits import EXIT_BAD_INPUT, EXIT_DEVICE
 from robogonio.io.atomic import check_output
@@ -165,14 +165,16 @@ def _cmd_reduce(args) -> int:
 
     kw = pick(args, "calibration", "roi_radius_mm", "snr_min", "corrected_reference", "partial")
     progress = None if args.json else text.terminal_progress("reduce")
-    check_output(args.out, args.calibration)
+    budget_out = Path(args.out).with_name(Path(args.out).stem + "_budget.csv")
+    inputs = (args.calibration, args.session, args.reference, args.reference_of_day)
+    for out in (args.out, budget_out):  # both before the work: neither over an input
+        check_output(out, *inputs, folder_exists=True)
     if (args.reference is None) == (args.reference_of_day is None):
         raise ValueError("reduce needs --reference SESSION (same plan) or --reference-of-day")
     reference = args.reference or DayReference(args.reference_of_day)
     samples, report = reduce_sessions(args.session, reference, **kw, progress=progress)
     write_samples(args.out, samples)
     report["out"] = str(args.out)
-    budget_out = Path(args.out).with_name(Path(args.out).stem + "_budget.csv")
     report["budget_out"] = str(write_budget(budget_out, samples))
     return show_json(report) if args.json else say(text.reduce_text(report))
 
@@ -182,7 +184,7 @@ def _cmd_fill(args) -> int:
     from robogonio.io import read_samples, write_merl
     from robogonio.io.prior import open_prior
 
-    check_output(args.out, args.samples)
+    check_output(args.out, args.samples, folder_exists=True)
     samples = read_samples(args.samples)
     pca = args.method.startswith("pca")
     prior = open_prior(args.prior, args.cache, text.terminal_progress("prior")) if pca else None
@@ -282,7 +284,7 @@ def _parsers_brdf(sub) -> None:
     q.add_argument("--reference", type=Path, help="Spectralon session of the same plan")
     day = "Spectralon session of another plan (the day's), interpolated at each capture"
     q.add_argument("--reference-of-day", type=Path, help=day)
-    q.add_argument("--out", type=Path, default=Path("samples.csv"))
+    q.add_argument("--out", type=Path, default=Path("samples.csv"), help="the samples table")
     q.add_argument("--calibration", type=Path, help="calibration JSON (calibrate combine)")
     ref = q.add_mutually_exclusive_group()
     ref.add_argument(
@@ -298,30 +300,41 @@ def _parsers_brdf(sub) -> None:
         help="the Spectralon's measured (PTFE) BRDF: the default",
     )
     q.set_defaults(corrected_reference=True)
-    q.add_argument("--roi-radius-mm", type=float, default=15.0)
+    q.add_argument("--roi-radius-mm", type=float, default=15.0, help="the sample's region, mm")
     q.add_argument("--partial", action="store_true", help="reduce incomplete sessions too")
     q.add_argument("--snr-min", type=float, default=3.0, help="per-pixel SNR of the noise floor")
     q = add(sub, "fill", _cmd_fill, "fill a MERL cube from a samples table")
     common(q, "cache")
-    q.add_argument("samples", type=Path)
+    q.add_argument("samples", type=Path, help="a samples table (robogonio reduce)")
     help = "; ".join(f"{k}: {v}" for k, v in FILL_METHODS.items())
     q.add_argument("--method", choices=FILL_METHODS, default="nearest", help=help)
-    q.add_argument("--out", type=Path, default=Path("brdf.binary"))
+    q.add_argument("--out", type=Path, default=Path("brdf.binary"), help="the MERL cube")
     q.add_argument("--prior", type=Path, help="a prior folder, or a folder of MERL files")
     q.add_argument("--k", type=int, help="components used (default: all)")
     q.add_argument("--eta", type=float, default=40.0, help="ridge regularisation")
     q = add(sub, "materials", _cmd_materials, "list the shipped materials (--material NAME)")
     common(q, "json")
-    q = add(sub, "prior", _cmd_prior, "build the PCA prior, or select the best directions")
+    q = sub.add_parser(
+        "prior", help="build the PCA prior, or select the best directions to measure"
+    )
+    actions = q.add_subparsers(dest="action", required=True)
+    merl = "a folder of MERL .binary files (default: the shipped materials' fits)"
+    q = add(actions, "build", _cmd_prior, "build the PCA prior (kept in the cache)")
     common(q, "cache", "json")
-    q.add_argument("action", choices=("build", "select"))
-    q.add_argument("--from", dest="prior", type=Path, help="a folder of MERL .binary files")
+    q.add_argument("--from", dest="prior", type=Path, help=merl)
+    q = add(actions, "select", _cmd_prior, "the directions that best determine the prior")
+    common(q, "cache", "json")
+    q.add_argument("--from", dest="prior", type=Path, help=merl)
     q.add_argument("--n", type=int, default=20, help="directions to select")
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser of every command."""
-    p = argparse.ArgumentParser(prog="robogonio", description="A robot-arm gonioreflectometer.")
+    p = argparse.ArgumentParser(
+        prog="robogonio",
+        description="A robot-arm gonioreflectometer.",
+        formatter_class=HelpWithDefaults,
+    )
     p.add_argument("--version", action="version", version=f"robogonio {__version__}")
     p.add_argument("--quiet", action="store_true", help="no progress bars (robogonio --quiet CMD)")
     sub = p.add_subparsers(dest="command", required=True)

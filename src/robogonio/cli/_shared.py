@@ -4,12 +4,29 @@ commands take.
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
 from robogonio.io.materials import DEFAULT_MATERIAL
 
-__all__ = ["add", "common", "pick", "say", "show_json", "twin_params"]
+__all__ = ["HelpWithDefaults", "add", "common", "pick", "say", "show_json", "twin_params"]
+
+
+class HelpWithDefaults(argparse.HelpFormatter):
+    """Help that ends each option with its default, unless the text names one already or
+    the option has none (a flag, or a value the command works out).
+    """
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if (
+            "default" in text
+            or not action.option_strings
+            or action.default in (None, False, True, argparse.SUPPRESS)
+        ):
+            return text
+        return f"{text} (default: %(default)s)"
 
 
 def say(lines) -> int:
@@ -40,7 +57,9 @@ def twin_params(args):
 
 def add(sub, name: str, func, help: str, description: str | None = None):
     """A command's parser, run by ``func``."""
-    q = sub.add_parser(name, help=help, description=description or help)
+    q = sub.add_parser(
+        name, help=help, description=description or help, formatter_class=HelpWithDefaults
+    )
     q.set_defaults(func=func)
     return q
 
@@ -63,10 +82,12 @@ _SHARED = {
              ("--material", {"default": DEFAULT_MATERIAL, "help": _MATERIAL})],
     "session": [("session", {"type": Path, "help": "the session folder"})],
     "calibration": [("--calibration", {"type": Path, "help": "folder of intrinsics.json etc."})],
-    "cache": [("--cache", {"type": Path, "help": "prior cache folder"})],
+    "cache": [("--cache", {"type": Path, "help": "prior cache folder (default: "
+                           "$ROBOGONIO_CACHE, else ~/.cache/robogonio)"})],
     "images": [("--images", {"help": "a folder or glob of a lab's own board images"})],
     "board": [("--board", {"metavar": "COLSxROWS", "help": _BOARD}),
-              ("--square-mm", {"type": float, "help": "square size, mm (default 11)"}),
+              ("--square-mm", {"type": float, "help": "--board: its square size, mm "
+                               "(default 11)"}),
               ("--marker-mm", {"type": float, "help": "charuco:COLSxROWS (squares): markers, mm"}),
               ("--dictionary", {"default": "DICT_5X5_100", "help": "the ArUco dictionary"})],
 }  # fmt: skip

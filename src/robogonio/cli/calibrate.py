@@ -34,6 +34,8 @@ def _cmd_calibrate_intrinsics(args) -> int:
 
     if args.images is not None:
         progress = text.terminal_progress("images")
+        if args.out is not None:
+            check_output(args.out)
         intr, rec = cal.calibrate_images(args.images, _board(args), args.out, progress)
         return show_json(rec) if args.json else say(text.images_text(intr, rec, args.out))
     if args.session is None:
@@ -58,6 +60,8 @@ def _cmd_calibrate_handeye(args) -> int:
         )
         _warn(diagnosis)
         return say(text.handeye_text(he, args.method, out))
+    if args.out is not None:  # before the work, and never over what it reads
+        check_output(args.out, args.robot_poses, args.intrinsics, args.poses_json)
     if args.images is not None:
         if args.robot_poses is None:
             raise ValueError("calibrate handeye --images needs --robot-poses FILE")
@@ -113,7 +117,9 @@ def _cmd_calibrate_combine(args) -> int:
     from robogonio.calibrate import combined_calibration
     from robogonio.io.calibration import write_calibration
 
-    check_output(args.out, args.poses, args.bulbs)
+    # Never over a file the combination reads (the calibration folder's JSON files).
+    read = sorted(Path(args.calibration).glob("*.json")) if args.calibration.is_dir() else []
+    check_output(args.out, args.poses, args.bulbs, *read)
     cal = combined_calibration(args.calibration, poses=args.poses, bulbs=args.bulbs)
     return say(text.combine_text(cal, write_calibration(args.out, cal)))
 
@@ -127,7 +133,8 @@ def parsers(sub) -> None:
     steps = cal.add_subparsers(dest="step", required=True)
     q = add(steps, "intrinsics", _cmd_calibrate_intrinsics, "Zhang: a session or images")
     q.add_argument("session", type=Path, nargs="?", help="the checkerboard session")
-    q.add_argument("--out", type=Path, help="--images: the result, .json or .yml (OpenCV)")
+    out = "--images: the result, .json, .yaml (ROS camera_info) or .yml (OpenCV FileStorage)"
+    q.add_argument("--out", type=Path, help=out)
     common(q, "images", "board", "config", "json")
     q = add(steps, "handeye", _cmd_calibrate_handeye, "hand-eye: a session, images, a pose file")
     q.add_argument("session", type=Path, nargs="?", help="the checkerboard session")

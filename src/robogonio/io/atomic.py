@@ -56,10 +56,12 @@ def write_json(path, obj, indent: int = 2, sort_keys: bool = False) -> Path:
     return Path(path)
 
 
-def check_output(out, *inputs) -> Path:
+def check_output(out, *inputs, folder_exists: bool = False) -> Path:
     """Refuse an output path that would destroy data: one of the command's ``inputs``, a
     file inside a session folder (a folder holding ``session.json``: its files belong to
-    the acquisition), an existing folder, or a path under a file. Returns ``out``.
+    the acquisition), an existing folder, or a path under a file; with ``folder_exists``
+    also a path whose folder does not exist (found before the work, not after it).
+    Returns ``out``.
     """
     out = Path(out)
     if out.is_dir():
@@ -69,6 +71,8 @@ def check_output(out, *inputs) -> Path:
             raise NotADirectoryError(f"--out {out}: {parent} is a file, not a folder")
         if (parent / "session.json").is_file():
             raise ValueError(f"--out {out} lies in the session {parent}; write elsewhere")
+    if folder_exists and not out.parent.is_dir():
+        raise FileNotFoundError(f"--out {out}: there is no folder {out.parent}")
     target = out.resolve()
     for given in inputs:
         if given is not None and Path(given).resolve() == target:

@@ -126,6 +126,8 @@ class CellCalibration:
     ----------
     K : ndarray, shape (3, 3), optional
         Camera matrix for the sessions' image size, px.
+    image_size : tuple (w, h), optional
+        The images ``K`` belongs to, px: the reduction refuses frames of another size.
     distortion : ndarray, optional
         OpenCV's order.
     cam2flange, sample2base : ndarray, shape (4, 4), optional
@@ -139,6 +141,7 @@ class CellCalibration:
     """
 
     K: np.ndarray | None = None
+    image_size: tuple | None = None
     distortion: np.ndarray | None = None
     cam2flange: np.ndarray | None = None
     sample2base: np.ndarray | None = None
@@ -158,6 +161,8 @@ class CellCalibration:
             v = getattr(self, key)
             if v is not None:
                 out[key] = np.asarray(v).tolist()
+        if self.image_size is not None:
+            out["image_size"] = [int(v) for v in self.image_size]
         if self.stop_cam2sample is not None:
             out["stop_cam2sample"] = {
                 str(k): np.asarray(v).tolist() for k, v in sorted(self.stop_cam2sample.items())
@@ -182,6 +187,7 @@ class CellCalibration:
             "sample2base": check_transform,
             "bulbs_sample_mm": _check_bulbs,
             "stop_cam2sample": _check_stop_poses,
+            "image_size": _check_image_size,
         }
         kw: dict = {}
         for key, check in checks.items():
@@ -204,6 +210,14 @@ class CellCalibration:
         return cls(**kw)
 
 
+def _check_image_size(v, where: str) -> tuple:
+    """An image size ``[w, h]``: two positive whole numbers of pixels."""
+    a = np.asarray(v, float)
+    if a.shape != (2,) or not np.all(np.isfinite(a)) or np.any(a < 1) or np.any(a != np.round(a)):
+        raise ValueError(f"{where} must be [width, height] in whole pixels, got {v!r}")
+    return (int(a[0]), int(a[1]))
+
+
 def write_calibration(path, cal: CellCalibration) -> Path:
     """Write the combined calibration JSON (atomically)."""
     path = Path(path)
@@ -216,10 +230,51 @@ def read_calibration(path) -> CellCalibration:
     return CellCalibration.from_dict(read_json(path, "calibration JSON"), str(path))
 
 
+#: The camera's name in a ROS ``camera_info`` file this package writes.
+ROS_CAMERA_NAME = "robogonio"
+
+
+def _ros_matrix(a) -> dict:
+    a = np.atleast_2d(np.asarray(a, float))
+    return {"rows": a.shape[0], "cols": a.shape[1], "data": [float(v) for v in a.ravel()]}
+
+
+def ros_camera_info(intr: CameraIntrinsics) -> dict:
+    """The intrinsics as a ROS ``camera_info`` mapping (camera_calibration_parsers' YAML):
+    ``plumb_bob`` for five distortion coefficients (``rational_polynomial`` for eight), no
+    rectification, the projection ``[K | 0]`` of a single unrectified camera.
+    """
+    d = np.asarray(intr.distortion, float).ravel()
+    model = {5: "plumb_bob", 8: "rational_polynomial"}.get(len(d))
+    if model is None:
+        raise ValueError(
+            f"a ROS camera_info file takes 5 or 8 distortion coefficients, not {len(d)}"
+        )
+    K = np.asarray(intr.K, float)
+    return {
+        "image_width": int(intr.image_size[0]),
+        "image_height": int(intr.image_size[1]),
+        "camera_name": ROS_CAMERA_NAME,
+        "camera_matrix": _ros_matrix(K),
+        "distortion_model": model,
+        "distortion_coefficients": _ros_matrix(d.reshape(1, -1)),
+        "rectification_matrix": _ros_matrix(np.eye(3)),
+        "projection_matrix": _ros_matrix(np.column_stack([K, np.zeros(3)])),
+    }
+
+
 def write_intrinsics(path, intr: CameraIntrinsics) -> Path:
-    """Intrinsics as JSON (``.json``) or OpenCV's FileStorage YAML (``.yaml``/``.yml``)."""
+    """Intrinsics as JSON (``.json``), a ROS ``camera_info`` file (``.yaml``,
+    ``ros_camera_info``) or OpenCV's FileStorage YAML (``.yml``).
+    """
     path = Path(path)
-    if path.suffix in (".yaml", ".yml"):
+    if path.suffix == ".yaml":
+        import yaml
+
+        with atomic_write(path, "w") as f:
+            yaml.safe_dump(ros_camera_info(intr), f, sort_keys=False, default_flow_style=None)
+        return path
+    if path.suffix == ".yml":
         import cv2
 
         fs = cv2.FileStorage(path.name, cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_MEMORY)
@@ -234,27 +289,54 @@ def write_intrinsics(path, intr: CameraIntrinsics) -> Path:
     return write_json(path, intr.to_dict(), indent=2)
 
 
+def _read_ros_camera_info(path: Path, text: str) -> CameraIntrinsics:
+    """Intrinsics of a ROS ``camera_info`` YAML file."""
+    import yaml
+
+    try:
+        d = yaml.safe_load(text)
+        K = np.array(d["camera_matrix"]["data"], float).reshape(3, 3)
+        dist = np.array(d["distortion_coefficients"]["data"], float).ravel()
+        size = (int(d["image_width"]), int(d["image_height"]))
+    except (yaml.YAMLError, KeyError, TypeError, ValueError) as exc:
+        raise ValueError(
+            f"{path}: not a ROS camera_info file (camera_matrix, distortion_coefficients, "
+            f"image_width, image_height): {exc}"
+        ) from exc
+    return CameraIntrinsics(K=K, distortion=dist, image_size=size)
+
+
+def _read_opencv_yaml(path: Path) -> CameraIntrinsics:
+    """Intrinsics of OpenCV's FileStorage YAML."""
+    import cv2
+
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    if not fs.isOpened():
+        raise ValueError(f"cannot read {path}")
+    K = fs.getNode("camera_matrix").mat()
+    dist = fs.getNode("distortion_coefficients").mat()
+    size = (int(fs.getNode("image_width").real()), int(fs.getNode("image_height").real()))
+    rms = fs.getNode("avg_reprojection_error").real()
+    fs.release()
+    if K is None or dist is None:
+        raise ValueError(f"{path}: no camera_matrix or distortion_coefficients")
+    return CameraIntrinsics(K=K, distortion=dist.ravel(), image_size=size, rms_px=rms)
+
+
 def read_intrinsics(path) -> CameraIntrinsics:
-    """Intrinsics from JSON or OpenCV's YAML, checked (positive focal lengths, a
-    distortion vector OpenCV takes).
+    """Intrinsics from JSON, a ROS ``camera_info`` YAML or OpenCV's FileStorage YAML (either
+    suffix, told apart by OpenCV's ``!!opencv-matrix`` tags), checked (positive focal lengths,
+    a distortion vector OpenCV takes).
     """
     path = Path(path)
     if path.suffix in (".yaml", ".yml"):
-        import cv2
-
         if not path.is_file():
             raise ValueError(f"{path}: no such file (intrinsics)")
-        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-        if not fs.isOpened():
-            raise ValueError(f"cannot read {path}")
-        K = fs.getNode("camera_matrix").mat()
-        dist = fs.getNode("distortion_coefficients").mat()
-        size = (int(fs.getNode("image_width").real()), int(fs.getNode("image_height").real()))
-        rms = fs.getNode("avg_reprojection_error").real()
-        fs.release()
-        if K is None or dist is None:
-            raise ValueError(f"{path}: no camera_matrix or distortion_coefficients")
-        intr = CameraIntrinsics(K=K, distortion=dist.ravel(), image_size=size, rms_px=rms)
+        text = path.read_text(errors="replace")
+        if "!!opencv-matrix" in text:
+            intr = _read_opencv_yaml(path)
+        else:
+            intr = _read_ros_camera_info(path, text)
     else:
         d = read_json(path, "intrinsics JSON")
         try:

@@ -1,0 +1,33 @@
+"""The demo on a few-capture plan: the whole workflow, its fills set beside a dense scan's."""
+
+from robogonio.demo import run_demo, summary_table
+from robogonio.rig.sim.twin import TwinParams
+
+#: Smaller images than the twin's default: this test reads samples and fills, which hold
+#: at this size (a 30 deg demo at 0.08 reaches 0.8 to 1.1 % median sample error).
+SCALE = 0.08
+SAMPLE_REL_ERR = 0.10  # median relative error of the valid samples, per channel
+
+
+def test_a_few_capture_demo(tmp_path):
+    """The whole workflow on a few-capture plan, its fills set beside a dense scan's."""
+    out = tmp_path / "few"
+    s = run_demo(
+        out,
+        material="lambertian:0.5",
+        calibration_poses=12,
+        log=lambda m: None,
+        captures=12,
+        params=TwinParams(scale=SCALE),
+    )
+    assert s["captures"] == 12 and s["plan"]["captures"] == 12
+    assert (out / "plan" / "stops.json").exists()
+    assert s["plan"]["modeled_s"] < 60
+    sl = s["errors"]["sample_level"]
+    assert sl["this_plan"]["captures"] == 12 and sl["dense_7.5deg"]["captures"] > 3000
+    assert max(s["errors"]["samples"]["rel_err_median"]) < SAMPLE_REL_ERR
+    # The image chain adds little to what the plan's directions allow (the sample-level
+    # figure the few-capture benchmark rests on).
+    measured, directions = s["errors"]["pca_cube"]["log_rmse"], sl["this_plan"]["pca"]
+    assert max(measured) < 1.25 * max(directions) + 0.03, (measured, directions)
+    assert "12 captures" in summary_table(s) and "dense 7.5 deg scan" in summary_table(s)
