@@ -136,6 +136,49 @@ CASES = {
         lambda w: reduce_args(w, "--calibration", str(calib(w, K=_K_844().tolist()))),
         "principal point .* lies far from the centre",
     ),
+    # calibration steps refuse nonsense before they start (they crashed or accepted it)
+    "a refinement averaging 0 frames": (
+        lambda w: ["calibrate", "refine", str(w / "m"), "--frames", "0"],
+        "frames averaged per image must be 1 or more",
+    ),
+    "a refinement of 0 evaluations": (
+        lambda w: ["calibrate", "refine", str(w / "m"), "--evaluations", "0"],
+        "rig evaluations of the energy must be 1 or more",
+    ),
+    "a mirror a thousand kilometres above the sample": (
+        lambda w: ["calibrate", "lights", str(w / "m"), "--mirror-z", "1e9"],
+        "mirror surface height 1e\\+09 mm",
+    ),
+    "sphere centres with a NaN": (
+        lambda w: ["calibrate", "poses", str(w / "m"), "--centres", str(_nan_centres(w))],
+        "centre 1 of centres_px is not a number",
+    ),
+    "a plan folder and a step": (
+        lambda w: [
+            "acquire",
+            "--kind",
+            "material",
+            "--out",
+            str(w / "new"),
+            "--plan",
+            str(w / "m" / "plan"),
+            "--step-deg",
+            "15",
+        ],
+        "a plan folder carries its own rig.toml and grid",
+    ),
+    "a billion calibration poses": (
+        lambda w: [
+            "acquire",
+            "--kind",
+            "checkerboard",
+            "--out",
+            str(w / "new"),
+            "--calibration-poses",
+            "1000000000",
+        ],
+        "calibration takes 3 to 1000 poses",
+    ),
     # outputs never land on inputs, and are checked before the work
     "a reduction whose budget file is the calibration": (
         lambda w: [
@@ -244,7 +287,7 @@ CASES = {
             "--calibration-poses",
             "0",
         ],
-        "at least 3 poses",
+        "calibration takes 3 to 1000 poses, got 0",
     ),
     "a twin of scale 0": (
         lambda w: ["acquire", "--kind", "spectralon", "--out", str(w / "z"), "--scale", "0"],
@@ -377,6 +420,12 @@ def _poses_in_metres(w):
     p.write_text(
         json.dumps({"flange2base": [f.tolist() for f in F], "target2cam": [f.tolist() for f in F]})
     )
+    return p
+
+
+def _nan_centres(w):
+    p = w / "centres.json"
+    p.write_text('{"centres_px": [[10.0, 20.0], [NaN, 30.0], [40.0, 50.0]]}')
     return p
 
 

@@ -283,6 +283,9 @@ def read_annotation(path) -> np.ndarray:
         raise ValueError(f"{path}: not an annotation file with 'centres_px' ({exc})") from exc
     if uv.ndim != 2 or uv.shape[1] != 2:
         raise ValueError(f"{path}: centres_px must be a list of [u, v], got shape {uv.shape}")
+    if not np.all(np.isfinite(uv)):
+        bad = int(np.argwhere(~np.isfinite(uv))[0, 0])
+        raise ValueError(f"{path}: centre {bad} of centres_px is not a number: {uv[bad].tolist()}")
     return uv
 
 
@@ -390,6 +393,10 @@ def calibrate_artifact_session(
 ROBOT_POSE_SIGMA_DEG = 0.05
 
 
+#: How far the mirror's surface may lie from the sample plane, mm (a mirror on the stage).
+MIRROR_Z_MAX_MM = 100.0
+
+
 def calibrate_mirror_session(root, calibration=None, poses=None, mirror_z_mm: float = 0.0):
     """Bulb positions from a mirror session; written to calibration/bulbs.json.
 
@@ -401,6 +408,11 @@ def calibrate_mirror_session(root, calibration=None, poses=None, mirror_z_mm: fl
     from robogonio.calib.bulbs import detect_bulb, mirror_rays, triangulate_bulbs
     from robogonio.plan.lights import light_positions
 
+    if not np.isfinite(mirror_z_mm) or abs(mirror_z_mm) > MIRROR_Z_MAX_MM:
+        raise ValueError(
+            f"mirror surface height {mirror_z_mm:g} mm: the mirror lies on the sample stage, "
+            f"within {MIRROR_Z_MAX_MM:g} mm of the sample plane"
+        )
     root = Path(root)
     t = _TargetSession.open(root, "mirror", calibration)
     recs, darks, digest, sensor, cfg, intr, X, sources = (
@@ -488,6 +500,12 @@ def refine_axis_session(
 
     if rig not in ("twin", "real"):
         raise ValueError(f"rig must be 'twin' or 'real', got {rig!r}")
+    if int(frames) != frames or frames < 1:
+        raise ValueError(f"frames averaged per image must be 1 or more, got {frames}")
+    if int(max_evaluations) != max_evaluations or max_evaluations < 1:
+        raise ValueError(f"rig evaluations of the energy must be 1 or more, got {max_evaluations}")
+    if len(distances_mm) < 1 or min(distances_mm) <= 0:
+        raise ValueError(f"roll distances must be positive, mm, got {list(distances_mm)}")
     if rig == "real" and devices is None:
         from robogonio.rig.connect import real_cell
 

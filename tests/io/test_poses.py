@@ -112,3 +112,17 @@ def test_the_real_kuka_file(tmp_path):
     np.testing.assert_allclose(
         R @ np.swapaxes(R, 1, 2), np.broadcast_to(np.eye(3), R.shape), atol=1e-12
     )
+
+
+@pytest.mark.parametrize("odd", ["nan", "NaN", "-inf", "Infinity"])
+def test_a_pose_with_a_value_that_is_not_a_number_is_named_so(odd, tmp_path):
+    """A NaN or an infinity is named as such, not miscounted as a line of 15 numbers."""
+    values = [1, 0, 0, 100, 0, 1, 0, 0, 0, 0, 1, 500, 0, 0, 0, 1]
+    line = " ".join(str(v) for v in values[:3]) + f" {odd} " + " ".join(map(str, values[4:]))
+    p = tmp_path / "poses.txt"
+    p.write_text(f"im_01.png {line}\n")
+    with pytest.raises(ValueError, match=f"line 1: '{odd}' is not a number"):
+        read_robot_poses(p, "matrix")
+    p.write_text("nan_view.png " + " ".join(map(str, values)) + "\n")  # a name may say nan
+    F, names = read_robot_poses(p, "matrix")
+    assert names == ["nan_view.png"] and F[0][0, 3] == 100

@@ -278,6 +278,11 @@ def scan_plan(
         cfg = load_config(config)
         return make_plan(cfg, stops=calibration_stops(cfg, calibration_poses, seed=seed))
     if plan_dir is not None:
+        if config is not None or step_deg is not None:
+            raise ValueError(
+                "a plan folder carries its own rig.toml and grid: give the plan, or a rig and "
+                "a step to plan here, not both"
+            )
         return read_plan(plan_dir)
     return make_plan(load_config(config), step_deg=step_deg)
 

@@ -49,6 +49,8 @@ QUAT_NORM_TOL = 1e-3
 #: A matrix's rotation block may depart this far from orthonormal (printed decimals).
 MATRIX_TOL = 1e-4
 _NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+#: A NaN or an infinity written out (which ``_NUMBER`` would skip, miscounting the line).
+_NOT_A_NUMBER = re.compile(r"(?i)(?<![a-z])[-+]?(?:nan|inf(?:inity)?)(?![a-z])")
 
 
 def _split(line: str) -> tuple[str | None, list[float]]:
@@ -95,6 +97,9 @@ def read_robot_poses(path, fmt: str = "matrix", units: str = "mm"):
             continue
         where = f"{path}: line {k}"
         name, v = _split(line)
+        odd = _NOT_A_NUMBER.search(line if name is None else line.split(name, 1)[1])
+        if odd:
+            raise ValueError(f"{where}: {odd.group(0)!r} is not a number a robot pose can hold")
         need = POSE_FORMATS[fmt]
         if len(v) < need or (fmt == "matrix" and len(v) != 16):
             raise ValueError(f"{where}: {len(v)} numbers, a {fmt!r} pose has {need}")

@@ -22,6 +22,11 @@ from robogonio.plan.trajectory import Stops
 __all__ = ["calibration_stops", "roll_views"]
 
 
+#: The most calibration poses planned: beyond, views repeat, and the plan's memory grows
+#: with them (a billion asked for 23.5 GB before this limit).
+MAX_CALIBRATION_POSES = 1000
+
+
 def calibration_stops(
     cfg: RigConfig,
     n: int = 30,
@@ -32,8 +37,11 @@ def calibration_stops(
     aim_offset_mm: float = 15.0,
 ) -> Stops:
     """``n`` seeded camera poses for checkerboard or artifact captures, in the sample frame."""
-    if n < 3:
-        raise ValueError(f"calibration needs at least 3 poses, got {n}")
+    if n < 3 or n > MAX_CALIBRATION_POSES:
+        raise ValueError(
+            f"calibration takes 3 to {MAX_CALIBRATION_POSES} poses, got {n} (a few dozen "
+            "are enough)"
+        )
     rng = np.random.default_rng([seed, 7])
     # Stratify the distances so near and far views are always both present.
     r = np.linspace(*distance_mm, n)[rng.permutation(n)]
