@@ -159,7 +159,7 @@ def _check(path: Path, data, rows, has_valid: bool) -> None:
     def refuse(bad, col, what):
         n = int(np.flatnonzero(bad)[0])
         raise ValueError(
-            f"{path}: line {lines[n]}, column {COLUMNS[col]!r}: {data[n, col]!r} {what}"
+            f"{path}: line {lines[n]}, column {COLUMNS[col]!r}: {float(data[n, col]):g} {what}"
         )
 
     for col in (3, 5):
