@@ -180,6 +180,14 @@ CASES = {
         "calibration takes 3 to 1000 poses",
     ),
     # outputs never land on inputs, and are checked before the work
+    "a plan written into a session": (
+        lambda w: ["plan", "--step-deg", "30", "--no-plot", "--out", str(w / "m" / "plan")],
+        "lies in the session",
+    ),
+    "a rig.toml forced into a session": (
+        lambda w: ["init", str(w / "m" / "plan" / "rig.toml"), "--force"],
+        "lies in the session",
+    ),
     "a reduction whose budget file is the calibration": (
         lambda w: [
             *_reduce_to(w, w / "x.csv"),

@@ -17,3 +17,14 @@ def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path):
     assert json.loads(p.read_text()) == {"v": 3}
     with pytest.raises(ValueError, match="mode"), atomic_write(p, "r"):
         pass
+
+
+def test_an_error_names_the_file_asked_for_not_the_temporary_one(tmp_path):
+    from robogonio.io.atomic import atomic_write
+
+    target = tmp_path / "no-such-folder" / "x.binary"
+    with pytest.raises(FileNotFoundError) as err:
+        with atomic_write(target) as f:
+            f.write(b"never")
+    assert err.value.filename == str(target) and ".tmp" not in str(err.value)
+    assert not target.parent.exists()

@@ -53,7 +53,10 @@ HEAD = "theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg,r,g,b"
 FULL = "capture,stop,light," + HEAD + ",valid_r,valid_g,valid_b,rel_unc_r,rel_unc_g,rel_unc_b"
 BAD_TABLES = {
     "theta above 90": (f"{HEAD}\n95,90,45,0,0.1,0.1,0.1\n", r"line 2, column 'theta_i_deg'"),
-    "negative theta": (f"{HEAD}\n30,90,-5,0,0.1,0.1,0.1\n", r"column 'theta_o_deg': -5 .*\[0, 90\]"),
+    "negative theta": (
+        f"{HEAD}\n30,90,-5,0,0.1,0.1,0.1\n",
+        r"column 'theta_o_deg': -5 .*\[0, 90\]",
+    ),
     "phi of 1e6": (f"{HEAD}\n30,1e6,45,0,0.1,0.1,0.1\n", r"column 'phi_i_deg'.*azimuth"),
     "inf marked valid": (f"{FULL}\n0,0,0,30,90,45,0,inf,0.1,0.1,1,1,1,0,0,0\n", r"column 'r'"),
     "nan marked valid": (f"{FULL}\n0,0,0,30,90,45,0,0.1,nan,0.1,1,1,1,0,0,0\n", r"column 'g'"),

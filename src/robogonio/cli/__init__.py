@@ -29,7 +29,7 @@ from robogonio import __version__
 from robogonio.cli._shared import HelpWithDefaults, add, common, pick, say, show_json, twin_params
 from robogonio.cli.calibrate import parsers as calibrate_parsers
 from robogonio.exits import EXIT_BAD_INPUT, EXIT_DEVICE
-from robogonio.io.atomic import check_output
+from robogonio.io.atomic import check_not_in_session, check_output
 from robogonio.render import text
 
 
@@ -56,6 +56,7 @@ def _cmd_demo(args) -> int:
 def _cmd_init(args) -> int:
     from robogonio.config import write_default_config
 
+    check_not_in_session(args.path)
     return say([f"wrote {write_default_config(args.path, overwrite=args.force)}"])
 
 
@@ -65,6 +66,7 @@ def _cmd_plan(args) -> int:
     from robogonio.plan import plan_hemisphere
 
     t0 = time.perf_counter()
+    check_not_in_session(args.out)  # a session's plan is the one it was taken along
     progress = None if args.json else text.terminal_progress("centre search")
     cfg = load_config(args.config)
     design = None

@@ -42,6 +42,11 @@ def atomic_write(path, mode: str = "wb", **kw):
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
+    except OSError as exc:  # named by the file asked for, never the temporary one
+        tmp.unlink(missing_ok=True)
+        if exc.filename is not None and Path(exc.filename) != tmp:
+            raise
+        raise type(exc)(exc.errno, exc.strerror or str(exc), str(path)) from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
@@ -54,6 +59,17 @@ def write_json(path, obj, indent: int = 2, sort_keys: bool = False) -> Path:
     with atomic_write(path, "w") as f:
         f.write(text)
     return Path(path)
+
+
+def check_not_in_session(path) -> Path:
+    """Refuse a path (a file or a folder to write) that is or lies in a session folder (one
+    holding ``session.json``): its files belong to the acquisition. Returns ``path``.
+    """
+    path = Path(path)
+    for folder in (path, *path.parents):
+        if (folder / "session.json").is_file():
+            raise ValueError(f"--out {path} lies in the session {folder}; write elsewhere")
+    return path
 
 
 def check_output(out, *inputs, folder_exists: bool = False) -> Path:
@@ -69,8 +85,7 @@ def check_output(out, *inputs, folder_exists: bool = False) -> Path:
     for parent in out.parents:
         if parent.exists() and not parent.is_dir():
             raise NotADirectoryError(f"--out {out}: {parent} is a file, not a folder")
-        if (parent / "session.json").is_file():
-            raise ValueError(f"--out {out} lies in the session {parent}; write elsewhere")
+    check_not_in_session(out)
     if folder_exists and not out.parent.is_dir():
         raise FileNotFoundError(f"--out {out}: there is no folder {out.parent}")
     target = out.resolve()
