@@ -473,6 +473,20 @@ def calibrate_mirror_session(root, calibration=None, poses=None, mirror_z_mm: fl
     return fits, out
 
 
+def _check_refinement(rig, distances_mm, frames, max_evaluations) -> None:
+    """Refuse a photometric refinement that cannot run: an unknown rig, no frame, no
+    evaluation, no roll.
+    """
+    if rig not in ("twin", "real"):
+        raise ValueError(f"rig must be 'twin' or 'real', got {rig!r}")
+    if int(frames) != frames or frames < 1:
+        raise ValueError(f"frames averaged per image must be 1 or more, got {frames}")
+    if int(max_evaluations) != max_evaluations or max_evaluations < 1:
+        raise ValueError(f"rig evaluations of the energy must be 1 or more, got {max_evaluations}")
+    if len(distances_mm) < 1 or min(distances_mm) <= 0:
+        raise ValueError(f"roll distances must be positive, mm, got {list(distances_mm)}")
+
+
 def refine_axis_session(
     root,
     distances_mm=(400.0, 650.0),
@@ -498,14 +512,7 @@ def refine_axis_session(
     from robogonio.plan.calibration import roll_views
     from robogonio.render.plots import plot_difference_images
 
-    if rig not in ("twin", "real"):
-        raise ValueError(f"rig must be 'twin' or 'real', got {rig!r}")
-    if int(frames) != frames or frames < 1:
-        raise ValueError(f"frames averaged per image must be 1 or more, got {frames}")
-    if int(max_evaluations) != max_evaluations or max_evaluations < 1:
-        raise ValueError(f"rig evaluations of the energy must be 1 or more, got {max_evaluations}")
-    if len(distances_mm) < 1 or min(distances_mm) <= 0:
-        raise ValueError(f"roll distances must be positive, mm, got {list(distances_mm)}")
+    _check_refinement(rig, distances_mm, frames, max_evaluations)
     if rig == "real" and devices is None:
         from robogonio.rig.connect import real_cell
 

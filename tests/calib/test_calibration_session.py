@@ -30,7 +30,7 @@ def test_calibration_poses_are_planned_and_varied(cfg):
     assert plan.checked and len(plan.stops) == 20
     d = np.linalg.norm(stops.cam2sample[:, :3, 3], axis=1)
     assert d.max() - d.min() > 80
-    with pytest.raises(ValueError, match="at least 3"):
+    with pytest.raises(ValueError, match="calibration takes 3 to"):
         calibration_stops(cfg, 2)
 
 
