@@ -29,7 +29,7 @@ from robogonio import __version__
 from robogonio.cli._shared import HelpWithDefaults, add, common, pick, say, show_json, twin_params
 from robogonio.cli.calibrate import parsers as calibrate_parsers
 from robogonio.exits import EXIT_BAD_INPUT, EXIT_DEVICE
-from robogonio.io.atomic import check_not_in_session, check_output
+from robogonio.io.atomic import check_not_in_session, check_output, write_together
 from robogonio.render import text
 
 
@@ -175,9 +175,15 @@ def _cmd_reduce(args) -> int:
         raise ValueError("reduce needs --reference SESSION (same plan) or --reference-of-day")
     reference = args.reference or DayReference(args.reference_of_day)
     samples, report = reduce_sessions(args.session, reference, **kw, progress=progress)
-    write_samples(args.out, samples)
-    report["out"] = str(args.out)
-    report["budget_out"] = str(write_budget(budget_out, samples))
+    # The pair together or not at all (a full disk must not leave a new table beside an
+    # old budget).
+    write_together(
+        {
+            args.out: lambda p: write_samples(p, samples),
+            budget_out: lambda p: write_budget(p, samples),
+        }
+    )
+    report["out"], report["budget_out"] = str(args.out), str(budget_out)
     return show_json(report) if args.json else say(text.reduce_text(report))
 
 

@@ -53,6 +53,36 @@ def atomic_write(path, mode: str = "wb", **kw):
     fsync_dir(path.parent)
 
 
+def write_together(writers: dict) -> list[Path]:
+    """Write several files all or none: ``{path: write}``, each ``write(tmp)`` writing its
+    file under a temporary name beside it. Only when every one is written are they moved
+    into place (a rename, which a full disk does not stop); on an error every temporary
+    file is removed, each ``path`` is left as it was, and the error names the file asked for.
+    """
+    done: dict = {}
+    try:
+        for path, write in writers.items():
+            path = Path(path)
+            tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
+            done[path] = tmp
+            write(tmp)
+    except BaseException as exc:
+        for tmp in done.values():
+            tmp.unlink(missing_ok=True)
+        if isinstance(exc, OSError) and exc.filename is not None:
+            named = {str(t): str(p) for p, t in done.items()}
+            if str(exc.filename) in named:
+                raise type(exc)(
+                    exc.errno, exc.strerror or str(exc), named[str(exc.filename)]
+                ) from None
+        raise
+    for path, tmp in done.items():
+        os.replace(tmp, path)
+    for folder in {p.parent for p in done}:
+        fsync_dir(folder)
+    return list(done)
+
+
 def write_json(path, obj, indent: int = 2, sort_keys: bool = False) -> Path:
     """Write ``obj`` as JSON (with a final newline) through ``atomic_write``."""
     text = json.dumps(obj, indent=indent, sort_keys=sort_keys) + "\n"
