@@ -8,22 +8,31 @@ import pytest
 from robogonio.demo import run_demo, summary_table
 from robogonio.io.merl import read_merl
 from robogonio.io.samples import read_samples
+from robogonio.rig.sim.twin import TwinParams
 
 #: One worker runs this module: its module fixtures are built once.
 pytestmark = pytest.mark.xdist_group("test_demo")
 
-#: A 30 deg grid on 422 x 338 px images: what this coarse run reaches (the full-density run
-#: is in the demo's note); each bound is several times the error seen.
+#: A 30 deg grid on 270 x 216 px images (scale 0.08, against the demo's 0.125) and the
+#: suite's small prior: what this coarse run reaches (the full-density run is in the demo's
+#: note); each bound is several times the error seen.
+SCALE = 0.1
 SAMPLE_REL_ERR = 0.10  # median relative error of the valid samples, per channel
 POSE_DEG, POSE_MM = 0.2, 1.0
 HANDEYE_DEG = 0.3
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory):
+def run(tmp_path_factory, prior):
     out = tmp_path_factory.mktemp("demo") / "d"
     s = run_demo(
-        out, material="lambertian:0.5", step_deg=30.0, calibration_poses=14, log=lambda m: None
+        out,
+        material="lambertian:0.5",
+        step_deg=30.0,
+        calibration_poses=14,
+        log=lambda m: None,
+        params=TwinParams(scale=SCALE),
+        prior=prior,
     )
     return out, s
 

@@ -9,7 +9,7 @@ SCALE = 0.08
 SAMPLE_REL_ERR = 0.10  # median relative error of the valid samples, per channel
 
 
-def test_a_few_capture_demo(tmp_path):
+def test_a_few_capture_demo(tmp_path, prior):
     """The whole workflow on a few-capture plan, its fills set beside a dense scan's."""
     out = tmp_path / "few"
     s = run_demo(
@@ -19,6 +19,7 @@ def test_a_few_capture_demo(tmp_path):
         log=lambda m: None,
         captures=12,
         params=TwinParams(scale=SCALE),
+        prior=prior,
     )
     assert s["captures"] == 12 and s["plan"]["captures"] == 12
     assert (out / "plan" / "stops.json").exists()

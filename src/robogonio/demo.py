@@ -61,6 +61,7 @@ def run_demo(
     calibration_poses: int = 20,
     log=print,
     captures: int | None = None,
+    prior=None,
 ) -> dict:
     """Run the instrument on the twin into ``out``; return the summary (also summary.json).
 
@@ -70,6 +71,8 @@ def run_demo(
     scan of the same material at sample level (``robogonio.score.sample_level_errors``).
     ``params``: the twin's world (``TwinParams``, e.g. from a twin file; default its
     defaults, at image scale 0.125).
+    ``prior``: the PCA prior (``robogonio.brdf.pca.Prior``) of the fill and of a
+    few-capture plan; default the shipped MERL fits' prior, built once and cached.
     """
     from robogonio.io.materials import load_material
     from robogonio.render.report import write_report
@@ -83,7 +86,7 @@ def run_demo(
         from robogonio.rig.sim.twin import TwinParams
 
         params = TwinParams()
-    run = _DemoRun(out, material, seed, params, log)
+    run = _DemoRun(out, material, seed, params, log, prior)
     run.plan_scan(step_deg, calibration_poses, captures)
     calib = run.calibrate()
     measured = run.measure(calib)
@@ -100,7 +103,7 @@ def run_demo(
 class _DemoRun:
     """One demo run: the folder, the twin's settings and the steps taken so far."""
 
-    def __init__(self, out: Path, material, seed, params, log):
+    def __init__(self, out: Path, material, seed, params, log, prior=None):
         from robogonio.config import default_config
 
         self.out, self.ses, self.material, self.seed = out, out / "sessions", material, seed
@@ -108,6 +111,16 @@ class _DemoRun:
         self.params = params
         self.steps = _Steps(log)
         self.progress = True  # a bar under a long step's line (robogonio.progress)
+        self._prior = prior
+
+    def prior(self):
+        """The PCA prior given, or the shipped one (built on the first run, then cached)."""
+        if self._prior is None:
+            from robogonio.io.prior import load_or_build_prior
+            from robogonio.progress import terminal_progress
+
+            self._prior = load_or_build_prior(progress=terminal_progress("prior build"))
+        return self._prior
 
     def acquire(self, name, plan, kind, root, **extra):
         from robogonio.acquire import AcquireOptions, acquire_twin
@@ -123,7 +136,7 @@ class _DemoRun:
     def plan_scan(self, step_deg, calibration_poses, captures=None) -> None:
         from robogonio.io.plan import write_plan
         from robogonio.plan import make_plan
-        from robogonio.plan.calibration import calibration_stops
+        from robogonio.plan.calibration import calibration_plan
 
         cfg = self.cfg
         self.step_deg, self.captures, extra = step_deg, captures, None
@@ -132,18 +145,16 @@ class _DemoRun:
                 "plan the hemisphere", lambda: make_plan(cfg, step_deg=step_deg)
             )
         else:
-            from robogonio.io.prior import load_or_build_prior
             from robogonio.plan.captures import plan_captures
 
-            prior = load_or_build_prior()
+            prior = self.prior()
             self.plan, design = self.steps.run(
                 f"plan {captures} captures for the PCA fill",
                 lambda: plan_captures(cfg, captures, prior),
             )
             extra = {"design": design.to_dict()}
         write_plan(self.plan, self.out / "plan", extra)
-        stops = calibration_stops(cfg, calibration_poses, seed=self.seed)
-        self.cb_plan = make_plan(cfg, stops=stops)
+        self.cb_plan = calibration_plan(cfg, calibration_poses, seed=self.seed)
 
     def calibrate(self) -> dict:
         """Checkerboard, optical axis, artifact and mirror: each session and its result."""
@@ -204,7 +215,6 @@ class _DemoRun:
         from robogonio.calibrate import combined_calibration
         from robogonio.io import write_merl, write_samples
         from robogonio.io.calibration import write_calibration
-        from robogonio.io.prior import load_or_build_prior
         from robogonio.io.samples import write_budget
         from robogonio.progress import terminal_progress
         from robogonio.reduce import reduce_sessions
@@ -231,7 +241,7 @@ class _DemoRun:
         write_merl(out / "brdf_nearest.binary", nearest)
         prior = steps.run(
             "PCA prior (cached after the first run)",
-            lambda: load_or_build_prior(progress=terminal_progress("prior build")),
+            self.prior,
         )
         pca = steps.run("PCA fill", lambda: fill_pca(prior, samples))
         write_merl(out / "brdf_pca.binary", pca)
@@ -322,10 +332,9 @@ class _DemoRun:
         if self.captures is None:
             return {}
         from robogonio import score
-        from robogonio.io.prior import load_or_build_prior
         from robogonio.plan import make_plan
 
-        prior = load_or_build_prior()
+        prior = self.prior()
         dense = make_plan(self.cfg, step_deg=7.5)
         return {
             "sample_level": {

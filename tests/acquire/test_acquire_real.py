@@ -191,11 +191,10 @@ def test_calibration_through_the_drivers(cfg, tmp_path):
     """
     from robogonio.calib.photometric import axis_error
     from robogonio.calibrate import calibrate_checkerboard_session, refine_axis_session
-    from robogonio.plan import make_plan
-    from robogonio.plan.calibration import calibration_stops
+    from robogonio.plan.calibration import calibration_plan
 
     params = TwinParams(scale=0.1)
-    plan = make_plan(cfg, stops=calibration_stops(cfg, 14, seed=0))
+    plan = calibration_plan(cfg, 10, seed=0)
     root = tmp_path / "board"
     twin, _, _, devices = _cell(cfg, plan, "checkerboard", params=params)
     acquire_real(

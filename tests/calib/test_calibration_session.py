@@ -10,7 +10,7 @@ from robogonio.acquire import AcquireOptions, acquire_twin
 from robogonio.calibrate import calibrate_checkerboard_session
 from robogonio.frames import rotation_angle_between
 from robogonio.plan import make_plan
-from robogonio.plan.calibration import calibration_stops
+from robogonio.plan.calibration import calibration_plan, calibration_stops
 from robogonio.rig.sim.twin import TwinParams, make_twin
 from robogonio.targets import Board
 
@@ -36,7 +36,7 @@ def test_calibration_poses_are_planned_and_varied(cfg):
 
 @pytest.fixture(scope="module")
 def session(cfg, tmp_path_factory):
-    plan = make_plan(cfg, stops=calibration_stops(cfg, 24, seed=2))
+    plan = calibration_plan(cfg, 16, seed=2)
     out = tmp_path_factory.mktemp("cb") / "s"
     acquire_twin(
         plan,
@@ -59,7 +59,7 @@ def test_intrinsics_and_hand_eye_against_the_truth(session, method):
     X, Xt = r["cam2flange"], np.array(truth["cam2flange"])
     assert np.degrees(rotation_angle_between(X, Xt)) < HANDEYE_DEG
     assert np.linalg.norm(X[:3, 3] - Xt[:3, 3]) < HANDEYE_MM
-    assert len(r["intrinsics"].used) >= 10
+    assert len(r["intrinsics"].used) == 16  # every planned view sees the board
     saved = json.loads((session / "calibration" / "handeye.json").read_text())
     assert saved["method"] == method
     np.testing.assert_allclose(saved["cam2flange"], X)
@@ -68,13 +68,13 @@ def test_intrinsics_and_hand_eye_against_the_truth(session, method):
 def test_the_board_comes_from_the_sessions_rig(cfg, tmp_path):
     """A lab's own board in rig.toml: the twin prints it and the calibration reads it there."""
     rig = cfg.replace(board=dataclasses.replace(cfg.board, cols=9, rows=7, square_mm=14.0))
-    plan = make_plan(rig, stops=calibration_stops(rig, 12, seed=3))
+    plan = calibration_plan(rig, 10, seed=3)
     out = tmp_path / "s"
     options = AcquireOptions(progress=False)
     acquire_twin(plan, "checkerboard", out, seed=2, params=TwinParams(scale=0.1), options=options)
     r = calibrate_checkerboard_session(out)
     truth = json.loads((out / "truth" / "truth.json").read_text())
-    assert len(r["intrinsics"].used) >= 8
+    assert len(r["intrinsics"].used) == 10
     assert abs(r["intrinsics"].K[0, 0] / truth["K"][0][0] - 1) < 2 * FX_REL_TOL
     with pytest.raises(ValueError, match=r"not found|at least"):
         calibrate_checkerboard_session(out, Board(13, 10, 11.0))

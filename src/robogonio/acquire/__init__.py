@@ -262,20 +262,23 @@ def scan_plan(
     ``plan_dir``: a plan folder of ``robogonio plan`` (read back and checked); else planned
     here from ``config`` (a rig.toml, default the default rig) with ``step_deg``, or, for
     the checkerboard and the artifact, ``calibration_poses`` seeded poses of varied distance
-    and placement instead of the hemisphere.
+    and placement instead of the hemisphere (for the checkerboard, each seeing all of the
+    rig's board: ``robogonio.plan.calibration.calibration_plan``).
     """
     from robogonio.config import load_config
     from robogonio.io.plan import read_plan
     from robogonio.plan import make_plan
 
     if calibration_poses is not None:
-        from robogonio.plan.calibration import calibration_stops
+        from robogonio.plan.calibration import calibration_plan, calibration_stops
 
         if kind not in ("checkerboard", "artifact"):
             raise ValueError("calibration poses are for checkerboard and artifact captures")
         if plan_dir is not None:
             raise ValueError("calibration poses are planned here: give no plan folder")
         cfg = load_config(config)
+        if kind == "checkerboard":
+            return calibration_plan(cfg, calibration_poses, seed=seed)
         return make_plan(cfg, stops=calibration_stops(cfg, calibration_poses, seed=seed))
     if plan_dir is not None:
         if config is not None or step_deg is not None:

@@ -313,6 +313,7 @@ def solve_stops(
     accel,
     labels=None,
     collides=None,
+    usable=None,
 ) -> IKSolution:
     """Choose roll and IK branch for every stop, in path order.
 
@@ -339,6 +340,10 @@ def solve_stops(
     collides : callable, optional
         ``collides(joints (m, 6)) -> bool (m,)``: candidates for which it is
         True are not used (a collision at the stop itself).
+    usable : callable, optional
+        ``usable(cam2base (n, R, 4, 4)) -> bool (n, R)``: the camera poses at each roll
+        that may be used (a calibration view that must see its whole board); the others
+        are not.
 
     Raises
     ------
@@ -350,6 +355,9 @@ def solve_stops(
     rolls = np.arange(0.0, 2 * np.pi - 1e-9, roll_step)
     q0, roll0, branch0 = _candidates(kin, cam2base, cam2flange, rolls)
     s0 = candidate_scores(kin, q0)
+    if usable is not None:
+        seen = usable(cam2base[:, None] @ roll_about_z(rolls)[None])  # (n, R)
+        s0 = np.where(np.repeat(seen, 8, axis=1), s0, -np.inf)
     reachable = np.isfinite(s0.max(axis=1))
     if collides is not None:
         # Whole-turn equivalents of J4 and J6 are the same physical pose: test each pose once.

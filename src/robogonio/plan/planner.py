@@ -17,6 +17,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from robogonio.config import RigConfig
+from robogonio.frames import invert_transform
 from robogonio.plan.kinematics import (
     IKSolution,
     Kinematics,
@@ -172,7 +173,7 @@ def _stop_labels(stops) -> list[str]:
     return [f"stop {i} (el {e:.1f}, az {a:.1f} deg)" for i, (e, a) in pairs]
 
 
-def _solve(kin, cfg: RigConfig, cam2base, labels, zones):
+def _solve(kin, cfg: RigConfig, cam2base, labels, zones, usable=None):
     """The joints of every stop (``solve_stops``); a stop blocked only by a keep-out volume
     is refused naming what its best pose runs into.
     """
@@ -183,7 +184,7 @@ def _solve(kin, cfg: RigConfig, cam2base, labels, zones):
     try:
         collides = _collision_test(kin, cfg, zones)
         return solve_stops(
-            kin, cam2base, cfg.camera.cam2flange, roll, speed, accel, labels, collides
+            kin, cam2base, cfg.camera.cam2flange, roll, speed, accel, labels, collides, usable
         )
     except UnreachableError as exc:
         if not exc.by_collision:
@@ -232,6 +233,7 @@ def make_plan(
     step_deg: float | None = None,
     stops: Stops | None = None,
     captures: np.ndarray | None = None,
+    usable=None,
 ) -> Plan:
     """Plan a scan and check it.
 
@@ -246,6 +248,10 @@ def make_plan(
     captures : ndarray of bool, shape (n_stops, n_lights), optional
         The pairs to capture (a few-capture plan, ``robogonio.plan.captures``); each must
         be one the schedule allows. Default: every allowed pair.
+    usable : callable, optional
+        ``usable(cam2sample (n, R, 4, 4)) -> bool (n, R)``: which rolls of each stop may
+        be used (``robogonio.plan.calibration.calibration_plan``: those that see the whole
+        board). Default: any roll.
 
     Raises
     ------
@@ -263,7 +269,14 @@ def make_plan(
     kin = Kinematics(cfg.robot)
     labels = _stop_labels(stops)
     zones = zones_from_config(cfg)
-    ik = _solve(kin, cfg, s2b @ stops.cam2sample, labels, zones)
+    in_base = None
+    if usable is not None:
+        base2sample = invert_transform(s2b)
+
+        def in_base(cam2base):
+            return usable(base2sample @ cam2base)
+
+    ik = _solve(kin, cfg, s2b @ stops.cam2sample, labels, zones, in_base)
     lp = light_positions(cfg.lights)
     keep, reason, _ = allowed_pairs(cfg, stops.wo)
     if captures is not None:

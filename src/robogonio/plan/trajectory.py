@@ -44,6 +44,10 @@ class Stops:
     def __len__(self) -> int:
         return len(self.elevation)
 
+    def take(self, index) -> Stops:
+        """The stops at ``index`` (an index array or a boolean mask), in that order."""
+        return Stops(self.elevation[index], self.azimuth[index], self.cam2sample[index])
+
     @property
     def inclination(self) -> np.ndarray:
         """Inclination from the sample normal, radians, shape (n,)."""

@@ -60,6 +60,7 @@ class Scene:
     square_mm: float = Board.square_mm
     board_cols: int = Board.cols + 1  # squares: one more than inner corners
     board_rows: int = Board.rows + 1
+    board_border_mm: float = 10.0
     mirror_size_mm: float = Mirror.size_mm
     mirror_reflectance: float = 0.9
     bulb_radius_mm: float = 4.0
@@ -149,6 +150,9 @@ class Scene:
             i = np.floor((x[:, 0] + w / 2) / self.square_mm).astype(int)
             j = np.floor((x[:, 1] + h / 2) / self.square_mm).astype(int)
             white = on & ((i + j) % 2 == 0)
+            e = self.board_border_mm
+            paper = (np.abs(x[:, 0]) <= w / 2 + e) & (np.abs(x[:, 1]) <= h / 2 + e)
+            white |= paper & ~on
             albedo = np.where(white, 0.8, np.where(on, 0.05, BLACK_ALBEDO))
             out[:] = _lambert(albedo[:, None], x, nrm, origin, bulb, intensity)
         elif self.kind == "artifact":
