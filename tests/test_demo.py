@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from robogonio.demo import run_demo, summary_table
+from robogonio.demo import DemoScans, run_demo, summary_table
 from robogonio.io.merl import read_merl
 from robogonio.io.samples import read_samples
 from robogonio.rig.sim.twin import TwinParams
@@ -28,8 +28,7 @@ def run(tmp_path_factory, prior):
     s = run_demo(
         out,
         material="lambertian:0.5",
-        step_deg=30.0,
-        calibration_poses=14,
+        scans=DemoScans(step_deg=30.0, calibration_poses=14),
         log=lambda m: None,
         params=TwinParams(scale=SCALE),
         prior=prior,

@@ -1,6 +1,6 @@
 """The demo on a few-capture plan: the whole workflow, its fills set beside a dense scan's."""
 
-from robogonio.demo import run_demo, summary_table
+from robogonio.demo import DemoScans, run_demo, summary_table
 from robogonio.rig.sim.twin import TwinParams
 
 #: Smaller images than the twin's default: this test reads samples and fills, which hold
@@ -15,9 +15,8 @@ def test_a_few_capture_demo(tmp_path, prior):
     s = run_demo(
         out,
         material="lambertian:0.5",
-        calibration_poses=12,
+        scans=DemoScans(captures=12, calibration_poses=12),
         log=lambda m: None,
-        captures=12,
         params=TwinParams(scale=SCALE),
         prior=prior,
     )

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import textwrap
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +26,7 @@ from robogonio.io.atomic import write_json
 from robogonio.io.materials import DEFAULT_MATERIAL
 from robogonio.render.notices import notices
 
-__all__ = ["DEFAULT_MATERIAL", "run_demo", "summary_table"]
+__all__ = ["DEFAULT_MATERIAL", "DemoScans", "run_demo", "summary_table"]
 
 
 def _robot_seconds(plan, kind, root) -> float:
@@ -52,23 +53,33 @@ class _Steps:
         return out
 
 
+@dataclass(frozen=True)
+class DemoScans:
+    """What the demo's scans are: a hemisphere grid of ``step_deg``, or, with ``captures``,
+    a few-capture plan of that many captures (``robogonio.plan.captures``), for the
+    material, reference, artifact and mirror scans alike; and ``calibration_poses``
+    checkerboard views.
+    """
+
+    step_deg: float = 15.0
+    captures: int | None = None
+    calibration_poses: int = 20
+
+
 def run_demo(
     out,
     material: str = DEFAULT_MATERIAL,
     seed: int = 0,
-    step_deg: float = 15.0,
+    scans: DemoScans | None = None,
     params=None,
-    calibration_poses: int = 20,
     log=print,
-    captures: int | None = None,
     prior=None,
 ) -> dict:
     """Run the instrument on the twin into ``out``; return the summary (also summary.json).
 
-    ``captures``: a few-capture plan of that many captures (``robogonio.plan.captures``)
-    instead of the ``step_deg`` grid, for the material, reference, artifact and mirror
-    scans alike; the summary then sets the fills' errors beside those of a dense 7.5 deg
-    scan of the same material at sample level (``robogonio.score.sample_level_errors``).
+    ``scans``: the plans (``DemoScans``; default a 15 deg grid). A few-capture run's summary
+    sets the fills' errors beside those of a dense 7.5 deg scan of the same material at
+    sample level (``robogonio.score.sample_level_errors``).
     ``params``: the twin's world (``TwinParams``, e.g. from a twin file; default its
     defaults, at image scale 0.125).
     ``prior``: the PCA prior (``robogonio.brdf.pca.Prior``) of the fill and of a
@@ -87,7 +98,8 @@ def run_demo(
 
         params = TwinParams()
     run = _DemoRun(out, material, seed, params, log, prior)
-    run.plan_scan(step_deg, calibration_poses, captures)
+    scans = scans if scans is not None else DemoScans()
+    run.plan_scan(scans.step_deg, scans.calibration_poses, scans.captures)
     calib = run.calibrate()
     measured = run.measure(calib)
     summary = run.summary(brdf, calib, measured)

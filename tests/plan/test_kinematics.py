@@ -111,8 +111,7 @@ def test_unreachable_stops_are_listed(cfg):
             far,
             cfg.camera.cam2flange,
             np.radians(30),
-            np.ones(6),
-            np.ones(6),
+            (np.ones(6), np.ones(6)),
             labels=[f"S{i}" for i in range(len(s))],
         )
     assert len(info.value.stops) > 0

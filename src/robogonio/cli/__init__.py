@@ -34,12 +34,13 @@ from robogonio.render import text
 
 
 def _cmd_demo(args) -> int:
-    from robogonio.demo import run_demo, summary_table
+    from robogonio.demo import DemoScans, run_demo, summary_table
 
     t0 = time.perf_counter()
-    kw = pick(args, "material", "seed", "step_deg", "captures")
+    kw = pick(args, "material", "seed")
+    scans = DemoScans(**pick(args, "step_deg", "captures"))
     log = functools.partial(print, flush=True)
-    s = run_demo(args.out, **kw, params=twin_params(args), log=log)
+    s = run_demo(args.out, **kw, scans=scans, params=twin_params(args), log=log)
     out = args.out
     return say(
         [

@@ -50,6 +50,12 @@ def calibration_stops(
     aim_offset_mm: float = 15.0,
 ) -> Stops:
     """``n`` seeded camera poses for checkerboard or artifact captures, in the sample frame."""
+    drawn = _drawn(n, seed, distance_mm, elevation_deg, azimuth_deg, aim_offset_mm)
+    return _ring_by_ring(drawn)[0]
+
+
+def _drawn(n, seed, distance_mm, elevation_deg, azimuth_deg, aim_offset_mm) -> np.ndarray:
+    """``n`` seeded camera poses (n, 4, 4), in the order drawn."""
     if n < 3 or n > MAX_CALIBRATION_POSES:
         raise ValueError(
             f"calibration takes 3 to {MAX_CALIBRATION_POSES} poses, got {n} (a few dozen "
@@ -63,11 +69,17 @@ def calibration_stops(
     e_r, e_t, _ = spherical_basis(np.pi / 2 - el, az)
     eye = r[:, None] * e_r
     aim = np.column_stack([rng.uniform(-aim_offset_mm, aim_offset_mm, (n, 2)), np.zeros(n)])
-    cam2sample = look_at(eye, aim, down=e_t)
-    order = np.lexsort((az, np.round(np.degrees(el) / 10)))  # a tidy path: ring by ring
-    cam2sample = cam2sample[order]
+    return look_at(eye, aim, down=e_t)
+
+
+def _ring_by_ring(cam2sample) -> tuple[Stops, np.ndarray]:
+    """Poses as stops on a tidy path (ring by ring of elevation, then by azimuth), and the
+    order taken of the poses given.
+    """
     _, inc, phi = spherical_from_cartesian(cam2sample[:, :3, 3])
-    return Stops(elevation=np.pi / 2 - inc, azimuth=phi, cam2sample=cam2sample)
+    el = np.pi / 2 - inc
+    order = np.lexsort((phi, np.round(np.degrees(el) / 10)))
+    return Stops(elevation=el[order], azimuth=phi[order], cam2sample=cam2sample[order]), order
 
 
 def roll_views(
@@ -130,13 +142,21 @@ def board_in_view(plan, board, margin: float = VIEW_MARGIN) -> np.ndarray:
     return sees_board(plan.config.camera, cam2sample, board, margin)
 
 
-def calibration_plan(cfg: RigConfig, n: int, seed: int = 0, board=None, **ranges):
-    """A checked plan of ``n`` calibration poses (``calibration_stops``) that each see all
-    of ``board``'s corners (default the rig's ``[calibration.board]``).
+def calibration_plan(
+    cfg: RigConfig,
+    n: int,
+    seed: int = 0,
+    board=None,
+    distance_mm=(380.0, 500.0),
+    elevation_deg=(45.0, 85.0),
+    azimuth_deg=(-70.0, 70.0),
+    aim_offset_mm: float = 15.0,
+):
+    """A checked plan of ``n`` calibration poses (as ``calibration_stops`` draws them) that
+    each see all of ``board``'s corners (default the rig's ``[calibration.board]``).
 
     The planner takes for each stop only the rolls that see the board (``sees_board``);
     a drawn pose that sees it at no reachable roll is replaced by the next one drawn.
-    ``ranges``: ``calibration_stops``' ranges.
     """
     from robogonio.plan import make_plan
 
@@ -146,20 +166,22 @@ def calibration_plan(cfg: RigConfig, n: int, seed: int = 0, board=None, **ranges
     def usable(cam2sample):
         return sees_board(cam, cam2sample, board)
 
-    drawn = calibration_stops(cfg, min(OVERSAMPLE * n, MAX_CALIBRATION_POSES), seed, **ranges)
+    ranges = (distance_mm, elevation_deg, azimuth_deg, aim_offset_mm)
+    _drawn(n, seed, *ranges)  # the count is checked as asked
+    drawn = _drawn(min(OVERSAMPLE * n, MAX_CALIBRATION_POSES), seed, *ranges)
     rolls = np.arange(0.0, 2 * np.pi - 1e-9, np.radians(cfg.robot.roll_step_deg))
-    good = np.flatnonzero(usable(drawn.cam2sample[:, None] @ roll_about_z(rolls)).any(axis=1))
+    good = np.flatnonzero(usable(drawn[:, None] @ roll_about_z(rolls)).any(axis=1))
     for _ in range(REPLANS):
         if len(good) < n:
             break
-        take = good[:n]
+        stops, order = _ring_by_ring(drawn[good[:n]])
         try:
-            return make_plan(cfg, stops=drawn.take(take), usable=usable)
+            return make_plan(cfg, stops=stops, usable=usable)
         except UnreachableError as exc:
-            good = np.setdiff1d(good, take[exc.stops])
+            bad = exc.stops
         except SafetyError as exc:  # a stop or the move to it enters a keep-out volume
-            hit = [v.stop if v.to_stop is None else v.to_stop for v in exc.violations]
-            good = np.setdiff1d(good, take[np.unique(hit)])
+            bad = np.unique([v.stop if v.to_stop is None else v.to_stop for v in exc.violations])
+        good = np.delete(good, order[bad])
     raise ValueError(
         f"only {len(good)} of {len(drawn)} calibration poses drawn see all of the board's "
         f"corners from a reachable pose; ask for fewer than {n}, or give a smaller board"

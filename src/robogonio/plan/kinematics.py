@@ -240,6 +240,26 @@ def candidate_scores(kin: Kinematics, q) -> np.ndarray:
     return np.where(np.isfinite(s) & (lm >= 0), s, -np.inf)
 
 
+def _unreachable(bad, n: int, labels, by_collision: bool) -> UnreachableError:
+    """The error that lists the stops ``bad`` of ``n`` as out of reach."""
+    names = [labels[i] if labels is not None else f"stop {i}" for i in bad]
+    why = "without a collision" if by_collision else "within the joint limits"
+    return UnreachableError(
+        f"{bad.size} of {n} stops cannot be reached {why}: " + ", ".join(names),
+        bad,
+        by_collision=by_collision,
+    )
+
+
+def _usable_scores(kin: Kinematics, q, cam2base, rolls, usable=None) -> np.ndarray:
+    """``candidate_scores`` of candidates (n, R*8, 6), -inf at the rolls ``usable`` refuses."""
+    score = candidate_scores(kin, q)
+    if usable is None:
+        return score
+    seen = usable(cam2base[:, None] @ roll_about_z(rolls)[None])  # (n, R)
+    return np.where(np.repeat(seen, 8, axis=1), score, -np.inf)
+
+
 def _drop_colliding(score, q, collides):
     """Scores with -inf for usable candidates that collide at the stop."""
     ok = np.isfinite(score)
@@ -309,8 +329,7 @@ def solve_stops(
     cam2base,
     cam2flange,
     roll_step: float,
-    speed,
-    accel,
+    axes,
     labels=None,
     collides=None,
     usable=None,
@@ -333,7 +352,7 @@ def solve_stops(
         Camera mounting, mm.
     roll_step : float
         Step of the roll search, radians.
-    speed, accel : ndarray, shape (6,)
+    axes : (speed, accel), ndarrays of shape (6,)
         Axis speeds (rad/s) and accelerations (rad/s^2) for the move-time tie-break.
     labels : sequence of str, optional
         A name per stop for the error message.
@@ -354,10 +373,7 @@ def solve_stops(
     n = len(cam2base)
     rolls = np.arange(0.0, 2 * np.pi - 1e-9, roll_step)
     q0, roll0, branch0 = _candidates(kin, cam2base, cam2flange, rolls)
-    s0 = candidate_scores(kin, q0)
-    if usable is not None:
-        seen = usable(cam2base[:, None] @ roll_about_z(rolls)[None])  # (n, R)
-        s0 = np.where(np.repeat(seen, 8, axis=1), s0, -np.inf)
+    s0 = _usable_scores(kin, q0, cam2base, rolls, usable)
     reachable = np.isfinite(s0.max(axis=1))
     if collides is not None:
         # Whole-turn equivalents of J4 and J6 are the same physical pose: test each pose once.
@@ -368,15 +384,8 @@ def solve_stops(
     best = score.max(axis=1)
     bad = np.flatnonzero(~np.isfinite(best))
     if bad.size:
-        names = [labels[i] if labels is not None else f"stop {i}" for i in bad]
-        by_collision = bool(reachable[bad].all())
-        why = "without a collision" if by_collision else "within the joint limits"
-        raise UnreachableError(
-            f"{bad.size} of {n} stops cannot be reached {why}: " + ", ".join(names),
-            bad,
-            by_collision=by_collision,
-        )
-    choice = _path_choice(q, score, best, speed, accel)
+        raise _unreachable(bad, n, labels, by_collision=bool(reachable[bad].all()))
+    choice = _path_choice(q, score, best, *axes)
     joints = q[np.arange(n), choice]
     roll = roll_of[choice]
     cam2base_r = cam2base @ roll_about_z(roll)

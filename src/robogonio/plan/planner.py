@@ -184,7 +184,7 @@ def _solve(kin, cfg: RigConfig, cam2base, labels, zones, usable=None):
     try:
         collides = _collision_test(kin, cfg, zones)
         return solve_stops(
-            kin, cam2base, cfg.camera.cam2flange, roll, speed, accel, labels, collides, usable
+            kin, cam2base, cfg.camera.cam2flange, roll, (speed, accel), labels, collides, usable
         )
     except UnreachableError as exc:
         if not exc.by_collision:
