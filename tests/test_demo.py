@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from robogonio.brdf import FILL_METHODS, FillMethod, FillParameter, register_fill
 from robogonio.demo import DemoScans, run_demo, summary_table
 from robogonio.io.merl import read_merl
 from robogonio.io.samples import read_samples
@@ -22,8 +23,22 @@ POSE_DEG, POSE_MM = 0.2, 1.0
 HANDEYE_DEG = 0.3
 
 
+def _flat(samples, prior, level):
+    """Each channel's median valid sample times ``level``, in every cell."""
+    v = np.nanmedian(np.where(samples.valid, samples.rgb, np.nan), axis=0) * level
+    return np.broadcast_to(v, (90, 90, 180, 3)).copy()
+
+
 @pytest.fixture(scope="module")
-def run(tmp_path_factory, prior):
+def flat_fill():
+    """A fill registered for this module only: the registry must carry it everywhere."""
+    level = {"level": FillParameter(float, 1.0, "a scale of the median")}
+    yield register_fill(FillMethod("flat", "flat", "the median sample", _flat, parameters=level))
+    del FILL_METHODS["flat"]
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory, prior, flat_fill):
     out = tmp_path_factory.mktemp("demo") / "d"
     s = run_demo(
         out,
@@ -42,6 +57,7 @@ def test_demo_writes_every_output(run):
         "samples.csv",
         "brdf_nearest.binary",
         "brdf_pca.binary",
+        "brdf_flat.binary",
         "summary.json",
         "calibration.json",
     ):
@@ -49,12 +65,40 @@ def test_demo_writes_every_output(run):
     for k in ("checkerboard", "artifact", "mirror", "spectralon", "material"):
         assert (out / "sessions" / k / "journal.sqlite").exists()
     assert json.loads((out / "summary.json").read_text()) == json.loads(json.dumps(s))
-    assert len(s["steps"]) == 15 and all(r["compute_s"] >= 0 for r in s["steps"])
+    assert all(r["compute_s"] >= 0 for r in s["steps"])
     assert s["totals"]["robot_s"] > 60
     text = summary_table(s)
     assert "against the twin's truth" in text and "log-RMSE" in text and "to notice:" in text
     with pytest.raises(ValueError, match="already holds"):
         run_demo(out)
+
+
+def test_every_registered_fill_reaches_the_demo_the_report_and_the_command_line(run, capsys):
+    from robogonio.cli import build_parser, main
+
+    out, s = run
+    names = [r["step"] for r in s["steps"]]
+    assert len(names) == len(set(names))
+    html = (out / "report.html").read_text()
+    for name, m in FILL_METHODS.items():
+        if not m.in_demo:
+            continue
+        assert f"{m.label} fill" in names and (out / f"brdf_{name}.binary").exists()
+        assert s["errors"]["fills"][name]["label"] == m.label
+        assert f"{m.label} fill: log-RMSE" in html and f"{m.label} fill: log-RMSE" in summary_table(
+            s
+        )
+    flat = read_merl(out / "brdf_flat.binary")
+    assert np.ptp(flat[..., 1]) == 0  # the registered function made it, nothing else
+    fill = build_parser()._subparsers._group_actions[0].choices["fill"]
+    method = next(a for a in fill._actions if a.dest == "method")
+    assert set(method.choices) == set(FILL_METHODS) and "--level" in fill.format_help()
+    csv, cube = out / "samples.csv", out / "cli_flat.binary"
+    assert main(["fill", str(csv), "--method", "flat", "--level", "2", "--out", str(cube)]) == 0
+    np.testing.assert_allclose(read_merl(cube)[0, 0, 0], 2 * flat[0, 0, 0], rtol=1e-6)
+    capsys.readouterr()
+    assert main(["fill", str(csv), "--method", "nearest", "--level", "2"]) == 2
+    assert "takes no parameters, not level" in capsys.readouterr().err
 
 
 def test_demo_errors_against_the_truth(run):

@@ -28,6 +28,7 @@ def test_a_few_capture_demo(tmp_path, prior):
     assert max(s["errors"]["samples"]["rel_err_median"]) < SAMPLE_REL_ERR
     # The image chain adds little to what the plan's directions allow (the sample-level
     # figure the few-capture benchmark rests on).
-    measured, directions = s["errors"]["pca_cube"]["log_rmse"], sl["this_plan"]["pca"]
+    measured = s["errors"]["fills"]["pca"]["log_rmse"]
+    directions = sl["this_plan"]["fills"]["pca"]["log_rmse"]
     assert max(measured) < 1.25 * max(directions) + 0.03, (measured, directions)
     assert "12 captures" in summary_table(s) and "dense 7.5 deg scan" in summary_table(s)

@@ -18,8 +18,14 @@ QUIET = {
         "handeye_after_photometric": {"rotation_deg": 0.05, "translation_mm": 0.3},
         "samples": {"masked_fraction": [0.0, 0.01, 0.0]},
         "coverage": {"fraction_all_channels": 0.95},
-        "nearest_cube": {"log_rmse": [0.3, 0.3, 0.3], "rel_err_median": [0.02, 0.02, 0.02]},
-        "pca_cube": {"log_rmse": [0.2, 0.2, 0.2], "rel_err_median": [0.01, 0.01, 0.01]},
+        "fills": {
+            "nearest": {
+                "label": "nearest",
+                "log_rmse": [0.3, 0.3, 0.3],
+                "rel_err_median": [0.02, 0.02, 0.02],
+            },
+            "pca": {"label": "PCA", "log_rmse": [0.2, 0.2, 0.2], "rel_err_median": [0.01] * 3},
+        },
     },
 }
 
@@ -57,13 +63,13 @@ def test_each_surprise_is_said():
         (("errors", "samples", "masked_fraction"), [0.2, 0.0, 0.0], "masked (R 20%)"),
         (("errors", "coverage", "fraction_all_channels"), 0.7, "within 2 u for only 70%"),
         (
-            ("errors", "pca_cube", "rel_err_median"),
+            ("errors", "fills", "pca", "rel_err_median"),
             [0.03, 0.01, 0.03],
             "wins median relative error in G only: the two metrics weigh",
         ),
         (
-            ("errors", "pca_cube"),
-            {"log_rmse": [9.0, 9.0, 9.0], "rel_err_median": [9.0, 9.0, 9.0]},
+            ("errors", "fills", "pca"),
+            {"label": "PCA", "log_rmse": [9.0, 9.0, 9.0], "rel_err_median": [9.0, 9.0, 9.0]},
             "The nearest fill is better than the PCA fill in every channel, in log-RMSE and",
         ),
     ]

@@ -4,7 +4,8 @@
 and the same session files: plan -> checkerboard captures -> intrinsics and
 hand-eye -> photometric axis refinement -> artifact captures and camera poses
 -> mirror captures and bulb positions -> Spectralon scan -> material scan ->
-reduction -> nearest and PCA fills. The twin's truth is read only afterwards,
+reduction -> the fills (each ``FillMethod`` of ``robogonio.brdf.FILL_METHODS`` that
+the demo runs). The twin's truth is read only afterwards,
 by ``robogonio.score``, to say how far each result is from it; the one place
 the twin stands in for the operator is the click on the sphere centres of the
 first artifact image (``twin_annotation``).
@@ -221,11 +222,9 @@ class _DemoRun:
         }
 
     def measure(self, calib: dict) -> dict:
-        """Spectralon and material scans, the reduction and both fills."""
-        from robogonio.brdf.blend import fill_pca
-        from robogonio.brdf.nearest import fill_nearest
+        """Spectralon and material scans, the reduction and the fills."""
         from robogonio.calibrate import combined_calibration
-        from robogonio.io import write_merl, write_samples
+        from robogonio.io import write_samples
         from robogonio.io.calibration import write_calibration
         from robogonio.io.samples import write_budget
         from robogonio.progress import terminal_progress
@@ -249,21 +248,29 @@ class _DemoRun:
         )
         write_samples(out / "samples.csv", samples)
         write_budget(out / "budget.csv", samples)
-        nearest = steps.run("nearest-neighbour fill", lambda: fill_nearest(samples))
-        write_merl(out / "brdf_nearest.binary", nearest)
-        prior = steps.run(
-            "PCA prior (cached after the first run)",
-            self.prior,
-        )
-        pca = steps.run("PCA fill", lambda: fill_pca(prior, samples))
-        write_merl(out / "brdf_pca.binary", pca)
         return {
             "material": mat,
             "samples": samples,
             "reduction": red,
-            "nearest": nearest,
-            "pca": pca,
+            "fills": self.fill(samples),
         }
+
+    def fill(self, samples) -> dict:
+        """Every fill the demo runs (``FillMethod.in_demo``), each as ``brdf_NAME.binary``."""
+        from robogonio.brdf import FILL_METHODS, fill_cube
+        from robogonio.io import write_merl
+
+        cubes, prior = {}, None
+        for name, m in FILL_METHODS.items():
+            if not m.in_demo:
+                continue
+            if m.needs_prior and prior is None:
+                prior = self.steps.run("PCA prior (cached after the first run)", self.prior)
+            cubes[name] = self.steps.run(
+                f"{m.label} fill", lambda n=name, p=prior: fill_cube(samples, n, p)
+            )
+            write_merl(self.out / f"brdf_{name}.binary", cubes[name])
+        return cubes
 
     def summary(self, brdf, calib: dict, measured: dict) -> dict:
         """The run's figures, and each result scored against the twin's truth."""
@@ -317,8 +324,7 @@ class _DemoRun:
                 "bulbs": score.bulb_errors(mir, mir / "calibration" / "bulbs.json"),
                 "samples": score.sample_errors(measured["material"], measured["samples"], brdf),
                 "coverage": score.coverage(measured["samples"], brdf),
-                "nearest_cube": score.cube_errors(measured["nearest"], truth_cube),
-                "pca_cube": score.cube_errors(measured["pca"], truth_cube),
+                "fills": score.fill_errors(measured["fills"], truth_cube),
                 **self._dense_comparison(brdf, truth_cube),
             },
         }
@@ -414,26 +420,36 @@ def _renderings(fig: Path, brdfs: dict) -> list:
         items.append(
             (
                 "Renderings",
-                f"{obj}, {how}. Top: truth | nearest fill | PCA fill. Bottom: each fill's "
-                f"relative error against the truth, black 0 to yellow {ERROR_FULL_SCALE:.0%}.",
+                f"{obj}, {how}. Top: "
+                + " | ".join(f"{k} fill" if k != "truth" else k for k in imgs)
+                + ". Bottom: each fill's relative error against the truth, black 0 to yellow "
+                f"{ERROR_FULL_SCALE:.0%}.",
                 p,
             )
         )
     return items
 
 
+def _truth_and_fills(measured: dict, brdf) -> tuple[dict, dict]:
+    """The truth and each fill by label, as BRDFs and as MERL cubes, for the figures."""
+    from robogonio.brdf import fill_method
+    from robogonio.brdf.merl import MerlBRDF
+
+    fills = {fill_method(n).label: cube for n, cube in measured["fills"].items()}
+    brdfs = {"truth": brdf, **{label: MerlBRDF(cube) for label, cube in fills.items()}}
+    return brdfs, {"truth": measured["truth_cube"], **fills}
+
+
 def _figures(run: _DemoRun, measured: dict, brdf) -> list:
     """Renderings (Fig. 9), BRDF plots, trajectory (Fig. 3), Fig. 6 and a sweep (Fig. 4)."""
     from robogonio.acquire import session_sensor
     from robogonio.acquire.session import Session, read_image
-    from robogonio.brdf.merl import MerlBRDF
     from robogonio.render import plots
 
     fig = run.out / "figures"
     fig.mkdir(exist_ok=True)
-    samples, nearest, pca = measured["samples"], measured["nearest"], measured["pca"]
-    brdfs = {"truth": brdf, "nearest": MerlBRDF(nearest), "PCA": MerlBRDF(pca)}
-    cubes = {"truth": measured["truth_cube"], "nearest": nearest, "PCA": pca}
+    samples = measured["samples"]
+    brdfs, cubes = _truth_and_fills(measured, brdf)
     items = _renderings(fig, brdfs)
     items += [
         (
@@ -503,6 +519,10 @@ def _figures(run: _DemoRun, measured: dict, brdf) -> list:
     return items
 
 
+def _rgb(values) -> str:
+    return " / ".join(f"{v:.3f}" for v in values)
+
+
 def summary_table(s: dict) -> str:
     """The summary as a short terminal table."""
     plan = f"{s['step_deg']:g} deg grid" if not s.get("captures") else f"{s['captures']} captures"
@@ -551,21 +571,16 @@ def summary_table(s: dict) -> str:
     check = s.get("reduction", {}).get("uncertainty", {}).get("check")
     if check:
         lines.append(f"    without the truth: {check['says']}")
-    for k in ("nearest_cube", "pca_cube"):
-        lines.append(
-            f"    {k.replace('_', ' ')}: log-RMSE "
-            + " / ".join(f"{v:.3f}" for v in e[k]["log_rmse"])
-        )
+    for f in e["fills"].values():
+        lines.append(f"    {f['label']} fill: log-RMSE " + _rgb(f["log_rmse"]))
     if "sample_level" in e:
         sl = e["sample_level"]
         for key, label in (("this_plan", "this plan"), ("dense_7.5deg", "dense 7.5 deg scan")):
             r = sl[key]
             lines.append(
                 f"    at sample level ({r['captures']} captures, {r['noise']:.0%} noise), "
-                f"{label}: PCA "
-                + " / ".join(f"{v:.3f}" for v in r["pca"])
-                + ", nearest "
-                + " / ".join(f"{v:.3f}" for v in r["nearest"])
+                f"{label}: "
+                + ", ".join(f"{f['label']} {_rgb(f['log_rmse'])}" for f in r["fills"].values())
             )
         lines.append(
             f"    modeled material scan: this plan {s['plan']['modeled_s'] / 60:.1f} min, dense "

@@ -18,6 +18,7 @@ __all__ = [
     "bulb_errors",
     "bulb_errors_per_bulb",
     "cube_errors",
+    "fill_errors",
     "handeye_errors",
     "has_truth",
     "if_twin",
@@ -325,17 +326,24 @@ def plan_budget_inputs(plan, brdf):
 
 
 def sample_level_errors(plan, brdf, prior, truth, noise: float = SAMPLE_LEVEL_NOISE) -> dict:
-    """Cube log-RMSE (per channel, ``cube_errors``) of the 1-NN and the PCA fill (held to
-    the samples, ``robogonio.brdf.blend.fill_pca``) of a
-    plan's samples at sample level (``plan_samples``): what the plan's directions allow.
+    """Cube log-RMSE (per channel, ``cube_errors``) of every fill the demo runs
+    (``robogonio.brdf.FILL_METHODS``) from a plan's samples at sample level
+    (``plan_samples``): what the plan's directions allow.
     """
-    from robogonio.brdf.blend import fill_pca
-    from robogonio.brdf.nearest import fill_nearest
+    from robogonio.brdf import FILL_METHODS, fill_cube
 
     s = plan_samples(plan, brdf, noise)
+    fills = {n: fill_cube(s, n, prior) for n, m in FILL_METHODS.items() if m.in_demo}
+    errors = fill_errors(fills, truth)
     return {
         "captures": len(s),
         "noise": noise,
-        "nearest": cube_errors(fill_nearest(s), truth)["log_rmse"],
-        "pca": cube_errors(fill_pca(prior, s), truth)["log_rmse"],
+        "fills": {n: {"label": e["label"], "log_rmse": e["log_rmse"]} for n, e in errors.items()},
     }
+
+
+def fill_errors(cubes: dict, truth) -> dict:
+    """``cube_errors`` of each fill's cube (name -> cube), with the fill's label."""
+    from robogonio.brdf import fill_method
+
+    return {n: {"label": fill_method(n).label, **cube_errors(c, truth)} for n, c in cubes.items()}

@@ -9,13 +9,13 @@ from robogonio.brdf.samples import Samples
 from robogonio.frames import cartesian_from_spherical, rotate_about_z
 
 
-def _repeated(scatter: float, stated: float, n: int = 200, seed: int = 0):
+def _repeated(scatter: float, stated: float, n: int = 200, seed: int = 0, top_deg=70.0):
     """N configurations, each measured from two stops (the pair rotated about the normal,
     which an isotropic BRDF cannot tell apart), with a random scatter ``scatter`` and a
     stated noise ``stated``.
     """
     g = np.random.default_rng(seed)
-    t = np.radians(g.uniform(5, 70, (2, n)))
+    t = np.radians(g.uniform(5, top_deg, (2, n)))
     wi = cartesian_from_spherical(1.0, t[0], np.full(n, np.pi / 2))
     wo = cartesian_from_spherical(1.0, t[1], g.uniform(0, 2 * np.pi, n))
     a = g.uniform(0.3, 2.0, n)
@@ -52,6 +52,21 @@ def test_the_check_tells_a_stated_level_from_the_scatter(scatter, verdict):
     assert c["all"]["robust_ratio"] == pytest.approx(scatter / 0.01, rel=0.2)
     assert (c["flagged"] != []) == (verdict == "stated levels too small")
     assert ("too small" in c["says"]) == (verdict == "stated levels too small")
+
+
+def test_a_region_flagged_alone_is_said_with_its_own_ratio():
+    """Pairs at grazing scattering twice the stated level beside a consistent rest: the
+    sentence quotes the grazing region's ratio, not the overall one.
+    """
+    s = _repeated(0.01, 0.01, n=400, top_deg=78.0)
+    grazing = np.flatnonzero(B.regions(s.wi, s.wo)["grazing"])
+    g = np.random.default_rng(5)
+    s.rgb[grazing] *= np.exp(g.normal(0, 0.02, (len(grazing), 3)))
+    c = consistency(s)
+    assert c["all"]["verdict"] == "consistent" and "grazing" in c["flagged"]
+    ratio = c["regions"]["grazing"]["robust_ratio"]
+    assert ratio > FLAG_RATIO
+    assert f"{ratio:.2f} times in the grazing region" in c["says"] and c["says"].endswith("there")
 
 
 def test_the_check_flags_1_5x_in_most_worlds_and_1x_rarely():

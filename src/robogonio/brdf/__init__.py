@@ -1,38 +1,162 @@
 """BRDF core: coordinates, models, samples, MERL cube fills.
 
-``FILL_METHODS`` names the ways a MERL cube is filled from samples, and ``fill_cube``
-applies one.
+``FILL_METHODS`` is the registry of the ways a MERL cube is filled from samples: name ->
+``FillMethod`` (its function, whether it needs a PCA prior, its parameters with their
+defaults, its description). ``fill_cube`` applies one by name. The command line's
+``fill --method`` choices and parameters, the demo's fills, their scores, the report and
+its notices all loop over the registry: a new fill is its module and one
+``register_fill`` call.
 """
 
 from __future__ import annotations
 
-__all__ = ["FILL_METHODS", "fill_cube"]
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 
-#: The fills of a MERL cube from samples: name -> what it does.
-FILL_METHODS = {
-    "nearest": "unbiased 1-NN in the 6-D space of light and view vectors",
-    "pca": "the PCA prior of measured BRDFs (Nielsen et al. 2015), held to dense samples",
-    "pca-prior": "the PCA prior's reconstruction alone, not held to the samples",
-}
+__all__ = [
+    "FILL_METHODS",
+    "FillMethod",
+    "FillParameter",
+    "fill_arguments",
+    "fill_cube",
+    "fill_method",
+    "fill_parameters",
+    "register_fill",
+]
 
 
-def fill_cube(samples, method: str = "nearest", prior=None, k: int | None = None, eta=None):
-    """The MERL cube (90, 90, 180, 3), 1/sr, filled from ``samples`` by ``method``
-    (``FILL_METHODS``); ``pca`` and ``pca-prior`` need a ``prior`` and take ``k``
-    components and the ridge weight ``eta`` (``pca``: ``robogonio.brdf.blend.fill_pca``).
+@dataclass(frozen=True)
+class FillParameter:
+    """A parameter of a fill: its type, default (None: the method's own choice) and help."""
+
+    type: type
+    default: object
+    help: str
+
+
+@dataclass(frozen=True)
+class FillMethod:
+    """One way of filling a MERL cube (90, 90, 180, 3), 1/sr, from samples.
+
+    ``fill(samples, prior, **parameters)`` makes the cube; ``label`` names it in tables,
+    plots and sentences ("the PCA fill"); ``in_demo``: the demo runs, scores and shows it.
     """
-    if method not in FILL_METHODS:
-        raise ValueError(f"fill method must be one of {sorted(FILL_METHODS)}, got {method!r}")
-    if method == "nearest":
-        from robogonio.brdf.nearest import fill_nearest
 
-        return fill_nearest(samples)
+    name: str
+    label: str
+    doc: str
+    fill: Callable
+    needs_prior: bool = False
+    parameters: Mapping[str, FillParameter] = field(default_factory=dict)
+    in_demo: bool = True
+
+
+#: The fills of a MERL cube from samples, by name (``register_fill``).
+FILL_METHODS: dict[str, FillMethod] = {}
+
+
+def register_fill(method: FillMethod) -> FillMethod:
+    """Add ``method`` to ``FILL_METHODS`` (a name taken twice is refused)."""
+    if method.name in FILL_METHODS:
+        raise ValueError(f"a fill method {method.name!r} is registered already")
+    FILL_METHODS[method.name] = method
+    return method
+
+
+def fill_method(name: str) -> FillMethod:
+    """The registered fill of this name, or a ValueError listing the names."""
+    try:
+        return FILL_METHODS[name]
+    except (KeyError, TypeError):
+        raise ValueError(
+            f"fill method must be one of {sorted(FILL_METHODS)}, got {name!r}"
+        ) from None
+
+
+def fill_parameters() -> dict[str, tuple[FillParameter, list[str]]]:
+    """Every registered fill's parameters: name -> (the parameter, the fills that take it)."""
+    out: dict[str, tuple[FillParameter, list[str]]] = {}
+    for m in FILL_METHODS.values():
+        for k, p in m.parameters.items():
+            out.setdefault(k, (p, []))[1].append(m.name)
+    return out
+
+
+def fill_arguments(method: str, **parameters) -> dict:
+    """The keywords ``method``'s function is called with: its defaults, overridden by the
+    parameters given that are not None; one it does not take is refused.
+    """
+    m = fill_method(method)
+    given = {k: v for k, v in parameters.items() if v is not None}
+    foreign = sorted(set(given) - set(m.parameters))
+    if foreign:
+        takes = ", ".join(m.parameters) or "no parameters"
+        raise ValueError(f"the {m.label} fill takes {takes}, not {', '.join(foreign)}")
+    return {**{k: p.default for k, p in m.parameters.items()}, **given}
+
+
+def fill_cube(samples, method: str = "nearest", prior=None, **parameters):
+    """The MERL cube (90, 90, 180, 3), 1/sr, filled from ``samples`` by ``method``
+    (a name in ``FILL_METHODS``), with ``prior`` where it needs one and its parameters
+    (``fill_arguments``).
+    """
+    m = fill_method(method)
+    kw = fill_arguments(method, **parameters)
+    if m.needs_prior and prior is None:
+        raise ValueError(f"the {m.label} fill needs a PCA prior")
+    return m.fill(samples, prior, **kw)
+
+
+def _nearest(samples, prior):
+    from robogonio.brdf.nearest import fill_nearest
+
+    return fill_nearest(samples)
+
+
+def _pca(samples, prior, k, eta):
     from robogonio.brdf.blend import fill_pca
-    from robogonio.brdf.pca import ETA, reconstruct
 
-    if prior is None:
-        raise ValueError("the PCA fill needs a prior")
-    eta = ETA if eta is None else eta
-    if method == "pca-prior":
-        return reconstruct(prior, samples, k=k, eta=eta)
     return fill_pca(prior, samples, k=k, eta=eta)
+
+
+def _pca_prior(samples, prior, k, eta):
+    from robogonio.brdf.pca import reconstruct
+
+    return reconstruct(prior, samples, k=k, eta=eta)
+
+
+def _pca_parameters() -> dict[str, FillParameter]:
+    from robogonio.brdf.pca import ETA
+
+    return {
+        "k": FillParameter(int, None, "the prior's components used, all when not given"),
+        "eta": FillParameter(float, ETA, "ridge regularisation: the prior's weight"),
+    }
+
+
+register_fill(
+    FillMethod(
+        "nearest", "nearest", "unbiased 1-NN in the 6-D space of light and view vectors", _nearest
+    )
+)
+register_fill(
+    FillMethod(
+        "pca",
+        "PCA",
+        "the PCA prior of measured BRDFs (Nielsen et al. 2015), held to dense samples",
+        _pca,
+        needs_prior=True,
+        parameters=_pca_parameters(),
+    )
+)
+register_fill(
+    FillMethod(
+        "pca-prior",
+        "PCA prior",
+        "the PCA prior's reconstruction alone, not held to the samples",
+        _pca_prior,
+        needs_prior=True,
+        parameters=_pca_parameters(),
+        in_demo=False,
+    )
+)

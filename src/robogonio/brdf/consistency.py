@@ -118,9 +118,15 @@ def consistency(samples, tol: float = PAIR_TOL_Q) -> dict:
         out["says"] = (f"only {a['pairs']} repeated measurements: too few to check the stated "
                        "uncertainty on the data")  # fmt: skip
     elif flagged:
+        where = [
+            f"{out[k]['robust_ratio'] if k == 'all' else out['regions'][k]['robust_ratio']:.2f} "
+            + ("times overall" if k == "all" else f"times in the {k} region")
+            for k in flagged
+        ]
         out["says"] = (
-            f"the repeated measurements scatter {a['robust_ratio']:.2f} times as much as the "
-            f"stated uncertainty says ({', '.join(flagged)}): the stated levels are too small"
+            f"the repeated measurements scatter {' and '.join(where)} as much as the stated "
+            "uncertainty says: the stated levels are too small"
+            + ("" if "all" in flagged else " there")
         )
     elif a["robust_ratio"] < 1 / FLAG_RATIO:
         out["says"] = (

@@ -189,16 +189,20 @@ def _cmd_reduce(args) -> int:
 
 
 def _cmd_fill(args) -> int:
-    from robogonio.brdf import fill_cube
+    from robogonio.brdf import fill_arguments, fill_cube, fill_method, fill_parameters
     from robogonio.io import read_samples, write_merl
     from robogonio.io.prior import open_prior
 
+    method = fill_method(args.method)
+    given = {k: getattr(args, k) for k in fill_parameters()}
+    fill_arguments(method.name, **given)  # a parameter of another fill: refused before work
     check_output(args.out, args.samples, folder_exists=True)
     samples = read_samples(args.samples)
-    pca = args.method.startswith("pca")
-    prior = open_prior(args.prior, args.cache, text.terminal_progress("prior")) if pca else None
+    prior = None
+    if method.needs_prior:
+        prior = open_prior(args.prior, args.cache, text.terminal_progress("prior"))
     t0 = time.perf_counter()
-    cube = fill_cube(samples, args.method, prior, k=args.k, eta=args.eta)
+    cube = fill_cube(samples, method.name, prior, **given)
     seconds = time.perf_counter() - t0
     write_merl(args.out, cube)
     return say(text.fill_text(len(samples), args.out, args.method, cube, seconds))
@@ -285,7 +289,7 @@ def _parsers_scan(sub) -> None:
 
 
 def _parsers_brdf(sub) -> None:
-    from robogonio.brdf import FILL_METHODS
+    from robogonio.brdf import FILL_METHODS, fill_parameters
 
     q = add(sub, "reduce", _cmd_reduce, "material and Spectralon sessions to a samples table")
     common(q, "json")
@@ -315,12 +319,14 @@ def _parsers_brdf(sub) -> None:
     q = add(sub, "fill", _cmd_fill, "fill a MERL cube from a samples table")
     common(q, "cache")
     q.add_argument("samples", type=Path, help="a samples table (robogonio reduce)")
-    help = "; ".join(f"{k}: {v}" for k, v in FILL_METHODS.items())
+    help = "; ".join(f"{k}: {m.doc}" for k, m in FILL_METHODS.items())
     q.add_argument("--method", choices=FILL_METHODS, default="nearest", help=help)
     q.add_argument("--out", type=Path, default=Path("brdf.binary"), help="the MERL cube")
-    q.add_argument("--prior", type=Path, help="a prior folder, or a folder of MERL files")
-    q.add_argument("--k", type=int, help="components used (default: all)")
-    q.add_argument("--eta", type=float, default=40.0, help="ridge regularisation")
+    need = ", ".join(k for k, m in FILL_METHODS.items() if m.needs_prior)
+    q.add_argument("--prior", type=Path, help=f"a prior folder, or a folder of MERL files ({need})")
+    for name, (p, methods) in fill_parameters().items():
+        default = "" if p.default is None else f", default {p.default:g}"
+        q.add_argument(f"--{name}", type=p.type, help=f"{p.help} ({', '.join(methods)}{default})")
     q = add(sub, "materials", _cmd_materials, "list the shipped materials (--material NAME)")
     common(q, "json")
     q = sub.add_parser(

@@ -86,32 +86,43 @@ def _calibration(s: dict) -> list[str]:
 
 
 def _fills(e: dict) -> list[str]:
-    near, pca = e.get("nearest_cube"), e.get("pca_cube")
-    if not (near and pca):
+    """Which fill is better, channel by channel, in each metric (the fills the run scored)."""
+    fills = list(e.get("fills", {}).values())
+    if len(fills) < 2:
         return []
-    wins = {}
-    for name, key in (("log-RMSE", "log_rmse"), ("median relative error", "rel_err_median")):
-        wins[name] = [c for c, x, y in zip("RGB", near[key], pca[key], strict=True) if y < x]
-    counts = [len(w) for w in wins.values()]
-    if counts in ([3, 3], [0, 0]):
-        a, b = ("PCA", "nearest") if counts[0] else ("nearest", "PCA")
+    metrics = (("log-RMSE", "log_rmse"), ("median relative error", "rel_err_median"))
+    best = {
+        name: [min(fills, key=lambda f, c=c: f[key][c])["label"] for c in range(len(f0))]
+        for name, key in metrics
+        for f0 in [fills[0][key]]
+    }
+    labels = [f["label"] for f in fills]
+    winners = {w for ws in best.values() for w in ws}
+    if len(winners) == 1:
+        (w,) = winners
         return [
-            f"The {a} fill is better than the {b} fill in every channel, in log-RMSE and in "
-            "median relative error."
+            f"The {w} fill is better than the {_others(labels, w)} fill in every channel, in "
+            "log-RMSE and in median relative error."
         ]
     parts = []
-    for name, w in wins.items():
-        if len(w) == 3:
-            parts.append(f"the PCA fill is better than the nearest fill in {name}")
-        elif not w:
-            parts.append(f"the nearest fill is better than the PCA fill in {name}")
-        else:
-            parts.append(f"the PCA fill wins {name} in {', '.join(w)} only")
+    for name, ws in best.items():
+        if len(set(ws)) == 1:
+            parts.append(
+                f"the {ws[0]} fill is better than the {_others(labels, ws[0])} fill in {name}"
+            )
+            continue
+        by = {w: [c for c, x in zip("RGB", ws, strict=False) if x == w] for w in dict.fromkeys(ws)}
+        few = sorted(by, key=lambda w: len(by[w]))[:-1]  # all but the one that wins most
+        parts += [f"the {w} fill wins {name} in {', '.join(by[w])} only" for w in few]
     text = "; ".join(parts) + (
         ": the two metrics weigh the cube differently (the log-RMSE its grazing cells by "
         "the light they reflect, the median the directions within 75 deg)"
     )
     return [text[0].upper() + text[1:] + "."]
+
+
+def _others(labels, w) -> str:
+    return " and the ".join(x for x in labels if x != w)
 
 
 def _samples(e: dict) -> list[str]:

@@ -143,7 +143,7 @@ def write_report(path, summary: dict, figures: list[tuple[str, str, Path]]) -> P
     parts.append("<h2>Calibration against the truth</h2>")
     rows = []
     for k, v in s["errors"].items():
-        if k in ("samples", "nearest_cube", "pca_cube") or not isinstance(v, dict):
+        if k in ("samples", "fills") or not isinstance(v, dict):
             continue
         for kk, vv in v.items():
             rows.append((f"{k.replace('_', ' ')}: {kk.replace('_', ' ')}", _fmt(vv, sep=_sep(kk))))
@@ -164,10 +164,14 @@ def write_report(path, summary: dict, figures: list[tuple[str, str, Path]]) -> P
                 ("samples: median relative error", _pct(e["samples"]["rel_err_median"])),
                 ("samples: 90th percentile relative error", _pct(e["samples"]["rel_err_p90"])),
                 ("samples: masked by the noise floor", _pct(e["samples"]["masked_fraction"])),
-                ("nearest fill: log-RMSE", _fmt(e["nearest_cube"]["log_rmse"], 3)),
-                ("nearest fill: median relative error", _pct(e["nearest_cube"]["rel_err_median"])),
-                ("PCA fill: log-RMSE", _fmt(e["pca_cube"]["log_rmse"], 3)),
-                ("PCA fill: median relative error", _pct(e["pca_cube"]["rel_err_median"])),
+                *(
+                    row
+                    for f in e["fills"].values()
+                    for row in (
+                        (f"{f['label']} fill: log-RMSE", _fmt(f["log_rmse"], 3)),
+                        (f"{f['label']} fill: median relative error", _pct(f["rel_err_median"])),
+                    )
+                ),
             ],
             ("quantity (R / G / B)", "value"),
         )
