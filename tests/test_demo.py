@@ -43,7 +43,7 @@ def run(tmp_path_factory, prior, flat_fill):
     s = run_demo(
         out,
         material="lambertian:0.5",
-        scans=DemoScans(step_deg=30.0, calibration_poses=14),
+        scans=DemoScans(step_deg=30.0, calibration_poses=14, axis_evaluations=2),
         log=lambda m: None,
         params=TwinParams(scale=SCALE),
         prior=prior,
@@ -74,7 +74,7 @@ def test_demo_writes_every_output(run):
 
 
 def test_every_registered_fill_reaches_the_demo_the_report_and_the_command_line(run, capsys):
-    from robogonio.cli import build_parser, main
+    from robogonio.cli import main
 
     out, s = run
     names = [r["step"] for r in s["steps"]]
@@ -90,9 +90,10 @@ def test_every_registered_fill_reaches_the_demo_the_report_and_the_command_line(
         )
     flat = read_merl(out / "brdf_flat.binary")
     assert np.ptp(flat[..., 1]) == 0  # the registered function made it, nothing else
-    fill = build_parser()._subparsers._group_actions[0].choices["fill"]
-    method = next(a for a in fill._actions if a.dest == "method")
-    assert set(method.choices) == set(FILL_METHODS) and "--level" in fill.format_help()
+    capsys.readouterr()
+    assert main(["fill", "--help"]) == 0
+    text = capsys.readouterr().out
+    assert "{" + ",".join(FILL_METHODS) + "}" in text and "--level" in text
     csv, cube = out / "samples.csv", out / "cli_flat.binary"
     assert main(["fill", str(csv), "--method", "flat", "--level", "2", "--out", str(cube)]) == 0
     np.testing.assert_allclose(read_merl(cube)[0, 0, 0], 2 * flat[0, 0, 0], rtol=1e-6)

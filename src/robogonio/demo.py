@@ -58,13 +58,15 @@ class _Steps:
 class DemoScans:
     """What the demo's scans are: a hemisphere grid of ``step_deg``, or, with ``captures``,
     a few-capture plan of that many captures (``robogonio.plan.captures``), for the
-    material, reference, artifact and mirror scans alike; and ``calibration_poses``
-    checkerboard views.
+    material, reference, artifact and mirror scans alike; ``calibration_poses``
+    checkerboard views; ``axis_evaluations``: the photometric axis refinement's rig
+    evaluations per stage (``robogonio.calibrate.refine_axis_session``).
     """
 
     step_deg: float = 15.0
     captures: int | None = None
     calibration_poses: int = 20
+    axis_evaluations: int = 6
 
 
 def run_demo(
@@ -100,6 +102,7 @@ def run_demo(
         params = TwinParams()
     run = _DemoRun(out, material, seed, params, log, prior)
     scans = scans if scans is not None else DemoScans()
+    run.scans = scans
     run.plan_scan(scans.step_deg, scans.calibration_poses, scans.captures)
     calib = run.calibrate()
     measured = run.measure(calib)
@@ -125,6 +128,7 @@ class _DemoRun:
         self.steps = _Steps(log)
         self.progress = True  # a bar under a long step's line (robogonio.progress)
         self._prior = prior
+        self.scans = DemoScans()
 
     def prior(self):
         """The PCA prior given, or the shipped one (built on the first run, then cached)."""
@@ -190,7 +194,9 @@ class _DemoRun:
         refine, photo = steps.run(
             "photometric refinement of the optical axis",
             lambda: refine_axis_session(
-                cb, max_evaluations=6, progress=terminal_progress("rig evaluations (at most)")
+                cb,
+                max_evaluations=self.scans.axis_evaluations,
+                progress=terminal_progress("rig evaluations (at most)"),
             ),
             robot=lambda r: (
                 r[1]["moves"] * (cfg.robot.settle_s + 1.0)

@@ -206,9 +206,9 @@ def test_calibration_through_the_drivers(cfg, tmp_path):
     )
     calibrate_checkerboard_session(root)
     twin, _, _, devices = _cell(cfg, plan, "checkerboard", params=params)
-    n_allowed = len(devices[0]._allowed)
+    n_allowed = len(devices[0].allowed)
     r, out = refine_axis_session(root, frames=1, max_evaluations=2, devices=devices)
-    assert out["moves"] > 0 and len(devices[0]._allowed) >= n_allowed + out["moves"]
+    assert out["moves"] > 0 and len(devices[0].allowed) >= n_allowed + out["moves"]
     assert "truth" not in out  # a real session has none; the test knows the twin's
     after = axis_error(r.cam2flange, twin.true_cam2flange)
     assert after[0] < AXIS_TOL_DEG and after[1] < OFFSET_TOL_MM

@@ -8,7 +8,7 @@ import pytest
 
 from robogonio.brdf.blend import LENGTH_RANGE, fill_pca, sample_spacing
 from robogonio.brdf.merl import MERL_SHAPE, lookup
-from robogonio.brdf.nearest import _half_cells, fill_nearest
+from robogonio.brdf.nearest import fill_nearest, half_cells
 from robogonio.brdf.pca import reconstruct
 from robogonio.io.materials import load_material
 from robogonio.plan import make_plan
@@ -40,7 +40,7 @@ def test_a_dense_scan_is_held_to_its_samples(prior, dense):
 def test_partner_cells_hold_one_value_and_length_zero_is_the_prior(prior, dense):
     _, s, _ = dense
     held = fill_pca(prior, s).reshape(-1, 3)
-    flat, partner, _ = _half_cells()
+    flat, partner, _ = half_cells()
     np.testing.assert_array_equal(held[flat], held[partner])
     np.testing.assert_array_equal(fill_pca(prior, s, length=0), reconstruct(prior, s))
     with pytest.raises(ValueError, match="length"):
@@ -52,12 +52,12 @@ def test_far_from_every_sample_the_prior_stands(prior, cfg):
     s = plan_samples(make_plan(cfg, step_deg=30.0), f)
     length = float(np.clip(sample_spacing(s), *LENGTH_RANGE))
     held, alone = fill_pca(prior, s), reconstruct(prior, s)
-    flat, partner, x5 = _half_cells()
+    flat, partner, x5 = half_cells()
     from scipy.spatial import cKDTree
 
-    from robogonio.brdf.blend import _points
+    from robogonio.brdf.blend import reciprocal_points
 
-    far = cKDTree(_points(s)).query(x5)[0] > 3 * length
+    far = cKDTree(reciprocal_points(s)).query(x5)[0] > 3 * length
     assert far.mean() > 0.01  # the cells no 30 deg plan comes near
     sym = 0.5 * (alone.reshape(-1, 3)[flat] + alone.reshape(-1, 3)[partner])
     np.testing.assert_allclose(held.reshape(-1, 3)[flat][far], sym[far], rtol=1e-6)

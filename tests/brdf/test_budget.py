@@ -30,9 +30,9 @@ def test_the_slope_across_a_direction_undoes_the_foreshortening():
     theta = np.radians([0.0, 40.0, 75.0])
     w = cartesian_from_spherical(1.0, theta, np.zeros(3))
     G = np.tile([[0.2, 0.0]], (3, 1))
-    np.testing.assert_allclose(B._across(G, w), 0.2 / np.cos(theta), rtol=1e-6)
+    np.testing.assert_allclose(B.slope_across(G, w), 0.2 / np.cos(theta), rtol=1e-6)
     Gy = np.tile([[0.0, 0.2]], (3, 1))  # across the tilt: not foreshortened
-    np.testing.assert_allclose(B._across(Gy, w), 0.2, rtol=1e-6)
+    np.testing.assert_allclose(B.slope_across(Gy, w), 0.2, rtol=1e-6)
 
 
 def test_the_images_slope_is_the_ratio_of_their_fits():
@@ -51,7 +51,7 @@ def test_the_images_slope_is_the_ratio_of_their_fits():
 def test_jacobians_match_a_direct_construction():
     cam = np.array([[100.0, -50.0, 320.0]])
     bulb = np.array([[0.0, 300.0, 350.0]])
-    J = B._jacobians(cam, bulb)
+    J = B.direction_jacobians(cam, bulb)
 
     def q(c, b, x):  # cos_i, cos_o, wi . wo from a point x, written out
         wi, wo = (b - x) / np.linalg.norm(b - x), (c - x) / np.linalg.norm(c - x)

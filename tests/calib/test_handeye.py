@@ -108,11 +108,11 @@ def test_reprojection_refinement_recovers_x_and_the_board(rng):
 
 
 def test_kronecker_rows_are_numpys_kron(rng):
-    from robogonio.calib.handeye import _kronecker_rows
+    from robogonio.calib.handeye import kronecker_rows
 
     RA = Rotation.random(4, random_state=1).as_matrix()
     RB = Rotation.random(4, random_state=2).as_matrix()
-    M = _kronecker_rows(RA, RB)
+    M = kronecker_rows(RA, RB)
     eye = np.eye(3)
     for m in range(4):
         np.testing.assert_allclose(M[m], np.kron(RA[m], eye) - np.kron(eye, RB[m].T), atol=1e-15)

@@ -59,11 +59,11 @@ def test_the_plan_has_the_captures_asked_reachable_and_checked(few, cfg):
 
 
 def test_the_design_beats_random_captures_of_the_same_count(few, cfg, prior):
-    from robogonio.plan.captures import _candidate_rows
+    from robogonio.plan.captures import candidate_rows
 
     plan, design = few
     stops, _ = candidate_stops(cfg)
-    _, _, rows = _candidate_rows(prior, cfg, stops)
+    _, _, rows = candidate_rows(prior, cfg, stops)
     P = np.asarray(prior.pcs[:N], float)
 
     def expected_rms(r):
@@ -178,7 +178,7 @@ def test_the_command(tmp_path, prior, capsys):
 
 
 def test_a_highlight_pass_adds_captures_for_the_highlight_within_its_budget(cfg, prior):
-    from robogonio.plan.captures import _Greedy, highlight_cells, highlight_pass
+    from robogonio.plan.captures import GreedyDesign, highlight_cells, highlight_pass
 
     minutes = 0.2
     design = highlight_pass(prior, cfg, N, minutes)
@@ -190,7 +190,7 @@ def test_a_highlight_pass_adds_captures_for_the_highlight_within_its_budget(cfg,
     assert 0 < len(cells) < len(prior.flat)
 
     def highlight_rms(d):
-        g = _Greedy(prior, cfg, min(prior.k, 2 * N), 2.5, cells=cells)
+        g = GreedyDesign(prior, cfg, min(prior.k, 2 * N), 2.5, cells=cells)
         rows = {(int(s), int(b)) for s, b in zip(g.s, g.b, strict=True)}
         assert rows  # candidates exist
         chosen = []

@@ -64,10 +64,10 @@ def test_digest_tells_plans_apart(cfg, coarse_plan):
 def test_the_hemisphere_map_of_the_captures_plot(rng):
     """Polar angle as radius, azimuth as angle: against points built from their angles."""
     from robogonio.frames import cartesian_from_spherical
-    from robogonio.render.plots import _hemisphere_xy
+    from robogonio.render.plots import hemisphere_xy
 
     theta, phi = rng.uniform(0, np.pi / 2, 50), rng.uniform(-np.pi, np.pi, 50)
     p = cartesian_from_spherical(rng.uniform(100, 1000, 50), theta, phi)
-    xy = _hemisphere_xy(p)
+    xy = hemisphere_xy(p)
     np.testing.assert_allclose(np.hypot(*xy.T), np.degrees(theta), atol=1e-9)
     np.testing.assert_allclose(np.arctan2(xy[:, 1], xy[:, 0]), phi, atol=1e-9)

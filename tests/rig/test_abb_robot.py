@@ -108,7 +108,7 @@ def test_handshake_follows_the_module(cfg, plan_q):
     with pytest.raises(HardwareFault, match="not the one of this acquisition"):
         robot.move_to_joints(plan_q[1])
     ctl.do = 0
-    robot._holding = False
+    robot = HandshakeRobot(cfg, ctl, poll_s=0.001, timeout_s=0.05)  # a new connection
     with pytest.raises(DeviceTimeout, match="not in position"):
         robot.move_to_joints(plan_q[2])
 

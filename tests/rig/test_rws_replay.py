@@ -61,7 +61,7 @@ def test_a_move_is_the_documented_exchange(cfg, plan_q):
     joints, speed, fine = decode_move_abs_j(program)
     np.testing.assert_allclose(joints, target, atol=1e-4)  # float32 on the wire
     assert fine
-    tcp, ori = robot._speed()
+    tcp, ori = robot.speed
     np.testing.assert_allclose(speed[:2], [tcp, ori], rtol=1e-6)
     assert tcp <= cfg.hardware.max_tcp_mm_s
 

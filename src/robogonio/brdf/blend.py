@@ -36,7 +36,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from robogonio.brdf.merl import MERL_SHAPE, lookup
-from robogonio.brdf.nearest import _half_cells
+from robogonio.brdf.nearest import half_cells
 from robogonio.brdf.pca import COS_MIN, EPS, reconstruct
 from robogonio.brdf.samples import Samples, canonical
 
@@ -48,6 +48,7 @@ __all__ = [
     "SAME_POINT",
     "WEIGHTS",
     "fill_pca",
+    "reciprocal_points",
     "sample_spacing",
 ]
 
@@ -66,7 +67,7 @@ NO_ESTIMATE = 10.0
 ERROR_FLOOR = 1e-4
 
 
-def _points(samples: Samples) -> np.ndarray:
+def reciprocal_points(samples: Samples) -> np.ndarray:
     """The samples' canonical points in the nearest fill's 5-D space, both reciprocal
     configurations (first ``n``, then swapped).
     """
@@ -81,7 +82,7 @@ def sample_spacing(samples: Samples) -> float:
     scan. A dense grid measures some pairs in both configurations; through a calibrated
     geometry the two lie a few tenths of a degree apart, and are one point here.
     """
-    p = _points(samples)
+    p = reciprocal_points(samples)
     if len(p) < 2:
         return float(LENGTH_RANGE[1])
     d, _ = cKDTree(p).query(p, k=min(len(p), 16))
@@ -174,8 +175,8 @@ def fill_pca(prior, samples: Samples, k=None, eta=None, length=None, weights="co
         raise ValueError(f"the correction's length must be a number >= 0, got {length}")
     if length == 0:
         return cube
-    flat, partner, x5 = _half_cells()
-    p = _points(samples)
+    flat, partner, x5 = half_cells()
+    p = reciprocal_points(samples)
     n = len(samples)
     c_s = _cos(samples.wi, samples.wo)
     # A cell and its partner at pi - phi_d are one configuration (mirrored and swapped); the

@@ -49,11 +49,13 @@ __all__ = [
     "UncertaintyLevels",
     "budget",
     "budget_summary",
+    "direction_jacobians",
     "isotropic_q",
     "local_log_quadratic",
     "mean_uncertainty",
     "reference_rel_unc",
     "regions",
+    "slope_across",
 ]
 
 #: The regions the budget is summarised over: the highlight (half vector within 10 deg of
@@ -238,7 +240,7 @@ def _unit(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
-def _jacobians(cam, bulb, point=None) -> dict:
+def direction_jacobians(cam, bulb, point=None) -> dict:
     """The derivatives of q by the camera, bulb and surface point, each (n, 3, 3), per mm:
     with ``w = p / |p|``, ``dw/dp = (I - w w') / |p|``, so ``d cos/dp = (z - cos w) / |p|``
     and ``d (wi . wo) / d p_bulb = (wo - (wi . wo) wi) / |p_bulb|`` (and the camera's
@@ -316,7 +318,7 @@ def _irradiance_height(bulb) -> np.ndarray:
         return (ln_e(z) - ln_e(np.zeros(3))) / STEP_MM
 
 
-def _across(G, w) -> np.ndarray:
+def slope_across(G, w) -> np.ndarray:
     """The slope (n,) across the direction ``w`` (n, 3) that a slope ``G`` (n, 2) per mm
     of the surface shows: the surface's x and y, seen from ``w``, are foreshortened to
     ``T = (I - w w')[:, :2]``, so a slope along them is ``T (T'T)^-1 G`` across ``w``
@@ -336,7 +338,7 @@ def _from_the_images(terms, c: int, inp: BudgetInputs, levels: UncertaintyLevels
     either direction (as it is where it is steep: a lobe about the half vector), the bulb's
     share of the slope is ``(1 / r_b) / (1 / r_b + 1 / r_c)`` and the camera's the rest; a
     position error of ``sigma`` per axis then changes ``ln f`` by ``sigma`` times that share
-    of the gradient per mm taken across its direction (``_across``). The region's mean
+    of the gradient per mm taken across its direction (``slope_across``). The region's mean
     departs from the value at its centre by ``tr((H + G G') R^2 / 4) / 2``.
     """
     G = np.nan_to_num(inp.roi_gradient[:, c], nan=0.0)
@@ -347,9 +349,9 @@ def _from_the_images(terms, c: int, inp: BudgetInputs, levels: UncertaintyLevels
         ("camera_direction", levels.camera_position_mm, inp.wo, inv_c / (inv_b + inv_c)),
         ("bulb_direction", levels.bulb_position_mm, inp.wi, inv_b / (inv_b + inv_c)),
     ):
-        terms[name][:, c] = np.fmax(terms[name][:, c], sigma * share * _across(G, w))
+        terms[name][:, c] = np.fmax(terms[name][:, c], sigma * share * slope_across(G, w))
     miss = np.linalg.norm(inp.cam, axis=1) * np.tan(np.radians(levels.camera_angle_deg))
-    terms["roi_position"][:, c] = miss * _across(G, inp.wo)
+    terms["roi_position"][:, c] = miss * slope_across(G, inp.wo)
     curv = H + G[:, :, None] * G[:, None, :]
     own = 0.5 * np.abs(np.trace(curv, axis1=1, axis2=2)) * levels.roi_radius_mm**2 / 4
     terms["roi_average"][:, c] = np.fmax(terms["roi_average"][:, c], own)
@@ -358,7 +360,7 @@ def _from_the_images(terms, c: int, inp: BudgetInputs, levels: UncertaintyLevels
 def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
     """The budget of every sample and channel (see the module's description)."""
     n = len(inp.wi)
-    J = _jacobians(inp.cam, inp.bulb)
+    J = direction_jacobians(inp.cam, inp.bulb)
     q = isotropic_q(inp.wi, inp.wo)
     ci = np.clip(inp.wi[:, 2], 1e-3, 1)
     terms = {t: np.full((n, 3), np.nan) for t in TERMS}

@@ -28,7 +28,7 @@ from robogonio.brdf.coords import half_diff_from_in_out
 from robogonio.brdf.merl import MERL_SHAPE, index_from_angles
 from robogonio.brdf.samples import Samples, canonical
 
-__all__ = ["cell_directions", "fill_nearest"]
+__all__ = ["cell_directions", "fill_nearest", "half_cells"]
 
 #: The half of the phi_d bins searched; the other half are their mirror images.
 _HALF = MERL_SHAPE[2] // 2
@@ -83,7 +83,7 @@ def cell_directions():
 
 
 @functools.lru_cache(maxsize=1)
-def _half_cells():
+def half_cells():
     """The searched cells (``phi_d`` bins below 90): flat index, partner's flat index, and
     the five varying canonical coordinates (``wi_x = 0``).
     """
@@ -125,7 +125,7 @@ def fill_nearest(samples: Samples, workers: int = -1) -> np.ndarray:
     ValueError
         If a channel has no valid sample.
     """
-    flat, partner, x5 = _half_cells()
+    flat, partner, x5 = half_cells()
     wi_c, wo_c = canonical(samples.wi, samples.wo)
     sw_i, sw_o = canonical(samples.wo, samples.wi)  # the reciprocal configuration
     n = len(samples)

@@ -46,6 +46,7 @@ __all__ = [
     "consistent_robot_sigma",
     "diagnose",
     "hand_eye",
+    "kronecker_rows",
     "motion_pairs",
     "refine_reprojection",
     "refine_reprojection_from",
@@ -152,7 +153,7 @@ def check_motions(A) -> None:
         )
 
 
-def _kronecker_rows(RA, RB):
+def kronecker_rows(RA, RB):
     """``R_A (x) I - I (x) R_B^T`` (m, 9, 9): ``M vec(R_X) = vec(R_A R_X - R_X R_B)``,
     row-major ``vec``.
     """
@@ -172,7 +173,7 @@ def _liang_mao(F, T):
     """
     N = np.zeros((9, 9))
     for A, B in motion_pairs(F, T, PAIR_CHUNK):
-        M = _kronecker_rows(A[:, :3, :3], B[:, :3, :3])
+        M = kronecker_rows(A[:, :3, :3], B[:, :3, :3])
         N += np.einsum("mki,mkj->ij", M, M)
     w, V = np.linalg.eigh(N)
     Rx = V[:, 0].reshape(3, 3)

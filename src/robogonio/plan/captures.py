@@ -40,6 +40,8 @@ __all__ = [
     "HIGHLIGHT_DEG",
     "MIN_MARGIN_DEG",
     "CaptureDesign",
+    "GreedyDesign",
+    "candidate_rows",
     "candidate_stops",
     "design_captures",
     "highlight_cells",
@@ -161,7 +163,7 @@ def _capture_cost_s(cfg: RigConfig) -> float:
     return c.light_switch_s + c.exposures_per_capture * (c.exposure_s + c.readout_s)
 
 
-def _candidate_rows(prior, cfg: RigConfig, stops: Stops):
+def candidate_rows(prior, cfg: RigConfig, stops: Stops):
     """The allowed (stop, bulb) pairs of the candidates and the prior's row of each."""
     from robogonio.brdf.pca import prior_rows
 
@@ -172,7 +174,7 @@ def _candidate_rows(prior, cfg: RigConfig, stops: Stops):
     return s[ok], b[ok], rows[ok]
 
 
-class _Greedy:
+class GreedyDesign:
     """The greedy design's state: the candidates' rows of the prior, the posterior
     covariance of the coefficients, the objective's matrix, what is chosen and the cost.
     """
@@ -181,7 +183,7 @@ class _Greedy:
         from robogonio.brdf.pca import ETA
 
         self.stops, self.joints = candidate_stops(cfg, step_deg)
-        self.s, self.b, self.rows = _candidate_rows(prior, cfg, self.stops)
+        self.s, self.b, self.rows = candidate_rows(prior, cfg, self.stops)
         P = np.asarray(prior.pcs[:k], float)  # (k, m)
         self.A = np.ascontiguousarray(P[:, self.rows].T)  # (candidates, k)
         Q = P if cells is None else P[:, cells]  # the cells whose error counts
@@ -214,6 +216,7 @@ class _Greedy:
         return best, float(c[best])
 
     def design(self, chosen, rms, cost, n_lights: int) -> CaptureDesign:
+        """The ``CaptureDesign`` of the candidates ``chosen``, with their costs and errors."""
         picked = np.unique(self.s[chosen])
         keep = np.zeros((len(picked), n_lights), bool)
         keep[np.searchsorted(picked, self.s[chosen]), self.b[chosen]] = True
@@ -234,7 +237,7 @@ def design_captures(
     if not 1 <= int(n) <= 2000:
         raise ValueError(f"--captures must be between 1 and 2000, got {n}")
     n = int(n)
-    g = _Greedy(prior, cfg, min(n, prior.k), step_deg)
+    g = GreedyDesign(prior, cfg, min(n, prior.k), step_deg)
     if len(g.s) < n:
         raise ValueError(f"only {len(g.s)} captures are possible on this rig, {n} asked")
     chosen, rms, cost = [], [], []
@@ -273,7 +276,7 @@ def highlight_pass(
     if not (np.isfinite(minutes) and minutes >= 0):
         raise ValueError(f"--highlight-minutes must be a number >= 0, got {minutes}")
     k = min(prior.k, 2 * int(n))
-    g = _Greedy(prior, cfg, k, step_deg)
+    g = GreedyDesign(prior, cfg, k, step_deg)
     chosen, rms, cost = [], [], []
     for _ in range(int(n)):
         best, c = g.step()

@@ -9,6 +9,7 @@ import numpy as np
 from robogonio.frames import invert_transform, transform_points
 
 __all__ = [
+    "hemisphere_xy",
     "plot_albedo",
     "plot_captures",
     "plot_coverage",
@@ -83,7 +84,7 @@ def plot_trajectory(plan, path: str | Path, axis_mm: float = 60.0) -> Path:
     return path
 
 
-def _hemisphere_xy(p_sample):
+def hemisphere_xy(p_sample):
     """Directions from the sample centre to points (sample frame, mm) on a flat map of the
     hemisphere: polar angle from the normal as radius (deg), azimuth as angle.
     """
@@ -100,8 +101,8 @@ def plot_captures(plan, path: str | Path) -> Path:
     """
     plt = require_matplotlib()
     base2sample = invert_transform(plan.sample2base)
-    cam = _hemisphere_xy(transform_points(base2sample, plan.ik.cam2base[:, :3, 3]))
-    bulbs = _hemisphere_xy(plan.light_pos_sample)
+    cam = hemisphere_xy(transform_points(base2sample, plan.ik.cam2base[:, :3, 3]))
+    bulbs = hemisphere_xy(plan.light_pos_sample)
     per_stop = plan.keep.sum(axis=1)
     per_bulb = plan.keep.sum(axis=0)
     _, first = np.unique(plan.schedule.stop, return_index=True)

@@ -188,6 +188,11 @@ class ABBRobot:
             client = client or MotionProgramExecClient(abb_client=rws)
         self.client, self.rws = client, rws
 
+    @property
+    def allowed(self) -> np.ndarray:
+        """The checked targets (m, 6), rad, that may be commanded (a copy)."""
+        return self._allowed.copy()
+
     def allow(self, joints) -> None:
         """Add checked targets (m, 6) that may be commanded."""
         self._allowed = np.vstack([self._allowed, np.atleast_2d(np.asarray(joints, float))])
@@ -278,14 +283,18 @@ class ABBRobot:
                 bad,
             )
 
-    def _speed(self):
+    @property
+    def speed(self) -> tuple[float, float]:
+        """The speed every move is sent with: TCP mm/s (the joint speed at a 1 m lever,
+        capped at ``[hardware] max_tcp_mm_s``) and orientation deg/s.
+        """
         r = self.cfg.robot
         deg_s = float(np.min(r.axis_speed_deg_s)) * r.speed_fraction
         # TCP speed: the joint speed at a 1 m lever, capped; orientation speed in deg/s.
         return min(self.max_tcp_mm_s, np.radians(deg_s) * 1000.0), deg_s
 
     def _program(self, q):
-        tcp, ori = self._speed()
+        tcp, ori = self.speed
         deg = np.degrees(q)
         text = f"MoveAbsJ [{', '.join(f'{v:.4f}' for v in deg)}] v_tcp {tcp:.0f} fine"
         if self.dry_run:
