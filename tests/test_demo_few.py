@@ -15,7 +15,7 @@ def test_a_few_capture_demo(tmp_path, prior):
     s = run_demo(
         out,
         material="lambertian:0.5",
-        scans=DemoScans(captures=12, calibration_poses=12),
+        scans=DemoScans(captures=12, calibration_poses=12, axis_evaluations=2),
         log=lambda m: None,
         params=TwinParams(scale=SCALE),
         prior=prior,

@@ -2,8 +2,8 @@
 
 The numerical core (frames, config, sensor, targets, plan/, calib/, brdf/) imports nothing
 from the rig, the acquisition, the renderings, the CLI or the workflows; no two parts import
-each other in a cycle. Edges still to be removed by the structural step in progress are
-listed in ``PENDING`` with what removes them; one that is gone must leave the list.
+each other in a cycle. An edge allowed for a while would be listed in ``PENDING`` with what
+removes it; one that is gone must leave the list.
 """
 
 import ast

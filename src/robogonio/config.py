@@ -22,6 +22,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from robogonio.targets import ARUCO_DICTIONARY
+
 __all__ = [
     "CameraConfig",
     "CaptureConfig",
@@ -601,7 +603,7 @@ class BoardConfig(_Section):
     rows: int = _f(10, "inner corners (checkerboard) or squares (charuco) along y", 3, 200)
     square_mm: float = _f(11.0, "square size, mm", 0.0, 1000.0, lo_open=True)
     marker_mm: float = _f(8.0, "charuco: marker size, mm", 0.0, 1000.0, lo_open=True)
-    dictionary: str = _f("DICT_5X5_100", "charuco: the ArUco dictionary")
+    dictionary: str = _f(ARUCO_DICTIONARY, "charuco: the ArUco dictionary")
 
     def _check(self):
         if self.kind == "charuco" and self.marker_mm >= self.square_mm:

@@ -46,6 +46,7 @@ from robogonio.config import load_config
 from robogonio.frames import invert_transform, rotation_angle_between
 from robogonio.io.calibration import CellCalibration, read_calibration
 from robogonio.plan.lights import light_positions
+from robogonio.targets import ROI_RADIUS_MM
 
 __all__ = [
     "DayFit",
@@ -418,7 +419,7 @@ def reduce_sessions(
     material,
     reference,
     calibration=None,
-    roi_radius_mm: float = 15.0,
+    roi_radius_mm: float = ROI_RADIUS_MM,
     snr_min: float = 3.0,
     corrected_reference: bool = True,
     progress=None,

@@ -48,6 +48,14 @@ ARTIFACT_SPHERES = np.array(
 ARTIFACT_SPHERES.setflags(write=False)
 
 
+#: The ArUco dictionary of a ChArUco board unless the rig names another.
+ARUCO_DICTIONARY = "DICT_5X5_100"
+
+#: The radius of the sample's region of interest, mm: the disc about the sample centre that
+#: each frame is reduced over (and read through its window).
+ROI_RADIUS_MM = 15.0
+
+
 @dataclass(frozen=True)
 class Board:
     """A checkerboard target: inner corners ``cols x rows``, squares of ``square_mm``.
@@ -103,7 +111,7 @@ class CharucoBoard:
     rows: int
     square_mm: float
     marker_mm: float
-    dictionary: str = "DICT_5X5_100"
+    dictionary: str = ARUCO_DICTIONARY
 
     def __post_init__(self):
         if int(self.cols) < 3 or int(self.rows) < 3:
@@ -134,7 +142,7 @@ class CharucoBoard:
         return cv2.aruco.CharucoBoard((self.cols, self.rows), self.square_mm, self.marker_mm, d)
 
 
-def board_from_spec(spec: str, square_mm: float, marker_mm=None, dictionary="DICT_5X5_100"):
+def board_from_spec(spec: str, square_mm: float, marker_mm=None, dictionary=ARUCO_DICTIONARY):
     """A checkerboard from ``"COLSxROWS"`` (inner corners), or a ChArUco board from
     ``"charuco:COLSxROWS"`` (squares, with ``marker_mm`` and ``dictionary``).
     """

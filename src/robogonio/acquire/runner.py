@@ -39,7 +39,7 @@ from robogonio.plan.planner import check_visits, visits_of
 from robogonio.progress import progress_shown
 from robogonio.rig.protocols import HardwareFault
 from robogonio.sensor import SensorModel, brighter_than_dark
-from robogonio.targets import SCAN_KINDS, Mirror
+from robogonio.targets import ROI_RADIUS_MM, SCAN_KINDS, Mirror
 
 __all__ = [
     "AcquisitionError",
@@ -233,7 +233,7 @@ class Runner:
     kind: str = "material"
     exposure: ExposurePolicy = field(default_factory=ExposurePolicy)
     retry: RetryPolicy = field(default_factory=RetryPolicy)
-    roi_radius_mm: float = 15.0
+    roi_radius_mm: float = ROI_RADIUS_MM
     truth: object = None
     progress: bool = True
     previews: int = 24

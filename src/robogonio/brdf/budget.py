@@ -40,6 +40,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from robogonio.targets import ROI_RADIUS_MM
+
 __all__ = [
     "COMMON_TO",
     "RANDOM",
@@ -145,7 +147,7 @@ class UncertaintyLevels:
     camera_angle_deg: float = 0.1
     bulb_position_mm: float = 0.5
     sample_height_mm: float = 0.1
-    roi_radius_mm: float = 15.0
+    roi_radius_mm: float = ROI_RADIUS_MM
     bulb_radius_mm: float = 4.0
     stray_fraction: float = 3e-4
     nonlinearity: float = 2e-3

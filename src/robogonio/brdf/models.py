@@ -219,11 +219,6 @@ class PolynomialBRDF:
         return np.where(_above(wi, wo)[..., None], np.maximum(out, 0.0), 0.0)
 
 
-#: Wavelengths (um) of the PTFE data used for the R, G, B channels; blue is
-#: interpolated between 351 and 532 nm at 460 nm.
-PTFE_CHANNELS_UM = (0.633, 0.532, 0.460)
-
-
 def _ptfe_table() -> np.ndarray:
     ref = resources.files("robogonio") / "data" / "ptfe_brdf.csv.gz"
     with ref.open("rb") as raw, gzip.open(raw, "rt") as f:

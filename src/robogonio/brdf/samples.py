@@ -15,7 +15,11 @@ import numpy as np
 
 from robogonio.frames import check_points, rotate_about_z
 
-__all__ = ["Samples", "canonical"]
+__all__ = ["MAX_BRDF", "Samples", "canonical"]
+
+#: The largest BRDF value a sample or a MERL cube may hold, 1/sr (a mirror-like peak is a
+#: few thousand): the files refuse values above it.
+MAX_BRDF = 1e7
 
 
 def canonical(wi, wo) -> tuple[np.ndarray, np.ndarray]:

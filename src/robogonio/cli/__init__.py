@@ -31,6 +31,7 @@ from robogonio.cli.calibrate import parsers as calibrate_parsers
 from robogonio.exits import EXIT_BAD_INPUT, EXIT_DEVICE
 from robogonio.io.atomic import check_not_in_session, check_output, write_together
 from robogonio.render import text
+from robogonio.targets import ROI_RADIUS_MM
 
 
 def _cmd_demo(args) -> int:
@@ -313,7 +314,9 @@ def _parsers_brdf(sub) -> None:
         help="the Spectralon's measured (PTFE) BRDF: the default",
     )
     q.set_defaults(corrected_reference=True)
-    q.add_argument("--roi-radius-mm", type=float, default=15.0, help="the sample's region, mm")
+    q.add_argument(
+        "--roi-radius-mm", type=float, default=ROI_RADIUS_MM, help="the sample's region, mm"
+    )
     q.add_argument("--partial", action="store_true", help="reduce incomplete sessions too")
     q.add_argument("--snr-min", type=float, default=3.0, help="per-pixel SNR of the noise floor")
     q = add(sub, "fill", _cmd_fill, "fill a MERL cube from a samples table")

@@ -9,6 +9,7 @@ import json
 from pathlib import Path
 
 from robogonio.io.materials import DEFAULT_MATERIAL
+from robogonio.targets import ARUCO_DICTIONARY
 
 __all__ = ["HelpWithDefaults", "add", "common", "pick", "say", "show_json", "twin_params"]
 
@@ -89,7 +90,7 @@ _SHARED = {
               ("--square-mm", {"type": float, "help": "--board: its square size, mm "
                                "(default 11)"}),
               ("--marker-mm", {"type": float, "help": "charuco:COLSxROWS (squares): markers, mm"}),
-              ("--dictionary", {"default": "DICT_5X5_100", "help": "the ArUco dictionary"})],
+              ("--dictionary", {"default": ARUCO_DICTIONARY, "help": "the ArUco dictionary"})],
 }  # fmt: skip
 
 

@@ -2,10 +2,11 @@
 
 - MERL binary cubes: ``read_merl``, ``write_merl`` (``robogonio.io.merl``);
 - samples tables (CSV): ``read_samples``, ``write_samples`` (``robogonio.io.samples``);
-- the plan folder: ``write_plan``, ``read_plan`` (``robogonio.io.plan``).
-
-Formats still written beside their stage (the calibration JSON, the twin's truth, the PCA
-prior) come here in the structural step in progress.
+- the plan folder: ``write_plan``, ``read_plan`` (``robogonio.io.plan``);
+- the calibration files and the combined calibration (``robogonio.io.calibration``), the
+  twin's truth (``robogonio.io.truth``), the PCA prior's folder and cache
+  (``robogonio.io.prior``), robot pose files (``robogonio.io.poses``) and materials by
+  name or file (``robogonio.io.materials``): each its own module.
 """
 
 from robogonio.io.merl import read_merl, write_merl

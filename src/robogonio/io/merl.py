@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from robogonio.brdf.merl import MERL_SHAPE
+from robogonio.brdf.samples import MAX_BRDF
 from robogonio.io.atomic import atomic_write
 
 __all__ = ["MERL_SCALES", "MERL_SHAPE", "read_merl", "write_merl"]
@@ -23,8 +24,6 @@ __all__ = ["MERL_SCALES", "MERL_SHAPE", "read_merl", "write_merl"]
 MERL_SCALES = np.array([1.0 / 1500.0, 1.15 / 1500.0, 1.66 / 1500.0])
 _N = 90 * 90 * 180
 FILE_BYTES = 12 + 3 * _N * 8
-#: The largest BRDF value a file may hold, 1/sr (a mirror-like peak is a few thousand).
-MAX_BRDF = 1e7
 
 
 def read_merl(path) -> np.ndarray:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from robogonio.brdf.samples import Samples
+from robogonio.brdf.samples import MAX_BRDF, Samples
 from robogonio.frames import cartesian_from_spherical, spherical_from_cartesian
 from robogonio.io.atomic import atomic_write
 
@@ -100,10 +100,6 @@ REQUIRED = ["theta_i_deg", "phi_i_deg", "theta_o_deg", "phi_o_deg", "r", "g", "b
 #: not from a session.
 _DEFAULTS = {"capture": -1.0, "stop": -1.0, "light": -1.0, "rel_unc_r": 0.0, "rel_unc_g": 0.0,
              "rel_unc_b": 0.0}  # fmt: skip
-
-
-#: The largest BRDF value a valid sample may hold, 1/sr (as in a MERL file).
-MAX_BRDF = 1e7
 
 
 def _rows(path: Path):
