@@ -25,13 +25,20 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from _results import save_results
-from robogonio.calib.handeye import METHODS, ReprojectionWeights, hand_eye, refine_reprojection
+from robogonio.calib.handeye import (
+    ReprojectionWeights,
+    hand_eye,
+    pose_methods,
+    refine_reprojection,
+)
 from robogonio.calib.intrinsics import Board
 from robogonio.config import default_config
 from robogonio.frames import invert_transform, rotation_angle_between, transform_from_rotation
 from robogonio.plan import make_plan
 from robogonio.plan.calibration import calibration_stops
 from robogonio.rig.sim.twin import Faults, SimRobot, TwinParams
+
+METHODS = pose_methods()
 
 
 def trial(cfg, seed, n_poses, corner_px, systematic, robot_sigma):

@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 
 from _results import save_results
-from robogonio.calib.handeye import SESSION_METHODS, ReprojectionWeights
+from robogonio.calib.handeye import HAND_EYE_METHODS, ReprojectionWeights
 from robogonio.calib.handeye_report import quality
 from robogonio.calib.intrinsics import CameraIntrinsics, calibrate_intrinsics, detect_corners
 from robogonio.calibrate import ROBOT_SIGMAS_MM, _grey8, board_poses
@@ -147,7 +147,7 @@ def main() -> None:
         f"OpenCV {oc_rms:.4f} px ({oc_s:.1f} s)"
     )
     T = board_poses(corners, intr, BOARD)
-    rows = [quality(F, T, corners, BOARD, intr, m, args.folds) for m in SESSION_METHODS]
+    rows = [quality(F, T, corners, BOARD, intr, m, args.folds) for m in HAND_EYE_METHODS]
     oc_T = []
     for c in oc:
         _, rv, tv = cv2.solvePnP(BOARD.points, c, oc_K, oc_dist)

@@ -15,7 +15,7 @@ import numpy as np
 
 from robogonio.acquire import session_sensor
 from robogonio.acquire.session import Session, read_image
-from robogonio.calib.handeye import hand_eye, refine_reprojection
+from robogonio.calib.handeye import hand_eye, hand_eye_method, refine_reprojection
 from robogonio.calib.intrinsics import (
     Board,
     CameraIntrinsics,
@@ -108,8 +108,7 @@ def calibrate_checkerboard_session(
         raise ValueError(f"{root} holds no captures")
     cfg = load_config(root / "plan" / "rig.toml")
     board = board or cfg.board.board
-    if method == "reprojection" and not isinstance(board, Board):
-        raise ValueError("the reprojection refinement takes full checkerboard views, not ChArUco")
+    how = _check_method(method, board)
     first = read_image(root / recs[0].images[0])
     h, w = first.shape[:2]
     K0 = cfg.camera.K_for((h, w))
@@ -131,7 +130,7 @@ def calibrate_checkerboard_session(
     used = list(intr.used)
     T = board_poses([corners[i] for i in used], intr, board)
     F = np.array([recs[i].flange2base for i in used])
-    he = hand_eye(F, T, "liang-mao" if method == "reprojection" else method)
+    he = hand_eye(F, T, how.base)
     out = {
         "intrinsics": intr.to_dict(),
         "handeye": he.to_dict(),
@@ -140,7 +139,7 @@ def calibrate_checkerboard_session(
         "why_rejected": {str(c): w for c, w in why.items()},
     }
     result = {"intrinsics": intr, "handeye": he, "report": out}
-    if method == "reprojection":
+    if how.start is not None:
         board_in_base = F @ he.cam2flange @ T
         W0 = board_in_base[0].copy()
         W0[:3, 3] = board_in_base[:, :3, 3].mean(axis=0)
@@ -151,7 +150,7 @@ def calibrate_checkerboard_session(
         deg, mm = fit.correction_sizes()
         out["handeye"] = {
             "cam2flange": X.tolist(),
-            "method": "reprojection",
+            "method": how.name,
             "started_from": he.to_dict(),
             "target2base": W.tolist(),
             "residuals": {"reprojection_rms_px": rms.tolist()},
@@ -799,7 +798,7 @@ def _best_reprojection(F, T, corners, board, intr, sigma_mm, folds):
 class HandEyeOptions:
     """How ``handeye_from_images`` solves.
 
-    ``method``: any of ``robogonio.calib.handeye.SESSION_METHODS``. ``robot_sigma_mm``: the
+    ``method``: any of ``robogonio.calib.handeye.HAND_EYE_METHODS``. ``robot_sigma_mm``: the
     reprojection refinement's robot uncertainty (None: the one its own corrections are
     consistent with, ``robogonio.calib.handeye.consistent_robot_sigma``). ``folds``: of the
     cross-validation.
@@ -816,12 +815,7 @@ class HandEyeOptions:
     accept_poor_fit: bool = False
 
     def __post_init__(self):
-        from robogonio.calib.handeye import SESSION_METHODS
-
-        if self.method not in SESSION_METHODS:
-            raise ValueError(
-                f"hand-eye method must be one of {SESSION_METHODS}, got {self.method!r}"
-            )
+        hand_eye_method(self.method)  # a registered one, or the names are listed
         if self.robot_sigma_mm is not None and not self.robot_sigma_mm > 0:
             raise ValueError(f"--robot-sigma-mm must be positive, got {self.robot_sigma_mm}")
         if int(self.folds) < 2:
@@ -834,8 +828,8 @@ def _solve_images(F, T, corners, board, intr, o: HandEyeOptions) -> tuple[dict, 
     """
     from robogonio.calib.handeye_report import quality
 
-    q = quality(F, T, corners, board, intr, _base(o.method), o.folds)
-    if o.method != "reprojection":
+    q = quality(F, T, corners, board, intr, hand_eye_method(o.method).base, o.folds)
+    if hand_eye_method(o.method).start is None:
         return q, {}
     r, sigma, seen = _best_reprojection(F, T, corners, board, intr, o.robot_sigma_mm, o.folds)
     trials = {"robot_sigma_mm": sigma, **seen}
@@ -867,7 +861,7 @@ def _diagnosed(views, o: HandEyeOptions, left: dict):
     while True:
         used = views[0]
         try:
-            return diagnose(views[1], views[2], _base(o.method)), views, dropped
+            return diagnose(views[1], views[2], hand_eye_method(o.method).base), views, dropped
         except PoseOutlier as exc:
             name = used[exc.index].name
             if not o.drop_outliers:
@@ -885,9 +879,14 @@ def _diagnosed(views, o: HandEyeOptions, left: dict):
             return exc.handeye, views, dropped
 
 
-def _base(method: str) -> str:
-    """The pose-based method a hand-eye method starts from."""
-    return "liang-mao" if method == "reprojection" else method
+def _check_method(method: str, board):
+    """The registered hand-eye method of this name; a refinement on the corners needs a
+    full checkerboard.
+    """
+    how = hand_eye_method(method)
+    if how.start is not None and not isinstance(board, Board):
+        raise ValueError(f"the {method} refinement takes full checkerboard views, not ChArUco")
+    return how
 
 
 def handeye_from_images(
@@ -905,8 +904,7 @@ def handeye_from_images(
     ``progress(done, total)`` follows the corner detection.
     """
     o = options or HandEyeOptions()
-    if o.method == "reprojection" and not isinstance(board, Board):
-        raise ValueError("the reprojection refinement takes full checkerboard views, not ChArUco")
+    _check_method(o.method, board)
     files, F, left = _pair_images(image_files(images), *robot_poses)
     views = _board_views(files, F, board, intrinsics, left, progress)
     he, views, dropped = _diagnosed(views, o, left)
@@ -950,10 +948,12 @@ def handeye_from_pose_file(path, method: str = "liang-mao", out=None, accept_poo
     ``handeye.json`` beside it, never over the pose file). Returns the ``HandEye``, the
     file written and the diagnosis (None for a sound fit).
     """
-    from robogonio.calib.handeye import METHODS, PoorFit, diagnose
+    from robogonio.calib.handeye import PoorFit, diagnose, pose_methods
 
-    if method not in METHODS:
-        raise ValueError(f"a pose file is solved by a pose-based method {METHODS}, not {method!r}")
+    if method not in pose_methods():
+        raise ValueError(
+            f"a pose file is solved by a pose-based method {pose_methods()}, not {method!r}"
+        )
     F, T = read_pose_pairs(path)
     diagnosis = None
     try:

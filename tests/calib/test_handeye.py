@@ -2,8 +2,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from robogonio.calib.handeye import METHODS, hand_eye
+from robogonio.calib.handeye import hand_eye, pose_methods
 from robogonio.frames import invert_transform, rotation_angle_between, transform_from_rotation
+
+METHODS = pose_methods()
 
 #: Exact data: every method recovers X to these.
 EXACT_DEG, EXACT_MM = 1e-6, 1e-5
@@ -50,6 +52,42 @@ def test_liang_mao_with_noise_matches_the_opencv_methods(rng):
     assert errs["liang-mao"][0] < NOISY_DEG and errs["liang-mao"][1] < NOISY_MM
     median_cv = np.median([errs[m][0] for m in METHODS[1:]])
     assert errs["liang-mao"][0] <= 2 * median_cv
+
+
+def test_a_registered_method_reaches_the_solver_and_the_command_line(rng, capsys):
+    from robogonio.calib.handeye import (
+        HAND_EYE_METHODS,
+        HandEyeMethod,
+        hand_eye_method,
+        register_hand_eye,
+    )
+    from robogonio.cli import main
+
+    F, T, _ = scene(rng, noise_deg=0.05, noise_mm=0.2)
+    calls = []
+
+    def park_twice(F, T):
+        calls.append(len(F))
+        return hand_eye(F, T, "park").cam2flange
+
+    register_hand_eye(HandEyeMethod("park-again", "Park and Martin, once more", park_twice))
+    try:
+        r = hand_eye(F, T, "park-again")
+        assert calls == [len(F)]
+        np.testing.assert_allclose(r.cam2flange, hand_eye(F, T, "park").cam2flange)
+        assert "park-again" in pose_methods() and hand_eye_method("park-again").base == "park-again"
+        assert main(["calibrate", "handeye", "--help"]) == 0
+        assert "park-again: Park and Martin, once more" in capsys.readouterr().out
+    finally:
+        del HAND_EYE_METHODS["park-again"]
+    with pytest.raises(ValueError, match="must be one of"):
+        hand_eye_method("park-again")
+    with pytest.raises(ValueError, match="registered already"):
+        register_hand_eye(HandEyeMethod("park", "again", park_twice))
+    with pytest.raises(ValueError, match="start from a pose-based"):
+        register_hand_eye(HandEyeMethod("again", "a refinement of one", start="reprojection"))
+    with pytest.raises(ValueError, match="refines on the board's corners"):
+        hand_eye(F, T, "reprojection")
 
 
 def test_degenerate_inputs_name_the_cause(rng):

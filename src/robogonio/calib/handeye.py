@@ -24,6 +24,8 @@ residuals: the spread of the implied board pose in the base frame.
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -34,10 +36,10 @@ from scipy.spatial.transform import Rotation
 from robogonio.frames import check_transform, invert_transform, transform_from_rotation
 
 __all__ = [
-    "METHODS",
+    "HAND_EYE_METHODS",
     "PAIR_CHUNK",
-    "SESSION_METHODS",
     "HandEye",
+    "HandEyeMethod",
     "PoorFit",
     "PoseOutlier",
     "ReprojectionFit",
@@ -46,16 +48,70 @@ __all__ = [
     "consistent_robot_sigma",
     "diagnose",
     "hand_eye",
+    "hand_eye_method",
     "kronecker_rows",
     "motion_pairs",
+    "pose_methods",
     "refine_reprojection",
     "refine_reprojection_from",
+    "register_hand_eye",
 ]
 
-METHODS = ("liang-mao", "tsai", "park", "horaud", "andreff", "daniilidis")
-#: The methods a checkerboard session offers: the pose-based ones, and ``reprojection``
-#: (Liang and Mao refined on the board corners, ``refine_reprojection``).
-SESSION_METHODS = (*METHODS, "reprojection")
+
+@dataclass(frozen=True)
+class HandEyeMethod:
+    """A way of finding the camera's mounting from a board's views.
+
+    A pose-based method has ``solve(flange2base, target2cam) -> cam2flange`` (mm, (4, 4)).
+    A refinement instead has ``start``, the pose-based method it starts from, and is solved
+    on the board's corners by the workflow (``refine_reprojection``): it takes full
+    checkerboard views.
+    """
+
+    name: str
+    doc: str
+    solve: Callable | None = None
+    start: str | None = None
+
+    @property
+    def base(self) -> str:
+        """The pose-based method behind it: its own name, or the one a refinement starts from."""
+        return self.start or self.name
+
+
+#: The hand-eye methods by name (``register_hand_eye``): the command line's choices, the
+#: session's and the lab's images' workflows, the quality report.
+HAND_EYE_METHODS: dict[str, HandEyeMethod] = {}
+
+
+def register_hand_eye(method: HandEyeMethod) -> HandEyeMethod:
+    """Add ``method`` to ``HAND_EYE_METHODS``: pose-based (``solve``) or a refinement of a
+    registered pose-based method (``start``).
+    """
+    if method.name in HAND_EYE_METHODS:
+        raise ValueError(f"a hand-eye method {method.name!r} is registered already")
+    if (method.solve is None) == (method.start is None):
+        raise ValueError("a hand-eye method either solves from poses or refines another")
+    if method.start is not None and hand_eye_method(method.start).solve is None:
+        raise ValueError(f"{method.name!r} must start from a pose-based method")
+    HAND_EYE_METHODS[method.name] = method
+    return method
+
+
+def hand_eye_method(name: str) -> HandEyeMethod:
+    """The registered method of this name, or a ValueError listing the names."""
+    try:
+        return HAND_EYE_METHODS[name]
+    except (KeyError, TypeError):
+        raise ValueError(
+            f"hand-eye method must be one of {tuple(HAND_EYE_METHODS)}, got {name!r}"
+        ) from None
+
+
+def pose_methods() -> tuple[str, ...]:
+    """The names of the registered pose-based methods (a pose file is solved by these)."""
+    return tuple(n for n, m in HAND_EYE_METHODS.items() if m.solve is not None)
+
 
 #: Smallest useful rotation of a motion, rad, and smallest spread of motion axes.
 MIN_ROTATION = np.radians(2.0)
@@ -228,12 +284,15 @@ def hand_eye(flange2base, target2cam, method: str = "liang-mao") -> HandEye:
     ValueError
         On an unknown method, mismatched inputs or degenerate motions.
     """
-    if method not in METHODS:
-        raise ValueError(f"hand-eye method must be one of {METHODS}, got {method!r}")
+    m = hand_eye_method(method)
+    if m.solve is None:
+        raise ValueError(
+            f"{method!r} refines on the board's corners; solve poses by {pose_methods()}"
+        )
     F = check_transform(flange2base, "flange2base")
     T = check_transform(target2cam, "target2cam")
     check_motions(A for A, _ in motion_pairs(F, T, PAIR_CHUNK))
-    X = _liang_mao(F, T) if method == "liang-mao" else _opencv(F, T, method)
+    X = m.solve(F, T)
     board = F @ X @ T  # target2base implied by each pose
     mean_R = Rotation.from_matrix(board[:, :3, :3]).mean().as_matrix()
     rot = np.degrees(Rotation.from_matrix(board[:, :3, :3] @ mean_R.T).magnitude())
@@ -676,3 +735,19 @@ def consistent_robot_sigma(F, corners, board_points, K, distortion, X0, W0, sigm
     if r[-1] > 0:  # corrections larger than every sigma: the robot is worse than the grid
         return float(np.exp(s[-1])), ratios, "largest"
     return float(np.exp(s[0])), ratios, "smallest"
+
+
+register_hand_eye(HandEyeMethod("liang-mao", "Liang and Mao, on all pairs of poses", _liang_mao))
+for _name, _who in (
+    ("tsai", "Tsai and Lenz"),
+    ("park", "Park and Martin"),
+    ("horaud", "Horaud and Dornaika"),
+    ("andreff", "Andreff, Horaud and Espiau"),
+    ("daniilidis", "Daniilidis (dual quaternions)"),
+):
+    register_hand_eye(
+        HandEyeMethod(_name, f"{_who} (OpenCV)", functools.partial(_opencv, method=_name))
+    )
+register_hand_eye(
+    HandEyeMethod("reprojection", "Liang and Mao refined on the board's corners", start="liang-mao")
+)

@@ -30,6 +30,7 @@ from scipy.spatial.transform import Rotation
 
 from robogonio.calib.handeye import (
     hand_eye,
+    hand_eye_method,
     motion_pairs,
     refine_reprojection,
 )
@@ -94,12 +95,14 @@ def reprojection_rms(F, corners, board, K, dist, X, W) -> np.ndarray:
 
 
 def solve(F, T, corners, board, K, dist, method: str, weights=None):
-    """``(X, W, fit)`` by a pose-based method (``fit`` None), or by ``reprojection`` (Liang
-    and Mao refined on the corners with ``weights``; ``fit`` its ``ReprojectionFit``).
+    """``(X, W, fit)`` by a pose-based method (``fit`` None), or by a refinement on the
+    corners (``reprojection``: Liang and Mao refined with ``weights``; ``fit`` its
+    ``ReprojectionFit``).
     """
-    X = hand_eye(F, T, "liang-mao" if method == "reprojection" else method).cam2flange
+    how = hand_eye_method(method)
+    X = hand_eye(F, T, how.base).cam2flange
     W, _, _ = board_in_base(F, T, X)
-    if method != "reprojection":
+    if how.start is None:
         return X, W, None
     fit = refine_reprojection(F, corners, board.points, K, dist, X, W, weights)
     return fit.cam2flange, fit.target2base, fit
@@ -173,7 +176,7 @@ def quality(F, T, corners, board, camera, method: str, folds: int = 4, weights=N
         )
         held[test] = reprojection_rms(F[test], [corners[i] for i in test], board, K, dist, Xk, Wk)
     med = float(np.median(rms))
-    base = "liang-mao" if method == "reprojection" else method
+    base = hand_eye_method(method).base
     outliers = sorted(
         set(gross_errors(rms)) | set(outlier_poses(F, T, corners, board, K, dist, base))
     )

@@ -126,7 +126,7 @@ def _cmd_calibrate_combine(args) -> int:
 
 def parsers(sub) -> None:
     """Add ``calibrate`` and a parser per step to the command line's subparsers."""
-    from robogonio.calib.handeye import SESSION_METHODS
+    from robogonio.calib.handeye import HAND_EYE_METHODS
     from robogonio.io.poses import POSE_FORMATS
 
     cal = sub.add_parser("calibrate", help="intrinsics, hand-eye, optical axis, poses, bulbs")
@@ -139,8 +139,8 @@ def parsers(sub) -> None:
     q = add(steps, "handeye", _cmd_calibrate_handeye, "hand-eye: a session, images, a pose file")
     q.add_argument("session", type=Path, nargs="?", help="the checkerboard session")
     common(q, "images", "board", "config", "json")
-    methods = "reprojection: Liang and Mao refined on the corners"
-    q.add_argument("--method", default="liang-mao", choices=SESSION_METHODS, help=methods)
+    methods = "; ".join(f"{k}: {m.doc}" for k, m in HAND_EYE_METHODS.items())
+    q.add_argument("--method", default="liang-mao", choices=HAND_EYE_METHODS, help=methods)
     q.add_argument("--robot-poses", type=Path, help="--images: the flange poses, one per line")
     q.add_argument("--pose-format", default="matrix", choices=POSE_FORMATS, help="of the file")
     q.add_argument("--units", default="mm", choices=("mm", "m"), help="of the poses' translations")
