@@ -9,6 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from robogonio.acquire import AcquireOptions, acquire_twin
+from robogonio.acquire.session import Session
 from robogonio.calib.artifact import (
     Artifact,
     fit_pose,
@@ -99,12 +100,14 @@ def test_poses_from_the_artifact_match_the_truth(artifact_session):
     root = artifact_session
     fits, out = calibrate_artifact_session(root, twin_annotation(root))
     e = pose_errors_against_truth(root, fits)
-    assert not out["failed"] and len(e["angle_deg"]) == 15
+    with Session.open(root) as s:
+        stops = len({r.stop for r in s.captures()})
+    assert not out["failed"] and len(e["angle_deg"]) == stops
     assert np.median(e["angle_deg"]) < POSE_DEG
     assert np.median(e["position_mm"]) < POSE_MM
     assert out["median_rms_px"] < 0.3 and out["sources"]["cam2flange"] == "nominal"
     saved = json.loads((root / "calibration" / "poses.json").read_text())
-    assert len(saved["poses"]) == 15 and "cam2sample" in saved["poses"][0]
+    assert len(saved["poses"]) == stops and "cam2sample" in saved["poses"][0]
     # The joint intrinsics refinement keeps a good calibration good.
     K1, _fits1, rms = refine_intrinsics(fits, np.array(out["K"]))
     assert abs(K1[0, 0] / out["K"][0][0] - 1) < 0.005 and rms < 0.3

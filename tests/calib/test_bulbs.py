@@ -124,7 +124,7 @@ def test_bulbs_from_a_mirror_session(mirror_session):
         assert np.degrees(np.arccos(a @ b)) < DIRECTION_DEG
         assert f.rms_mm < 2.0 and np.isfinite(f.std_mm)
     saved = json.loads((root / "calibration" / "bulbs.json").read_text())
-    assert len(saved["bulbs_sample_mm"]) == 13
+    assert len(saved["bulbs_sample_mm"]) == len(tb)
     assert set(saved["nominal_bulbs"]) == {f.bulb for f in fits if f.status == "nominal"}
     assert saved["sources"]["poses_from_robot"] > 0
 
