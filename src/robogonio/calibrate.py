@@ -42,6 +42,7 @@ from robogonio.io.calibration import (
     write_intrinsics,
 )
 from robogonio.io.truth import read_capture_truth, read_truth
+from robogonio.targets import Kind
 
 __all__ = [
     "HandEyeOptions",
@@ -101,7 +102,7 @@ def calibrate_checkerboard_session(
     """
     root = Path(root)
     with Session.open(root) as s:
-        if s.info.get("kind") != "checkerboard":
+        if s.info.get("kind") != Kind.CHECKERBOARD:
             raise ValueError(f"{root} is a {s.info.get('kind')!r} session, not a checkerboard one")
         recs, info = s.captures(), s.info
     if not recs:
@@ -547,7 +548,7 @@ def refine_axis_session(
         cfg,
         intr,
         s2b @ C,
-        bulb=cfg.lights.count - 1,
+        bulb=cfg.lights.top_bulb,
         exposure_s=exposure_s or _board_exposure(robot, camera, lights, cfg, s2b @ C[-1], X0),
         frames=frames,
     )
@@ -573,7 +574,7 @@ def _refinable(root: Path):
     """
     cal = root / "calibration"
     with Session.open(root) as s:
-        if s.info.get("kind") != "checkerboard":
+        if s.info.get("kind") != Kind.CHECKERBOARD:
             raise ValueError(f"{root} is a {s.info.get('kind')!r} session, not a checkerboard one")
         recs = s.captures()
     if not (cal / "intrinsics.json").exists() or not (cal / "handeye.json").exists():
@@ -597,7 +598,7 @@ def _board_exposure(robot, camera, lights, cfg, cam2base, cam2flange) -> float:
 
     kin = Kinematics(cfg.robot)
     move_checked(robot, kin, cfg, roll_pair_poses(cam2base, cam2flange)[0])
-    lights.on(cfg.lights.count - 1)
+    lights.on(cfg.lights.top_bulb)
     e = 0.01
     for _ in range(8):
         camera.set_exposure(e)

@@ -250,6 +250,11 @@ class LightsConfig(_Section):
         lo_open=True,
     )
 
+    @property
+    def top_bulb(self) -> int:
+        """The arch's highest bulb (the zenith bulb when the arc reaches 90 deg): the last."""
+        return self.count - 1
+
     def _check(self):
         last = self.first_elevation_deg + (self.count - 1) * self.spacing_deg
         if last > 90.0 + 1e-9:

@@ -46,7 +46,7 @@ from robogonio.config import load_config
 from robogonio.frames import invert_transform, rotation_angle_between
 from robogonio.io.calibration import CellCalibration, read_calibration
 from robogonio.plan.lights import light_positions
-from robogonio.targets import ROI_RADIUS_MM
+from robogonio.targets import ROI_RADIUS_MM, Kind
 
 __all__ = [
     "DayFit",
@@ -304,7 +304,7 @@ def _check_pair(mi: dict, ri: dict, calibration, same_plan: bool = True) -> None
     """Refuse sessions that cannot be reduced together, or a calibration of another plan
     (``same_plan`` False: a reference for the day, of any plan of the same rig).
     """
-    if mi.get("kind") != "material" or ri.get("kind") != "spectralon":
+    if mi.get("kind") != Kind.MATERIAL or ri.get("kind") != Kind.SPECTRALON:
         raise ValueError(
             f"reduce needs a material session and a spectralon session, got "
             f"{mi.get('kind')!r} and {ri.get('kind')!r}"

@@ -3,8 +3,8 @@
 - ``Board``: the checkerboard, counted by its inner corners as OpenCV counts them;
 - ``ARTIFACT_SPHERES``: the sphere artifact (the paper's Fig. 7);
 - ``Mirror``: the front-surface mirror laid on the sample plane for the bulb calibration;
-- ``KINDS``: what stands in the sample's place in a session (a sample, the reference, or
-  one of the targets).
+- ``Kind`` and ``KIND_SPECS``: what stands in the sample's place in a session (a sample,
+  the reference, or one of the targets), and how each kind is lit, exposed and rendered.
 
 Lengths in mm. The artifact's and the mirror's frames coincide with the sample frame (both
 lie on the sample plane, centred), the board's has its origin at the board centre.
@@ -13,24 +13,83 @@ lie on the sample plane, centred), the board's has its origin at the board centr
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 
 __all__ = [
     "ARTIFACT_SPHERES",
     "KINDS",
+    "KIND_SPECS",
     "SCAN_KINDS",
     "Board",
     "CharucoBoard",
+    "Kind",
+    "KindSpec",
     "Mirror",
     "board_from_spec",
+    "kind_spec",
 ]
 
-#: What stands in the sample's place during an acquisition: the kinds of session.
-KINDS = ("material", "spectralon", "checkerboard", "artifact", "mirror")
-#: The kinds measured through the sample's region of interest (the BRDF scans); the others
-#: are calibration targets, exposed for the whole image.
-SCAN_KINDS = ("material", "spectralon")
+
+class Kind(StrEnum):
+    """What stands in the sample's place during an acquisition: the kinds of session."""
+
+    MATERIAL = "material"
+    SPECTRALON = "spectralon"
+    CHECKERBOARD = "checkerboard"
+    ARTIFACT = "artifact"
+    MIRROR = "mirror"
+
+
+@dataclass(frozen=True)
+class KindSpec:
+    """How a session of one kind is taken and rendered.
+
+    ``lights``: ``"schedule"`` (the plan's (stop, bulb) pairs, in the plan's order, so that
+    the material and the reference pair up), ``"top"`` (every stop once, under the arch's
+    highest bulb) or ``"mirror"`` (each bulb from the stops where its reflection is in
+    view). ``scan``: measured through the sample's region of interest and exposed for it
+    (a BRDF scan); otherwise a calibration target exposed for the whole image.
+    ``on_stand``: a surface of its own on the sample stand, at its own height (the sample,
+    the reference panel); the targets lie on the sample plane. ``calibration_poses``: may
+    be taken along seeded calibration poses instead of the plan's hemisphere.
+    ``dark_expected``: a frame with no lit bulb in it is expected (a bulb's reflection may
+    fall just out of view), not a dead bulb. ``edges``: edges carry the measurement
+    (corners, sphere contours, a bulb's image), so the twin renders it antialiased.
+    """
+
+    doc: str
+    lights: str
+    scan: bool = False
+    on_stand: bool = False
+    calibration_poses: bool = False
+    dark_expected: bool = False
+    edges: bool = False
+
+
+#: Each kind's spec (``kind_spec``).
+KIND_SPECS: dict[Kind, KindSpec] = {
+    Kind.MATERIAL: KindSpec("the sample", "schedule", scan=True, on_stand=True),
+    Kind.SPECTRALON: KindSpec("the reference panel", "schedule", scan=True, on_stand=True),
+    Kind.CHECKERBOARD: KindSpec("the checkerboard", "top", calibration_poses=True, edges=True),
+    Kind.ARTIFACT: KindSpec("the sphere artifact", "top", calibration_poses=True, edges=True),
+    Kind.MIRROR: KindSpec("the mirror", "mirror", dark_expected=True, edges=True),
+}
+
+#: The kinds' names, in order.
+KINDS = tuple(k.value for k in Kind)
+#: The kinds measured through the sample's region of interest (the BRDF scans).
+SCAN_KINDS = tuple(k.value for k, spec in KIND_SPECS.items() if spec.scan)
+
+
+def kind_spec(kind) -> KindSpec:
+    """The spec of a session kind (a ``Kind`` or its name), or a ValueError naming them."""
+    try:
+        return KIND_SPECS[Kind(kind)]
+    except ValueError:
+        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}") from None
+
 
 #: The sphere artifact: (x_mm, y_mm, height of the centre above the base plate mm,
 #: radius_mm) in the artifact frame, which coincides with the sample frame (the sample

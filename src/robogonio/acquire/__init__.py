@@ -20,7 +20,7 @@ from robogonio.io.plan import plan_summary
 from robogonio.rig.connect import close_devices
 from robogonio.rig.protocols import Devices
 from robogonio.sensor import SensorModel
-from robogonio.targets import KINDS
+from robogonio.targets import KIND_SPECS, Kind, kind_spec
 
 __all__ = [
     "AcquireOptions",
@@ -186,10 +186,9 @@ def session_sensor(info: dict) -> SensorModel:
 
 
 def _info(plan, kind, device) -> dict:
-    if kind not in KINDS:
-        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+    kind_spec(kind)  # a known kind, or the kinds are named
     return {
-        "kind": kind,
+        "kind": str(kind),
         "plan_digest": plan.digest(),
         "rig_digest": rig_digest(plan.config),
         "captures": len(kind_schedule(plan, kind)[0]),
@@ -226,7 +225,7 @@ def acquire_twin(
         {
             "rig": "twin",
             "seed": int(seed),
-            "material": material if kind == "material" else None,
+            "material": material if kind == Kind.MATERIAL else None,
             "params": dataclasses.asdict(params),
             "sensor": params.sensor().to_dict(),
         },
@@ -272,12 +271,13 @@ def scan_plan(
     if calibration_poses is not None:
         from robogonio.plan.calibration import calibration_plan, calibration_stops
 
-        if kind not in ("checkerboard", "artifact"):
-            raise ValueError("calibration poses are for checkerboard and artifact captures")
+        if not kind_spec(kind).calibration_poses:
+            takes = [str(k) for k, s in KIND_SPECS.items() if s.calibration_poses]
+            raise ValueError(f"calibration poses are for {' and '.join(takes)} captures")
         if plan_dir is not None:
             raise ValueError("calibration poses are planned here: give no plan folder")
         cfg = load_config(config)
-        if kind == "checkerboard":
+        if kind == Kind.CHECKERBOARD:  # its views must see the whole board
             return calibration_plan(cfg, calibration_poses, seed=seed)
         return make_plan(cfg, stops=calibration_stops(cfg, calibration_poses, seed=seed))
     if plan_dir is not None:

@@ -39,7 +39,7 @@ from robogonio.plan.planner import check_visits, visits_of
 from robogonio.progress import progress_shown
 from robogonio.rig.protocols import HardwareFault
 from robogonio.sensor import SensorModel, brighter_than_dark
-from robogonio.targets import ROI_RADIUS_MM, SCAN_KINDS, Mirror
+from robogonio.targets import ROI_RADIUS_MM, Mirror, kind_spec
 
 __all__ = [
     "AcquisitionError",
@@ -50,8 +50,6 @@ __all__ = [
     "mirror_views",
     "roi_mask",
 ]
-
-KIND_LIGHTS = {"checkerboard": "zenith", "artifact": "zenith"}
 
 
 class AcquisitionError(RuntimeError):
@@ -73,12 +71,13 @@ class RetryPolicy:
 def kind_schedule(plan, kind: str) -> tuple[np.ndarray, np.ndarray]:
     """Stops and lights (m,) of the captures of one acquisition kind.
 
-    ``material`` and ``spectralon``: the plan's schedule (same pairs, same order,
-    so the two scans pair up). ``checkerboard`` and ``artifact``: every stop once,
-    lit by the zenith bulb. ``mirror``: each bulb from every stop where its
-    reflection is in view (``mirror_views``).
+    As the kind's ``KindSpec.lights`` says: ``schedule`` (material, spectralon): the
+    plan's schedule (same pairs, same order, so the two scans pair up); ``top``
+    (checkerboard, artifact): every stop once, lit by the arch's highest bulb; ``mirror``:
+    each bulb from every stop where its reflection is in view (``mirror_views``).
     """
-    if kind in SCAN_KINDS:
+    lights = kind_spec(kind).lights
+    if lights == "schedule":
         if not len(plan.schedule.stop):
             raise ValueError(
                 "the plan has no (stop, light) pair to capture: every pair is excluded "
@@ -86,12 +85,11 @@ def kind_schedule(plan, kind: str) -> tuple[np.ndarray, np.ndarray]:
             )
         return plan.schedule.stop.copy(), plan.schedule.light.copy()
     n = len(plan.stops)
-    if kind in KIND_LIGHTS:
-        return np.arange(n), np.full(n, len(plan.light_pos_sample) - 1)
-    if kind == "mirror":
-        s, k = mirror_views(plan)
-        return s, k
-    raise ValueError(f"unknown acquisition kind {kind!r}")
+    if lights == "top":
+        return np.arange(n), np.full(n, plan.config.lights.top_bulb)
+    if lights == "mirror":
+        return mirror_views(plan)
+    raise ValueError(f"{kind!r} sessions are lit by {lights!r}, which no schedule knows")
 
 
 #: Half the side of the calibration mirror (a 300 mm front-surface mirror on the sample plane).
@@ -344,7 +342,7 @@ class Runner:
         if self.lights.state() != light:  # switched on while the capture before read out
             self.lights.on(light)
         pose = np.asarray(self.robot.flange_pose())
-        if self.kind in SCAN_KINDS:
+        if kind_spec(self.kind).scan:
             mask = roi_mask(self.plan.config, self.camera.shape, pose, self.roi_radius_mm)
         else:
             # Targets measured by their edges (board, spheres, bulbs) must not saturate
@@ -401,7 +399,7 @@ class Runner:
 
     def _journaled(self, rec) -> None:
         """Keep a journaled capture's first exposure and ROI means for the predictions."""
-        if self.kind not in SCAN_KINDS:
+        if not kind_spec(self.kind).scan:
             return  # calibration targets expose for the whole image: no prediction
         lst = self._by_light.setdefault(int(rec.light), [])
         item = (int(rec.capture), float(rec.exposures_s[0]), list(rec.roi_mean_dn[0]))
@@ -418,7 +416,9 @@ class Runner:
             # In the mirror the lit bulb is a few pixels, and its reflection may fall just out
             # of view: a dark image there does not tell a dead bulb (the calibration rejects
             # the view instead).
-            if self.kind == "mirror" or self._bulb_lit(shot.frames[-1], shot.exposures[-1]):
+            if kind_spec(self.kind).dark_expected or self._bulb_lit(
+                shot.frames[-1], shot.exposures[-1]
+            ):
                 for e_k in shot.exposures:  # every kept exposure needs its dark frame
                     self._dark(e_k)
                 shot.attempts = attempts

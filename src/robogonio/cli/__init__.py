@@ -230,7 +230,7 @@ def _cmd_materials(args) -> int:
 
 def _parsers_scan(sub) -> None:
     from robogonio.plan.schedule import ORDERS
-    from robogonio.targets import KINDS
+    from robogonio.targets import KIND_SPECS, KINDS
 
     q = add(sub, "demo", _cmd_demo, "the whole instrument on the simulated rig")
     common(q, "twin")
@@ -265,7 +265,10 @@ def _parsers_scan(sub) -> None:
     real = "The real cell is the rig.toml's [hardware] (docs/hardware.md); --dry-run it first."
     q = add(sub, "acquire", _cmd_acquire, "a scan on the twin or the real cell", real)
     common(q, "config", "json", "twin")
-    q.add_argument("--kind", required=True, choices=KINDS, help="what stands at the sample")
+    kinds = "; ".join(f"{k}: {spec.doc}" for k, spec in KIND_SPECS.items())
+    q.add_argument(
+        "--kind", required=True, choices=KINDS, help=f"what stands at the sample ({kinds})"
+    )
     q.add_argument("--out", type=Path, required=True, help="session folder")
     q.add_argument("--plan", dest="plan_dir", type=Path, help="plan folder (robogonio plan)")
     q.add_argument("--step-deg", type=float, help="grid step when planning here")

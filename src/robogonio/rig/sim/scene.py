@@ -29,9 +29,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from robogonio.targets import ARTIFACT_SPHERES, KINDS, Board, Mirror
+from robogonio.targets import ARTIFACT_SPHERES, Board, Kind, Mirror, kind_spec
 
-__all__ = ["ARTIFACT_SPHERES", "KINDS", "Scene"]  # ARTIFACT_SPHERES: from robogonio.targets
+__all__ = ["ARTIFACT_SPHERES", "Scene"]  # ARTIFACT_SPHERES: from robogonio.targets
 
 
 BLACK_ALBEDO = 0.02
@@ -44,7 +44,7 @@ class Scene:
     Parameters
     ----------
     kind : str
-        One of ``KINDS``.
+        A ``robogonio.targets.Kind`` (or its name).
     material : callable
         ``f(wi, wo) -> rgb`` of the sample (used by kind ``material``).
     reference : callable
@@ -69,11 +69,11 @@ class Scene:
     surface_z_mm: float = 0.0
 
     def __post_init__(self):
-        if self.kind not in KINDS:
-            raise ValueError(f"scene kind must be one of {KINDS}, got {self.kind!r}")
-        if self.kind == "material" and self.material is None:
+        kind_spec(self.kind)  # a known kind, or the kinds are named
+        self.kind = Kind(self.kind)
+        if self.kind == Kind.MATERIAL and self.material is None:
             raise ValueError("scene kind 'material' needs a material")
-        if self.kind == "spectralon" and self.reference is None:
+        if self.kind == Kind.SPECTRALON and self.reference is None:
             raise ValueError("scene kind 'spectralon' needs the reference BRDF")
 
     def radiance(self, origin, rays, bulb, intensity, stray=0.0):
@@ -99,11 +99,11 @@ class Scene:
             return out
         intensity = np.asarray(intensity, float)
         bulb = np.broadcast_to(np.asarray(bulb, float), (n, 3))
-        if self.kind == "artifact":
+        if self.kind == Kind.ARTIFACT:
             t_sph, centre, _ = self._hit_spheres(origin, rays)
         else:
             t_sph = np.full(n, np.inf)
-        z0 = self.surface_z_mm if self.kind in ("material", "spectralon") else 0.0
+        z0 = self.surface_z_mm if kind_spec(self.kind).on_stand else 0.0
         with np.errstate(divide="ignore", invalid="ignore"):
             t_pl = np.where(rays[:, 2] < 0, (z0 - origin[2]) / rays[:, 2], np.inf)
         plane = np.isfinite(t_pl) & (t_pl < t_sph)
@@ -137,14 +137,14 @@ class Scene:
         inside = (np.abs(x[:, 0]) <= self.sample_size_mm / 2) & (
             np.abs(x[:, 1]) <= self.sample_size_mm / 2
         )
-        if self.kind in ("material", "spectralon"):
-            brdf = self.material if self.kind == "material" else self.reference
+        if kind_spec(self.kind).on_stand:
+            brdf = self.material if self.kind == Kind.MATERIAL else self.reference
             if inside.any():
                 out[inside] = _shade(brdf, x[inside], origin, bulb[inside], intensity)
             out[~inside] = _lambert(
                 BLACK_ALBEDO, x[~inside], nrm[~inside], origin, bulb[~inside], intensity
             )
-        elif self.kind == "checkerboard":
+        elif self.kind == Kind.CHECKERBOARD:
             w, h = self.board_cols * self.square_mm, self.board_rows * self.square_mm
             on = (np.abs(x[:, 0]) <= w / 2) & (np.abs(x[:, 1]) <= h / 2)
             i = np.floor((x[:, 0] + w / 2) / self.square_mm).astype(int)
@@ -155,9 +155,9 @@ class Scene:
             white |= paper & ~on
             albedo = np.where(white, 0.8, np.where(on, 0.05, BLACK_ALBEDO))
             out[:] = _lambert(albedo[:, None], x, nrm, origin, bulb, intensity)
-        elif self.kind == "artifact":
+        elif self.kind == Kind.ARTIFACT:
             out[:] = _lambert(0.05, x, nrm, origin, bulb, intensity)
-        elif self.kind == "mirror":
+        elif self.kind == Kind.MIRROR:
             m = (np.abs(x[:, 0]) <= self.mirror_size_mm / 2) & (
                 np.abs(x[:, 1]) <= self.mirror_size_mm / 2
             )

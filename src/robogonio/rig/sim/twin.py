@@ -53,6 +53,7 @@ from robogonio.rig.protocols import DeviceTimeout, DroppedFrame, Frame
 from robogonio.rig.sim.scene import Scene
 from robogonio.rig.sim.world import TAILS, draw
 from robogonio.sensor import SensorModel
+from robogonio.targets import Kind, kind_spec
 
 __all__ = ["DITHER_DN", "Faults", "Twin", "TwinParams", "make_twin"]
 
@@ -469,9 +470,8 @@ class Twin:
         sc.square_mm = sc.square_mm * (1 + p.draw(rng, p.board_scale_sigma))
         self.stray = p.stray_fraction * rng.uniform(0.5, 1.5)
         self.nonlinearity = p.nonlinearity * rng.uniform(-1, 1)
-        # Each piece on the stand sits at its own height: keyed by the scene kind.
-        kind = sum(map(ord, sc.kind))
-        g = np.random.default_rng([self.seed, 3, kind])
+        # Each piece on the stand sits at its own height: a generator per scene kind.
+        g = np.random.default_rng([self.seed, 3, list(Kind).index(sc.kind)])
         sc.surface_z_mm = float(p.draw(g, p.sample_height_sigma_mm) + p.sample_height_bias_mm)
         # The sources common to a whole twin, each from a generator of its own (so that a
         # world without them draws what it always drew).
@@ -536,7 +536,8 @@ class Twin:
         if b is not None:
             # Stray light: a fraction of a white diffuser's radiance at normal incidence.
             stray = self.stray / np.pi * inten / float(b @ b)
-            if self.scene.kind in ("material", "spectralon") and self.params.bulb_radius_mm > 0:
+            # The bulb's extent matters where the region of interest is measured.
+            if kind_spec(self.scene.kind).scan and self.params.bulb_radius_mm > 0:
                 d = b / np.linalg.norm(b)
                 e1 = np.cross(d, [0.0, 0.0, 1.0] if abs(d[2]) < 0.9 else [1.0, 0.0, 0.0])
                 e1 /= np.linalg.norm(e1)
@@ -635,11 +636,11 @@ def make_twin(
     params = params or TwinParams()
     if params.supersample == 0:
         # Antialiasing where edges carry the measurement: corners, sphere contours, bulbs.
-        ss = 3 if kind in ("checkerboard", "artifact", "mirror") else 1
+        ss = 3 if kind_spec(kind).edges else 1
         params = dataclasses.replace(params, supersample=ss)
     brdf = load_material(material) if isinstance(material, str) else material
     board = {}
-    if kind == "checkerboard":
+    if kind == Kind.CHECKERBOARD:
         if cfg.board.kind != "checkerboard":
             raise ValueError(
                 "the simulated rig renders checkerboards only: [calibration.board] kind = "
