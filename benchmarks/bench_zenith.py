@@ -54,7 +54,7 @@ def main() -> None:
     ap.add_argument("--materials", default=",".join(MATERIALS))
     args = ap.parse_args()
     plan = make_plan(default_config(), step_deg=args.step_deg)
-    lv = B.UncertaintyLevels()
+    lv = B.UncertaintyLevels.stated()
     res = {"step_deg": args.step_deg, "materials": {}}
     print(f"{'material':24s} {'zenith u':>9s} {'next u':>8s}  "
           f"{'bulb term / direct p5 p50 p95':>30s}  {'camera term / direct':>22s}")  # fmt: skip

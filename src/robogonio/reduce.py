@@ -538,19 +538,7 @@ def budget_levels(u, calibration, roi_radius_mm: float) -> UncertaintyLevels:
     cal = as_calibration(calibration)
     poses = cal is not None and bool(cal.stop_cam2sample)
     bulbs = cal is not None and cal.bulbs_sample_mm is not None
-    return UncertaintyLevels(
-        reference_rel_unc=u.reference_rel_unc,
-        reference_grazing=u.reference_grazing,
-        camera_position_mm=u.camera_position_mm if poses else u.camera_position_nominal_mm,
-        camera_angle_deg=u.camera_angle_deg if poses else u.camera_angle_nominal_deg,
-        bulb_position_mm=u.bulb_position_mm if bulbs else u.bulb_position_nominal_mm,
-        sample_height_mm=u.sample_height_mm,
-        roi_radius_mm=roi_radius_mm,
-        bulb_radius_mm=u.bulb_radius_mm,
-        stray_fraction=u.stray_fraction,
-        nonlinearity=u.nonlinearity,
-        black_level_dn=u.black_level_dn,
-    )
+    return UncertaintyLevels.stated(u, poses, bulbs, roi_radius_mm)
 
 
 def _sample(region, sides, cm, cr, ref_brdf, fit):

@@ -1,5 +1,7 @@
 """The uncertainty budget's parts against independent constructions."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -109,7 +111,7 @@ ZENITH_FACTOR = {"bulb_direction": 2.0, "camera_direction": 4.0}
 
 def test_the_zenith_bulb_gets_the_uncertainty_of_its_neighbours():
     inp, ok, bulb, direct = _grid_inputs("conductor")
-    lv = B.UncertaintyLevels()
+    lv = B.UncertaintyLevels.stated()
     b = B.budget(inp, lv)
     zen, next_ = ok & (bulb == bulb.max()), ok & (bulb == bulb.max() - 1)
     assert zen.sum() > 30
@@ -143,7 +145,7 @@ def test_the_image_slope_is_shared_by_camera_and_bulb_by_their_distances():
         np.full((n, 3), 1e-3), np.full((n, 3), 0.3), np.full((n, 3), 0.5), 16000.0,
         np.full((n, 3), 1 / np.pi), np.full((n, 3), 1 / np.pi), slope, np.zeros((n, 3, 2, 2)),
     )  # fmt: skip
-    lv = B.UncertaintyLevels()
+    lv = B.UncertaintyLevels.stated()
     b = B.budget(inp, lv)
     share_b = (1 / rb) / (1 / rb + 1 / rc)
     np.testing.assert_allclose(b.terms["bulb_direction"], lv.bulb_position_mm * 0.05 * share_b)
@@ -163,13 +165,15 @@ def test_budget_terms_respond_to_their_levels():
         np.full((n, 3), 0.3), np.full((n, 3), 0.5), 16000.0, np.full((n, 3), 1 / np.pi),
         np.full((n, 3), 1 / np.pi),
     )  # fmt: skip
-    base = B.budget(inp, B.UncertaintyLevels())
+    base = B.budget(inp, B.UncertaintyLevels.stated())
     assert set(base.terms) == set(B.TERMS)
     assert np.all(base.combined >= base.terms["noise"])
     np.testing.assert_allclose(
         base.combined**2, sum(base.terms[t] ** 2 for t in B.TERMS), rtol=1e-12
     )
-    double = B.budget(inp, B.UncertaintyLevels(camera_position_mm=0.6))
+    double = B.budget(
+        inp, dataclasses.replace(B.UncertaintyLevels.stated(), camera_position_mm=0.4)
+    )
     np.testing.assert_allclose(
         double.terms["camera_direction"], 2 * base.terms["camera_direction"], rtol=1e-9
     )
@@ -179,10 +183,10 @@ def test_budget_terms_respond_to_their_levels():
     # A Lambertian reference's departure from the PTFE model is part of its term.
     lam = B.budget(
         B.BudgetInputs(**{**inp.__dict__, "ptfe": np.full((n, 3), 0.9 / np.pi)}),
-        B.UncertaintyLevels(),
+        B.UncertaintyLevels.stated(),
     )
     assert np.all(lam.terms["reference"] > base.terms["reference"])
-    summary = B.budget_summary(wi, wo, base, B.UncertaintyLevels())
+    summary = B.budget_summary(wi, wo, base, B.UncertaintyLevels.stated())
     assert set(summary["regions"]) == {"diffuse", "highlight", "grazing"}
     assert sum(summary["dominant"].values()) == 3 * n
 
@@ -213,12 +217,12 @@ def _smooth_inputs(n=300, seed=3):
 
 def test_a_term_that_cannot_be_computed_is_conservative_and_flagged():
     inp = _smooth_inputs()
-    full = B.budget(inp, B.UncertaintyLevels())
+    full = B.budget(inp, B.UncertaintyLevels.stated())
     assert not full.flagged().any()
     # Green has too few valid neighbours for a local fit: its position terms fall back.
     valid = inp.valid.copy()
     valid[12:, 1] = False
-    few = B.budget(B.BudgetInputs(**{**inp.__dict__, "valid": valid}), B.UncertaintyLevels())
+    few = B.budget(B.BudgetInputs(**{**inp.__dict__, "valid": valid}), B.UncertaintyLevels.stated())
     flagged = few.flagged()
     assert flagged[:12, 1].all() and not flagged[:, [0, 2]].any()
     for t in ("camera_direction", "bulb_direction", "sample_height", "roi_average"):
@@ -232,7 +236,7 @@ def test_a_term_that_cannot_be_computed_is_conservative_and_flagged():
     G[5, 0] = np.nan
     img = B.budget(B.BudgetInputs(**{**inp.__dict__, "roi_gradient": G,
                                      "roi_hessian": np.zeros((n, 3, 2, 2))}),
-                   B.UncertaintyLevels())  # fmt: skip
+                   B.UncertaintyLevels.stated())  # fmt: skip
     pos = img.terms["roi_position"]
     assert img.fallback["roi_position"][5, 0] and img.fallback["roi_position"].sum() == 1
     assert pos[5, 0] == pytest.approx(np.percentile(np.delete(pos[:, 0], 5), 95))
@@ -240,7 +244,7 @@ def test_a_term_that_cannot_be_computed_is_conservative_and_flagged():
 
 def test_the_mean_of_correlated_terms_does_not_average_down():
     inp = _smooth_inputs()
-    b = B.budget(inp, B.UncertaintyLevels())
+    b = B.budget(inp, B.UncertaintyLevels.stated())
     n = len(inp.wi)
     stop, bulb = np.arange(n) // 10, np.arange(n) % 13
     m = B.mean_uncertainty(b, {"stop": stop, "bulb": bulb, "capture": np.arange(n),
@@ -276,7 +280,9 @@ def _close(est, want):
 
 def test_the_radiometric_terms_are_what_their_causes_do_to_the_ratio():
     inp = _smooth_inputs()
-    lv = B.UncertaintyLevels(stray_fraction=1e-3, nonlinearity=5e-3, black_level_dn=0.5)
+    lv = dataclasses.replace(
+        B.UncertaintyLevels.stated(), stray_fraction=1e-3, nonlinearity=5e-3, black_level_dn=0.5
+    )
     b, _ = _one_sided(inp, lv)
     f, fr, wi = inp.rgb, inp.f_ref, inp.wi
     # Stray light: both images gain the same veiling radiance s over the reference's white;
@@ -303,7 +309,7 @@ def test_the_region_and_height_terms_are_what_their_causes_do():
     from robogonio.brdf.reduction import directions
 
     inp, ok, _, _ = _grid_inputs("conductor", 7.5)
-    lv = B.UncertaintyLevels()
+    lv = B.UncertaintyLevels.stated()
     n = len(inp.wi)
     G = np.zeros((n, 3, 2))
     G[:, :, 0] = 0.02  # per mm along x
@@ -351,7 +357,7 @@ def load_material_for_test(name):
 
 def test_the_region_average_is_the_mean_over_the_disc_against_its_centre():
     inp = _smooth_inputs()
-    n, lv = len(inp.wi), B.UncertaintyLevels()
+    n, lv = len(inp.wi), B.UncertaintyLevels.stated()
     H = np.zeros((n, 3, 2, 2))
     H[:, :, 0, 0], H[:, :, 1, 1] = 4e-3, 2e-3  # per mm^2: a curved ratio across the region
     b = B.budget(B.BudgetInputs(**{**inp.__dict__, "roi_gradient": np.zeros((n, 3, 2)),

@@ -117,7 +117,8 @@ STEP_MM = 0.5
 
 @dataclass(frozen=True)
 class UncertaintyLevels:
-    """The stated levels the budget assumes (``[uncertainty]`` in ``rig.toml``).
+    """The stated levels the budget assumes, as ``[uncertainty]`` in ``rig.toml`` gives them
+    (``stated``: the config section owns the defaults).
 
     Attributes
     ----------
@@ -141,17 +142,43 @@ class UncertaintyLevels:
         Standard uncertainty of the black level between a frame and its dark, DN.
     """
 
-    reference_rel_unc: float = 0.01
-    reference_grazing: float = 1.0
-    camera_position_mm: float = 0.3
-    camera_angle_deg: float = 0.1
-    bulb_position_mm: float = 0.5
-    sample_height_mm: float = 0.1
-    roi_radius_mm: float = ROI_RADIUS_MM
-    bulb_radius_mm: float = 4.0
-    stray_fraction: float = 3e-4
-    nonlinearity: float = 2e-3
-    black_level_dn: float = 0.1
+    reference_rel_unc: float
+    reference_grazing: float
+    camera_position_mm: float
+    camera_angle_deg: float
+    bulb_position_mm: float
+    sample_height_mm: float
+    roi_radius_mm: float
+    bulb_radius_mm: float
+    stray_fraction: float
+    nonlinearity: float
+    black_level_dn: float
+
+    @classmethod
+    def stated(
+        cls, u=None, poses: bool = True, bulbs: bool = True, roi_radius_mm: float = ROI_RADIUS_MM
+    ) -> UncertaintyLevels:
+        """The levels ``u`` states (a ``robogonio.config.UncertaintyConfig``, default the
+        default rig's): the calibrated camera's and bulbs' uncertainties where a calibration
+        measured the camera poses (``poses``) or the bulbs (``bulbs``), else the nominal
+        rig's tolerances; ``roi_radius_mm``: the region the reduction measured.
+        """
+        from robogonio.config import UncertaintyConfig
+
+        u = u if u is not None else UncertaintyConfig()
+        return cls(
+            reference_rel_unc=u.reference_rel_unc,
+            reference_grazing=u.reference_grazing,
+            camera_position_mm=u.camera_position_mm if poses else u.camera_position_nominal_mm,
+            camera_angle_deg=u.camera_angle_deg if poses else u.camera_angle_nominal_deg,
+            bulb_position_mm=u.bulb_position_mm if bulbs else u.bulb_position_nominal_mm,
+            sample_height_mm=u.sample_height_mm,
+            roi_radius_mm=roi_radius_mm,
+            bulb_radius_mm=u.bulb_radius_mm,
+            stray_fraction=u.stray_fraction,
+            nonlinearity=u.nonlinearity,
+            black_level_dn=u.black_level_dn,
+        )
 
 
 def reference_rel_unc(wi, wo, level: float = 0.01, grazing: float = 1.0) -> np.ndarray:

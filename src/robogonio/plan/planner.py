@@ -90,12 +90,7 @@ class Plan:
     @property
     def labels(self) -> list[str]:
         """A readable name per stop."""
-        return [
-            f"stop {i} (el {e:.1f}, az {a:.1f} deg)"
-            for i, (e, a) in enumerate(
-                zip(np.degrees(self.stops.elevation), np.degrees(self.stops.azimuth), strict=True)
-            )
-        ]
+        return _stop_labels(self.stops)
 
     @property
     def schedule(self) -> Schedule:
