@@ -4,21 +4,28 @@ import numpy as np
 import pytest
 
 from robogonio.plan import SafetyError, make_plan
-from robogonio.plan.safety import Zone, interpolate_moves, part_spheres, tool_spheres
+from robogonio.plan.safety import (
+    ArcZone,
+    BoxZone,
+    StandZone,
+    Workspace,
+    interpolate_moves,
+    part_spheres,
+    tool_spheres,
+)
 
 
 def test_box_clearance_by_hand():
-    z = Zone("b", "box", lo=np.array([0.0, 0, 0]), hi=np.array([10.0, 10, 10]))
+    z = BoxZone("b", lo=np.array([0.0, 0, 0]), hi=np.array([10.0, 10, 10]))
     c = z.clearance(np.array([[5.0, 5, 5], [15.0, 5, 5], [13.0, 14, 5], [5.0, 5, 9]]))
     np.testing.assert_allclose(c, [-5.0, 5.0, 5.0, -1.0])
-    w = Zone("w", "workspace", lo=np.array([0.0, 0, 0]), hi=np.array([10.0, 10, 10]))
+    w = Workspace("w", lo=np.array([0.0, 0, 0]), hi=np.array([10.0, 10, 10]))
     np.testing.assert_allclose(w.clearance(np.array([[5.0, 5, 5], [12.0, 5, 5]])), [5.0, -2.0])
 
 
 def test_arc_clearance_by_hand():
-    z = Zone(
+    z = ArcZone(
         "arch",
-        "arc",
         centre=np.zeros(3),
         u=np.array([0.0, 1, 0]),
         radius=1000.0,
@@ -33,7 +40,7 @@ def test_arc_clearance_by_hand():
 
 
 def test_stand_cylinder_by_hand():
-    z = Zone("stand", "below", level=100.0, centre=np.array([500.0, 0, 100]), radius=200.0)
+    z = StandZone("stand", level=100.0, centre=np.array([500.0, 0, 100]), radius=200.0)
     np.testing.assert_allclose(
         z.clearance(np.array([[500.0, 0, 150], [500.0, 0, 90], [800.0, 0, 0], [500, 0, -500]])),
         [50.0, -10.0, 100.0, -200.0],

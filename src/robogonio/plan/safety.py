@@ -21,6 +21,7 @@ interpolates a MoveJ.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -29,8 +30,12 @@ from robogonio.frames import transform_points
 from robogonio.plan.lights import light_elevations
 
 __all__ = [
+    "ArcZone",
+    "BoxZone",
     "SafetyError",
+    "StandZone",
     "Violation",
+    "Workspace",
     "Zone",
     "check_moves",
     "check_poses",
@@ -72,48 +77,85 @@ class Violation:
         return f"{name}: {self.part} {self.depth_mm:.1f} mm inside {self.zone}"
 
 
-@dataclass(frozen=True)
-class Zone:
-    """A volume given by a signed distance in the base frame (negative = forbidden side).
-
-    kind is ``"box"`` (keep out of an axis-aligned box), ``"workspace"`` (keep
-    inside an axis-aligned box), ``"below"`` (keep out of the vertical cylinder
-    of ``radius`` about ``centre`` below ``z = level``) or ``"arc"`` (keep away
-    from an arc: centre, in-plane unit vector ``u``, ``radius``, elevation range,
-    tube radius).
+class Zone(Protocol):
+    """A keep-out volume in the base frame: its name, and the signed distance (mm) of points
+    (..., 3) to its forbidden region, negative inside it. ``BoxZone``, ``Workspace``,
+    ``StandZone`` and ``ArcZone`` are the rig's; any object with these two serves.
     """
 
     name: str
-    kind: str
-    lo: np.ndarray | None = None
-    hi: np.ndarray | None = None
-    level: float = 0.0
-    centre: np.ndarray | None = None
-    u: np.ndarray | None = None
-    radius: float = 0.0
-    el_range: tuple[float, float] = (0.0, 0.0)
-    tube: float = 0.0
 
     def clearance(self, p) -> np.ndarray:
-        """Distance (mm) from points (..., 3) to the forbidden region; negative inside it."""
-        p = np.asarray(p, dtype=float)
-        if self.kind == "box":
-            return _box_sdf(p, self.lo, self.hi)
-        if self.kind == "workspace":
-            return -_box_sdf(p, self.lo, self.hi)
-        if self.kind == "below":
-            rho = np.linalg.norm(p[..., :2] - self.centre[:2], axis=-1) - self.radius
-            q = np.stack([rho, p[..., 2] - self.level], axis=-1)
-            return np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
-        if self.kind == "arc":
-            d = p - self.centre
-            a = np.arctan2(d[..., 2], d @ self.u)
-            a = np.clip(a, *self.el_range)
-            near = self.centre + self.radius * (
-                np.cos(a)[..., None] * self.u + np.sin(a)[..., None] * np.array([0, 0, 1.0])
-            )
-            return np.linalg.norm(p - near, axis=-1) - self.tube
-        raise ValueError(f"unknown zone kind {self.kind!r}")
+        """Signed distance (mm) of points (..., 3) to the forbidden region, < 0 inside."""
+        ...
+
+
+@dataclass(frozen=True)
+class BoxZone:
+    """Keep out of an axis-aligned box ``lo`` .. ``hi`` (3,), mm."""
+
+    name: str
+    lo: np.ndarray
+    hi: np.ndarray
+
+    def clearance(self, p) -> np.ndarray:
+        """Distance (mm) from points (..., 3) to the box; negative inside it."""
+        return _box_sdf(np.asarray(p, float), np.asarray(self.lo), np.asarray(self.hi))
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """Keep inside an axis-aligned box ``lo`` .. ``hi`` (3,), mm."""
+
+    name: str
+    lo: np.ndarray
+    hi: np.ndarray
+
+    def clearance(self, p) -> np.ndarray:
+        """Distance (mm) from points (..., 3) to the box's outside; negative out of it."""
+        return -_box_sdf(np.asarray(p, float), np.asarray(self.lo), np.asarray(self.hi))
+
+
+@dataclass(frozen=True)
+class StandZone:
+    """Keep out of the vertical cylinder of ``radius`` about ``centre`` (3,) below
+    ``z = level``, mm (the sample stand and what holds it).
+    """
+
+    name: str
+    centre: np.ndarray
+    radius: float
+    level: float
+
+    def clearance(self, p) -> np.ndarray:
+        """Distance (mm) from points (..., 3) to the cylinder; negative inside it."""
+        p = np.asarray(p, float)
+        rho = np.linalg.norm(p[..., :2] - np.asarray(self.centre)[:2], axis=-1) - self.radius
+        q = np.stack([rho, p[..., 2] - self.level], axis=-1)
+        return np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
+
+
+@dataclass(frozen=True)
+class ArcZone:
+    """Keep ``tube`` mm away from an arc: about ``centre`` (3,) in the vertical plane of the
+    unit vector ``u`` (3,), of ``radius``, over the elevations ``el_range`` (rad).
+    """
+
+    name: str
+    centre: np.ndarray
+    u: np.ndarray
+    radius: float
+    el_range: tuple[float, float]
+    tube: float
+
+    def clearance(self, p) -> np.ndarray:
+        """Distance (mm) from points (..., 3) to the tube about the arc; negative inside."""
+        d = np.asarray(p, float) - self.centre
+        a = np.clip(np.arctan2(d[..., 2], d @ self.u), *self.el_range)
+        near = self.centre + self.radius * (
+            np.cos(a)[..., None] * self.u + np.sin(a)[..., None] * np.array([0, 0, 1.0])
+        )
+        return np.linalg.norm(np.asarray(p, float) - near, axis=-1) - self.tube
 
 
 def _box_sdf(p, lo, hi):
@@ -130,32 +172,25 @@ def zones_from_config(cfg: RigConfig) -> list[Zone]:
     centre = cfg.hemisphere.centre
     az = np.radians(cfg.lights.azimuth_deg)
     el = light_elevations(cfg.lights)
-    zones = [
-        Zone(
+    zones: list[Zone] = [
+        ArcZone(
             "light arch",
-            "arc",
             centre=centre,
             u=np.array([np.cos(az), np.sin(az), 0.0]),
             radius=cfg.lights.radius_mm,
             el_range=(float(el.min()), float(el.max())),
             tube=s.arch_clearance_mm,
         ),
-        Zone(
+        StandZone(
             "sample stand",
-            "below",
-            level=float(centre[2]) + s.sample_plane_clearance_mm,
             centre=centre,
             radius=s.sample_plane_radius_mm,
+            level=float(centre[2]) + s.sample_plane_clearance_mm,
         ),
-        Zone(
-            "workspace",
-            "workspace",
-            lo=np.array(s.workspace_min_mm),
-            hi=np.array(s.workspace_max_mm),
-        ),
+        Workspace("workspace", np.array(s.workspace_min_mm), np.array(s.workspace_max_mm)),
     ]
     for name, lo, hi in zip(s.box_names, s.box_min_mm, s.box_max_mm, strict=True):
-        zones.append(Zone(name, "box", lo=np.array(lo), hi=np.array(hi)))
+        zones.append(BoxZone(name, np.array(lo), np.array(hi)))
     return zones
 
 
