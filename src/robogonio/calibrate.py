@@ -121,7 +121,7 @@ def calibrate_checkerboard_session(
         p_cam = transform_points(invert_transform(cam2base) @ target2base, board.points)
         pred = (
             _project(K0, np.array(cfg.camera.distortion), p_cam)
-            if np.all(p_cam[:, 2] > 0) and isinstance(board, Board)
+            if np.all(p_cam[:, 2] > 0) and board.full_view
             else None
         )
         corners.append(detect_corners(img, board, predicted=pred))
@@ -582,7 +582,7 @@ def _refinable(root: Path):
             f"{cal} needs intrinsics.json and handeye.json: run robogonio calibrate handeye first"
         )
     cfg = load_config(root / "plan" / "rig.toml")
-    if not isinstance(cfg.board.board, Board):
+    if not cfg.board.board.full_view:
         raise ValueError(
             "the photometric refinement needs the whole checkerboard in view: "
             "[calibration.board] kind = 'checkerboard'"
@@ -885,7 +885,7 @@ def _check_method(method: str, board):
     full checkerboard.
     """
     how = hand_eye_method(method)
-    if how.start is not None and not isinstance(board, Board):
+    if how.start is not None and not board.full_view:
         raise ValueError(f"the {method} refinement takes full checkerboard views, not ChArUco")
     return how
 

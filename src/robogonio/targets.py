@@ -127,6 +127,9 @@ class Board:
     cols: int = 13
     rows: int = 10
     square_mm: float = 11.0
+    #: Every corner is seen in a view, in OpenCV's order (a partial view finds no board):
+    #: what the reprojection refinement and the predicted corner order need.
+    full_view = True
 
     def __post_init__(self):
         if int(self.cols) < 3 or int(self.rows) < 3:
@@ -171,6 +174,8 @@ class CharucoBoard:
     square_mm: float
     marker_mm: float
     dictionary: str = ARUCO_DICTIONARY
+    #: A view shows the corners it sees, identified by the markers (``(ids, uv)``).
+    full_view = False
 
     def __post_init__(self):
         if int(self.cols) < 3 or int(self.rows) < 3:

@@ -172,3 +172,32 @@ def test_a_yaml_file_is_a_ros_camera_info_and_yml_stays_opencv(tmp_path):
     (tmp_path / "bad.yaml").write_text("camera_matrix: 3\n")
     with pytest.raises(ValueError, match="not a ROS camera_info file"):
         read_intrinsics(tmp_path / "bad.yaml")
+
+
+def test_a_board_type_is_detected_by_its_registered_detector():
+    """A new board type is its class and one entry in BOARD_DETECTORS; an unregistered one
+    is refused by name.
+    """
+    import dataclasses
+
+    from robogonio.calib.intrinsics import BOARD_DETECTORS, Board, detect_corners
+
+    @dataclasses.dataclass(frozen=True)
+    class InvertedBoard(Board):
+        """A checkerboard printed in negative (its detector inverts the image first)."""
+
+    calls = []
+
+    def detect(gray, board, predicted=None):
+        calls.append(board)
+        return BOARD_DETECTORS[Board](255 - gray, Board(board.cols, board.rows), predicted)
+
+    img = 255 - _board_image(9, 6)
+    with pytest.raises(ValueError, match="no corner detector for the board type InvertedBoard"):
+        detect_corners(img, InvertedBoard(9, 6, 10.0))
+    BOARD_DETECTORS[InvertedBoard] = detect
+    try:
+        c = detect_corners(img, InvertedBoard(9, 6, 10.0))
+    finally:
+        del BOARD_DETECTORS[InvertedBoard]
+    assert calls and c is not None and c.shape == (54, 2)

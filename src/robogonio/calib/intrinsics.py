@@ -18,9 +18,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from robogonio.targets import Board  # the checkerboard's geometry (re-exported here)
+from robogonio.targets import Board, CharucoBoard  # Board: re-exported here
 
 __all__ = [
+    "BOARD_DETECTORS",
     "Board",
     "CameraIntrinsics",
     "calibrate_intrinsics",
@@ -129,14 +130,23 @@ def detect_corners(image, board: Board, black_level_dn: float = 0.0, predicted=N
     ``predicted`` (n, 2): expected corner positions; of the orderings the
     board's symmetry allows, the one closest to them is returned. A ChArUco board
     (``robogonio.targets.CharucoBoard``) gives ``(ids, uv)`` of the corners in view instead
-    (None under ``MIN_CHARUCO_CORNERS``).
+    (None under ``MIN_CHARUCO_CORNERS``). The detector is the board type's in
+    ``BOARD_DETECTORS``.
     """
-    import cv2
-
+    detect = BOARD_DETECTORS.get(type(board))
+    if detect is None:
+        raise ValueError(
+            f"no corner detector for the board type {type(board).__name__}: "
+            f"one of {[t.__name__ for t in BOARD_DETECTORS]}"
+        )
     gray = image if np.asarray(image).dtype == np.uint8 and np.ndim(image) == 2 else None
     gray = _to_gray8(image, black_level_dn) if gray is None or black_level_dn else gray
-    if not isinstance(board, Board):
-        return _detect_charuco(gray, board)
+    return detect(gray, board, predicted)
+
+
+def _detect_checkerboard(gray, board: Board, predicted=None):
+    import cv2
+
     flags = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
     # Histogram normalisation helps unevenly lit boards but loses small squares: try both.
     for extra in (0, cv2.CALIB_CB_NORMALIZE_IMAGE):
@@ -156,6 +166,16 @@ def detect_corners(image, board: Board, black_level_dn: float = 0.0, predicted=N
     return np.ascontiguousarray(c.reshape(-1, 2), dtype=np.float64)
 
 
+#: The corner detector of each board type: ``detect(gray8, board, predicted) -> corners``
+#: (``(n, 2)`` for a full-view board, ``(ids, uv)`` otherwise) or None. A new board type is
+#: its class in ``robogonio.targets`` (``points``, ``square_mm``, ``full_view``) and an
+#: entry here.
+BOARD_DETECTORS = {
+    Board: _detect_checkerboard,
+    CharucoBoard: lambda gray, board, predicted=None: _detect_charuco(gray, board),
+}
+
+
 def why_not_found(image, board, black_level_dn: float = 0.0) -> str:
     """Why ``detect_corners`` finds no board in ``image``, in words: too dark or flat, too
     many clipped pixels, the board partly out of view (a smaller grid of it is found), or
@@ -173,7 +193,7 @@ def why_not_found(image, board, black_level_dn: float = 0.0) -> str:
     clipped = float(np.mean(raw >= 0.99 * top))
     if clipped > 0.05:
         return f"{clipped:.0%} of the pixels clipped: shorten the exposure"
-    if isinstance(board, Board):
+    if board.full_view:
         # Any grid of 3 x 3 inner corners or more (CALIB_CB_LARGER): a part of the board?
         flags = cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_LARGER
         ok, c, meta = cv2.findChessboardCornersSBWithMeta(gray, (3, 3), flags=flags)
@@ -186,7 +206,7 @@ def why_not_found(image, board, black_level_dn: float = 0.0) -> str:
             )
     what = (
         f"{board.cols} x {board.rows} inner corners"
-        if isinstance(board, Board)
+        if board.full_view
         else f"ChArUco board with {MIN_CHARUCO_CORNERS} corners or more"
     )
     return f"no {what} in view: is --board the printed one? is the image sharp?"
