@@ -349,6 +349,35 @@ CASES = {
         ],
         "shape",
     ),
+    "a MERL material of unmeasured cells only": (
+        lambda w: [
+            "acquire",
+            "--kind",
+            "material",
+            "--out",
+            str(w / "x"),
+            "--material",
+            str(_merl(w, "unmeasured.binary", -1.0)),
+        ],
+        "no cell of this MERL file holds a BRDF value",
+    ),
+    "a prior with NaN in its mean": (
+        lambda w: [
+            "fill",
+            str(_csv(w)),
+            "--method",
+            "pca",
+            "--prior",
+            str(_bad_prior(w, mean=np.full(10, np.nan))),
+            "--out",
+            str(w / "f.binary"),
+        ],
+        "mean.npy holds values that are not finite",
+    ),
+    "a prior built from MERL files of zeros": (
+        lambda w: ["prior", "build", "--from", str(_zero_merls(w)), "--cache", str(w / "cache")],
+        "do not vary",
+    ),
     "a rig.toml with a bad value": (
         lambda w: [
             "plan",
@@ -371,7 +400,25 @@ def _text(w, name, text):
     return p
 
 
-def _bad_prior(w):
+def _merl(w, name, value):
+    """A MERL file (header and every cell at ``value``), written byte by byte."""
+    p = w / name
+    p.write_bytes(
+        np.array([90, 90, 180], np.int32).tobytes() + np.full(3 * 90 * 90 * 180, value).tobytes()
+    )
+    return p
+
+
+def _zero_merls(w):
+    d = w / "zeros"
+    d.mkdir(exist_ok=True)
+    for i in range(3):
+        _merl(d, f"z{i}.binary", 0.0)
+    return d
+
+
+def _bad_prior(w, **override):
+    """A prior folder with ``median`` of the wrong size, or the arrays ``override`` gives."""
     d = w / "prior"
     d.mkdir(exist_ok=True)
     arrays = {
@@ -382,6 +429,8 @@ def _bad_prior(w):
         "pcs": np.ones((2, 10), np.float32),
         "singular": np.ones(2),
     }
+    if override:
+        arrays.update(median=np.ones(10), **override)
     for name, arr in arrays.items():
         np.save(d / f"{name}.npy", arr)
     (d / "names.json").write_text('["a", "b"]')

@@ -87,6 +87,24 @@ def test_prior_cache_is_keyed_and_reused(tmp_path):
     assert len(list(tmp_path.iterdir())) == 2
 
 
+def test_a_damaged_cache_entry_is_built_again_and_a_killed_builds_remains_go(tmp_path):
+    import os
+
+    from robogonio.io.prior import STALE_SCRATCH_S
+
+    good = load_or_build_prior(names=TRAIN[:2], cache=tmp_path)
+    (entry,) = tmp_path.iterdir()
+    np.save(entry / "mean.npy", np.full(len(good.mean), np.nan))  # as a bad disk leaves it
+    old, young = tmp_path / ".prior-scratch-old", tmp_path / ".prior-stage-young"
+    for d in (old, young):
+        d.mkdir()
+    t = os.path.getmtime(old) - STALE_SCRATCH_S - 60
+    os.utime(old, (t, t))
+    again = load_or_build_prior(names=TRAIN[:2], cache=tmp_path)
+    np.testing.assert_allclose(again.mean, good.mean)
+    assert not old.exists() and young.exists()  # a running build's folder is kept
+
+
 def test_directional_albedo_of_lambertian():
     rng = np.random.default_rng(5)
     wi, wo = pairs(rng, 3000, lo=0.02)

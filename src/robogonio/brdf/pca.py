@@ -241,6 +241,11 @@ def _build(source, flat, names, k_max, progress, tmp: Path, sink) -> Prior:
     w, V = np.clip(w[order], 0, None), V[:, order]
     k = ncols if k_max is None else min(int(k_max), ncols)
     keep = w[:k] > w[0] * 1e-12
+    if not keep.any():
+        raise ValueError(
+            f"the {ncols // 3} training BRDFs do not vary: no component to build a prior of "
+            "(are the MERL files empty, all zero or all the same?)"
+        )
     V = V[:, :k][:, keep].astype(np.float32)
     singular = np.sqrt(w[:k][keep])
     # Principal axes times singular values, one component per row, block by block.

@@ -91,7 +91,13 @@ def load_material(spec: str):
     if p.suffix == ".h5" and p.is_file():
         return read_nbrdf(p)
     if p.suffix == ".binary" and p.is_file():
-        return MerlBRDF(read_merl(p), name=p.stem)
+        cube = read_merl(p)
+        if not (np.isfinite(cube) & (cube >= 0)).any(axis=-1).any():
+            raise ValueError(
+                f"{p}: no cell of this MERL file holds a BRDF value (all are negative, the "
+                "mark of an unmeasured cell, or not finite): nothing to scan"
+            )
+        return MerlBRDF(cube, name=p.stem)
     raise ValueError(
         f"unknown material {spec!r}: not a shipped fit (merl/NAME or rgl/NAME, listed by "
         "robogonio materials), an analytic model (lambertian[:albedo], "

@@ -81,6 +81,11 @@ def read_prior(path, mmap: bool = False) -> Prior:
         )
     if m and (arrs["flat"].min() < 0 or arrs["flat"].max() >= 90 * 90 * 180):
         raise ValueError(f"{path}: flat.npy holds cells outside the MERL cube")
+    for name in ("cos", "median", "mean", "singular"):
+        if not np.isfinite(arrs[name]).all():
+            raise ValueError(f"{path}: {name}.npy holds values that are not finite")
+    if not len(arrs["singular"]):
+        raise ValueError(f"{path}: a prior of no components")
     return Prior(names=names, **arrs)
 
 
@@ -189,6 +194,30 @@ def merl_source(files, tmpdir: Path, progress=None):
     return values
 
 
+#: A build's scratch or staging folder older than this is the remains of a killed build.
+STALE_SCRATCH_S = 6 * 3600.0
+
+
+def _remove_stale_scratch(parent: Path, max_age_s: float = STALE_SCRATCH_S) -> list[Path]:
+    """Remove the ``.prior-scratch-*`` and ``.prior-stage-*`` folders a killed build left in
+    the cache, older than ``max_age_s`` (a running build's are younger); return them.
+    """
+    import time
+
+    gone = []
+    if not parent.is_dir():
+        return gone
+    now = time.time()
+    for p in [*parent.glob(".prior-scratch-*"), *parent.glob(".prior-stage-*")]:
+        try:
+            if p.is_dir() and now - p.stat().st_mtime > max_age_s:
+                shutil.rmtree(p, ignore_errors=True)
+                gone.append(p)
+        except OSError:
+            continue
+    return gone
+
+
 def _cache_dir() -> Path:
     return Path(os.environ.get("ROBOGONIO_CACHE", Path.home() / ".cache" / "robogonio"))
 
@@ -217,8 +246,12 @@ def load_or_build_prior(
         h.update(json.dumps(names).encode())
         label = names
     path = (Path(cache) if cache else _cache_dir()) / f"prior-{h.hexdigest()[:16]}"
+    _remove_stale_scratch(path.parent)
     if (path / "pcs.npy").exists() and (path / "names.json").exists():
-        return read_prior(path, mmap=True)
+        try:
+            return read_prior(path, mmap=True)
+        except ValueError:
+            shutil.rmtree(path)  # a damaged cache entry (derived data): built again below
     if merl_dir is None:
         return build_prior(shipped_source(names), label, k_max, progress, PriorFolderSink(path))
     path.parent.mkdir(parents=True, exist_ok=True)
