@@ -20,6 +20,7 @@ from robogonio.calib.intrinsics import (
     Board,
     CameraIntrinsics,
     calibrate_intrinsics,
+    check_plausible,
     detect_corners,
     why_not_found,
 )
@@ -128,6 +129,7 @@ def calibrate_checkerboard_session(
         if corners[-1] is None:
             why[rec.capture] = why_not_found(img, board, session_sensor(info).black_level_dn)
     intr = calibrate_intrinsics(corners, (w, h), board, K0=K0)
+    check_plausible(intr, K0)
     used = list(intr.used)
     T = board_poses([corners[i] for i in used], intr, board)
     F = np.array([recs[i].flange2base for i in used])
@@ -167,9 +169,32 @@ def calibrate_checkerboard_session(
         result.update(cam2flange=he.cam2flange)
     cal = root / "calibration"
     cal.mkdir(exist_ok=True)
+    # A new camera calibration replaces the refined axis too: both go aside, kept.
+    result["previous"] = keep_previous(cal, ("intrinsics.json", "handeye.json", "photometric.json"))
     write_intrinsics(cal / "intrinsics.json", intr)
     write_json(cal / "handeye.json", out["handeye"], indent=2)
     return result
+
+
+def keep_previous(folder: Path, names) -> Path | None:
+    """Move the files ``names`` that exist in ``folder`` into a new
+    ``folder/previous-YYYYmmdd-HHMMSS`` (never over another) before they are replaced;
+    return that folder, or None when there was nothing to keep.
+    """
+    import time
+
+    found = [folder / n for n in names if (folder / n).exists()]
+    if not found:
+        return None
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    dest = folder / f"previous-{stamp}"
+    k = 1
+    while dest.exists():
+        dest, k = folder / f"previous-{stamp}-{k}", k + 1
+    dest.mkdir()
+    for p in found:
+        os.replace(p, dest / p.name)
+    return dest
 
 
 def camera_calibration(folder, cfg, image_shape):
@@ -703,6 +728,7 @@ def _intrinsics_record(files, corners, not_used, size, board, out):
     from robogonio.io.calibration import write_intrinsics
 
     intr = calibrate_intrinsics(corners, size, board)
+    check_plausible(intr)  # no nominal camera for a lab's images: the residuals only
     used = [files[i].name for i in intr.used]
     record = {
         **intr.to_dict(),

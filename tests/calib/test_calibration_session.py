@@ -94,3 +94,21 @@ def test_wrong_session_kind_is_refused(tmp_path, coarse_plan):
     )
     with pytest.raises(ValueError, match="not a checkerboard"):
         calibrate_checkerboard_session(out)
+
+
+def test_a_wrong_board_is_refused_and_a_new_calibration_keeps_the_old(session):
+    """A board of the wrong size fits the corners it finds badly: refused, and the session's
+    calibration left as it was. A new calibration moves the previous files aside.
+    """
+    cal = session / "calibration"
+    calibrate_checkerboard_session(session)
+    before = {n: (cal / n).read_bytes() for n in ("intrinsics.json", "handeye.json")}
+    (cal / "photometric.json").write_text("{}")  # a refined axis of the old hand-eye
+    with pytest.raises(ValueError, match=r"px rms .* is the board the printed one"):
+        calibrate_checkerboard_session(session, Board(5, 5, 11.0))
+    assert {n: (cal / n).read_bytes() for n in before} == before
+    r = calibrate_checkerboard_session(session)
+    kept = r["previous"]
+    assert kept is not None and kept.parent == cal
+    assert {n: (kept / n).read_bytes() for n in before} == before
+    assert (kept / "photometric.json").exists() and not (cal / "photometric.json").exists()

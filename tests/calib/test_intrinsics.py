@@ -201,3 +201,29 @@ def test_a_board_type_is_detected_by_its_registered_detector():
     finally:
         del BOARD_DETECTORS[InvertedBoard]
     assert calls and c is not None and c.shape == (54, 2)
+
+
+def test_an_implausible_fit_is_refused_with_its_cause(cfg):
+    from robogonio.calib.intrinsics import (
+        PLAUSIBLE_FOCAL_RATIO,
+        CameraIntrinsics,
+        check_plausible,
+    )
+
+    K0 = cfg.camera.K_for((338, 422))
+
+    def fit(fx_times, rms):
+        K = K0.copy()
+        K[0, 0] *= fx_times
+        K[1, 1] *= fx_times
+        return CameraIntrinsics(K, np.zeros(5), (422, 338), rms_px=rms)
+
+    check_plausible(fit(1.1, 0.1), K0)  # a sound fit passes
+    with pytest.raises(ValueError, match=r"1.50 px rms"):
+        check_plausible(fit(1.0, 1.5), K0)
+    with pytest.raises(ValueError, match=r"4.20 times the rig's nominal"):
+        check_plausible(fit(4.2, 0.1), K0)
+    check_plausible(fit(0.99 * PLAUSIBLE_FOCAL_RATIO, 0.1), K0)
+    check_plausible(fit(4.2, 0.1))  # without a nominal camera: the residuals only
+    with pytest.raises(ValueError, match="rms"):
+        check_plausible(fit(1.0, float("nan")))

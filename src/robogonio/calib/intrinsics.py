@@ -25,6 +25,7 @@ __all__ = [
     "Board",
     "CameraIntrinsics",
     "calibrate_intrinsics",
+    "check_plausible",
     "detect_corners",
     "view_points",
 ]
@@ -210,6 +211,32 @@ def why_not_found(image, board, black_level_dn: float = 0.0) -> str:
         else f"ChArUco board with {MIN_CHARUCO_CORNERS} corners or more"
     )
     return f"no {what} in view: is --board the printed one? is the image sharp?"
+
+
+#: A Zhang fit is refused when its RMS reprojection error is above this, px (a sound board
+#: view fits to about 0.1 px; a wrong --board size gave 1.5 px), or its focal length is
+#: off the rig's nominal one by more than this factor (the wrong board gave 4.2 times).
+PLAUSIBLE_RMS_PX, PLAUSIBLE_FOCAL_RATIO = 1.0, 1.5
+
+
+def check_plausible(intr: CameraIntrinsics, K0=None) -> None:
+    """Refuse an intrinsics fit that cannot be the camera's: residuals over
+    ``PLAUSIBLE_RMS_PX``, or (with the nominal ``K0``) a focal length more than
+    ``PLAUSIBLE_FOCAL_RATIO`` from it. The message names the likely cause.
+    """
+    hint = "is the board the printed one (its corner count and square)? are the images sharp?"
+    if not intr.rms_px <= PLAUSIBLE_RMS_PX:
+        raise ValueError(
+            f"the intrinsics fit leaves {intr.rms_px:.2f} px rms (a sound fit: about 0.1 px, "
+            f"refused over {PLAUSIBLE_RMS_PX:g} px): {hint}"
+        )
+    if K0 is not None:
+        ratio = float(intr.K[0, 0]) / float(np.asarray(K0)[0, 0])
+        if not 1 / PLAUSIBLE_FOCAL_RATIO <= ratio <= PLAUSIBLE_FOCAL_RATIO:
+            raise ValueError(
+                f"the intrinsics fit's focal length, {intr.K[0, 0]:.0f} px, is {ratio:.2f} times "
+                f"the rig's nominal {np.asarray(K0)[0, 0]:.0f} px: {hint}"
+            )
 
 
 def calibrate_intrinsics(
