@@ -680,33 +680,36 @@ def _read_and_detect(f, board):
 
 def detect_images(files, board: Board, progress=None):
     """The board's corners in each of a lab's image files (None where not found), why each
-    image without them was not used, and the image size (w, h) they share: an image of
-    another size than the first readable one is not used. The detector (sub-pixel, about a
-    second on a 2-megapixel image) runs on every core.
+    image without them was not used, and the image size (w, h) they share: the size most of
+    the readable images have (an image of another size is not used). The detector
+    (sub-pixel, about a second on a 2-megapixel image) runs on every core.
     """
+    from collections import Counter
     from concurrent.futures import ThreadPoolExecutor
 
-    corners, not_used, size = [], {}, None
+    results = []
     with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
         jobs = [pool.submit(_read_and_detect, f, board) for f in files]
-        for n, (f, job) in enumerate(zip(files, jobs, strict=True)):
-            img, c = job.result()
-            if img is None:
-                not_used[f.name] = "not an image OpenCV reads"
-            elif size is not None and img.shape[1::-1] != size:
-                c = None
-                not_used[f.name] = (
-                    f"{img.shape[1]} x {img.shape[0]} px, the others {size[0]} x {size[1]}"
-                )
-            else:
-                size = img.shape[1::-1]
-                if c is None:
-                    not_used[f.name] = f"board not found: {why_not_found(img, board)}"
-            corners.append(c)
+        for n, job in enumerate(jobs):
+            results.append(job.result())
             if progress:
                 progress(n + 1, len(files))
-    if size is None:
+    sizes = Counter(img.shape[1::-1] for img, _ in results if img is not None)
+    if not sizes:
         raise ValueError(f"{files[0].parent}: none of the image files is an image OpenCV reads")
+    size = sizes.most_common(1)[0][0]
+    corners, not_used = [], {}
+    for f, (img, c) in zip(files, results, strict=True):
+        if img is None:
+            not_used[f.name] = "not an image OpenCV reads"
+        elif img.shape[1::-1] != size:
+            c = None
+            not_used[f.name] = (
+                f"{img.shape[1]} x {img.shape[0]} px, the others {size[0]} x {size[1]}"
+            )
+        elif c is None:
+            not_used[f.name] = f"board not found: {why_not_found(img, board)}"
+        corners.append(c)
     return corners, not_used, size
 
 
@@ -723,11 +726,32 @@ def calibrate_images(images, board: Board, out=None, progress=None):
     return _intrinsics_record(files, corners, not_used, size, board, out)
 
 
+def _not_used_summary(not_used: dict) -> str:
+    """Why images were not used, grouped: ``"10 of another size (844 x 676 px, the others
+    422 x 338), 1 board not found (im_03.png: ...)"``.
+    """
+    groups: dict[str, list[str]] = {}
+    for name, why in not_used.items():
+        kind = (
+            "of another size" if "the others" in why
+            else "board not found" if why.startswith("board not found")
+            else why
+        )  # fmt: skip
+        detail = why[len(kind) :].lstrip(": ") if why.startswith(kind) else why
+        groups.setdefault(kind, []).append(f"{name}: {detail}" if detail else name)
+    return ", ".join(f"{len(v)} {k} ({v[0]})" for k, v in groups.items())
+
+
 def _intrinsics_record(files, corners, not_used, size, board, out):
     """Zhang on detected corners: the intrinsics and their record, written to ``out``."""
     from robogonio.io.calibration import write_intrinsics
 
-    intr = calibrate_intrinsics(corners, size, board)
+    try:
+        intr = calibrate_intrinsics(corners, size, board)
+    except ValueError as exc:
+        if not not_used:
+            raise
+        raise ValueError(f"{exc}; not used: {_not_used_summary(not_used)}") from None
     check_plausible(intr)  # no nominal camera for a lab's images: the residuals only
     used = [files[i].name for i in intr.used]
     record = {

@@ -65,6 +65,33 @@ def test_images_not_used_are_named_and_yaml_is_opencvs(tmp_path):
     fs.release()
 
 
+def test_the_size_most_images_share_is_the_sets_and_too_few_say_why(tmp_path):
+    """A smaller image first in the set does not decide its size; with too few views, the
+    error says why the others were not used, grouped.
+    """
+    files = sorted(DATA.glob("im_*.png"))
+    first = cv2.imread(str(files[0]), cv2.IMREAD_GRAYSCALE)
+    cv2.imwrite(str(tmp_path / "a_half.png"), cv2.resize(first, None, fx=0.5, fy=0.5))
+    for f in files[:4]:
+        shutil.copy(f, tmp_path / f.name)
+    intr, rec = calibrate_images(tmp_path / "*.png", BOARD)
+    assert tuple(intr.image_size) == (960, 600) and len(intr.used) == 4
+    assert (
+        set(rec["not_used"]) == {"a_half.png"}
+        and "the others 960 x 600" in rec["not_used"]["a_half.png"]
+    )
+    few = tmp_path / "few"
+    few.mkdir()
+    shutil.copy(files[0], few / files[0].name)
+    for k in range(3):
+        cv2.imwrite(str(few / f"tiny{k}.png"), np.full((75, 120), 128, np.uint8))
+    with pytest.raises(ValueError, match=r"found it in 0 of 4; not used: ") as info:
+        calibrate_images(few / "*.png", BOARD)
+    said = str(info.value)
+    assert "3 board not found (tiny0.png: too dark" in said
+    assert "1 of another size (im_01.png: 960 x 600 px, the others 120 x 75)" in said
+
+
 def test_the_command(tmp_path, capsys):
     out = tmp_path / "c.json"
     argv = [
