@@ -378,6 +378,10 @@ CASES = {
         lambda w: ["prior", "build", "--from", str(_zero_merls(w)), "--cache", str(w / "cache")],
         "do not vary",
     ),
+    "a plan of a 0.5 deg grid": (
+        lambda w: ["plan", "--step-deg", "0.5", "--no-plot", "--out", str(w / "fine")],
+        "at most 10000 are planned",
+    ),
     "a rig.toml with a bad value": (
         lambda w: [
             "plan",

@@ -223,6 +223,11 @@ def _listed(keep, reason, captures, labels):
     return captures, np.where(~captures & keep, "not listed", reason)
 
 
+#: The most stops a plan may have: each is solved for every roll and IK branch (tens of kB
+#: of candidates), and a 0.1 deg grid asked for 6.5 GB before this limit.
+MAX_STOPS = 10000
+
+
 def make_plan(
     cfg: RigConfig,
     step_deg: float | None = None,
@@ -260,6 +265,11 @@ def make_plan(
     hemisphere = stops is None
     if hemisphere:
         stops = hemisphere_stops(cfg.hemisphere)
+    if len(stops) > MAX_STOPS:
+        raise ValueError(
+            f"a plan of {len(stops)} stops: at most {MAX_STOPS} are planned (a grid of 1.25 deg "
+            "or coarser; the 7.5 deg grid has a few hundred), or planning alone takes gigabytes"
+        )
     s2b = cfg.hemisphere.sample2base
     kin = Kinematics(cfg.robot)
     labels = _stop_labels(stops)
