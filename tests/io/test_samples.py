@@ -120,3 +120,16 @@ def test_a_reduced_table_with_a_masked_channel_reads_back(tmp_path):
     (tmp_path / "bad.csv").write_text(bad)
     with pytest.raises(ValueError, match="rel_unc_g"):  # a valid value needs its uncertainty
         read_samples(tmp_path / "bad.csv")
+
+
+def test_a_table_longer_than_the_limit_is_refused_before_it_is_parsed(tmp_path, monkeypatch):
+    import robogonio.io.samples as S
+
+    monkeypatch.setattr(S, "MAX_ROWS", 5)
+    head = "theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg,r,g,b\n"
+    rows = [f"30,0,{40 + k},180,0.1,0.1,0.1\n" for k in range(6)]
+    (tmp_path / "ok.csv").write_text(head + "".join(rows[:5]))
+    assert len(S.read_samples(tmp_path / "ok.csv")) == 5
+    (tmp_path / "long.csv").write_text(head + "".join(rows))
+    with pytest.raises(ValueError, match="more than 5 samples"):
+        S.read_samples(tmp_path / "long.csv")

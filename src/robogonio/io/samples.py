@@ -102,6 +102,11 @@ _DEFAULTS = {"capture": -1.0, "stop": -1.0, "light": -1.0, "rel_unc_r": 0.0, "re
              "rel_unc_b": 0.0}  # fmt: skip
 
 
+#: The most samples a table may hold: a dense 7.5 deg scan has about 8000, and 10 million
+#: rows asked for 9.5 GB.
+MAX_ROWS = 1_000_000
+
+
 def _rows(path: Path):
     """The header and the data rows (blank lines skipped, a UTF-8 byte-order mark allowed),
     each with its line number.
@@ -109,7 +114,16 @@ def _rows(path: Path):
     try:
         with open(path, newline="", encoding="utf-8-sig") as f:
             reader = csv.reader(f)
-            rows = [(reader.line_num, r) for r in reader if any(c.strip() for c in r)]
+            rows = []
+            for r in reader:
+                if any(c.strip() for c in r):
+                    rows.append((reader.line_num, r))
+                    if len(rows) > MAX_ROWS + 1:  # the header and MAX_ROWS samples
+                        raise ValueError(
+                            f"{path}: more than {MAX_ROWS} samples (a 7.5 deg scan has about "
+                            "8000): a table this long is not read (its fill would need "
+                            "gigabytes)"
+                        )
     except UnicodeDecodeError as exc:
         raise ValueError(f"{path}: not a text CSV file ({exc})") from exc
     except csv.Error as exc:
