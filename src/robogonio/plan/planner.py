@@ -265,11 +265,7 @@ def make_plan(
     hemisphere = stops is None
     if hemisphere:
         stops = hemisphere_stops(cfg.hemisphere)
-    if len(stops) > MAX_STOPS:
-        raise ValueError(
-            f"a plan of {len(stops)} stops: at most {MAX_STOPS} are planned (a grid of 1.25 deg "
-            "or coarser; the 7.5 deg grid has a few hundred), or planning alone takes gigabytes"
-        )
+    _check_size(stops)
     s2b = cfg.hemisphere.sample2base
     kin = Kinematics(cfg.robot)
     labels = _stop_labels(stops)
@@ -311,6 +307,14 @@ def make_plan(
         checked=True,
         listed=captures is not None,
     )
+
+
+def _check_size(stops) -> None:
+    if len(stops) > MAX_STOPS:
+        raise ValueError(
+            f"a plan of {len(stops)} stops: at most {MAX_STOPS} are planned (a grid of 1.25 deg "
+            "or coarser; the 7.5 deg grid has a few hundred), or planning alone takes gigabytes"
+        )
 
 
 def visits_of(stops) -> np.ndarray:
