@@ -162,3 +162,29 @@ def test_resume_refuses_a_session_of_another_capture_order(coarse_plan, tiny, tm
     resume = AcquireOptions(resume=True, progress=False)
     with pytest.raises(SessionMismatch, match=r"capture 0 is journaled at stop \d+ with bulb"):
         acquire_twin(coarse_plan, "spectralon", out, seed=2, params=tiny, options=resume)
+
+
+def test_a_deleted_session_json_is_restored_from_the_journal(coarse_plan, tiny, tmp_path):
+    """The journal keeps the session's description: without session.json every command
+    names the way out, repair restores it, and the session is sound and resumable again.
+    """
+    from robogonio.acquire.repair import check_session, repair_session
+    from robogonio.acquire.session import SessionDamaged
+
+    out = tmp_path / "s"
+    opts = AcquireOptions(progress=False)
+    acquire_twin(coarse_plan, "spectralon", out, seed=2, params=tiny, options=opts)
+    original = (out / "session.json").read_text()
+    (out / "session.json").unlink()
+    with pytest.raises(SessionDamaged, match=r"session repair .* restores it from the journal"):
+        Session.open(out)
+    report = check_session(out)
+    assert not report.ok and "restores it from the journal" in " ".join(report.lines())
+    assert repair_session(out).ok
+    assert (out / "session.json").read_text() == original
+    assert check_session(out).ok
+    (out / "session.json").unlink()  # the rebuilt journal keeps it too
+    assert repair_session(out).ok and (out / "session.json").read_text() == original
+    resume = AcquireOptions(progress=False, resume=True)
+    r = acquire_twin(coarse_plan, "spectralon", out, seed=2, params=tiny, options=resume)
+    assert r["acquired"] == 0 and r["already_done"] == r["captures"]

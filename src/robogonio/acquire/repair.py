@@ -29,8 +29,10 @@ from robogonio.acquire.session import (
     _Lock,
     _read_info,
     exposure_key,
+    journal_info,
     sha256_file,
 )
+from robogonio.io.atomic import write_json
 
 __all__ = ["SessionReport", "check_session", "repair_session"]
 
@@ -192,9 +194,13 @@ def _rebuilt_record(c: int, frames: dict, root: Path) -> CaptureRecord | None:
 def repair_session(root) -> SessionReport:
     """Rebuild a session's journal from its frames (see the module docstring)."""
     root = Path(root)
-    _read_info(root)  # a session folder with a readable description
-    lock = _Lock(root).acquire()
     report = SessionReport(str(root))
+    kept = journal_info(root)
+    if not (root / "session.json").exists() and kept is not None:
+        write_json(root / "session.json", kept, sort_keys=True)
+        report.add("ok", "session.json restored from the journal, which kept it")
+    info = _read_info(root)  # a session folder with a readable description
+    lock = _Lock(root).acquire()
     stamp = time.strftime("%Y%m%dT%H%M%S")
     try:
         (root / "set_aside").mkdir(exist_ok=True)
@@ -204,6 +210,7 @@ def repair_session(root) -> SessionReport:
                 old.replace(root / "set_aside" / f"{stamp}_journal.sqlite{suffix}")
         report.add("ok", f"old journal (if any) set aside in set_aside/{stamp}_journal.sqlite")
         session = Session(root, lock)
+        session.keep_info(info)
         _rebuild(session, report)
     finally:
         lock.release()

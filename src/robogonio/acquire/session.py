@@ -120,6 +120,17 @@ def _read_info(root: Path) -> dict:
     try:
         info = json.loads(path.read_text())
     except FileNotFoundError:
+        if (root / "journal.sqlite").exists():
+            kept = journal_info(root) is not None
+            raise SessionDamaged(
+                f"{root}: its session.json is gone, though its journal is here: "
+                + (
+                    f"`robogonio session repair {root}` restores it from the journal"
+                    if kept
+                    else "the journal does not keep it (an older session): restore it from a "
+                    "copy of the folder"
+                )
+            ) from None
         raise FileNotFoundError(f"{root} holds no session (no session.json)") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise SessionDamaged(f"{path} is not readable ({exc})") from exc
@@ -191,6 +202,25 @@ def write_image_atomic(path: Path, image: np.ndarray, metadata: dict | None = No
             f, np.ascontiguousarray(image), metadata=metadata or {}, **FRAME_COMPRESSION
         )
     return sha256_file(path)
+
+
+def journal_info(root) -> dict | None:
+    """The session description the journal keeps (``Session.keep_info``), or None: no
+    readable journal, or one of a session taken before the journal kept it.
+    """
+    db = Path(root) / "journal.sqlite"
+    if not db.exists():
+        return None
+    try:
+        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=1.0)
+        try:
+            row = con.execute("SELECT value FROM meta WHERE key = 'session.json'").fetchone()
+        finally:
+            con.close()
+        info = json.loads(row[0]) if row else None
+    except (sqlite3.Error, ValueError):
+        return None
+    return info if isinstance(info, dict) and "kind" in info else None
 
 
 def journaled_captures(root) -> int:
@@ -381,7 +411,9 @@ class Session:
         except BaseException:
             lock.release()
             raise
-        return cls(root, lock)
+        session = cls(root, lock)
+        session.keep_info(info)
+        return session
 
     @classmethod
     def open(cls, root, expect: dict | None = None, write: bool = False) -> Session:
@@ -414,6 +446,15 @@ class Session:
             session.close()
             raise
         return session
+
+    def keep_info(self, info: dict) -> None:
+        """Keep the session's description in the journal too (``journal_info``), so that
+        a deleted ``session.json`` can be restored by ``session repair``.
+        """
+        self.db.execute(
+            "INSERT OR REPLACE INTO meta (key, value) VALUES ('session.json', ?)",
+            (json.dumps(info, sort_keys=True),),
+        )
 
     @property
     def info(self) -> dict:
