@@ -188,3 +188,23 @@ def test_a_deleted_session_json_is_restored_from_the_journal(coarse_plan, tiny, 
     resume = AcquireOptions(progress=False, resume=True)
     r = acquire_twin(coarse_plan, "spectralon", out, seed=2, params=tiny, options=resume)
     assert r["acquired"] == 0 and r["already_done"] == r["captures"]
+
+
+def test_a_deleted_plan_folder_is_named_and_restored_from_the_journal(coarse_plan, tiny, tmp_path):
+    import shutil
+
+    from robogonio.acquire.repair import check_session, repair_session
+
+    out = tmp_path / "s"
+    acquire_twin(
+        coarse_plan, "spectralon", out, seed=2, params=tiny, options=AcquireOptions(progress=False)
+    )
+    kept = {n: (out / "plan" / n).read_text() for n in ("plan.json", "rig.toml")}
+    assert check_session(out).ok
+    shutil.rmtree(out / "plan")
+    said = " ".join(check_session(out).lines())
+    assert not check_session(out).ok and "plan/rig.toml is gone" in said and "repair" in said
+    assert repair_session(out).ok
+    assert {n: (out / "plan" / n).read_text() for n in kept} == kept and check_session(out).ok
+    (out / "plan" / "plan.json").write_text('{"digest": "of another plan"}')
+    assert "not the plan this session was taken along" in " ".join(check_session(out).lines())

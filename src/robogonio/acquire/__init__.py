@@ -124,6 +124,8 @@ def _run(plan, kind, out, info, devices, options: AcquireOptions, truth=None, on
         write_json(session.root / "plan" / "plan.json", plan_summary(plan))
         with atomic_write(session.root / "plan" / "rig.toml", "w") as f:
             f.write(render_toml(plan.config))
+        for name in ("plan/plan.json", "plan/rig.toml"):  # for session repair to restore
+            session.keep_text(name, (session.root / name).read_text())
         if on_create is not None:
             on_create(session)
     robot, camera, lights = devices

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from robogonio.acquire.session import (
+    KEPT,
     CaptureRecord,
     Session,
     SessionBusy,
@@ -29,10 +30,10 @@ from robogonio.acquire.session import (
     _Lock,
     _read_info,
     exposure_key,
-    journal_info,
+    journal_text,
     sha256_file,
 )
-from robogonio.io.atomic import write_json
+from robogonio.io.atomic import atomic_write
 
 __all__ = ["SessionReport", "check_session", "repair_session"]
 
@@ -84,6 +85,7 @@ def check_session(root) -> SessionReport:
         report.add("fault", str(exc))
         return report
     report.add("ok", f"session.json: a {info['kind']} session of {info.get('captures')} captures")
+    _check_plan_files(report, root, info)
     try:
         session = Session.open(root)
         captures = session.captures()
@@ -127,6 +129,35 @@ def check_session(root) -> SessionReport:
     except SessionBusy as exc:
         report.add("warning", str(exc))
     return report
+
+
+def _check_plan_files(report: SessionReport, root: Path, info: dict) -> None:
+    """The plan the session was taken along (``plan/plan.json``, ``plan/rig.toml``): there,
+    and the one ``session.json`` names; a missing one is restored by repair when the
+    journal kept it.
+    """
+    import json
+
+    missing = [n for n in KEPT[1:] if not (root / n).is_file()]
+    for name in missing:
+        way = (
+            "`robogonio session repair` restores it from the journal"
+            if journal_text(root, name) is not None
+            else "copy the plan folder the session was taken along into it"
+        )
+        report.add("fault", f"{name} is gone (the reduction reads it): {way}")
+    if missing or "plan_digest" not in info:
+        return
+    try:
+        digest = json.loads((root / "plan" / "plan.json").read_text()).get("digest")
+    except (OSError, ValueError, AttributeError):
+        digest = None
+    if digest != info["plan_digest"]:
+        report.add(
+            "fault",
+            "plan/plan.json is not the plan this session was taken along (another digest): "
+            "put that plan's folder back",
+        )
 
 
 def _check_darks(report: SessionReport, root: Path, session: Session, captures) -> None:
@@ -195,11 +226,14 @@ def repair_session(root) -> SessionReport:
     """Rebuild a session's journal from its frames (see the module docstring)."""
     root = Path(root)
     report = SessionReport(str(root))
-    kept = journal_info(root)
-    if not (root / "session.json").exists() and kept is not None:
-        write_json(root / "session.json", kept, sort_keys=True)
-        report.add("ok", "session.json restored from the journal, which kept it")
-    info = _read_info(root)  # a session folder with a readable description
+    kept = {n: journal_text(root, n) for n in KEPT}
+    for name, text in kept.items():
+        if text is not None and not (root / name).exists():
+            (root / name).parent.mkdir(exist_ok=True)
+            with atomic_write(root / name, "w") as f:
+                f.write(text)
+            report.add("ok", f"{name} restored from the journal, which kept it")
+    _read_info(root)  # a session folder with a readable description
     lock = _Lock(root).acquire()
     stamp = time.strftime("%Y%m%dT%H%M%S")
     try:
@@ -210,7 +244,9 @@ def repair_session(root) -> SessionReport:
                 old.replace(root / "set_aside" / f"{stamp}_journal.sqlite{suffix}")
         report.add("ok", f"old journal (if any) set aside in set_aside/{stamp}_journal.sqlite")
         session = Session(root, lock)
-        session.keep_info(info)
+        for name in KEPT:  # the rebuilt journal keeps the copies again
+            if (root / name).is_file():
+                session.keep_text(name, (root / name).read_text())
         _rebuild(session, report)
     finally:
         lock.release()

@@ -204,9 +204,13 @@ def write_image_atomic(path: Path, image: np.ndarray, metadata: dict | None = No
     return sha256_file(path)
 
 
-def journal_info(root) -> dict | None:
-    """The session description the journal keeps (``Session.keep_info``), or None: no
-    readable journal, or one of a session taken before the journal kept it.
+#: The session's files the journal keeps a copy of (``Session.keep_text``).
+KEPT = ("session.json", "plan/plan.json", "plan/rig.toml")
+
+
+def journal_text(root, name: str) -> str | None:
+    """The copy of the file ``name`` the journal keeps, or None: no readable journal, or
+    one of a session taken before the journal kept it.
     """
     db = Path(root) / "journal.sqlite"
     if not db.exists():
@@ -214,11 +218,19 @@ def journal_info(root) -> dict | None:
     try:
         con = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=1.0)
         try:
-            row = con.execute("SELECT value FROM meta WHERE key = 'session.json'").fetchone()
+            row = con.execute("SELECT value FROM meta WHERE key = ?", (name,)).fetchone()
         finally:
             con.close()
-        info = json.loads(row[0]) if row else None
-    except (sqlite3.Error, ValueError):
+    except sqlite3.Error:
+        return None
+    return row[0] if row else None
+
+
+def journal_info(root) -> dict | None:
+    """The session description the journal keeps (``Session.keep_text``), or None."""
+    try:
+        info = json.loads(journal_text(root, "session.json") or "null")
+    except ValueError:
         return None
     return info if isinstance(info, dict) and "kind" in info else None
 
@@ -412,7 +424,8 @@ class Session:
             lock.release()
             raise
         session = cls(root, lock)
-        session.keep_info(info)
+        # A copy in the journal, for session repair to restore a deleted one.
+        session.keep_text("session.json", (root / "session.json").read_text())
         return session
 
     @classmethod
@@ -447,14 +460,11 @@ class Session:
             raise
         return session
 
-    def keep_info(self, info: dict) -> None:
-        """Keep the session's description in the journal too (``journal_info``), so that
-        a deleted ``session.json`` can be restored by ``session repair``.
+    def keep_text(self, name: str, text: str) -> None:
+        """Keep a copy of the session's file ``name`` (a path in the folder, ``KEPT``) in the
+        journal, for ``session repair`` to restore (``journal_text``).
         """
-        self.db.execute(
-            "INSERT OR REPLACE INTO meta (key, value) VALUES ('session.json', ?)",
-            (json.dumps(info, sort_keys=True),),
-        )
+        self.db.execute("INSERT OR REPLACE INTO meta (key, value) VALUES (?, ?)", (name, text))
 
     @property
     def info(self) -> dict:
