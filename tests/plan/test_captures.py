@@ -148,6 +148,13 @@ def test_the_plan_folder_keeps_the_listed_captures(few, tmp_path):
         read_plan(tmp_path)
 
 
+def test_a_grid_plan_written_over_a_listed_one_reads_back_as_the_grid(few, coarse_plan, tmp_path):
+    write_plan(few[0], tmp_path)
+    write_plan(coarse_plan, tmp_path)
+    assert not (tmp_path / "stops.json").exists()
+    assert read_plan(tmp_path).digest() == coarse_plan.digest()
+
+
 def test_listed_captures_are_checked(coarse_plan, cfg):
     keep = coarse_plan.keep.copy()
     with pytest.raises(ValueError, match="shape"):

@@ -158,6 +158,8 @@ def write_plan(plan, out, extra: dict | None = None) -> dict[str, Path]:
         path = out / "stops.json"
         write_json(path, listed_stops(plan), indent=1)
         files["stops"] = path
+    else:  # a listed plan's stops left in the folder would make it read as that plan
+        (out / "stops.json").unlink(missing_ok=True)
     path = out / "plan.json"
     write_json(path, plan_summary(plan, **(extra or {})), indent=2)
     files["plan"] = path
