@@ -180,3 +180,16 @@ def test_the_error_image_of_a_render_is_quiet_where_the_truth_is_black():
     np.testing.assert_array_equal(heat[0, 0], heat[0, 2])  # no error: the scale's black
     np.testing.assert_array_equal(heat[0, 1], heat[0, 3])  # off the scale: its top
     assert heat[0, 3].sum() > heat[0, 0].sum()
+
+
+def test_a_demo_into_an_unfinished_demos_folder_is_refused_before_it_writes(tmp_path, capsys):
+    from robogonio.cli import main
+
+    out = tmp_path / "d"
+    (out / "sessions" / "checkerboard").mkdir(parents=True)
+    before = sorted(p.relative_to(out) for p in out.rglob("*"))
+    assert main(["demo", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "did not finish, or one still running (sessions/ is there" in err
+    assert "--resume" not in err and len(err.strip().splitlines()) == 1
+    assert sorted(p.relative_to(out) for p in out.rglob("*")) == before  # nothing written

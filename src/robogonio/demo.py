@@ -94,6 +94,14 @@ def run_demo(
     out = Path(out)
     if (out / "summary.json").exists():
         raise ValueError(f"{out} already holds a demo run; choose another --out")
+    left = [n for n in ("sessions", "plan") if (out / n).exists()]
+    if left:
+        there = " and ".join(f"{n}/" for n in left)
+        raise ValueError(
+            f"{out} holds a demo run that did not finish, or one still running ({there} "
+            f"{'is' if len(left) == 1 else 'are'} there; the demo does not resume): choose "
+            "another --out, or delete it to start again"
+        )
     brdf = load_material(material)  # fails early on an unknown material
     out.mkdir(parents=True, exist_ok=True)
     if params is None:
