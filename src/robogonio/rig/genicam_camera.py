@@ -25,6 +25,7 @@ import time
 
 import numpy as np
 
+from robogonio.config import HardwareConfig
 from robogonio.rig.protocols import DeviceTimeout, DroppedFrame, Frame
 
 __all__ = ["EXPOSURE_END_MARGIN_S", "PIXEL_FORMATS", "GenICamCamera", "bin_bayer"]
@@ -92,8 +93,8 @@ class GenICamCamera:
         self,
         cti: str,
         serial: str | None = None,
-        bits: int = 14,
-        black_level_dn: float = 64.0,
+        bits: int = HardwareConfig.camera_bits,
+        black_level_dn: float = HardwareConfig.camera_black_level_dn,
         timeout_s: float = 5.0,
         harvester=None,
         sleep=time.sleep,
