@@ -33,14 +33,11 @@ from _results import save_results
 from robogonio.acquire import AcquireOptions, acquire_twin
 from robogonio.calib.artifact import refine_intrinsics
 from robogonio.calib.intrinsics import CameraIntrinsics
-from robogonio.calibrate import (
-    calibrate_artifact_session,
-    twin_annotation,
-)
 from robogonio.config import default_config
 from robogonio.plan import make_plan
 from robogonio.rig.sim.twin import TwinParams
-from robogonio.score import pose_errors_against_truth
+from robogonio.workflows.calibration import calibrate_artifact_session, twin_annotation
+from robogonio.workflows.score import pose_errors_against_truth
 
 
 def trial(plan, seed, scale, work: Path):

@@ -34,15 +34,15 @@ from scipy.spatial.transform import Rotation
 from _results import save_results
 from robogonio.acquire import AcquireOptions, acquire_twin
 from robogonio.calib.intrinsics import CameraIntrinsics
-from robogonio.calibrate import (
-    calibrate_artifact_session,
-    calibrate_mirror_session,
-    twin_annotation,
-)
 from robogonio.config import default_config
 from robogonio.frames import invert_transform, transform_from_rotation
 from robogonio.plan import make_plan
 from robogonio.rig.sim.twin import TwinParams
+from robogonio.workflows.calibration import (
+    calibrate_artifact_session,
+    calibrate_mirror_session,
+    twin_annotation,
+)
 
 
 def _calibration(root, truth, handeye=False):

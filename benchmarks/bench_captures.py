@@ -4,12 +4,12 @@ Run:  .venv/bin/python benchmarks/bench_captures.py [--captures 10 20 40 80] [--
 
 For N captures (``robogonio plan --captures N``: chosen for the PCA prior of the 100 MERL
 fits, in a short tour) and for the dense 7.5 deg plan, the samples are the true BRDF at
-each capture's nominal directions (``robogonio.score.plan_samples``: the plan's camera
+each capture's nominal directions (``robogonio.workflows.score.plan_samples``: the plan's camera
 stop and bulb, the sample centre), times ``1 + noise`` drawn per sample and channel
 (``--noise``: relative, k = 1; the reduction's own errors on the twin are 0.05 % to 0.2 %
 median). The materials are RGL fits
 outside the prior's training set, diffuse and glossy. Each fill is scored by the cube
-log-RMSE of ``robogonio.score.cube_errors`` (mean over channels) against the true cube.
+log-RMSE of ``robogonio.workflows.score.cube_errors`` (mean over channels) against the true cube.
 The PCA fill is ``robogonio.brdf.blend.fill_pca`` (the prior held to the samples where
 they are dense); the dense scan is scored by the better of its 1-NN and PCA fills, and
 the prior's reconstruction alone is printed beside them.
@@ -40,7 +40,7 @@ from robogonio.io.materials import load_material
 from robogonio.io.prior import load_or_build_prior
 from robogonio.plan import make_plan
 from robogonio.plan.captures import plan_captures
-from robogonio.score import cube_errors, plan_samples, true_cube
+from robogonio.workflows.score import cube_errors, plan_samples, true_cube
 
 MATERIALS = [
     "rgl/paper_blue_rgb",

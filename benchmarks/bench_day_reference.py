@@ -26,8 +26,8 @@ from robogonio.io.materials import load_material
 from robogonio.io.prior import load_or_build_prior
 from robogonio.plan import make_plan
 from robogonio.plan.captures import plan_captures
-from robogonio.reduce import DayReference, reduce_sessions
 from robogonio.rig.sim.twin import TwinParams
+from robogonio.workflows.reduce import DayReference, reduce_sessions
 
 
 def errors(samples, truth) -> dict:

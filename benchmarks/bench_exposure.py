@@ -27,8 +27,8 @@ from robogonio.acquire import AcquireOptions, ExposurePolicy, acquire_twin, mode
 from robogonio.config import default_config
 from robogonio.io.materials import load_material
 from robogonio.plan import make_plan
-from robogonio.reduce import reduce_sessions
 from robogonio.rig.sim.twin import TwinParams
+from robogonio.workflows.reduce import reduce_sessions
 
 
 def run(plan, material, params, policy, seed) -> dict:

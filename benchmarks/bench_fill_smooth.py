@@ -2,14 +2,15 @@
 
 Run:  .venv/bin/python benchmarks/bench_fill_smooth.py [--step-deg 15 7.5] [--noise 0.01]
 
-For each grid step, the dense plan's samples at sample level (``robogonio.score.plan_samples``:
-the true BRDF at each capture's nominal directions, times ``1 + noise``), on RGL materials
-outside the prior's training set, diffuse and glossy. Three fills: the nearest
+For each grid step, the dense plan's samples at sample level
+(``robogonio.workflows.score.plan_samples``: the true BRDF at each capture's nominal
+directions, times ``1 + noise``), on RGL materials outside the prior's training set, diffuse
+and glossy. Three fills: the nearest
 (``fill_nearest``), the prior's reconstruction alone (``reconstruct``) and the PCA fill held
 to the samples (``fill_pca``).
 
 Printed per fill and material:
-- the cube log-RMSE per channel (``robogonio.score.cube_errors``);
+- the cube log-RMSE per channel (``robogonio.workflows.score.cube_errors``);
 - along the in-plane slices at theta_i = 0, 30 and 60 deg (theta_o from -85 to 85 deg
   in 1 deg steps, the mirror direction at +theta_i, the retro-reflection at -theta_i):
   the largest relative error against the truth (``max``), and the wiggle, the rms of the
@@ -34,7 +35,7 @@ from robogonio.config import default_config
 from robogonio.io.materials import load_material
 from robogonio.io.prior import load_or_build_prior
 from robogonio.plan import make_plan
-from robogonio.score import cube_errors, plan_samples, true_cube
+from robogonio.workflows.score import cube_errors, plan_samples, true_cube
 
 DIFFUSE = [
     "rgl/paper_blue_rgb",

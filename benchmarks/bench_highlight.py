@@ -5,7 +5,7 @@ Run:  .venv/bin/python benchmarks/bench_highlight.py [--captures 40] [--minutes 
 ``robogonio plan --captures N --highlight-minutes M``: N captures chosen for the whole
 cube, then captures where the prior's reconstruction of the highlight (cells within 10 deg
 of the mirror direction, ``theta_h < 10``) is least certain, within M minutes of modeled
-robot time. At sample level (``robogonio.score.plan_samples``, 1 % noise) on glossy RGL
+robot time. At sample level (``robogonio.workflows.score.plan_samples``, 1 % noise) on glossy RGL
 fits outside the prior's training set, prints the PCA fill's log-RMSE of the highlight and
 of the whole cube per budget, and the highlight's improvement per minute against M = 0.
 Writes benchmarks/results/highlight.json.
@@ -23,7 +23,7 @@ from robogonio.config import default_config
 from robogonio.io.materials import load_material
 from robogonio.io.prior import load_or_build_prior
 from robogonio.plan.captures import HIGHLIGHT_DEG, plan_captures
-from robogonio.score import cube_errors, plan_samples, true_cube
+from robogonio.workflows.score import cube_errors, plan_samples, true_cube
 
 GLOSSY = [
     "rgl/satin_gold_rgb",

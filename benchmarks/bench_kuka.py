@@ -31,10 +31,15 @@ import numpy as np
 from _results import save_results
 from robogonio.calib.handeye import HAND_EYE_METHODS, ReprojectionWeights
 from robogonio.calib.handeye_report import quality
-from robogonio.calib.intrinsics import CameraIntrinsics, calibrate_intrinsics, detect_corners
-from robogonio.calibrate import ROBOT_SIGMAS_MM, _grey8, board_poses
+from robogonio.calib.intrinsics import (
+    CameraIntrinsics,
+    board_poses,
+    calibrate_intrinsics,
+    detect_corners,
+)
 from robogonio.io.poses import read_robot_poses
 from robogonio.targets import Board
+from robogonio.workflows.calibration import ROBOT_SIGMAS_MM, _grey8
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "handeye" / "kuka_2"
 BOARD = Board(24, 17, 15.0)

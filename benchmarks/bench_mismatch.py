@@ -32,8 +32,8 @@ from robogonio.brdf.consistency import consistency
 from robogonio.config import default_config
 from robogonio.io.materials import load_material
 from robogonio.plan import make_plan
-from robogonio.reduce import reduce_sessions
 from robogonio.rig.sim.twin import TwinParams
+from robogonio.workflows.reduce import reduce_sessions
 
 MATERIALS = [
     "rgl/paper_white_rgb",

@@ -26,9 +26,9 @@ import time
 import numpy as np
 
 from _results import save_results
+from robogonio.acquire.roll import RollRig
 from robogonio.calib.intrinsics import CameraIntrinsics
 from robogonio.calib.photometric import AxisStages, axis_delta, axis_error, refine_optical_axis
-from robogonio.calibrate import RollRig
 from robogonio.config import default_config
 from robogonio.frames import invert_transform
 from robogonio.plan.calibration import roll_views

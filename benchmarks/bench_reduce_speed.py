@@ -30,8 +30,8 @@ from robogonio.acquire import AcquireOptions, acquire_twin
 from robogonio.acquire.session import Session
 from robogonio.config import default_config
 from robogonio.plan import make_plan
-from robogonio.reduce import reduce_sessions
 from robogonio.rig.sim.twin import TwinParams
+from robogonio.workflows.reduce import reduce_sessions
 
 
 def session_files(root: Path) -> list[Path]:

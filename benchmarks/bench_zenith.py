@@ -31,7 +31,7 @@ from robogonio.brdf.reduction import directions
 from robogonio.config import default_config
 from robogonio.io.materials import load_material
 from robogonio.plan import make_plan
-from robogonio.score import plan_budget_inputs
+from robogonio.workflows.score import plan_budget_inputs
 
 MATERIALS = ["conductor", "plastic", "rgl/satin_gold_rgb", "rgl/paper_white_rgb"]
 

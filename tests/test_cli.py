@@ -154,7 +154,7 @@ def test_calibrate_from_a_calibration_session(tmp_path, capsys):
     assert (
         photo["method"] == "photometric" and (out / "calibration" / "fig6_difference.png").exists()
     )
-    from robogonio.score import axis_errors
+    from robogonio.workflows.score import axis_errors
 
     after = axis_errors(out, photo)["axis_error_after"]
     assert after["deg"] < AXIS_DEG and after["mm"] < AXIS_MM
@@ -182,11 +182,11 @@ def test_calibrate_from_a_calibration_session(tmp_path, capsys):
     assert rec["cam2flange"] == photo["cam2flange"]
     assert rec["sources"]["cam2flange"].endswith("photometric.json") and "K" in rec
     from robogonio.config import default_config
-    from robogonio.reduce import geometry_from
+    from robogonio.workflows.reduce import geometry_from
 
     intr = json.loads((out / "calibration" / "intrinsics.json").read_text())
     geo = geometry_from(default_config(), (intr["image_height"], intr["image_width"]), rec)
-    np.testing.assert_allclose(geo.cam2flange, photo["cam2flange"])
+    np.testing.assert_allclose(geo.camera.cam2flange, photo["cam2flange"])
     assert main([*cal, "--out", str(rec_path), "--bulbs", str(tmp_path / "none.json")]) == 2
     assert main(["calibrate", "combine", "--out", str(rec_path)]) == 2
 

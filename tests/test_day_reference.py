@@ -11,8 +11,8 @@ from robogonio.acquire import AcquireOptions, acquire_twin
 from robogonio.cli import main
 from robogonio.plan import make_plan
 from robogonio.plan.captures import plan_captures
-from robogonio.reduce import DayReference, reduce_sessions
 from robogonio.rig.sim.twin import TwinParams
+from robogonio.workflows.reduce import DayReference, reduce_sessions
 
 #: One worker runs this module: its module fixtures are built once.
 pytestmark = pytest.mark.xdist_group("test_day_reference")

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from robogonio.brdf import FILL_METHODS, FillMethod, FillParameter, register_fill
-from robogonio.demo import DemoScans, run_demo, summary_table
 from robogonio.io.merl import read_merl
 from robogonio.io.samples import read_samples
 from robogonio.rig.sim.twin import TwinParams
+from robogonio.workflows.demo import DemoScans, run_demo, summary_table
 
 #: One worker runs this module: its module fixtures are built once.
 pytestmark = pytest.mark.xdist_group("test_demo")
@@ -170,7 +170,7 @@ def test_the_error_image_of_a_render_is_quiet_where_the_truth_is_black():
     """A pixel black in the truth: off the scale if the fill lit it, none if dark too (the
     fresh-clone demo once warned of an overflow there).
     """
-    from robogonio.demo import ERROR_FULL_SCALE, error_heat
+    from robogonio.workflows.demo import ERROR_FULL_SCALE, error_heat
 
     truth = np.array([[[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [1.0, 1.0, 1.0]]])
     top = 1 + ERROR_FULL_SCALE

@@ -1,7 +1,7 @@
 """The demo on a few-capture plan: the whole workflow, its fills set beside a dense scan's."""
 
-from robogonio.demo import DemoScans, run_demo, summary_table
 from robogonio.rig.sim.twin import TwinParams
+from robogonio.workflows.demo import DemoScans, run_demo, summary_table
 
 #: Smaller images than the twin's default: this test reads samples and fills, which hold
 #: at this size (a 30 deg demo at 0.08 reaches 0.8 to 1.1 % median sample error).

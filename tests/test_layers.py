@@ -12,9 +12,9 @@ from pathlib import Path
 import robogonio
 
 SRC = Path(robogonio.__file__).parent
-CORE = {"frames", "config", "sensor", "targets", "plan", "calib", "brdf"}
+CORE = {"frames", "camera", "config", "sensor", "targets", "plan", "calib", "brdf"}
 #: What the core may not import.
-ABOVE_CORE = {"rig", "acquire", "render", "cli", "demo", "reduce", "calibrate", "score", "__main__"}
+ABOVE_CORE = {"rig", "acquire", "render", "cli", "workflows", "__main__"}
 PENDING: dict = {}
 
 

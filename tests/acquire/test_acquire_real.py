@@ -190,8 +190,8 @@ def test_calibration_through_the_drivers(cfg, tmp_path):
     robot to targets of its own (each one checked and then allowed to the driver).
     """
     from robogonio.calib.photometric import axis_error
-    from robogonio.calibrate import calibrate_checkerboard_session, refine_axis_session
     from robogonio.plan.calibration import calibration_plan
+    from robogonio.workflows.calibration import calibrate_checkerboard_session, refine_axis_session
 
     params = TwinParams(scale=0.1)
     plan = calibration_plan(cfg, 10, seed=0)

@@ -3,7 +3,7 @@ import pytest
 
 from robogonio.acquire import AcquireOptions, Session, SessionMismatch, acquire_twin
 from robogonio.acquire.exposure import ExposurePolicy
-from robogonio.acquire.runner import kind_schedule, roi_mask
+from robogonio.acquire.runner import kind_schedule
 
 
 def test_scan_journals_every_capture(cfg, coarse_plan, tiny, tmp_path):
@@ -107,13 +107,6 @@ def test_corrupted_image_is_taken_again_on_resume(coarse_plan, tiny, tmp_path):
     assert r["acquired"] == 1
     with Session.open(out) as s:
         assert s.captures()[7].sha256[0] == sha
-
-
-def test_roi_mask_covers_the_sample_centre(cfg, coarse_plan):
-    m = roi_mask(cfg, (81, 101), coarse_plan.ik.flange2base[3], 15.0)
-    assert 10 < m.sum() < m.size / 4
-    v, u = np.nonzero(m)
-    assert abs(u.mean() - 50) < 10 and abs(v.mean() - 40) < 10
 
 
 def test_kinds_schedules(coarse_plan):

@@ -12,7 +12,7 @@ from robogonio.brdf.nearest import fill_nearest, half_cells
 from robogonio.brdf.pca import reconstruct
 from robogonio.io.materials import load_material
 from robogonio.plan import make_plan
-from robogonio.score import cube_errors, plan_samples, true_cube
+from robogonio.workflows.score import cube_errors, plan_samples, true_cube
 
 #: One worker runs this module: its module fixtures are built once.
 pytestmark = pytest.mark.xdist_group("test_blend")

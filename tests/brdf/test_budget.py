@@ -83,7 +83,7 @@ def _grid_inputs(material: str, step_deg: float = 15.0):
     from robogonio.config import default_config
     from robogonio.io.materials import load_material
     from robogonio.plan import make_plan
-    from robogonio.score import plan_budget_inputs
+    from robogonio.workflows.score import plan_budget_inputs
 
     truth = load_material(material)
     inp, bi = plan_budget_inputs(make_plan(default_config(), step_deg=step_deg), truth)

@@ -140,7 +140,7 @@ def twin_sessions(cfg, tmp_path_factory):
 
 
 def test_reduced_samples_match_the_truth(twin_sessions):
-    from robogonio.reduce import reduce_sessions
+    from robogonio.workflows.reduce import reduce_sessions
 
     truth = load_material("merl/blue-metallic-paint")
     s, rep = reduce_sessions(*twin_sessions, corrected_reference=True)
@@ -151,7 +151,7 @@ def test_reduced_samples_match_the_truth(twin_sessions):
     plain, _ = reduce_sessions(*twin_sessions, corrected_reference=False)
     rel_plain = np.abs(plain.rgb / truth(plain.wi, plain.wo) - 1)[plain.valid]
     assert np.median(rel_plain) > np.median(rel)  # Spectralon is not Lambertian
-    from robogonio.score import coverage
+    from robogonio.workflows.score import coverage
 
     for samples in (s, plain):  # the Lambertian reference's departure is in its budget
         cov = coverage(samples, truth)
@@ -166,14 +166,14 @@ def test_reduced_samples_match_the_truth(twin_sessions):
 
 
 def test_reduce_refuses_swapped_sessions(twin_sessions):
-    from robogonio.reduce import reduce_sessions
+    from robogonio.workflows.reduce import reduce_sessions
 
     with pytest.raises(ValueError, match="material session and a spectralon"):
         reduce_sessions(twin_sessions[1], twin_sessions[0])
 
 
 def test_reduce_refuses_camera_poses_of_another_plan(twin_sessions):
-    from robogonio.reduce import reduce_sessions
+    from robogonio.workflows.reduce import reduce_sessions
 
     calibration = {"stop_cam2sample": {}, "stop_cam2sample_plan_digest": "0" * 64}
     with pytest.raises(ValueError, match="camera poses are by stop of another plan"):
@@ -203,8 +203,8 @@ def test_a_12_bit_camera_clipped_at_its_range_gives_no_valid_sample(cfg, tmp_pat
     from robogonio.acquire.session import Session
     from robogonio.plan import make_plan
     from robogonio.plan.trajectory import hemisphere_stops
-    from robogonio.reduce import reduce_sessions
     from robogonio.rig.sim.twin import TwinParams
+    from robogonio.workflows.reduce import reduce_sessions
 
     plan = make_plan(
         cfg, stops=hemisphere_stops(cfg.hemisphere.with_step(30.0)).take(slice(0, 15, 3))

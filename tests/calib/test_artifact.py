@@ -18,15 +18,15 @@ from robogonio.calib.artifact import (
     silhouette_residuals,
 )
 from robogonio.calib.intrinsics import CameraIntrinsics
-from robogonio.calibrate import (
+from robogonio.frames import invert_transform, look_at
+from robogonio.plan import make_plan
+from robogonio.rig.sim.twin import TwinParams
+from robogonio.workflows.calibration import (
     calibrate_artifact_session,
     read_annotation,
     twin_annotation,
 )
-from robogonio.frames import invert_transform, look_at
-from robogonio.plan import make_plan
-from robogonio.rig.sim.twin import TwinParams
-from robogonio.score import pose_errors_against_truth
+from robogonio.workflows.score import pose_errors_against_truth
 
 #: One worker runs this module: its module fixtures are built once.
 pytestmark = pytest.mark.xdist_group("test_artifact")

@@ -11,11 +11,11 @@ from robogonio.acquire import AcquireOptions, acquire_twin
 from robogonio.acquire.runner import mirror_views
 from robogonio.calib.bulbs import detect_bulb, mirror_rays, triangulate, triangulate_bulbs
 from robogonio.calib.intrinsics import CameraIntrinsics
-from robogonio.calibrate import calibrate_mirror_session
 from robogonio.frames import invert_transform, look_at
 from robogonio.plan import make_plan
 from robogonio.plan.trajectory import Stops
 from robogonio.rig.sim.twin import TwinParams
+from robogonio.workflows.calibration import calibrate_mirror_session
 
 #: One worker runs this module: its module fixtures are built once.
 pytestmark = pytest.mark.xdist_group("test_bulbs")

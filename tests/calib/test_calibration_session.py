@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 from robogonio.acquire import AcquireOptions, acquire_twin
-from robogonio.calibrate import calibrate_checkerboard_session
 from robogonio.frames import rotation_angle_between
 from robogonio.plan import make_plan
 from robogonio.plan.calibration import calibration_plan, calibration_stops
 from robogonio.rig.sim.twin import TwinParams, make_twin
 from robogonio.targets import Board
+from robogonio.workflows.calibration import calibrate_checkerboard_session
 
 #: One worker runs this module: its module fixtures are built once.
 pytestmark = pytest.mark.xdist_group("test_calibration_session")

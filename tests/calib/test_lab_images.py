@@ -10,10 +10,10 @@ import cv2
 import numpy as np
 import pytest
 
-from robogonio.calibrate import calibrate_images
 from robogonio.cli import main
 from robogonio.io.calibration import read_intrinsics
 from robogonio.targets import Board
+from robogonio.workflows.lab_images import calibrate_images
 
 DATA = Path(__file__).parents[1] / "data" / "kuka_2"
 BOARD = Board(24, 17, 15.0)
@@ -194,9 +194,9 @@ def test_a_bad_robot_pose_is_flagged_and_left_out_on_request(tmp_path, capsys):
 
 def test_the_quality_report_flags_a_bad_robot_pose():
     from robogonio.calib.handeye_report import quality
-    from robogonio.calib.intrinsics import detect_corners
-    from robogonio.calibrate import board_poses, calibrate_images
+    from robogonio.calib.intrinsics import board_poses, detect_corners
     from robogonio.io.poses import read_robot_poses
+    from robogonio.workflows.lab_images import calibrate_images
 
     files = sorted(DATA.glob("im_*.png"))
     F_all, _ = read_robot_poses(DATA / "RobotPosesVec.txt", "matrix", "m")

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from robogonio.acquire.roll import RollRig
 from robogonio.calib.intrinsics import Board, CameraIntrinsics
 from robogonio.calib.photometric import (
     AxisStages,
@@ -16,7 +17,6 @@ from robogonio.calib.photometric import (
     roll_energy,
     roll_pair_poses,
 )
-from robogonio.calibrate import RollRig
 from robogonio.frames import invert_transform, look_at
 from robogonio.plan.calibration import roll_views
 from robogonio.plan.kinematics import Kinematics, UnreachableError

@@ -88,7 +88,7 @@ def test_a_material_is_reconstructed_better_than_from_random_captures(few, cfg, 
     """A material outside the training set, from the design's captures and from random
     captures of the same count (same rig, same allowed pairs).
     """
-    from robogonio.score import cube_errors, true_cube
+    from robogonio.workflows.score import cube_errors, true_cube
 
     plan, design = few
     f = load_material("merl/red-plastic")
@@ -222,7 +222,7 @@ def test_a_highlight_pass_adds_captures_for_the_highlight_within_its_budget(cfg,
 
 
 def test_cube_errors_of_the_highlight_alone():
-    from robogonio.score import cube_errors, true_cube
+    from robogonio.workflows.score import cube_errors, true_cube
 
     f = load_material("merl/red-plastic")
     truth = true_cube(f)

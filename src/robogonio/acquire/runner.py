@@ -33,7 +33,8 @@ from robogonio.acquire.session import (
     sha256_file,
     write_image_atomic,
 )
-from robogonio.frames import invert_transform, transform_points
+from robogonio.camera import CameraModel, roi_mask
+from robogonio.frames import invert_transform
 from robogonio.io.truth import append_capture_truth
 from robogonio.plan.planner import check_visits, visits_of
 from robogonio.progress import progress_shown
@@ -48,7 +49,6 @@ __all__ = [
     "brighter_than_dark",
     "kind_schedule",
     "mirror_views",
-    "roi_mask",
 ]
 
 
@@ -123,65 +123,6 @@ def mirror_views(plan, mirror_half_mm: float = MIRROR_HALF_MM, margin: float = 0
     s, k = np.nonzero(on_mirror & in_view)
     order = np.lexsort((k, s))
     return s[order], k[order]
-
-
-def roi_window(
-    cfg,
-    shape,
-    flange2base,
-    radius_mm: float,
-    cam2flange=None,
-    K=None,
-    distortion=None,
-    sample2base=None,
-):
-    """The disk of ``radius_mm`` about the sample centre, projected from a reported flange
-    pose with the nominal camera model or the given (calibrated) one, as the smallest
-    window of the image that holds it.
-
-    Returns
-    -------
-    window : tuple of slice
-        ``(rows, columns)`` of the image (h, w) that hold the disk.
-    mask : ndarray of bool
-        The disk's pixels inside that window (empty when the disk is out of view).
-    """
-    import cv2
-
-    h, w = shape
-    if K is None:
-        K = cfg.camera.K_for(shape)
-    cam2flange = cfg.camera.cam2flange if cam2flange is None else cam2flange
-    distortion = np.array(cfg.camera.distortion) if distortion is None else distortion
-    if sample2base is None:
-        sample2base = cfg.hemisphere.sample2base
-    ang = np.linspace(0, 2 * np.pi, 64, endpoint=False)
-    disk = np.stack([radius_mm * np.cos(ang), radius_mm * np.sin(ang), np.zeros_like(ang)], -1)
-    p_cam = transform_points(invert_transform(flange2base @ cam2flange) @ sample2base, disk)
-    if np.any(p_cam[:, 2] <= 0):
-        raise ValueError("region of interest is behind the camera")
-    uv, _ = cv2.projectPoints(
-        p_cam.reshape(-1, 1, 3),
-        np.zeros(3),
-        np.zeros(3),
-        np.asarray(K, float),
-        np.asarray(distortion, float),
-    )
-    poly = np.round(uv.reshape(-1, 2)).astype(np.int64)
-    x0, y0 = (int(np.clip(v, 0, n)) for v, n in zip(poly.min(axis=0), (w, h), strict=True))
-    x1, y1 = (int(np.clip(v + 1, 0, n)) for v, n in zip(poly.max(axis=0), (w, h), strict=True))
-    mask = np.zeros((max(y1 - y0, 0), max(x1 - x0, 0)), np.uint8)
-    if mask.size:
-        cv2.fillPoly(mask, [(poly - [x0, y0]).astype(np.int32)], 1)
-    return (slice(y0, y1), slice(x0, x1)), mask.astype(bool)
-
-
-def roi_mask(cfg, shape, flange2base, radius_mm: float, *camera) -> np.ndarray:
-    """Pixels (h, w) of the region of interest (``roi_window``) in the whole image."""
-    window, inside = roi_window(cfg, shape, flange2base, radius_mm, *camera)
-    mask = np.zeros(shape, bool)
-    mask[window] = inside
-    return mask
 
 
 @dataclass
@@ -343,7 +284,10 @@ class Runner:
             self.lights.on(light)
         pose = np.asarray(self.robot.flange_pose())
         if kind_spec(self.kind).scan:
-            mask = roi_mask(self.plan.config, self.camera.shape, pose, self.roi_radius_mm)
+            cfg, shape = self.plan.config, self.camera.shape
+            camera = CameraModel.nominal(cfg.camera, shape)
+            cam2sample = invert_transform(cfg.hemisphere.sample2base) @ camera.cam2base(pose)
+            mask = roi_mask(camera, shape, cam2sample, self.roi_radius_mm)
         else:
             # Targets measured by their edges (board, spheres, bulbs) must not saturate
             # anywhere in view: the whole image is the region of interest.

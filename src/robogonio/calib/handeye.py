@@ -98,14 +98,19 @@ def register_hand_eye(method: HandEyeMethod) -> HandEyeMethod:
     return method
 
 
-def hand_eye_method(name: str) -> HandEyeMethod:
-    """The registered method of this name, or a ValueError listing the names."""
+def hand_eye_method(name: str, board=None) -> HandEyeMethod:
+    """The registered method of this name, or a ValueError listing the names. With the
+    ``board`` the views show, a method that refines on the corners needs a full checkerboard.
+    """
     try:
-        return HAND_EYE_METHODS[name]
+        how = HAND_EYE_METHODS[name]
     except (KeyError, TypeError):
         raise ValueError(
             f"hand-eye method must be one of {tuple(HAND_EYE_METHODS)}, got {name!r}"
         ) from None
+    if board is not None and how.start is not None and not board.full_view:
+        raise ValueError(f"the {name} refinement takes full checkerboard views, not ChArUco")
+    return how
 
 
 def pose_methods() -> tuple[str, ...]:

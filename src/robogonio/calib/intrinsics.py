@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from robogonio.frames import transform_from_rotation
 from robogonio.targets import Board, CharucoBoard  # Board: re-exported here
 
 __all__ = [
@@ -284,3 +285,24 @@ def calibrate_intrinsics(
         used=tuple(used),
         rejected=tuple(rejected),
     )
+
+
+def board_poses(corners, intr: CameraIntrinsics, board: Board) -> np.ndarray:
+    """``target2cam`` (n, 4, 4) of each detection by PnP with the calibrated camera."""
+    import cv2
+    from scipy.spatial.transform import Rotation
+
+    out = []
+    for c in corners:
+        obj, uv = view_points(board, c)
+        ok, rvec, tvec = cv2.solvePnP(
+            obj,
+            uv.reshape(-1, 1, 2),
+            intr.K,
+            intr.distortion,
+            flags=cv2.SOLVEPNP_ITERATIVE,
+        )
+        if not ok:
+            raise ValueError("PnP failed on a detected board")
+        out.append(transform_from_rotation(Rotation.from_rotvec(rvec.ravel()), tvec.ravel()))
+    return np.array(out)

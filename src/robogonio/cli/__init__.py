@@ -35,7 +35,7 @@ from robogonio.targets import ROI_RADIUS_MM
 
 
 def _cmd_demo(args) -> int:
-    from robogonio.demo import DemoScans, run_demo, summary_table
+    from robogonio.workflows.demo import DemoScans, run_demo, summary_table
 
     t0 = time.perf_counter()
     kw = pick(args, "material", "seed")
@@ -165,7 +165,7 @@ def _cmd_session(args) -> int:
 
 def _cmd_reduce(args) -> int:
     from robogonio.io.samples import write_budget, write_samples
-    from robogonio.reduce import DayReference, reduce_sessions
+    from robogonio.workflows.reduce import DayReference, reduce_sessions
 
     kw = pick(args, "calibration", "roi_radius_mm", "snr_min", "corrected_reference", "partial")
     progress = None if args.json else text.terminal_progress("reduce")

@@ -30,17 +30,17 @@ def _board(args):
 
 
 def _cmd_calibrate_intrinsics(args) -> int:
-    from robogonio import calibrate as cal
+    from robogonio.workflows import calibration, lab_images
 
     if args.images is not None:
         progress = text.terminal_progress("images")
         if args.out is not None:
             check_output(args.out)
-        intr, rec = cal.calibrate_images(args.images, _board(args), args.out, progress)
+        intr, rec = lab_images.calibrate_images(args.images, _board(args), args.out, progress)
         return show_json(rec) if args.json else say(text.images_text(intr, rec, args.out))
     if args.session is None:
         raise ValueError("calibrate intrinsics needs a checkerboard session or --images")
-    r = cal.calibrate_checkerboard_session(args.session, _board(args))
+    r = calibration.calibrate_checkerboard_session(args.session, _board(args))
     return say(text.checkerboard_text(r, "intrinsics", "", args.session / "calibration"))
 
 
@@ -51,11 +51,11 @@ def _warn(diagnosis) -> None:
 
 
 def _cmd_calibrate_handeye(args) -> int:
-    from robogonio import calibrate as cal
     from robogonio.io.poses import read_robot_poses
+    from robogonio.workflows import calibration, lab_images
 
     if args.poses_json is not None:
-        he, out, diagnosis = cal.handeye_from_pose_file(
+        he, out, diagnosis = lab_images.handeye_from_pose_file(
             args.poses_json, args.method, args.out, args.accept_poor_fit
         )
         _warn(diagnosis)
@@ -67,23 +67,23 @@ def _cmd_calibrate_handeye(args) -> int:
             raise ValueError("calibrate handeye --images needs --robot-poses FILE")
         poses = read_robot_poses(args.robot_poses, args.pose_format, args.units)
         keys = ("method", "robot_sigma_mm", "folds", "drop_outliers", "accept_poor_fit")
-        o = cal.HandEyeOptions(**pick(args, *keys))
+        o = lab_images.HandEyeOptions(**pick(args, *keys))
         board = _board(args)
         progress = text.terminal_progress("images")
-        rec = cal.handeye_from_images(
+        rec = lab_images.handeye_from_images(
             args.images, poses, board, args.intrinsics, args.out, o, progress
         )
         _warn(rec.get("diagnosis"))
         return show_json(rec) if args.json else say(text.handeye_images_text(rec, args.out))
     if args.session is None:
         raise ValueError("calibrate handeye needs a checkerboard session, --images or --poses")
-    r = cal.calibrate_checkerboard_session(args.session, _board(args), args.method)
+    r = calibration.calibrate_checkerboard_session(args.session, _board(args), args.method)
     return say(text.checkerboard_text(r, "handeye", args.method, args.session / "calibration"))
 
 
 def _cmd_calibrate_refine(args) -> int:
-    from robogonio import score
-    from robogonio.calibrate import refine_axis_session
+    from robogonio.workflows import score
+    from robogonio.workflows.calibration import refine_axis_session
 
     kw = pick(args, "frames", "max_evaluations", "rig")
     progress = text.terminal_progress("rig evaluations (at most)")
@@ -93,8 +93,8 @@ def _cmd_calibrate_refine(args) -> int:
 
 
 def _cmd_calibrate_poses(args) -> int:
-    from robogonio import score
-    from robogonio.calibrate import annotation, calibrate_artifact_session
+    from robogonio.workflows import score
+    from robogonio.workflows.calibration import annotation, calibrate_artifact_session
 
     ask = input if sys.stdin.isatty() else None
     uv = annotation(args.session, args.centres, args.from_truth, ask)
@@ -105,8 +105,8 @@ def _cmd_calibrate_poses(args) -> int:
 
 
 def _cmd_calibrate_lights(args) -> int:
-    from robogonio import score
-    from robogonio.calibrate import calibrate_mirror_session
+    from robogonio.workflows import score
+    from robogonio.workflows.calibration import calibrate_mirror_session
 
     fits, out = calibrate_mirror_session(args.session, args.calibration, args.poses, args.mirror_z)
     truth = score.if_twin(args.session, score.bulb_errors_per_bulb, fits)
@@ -114,8 +114,8 @@ def _cmd_calibrate_lights(args) -> int:
 
 
 def _cmd_calibrate_combine(args) -> int:
-    from robogonio.calibrate import combined_calibration
     from robogonio.io.calibration import write_calibration
+    from robogonio.workflows.calibration import combined_calibration
 
     # Never over a file the combination reads (the calibration folder's JSON files).
     read = sorted(Path(args.calibration).glob("*.json")) if args.calibration.is_dir() else []

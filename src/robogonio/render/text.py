@@ -145,7 +145,7 @@ def materials_text(names) -> list[str]:
 
 
 def reduce_text(report: dict) -> list[str]:
-    """A reduction's report (``robogonio.reduce.reduce_sessions``)."""
+    """A reduction's report (``robogonio.workflows.reduce.reduce_sessions``)."""
     masked = ", ".join(
         f"{c} {100 * v:.1f} %"
         for c, v in zip("RGB", report["masked_fraction_per_channel"], strict=True)
@@ -327,7 +327,7 @@ def handeye_text(he, method: str, out) -> list[str]:
 
 def refine_text(r, out: dict, truth: dict | None, folder) -> list[str]:
     """The photometric refinement (``refine_axis_session``), and its error against the
-    twin's truth when there is one (``robogonio.score.axis_errors``).
+    twin's truth when there is one (``robogonio.workflows.score.axis_errors``).
     """
     lines = [
         f"robogonio calibrate refine: E {r.energy_before:.1f} -> {r.energy_after:.1f} DN in "
@@ -358,7 +358,7 @@ def refine_text(r, out: dict, truth: dict | None, folder) -> list[str]:
 
 def artifact_text(fits, out: dict, truth: dict | None, folder) -> list[str]:
     """Camera poses from the artifact (``calibrate_artifact_session``), and their errors
-    against the twin's truth (``robogonio.score.pose_errors_against_truth``).
+    against the twin's truth (``robogonio.workflows.score.pose_errors_against_truth``).
     """
     lines = []
     if out["refined_intrinsics"]:
@@ -385,7 +385,7 @@ def artifact_text(fits, out: dict, truth: dict | None, folder) -> list[str]:
 
 def bulbs_text(fits, out: dict, truth: dict | None, folder) -> list[str]:
     """Bulb positions through the mirror (``calibrate_mirror_session``), each with its error
-    against the twin's truth (``robogonio.score.bulb_errors_per_bulb``).
+    against the twin's truth (``robogonio.workflows.score.bulb_errors_per_bulb``).
     """
     done = [f for f in fits if f.status != "nominal"]
     arch = [f.bulb for f in fits if f.status == "arch-constrained"]

@@ -6,7 +6,7 @@ hand-eye -> photometric axis refinement -> artifact captures and camera poses
 -> mirror captures and bulb positions -> Spectralon scan -> material scan ->
 reduction -> the fills (each ``FillMethod`` of ``robogonio.brdf.FILL_METHODS`` that
 the demo runs). The twin's truth is read only afterwards,
-by ``robogonio.score``, to say how far each result is from it; the one place
+by ``robogonio.workflows.score``, to say how far each result is from it; the one place
 the twin stands in for the operator is the click on the sphere centres of the
 first artifact image (``twin_annotation``).
 
@@ -60,7 +60,7 @@ class DemoScans:
     a few-capture plan of that many captures (``robogonio.plan.captures``), for the
     material, reference, artifact and mirror scans alike; ``calibration_poses``
     checkerboard views; ``axis_evaluations``: the photometric axis refinement's rig
-    evaluations per stage (``robogonio.calibrate.refine_axis_session``).
+    evaluations per stage (``robogonio.workflows.calibration.refine_axis_session``).
     """
 
     step_deg: float = 15.0
@@ -82,7 +82,7 @@ def run_demo(
 
     ``scans``: the plans (``DemoScans``; default a 15 deg grid). A few-capture run's summary
     sets the fills' errors beside those of a dense 7.5 deg scan of the same material at
-    sample level (``robogonio.score.sample_level_errors``).
+    sample level (``robogonio.workflows.score.sample_level_errors``).
     ``params``: the twin's world (``TwinParams``, e.g. from a twin file; default its
     defaults, at image scale 0.125).
     ``prior``: the PCA prior (``robogonio.brdf.pca.Prior``) of the fill and of a
@@ -183,14 +183,14 @@ class _DemoRun:
 
     def calibrate(self) -> dict:
         """Checkerboard, optical axis, artifact and mirror: each session and its result."""
-        from robogonio.calibrate import (
+        from robogonio.progress import terminal_progress
+        from robogonio.workflows.calibration import (
             calibrate_artifact_session,
             calibrate_checkerboard_session,
             calibrate_mirror_session,
             refine_axis_session,
             twin_annotation,
         )
-        from robogonio.progress import terminal_progress
 
         cfg, steps = self.cfg, self.steps
         cb, art, mir = self.ses / "checkerboard", self.ses / "artifact", self.ses / "mirror"
@@ -237,12 +237,12 @@ class _DemoRun:
 
     def measure(self, calib: dict) -> dict:
         """Spectralon and material scans, the reduction and the fills."""
-        from robogonio.calibrate import combined_calibration
         from robogonio.io import write_samples
         from robogonio.io.calibration import write_calibration
         from robogonio.io.samples import write_budget
         from robogonio.progress import terminal_progress
-        from robogonio.reduce import reduce_sessions
+        from robogonio.workflows.calibration import combined_calibration
+        from robogonio.workflows.reduce import reduce_sessions
 
         out, steps = self.out, self.steps
         ref, mat = self.ses / "spectralon", self.ses / "material"
@@ -288,7 +288,7 @@ class _DemoRun:
 
     def summary(self, brdf, calib: dict, measured: dict) -> dict:
         """The run's figures, and each result scored against the twin's truth."""
-        from robogonio import score
+        from robogonio.workflows import score
 
         cfg, rows = self.cfg, self.steps.rows
         board, refine = calib["board"], calib["refine"]
@@ -363,8 +363,8 @@ class _DemoRun:
         """A few-capture run's fills beside a dense 7.5 deg scan's, both at sample level."""
         if self.captures is None:
             return {}
-        from robogonio import score
         from robogonio.plan import make_plan
+        from robogonio.workflows import score
 
         prior = self.prior()
         dense = make_plan(self.cfg, step_deg=7.5)

@@ -24,7 +24,6 @@ from pathlib import Path
 import numpy as np
 
 from robogonio.acquire import session_sensor
-from robogonio.acquire.runner import roi_window
 from robogonio.acquire.session import (
     Session,
     SessionDamaged,
@@ -42,6 +41,7 @@ from robogonio.brdf.budget import (
 from robogonio.brdf.consistency import consistency
 from robogonio.brdf.reduction import directions, log_ratio_slope, ratio, roi_signal
 from robogonio.brdf.samples import Samples
+from robogonio.camera import CameraModel, plane_points, roi_window
 from robogonio.config import load_config
 from robogonio.frames import invert_transform, rotation_angle_between
 from robogonio.io.calibration import CellCalibration, read_calibration
@@ -147,21 +147,19 @@ def _leave_one_out(xy, v) -> np.ndarray:
 class Geometry:
     """What the reduction needs to know about the cell, in mm."""
 
-    cam2flange: np.ndarray
-    K: np.ndarray
-    distortion: np.ndarray
+    camera: CameraModel
     sample2base: np.ndarray
     bulbs_sample: np.ndarray
     source: str
     stop_cam2sample: dict | None = None  # measured camera pose per stop (sphere artifact)
 
-    def cam2base(self, stop: int, flange2base) -> np.ndarray:
-        """The camera pose of a capture: measured for its stop when known, else from the
-        reported flange pose and camera-to-flange.
+    def cam2sample(self, stop: int, flange2base) -> np.ndarray:
+        """The camera pose of a capture in the sample frame: measured for its stop when
+        known, else from the reported flange pose and camera-to-flange.
         """
         if self.stop_cam2sample and int(stop) in self.stop_cam2sample:
-            return self.sample2base @ self.stop_cam2sample[int(stop)]
-        return np.asarray(flange2base) @ self.cam2flange
+            return np.asarray(self.stop_cam2sample[int(stop)], float)
+        return invert_transform(self.sample2base) @ self.camera.cam2base(flange2base)
 
 
 def as_calibration(calibration) -> CellCalibration | None:
@@ -179,19 +177,15 @@ def geometry_from(cfg, image_shape, calibration=None) -> Geometry:
     """
     h, w = image_shape
     cal = as_calibration(calibration)
-    g = {
-        "cam2flange": cfg.camera.cam2flange,
-        "K": cfg.camera.K_for((h, w)),
-        "distortion": np.array(cfg.camera.distortion),
-        "sample2base": cfg.hemisphere.sample2base,
-        "bulbs_sample": light_positions(cfg.lights),
-    }
+    camera = CameraModel.nominal(cfg.camera, (h, w))
+    g = {"sample2base": cfg.hemisphere.sample2base, "bulbs_sample": light_positions(cfg.lights)}
     if cal is None:
-        return Geometry(source="nominal", **g)
+        return Geometry(camera=camera, source="nominal", **g)
     _check_camera_fits(cal, w, h)
-    for key in ("cam2flange", "K", "distortion", "sample2base"):
-        if getattr(cal, key) is not None:
-            g[key] = getattr(cal, key)
+    held = {k: getattr(cal, k) for k in ("K", "distortion", "cam2flange")}
+    camera = dataclasses.replace(camera, **{k: v for k, v in held.items() if v is not None})
+    if cal.sample2base is not None:
+        g["sample2base"] = cal.sample2base
     if cal.bulbs_sample_mm is not None:
         if cal.bulbs_sample_mm.shape != g["bulbs_sample"].shape:
             raise ValueError(
@@ -199,7 +193,7 @@ def geometry_from(cfg, image_shape, calibration=None) -> Geometry:
                 f"has {len(g['bulbs_sample'])} bulbs"
             )
         g["bulbs_sample"] = cal.bulbs_sample_mm
-    return Geometry(source="calibration", stop_cam2sample=cal.stop_cam2sample, **g)
+    return Geometry(camera=camera, source="calibration", stop_cam2sample=cal.stop_cam2sample, **g)
 
 
 def _check_camera_fits(cal, w: int, h: int) -> None:
@@ -352,11 +346,10 @@ def _same_cell(cfg, cfg_ref) -> None:
 
 @dataclass(frozen=True)
 class _Region:
-    """How a capture's region of interest is measured: the rig, the image size, the
-    geometry, the disk's radius and the noise floor.
+    """How a capture's region of interest is measured: the image size, the geometry, the
+    disk's radius and the noise floor.
     """
 
-    cfg: object
     shape: tuple
     geo: Geometry
     radius_mm: float
@@ -365,32 +358,16 @@ class _Region:
     def signal(self, side: _Side, rec):
         """The merged signal of one capture of ``side`` inside its region of interest."""
         g = self.geo
-        flange2base = g.cam2base(rec.stop, rec.flange2base) @ invert_transform(g.cam2flange)
-        window, mask = roi_window(
-            self.cfg, self.shape, flange2base, self.radius_mm, g.cam2flange, g.K,
-            g.distortion, g.sample2base,
-        )  # fmt: skip
+        cam2sample = g.cam2sample(rec.stop, rec.flange2base)
+        window, mask = roi_window(g.camera, self.shape, cam2sample, self.radius_mm)
         side.verify(rec)
         frames = [side.window(p, window) for p in rec.images]
         darks = [side.dark_window(rec, e, window) for e in rec.exposures_s]
-        xy = _plane_xy(window, mask, g, g.cam2base(rec.stop, rec.flange2base))
+        v, u = np.nonzero(mask)
+        uv = np.column_stack([u + window[1].start, v + window[0].start]).astype(float)
+        xy = plane_points(g.camera, cam2sample, uv)
         # Black level is in both frame and dark: the dark subtraction removes it.
         return roi_signal(frames, darks, rec.exposures_s, mask, side.sensor, self.snr_min, xy)
-
-
-def _plane_xy(window, mask, geo: Geometry, cam2base) -> np.ndarray:
-    """Sample-plane position (m, 2), mm, of each pixel of ``mask`` (row-major) in
-    ``window``: its ray through the camera model, met with the plane z = 0.
-    """
-    import cv2
-
-    v, u = np.nonzero(mask)
-    uv = np.column_stack([u + window[1].start, v + window[0].start]).astype(float)
-    xy = cv2.undistortPoints(uv.reshape(-1, 1, 2), geo.K, geo.distortion).reshape(-1, 2)
-    cam2sample = invert_transform(geo.sample2base) @ cam2base
-    rays = np.column_stack([xy, np.ones(len(xy))]) @ cam2sample[:3, :3].T
-    o = cam2sample[:3, 3]
-    return (o - (o[2] / rays[:, 2])[:, None] * rays)[:, :2]
 
 
 def _check_stop_poses(geo: Geometry, pairs) -> None:
@@ -404,7 +381,7 @@ def _check_stop_poses(geo: Geometry, pairs) -> None:
         measured = geo.stop_cam2sample.get(int(cm.stop))
         if measured is None:
             continue
-        robot = base2sample @ np.asarray(cm.flange2base) @ geo.cam2flange
+        robot = base2sample @ geo.camera.cam2base(cm.flange2base)
         mm = float(np.linalg.norm(measured[:3, 3] - robot[:3, 3]))
         deg = float(np.degrees(rotation_angle_between(measured, robot)))
         if mm > POSE_AGREEMENT_MM or deg > POSE_AGREEMENT_DEG:
@@ -465,7 +442,7 @@ def reduce_sessions(
         shape = open_image(material / pairs[0][0].images[0]).shape[:2]
         geo = geometry_from(cfg, shape, calibration)
         _check_stop_poses(geo, pairs)
-        region = _Region(cfg, shape, geo, roi_radius_mm, snr_min)
+        region = _Region(shape, geo, roi_radius_mm, snr_min)
         ref_brdf = None
         if corrected_reference:
             from robogonio.brdf.models import spectralon
@@ -499,7 +476,7 @@ def reduce_sessions(
 
 def _directions(geo: Geometry, rec):
     """A capture's light and view directions (each (3,)) at the sample centre."""
-    cam = (invert_transform(geo.sample2base) @ geo.cam2base(rec.stop, rec.flange2base))[:3, 3]
+    cam = geo.cam2sample(rec.stop, rec.flange2base)[:3, 3]
     return directions(cam, geo.bulbs_sample[rec.light])
 
 
@@ -549,7 +526,7 @@ def _sample(region, sides, cm, cr, ref_brdf, fit):
     from robogonio.brdf.reduction import RoiSignal
 
     geo = region.geo
-    cam = (invert_transform(geo.sample2base) @ geo.cam2base(cm.stop, cm.flange2base))[:3, 3]
+    cam = geo.cam2sample(cm.stop, cm.flange2base)[:3, 3]
     bulb = geo.bulbs_sample[cm.light]
     wi, wo = directions(cam, bulb)
     sig_m = region.signal(sides[0], cm)
