@@ -14,7 +14,7 @@ def test_init_then_plan_json(tmp_path, capsys):
     rig = tmp_path / "rig.toml"
     assert main(["init", str(rig)]) == 0
     assert main(["init", str(rig)]) == 2
-    assert "exists" in capsys.readouterr().err
+    assert "exists; it may be replaced (--force)" in capsys.readouterr().err
     out = tmp_path / "plan"
     assert (
         main(

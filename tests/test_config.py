@@ -118,8 +118,9 @@ def test_step_override_never_adds_lower_rings(cfg, step, first):
     h = cfg.hemisphere.with_step(step)
     assert h.elevation_step_deg == h.azimuth_step_deg == step
     assert h.first_elevation_deg == first
-    with pytest.raises(ConfigError, match="step-deg"):
+    with pytest.raises(ConfigError, match="grid step") as info:
         cfg.hemisphere.with_step(-1)
+    assert info.value.parameter == "step_deg"
 
 
 def test_nominal_intrinsics_for_an_image_size_and_the_sample_frame(cfg):

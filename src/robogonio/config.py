@@ -22,6 +22,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from robogonio.errors import ParameterError, naming
 from robogonio.targets import ARUCO_DICTIONARY
 
 __all__ = [
@@ -42,7 +43,7 @@ __all__ = [
 ]
 
 
-class ConfigError(ValueError):
+class ConfigError(ParameterError):
     """A configuration value is missing, of the wrong type or out of range."""
 
 
@@ -206,12 +207,13 @@ class HemisphereConfig(_Section):
         plane than the rig was set up for.
         """
         if not 0 < step_deg <= 90:
-            raise ConfigError(f"--step-deg: got {step_deg!r}, allowed (0, 90]")
+            raise ConfigError(f"the grid step must be in (0, 90] deg, got {step_deg!r}", "step_deg")
         first = step_deg * math.ceil(self.first_elevation_deg / step_deg - 1e-9)
         if first >= 90.0 - 1e-9 and not self.zenith:
             raise ConfigError(
-                f"--step-deg: got {step_deg!r}, which leaves no ring between "
-                f"{self.first_elevation_deg} and 90 deg"
+                f"a grid step of {step_deg!r} deg leaves no ring between "
+                f"{self.first_elevation_deg} and 90 deg",
+                "step_deg",
             )
         return dataclasses.replace(
             self,
@@ -869,7 +871,7 @@ def write_default_config(path: str | Path, overwrite: bool = False) -> Path:
     if path.is_dir():
         path = path / "rig.toml"
     if path.exists() and not overwrite:
-        raise FileExistsError(f"{path} exists; add --force to replace it")
+        raise naming(FileExistsError(f"{path} exists; it may be replaced"), option="overwrite")
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(render_toml(), encoding="utf-8")
     return path

@@ -29,6 +29,7 @@ __all__ = [
     "EXIT_SCAN_STOPPED",
     "EXIT_TERMINATED",
     "exit_for",
+    "flag",
 ]
 
 EXIT_BUG = 1
@@ -80,13 +81,29 @@ def exit_for(exc: BaseException, command: str) -> tuple[int, str]:
     return EXIT_BUG, f"{name}: internal error (a bug): {type(exc).__name__}: {exc}{where}"
 
 
+#: The keywords whose flag is not ``--`` and the keyword with dashes.
+FLAGS = {"overwrite": "--force"}
+
+
+def flag(name: str) -> str:
+    """The command line's flag for a keyword of the library (``step_deg``: ``--step-deg``)."""
+    return FLAGS.get(name, "--" + name.replace("_", "-"))
+
+
 def _one_line(exc: BaseException) -> str:
-    """An error's message (an OSError's with the file it names first)."""
+    """An error's message (an OSError's with the file it names first), with the flags of
+    the value at fault and of the option that changes the outcome when the error names them
+    (``robogonio.errors.ParameterError``).
+    """
     if isinstance(exc, OSError) and exc.filename and exc.strerror:
         return f"{exc.filename}: {exc.strerror}"
     if isinstance(exc, FileNotFoundError) and not exc.filename and not _cwd_exists():
         return "the working folder no longer exists: change to an existing one (cd) and run again"
-    return str(exc)
+    text = str(exc)
+    parameter, option = getattr(exc, "parameter", None), getattr(exc, "option", None)
+    if parameter:
+        text = f"{flag(parameter)}: {text}"
+    return f"{text} ({flag(option)})" if option else text
 
 
 def _cwd_exists() -> bool:

@@ -17,6 +17,8 @@ from enum import StrEnum
 
 import numpy as np
 
+from robogonio.errors import ParameterError
+
 __all__ = [
     "ARTIFACT_SPHERES",
     "KINDS",
@@ -145,8 +147,8 @@ class Board:
         try:
             cols, rows = (int(v) for v in str(spec).lower().split("x"))
         except ValueError:
-            raise ValueError(
-                f"--board must be COLSxROWS inner corners (24x17), got {spec!r}"
+            raise ParameterError(
+                f"a board is COLSxROWS inner corners (24x17), got {spec!r}", "board"
             ) from None
         return cls(cols, rows, float(square_mm))
 
@@ -213,7 +215,7 @@ def board_from_spec(spec: str, square_mm: float, marker_mm=None, dictionary=ARUC
     text = str(spec)
     if text.lower().startswith("charuco:"):
         if marker_mm is None:
-            raise ValueError("a ChArUco board needs --marker-mm")
+            raise ParameterError("a ChArUco board needs the size of its markers", "marker_mm")
         cols, rows = _dims(text[8:])
         return CharucoBoard(cols, rows, float(square_mm), float(marker_mm), dictionary)
     return Board.from_spec(text, square_mm)
@@ -223,7 +225,7 @@ def _dims(text: str) -> tuple[int, int]:
     try:
         cols, rows = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise ValueError(f"--board must be COLSxROWS (24x17), got {text!r}") from None
+        raise ParameterError(f"a board is COLSxROWS (24x17), got {text!r}", "board") from None
     return cols, rows
 
 

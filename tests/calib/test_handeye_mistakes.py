@@ -95,7 +95,7 @@ def test_noisy_poses_can_be_solved_on_request_with_the_diagnosis(tmp_path, capsy
     out = tmp_path / "he.json"
     assert main(["calibrate", "handeye", "--poses-json", str(src), "--out", str(out)]) == 2
     assert not out.exists()
-    capsys.readouterr()
+    assert "A poor fit can be accepted all the same (--accept-poor-fit)" in capsys.readouterr().err
     code = main(["calibrate", "handeye", "--poses-json", str(src), "--out", str(out),
                  "--accept-poor-fit"])  # fmt: skip
     assert code == 0

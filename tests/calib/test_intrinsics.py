@@ -109,7 +109,7 @@ def test_a_board_not_found_is_told_why():
     assert detect_corners(cut, board) is None
     assert "partly out of view" in why_not_found(cut, board)
     small = why_not_found(_board_image(4, 3), Board(12, 8, 10.0))
-    assert "4 x 3 inner corners seen of 12 x 8" in small and "--board" in small
+    assert "4 x 3 inner corners seen of 12 x 8" in small and "the board given" in small
     noise = np.random.default_rng(0).integers(0, 255, img.shape).astype(np.uint8)
     assert "no 9 x 6 inner corners in view" in why_not_found(noise, board)
 

@@ -163,7 +163,7 @@ def test_listed_captures_are_checked(coarse_plan, cfg):
     keep[tuple(excluded)] = True
     with pytest.raises(ValueError, match="leaves out"):
         make_plan(cfg, step_deg=30.0, stops=coarse_plan.stops, captures=keep)
-    with pytest.raises(ValueError, match="between 1 and"):
+    with pytest.raises(ValueError, match="must be 1 to 2000"):
         design_captures(None, cfg, 0)
 
 
@@ -217,8 +217,9 @@ def test_a_highlight_pass_adds_captures_for_the_highlight_within_its_budget(cfg,
 
     plain = design_captures(prior, cfg, design.captures)
     assert highlight_rms(design) < highlight_rms(plain)
-    with pytest.raises(ValueError, match="highlight-minutes"):
+    with pytest.raises(ValueError, match="highlight's robot time") as info:
         highlight_pass(prior, cfg, N, -1.0)
+    assert info.value.parameter == "highlight_minutes"
 
 
 def test_cube_errors_of_the_highlight_alone():

@@ -326,6 +326,9 @@ class PoorFit(ValueError):
     the same (for a caller that accepts a poor fit, with the message as its diagnosis).
     """
 
+    #: What accepts it (``errors.ParameterError.option``).
+    option = "accept_poor_fit"
+
     def __init__(self, message: str, handeye=None):
         super().__init__(message)
         self.handeye = handeye
@@ -333,6 +336,8 @@ class PoorFit(ValueError):
 
 class PoseOutlier(PoorFit):
     """The poses fit together but for one: ``index``, the pose (and image) that does not."""
+
+    option = "drop_outliers"
 
     def __init__(self, message: str, index: int, handeye=None):
         super().__init__(message, handeye)
@@ -411,14 +416,13 @@ def diagnose(flange2base, target2cam, method: str = "liang-mao") -> HandEye:
         k, mm_k, deg_k = bad
         raise PoseOutlier(
             f"pose {k} (0-based) does not fit with the others: {spread}; without it they fit "
-            f"({mm_k:.2f} mm / {deg_k:.3f} deg). Check that pose, or leave it out "
-            "(--drop-outliers)",
+            f"({mm_k:.2f} mm / {deg_k:.3f} deg). Check that pose, or leave it out",
             k,
             he,
         )
     raise PoorFit(
         f"the poses do not fit together: {spread}; are the robot poses and the images paired "
-        "in the same order? (--accept-poor-fit solves all the same)",
+        "in the same order? A poor fit can be accepted all the same",
         he,
     )
 

@@ -204,14 +204,14 @@ def why_not_found(image, board, black_level_dn: float = 0.0) -> str:
             seen = f"{cols} x {rows}" if c is not None else "a part"
             return (
                 f"the board is partly out of view or covered ({seen} inner corners seen of "
-                f"{board.cols} x {board.rows}), or --board is not the printed one"
+                f"{board.cols} x {board.rows}), or the board given is not the printed one"
             )
     what = (
         f"{board.cols} x {board.rows} inner corners"
         if board.full_view
         else f"ChArUco board with {MIN_CHARUCO_CORNERS} corners or more"
     )
-    return f"no {what} in view: is --board the printed one? is the image sharp?"
+    return f"no {what} in view: is the board given the printed one? is the image sharp?"
 
 
 #: A Zhang fit is refused when its RMS reprojection error is above this, px (a sound board

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from robogonio.config import RigConfig
+from robogonio.errors import ParameterError
 from robogonio.plan.kinematics import Kinematics, move_time_s, stop_margins
 from robogonio.plan.schedule import allowed_pairs
 from robogonio.plan.trajectory import Stops, hemisphere_stops
@@ -235,7 +236,7 @@ def design_captures(
 ) -> CaptureDesign:
     """Choose ``n`` captures for the prior's fill (module docstring) and order them."""
     if not 1 <= int(n) <= 2000:
-        raise ValueError(f"--captures must be between 1 and 2000, got {n}")
+        raise ParameterError(f"the number of captures must be 1 to 2000, got {n}", "captures")
     n = int(n)
     g = GreedyDesign(prior, cfg, min(n, prior.k), step_deg)
     if len(g.s) < n:
@@ -274,7 +275,10 @@ def highlight_pass(
     sample where the BRDF concentrates its energy).
     """
     if not (np.isfinite(minutes) and minutes >= 0):
-        raise ValueError(f"--highlight-minutes must be a number >= 0, got {minutes}")
+        raise ParameterError(
+            f"the highlight's robot time must be a number of minutes >= 0, got {minutes}",
+            "highlight_minutes",
+        )
     k = min(prior.k, 2 * int(n))
     g = GreedyDesign(prior, cfg, k, step_deg)
     chosen, rms, cost = [], [], []
