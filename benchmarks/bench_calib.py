@@ -44,7 +44,8 @@ METHODS = pose_methods()
 def trial(cfg, seed, n_poses, corner_px, systematic, robot_sigma):
     rng = np.random.default_rng([seed, 99])
     plan = make_plan(cfg, stops=calibration_stops(cfg, n_poses, seed=seed))
-    params = TwinParams() if systematic else TwinParams(link_sigma_mm=0.0, offset_sigma_deg=0.0)
+    still = {"link_sigma_mm": 0.0, "offset_sigma_deg": 0.0}
+    params = TwinParams() if systematic else TwinParams().varied(robot=still)
     robot = SimRobot(cfg, params, np.random.default_rng([seed, 1]), Faults(), seed)
     X = cfg.camera.cam2flange @ transform_from_rotation(
         Rotation.from_rotvec(np.radians(rng.normal(0, 0.3, 3))), rng.normal(0, 2.0, 3)

@@ -19,7 +19,6 @@ benchmarks/results/<out>.json.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import tempfile
 import time
 from pathlib import Path
@@ -42,22 +41,26 @@ MATERIALS = [
     "rgl/satin_gold_rgb",
     "merl/blue-metallic-paint",
 ]
-#: The twin's fields scaled together for each source group.
+#: The twin's levels scaled together for each source: (group, field) of ``TwinParams``.
 SOURCES = {
-    "bulbs": ("bulb_sigma_mm", "arch_shift_mm"),
-    "camera": ("cam_offset_sigma_mm", "cam_rotation_sigma_deg", "link_sigma_mm",
-               "offset_sigma_deg"),
-    "reference": ("reference_rel_unc", "certificate_offset_rel"),
-    "height": ("sample_height_sigma_mm",),
-    "stray": ("stray_fraction",),
-    "sensor": ("nonlinearity", "black_drift_dn", "read_noise_e"),
+    "bulbs": (("bulbs", "bulb_sigma_mm"), ("bulbs", "arch_shift_mm")),
+    "camera": (("camera", "cam_offset_sigma_mm"), ("camera", "cam_rotation_sigma_deg"),
+               ("robot", "link_sigma_mm"), ("robot", "offset_sigma_deg")),
+    "reference": (("references", "reference_rel_unc"), ("references", "certificate_offset_rel")),
+    "height": (("sample", "sample_height_sigma_mm"),),
+    "stray": (("bulbs", "stray_fraction"),),
+    "sensor": (("sensor", "nonlinearity"), ("sensor", "black_drift_dn"),
+               ("sensor", "read_noise_e")),
 }  # fmt: skip
 SOURCES["all"] = tuple(f for fs in SOURCES.values() for f in fs)
 
 
 def world(base: TwinParams, source: str, level: float) -> TwinParams:
-    """``base`` with the fields of ``source`` times ``level``."""
-    return dataclasses.replace(base, **{f: getattr(base, f) * level for f in SOURCES[source]})
+    """``base`` with the levels of ``source`` times ``level``."""
+    tables: dict = {}
+    for group, name in SOURCES[source]:
+        tables.setdefault(group, {})[name] = getattr(getattr(base, group), name) * level
+    return base.varied(**tables)
 
 
 def one_twin(plan, params, seed, materials, d: Path) -> dict:
@@ -94,8 +97,10 @@ def main() -> None:
     plan = make_plan(default_config(), step_deg=args.step_deg)
     # The certificate's error drawn once per twin, common to every sample: half the panel's
     # stated variance as that offset, half as the smooth field.
-    base = TwinParams(scale=args.scale, reference_rel_unc=0.01 / np.sqrt(2),
-                      certificate_offset_rel=0.01 / np.sqrt(2))  # fmt: skip
+    half = 0.01 / np.sqrt(2)
+    base = TwinParams(scale=args.scale).varied(
+        references={"reference_rel_unc": half, "certificate_offset_rel": half}
+    )
     res = {"step_deg": args.step_deg, "scale": args.scale, "twins": args.twins,
            "materials": materials, "points": []}  # fmt: skip
     print(f"{'source':10s} {'level':>5s} {'per-twin coverage: median [p10, p90]':>38s} "

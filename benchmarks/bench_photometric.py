@@ -51,8 +51,9 @@ def started_off(X, deg: float, mm: float, rng):
 
 
 def trial(cfg, seed, scale, evaluations, ideal, start=None):
-    extra = {"link_sigma_mm": 0.0, "offset_sigma_deg": 0.0, "repeat_sigma_mm": 0.0} if ideal else {}
-    tw = make_twin(cfg, "checkerboard", seed=seed, params=TwinParams(scale=scale, **extra))
+    still = {"link_sigma_mm": 0.0, "offset_sigma_deg": 0.0, "repeat_sigma_mm": 0.0}
+    params = TwinParams(scale=scale).varied(**({"robot": still} if ideal else {}))
+    tw = make_twin(cfg, "checkerboard", seed=seed, params=params)
     C = roll_views(cfg)
     kin = Kinematics(cfg.robot)
     X0 = cfg.camera.cam2flange

@@ -58,8 +58,8 @@ def _cell(cfg, plan, kind, offline=False, faults=None, first_visit=0, channels=N
         robot = ABBRobot(cfg, allowed=plan.ik.joints, client=ctl, rws=ctl, poll_s=0.0)
     camera = GenICamCamera(
         "twin.cti",
-        bits=params.bits,
-        black_level_dn=params.black_level_dn,
+        bits=params.sensor.bits,
+        black_level_dn=params.sensor.black_level_dn,
         harvester=FakeHarvester(TwinAcquirer(twin.camera)),
     )
     board = TwinBoard(twin.lights, channels)
@@ -71,7 +71,7 @@ def _twin_data_sheet(plan, params=PARAMS):
     """``plan`` with the camera's data sheet of the twin behind the drivers: its pixel is the
     mean of ``1 / scale**2`` sensor pixels, so its gain and read noise are the binned ones.
     """
-    sensor = params.sensor()
+    sensor = params.sensor_model()
     hw = dataclasses.replace(
         plan.config.hardware,
         camera_gain_dn_per_e=sensor.gain_dn_per_e,
@@ -222,7 +222,7 @@ def test_cell_check_finds_a_dead_bulb_and_a_robot_to_jog(cfg, coarse_plan):
     assert report.ok, report.lines()
     assert len(report.values["bulb_signal_dn"]) == cfg.lights.count
     assert min(report.values["bulb_signal_dn"]) > 0
-    assert abs(report.values["dark_median_dn"] - PARAMS.black_level_dn) < 5
+    assert abs(report.values["dark_median_dn"] - PARAMS.sensor.black_level_dn) < 5
     assert twin.lights.state() is None
     # Bulb 4 dead and the robot left at the zero pose (the move from there crosses the arch).
     twin, ctl, _, devices = _cell(cfg, coarse_plan, "spectralon", faults=Faults(dead_bulbs={4}))

@@ -209,7 +209,7 @@ def test_a_12_bit_camera_clipped_at_its_range_gives_no_valid_sample(cfg, tmp_pat
     plan = make_plan(
         cfg, stops=hemisphere_stops(cfg.hemisphere.with_step(30.0)).take(slice(0, 15, 3))
     )
-    p = TwinParams(scale=0.05, bits=12, gain_dn_per_e=16383.0 / 10500.0)
+    p = TwinParams(scale=0.05).varied(sensor={"bits": 12, "gain_dn_per_e": 16383.0 / 10500.0})
     hold = ExposurePolicy(start_s=0.1, min_s=0.1, max_bracket=1)  # cannot shorten
     kw = dict(seed=4, params=p, options=AcquireOptions(progress=False, exposure=hold))
     acquire_twin(plan, "material", tmp_path / "m", material="lambertian:0.8", **kw)

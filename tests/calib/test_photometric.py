@@ -87,7 +87,9 @@ def test_displacement_model_matches_projected_corners():
 
 @pytest.fixture(scope="module")
 def roll_twin(cfg):
-    params = TwinParams(scale=0.1, link_sigma_mm=0.0, offset_sigma_deg=0.0, repeat_sigma_mm=0.0)
+    params = TwinParams(scale=0.1).varied(
+        robot={"link_sigma_mm": 0.0, "offset_sigma_deg": 0.0, "repeat_sigma_mm": 0.0}
+    )
     tw = make_twin(cfg, "checkerboard", seed=4, params=params)
     kin = Kinematics(cfg.robot)
     C = roll_views(cfg)

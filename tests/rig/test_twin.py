@@ -52,7 +52,7 @@ def test_lambertian_roi_mean_matches_radiometry(cfg, plan15):
     sample centre against f_r I cos(theta_i) / d^2 computed from the truth by hand.
     """
     albedo = 0.5
-    params = TwinParams(scale=0.1, vignetting=0.0).without_error_sources()
+    params = TwinParams(scale=0.1).varied(camera={"vignetting": 0.0}).without_error_sources()
     tw = make_twin(cfg, "material", f"lambertian:{albedo}", seed=4, params=params)
     height = 3.0  # the surface raised well above a real misalignment: its sign shows
     tw.scene.surface_z_mm = height
@@ -76,21 +76,25 @@ def test_lambertian_roi_mean_matches_radiometry(cfg, plan15):
     b = tw.true_bulbs_sample[bulb]
     r2 = np.sum((b - x) ** 2, axis=1)
     cos_i = (b - x)[:, 2] / np.sqrt(r2)
-    inten = params.intensity * tw.bulb_intensity[bulb] * np.array(params.bulb_tint)
+    inten = params.bulbs.intensity * tw.bulb_intensity[bulb] * np.array(params.bulbs.bulb_tint)
     L = albedo / np.pi * (cos_i / r2)[:, None] * inten
-    e = L * params.electrons_per_unit * exposure + params.dark_current_e_s * exposure
-    gain = (2**params.bits - 1) / params.full_well_e  # the full well fills the bit depth
-    expect = e * gain + params.black_level_dn
+    e = L * params.sensor.electrons_per_unit * exposure + params.sensor.dark_current_e_s * exposure
+    gain = (
+        2**params.sensor.bits - 1
+    ) / params.sensor.full_well_e  # the full well fills the bit depth
+    expect = e * gain + params.sensor.black_level_dn
     got = win.reshape(-1, 3).mean(axis=0)
     # Each twin pixel is the mean of 1 / scale**2 sensor pixels.
     n_sensor = len(e) / params.scale**2
-    sigma = gain * np.sqrt(e.mean(axis=0) + params.read_noise_e**2) / np.sqrt(n_sensor)
+    sigma = gain * np.sqrt(e.mean(axis=0) + params.sensor.read_noise_e**2) / np.sqrt(n_sensor)
     assert np.all(e.mean(axis=0) > 500)  # a well exposed window, not noise
     np.testing.assert_array_less(np.abs(got - expect.mean(axis=0)), SIGMAS * sigma + 0.5)
 
 
 def test_specular_highlight_where_the_mirror_direction_predicts(cfg, plan15):
-    params = TwinParams(scale=0.15, vignetting=0.0, read_noise_e=0.0, dark_current_e_s=0.0)
+    params = TwinParams(scale=0.15).varied(
+        camera={"vignetting": 0.0}, sensor={"read_noise_e": 0.0, "dark_current_e_s": 0.0}
+    )
     from robogonio.brdf.models import RoughConductor
 
     tw = make_twin(cfg, "material", RoughConductor(alpha=0.02), seed=5, params=params)
@@ -177,7 +181,10 @@ def test_pixel_noise_is_the_mean_of_the_sensor_pixels_it_covers(cfg, plan15):
     # A twin pixel at scale s averages 1 / s**2 sensor pixels: the variance of the
     # difference of two frames is 2 (gain s + read^2) / (1 / s**2) in one sensor pixel's
     # terms, and the sensor model the reduction uses says the same.
-    params = TwinParams(scale=0.05, vignetting=0.0, dark_current_e_s=0.0).without_error_sources()
+    params = TwinParams(scale=0.05).varied(
+        camera={"vignetting": 0.0}, sensor={"dark_current_e_s": 0.0}
+    )
+    params = params.without_error_sources()
     tw = make_twin(cfg, "spectralon", seed=3, params=params)
     tw.robot.move_to_joints(plan15.ik.joints[stop_index(plan15, 60, 0)])
     tw.lights.on(12)
@@ -185,10 +192,10 @@ def test_pixel_noise_is_the_mean_of_the_sensor_pixels_it_covers(cfg, plan15):
     a, b = (tw.camera.capture().image[..., 1].astype(float) for _ in range(2))
     h, w = a.shape
     win = np.s_[h // 2 - 6 : h // 2 + 6, w // 2 - 6 : w // 2 + 6]
-    signal = 0.5 * (a[win] + b[win]).mean() - params.black_level_dn
+    signal = 0.5 * (a[win] + b[win]).mean() - params.sensor.black_level_dn
     got = np.var(a[win] - b[win])
     gain = params.pixel_gain_dn_per_e
-    one_sensor_pixel = gain * signal + (gain * params.read_noise_e) ** 2
+    one_sensor_pixel = gain * signal + (gain * params.sensor.read_noise_e) ** 2
     rounding = DITHER_DN**2 + 1 / 12  # the dither and the rounding to whole DN
     expect = 2 * (one_sensor_pixel * params.scale**2 + rounding)
     assert signal > 1000
@@ -223,7 +230,7 @@ def test_panel_departs_from_the_ptfe_model_smoothly_at_its_stated_level():
 
 
 def test_stray_light_is_a_uniform_veil_while_a_bulb_is_lit(cfg, plan15):
-    params = TwinParams(scale=0.03, vignetting=0.0)
+    params = TwinParams(scale=0.03).varied(camera={"vignetting": 0.0})
     tw = make_twin(cfg, "material", "lambertian:0.5", seed=4, params=params)
     tw.robot.move_to_joints(plan15.ik.joints[stop_index(plan15, 60, 30)])
     cam = tw.true_cam2base()
@@ -232,8 +239,8 @@ def test_stray_light_is_a_uniform_veil_while_a_bulb_is_lit(cfg, plan15):
     tw.stray = 0.0
     veil = lit - tw.radiance_image(cam, 12)
     b = tw.true_bulbs_sample[12]
-    inten = params.intensity * tw.bulb_intensity[12] * np.array(params.bulb_tint)
+    inten = params.bulbs.intensity * tw.bulb_intensity[12] * np.array(params.bulbs.bulb_tint)
     white_normal = inten / np.pi / float(b @ b)  # a white diffuser lit head-on from there
     np.testing.assert_allclose(veil, np.broadcast_to(level * white_normal, veil.shape), rtol=1e-9)
-    assert 0.5 * params.stray_fraction <= level <= 1.5 * params.stray_fraction
+    assert 0.5 * params.bulbs.stray_fraction <= level <= 1.5 * params.bulbs.stray_fraction
     assert not tw.radiance_image(cam, None).any()  # no bulb, no stray light

@@ -11,7 +11,14 @@ import pytest
 import robogonio
 from robogonio.cli import main
 from robogonio.rig.sim.twin import TwinParams, make_twin
-from robogonio.rig.sim.world import TAILS, TWIN_FILE, draw, load_twin_file, twin_file_text
+from robogonio.rig.sim.world import (
+    GROUPS,
+    TAILS,
+    TWIN_FILE,
+    draw,
+    load_twin_file,
+    twin_file_text,
+)
 
 SIM = Path(robogonio.__file__).parent / "rig" / "sim"
 
@@ -34,12 +41,14 @@ def test_the_twin_file_round_trips_its_defaults(tmp_path):
     f = tmp_path / "twin.toml"
     f.write_text(twin_file_text())
     assert load_twin_file(f) == TwinParams()
-    # Every documented key is a field, and every field but the derived ones is in the file.
-    keys = [k for table in TWIN_FILE.values() for k in table]
-    assert len(keys) == len(set(keys))
-    fields = {f.name for f in dataclasses.fields(TwinParams)}
-    assert set(keys) <= fields
-    assert fields - set(keys) <= {"gain_dn_per_e"}
+    # Every documented key is a field of its group, and every field but the derived one is
+    # in the file: the groups are the file's tables.
+    for table, keys in TWIN_FILE.items():
+        cls = TwinParams if table == "render" else GROUPS[table]
+        fields = {f.name for f in dataclasses.fields(cls) if table != "render" or f.name in keys}
+        assert set(keys) <= fields
+        assert fields - set(keys) <= {"gain_dn_per_e"}, table
+    assert set(GROUPS) == set(TWIN_FILE) - {"render"}
     changed = load_twin_file(f, scale=0.05)
     assert changed.scale == 0.05
 
@@ -81,7 +90,7 @@ def test_normal_tails_draw_what_the_twin_always_drew():
 
 def test_the_common_sources_move_every_bulb_and_scale_the_whole_panel(cfg):
     base = TwinParams(scale=0.02)
-    world = dataclasses.replace(base, arch_shift_mm=3.0, certificate_offset_rel=0.05)
+    world = base.varied(bulbs={"arch_shift_mm": 3.0}, references={"certificate_offset_rel": 0.05})
     a = make_twin(cfg, "spectralon", seed=4, params=base)
     b = make_twin(cfg, "spectralon", seed=4, params=world)
     shift = b.true_bulbs_sample - a.true_bulbs_sample
@@ -104,6 +113,23 @@ def test_acquire_runs_in_the_world_of_a_twin_file(tmp_path):
                  "45", "--twin", str(f)])  # fmt: skip
     assert code == 0
     params = json.loads((out / "session.json").read_text())["device"]["params"]
-    assert params["bulb_sigma_mm"] == 4.0 and params["scale"] == 0.02
+    assert params["bulbs"]["bulb_sigma_mm"] == 4.0 and params["scale"] == 0.02
     assert main(["acquire", "--kind", "spectralon", "--out", str(tmp_path / "x"),
                  "--twin", str(tmp_path / "none.toml")]) == 2  # fmt: skip
+
+
+def test_the_groups_are_what_the_twin_reads_and_old_sessions_still_read(cfg):
+    p = TwinParams(scale=0.02).varied(camera={"vignetting": 0.1}, sensor={"bits": 12})
+    assert TwinParams.from_dict(json.loads(json.dumps(p.to_dict()))) == p
+    # A session made before the groups recorded its levels flat.
+    flat = {"scale": 0.02, "vignetting": 0.1, "bits": 12, "bulb_tint": [1.0, 0.8, 0.5]}
+    old = TwinParams.from_dict(flat)
+    assert old.camera.vignetting == 0.1 and old.sensor.bits == 12
+    assert old.bulbs.bulb_tint == (1.0, 0.8, 0.5)
+    # Zeroing the error sources leaves the levels the reduction models alone.
+    exact = p.without_error_sources()
+    assert exact.references.reference_rel_unc == 0 and exact.sensor.nonlinearity == 0
+    assert exact.robot == p.robot and exact.camera == p.camera
+    assert sum(map(len, p.error_sources().values())) == 11
+    with pytest.raises(ValueError, match="no group 'lens'"):
+        p.varied(lens={"k1": 0.0})

@@ -177,8 +177,7 @@ def session_sensor(info: dict) -> SensorModel:
     if dev.get("rig") == "twin" and isinstance(dev.get("params"), dict):
         from robogonio.rig.sim.twin import TwinParams
 
-        known = {f.name for f in dataclasses.fields(TwinParams)}
-        return TwinParams(**{k: v for k, v in dev["params"].items() if k in known}).sensor()
+        return TwinParams.from_dict(dev["params"]).sensor_model()
     if "camera_bits" in dev:
         return SensorModel(
             bits=int(dev["camera_bits"]),
@@ -228,8 +227,8 @@ def acquire_twin(
             "rig": "twin",
             "seed": int(seed),
             "material": material if kind == Kind.MATERIAL else None,
-            "params": dataclasses.asdict(params),
-            "sensor": params.sensor().to_dict(),
+            "params": params.to_dict(),
+            "sensor": params.sensor_model().to_dict(),
         },
     )
     twin = make_twin(plan.config, kind, material, seed, params, faults)
@@ -440,14 +439,7 @@ def twin_from_session(root, kind: str | None = None):
         raise ValueError(
             f"{root} was not acquired on the simulated rig: drive the cell itself (--rig real)"
         )
-    fields = {f.name for f in dataclasses.fields(TwinParams)}
-    params = TwinParams(
-        **{
-            k: (tuple(v) if isinstance(v, list) else v)
-            for k, v in dev.get("params", {}).items()
-            if k in fields
-        }
-    )
+    params = TwinParams.from_dict(dev.get("params", {}))
     cfg = load_config(root / "plan" / "rig.toml")
     return make_twin(
         cfg, kind or info["kind"], dev.get("material") or "lambertian", dev["seed"], params

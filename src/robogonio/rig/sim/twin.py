@@ -39,9 +39,8 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from functools import cached_property
-from typing import ClassVar
 
 import numpy as np
 
@@ -51,131 +50,10 @@ from robogonio.plan.kinematics import Kinematics
 from robogonio.plan.lights import light_positions
 from robogonio.rig.protocols import DeviceTimeout, DroppedFrame, Frame
 from robogonio.rig.sim.scene import Scene
-from robogonio.rig.sim.world import TAILS, draw
-from robogonio.sensor import SensorModel
+from robogonio.rig.sim.world import DITHER_DN, TwinParams
 from robogonio.targets import Kind, kind_spec
 
 __all__ = ["DITHER_DN", "Faults", "Twin", "TwinParams", "make_twin"]
-
-#: Gaussian dither (DN rms) added to a twin pixel before it is rounded to whole DN: a pixel
-#: that averages many sensor pixels is quieter than 1 DN, and rounding it without a dither
-#: would bias the ROI means by up to half a DN.
-DITHER_DN = 0.5
-
-
-@dataclass(frozen=True)
-class TwinParams:
-    """How far the simulated cell departs from the nominal rig, and its sensor."""
-
-    scale: float = 0.125  # image size relative to the 3376 x 2704 sensor
-    supersample: int = 0  # sub-rays per pixel side; 0: 3 where edges matter, else 1
-    link_sigma_mm: float = 0.4
-    offset_sigma_deg: float = 0.02
-    repeat_sigma_mm: float = 50e-3 / 3
-    cam_offset_sigma_mm: float = 2.0
-    cam_rotation_sigma_deg: float = 0.3
-    focal_sigma: float = 0.01  # relative error of the nominal focal length
-    principal_sigma_px: float = 15.0  # at full resolution
-    distortion: tuple = (-0.09, 0.06, 0.0004, -0.0003, 0.0)
-    bulb_sigma_mm: float = 1.5
-    bulb_intensity_range: tuple = (0.75, 1.25)
-    bulb_tint: tuple = (1.0, 0.78, 0.52)  # halogen: warm
-    intensity: float = 1.0e6  # radiant intensity of a bulb, scene units
-    electrons_per_unit: float = 3.0e5  # radiance to electrons per second at the pixel
-    full_well_e: float = 10500.0
-    gain_dn_per_e: float | None = None  # None: the full well fills the bit depth
-    read_noise_e: float = 3.0
-    dark_current_e_s: float = 8.0
-    black_level_dn: float = 64.0
-    bits: int = 14
-    vignetting: float = 0.25  # relative fall-off at the image corner
-    sample_size_mm: float = 100.0
-    # The error sources the reduction does not model (its budget states levels of its own;
-    # these are the twin's, read from its file: robogonio.rig.sim.world):
-    reference_rel_unc: float = 0.01  # the panel against the PTFE model, rms, at normal
-    reference_grazing: float = 1.0  # its rise: times 1 + g ((1 - cos_i)^2 + (1 - cos_o)^2)
-    certificate_offset_rel: float = 0.0  # the whole panel's scale error, one per twin
-    sample_height_sigma_mm: float = 0.1  # each surface against the sample plane
-    sample_height_bias_mm: float = 0.0  # a height common to every surface
-    arch_shift_mm: float = 0.0  # the whole arch displaced, one vector per twin, per axis
-    sphere_sigma_mm: float = 0.01  # the artifact's sphere centres and radii (machining)
-    board_scale_sigma: float = 5e-4  # the printed board's scale
-    bulb_radius_mm: float = 4.0  # lit bulbs are spheres
-    stray_fraction: float = 3e-4  # veiling radiance (bulb flare) over a white diffuser at normal
-    nonlinearity: float = 2e-3  # largest departure of the response from linear
-    black_drift_dn: float = 0.1  # black level's drift between frames, DN rms
-    tails: str = "normal"  # the distribution of every drawn error (robogonio.rig.sim.world)
-    tail_dof: float = 3.0  # its degrees of freedom with student-t tails
-
-    #: The fields of the error sources the reduction does not model.
-    ERROR_SOURCES: ClassVar[tuple] = (
-        "reference_rel_unc",
-        "certificate_offset_rel",
-        "sample_height_sigma_mm",
-        "sample_height_bias_mm",
-        "arch_shift_mm",
-        "sphere_sigma_mm",
-        "board_scale_sigma",
-        "bulb_radius_mm",
-        "stray_fraction",
-        "nonlinearity",
-        "black_drift_dn",
-    )
-
-    def without_error_sources(self) -> TwinParams:
-        """These parameters with every ``ERROR_SOURCES`` level at zero (exact radiometry)."""
-        return dataclasses.replace(self, **dict.fromkeys(self.ERROR_SOURCES, 0.0))
-
-    def __post_init__(self):
-        if not (np.isfinite(self.scale) and 0.01 <= self.scale <= 1.0):
-            raise ValueError(f"the twin's image scale must be in [0.01, 1], got {self.scale}")
-        if not 8 <= int(self.bits) <= 16:
-            raise ValueError(f"the twin's sensor has 8 to 16 bits, got {self.bits}")
-        if self.tails not in TAILS:
-            raise ValueError(f"the twin's tails must be one of {TAILS}, got {self.tails!r}")
-        if not (np.isfinite(self.tail_dof) and self.tail_dof > 2):
-            raise ValueError(f"the twin's student-t tails need dof above 2, got {self.tail_dof}")
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if f.name in ("tails", "gain_dn_per_e") or v is None:
-                continue
-            arr = np.asarray(v, float)
-            if not np.all(np.isfinite(arr)):
-                raise ValueError(f"the twin's {f.name} must be finite, got {v!r}")
-            if f.name not in ("sample_height_bias_mm", "distortion") and np.any(arr < 0):
-                raise ValueError(f"the twin's {f.name} must be >= 0, got {v!r}")
-
-    def draw(self, rng, sigma, size=None):
-        """Errors of rms ``sigma`` in this world's distribution (``tails``)."""
-        return draw(rng, sigma, size, self.tails, self.tail_dof)
-
-    @property
-    def pixel_gain_dn_per_e(self) -> float:
-        """The conversion gain of one sensor pixel, DN per electron."""
-        if self.gain_dn_per_e is None:
-            return (2**self.bits - 1) / self.full_well_e
-        return self.gain_dn_per_e
-
-    @property
-    def binned(self) -> float:
-        """How many sensor pixels one twin pixel averages: ``1 / scale**2``."""
-        return 1.0 / self.scale**2
-
-    def sensor(self) -> SensorModel:
-        """The sensor these parameters describe, as the acquisition and reduction see it:
-        a pixel that is the mean of ``binned`` sensor pixels, so its shot-noise variance per
-        DN and its read noise fall by ``binned`` and its square root. The mean is rounded to
-        whole DN after a dither of ``DITHER_DN`` (so that the ROI mean of a quiet image is
-        not biased by the rounding); both count as read noise.
-        """
-        gain = self.pixel_gain_dn_per_e
-        read2 = (self.read_noise_e * gain) ** 2 / self.binned + DITHER_DN**2 + 1 / 12
-        return SensorModel(
-            bits=int(self.bits),
-            black_level_dn=self.black_level_dn,
-            gain_dn_per_e=gain / self.binned,
-            read_noise_dn=float(np.sqrt(read2)),
-        )
 
 
 class PanelDeviation:
@@ -272,11 +150,12 @@ class SimRobot:
         self.nominal = Kinematics(cfg.robot)
         p = self.nominal.params
         true = {
-            k: p[k] + (params.draw(rng, params.link_sigma_mm) if k != "b" else 0.0)
+            k: p[k] + (params.draw(rng, params.robot.link_sigma_mm) if k != "b" else 0.0)
             for k in ("a1", "a2", "b", "c1", "c2", "c3", "c4")
         }
         true["offsets"] = tuple(
-            np.asarray(p["offsets"]) + np.radians(params.draw(rng, params.offset_sigma_deg, 6))
+            np.asarray(p["offsets"])
+            + np.radians(params.draw(rng, params.robot.offset_sigma_deg, 6))
         )
         self.true_params = true
         self.true = Kinematics(cfg.robot, overrides=true)
@@ -300,7 +179,7 @@ class SimRobot:
         self._q = q
         # Repeatability: a small joint error, the same for the same target.
         g = _key(self.seed, "repeat", np.round(q, 9))
-        sigma = self.params.repeat_sigma_mm / 1300.0
+        sigma = self.params.robot.repeat_sigma_mm / 1300.0
         self._q_true = q + g.normal(0, sigma, 6)
 
     def joints(self) -> np.ndarray:
@@ -434,28 +313,30 @@ class Twin:
         from scipy.spatial.transform import Rotation
 
         self.cfg, self.scene, self.seed, self.params = cfg, scene, int(seed), params
-        self.sensor = params.sensor()
+        self.sensor = params.sensor_model()
         self.faults = faults or Faults()
         rng = np.random.default_rng([self.seed, 1])
         self.robot = SimRobot(cfg, params, rng, self.faults, self.seed)
-        dR = Rotation.from_rotvec(np.radians(params.draw(rng, params.cam_rotation_sigma_deg, 3)))
-        dT = transform_from_rotation(dR, params.draw(rng, params.cam_offset_sigma_mm, 3))
+        dR = Rotation.from_rotvec(
+            np.radians(params.draw(rng, params.camera.cam_rotation_sigma_deg, 3))
+        )
+        dT = transform_from_rotation(dR, params.draw(rng, params.camera.cam_offset_sigma_mm, 3))
         self.true_cam2flange = cfg.camera.cam2flange @ dT
         self.sample2base = cfg.hemisphere.sample2base
         lp = light_positions(cfg.lights)
-        self.true_bulbs_sample = lp + params.draw(rng, params.bulb_sigma_mm, lp.shape)
-        lo, hi = params.bulb_intensity_range
+        self.true_bulbs_sample = lp + params.draw(rng, params.bulbs.bulb_sigma_mm, lp.shape)
+        lo, hi = params.bulbs.bulb_intensity_range
         self.bulb_intensity = rng.uniform(lo, hi, cfg.lights.count)
         cam = cfg.camera
         s = params.scale
         self.image_shape = (max(8, round(cam.height_px * s)), max(8, round(cam.width_px * s)))
-        f = cam.fx_px * (1 + rng.normal(0, params.focal_sigma))
-        pp = rng.normal(0, params.principal_sigma_px, 2)
+        f = cam.fx_px * (1 + rng.normal(0, params.camera.focal_sigma))
+        pp = rng.normal(0, params.camera.principal_sigma_px, 2)
         h, w = self.image_shape
         self.true_K = np.array(
             [[f * s, 0, (w - 1) / 2 + pp[0] * s], [0, f * s, (h - 1) / 2 + pp[1] * s], [0, 0, 1.0]]
         )
-        self.true_distortion = np.array(params.distortion, float)
+        self.true_distortion = np.array(params.camera.distortion, float)
         self.lights = SimLights(cfg.lights.count, self.faults)
         self.camera = SimCamera(self)
         self._draw_error_sources()
@@ -465,19 +346,21 @@ class Twin:
         p, sc = self.params, self.scene
         rng = np.random.default_rng([self.seed, 2])
         sc.spheres = np.array(sc.spheres, float)
-        sc.spheres[:, :3] += p.draw(rng, p.sphere_sigma_mm, (len(sc.spheres), 3))
-        sc.spheres[:, 3] += p.draw(rng, p.sphere_sigma_mm, len(sc.spheres))
-        sc.square_mm = sc.square_mm * (1 + p.draw(rng, p.board_scale_sigma))
-        self.stray = p.stray_fraction * rng.uniform(0.5, 1.5)
-        self.nonlinearity = p.nonlinearity * rng.uniform(-1, 1)
+        sc.spheres[:, :3] += p.draw(rng, p.targets.sphere_sigma_mm, (len(sc.spheres), 3))
+        sc.spheres[:, 3] += p.draw(rng, p.targets.sphere_sigma_mm, len(sc.spheres))
+        sc.square_mm = sc.square_mm * (1 + p.draw(rng, p.targets.board_scale_sigma))
+        self.stray = p.bulbs.stray_fraction * rng.uniform(0.5, 1.5)
+        self.nonlinearity = p.sensor.nonlinearity * rng.uniform(-1, 1)
         # Each piece on the stand sits at its own height: a generator per scene kind.
         g = np.random.default_rng([self.seed, 3, list(Kind).index(sc.kind)])
-        sc.surface_z_mm = float(p.draw(g, p.sample_height_sigma_mm) + p.sample_height_bias_mm)
+        sc.surface_z_mm = float(
+            p.draw(g, p.sample.sample_height_sigma_mm) + p.sample.sample_height_bias_mm
+        )
         # The sources common to a whole twin, each from a generator of its own (so that a
         # world without them draws what it always drew).
-        shift = p.draw(np.random.default_rng([self.seed, 6]), p.arch_shift_mm, 3)
+        shift = p.draw(np.random.default_rng([self.seed, 6]), p.bulbs.arch_shift_mm, 3)
         self.true_bulbs_sample = self.true_bulbs_sample + shift
-        offset = p.draw(np.random.default_rng([self.seed, 7]), p.certificate_offset_rel)
+        offset = p.draw(np.random.default_rng([self.seed, 7]), p.references.certificate_offset_rel)
         sc.reference.offset = float(offset)
 
     @cached_property
@@ -512,7 +395,7 @@ class Twin:
         r2 = ((u - (w - 1) / 2) ** 2 + (v - (h - 1) / 2) ** 2) / (
             ((w - 1) / 2) ** 2 + ((h - 1) / 2) ** 2
         )
-        return 1.0 - self.params.vignetting * r2
+        return 1.0 - self.params.camera.vignetting * r2
 
     def true_cam2base(self) -> np.ndarray:
         """The camera's true pose now (the robot's true flange and the true mounting)."""
@@ -530,19 +413,21 @@ class Twin:
         else:
             b = self.true_bulbs_sample[bulb]
             inten = (
-                self.params.intensity * self.bulb_intensity[bulb] * np.array(self.params.bulb_tint)
+                self.params.bulbs.intensity
+                * self.bulb_intensity[bulb]
+                * np.array(self.params.bulbs.bulb_tint)
             )
         stray = 0.0
         if b is not None:
             # Stray light: a fraction of a white diffuser's radiance at normal incidence.
             stray = self.stray / np.pi * inten / float(b @ b)
             # The bulb's extent matters where the region of interest is measured.
-            if kind_spec(self.scene.kind).scan and self.params.bulb_radius_mm > 0:
+            if kind_spec(self.scene.kind).scan and self.params.bulbs.bulb_radius_mm > 0:
                 d = b / np.linalg.norm(b)
                 e1 = np.cross(d, [0.0, 0.0, 1.0] if abs(d[2]) < 0.9 else [1.0, 0.0, 0.0])
                 e1 /= np.linalg.norm(e1)
                 e2 = np.cross(d, e1)
-                o = self.params.bulb_radius_mm * self.bulb_points
+                o = self.params.bulbs.bulb_radius_mm * self.bulb_points
                 b = b + o[:, :1] * e1 + o[:, 1:] * e2
         L = self.scene.radiance(origin, rays, b, inten, stray)
         return L.reshape(h, w, ss * ss, 3).mean(axis=2)
@@ -562,18 +447,18 @@ class Twin:
         """A noisy 14-bit frame (h, w, 3), uint16, DN."""
         p = self.params
         L = self._radiance_cached(cam2base, bulb)
-        e = L * p.electrons_per_unit * exposure_s + p.dark_current_e_s * exposure_s
+        e = L * p.sensor.electrons_per_unit * exposure_s + p.sensor.dark_current_e_s * exposure_s
         # Shot noise (variance = mean electrons) plus read noise of the mean of the `binned`
         # sensor pixels, drawn as one Gaussian of the same mean and variance: the Poisson law
         # is indistinguishable from it at the counts that matter.
-        sd = np.sqrt((np.clip(e, 0, None) + p.read_noise_e**2) / p.binned).astype(np.float32)
+        sd = np.sqrt((np.clip(e, 0, None) + p.sensor.read_noise_e**2) / p.binned).astype(np.float32)
         e = e + g.standard_normal(e.shape, dtype=np.float32) * sd
-        e = np.minimum(e, p.full_well_e)
+        e = np.minimum(e, p.sensor.full_well_e)
         sn = self.sensor
         dither = g.standard_normal(e.shape, dtype=np.float32) * DITHER_DN
         sig = e * p.pixel_gain_dn_per_e
         sig = sig * (1 + self.nonlinearity * (sig / sn.full_range_dn - 0.5))
-        black = sn.black_level_dn + g.normal(0, p.black_drift_dn)
+        black = sn.black_level_dn + g.normal(0, p.sensor.black_drift_dn)
         dn = np.round(sig + black + dither)
         return np.clip(dn, 0, sn.saturation_dn).astype(np.uint16)
 
@@ -595,7 +480,7 @@ class Twin:
             "seed": self.seed,
             "scene": self.scene.kind,
             "material": getattr(self.scene.material, "name", None),
-            "params": asdict(self.params),
+            "params": self.params.to_dict(),
             "cam2flange": self.true_cam2flange.tolist(),
             "K": self.true_K.tolist(),
             "distortion": self.true_distortion.tolist(),
@@ -652,9 +537,12 @@ def make_twin(
         kind=kind,
         material=brdf,
         reference=PanelDeviation(
-            spectralon(), params.reference_rel_unc, params.reference_grazing, seed
+            spectralon(),
+            params.references.reference_rel_unc,
+            params.references.reference_grazing,
+            seed,
         ),
-        sample_size_mm=params.sample_size_mm,
+        sample_size_mm=params.sample.sample_size_mm,
         **board,
     )
     return Twin(cfg, scene, seed, params, faults)
