@@ -8,8 +8,9 @@ import pytest
 from robogonio.brdf import FILL_METHODS, FillMethod, FillParameter, register_fill
 from robogonio.io.merl import read_merl
 from robogonio.io.samples import read_samples
+from robogonio.render.text import demo_text
 from robogonio.rig.sim.twin import TwinParams
-from robogonio.workflows.demo import DemoScans, run_demo, summary_table
+from robogonio.workflows.demo import DemoScans, run_demo
 
 #: One worker runs this module: its module fixtures are built once.
 pytestmark = pytest.mark.xdist_group("test_demo")
@@ -67,7 +68,7 @@ def test_demo_writes_every_output(run):
     assert json.loads((out / "summary.json").read_text()) == json.loads(json.dumps(s))
     assert all(r["compute_s"] >= 0 for r in s["steps"])
     assert s["totals"]["robot_s"] > 60
-    text = summary_table(s)
+    text = demo_text(s)
     assert "against the twin's truth" in text and "log-RMSE" in text and "to notice:" in text
     with pytest.raises(ValueError, match="already holds"):
         run_demo(out)
@@ -85,9 +86,7 @@ def test_every_registered_fill_reaches_the_demo_the_report_and_the_command_line(
             continue
         assert f"{m.label} fill" in names and (out / f"brdf_{name}.binary").exists()
         assert s["errors"]["fills"][name]["label"] == m.label
-        assert f"{m.label} fill: log-RMSE" in html and f"{m.label} fill: log-RMSE" in summary_table(
-            s
-        )
+        assert f"{m.label} fill: log-RMSE" in html and f"{m.label} fill: log-RMSE" in demo_text(s)
     flat = read_merl(out / "brdf_flat.binary")
     assert np.ptp(flat[..., 1]) == 0  # the registered function made it, nothing else
     capsys.readouterr()
@@ -170,7 +169,7 @@ def test_the_error_image_of_a_render_is_quiet_where_the_truth_is_black():
     """A pixel black in the truth: off the scale if the fill lit it, none if dark too (the
     fresh-clone demo once warned of an overflow there).
     """
-    from robogonio.workflows.demo import ERROR_FULL_SCALE, error_heat
+    from robogonio.render.figures import ERROR_FULL_SCALE, error_heat
 
     truth = np.array([[[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [1.0, 1.0, 1.0]]])
     top = 1 + ERROR_FULL_SCALE

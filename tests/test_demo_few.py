@@ -1,7 +1,8 @@
 """The demo on a few-capture plan: the whole workflow, its fills set beside a dense scan's."""
 
+from robogonio.render.text import demo_text
 from robogonio.rig.sim.twin import TwinParams
-from robogonio.workflows.demo import DemoScans, run_demo, summary_table
+from robogonio.workflows.demo import DemoScans, run_demo
 
 #: Smaller images than the twin's default: this test reads samples and fills, which hold
 #: at this size (a 30 deg demo at 0.08 reaches 0.8 to 1.1 % median sample error).
@@ -31,4 +32,4 @@ def test_a_few_capture_demo(tmp_path, prior):
     measured = s["errors"]["fills"]["pca"]["log_rmse"]
     directions = sl["this_plan"]["fills"]["pca"]["log_rmse"]
     assert max(measured) < 1.25 * max(directions) + 0.03, (measured, directions)
-    assert "12 captures" in summary_table(s) and "dense 7.5 deg scan" in summary_table(s)
+    assert "12 captures" in demo_text(s) and "dense 7.5 deg scan" in demo_text(s)

@@ -5,6 +5,7 @@ from robogonio.plan.schedule import (
     Schedule,
     build_schedule,
     capture_pairs,
+    path_duration_s,
     readout_overlap_s,
     schedule_duration_s,
     switched_ahead,
@@ -136,3 +137,22 @@ def test_bulb_lit_across_the_move_in_the_default_plan(default_plan, cfg):
     assert _switches(s) == default_plan.keep.sum() - boundaries
     d = default_plan.durations["per-stop"]
     assert d["lights_s"] == pytest.approx(cfg.capture.light_switch_s * _switches(s))
+
+
+def test_a_path_takes_the_time_of_its_slowest_axis_written_out(cfg):
+    # Two moves: J1 by 90 deg (cruising), then J6 by 0.5 deg (too short to reach speed).
+    r, c = cfg.robot, cfg.capture
+    q = np.zeros((3, 6))
+    q[1, 0] = np.pi / 2
+    q[2, 0], q[2, 5] = np.pi / 2, np.radians(0.5)
+    v = np.radians(r.axis_speed_deg_s) * r.speed_fraction
+    a = np.radians(r.axis_accel_deg_s2)
+    long = np.pi / 2 / v[0] + v[0] / a[0]
+    short = 2 * np.sqrt(np.radians(0.5) / a[5])
+    assert np.pi / 2 > v[0] ** 2 / a[0] and np.radians(0.5) < v[5] ** 2 / a[5]
+    t = path_duration_s(q, cfg, frames_per_stop=2, exposure_s=0.05)
+    assert t["moves_s"] == pytest.approx(long + short)
+    assert t["settle_s"] == pytest.approx(3 * r.settle_s)
+    assert t["images_s"] == pytest.approx(3 * 2 * (0.05 + c.readout_s))
+    assert t["total_s"] == pytest.approx(long + short + 3 * r.settle_s + t["images_s"])
+    assert path_duration_s(q[:1], cfg)["moves_s"] == 0.0

@@ -65,6 +65,8 @@ class RollRig:
         self.bulb, self.exposure_s, self.frames = int(bulb), float(exposure_s), int(frames)
         self.kin = Kinematics(cfg.robot)
         self.moves = 0
+        #: The joints (6,) of every move, in order (for the time model).
+        self.path: list = []
 
     def _image(self):
         import cv2
@@ -82,6 +84,13 @@ class RollRig:
         img = (acc / self.frames).astype(np.float32)
         return cv2.undistort(img, self.intr.K, self.intr.distortion)
 
+    def robot_s(self) -> float:
+        """The modeled robot time of the moves made so far and their frames, s."""
+        from robogonio.plan.schedule import path_duration_s
+
+        t = path_duration_s(self.path, self.cfg, self.frames, self.exposure_s)
+        return float(t["total_s"])
+
     def __call__(self, cam2flange):
         """The roll pairs ``[(m0, m90), ...]`` of every view for a camera-to-flange estimate."""
         from robogonio.calib.photometric import roll_pair_poses
@@ -93,7 +102,7 @@ class RollRig:
         for C in self.cams2base:
             pair = []
             for F in roll_pair_poses(C, cam2flange):
-                move_checked(self.robot, self.kin, self.cfg, F)
+                self.path.append(move_checked(self.robot, self.kin, self.cfg, F))
                 self.moves += 1
                 pair.append(self._image())
             pairs.append(tuple(pair))

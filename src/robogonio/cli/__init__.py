@@ -35,7 +35,8 @@ from robogonio.targets import ROI_RADIUS_MM
 
 
 def _cmd_demo(args) -> int:
-    from robogonio.workflows.demo import DemoScans, run_demo, summary_table
+    from robogonio.brdf import FILL_METHODS
+    from robogonio.workflows.demo import DemoScans, run_demo
 
     t0 = time.perf_counter()
     kw = pick(args, "material", "seed")
@@ -43,13 +44,14 @@ def _cmd_demo(args) -> int:
     log = functools.partial(print, flush=True)
     s = run_demo(args.out, **kw, scans=scans, params=twin_params(args), log=log)
     out = args.out
+    cubes = ", ".join(f"brdf_{n}.binary" for n, m in FILL_METHODS.items() if m.in_demo)
     return say(
         [
-            summary_table(s),
+            text.demo_text(s),
             f"  the report: {out / 'report.html'} (open it in a browser)",
             f"  beside it in {out}/: summary.json, samples.csv, budget.csv (each sample's "
-            "uncertainty terms), brdf_nearest.binary, brdf_pca.binary (MERL), calibration.json, "
-            "figures/, and the sessions in sessions/",
+            f"uncertainty terms), {cubes} (MERL), calibration.json, figures/, and the "
+            "sessions in sessions/",
             f"  done in {time.perf_counter() - t0:.0f} s",
         ]
     )

@@ -176,6 +176,31 @@ def _stop_orders(keep) -> list[tuple[int, list[int]]]:
     return out[::-1]
 
 
+def path_duration_s(joints, cfg: RigConfig, frames_per_stop: int = 0, exposure_s=None) -> dict:
+    """Modeled duration, s, of visiting joint targets (n, 6) in order: the moves between
+    them (synchronised trapezoidal axis profiles at the arm's speeds, ``move_time_s``),
+    settling at each, and ``frames_per_stop`` frames of ``exposure_s`` (default the
+    ``[capture]`` exposure) and a readout at each. The one time model of the robot's work:
+    the schedules and every procedure that drives the arm (the axis refinement) use it.
+
+    Returns a dict with ``moves_s``, ``settle_s``, ``images_s`` and ``total_s``.
+    """
+    r, c = cfg.robot, cfg.capture
+    q = np.asarray(joints, float).reshape(-1, 6)
+    speed = np.radians(r.axis_speed_deg_s) * r.speed_fraction
+    accel = np.radians(r.axis_accel_deg_s2)
+    moves = float(move_time_s(q[:-1], q[1:], speed, accel).sum()) if len(q) > 1 else 0.0
+    settle = r.settle_s * len(q)
+    exposure = c.exposure_s if exposure_s is None else float(exposure_s)
+    images = len(q) * int(frames_per_stop) * (exposure + c.readout_s)
+    return {
+        "moves_s": moves,
+        "settle_s": settle,
+        "images_s": images,
+        "total_s": moves + settle + images,
+    }
+
+
 def schedule_duration_s(schedule: Schedule, joints, cfg: RigConfig) -> dict[str, float]:
     """Modeled duration of a schedule, broken down, in seconds.
 
@@ -190,13 +215,9 @@ def schedule_duration_s(schedule: Schedule, joints, cfg: RigConfig) -> dict[str,
     -------
     dict with ``moves_s``, ``settle_s``, ``lights_s``, ``images_s`` and ``total_s``.
     """
-    r, c = cfg.robot, cfg.capture
-    speed = np.radians(r.axis_speed_deg_s) * r.speed_fraction
-    accel = np.radians(r.axis_accel_deg_s2)
-    visits = schedule.robot_visits()
-    q = np.asarray(joints)[visits]
-    moves = float(move_time_s(q[:-1], q[1:], speed, accel).sum()) if len(q) > 1 else 0.0
-    settle = r.settle_s * len(visits)
+    c = cfg.capture
+    path = path_duration_s(np.asarray(joints)[schedule.robot_visits()], cfg)
+    moves, settle = path["moves_s"], path["settle_s"]
     n_switch = (
         1 + int(np.count_nonzero(schedule.light[1:] != schedule.light[:-1])) if len(schedule) else 0
     )

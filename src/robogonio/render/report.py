@@ -47,9 +47,88 @@ def _fmt(v, digits=4, sep=" / "):
     return "" if v is None else str(v)
 
 
-def _sep(key: str) -> str:
-    """Lists of bulbs, images or captures are lists, not R / G / B triples."""
-    return ", " if any(w in key for w in ("bulb", "image", "capture", "per_")) else " / "
+def _q(v, unit: str, digits: int = 3) -> str:
+    """A quantity with its significant digits and unit."""
+    return "" if v is None else f"{v:.{digits}g} {unit}".strip()
+
+
+def _bulb_list(ids) -> str:
+    return ", ".join(str(b) for b in ids) if ids else "none"
+
+
+def _truth_rows(e: dict) -> list:
+    """The calibration's errors against the twin's truth: (quantity, value) rows."""
+    rows = []
+    for key, label in (
+        ("handeye", "hand-eye"),
+        ("handeye_after_photometric", "hand-eye after the photometric refinement"),
+    ):
+        if key in e:
+            he = e[key]
+            rows.append(
+                (
+                    f"{label}: rotation, translation",
+                    f"{_q(he['rotation_deg'], 'deg')}, {_q(he['translation_mm'], 'mm')}",
+                )
+            )
+    ax = e.get("optical_axis_after_photometric")
+    if ax:
+        rows.append(
+            (
+                "optical axis after the photometric refinement: direction, position",
+                f"{_q(ax['deg'], 'deg')}, {_q(ax['mm'], 'mm')}",
+            )
+        )
+    cp = e.get("camera_poses", {})
+    if cp.get("images"):
+        for what, unit in (("angle", "deg"), ("position", "mm"), ("ray", "deg")):
+            rows.append(
+                (
+                    f"camera poses ({cp['images']} images): {what}, median / 90 %",
+                    f"{_q(cp[f'{what}_median_{unit}'], unit)} / "
+                    f"{_q(cp[f'{what}_p90_{unit}'], unit)}",
+                )
+            )
+    bu = e.get("bulbs", {})
+    if bu.get("bulbs"):
+        rows.append(
+            (
+                f"bulbs ({bu['bulbs']} triangulated): position, median / max",
+                f"{_q(bu['position_median_mm'], 'mm')} / {_q(bu['position_max_mm'], 'mm')}",
+            )
+        )
+        rows.append(
+            (
+                f"bulbs ({bu['bulbs']} triangulated): direction, median / max",
+                f"{_q(bu['direction_median_deg'], 'deg')} / {_q(bu['direction_max_deg'], 'deg')}",
+            )
+        )
+    return rows  # fmt: skip
+
+
+def _residual_rows(cal: dict) -> list:
+    """What the calibration says of itself, without the truth: (quantity, value) rows."""
+    rows = [("intrinsics: reprojection rms", _q(cal.get("intrinsics_rms_px"), "px"))]
+    energy = cal.get("photometric_energy")
+    if energy:
+        rows.append(("photometric refinement: shading energy, before -> after",
+                     f"{energy[0]:.1f} -> {energy[1]:.1f} DN"))  # fmt: skip
+    rows.append(("artifact images without a camera pose", str(cal.get("pose_images_failed", 0))))
+    rows.append(
+        ("bulbs kept at their nominal positions", _bulb_list(cal.get("bulbs_nominal_kept")))
+    )
+    return rows
+
+
+def _bulb_table(cal: dict) -> str:
+    """Each triangulated bulb's distance from its nominal position, with its uncertainty."""
+    rows = [(b["bulb"], f"{b['offset_mm']:.2f}", f"{b['std_mm']:.2f}",
+             f"{b['offset_mm'] / b['std_mm']:.1f}" if b["std_mm"] > 0 else "")
+            for b in cal.get("bulbs_from_nominal", [])]  # fmt: skip
+    if not rows:
+        return ""
+    head = ("bulb", "from nominal, mm", "standard uncertainty, mm", "in uncertainties")
+    return _table(rows, head)
 
 
 def _pct(v) -> str:
@@ -140,16 +219,10 @@ def write_report(path, summary: dict, figures: list[tuple[str, str, Path]]) -> P
         parts.append("<h2>What to notice</h2><ul>")
         parts += [f"<li>{html.escape(t)}</li>" for t in says]
         parts.append("</ul>")
-    parts.append("<h2>Calibration against the truth</h2>")
-    rows = []
-    for k, v in s["errors"].items():
-        if k in ("samples", "fills") or not isinstance(v, dict):
-            continue
-        for kk, vv in v.items():
-            rows.append((f"{k.replace('_', ' ')}: {kk.replace('_', ' ')}", _fmt(vv, sep=_sep(kk))))
-    for k, v in s["calibration"].items():
-        rows.append((f"residual: {k.replace('_', ' ')}", _fmt(v, sep=_sep(k))))
-    parts.append(_table(rows, ("quantity", "value")))
+    parts.append("<h2>Calibration</h2>")
+    parts.append(_table(_truth_rows(s["errors"]), ("against the twin's truth", "value")))
+    parts.append(_table(_residual_rows(s["calibration"]), ("without the truth", "value")))
+    parts.append(_bulb_table(s["calibration"]))
     parts.append("<h2>BRDF against the truth</h2>")
     e = s["errors"]
     parts.append(

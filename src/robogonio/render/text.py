@@ -7,9 +7,12 @@ hold them in full.
 
 from __future__ import annotations
 
+import textwrap
+
 import numpy as np
 
 from robogonio.progress import terminal_progress
+from robogonio.render.notices import notices
 
 __all__ = [
     "acquire_text",
@@ -18,6 +21,7 @@ __all__ = [
     "cell_text",
     "checkerboard_text",
     "combine_text",
+    "demo_text",
     "dry_run_text",
     "fill_text",
     "format_duration",
@@ -428,3 +432,80 @@ def combine_text(cal, out) -> list[str]:
     if cal.bulbs_sample_mm is None:
         lines.append("  (no bulbs.json: the bulbs stay at their nominal positions)")
     return lines
+
+
+def _rgb(values) -> str:
+    return " / ".join(f"{v:.3f}" for v in values)
+
+
+def demo_text(s: dict) -> str:
+    """A demo's summary (``robogonio.workflows.demo.run_demo``) as a short terminal table,
+    with what to notice.
+    """
+    plan = f"{s['step_deg']:g} deg grid" if not s.get("captures") else f"{s['captures']} captures"
+    lines = [f"robogonio demo: {s['material']} (seed {s['seed']}, {plan})"]
+    w = max(len(r["step"]) for r in s["steps"])
+    lines.append(f"  {'step':{w}s} {'compute':>9s} {'robot (modeled)':>15s}")
+    for r in s["steps"]:
+        rob = f"{r['robot_s'] / 60:6.1f} min" if r["robot_s"] else ""
+        lines.append(f"  {r['step']:{w}s} {r['compute_s']:7.1f} s {rob:>15s}")
+    t = s["totals"]
+    lines.append(f"  {'total':{w}s} {t['compute_s']:7.1f} s {t['robot_s'] / 60:11.1f} min")
+    e = s["errors"]
+    he, cp, bu = e["handeye"], e["camera_poses"], e["bulbs"]
+    lines.append("  against the twin's truth:")
+    lines.append(
+        f"    hand-eye {he['rotation_deg']:.4f} deg / {he['translation_mm']:.3f} mm; after the "
+        f"photometric refinement {e['handeye_after_photometric']['rotation_deg']:.4f} deg / "
+        f"{e['handeye_after_photometric']['translation_mm']:.3f} mm"
+    )
+    if cp.get("images"):
+        lines.append(
+            f"    camera poses (median of {cp['images']}) {cp['angle_median_deg']:.4f} deg / "
+            f"{cp['position_median_mm']:.3f} mm"
+        )
+    if bu.get("bulbs"):
+        lines.append(
+            f"    bulbs ({bu['bulbs']} triangulated) median {bu['position_median_mm']:.2f} mm, "
+            f"direction {bu['direction_median_deg']:.3f} deg"
+        )
+    sm = e["samples"]
+    lines.append(
+        "    samples: median relative error "
+        + " / ".join(f"{v:.2%}" for v in sm["rel_err_median"])
+        + " (R/G/B), 90 %: "
+        + " / ".join(f"{v:.2%}" for v in sm["rel_err_p90"])
+        + ", masked "
+        + " / ".join(f"{v:.1%}" for v in sm["masked_fraction"])
+    )
+    cov = e.get("coverage")
+    if cov:
+        lines.append(
+            f"    uncertainty: truth within 2 u for {cov['fraction_all_channels']:.1%} of the "
+            "valid samples, median U (k = 2) "
+            + " / ".join(f"{v:.2%}" for v in cov["median_expanded"])
+        )
+    check = s.get("reduction", {}).get("uncertainty", {}).get("check")
+    if check:
+        lines.append(f"    without the truth: {check['says']}")
+    for f in e["fills"].values():
+        lines.append(f"    {f['label']} fill: log-RMSE " + _rgb(f["log_rmse"]))
+    if "sample_level" in e:
+        sl = e["sample_level"]
+        for key, label in (("this_plan", "this plan"), ("dense_7.5deg", "dense 7.5 deg scan")):
+            r = sl[key]
+            lines.append(
+                f"    at sample level ({r['captures']} captures, {r['noise']:.0%} noise), "
+                f"{label}: "
+                + ", ".join(f"{f['label']} {_rgb(f['log_rmse'])}" for f in r["fills"].values())
+            )
+        lines.append(
+            f"    modeled material scan: this plan {s['plan']['modeled_s'] / 60:.1f} min, dense "
+            f"7.5 deg {sl['dense_7.5deg_modeled_s'] / 60:.1f} min"
+        )
+    says = notices(s)
+    if says:
+        lines.append("  to notice:")
+        for t in says:
+            lines += textwrap.wrap(t, 96, initial_indent="    - ", subsequent_indent="      ")
+    return "\n".join(lines)

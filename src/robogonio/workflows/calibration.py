@@ -555,6 +555,7 @@ def refine_axis_session(
     if progress:
         progress(rig.budget, rig.budget)  # the energy stage may stop before its budget
     out = {**r.to_dict(), "distances_mm": list(map(float, distances_mm)), "moves": rig.moves}
+    out["robot_s"] = round(rig.robot_s(), 1)  # modeled: moves, settling, frames
     out["started_from"] = str(cal / "handeye.json")
     out["cam2flange_before"] = X0.tolist()
     write_json(cal / "photometric.json", out, indent=1)

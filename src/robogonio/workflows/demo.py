@@ -16,7 +16,6 @@ plan (moves, settling, bulb switching, exposures).
 
 from __future__ import annotations
 
-import textwrap
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,9 +24,8 @@ import numpy as np
 
 from robogonio.io.atomic import write_json
 from robogonio.io.materials import DEFAULT_MATERIAL
-from robogonio.render.notices import notices
 
-__all__ = ["DEFAULT_MATERIAL", "DemoScans", "run_demo", "summary_table"]
+__all__ = ["DEFAULT_MATERIAL", "DemoScans", "run_demo"]
 
 
 def _robot_seconds(plan, kind, root) -> float:
@@ -192,7 +190,7 @@ class _DemoRun:
             twin_annotation,
         )
 
-        cfg, steps = self.cfg, self.steps
+        steps = self.steps
         cb, art, mir = self.ses / "checkerboard", self.ses / "artifact", self.ses / "mirror"
         self.acquire("checkerboard captures", self.cb_plan, "checkerboard", cb)
         board = steps.run(
@@ -206,10 +204,7 @@ class _DemoRun:
                 max_evaluations=self.scans.axis_evaluations,
                 progress=terminal_progress("rig evaluations (at most)"),
             ),
-            robot=lambda r: (
-                r[1]["moves"] * (cfg.robot.settle_s + 1.0)
-                + 2 * r[1]["moves"] * (cfg.capture.exposure_s + cfg.capture.readout_s)
-            ),
+            robot=lambda r: r[1]["robot_s"],
         )
         cal = cb / "calibration"
         self.acquire("artifact captures", self.plan, "artifact", art)
@@ -377,73 +372,6 @@ class _DemoRun:
         }
 
 
-#: The renderings' background (8-bit grey) and the relative error at full scale in the error
-#: images beneath them.
-BACKGROUND, ERROR_FULL_SCALE = 70, 0.5
-
-
-def error_heat(img, truth) -> np.ndarray:
-    """An RGB uint8 image of the mean relative error of ``img`` against ``truth`` over the
-    channels, black at 0 to yellow at ``ERROR_FULL_SCALE`` and beyond (a pixel dark in the
-    truth and lit in ``img`` is off the scale; dark in both, no error).
-    """
-    import cv2
-
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rel = np.abs(img / truth - 1).mean(axis=-1)
-    e = np.clip(np.nan_to_num(rel, nan=0.0, posinf=ERROR_FULL_SCALE) / ERROR_FULL_SCALE, 0, 1)
-    return cv2.applyColorMap((e * 255).astype(np.uint8), cv2.COLORMAP_INFERNO)[..., ::-1].copy()
-
-
-def _renderings(fig: Path, brdfs: dict) -> list:
-    """Truth and fills side by side (Fig. 9): sphere and torus under a key light with a fill
-    light, a sphere under the environment; beneath each fill its relative error image
-    against the truth.
-    """
-    import cv2
-
-    from robogonio.render.shading import KEY_LIGHT, render, surface, tonemap
-
-    items = []
-    for obj, light, size in (
-        ("sphere", "point", 320),
-        ("torus", "point", 320),
-        ("sphere", "environment", 192),
-    ):
-        imgs = {k: render(b, obj, size, light, fill=0.2) for k, b in brdfs.items()}
-        mask = surface(obj, size)[1]
-        lit = imgs["truth"][mask]
-        white = float(np.percentile(lit, 99)) if len(lit) else 1.0
-        tiles, errs = [], []
-        for k, img in imgs.items():
-            t = tonemap(img, white)
-            t[~mask] = BACKGROUND
-            tiles.append(t)
-            heat = error_heat(img, imgs["truth"])
-            heat[~mask] = BACKGROUND
-            errs.append(heat if k != "truth" else np.full_like(heat, BACKGROUND))
-        row = np.vstack([np.hstack(tiles), np.hstack(errs)])
-        p = fig / f"render_{obj}_{light}.png"
-        cv2.imwrite(str(p), row[..., ::-1])
-        how = (
-            f"key light toward {list(KEY_LIGHT)} (camera frame: upper left, in front), fill "
-            "light at 20 % from the opposite side"
-            if light == "point"
-            else "sky and ground environment"
-        )
-        items.append(
-            (
-                "Renderings",
-                f"{obj}, {how}. Top: "
-                + " | ".join(f"{k} fill" if k != "truth" else k for k in imgs)
-                + ". Bottom: each fill's relative error against the truth, black 0 to yellow "
-                f"{ERROR_FULL_SCALE:.0%}.",
-                p,
-            )
-        )
-    return items
-
-
 def _truth_and_fills(measured: dict, brdf) -> tuple[dict, dict]:
     """The truth and each fill by label, as BRDFs and as MERL cubes, for the figures."""
     from robogonio.brdf import fill_method
@@ -455,154 +383,27 @@ def _truth_and_fills(measured: dict, brdf) -> tuple[dict, dict]:
 
 
 def _figures(run: _DemoRun, measured: dict, brdf) -> list:
-    """Renderings (Fig. 9), BRDF plots, trajectory (Fig. 3), Fig. 6 and a sweep (Fig. 4)."""
+    """The run's figures (``robogonio.render.figures.demo_figures``), from its results and
+    the material session's sweep of bulbs at its middle stop.
+    """
     from robogonio.acquire import session_sensor
     from robogonio.acquire.session import Session, read_image
-    from robogonio.render import plots
+    from robogonio.render.figures import Sweep, demo_figures
 
-    fig = run.out / "figures"
-    fig.mkdir(exist_ok=True)
-    samples = measured["samples"]
     brdfs, cubes = _truth_and_fills(measured, brdf)
-    items = _renderings(fig, brdfs)
-    items += [
-        (
-            "BRDF plots",
-            "In-plane slices of the truth and both fills (lines), with the measured samples "
-            "within 4 deg of each incidence angle and 12 deg of the plane (dots); rows R, G, B",
-            plots.plot_polar_slices(samples, brdfs, fig / "polar.png"),
-        ),
-        (
-            "BRDF plots",
-            "theta_h x theta_d at phi_d = 90 deg",
-            plots.plot_half_diff(cubes, fig / "half_diff.png"),
-        ),
-        ("BRDF plots", "directional albedo", plots.plot_albedo(cubes, fig / "albedo.png")),
-        (
-            "BRDF plots",
-            "coverage of the measurements",
-            plots.plot_coverage(samples, fig / "coverage.png"),
-        ),
-        (
-            "Uncertainty",
-            "the samples' expanded uncertainty over (theta_h, theta_d) and its dominant term",
-            plots.plot_uncertainty(samples, fig / "uncertainty.png"),
-        ),
-        (
-            "Uncertainty",
-            "each sample's measured over true value at its reported directions, and that "
-            "error over its expanded uncertainty (the twin's truth, after the run)",
-            plots.plot_ratio_to_truth(samples, brdf, fig / "ratio_to_truth.png"),
-        ),
-        (
-            "Instrument",
-            "trajectory (Fig. 3)",
-            plots.plot_trajectory(run.plan, fig / "trajectory.png"),
-        ),
-        (
-            "Instrument",
-            "the material scan's captures on the hemisphere, seen from above the sample "
-            "(polar angle from the normal as radius)",
-            plots.plot_captures(run.plan, fig / "captures.png"),
-        ),
-    ]
-    f6 = run.ses / "checkerboard" / "calibration" / "fig6_difference.png"
-    if f6.exists():
-        items.append(("Instrument", "photometric refinement: difference images (Fig. 6)", f6))
     mat_root = measured["material"]
     with Session.open(mat_root) as s:
         recs, info = s.captures(), s.info
     stop = recs[len(recs) // 2].stop
     at = [r for r in recs if r.stop == stop]
-    sweep = [read_image(mat_root / r.images[0]) for r in at]
-    black = float(session_sensor(info).black_level_dn)
-    items.append(
-        (
-            "Instrument",
-            f"the material under the sweep of bulbs from stop {stop} (Fig. 4), each tile its "
-            "bulb's number, all on one scale (signal per second of exposure)",
-            plots.sweep_image(
-                sweep,
-                fig / "sweep.png",
-                exposures_s=[r.exposures_s[0] for r in at],
-                black_dn=black,
-                labels=[f"bulb {r.light}" for r in at],
-            ),
-        )
+    sweep = Sweep(
+        stop=stop,
+        images=[read_image(mat_root / r.images[0]) for r in at],
+        exposures_s=[r.exposures_s[0] for r in at],
+        black_dn=float(session_sensor(info).black_level_dn),
+        bulbs=[r.light for r in at],
     )
-    return items
-
-
-def _rgb(values) -> str:
-    return " / ".join(f"{v:.3f}" for v in values)
-
-
-def summary_table(s: dict) -> str:
-    """The summary as a short terminal table."""
-    plan = f"{s['step_deg']:g} deg grid" if not s.get("captures") else f"{s['captures']} captures"
-    lines = [f"robogonio demo: {s['material']} (seed {s['seed']}, {plan})"]
-    w = max(len(r["step"]) for r in s["steps"])
-    lines.append(f"  {'step':{w}s} {'compute':>9s} {'robot (modeled)':>15s}")
-    for r in s["steps"]:
-        rob = f"{r['robot_s'] / 60:6.1f} min" if r["robot_s"] else ""
-        lines.append(f"  {r['step']:{w}s} {r['compute_s']:7.1f} s {rob:>15s}")
-    t = s["totals"]
-    lines.append(f"  {'total':{w}s} {t['compute_s']:7.1f} s {t['robot_s'] / 60:11.1f} min")
-    e = s["errors"]
-    he, cp, bu = e["handeye"], e["camera_poses"], e["bulbs"]
-    lines.append("  against the twin's truth:")
-    lines.append(
-        f"    hand-eye {he['rotation_deg']:.4f} deg / {he['translation_mm']:.3f} mm; after the "
-        f"photometric refinement {e['handeye_after_photometric']['rotation_deg']:.4f} deg / "
-        f"{e['handeye_after_photometric']['translation_mm']:.3f} mm"
-    )
-    if cp.get("images"):
-        lines.append(
-            f"    camera poses (median of {cp['images']}) {cp['angle_median_deg']:.4f} deg / "
-            f"{cp['position_median_mm']:.3f} mm"
-        )
-    if bu.get("bulbs"):
-        lines.append(
-            f"    bulbs ({bu['bulbs']} triangulated) median {bu['position_median_mm']:.2f} mm, "
-            f"direction {bu['direction_median_deg']:.3f} deg"
-        )
-    sm = e["samples"]
-    lines.append(
-        "    samples: median relative error "
-        + " / ".join(f"{v:.2%}" for v in sm["rel_err_median"])
-        + " (R/G/B), 90 %: "
-        + " / ".join(f"{v:.2%}" for v in sm["rel_err_p90"])
-        + ", masked "
-        + " / ".join(f"{v:.1%}" for v in sm["masked_fraction"])
-    )
-    cov = e.get("coverage")
-    if cov:
-        lines.append(
-            f"    uncertainty: truth within 2 u for {cov['fraction_all_channels']:.1%} of the "
-            "valid samples, median U (k = 2) "
-            + " / ".join(f"{v:.2%}" for v in cov["median_expanded"])
-        )
-    check = s.get("reduction", {}).get("uncertainty", {}).get("check")
-    if check:
-        lines.append(f"    without the truth: {check['says']}")
-    for f in e["fills"].values():
-        lines.append(f"    {f['label']} fill: log-RMSE " + _rgb(f["log_rmse"]))
-    if "sample_level" in e:
-        sl = e["sample_level"]
-        for key, label in (("this_plan", "this plan"), ("dense_7.5deg", "dense 7.5 deg scan")):
-            r = sl[key]
-            lines.append(
-                f"    at sample level ({r['captures']} captures, {r['noise']:.0%} noise), "
-                f"{label}: "
-                + ", ".join(f"{f['label']} {_rgb(f['log_rmse'])}" for f in r["fills"].values())
-            )
-        lines.append(
-            f"    modeled material scan: this plan {s['plan']['modeled_s'] / 60:.1f} min, dense "
-            f"7.5 deg {sl['dense_7.5deg_modeled_s'] / 60:.1f} min"
-        )
-    says = notices(s)
-    if says:
-        lines.append("  to notice:")
-        for t in says:
-            lines += textwrap.wrap(t, 96, initial_indent="    - ", subsequent_indent="      ")
-    return "\n".join(lines)
+    f6 = run.ses / "checkerboard" / "calibration" / "fig6_difference.png"
+    fig = run.out / "figures"
+    fig.mkdir(exist_ok=True)
+    return demo_figures(fig, run.plan, measured["samples"], brdfs, cubes, sweep, f6)
