@@ -12,6 +12,7 @@ robogonio reduce                 material and Spectralon sessions to a samples t
 robogonio fill                   a MERL cube from a samples table (nearest or PCA)
 robogonio prior build|select     the PCA prior, the best directions to measure
 robogonio materials              the shipped materials the twin can be given
+robogonio view                   figures and a report of any MERL cube or samples table
 
 Each command calls the library, which checks its input, and prints it (``render.text``).
 """
@@ -28,6 +29,7 @@ from pathlib import Path
 from robogonio import __version__
 from robogonio.cli._shared import HelpWithDefaults, add, common, pick, say, show_json, twin_params
 from robogonio.cli.calibrate import parsers as calibrate_parsers
+from robogonio.cli.view import parsers as view_parsers
 from robogonio.exits import EXIT_BAD_INPUT, EXIT_DEVICE
 from robogonio.io.atomic import check_not_in_session, check_output, write_together
 from robogonio.render import text
@@ -364,6 +366,7 @@ def build_parser() -> argparse.ArgumentParser:
     _parsers_scan(sub)
     calibrate_parsers(sub)
     _parsers_brdf(sub)
+    view_parsers(sub)
     return p
 
 

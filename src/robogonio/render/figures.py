@@ -13,7 +13,17 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["BACKGROUND", "ERROR_FULL_SCALE", "Sweep", "demo_figures", "error_heat"]
+__all__ = [
+    "BACKGROUND",
+    "ERROR_BACKGROUND",
+    "ERROR_FULL_SCALE",
+    "Sweep",
+    "brdf_figures",
+    "demo_figures",
+    "error_heat",
+    "error_scale",
+    "renderings",
+]
 
 
 @dataclass(frozen=True)
@@ -29,9 +39,29 @@ class Sweep:
     bulbs: list
 
 
-#: The renderings' background (8-bit grey) and the relative error at full scale in the error
-#: images beneath them.
-BACKGROUND, ERROR_FULL_SCALE = 70, 0.5
+#: The renderings' background (8-bit grey), the error images' (light, so that the dark end of
+#: the scale stands out) and the relative error at full scale in the error images.
+BACKGROUND, ERROR_BACKGROUND, ERROR_FULL_SCALE = 70, 235, 0.5
+
+
+def error_scale(shape) -> np.ndarray:
+    """An RGB uint8 tile of ``shape`` (h, w) with the error images' colour scale: a bar from
+    0 to ``ERROR_FULL_SCALE`` and its labels, for the slot under the truth.
+    """
+    import cv2
+
+    h, w = shape
+    tile = np.full((h, w, 3), ERROR_BACKGROUND, np.uint8)
+    x0, x1, y0, y1 = w // 10, w - w // 10, h // 2 - h // 16, h // 2 + h // 16
+    ramp = np.linspace(0, 255, x1 - x0).astype(np.uint8)[None, :].repeat(y1 - y0, 0)
+    tile[y0:y1, x0:x1] = cv2.applyColorMap(ramp, cv2.COLORMAP_INFERNO)[..., ::-1]
+    font, size = cv2.FONT_HERSHEY_SIMPLEX, max(h / 640, 0.3)
+    for text, x in (("0", x0), (f"{ERROR_FULL_SCALE:.0%}", x1 - int(60 * size * 1.6))):
+        cv2.putText(tile, text, (x, y1 + int(30 * size * 1.6)), font, size, (0, 0, 0), 1,
+                    cv2.LINE_AA)  # fmt: skip
+    cv2.putText(tile, "relative error", (x0, y0 - int(14 * size * 1.6)), font, size, (0, 0, 0),
+                1, cv2.LINE_AA)  # fmt: skip
+    return tile
 
 
 def error_heat(img, truth) -> np.ndarray:
@@ -47,10 +77,11 @@ def error_heat(img, truth) -> np.ndarray:
     return cv2.applyColorMap((e * 255).astype(np.uint8), cv2.COLORMAP_INFERNO)[..., ::-1].copy()
 
 
-def _renderings(fig: Path, brdfs: dict) -> list:
-    """Truth and fills side by side (Fig. 9): sphere and torus under a key light with a fill
-    light, a sphere under the environment; beneath each fill its relative error image
-    against the truth.
+def renderings(fig: Path, brdfs: dict) -> list:
+    """The BRDFs side by side (as in the paper's Fig. 9): sphere and torus under a key light
+    with a fill light, a sphere under the environment; with a ``"truth"`` among them, each
+    other's relative error image against it beneath. Exposed for the first BRDF (the truth
+    when there is one).
     """
     import cv2
 
@@ -64,17 +95,19 @@ def _renderings(fig: Path, brdfs: dict) -> list:
     ):
         imgs = {k: render(b, obj, size, light, fill=0.2) for k, b in brdfs.items()}
         mask = surface(obj, size)[1]
-        lit = imgs["truth"][mask]
+        ref = imgs.get("truth", next(iter(imgs.values())))
+        lit = ref[mask]
         white = float(np.percentile(lit, 99)) if len(lit) else 1.0
         tiles, errs = [], []
         for k, img in imgs.items():
             t = tonemap(img, white)
             t[~mask] = BACKGROUND
             tiles.append(t)
-            heat = error_heat(img, imgs["truth"])
-            heat[~mask] = BACKGROUND
-            errs.append(heat if k != "truth" else np.full_like(heat, BACKGROUND))
-        row = np.vstack([np.hstack(tiles), np.hstack(errs)])
+            if "truth" in imgs:
+                heat = error_heat(img, imgs["truth"])
+                heat[~mask] = ERROR_BACKGROUND
+                errs.append(heat if k != "truth" else error_scale(heat.shape[:2]))
+        row = np.vstack([np.hstack(tiles), np.hstack(errs)]) if errs else np.hstack(tiles)
         p = fig / f"render_{obj}_{light}.png"
         cv2.imwrite(str(p), row[..., ::-1])
         how = (
@@ -83,16 +116,13 @@ def _renderings(fig: Path, brdfs: dict) -> list:
             if light == "point"
             else "sky and ground environment"
         )
-        items.append(
-            (
-                "Renderings",
-                f"{obj}, {how}. Top: "
-                + " | ".join(f"{k} fill" if k != "truth" else k for k in imgs)
-                + ". Bottom: each fill's relative error against the truth, black 0 to yellow "
-                f"{ERROR_FULL_SCALE:.0%}.",
-                p,
-            )
+        below = (
+            ". Bottom: each one's relative error against the truth, black 0 to yellow "
+            f"{ERROR_FULL_SCALE:.0%}."
+            if errs
+            else "."
         )
+        items.append(("Renderings", f"{obj}, {how}. Left to right: {' | '.join(imgs)}{below}", p))
     return items
 
 
@@ -103,7 +133,7 @@ def demo_figures(fig: Path, plan, samples, brdfs: dict, cubes: dict, sweep: Swee
     """
     from robogonio.render import plots
 
-    items = _renderings(fig, brdfs)
+    items = renderings(fig, {k if k == "truth" else f"{k} fill": b for k, b in brdfs.items()})
     items += [
         (
             "BRDF plots",
@@ -161,4 +191,42 @@ def demo_figures(fig: Path, plan, samples, brdfs: dict, cubes: dict, sweep: Swee
             ),
         )
     )
+    return items
+
+
+def brdf_figures(fig: Path, brdfs: dict, cubes: dict, samples=None) -> list:
+    """The figures of any BRDFs (``brdfs``: label -> BRDF, ``"truth"`` among them when known;
+    ``cubes``: label -> MERL cube) and samples table: renderings, in-plane slices (with the
+    samples as dots), the theta_h x theta_d map, the albedo, the samples' coverage and
+    uncertainty, and the samples against the truth. (section, caption, path) each.
+    """
+    from robogonio.render import plots
+
+    items = renderings(fig, brdfs) if brdfs else []
+    if brdfs:
+        dots = (
+            ""
+            if samples is None
+            else ", with the samples within 4 deg of each incidence angle and 12 deg of the "
+            "plane (dots)"
+        )
+        items.append(("BRDF plots", f"in-plane slices (lines){dots}; rows R, G, B",
+                      plots.plot_polar_slices(samples, brdfs, fig / "polar.png")))  # fmt: skip
+    if cubes:
+        items.append(("BRDF plots", "theta_h x theta_d at phi_d = 90 deg",
+                      plots.plot_half_diff(cubes, fig / "half_diff.png")))  # fmt: skip
+        items.append(
+            ("BRDF plots", "directional albedo", plots.plot_albedo(cubes, fig / "albedo.png"))
+        )
+    if samples is not None:
+        items.append(("Samples", "coverage of the measurements",
+                      plots.plot_coverage(samples, fig / "coverage.png")))  # fmt: skip
+        if np.any(samples.rel_unc > 0):
+            items.append(("Samples", "the samples' expanded uncertainty over (theta_h, theta_d)",
+                          plots.plot_uncertainty(samples, fig / "uncertainty.png")))  # fmt: skip
+        if "truth" in brdfs:
+            items.append(("Samples", "each sample's value over the truth's at its directions, "
+                          "and that error over its expanded uncertainty",
+                          plots.plot_ratio_to_truth(samples, brdfs["truth"],
+                                                    fig / "ratio_to_truth.png")))  # fmt: skip
     return items

@@ -153,8 +153,8 @@ def _f(brdf):
 def plot_polar_slices(samples, brdfs: dict, path, thetas_deg=(0, 30, 60), channels=(0, 1, 2)):
     """In-plane slices: BRDF against the signed outgoing angle (positive: forward, the
     mirror side) for several incidence angles (columns) and channels (rows), the measured
-    samples near the plane of incidence as dots over each BRDF of ``brdfs`` (name -> cube
-    or callable).
+    samples near the plane of incidence (``samples``, when given) as dots over each BRDF of
+    ``brdfs`` (name -> cube or callable).
     """
     from robogonio.frames import cartesian_from_spherical, spherical_from_cartesian
 
@@ -162,9 +162,10 @@ def plot_polar_slices(samples, brdfs: dict, path, thetas_deg=(0, 30, 60), channe
     nr, nc = len(channels), len(thetas_deg)
     fig, axes = plt.subplots(nr, nc, figsize=(4.0 * nc, 2.9 * nr), squeeze=False, sharex=True)
     to = np.radians(np.linspace(-89, 89, 357))
-    _, ti, pi_ = spherical_from_cartesian(samples.wi)
-    _, tso, pso = spherical_from_cartesian(samples.wo)
-    dphi = np.angle(np.exp(1j * (pso - pi_)))  # outgoing azimuth relative to the incoming
+    if samples is not None:
+        _, ti, pi_ = spherical_from_cartesian(samples.wi)
+        _, tso, pso = spherical_from_cartesian(samples.wo)
+        dphi = np.angle(np.exp(1j * (pso - pi_)))  # outgoing azimuth relative to the incoming
     for col, t in enumerate(thetas_deg):
         wi = np.broadcast_to(cartesian_from_spherical(1.0, np.radians(t), np.pi), (len(to), 3))
         wo = cartesian_from_spherical(1.0, np.abs(to), np.where(to >= 0, 0.0, np.pi))
@@ -173,12 +174,13 @@ def plot_polar_slices(samples, brdfs: dict, path, thetas_deg=(0, 30, 60), channe
             ax = axes[row, col]
             for name, v in curves.items():
                 ax.semilogy(np.degrees(to), np.clip(v[:, ch], 1e-4, None), label=name)
-            near = (np.abs(np.degrees(ti) - t) < 4) & samples.valid[:, ch]
-            fwd = near & (np.abs(np.abs(dphi) - np.pi) < np.radians(12))
-            back = near & (np.abs(dphi) < np.radians(12))
-            x = np.concatenate([np.degrees(tso[fwd]), -np.degrees(tso[back])])
-            y = np.concatenate([samples.rgb[fwd, ch], samples.rgb[back, ch]])
-            ax.semilogy(x, np.clip(y, 1e-4, None), "k.", ms=4, label="measured samples")
+            if samples is not None:
+                near = (np.abs(np.degrees(ti) - t) < 4) & samples.valid[:, ch]
+                fwd = near & (np.abs(np.abs(dphi) - np.pi) < np.radians(12))
+                back = near & (np.abs(dphi) < np.radians(12))
+                x = np.concatenate([np.degrees(tso[fwd]), -np.degrees(tso[back])])
+                y = np.concatenate([samples.rgb[fwd, ch], samples.rgb[back, ch]])
+                ax.semilogy(x, np.clip(y, 1e-4, None), "k.", ms=4, label="measured samples")
             ax.set_title(f"{'RGB'[ch]}, theta_i = {t} deg", fontsize=9)
             ax.grid(alpha=0.3)
             if col == 0:
@@ -315,16 +317,21 @@ def plot_ratio_to_truth(samples, brdf, path, channel: int = 1, full_scale: float
     f_true = np.asarray(brdf(samples.wi, samples.wo), float)[:, channel]
     ok = samples.valid[:, channel] & (f_true > 0)
     r = samples.rgb[ok, channel] / f_true[ok] - 1
-    z = r / (2 * samples.rel_unc[ok, channel])
+    u = samples.rel_unc[ok, channel]
+    with np.errstate(divide="ignore", invalid="ignore"):  # samples that state no uncertainty
+        z = np.where(u > 0, r / (2 * u), np.nan)
     name = "RGB"[channel]
     fig, (a, b) = plt.subplots(1, 2, figsize=(10.5, 4.2))
     sa = a.scatter(th[ok], td[ok], c=100 * r, s=7, cmap="RdBu_r", vmin=-100 * full_scale,
                    vmax=100 * full_scale)  # fmt: skip
     fig.colorbar(sa, ax=a, label=f"measured / true - 1, %, {name}")
     a.set_title("samples against the truth")
-    sb = b.scatter(th[ok], td[ok], c=z, s=7, cmap="RdBu_r", vmin=-2, vmax=2)
+    stated = np.isfinite(z)
+    sb = b.scatter(th[ok][stated], td[ok][stated], c=z[stated], s=7, cmap="RdBu_r", vmin=-2,
+                   vmax=2)  # fmt: skip
     fig.colorbar(sb, ax=b, label="error / (2 u)")
-    b.set_title(f"error over its expanded uncertainty: {np.mean(np.abs(z) <= 1):.1%} within")
+    within = f"{np.mean(np.abs(z[stated]) <= 1):.1%} within" if stated.any() else "none stated"
+    b.set_title(f"error over its expanded uncertainty ({name}): {within}", fontsize=9)
     return _save_half_diff_pair(fig, (a, b), path)
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from robogonio.render.notices import notices
 
-__all__ = ["write_report"]
+__all__ = ["write_report", "write_view_report"]
 
 _CSS = """
 body { font-family: sans-serif; max-width: 1150px; margin: 2em auto; color: #222; }
@@ -250,12 +250,35 @@ def write_report(path, summary: dict, figures: list[tuple[str, str, Path]]) -> P
         )
     )
     parts += _budget_section(s)
-    section = None
+    parts += _figure_parts(figures)
+    parts.append("</body></html>")
+    Path(path).write_text("\n".join(parts))
+    return Path(path)
+
+
+def _figure_parts(figures) -> list:
+    parts, section = [], None
     for sec, cap, p in figures:
         if sec != section:
             parts.append(f"<h2>{html.escape(sec)}</h2>")
             section = sec
         parts.append(_img(p, cap))
+    return parts
+
+
+def write_view_report(path, title: str, tables: list, figures: list) -> Path:
+    """Write the report of ``robogonio view``: ``tables`` as (heading, rows, head) of figures,
+    then ``figures`` (section, caption, PNG path) in order.
+    """
+    parts = [
+        "<!DOCTYPE html><html><head><meta charset='utf-8'>",
+        f"<title>robogonio view: {html.escape(title)}</title><style>{_CSS}</style>",
+        "</head><body>",
+        f"<h1>robogonio view: {html.escape(title)}</h1>",
+    ]
+    for heading, rows, head in tables:
+        parts += [f"<h2>{html.escape(heading)}</h2>", _table(rows, head)]
+    parts += _figure_parts(figures)
     parts.append("</body></html>")
     Path(path).write_text("\n".join(parts))
     return Path(path)
