@@ -165,7 +165,7 @@ def demo_figures(fig: Path, plan, samples, brdfs: dict, cubes: dict, sweep: Swee
         ),
         (
             "Instrument",
-            "trajectory (Fig. 3)",
+            "trajectory (as the paper's Fig. 3)",
             plots.plot_trajectory(plan, fig / "trajectory.png"),
         ),
         (
@@ -176,12 +176,19 @@ def demo_figures(fig: Path, plan, samples, brdfs: dict, cubes: dict, sweep: Swee
         ),
     ]
     if fig6 is not None and Path(fig6).exists():
-        items.append(("Instrument", "photometric refinement: difference images (Fig. 6)", fig6))
+        items.append(
+            (
+                "Instrument",
+                "photometric refinement: difference images (as the paper's Fig. 6)",
+                fig6,
+            )
+        )
     items.append(
         (
             "Instrument",
-            f"the material under the sweep of bulbs from stop {sweep.stop} (Fig. 4), each tile "
-            "its bulb's number, all on one scale (signal per second of exposure)",
+            f"the material under the sweep of bulbs from stop {sweep.stop} (as the paper's "
+            "Fig. 4), each tile its bulb's number, all on one scale (signal per second of "
+            "exposure)",
             plots.sweep_image(
                 sweep.images,
                 fig / "sweep.png",

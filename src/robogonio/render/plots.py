@@ -54,8 +54,9 @@ def plot_trajectory(plan, path: str | Path, axis_mm: float = 60.0) -> Path:
     )
     fig.colorbar(sc, ax=ax, shrink=0.6, pad=0.1, label="stop's joint-limit margin, deg")
     tips = p + axis_mm * z
-    for a, b in zip(p, tips, strict=True):
-        ax.plot(*np.stack([a, b]).T, color="tab:red", lw=0.5)
+    for i, (a, b) in enumerate(zip(p, tips, strict=True)):
+        label = f"optical axes ({axis_mm:g} mm)" if i == 0 else None
+        ax.plot(*np.stack([a, b]).T, color="tab:red", lw=0.5, label=label)
     ax.scatter(*centre, color="k", marker="x", s=60, label="centre")
     ax.plot(*lights.T, color="tab:orange", lw=1.0)
     ax.scatter(*lights.T, color="tab:orange", s=18, label="lights")
@@ -113,8 +114,15 @@ def plot_captures(plan, path: str | Path) -> Path:
         ax.plot(r * np.cos(t), r * np.sin(t), color="0.85", lw=0.6)
         ax.annotate(f"{r} deg", (r * np.cos(0.3), r * np.sin(0.3)), fontsize=7, color="0.5")
     ax.plot(*cam[tour].T, color="0.6", lw=0.6, label="tour (first visits)")
-    sc = ax.scatter(*cam.T, c=per_stop, cmap="viridis", s=22, zorder=3, label="camera stops")
-    fig.colorbar(sc, ax=ax, shrink=0.8, label="captures at the stop (bulbs lit)")
+    from matplotlib.colors import BoundaryNorm
+
+    lo, hi = int(per_stop.min()), int(per_stop.max())
+    bounds = np.arange(lo - 0.5, hi + 1.5)  # one colour per whole count
+    cmap = plt.get_cmap("viridis", len(bounds) - 1)
+    sc = ax.scatter(*cam.T, c=per_stop, cmap=cmap, norm=BoundaryNorm(bounds, cmap.N), s=22,
+                    zorder=3, label="camera stops")  # fmt: skip
+    ticks = np.unique(np.linspace(lo, hi, min(hi - lo + 1, 8)).round().astype(int))
+    fig.colorbar(sc, ax=ax, shrink=0.8, ticks=ticks, label="captures at the stop (bulbs lit)")
     used = per_bulb > 0
     ax.scatter(*bulbs[~used].T, marker="*", color="0.7", s=40, label="bulbs not used")
     ax.scatter(
@@ -288,9 +296,18 @@ def plot_uncertainty(samples, path, channel: int = 1):
     name = "RGB"[channel]
     fig, (a, b) = plt.subplots(1, 2, figsize=(10.5, 4.2))
     st = binned_statistic_2d(th[ok], td[ok], U, "median", bins=18, range=[[0, 90], [0, 90]])
-    im = a.imshow(st.statistic.T, origin="lower", extent=(0, 90, 0, 90), aspect="equal",
-                  cmap="viridis")  # fmt: skip
-    fig.colorbar(im, ax=a, label=f"median U (k = 2), %, {name}")
+    cells = st.statistic
+    # A robust range: the few cells far above the rest (a grazing or zenith corner) would
+    # take the whole scale; they are marked instead.
+    top = float(np.nanpercentile(cells, 95)) if np.isfinite(cells).any() else 1.0
+    im = a.imshow(cells.T, origin="lower", extent=(0, 90, 0, 90), aspect="equal",
+                  cmap="viridis", vmin=0, vmax=top)  # fmt: skip
+    fig.colorbar(im, ax=a, label=f"median U (k = 2), %, {name}", extend="max")
+    hi = np.argwhere(cells > top)
+    if len(hi):
+        cx, cy = st.x_edge[hi[:, 0]] + 2.5, st.y_edge[hi[:, 1]] + 2.5
+        a.scatter(cx, cy, marker="x", color="w", s=14, lw=0.8, label=f"above {top:.3g} %")
+        a.legend(fontsize=7, loc="upper right")
     a.set_title("expanded uncertainty")
     if samples.budget is not None:
         dom = samples.budget.dominant[ok, channel]

@@ -185,6 +185,16 @@ def _budget_section(s: dict) -> list:
     return out
 
 
+def _plan_words(s: dict) -> str:
+    """What the run's plan is: a grid, or a few-capture plan."""
+    p = s["plan"]
+    if s.get("captures"):
+        return (f"a few-capture plan of {p['captures']} captures at {p['stops']} stops, "
+                "chosen for the PCA fill")  # fmt: skip
+    grid = f"a {s['step_deg']:g} deg hemisphere grid of {p['stops']} stops"
+    return f"{grid}, {p['captures']} captures per scan"
+
+
 def write_report(path, summary: dict, figures: list[tuple[str, str, Path]]) -> Path:
     """Write ``report.html``. ``figures``: (section, caption, PNG path) in order."""
     s = summary
@@ -193,8 +203,7 @@ def write_report(path, summary: dict, figures: list[tuple[str, str, Path]]) -> P
         f"<title>robogonio run: {html.escape(s['material'])}</title><style>{_CSS}</style>",
         "</head><body>",
         f"<h1>robogonio: {html.escape(s['material'])}</h1>",
-        f"<p>Simulated cell, seed {s['seed']}, {s['step_deg']:g} deg hemisphere grid, "
-        f"{s['plan']['stops']} stops, {s['plan']['captures']} captures per scan, images "
+        f"<p>Simulated cell, seed {s['seed']}, {_plan_words(s)}, images "
         f"{s['image_size'][0]} x {s['image_size'][1]} px. The workflow follows Lyngby, "
         "Matthiassen, Frisvad, Dahl and Aan&aelig;s, <i>Using a Robotic Arm for Measuring "
         "BRDFs</i> (SCIA 2019). The twin's truth is used once during the run (the sphere "
