@@ -33,7 +33,10 @@ def test_init_then_plan_json(tmp_path, capsys):
         == 0
     )
     summary = json.loads(capsys.readouterr().out)
-    assert summary["stops"] == 15
+    from robogonio.config import load_config
+    from robogonio.plan.trajectory import hemisphere_stops
+
+    assert summary["stops"] == len(hemisphere_stops(load_config(rig).hemisphere.with_step(30)))
     assert (out / "scan.mod").exists() and not (out / "trajectory.png").exists()
 
 
@@ -69,11 +72,14 @@ def test_acquire_from_plan_folder_and_resume(tmp_path, capsys):
     ]
     assert main(args) == 0
     first = json.loads(capsys.readouterr().out)
-    assert first["captures"] == first["acquired"] == 15
+    from robogonio.io.plan import read_plan
+
+    stops = len(read_plan(plan_dir).stops)  # a checkerboard scan: one capture per stop
+    assert first["captures"] == first["acquired"] == stops
     assert main(args) == 2
     assert "--resume" in capsys.readouterr().err
     assert main([*args, "--resume"]) == 0
-    assert json.loads(capsys.readouterr().out)["already_done"] == 15
+    assert json.loads(capsys.readouterr().out)["already_done"] == stops
 
 
 def test_acquire_refuses_an_edited_plan(tmp_path, capsys):

@@ -73,7 +73,7 @@ def test_pending_edges_still_exist():
     assert not stale, f"remove from PENDING, these imports are gone: {stale}"
 
 
-#: The limits the structural step (issue 13) reached: no function over 80 lines or with more
+#: The size limits: no function over 80 lines or with more
 #: than 8 parameters, each module of the CLI under 400 lines. A function allowed over them
 #: would be listed (name: size now), could only shrink, and would leave the list once within.
 MAX_LINES, MAX_PARAMS, CLI_LINES = 80, 8, 400

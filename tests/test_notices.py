@@ -99,3 +99,13 @@ def test_the_truth_free_check_is_said_when_it_flags_the_statement():
     assert any(says in line for line in notices(s))
     s["reduction"]["uncertainty"]["check"]["flagged"] = []
     assert not any(says in line for line in notices(s))
+
+
+def test_a_bulb_that_disagrees_is_said():
+    says = "bulb 7's samples read +3.1 % (R) against the same configurations lit by the others"
+    s = copy.deepcopy(QUIET)
+    check = {"flagged": [], "says": "", "bulbs": {"flagged": [7], "says": says}}
+    s["reduction"] = {"uncertainty": {"check": check}}
+    assert any("Bulb 7's samples read +3.1 %" in line for line in notices(s))
+    check["bulbs"]["flagged"] = []
+    assert not any("Bulb 7" in line for line in notices(s))

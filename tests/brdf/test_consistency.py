@@ -4,7 +4,13 @@ import numpy as np
 import pytest
 
 from robogonio.brdf import budget as B
-from robogonio.brdf.consistency import FLAG_RATIO, consistency, repeated_pairs
+from robogonio.brdf.consistency import (
+    BULB_FLAG_Z,
+    FLAG_RATIO,
+    bulb_agreement,
+    consistency,
+    repeated_pairs,
+)
 from robogonio.brdf.samples import Samples
 from robogonio.frames import cartesian_from_spherical, rotate_about_z
 
@@ -81,3 +87,39 @@ def test_a_sample_set_without_repeats_says_so():
     s = _repeated(0.01, 0.01, n=10)
     c = consistency(Samples(**{**s.__dict__, "capture": np.zeros(len(s), int)}))
     assert c["all"]["verdict"] == "too few pairs" and "too few" in c["says"]
+
+
+def _lit(bias_bulb=None, bias=0.0, n=400, seed=0, bulbs=5):
+    """``_repeated``'s pairs, each measured under two different bulbs (of ``bulbs``), the
+    samples of ``bias_bulb`` reading ``1 + bias`` times the truth.
+    """
+    s = _repeated(0.01, 0.01, n=n, seed=seed)
+    g = np.random.default_rng([seed, 1])
+    first = g.integers(0, bulbs, n)
+    second = (first + g.integers(1, bulbs, n)) % bulbs
+    light = np.concatenate([first, second])
+    rgb = s.rgb * np.where(light == bias_bulb, 1 + bias, 1.0)[:, None]
+    return Samples(s.wi, s.wo, rgb, s.valid, s.rel_unc, s.capture, s.stop, light, s.budget)
+
+
+def test_a_bulb_that_reads_high_is_told_from_the_others():
+    c = bulb_agreement(_lit(3, 0.05))
+    assert c["flagged"] == [3]
+    r = c["bulbs"]["3"]
+    # Offsets are about the bulbs' median: the four that agree sit at 0.
+    np.testing.assert_allclose(r["offset_rel"], 0.05, atol=0.006)
+    assert min(r["z"]) > BULB_FLAG_Z
+    assert "bulb 3's samples read +5." in c["says"]
+    assert consistency(_lit(3, 0.05))["bulbs"]["flagged"] == [3]
+
+
+def test_bulbs_that_agree_are_rarely_flagged():
+    flagged = [bool(bulb_agreement(_lit(seed=s))["flagged"]) for s in range(20)]
+    assert sum(flagged) <= 1
+    # A bias the stated uncertainty covers (0.3 % against 1 % unshared) is not flagged.
+    assert bulb_agreement(_lit(2, 0.003))["flagged"] == []
+
+
+def test_too_few_shared_configurations_give_no_verdict():
+    c = bulb_agreement(_lit(n=20, bulbs=2))
+    assert c["flagged"] == [] and "too few" in c["says"]

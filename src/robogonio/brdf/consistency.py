@@ -27,7 +27,14 @@ import numpy as np
 
 from robogonio.brdf.budget import RANDOM, isotropic_q, regions
 
-__all__ = ["FLAG_RATIO", "PAIR_TOL_Q", "consistency", "repeated_pairs"]
+__all__ = [
+    "BULB_FLAG_Z",
+    "FLAG_RATIO",
+    "PAIR_TOL_Q",
+    "bulb_agreement",
+    "consistency",
+    "repeated_pairs",
+]
 
 #: Two samples measure the same configuration when their isotropic coordinates
 #: ``(cos_i, cos_o, wi . wo)`` (or the reciprocal's) lie within this distance.
@@ -38,6 +45,11 @@ FLAG_RATIO = 1.3
 MIN_PAIRS = 20
 #: Median of a chi-square of one degree of freedom.
 CHI2_1_MEDIAN = 0.4549364
+#: A bulb whose samples' offset from the other bulbs' is this many of its standard errors
+#: (in one channel or more) is flagged.
+BULB_FLAG_Z = 4.0
+#: Fewest pairs with other bulbs a bulb needs for a verdict.
+MIN_BULB_PAIRS = 10
 
 
 def repeated_pairs(wi, wo, tol: float = PAIR_TOL_Q) -> np.ndarray:
@@ -136,4 +148,97 @@ def consistency(samples, tol: float = PAIR_TOL_Q) -> dict:
     else:
         out["says"] = (f"the repeated measurements scatter as the stated uncertainty says "
                        f"(ratio {a['robust_ratio']:.2f}, {a['pairs']} pairs)")  # fmt: skip
+    out["bulbs"] = bulb_agreement(samples, tol)
     return out
+
+
+def _bulb_offsets(d, var, a, b, bulbs):
+    """Per channel, the offsets (k, 3) of ``bulbs`` that best explain the pairs' log
+    differences ``d`` (m, 3) as ``beta[a] - beta[b]`` (weighted by ``1 / var``), their
+    standard errors (k, 3) and the residuals' robust ratio (3,) that scales them. Only
+    differences are seen (one bulb high reads as every other one low), so the offsets are
+    taken about their median: the bulbs that agree with most others sit at zero.
+    """
+    k = len(bulbs)
+    col = {int(x): n for n, x in enumerate(bulbs)}
+    ia, ib = np.array([col[int(x)] for x in a]), np.array([col[int(x)] for x in b])
+    beta, se, ratio = np.full((k, 3), np.nan), np.full((k, 3), np.nan), np.full(3, np.nan)
+    for c in range(3):
+        ok = np.isfinite(d[:, c]) & np.isfinite(var[:, c]) & (var[:, c] > 0)
+        if ok.sum() < k:
+            continue
+        w = 1.0 / np.sqrt(var[ok, c])
+        A = np.zeros((int(ok.sum()), k))
+        A[np.arange(len(A)), ia[ok]] += w
+        A[np.arange(len(A)), ib[ok]] -= w
+        y = d[ok, c] * w
+        x, *_ = np.linalg.lstsq(A, y, rcond=None)
+        r = y - A @ x
+        ratio[c] = max(1.0, float(np.sqrt(np.median(r**2) / CHI2_1_MEDIAN)))
+        cov = np.linalg.pinv(A.T @ A) * ratio[c] ** 2
+        beta[:, c] = x - np.median(x)
+        se[:, c] = np.sqrt(np.clip(np.diag(cov), 0, None))
+    return beta, se, ratio
+
+
+def bulb_agreement(samples, tol: float = PAIR_TOL_Q) -> dict:
+    """Whether each bulb's samples agree with the same configurations (or their reciprocals)
+    lit by other bulbs, without the truth: per channel, the bulbs' relative offsets that
+    best explain those pairs' log differences (weighted by the unshared part of the stated
+    uncertainty; only their differences are seen, so they are taken about their median), with
+    standard errors scaled by the residuals' robust ratio. A bulb whose offset exceeds
+    ``BULB_FLAG_Z`` standard errors in a channel is flagged: its position, its intensity's
+    reference or its light is off beyond what the budget states.
+    """
+    b = samples.budget
+    if b is None:
+        raise ValueError("these samples carry no uncertainty budget (reduce them to get one)")
+    pairs = repeated_pairs(samples.wi, samples.wo, tol)
+    L = samples.light
+    pairs = pairs[L[pairs[:, 0]] != L[pairs[:, 1]]] if len(pairs) else pairs
+    i, j = pairs[:, 0], pairs[:, 1]
+    counts = np.bincount(np.concatenate([L[i], L[j]]), minlength=1) if len(i) else np.zeros(0)
+    bulbs = [int(x) for x in np.flatnonzero(counts >= MIN_BULB_PAIRS)]
+    out = {"tolerance_q": tol, "flag_z": BULB_FLAG_Z, "bulbs": {}, "flagged": []}
+    keep = np.isin(L[i], bulbs) & np.isin(L[j], bulbs)
+    i, j = i[keep], j[keep]
+    if len(bulbs) < 3 or not len(i):
+        out["says"] = (f"{len(bulbs)} bulbs share {MIN_BULB_PAIRS} or more configurations with "
+                       "others: too few to tell a bulb that disagrees")  # fmt: skip
+        return out
+    ok = samples.valid[i] & samples.valid[j] & (samples.rgb[i] > 0) & (samples.rgb[j] > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.where(ok, np.log(samples.rgb[i]) - np.log(samples.rgb[j]), np.nan)
+    var = _unshared_var(b.terms, i, j, samples.stop, L)
+    beta, se, ratio = _bulb_offsets(d, var, L[i], L[j], bulbs)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = beta / se
+    for n, bulb in enumerate(bulbs):
+        mine = (L[i] == bulb) | (L[j] == bulb)
+        out["bulbs"][str(bulb)] = {
+            "pairs": int(mine.sum()),
+            "offset_rel": np.round(np.expm1(beta[n]), 5).tolist(),
+            "z": np.round(z[n], 2).tolist(),
+        }
+        if np.nanmax(np.abs(z[n])) > BULB_FLAG_Z:
+            out["flagged"].append(bulb)
+    out["residual_ratio"] = np.round(ratio, 3).tolist()
+    out["says"] = _bulb_words(out, bulbs)
+    return out
+
+
+def _bulb_words(out: dict, bulbs: list) -> str:
+    """The bulb check's sentence."""
+    if not out["flagged"]:
+        return (f"each of the {len(bulbs)} bulbs that share configurations with others agrees "
+                f"with them within {BULB_FLAG_Z:g} standard errors")  # fmt: skip
+    parts = []
+    for bulb in out["flagged"]:
+        r = out["bulbs"][str(bulb)]
+        c = int(np.nanargmax(np.abs(r["z"])))
+        parts.append(
+            f"bulb {bulb}'s samples read {100 * r['offset_rel'][c]:+.1f} % ({'RGB'[c]}) against "
+            f"the same configurations lit by the other bulbs, {abs(r['z'][c]):.1f} standard "
+            f"errors ({r['pairs']} pairs)"
+        )
+    return "; ".join(parts) + ": its position or light is off beyond the stated uncertainty"

@@ -145,11 +145,18 @@ def _samples(e: dict) -> list[str]:
 
 
 def _check(summary: dict) -> list[str]:
-    """The truth-free check of the stated uncertainty, when it calls the levels too small."""
+    """The truth-free checks: the stated uncertainty when it calls the levels too small, and
+    the bulbs whose samples disagree with the others'.
+    """
     check = summary.get("reduction", {}).get("uncertainty", {}).get("check")
-    if not check or not check.get("flagged"):
+    if not check:
         return []
-    return [f"Without the truth, the data say: {check['says']}."]
+    says = [f"Without the truth, the data say: {check['says']}."] if check.get("flagged") else []
+    bulbs = check.get("bulbs", {})
+    if bulbs.get("flagged"):
+        text = bulbs["says"]
+        says.append(f"Without the truth, the bulbs disagree: {text[0].upper()}{text[1:]}.")
+    return says
 
 
 def notices(summary: dict) -> list[str]:

@@ -177,6 +177,9 @@ def reduce_text(report: dict) -> list[str]:
             lines.append(f"  terms at their conservative fallback (samples x channels): {what}")
         if u.get("check"):
             lines.append(f"  check on the repeated measurements: {u['check']['says']}")
+            bulbs = u["check"].get("bulbs")
+            if bulbs:
+                lines.append(f"  check of the bulbs against each other: {bulbs['says']}")
         if report.get("budget_out"):
             lines.append(f"  every sample's budget: {report['budget_out']}")
     day = report.get("reference_of_another_plan")
