@@ -201,3 +201,38 @@ def test_a_deleted_plan_folder_is_named_and_restored_from_the_journal(coarse_pla
     assert {n: (out / "plan" / n).read_text() for n in kept} == kept and check_session(out).ok
     (out / "plan" / "plan.json").write_text('{"digest": "of another plan"}')
     assert "not the plan this session was taken along" in " ".join(check_session(out).lines())
+
+
+def _snapshot(root):
+    """Every file under ``root`` with its size and modification time."""
+    return {
+        str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns)
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
+
+
+def test_reading_and_checking_a_session_write_nothing_in_its_folder(coarse_plan, tiny, tmp_path):
+    """A session on a read-only mount or in an archive must read and check as it does at
+    home: no journal -wal or -shm file, no lock or owner file, nothing changed.
+    """
+    from robogonio.acquire.repair import check_session
+    from robogonio.acquire.session import journal_text, journaled_captures
+    from robogonio.cli import main
+
+    out = tmp_path / "s"
+    opts = AcquireOptions(progress=False)
+    acquire_twin(coarse_plan, "spectralon", out, seed=1, params=tiny, options=opts)
+    (out / "session.lock").unlink()  # as copied from another machine
+    before = _snapshot(out)
+    with Session.open(out) as s:
+        n = len(s.captures())
+        assert s.verified_captures() == set(range(n))
+    assert journaled_captures(out) == n and "spectralon" in journal_text(out, "session.json")
+    assert check_session(out).ok
+    assert main(["session", "check", str(out)]) == 0
+    assert _snapshot(out) == before
+    # While a writer holds the session, a reader still reads it, and check names the writer.
+    with Session.open(out, write=True):
+        assert journaled_captures(out) == n
+        assert any("being written" in line for line in check_session(out).lines())

@@ -24,7 +24,6 @@ from robogonio.acquire.session import (
     KEPT,
     CaptureRecord,
     Session,
-    SessionBusy,
     SessionDamaged,
     _capture_of,
     _Lock,
@@ -124,10 +123,9 @@ def check_session(root) -> SessionReport:
                 f"incomplete: {total - good} of {total} captures to take (acquire --resume)",
             )
         report.counts = {"captures": total, "journaled": len(captures), "verified": good}
-    try:
-        _Lock(root).acquire().release()
-    except SessionBusy as exc:
-        report.add("warning", str(exc))
+    holder = _Lock.holder(root)  # found without writing (a read-only folder is checked too)
+    if holder is not None:
+        report.add("warning", f"{root} is being written by {holder}")
     return report
 
 

@@ -51,6 +51,7 @@ __all__ = [
     "exposure_key",
     "journaled_captures",
     "open_image",
+    "read_connection",
     "read_image",
     "read_image_window",
     "write_image_atomic",
@@ -180,6 +181,40 @@ class _Lock:
         (self.root / "session.owner").unlink(missing_ok=True)
         self.lock.release()
 
+    @classmethod
+    def holder(cls, root: Path) -> str | None:
+        """Who holds the lock of ``root`` now (None: nobody), found without writing: a
+        shared ``flock`` tried on the lock file opened read-only, which a writer's exclusive
+        one refuses. Works in a read-only folder.
+        """
+        import fcntl
+
+        try:
+            fd = os.open(Path(root) / "session.lock", os.O_RDONLY)
+        except OSError:
+            return None  # no lock file: no writer has ever held it
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return cls(Path(root))._holder()
+        finally:
+            os.close(fd)  # closing drops a shared lock taken
+        return None
+
+
+def read_connection(db: Path, timeout: float = 5.0) -> sqlite3.Connection:
+    """A connection that reads a session's journal and writes nothing in its folder (a
+    read-only mount, an archive): ``immutable`` when no writer holds the session and no
+    write-ahead log is left to read (SQLite then creates no ``-wal`` or ``-shm`` file);
+    else read-only through the log a writer keeps or a stopped one left.
+    """
+    db = Path(db)
+    wal = db.with_name(db.name + "-wal")
+    left = wal.exists() and wal.stat().st_size > 0
+    if not left and _Lock.holder(db.parent) is None:
+        return sqlite3.connect(f"file:{db}?mode=ro&immutable=1", uri=True, timeout=timeout)
+    return sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=timeout)
+
 
 _fsync_dir = fsync_dir
 
@@ -216,7 +251,7 @@ def journal_text(root, name: str) -> str | None:
     if not db.exists():
         return None
     try:
-        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=1.0)
+        con = read_connection(db, timeout=1.0)
         try:
             row = con.execute("SELECT value FROM meta WHERE key = ?", (name,)).fetchone()
         finally:
@@ -243,7 +278,7 @@ def journaled_captures(root) -> int:
     if not db.exists():
         return 0
     try:
-        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=1.0)
+        con = read_connection(db, timeout=1.0)
         try:
             return int(con.execute("SELECT COUNT(*) FROM captures").fetchone()[0])
         finally:
@@ -382,8 +417,11 @@ class Session:
         self.lock = lock  # held: the session is open to write
         path = self.root / "journal.sqlite"
         try:
-            if lock is None:  # to read: the journal must exist, and is not changed
-                self.db = sqlite3.connect(f"file:{path}?mode=rw", uri=True, isolation_level=None)
+            if lock is None:  # to read: the journal must exist; nothing is written
+                if not path.exists():
+                    raise sqlite3.OperationalError("there is no journal file")
+                self.db = read_connection(path)
+                self.db.isolation_level = None
                 self.db.execute("SELECT count(*) FROM captures").fetchone()
             else:
                 self.db = sqlite3.connect(path, isolation_level=None, timeout=30.0)
