@@ -239,3 +239,44 @@ def test_an_unfinished_write_is_set_aside_on_resume(session, coarse_plan):
     assert not tmp.exists()
     kept = [p for p in (session / "set_aside").iterdir() if p.name.endswith(".999.tmp")]
     assert [p.read_bytes() for p in kept] == [b"half a frame"]
+
+
+def _rewrite(path, image_of):
+    """Rewrite a frame's pixels through ``image_of(image)``, its metadata kept."""
+    import tifffile
+
+    from robogonio.acquire.session import read_image, write_image_atomic
+
+    with tifffile.TiffFile(path) as tif:
+        meta = tif.shaped_metadata[0]
+    write_image_atomic(path, image_of(read_image(path)), meta)
+
+
+def _damage_and_repair(session, coarse_plan, says):
+    """Check names the damaged frame, repair sets it aside, resume takes it again."""
+    report = check_session(session)
+    assert not report.ok and any(says in line for line in report.lines()), report.lines()
+    repaired = repair_session(session)
+    assert repaired.counts["set_aside"] == 1 and any(says in x for x in repaired.lines())
+    assert check_session(session).ok  # sound, the capture left to take again
+    assert scan(coarse_plan, session, RESUME)["acquired"] == 1
+    assert check_session(session).ok
+
+
+def test_a_frame_whose_pixels_changed_is_told_and_set_aside(done, session, coarse_plan):
+    frame = session / "images" / "c00003_e0.tiff"
+    _rewrite(frame, lambda img: (img // 2).astype(img.dtype))  # the metadata kept
+    _damage_and_repair(session, coarse_plan, "its pixels are not the frame that was taken")
+    assert sha256_file(frame) == sha256_file(done / "images" / "c00003_e0.tiff")
+
+
+def test_a_frame_of_another_capture_or_scan_is_told_and_set_aside(session, coarse_plan, tmp_path):
+    import shutil
+
+    images = session / "images"
+    shutil.copy(images / "c00002_e0.tiff", images / "c00003_e0.tiff")
+    _damage_and_repair(session, coarse_plan, "holds the frame of capture 2")
+    other = tmp_path / "material"
+    acquire_twin(coarse_plan, "material", other, seed=2, params=TINY, options=QUIET)
+    shutil.copy(other / "images" / "c00004_e0.tiff", images / "c00004_e0.tiff")
+    _damage_and_repair(session, coarse_plan, "a frame of another session (its kind 'material'")

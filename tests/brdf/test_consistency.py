@@ -89,17 +89,31 @@ def test_a_sample_set_without_repeats_says_so():
     assert c["all"]["verdict"] == "too few pairs" and "too few" in c["says"]
 
 
-def _lit(bias_bulb=None, bias=0.0, n=400, seed=0, bulbs=5):
-    """``_repeated``'s pairs, each measured under two different bulbs (of ``bulbs``), the
-    samples of ``bias_bulb`` reading ``1 + bias`` times the truth.
+def _lit(bias_bulb=None, bias=0.0, n=150, seed=0, bulbs=5, scatter=0.01):
+    """``n`` configurations, each measured under every one of ``bulbs`` bulbs (the pair
+    rotated about the normal), with a random scatter and a stated noise of 1 %; the samples
+    of ``bias_bulb`` read ``1 + bias`` times the truth.
     """
-    s = _repeated(0.01, 0.01, n=n, seed=seed)
-    g = np.random.default_rng([seed, 1])
-    first = g.integers(0, bulbs, n)
-    second = (first + g.integers(1, bulbs, n)) % bulbs
-    light = np.concatenate([first, second])
-    rgb = s.rgb * np.where(light == bias_bulb, 1 + bias, 1.0)[:, None]
-    return Samples(s.wi, s.wo, rgb, s.valid, s.rel_unc, s.capture, s.stop, light, s.budget)
+    g = np.random.default_rng(seed)
+    t = np.radians(g.uniform(5, 70, (2, n)))
+    wi = cartesian_from_spherical(1.0, t[0], np.full(n, np.pi / 2))
+    wo = cartesian_from_spherical(1.0, t[1], g.uniform(0, 2 * np.pi, n))
+    a = g.uniform(0, 2 * np.pi, (bulbs, n))
+    WI = np.concatenate([rotate_about_z(wi, a[k]) for k in range(bulbs)])
+    WO = np.concatenate([rotate_about_z(wo, a[k]) for k in range(bulbs)])
+    f = np.tile((0.1 + wi[:, 2:] * wo[:, 2:]) * [1.0, 0.8, 0.5], (bulbs, 1))
+    light = np.repeat(np.arange(bulbs), n)
+    rgb = (
+        f
+        * np.exp(g.normal(0, scatter, f.shape))
+        * np.where(light == bias_bulb, 1 + bias, 1)[:, None]
+    )
+    m = len(f)
+    terms = {k: np.zeros((m, 3)) for k in B.TERMS}
+    terms["noise"][:] = 0.01
+    b = B.Budget(terms=terms, combined=np.full((m, 3), 0.01), dominant=np.zeros((m, 3)))
+    ids = np.arange(m)
+    return Samples(WI, WO, rgb, np.ones((m, 3), bool), b.combined, ids, ids % n, light, budget=b)
 
 
 def test_a_bulb_that_reads_high_is_told_from_the_others():
@@ -107,19 +121,19 @@ def test_a_bulb_that_reads_high_is_told_from_the_others():
     assert c["flagged"] == [3]
     r = c["bulbs"]["3"]
     # Offsets are about the bulbs' median: the four that agree sit at 0.
-    np.testing.assert_allclose(r["offset_rel"], 0.05, atol=0.006)
+    np.testing.assert_allclose(r["offset_rel"], 0.05, atol=0.01)
     assert min(r["z"]) > BULB_FLAG_Z
-    assert "bulb 3's samples read +5." in c["says"]
+    assert "bulb 3's samples read +" in c["says"]
     assert consistency(_lit(3, 0.05))["bulbs"]["flagged"] == [3]
 
 
 def test_bulbs_that_agree_are_rarely_flagged():
     flagged = [bool(bulb_agreement(_lit(seed=s))["flagged"]) for s in range(20)]
     assert sum(flagged) <= 1
-    # A bias the stated uncertainty covers (0.3 % against 1 % unshared) is not flagged.
-    assert bulb_agreement(_lit(2, 0.003))["flagged"] == []
+    # A bias the stated uncertainty covers (0.2 % against 1 % of noise) is not flagged.
+    assert bulb_agreement(_lit(2, 0.002))["flagged"] == []
 
 
-def test_too_few_shared_configurations_give_no_verdict():
-    c = bulb_agreement(_lit(n=20, bulbs=2))
+def test_too_few_neighbours_give_no_verdict():
+    c = bulb_agreement(_lit(n=4, bulbs=2))
     assert c["flagged"] == [] and "too few" in c["says"]

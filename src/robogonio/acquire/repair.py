@@ -7,9 +7,14 @@ changes nothing.
 
 ``repair_session`` rebuilds a lost, emptied or damaged journal from the frames on disk: each
 frame's TIFF metadata carry what the journal records of its capture (capture, stop, light,
-exposures, flange pose, joints), and its checksum is computed from the file. The old journal
-is set aside, never deleted; a frame that does not decode is set aside too (a resumed scan
-takes its capture again), and one without metadata is left where it is and named.
+exposures, flange pose, joints, its region of interest's mean, the session's kind and
+plan), and its checksum is computed from the file. The old journal is set aside, never
+deleted. A frame that does not decode is set aside too (a resumed scan takes its capture
+again), and so is one that is not its capture's: of another kind of scan or plan, whose
+pixels no longer give the mean recorded with them (rescaled, replaced), or that changed
+since the old journal recorded it, where that journal still reads. One without metadata
+is left where it is and named. ``check_session`` applies the same tests to the journaled
+frames.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from robogonio.acquire.session import (
     _read_info,
     exposure_key,
     journal_text,
+    read_image,
     sha256_file,
 )
 from robogonio.io.atomic import atomic_write
@@ -63,14 +69,92 @@ class SessionReport:
         return {"session": self.root, "ok": self.ok, "findings": self.findings, **self.counts}
 
 
-def _frame_faults(root: Path, rec: CaptureRecord) -> list[str]:
+#: A frame's region-of-interest mean recomputed from its pixels may differ from the one
+#: recorded with it by this much (relative, or DN, per channel) before the frame is called
+#: not the one that was taken: the same mask and black level, so rounding alone separates
+#: them, and a frame rescaled, replaced or taken of something else departs far more.
+ROI_MEAN_RTOL, ROI_MEAN_ATOL_DN = 0.005, 1.0
+
+
+@dataclass
+class _FrameAudit:
+    """What a session's frames must agree with: its kind and plan (``session.json``), and
+    each frame's own record of its region of interest's mean (the rig and sensor of the
+    session recompute it).
+    """
+
+    info: dict
+    cfg: object = None
+    sensor: object = None
+
+    @classmethod
+    def of(cls, root: Path, info: dict) -> _FrameAudit:
+        from robogonio.acquire import session_sensor
+        from robogonio.config import load_config
+
+        try:
+            cfg = load_config(root / "plan" / "rig.toml")
+        except (OSError, ValueError):
+            cfg = None  # check names the missing plan files; the pixels go unchecked
+        try:
+            sensor = session_sensor(info)
+        except ValueError:
+            sensor = None
+        return cls(info, cfg, sensor)
+
+    def faults(self, path: Path, meta: dict | None, rec: CaptureRecord | None = None) -> list:
+        """Why the frame at ``path`` (its metadata ``meta``) is not this session's capture
+        (the journal's ``rec`` when given): empty when it is.
+        """
+        if meta is None:
+            return []
+        out = [
+            f"{path.name} is a frame of another session (its {key} {meta[key]!r}, this "
+            f"session's {self.info[key]!r})"
+            for key in ("kind", "plan_digest")
+            if key in meta and self.info.get(key) is not None and meta[key] != self.info[key]
+        ]
+        named = _capture_of(path.name)
+        if "capture" in meta and named >= 0 and int(meta["capture"]) != named:
+            out.append(f"{path.name} holds the frame of capture {meta['capture']}")
+        if rec is not None:
+            out += [
+                f"{path.name}: its metadata say {key} {meta[key]}, the journal {getattr(rec, key)}"
+                for key in ("capture", "stop", "light")
+                if key in meta and int(meta[key]) != int(getattr(rec, key))
+            ]
+        recorded = meta.get("roi_mean_dn")
+        if recorded is None or self.cfg is None or self.sensor is None:
+            return out
+        from robogonio.acquire.exposure import roi_stats
+        from robogonio.acquire.runner import capture_mask
+
+        img = read_image(path)
+        pose = np.asarray(meta["flange2base"], float)
+        mean = roi_stats(img, capture_mask(self.cfg, self.info["kind"], img.shape, pose),
+                         self.sensor).mean  # fmt: skip
+        recorded = np.asarray(recorded, float)
+        if np.any(np.abs(mean - recorded) > np.maximum(ROI_MEAN_ATOL_DN, ROI_MEAN_RTOL * recorded)):
+            out.append(
+                f"{path.name}: its pixels are not the frame that was taken (region-of-interest "
+                f"mean {np.round(mean, 1).tolist()} DN, recorded {np.round(recorded, 1).tolist()})"
+            )
+        return out
+
+
+def _frame_faults(root: Path, rec: CaptureRecord, audit: _FrameAudit) -> list[str]:
     out = []
     for rel, sha in zip(rec.images, rec.sha256, strict=True):
         path = root / rel
         if not path.is_file():
             out.append(f"{rel} is missing")
-        elif sha256_file(path) != sha:
+            continue
+        if sha256_file(path) != sha:
             out.append(f"{rel} fails its checksum")
+        try:
+            out += audit.faults(path, _frame_metadata(path), rec)
+        except ValueError as exc:
+            out.append(str(exc))
     return out
 
 
@@ -91,8 +175,9 @@ def check_session(root) -> SessionReport:
     except SessionDamaged as exc:
         report.add("fault", str(exc))
         return report
+    audit = _FrameAudit.of(root, info)
     with session:
-        bad = {r.capture: _frame_faults(root, r) for r in captures}
+        bad = {r.capture: _frame_faults(root, r, audit) for r in captures}
         bad = {c: f for c, f in bad.items() if f}
         good = len(captures) - len(bad)
         report.add(
@@ -231,7 +316,8 @@ def repair_session(root) -> SessionReport:
             with atomic_write(root / name, "w") as f:
                 f.write(text)
             report.add("ok", f"{name} restored from the journal, which kept it")
-    _read_info(root)  # a session folder with a readable description
+    info = _read_info(root)  # a session folder with a readable description
+    journaled = _old_records(root)
     lock = _Lock(root).acquire()
     stamp = time.strftime("%Y%m%dT%H%M%S")
     try:
@@ -245,7 +331,7 @@ def repair_session(root) -> SessionReport:
         for name in KEPT:  # the rebuilt journal keeps the copies again
             if (root / name).is_file():
                 session.keep_text(name, (root / name).read_text())
-        _rebuild(session, report)
+        _rebuild(session, report, _FrameAudit.of(root, info), journaled)
     finally:
         lock.release()
     return report
@@ -265,13 +351,41 @@ def _frames_with_metadata(session: Session, sub: str, damaged: list):
         yield path, meta
 
 
-def _rebuild(session: Session, report: SessionReport) -> None:
+def _old_records(root: Path) -> dict:
+    """The captures of the journal about to be set aside, where it still reads: what the
+    frames must agree with (empty for a journal that is gone or damaged).
+    """
+    try:
+        with Session.open(root) as s:
+            return {r.capture: r for r in s.captures()}
+    except (SessionDamaged, OSError):
+        return {}
+
+
+def _disagreement(path: Path, meta: dict, audit: _FrameAudit, old: dict) -> list:
+    """Why a frame is not its capture's: its metadata against the session and its pixels,
+    and against the old journal's record of it (its checksum, where that journal reads).
+    """
+    c, k = _capture_of(path.name), int(path.stem.split("_e")[-1])
+    rec = old.get(c)
+    out = audit.faults(path, meta, rec)
+    if rec is not None and k < len(rec.sha256) and sha256_file(path) != rec.sha256[k]:
+        out.append(f"{path.name} changed since the journal recorded it (another checksum)")
+    return out
+
+
+def _rebuild(session: Session, report: SessionReport, audit: _FrameAudit, old: dict) -> None:
     root = session.root
     groups: dict = {}
     plain, damaged = [], []
     for path, meta in _frames_with_metadata(session, "images", damaged):
         if meta is None:
             plain.append(path.name)
+            continue
+        why = _disagreement(path, meta, audit, old)
+        if why:
+            damaged.append("; ".join(why))
+            session.set_aside(f"images/{path.name}", "; ".join(why) + " (repair)")
             continue
         k = int(path.stem.split("_e")[-1])
         groups.setdefault(_capture_of(path.name), {})[k] = (f"images/{path.name}", meta)

@@ -47,6 +47,7 @@ __all__ = [
     "RetryPolicy",
     "Runner",
     "brighter_than_dark",
+    "capture_mask",
     "kind_schedule",
     "mirror_views",
 ]
@@ -125,6 +126,19 @@ def mirror_views(plan, mirror_half_mm: float = MIRROR_HALF_MM, margin: float = 0
     return s[order], k[order]
 
 
+def capture_mask(cfg, kind, shape, flange2base, radius_mm: float = ROI_RADIUS_MM) -> np.ndarray:
+    """The pixels (h, w) whose exposure a capture of ``kind`` controls, and whose mean its
+    frames record: the sample's region of interest seen through the nominal camera from the
+    reported flange pose; for targets measured by their edges (board, spheres, bulbs), which
+    must not saturate anywhere in view, the whole image.
+    """
+    if not kind_spec(kind).scan:
+        return np.ones(shape[:2], bool)
+    camera = CameraModel.nominal(cfg.camera, shape[:2])
+    cam2sample = invert_transform(cfg.hemisphere.sample2base) @ camera.cam2base(flange2base)
+    return roi_mask(camera, shape[:2], cam2sample, radius_mm)
+
+
 @dataclass
 class _Shot:
     """The frames of one capture, their exposures and region-of-interest means."""
@@ -191,6 +205,9 @@ class Runner:
         self._at_stop = None
         self._darks = {}
         self._by_light = {}  # bulb -> [(capture, exposure, ROI means)] journaled, sorted
+        # Which session a frame belongs to, in its metadata: a frame copied from another
+        # kind of scan or plan is told by repair and check (robogonio.acquire.repair).
+        self._marks = {"kind": str(self.kind), "plan_digest": self.plan.digest()}
 
     # Device calls with retries --------------------------------------------------
 
@@ -283,15 +300,9 @@ class Runner:
         if self.lights.state() != light:  # switched on while the capture before read out
             self.lights.on(light)
         pose = np.asarray(self.robot.flange_pose())
-        if kind_spec(self.kind).scan:
-            cfg, shape = self.plan.config, self.camera.shape
-            camera = CameraModel.nominal(cfg.camera, shape)
-            cam2sample = invert_transform(cfg.hemisphere.sample2base) @ camera.cam2base(pose)
-            mask = roi_mask(camera, shape, cam2sample, self.roi_radius_mm)
-        else:
-            # Targets measured by their edges (board, spheres, bulbs) must not saturate
-            # anywhere in view: the whole image is the region of interest.
-            mask = np.ones(self.camera.shape, bool)
+        mask = capture_mask(
+            self.plan.config, self.kind, self.camera.shape, pose, self.roi_radius_mm
+        )
         shot = self._expose(c, stop, light, mask)
         shot.attempts += attempts
         self._store(c, stop, light, pose, t0, shot)
@@ -401,6 +412,7 @@ class Runner:
                 "joints": joints.tolist(),
                 "roi_mean_dn": shot.means[k],
                 "exposures_s": list(shot.exposures),
+                **self._marks,
             }
             shas.append(write_image_atomic(self.session.root / rel, fr.image, meta))
             names.append(rel)
