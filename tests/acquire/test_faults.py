@@ -1,5 +1,6 @@
 """One test per fault kind: retried, then a clear stop with a consistent journal."""
 
+import numpy as np
 import pytest
 
 from conftest import no_sleep
@@ -106,5 +107,14 @@ def test_the_next_bulb_is_switched_on_while_a_frame_reads_out(
     events.clear()
     run(off, tmp_path / "off", tiny)
     assert not any(events[i : i + 3] == ["trigger", "on", "fetch"] for i in range(len(events) - 2))
-    with Session.open(tmp_path / "off") as s:
-        assert {c.capture: c.sha256 for c in s.captures()} == clean
+    # The same pixels (the files differ in the plan their metadata name: another capture
+    # setting is another plan).
+    from robogonio.acquire.session import read_image
+
+    with Session.open(tmp_path / "on") as a, Session.open(tmp_path / "off") as b:
+        assert {c.capture: c.sha256 for c in a.captures()} == clean
+        for ca, cb in zip(a.captures(), b.captures(), strict=True):
+            for fa, fb in zip(ca.images, cb.images, strict=True):
+                np.testing.assert_array_equal(
+                    read_image(tmp_path / "on" / fa), read_image(tmp_path / "off" / fb)
+                )
