@@ -22,6 +22,8 @@ SUMMARY = {
         "bulbs_used": list(range(13)),
         "bulbs_from_nominal": [{"bulb": 1, "offset_mm": 2.1158829962893253, "std_mm": 1.6376}],
     },
+    "reduction": {"uncertainty": {"regions": {"diffuse": {"samples": 3,
+                                                          "median": {"noise": [0.01] * 3}}}}},
     "errors": {
         "handeye": {"rotation_deg": 0.11022119934133795, "translation_mm": 1.7897448510472527},
         "optical_axis_after_photometric": {"deg": 0.0896969, "mm": 0.0581368},
@@ -32,7 +34,9 @@ SUMMARY = {
         },
         "bulbs": {"bulbs": 11, "position_median_mm": 1.4589490656729422, "position_max_mm": 2.99,
                   "direction_median_deg": 0.024, "direction_max_deg": 0.0597},
-        "coverage": {"fraction_all_channels": 0.975, "regions": {"diffuse": {"samples": 3}},
+        "coverage": {"fraction_all_channels": 0.975, "regions": {"diffuse": {"samples": 3, "fraction": [1.0] * 3}},
+                     "valid": 2353, "left_out": {"sample_channels": 2355, "masked": 0,
+                                                 "no_uncertainty": 0, "true_brdf_zero": 2},
                      "median_expanded": [0.05, 0.03, 0.03], "median_rel_err": [0.01] * 3},
         "samples": {"rel_err_median": [0.01] * 3, "rel_err_p90": [0.09] * 3,
                     "masked_fraction": [0.0] * 3},
@@ -56,3 +60,9 @@ def test_the_calibration_tables_carry_units_and_few_digits(tmp_path):
     assert "241.5 -&gt; 159.8 DN" in values  # the energy, before and after
     assert "0, 12" in values  # the bulbs kept nominal read as a list, not a triple
     assert "2.12" in values and "1.3" in values  # bulb 1: offset, in uncertainties
+    # The coverage's counts add up, and say what they leave out.
+    assert "97.5 % of 2353" in values
+    assert (
+        "2355: 0 masked (under the noise floor or saturated), 0 without an uncertainty, "
+        "2 where the true BRDF is 0" in values
+    )

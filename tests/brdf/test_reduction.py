@@ -157,6 +157,11 @@ def test_reduced_samples_match_the_truth(twin_sessions):
         cov = coverage(samples, truth)
         assert cov["fraction_all_channels"] >= COVERAGE_K2_MIN
         assert MEDIAN_Z[0] <= cov["median_abs_z"] <= MEDIAN_Z[1]
+        lo = cov["left_out"]  # the counts add up to samples x channels
+        assert (
+            cov["valid"] + lo["masked"] + lo["no_uncertainty"] + lo["true_brdf_zero"]
+            == (lo["sample_channels"])
+        )
         # The check is two-sided: a u three times too large fails it as one too small does.
         for k in (3.0, 1 / 3):
             wrong = dataclasses.replace(samples, rel_unc=k * samples.rel_unc)

@@ -163,9 +163,19 @@ def _budget_section(s: dict) -> list:
         rows = [
             (
                 "valid samples and channels within 2 u of the truth",
-                f"{100 * cov['fraction_all_channels']:.1f} %",
+                f"{100 * cov['fraction_all_channels']:.1f} % of {cov['valid']}",
             )
         ]
+        lo = cov.get("left_out")
+        if lo:
+            rows.append(
+                (
+                    "  of the samples x channels",
+                    f"{lo['sample_channels']}: {lo['masked']} masked (under the noise floor or "
+                    f"saturated), {lo['no_uncertainty']} without an uncertainty, "
+                    f"{lo['true_brdf_zero']} where the true BRDF is 0",
+                )
+            )
         rows += [(f"  {k}", " / ".join("" if v is None else f"{100 * v:.1f} %"
                                        for v in r["fraction"]))
                  for k, r in cov["regions"].items()]  # fmt: skip
@@ -245,7 +255,10 @@ def write_report(path, summary: dict, figures: list[tuple[str, str, Path]]) -> P
             [
                 ("samples: median relative error", _pct(e["samples"]["rel_err_median"])),
                 ("samples: 90th percentile relative error", _pct(e["samples"]["rel_err_p90"])),
-                ("samples: masked by the noise floor", _pct(e["samples"]["masked_fraction"])),
+                (
+                    "samples: masked (under the noise floor or saturated)",
+                    _pct(e["samples"]["masked_fraction"]),
+                ),
                 *(
                     row
                     for f in e["fills"].values()

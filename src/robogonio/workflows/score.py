@@ -211,6 +211,13 @@ def coverage(samples, brdf, k: float = 2.0) -> dict:
     ok = samples.valid & np.isfinite(samples.rel_unc) & (f_true > 0)
     inside = np.abs(samples.rgb - f_true) <= k * samples.rel_unc * np.abs(samples.rgb)
     out = {"k": k, "valid": int(ok.sum())}
+    # What the count leaves out, so that the counts add up to samples x channels.
+    out["left_out"] = {
+        "sample_channels": int(samples.valid.size),
+        "masked": int((~samples.valid).sum()),
+        "no_uncertainty": int((samples.valid & ~np.isfinite(samples.rel_unc)).sum()),
+        "true_brdf_zero": int((samples.valid & np.isfinite(samples.rel_unc) & ~(f_true > 0)).sum()),
+    }
 
     def frac(m):
         return [round(float(inside[m[:, c], c].mean()), 4) if m[:, c].any() else None
