@@ -88,7 +88,8 @@ def _cmd_plan(args) -> int:
         prior = open_prior(
             args.prior, args.cache, None if args.json else text.terminal_progress("prior")
         )
-        plan, design = plan_captures(cfg, args.captures, prior, args.highlight_minutes)
+        chosen = None if args.json else text.terminal_progress("captures chosen")
+        plan, design = plan_captures(cfg, args.captures, prior, args.highlight_minutes, chosen)
         found = None
     else:
         if args.prior is not None or args.highlight_minutes:

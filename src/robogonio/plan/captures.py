@@ -344,10 +344,11 @@ def short_tour(joints, cfg: RigConfig, forbidden=()) -> np.ndarray:
     return np.array(tour, int)
 
 
-def plan_captures(cfg: RigConfig, n: int, prior, highlight_minutes: float = 0.0):
+def plan_captures(cfg: RigConfig, n: int, prior, highlight_minutes: float = 0.0, progress=None):
     """A checked few-capture plan of ``n`` captures for ``prior`` (``design_captures``;
     with ``highlight_minutes``, ``highlight_pass``), captured stop by stop in a short tour;
-    the plan and the design (in the tour's order).
+    the plan and the design (in the tour's order). ``progress(done, n)`` after each capture
+    chosen.
     """
     import dataclasses
 
@@ -355,7 +356,7 @@ def plan_captures(cfg: RigConfig, n: int, prior, highlight_minutes: float = 0.0)
     if highlight_minutes:
         design = highlight_pass(prior, cfg, n, highlight_minutes)
     else:
-        design = design_captures(prior, cfg, n)
+        design = design_captures(prior, cfg, n, progress=progress)
     return toured_plan(cfg, design)
 
 

@@ -160,6 +160,7 @@ class _DemoRun:
         from robogonio.io.plan import write_plan
         from robogonio.plan import make_plan
         from robogonio.plan.calibration import calibration_plan
+        from robogonio.progress import terminal_progress
 
         cfg = self.cfg
         self.step_deg, self.captures, extra = step_deg, captures, None
@@ -173,7 +174,9 @@ class _DemoRun:
             prior = self.prior()
             self.plan, design = self.steps.run(
                 f"plan {captures} captures for the PCA fill",
-                lambda: plan_captures(cfg, captures, prior),
+                lambda: plan_captures(
+                    cfg, captures, prior, progress=terminal_progress("captures chosen")
+                ),
             )
             extra = {"design": design.to_dict()}
         write_plan(self.plan, self.out / "plan", extra)
