@@ -123,15 +123,19 @@ def test_a_bulb_that_reads_high_is_told_from_the_others():
     # Offsets are about the bulbs' median: the four that agree sit at 0.
     np.testing.assert_allclose(r["offset_rel"], 0.05, atol=0.01)
     assert min(r["z"]) > BULB_FLAG_Z
-    assert "bulb 3's samples read +" in c["says"]
+    assert (
+        "bulb 3's samples read +5." in c["says"] and "times their stated uncertainty" in c["says"]
+    )
     assert consistency(_lit(3, 0.05))["bulbs"]["flagged"] == [3]
 
 
 def test_bulbs_that_agree_are_rarely_flagged():
     flagged = [bool(bulb_agreement(_lit(seed=s))["flagged"]) for s in range(20)]
     assert sum(flagged) <= 1
-    # A bias the stated uncertainty covers (0.2 % against 1 % of noise) is not flagged.
-    assert bulb_agreement(_lit(2, 0.002))["flagged"] == []
+    # A bias within the stated uncertainty (0.5 % against 1 %) is not flagged, though its
+    # hundreds of pairs make it significant.
+    c = bulb_agreement(_lit(2, 0.005))
+    assert c["flagged"] == [] and max(c["bulbs"]["2"]["z"]) > BULB_FLAG_Z
 
 
 def test_too_few_neighbours_give_no_verdict():

@@ -45,10 +45,9 @@ FLAG_RATIO = 1.3
 MIN_PAIRS = 20
 #: Median of a chi-square of one degree of freedom.
 CHI2_1_MEDIAN = 0.4549364
-#: A bulb whose samples' offset from the other bulbs' is this many of its standard errors
-#: (in one channel or more) is flagged.
+#: A bulb's offset from the other bulbs' is real beyond this many standard errors.
 BULB_FLAG_Z = 4.0
-#: Fewest samples with other bulbs' around them a bulb needs for a verdict.
+#: Fewest pairs with other bulbs a bulb needs for a verdict.
 MIN_BULB_PAIRS = 10
 
 
@@ -152,135 +151,114 @@ def consistency(samples, tol: float = PAIR_TOL_Q) -> dict:
     return out
 
 
-#: How far, in ``q``, the samples of other bulbs that predict a sample may lie.
-BULB_RADIUS_Q = 0.03
-#: Fewest samples of other bulbs a prediction needs (a plane in q and a margin).
-MIN_NEIGHBOURS = 6
+#: Two samples lit by two bulbs measure the same configuration within this distance in q:
+#: wider than ``PAIR_TOL_Q``, as calibrated directions never repeat exactly (on the 15 deg
+#: demo 2 pairs lie within 0.003), and narrower than the nearest different configurations
+#: of neighbouring bulbs (0.0086 at the zenith on the 7.5 deg arch).
+BULB_PAIR_TOL_Q = 0.006
 
 
-def _unshared_sigma(terms, n) -> np.ndarray:
-    """(n, 3) a sample's own random part: what no other capture shares with it."""
-    return np.sqrt(sum(terms[t][n] ** 2 for t in RANDOM))
-
-
-def _predicted_by_others(samples, radius: float = BULB_RADIUS_Q, left_out=()):
-    """Per sample and channel, ``ln f`` minus its prediction by the samples of the other
-    bulbs around it (a plane in ``q`` fitted to them, weighted by their own random part,
-    the reciprocal configurations counted too; the bulbs ``left_out`` predict nothing), and
-    that difference's standard deviation. NaN where fewer than ``MIN_NEIGHBOURS`` are near.
+def _bulb_offsets(d, var, a, b, bulbs):
+    """Per channel, the offsets (k, 3) of ``bulbs`` that best explain the pairs' log
+    differences ``d`` (m, 3) as ``beta[a] - beta[b]`` (weighted by ``1 / var``), their
+    standard errors (k, 3) and the residuals' robust ratio (3,) that scales them. Only
+    differences are seen (one bulb high reads as every other one low), so the offsets are
+    taken about their median: the bulbs that agree with most others sit at zero.
     """
-    from scipy.spatial import cKDTree
-
-    from robogonio.brdf.budget import isotropic_q
-
-    q = isotropic_q(samples.wi, samples.wo)
-    n = len(q)
-    qq = np.concatenate([q, q[:, [1, 0, 2]]])  # each sample and its reciprocal
-    src = np.concatenate([np.arange(n), np.arange(n)])
-    tree = cKDTree(qq)
-    sig = _unshared_sigma(samples.budget.terms, np.arange(n))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        lnf = np.where(samples.valid & (samples.rgb > 0), np.log(samples.rgb), np.nan)
-    d, sd = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
-    for i, near in enumerate(tree.query_ball_point(q, radius)):
-        j = src[near]
-        other = (samples.light[j] != samples.light[i]) & ~np.isin(samples.light[j], left_out)
-        j, dq = j[other], qq[np.asarray(near)[other]] - q[i]
-        for c in range(3):
-            ok = np.isfinite(lnf[j, c]) & (sig[j, c] > 0)
-            if ok.sum() < MIN_NEIGHBOURS or not np.isfinite(lnf[i, c]):
-                continue
-            w = 1.0 / sig[j[ok], c]
-            A = np.column_stack([np.ones(ok.sum()), dq[ok]]) * w[:, None]
-            coef, *_ = np.linalg.lstsq(A, lnf[j[ok], c] * w, rcond=None)
-            cov = np.linalg.pinv(A.T @ A)
-            d[i, c] = lnf[i, c] - coef[0]
-            sd[i, c] = np.sqrt(sig[i, c] ** 2 + max(cov[0, 0], 0.0))
-    return d, sd
+    k = len(bulbs)
+    col = {int(x): n for n, x in enumerate(bulbs)}
+    ia, ib = np.array([col[int(x)] for x in a]), np.array([col[int(x)] for x in b])
+    beta, se, ratio = np.full((k, 3), np.nan), np.full((k, 3), np.nan), np.full(3, np.nan)
+    for c in range(3):
+        ok = np.isfinite(d[:, c]) & np.isfinite(var[:, c]) & (var[:, c] > 0)
+        if ok.sum() < k:
+            continue
+        w = 1.0 / np.sqrt(var[ok, c])
+        A = np.zeros((int(ok.sum()), k))
+        A[np.arange(len(A)), ia[ok]] += w
+        A[np.arange(len(A)), ib[ok]] -= w
+        y = d[ok, c] * w
+        x, *_ = np.linalg.lstsq(A, y, rcond=None)
+        r = y - A @ x
+        ratio[c] = max(1.0, float(np.sqrt(np.median(r**2) / CHI2_1_MEDIAN)))
+        cov = np.linalg.pinv(A.T @ A) * ratio[c] ** 2
+        beta[:, c] = x - np.median(x)
+        se[:, c] = np.sqrt(np.clip(np.diag(cov), 0, None))
+    return beta, se, ratio
 
 
-def _bulb_stats(samples, radius: float, left_out: list):
-    """Per bulb with enough neighbours: its samples' median difference from the other bulbs'
-    prediction (``_predicted_by_others``, the bulbs ``left_out`` not predicting), about the
-    median of the bulbs not left out, and its z; and the differences' robust ratio.
+def bulb_agreement(samples, tol: float = BULB_PAIR_TOL_Q) -> dict:
+    """Whether each bulb's samples agree with the same configurations (or their reciprocals)
+    lit by other bulbs, without the truth: per channel, the bulbs' relative offsets that
+    best explain those pairs' log differences (weighted by the unshared part of the stated
+    uncertainty; only their differences are seen, so they are taken about their median).
+    A bulb is flagged when, in a channel, its offset is both real (beyond ``BULB_FLAG_Z``
+    standard errors, scaled by the residuals' robust ratio) and larger than its samples'
+    stated uncertainty (k = 1, their median): its position or its light is off beyond what
+    the budget states. Either alone is not enough: many pairs make a small real offset
+    significant, and a few pairs make a large one noise.
     """
-    d, sd = _predicted_by_others(samples, radius, left_out)
-    z = d / sd
-    ok = np.isfinite(z)
-    ratio = np.array([max(1.0, float(np.sqrt(np.median(z[ok[:, c], c] ** 2) / CHI2_1_MEDIAN)))
-                      if ok[:, c].sum() >= MIN_PAIRS else 1.0 for c in range(3)])  # fmt: skip
-    L = samples.light
-    counted = [int(b) for b in np.unique(L) if ok[L == b].any(axis=1).sum() >= MIN_BULB_PAIRS]
-    med = np.full((len(counted), 3), np.nan)
-    se = np.full((len(counted), 3), np.nan)
-    for k, b in enumerate(counted):
-        for c in range(3):
-            m = (L == b) & ok[:, c]
-            if m.sum() >= MIN_BULB_PAIRS:
-                med[k, c] = np.median(d[m, c])
-                se[k, c] = 1.2533 * ratio[c] * np.median(sd[m, c]) / np.sqrt(m.sum())
-    clean = [k for k, b in enumerate(counted) if b not in left_out]
-    if clean:
-        med = med - np.nanmedian(med[clean], axis=0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        zb = med / se
-    n = {b: int(((L == b) & ok.any(axis=1)).sum()) for b in counted}
-    return counted, med, zb, n, ratio
-
-
-def bulb_agreement(samples, radius: float = BULB_RADIUS_Q) -> dict:
-    """Whether each bulb's samples agree with the samples of the other bulbs around them, in
-    ``q`` within ``radius``, without the truth: each sample against a plane through those
-    neighbours (``_predicted_by_others``); per bulb and channel the median of the
-    differences and its z (the median's standard error from the differences' stated
-    spread, scaled by their robust ratio when it exceeds 1). The worst bulb beyond
-    ``BULB_FLAG_Z`` in a channel is flagged and leaves the others' predictions, and the rest
-    are judged again without it, until none is beyond: a bulb reading high otherwise makes
-    every bulb around it read low. A flagged bulb's position or light is off beyond what
-    the budget states.
-    """
-    if samples.budget is None:
+    b = samples.budget
+    if b is None:
         raise ValueError("these samples carry no uncertainty budget (reduce them to get one)")
-    out = {"radius_q": radius, "flag_z": BULB_FLAG_Z, "bulbs": {}, "flagged": []}
-    flagged: list = []
-    while True:
-        counted, off, zb, n, ratio = _bulb_stats(samples, radius, flagged)
-        if len(counted) < 3:
-            break
-        worst = [(np.nanmax(np.abs(zb[k])), b) for k, b in enumerate(counted)
-                 if b not in flagged and np.isfinite(zb[k]).any()]  # fmt: skip
-        top = max(worst, default=(0.0, None))
-        if top[0] <= BULB_FLAG_Z or len(flagged) >= len(counted) // 2:
-            break
-        flagged.append(top[1])
-    if len(counted) < 3:
-        out["says"] = (f"{len(counted)} bulbs have {MIN_BULB_PAIRS} or more samples with other "
-                       "bulbs' around them: too few to tell a bulb that disagrees")  # fmt: skip
+    pairs = repeated_pairs(samples.wi, samples.wo, tol)
+    L = samples.light
+    pairs = pairs[L[pairs[:, 0]] != L[pairs[:, 1]]] if len(pairs) else pairs
+    pairs = pairs[samples.capture[pairs[:, 0]] != samples.capture[pairs[:, 1]]]
+    i, j = pairs[:, 0], pairs[:, 1]
+    counts = np.bincount(np.concatenate([L[i], L[j]]), minlength=1) if len(i) else np.zeros(0)
+    bulbs = [int(x) for x in np.flatnonzero(counts >= MIN_BULB_PAIRS)]
+    out = {"tolerance_q": tol, "flag_z": BULB_FLAG_Z, "bulbs": {}, "flagged": []}
+    keep = np.isin(L[i], bulbs) & np.isin(L[j], bulbs)
+    i, j = i[keep], j[keep]
+    if len(bulbs) < 3 or not len(i):
+        out["says"] = (f"{len(bulbs)} bulbs share {MIN_BULB_PAIRS} or more configurations with "
+                       "others: too few to tell a bulb that disagrees")  # fmt: skip
         return out
-    for k, b in enumerate(counted):
-        out["bulbs"][str(b)] = {
-            "samples": n[b],
-            "offset_rel": np.round(np.expm1(off[k]), 5).tolist(),
-            "z": np.round(zb[k], 2).tolist(),
+    ok = samples.valid[i] & samples.valid[j] & (samples.rgb[i] > 0) & (samples.rgb[j] > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.where(ok, np.log(samples.rgb[i]) - np.log(samples.rgb[j]), np.nan)
+    var = _unshared_var(b.terms, i, j, samples.stop, L)
+    beta, se, ratio = _bulb_offsets(d, var, L[i], L[j], bulbs)
+    # The yardstick: the bulb's samples' own stated uncertainty (k = 1, median).
+    stated = np.array(
+        [np.nanmedian(np.where(samples.valid[L == x], samples.rel_unc[L == x], np.nan), axis=0)
+         for x in bulbs]
+    )  # fmt: skip
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = beta / se
+        beyond = np.abs(beta) / stated
+    for n, bulb in enumerate(bulbs):
+        mine = (L[i] == bulb) | (L[j] == bulb)
+        out["bulbs"][str(bulb)] = {
+            "pairs": int(mine.sum()),
+            "offset_rel": np.round(np.expm1(beta[n]), 5).tolist(),
+            "z": np.round(z[n], 2).tolist(),
+            "stated_rel_unc": np.round(stated[n], 5).tolist(),
         }
-    out["flagged"] = sorted(flagged)
+        if np.any((np.abs(z[n]) > BULB_FLAG_Z) & (beyond[n] > 1)):
+            out["flagged"].append(bulb)
     out["residual_ratio"] = np.round(ratio, 3).tolist()
-    out["says"] = _bulb_words(out, counted)
+    out["says"] = _bulb_words(out, bulbs)
     return out
 
 
 def _bulb_words(out: dict, bulbs: list) -> str:
     """The bulb check's sentence."""
     if not out["flagged"]:
-        return (f"each of the {len(bulbs)} bulbs with other bulbs' samples around its own agrees "
-                f"with them within {BULB_FLAG_Z:g} standard errors")  # fmt: skip
+        return (f"each of the {len(bulbs)} bulbs that share configurations with others agrees "
+                "with them within its samples' stated uncertainty, or within "
+                f"{BULB_FLAG_Z:g} standard errors")  # fmt: skip
     parts = []
     for bulb in out["flagged"]:
         r = out["bulbs"][str(bulb)]
-        c = int(np.nanargmax(np.abs(r["z"])))
+        pairs = zip(r["offset_rel"], r["stated_rel_unc"], strict=True)
+        big = [abs(o) / u if u else 0.0 for o, u in pairs]
+        c = int(np.argmax(big))
         parts.append(
             f"bulb {bulb}'s samples read {100 * r['offset_rel'][c]:+.1f} % ({'RGB'[c]}) against "
-            f"the other bulbs' samples around them, {abs(r['z'][c]):.1f} standard "
-            f"errors ({r['samples']} samples)"
+            f"the same configurations lit by the other bulbs, {big[c]:.1f} times their stated "
+            f"uncertainty ({100 * r['stated_rel_unc'][c]:.1f} %) and {abs(r['z'][c]):.0f} "
+            f"standard errors ({r['pairs']} pairs)"
         )
     return "; ".join(parts) + ": its position or light is off beyond the stated uncertainty"
