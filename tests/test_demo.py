@@ -65,9 +65,12 @@ def test_demo_writes_every_output(run):
         assert (out / f).exists(), f
     for k in ("checkerboard", "artifact", "mirror", "spectralon", "material"):
         assert (out / "sessions" / k / "journal.sqlite").exists()
-    assert json.loads((out / "summary.json").read_text()) == json.loads(json.dumps(s))
-    assert all(r["compute_s"] >= 0 for r in s["steps"])
-    assert s["totals"]["robot_s"] > 60
+    from robogonio.io.summary import read_summary
+
+    written = json.loads((out / "summary.json").read_text())
+    assert written == s.to_dict() == read_summary(out / "summary.json").to_dict()
+    assert all(r.compute_s >= 0 for r in s.steps)
+    assert s.totals["robot_s"] > 60
     text = demo_text(s)
     assert "against the twin's truth" in text and "log-RMSE" in text and "to notice:" in text
     with pytest.raises(ValueError, match="already holds"):
@@ -78,14 +81,14 @@ def test_every_registered_fill_reaches_the_demo_the_report_and_the_command_line(
     from robogonio.cli import main
 
     out, s = run
-    names = [r["step"] for r in s["steps"]]
+    names = [r.step for r in s.steps]
     assert len(names) == len(set(names))
     html = (out / "report.html").read_text()
     for name, m in FILL_METHODS.items():
         if not m.in_demo:
             continue
         assert f"{m.label} fill" in names and (out / f"brdf_{name}.binary").exists()
-        assert s["errors"]["fills"][name]["label"] == m.label
+        assert s.errors["fills"][name]["label"] == m.label
         assert f"{m.label} fill: log-RMSE" in html and f"{m.label} fill: log-RMSE" in demo_text(s)
     flat = read_merl(out / "brdf_flat.binary")
     assert np.ptp(flat[..., 1]) == 0  # the registered function made it, nothing else
@@ -103,7 +106,7 @@ def test_every_registered_fill_reaches_the_demo_the_report_and_the_command_line(
 
 def test_demo_errors_against_the_truth(run):
     out, s = run
-    e = s["errors"]
+    e = s.errors
     assert e["handeye"]["rotation_deg"] < HANDEYE_DEG
     assert e["camera_poses"]["angle_median_deg"] < POSE_DEG
     assert e["camera_poses"]["position_median_mm"] < POSE_MM

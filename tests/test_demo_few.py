@@ -21,15 +21,15 @@ def test_a_few_capture_demo(tmp_path, prior):
         params=TwinParams(scale=SCALE),
         prior=prior,
     )
-    assert s["captures"] == 12 and s["plan"]["captures"] == 12
+    assert s.captures == 12 and s.plan.captures == 12
     assert (out / "plan" / "stops.json").exists()
-    assert s["plan"]["modeled_s"] < 60
-    sl = s["errors"]["sample_level"]
+    assert s.plan.modeled_s < 60
+    sl = s.errors["sample_level"]
     assert sl["this_plan"]["captures"] == 12 and sl["dense_7.5deg"]["captures"] > 3000
-    assert max(s["errors"]["samples"]["rel_err_median"]) < SAMPLE_REL_ERR
+    assert max(s.errors["samples"]["rel_err_median"]) < SAMPLE_REL_ERR
     # The image chain adds little to what the plan's directions allow (the sample-level
     # figure the few-capture benchmark rests on).
-    measured = s["errors"]["fills"]["pca"]["log_rmse"]
+    measured = s.errors["fills"]["pca"]["log_rmse"]
     directions = sl["this_plan"]["fills"]["pca"]["log_rmse"]
     assert max(measured) < 1.25 * max(directions) + 0.03, (measured, directions)
     assert "12 captures" in demo_text(s) and "dense 7.5 deg scan" in demo_text(s)

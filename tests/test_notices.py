@@ -4,7 +4,9 @@ otherwise.
 
 import copy
 
-from robogonio.render.notices import BULB_FAR_SIGMA, notices
+from robogonio.io.summary import DemoSummary
+from robogonio.render.notices import BULB_FAR_SIGMA
+from robogonio.render.notices import notices as notices_of
 
 QUIET = {
     "calibration": {
@@ -28,6 +30,13 @@ QUIET = {
         },
     },
 }
+
+
+def notices(summary: dict) -> list[str]:
+    """The notices of a summary given as its JSON (the parts a test leaves out keep their
+    defaults).
+    """
+    return notices_of(DemoSummary.from_dict(summary))
 
 
 def _with(path, value):

@@ -4,6 +4,7 @@ nested figures as tables of their own, no Python values.
 
 import re
 
+from robogonio.io.summary import DemoSummary
 from robogonio.render.report import write_report
 
 SUMMARY = {
@@ -11,7 +12,7 @@ SUMMARY = {
     "seed": 0,
     "step_deg": 15.0,
     "image_size": [422, 338],
-    "plan": {"stops": 80, "captures": 900},
+    "plan": {"stops": 80, "captures": 900, "modeled_s": 1200.0},
     "steps": [{"step": "plan the hemisphere", "compute_s": 1.234, "robot_s": None}],
     "totals": {"compute_s": 1.2, "robot_s": 0.0},
     "calibration": {
@@ -52,7 +53,7 @@ def cells(html: str) -> list[str]:
 
 
 def test_the_calibration_tables_carry_units_and_few_digits(tmp_path):
-    html = write_report(tmp_path / "r.html", SUMMARY, []).read_text()
+    html = write_report(tmp_path / "r.html", DemoSummary.from_dict(SUMMARY), []).read_text()
     values = cells(html)
     assert not [v for v in values if "{" in v or "[" in v], "a Python value in a cell"
     assert not [v for v in values if re.search(r"\d\.\d{5,}", v)], "a float of many digits"

@@ -5,8 +5,9 @@
 - the plan folder: ``write_plan``, ``read_plan`` (``robogonio.io.plan``);
 - the calibration files and the combined calibration (``robogonio.io.calibration``), the
   twin's truth (``robogonio.io.truth``), the PCA prior's folder and cache
-  (``robogonio.io.prior``), robot pose files (``robogonio.io.poses``) and materials by
-  name or file (``robogonio.io.materials``): each its own module.
+  (``robogonio.io.prior``), robot pose files (``robogonio.io.poses``), materials by
+  name or file (``robogonio.io.materials``) and a demo's summary as typed records
+  (``robogonio.io.summary``): each its own module.
 """
 
 from robogonio.io.merl import read_merl, write_merl

@@ -1,12 +1,15 @@
 """What a reader of a run's summary should notice, in words.
 
-``notices(summary)`` reads a demo's ``summary.json`` and gives short sentences: a step that
-made a result worse, a bulb far from its nominal position, images or samples left out, an
-uncertainty that does not cover the error, a fill that wins on one metric and loses on
-another. The terminal prints them under the step table and the report under its workflow.
+``notices(summary)`` reads a demo's summary (``robogonio.io.summary.DemoSummary``) and
+gives short sentences: a step that made a result worse, a bulb far from its nominal
+position, images or samples left out, an uncertainty that does not cover the error, a fill
+that wins on one metric and loses on another. The terminal prints them under the step
+table and the report under its workflow.
 """
 
 from __future__ import annotations
+
+from robogonio.io.summary import DemoSummary
 
 __all__ = ["BULB_FAR_SIGMA", "COVERAGE_LOW", "MASKED_HIGH", "notices"]
 
@@ -33,10 +36,10 @@ def _ranges(ids) -> str:
     return ", ".join(out)
 
 
-def _calibration(s: dict) -> list[str]:
+def _calibration(s: DemoSummary) -> list[str]:
     says = []
-    cal, e = s.get("calibration", {}), s.get("errors", {})
-    energy = cal.get("photometric_energy")
+    cal, e = s.calibration, s.errors
+    energy = cal.photometric_energy
     if energy and not energy[1] < energy[0]:
         says.append(
             f"The photometric refinement found no lower energy ({energy[0]:.1f} -> "
@@ -57,22 +60,22 @@ def _calibration(s: dict) -> list[str]:
                 "Against the truth, the photometric refinement made the hand-eye estimate "
                 f"worse in {' and '.join(worse)}, although it lowered the shading energy."
             )
-    failed = cal.get("pose_images_failed")
-    if failed:
-        says.append(f"{failed} artifact image(s) gave no camera pose and were left out.")
-    for b in cal.get("bulbs_from_nominal", []):
-        if b["offset_mm"] > BULB_FAR_SIGMA * b["std_mm"]:
+    if cal.pose_images_failed:
+        says.append(
+            f"{cal.pose_images_failed} artifact image(s) gave no camera pose and were left out."
+        )
+    for b in cal.bulbs_from_nominal:
+        if b.offset_mm > BULB_FAR_SIGMA * b.std_mm:
             says.append(
-                f"Bulb {b['bulb']} is {b['offset_mm']:.1f} mm from its nominal position, "
-                f"{b['offset_mm'] / b['std_mm']:.0f} times its uncertainty "
-                f"({b['std_mm']:.1f} mm): the arch's drawing or mounting may be off there. "
+                f"Bulb {b.bulb} is {b.offset_mm:.1f} mm from its nominal position, "
+                f"{b.offset_mm / b.std_mm:.0f} times its uncertainty "
+                f"({b.std_mm:.1f} mm): the arch's drawing or mounting may be off there. "
                 "The calibrated position is used."
             )
-    kept = cal.get("bulbs_nominal_kept")
-    used = cal.get("bulbs_used")
-    if kept and used is not None:  # a bulb no capture lights matters to no sample
-        kept = [b for b in kept if b in used]
-    if len(kept or []) == 1:
+    kept = list(cal.bulbs_nominal_kept)
+    if cal.bulbs_used is not None:  # a bulb no capture lights matters to no sample
+        kept = [b for b in kept if b in cal.bulbs_used]
+    if len(kept) == 1:
         says.append(
             f"Bulb {kept[0]} kept its nominal position: the mirror scan did not see it in "
             "two views (bulbs.json says why)."
@@ -144,11 +147,11 @@ def _samples(e: dict) -> list[str]:
     return says
 
 
-def _check(summary: dict) -> list[str]:
+def _check(summary: DemoSummary) -> list[str]:
     """The truth-free checks: the stated uncertainty when it calls the levels too small, and
     the bulbs whose samples disagree with the others'.
     """
-    check = summary.get("reduction", {}).get("uncertainty", {}).get("check")
+    check = summary.reduction.get("uncertainty", {}).get("check")
     if not check:
         return []
     says = [f"Without the truth, the data say: {check['says']}."] if check.get("flagged") else []
@@ -159,7 +162,7 @@ def _check(summary: dict) -> list[str]:
     return says
 
 
-def notices(summary: dict) -> list[str]:
+def notices(summary: DemoSummary) -> list[str]:
     """Sentences on what a reader of ``summary`` should notice (module docstring)."""
-    e = summary.get("errors", {})
+    e = summary.errors
     return _calibration(summary) + _samples(e) + _check(summary) + _fills(e)

@@ -8,6 +8,7 @@ import base64
 import html
 from pathlib import Path
 
+from robogonio.io.summary import CalibrationFigures, DemoSummary
 from robogonio.render.notices import notices
 
 __all__ = ["write_report", "write_view_report"]
@@ -106,25 +107,23 @@ def _truth_rows(e: dict) -> list:
     return rows  # fmt: skip
 
 
-def _residual_rows(cal: dict) -> list:
+def _residual_rows(cal: CalibrationFigures) -> list:
     """What the calibration says of itself, without the truth: (quantity, value) rows."""
-    rows = [("intrinsics: reprojection rms", _q(cal.get("intrinsics_rms_px"), "px"))]
-    energy = cal.get("photometric_energy")
+    rows = [("intrinsics: reprojection rms", _q(cal.intrinsics_rms_px, "px"))]
+    energy = cal.photometric_energy
     if energy:
         rows.append(("photometric refinement: shading energy, before -> after",
                      f"{energy[0]:.1f} -> {energy[1]:.1f} DN"))  # fmt: skip
-    rows.append(("artifact images without a camera pose", str(cal.get("pose_images_failed", 0))))
-    rows.append(
-        ("bulbs kept at their nominal positions", _bulb_list(cal.get("bulbs_nominal_kept")))
-    )
+    rows.append(("artifact images without a camera pose", str(cal.pose_images_failed)))
+    rows.append(("bulbs kept at their nominal positions", _bulb_list(cal.bulbs_nominal_kept)))
     return rows
 
 
-def _bulb_table(cal: dict) -> str:
+def _bulb_table(cal: CalibrationFigures) -> str:
     """Each triangulated bulb's distance from its nominal position, with its uncertainty."""
-    rows = [(b["bulb"], f"{b['offset_mm']:.2f}", f"{b['std_mm']:.2f}",
-             f"{b['offset_mm'] / b['std_mm']:.1f}" if b["std_mm"] > 0 else "")
-            for b in cal.get("bulbs_from_nominal", [])]  # fmt: skip
+    rows = [(b.bulb, f"{b.offset_mm:.2f}", f"{b.std_mm:.2f}",
+             f"{b.offset_mm / b.std_mm:.1f}" if b.std_mm > 0 else "")
+            for b in cal.bulbs_from_nominal]  # fmt: skip
     if not rows:
         return ""
     head = ("bulb", "from nominal, mm", "standard uncertainty, mm", "in uncertainties")
@@ -136,9 +135,9 @@ def _pct(v) -> str:
     return " / ".join(f"{100 * x:.2f} %" for x in v) if isinstance(v, list) else f"{100 * v:.2f} %"
 
 
-def _budget_section(s: dict) -> list:
+def _budget_section(s: DemoSummary) -> list:
     """The uncertainty budget: each term's median (green, %) per region, and the coverage."""
-    u = s.get("reduction", {}).get("uncertainty")
+    u = s.reduction.get("uncertainty")
     if not u:
         return []
     regions = u["regions"]
@@ -158,7 +157,7 @@ def _budget_section(s: dict) -> list:
            "grazing (light or view beyond 70 deg). The terms are combined in quadrature into "
            "the samples' rel_unc_r/g/b; budget.csv has every sample's terms.</p>",
            _table(rows, head)]  # fmt: skip
-    cov = s.get("errors", {}).get("coverage")
+    cov = s.errors.get("coverage")
     if cov:
         rows = [
             (
@@ -195,26 +194,16 @@ def _budget_section(s: dict) -> list:
     return out
 
 
-def _plan_words(s: dict) -> str:
-    """What the run's plan is: a grid, or a few-capture plan."""
-    p = s["plan"]
-    if s.get("captures"):
-        return (f"a few-capture plan of {p['captures']} captures at {p['stops']} stops, "
-                "chosen for the PCA fill")  # fmt: skip
-    grid = f"a {s['step_deg']:g} deg hemisphere grid of {p['stops']} stops"
-    return f"{grid}, {p['captures']} captures per scan"
-
-
-def write_report(path, summary: dict, figures: list[tuple[str, str, Path]]) -> Path:
+def write_report(path, summary: DemoSummary, figures: list[tuple[str, str, Path]]) -> Path:
     """Write ``report.html``. ``figures``: (section, caption, PNG path) in order."""
     s = summary
     parts = [
         "<!DOCTYPE html><html><head><meta charset='utf-8'>",
-        f"<title>robogonio run: {html.escape(s['material'])}</title><style>{_CSS}</style>",
+        f"<title>robogonio run: {html.escape(s.material)}</title><style>{_CSS}</style>",
         "</head><body>",
-        f"<h1>robogonio: {html.escape(s['material'])}</h1>",
-        f"<p>Simulated cell, seed {s['seed']}, {_plan_words(s)}, images "
-        f"{s['image_size'][0]} x {s['image_size'][1]} px. The workflow follows Lyngby, "
+        f"<h1>robogonio: {html.escape(s.material)}</h1>",
+        f"<p>Simulated cell, seed {s.seed}, {s.plan_words()}, images "
+        f"{s.image_size[0]} x {s.image_size[1]} px. The workflow follows Lyngby, "
         "Matthiassen, Frisvad, Dahl and Aan&aelig;s, <i>Using a Robotic Arm for Measuring "
         "BRDFs</i> (SCIA 2019). The twin's truth is used once during the run (the sphere "
         "centres of the first artifact image, which an operator clicks on the real cell); "
@@ -222,14 +211,10 @@ def write_report(path, summary: dict, figures: list[tuple[str, str, Path]]) -> P
         "<h2>Workflow</h2>",
         _table(
             [
-                (
-                    r["step"],
-                    f"{r['compute_s']:.1f}",
-                    f"{r['robot_s'] / 60:.1f}" if r["robot_s"] else "",
-                )
-                for r in s["steps"]
+                (r.step, f"{r.compute_s:.1f}", f"{r.robot_s / 60:.1f}" if r.robot_s else "")
+                for r in s.steps
             ]
-            + [("total", f"{s['totals']['compute_s']:.1f}", f"{s['totals']['robot_s'] / 60:.1f}")],
+            + [("total", f"{s.totals['compute_s']:.1f}", f"{s.totals['robot_s'] / 60:.1f}")],
             ("step", "compute, s (measured)", "robot, min (modeled)"),
         ),
     ]
@@ -239,11 +224,11 @@ def write_report(path, summary: dict, figures: list[tuple[str, str, Path]]) -> P
         parts += [f"<li>{html.escape(t)}</li>" for t in says]
         parts.append("</ul>")
     parts.append("<h2>Calibration</h2>")
-    parts.append(_table(_truth_rows(s["errors"]), ("against the twin's truth", "value")))
-    parts.append(_table(_residual_rows(s["calibration"]), ("without the truth", "value")))
-    parts.append(_bulb_table(s["calibration"]))
+    parts.append(_table(_truth_rows(s.errors), ("against the twin's truth", "value")))
+    parts.append(_table(_residual_rows(s.calibration), ("without the truth", "value")))
+    parts.append(_bulb_table(s.calibration))
     parts.append("<h2>BRDF against the truth</h2>")
-    e = s["errors"]
+    e = s.errors
     parts.append(
         "<p>Relative errors in percent, R / G / B. Log-RMSE: the rms over the MERL cube's "
         "cells above the horizon of ln((f c + 0.001) / (f<sub>true</sub> c + 0.001)), "

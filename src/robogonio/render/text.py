@@ -441,20 +441,21 @@ def _rgb(values) -> str:
     return " / ".join(f"{v:.3f}" for v in values)
 
 
-def demo_text(s: dict) -> str:
-    """A demo's summary (``robogonio.workflows.demo.run_demo``) as a short terminal table,
-    with what to notice.
+def demo_text(s) -> str:
+    """A demo's summary (``robogonio.io.summary.DemoSummary``, what
+    ``robogonio.workflows.demo.run_demo`` returns) as a short terminal table, with what to
+    notice.
     """
-    plan = f"{s['step_deg']:g} deg grid" if not s.get("captures") else f"{s['captures']} captures"
-    lines = [f"robogonio demo: {s['material']} (seed {s['seed']}, {plan})"]
-    w = max(len(r["step"]) for r in s["steps"])
+    plan = f"{s.step_deg:g} deg grid" if not s.captures else f"{s.captures} captures"
+    lines = [f"robogonio demo: {s.material} (seed {s.seed}, {plan})"]
+    w = max(len(r.step) for r in s.steps)
     lines.append(f"  {'step':{w}s} {'compute':>9s} {'robot (modeled)':>15s}")
-    for r in s["steps"]:
-        rob = f"{r['robot_s'] / 60:6.1f} min" if r["robot_s"] else ""
-        lines.append(f"  {r['step']:{w}s} {r['compute_s']:7.1f} s {rob:>15s}")
-    t = s["totals"]
+    for r in s.steps:
+        rob = f"{r.robot_s / 60:6.1f} min" if r.robot_s else ""
+        lines.append(f"  {r.step:{w}s} {r.compute_s:7.1f} s {rob:>15s}")
+    t = s.totals
     lines.append(f"  {'total':{w}s} {t['compute_s']:7.1f} s {t['robot_s'] / 60:11.1f} min")
-    e = s["errors"]
+    e = s.errors
     he, cp, bu = e["handeye"], e["camera_poses"], e["bulbs"]
     lines.append("  against the twin's truth:")
     lines.append(
@@ -488,7 +489,7 @@ def demo_text(s: dict) -> str:
             "valid samples, median U (k = 2) "
             + " / ".join(f"{v:.2%}" for v in cov["median_expanded"])
         )
-    check = s.get("reduction", {}).get("uncertainty", {}).get("check")
+    check = s.reduction.get("uncertainty", {}).get("check")
     if check:
         lines.append(f"    without the truth: {check['says']}")
     for f in e["fills"].values():
@@ -503,7 +504,7 @@ def demo_text(s: dict) -> str:
                 + ", ".join(f"{f['label']} {_rgb(f['log_rmse'])}" for f in r["fills"].values())
             )
         lines.append(
-            f"    modeled material scan: this plan {s['plan']['modeled_s'] / 60:.1f} min, dense "
+            f"    modeled material scan: this plan {s.plan.modeled_s / 60:.1f} min, dense "
             f"7.5 deg {sl['dense_7.5deg_modeled_s'] / 60:.1f} min"
         )
     says = notices(s)

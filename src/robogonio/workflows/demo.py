@@ -16,14 +16,22 @@ plan (moves, settling, bulb switching, exposures).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from robogonio.io.atomic import write_json
 from robogonio.io.materials import DEFAULT_MATERIAL
+from robogonio.io.summary import (
+    BulbOffset,
+    CalibrationFigures,
+    DemoSummary,
+    PlanFigures,
+    Step,
+    write_summary,
+)
 
 __all__ = ["DEFAULT_MATERIAL", "DemoScans", "run_demo"]
 
@@ -45,7 +53,7 @@ class _Steps:
         out = fn()
         dt = time.perf_counter() - t0
         r = robot(out) if callable(robot) else robot
-        self.rows.append({"step": name, "compute_s": round(dt, 2), "robot_s": r})
+        self.rows.append(Step(name, round(dt, 2), None if r is None else float(r)))
         self.log(
             f"     done in {dt:.1f} s" + (f" (robot time modeled {r / 60:.1f} min)" if r else "")
         )
@@ -75,7 +83,7 @@ def run_demo(
     params=None,
     log=print,
     prior=None,
-) -> dict:
+) -> DemoSummary:
     """Run the instrument on the twin into ``out``; return the summary (also summary.json).
 
     ``scans``: the plans (``DemoScans``; default a 15 deg grid). A few-capture run's summary
@@ -113,11 +121,10 @@ def run_demo(
     calib = run.calibrate()
     measured = run.measure(calib)
     summary = run.summary(brdf, calib, measured)
-    write_json(out / "summary.json", summary, indent=2)
+    write_summary(out / "summary.json", summary)
     figures = run.steps.run("renderings, plots and report", lambda: _figures(run, measured, brdf))
-    summary["steps"] = run.steps.rows
-    summary["totals"]["compute_s"] = round(sum(r["compute_s"] for r in run.steps.rows), 1)
-    write_json(out / "summary.json", summary, indent=2)
+    summary = dataclasses.replace(summary, steps=tuple(run.steps.rows))
+    write_summary(out / "summary.json", summary)
     write_report(out / "report.html", summary, figures)
     return summary
 
@@ -284,78 +291,73 @@ class _DemoRun:
             write_merl(self.out / f"brdf_{name}.binary", cubes[name])
         return cubes
 
-    def summary(self, brdf, calib: dict, measured: dict) -> dict:
+    def summary(self, brdf, calib: dict, measured: dict) -> DemoSummary:
         """The run's figures, and each result scored against the twin's truth."""
-        from robogonio.workflows import score
-
-        cfg, rows = self.cfg, self.steps.rows
-        board, refine = calib["board"], calib["refine"]
-        cb, art, mir = calib["checkerboard"], calib["artifact"], calib["mirror"]
-        measured["truth_cube"] = truth_cube = score.true_cube(brdf)
+        cfg = self.cfg
         scale = self.params.scale
-        return {
-            "material": self.material,
-            "seed": self.seed,
-            "step_deg": self.step_deg,
-            "image_size": [round(cfg.camera.width_px * scale), round(cfg.camera.height_px * scale)],
-            "steps": rows,
-            "totals": {
-                "compute_s": round(sum(r["compute_s"] for r in rows), 1),
-                "robot_s": round(sum(r["robot_s"] or 0 for r in rows), 1),
-            },
-            "captures": self.captures,
-            "plan": {
-                "stops": len(self.plan.stops),
-                "captures": int(self.plan.keep.sum()),
-                "modeled_s": round(
-                    self.plan.durations[
-                        cfg.schedule.order if self.captures is None else "per-stop"
-                    ]["total_s"],
-                    1,
-                ),
-            },
-            "calibration": {
-                "intrinsics_rms_px": board["intrinsics"].rms_px,
-                "photometric_energy": [refine.energy_before, refine.energy_after],
-                "pose_images_failed": len(calib["poses"]["failed"]),
-                "bulbs_nominal_kept": calib["bulbs"]["nominal_bulbs"],
-                "bulbs_used": np.flatnonzero(self.plan.keep.any(axis=0)).tolist(),
-                "bulbs_from_nominal": self._bulbs_from_nominal(calib["bulbs"]),
-            },
-            "reduction": {
+        order = cfg.schedule.order if self.captures is None else "per-stop"
+        return DemoSummary(
+            material=self.material,
+            seed=self.seed,
+            step_deg=self.step_deg,
+            captures=self.captures,
+            image_size=(round(cfg.camera.width_px * scale), round(cfg.camera.height_px * scale)),
+            steps=tuple(self.steps.rows),
+            plan=PlanFigures(
+                stops=len(self.plan.stops),
+                captures=int(self.plan.keep.sum()),
+                modeled_s=round(self.plan.durations[order]["total_s"], 1),
+            ),
+            calibration=CalibrationFigures(
+                intrinsics_rms_px=float(calib["board"]["intrinsics"].rms_px),
+                photometric_energy=(calib["refine"].energy_before, calib["refine"].energy_after),
+                pose_images_failed=len(calib["poses"]["failed"]),
+                bulbs_nominal_kept=tuple(calib["bulbs"]["nominal_bulbs"]),
+                bulbs_used=tuple(np.flatnonzero(self.plan.keep.any(axis=0)).tolist()),
+                bulbs_from_nominal=self._bulbs_from_nominal(calib["bulbs"]),
+            ),
+            reduction={
                 k: measured["reduction"][k]
                 for k in ("pairs", "valid_per_channel", "median_rel_unc", "uncertainty")
             },
-            "errors": {
-                "handeye": score.handeye_errors(cb, board["cam2flange"]),
-                "handeye_after_photometric": score.handeye_errors(cb, refine.cam2flange),
-                "optical_axis_after_photometric": score.axis_errors(cb, calib["photo"])[
-                    "axis_error_after"
-                ],
-                "camera_poses": score.pose_errors(art, art / "calibration" / "poses.json"),
-                "bulbs": score.bulb_errors(mir, mir / "calibration" / "bulbs.json"),
-                "samples": score.sample_errors(measured["material"], measured["samples"], brdf),
-                "coverage": score.coverage(measured["samples"], brdf),
-                "fills": score.fill_errors(measured["fills"], truth_cube),
-                **self._dense_comparison(brdf, truth_cube),
-            },
+            errors=self._errors(brdf, calib, measured),
+        )
+
+    def _errors(self, brdf, calib: dict, measured: dict) -> dict:
+        """Each result against the twin's truth (``robogonio.workflows.score``)."""
+        from robogonio.workflows import score
+
+        board, refine = calib["board"], calib["refine"]
+        cb, art, mir = calib["checkerboard"], calib["artifact"], calib["mirror"]
+        measured["truth_cube"] = truth_cube = score.true_cube(brdf)
+        return {
+            "handeye": score.handeye_errors(cb, board["cam2flange"]),
+            "handeye_after_photometric": score.handeye_errors(cb, refine.cam2flange),
+            "optical_axis_after_photometric": score.axis_errors(cb, calib["photo"])[
+                "axis_error_after"
+            ],
+            "camera_poses": score.pose_errors(art, art / "calibration" / "poses.json"),
+            "bulbs": score.bulb_errors(mir, mir / "calibration" / "bulbs.json"),
+            "samples": score.sample_errors(measured["material"], measured["samples"], brdf),
+            "coverage": score.coverage(measured["samples"], brdf),
+            "fills": score.fill_errors(measured["fills"], truth_cube),
+            **self._dense_comparison(brdf, truth_cube),
         }
 
-    def _bulbs_from_nominal(self, bulbs: dict) -> list:
+    def _bulbs_from_nominal(self, bulbs: dict) -> tuple:
         """Each calibrated bulb's distance from its nominal position, mm, and its standard
         uncertainty.
         """
         nominal = self.plan.light_pos_sample
-        return [
-            {
-                "bulb": b["bulb"],
-                "offset_mm": float(np.linalg.norm(np.subtract(b["position_mm"], nominal[i]))),
-                "std_mm": float(b["std_mm"]),
-            }
+        return tuple(
+            BulbOffset(
+                bulb=int(b["bulb"]),
+                offset_mm=float(np.linalg.norm(np.subtract(b["position_mm"], nominal[b["bulb"]]))),
+                std_mm=float(b["std_mm"]),
+            )
             for b in bulbs["bulbs"]
             if b["status"] != "nominal"
-            for i in [b["bulb"]]
-        ]
+        )
 
     def _dense_comparison(self, brdf, truth) -> dict:
         """A few-capture run's fills beside a dense 7.5 deg scan's, both at sample level."""
