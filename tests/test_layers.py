@@ -12,7 +12,18 @@ from pathlib import Path
 import robogonio
 
 SRC = Path(robogonio.__file__).parent
-CORE = {"frames", "camera", "errors", "config", "sensor", "targets", "plan", "calib", "brdf"}
+CORE = {
+    "frames",
+    "camera",
+    "channels",
+    "errors",
+    "config",
+    "sensor",
+    "targets",
+    "plan",
+    "calib",
+    "brdf",
+}
 #: What the core may not import.
 ABOVE_CORE = {"rig", "acquire", "render", "cli", "workflows", "__main__"}
 PENDING: dict = {}

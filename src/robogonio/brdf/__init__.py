@@ -96,12 +96,18 @@ def fill_arguments(method: str, **parameters) -> dict:
 
 
 def fill_cube(samples, method: str = "nearest", prior=None, **parameters):
-    """The MERL cube (90, 90, 180, 3), 1/sr, filled from ``samples`` by ``method``
+    """The MERL cube (90, 90, 180, c), 1/sr, filled from ``samples`` by ``method``
     (a name in ``FILL_METHODS``), with ``prior`` where it needs one and its parameters
-    (``fill_arguments``).
+    (``fill_arguments``); ``c`` the samples' channels (a method with a prior takes RGB).
     """
     m = fill_method(method)
     kw = fill_arguments(method, **parameters)
+    if m.needs_prior and not samples.channels.is_rgb:
+        names = ", ".join(samples.channels.label(c) for c in range(len(samples.channels)))
+        raise ValueError(
+            f"the {m.label} fill's prior is of RGB measurements (MERL): samples of the "
+            f"channels {names} are filled channel by channel with the nearest fill"
+        )
     if m.needs_prior and prior is None:
         raise ValueError(f"the {m.label} fill needs a PCA prior")
     return m.fill(samples, prior, **kw)

@@ -118,7 +118,8 @@ def _own_cells(wi, wo, s5):
 
 
 def fill_nearest(samples: Samples, workers: int = -1) -> np.ndarray:
-    """The cube (90, 90, 180, 3), 1/sr, filled from the nearest valid sample per channel.
+    """The cube (90, 90, 180, c), 1/sr, filled from the nearest valid sample per channel
+    (``c``: the samples' channels, R, G, B by default).
 
     Raises
     ------
@@ -131,13 +132,16 @@ def fill_nearest(samples: Samples, workers: int = -1) -> np.ndarray:
     n = len(samples)
     # Canonical light vectors have x = 0: the distance lives in the other five coordinates.
     s5 = np.concatenate([np.hstack([wi_c, wo_c]), np.hstack([sw_i, sw_o])])[:, 1:]
-    cube = np.full((int(np.prod(MERL_SHAPE)), 3), np.nan)
+    k = len(samples.channels)
+    cube = np.full((int(np.prod(MERL_SHAPE)), k), np.nan)
     ok_all = samples.valid & np.isfinite(samples.rgb)
     done = {}
-    for c in range(3):
+    for c in range(k):
         ok = ok_all[:, c]
         if not ok.any():
-            raise ValueError(f"channel {'RGB'[c]} has no valid sample to fill from")
+            raise ValueError(
+                f"channel {samples.channels.label(c)} has no valid sample to fill from"
+            )
         key = ok.tobytes()
         if key not in done:  # channels with the same valid samples share one answer
             idx = np.flatnonzero(ok)
@@ -149,4 +153,4 @@ def fill_nearest(samples: Samples, workers: int = -1) -> np.ndarray:
         cube[flat, c] = samples.rgb[nn, c]
         cube[partner, c] = cube[flat, c]
         cube[own, c] = samples.rgb[win, c]
-    return cube.reshape(*MERL_SHAPE, 3)
+    return cube.reshape(*MERL_SHAPE, k)

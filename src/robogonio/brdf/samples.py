@@ -1,10 +1,10 @@
 """BRDF samples: measured values at direction pairs, with validity and uncertainty.
 
-A ``Samples`` table holds, per measurement, the light and view directions in
-the sample frame, the RGB BRDF value in 1/sr, per-channel validity (below the
-noise floor or saturated is invalid) and relative uncertainty, and the capture
-it came from. ``canonical`` maps pairs to the measured configuration of the
-instrument, which is where 1-NN distances are taken.
+A ``Samples`` table holds, per measurement, the light and view directions in the sample
+frame, the BRDF value per channel in 1/sr (R, G, B by default; the channels are named by
+``robogonio.channels``), per-channel validity (below the noise floor or saturated is
+invalid) and relative uncertainty, and the capture it came from. ``canonical`` maps pairs
+to the measured configuration of the instrument, which is where 1-NN distances are taken.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from robogonio.channels import RGB, Channels
 from robogonio.frames import check_points, rotate_about_z
 
 __all__ = ["MAX_BRDF", "Samples", "canonical"]
@@ -57,16 +58,19 @@ class Samples:
     ----------
     wi, wo : ndarray, shape (n, 3)
         Unit vectors toward the light and the camera, sample frame.
-    rgb : ndarray, shape (n, 3)
-        BRDF values, 1/sr (NaN where not measured).
-    valid : ndarray of bool, shape (n, 3)
+    rgb : ndarray, shape (n, c)
+        BRDF values per channel, 1/sr (NaN where not measured): R, G, B by default, the
+        ``c`` channels of ``channels`` otherwise.
+    valid : ndarray of bool, shape (n, c)
         Per channel: above the noise floor and not saturated.
-    rel_unc : ndarray, shape (n, 3)
+    rel_unc : ndarray, shape (n, c)
         Relative standard uncertainty per channel.
     capture, stop, light : ndarray of int, shape (n,)
         Where each sample came from (-1 when not from a session).
     budget : Budget, optional
         The terms behind ``rel_unc`` (``robogonio.brdf.budget``), when the reduction made it.
+    channels : Channels
+        What each channel measures (``robogonio.channels``; default ``RGB``).
     """
 
     wi: np.ndarray
@@ -78,13 +82,19 @@ class Samples:
     stop: np.ndarray
     light: np.ndarray
     budget: object = None
+    channels: Channels = RGB
 
     def __post_init__(self):
-        n = len(self.wi)
-        for name in ("wo", "rgb", "valid", "rel_unc"):
+        n, k = len(self.wi), len(self.channels)
+        if np.shape(self.wo) != (n, 3):
+            raise ValueError(f"samples.wo must have shape ({n}, 3), got {np.shape(self.wo)}")
+        for name in ("rgb", "valid", "rel_unc"):
             a = getattr(self, name)
-            if np.shape(a) != (n, 3):
-                raise ValueError(f"samples.{name} must have shape ({n}, 3), got {np.shape(a)}")
+            if np.shape(a) != (n, k):
+                raise ValueError(
+                    f"samples.{name} must have shape ({n}, {k}) for {k} channels "
+                    f"({', '.join(self.channels.names)}), got {np.shape(a)}"
+                )
         for name in ("capture", "stop", "light"):
             if np.shape(getattr(self, name)) != (n,):
                 raise ValueError(f"samples.{name} must have shape ({n},)")
@@ -101,12 +111,15 @@ class Samples:
 
     @classmethod
     def from_arrays(
-        cls, wi, wo, rgb, valid=None, rel_unc=None, capture=None, stop=None, light=None
+        cls, wi, wo, rgb, valid=None, rel_unc=None, ids=None, channels: Channels = RGB
     ) -> Samples:
-        """A table from direction pairs and values; validity from finiteness by default."""
+        """A table from direction pairs and values; validity from finiteness by default.
+        ``ids``: ``(capture, stop, light)`` (each (n,)), -1 each when not given.
+        """
         rgb = np.asarray(rgb, float)
         n = len(rgb)
         valid = np.isfinite(rgb) if valid is None else np.asarray(valid, bool)
-        rel_unc = np.zeros((n, 3)) if rel_unc is None else np.asarray(rel_unc, float)
-        ids = [np.full(n, -1) if a is None else np.asarray(a, int) for a in (capture, stop, light)]
-        return cls(np.asarray(wi, float), np.asarray(wo, float), rgb, valid, rel_unc, *ids)
+        rel_unc = np.zeros(rgb.shape) if rel_unc is None else np.asarray(rel_unc, float)
+        ids = [np.full(n, -1) if a is None else np.asarray(a, int) for a in (ids or (None,) * 3)]
+        wi, wo = np.asarray(wi, float), np.asarray(wo, float)
+        return cls(wi, wo, rgb, valid, rel_unc, *ids, channels=channels)

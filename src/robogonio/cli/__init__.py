@@ -196,7 +196,7 @@ def _cmd_reduce(args) -> int:
 
 def _cmd_fill(args) -> int:
     from robogonio.brdf import fill_arguments, fill_cube, fill_method, fill_parameters
-    from robogonio.io import read_samples, write_merl
+    from robogonio.io import check_merl_channels, read_samples, write_merl
     from robogonio.io.prior import open_prior
 
     method = fill_method(args.method)
@@ -204,6 +204,7 @@ def _cmd_fill(args) -> int:
     fill_arguments(method.name, **given)  # a parameter of another fill: refused before work
     check_output(args.out, args.samples, folder_exists=True)
     samples = read_samples(args.samples)
+    check_merl_channels(samples.channels)  # before the work
     prior = None
     if method.needs_prior:
         prior = open_prior(args.prior, args.cache, text.terminal_progress("prior"))

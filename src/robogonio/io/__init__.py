@@ -10,7 +10,7 @@
   (``robogonio.io.summary``): each its own module.
 """
 
-from robogonio.io.merl import read_merl, write_merl
+from robogonio.io.merl import check_merl_channels, read_merl, write_merl
 from robogonio.io.samples import read_samples, write_samples
 
-__all__ = ["read_merl", "read_samples", "write_merl", "write_samples"]
+__all__ = ["check_merl_channels", "read_merl", "read_samples", "write_merl", "write_samples"]

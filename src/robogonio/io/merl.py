@@ -19,7 +19,7 @@ from robogonio.brdf.merl import MERL_SHAPE
 from robogonio.brdf.samples import MAX_BRDF
 from robogonio.io.atomic import atomic_write
 
-__all__ = ["MERL_SCALES", "MERL_SHAPE", "read_merl", "write_merl"]
+__all__ = ["MERL_SCALES", "MERL_SHAPE", "check_merl_channels", "read_merl", "write_merl"]
 
 MERL_SCALES = np.array([1.0 / 1500.0, 1.15 / 1500.0, 1.66 / 1500.0])
 _N = 90 * 90 * 180
@@ -57,6 +57,17 @@ def read_merl(path) -> np.ndarray:
     return np.where(np.moveaxis(stored, 0, -1) < 0, np.nan, cube)  # NaN stays NaN
 
 
+_NOT_RGB = (
+    "MERL holds R, G and B: {what} is not written as MERL (the samples table holds every channel)"
+)
+
+
+def check_merl_channels(channels) -> None:
+    """Refuse, before any work, to write MERL of channels other than R, G, B."""
+    if not channels.is_rgb:
+        raise ValueError(_NOT_RGB.format(what=f"a measurement of {', '.join(channels.names)}"))
+
+
 def write_merl(path, cube) -> Path:
     """Write a cube (90, 90, 180, 3) in 1/sr as MERL binary; NaN cells are stored as -1.
 
@@ -66,6 +77,8 @@ def write_merl(path, cube) -> Path:
     if np.iscomplexobj(cube):
         raise ValueError("MERL cube holds complex values")
     cube = np.asarray(cube, dtype=float)
+    if cube.ndim == 4 and cube.shape[:3] == MERL_SHAPE and cube.shape[3] != 3:
+        raise ValueError(_NOT_RGB.format(what=f"a cube of {cube.shape[3]} channels"))
     if cube.shape != (*MERL_SHAPE, 3):
         raise ValueError(f"MERL cube must have shape {(*MERL_SHAPE, 3)}, got {cube.shape}")
     finite = np.isfinite(cube)

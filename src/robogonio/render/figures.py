@@ -228,7 +228,7 @@ def brdf_figures(fig: Path, brdfs: dict, cubes: dict, samples=None) -> list:
     if samples is not None:
         items.append(("Samples", "coverage of the measurements",
                       plots.plot_coverage(samples, fig / "coverage.png")))  # fmt: skip
-        if np.any(samples.rel_unc > 0):
+        if np.any(samples.rel_unc > 0) and samples.channels.is_rgb:
             items.append(("Samples", "the samples' expanded uncertainty over (theta_h, theta_d)",
                           plots.plot_uncertainty(samples, fig / "uncertainty.png")))  # fmt: skip
         if "truth" in brdfs:

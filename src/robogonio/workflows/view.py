@@ -59,8 +59,9 @@ def _cube_rows(cubes: dict, truth_cube) -> list:
 def _sample_rows(samples, truth) -> list:
     """The samples: how many are valid per channel, and against the truth their errors."""
     valid = samples.valid.sum(axis=0)
+    names = " / ".join(samples.channels.label(c) for c in range(len(samples.channels)))
     rows = [("samples", str(len(samples))),
-            ("valid, R / G / B", " / ".join(str(int(v)) for v in valid))]  # fmt: skip
+            (f"valid, {names}", " / ".join(str(int(v)) for v in valid))]  # fmt: skip
     if truth is not None:
         f = np.asarray(truth(samples.wi, samples.wo), float)
         ok = samples.valid & (f > 0)
@@ -83,6 +84,11 @@ def view(inputs, out, truth: str | None = None) -> dict:
     from robogonio.workflows.score import true_cube
 
     cubes, samples = _read(inputs)
+    if samples is not None and not samples.channels.is_rgb and (truth or cubes):
+        raise ValueError(
+            f"the samples are of the channels {', '.join(samples.channels.names)}: the "
+            "materials and MERL cubes they would be set beside are R, G, B (view them alone)"
+        )
     truth_brdf = load_material(truth) if truth else None  # fails before any work
     out = Path(out)
     if out.exists() and not out.is_dir():
