@@ -38,8 +38,22 @@ def flat_fill():
     del FILL_METHODS["flat"]
 
 
+def _write_npy(path, cube):
+    np.save(path, np.asarray(cube, np.float32), allow_pickle=False)
+    return path
+
+
 @pytest.fixture(scope="module")
-def run(tmp_path_factory, prior, flat_fill):
+def npy_writer():
+    """A cube writer registered for this module only: fill and the demo must reach it."""
+    from robogonio.io.writers import CUBE_WRITERS, CubeWriter, register_writer
+
+    yield register_writer(CubeWriter("npy", ".npy", _write_npy, lambda ch: None, "NumPy array"))
+    del CUBE_WRITERS["npy"]
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory, prior, flat_fill, npy_writer):
     out = tmp_path_factory.mktemp("demo") / "d"
     s = run_demo(
         out,
@@ -88,6 +102,7 @@ def test_every_registered_fill_reaches_the_demo_the_report_and_the_command_line(
         if not m.in_demo:
             continue
         assert f"{m.label} fill" in names and (out / f"brdf_{name}.binary").exists()
+        assert (out / f"brdf_{name}.npy").exists()  # every registered writer, every fill
         assert s.errors["fills"][name]["label"] == m.label
         assert f"{m.label} fill: log-RMSE" in html and f"{m.label} fill: log-RMSE" in demo_text(s)
     flat = read_merl(out / "brdf_flat.binary")
@@ -96,9 +111,13 @@ def test_every_registered_fill_reaches_the_demo_the_report_and_the_command_line(
     assert main(["fill", "--help"]) == 0
     text = capsys.readouterr().out
     assert "{" + ",".join(FILL_METHODS) + "}" in text and "--level" in text
+    assert "{merl,npy}" in text  # --to offers the registered writers
     csv, cube = out / "samples.csv", out / "cli_flat.binary"
     assert main(["fill", str(csv), "--method", "flat", "--level", "2", "--out", str(cube)]) == 0
     np.testing.assert_allclose(read_merl(cube)[0, 0, 0], 2 * flat[0, 0, 0], rtol=1e-6)
+    arr = out / "cli_flat.npy"  # by its suffix
+    assert main(["fill", str(csv), "--method", "flat", "--out", str(arr)]) == 0
+    np.testing.assert_allclose(np.load(arr)[0, 0, 0], flat[0, 0, 0], rtol=1e-6)
     capsys.readouterr()
     assert main(["fill", str(csv), "--method", "nearest", "--level", "2"]) == 2
     assert "takes no parameters, not level" in capsys.readouterr().err

@@ -9,7 +9,7 @@ robogonio cell                   check the real cell's devices (moves nothing)
 robogonio session check|repair   a session's soundness; its journal rebuilt from the frames
 robogonio calibrate STEP         intrinsics, handeye, refine, poses, lights, combine
 robogonio reduce                 material and Spectralon sessions to a samples table
-robogonio fill                   a MERL cube from a samples table (nearest or PCA)
+robogonio fill                   a cube from a samples table (nearest or PCA), as MERL
 robogonio prior build|select     the PCA prior, the best directions to measure
 robogonio materials              the shipped materials the twin can be given
 robogonio view                   figures and a report of any MERL cube or samples table
@@ -29,6 +29,7 @@ from pathlib import Path
 from robogonio import __version__
 from robogonio.cli._shared import HelpWithDefaults, add, common, pick, say, show_json, twin_params
 from robogonio.cli.calibrate import parsers as calibrate_parsers
+from robogonio.cli.fill import parsers as fill_parsers
 from robogonio.cli.view import parsers as view_parsers
 from robogonio.exits import EXIT_BAD_INPUT, EXIT_DEVICE
 from robogonio.io.atomic import check_not_in_session, check_output, write_together
@@ -38,6 +39,7 @@ from robogonio.targets import ROI_RADIUS_MM
 
 def _cmd_demo(args) -> int:
     from robogonio.brdf import FILL_METHODS
+    from robogonio.io.writers import CUBE_WRITERS
     from robogonio.workflows.demo import DemoScans, run_demo
 
     t0 = time.perf_counter()
@@ -46,13 +48,14 @@ def _cmd_demo(args) -> int:
     log = functools.partial(print, flush=True)
     s = run_demo(args.out, **kw, scans=scans, params=twin_params(args), log=log)
     out = args.out
-    cubes = ", ".join(f"brdf_{n}.binary" for n, m in FILL_METHODS.items() if m.in_demo)
+    cubes = ", ".join(f"brdf_{n}{w.suffix}" for n, m in FILL_METHODS.items() if m.in_demo
+                      for w in CUBE_WRITERS.values() if w.in_demo)  # fmt: skip
     return say(
         [
             text.demo_text(s),
             f"  the report: {out / 'report.html'} (open it in a browser)",
             f"  beside it in {out}/: summary.json, samples.csv, budget.csv (each sample's "
-            f"uncertainty terms), {cubes} (MERL), calibration.json, figures/, and the "
+            f"uncertainty terms), {cubes}, calibration.json, figures/, and the "
             "sessions in sessions/",
             f"  done in {time.perf_counter() - t0:.0f} s",
         ]
@@ -194,27 +197,6 @@ def _cmd_reduce(args) -> int:
     return show_json(report) if args.json else say(text.reduce_text(report))
 
 
-def _cmd_fill(args) -> int:
-    from robogonio.brdf import fill_arguments, fill_cube, fill_method, fill_parameters
-    from robogonio.io import check_merl_channels, read_samples, write_merl
-    from robogonio.io.prior import open_prior
-
-    method = fill_method(args.method)
-    given = {k: getattr(args, k) for k in fill_parameters()}
-    fill_arguments(method.name, **given)  # a parameter of another fill: refused before work
-    check_output(args.out, args.samples, folder_exists=True)
-    samples = read_samples(args.samples)
-    check_merl_channels(samples.channels)  # before the work
-    prior = None
-    if method.needs_prior:
-        prior = open_prior(args.prior, args.cache, text.terminal_progress("prior"))
-    t0 = time.perf_counter()
-    cube = fill_cube(samples, method.name, prior, **given)
-    seconds = time.perf_counter() - t0
-    write_merl(args.out, cube)
-    return say(text.fill_text(len(samples), args.out, args.method, cube, seconds))
-
-
 def _cmd_prior(args) -> int:
     from robogonio.brdf.pca import select_directions_table
     from robogonio.io.prior import open_prior
@@ -299,8 +281,6 @@ def _parsers_scan(sub) -> None:
 
 
 def _parsers_brdf(sub) -> None:
-    from robogonio.brdf import FILL_METHODS, fill_parameters
-
     q = add(sub, "reduce", _cmd_reduce, "material and Spectralon sessions to a samples table")
     common(q, "json")
     q.add_argument("session", type=Path, help="material session")
@@ -328,17 +308,7 @@ def _parsers_brdf(sub) -> None:
     )
     q.add_argument("--partial", action="store_true", help="reduce incomplete sessions too")
     q.add_argument("--snr-min", type=float, default=3.0, help="per-pixel SNR of the noise floor")
-    q = add(sub, "fill", _cmd_fill, "fill a MERL cube from a samples table")
-    common(q, "cache")
-    q.add_argument("samples", type=Path, help="a samples table (robogonio reduce)")
-    help = "; ".join(f"{k}: {m.doc}" for k, m in FILL_METHODS.items())
-    q.add_argument("--method", choices=FILL_METHODS, default="nearest", help=help)
-    q.add_argument("--out", type=Path, default=Path("brdf.binary"), help="the MERL cube")
-    need = ", ".join(k for k, m in FILL_METHODS.items() if m.needs_prior)
-    q.add_argument("--prior", type=Path, help=f"a prior folder, or a folder of MERL files ({need})")
-    for name, (p, methods) in fill_parameters().items():
-        default = "" if p.default is None else f", default {p.default:g}"
-        q.add_argument(f"--{name}", type=p.type, help=f"{p.help} ({', '.join(methods)}{default})")
+    fill_parsers(sub)
     q = add(sub, "materials", _cmd_materials, "list the shipped materials (--material NAME)")
     common(q, "json")
     q = sub.add_parser(

@@ -277,7 +277,7 @@ class _DemoRun:
     def fill(self, samples) -> dict:
         """Every fill the demo runs (``FillMethod.in_demo``), each as ``brdf_NAME.binary``."""
         from robogonio.brdf import FILL_METHODS, fill_cube
-        from robogonio.io import write_merl
+        from robogonio.io.writers import CUBE_WRITERS
 
         cubes, prior = {}, None
         for name, m in FILL_METHODS.items():
@@ -288,7 +288,9 @@ class _DemoRun:
             cubes[name] = self.steps.run(
                 f"{m.label} fill", lambda n=name, p=prior: fill_cube(samples, n, p)
             )
-            write_merl(self.out / f"brdf_{name}.binary", cubes[name])
+            for w in CUBE_WRITERS.values():  # every format the demo writes
+                if w.in_demo:
+                    w.write(self.out / f"brdf_{name}{w.suffix}", cubes[name])
         return cubes
 
     def summary(self, brdf, calib: dict, measured: dict) -> DemoSummary:

@@ -1,0 +1,57 @@
+"""``robogonio fill``: a filled cube from a samples table, written by a registered writer."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from robogonio.cli._shared import add, common, say
+from robogonio.io.atomic import check_output
+from robogonio.render import text
+
+__all__ = ["parsers"]
+
+
+def _cmd_fill(args) -> int:
+    from robogonio.brdf import fill_arguments, fill_cube, fill_method, fill_parameters
+    from robogonio.io import read_samples
+    from robogonio.io.prior import open_prior
+    from robogonio.io.writers import writer_for
+
+    method = fill_method(args.method)
+    given = {k: getattr(args, k) for k in fill_parameters()}
+    fill_arguments(method.name, **given)  # a parameter of another fill: refused before work
+    writer = writer_for(args.out, args.to)
+    check_output(args.out, args.samples, folder_exists=True)
+    samples = read_samples(args.samples)
+    writer.check(samples.channels)  # what the format cannot hold: before the work
+    prior = None
+    if method.needs_prior:
+        prior = open_prior(args.prior, args.cache, text.terminal_progress("prior"))
+    t0 = time.perf_counter()
+    cube = fill_cube(samples, method.name, prior, **given)
+    seconds = time.perf_counter() - t0
+    writer.write(args.out, cube)
+    return say(text.fill_text(len(samples), args.out, args.method, cube, seconds))
+
+
+def parsers(sub) -> None:
+    """The ``fill`` command's parser: a choice of every registered fill and writer."""
+    from robogonio.brdf import FILL_METHODS, fill_parameters
+    from robogonio.io.writers import CUBE_WRITERS
+
+    q = add(sub, "fill", _cmd_fill, "fill a cube from a samples table, and write it")
+    common(q, "cache")
+    q.add_argument("samples", type=Path, help="a samples table (robogonio reduce)")
+    help = "; ".join(f"{k}: {m.doc}" for k, m in FILL_METHODS.items())
+    q.add_argument("--method", choices=FILL_METHODS, default="nearest", help=help)
+    q.add_argument("--out", type=Path, default=Path("brdf.binary"), help="the cube's file")
+    formats = "; ".join(f"{k} ({w.suffix}): {w.doc}" for k, w in CUBE_WRITERS.items())
+    q.add_argument(
+        "--to", choices=CUBE_WRITERS, help=f"the format, default by --out's suffix: {formats}"
+    )
+    need = ", ".join(k for k, m in FILL_METHODS.items() if m.needs_prior)
+    q.add_argument("--prior", type=Path, help=f"a prior folder, or a folder of MERL files ({need})")
+    for name, (p, methods) in fill_parameters().items():
+        default = "" if p.default is None else f", default {p.default:g}"
+        q.add_argument(f"--{name}", type=p.type, help=f"{p.help} ({', '.join(methods)}{default})")

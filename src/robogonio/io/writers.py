@@ -1,0 +1,77 @@
+"""The writers of a filled cube: one registry that the command line, the demo and the
+report read (``CUBE_WRITERS``).
+
+A ``CubeWriter`` names a format, its file suffix, the function that writes a cube
+(90, 90, 180, c) to a path, the check that refuses, before any work, channels the format
+cannot hold, and whether the demo writes it. A new format (the RGL ``.bsdf`` of issue 28, a
+fitted model's file) is its module and one ``register_writer``: ``robogonio fill --to NAME``
+and the demo then write it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from robogonio.io.merl import check_merl_channels, write_merl
+
+__all__ = ["CUBE_WRITERS", "CubeWriter", "cube_writer", "register_writer", "writer_for"]
+
+
+@dataclass(frozen=True)
+class CubeWriter:
+    """One file format of a filled cube (module docstring)."""
+
+    name: str
+    suffix: str
+    write: Callable
+    check: Callable
+    doc: str
+    in_demo: bool = True
+
+
+#: The registered writers, by name.
+CUBE_WRITERS: dict[str, CubeWriter] = {}
+
+
+def register_writer(writer: CubeWriter) -> CubeWriter:
+    """Add a writer (its name must be new); returns it."""
+    if writer.name in CUBE_WRITERS:
+        raise ValueError(f"a writer named {writer.name!r} is registered already")
+    if not writer.suffix.startswith("."):
+        raise ValueError(f"a writer's suffix starts with a dot, got {writer.suffix!r}")
+    CUBE_WRITERS[writer.name] = writer
+    return writer
+
+
+def cube_writer(name: str) -> CubeWriter:
+    """The registered writer of this name, or a ValueError listing the names."""
+    try:
+        return CUBE_WRITERS[name]
+    except (KeyError, TypeError):
+        raise ValueError(
+            f"a cube is written as one of {tuple(CUBE_WRITERS)}, not {name!r}"
+        ) from None
+
+
+def writer_for(path, name: str | None = None) -> CubeWriter:
+    """The writer ``name``, else the one whose suffix ``path`` has (MERL when none has)."""
+    if name is not None:
+        return cube_writer(name)
+    suffix = Path(path).suffix.lower()
+    for w in CUBE_WRITERS.values():
+        if w.suffix == suffix:
+            return w
+    return CUBE_WRITERS["merl"]
+
+
+register_writer(
+    CubeWriter(
+        "merl",
+        ".binary",
+        write_merl,
+        check_merl_channels,
+        "MERL binary (90 x 90 x 180 cells, R, G, B, 1/sr; read by most BRDF tools)",
+    )
+)
