@@ -17,6 +17,7 @@ CORE = {
     "camera",
     "channels",
     "errors",
+    "registry",
     "config",
     "sensor",
     "targets",

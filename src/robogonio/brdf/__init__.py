@@ -13,6 +13,8 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
+from robogonio.registry import Registry
+
 __all__ = [
     "FILL_METHODS",
     "FillMethod",
@@ -52,25 +54,17 @@ class FillMethod:
 
 
 #: The fills of a MERL cube from samples, by name (``register_fill``).
-FILL_METHODS: dict[str, FillMethod] = {}
+FILL_METHODS: Registry = Registry("fill method")
 
 
 def register_fill(method: FillMethod) -> FillMethod:
     """Add ``method`` to ``FILL_METHODS`` (a name taken twice is refused)."""
-    if method.name in FILL_METHODS:
-        raise ValueError(f"a fill method {method.name!r} is registered already")
-    FILL_METHODS[method.name] = method
-    return method
+    return FILL_METHODS.register(method)
 
 
 def fill_method(name: str) -> FillMethod:
     """The registered fill of this name, or a ValueError listing the names."""
-    try:
-        return FILL_METHODS[name]
-    except (KeyError, TypeError):
-        raise ValueError(
-            f"fill method must be one of {sorted(FILL_METHODS)}, got {name!r}"
-        ) from None
+    return FILL_METHODS.lookup(name)
 
 
 def fill_parameters() -> dict[str, tuple[FillParameter, list[str]]]:

@@ -34,6 +34,7 @@ from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from robogonio.frames import check_transform, invert_transform, transform_from_rotation
+from robogonio.registry import Registry
 
 __all__ = [
     "HAND_EYE_METHODS",
@@ -81,33 +82,25 @@ class HandEyeMethod:
 
 #: The hand-eye methods by name (``register_hand_eye``): the command line's choices, the
 #: session's and the lab's images' workflows, the quality report.
-HAND_EYE_METHODS: dict[str, HandEyeMethod] = {}
+HAND_EYE_METHODS: Registry = Registry("hand-eye method")
 
 
 def register_hand_eye(method: HandEyeMethod) -> HandEyeMethod:
     """Add ``method`` to ``HAND_EYE_METHODS``: pose-based (``solve``) or a refinement of a
     registered pose-based method (``start``).
     """
-    if method.name in HAND_EYE_METHODS:
-        raise ValueError(f"a hand-eye method {method.name!r} is registered already")
     if (method.solve is None) == (method.start is None):
         raise ValueError("a hand-eye method either solves from poses or refines another")
     if method.start is not None and hand_eye_method(method.start).solve is None:
         raise ValueError(f"{method.name!r} must start from a pose-based method")
-    HAND_EYE_METHODS[method.name] = method
-    return method
+    return HAND_EYE_METHODS.register(method)
 
 
 def hand_eye_method(name: str, board=None) -> HandEyeMethod:
     """The registered method of this name, or a ValueError listing the names. With the
     ``board`` the views show, a method that refines on the corners needs a full checkerboard.
     """
-    try:
-        how = HAND_EYE_METHODS[name]
-    except (KeyError, TypeError):
-        raise ValueError(
-            f"hand-eye method must be one of {tuple(HAND_EYE_METHODS)}, got {name!r}"
-        ) from None
+    how = HAND_EYE_METHODS.lookup(name)
     if board is not None and how.start is not None and not board.full_view:
         raise ValueError(f"the {name} refinement takes full checkerboard views, not ChArUco")
     return how

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from robogonio.io.merl import check_merl_channels, write_merl
+from robogonio.registry import Registry
 
 __all__ = ["CUBE_WRITERS", "CubeWriter", "cube_writer", "register_writer", "writer_for"]
 
@@ -32,27 +33,19 @@ class CubeWriter:
 
 
 #: The registered writers, by name.
-CUBE_WRITERS: dict[str, CubeWriter] = {}
+CUBE_WRITERS: Registry = Registry("cube writer")
 
 
 def register_writer(writer: CubeWriter) -> CubeWriter:
-    """Add a writer (its name must be new); returns it."""
-    if writer.name in CUBE_WRITERS:
-        raise ValueError(f"a writer named {writer.name!r} is registered already")
+    """Add a writer (its name must be new, its suffix start with a dot); returns it."""
     if not writer.suffix.startswith("."):
         raise ValueError(f"a writer's suffix starts with a dot, got {writer.suffix!r}")
-    CUBE_WRITERS[writer.name] = writer
-    return writer
+    return CUBE_WRITERS.register(writer)
 
 
 def cube_writer(name: str) -> CubeWriter:
     """The registered writer of this name, or a ValueError listing the names."""
-    try:
-        return CUBE_WRITERS[name]
-    except (KeyError, TypeError):
-        raise ValueError(
-            f"a cube is written as one of {tuple(CUBE_WRITERS)}, not {name!r}"
-        ) from None
+    return CUBE_WRITERS.lookup(name)
 
 
 def writer_for(path, name: str | None = None) -> CubeWriter:
