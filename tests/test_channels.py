@@ -100,3 +100,29 @@ def test_a_filter_wheel_table_is_viewed_alone(rgb_samples, tmp_path, capsys):
     assert "valid, 450 nm / 500 nm" in capsys.readouterr().out
     assert main(["view", str(path), "--truth", "plastic", "--out", str(tmp_path / "w")]) == 2
     assert "are R, G, B (view them alone)" in capsys.readouterr().err
+
+
+def test_a_session_names_its_channels_and_the_reduction_reads_them(coarse_plan, tmp_path):
+    import json
+
+    from robogonio.acquire import AcquireOptions, acquire_twin, session_channels
+    from robogonio.rig.sim.twin import TwinParams
+    from robogonio.workflows.reduce import reduce_sessions
+
+    opts, params = AcquireOptions(progress=False), TwinParams(scale=0.02)
+    ref, mat = tmp_path / "ref", tmp_path / "mat"
+    acquire_twin(coarse_plan, "spectralon", ref, params=params, options=opts)
+    acquire_twin(coarse_plan, "material", mat, material="plastic", params=params, options=opts)
+    info = json.loads((mat / "session.json").read_text())
+    assert "channels" not in info["device"] and session_channels(info) == RGB  # as it was
+    samples, _ = reduce_sessions(mat, ref)
+    assert samples.channels == RGB
+    info["device"]["channels"] = filter_wheel(BANDS).to_dict()
+    (mat / "session.json").write_text(json.dumps(info))
+    with pytest.raises(ValueError, match=r"another device \(channels differ\)"):
+        reduce_sessions(mat, ref)
+    ref_info = json.loads((ref / "session.json").read_text())
+    ref_info["device"]["channels"] = filter_wheel(BANDS).to_dict()
+    (ref / "session.json").write_text(json.dumps(ref_info))
+    with pytest.raises(ValueError, match=r"reference model \(PTFE at R, G, B\) and budget are RGB"):
+        reduce_sessions(mat, ref)

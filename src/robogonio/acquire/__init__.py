@@ -15,6 +15,7 @@ import numpy as np
 from robogonio.acquire.exposure import ExposurePolicy
 from robogonio.acquire.runner import AcquisitionError, RetryPolicy, Runner, kind_schedule
 from robogonio.acquire.session import Session, SessionMismatch
+from robogonio.channels import RGB, Channels
 from robogonio.io.atomic import atomic_write, write_json
 from robogonio.io.plan import plan_summary
 from robogonio.rig.connect import close_devices
@@ -40,6 +41,7 @@ __all__ = [
     "rig_digest",
     "scan_plan",
     "sensor_from_hardware",
+    "session_channels",
     "session_sensor",
     "twin_from_session",
 ]
@@ -158,6 +160,19 @@ def sensor_from_hardware(hw) -> SensorModel:
         gain_dn_per_e=float(hw.camera_gain_dn_per_e),
         read_noise_dn=float(hw.camera_read_noise_dn),
     )
+
+
+def session_channels(info: dict) -> Channels:
+    """The channels a session's frames hold (``device.channels``; RGB, the default, is not
+    written, so an RGB session's description is what it always was).
+    """
+    dev = info.get("device") or {}
+    if "channels" not in dev:
+        return RGB
+    try:
+        return Channels.from_dict(dev["channels"])
+    except ValueError as exc:
+        raise ValueError(f"session.json: device.channels: {exc}") from None
 
 
 def session_sensor(info: dict) -> SensorModel:

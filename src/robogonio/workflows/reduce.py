@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from robogonio.acquire import session_sensor
+from robogonio.acquire import session_channels, session_sensor
 from robogonio.acquire.session import (
     Session,
     SessionDamaged,
@@ -217,6 +217,33 @@ def _check_camera_fits(cal, w: int, h: int) -> None:
         )
 
 
+def _check_region(roi_radius_mm: float, snr_min: float) -> None:
+    """Refuse a region that is not a positive radius, or a noise floor below 0."""
+    if not (np.isfinite(roi_radius_mm) and roi_radius_mm > 0):
+        raise ValueError(
+            f"the region's radius must be a positive number of mm, not {roi_radius_mm}"
+        )
+    if not (np.isfinite(snr_min) and snr_min >= 0):
+        raise ValueError(f"the noise floor's SNR must be a number >= 0, not {snr_min}")
+
+
+def _check_channels(sides) -> None:
+    """Refuse a material and a reference of different channels, and channels the reduction's
+    reference model and budget do not hold yet (they are R, G, B).
+    """
+    mat, ref = sides[0].channels, sides[1].channels
+    if mat != ref:
+        raise ValueError(
+            f"the material session holds the channels {', '.join(mat.names)} and the "
+            f"reference {', '.join(ref.names)}: a reference of the same camera and filters"
+        )
+    if not mat.is_rgb:
+        raise ValueError(
+            f"the sessions hold the channels {', '.join(mat.names)}: the reduction's "
+            "reference model (PTFE at R, G, B) and budget are RGB"
+        )
+
+
 class _Side:
     """One session of the reduction: its sensor, and its frames and dark frames read through
     windows (the dark frames kept open, memory-mapped where the file allows it).
@@ -225,6 +252,7 @@ class _Side:
     def __init__(self, root: Path, session: Session):
         self.root = root
         self.sensor = session_sensor(session.info)
+        self.channels = session_channels(session.info)
         self.darks = session.dark_files()
         for rel, sha in session.darks().values():
             _verify(root, rel, sha)
@@ -422,12 +450,7 @@ def reduce_sessions(
     """
     day = isinstance(reference, DayReference)
     material, reference = Path(material), Path(reference.root if day else reference)
-    if not (np.isfinite(roi_radius_mm) and roi_radius_mm > 0):
-        raise ValueError(
-            f"the region's radius must be a positive number of mm, not {roi_radius_mm}"
-        )
-    if not (np.isfinite(snr_min) and snr_min >= 0):
-        raise ValueError(f"the noise floor's SNR must be a number >= 0, not {snr_min}")
+    _check_region(roi_radius_mm, snr_min)
     calibration = as_calibration(calibration)
     with Session.open(material) as mat, Session.open(reference) as ref:
         _check_pair(mat.info, ref.info, calibration, same_plan=not day)
@@ -449,6 +472,7 @@ def reduce_sessions(
 
             ref_brdf = spectralon()
         sides = [_Side(material, mat), _Side(reference, ref)]
+        _check_channels(sides)
         fit = _day_fit(sides[1], ref, region, ref_brdf, cfg.lights.count) if day else None
         rows = []
         for n, (cm, cr) in enumerate(pairs):
@@ -456,7 +480,8 @@ def reduce_sessions(
             if progress:
                 progress(n + 1, len(pairs))
     wi, wo, f, ok, unc, cap, st, li = (np.array(v) for v in zip(*(r[0] for r in rows), strict=True))
-    samples = Samples(wi=wi, wo=wo, rgb=f, valid=ok, rel_unc=unc, capture=cap, stop=st, light=li)
+    samples = Samples(wi=wi, wo=wo, rgb=f, valid=ok, rel_unc=unc, capture=cap, stop=st, light=li,
+                      channels=sides[0].channels)  # fmt: skip
     if not ok.any():
         raise ValueError(
             f"every sample of {material} is under the noise floor or clipped (SNR < {snr_min}): "
