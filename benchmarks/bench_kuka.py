@@ -39,7 +39,7 @@ from robogonio.calib.intrinsics import (
 )
 from robogonio.io.poses import read_robot_poses
 from robogonio.targets import Board
-from robogonio.workflows.calibration import ROBOT_SIGMAS_MM, _grey8
+from robogonio.workflows.lab_images import ROBOT_SIGMAS_MM, grey8
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "handeye" / "kuka_2"
 BOARD = Board(24, 17, 15.0)
@@ -139,7 +139,7 @@ def main() -> None:
     t0 = time.perf_counter()
     # As robogonio calibrate --images reads them: the file as it is, grey by luminance.
     corners = [
-        detect_corners(_grey8(cv2.imread(str(f), cv2.IMREAD_UNCHANGED)), BOARD) for f in files
+        detect_corners(grey8(cv2.imread(str(f), cv2.IMREAD_UNCHANGED)), BOARD) for f in files
     ]
     ours_s = time.perf_counter() - t0
     intr = calibrate_intrinsics(corners, (1920, 1200), BOARD)

@@ -31,9 +31,11 @@ from robogonio.io.calibration import (
 
 __all__ = [
     "IMAGE_SUFFIXES",
+    "ROBOT_SIGMAS_MM",
     "HandEyeOptions",
     "calibrate_images",
     "detect_images",
+    "grey8",
     "handeye_from_images",
     "handeye_from_pose_file",
     "image_files",
@@ -61,7 +63,7 @@ def image_files(images) -> list[Path]:
     return files
 
 
-def _grey8(img) -> np.ndarray:
+def grey8(img) -> np.ndarray:
     """A lab image as 8-bit grey for the corner detector: luminance of a colour image (BGR,
     as OpenCV reads it), an 8-bit grey image as it is, deeper images scaled.
     """
@@ -79,7 +81,7 @@ def _read_and_detect(f, board):
     import cv2
 
     img = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
-    return img, (None if img is None else detect_corners(_grey8(img), board))
+    return img, (None if img is None else detect_corners(grey8(img), board))
 
 
 def detect_images(files, board: Board, progress=None):
