@@ -42,7 +42,7 @@ def main() -> None:
     check = bulb_agreement(s)
     f = np.asarray(load_material(material)(s.wi, s.wo), float)
     ok = s.valid & (f > 0)
-    ratio = np.where(ok, s.rgb / np.where(f > 0, f, 1.0) - 1, np.nan)
+    ratio = np.where(ok, s.values / np.where(f > 0, f, 1.0) - 1, np.nan)
     print(f"load {os.getloadavg()[0]:.2f}; {material}: {check['says']}")
     print(f"{'bulb':>4s} {'pairs':>5s} {'offset %':>22s} {'z':>20s} {'stated u %':>20s} "
           f"{'vs truth, median %':>22s}")  # fmt: skip

@@ -33,7 +33,7 @@ from robogonio.workflows.reduce import DayReference, reduce_sessions
 def errors(samples, truth) -> dict:
     ok = samples.valid
     with np.errstate(divide="ignore"):  # a true value of 0 (a channel of a dark fit)
-        rel = np.abs(samples.rgb / truth(samples.wi, samples.wo) - 1)
+        rel = np.abs(samples.values / truth(samples.wi, samples.wo) - 1)
     return {
         "median": [float(np.median(rel[ok[:, c], c])) for c in range(3)],
         "p90": [float(np.percentile(rel[ok[:, c], c], 90)) for c in range(3)],
@@ -61,7 +61,7 @@ def main() -> None:
         for corrected in (True, False):
             own, _ = reduce_sessions(m, s, corrected_reference=corrected)
             ref, rep = reduce_sessions(m, DayReference(day), corrected_reference=corrected)
-            diff = np.abs(ref.rgb / own.rgb - 1)
+            diff = np.abs(ref.values / own.values - 1)
             row = {
                 "reference_model": "PTFE" if corrected else "1/pi",
                 "diff_median": np.nanmedian(diff, axis=0).tolist(),

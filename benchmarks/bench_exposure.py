@@ -44,7 +44,7 @@ def run(plan, material, params, policy, seed) -> dict:
         samples, report = reduce_sessions(m, s, corrected_reference=True)
     ok = samples.valid
     with np.errstate(divide="ignore"):  # a true value of 0 (a channel of a dark fit)
-        rel = np.abs(samples.rgb / truth(samples.wi, samples.wo) - 1)
+        rel = np.abs(samples.values / truth(samples.wi, samples.wo) - 1)
     return {
         "mean_rel_unc": policy.mean_rel_unc,
         "compute_s": round(compute_s, 1),

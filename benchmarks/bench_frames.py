@@ -71,7 +71,7 @@ def main() -> None:
         samples, report = reduce_sessions(m, s, corrected_reference=True)
     ok = samples.valid
     with np.errstate(divide="ignore"):  # a true value of 0 (a channel of a dark fit)
-        rel = np.abs(samples.rgb / truth(samples.wi, samples.wo) - 1)
+        rel = np.abs(samples.values / truth(samples.wi, samples.wo) - 1)
     out["rel_err_median"] = [float(np.median(rel[ok[:, c], c])) for c in range(3)]
     out["rel_err_p90"] = [float(np.percentile(rel[ok[:, c], c], 90)) for c in range(3)]
     out["median_rel_unc"] = report["median_rel_unc"]

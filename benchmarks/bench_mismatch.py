@@ -75,7 +75,7 @@ def one_twin(plan, params, seed, materials, d: Path) -> dict:
         s, _ = reduce_sessions(root, ref, corrected_reference=True)
         f = load_material(name)(s.wi, s.wo)
         ok = s.valid & np.isfinite(s.rel_unc) & (f > 0)
-        zz = np.abs(s.rgb / np.where(f > 0, f, np.nan) - 1) / s.rel_unc
+        zz = np.abs(s.values / np.where(f > 0, f, np.nan) - 1) / s.rel_unc
         inside += int(np.sum(zz[ok] <= 2))
         n += int(ok.sum())
         z.append(zz[ok])

@@ -63,7 +63,7 @@ def main() -> None:
             t0 = time.perf_counter()
             samples, rep = reduce_sessions(m, s, corrected_reference=corrected)
             el = time.perf_counter() - t0
-            rel = np.abs(samples.rgb / truth(samples.wi, samples.wo) - 1)
+            rel = np.abs(samples.values / truth(samples.wi, samples.wo) - 1)
             rel = np.where(samples.valid, rel, np.nan)
             key = "measured_reference" if corrected else "lambertian_reference"
             out[key] = {

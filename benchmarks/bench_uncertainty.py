@@ -47,8 +47,8 @@ def _inside(samples, truth, u):
     """Per sample and channel: whether the truth is within 2 u, and the valid mask."""
     f = truth(samples.wi, samples.wo)
     ok = samples.valid & np.isfinite(u) & (f > 0)
-    inside = np.abs(samples.rgb - f) <= 2 * u * np.abs(samples.rgb)
-    rel = np.abs(samples.rgb / np.where(f > 0, f, np.nan) - 1)
+    inside = np.abs(samples.values - f) <= 2 * u * np.abs(samples.values)
+    rel = np.abs(samples.values / np.where(f > 0, f, np.nan) - 1)
     return inside, ok, rel
 
 

@@ -27,7 +27,7 @@ def band_mix(bands=BANDS) -> np.ndarray:
 def banded(samples, bands=BANDS):
     """A filter wheel's samples from RGB ones (``band_mix``)."""
     mix = band_mix(bands)
-    values = samples.rgb @ mix.T
+    values = samples.values @ mix.T
     ch = filter_wheel(bands)
     return Samples.from_arrays(samples.wi, samples.wo, values, rel_unc=np.full(values.shape, 0.01),
                                ids=(samples.capture, samples.stop, samples.light),
@@ -57,7 +57,7 @@ def test_a_filter_wheel_runs_from_its_table_to_a_nearest_fill(rgb_samples, tmp_p
     assert head[7:13] == [f"nm{b}" for b in BANDS] and "rel_unc_nm700" in head
     back = read_samples(path)
     assert back.channels == s.channels and back.channels.wavelengths_nm == tuple(map(float, BANDS))
-    np.testing.assert_allclose(back.rgb, s.rgb, rtol=1e-12)
+    np.testing.assert_allclose(back.values, s.values, rtol=1e-12)
     cube = fill_cube(back, "nearest")
     assert cube.shape == (90, 90, 180, 6)
     # Each band's cube holds that band's samples: the same mix of the RGB fill's channels.
@@ -102,17 +102,19 @@ def test_a_filter_wheel_table_is_viewed_alone(rgb_samples, tmp_path, capsys):
     assert "are R, G, B (view them alone)" in capsys.readouterr().err
 
 
-def test_a_session_names_its_channels_and_the_reduction_reads_them(coarse_plan, tmp_path):
+def test_a_session_names_its_channels_and_the_reduction_reads_them(cfg, tmp_path):
     import json
 
     from robogonio.acquire import AcquireOptions, acquire_twin, session_channels
+    from robogonio.plan import make_plan
     from robogonio.rig.sim.twin import TwinParams
     from robogonio.workflows.reduce import reduce_sessions
 
+    plan = make_plan(cfg, step_deg=45.0)  # a few stops: this test reads descriptions
     opts, params = AcquireOptions(progress=False), TwinParams(scale=0.02)
     ref, mat = tmp_path / "ref", tmp_path / "mat"
-    acquire_twin(coarse_plan, "spectralon", ref, params=params, options=opts)
-    acquire_twin(coarse_plan, "material", mat, material="plastic", params=params, options=opts)
+    acquire_twin(plan, "spectralon", ref, params=params, options=opts)
+    acquire_twin(plan, "material", mat, material="plastic", params=params, options=opts)
     info = json.loads((mat / "session.json").read_text())
     assert "channels" not in info["device"] and session_channels(info) == RGB  # as it was
     samples, _ = reduce_sessions(mat, ref)

@@ -40,7 +40,7 @@ def test_the_days_reference_agrees_with_the_plans_own(day):
     own, _ = reduce_sessions(day / "m", day / "s", corrected_reference=True)
     ref, report = reduce_sessions(day / "m", DayReference(day / "day"), corrected_reference=True)
     assert len(ref) == len(own) == 12
-    diff = np.abs(ref.rgb / own.rgb - 1)
+    diff = np.abs(ref.values / own.values - 1)
     assert np.nanmedian(diff) < AGREEMENT, np.nanmedian(diff, axis=0)
     fit = report["reference_of_another_plan"]
     assert 0 < fit["leave_one_out_rel_rms_median"] < 0.05

@@ -26,7 +26,7 @@ HANDEYE_DEG = 0.3
 
 def _flat(samples, prior, level):
     """Each channel's median valid sample times ``level``, in every cell."""
-    v = np.nanmedian(np.where(samples.valid, samples.rgb, np.nan), axis=0) * level
+    v = np.nanmedian(np.where(samples.valid, samples.values, np.nan), axis=0) * level
     return np.broadcast_to(v, (90, 90, 180, 3)).copy()
 
 
@@ -133,7 +133,7 @@ def test_demo_errors_against_the_truth(run):
     # Independent check: a Lambertian of albedo 0.5 is 0.5 / pi everywhere.
     samples = read_samples(out / "samples.csv")
     ok = samples.valid[:, 1]
-    rel = np.abs(samples.rgb[ok, 1] * np.pi / 0.5 - 1)
+    rel = np.abs(samples.values[ok, 1] * np.pi / 0.5 - 1)
     assert abs(np.median(rel) - e["samples"]["rel_err_median"][1]) < 0.01
     cube = read_merl(out / "brdf_nearest.binary")
     filled = cube[np.isfinite(cube).all(axis=-1)]

@@ -276,7 +276,7 @@ def test_a_frame_of_another_capture_or_scan_is_told_and_set_aside(session, coars
     images = session / "images"
     shutil.copy(images / "c00002_e0.tiff", images / "c00003_e0.tiff")
     _damage_and_repair(session, coarse_plan, "holds the frame of capture 2")
-    other = tmp_path / "material"
-    acquire_twin(coarse_plan, "material", other, seed=2, params=TINY, options=QUIET)
+    other = tmp_path / "checkerboard"  # another kind of scan of the same plan (a quick one)
+    acquire_twin(coarse_plan, "checkerboard", other, seed=2, params=TINY, options=QUIET)
     shutil.copy(other / "images" / "c00004_e0.tiff", images / "c00004_e0.tiff")
-    _damage_and_repair(session, coarse_plan, "a frame of another session (its kind 'material'")
+    _damage_and_repair(session, coarse_plan, "a frame of another session (its kind 'checkerboard'")

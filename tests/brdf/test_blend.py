@@ -30,8 +30,8 @@ def dense(cfg):
 def test_a_dense_scan_is_held_to_its_samples(prior, dense):
     _, s, truth = dense
     held, alone = fill_pca(prior, s), reconstruct(prior, s)
-    rel = np.abs(lookup(held, s.wi, s.wo) / s.rgb - 1)
-    rel_alone = np.abs(lookup(alone, s.wi, s.wo) / s.rgb - 1)
+    rel = np.abs(lookup(held, s.wi, s.wo) / s.values - 1)
+    rel_alone = np.abs(lookup(alone, s.wi, s.wo) / s.values - 1)
     assert np.median(rel) < AT_SAMPLES < np.median(rel_alone)
     e_held, e_alone = cube_errors(held, truth)["log_rmse"], cube_errors(alone, truth)["log_rmse"]
     assert all(a <= b for a, b in zip(e_held, e_alone, strict=True)), (e_held, e_alone)

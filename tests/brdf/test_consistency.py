@@ -67,7 +67,7 @@ def test_a_region_flagged_alone_is_said_with_its_own_ratio():
     s = _repeated(0.01, 0.01, n=400, top_deg=78.0)
     grazing = np.flatnonzero(B.regions(s.wi, s.wo)["grazing"])
     g = np.random.default_rng(5)
-    s.rgb[grazing] *= np.exp(g.normal(0, 0.02, (len(grazing), 3)))
+    s.values[grazing] *= np.exp(g.normal(0, 0.02, (len(grazing), 3)))
     c = consistency(s)
     assert c["all"]["verdict"] == "consistent" and "grazing" in c["flagged"]
     ratio = c["regions"]["grazing"]["robust_ratio"]

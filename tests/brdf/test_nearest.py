@@ -54,7 +54,7 @@ def test_fill_reproduces_samples_at_their_cells(samples):
     for c in range(3):
         ok = samples.valid[:, c]
         alone = np.bincount(cells[ok], minlength=90 * 90 * 180)[cells[ok]] == 1
-        np.testing.assert_array_equal(got[ok][alone, c], samples.rgb[ok][alone, c])
+        np.testing.assert_array_equal(got[ok][alone, c], samples.values[ok][alone, c])
 
 
 def test_fill_below_horizon_is_nan_and_above_is_filled(samples):
@@ -101,7 +101,7 @@ def test_fill_takes_the_nearest_of_each_sample_and_its_reciprocal(samples):
     occupied = set(zip(i, j, np.minimum(k, 179 - k), strict=True))
     ok = samples.valid[:, 2]
     pts = np.concatenate([_config(samples.wi, samples.wo), _config(samples.wo, samples.wi)])
-    vals = np.concatenate([samples.rgb[:, 2], samples.rgb[:, 2]])
+    vals = np.concatenate([samples.values[:, 2], samples.values[:, 2]])
     keep = np.concatenate([ok, ok])
     pts, vals = pts[keep], vals[keep]
     rng = np.random.default_rng(1)
@@ -129,7 +129,7 @@ def test_partner_cells_hold_one_value(samples):
 def test_own_cell_choice_does_not_depend_on_sample_order(samples):
     perm = np.random.default_rng(3).permutation(len(samples))
     shuffled = Samples.from_arrays(
-        samples.wi[perm], samples.wo[perm], samples.rgb[perm], valid=samples.valid[perm]
+        samples.wi[perm], samples.wo[perm], samples.values[perm], valid=samples.valid[perm]
     )
     np.testing.assert_array_equal(fill_nearest(shuffled), fill_nearest(samples))
 
@@ -171,7 +171,7 @@ def test_reciprocity_lowers_the_fill_error_under_the_arch(cfg):
 
 def test_channel_without_samples_is_an_error(samples):
     bad = Samples.from_arrays(
-        samples.wi, samples.wo, samples.rgb, valid=np.zeros((len(samples), 3), bool)
+        samples.wi, samples.wo, samples.values, valid=np.zeros((len(samples), 3), bool)
     )
     with pytest.raises(ValueError, match="no valid sample"):
         fill_nearest(bad)
@@ -182,7 +182,7 @@ def test_samples_csv_round_trip(samples, tmp_path):
     back = read_samples(p)
     np.testing.assert_allclose(back.wi, samples.wi, atol=1e-12)
     np.testing.assert_allclose(back.wo, samples.wo, atol=1e-12)
-    np.testing.assert_array_equal(back.rgb, samples.rgb)
+    np.testing.assert_array_equal(back.values, samples.values)
     np.testing.assert_array_equal(back.valid, samples.valid)
     (tmp_path / "bad.csv").write_text("capture,stop\n1,2\n")
     with pytest.raises(ValueError, match="missing column"):

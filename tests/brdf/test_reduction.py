@@ -109,7 +109,7 @@ def test_samples_from_a_plain_intensity_table():
     t.update(phi_i_deg=np.array([90.0, 90.0]), phi_o_deg=np.array([-90.0, 0.0]))
     t.update(mat_r=np.array([1.0, 0.0]), ref_r=np.array([2.0, 2.0]))
     s = samples_from_intensities(t)
-    assert s.rgb[0, 0] == pytest.approx(0.5 / np.pi)
+    assert s.values[0, 0] == pytest.approx(0.5 / np.pi)
     assert not s.valid[1, 0] and s.valid[1, 1]
     with pytest.raises(ValueError, match="missing"):
         samples_from_intensities({"mat_r": [1]})
@@ -145,11 +145,11 @@ def test_reduced_samples_match_the_truth(twin_sessions):
     truth = load_material("merl/blue-metallic-paint")
     s, rep = reduce_sessions(*twin_sessions, corrected_reference=True)
     assert rep["pairs"] == len(s) > 100
-    rel = np.abs(s.rgb / truth(s.wi, s.wo) - 1)[s.valid]
+    rel = np.abs(s.values / truth(s.wi, s.wo) - 1)[s.valid]
     assert np.median(rel) < REDUCTION_MEDIAN_REL_ERR
     assert np.percentile(rel, 90) < REDUCTION_P90_REL_ERR
     plain, _ = reduce_sessions(*twin_sessions, corrected_reference=False)
-    rel_plain = np.abs(plain.rgb / truth(plain.wi, plain.wo) - 1)[plain.valid]
+    rel_plain = np.abs(plain.values / truth(plain.wi, plain.wo) - 1)[plain.valid]
     assert np.median(rel_plain) > np.median(rel)  # Spectralon is not Lambertian
     from robogonio.workflows.score import coverage
 
@@ -224,5 +224,5 @@ def test_a_12_bit_camera_clipped_at_its_range_gives_no_valid_sample(cfg, tmp_pat
     samples, _ = reduce_sessions(tmp_path / "m", tmp_path / "s", corrected_reference=True)
     truth = load_material("lambertian:0.8")(samples.wi, samples.wo)
     assert (~samples.valid).any()  # the clipped ones
-    z = (np.abs(samples.rgb / truth - 1) / samples.rel_unc)[samples.valid]
+    z = (np.abs(samples.values / truth - 1) / samples.rel_unc)[samples.valid]
     assert len(z) and np.max(z) < MAX_Z

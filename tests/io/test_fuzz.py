@@ -39,7 +39,7 @@ def test_samples_csv(tmp_path, rows):
         return
     theta = np.degrees(np.arccos(np.clip(np.concatenate([s.wi[:, 2], s.wo[:, 2]]), -1, 1)))
     assert (theta <= 90 + 1e-9).all()
-    assert np.isfinite(s.rgb[s.valid]).all() and (s.rgb[s.valid] >= 0).all()
+    assert np.isfinite(s.values[s.valid]).all() and (s.values[s.valid] >= 0).all()
 
 
 @FUZZ

@@ -90,7 +90,7 @@ def test_a_byte_order_mark_and_blank_lines_are_read(tmp_path):
     p = tmp_path / "bom.csv"
     p.write_bytes(("\ufeff" + HEAD + "\n\n30,90,45,0,0.1,0.2,0.3\n\n").encode("utf-8"))
     s = read_samples(p)
-    assert len(s) == 1 and s.rgb[0].tolist() == [0.1, 0.2, 0.3]
+    assert len(s) == 1 and s.values[0].tolist() == [0.1, 0.2, 0.3]
 
 
 def test_a_huge_field_is_an_error_not_a_traceback(tmp_path):

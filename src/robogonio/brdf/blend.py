@@ -186,12 +186,12 @@ def fill_pca(prior, samples: Samples, k=None, eta=None, length=None, weights="co
     at = lookup(out.reshape(cube.shape), samples.wi, samples.wo)  # at the samples
     c_cell = np.clip(x5[:, 1] * x5[:, 4], COS_MIN, 1.0)  # wi_z * wo_z of the cells
     for ch in range(3):
-        ok = samples.valid[:, ch] & np.isfinite(samples.rgb[:, ch]) & np.isfinite(at[:, ch])
+        ok = samples.valid[:, ch] & np.isfinite(samples.values[:, ch]) & np.isfinite(at[:, ch])
         if not ok.any():
             continue  # the reconstruction raised already for a channel without samples
         idx = np.flatnonzero(ok)
         m = len(idx)
-        rho = np.clip(samples.rgb[idx, ch], 0, None)
+        rho = np.clip(samples.values[idx, ch], 0, None)
         r = np.log((rho * c_s[idx] + EPS) / (np.clip(at[idx, ch], 0, None) * c_s[idx] + EPS))
         q = np.log(rho + EPS / c_s[idx])  # the local estimate's values
         pts = p[np.r_[idx, idx + n]]

@@ -66,7 +66,7 @@ def reciprocity_residual(samples: Samples, tol: float = 0.02):
     i = np.arange(len(samples))
     keep = (d <= tol) & (i < j)
     pairs = np.stack([i[keep], j[keep]], -1)
-    fa, fb = samples.rgb[pairs[:, 0]], samples.rgb[pairs[:, 1]]
+    fa, fb = samples.values[pairs[:, 0]], samples.values[pairs[:, 1]]
     ok = samples.valid[pairs[:, 0]] & samples.valid[pairs[:, 1]]
     with np.errstate(divide="ignore", invalid="ignore"):
         res = np.abs(fa - fb) / (0.5 * (fa + fb))

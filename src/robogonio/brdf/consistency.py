@@ -113,9 +113,9 @@ def consistency(samples, tol: float = PAIR_TOL_Q) -> dict:
     i, j = pairs[:, 0], pairs[:, 1]
     pairs = pairs[samples.capture[i] != samples.capture[j]]
     i, j = pairs[:, 0], pairs[:, 1]
-    ok = samples.valid[i] & samples.valid[j] & (samples.rgb[i] > 0) & (samples.rgb[j] > 0)
+    ok = samples.valid[i] & samples.valid[j] & (samples.values[i] > 0) & (samples.values[j] > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        d = np.log(samples.rgb[i]) - np.log(samples.rgb[j])
+        d = np.log(samples.values[i]) - np.log(samples.values[j])
         z = np.where(ok, d / np.sqrt(_unshared_var(b.terms, i, j, samples.stop, samples.light)),
                      np.nan)  # fmt: skip
     out = {"tolerance_q": tol, "flag_ratio": FLAG_RATIO, "all": _verdict(z.ravel())}
@@ -215,9 +215,9 @@ def bulb_agreement(samples, tol: float = BULB_PAIR_TOL_Q) -> dict:
         out["says"] = (f"{len(bulbs)} bulbs share {MIN_BULB_PAIRS} or more configurations with "
                        "others: too few to tell a bulb that disagrees")  # fmt: skip
         return out
-    ok = samples.valid[i] & samples.valid[j] & (samples.rgb[i] > 0) & (samples.rgb[j] > 0)
+    ok = samples.valid[i] & samples.valid[j] & (samples.values[i] > 0) & (samples.values[j] > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        d = np.where(ok, np.log(samples.rgb[i]) - np.log(samples.rgb[j]), np.nan)
+        d = np.where(ok, np.log(samples.values[i]) - np.log(samples.values[j]), np.nan)
     var = _unshared_var(b.terms, i, j, samples.stop, L)
     beta, se, ratio = _bulb_offsets(d, var, L[i], L[j], bulbs)
     # The yardstick: the bulb's samples' own stated uncertainty (k = 1, median).

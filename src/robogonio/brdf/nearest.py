@@ -134,7 +134,7 @@ def fill_nearest(samples: Samples, workers: int = -1) -> np.ndarray:
     s5 = np.concatenate([np.hstack([wi_c, wo_c]), np.hstack([sw_i, sw_o])])[:, 1:]
     k = len(samples.channels)
     cube = np.full((int(np.prod(MERL_SHAPE)), k), np.nan)
-    ok_all = samples.valid & np.isfinite(samples.rgb)
+    ok_all = samples.valid & np.isfinite(samples.values)
     done = {}
     for c in range(k):
         ok = ok_all[:, c]
@@ -150,7 +150,7 @@ def fill_nearest(samples: Samples, workers: int = -1) -> np.ndarray:
             own, win = _own_cells(samples.wi[idx], samples.wo[idx], s5[np.r_[idx, idx + n]])
             done[key] = idx[nn], own, idx[win]
         nn, own, win = done[key]
-        cube[flat, c] = samples.rgb[nn, c]
+        cube[flat, c] = samples.values[nn, c]
         cube[partner, c] = cube[flat, c]
-        cube[own, c] = samples.rgb[win, c]
+        cube[own, c] = samples.values[win, c]
     return cube.reshape(*MERL_SHAPE, k)

@@ -293,13 +293,13 @@ def reconstruct(prior: Prior, samples, k: int | None = None, eta: float = ETA) -
     coefs = np.zeros((prior.k, 3))
     groups = {}
     for c in range(3):
-        ok = samples.valid[:, c] & np.isfinite(samples.rgb[:, c]) & (rows >= 0)
+        ok = samples.valid[:, c] & np.isfinite(samples.values[:, c]) & (rows >= 0)
         if not ok.any():
             raise ValueError(f"channel {'RGB'[c]} has no valid sample in the prior's cells")
         groups.setdefault(ok.tobytes(), (ok, []))[1].append(c)
     for ok, chans in groups.values():
         r = rows[ok]
-        rho_c = np.clip(samples.rgb[np.ix_(ok, chans)], 0, None) * prior.cos[r, None]
+        rho_c = np.clip(samples.values[np.ix_(ok, chans)], 0, None) * prior.cos[r, None]
         b = np.log((rho_c + EPS) / (prior.median[r, None] + EPS)) - prior.mean[r, None]
         n = min(prior.k if k is None else int(k), int(ok.sum()), prior.k)
         coefs[:n, chans] = _ridge(np.asarray(prior.pcs[:n, r], float).T, b, eta)

@@ -58,7 +58,7 @@ class Samples:
     ----------
     wi, wo : ndarray, shape (n, 3)
         Unit vectors toward the light and the camera, sample frame.
-    rgb : ndarray, shape (n, c)
+    values : ndarray, shape (n, c)
         BRDF values per channel, 1/sr (NaN where not measured): R, G, B by default, the
         ``c`` channels of ``channels`` otherwise.
     valid : ndarray of bool, shape (n, c)
@@ -75,7 +75,7 @@ class Samples:
 
     wi: np.ndarray
     wo: np.ndarray
-    rgb: np.ndarray
+    values: np.ndarray
     valid: np.ndarray
     rel_unc: np.ndarray
     capture: np.ndarray
@@ -88,7 +88,7 @@ class Samples:
         n, k = len(self.wi), len(self.channels)
         if np.shape(self.wo) != (n, 3):
             raise ValueError(f"samples.wo must have shape ({n}, 3), got {np.shape(self.wo)}")
-        for name in ("rgb", "valid", "rel_unc"):
+        for name in ("values", "valid", "rel_unc"):
             a = getattr(self, name)
             if np.shape(a) != (n, k):
                 raise ValueError(
@@ -111,15 +111,15 @@ class Samples:
 
     @classmethod
     def from_arrays(
-        cls, wi, wo, rgb, valid=None, rel_unc=None, ids=None, channels: Channels = RGB
+        cls, wi, wo, values, valid=None, rel_unc=None, ids=None, channels: Channels = RGB
     ) -> Samples:
         """A table from direction pairs and values; validity from finiteness by default.
         ``ids``: ``(capture, stop, light)`` (each (n,)), -1 each when not given.
         """
-        rgb = np.asarray(rgb, float)
-        n = len(rgb)
-        valid = np.isfinite(rgb) if valid is None else np.asarray(valid, bool)
-        rel_unc = np.zeros(rgb.shape) if rel_unc is None else np.asarray(rel_unc, float)
+        values = np.asarray(values, float)
+        n = len(values)
+        valid = np.isfinite(values) if valid is None else np.asarray(valid, bool)
+        rel_unc = np.zeros(values.shape) if rel_unc is None else np.asarray(rel_unc, float)
         ids = [np.full(n, -1) if a is None else np.asarray(a, int) for a in (ids or (None,) * 3)]
         wi, wo = np.asarray(wi, float), np.asarray(wo, float)
-        return cls(wi, wo, rgb, valid, rel_unc, *ids, channels=channels)
+        return cls(wi, wo, values, valid, rel_unc, *ids, channels=channels)

@@ -87,7 +87,7 @@ def write_samples(path, samples: Samples) -> Path:
                     int(samples.stop[n]),
                     int(samples.light[n]),
                     *(repr(float(np.degrees(a))) for a in (ti[n], pi_[n], to[n], po[n])),
-                    *(repr(float(v)) for v in samples.rgb[n]),
+                    *(repr(float(v)) for v in samples.values[n]),
                     *(int(v) for v in samples.valid[n]),
                     *(repr(float(v)) for v in samples.rel_unc[n]),
                 ]
@@ -262,7 +262,7 @@ def read_samples(path) -> Samples:
     return Samples(
         wi=wi,
         wo=wo,
-        rgb=values,
+        values=values,
         valid=valid,
         rel_unc=data[:, 7 + 2 * k : 7 + 3 * k],
         capture=data[:, 0].astype(int),

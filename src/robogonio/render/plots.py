@@ -187,7 +187,7 @@ def plot_polar_slices(samples, brdfs: dict, path, thetas_deg=(0, 30, 60), channe
                 fwd = near & (np.abs(np.abs(dphi) - np.pi) < np.radians(12))
                 back = near & (np.abs(dphi) < np.radians(12))
                 x = np.concatenate([np.degrees(tso[fwd]), -np.degrees(tso[back])])
-                y = np.concatenate([samples.rgb[fwd, ch], samples.rgb[back, ch]])
+                y = np.concatenate([samples.values[fwd, ch], samples.values[back, ch]])
                 ax.semilogy(x, np.clip(y, 1e-4, None), "k.", ms=4, label="measured samples")
             ax.set_title(f"{'RGB'[ch]}, theta_i = {t} deg", fontsize=9)
             ax.grid(alpha=0.3)
@@ -333,7 +333,7 @@ def plot_ratio_to_truth(samples, brdf, path, channel: int = 1, full_scale: float
     th, td = np.degrees(th), np.degrees(td)
     f_true = np.asarray(brdf(samples.wi, samples.wo), float)[:, channel]
     ok = samples.valid[:, channel] & (f_true > 0)
-    r = samples.rgb[ok, channel] / f_true[ok] - 1
+    r = samples.values[ok, channel] / f_true[ok] - 1
     u = samples.rel_unc[ok, channel]
     with np.errstate(divide="ignore", invalid="ignore"):  # samples that state no uncertainty
         z = np.where(u > 0, r / (2 * u), np.nan)

@@ -480,7 +480,7 @@ def reduce_sessions(
             if progress:
                 progress(n + 1, len(pairs))
     wi, wo, f, ok, unc, cap, st, li = (np.array(v) for v in zip(*(r[0] for r in rows), strict=True))
-    samples = Samples(wi=wi, wo=wo, rgb=f, valid=ok, rel_unc=unc, capture=cap, stop=st, light=li,
+    samples = Samples(wi=wi, wo=wo, values=f, valid=ok, rel_unc=unc, capture=cap, stop=st, light=li,
                       channels=sides[0].channels)  # fmt: skip
     if not ok.any():
         raise ValueError(
@@ -520,7 +520,7 @@ def _with_budget(samples: Samples, extras, sensor, ref_brdf, levels) -> Samples:
     cam, bulb, lm, lr, g, H = (np.array(v) for v in zip(*extras, strict=True))
     s = samples
     f_ref, ptfe = _model(ref_brdf, s.wi, s.wo), _model(_ptfe(), s.wi, s.wo)
-    inputs = BudgetInputs(s.wi, s.wo, cam, bulb, s.rgb, s.valid, s.rel_unc, lm, lr,
+    inputs = BudgetInputs(s.wi, s.wo, cam, bulb, s.values, s.valid, s.rel_unc, lm, lr,
                           sensor.full_range_dn, f_ref, ptfe, g, H)  # fmt: skip
     b = budget(inputs, levels)
     return dataclasses.replace(s, rel_unc=b.combined, budget=b)

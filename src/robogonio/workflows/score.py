@@ -190,7 +190,7 @@ def sample_errors(material_root, samples, brdf) -> dict:
     b = bulbs[samples.light]
     wi = b / np.linalg.norm(b, axis=1, keepdims=True)
     f_true = np.asarray(brdf(wi, wo), float)
-    rel = np.abs(samples.rgb - f_true) / np.maximum(np.abs(f_true), 1e-12)
+    rel = np.abs(samples.values - f_true) / np.maximum(np.abs(f_true), 1e-12)
     ok = samples.valid
     out = {"samples": len(samples), "masked_fraction": (1 - ok.mean(axis=0)).round(4).tolist()}
     out["rel_err_median"] = [float(np.median(rel[ok[:, c], c])) for c in range(3)]
@@ -209,7 +209,7 @@ def coverage(samples, brdf, k: float = 2.0) -> dict:
 
     f_true = np.asarray(brdf(samples.wi, samples.wo), float)
     ok = samples.valid & np.isfinite(samples.rel_unc) & (f_true > 0)
-    inside = np.abs(samples.rgb - f_true) <= k * samples.rel_unc * np.abs(samples.rgb)
+    inside = np.abs(samples.values - f_true) <= k * samples.rel_unc * np.abs(samples.values)
     out = {"k": k, "valid": int(ok.sum())}
     # What the count leaves out, so that the counts add up to samples x channels.
     out["left_out"] = {
@@ -228,12 +228,12 @@ def coverage(samples, brdf, k: float = 2.0) -> dict:
     out["median_expanded"] = [
         round(float(k * np.median(samples.rel_unc[ok[:, c], c])), 5) for c in range(3)
     ]
-    rel = np.abs(samples.rgb / np.where(f_true > 0, f_true, np.nan) - 1)
+    rel = np.abs(samples.values / np.where(f_true > 0, f_true, np.nan) - 1)
     out["median_rel_err"] = [round(float(np.median(rel[ok[:, c], c])), 5) for c in range(3)]
     # |error| / u: 0.674 at the median for a stated u that is right (a Gaussian); a u too
     # large gives a small value, a u too small a large one (coverage alone sees only that).
     with np.errstate(divide="ignore", invalid="ignore"):
-        z = np.abs(samples.rgb - f_true) / (samples.rel_unc * np.abs(samples.rgb))
+        z = np.abs(samples.values - f_true) / (samples.rel_unc * np.abs(samples.values))
     out["median_abs_z"] = round(float(np.median(z[ok])), 4)
     out["regions"] = {}
     for name, m in regions(samples.wi, samples.wo).items():

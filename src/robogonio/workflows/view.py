@@ -65,7 +65,7 @@ def _sample_rows(samples, truth) -> list:
     if truth is not None:
         f = np.asarray(truth(samples.wi, samples.wo), float)
         ok = samples.valid & (f > 0)
-        rel = np.where(ok, np.abs(samples.rgb / np.where(f > 0, f, 1.0) - 1), np.nan)
+        rel = np.where(ok, np.abs(samples.values / np.where(f > 0, f, 1.0) - 1), np.nan)
         med = [np.nanmedian(rel[:, c]) if ok[:, c].any() else np.nan for c in range(3)]
         rows.append(("against the truth at the reported directions: median relative error",
                      " / ".join(f"{100 * v:.2f} %" for v in med)))  # fmt: skip
