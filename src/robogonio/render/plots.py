@@ -297,16 +297,22 @@ def plot_uncertainty(samples, path, channel: int = 1):
     fig, (a, b) = plt.subplots(1, 2, figsize=(10.5, 4.2))
     st = binned_statistic_2d(th[ok], td[ok], U, "median", bins=18, range=[[0, 90], [0, 90]])
     cells = st.statistic
-    # A robust range: the few cells far above the rest (a grazing or zenith corner) would
-    # take the whole scale; they are marked instead.
-    top = float(np.nanpercentile(cells, 95)) if np.isfinite(cells).any() else 1.0
+    # A robust range on a log scale: U spans decades (a diffuse cell's 2 % to a grazing
+    # corner's tens of %), and the few cells above the 95th percentile would take the
+    # whole scale; they are marked instead.
+    from matplotlib.colors import LogNorm
+
+    fin = cells[np.isfinite(cells) & (cells > 0)]
+    top = float(np.percentile(fin, 95)) if len(fin) else 1.0
+    low = min(float(np.percentile(fin, 2)) if len(fin) else 0.1, top / 10)
     im = a.imshow(cells.T, origin="lower", extent=(0, 90, 0, 90), aspect="equal",
-                  cmap="viridis", vmin=0, vmax=top)  # fmt: skip
-    fig.colorbar(im, ax=a, label=f"median U (k = 2), %, {name}", extend="max")
+                  cmap="viridis", norm=LogNorm(vmin=max(low, 1e-3), vmax=top))  # fmt: skip
+    fig.colorbar(im, ax=a, label=f"median U (k = 2), %, {name} (log scale)", extend="both")
     hi = np.argwhere(cells > top)
     if len(hi):
-        cx, cy = st.x_edge[hi[:, 0]] + 2.5, st.y_edge[hi[:, 1]] + 2.5
-        a.scatter(cx, cy, marker="x", color="w", s=14, lw=0.8, label=f"above {top:.3g} %")
+        step = st.x_edge[1] - st.x_edge[0]
+        cx, cy = st.x_edge[hi[:, 0]] + step / 2, st.y_edge[hi[:, 1]] + step / 2
+        a.scatter(cx, cy, marker="x", color="r", s=16, lw=1.0, label=f"above {top:.3g} %")
         a.legend(fontsize=7, loc="upper right")
     a.set_title("expanded uncertainty")
     if samples.budget is not None:
