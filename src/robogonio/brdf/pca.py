@@ -38,6 +38,7 @@ __all__ = [
     "MemorySink",
     "Prior",
     "build_prior",
+    "cell_cos",
     "fits_source",
     "prior_rows",
     "reconstruct",
@@ -90,7 +91,10 @@ def _cell_angles(flat):
     return angles_from_index(*np.unravel_index(flat, MERL_SHAPE))
 
 
-def _cell_cos(flat) -> np.ndarray:
+def cell_cos(flat) -> np.ndarray:
+    """``cos theta_i cos theta_o`` (clipped at 0.01) at the centres of the MERL cells
+    ``flat`` (flat indices): the weight of the prior's log mapping.
+    """
     from robogonio.brdf.coords import in_out_from_half_diff
 
     th, td, pd = _cell_angles(flat)
@@ -233,7 +237,7 @@ def _build(source, flat, names, k_max, progress, tmp: Path, sink) -> Prior:
     projected on the principal axes, into ``sink``.
     """
     m = len(flat)
-    cos = _cell_cos(flat).astype(np.float32)
+    cos = cell_cos(flat).astype(np.float32)
     mapped = tmp / "mapped.f32"
     median, mean, G, ncols = _gram(source, flat, cos, progress, mapped)
     w, V = np.linalg.eigh(G)

@@ -28,6 +28,7 @@ __all__ = [
     "calibrate_intrinsics",
     "check_plausible",
     "detect_corners",
+    "to_gray8",
     "view_points",
 ]
 
@@ -114,7 +115,7 @@ def _detect_charuco(gray, board):
 LUMA_RGB = np.array([0.299, 0.587, 0.114])
 
 
-def _to_gray8(image, black_level_dn: float = 0.0) -> np.ndarray:
+def to_gray8(image, black_level_dn: float = 0.0) -> np.ndarray:
     """A frame as 8-bit grey: luminance of an RGB frame, black level removed, the top 0.5 %
     of the range at full scale.
     """
@@ -142,7 +143,7 @@ def detect_corners(image, board: Board, black_level_dn: float = 0.0, predicted=N
             f"one of {[t.__name__ for t in BOARD_DETECTORS]}"
         )
     gray = image if np.asarray(image).dtype == np.uint8 and np.ndim(image) == 2 else None
-    gray = _to_gray8(image, black_level_dn) if gray is None or black_level_dn else gray
+    gray = to_gray8(image, black_level_dn) if gray is None or black_level_dn else gray
     return detect(gray, board, predicted)
 
 
@@ -186,7 +187,7 @@ def why_not_found(image, board, black_level_dn: float = 0.0) -> str:
     import cv2
 
     img = np.asarray(image)
-    gray = _to_gray8(img, black_level_dn)
+    gray = to_gray8(img, black_level_dn)
     raw = img[..., :3] @ LUMA_RGB if img.ndim == 3 else img.astype(float)
     top = float(np.iinfo(img.dtype).max) if np.issubdtype(img.dtype, np.integer) else raw.max()
     lo, hi = np.percentile(raw, [1, 99])

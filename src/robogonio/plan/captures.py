@@ -116,14 +116,14 @@ def candidate_stops(cfg: RigConfig, step_deg: float = CANDIDATE_STEP_DEG):
     """The stops of a ``step_deg`` grid over the hemisphere that the robot reaches with at
     least ``MIN_MARGIN_DEG`` of margin and without a collision; their best joints (n, 6).
     """
-    from robogonio.plan.planner import _collision_test
+    from robogonio.plan.planner import collision_test
 
     stops = hemisphere_stops(cfg.hemisphere.with_step(step_deg))
     kin = Kinematics(cfg.robot)
     cam2base = cfg.hemisphere.sample2base @ stops.cam2sample
     roll = np.radians(cfg.robot.roll_step_deg)
     margin, joints = stop_margins(
-        kin, cam2base, cfg.camera.cam2flange, roll, collides=_collision_test(kin, cfg)
+        kin, cam2base, cfg.camera.cam2flange, roll, collides=collision_test(kin, cfg)
     )
     ok = np.flatnonzero(margin >= np.radians(MIN_MARGIN_DEG))
     if not len(ok):

@@ -27,6 +27,7 @@ __all__ = [
     "move_time_s",
     "roll_about_z",
     "solve_stops",
+    "turn_variants",
 ]
 
 #: Largest accepted FK(IK(pose)) position error, mm.
@@ -208,7 +209,7 @@ class IKSolution:
         return np.minimum(self.wrist_margin, self.limit_margin)
 
 
-def _turn_variants(q):
+def turn_variants(q):
     """Add the equivalents ``q4 +- 2 pi`` and ``q6 +- 2 pi`` of candidates (..., c, 6).
 
     J4 and J6 of the IRB 1600 turn further than one revolution, so a pose has
@@ -378,7 +379,7 @@ def solve_stops(
     if collides is not None:
         # Whole-turn equivalents of J4 and J6 are the same physical pose: test each pose once.
         s0 = _drop_colliding(s0, q0, collides)
-    q = _turn_variants(q0)
+    q = turn_variants(q0)
     roll_of, branch_of = np.repeat(roll0, 9), np.repeat(branch0, 9)
     score = np.where(np.repeat(np.isfinite(s0), 9, axis=1), candidate_scores(kin, q), -np.inf)
     best = score.max(axis=1)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robogonio.plan.kinematics import Kinematics, UnreachableError, _turn_variants
+from robogonio.plan.kinematics import Kinematics, UnreachableError, turn_variants
 from robogonio.plan.safety import SafetyError, check_moves, zone_depths, zones_from_config
 
 __all__ = ["checked_joints", "move_checked"]
@@ -28,7 +28,7 @@ def checked_joints(kin: Kinematics, cfg, flange2base, q_from) -> np.ndarray:
         Every solution, or the move to the nearest one, enters a keep-out volume.
     """
     q_from = np.asarray(q_from, float)
-    cand = _turn_variants(kin.branches(np.asarray(flange2base, float)[None]))[0]
+    cand = turn_variants(kin.branches(np.asarray(flange2base, float)[None]))[0]
     ok = np.all(np.isfinite(cand), axis=1)
     cand = cand[ok]
     cand = cand[kin.limit_margin(cand) >= 0] if len(cand) else cand

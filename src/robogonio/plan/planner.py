@@ -42,7 +42,15 @@ from robogonio.plan.schedule import (
 )
 from robogonio.plan.trajectory import Stops, hemisphere_stops
 
-__all__ = ["Plan", "check_visits", "make_plan", "optimise_centre", "plan_hemisphere", "visits_of"]
+__all__ = [
+    "Plan",
+    "check_visits",
+    "collision_test",
+    "make_plan",
+    "optimise_centre",
+    "plan_hemisphere",
+    "visits_of",
+]
 
 
 @dataclass(frozen=True)
@@ -151,7 +159,7 @@ def _refusal(bad, labels) -> str:
     return f"plan refused: {len(bad)} safety violation(s):\n  {shown}"
 
 
-def _collision_test(kin, cfg, zones=None):
+def collision_test(kin, cfg, zones=None):
     """``collides(joints (m, 6)) -> bool (m,)`` for the zones of a rig."""
     zones = zones_from_config(cfg) if zones is None else zones
 
@@ -177,7 +185,7 @@ def _solve(kin, cfg: RigConfig, cam2base, labels, zones, usable=None):
     accel = np.radians(r.axis_accel_deg_s2)
     roll = np.radians(r.roll_step_deg)
     try:
-        collides = _collision_test(kin, cfg, zones)
+        collides = collision_test(kin, cfg, zones)
         return solve_stops(
             kin, cam2base, cfg.camera.cam2flange, roll, (speed, accel), labels, collides, usable
         )
@@ -389,7 +397,7 @@ class _CentreScore:
         if t is not None:
             cam2base = t.hemisphere.sample2base @ self.stops.cam2sample
             roll = np.radians(t.robot.roll_step_deg)
-            collides = _collision_test(self.kin, t)
+            collides = collision_test(self.kin, t)
             best, _ = stop_margins(self.kin, cam2base, t.camera.cam2flange, roll, collides=collides)
             s = float(best.min())
         self.results.append((s, float(x), float(z)))

@@ -69,11 +69,11 @@ def grey8(img) -> np.ndarray:
     """
     import cv2
 
-    from robogonio.calib.intrinsics import _to_gray8
+    from robogonio.calib.intrinsics import to_gray8
 
     if img.ndim == 3:
         img = cv2.cvtColor(img[..., :3], cv2.COLOR_BGR2GRAY)
-    return img if img.dtype == np.uint8 else _to_gray8(img)
+    return img if img.dtype == np.uint8 else to_gray8(img)
 
 
 def _read_and_detect(f, board):

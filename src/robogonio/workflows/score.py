@@ -268,12 +268,12 @@ def cube_errors(cube, truth, theta_h_below_deg: float | None = None) -> dict:
     """
     from robogonio.brdf.merl import MERL_SHAPE
     from robogonio.brdf.nearest import cell_directions
-    from robogonio.brdf.pca import EPS, _cell_cos
+    from robogonio.brdf.pca import EPS, cell_cos
 
     flat, x6 = cell_directions()
     c = np.asarray(cube, float).reshape(-1, 3)[flat]
     t = np.asarray(truth, float).reshape(-1, 3)[flat]
-    w = _cell_cos(flat)[:, None]
+    w = cell_cos(flat)[:, None]
     ok = np.all(np.isfinite(c), axis=1) & np.all(np.isfinite(t), axis=1)
     if theta_h_below_deg is not None:
         i = np.unravel_index(flat, MERL_SHAPE)[0]
