@@ -18,7 +18,7 @@ pytestmark = pytest.mark.xdist_group("test_demo")
 #: A 30 deg grid on 270 x 216 px images (scale 0.08, against the demo's 0.125) and the
 #: suite's small prior: what this coarse run reaches (the full-density run is in the demo's
 #: note); each bound is several times the error seen.
-SCALE = 0.1
+SCALE = 0.08
 SAMPLE_REL_ERR = 0.10  # median relative error of the valid samples, per channel
 POSE_DEG, POSE_MM = 0.2, 1.0
 HANDEYE_DEG = 0.3

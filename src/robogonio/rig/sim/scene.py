@@ -37,6 +37,11 @@ __all__ = ["ARTIFACT_SPHERES", "Scene"]  # ARTIFACT_SPHERES: from robogonio.targ
 BLACK_ALBEDO = 0.02
 
 
+def _dot(a, b) -> np.ndarray:
+    """Row-wise dot products (n,) of (n, 3) arrays (``np.sum(a * b, axis=1)``, quicker)."""
+    return np.einsum("ij,ij->i", a, b)
+
+
 @dataclass
 class Scene:
     """Objects of one scene kind and their materials.
@@ -113,7 +118,8 @@ class Scene:
             out[plane] = self._plane_radiance(x, origin, rays[plane], bulb[plane], intensity)
         if sph.any():
             x = origin + t_sph[sph, None] * rays[sph]
-            nrm = (x - centre[sph]) / np.linalg.norm(x - centre[sph], axis=1, keepdims=True)
+            r = x - centre[sph]
+            nrm = r / np.sqrt(_dot(r, r))[:, None]
             out[sph] = _lambert(0.7, x, nrm, origin, bulb[sph], intensity)
         return out + stray
 
@@ -122,7 +128,7 @@ class Scene:
         r = self.spheres[:, 3]
         oc = origin - c  # (m, 3)
         b = rays @ oc.T  # (n, m)
-        cc = np.sum(oc * oc, axis=1) - r * r
+        cc = _dot(oc, oc) - r * r
         disc = b * b - cc
         with np.errstate(invalid="ignore"):
             t = -b - np.sqrt(disc)
@@ -166,8 +172,8 @@ class Scene:
                 refl = rays[m] * np.array([1.0, 1.0, -1.0])
                 # Closest approach of the reflected ray to the bulb centre.
                 v = bulb[m] - x[m]
-                t = np.sum(v * refl, axis=1)
-                d2 = np.sum(v * v, axis=1) - t * t
+                t = _dot(v, refl)
+                d2 = _dot(v, v) - t * t
                 seen = (t > 0) & (d2 <= self.bulb_radius_mm**2)
                 glow = np.zeros((int(m.sum()), 3))
                 glow[seen] = (
@@ -183,11 +189,11 @@ class Scene:
 def _lambert(albedo, x, nrm, origin, bulb, intensity):
     """Radiance of Lambertian points (n, 3) of normals ``nrm`` (n, 3)."""
     to_b = bulb - x
-    d2 = np.sum(to_b * to_b, axis=1)
+    d2 = _dot(to_b, to_b)
     wi = to_b / np.sqrt(d2)[:, None]
-    cos_i = np.clip(np.sum(wi * nrm, axis=1), 0.0, None)
+    cos_i = np.clip(_dot(wi, nrm), 0.0, None)
     to_c = origin - x
-    visible = np.sum(to_c * nrm, axis=1) > 0
+    visible = _dot(to_c, nrm) > 0
     a = np.asarray(albedo, float)
     return np.where(visible[:, None], a / np.pi * (cos_i / d2)[:, None] * intensity, 0.0)
 
@@ -195,9 +201,9 @@ def _lambert(albedo, x, nrm, origin, bulb, intensity):
 def _shade(brdf, x, origin, bulb, intensity):
     """Radiance of points on the sample plane with a BRDF."""
     to_b = bulb - x
-    d2 = np.sum(to_b * to_b, axis=1)
+    d2 = _dot(to_b, to_b)
     wi = to_b / np.sqrt(d2)[:, None]
     to_c = origin - x
-    wo = to_c / np.linalg.norm(to_c, axis=1, keepdims=True)
+    wo = to_c / np.sqrt(_dot(to_c, to_c))[:, None]
     f = brdf(wi, wo)
     return f * (np.clip(wi[:, 2], 0.0, None) / d2)[:, None] * intensity
