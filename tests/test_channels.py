@@ -126,5 +126,5 @@ def test_a_session_names_its_channels_and_the_reduction_reads_them(cfg, tmp_path
     ref_info = json.loads((ref / "session.json").read_text())
     ref_info["device"]["channels"] = filter_wheel(BANDS).to_dict()
     (ref / "session.json").write_text(json.dumps(ref_info))
-    with pytest.raises(ValueError, match=r"reference model \(PTFE at R, G, B\) and budget are RGB"):
+    with pytest.raises(ValueError, match=r"its frames hold 3 planes where session\.json names 6"):
         reduce_sessions(mat, ref)

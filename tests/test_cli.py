@@ -302,6 +302,12 @@ def test_cell_check_names_what_is_missing(tmp_path, capsys, monkeypatch):
     rig.write_text(rig.read_text().replace("/dev/ttyACM0", str(tmp_path / "no-such-port")))
     assert main(["cell", "--config", str(rig), "--no-camera"]) == 4
     assert "lights_port" in capsys.readouterr().err
+    text = rig.read_text().replace('camera_cti = ""', 'camera_cti = "producer.cti"')
+    rig.write_text(
+        text.replace("camera_filter_wheel_nm = []", "camera_filter_wheel_nm = [450, 550]")
+    )
+    assert main(["cell", "--config", str(rig)]) == 2  # before any device is opened
+    assert "no filter wheel's driver yet" in capsys.readouterr().err
 
 
 def test_materials_lists_what_acquire_takes(capsys):

@@ -8,6 +8,7 @@ import pytest
 from robogonio.brdf import FILL_METHODS, FillMethod, FillParameter, register_fill
 from robogonio.io.merl import read_merl
 from robogonio.io.samples import read_samples
+from robogonio.io.writers import CUBE_WRITERS
 from robogonio.render.text import demo_text
 from robogonio.rig.sim.twin import TwinParams
 from robogonio.workflows.demo import DemoScans, run_demo
@@ -38,7 +39,7 @@ def flat_fill():
     del FILL_METHODS["flat"]
 
 
-def _write_npy(path, cube):
+def _write_npy(path, cube, channels):
     np.save(path, np.asarray(cube, np.float32), allow_pickle=False)
     return path
 
@@ -111,7 +112,7 @@ def test_every_registered_fill_reaches_the_demo_the_report_and_the_command_line(
     assert main(["fill", "--help"]) == 0
     text = capsys.readouterr().out
     assert "{" + ",".join(FILL_METHODS) + "}" in text and "--level" in text
-    assert "{merl,npy}" in text  # --to offers the registered writers
+    assert "{" + ",".join(CUBE_WRITERS) + "}" in text and "npy" in CUBE_WRITERS  # --to offers them
     csv, cube = out / "samples.csv", out / "cli_flat.binary"
     assert main(["fill", str(csv), "--method", "flat", "--level", "2", "--out", str(cube)]) == 0
     np.testing.assert_allclose(read_merl(cube)[0, 0, 0], 2 * flat[0, 0, 0], rtol=1e-6)

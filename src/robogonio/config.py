@@ -581,6 +581,21 @@ class HardwareConfig(_Section):
         1.56, "camera conversion gain at the bits used, DN per electron (data sheet)", 0.0, 100.0
     )
     camera_read_noise_dn: float = _f(4.7, "camera read noise, DN rms (data sheet)", 0.0, 1000.0)
+    camera_filter_wheel_nm: tuple = _f(
+        (),
+        "a monochrome camera behind a filter wheel: each filter's centre wavelength, nm, in "
+        "the wheel's order (a frame holds one plane per filter); empty: a colour camera (R, G, B)",
+        200.0,
+        2500.0,
+    )
+
+    @property
+    def channels(self):
+        """What each plane of the camera's frames measures (``robogonio.channels``)."""
+        from robogonio.channels import RGB, filter_wheel
+
+        nm = self.camera_filter_wheel_nm
+        return filter_wheel(nm) if nm else RGB
 
     def _check(self):
         if self.camera_black_level_dn >= 2**self.camera_bits - 1:
@@ -592,6 +607,9 @@ class HardwareConfig(_Section):
         ch = self.lights_channels
         if any(not float(c).is_integer() for c in ch) or len(set(ch)) != len(ch):
             self._fail("lights_channels", list(ch), "distinct integer relay channels")
+        nm = self.camera_filter_wheel_nm
+        if len(nm) == 1 or len(set(nm)) != len(nm):
+            self._fail("camera_filter_wheel_nm", list(nm), "two or more distinct wavelengths")
 
 
 @dataclass(frozen=True)

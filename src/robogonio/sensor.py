@@ -97,6 +97,14 @@ class SensorModel:
         return cls(**kw)
 
 
+def _lit_plane(a) -> np.ndarray:
+    """The plane (h, w) a frame is tested for light in (``brighter_than_dark``)."""
+    a = np.asarray(a, float)
+    if a.ndim == 2:
+        return a
+    return a[..., 1] if a.shape[-1] == 3 else a.mean(axis=-1)
+
+
 def brighter_than_dark(image, dark) -> bool:
     """Whether a frame differs from the dark frame of its exposure by more than its noise.
 
@@ -105,9 +113,10 @@ def brighter_than_dark(image, dark) -> bool:
     For a dark frame the 99.9th percentile of the difference is about 4.4 robust sigmas;
     ten are asked for. The noise is at least the rounding to whole DN of both frames
     (``QUANTISATION_SIGMA_DN``): a sensor quieter than 1 DN gives a difference of mostly
-    zeros, whose robust spread is zero. Green channel of (h, w, 3) images.
+    zeros, whose robust spread is zero. The green channel of (h, w, 3) colour frames, the
+    mean of the planes of other (h, w, C) frames.
     """
-    diff = np.asarray(image, float)[..., 1] - np.asarray(dark, float)[..., 1]
+    diff = _lit_plane(image) - _lit_plane(dark)
     mad = 1.4826 * float(np.median(np.abs(diff - np.median(diff))))
     sigma = max(mad, QUANTISATION_SIGMA_DN)
     mean_lit = float(np.mean(diff)) > 8.0 * sigma / np.sqrt(diff.size) + 0.05

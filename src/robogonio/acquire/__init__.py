@@ -203,6 +203,9 @@ def session_sensor(info: dict) -> SensorModel:
 
 def _info(plan, kind, device) -> dict:
     kind_spec(kind)  # a known kind, or the kinds are named
+    channels = plan.config.hardware.channels
+    if not channels.is_rgb:  # an RGB session's description is what it always was
+        device = {**device, "channels": channels.to_dict()}
     return {
         "kind": str(kind),
         "plan_digest": plan.digest(),

@@ -479,9 +479,11 @@ class Runner:
         import cv2
 
         img = frames[0].image.astype(float) - self.sensor.black_level_dn
+        # A colour frame as it is (OpenCV writes B, G, R), another's planes as their mean.
+        img = img[..., ::-1] if img.shape[-1] == 3 else img.mean(axis=-1)
         top = max(np.percentile(img, 99.5), 1.0)
         png = (np.clip(img / top, 0, 1) ** (1 / 2.2) * 255).astype(np.uint8)
-        cv2.imwrite(str(self.session.root / "previews" / f"c{c:05d}.png"), png[..., ::-1])
+        cv2.imwrite(str(self.session.root / "previews" / f"c{c:05d}.png"), png)
 
     # The scan ------------------------------------------------------------------------
 

@@ -19,6 +19,7 @@ __all__ = [
     "FILL_METHODS",
     "FillMethod",
     "FillParameter",
+    "check_fill_channels",
     "fill_arguments",
     "fill_cube",
     "fill_method",
@@ -89,6 +90,19 @@ def fill_arguments(method: str, **parameters) -> dict:
     return {**{k: p.default for k, p in m.parameters.items()}, **given}
 
 
+def check_fill_channels(method: str, channels) -> None:
+    """Refuse channels a fill cannot take (a fill with a prior takes R, G, B), saying what
+    those samples get instead: before any work (loading a prior, say).
+    """
+    m = fill_method(method)
+    if m.needs_prior and not channels.is_rgb:
+        names = ", ".join(channels.label(c) for c in range(len(channels)))
+        raise ValueError(
+            f"the {m.label} fill's prior is of RGB measurements (MERL): samples of the "
+            f"channels {names} are filled channel by channel with the nearest fill"
+        )
+
+
 def fill_cube(samples, method: str = "nearest", prior=None, **parameters):
     """The MERL cube (90, 90, 180, c), 1/sr, filled from ``samples`` by ``method``
     (a name in ``FILL_METHODS``), with ``prior`` where it needs one and its parameters
@@ -96,12 +110,7 @@ def fill_cube(samples, method: str = "nearest", prior=None, **parameters):
     """
     m = fill_method(method)
     kw = fill_arguments(method, **parameters)
-    if m.needs_prior and not samples.channels.is_rgb:
-        names = ", ".join(samples.channels.label(c) for c in range(len(samples.channels)))
-        raise ValueError(
-            f"the {m.label} fill's prior is of RGB measurements (MERL): samples of the "
-            f"channels {names} are filled channel by channel with the nearest fill"
-        )
+    check_fill_channels(method, samples.channels)
     if m.needs_prior and prior is None:
         raise ValueError(f"the {m.label} fill needs a PCA prior")
     return m.fill(samples, prior, **kw)

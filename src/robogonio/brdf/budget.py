@@ -250,7 +250,8 @@ class Budget:
         for name, u in [*self.terms.items(), ("combined", self.combined)]:
             sel = np.isfinite(u) & (True if select is None else select)
             out[name] = [
-                float(np.median(u[sel[:, c], c])) if sel[:, c].any() else None for c in range(3)
+                float(np.median(u[sel[:, c], c])) if sel[:, c].any() else None
+                for c in range(u.shape[1])
             ]
         return out
 
@@ -392,8 +393,9 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
     J = direction_jacobians(inp.cam, inp.bulb)
     q = isotropic_q(inp.wi, inp.wo)
     ci = np.clip(inp.wi[:, 2], 1e-3, 1)
-    terms = {t: np.full((n, 3), np.nan) for t in TERMS}
-    missing = {t: np.zeros((n, 3), bool) for t in _FITTED}
+    channels = np.shape(inp.rgb)[1]
+    terms = {t: np.full((n, channels), np.nan) for t in TERMS}
+    missing = {t: np.zeros((n, channels), bool) for t in _FITTED}
     terms["noise"] = np.asarray(inp.noise, float)
     ref = reference_rel_unc(inp.wi, inp.wo, levels.reference_rel_unc, levels.reference_grazing)
     model = np.abs(inp.f_ref / np.where(inp.ptfe > 0, inp.ptfe, np.nan) - 1)
@@ -408,7 +410,7 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
     cov_q = Jx @ cov_x @ Jx.transpose(0, 2, 1) + Jb @ cov_b @ Jb.transpose(0, 2, 1)
     with np.errstate(divide="ignore", invalid="ignore"):
         logf = np.log(np.where(inp.valid & (inp.rgb > 0), inp.rgb, np.nan))
-    for c in range(3):
+    for c in range(channels):
         g, H = local_log_quadratic(q, logf[:, c], inp.valid[:, c] & np.isfinite(logf[:, c]))
         terms["camera_direction"][:, c] = levels.camera_position_mm * np.linalg.norm(
             np.einsum("nij,ni->nj", Jc, g), axis=1
@@ -469,7 +471,7 @@ def _fall_back(terms, missing, ok, J, levels) -> dict:
         if not flag.any():
             continue
         anywhere = ok & ~miss
-        for c in range(3):
+        for c in range(ok.shape[1]):
             good = ok[:, c] & ~miss[:, c]
             if good.any():
                 value = np.percentile(terms[t][good, c], FALLBACK_PERCENTILE)
@@ -496,7 +498,7 @@ def mean_uncertainty(b: Budget, groups: dict, select=None) -> dict:
     for t in TERMS:
         lab = labels[COMMON_TO[t]]
         vals = []
-        for c in range(3):
+        for c in range(b.combined.shape[1]):
             m = np.isfinite(b.terms[t][:, c]) & (True if select is None else select)
             if not m.any():
                 vals.append(None)
@@ -512,7 +514,7 @@ def mean_uncertainty(b: Budget, groups: dict, select=None) -> dict:
             None
             if any(out[t][c] is None for t in names)
             else float(np.sqrt(sum(out[t][c] ** 2 for t in names)))
-            for c in range(3)
+            for c in range(b.combined.shape[1])
         ]
 
     out["random"] = quad(RANDOM)

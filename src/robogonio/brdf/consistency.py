@@ -71,7 +71,7 @@ def repeated_pairs(wi, wo, tol: float = PAIR_TOL_Q) -> np.ndarray:
 
 
 def _unshared_var(terms, i, j, stop, light) -> np.ndarray:
-    """(m, 3) the variance of ``ln f_i - ln f_j`` from the terms the two do not share."""
+    """(m, C) the variance of ``ln f_i - ln f_j`` from the terms the two do not share."""
     var = sum(terms[t][i] ** 2 + terms[t][j] ** 2 for t in RANDOM)
     other_stop = (stop[i] != stop[j])[:, None]
     for t in ("camera_direction", "roi_position"):
@@ -159,17 +159,18 @@ BULB_PAIR_TOL_Q = 0.006
 
 
 def _bulb_offsets(d, var, a, b, bulbs):
-    """Per channel, the offsets (k, 3) of ``bulbs`` that best explain the pairs' log
-    differences ``d`` (m, 3) as ``beta[a] - beta[b]`` (weighted by ``1 / var``), their
-    standard errors (k, 3) and the residuals' robust ratio (3,) that scales them. Only
+    """Per channel, the offsets (k, C) of ``bulbs`` that best explain the pairs' log
+    differences ``d`` (m, C) as ``beta[a] - beta[b]`` (weighted by ``1 / var``), their
+    standard errors (k, C) and the residuals' robust ratio (C,) that scales them. Only
     differences are seen (one bulb high reads as every other one low), so the offsets are
     taken about their median: the bulbs that agree with most others sit at zero.
     """
     k = len(bulbs)
     col = {int(x): n for n, x in enumerate(bulbs)}
     ia, ib = np.array([col[int(x)] for x in a]), np.array([col[int(x)] for x in b])
-    beta, se, ratio = np.full((k, 3), np.nan), np.full((k, 3), np.nan), np.full(3, np.nan)
-    for c in range(3):
+    ch = d.shape[1]
+    beta, se, ratio = np.full((k, ch), np.nan), np.full((k, ch), np.nan), np.full(ch, np.nan)
+    for c in range(ch):
         ok = np.isfinite(d[:, c]) & np.isfinite(var[:, c]) & (var[:, c] > 0)
         if ok.sum() < k:
             continue
@@ -239,11 +240,11 @@ def bulb_agreement(samples, tol: float = BULB_PAIR_TOL_Q) -> dict:
         if np.any((np.abs(z[n]) > BULB_FLAG_Z) & (beyond[n] > 1)):
             out["flagged"].append(bulb)
     out["residual_ratio"] = np.round(ratio, 3).tolist()
-    out["says"] = _bulb_words(out, bulbs)
+    out["says"] = _bulb_words(out, bulbs, samples.channels)
     return out
 
 
-def _bulb_words(out: dict, bulbs: list) -> str:
+def _bulb_words(out: dict, bulbs: list, channels) -> str:
     """The bulb check's sentence."""
     if not out["flagged"]:
         return (f"each of the {len(bulbs)} bulbs that share configurations with others agrees "
@@ -256,7 +257,8 @@ def _bulb_words(out: dict, bulbs: list) -> str:
         big = [abs(o) / u if u else 0.0 for o, u in pairs]
         c = int(np.argmax(big))
         parts.append(
-            f"bulb {bulb}'s samples read {100 * r['offset_rel'][c]:+.1f} % ({'RGB'[c]}) against "
+            f"bulb {bulb}'s samples read {100 * r['offset_rel'][c]:+.1f} % "
+            f"({channels.label(c)}) against "
             f"the same configurations lit by the other bulbs, {big[c]:.1f} times their stated "
             f"uncertainty ({100 * r['stated_rel_unc'][c]:.1f} %) and {abs(r['z'][c]):.0f} "
             f"standard errors ({r['pairs']} pairs)"

@@ -233,30 +233,53 @@ def ptfe_directions(table):
     return wi, wo
 
 
-@functools.lru_cache(maxsize=1)
-def spectralon() -> PolynomialBRDF:
-    """The white reference's truth: a fit of real sintered-PTFE measurements.
+#: The wavelengths, nm, at which the PTFE model stands for a colour camera's R, G and B.
+RGB_WAVELENGTHS_NM = (633.0, 532.0, 460.0)
+#: The wavelengths of the PTFE measurements, nm.
+PTFE_WAVELENGTHS_NM = (351.0, 532.0, 633.0, 1064.0)
 
-    Per channel, a least-squares fit of ``_features`` to the measured ``f_r11``
-    (633 nm for red, 532 nm for green, blue interpolated between 351 and 532
-    nm). Near 1/pi at normal incidence, with the measured departures at grazing
-    angles. The residual is kept in ``rms``.
+
+@functools.lru_cache(maxsize=8)
+def _ptfe_fits() -> dict:
+    """Per measured wavelength (nm): the least-squares ``_features`` fit of ``f_r11`` and its
+    rms residual.
     """
     t = _ptfe_table()
-    coefs, rms = [], []
     fits = {}
-    for lam in (0.351, 0.532, 0.633):
-        sel = np.isclose(t[:, 0], lam)
+    for lam in PTFE_WAVELENGTHS_NM:
+        sel = np.isclose(t[:, 0], lam / 1000)
         wi, wo = ptfe_directions(t[sel])
         X, y = _features(wi, wo), t[sel, 5]
         c, *_ = np.linalg.lstsq(X, y, rcond=None)
         fits[lam] = (c, float(np.sqrt(np.mean((X @ c - y) ** 2))))
-    w = (0.460 - 0.351) / (0.532 - 0.351)
-    blue = (
-        (1 - w) * fits[0.351][0] + w * fits[0.532][0],
-        (1 - w) * fits[0.351][1] + w * fits[0.532][1],
-    )
-    for c, r in (fits[0.633], fits[0.532], blue):
-        coefs.append(c)
-        rms.append(r)
+    return fits
+
+
+@functools.lru_cache(maxsize=8)
+def spectralon(wavelengths_nm: tuple | None = None) -> PolynomialBRDF:
+    """The white reference's truth: a fit of real sintered-PTFE measurements, one channel
+    per wavelength (default ``RGB_WAVELENGTHS_NM``: R, G, B).
+
+    At each measured wavelength (351, 532, 633 and 1064 nm), a least-squares fit of
+    ``_features`` to the measured ``f_r11``; between them, linear in wavelength (633 nm for
+    red, 532 nm for green, blue at 460 nm between 351 and 532 nm). Near 1/pi at normal
+    incidence, with the measured departures at grazing angles. The residual is kept in
+    ``rms``. A wavelength outside the measurements is refused.
+    """
+    lams = RGB_WAVELENGTHS_NM if wavelengths_nm is None else tuple(map(float, wavelengths_nm))
+    lo, hi = PTFE_WAVELENGTHS_NM[0], PTFE_WAVELENGTHS_NM[-1]
+    out = [lam for lam in lams if not lo <= lam <= hi]
+    if out:
+        raise ValueError(
+            f"the reference's PTFE measurements span {lo:g} to {hi:g} nm: no model at {out} nm"
+        )
+    fits = _ptfe_fits()
+    nodes = np.array(PTFE_WAVELENGTHS_NM)
+    coefs, rms = [], []
+    for lam in lams:
+        k = int(np.clip(np.searchsorted(nodes, lam) - 1, 0, len(nodes) - 2))
+        w = (lam - nodes[k]) / (nodes[k + 1] - nodes[k])
+        (c0, r0), (c1, r1) = fits[nodes[k]], fits[nodes[k + 1]]
+        coefs.append((1 - w) * c0 + w * c1)
+        rms.append((1 - w) * r0 + w * r1)
     return PolynomialBRDF(coef=np.stack(coefs, -1), rms=np.array(rms), name="spectralon")

@@ -19,7 +19,7 @@ from noise divided by noise.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -44,24 +44,33 @@ class RoiSignal:
 
     Attributes
     ----------
-    rate : ndarray, shape (3,)
-        Dark-subtracted mean per second of exposure, DN/s (NaN where invalid).
-    rel_unc : ndarray, shape (3,)
+    rate : ndarray, shape (C,)
+        Dark-subtracted mean per second of exposure, DN/s (NaN where invalid), per channel.
+    rel_unc : ndarray, shape (C,)
         Relative standard uncertainty of ``rate``.
-    snr : ndarray, shape (3,)
+    snr : ndarray, shape (C,)
         Per-pixel signal-to-noise ratio of the best exposure.
-    valid : ndarray of bool, shape (3,)
-    level : ndarray, shape (3,)
+    valid : ndarray of bool, shape (C,)
+    level : ndarray, shape (C,)
         The best exposure's mean signal as a fraction of the sensor's range (NaN when not
         from an image).
+    shape : ndarray, shape (C, 6)
+        The best exposure's ``surface_fit`` (NaN when not from an image).
     """
 
     rate: np.ndarray
     rel_unc: np.ndarray
     snr: np.ndarray
     valid: np.ndarray
-    level: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
-    shape: np.ndarray = field(default_factory=lambda: np.full((3, 6), np.nan))
+    level: np.ndarray | None = None
+    shape: np.ndarray | None = None
+
+    def __post_init__(self):
+        c = len(np.atleast_1d(self.rate))
+        if self.level is None:
+            object.__setattr__(self, "level", np.full(c, np.nan))
+        if self.shape is None:
+            object.__setattr__(self, "shape", np.full((c, 6), np.nan))
 
 
 #: The terms of the quadratic ``surface_fit`` fits over a region, in the sample plane.
@@ -69,13 +78,13 @@ SURFACE_TERMS = ("1", "x", "y", "x^2/2", "xy", "y^2/2")
 
 
 def surface_fit(values, xy) -> np.ndarray:
-    """Least-squares quadratic ``a + b.x + x'Hx/2`` of pixel values (m, 3) over their
-    sample-plane positions ``xy`` (m, 2), mm: coefficients (3, 6) in ``SURFACE_TERMS``'s
+    """Least-squares quadratic ``a + b.x + x'Hx/2`` of pixel values (m, C) over their
+    sample-plane positions ``xy`` (m, 2), mm: coefficients (C, 6) in ``SURFACE_TERMS``'s
     order (``a, b_x, b_y, H_xx, H_xy, H_yy``). NaN with fewer than 12 pixels.
     """
     xy = np.asarray(xy, float)
     if len(xy) < 12:
-        return np.full((3, 6), np.nan)
+        return np.full((np.shape(values)[-1], 6), np.nan)
     x, y = xy[:, 0], xy[:, 1]
     A = np.column_stack([np.ones_like(x), x, y, 0.5 * x * x, x * y, 0.5 * y * y])
     c, *_ = np.linalg.lstsq(A, np.asarray(values, float), rcond=None)
@@ -83,7 +92,7 @@ def surface_fit(values, xy) -> np.ndarray:
 
 
 def log_ratio_slope(shape_m, shape_r) -> tuple[np.ndarray, np.ndarray]:
-    """Gradient (3, 2) per mm and Hessian (3, 2, 2) of ``ln(S_m / S_r)`` at the region's
+    """Gradient (C, 2) per mm and Hessian (C, 2, 2) of ``ln(S_m / S_r)`` at the region's
     centre, from both images' ``surface_fit`` coefficients: what the images say of how the
     ratio (the BRDF, the irradiance cancelled) varies across the region.
     """
@@ -100,21 +109,24 @@ def log_ratio_slope(shape_m, shape_r) -> tuple[np.ndarray, np.ndarray]:
     return gm - gr, hm - hr
 
 
-def _cv_image(a) -> np.ndarray:
-    """A frame (h, w, 3) as OpenCV takes it: contiguous, 16-bit unsigned or float64."""
+def _cv_image(a, channels: int) -> np.ndarray:
+    """A frame (h, w, C) as OpenCV takes it: contiguous, 16-bit unsigned or float64."""
     a = np.asarray(a)
-    if a.ndim != 3 or a.shape[2] != 3:
-        raise ValueError(f"frames must have shape (h, w, 3), got {a.shape}")
+    if a.ndim != 3 or a.shape[2] != channels:
+        raise ValueError(f"frames must have shape (h, w, {channels}), got {a.shape}")
     if a.dtype not in (np.uint16, np.uint8, np.float32, np.float64):
         a = a.astype(np.float64)
     return np.ascontiguousarray(a)
 
 
 def _masked_mean(a, m8) -> np.ndarray:
-    """Per-channel mean (3,) of ``a`` (h, w, 3) over the non-zero pixels of ``m8`` (h, w)."""
+    """Per-channel mean (C,) of ``a`` (h, w, C) over the non-zero pixels of ``m8`` (h, w)."""
     import cv2
 
-    return np.array(cv2.mean(a, mask=m8)[:3])
+    c = a.shape[2]
+    if c <= 4:  # OpenCV's limit
+        return np.array(cv2.mean(a, mask=m8)[:c])
+    return np.array([cv2.mean(np.ascontiguousarray(a[..., k]), mask=m8)[0] for k in range(c)])
 
 
 def roi_signal(
@@ -124,8 +136,9 @@ def roi_signal(
 
     Parameters
     ----------
-    frames, darks : sequence of ndarray, shape (h, w, 3)
-        Raw frames and the dark frame of the same exposure, DN.
+    frames, darks : sequence of ndarray, shape (h, w, C)
+        Raw frames and the dark frame of the same exposure, DN (C channels, as the first
+        frame has).
     exposures_s : sequence of float
     mask : ndarray of bool, shape (h, w)
         The region of interest.
@@ -144,10 +157,13 @@ def roi_signal(
     clip = sensor.clip_dn
     n = int(mask.sum())
     m8 = np.ascontiguousarray(mask, dtype=np.uint8)
-    num, den = np.zeros(3), np.zeros(3)
-    best_snr, level, shape = np.zeros(3), np.full(3, np.nan), np.full((3, 6), np.nan)
+    if np.ndim(frames[0]) != 3:
+        raise ValueError(f"frames must have shape (h, w, C), got {np.shape(frames[0])}")
+    c = np.shape(frames[0])[-1]
+    num, den = np.zeros(c), np.zeros(c)
+    best_snr, level, shape = np.zeros(c), np.full(c, np.nan), np.full((c, 6), np.nan)
     for img, dark, t in zip(frames, darks, exposures_s, strict=True):
-        img, dark = _cv_image(img), _cv_image(dark)
+        img, dark = _cv_image(img, c), _cv_image(dark, c)
         # Means over the region (OpenCV sums in double precision, without copying pixels).
         sat = _masked_mean(np.ascontiguousarray(img >= clip).view(np.uint8), m8) > 1e-3
         s = _masked_mean(img, m8) - _masked_mean(dark, m8)
@@ -179,7 +195,7 @@ def roi_signal(
 
 
 def ratio(material: RoiSignal, reference: RoiSignal, wi=None, wo=None, reference_brdf=None):
-    """BRDF value, relative uncertainty and validity (each (3,)) from a signal pair.
+    """BRDF value, relative uncertainty and validity (each (C,)) from a signal pair.
 
     Plain: ``I_m / (pi I_s)``; with ``reference_brdf``: ``I_m / I_s * f_s(wi, wo)``.
     """

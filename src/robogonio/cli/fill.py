@@ -13,7 +13,13 @@ __all__ = ["parsers"]
 
 
 def _cmd_fill(args) -> int:
-    from robogonio.brdf import fill_arguments, fill_cube, fill_method, fill_parameters
+    from robogonio.brdf import (
+        check_fill_channels,
+        fill_arguments,
+        fill_cube,
+        fill_method,
+        fill_parameters,
+    )
     from robogonio.io import read_samples
     from robogonio.io.prior import open_prior
     from robogonio.io.writers import writer_for
@@ -25,13 +31,14 @@ def _cmd_fill(args) -> int:
     check_output(args.out, args.samples, folder_exists=True)
     samples = read_samples(args.samples)
     writer.check(samples.channels)  # what the format cannot hold: before the work
+    check_fill_channels(method.name, samples.channels)
     prior = None
     if method.needs_prior:
         prior = open_prior(args.prior, args.cache, text.terminal_progress("prior"))
     t0 = time.perf_counter()
     cube = fill_cube(samples, method.name, prior, **given)
     seconds = time.perf_counter() - t0
-    writer.write(args.out, cube)
+    writer.write(args.out, cube, samples.channels)
     return say(text.fill_text(len(samples), args.out, args.method, cube, seconds))
 
 

@@ -2,10 +2,10 @@
 report read (``CUBE_WRITERS``).
 
 A ``CubeWriter`` names a format, its file suffix, the function that writes a cube
-(90, 90, 180, c) to a path, the check that refuses, before any work, channels the format
-cannot hold, and whether the demo writes it. A new format (the RGL ``.bsdf`` of issue 28, a
-fitted model's file) is its module and one ``register_writer``: ``robogonio fill --to NAME``
-and the demo then write it.
+(90, 90, 180, c) to a path (``write(path, cube, channels)``), the check that refuses,
+before any work, channels the format cannot hold, and whether the demo writes it. A new
+format (the RGL ``.bsdf`` of issue 28, a fitted model's file) is its module and one
+``register_writer``: ``robogonio fill --to NAME`` and the demo then write it.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from robogonio.io.cube import write_cube
 from robogonio.io.merl import check_merl_channels, write_merl
 from robogonio.registry import Registry
 
@@ -63,8 +64,18 @@ register_writer(
     CubeWriter(
         "merl",
         ".binary",
-        write_merl,
+        lambda path, cube, channels: write_merl(path, cube),
         check_merl_channels,
         "MERL binary (90 x 90 x 180 cells, R, G, B, 1/sr; read by most BRDF tools)",
+    )
+)
+register_writer(
+    CubeWriter(
+        "h5",
+        ".h5",
+        write_cube,
+        lambda channels: None,
+        "HDF5 (the same cells, any channels, named: a filter wheel's bands)",
+        in_demo=False,
     )
 )

@@ -150,10 +150,12 @@ def materials_text(names) -> list[str]:
 
 def reduce_text(report: dict) -> list[str]:
     """A reduction's report (``robogonio.workflows.reduce.reduce_sessions``)."""
+    labels = report.get("channels", ["R", "G", "B"])
     masked = ", ".join(
         f"{c} {100 * v:.1f} %"
-        for c, v in zip("RGB", report["masked_fraction_per_channel"], strict=True)
+        for c, v in zip(labels, report["masked_fraction_per_channel"], strict=True)
     )
+    mid = len(labels) // 2  # the channel the regions' medians are quoted in (G of R, G, B)
     ref = "measured" if report["corrected_reference"] else "Lambertian"
     lines = [
         f"robogonio reduce: {report['pairs']} samples to {report['out']} ({report['geometry']} "
@@ -162,13 +164,13 @@ def reduce_text(report: dict) -> list[str]:
     u = report.get("uncertainty")
     if u:
         reg = ", ".join(
-            f"{k} {100 * r['median']['combined'][1]:.2f} %"
+            f"{k} {100 * r['median']['combined'][mid]:.2f} %"
             for k, r in u["regions"].items()
-            if r["median"]["combined"][1] is not None
+            if r["median"]["combined"][mid] is not None
         )
         dom = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in u["dominant"].items())
         lines.append(
-            f"  uncertainty (k = 1, green, median): {reg}; expanded (k = 2) "
+            f"  uncertainty (k = 1, {labels[mid]}, median): {reg}; expanded (k = 2) "
             f"{100 * u['median_expanded_k2']:.2f} % over all channels; dominant term: {dom}"
         )
         fb = {k: v for k, v in u.get("fallback", {}).items() if v}

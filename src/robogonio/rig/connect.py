@@ -79,6 +79,11 @@ def connect_real(
     hw = cfg.hardware
     if camera and not hw.camera_cti and not dry_run:
         raise ValueError("hardware.camera_cti is not set: name the camera's GenTL producer")
+    if camera and not hw.channels.is_rgb:
+        raise ValueError(
+            "hardware.camera_filter_wheel_nm is set, and the real cell has no filter wheel's "
+            "driver yet (its camera delivers R, G, B): the twin takes a wheel (--rig twin)"
+        )
     if offline:
         if dry_run:
             raise ValueError("the offline mode follows the controller: there is nothing to dry-run")

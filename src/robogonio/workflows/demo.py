@@ -290,7 +290,7 @@ class _DemoRun:
             )
             for w in CUBE_WRITERS.values():  # every format the demo writes
                 if w.in_demo:
-                    w.write(self.out / f"brdf_{name}{w.suffix}", cubes[name])
+                    w.write(self.out / f"brdf_{name}{w.suffix}", cubes[name], samples.channels)
         return cubes
 
     def summary(self, brdf, calib: dict, measured: dict) -> DemoSummary:

@@ -227,21 +227,24 @@ def _check_region(roi_radius_mm: float, snr_min: float) -> None:
         raise ValueError(f"the noise floor's SNR must be a number >= 0, not {snr_min}")
 
 
-def _check_channels(sides) -> None:
-    """Refuse a material and a reference of different channels, and channels the reduction's
-    reference model and budget do not hold yet (they are R, G, B).
+def _check_channels(sides, frame_shape, material) -> None:
+    """Refuse a material and a reference of different channels, channels without
+    wavelengths other than R, G, B (the reference's PTFE model is given by wavelength), and
+    frames whose planes are not the channels the session names.
     """
     mat, ref = sides[0].channels, sides[1].channels
+    planes = frame_shape[2] if len(frame_shape) == 3 else 1
+    if planes != len(mat):
+        raise ValueError(
+            f"{material}: its frames hold {planes} planes where session.json names "
+            f"{len(mat)} channels ({', '.join(mat.names)}): it does not describe these frames"
+        )
     if mat != ref:
         raise ValueError(
             f"the material session holds the channels {', '.join(mat.names)} and the "
             f"reference {', '.join(ref.names)}: a reference of the same camera and filters"
         )
-    if not mat.is_rgb:
-        raise ValueError(
-            f"the sessions hold the channels {', '.join(mat.names)}: the reduction's "
-            "reference model (PTFE at R, G, B) and budget are RGB"
-        )
+    _ptfe(mat)
 
 
 class _Side:
@@ -462,17 +465,14 @@ def reduce_sessions(
         pairs, missing = ([(c, None) for c in mat.captures()], []) if day else _pairs(mat, ref)
         if not pairs:
             raise ValueError("no (stop, light) pair is in both sessions")
-        shape = open_image(material / pairs[0][0].images[0]).shape[:2]
+        frame = open_image(material / pairs[0][0].images[0]).shape
+        shape = frame[:2]
         geo = geometry_from(cfg, shape, calibration)
         _check_stop_poses(geo, pairs)
         region = _Region(shape, geo, roi_radius_mm, snr_min)
-        ref_brdf = None
-        if corrected_reference:
-            from robogonio.brdf.models import spectralon
-
-            ref_brdf = spectralon()
         sides = [_Side(material, mat), _Side(reference, ref)]
-        _check_channels(sides)
+        _check_channels(sides, frame, material)
+        ref_brdf = _ptfe(sides[0].channels) if corrected_reference else None
         fit = _day_fit(sides[1], ref, region, ref_brdf, cfg.lights.count) if day else None
         rows = []
         for n, (cm, cr) in enumerate(pairs):
@@ -505,11 +505,13 @@ def _directions(geo: Geometry, rec):
     return directions(cam, geo.bulbs_sample[rec.light])
 
 
-def _model(ref_brdf, wi, wo) -> np.ndarray:
-    """The reference's BRDF at direction pairs ((3,) or (n, 3)): the PTFE model, or 1/pi."""
+def _model(ref_brdf, wi, wo, channels: int) -> np.ndarray:
+    """The reference's BRDF (..., channels) at direction pairs ((3,) or (n, 3)): the PTFE
+    model, or 1/pi.
+    """
     wi, wo = np.asarray(wi, float), np.asarray(wo, float)
     if ref_brdf is None:
-        return np.full(wi.shape, 1 / np.pi)
+        return np.full((*wi.shape[:-1], channels), 1 / np.pi)
     if wi.ndim == 1:
         return np.asarray(ref_brdf(wi[None], wo[None]))[0]
     return np.asarray(ref_brdf(wi, wo))
@@ -519,17 +521,26 @@ def _with_budget(samples: Samples, extras, sensor, ref_brdf, levels) -> Samples:
     """``samples`` with their uncertainty budget: ``rel_unc`` its combined uncertainty."""
     cam, bulb, lm, lr, g, H = (np.array(v) for v in zip(*extras, strict=True))
     s = samples
-    f_ref, ptfe = _model(ref_brdf, s.wi, s.wo), _model(_ptfe(), s.wi, s.wo)
+    c = len(s.channels)
+    f_ref, ptfe = _model(ref_brdf, s.wi, s.wo, c), _model(_ptfe(s.channels), s.wi, s.wo, c)
     inputs = BudgetInputs(s.wi, s.wo, cam, bulb, s.values, s.valid, s.rel_unc, lm, lr,
                           sensor.full_range_dn, f_ref, ptfe, g, H)  # fmt: skip
     b = budget(inputs, levels)
     return dataclasses.replace(s, rel_unc=b.combined, budget=b)
 
 
-def _ptfe():
+def _ptfe(channels):
+    """The reference's PTFE model in ``channels`` (R, G, B, or bands at their wavelengths)."""
     from robogonio.brdf.models import spectralon
 
-    return spectralon()
+    if channels.is_rgb:
+        return spectralon()
+    if channels.wavelengths_nm is None:
+        raise ValueError(
+            f"the channels {', '.join(channels.names)} name no wavelength: the reference's "
+            "PTFE model needs one per channel"
+        )
+    return spectralon(channels.wavelengths_nm)
 
 
 def budget_levels(u, calibration, roi_radius_mm: float) -> UncertaintyLevels:
@@ -560,8 +571,8 @@ def _sample(region, sides, cm, cr, ref_brdf, fit):
     else:
         norm, err = fit.at(cm.light, wo)
         ok = np.isfinite(norm) & (norm > 0)
-        rate = norm * _model(ref_brdf, wi, wo)
-        sig_r = RoiSignal(rate=rate, rel_unc=err, snr=np.full(3, np.inf), valid=ok)
+        rate = norm * _model(ref_brdf, wi, wo, len(norm))
+        sig_r = RoiSignal(rate=rate, rel_unc=err, snr=np.full(len(rate), np.inf), valid=ok)
     f, unc, ok = ratio(sig_m, sig_r, wi, wo, ref_brdf)
     extra = (cam, bulb, sig_m.level, sig_r.level, *log_ratio_slope(sig_m.shape, sig_r.shape))
     return (wi, wo, f, ok, unc, cm.capture, cm.stop, cm.light), extra
@@ -580,7 +591,7 @@ def _day_fit(side, ref: Session, region, ref_brdf, n_lights: int) -> DayFit:
     for rec in ref.captures():
         sig = own.signal(side, rec)
         wi, wo = _directions(geo, rec)
-        rows.append((rec.light, wo, sig.rate / _model(ref_brdf, wi, wo), sig.valid))
+        rows.append((rec.light, wo, sig.rate / _model(ref_brdf, wi, wo, len(sig.rate)), sig.valid))
     return DayFit(rows, n_lights)
 
 
@@ -588,6 +599,7 @@ def _report(samples, pairs, missing, geo, corrected_reference, roi_radius_mm) ->
     ok, unc = samples.valid, samples.rel_unc
     return {
         "pairs": len(pairs),
+        "channels": [samples.channels.label(c) for c in range(len(samples.channels))],
         "unpaired_material_captures": missing,
         "valid_per_channel": ok.sum(axis=0).tolist(),
         "masked_fraction_per_channel": (1 - ok.mean(axis=0)).round(4).tolist(),

@@ -56,6 +56,11 @@ class Scene:
         BRDF of the white reference (used by kind ``spectralon``).
     sample_size_mm : float
         Edge of the square sample.
+    mix : ndarray, shape (C, 3), optional
+        How the R, G, B of the material and the reference are seen in the camera's C
+        channels (a filter wheel's bands: ``robogonio.rig.sim.spectra``); None: the
+        camera's channels are R, G, B. The bulbs' intensity is given in the camera's
+        channels.
     """
 
     kind: str
@@ -72,6 +77,7 @@ class Scene:
     bulb_radiance: float = 2.0e3
     spheres: np.ndarray = field(default_factory=lambda: ARTIFACT_SPHERES.copy())
     surface_z_mm: float = 0.0
+    mix: np.ndarray | None = None
 
     def __post_init__(self):
         kind_spec(self.kind)  # a known kind, or the kinds are named
@@ -82,7 +88,7 @@ class Scene:
             raise ValueError("scene kind 'spectralon' needs the reference BRDF")
 
     def radiance(self, origin, rays, bulb, intensity, stray=0.0):
-        """Radiance along rays, shape (n, 3).
+        """Radiance along rays, shape (n, C): one column per channel of ``intensity``.
 
         Parameters
         ----------
@@ -93,16 +99,16 @@ class Scene:
         bulb : ndarray, shape (3,) or (n, 3), or None
             Position of the lit bulb (or the point of it each ray sees lit), sample frame,
             mm; None when all are off.
-        intensity : ndarray, shape (3,)
-            RGB radiant intensity of the lit bulb (arbitrary units).
-        stray : float or ndarray (3,)
+        intensity : ndarray, shape (C,)
+            Radiant intensity of the lit bulb in the camera's channels (arbitrary units).
+        stray : float or ndarray (C,)
             Uniform veiling radiance added to every ray while the bulb is lit.
         """
         n = len(rays)
-        out = np.zeros((n, 3))
+        intensity = np.asarray(intensity, float)
+        out = np.zeros((n, len(intensity)))
         if bulb is None:
             return out
-        intensity = np.asarray(intensity, float)
         bulb = np.broadcast_to(np.asarray(bulb, float), (n, 3))
         if self.kind == Kind.ARTIFACT:
             t_sph, centre, _ = self._hit_spheres(origin, rays)
@@ -139,14 +145,14 @@ class Scene:
 
     def _plane_radiance(self, x, origin, rays, bulb, intensity):
         nrm = np.broadcast_to([0.0, 0.0, 1.0], x.shape)
-        out = np.zeros((len(x), 3))
+        out = np.zeros((len(x), len(intensity)))
         inside = (np.abs(x[:, 0]) <= self.sample_size_mm / 2) & (
             np.abs(x[:, 1]) <= self.sample_size_mm / 2
         )
         if kind_spec(self.kind).on_stand:
             brdf = self.material if self.kind == Kind.MATERIAL else self.reference
             if inside.any():
-                out[inside] = _shade(brdf, x[inside], origin, bulb[inside], intensity)
+                out[inside] = _shade(brdf, x[inside], origin, bulb[inside], intensity, self.mix)
             out[~inside] = _lambert(
                 BLACK_ALBEDO, x[~inside], nrm[~inside], origin, bulb[~inside], intensity
             )
@@ -175,7 +181,7 @@ class Scene:
                 t = _dot(v, refl)
                 d2 = _dot(v, v) - t * t
                 seen = (t > 0) & (d2 <= self.bulb_radius_mm**2)
-                glow = np.zeros((int(m.sum()), 3))
+                glow = np.zeros((int(m.sum()), len(intensity)))
                 glow[seen] = (
                     self.mirror_reflectance
                     * self.bulb_radiance
@@ -198,12 +204,14 @@ def _lambert(albedo, x, nrm, origin, bulb, intensity):
     return np.where(visible[:, None], a / np.pi * (cos_i / d2)[:, None] * intensity, 0.0)
 
 
-def _shade(brdf, x, origin, bulb, intensity):
-    """Radiance of points on the sample plane with a BRDF."""
+def _shade(brdf, x, origin, bulb, intensity, mix=None):
+    """Radiance of points on the sample plane with a BRDF (R, G, B; seen through ``mix``)."""
     to_b = bulb - x
     d2 = _dot(to_b, to_b)
     wi = to_b / np.sqrt(d2)[:, None]
     to_c = origin - x
     wo = to_c / np.sqrt(_dot(to_c, to_c))[:, None]
     f = brdf(wi, wo)
+    if mix is not None:
+        f = f @ mix.T
     return f * (np.clip(wi[:, 2], 0.0, None) / d2)[:, None] * intensity

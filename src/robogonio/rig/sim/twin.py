@@ -50,6 +50,7 @@ from robogonio.plan.kinematics import Kinematics
 from robogonio.plan.lights import light_positions
 from robogonio.rig.protocols import DeviceTimeout, DroppedFrame, Frame
 from robogonio.rig.sim.scene import Scene
+from robogonio.rig.sim.spectra import band_mix
 from robogonio.rig.sim.world import DITHER_DN, TwinParams
 from robogonio.targets import Kind, kind_spec
 
@@ -314,6 +315,8 @@ class Twin:
 
         self.cfg, self.scene, self.seed, self.params = cfg, scene, int(seed), params
         self.sensor = params.sensor_model()
+        #: What each plane of the camera's frames holds (the rig's [hardware] camera).
+        self.channels = cfg.hardware.channels
         self.faults = faults or Faults()
         rng = np.random.default_rng([self.seed, 1])
         self.robot = SimRobot(cfg, params, rng, self.faults, self.seed)
@@ -402,20 +405,21 @@ class Twin:
         return self.robot.true_flange_pose() @ self.true_cam2flange
 
     def radiance_image(self, cam2base, bulb) -> np.ndarray:
-        """Noise-free radiance (h, w, 3) seen from ``cam2base`` with bulb ``bulb`` lit."""
+        """Noise-free radiance (h, w, C) seen from ``cam2base`` with bulb ``bulb`` lit."""
         h, w = self.image_shape
         ss = self.params.supersample
         cam2sample = invert_transform(self.sample2base) @ cam2base
         rays = self.rays_cam @ cam2sample[:3, :3].T
         origin = cam2sample[:3, 3]
         if bulb is None:
-            b, inten = None, np.zeros(3)
+            b, inten = None, np.zeros(len(self.channels))
         else:
             b = self.true_bulbs_sample[bulb]
+            tint = np.array(self.params.bulbs.bulb_tint)
             inten = (
                 self.params.bulbs.intensity
                 * self.bulb_intensity[bulb]
-                * np.array(self.params.bulbs.bulb_tint)
+                * (tint if self.scene.mix is None else self.scene.mix @ tint)
             )
         stray = 0.0
         if b is not None:
@@ -430,21 +434,21 @@ class Twin:
                 o = self.params.bulbs.bulb_radius_mm * self.bulb_points
                 b = b + o[:, :1] * e1 + o[:, 1:] * e2
         L = self.scene.radiance(origin, rays, b, inten, stray)
-        return L.reshape(h, w, ss * ss, 3).mean(axis=2)
+        return L.reshape(h, w, ss * ss, -1).mean(axis=2)
 
     def _radiance_cached(self, cam2base, bulb) -> np.ndarray:
         """``radiance_image`` remembered for the last state (exposure trials, brackets)."""
         key = (np.asarray(cam2base).tobytes(), bulb)
         if getattr(self, "_last_key", None) != key:
             if bulb is None:
-                self._last = np.zeros((*self.image_shape, 3))
+                self._last = np.zeros((*self.image_shape, len(self.channels)))
             else:
                 self._last = self.radiance_image(cam2base, bulb) * self.vignette[..., None]
             self._last_key = key
         return self._last
 
     def render_electrons(self, cam2base, bulb, exposure_s, g) -> np.ndarray:
-        """A noisy 14-bit frame (h, w, 3), uint16, DN."""
+        """A noisy 14-bit frame (h, w, C), uint16, DN."""
         p = self.params
         L = self._radiance_cached(cam2base, bulb)
         e = L * p.sensor.electrons_per_unit * exposure_s + p.sensor.dark_current_e_s * exposure_s
@@ -524,6 +528,7 @@ def make_twin(
         ss = 3 if kind_spec(kind).edges else 1
         params = dataclasses.replace(params, supersample=ss)
     brdf = load_material(material) if isinstance(material, str) else material
+    channels = cfg.hardware.channels
     board = {}
     if kind == Kind.CHECKERBOARD:
         if cfg.board.kind != "checkerboard":
@@ -543,6 +548,7 @@ def make_twin(
             seed,
         ),
         sample_size_mm=params.sample.sample_size_mm,
+        mix=None if channels.is_rgb else band_mix(channels.wavelengths_nm),
         **board,
     )
     return Twin(cfg, scene, seed, params, faults)
