@@ -58,7 +58,8 @@ def read_merl(path) -> np.ndarray:
 
 
 _NOT_RGB = (
-    "MERL holds R, G and B: {what} is not written as MERL (the samples table holds every channel)"
+    "MERL holds R, G and B: {what} is not written as MERL (the samples table holds every "
+    "channel, and so does an HDF5 cube, .h5)"
 )
 
 
