@@ -186,3 +186,38 @@ def test_what_is_not_an_isotropic_rgl_file_is_refused(files, tmp_path):
         from robogonio.channels import Channels
 
         write_rgl(tmp_path / "c.bsdf", load_material("plastic"), Channels(("x", "y", "z")))
+
+
+def test_export_writes_a_file_the_twin_and_mitsuba_read(tmp_path, capsys):
+    from robogonio.cli import main
+
+    out = tmp_path / "plastic.bsdf"
+    assert main(["export", "plastic", "--out", str(out)]) == 0
+    assert "-> " + str(out) + " (rgl" in capsys.readouterr().out
+    brdf = load_material(str(out))  # an RGL file as the twin's material
+    wi, wo = _pairs(500, seed=7)
+    rel = np.abs(brdf(wi, wo) / load_material("plastic")(wi, wo) - 1)
+    assert np.median(rel) < MEDIAN_REL
+    assert main(["export", "no-such-material", "--out", str(tmp_path / "x.bsdf")]) == 2
+    assert "unknown material 'no-such-material'" in capsys.readouterr().err
+    assert not (tmp_path / "x.bsdf").exists()
+
+
+def test_a_filter_wheels_samples_export_as_spectra(tmp_path, capsys):
+    from robogonio.brdf.samples import Samples
+    from robogonio.cli import main
+    from robogonio.io import write_samples
+
+    rng = np.random.default_rng(2)
+    wi, wo = _pairs(400, seed=2)
+    bands = (450.0, 550.0, 650.0)
+    values = load_material("lambertian:0.5")(wi, wo) * rng.uniform(0.9, 1.1, (400, 3))
+    s = Samples.from_arrays(wi, wo, values, channels=filter_wheel(bands))
+    csv = write_samples(tmp_path / "bands.csv", s)
+    out = tmp_path / "bands.bsdf"
+    assert main(["fill", str(csv), "--out", str(out)]) == 0  # by the suffix
+    t = read_rgl(out)
+    assert t.channels == filter_wheel(bands)
+    capsys.readouterr()
+    with pytest.raises(ValueError, match="holds spectra"):
+        load_material(str(out))

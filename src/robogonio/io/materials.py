@@ -2,8 +2,8 @@
 
 ``load_material(spec)`` resolves a name (``"lambertian"``, ``"lambertian:0.5"``,
 ``"plastic"``, ``"conductor"``, ``"spectralon"``, ``"merl/gold-metallic-paint"``,
-``"rgl/paper_white_rgb"``), a path to a neural-fit ``.h5`` file or to a MERL ``.binary``
-file, to a BRDF callable of ``robogonio.brdf.models``.
+``"rgl/paper_white_rgb"``), a path to a neural-fit ``.h5`` file, a MERL ``.binary`` file
+or an RGL ``.bsdf`` file (R, G, B), to a BRDF callable of ``robogonio.brdf.models``.
 
 A neural-fit file (``read_nbrdf``) is a Keras HDF5 file of three dense layers 6 -> 21 ->
 21 -> 3, its arrays under ``dense_{1,2,3}/dense_{1,2,3}/{kernel,bias}:0``.
@@ -90,6 +90,13 @@ def load_material(spec: str):
     p = Path(spec)
     if p.suffix == ".h5" and p.is_file():
         return read_nbrdf(p)
+    if p.suffix == ".bsdf" and p.is_file():
+        from robogonio.io.rgl import RGLBRDF
+
+        brdf = RGLBRDF(p)
+        if not brdf.tables.channels.is_rgb:
+            raise ValueError(f"{p} holds spectra: the twin's materials are R, G, B")
+        return brdf
     if p.suffix == ".binary" and p.is_file():
         cube = read_merl(p)
         if not (np.isfinite(cube) & (cube >= 0)).any(axis=-1).any():
@@ -101,5 +108,6 @@ def load_material(spec: str):
     raise ValueError(
         f"unknown material {spec!r}: not a shipped fit (merl/NAME or rgl/NAME, listed by "
         "robogonio materials), an analytic model (lambertian[:albedo], "
-        "plastic, conductor, spectralon), nor an existing neural-fit .h5 or MERL .binary file"
+        "plastic, conductor, spectralon), nor an existing neural-fit .h5, MERL .binary or RGL "
+        ".bsdf file"
     )

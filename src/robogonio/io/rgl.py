@@ -30,11 +30,9 @@ def write_rgl(path, brdf, channels: Channels = RGB, description: str = "robogoni
     """Write ``brdf`` (``f(wi, wo) -> (n, C)``, 1/sr, isotropic) as an RGL file of its
     channels: R, G, B as ``rgb``, other channels (they need wavelengths) as ``spectra``.
     """
-    if not channels.is_rgb and channels.wavelengths_nm is None:
-        raise ValueError(
-            f"an RGL file holds R, G, B or spectra: the channels {', '.join(channels.names)} "
-            "name no wavelengths"
-        )
+    from robogonio.io.writers import cube_writer
+
+    cube_writer("rgl").check(channels)
     t = build_tables(brdf, channels, np.radians(np.asarray(theta_i_deg, float)))
     fields = {
         "description": description,

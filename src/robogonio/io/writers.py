@@ -69,6 +69,32 @@ register_writer(
         "MERL binary (90 x 90 x 180 cells, R, G, B, 1/sr; read by most BRDF tools)",
     )
 )
+
+
+def _write_rgl(path, cube, channels):
+    from robogonio.brdf.merl import MerlBRDF
+    from robogonio.io.rgl import write_rgl
+
+    return write_rgl(path, MerlBRDF(cube), channels, description=f"robogonio: {Path(path).stem}")
+
+
+def _check_rgl(channels) -> None:
+    if not channels.is_rgb and channels.wavelengths_nm is None:
+        raise ValueError(
+            f"an RGL file holds R, G, B or spectra: the channels {', '.join(channels.names)} "
+            "name no wavelengths"
+        )
+
+
+register_writer(
+    CubeWriter(
+        "rgl",
+        ".bsdf",
+        _write_rgl,
+        _check_rgl,
+        "RGL .bsdf (Mitsuba 3 and pbrt-v4 measured material; R, G, B or a wheel's bands)",
+    )
+)
 register_writer(
     CubeWriter(
         "h5",
