@@ -18,7 +18,7 @@ from robogonio.workflows.reduce import DayReference, reduce_sessions
 pytestmark = pytest.mark.xdist_group("test_day_reference")
 
 TINY, QUIET = TwinParams(scale=0.04), AcquireOptions(progress=False)
-#: The day's reference (a 15 deg grid) against the same plan's, median over the samples: the
+#: The day's reference (a 22.5 deg grid) against the same plan's, median over the samples: the
 #: fit interpolates the panel's own departure from the PTFE model (1 % rms, smooth) between
 #: the day's views.
 AGREEMENT = 0.02
@@ -31,7 +31,7 @@ def day(cfg, prior, tmp_path_factory):
     for plan, kind, name in ((few, "material", "m"), (few, "spectralon", "s")):
         acquire_twin(plan, kind, d / name, material="lambertian:0.5", seed=2, params=TINY,
                      options=QUIET)  # fmt: skip
-    dense = make_plan(cfg, step_deg=15.0)
+    dense = make_plan(cfg, step_deg=22.5)
     acquire_twin(dense, "spectralon", d / "day", seed=2, params=TINY, options=QUIET)
     return d
 

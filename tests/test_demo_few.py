@@ -20,9 +20,10 @@ def test_a_few_capture_demo(tmp_path, prior):
         log=lambda m: None,
         params=TwinParams(scale=SCALE),
         prior=prior,
+        report=False,  # the figures and the report are the demo test's (test_demo.py)
     )
     assert s.captures == 12 and s.plan.captures == 12
-    assert (out / "plan" / "stops.json").exists()
+    assert (out / "plan" / "stops.json").exists() and not (out / "report.html").exists()
     assert s.plan.modeled_s < 60
     sl = s.errors["sample_level"]
     assert sl["this_plan"]["captures"] == 12 and sl["dense_7.5deg"]["captures"] > 3000

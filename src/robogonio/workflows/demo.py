@@ -83,6 +83,7 @@ def run_demo(
     params=None,
     log=print,
     prior=None,
+    report: bool = True,
 ) -> DemoSummary:
     """Run the instrument on the twin into ``out``; return the summary (also summary.json).
 
@@ -93,6 +94,8 @@ def run_demo(
     defaults, at image scale 0.125).
     ``prior``: the PCA prior (``robogonio.brdf.pca.Prior``) of the fill and of a
     few-capture plan; default the shipped MERL fits' prior, built once and cached.
+    ``report``: the renderings, the plots and ``report.html`` (False: the summary and the
+    files of the measurement only, for sweeps of many runs).
     """
     from robogonio.io.materials import load_material
     from robogonio.render.report import write_report
@@ -122,6 +125,8 @@ def run_demo(
     measured = run.measure(calib)
     summary = run.summary(brdf, calib, measured)
     write_summary(out / "summary.json", summary)
+    if not report:
+        return summary
     figures = run.steps.run("renderings, plots and report", lambda: _figures(run, measured, brdf))
     summary = dataclasses.replace(summary, steps=tuple(run.steps.rows))
     write_summary(out / "summary.json", summary)
