@@ -104,7 +104,7 @@ def test_every_registered_fill_reaches_the_demo_the_report_and_the_command_line(
             continue
         assert f"{m.label} fill" in names and (out / f"brdf_{name}.binary").exists()
         assert (out / f"brdf_{name}.npy").exists()  # every registered writer, every fill
-        assert s.errors["fills"][name]["label"] == m.label
+        assert s.errors.fills[name].label == m.label
         assert f"{m.label} fill: log-RMSE" in html and f"{m.label} fill: log-RMSE" in demo_text(s)
     flat = read_merl(out / "brdf_flat.binary")
     assert np.ptp(flat[..., 1]) == 0  # the registered function made it, nothing else
@@ -127,15 +127,15 @@ def test_every_registered_fill_reaches_the_demo_the_report_and_the_command_line(
 def test_demo_errors_against_the_truth(run):
     out, s = run
     e = s.errors
-    assert e["handeye"]["rotation_deg"] < HANDEYE_DEG
-    assert e["camera_poses"]["angle_median_deg"] < POSE_DEG
-    assert e["camera_poses"]["position_median_mm"] < POSE_MM
-    assert max(e["samples"]["rel_err_median"]) < SAMPLE_REL_ERR
+    assert e.handeye.rotation_deg < HANDEYE_DEG
+    assert e.camera_poses.angle_median_deg < POSE_DEG
+    assert e.camera_poses.position_median_mm < POSE_MM
+    assert max(e.samples.rel_err_median) < SAMPLE_REL_ERR
     # Independent check: a Lambertian of albedo 0.5 is 0.5 / pi everywhere.
     samples = read_samples(out / "samples.csv")
     ok = samples.valid[:, 1]
     rel = np.abs(samples.values[ok, 1] * np.pi / 0.5 - 1)
-    assert abs(np.median(rel) - e["samples"]["rel_err_median"][1]) < 0.01
+    assert abs(np.median(rel) - e.samples.rel_err_median[1]) < 0.01
     cube = read_merl(out / "brdf_nearest.binary")
     filled = cube[np.isfinite(cube).all(axis=-1)]
     assert abs(np.median(filled[:, 1]) * np.pi / 0.5 - 1) < SAMPLE_REL_ERR

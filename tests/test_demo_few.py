@@ -1,5 +1,8 @@
 """The demo on a few-capture plan: the whole workflow, its fills set beside a dense scan's."""
 
+import json
+
+from robogonio.io.summary import read_summary
 from robogonio.render.text import demo_text
 from robogonio.rig.sim.twin import TwinParams
 from robogonio.workflows.demo import DemoScans, run_demo
@@ -25,12 +28,16 @@ def test_a_few_capture_demo(tmp_path, prior):
     assert s.captures == 12 and s.plan.captures == 12
     assert (out / "plan" / "stops.json").exists() and not (out / "report.html").exists()
     assert s.plan.modeled_s < 60
-    sl = s.errors["sample_level"]
-    assert sl["this_plan"]["captures"] == 12 and sl["dense_7.5deg"]["captures"] > 3000
-    assert max(s.errors["samples"]["rel_err_median"]) < SAMPLE_REL_ERR
+    sl = s.errors.sample_level
+    assert sl.this_plan.captures == 12 and sl.dense.captures > 3000
+    assert max(s.errors.samples.rel_err_median) < SAMPLE_REL_ERR
     # The image chain adds little to what the plan's directions allow (the sample-level
     # figure the few-capture benchmark rests on).
-    measured = s.errors["fills"]["pca"]["log_rmse"]
-    directions = sl["this_plan"]["fills"]["pca"]["log_rmse"]
+    measured = s.errors.fills["pca"].log_rmse
+    directions = sl.this_plan.fills["pca"].log_rmse
     assert max(measured) < 1.25 * max(directions) + 0.03, (measured, directions)
     assert "12 captures" in demo_text(s) and "dense 7.5 deg scan" in demo_text(s)
+    # The records read back as written, in the layout summary.json has always had.
+    written = json.loads((out / "summary.json").read_text())
+    assert "dense_7.5deg" in written["errors"]["sample_level"]
+    assert read_summary(out / "summary.json").to_dict() == written

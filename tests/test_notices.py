@@ -118,3 +118,13 @@ def test_a_bulb_that_disagrees_is_said():
     assert any("Bulb 7's samples read +3.1 %" in line for line in notices(s))
     check["bulbs"]["flagged"] = []
     assert not any("Bulb 7" in line for line in notices(s))
+
+
+def test_a_summary_with_a_foreign_figure_is_refused():
+    import pytest
+
+    bad = _with(("errors", "handeye"), {"rotation": 0.1, "translation_mm": 0.3})
+    with pytest.raises(ValueError, match=r"not a demo's summary .PoseError: unknown rotation"):
+        notices(bad)
+    with pytest.raises(ValueError, match="errors: unknown fits"):
+        notices(_with(("errors", "fits"), {}))

@@ -5,7 +5,9 @@ the terminal text and the notices read: the run (material, seed, plan), each ste
 compute and modeled robot time (``Step``), the plan's figures (``PlanFigures``), what the
 calibration says of itself (``CalibrationFigures``, with each triangulated bulb's distance
 from nominal, ``BulbOffset``), the reduction's report and the errors against the twin's
-truth (as ``robogonio.workflows.score`` gives them). Its JSON is the same layout as before
+truth (``TruthErrors``: the hand-eye's and the optical axis's, the camera poses', the
+bulbs', the samples', the uncertainty's coverage, each fill's and, for a few-capture plan,
+the fills' at sample level beside a dense scan's). Its JSON is the same layout as before
 the records, ``totals`` computed from the steps.
 """
 
@@ -19,14 +21,204 @@ from pathlib import Path
 from robogonio.io.atomic import write_json
 
 __all__ = [
+    "AxisError",
+    "BulbErrors",
     "BulbOffset",
     "CalibrationFigures",
+    "Coverage",
     "DemoSummary",
+    "FillError",
     "PlanFigures",
+    "PlanLevel",
+    "PoseError",
+    "PoseErrors",
+    "SampleErrors",
+    "SampleLevel",
     "Step",
+    "TruthErrors",
     "read_summary",
     "write_summary",
 ]
+
+
+def _record(cls, d):
+    """``cls`` from a JSON object: its fields (lists as tuples), other keys refused."""
+    if d is None:
+        return None
+    if not isinstance(d, dict):
+        raise ValueError(f"{cls.__name__}: an object, not {type(d).__name__}")
+    names = {f.name for f in dataclasses.fields(cls)}
+    extra = sorted(set(d) - names)
+    if extra:
+        raise ValueError(f"{cls.__name__}: unknown {', '.join(extra)}")
+    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+
+
+@dataclass(frozen=True)
+class PoseError:
+    """A transform's error against the truth: its rotation, deg, and translation, mm."""
+
+    rotation_deg: float
+    translation_mm: float
+
+
+@dataclass(frozen=True)
+class AxisError:
+    """The optical axis's error: its direction, deg, and its lateral offset at the sample, mm."""
+
+    deg: float
+    mm: float
+
+
+@dataclass(frozen=True)
+class PoseErrors:
+    """The camera poses from the artifact against the truth, over its ``images``: angle,
+    position and the ray through the sample centre, median and 90th percentile.
+    """
+
+    images: int = 0
+    angle_median_deg: float | None = None
+    angle_p90_deg: float | None = None
+    position_median_mm: float | None = None
+    position_p90_mm: float | None = None
+    ray_median_deg: float | None = None
+    ray_p90_deg: float | None = None
+
+
+@dataclass(frozen=True)
+class BulbErrors:
+    """The triangulated bulbs against the truth (``bulbs`` of them; ``nominal_kept``: those
+    left nominal): position and direction, median and largest.
+    """
+
+    bulbs: int = 0
+    nominal_kept: tuple = ()
+    position_median_mm: float | None = None
+    position_max_mm: float | None = None
+    direction_median_deg: float | None = None
+    direction_max_deg: float | None = None
+
+
+@dataclass(frozen=True)
+class SampleErrors:
+    """The samples against the truth at their reported directions, per channel."""
+
+    samples: int = 0
+    masked_fraction: tuple = ()
+    rel_err_median: tuple = ()
+    rel_err_p90: tuple = ()
+
+
+@dataclass(frozen=True)
+class Coverage:
+    """How often the truth lies within ``k`` stated uncertainties of the valid samples: per
+    channel (``fraction``), over all (``fraction_all_channels``), per region (``regions``:
+    name -> samples and fraction); what the count leaves out (``left_out``).
+    """
+
+    k: float = 2.0
+    valid: int = 0
+    left_out: dict = field(default_factory=dict)
+    fraction: tuple = ()
+    fraction_all_channels: float | None = None
+    median_expanded: tuple = ()
+    median_rel_err: tuple = ()
+    median_abs_z: float | None = None
+    regions: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class FillError:
+    """A filled cube against the true one: log-RMSE and median relative error per channel,
+    over ``cells`` (none at sample level).
+    """
+
+    label: str
+    log_rmse: tuple
+    rel_err_median: tuple | None = None
+    cells: int | None = None
+
+
+def _fills(d) -> dict:
+    return {name: _record(FillError, f) for name, f in (d or {}).items()}
+
+
+@dataclass(frozen=True)
+class PlanLevel:
+    """The fills of a plan's directions at sample level: its captures, the noise drawn."""
+
+    captures: int
+    noise: float
+    fills: dict  # name -> FillError
+
+    @classmethod
+    def from_dict(cls, d) -> PlanLevel:
+        """The record of its JSON object."""
+        return cls(int(d["captures"]), float(d["noise"]), _fills(d["fills"]))
+
+
+@dataclass(frozen=True)
+class SampleLevel:
+    """A few-capture plan's fills beside a dense 7.5 deg scan's, at sample level, and the
+    dense scan's modeled robot time, s.
+    """
+
+    this_plan: PlanLevel
+    dense: PlanLevel
+    dense_modeled_s: float
+
+    def to_dict(self) -> dict:
+        """Its JSON layout (the dense scan under ``dense_7.5deg``)."""
+        return {"this_plan": dataclasses.asdict(self.this_plan),
+                "dense_7.5deg": dataclasses.asdict(self.dense),
+                "dense_7.5deg_modeled_s": self.dense_modeled_s}  # fmt: skip
+
+    @classmethod
+    def from_dict(cls, d) -> SampleLevel:
+        """The record of its JSON object."""
+        return cls(PlanLevel.from_dict(d["this_plan"]), PlanLevel.from_dict(d["dense_7.5deg"]),
+                   float(d["dense_7.5deg_modeled_s"]))  # fmt: skip
+
+
+@dataclass(frozen=True)
+class TruthErrors:
+    """Each result of a run against the twin's truth (``robogonio.workflows.score``)."""
+
+    handeye: PoseError | None = None
+    handeye_after_photometric: PoseError | None = None
+    optical_axis_after_photometric: AxisError | None = None
+    camera_poses: PoseErrors = field(default_factory=PoseErrors)
+    bulbs: BulbErrors = field(default_factory=BulbErrors)
+    samples: SampleErrors | None = None
+    coverage: Coverage | None = None
+    fills: dict = field(default_factory=dict)  # name -> FillError
+    sample_level: SampleLevel | None = None
+
+    def to_dict(self) -> dict:
+        """The JSON layout of ``summary.json``'s errors (parts not scored left out)."""
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        out = {k: dataclasses.asdict(v) for k, v in d.items()
+               if dataclasses.is_dataclass(v) and k != "sample_level"}  # fmt: skip
+        out["fills"] = {n: dataclasses.asdict(f) for n, f in self.fills.items()}
+        if self.sample_level is not None:
+            out["sample_level"] = self.sample_level.to_dict()
+        return out
+
+    @classmethod
+    def from_dict(cls, d) -> TruthErrors:
+        """The records of a summary's errors; a part left out is not scored."""
+        d = d or {}
+        kinds = {"handeye": PoseError, "handeye_after_photometric": PoseError,
+                 "optical_axis_after_photometric": AxisError, "camera_poses": PoseErrors,
+                 "bulbs": BulbErrors, "samples": SampleErrors, "coverage": Coverage}  # fmt: skip
+        kw = {k: _record(c, d[k]) for k, c in kinds.items() if k in d}
+        kw["fills"] = _fills(d.get("fills"))
+        if d.get("sample_level") is not None:
+            kw["sample_level"] = SampleLevel.from_dict(d["sample_level"])
+        extra = sorted(set(d) - set(kinds) - {"fills", "sample_level"})
+        if extra:
+            raise ValueError(f"errors: unknown {', '.join(extra)}")
+        return cls(**kw)
 
 
 @dataclass(frozen=True)
@@ -91,7 +283,7 @@ class DemoSummary:
     plan: PlanFigures | None = None
     calibration: CalibrationFigures = field(default_factory=CalibrationFigures)
     reduction: dict = field(default_factory=dict)
-    errors: dict = field(default_factory=dict)
+    errors: TruthErrors = field(default_factory=TruthErrors)
 
     @property
     def totals(self) -> dict:
@@ -115,6 +307,7 @@ class DemoSummary:
     def to_dict(self) -> dict:
         """The JSON layout of ``summary.json`` (lists, not tuples: as it reads back)."""
         d = dataclasses.asdict(self)
+        d["errors"] = self.errors.to_dict()
         d["totals"] = self.totals
         return json.loads(json.dumps(d))
 
@@ -134,8 +327,8 @@ class DemoSummary:
                 kw["plan"] = PlanFigures(**d["plan"])
             kw["calibration"] = CalibrationFigures.from_dict(d.get("calibration", {}))
             kw["reduction"] = dict(d.get("reduction", {}))
-            kw["errors"] = dict(d.get("errors", {}))
-        except (TypeError, ValueError, AttributeError) as exc:
+            kw["errors"] = TruthErrors.from_dict(d.get("errors", {}))
+        except (TypeError, ValueError, AttributeError, KeyError) as exc:
             raise ValueError(f"{where}: not a demo's summary ({exc})") from None
         return cls(**kw)
 

@@ -9,7 +9,7 @@ table and the report under its workflow.
 
 from __future__ import annotations
 
-from robogonio.io.summary import DemoSummary
+from robogonio.io.summary import DemoSummary, TruthErrors
 
 __all__ = ["BULB_FAR_SIGMA", "COVERAGE_LOW", "MASKED_HIGH", "notices"]
 
@@ -45,15 +45,15 @@ def _calibration(s: DemoSummary) -> list[str]:
             f"The photometric refinement found no lower energy ({energy[0]:.1f} -> "
             f"{energy[1]:.1f} DN) and kept the hand-eye estimate."
         )
-    before, after = e.get("handeye"), e.get("handeye_after_photometric")
+    before, after = e.handeye, e.handeye_after_photometric
     if before and after and (not energy or energy[1] < energy[0]):
         worse = [
-            f"{label} ({before[k]:.4g} -> {after[k]:.4g} {unit})"
+            f"{label} ({getattr(before, k):.4g} -> {getattr(after, k):.4g} {unit})"
             for k, label, unit in (
                 ("rotation_deg", "rotation", "deg"),
                 ("translation_mm", "translation", "mm"),
             )
-            if after[k] > before[k]
+            if getattr(after, k) > getattr(before, k)
         ]
         if worse:
             says.append(
@@ -88,18 +88,18 @@ def _calibration(s: DemoSummary) -> list[str]:
     return says
 
 
-def _fills(e: dict) -> list[str]:
+def _fills(e: TruthErrors) -> list[str]:
     """Which fill is better, channel by channel, in each metric (the fills the run scored)."""
-    fills = list(e.get("fills", {}).values())
+    fills = list(e.fills.values())
     if len(fills) < 2:
         return []
     metrics = (("log-RMSE", "log_rmse"), ("median relative error", "rel_err_median"))
     best = {
-        name: [min(fills, key=lambda f, c=c: f[key][c])["label"] for c in range(len(f0))]
+        name: [min(fills, key=lambda f, c=c: getattr(f, key)[c]).label for c in range(len(f0))]
         for name, key in metrics
-        for f0 in [fills[0][key]]
+        for f0 in [getattr(fills[0], key)]
     }
-    labels = [f["label"] for f in fills]
+    labels = [f.label for f in fills]
     winners = {w for ws in best.values() for w in ws}
     if len(winners) == 1:
         (w,) = winners
@@ -128,9 +128,9 @@ def _others(labels, w) -> str:
     return " and the ".join(x for x in labels if x != w)
 
 
-def _samples(e: dict) -> list[str]:
+def _samples(e: TruthErrors) -> list[str]:
     says = []
-    masked = e.get("samples", {}).get("masked_fraction")
+    masked = e.samples.masked_fraction if e.samples else None
     if masked:
         high = [f"{c} {m:.0%}" for c, m in zip("RGB", masked, strict=True) if m > MASKED_HIGH]
         if high:
@@ -138,10 +138,10 @@ def _samples(e: dict) -> list[str]:
                 f"Many samples lie under the noise floor and are masked ({', '.join(high)}): "
                 "those channels are filled from fewer samples."
             )
-    cov = e.get("coverage")
-    if cov and cov["fraction_all_channels"] < COVERAGE_LOW:
+    cov = e.coverage
+    if cov and cov.fraction_all_channels is not None and cov.fraction_all_channels < COVERAGE_LOW:
         says.append(
-            f"The truth lies within 2 u for only {cov['fraction_all_channels']:.0%} of the "
+            f"The truth lies within 2 u for only {cov.fraction_all_channels:.0%} of the "
             "valid samples: the uncertainty budget misses an error of this run."
         )
     return says

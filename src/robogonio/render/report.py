@@ -8,7 +8,7 @@ import base64
 import html
 from pathlib import Path
 
-from robogonio.io.summary import CalibrationFigures, DemoSummary
+from robogonio.io.summary import CalibrationFigures, DemoSummary, TruthErrors
 from robogonio.render.notices import notices
 
 __all__ = ["write_report", "write_view_report"]
@@ -43,7 +43,7 @@ def _fmt(v, digits=4, sep=" / "):
     """A value for a table cell: lists joined by ``sep`` (" / " for R / G / B triples)."""
     if isinstance(v, float):
         return f"{v:.{digits}g}"
-    if isinstance(v, list):
+    if isinstance(v, list | tuple):
         return sep.join(_fmt(x, digits) for x in v) if v else "none"
     return "" if v is None else str(v)
 
@@ -57,54 +57,38 @@ def _bulb_list(ids) -> str:
     return ", ".join(str(b) for b in ids) if ids else "none"
 
 
-def _truth_rows(e: dict) -> list:
+def _truth_rows(e: TruthErrors) -> list:
     """The calibration's errors against the twin's truth: (quantity, value) rows."""
     rows = []
-    for key, label in (
-        ("handeye", "hand-eye"),
-        ("handeye_after_photometric", "hand-eye after the photometric refinement"),
+    for he, label in (
+        (e.handeye, "hand-eye"),
+        (e.handeye_after_photometric, "hand-eye after the photometric refinement"),
     ):
-        if key in e:
-            he = e[key]
-            rows.append(
-                (
-                    f"{label}: rotation, translation",
-                    f"{_q(he['rotation_deg'], 'deg')}, {_q(he['translation_mm'], 'mm')}",
-                )
-            )
-    ax = e.get("optical_axis_after_photometric")
+        if he is not None:
+            value = f"{_q(he.rotation_deg, 'deg')}, {_q(he.translation_mm, 'mm')}"
+            rows.append((f"{label}: rotation, translation", value))
+    ax = e.optical_axis_after_photometric
     if ax:
-        rows.append(
-            (
-                "optical axis after the photometric refinement: direction, position",
-                f"{_q(ax['deg'], 'deg')}, {_q(ax['mm'], 'mm')}",
-            )
-        )
-    cp = e.get("camera_poses", {})
-    if cp.get("images"):
-        for what, unit in (("angle", "deg"), ("position", "mm"), ("ray", "deg")):
-            rows.append(
-                (
-                    f"camera poses ({cp['images']} images): {what}, median / 90 %",
-                    f"{_q(cp[f'{what}_median_{unit}'], unit)} / "
-                    f"{_q(cp[f'{what}_p90_{unit}'], unit)}",
-                )
-            )
-    bu = e.get("bulbs", {})
-    if bu.get("bulbs"):
-        rows.append(
-            (
-                f"bulbs ({bu['bulbs']} triangulated): position, median / max",
-                f"{_q(bu['position_median_mm'], 'mm')} / {_q(bu['position_max_mm'], 'mm')}",
-            )
-        )
-        rows.append(
-            (
-                f"bulbs ({bu['bulbs']} triangulated): direction, median / max",
-                f"{_q(bu['direction_median_deg'], 'deg')} / {_q(bu['direction_max_deg'], 'deg')}",
-            )
-        )
-    return rows  # fmt: skip
+        rows.append(("optical axis after the photometric refinement: direction, position",
+                     f"{_q(ax.deg, 'deg')}, {_q(ax.mm, 'mm')}"))  # fmt: skip
+    cp = e.camera_poses
+    if cp.images:
+        for what, median, p90, unit in (
+            ("angle", cp.angle_median_deg, cp.angle_p90_deg, "deg"),
+            ("position", cp.position_median_mm, cp.position_p90_mm, "mm"),
+            ("ray", cp.ray_median_deg, cp.ray_p90_deg, "deg"),
+        ):
+            rows.append((f"camera poses ({cp.images} images): {what}, median / 90 %",
+                         f"{_q(median, unit)} / {_q(p90, unit)}"))  # fmt: skip
+    bu = e.bulbs
+    if bu.bulbs:
+        for what, median, top, unit in (
+            ("position", bu.position_median_mm, bu.position_max_mm, "mm"),
+            ("direction", bu.direction_median_deg, bu.direction_max_deg, "deg"),
+        ):
+            rows.append((f"bulbs ({bu.bulbs} triangulated): {what}, median / max",
+                         f"{_q(median, unit)} / {_q(top, unit)}"))  # fmt: skip
+    return rows
 
 
 def _residual_rows(cal: CalibrationFigures) -> list:
@@ -132,7 +116,9 @@ def _bulb_table(cal: CalibrationFigures) -> str:
 
 def _pct(v) -> str:
     """Fractions as percent, R / G / B."""
-    return " / ".join(f"{100 * x:.2f} %" for x in v) if isinstance(v, list) else f"{100 * v:.2f} %"
+    if isinstance(v, list | tuple):
+        return " / ".join(f"{100 * x:.2f} %" for x in v)
+    return f"{100 * v:.2f} %"
 
 
 def _budget_section(s: DemoSummary) -> list:
@@ -157,15 +143,15 @@ def _budget_section(s: DemoSummary) -> list:
            "grazing (light or view beyond 70 deg). The terms are combined in quadrature into "
            "the samples' rel_unc_r/g/b; budget.csv has every sample's terms.</p>",
            _table(rows, head)]  # fmt: skip
-    cov = s.errors.get("coverage")
+    cov = s.errors.coverage
     if cov:
         rows = [
             (
                 "valid samples and channels within 2 u of the truth",
-                f"{100 * cov['fraction_all_channels']:.1f} % of {cov['valid']}",
+                f"{100 * cov.fraction_all_channels:.1f} % of {cov.valid}",
             )
         ]
-        lo = cov.get("left_out")
+        lo = cov.left_out
         if lo:
             rows.append(
                 (
@@ -177,17 +163,17 @@ def _budget_section(s: DemoSummary) -> list:
             )
         rows += [(f"  {k}", " / ".join("" if v is None else f"{100 * v:.1f} %"
                                        for v in r["fraction"]))
-                 for k, r in cov["regions"].items()]  # fmt: skip
+                 for k, r in cov.regions.items()]  # fmt: skip
         rows.append(
             (
                 "median expanded uncertainty U (k = 2), R / G / B",
-                " / ".join(f"{100 * v:.2f} %" for v in cov["median_expanded"]),
+                " / ".join(f"{100 * v:.2f} %" for v in cov.median_expanded),
             )
         )
         rows.append(
             (
                 "median true error, R / G / B",
-                " / ".join(f"{100 * v:.2f} %" for v in cov["median_rel_err"]),
+                " / ".join(f"{100 * v:.2f} %" for v in cov.median_rel_err),
             )
         )
         out.append(_table(rows, ("coverage against the twin's truth", "value")))
@@ -238,18 +224,18 @@ def write_report(path, summary: DemoSummary, figures: list[tuple[str, str, Path]
     parts.append(
         _table(
             [
-                ("samples: median relative error", _pct(e["samples"]["rel_err_median"])),
-                ("samples: 90th percentile relative error", _pct(e["samples"]["rel_err_p90"])),
+                ("samples: median relative error", _pct(e.samples.rel_err_median)),
+                ("samples: 90th percentile relative error", _pct(e.samples.rel_err_p90)),
                 (
                     "samples: masked (under the noise floor or saturated)",
-                    _pct(e["samples"]["masked_fraction"]),
+                    _pct(e.samples.masked_fraction),
                 ),
                 *(
                     row
-                    for f in e["fills"].values()
+                    for f in e.fills.values()
                     for row in (
-                        (f"{f['label']} fill: log-RMSE", _fmt(f["log_rmse"], 3)),
-                        (f"{f['label']} fill: median relative error", _pct(f["rel_err_median"])),
+                        (f"{f.label} fill: log-RMSE", _fmt(f.log_rmse, 3)),
+                        (f"{f.label} fill: median relative error", _pct(f.rel_err_median)),
                     )
                 ),
             ],

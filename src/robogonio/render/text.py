@@ -458,56 +458,52 @@ def demo_text(s) -> str:
     t = s.totals
     lines.append(f"  {'total':{w}s} {t['compute_s']:7.1f} s {t['robot_s'] / 60:11.1f} min")
     e = s.errors
-    he, cp, bu = e["handeye"], e["camera_poses"], e["bulbs"]
+    he, after, cp, bu = e.handeye, e.handeye_after_photometric, e.camera_poses, e.bulbs
     lines.append("  against the twin's truth:")
     lines.append(
-        f"    hand-eye {he['rotation_deg']:.4f} deg / {he['translation_mm']:.3f} mm; after the "
-        f"photometric refinement {e['handeye_after_photometric']['rotation_deg']:.4f} deg / "
-        f"{e['handeye_after_photometric']['translation_mm']:.3f} mm"
+        f"    hand-eye {he.rotation_deg:.4f} deg / {he.translation_mm:.3f} mm; after the "
+        f"photometric refinement {after.rotation_deg:.4f} deg / {after.translation_mm:.3f} mm"
     )
-    if cp.get("images"):
+    if cp.images:
         lines.append(
-            f"    camera poses (median of {cp['images']}) {cp['angle_median_deg']:.4f} deg / "
-            f"{cp['position_median_mm']:.3f} mm"
+            f"    camera poses (median of {cp.images}) {cp.angle_median_deg:.4f} deg / "
+            f"{cp.position_median_mm:.3f} mm"
         )
-    if bu.get("bulbs"):
+    if bu.bulbs:
         lines.append(
-            f"    bulbs ({bu['bulbs']} triangulated) median {bu['position_median_mm']:.2f} mm, "
-            f"direction {bu['direction_median_deg']:.3f} deg"
+            f"    bulbs ({bu.bulbs} triangulated) median {bu.position_median_mm:.2f} mm, "
+            f"direction {bu.direction_median_deg:.3f} deg"
         )
-    sm = e["samples"]
+    sm = e.samples
     lines.append(
         "    samples: median relative error "
-        + " / ".join(f"{v:.2%}" for v in sm["rel_err_median"])
+        + " / ".join(f"{v:.2%}" for v in sm.rel_err_median)
         + " (R/G/B), 90 %: "
-        + " / ".join(f"{v:.2%}" for v in sm["rel_err_p90"])
+        + " / ".join(f"{v:.2%}" for v in sm.rel_err_p90)
         + ", masked "
-        + " / ".join(f"{v:.1%}" for v in sm["masked_fraction"])
+        + " / ".join(f"{v:.1%}" for v in sm.masked_fraction)
     )
-    cov = e.get("coverage")
+    cov = e.coverage
     if cov:
         lines.append(
-            f"    uncertainty: truth within 2 u for {cov['fraction_all_channels']:.1%} of the "
-            "valid samples, median U (k = 2) "
-            + " / ".join(f"{v:.2%}" for v in cov["median_expanded"])
+            f"    uncertainty: truth within 2 u for {cov.fraction_all_channels:.1%} of the "
+            "valid samples, median U (k = 2) " + " / ".join(f"{v:.2%}" for v in cov.median_expanded)
         )
     check = s.reduction.get("uncertainty", {}).get("check")
     if check:
         lines.append(f"    without the truth: {check['says']}")
-    for f in e["fills"].values():
-        lines.append(f"    {f['label']} fill: log-RMSE " + _rgb(f["log_rmse"]))
-    if "sample_level" in e:
-        sl = e["sample_level"]
-        for key, label in (("this_plan", "this plan"), ("dense_7.5deg", "dense 7.5 deg scan")):
-            r = sl[key]
+    for f in e.fills.values():
+        lines.append(f"    {f.label} fill: log-RMSE " + _rgb(f.log_rmse))
+    sl = e.sample_level
+    if sl is not None:
+        for r, label in ((sl.this_plan, "this plan"), (sl.dense, "dense 7.5 deg scan")):
             lines.append(
-                f"    at sample level ({r['captures']} captures, {r['noise']:.0%} noise), "
-                f"{label}: "
-                + ", ".join(f"{f['label']} {_rgb(f['log_rmse'])}" for f in r["fills"].values())
+                f"    at sample level ({r.captures} captures, {r.noise:.0%} noise), {label}: "
+                + ", ".join(f"{f.label} {_rgb(f.log_rmse)}" for f in r.fills.values())
             )
         lines.append(
             f"    modeled material scan: this plan {s.plan.modeled_s / 60:.1f} min, dense "
-            f"7.5 deg {sl['dense_7.5deg_modeled_s'] / 60:.1f} min"
+            f"7.5 deg {sl.dense_modeled_s / 60:.1f} min"
         )
     says = notices(s)
     if says:

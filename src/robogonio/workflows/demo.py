@@ -30,6 +30,7 @@ from robogonio.io.summary import (
     DemoSummary,
     PlanFigures,
     Step,
+    TruthErrors,
     write_summary,
 )
 
@@ -330,26 +331,28 @@ class _DemoRun:
             errors=self._errors(brdf, calib, measured),
         )
 
-    def _errors(self, brdf, calib: dict, measured: dict) -> dict:
+    def _errors(self, brdf, calib: dict, measured: dict) -> TruthErrors:
         """Each result against the twin's truth (``robogonio.workflows.score``)."""
         from robogonio.workflows import score
 
         board, refine = calib["board"], calib["refine"]
         cb, art, mir = calib["checkerboard"], calib["artifact"], calib["mirror"]
         measured["truth_cube"] = truth_cube = score.true_cube(brdf)
-        return {
-            "handeye": score.handeye_errors(cb, board["cam2flange"]),
-            "handeye_after_photometric": score.handeye_errors(cb, refine.cam2flange),
-            "optical_axis_after_photometric": score.axis_errors(cb, calib["photo"])[
-                "axis_error_after"
-            ],
-            "camera_poses": score.pose_errors(art, art / "calibration" / "poses.json"),
-            "bulbs": score.bulb_errors(mir, mir / "calibration" / "bulbs.json"),
-            "samples": score.sample_errors(measured["material"], measured["samples"], brdf),
-            "coverage": score.coverage(measured["samples"], brdf),
-            "fills": score.fill_errors(measured["fills"], truth_cube),
-            **self._dense_comparison(brdf, truth_cube),
-        }
+        return TruthErrors.from_dict(
+            {
+                "handeye": score.handeye_errors(cb, board["cam2flange"]),
+                "handeye_after_photometric": score.handeye_errors(cb, refine.cam2flange),
+                "optical_axis_after_photometric": score.axis_errors(cb, calib["photo"])[
+                    "axis_error_after"
+                ],
+                "camera_poses": score.pose_errors(art, art / "calibration" / "poses.json"),
+                "bulbs": score.bulb_errors(mir, mir / "calibration" / "bulbs.json"),
+                "samples": score.sample_errors(measured["material"], measured["samples"], brdf),
+                "coverage": score.coverage(measured["samples"], brdf),
+                "fills": score.fill_errors(measured["fills"], truth_cube),
+                **self._dense_comparison(brdf, truth_cube),
+            }
+        )
 
     def _bulbs_from_nominal(self, bulbs: dict) -> tuple:
         """Each calibrated bulb's distance from its nominal position, mm, and its standard
