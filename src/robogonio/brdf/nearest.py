@@ -28,7 +28,7 @@ from robogonio.brdf.coords import half_diff_from_in_out
 from robogonio.brdf.merl import MERL_SHAPE, index_from_angles
 from robogonio.brdf.samples import Samples, canonical
 
-__all__ = ["cell_directions", "fill_nearest", "half_cells"]
+__all__ = ["cell_directions", "fill_nearest", "half_cells", "tabulate"]
 
 #: The half of the phi_d bins searched; the other half are their mirror images.
 _HALF = MERL_SHAPE[2] // 2
@@ -154,3 +154,17 @@ def fill_nearest(samples: Samples, workers: int = -1) -> np.ndarray:
         cube[partner, c] = cube[flat, c]
         cube[own, c] = samples.values[win, c]
     return cube.reshape(*MERL_SHAPE, k)
+
+
+def tabulate(brdf, chunk: int = 200_000) -> np.ndarray:
+    """A BRDF callable (``f(wi, wo) -> (n, C)``) at the MERL cells' centres: a cube (90, 90,
+    180, C), NaN below the horizon.
+    """
+    flat, x6 = cell_directions()
+    x6 = np.asarray(x6, float)
+    first = np.asarray(brdf(x6[:1, :3], x6[:1, 3:]), float)
+    cube = np.full((int(np.prod(MERL_SHAPE)), first.shape[-1]), np.nan)
+    for a in range(0, len(flat), chunk):
+        sl = slice(a, a + chunk)
+        cube[flat[sl]] = np.asarray(brdf(x6[sl, :3], x6[sl, 3:]), float)
+    return cube.reshape(*MERL_SHAPE, -1)

@@ -14,6 +14,7 @@ robogonio export BRDF --out F    a BRDF in a renderer's format (RGL .bsdf, HDF5,
 robogonio prior build|select     the PCA prior, the best directions to measure
 robogonio materials              the shipped materials the twin can be given
 robogonio view                   figures and a report of any MERL cube or samples table
+robogonio render BRDF            the BRDF in Mitsuba 3 beside the project's renderer, PSNR
 
 Each command calls the library, which checks its input, and prints it (``render.text``).
 """
@@ -33,6 +34,7 @@ from robogonio.cli.calibrate import parsers as calibrate_parsers
 from robogonio.cli.fill import export_parser
 from robogonio.cli.fill import parsers as fill_parsers
 from robogonio.cli.view import parsers as view_parsers
+from robogonio.cli.view import render_parser
 from robogonio.exits import EXIT_BAD_INPUT, EXIT_DEVICE
 from robogonio.io.atomic import check_not_in_session, check_output, write_together
 from robogonio.render import text
@@ -342,6 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
     calibrate_parsers(sub)
     _parsers_brdf(sub)
     view_parsers(sub)
+    render_parser(sub)
     return p
 
 

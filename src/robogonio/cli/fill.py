@@ -64,45 +64,14 @@ def parsers(sub) -> None:
         q.add_argument(f"--{name}", type=p.type, help=f"{p.help} ({', '.join(methods)}{default})")
 
 
-def _source_cube(src: str):
-    """The cube (90, 90, 180, C) and its channels of a MERL file, an HDF5 cube, a samples
-    table (filled by the nearest fill) or any material the twin knows (tabulated).
-    """
-    from robogonio.channels import RGB
-
-    p = Path(src)
-    if p.suffix == ".binary" and p.is_file():
-        from robogonio.io.merl import read_merl
-
-        return read_merl(p), RGB
-    if p.suffix == ".csv" and p.is_file():
-        from robogonio.brdf import fill_cube
-        from robogonio.io import read_samples
-
-        samples = read_samples(p)
-        return fill_cube(samples, "nearest"), samples.channels
-    if p.suffix == ".h5" and p.is_file():
-        import h5py
-
-        with h5py.File(p, "r") as h:
-            is_cube = "brdf" in h
-        if is_cube:
-            from robogonio.io.cube import read_cube
-
-            return read_cube(p)
-    from robogonio.io.materials import load_material
-    from robogonio.workflows.score import true_cube
-
-    return true_cube(load_material(src)), RGB
-
-
 def _cmd_export(args) -> int:
+    from robogonio.io.cube import source_cube
     from robogonio.io.writers import writer_for
 
     writer = writer_for(args.out, args.to)
     check_output(args.out, Path(args.brdf), folder_exists=True)
     t0 = time.perf_counter()
-    cube, channels = _source_cube(args.brdf)
+    cube, channels = source_cube(args.brdf)
     writer.check(channels)
     writer.write(args.out, cube, channels)
     size = Path(args.out).stat().st_size / 1e6

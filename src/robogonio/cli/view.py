@@ -6,7 +6,7 @@ from pathlib import Path
 
 from robogonio.cli._shared import add, say
 
-__all__ = ["parsers"]
+__all__ = ["parsers", "render_parser"]
 
 
 def _cmd_view(args) -> int:
@@ -29,3 +29,27 @@ def parsers(sub) -> None:
     truth = "a material (name or file, as --material) to score them against"
     q.add_argument("--truth", metavar="MATERIAL", help=truth)
     q.add_argument("--out", type=Path, default=Path("view"), help="the folder written")
+
+
+def _cmd_render(args) -> int:
+    from robogonio.render.text import terminal_progress
+    from robogonio.workflows.render import render_comparison
+
+    r = render_comparison(args.brdf, args.out, args.size, args.spp,
+                          progress=terminal_progress("renders"))  # fmt: skip
+    lines = [f"robogonio render: {args.brdf} in Mitsuba 3 through {r['bsdf']}, beside the "
+             "project's renderer of the source cube (left: the project's, middle: Mitsuba's, "
+             "right: the difference)"]  # fmt: skip
+    for (lighting, db), path in zip(r["psnr_db"].items(), r["images"], strict=True):
+        lines.append(f"  {lighting}: PSNR {db:.1f} dB, {path}")
+    return say(lines)
+
+
+def render_parser(sub) -> None:
+    """The ``render`` command's parser."""
+    q = add(sub, "render", _cmd_render, "a BRDF rendered in Mitsuba 3 beside the project's own")
+    q.add_argument("brdf", help="a MERL .binary, an HDF5 cube, a samples table, or a material")
+    q.add_argument("--renderer", choices=["mitsuba"], default="mitsuba", help="the renderer")
+    q.add_argument("--out", type=Path, default=Path("render"), help="the folder written")
+    q.add_argument("--size", type=int, default=128, help="image width and height, px")
+    q.add_argument("--spp", type=int, default=64, help="Mitsuba's samples per pixel (point light)")

@@ -23,7 +23,7 @@ from robogonio.channels import Channels
 from robogonio.io.atomic import atomic_write
 from robogonio.io.merl import MERL_SHAPE
 
-__all__ = ["CUBE_FORMAT", "read_cube", "write_cube"]
+__all__ = ["CUBE_FORMAT", "read_cube", "source_cube", "write_cube"]
 
 CUBE_FORMAT = "robogonio-cube"
 VERSION = 1
@@ -77,3 +77,35 @@ def read_cube(path) -> tuple[np.ndarray, Channels]:
             raise ValueError(f"{path}: its cube has shape {d.shape}, where {len(channels)} "
                              f"channels need {(*MERL_SHAPE, len(channels))}")  # fmt: skip
         return np.asarray(d, dtype=float), channels
+
+
+def source_cube(src: str) -> tuple[np.ndarray, Channels]:
+    """The cube (90, 90, 180, C) and its channels of any BRDF a command takes: a MERL
+    ``.binary``, an HDF5 cube, a samples table (filled by the nearest fill), or a material
+    (``robogonio.io.materials.load_material``: a name, a neural fit, an RGL ``.bsdf``),
+    tabulated at the cells' centres.
+    """
+    from robogonio.channels import RGB
+
+    p = Path(src)
+    if p.suffix == ".binary" and p.is_file():
+        from robogonio.io.merl import read_merl
+
+        return read_merl(p), RGB
+    if p.suffix == ".csv" and p.is_file():
+        from robogonio.brdf import fill_cube
+        from robogonio.io.samples import read_samples
+
+        samples = read_samples(p)
+        return fill_cube(samples, "nearest"), samples.channels
+    if p.suffix == ".h5" and p.is_file():
+        import h5py
+
+        with h5py.File(p, "r") as h:
+            is_cube = "brdf" in h
+        if is_cube:
+            return read_cube(p)
+    from robogonio.brdf.nearest import tabulate
+    from robogonio.io.materials import load_material
+
+    return tabulate(load_material(str(src))), RGB

@@ -244,16 +244,9 @@ def coverage(samples, brdf, k: float = 2.0) -> dict:
 
 def true_cube(brdf) -> np.ndarray:
     """The true BRDF tabulated at the MERL cells' centres (NaN below the horizon)."""
-    from robogonio.brdf.nearest import cell_directions
-    from robogonio.io.merl import MERL_SHAPE
+    from robogonio.brdf.nearest import tabulate
 
-    flat, x6 = cell_directions()
-    cube = np.full((int(np.prod(MERL_SHAPE)), 3), np.nan)
-    x6 = np.asarray(x6, float)
-    for a in range(0, len(flat), 200_000):
-        sl = slice(a, a + 200_000)
-        cube[flat[sl]] = np.asarray(brdf(x6[sl, :3], x6[sl, 3:]), float)
-    return cube.reshape(*MERL_SHAPE, 3)
+    return tabulate(brdf)
 
 
 def cube_errors(cube, truth, theta_h_below_deg: float | None = None) -> dict:
