@@ -11,6 +11,7 @@ robogonio calibrate STEP         intrinsics, handeye, refine, poses, lights, com
 robogonio reduce                 material and Spectralon sessions to a samples table
 robogonio fill                   a cube from a samples table (nearest or PCA), as MERL
 robogonio export BRDF --out F    a BRDF in a renderer's format (RGL .bsdf, HDF5, MERL)
+robogonio fit BRDF               analytic models fitted; glTF, MaterialX, Mitsuba, Blender
 robogonio prior build|select     the PCA prior, the best directions to measure
 robogonio materials              the shipped materials the twin can be given
 robogonio view                   figures and a report of any MERL cube or samples table
@@ -31,7 +32,7 @@ from pathlib import Path
 from robogonio import __version__
 from robogonio.cli._shared import HelpWithDefaults, add, common, pick, say, show_json, twin_params
 from robogonio.cli.calibrate import parsers as calibrate_parsers
-from robogonio.cli.fill import export_parser
+from robogonio.cli.fill import export_parser, fit_parser
 from robogonio.cli.fill import parsers as fill_parsers
 from robogonio.cli.view import parsers as view_parsers
 from robogonio.cli.view import render_parser
@@ -314,6 +315,7 @@ def _parsers_brdf(sub) -> None:
     q.add_argument("--snr-min", type=float, default=3.0, help="per-pixel SNR of the noise floor")
     fill_parsers(sub)
     export_parser(sub)
+    fit_parser(sub)
     q = add(sub, "materials", _cmd_materials, "list the shipped materials (--material NAME)")
     common(q, "json")
     q = sub.add_parser(

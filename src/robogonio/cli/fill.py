@@ -9,7 +9,7 @@ from robogonio.cli._shared import add, common, say
 from robogonio.io.atomic import check_output
 from robogonio.render import text
 
-__all__ = ["parsers"]
+__all__ = ["export_parser", "fit_parser", "parsers"]
 
 
 def _cmd_fill(args) -> int:
@@ -88,3 +88,33 @@ def export_parser(sub) -> None:
     q.add_argument("--out", type=Path, required=True, help="the file, its format by its suffix")
     formats = "; ".join(f"{k} ({w.suffix}): {w.doc}" for k, w in CUBE_WRITERS.items())
     q.add_argument("--to", choices=CUBE_WRITERS, help=f"the format: {formats}")
+
+
+def _cmd_fit(args) -> int:
+    from robogonio.brdf.fit import FIT_MODELS, fit_brdf
+    from robogonio.io.cube import source_cube
+    from robogonio.io.fits import write_fit_files
+
+    names = list(FIT_MODELS) if args.model == "all" else [args.model]
+    check_output(args.out, Path(args.brdf), folder_exists=True)
+    cube, _ = source_cube(args.brdf)
+    fits = {n: fit_brdf(cube, n) for n in names}
+    files = write_fit_files(args.out, fits, args.brdf)
+    lines = [f"robogonio fit: {args.brdf}, cosine-weighted log error (R / G / B):"]
+    for n, f in sorted(fits.items(), key=lambda kv: sum(kv[1].log_error)):
+        err = " / ".join(f"{v:.3f}" for v in f.log_error)
+        lines.append(f"  {n:18s} {err}   ({FIT_MODELS[n].doc}; {f.seconds:.1f} s)")
+    lines.append("  written: " + ", ".join(str(p) for p in files))
+    return say(lines)
+
+
+def fit_parser(sub) -> None:
+    """The ``fit`` command's parser: a choice of every registered model, or all."""
+    from robogonio.brdf.fit import FIT_MODELS
+
+    q = add(sub, "fit", _cmd_fit, "fit analytic models to a BRDF; glTF, MaterialX, Mitsuba files")
+    q.add_argument("brdf", help="a MERL .binary, an HDF5 cube, a samples table, or a material")
+    models = "; ".join(f"{k}: {m.doc}" for k, m in FIT_MODELS.items())
+    q.add_argument("--model", choices=[*FIT_MODELS, "all"], default="all", help=models)
+    q.add_argument("--out", type=Path, default=Path("fit.json"),
+                   help="the fits' record; the material files are written beside it")  # fmt: skip
