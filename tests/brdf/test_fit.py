@@ -125,3 +125,18 @@ def test_the_files_of_a_fit_read_back_in_their_tools(tmp_path, capsys):
     out = tmp_path / "cli.json"
     assert main(["fit", "lambertian:0.5", "--model", "gltf", "--out", str(out)]) == 0
     assert "gltf" in capsys.readouterr().out and (tmp_path / "cli.gltf").exists()
+
+
+def test_without_the_extra_the_json_is_written_and_the_extra_named(tmp_path, monkeypatch):
+    import sys
+
+    from robogonio.io.fits import write_fit_files
+
+    monkeypatch.setitem(sys.modules, "pygltflib", None)
+    monkeypatch.setitem(sys.modules, "MaterialX", None)
+    fits = {n: fit_brdf(tabulate(lambda a, b, n=n: FIT_MODELS[n](TRUTH[n], a, b)), n, cells=CELLS)
+            for n in ("gltf", "principled")}  # fmt: skip
+    skipped = []
+    files = write_fit_files(tmp_path / "fit.json", fits, "a test", skipped)
+    assert "fit.gltf" not in [p.name for p in files] and (tmp_path / "fit_mitsuba.json").exists()
+    assert len(skipped) == 2 and "'.[render]'" in skipped[0]

@@ -99,12 +99,14 @@ def _cmd_fit(args) -> int:
     check_output(args.out, Path(args.brdf), folder_exists=True)
     cube, _ = source_cube(args.brdf)
     fits = {n: fit_brdf(cube, n) for n in names}
-    files = write_fit_files(args.out, fits, args.brdf)
+    skipped = []
+    files = write_fit_files(args.out, fits, args.brdf, skipped)
     lines = [f"robogonio fit: {args.brdf}, cosine-weighted log error (R / G / B):"]
     for n, f in sorted(fits.items(), key=lambda kv: sum(kv[1].log_error)):
         err = " / ".join(f"{v:.3f}" for v in f.log_error)
         lines.append(f"  {n:18s} {err}   ({FIT_MODELS[n].doc}; {f.seconds:.1f} s)")
     lines.append("  written: " + ", ".join(str(p) for p in files))
+    lines += [f"  {s}" for s in skipped]
     return say(lines)
 
 

@@ -105,9 +105,15 @@ def blender_inputs(fit) -> dict:
             "Roughness": p["roughness"], "Specular IOR Level": p["specular"]}  # fmt: skip
 
 
-def write_fit_files(path, fits: dict, source: str) -> list[Path]:
+#: What writes the glTF and MaterialX files.
+EXTRA = "pip install pygltflib materialx (or the project's extra: pip install -e '.[render]')"
+
+
+def write_fit_files(path, fits: dict, source: str, skipped: list | None = None) -> list[Path]:
     """Write ``fit.json`` (every fit) at ``path`` and, beside it with its stem, the glTF,
-    MaterialX, Mitsuba and Blender files of the fits they take; returns the files.
+    MaterialX, Mitsuba and Blender files of the fits they take; returns the files. A file
+    whose library is not installed is not written, and ``skipped`` (when given) gets a line
+    naming the extra.
     """
     path = Path(path)
     record = {"source": source, "error": "cosine-weighted log error, rms per channel",
@@ -115,16 +121,21 @@ def write_fit_files(path, fits: dict, source: str) -> list[Path]:
     out = [write_json(path, record, indent=2)]
     stem = path.with_suffix("")
     g, q = fits.get("gltf"), fits.get("principled")
+    makers = []
     if g is not None:
-        gltf = Path(f"{stem}.gltf")
-        with atomic_write(gltf, "w") as f:
-            f.write(gltf_material(g).gltf_to_json())
-        out.append(gltf)
+        makers.append((Path(f"{stem}.gltf"), lambda: gltf_material(g).gltf_to_json()))
     if g is not None and q is not None:
-        mtlx = Path(f"{stem}.mtlx")
-        with atomic_write(mtlx, "w") as f:
-            f.write(materialx_document(g, q))
-        out.append(mtlx)
+        makers.append((Path(f"{stem}.mtlx"), lambda: materialx_document(g, q)))
+    for target, make in makers:
+        try:
+            text = make()
+        except ImportError:
+            if skipped is not None:
+                skipped.append(f"{target.name} not written: {EXTRA}")
+            continue
+        with atomic_write(target, "w") as f:
+            f.write(text)
+        out.append(target)
     if q is not None:
         for suffix, d in (("_mitsuba.json", mitsuba_dict(q)), ("_blender.json", blender_inputs(q))):
             p = Path(f"{stem}{suffix}")
