@@ -87,7 +87,7 @@ class Scene:
         if self.kind == Kind.SPECTRALON and self.reference is None:
             raise ValueError("scene kind 'spectralon' needs the reference BRDF")
 
-    def radiance(self, origin, rays, bulb, intensity, stray=0.0):
+    def radiance(self, origin, rays, bulb, intensity, stray=0.0, key=None):
         """Radiance along rays, shape (n, C): one column per channel of ``intensity``.
 
         Parameters
@@ -103,20 +103,24 @@ class Scene:
             Radiant intensity of the lit bulb in the camera's channels (arbitrary units).
         stray : float or ndarray (C,)
             Uniform veiling radiance added to every ray while the bulb is lit.
+        key : hashable, optional
+            Names the camera's pose: the rays' hits, kept for the next call of the same key
+            (each bulb of a stop sees the same surface points).
         """
         n = len(rays)
         intensity = np.asarray(intensity, float)
         out = np.zeros((n, len(intensity)))
         if bulb is None:
             return out
+        if kind_spec(self.kind).on_stand:
+            return self._stand(self._hits(origin, rays, key), bulb, intensity, out) + stray
         bulb = np.broadcast_to(np.asarray(bulb, float), (n, 3))
         if self.kind == Kind.ARTIFACT:
             t_sph, centre, _ = self._hit_spheres(origin, rays)
         else:
             t_sph = np.full(n, np.inf)
-        z0 = self.surface_z_mm if kind_spec(self.kind).on_stand else 0.0
         with np.errstate(divide="ignore", invalid="ignore"):
-            t_pl = np.where(rays[:, 2] < 0, (z0 - origin[2]) / rays[:, 2], np.inf)
+            t_pl = np.where(rays[:, 2] < 0, -origin[2] / rays[:, 2], np.inf)  # the targets' plane
         plane = np.isfinite(t_pl) & (t_pl < t_sph)
         sph = np.isfinite(t_sph) & ~plane
         if plane.any():
@@ -128,6 +132,48 @@ class Scene:
             nrm = r / np.sqrt(_dot(r, r))[:, None]
             out[sph] = _lambert(0.7, x, nrm, origin, bulb[sph], intensity)
         return out + stray
+
+    def _hits(self, origin, rays, key) -> dict:
+        """Where the rays meet the stand's plane: the sample's points (``idx_in``, ``x_in``
+        and their unit view directions ``wo_in``) and the stand's (``idx_out``, ``x_out``,
+        ``seen_out``: those facing the camera); kept for the last ``key``.
+        """
+        if key is not None and getattr(self, "_hits_key", None) == key:
+            return self._hits_value
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(rays[:, 2] < 0, (self.surface_z_mm - origin[2]) / rays[:, 2], np.inf)
+        idx = np.flatnonzero(np.isfinite(t))
+        x = origin + t[idx, None] * rays[idx]
+        half = self.sample_size_mm / 2
+        inside = (np.abs(x[:, 0]) <= half) & (np.abs(x[:, 1]) <= half)
+        to_c = origin - x[inside]
+        hits = {
+            "idx_in": idx[inside], "x_in": x[inside],
+            "wo_in": to_c / np.sqrt(_dot(to_c, to_c))[:, None],
+            "idx_out": idx[~inside], "x_out": x[~inside],
+            "seen_out": (origin[2] - x[~inside, 2]) > 0,
+        }  # fmt: skip
+        if key is not None:
+            self._hits_key, self._hits_value = key, hits
+        return hits
+
+    def _stand(self, hits, bulb, intensity, out):
+        """The sample's BRDF and the black stand around it, lit by ``bulb``, into ``out``."""
+        bulb = np.asarray(bulb, float)
+        per_ray = bulb.ndim == 2
+        brdf = self.material if self.kind == Kind.MATERIAL else self.reference
+        if len(hits["idx_in"]):
+            b = bulb[hits["idx_in"]] if per_ray else bulb
+            out[hits["idx_in"]] = _shade_at(brdf, hits["x_in"], hits["wo_in"], b, intensity,
+                                            self.mix)  # fmt: skip
+        if len(hits["idx_out"]):
+            b = bulb[hits["idx_out"]] if per_ray else bulb
+            to_b = b - hits["x_out"]
+            d2 = _dot(to_b, to_b)
+            cos_i = np.clip(to_b[:, 2] / np.sqrt(d2), 0.0, None)
+            lit = np.where(hits["seen_out"], BLACK_ALBEDO / np.pi * cos_i / d2, 0.0)
+            out[hits["idx_out"]] = lit[:, None] * intensity
+        return out
 
     def _hit_spheres(self, origin, rays):
         c = np.column_stack([self.spheres[:, 0], self.spheres[:, 1], self.spheres[:, 2]])
@@ -146,17 +192,7 @@ class Scene:
     def _plane_radiance(self, x, origin, rays, bulb, intensity):
         nrm = np.broadcast_to([0.0, 0.0, 1.0], x.shape)
         out = np.zeros((len(x), len(intensity)))
-        inside = (np.abs(x[:, 0]) <= self.sample_size_mm / 2) & (
-            np.abs(x[:, 1]) <= self.sample_size_mm / 2
-        )
-        if kind_spec(self.kind).on_stand:
-            brdf = self.material if self.kind == Kind.MATERIAL else self.reference
-            if inside.any():
-                out[inside] = _shade(brdf, x[inside], origin, bulb[inside], intensity, self.mix)
-            out[~inside] = _lambert(
-                BLACK_ALBEDO, x[~inside], nrm[~inside], origin, bulb[~inside], intensity
-            )
-        elif self.kind == Kind.CHECKERBOARD:
+        if self.kind == Kind.CHECKERBOARD:
             w, h = self.board_cols * self.square_mm, self.board_rows * self.square_mm
             on = (np.abs(x[:, 0]) <= w / 2) & (np.abs(x[:, 1]) <= h / 2)
             i = np.floor((x[:, 0] + w / 2) / self.square_mm).astype(int)
@@ -204,13 +240,13 @@ def _lambert(albedo, x, nrm, origin, bulb, intensity):
     return np.where(visible[:, None], a / np.pi * (cos_i / d2)[:, None] * intensity, 0.0)
 
 
-def _shade(brdf, x, origin, bulb, intensity, mix=None):
-    """Radiance of points on the sample plane with a BRDF (R, G, B; seen through ``mix``)."""
+def _shade_at(brdf, x, wo, bulb, intensity, mix=None):
+    """Radiance of points ``x`` on the sample plane seen along ``wo`` (unit, toward the
+    camera) with a BRDF (R, G, B; seen through ``mix``), lit from ``bulb``.
+    """
     to_b = bulb - x
     d2 = _dot(to_b, to_b)
     wi = to_b / np.sqrt(d2)[:, None]
-    to_c = origin - x
-    wo = to_c / np.sqrt(_dot(to_c, to_c))[:, None]
     f = brdf(wi, wo)
     if mix is not None:
         f = f @ mix.T

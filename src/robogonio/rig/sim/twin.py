@@ -409,7 +409,10 @@ class Twin:
         h, w = self.image_shape
         ss = self.params.supersample
         cam2sample = invert_transform(self.sample2base) @ cam2base
-        rays = self.rays_cam @ cam2sample[:3, :3].T
+        key = cam2sample.tobytes()
+        if getattr(self, "_rays_key", None) != key:  # every bulb of a stop: one pose
+            self._rays_key, self._rays = key, self.rays_cam @ cam2sample[:3, :3].T
+        rays = self._rays
         origin = cam2sample[:3, 3]
         if bulb is None:
             b, inten = None, np.zeros(len(self.channels))
@@ -433,7 +436,7 @@ class Twin:
                 e2 = np.cross(d, e1)
                 o = self.params.bulbs.bulb_radius_mm * self.bulb_points
                 b = b + o[:, :1] * e1 + o[:, 1:] * e2
-        L = self.scene.radiance(origin, rays, b, inten, stray)
+        L = self.scene.radiance(origin, rays, b, inten, stray, key=key)
         return L.reshape(h, w, ss * ss, -1).mean(axis=2)
 
     def _radiance_cached(self, cam2base, bulb) -> np.ndarray:
