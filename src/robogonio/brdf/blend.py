@@ -185,6 +185,7 @@ def fill_pca(prior, samples: Samples, k=None, eta=None, length=None, weights="co
     out[flat] = out[partner] = 0.5 * (out[flat] + out[partner])
     at = lookup(out.reshape(cube.shape), samples.wi, samples.wo)  # at the samples
     c_cell = np.clip(x5[:, 1] * x5[:, 4], COS_MIN, 1.0)  # wi_z * wo_z of the cells
+    kernels = {}  # the channels' kernels, by their valid samples (mostly one set for all)
     for ch in range(3):
         ok = samples.valid[:, ch] & np.isfinite(samples.values[:, ch]) & np.isfinite(at[:, ch])
         if not ok.any():
@@ -194,15 +195,19 @@ def fill_pca(prior, samples: Samples, k=None, eta=None, length=None, weights="co
         rho = np.clip(samples.values[idx, ch], 0, None)
         r = np.log((rho * c_s[idx] + EPS) / (np.clip(at[idx, ch], 0, None) * c_s[idx] + EPS))
         q = np.log(rho + EPS / c_s[idx])  # the local estimate's values
-        pts = p[np.r_[idx, idx + n]]
-        tree = cKDTree(pts)
+        key = idx.tobytes()
+        if key not in kernels:
+            pts = p[np.r_[idx, idx + n]]
+            tree = cKDTree(pts)
+            kernels = {key: (_kernel(tree, pts[:m], m, length, NEIGHBOURS, own=np.arange(m)),
+                             _kernel(tree, x5, m, length, NEIGHBOURS))}  # fmt: skip
+        (w, j), cells = kernels[key]
         # Leave one out: each sample predicted by both estimates from its neighbours.
-        w, j = _kernel(tree, pts[:m], m, length, NEIGHBOURS, own=np.arange(m))
         sw = w.sum(axis=1)
         err_held = r - np.sum(w * r[j], axis=1) / (sw + PRIOR_WEIGHT)
         err_local = np.where(sw > 0, q - _mean(w, q[j]), NO_ESTIMATE)
         # The cells.
-        w, j = _kernel(tree, x5, m, length, NEIGHBOURS)
+        w, j = cells
         sw = w.sum(axis=1)
         corr = np.sum(w * r[j], axis=1) / (sw + PRIOR_WEIGHT)
         held = (np.clip(out[flat, ch], 0, None) * c_cell + EPS) * np.exp(corr) - EPS
