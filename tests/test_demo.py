@@ -159,6 +159,7 @@ def test_report_renders_in_headless_chromium(run, tmp_path):
     out, _ = run
     html = (out / "report.html").read_text()
     assert html.count("<img") >= 9 and "data:image/png;base64," in html
+    assert "<h2>BRDF viewer</h2>" in html  # the truth, the fills and the samples
     probe = html.replace(
         "</body>",
         "<script>window.addEventListener('load', () => {const im = [...document.images];"

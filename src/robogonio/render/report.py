@@ -180,8 +180,11 @@ def _budget_section(s: DemoSummary) -> list:
     return out
 
 
-def write_report(path, summary: DemoSummary, figures: list[tuple[str, str, Path]]) -> Path:
-    """Write ``report.html``. ``figures``: (section, caption, PNG path) in order."""
+def write_report(path, summary: DemoSummary, figures: list[tuple[str, str, Path]],
+                 viewer: str = "") -> Path:  # fmt: skip
+    """Write ``report.html``. ``figures``: (section, caption, PNG path) in order; ``viewer``:
+    the interactive viewer's section (``robogonio.render.viewer``), before the figures.
+    """
     s = summary
     parts = [
         "<!DOCTYPE html><html><head><meta charset='utf-8'>",
@@ -243,6 +246,7 @@ def write_report(path, summary: DemoSummary, figures: list[tuple[str, str, Path]
         )
     )
     parts += _budget_section(s)
+    parts.append(viewer)
     parts += _figure_parts(figures)
     parts.append("</body></html>")
     Path(path).write_text("\n".join(parts))
@@ -259,9 +263,9 @@ def _figure_parts(figures) -> list:
     return parts
 
 
-def write_view_report(path, title: str, tables: list, figures: list) -> Path:
+def write_view_report(path, title: str, tables: list, figures: list, viewer: str = "") -> Path:
     """Write the report of ``robogonio view``: ``tables`` as (heading, rows, head) of figures,
-    then ``figures`` (section, caption, PNG path) in order.
+    the interactive ``viewer``, then ``figures`` (section, caption, PNG path) in order.
     """
     parts = [
         "<!DOCTYPE html><html><head><meta charset='utf-8'>",
@@ -271,6 +275,7 @@ def write_view_report(path, title: str, tables: list, figures: list) -> Path:
     ]
     for heading, rows, head in tables:
         parts += [f"<h2>{html.escape(heading)}</h2>", _table(rows, head)]
+    parts.append(viewer)
     parts += _figure_parts(figures)
     parts.append("</body></html>")
     Path(path).write_text("\n".join(parts))

@@ -128,10 +128,13 @@ def run_demo(
     write_summary(out / "summary.json", summary)
     if not report:
         return summary
-    figures = run.steps.run("renderings, plots and report", lambda: _figures(run, measured, brdf))
+    figures, viewer = run.steps.run(
+        "renderings, plots and report",
+        lambda: (_figures(run, measured, brdf), _viewer(measured, brdf)),
+    )
     summary = dataclasses.replace(summary, steps=tuple(run.steps.rows))
     write_summary(out / "summary.json", summary)
-    write_report(out / "report.html", summary, figures)
+    write_report(out / "report.html", summary, figures, viewer)
     return summary
 
 
@@ -395,6 +398,14 @@ def _truth_and_fills(measured: dict, brdf) -> tuple[dict, dict]:
     fills = {fill_method(n).label: cube for n, cube in measured["fills"].items()}
     brdfs = {"truth": brdf, **{label: MerlBRDF(cube) for label, cube in fills.items()}}
     return brdfs, {"truth": measured["truth_cube"], **fills}
+
+
+def _viewer(measured: dict, brdf) -> str:
+    """The report's interactive viewer of the truth, the fills and the samples."""
+    from robogonio.render.viewer import viewer_section
+
+    brdfs, _ = _truth_and_fills(measured, brdf)
+    return viewer_section(brdfs, measured["samples"])
 
 
 def _figures(run: _DemoRun, measured: dict, brdf) -> list:

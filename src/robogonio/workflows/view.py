@@ -109,5 +109,10 @@ def view(inputs, out, truth: str | None = None) -> dict:
     if samples is not None:
         tables.append(("Samples", _sample_rows(samples, truth_brdf), ("quantity", "value")))
     title = ", ".join(Path(p).name for p in inputs) + (f" against {truth}" if truth else "")
-    report = write_view_report(out / "report.html", title, tables, figures)
+    viewer = ""
+    if brdfs and (samples is None or samples.channels.is_rgb):
+        from robogonio.render.viewer import viewer_section
+
+        viewer = viewer_section(brdfs, samples)
+    report = write_view_report(out / "report.html", title, tables, figures, viewer)
     return {"report": report, "figures": [p for _, _, p in figures], "tables": tables}
