@@ -19,6 +19,8 @@ from robogonio.io.samples import read_samples
 FUZZ = settings(
     max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
+#: A whole MERL file (35 MB) is written and read per example: fewer of them.
+FUZZ_MERL = settings(FUZZ, max_examples=20)
 CSV_HEAD = "theta_i_deg,phi_i_deg,theta_o_deg,phi_o_deg,r,g,b"
 cells = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True).map(repr),
@@ -146,7 +148,7 @@ def test_merl_headers_and_sizes(tmp_path, size, head):
         read_merl(p)
 
 
-@FUZZ
+@FUZZ_MERL
 @given(
     values=st.lists(
         st.floats(allow_nan=True, allow_infinity=True, width=64), min_size=1, max_size=5
