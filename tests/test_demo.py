@@ -160,6 +160,7 @@ def test_report_renders_in_headless_chromium(run, tmp_path):
     html = (out / "report.html").read_text()
     assert html.count("<img") >= 9 and "data:image/png;base64," in html
     assert "<h2>BRDF viewer</h2>" in html  # the truth, the fills and the samples
+    assert "principled fit: " in html  # and a fit of the PCA fill, as a renderer takes it
     probe = html.replace(
         "</body>",
         "<script>window.addEventListener('load', () => {const im = [...document.images];"

@@ -97,7 +97,8 @@ const ti = document.getElementById('bv-ti'), va = document.getElementById('bv-va
 const h = new URLSearchParams(location.hash.slice(1));
 if (h.has('ti')) ti.value = D.theta_i.indexOf(+h.get('ti'));
 if (h.has('phi')) va.value = D.view_azimuth.indexOf(+h.get('phi'));
-const cols = ['#d62728', '#2ca02c', '#1f77b4'], dash = [[], [6, 4], [2, 3], [8, 3, 2, 3]];
+const cols = ['#d62728', '#2ca02c', '#1f77b4'];
+const dash = [[], [6, 4], [2, 3], [8, 3, 2, 3], [14, 4], [1, 5]];
 function draw(){
   const i = +ti.value, j = +va.value, t = D.theta_i[i], a = D.view_azimuth[j];
   document.getElementById('bv-label').textContent =
@@ -148,7 +149,7 @@ def viewer_section(cubes: dict, samples=None) -> str:
     data = {"theta_i": list(THETA_I_DEG), "view_azimuth": list(VIEW_AZIMUTH_DEG),
             "views": VIEWS.tolist(), "tol": SAMPLE_TOL_DEG, "cubes": entries,
             "samples": _sample_points(samples)}  # fmt: skip
-    styles = ("solid", "dashed", "dotted", "dash-dot")
+    styles = ("solid", "dashed", "dotted", "dash-dot", "long dashes", "sparse dots")
     legend = "; ".join(f"{e['name']}: {s}" for e, s in zip(entries, styles, strict=False))
     spheres = "".join(f"<figure><img id='bv-sphere-{n}' alt='{e['name']}' width='{SPHERE_PX}'>"
                       f"<figcaption>{e['name']}</figcaption></figure>"

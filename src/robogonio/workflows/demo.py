@@ -400,11 +400,23 @@ def _truth_and_fills(measured: dict, brdf) -> tuple[dict, dict]:
     return brdfs, {"truth": measured["truth_cube"], **fills}
 
 
+#: The model fitted to the demo's PCA fill for the report's viewer, and at how many cells.
+VIEWER_FIT, VIEWER_FIT_CELLS = "principled", 5000
+
+
 def _viewer(measured: dict, brdf) -> str:
-    """The report's interactive viewer of the truth, the fills and the samples."""
+    """The report's interactive viewer of the truth, the fills, a fit of the PCA fill (the
+    principled subset: what a renderer would take) and the samples.
+    """
+    from robogonio.brdf.fit import FIT_MODELS, fit_brdf
     from robogonio.render.viewer import viewer_section
 
     brdfs, _ = _truth_and_fills(measured, brdf)
+    cube = measured["fills"].get("pca")
+    if cube is not None:
+        fit = fit_brdf(cube, VIEWER_FIT, cells=VIEWER_FIT_CELLS)
+        model = FIT_MODELS[VIEWER_FIT]
+        brdfs[f"{VIEWER_FIT} fit"] = lambda wi, wo: model(fit.parameters, wi, wo)
     return viewer_section(brdfs, measured["samples"])
 
 
