@@ -165,7 +165,7 @@ def viewer_section(cubes: dict, samples=None) -> str:
         f"<label>view plane azimuth <input id='bv-va' type='range' min='0' "
         f"max='{len(VIEW_AZIMUTH_DEG) - 1}' value='0'></label>",
         "<p id='bv-label'></p>",
-        "<div style='display:flex;gap:1em;align-items:flex-start'>",
+        "<div style='display:flex;flex-wrap:wrap;gap:1em;align-items:flex-start'>",
         "<canvas id='bv-polar' width='480' height='280'></canvas>",
         spheres, "</div>",
         f"<script type='application/json' id='bv-data'>{payload}</script>",
