@@ -16,13 +16,25 @@ a ``MerlBRDF`` of a filled cube included.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 __all__ = ["KEY_LIGHT", "environment_lights", "render", "surface", "tonemap"]
 
 
+@functools.lru_cache(maxsize=8)
 def surface(obj: str, size: int):
-    """Normals (n, 3) of the visible points and their pixel mask (size, size)."""
+    """Normals (n, 3) of the visible points and their pixel mask (size, size), read-only
+    (each object and size is traced once).
+    """
+    n, mask = _surface(obj, size)
+    n.setflags(write=False)
+    mask.setflags(write=False)
+    return n, mask
+
+
+def _surface(obj: str, size: int):
     v, u = np.mgrid[0:size, 0:size].astype(float)
     x = (u + 0.5) / size * 2 - 1
     y = 1 - (v + 0.5) / size * 2
@@ -66,12 +78,17 @@ def surface(obj: str, size: int):
     raise ValueError(f"object must be 'sphere' or 'torus', got {obj!r}")
 
 
-def _local(n, w):
-    """``w`` (3,) or (m, 3) in the local frames of normals ``n`` (m, 3)."""
+def _frames(n):
+    """A tangent, a bitangent and the normal (each (m, 3)) of normals ``n`` (m, 3)."""
     a = np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0, 0]], [[0.0, 1, 0]])
     t = np.cross(a, n)
     t /= np.linalg.norm(t, axis=1, keepdims=True)
-    b = np.cross(n, t)
+    return t, np.cross(n, t), n
+
+
+def _in_frames(frames, w):
+    """``w`` (3,) or (m, 3) in the local ``frames`` (``_frames``)."""
+    t, b, n = frames
     w = np.broadcast_to(w, n.shape)
     return np.stack([np.sum(w * t, 1), np.sum(w * b, 1), np.sum(w * n, 1)], -1)
 
@@ -110,7 +127,8 @@ def render(
     view axis) at that fraction of the key's irradiance, so that the unlit side reads.
     """
     n, mask = surface(obj, size)
-    wo = _local(n, np.array([0.0, 0.0, 1.0]))
+    frames = _frames(n)
+    wo = _in_frames(frames, np.array([0.0, 0.0, 1.0]))
     img = np.zeros((size, size, 3))
     acc = np.zeros((len(n), 3))
     if light == "point":
@@ -125,7 +143,7 @@ def render(
     else:
         raise ValueError(f"light must be 'point' or 'environment', got {light!r}")
     for d, L in zip(dirs, rad, strict=True):
-        wi = _local(n, d)
+        wi = _in_frames(frames, d)
         lit = (wi[:, 2] > 0) & (wo[:, 2] > 0)
         if lit.any():
             f = np.nan_to_num(np.asarray(brdf(wi[lit], wo[lit]), float), nan=0.0)
