@@ -140,3 +140,37 @@ def test_without_the_extra_the_json_is_written_and_the_extra_named(tmp_path, mon
     files = write_fit_files(tmp_path / "fit.json", fits, "a test", skipped)
     assert "fit.gltf" not in [p.name for p in files] and (tmp_path / "fit_mitsuba.json").exists()
     assert len(skipped) == 2 and "'.[render]'" in skipped[0]
+
+
+#: The principled model against Mitsuba 3's ``principled`` BSDF (float32): relative, at
+#: pairs with both elevations under 85 deg (measured: 4e-6 at most).
+MITSUBA_REL_TOL = 1e-4
+
+
+@pytest.mark.xdist_group("test_rgl_file")  # Mitsuba's set-up, once
+@pytest.mark.parametrize("p", [TRUTH["principled"],
+                               {"base_color_r": .9, "base_color_g": .8, "base_color_b": .5,
+                                "metallic": 1.0, "roughness": .1, "specular": .2},
+                               {"base_color_r": .2, "base_color_g": .5, "base_color_b": .7,
+                                "metallic": 0.0, "roughness": .8, "specular": .9}])  # fmt: skip
+def test_the_principled_model_is_mitsubas(p):
+    import mitsuba as mi
+
+    from robogonio.brdf.fit import Fit
+    from robogonio.io.fits import mitsuba_dict
+
+    mi.set_variant("scalar_rgb")
+    rng = np.random.default_rng(3)
+    w = rng.normal(size=(2, 300, 3))
+    w[..., 2] = np.abs(w[..., 2])
+    w /= np.linalg.norm(w, axis=-1, keepdims=True)
+    keep = (w[..., 2] > np.cos(np.radians(85))).all(axis=0)
+    wi, wo = w[0, keep], w[1, keep]
+    bsdf = mi.load_dict(mitsuba_dict(Fit("principled", p, [0, 0, 0], 0.0)))
+    theirs = []
+    for a, b in zip(wi, wo, strict=True):
+        si = mi.SurfaceInteraction3f()
+        si.wi = mi.Vector3f(*a)
+        theirs.append(np.array(bsdf.eval(mi.BSDFContext(), si, mi.Vector3f(*b))) / b[2])
+    ours = FIT_MODELS["principled"](p, wi, wo)
+    assert np.max(np.abs(ours / np.array(theirs) - 1)) < MITSUBA_REL_TOL

@@ -9,9 +9,13 @@ BRDF ``f(params, wi, wo) -> (n, 3)``, 1/sr, isotropic:
   distribution of slope rms ``m``, V-cavity masking), Schlick's Fresnel from ``ks``;
 - ``ashikhmin_shirley``: Ashikhmin and Shirley's isotropic model (exponent ``n``, specular
   ``rs``, diffuse ``rd``), its coupled diffuse term included;
-- ``principled``: the Disney principled subset (``base_color``, ``metallic``,
-  ``roughness``, ``specular``): Burley's diffuse with its retro-reflection, a GGX lobe of
-  ``alpha = roughness^2`` with ``F0 = lerp(0.08 specular, base_color, metallic)``;
+- ``principled``: the principled BSDF as Mitsuba 3's ``principled`` evaluates it without
+  sheen, clearcoat, transmission or tint (``base_color``, ``metallic``, ``roughness``,
+  ``specular``): Burley's 2015 diffuse with its retro-reflection, weighted ``1 - metallic``,
+  and a GGX lobe of ``alpha = max(roughness^2, 0.001)`` with separable Smith masking whose
+  Fresnel is ``(1 - metallic)`` times the exact dielectric one at the index of refraction
+  ``2 / (1 - sqrt(0.08 specular)) - 1`` plus ``metallic`` times Schlick's from
+  ``base_color``; so a fit renders in Mitsuba as it was fitted;
 - ``gltf``: glTF 2.0's metallic-roughness material (``base_color``, ``metallic``,
   ``roughness``): the same lobe with ``F0 = lerp(0.04, base_color, metallic)`` over a
   Lambertian ``(1 - F)(1 - metallic) base_color``.
@@ -147,11 +151,33 @@ def _metal_rough(p, wi, wo, f0_dielectric):
     return _ggx_lobe(ci, co, ch, alpha)[..., None] * fres, fres, base, metal, (ci, co, cd)
 
 
+def _fresnel_dielectric(c, eta):
+    """Unpolarised Fresnel reflectance from outside a dielectric of index ``eta`` at the
+    incidence cosine ``c``.
+    """
+    ct = np.sqrt(np.clip(1 - (1 - c * c) / (eta * eta), 0, 1))
+    a_s = (c - eta * ct) / np.maximum(c + eta * ct, 1e-12)
+    a_p = (ct - eta * c) / np.maximum(ct + eta * c, 1e-12)
+    return 0.5 * (a_s * a_s + a_p * a_p)
+
+
+def _smith_g1(c, alpha):
+    """Smith's GGX masking of one direction of cosine ``c`` (separable form)."""
+    t2 = (1 - c * c) / (c * c)
+    return 2 / (1 + np.sqrt(1 + alpha * alpha * t2))
+
+
 def _principled(p, wi, wo):
-    spec, _, base, metal, (ci, co, cd) = _metal_rough(p, wi, wo, 0.08 * p["specular"])
-    fd90 = 0.5 + 2 * p["roughness"] * cd**2
-    fd = (1 + (fd90 - 1) * (1 - ci) ** 5) * (1 + (fd90 - 1) * (1 - co) ** 5)
-    return base / np.pi * (fd * (1 - metal))[..., None] + spec
+    _, ci, co, ch, cd = _geometry(wi, wo)
+    base, metal, rough = _col(p, "base_color"), p["metallic"], p["roughness"]
+    alpha = max(rough * rough, 1e-3)
+    eta = 2 / (1 - np.sqrt(0.08 * p["specular"])) - 1
+    fres = (1 - metal) * _fresnel_dielectric(cd, eta)[..., None] + metal * _schlick(base, cd)
+    lobe = _ggx(ch, alpha) * _smith_g1(ci, alpha) * _smith_g1(co, alpha) / (4 * ci * co)
+    fi, fo = (1 - ci) ** 5, (1 - co) ** 5
+    rr = 2 * rough * cd * cd
+    diffuse = (1 - fi / 2) * (1 - fo / 2) + rr * (fo + fi + fo * fi * (rr - 1))
+    return (1 - metal) * base / np.pi * diffuse[..., None] + lobe[..., None] * fres
 
 
 def _gltf(p, wi, wo):
@@ -170,7 +196,7 @@ register_model(FitModel("ashikhmin_shirley", (*_rgb("rd", 0, 1, 0.3), *_rgb("rs"
                         _ashikhmin_shirley, "Ashikhmin-Shirley (isotropic)"))  # fmt: skip
 register_model(FitModel("principled", (*_rgb("base_color", 0, 1, 0.3), ("metallic", 0, 1, 0.1),
                                        ("roughness", 0.03, 1, 0.4), ("specular", 0, 1, 0.5)),
-                        _principled, "Disney / Blender principled subset"))  # fmt: skip
+                        _principled, "principled (Mitsuba 3's, no sheen or coat)"))  # fmt: skip
 register_model(FitModel("gltf", (*_rgb("base_color", 0, 1, 0.3), ("metallic", 0, 1, 0.1),
                                  ("roughness", 0.03, 1, 0.4)),
                         _gltf, "glTF 2.0 metallic-roughness"))  # fmt: skip

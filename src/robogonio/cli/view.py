@@ -35,20 +35,31 @@ def _cmd_render(args) -> int:
     from robogonio.render.text import terminal_progress
     from robogonio.workflows.render import render_comparison
 
+    objects = [o.strip() for o in args.objects.split(",") if o.strip()]
     r = render_comparison(args.brdf, args.out, args.size, args.spp,
-                          progress=terminal_progress("renders"))  # fmt: skip
+                          progress=terminal_progress("renders"), fit_file=args.fit,
+                          objects=objects)  # fmt: skip
     lines = [f"robogonio render: {args.brdf} in Mitsuba 3 through {r['bsdf']}, beside the "
-             "project's renderer of the source cube (left: the project's, middle: Mitsuba's, "
-             "right: the difference)"]  # fmt: skip
-    for (lighting, db), path in zip(r["psnr_db"].items(), r["images"], strict=True):
-        lines.append(f"  {lighting}: PSNR {db:.1f} dB, {path}")
+             "project's renderer of the source cube (each row: the project's render of the "
+             "measurement, the other, the difference), PSNR against the project's:"]  # fmt: skip
+    lines += [f"  measured, {k}: PSNR {db:.1f} dB" for k, db in r["psnr_db"].items()]
+    for name, f in r["fits"].items():
+        dbs = ", ".join(f"{k} {db:.1f}" for k, db in f["psnr_db"].items())
+        lines.append(f"  fit {name} ({f['renderer']}'s render): {dbs} dB")
+    lines.append(f"  {len(r['images'])} images in {args.out}")
     return say(lines)
 
 
 def render_parser(sub) -> None:
     """The ``render`` command's parser."""
     q = add(sub, "render", _cmd_render, "a BRDF rendered in Mitsuba 3 beside the project's own")
-    q.add_argument("brdf", help="a MERL .binary, an HDF5 cube, a samples table, or a material")
+    q.add_argument(
+        "brdf",
+        help="a MERL .binary, an HDF5 cube, a samples table, a material, "
+        "or a fit.json of robogonio fit (its source is the measurement)",
+    )
+    q.add_argument("--fit", type=Path, help="a fit.json whose fits are rendered beside it")
+    q.add_argument("--objects", default="sphere,torus", help="the objects, comma-separated")
     q.add_argument("--renderer", choices=["mitsuba"], default="mitsuba", help="the renderer")
     q.add_argument("--out", type=Path, default=Path("render"), help="the folder written")
     q.add_argument("--size", type=int, default=128, help="image width and height, px")

@@ -24,6 +24,7 @@ __all__ = [
     "gltf_material",
     "materialx_document",
     "mitsuba_dict",
+    "read_fits",
     "write_fit_files",
 ]
 
@@ -94,6 +95,27 @@ def mitsuba_dict(fit) -> dict:
     return {"type": "principled", "base_color": {"type": "rgb", "value": _base(p)},
             "metallic": p["metallic"], "roughness": p["roughness"],
             "specular": p["specular"]}  # fmt: skip
+
+
+def read_fits(path) -> tuple[dict, str]:
+    """The fits of a ``fit.json`` (model name -> ``Fit``) and the source it names; a file
+    that is not one is refused with a line saying why.
+    """
+    from robogonio.brdf.fit import FIT_MODELS, Fit
+
+    path = Path(path)
+    try:
+        record = json.loads(path.read_text())
+        fits = {k: Fit(v["model"], dict(v["parameters"]), list(v["log_error"]),
+                       float(v["seconds"])) for k, v in record["fits"].items()}  # fmt: skip
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ValueError(f"{path}: not a fit file of robogonio fit ({e})") from None
+    for f in fits.values():
+        model = FIT_MODELS.lookup(f.model)
+        missing = {p[0] for p in model.parameters} - set(f.parameters)
+        if missing:
+            raise ValueError(f"{path}: the {f.model} fit lacks {', '.join(sorted(missing))}")
+    return fits, str(record.get("source", ""))
 
 
 def blender_inputs(fit) -> dict:

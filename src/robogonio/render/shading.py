@@ -20,18 +20,83 @@ import functools
 
 import numpy as np
 
-__all__ = ["KEY_LIGHT", "environment_lights", "render", "surface", "tonemap"]
+__all__ = [
+    "KEY_LIGHT",
+    "TORUS",
+    "environment_lights",
+    "lit_from",
+    "render",
+    "surface",
+    "tonemap",
+    "torus_rotation",
+]
+
+#: The torus: its radii (R, r) and its axis's tilt toward the viewer, deg.
+TORUS = (0.62, 0.3, 55.0)
 
 
-@functools.lru_cache(maxsize=8)
+def torus_rotation() -> np.ndarray:
+    """The rotation (3, 3) from the torus's own frame (axis z) to the camera's:
+    ``p_camera = rotation @ p_torus``.
+    """
+    tilt = np.radians(TORUS[2])
+    c, s = np.cos(tilt), np.sin(tilt)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
 def surface(obj: str, size: int):
     """Normals (n, 3) of the visible points and their pixel mask (size, size), read-only
     (each object and size is traced once).
     """
-    n, mask = _surface(obj, size)
-    n.setflags(write=False)
-    mask.setflags(write=False)
-    return n, mask
+    return _traced(obj, size)[:2]
+
+
+@functools.lru_cache(maxsize=8)
+def _traced(obj: str, size: int):
+    """Normals, pixel mask and points (n, 3) of an object, read-only."""
+    out = _surface(obj, size)
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
+def _torus_sdf(p):
+    """The torus's signed distance at points ``p`` (n, 3), camera frame."""
+    q = p @ torus_rotation()  # into the torus frame (axis z)
+    a = np.hypot(q[:, 0], q[:, 1]) - TORUS[0]
+    return np.hypot(a, q[:, 2]) - TORUS[1]
+
+
+def _march(o, d, steps: int = 96, far: float = 4.0):
+    """Sphere tracing of the torus from points ``o`` (n, 3) along ``d`` ((3,) or (n, 3)):
+    the distance travelled (n,) and whether the ray hit.
+    """
+    d = np.broadcast_to(d, o.shape)
+    t = np.zeros(len(o))
+    alive = np.ones(len(o), bool)
+    for _ in range(steps):
+        idx = np.flatnonzero(alive)
+        if not len(idx):
+            break
+        s = _torus_sdf(o[idx] + t[idx, None] * d[idx])
+        t[idx] += s
+        alive[idx[(s < 1e-5) | (t[idx] > far)]] = False
+    return t, (np.abs(_torus_sdf(o + t[:, None] * d)) < 1e-3) & (t < far)
+
+
+def lit_from(obj: str, size: int, d) -> np.ndarray:
+    """Whether each visible point of ``obj`` (``surface``'s order) sees a distant light
+    toward ``d`` (3,), camera frame: its normal faces it and nothing of the object is in
+    the way (the sphere is convex; the torus shadows itself).
+    """
+    n, _, p = _traced(obj, size)
+    d = np.asarray(d, float) / np.linalg.norm(d)
+    lit = n @ d > 0
+    if obj == "torus" and lit.any():
+        # Leave the surface along the normal first, so the ray does not hit its own point.
+        o = p[lit] + 2e-3 * n[lit]
+        lit[np.flatnonzero(lit)[_march(o, d)[1]]] = False
+    return lit
 
 
 def _surface(obj: str, size: int):
@@ -42,39 +107,19 @@ def _surface(obj: str, size: int):
         r2 = x * x + y * y
         mask = r2 < 1.0
         n = np.stack([x[mask], y[mask], np.sqrt(1 - r2[mask])], -1)
-        return n, mask
+        return n, mask, n.copy()
     if obj == "torus":
-        # Torus of radii (R, r) about an axis tilted toward the viewer, by sphere tracing.
-        R, r = 0.62, 0.3
-        tilt = np.radians(55.0)
-        rot = np.array(
-            [[1, 0, 0], [0, np.cos(tilt), -np.sin(tilt)], [0, np.sin(tilt), np.cos(tilt)]]
-        )
+        # The torus (``TORUS``) by sphere tracing from the view plane.
         o = np.stack([x.ravel(), y.ravel(), np.full(x.size, 2.0)], -1)
         d = np.array([0.0, 0.0, -1.0])
-        t = np.zeros(len(o))
-        alive = np.ones(len(o), bool)
-
-        def sdf(p):
-            q = p @ rot  # into the torus frame (axis z)
-            a = np.hypot(q[:, 0], q[:, 1]) - R
-            return np.hypot(a, q[:, 2]) - r
-
-        for _ in range(96):
-            p = o[alive] + t[alive, None] * d
-            s = sdf(p)
-            t[alive] += s
-            done = s < 1e-5
-            far = t[alive] > 4.0
-            idx = np.flatnonzero(alive)
-            alive[idx[done | far]] = False
-        p = o + t[:, None] * d
-        hit = (np.abs(sdf(p)) < 1e-3) & (t < 4.0)
-        q = p[hit] @ rot
+        t, hit = _march(o, d)
+        p = o[hit] + t[hit, None] * d
+        rot = torus_rotation()
+        q = p @ rot
         rho = np.hypot(q[:, 0], q[:, 1])
-        c = np.stack([q[:, 0] / rho * R, q[:, 1] / rho * R, np.zeros(len(q))], -1)
+        c = np.stack([q[:, 0] / rho * TORUS[0], q[:, 1] / rho * TORUS[0], np.zeros(len(q))], -1)
         nrm = (q - c) / np.linalg.norm(q - c, axis=1, keepdims=True)
-        return nrm @ rot.T, hit.reshape(size, size)
+        return nrm @ rot.T, hit.reshape(size, size), p
     raise ValueError(f"object must be 'sphere' or 'torus', got {obj!r}")
 
 
@@ -119,12 +164,20 @@ KEY_LIGHT = (-0.5, 0.6, 0.62)
 
 
 def render(
-    brdf, obj: str = "sphere", size: int = 512, light: str = "point", light_dir=None, fill=0.0
+    brdf,
+    obj: str = "sphere",
+    size: int = 512,
+    light: str = "point",
+    light_dir=None,
+    fill=0.0,
+    shadows: bool = False,
 ):
     """Linear RGB image (size, size, 3) of ``obj`` shaded with ``brdf`` (0 outside).
 
     ``fill``: with the point light, a second one from the opposite side (mirrored through the
     view axis) at that fraction of the key's irradiance, so that the unlit side reads.
+    ``shadows``: the torus shadows itself (``lit_from``), as in a renderer that traces
+    shadow rays; off, each point sees every light its normal faces.
     """
     n, mask = surface(obj, size)
     frames = _frames(n)
@@ -145,6 +198,8 @@ def render(
     for d, L in zip(dirs, rad, strict=True):
         wi = _in_frames(frames, d)
         lit = (wi[:, 2] > 0) & (wo[:, 2] > 0)
+        if shadows:
+            lit &= lit_from(obj, size, d)
         if lit.any():
             f = np.nan_to_num(np.asarray(brdf(wi[lit], wo[lit]), float), nan=0.0)
             acc[lit] += np.clip(f, 0, None) * wi[lit, 2:3] * L
