@@ -11,7 +11,7 @@ import pytest
 
 from robogonio.brdf import fill_cube
 from robogonio.io.materials import load_material
-from robogonio.render.viewer import THETA_I_DEG, viewer_section
+from robogonio.render.viewer import PHI_D_DEG, THETA_I_DEG, viewer_section
 from robogonio.workflows.score import plan_samples
 
 #: Before the viewer's script: an error anywhere marks the page's root.
@@ -62,5 +62,32 @@ def test_the_viewer_runs_and_its_sliders_change_the_plot(page, tmp_path):
 
 def test_the_viewer_holds_every_light_and_its_samples(page):
     text = page.read_text()
-    assert text.count("data:image/png;base64,") == 2 * len(THETA_I_DEG)  # a sphere each
+    # A sphere per light and a (theta_h, theta_d) image per difference azimuth, each cube.
+    assert text.count("data:image/png;base64,") == 2 * (len(THETA_I_DEG) + len(PHI_D_DEG))
     assert '"samples": [[' in text and "bv-polar" in text
+
+
+def _images(section: str, cube: int) -> list:
+    import base64
+    import json
+
+    data = json.loads(section.split("id='bv-data'>")[1].split("</script>")[0])
+    pngs = data["cubes"][cube]["half_diff"]
+    raw = [np.frombuffer(base64.b64decode(p.split(",")[1]), np.uint8) for p in pngs]
+    return [cv2.imdecode(r, cv2.IMREAD_COLOR)[..., ::-1].astype(int) for r in raw]
+
+
+def test_the_half_diff_images_place_the_horizon_and_the_highlight():
+    # In-plane (phi_d = 0) a pair is below the horizon where theta_h + theta_d > 90 deg
+    # (wi at theta_h + theta_d from the normal): the lower right triangle is black.
+    section = viewer_section({"diffuse": load_material("lambertian:0.5")})
+    flat, across = _images(section, 0)[0], _images(section, 0)[PHI_D_DEG.index(90)]
+    t = (np.arange(flat.shape[0]) + 0.5) * 90 / flat.shape[0]
+    below = t[:, None] + t[None, :] > 90  # rows theta_d, columns theta_h
+    dark = flat.max(axis=-1) == 0
+    assert np.mean(dark == below) > 0.99
+    assert not (across.max(axis=-1) == 0).any()  # across the plane, always above it
+    assert np.ptp(flat[~below & (t[:, None] + t[None, :] < 88)]) <= 1  # Lambertian: one grey
+    glossy = _images(viewer_section({"plastic": load_material("plastic")}), 0)
+    glossy = glossy[PHI_D_DEG.index(90)].sum(axis=-1)
+    assert glossy[:, :3].mean() > glossy[:, 30:].mean() + 50  # the highlight at theta_h = 0

@@ -6,7 +6,10 @@ of incidence (0: in the plane, 90: across it). Shown for that choice:
 - a polar plot of the BRDF along the view plane (view elevation -90 to 90 deg, log scale),
   one curve per cube and channel, the samples within ``SAMPLE_TOL_DEG`` of the light's
   elevation and of the plane as points;
-- the sphere lit from that elevation, rendered from each cube (``robogonio.render.shading``).
+- the sphere lit from that elevation, rendered from each cube (``robogonio.render.shading``);
+- per cube, the (theta_h, theta_d) image of BRDF Explorer (theta_h across, theta_d down, 0
+  to 90 deg each; log scale, R, G and B as the image's channels, black below the horizon) at
+  the difference azimuth a third slider chooses (``PHI_D_DEG``).
 
 Everything is computed here and embedded as JSON and PNG data; the page draws on canvases
 with plain JavaScript. A URL fragment ``#ti=30&phi=90`` sets the sliders at load, so that a
@@ -20,7 +23,7 @@ import json
 
 import numpy as np
 
-__all__ = ["THETA_I_DEG", "VIEW_AZIMUTH_DEG", "viewer_section"]
+__all__ = ["PHI_D_DEG", "THETA_I_DEG", "VIEW_AZIMUTH_DEG", "viewer_section"]
 
 #: The light elevations and the view planes' azimuths offered, deg.
 THETA_I_DEG = tuple(range(0, 90, 5))
@@ -30,6 +33,12 @@ SAMPLE_TOL_DEG = 3.0
 #: Points along a view plane, view elevation -89 to 89 deg.
 VIEWS = np.arange(-89.0, 90.0, 2.0)
 SPHERE_PX = 72
+#: The (theta_h, theta_d) images' difference azimuths, deg, and their cells per axis.
+PHI_D_DEG = (0, 30, 60, 90)
+HALF_DIFF_PX = 90
+#: The images' log scale: white at this percentile of all cubes' cells (a sharp highlight's
+#: few cells saturate), black this many decades below.
+TOP_PERCENTILE, DECADES = 99.0, 4.0
 
 
 def _unit(theta, phi):
@@ -71,6 +80,40 @@ def _spheres(brdf) -> list:
     return [_png(tonemap(i, white)) for i in imgs]
 
 
+def _half_diff(brdf) -> np.ndarray:
+    """The BRDF (len(PHI_D_DEG), HALF_DIFF_PX, HALF_DIFF_PX, 3) over theta_d (rows) and
+    theta_h (columns), cells' centres, NaN below the horizon.
+    """
+    from robogonio.brdf.coords import in_out_from_half_diff
+
+    t = (np.arange(HALF_DIFF_PX) + 0.5) * (np.pi / 2) / HALF_DIFF_PX
+    td, th = np.meshgrid(t, t, indexing="ij")
+    out = []
+    for pd in PHI_D_DEG:
+        wi, wo = in_out_from_half_diff(th, 0.0, td, np.radians(pd))
+        wi, wo = wi.reshape(-1, 3), wo.reshape(-1, 3)
+        up = (wi[:, 2] > 0) & (wo[:, 2] > 0)
+        f = np.full((len(wi), 3), np.nan)
+        f[up] = np.asarray(brdf(wi[up], wo[up]), float)
+        out.append(f.reshape(HALF_DIFF_PX, HALF_DIFF_PX, 3))
+    return np.asarray(out)
+
+
+def _half_diff_pngs(images: list) -> list:
+    """The images of ``_half_diff`` of every cube as PNG data, on one log scale
+    (``TOP_PERCENTILE``, ``DECADES``).
+    """
+    logs = [np.log10(np.clip(np.nan_to_num(i, nan=0.0), 1e-12, None)) for i in images]
+    finite = np.concatenate([lg[np.isfinite(i)] for lg, i in zip(logs, images, strict=True)])
+    hi = float(np.percentile(finite, TOP_PERCENTILE)) if len(finite) else 0.0
+    pngs = []
+    for lg, i in zip(logs, images, strict=True):
+        v = np.clip((lg - (hi - DECADES)) / DECADES, 0, 1)
+        v[~np.isfinite(i)] = 0
+        pngs.append([_png((v[k] * 255 + 0.5).astype(np.uint8)) for k in range(len(v))])
+    return pngs
+
+
 def _sample_points(samples) -> list:
     """The samples as (theta_i, view azimuth from the incidence plane, signed view
     elevation, R, G, B), deg and 1/sr, the valid ones.
@@ -94,9 +137,11 @@ _JS = r"""
 (function(){
 const D = JSON.parse(document.getElementById('bv-data').textContent);
 const ti = document.getElementById('bv-ti'), va = document.getElementById('bv-va');
+const pd = document.getElementById('bv-pd');
 const h = new URLSearchParams(location.hash.slice(1));
 if (h.has('ti')) ti.value = D.theta_i.indexOf(+h.get('ti'));
 if (h.has('phi')) va.value = D.view_azimuth.indexOf(+h.get('phi'));
+if (h.has('phid')) pd.value = D.phi_d.indexOf(+h.get('phid'));
 const cols = ['#d62728', '#2ca02c', '#1f77b4'];
 const dash = [[], [6, 4], [2, 3], [8, 3, 2, 3], [14, 4], [1, 5]];
 function draw(){
@@ -129,9 +174,12 @@ function draw(){
       g.beginPath(); g.arc(p[0], p[1], 2.5, 0, 2 * Math.PI); g.fill(); } });
   const li = pt(-t, R + 8);
   g.fillStyle = '#e6a100'; g.beginPath(); g.arc(li[0], li[1], 5, 0, 2 * Math.PI); g.fill();
-  D.cubes.forEach((k, n) => { document.getElementById('bv-sphere-' + n).src = k.spheres[i]; });
+  D.cubes.forEach((k, n) => { document.getElementById('bv-sphere-' + n).src = k.spheres[i];
+    document.getElementById('bv-hd-' + n).src = k.half_diff[+pd.value]; });
+  document.getElementById('bv-pd-label').textContent =
+    'phi_d ' + D.phi_d[+pd.value] + ' deg';
 }
-ti.addEventListener('input', draw); va.addEventListener('input', draw); draw();
+[ti, va, pd].forEach(e => e.addEventListener('input', draw)); draw();
 })();
 """
 
@@ -142,11 +190,15 @@ def viewer_section(cubes: dict, samples=None) -> str:
     """
     from robogonio.brdf.merl import MerlBRDF
 
-    entries = []
+    entries, images = [], []
     for name, c in cubes.items():
         brdf = MerlBRDF(np.asarray(c)) if isinstance(c, np.ndarray) else c
         entries.append({"name": name, "slices": _slices(brdf), "spheres": _spheres(brdf)})
+        images.append(_half_diff(brdf))
+    for e, pngs in zip(entries, _half_diff_pngs(images), strict=True):
+        e["half_diff"] = pngs
     data = {"theta_i": list(THETA_I_DEG), "view_azimuth": list(VIEW_AZIMUTH_DEG),
+            "phi_d": list(PHI_D_DEG),
             "views": VIEWS.tolist(), "tol": SAMPLE_TOL_DEG, "cubes": entries,
             "samples": _sample_points(samples)}  # fmt: skip
     styles = ("solid", "dashed", "dotted", "dash-dot", "long dashes", "sparse dots")
@@ -154,6 +206,9 @@ def viewer_section(cubes: dict, samples=None) -> str:
     spheres = "".join(f"<figure><img id='bv-sphere-{n}' alt='{e['name']}' width='{SPHERE_PX}'>"
                       f"<figcaption>{e['name']}</figcaption></figure>"
                       for n, e in enumerate(entries))  # fmt: skip
+    half = "".join(f"<figure><img id='bv-hd-{n}' alt='{e['name']}' width='{2 * HALF_DIFF_PX}' "
+                   f"style='image-rendering:pixelated'><figcaption>{e['name']}</figcaption>"
+                   "</figure>" for n, e in enumerate(entries))  # fmt: skip
     payload = json.dumps(data).replace("</", "<\\/")
     return "\n".join([
         "<h2>BRDF viewer</h2>",
@@ -168,6 +223,13 @@ def viewer_section(cubes: dict, samples=None) -> str:
         "<div style='display:flex;flex-wrap:wrap;gap:1em;align-items:flex-start'>",
         "<canvas id='bv-polar' width='480' height='280'></canvas>",
         spheres, "</div>",
+        "<p>The (theta_h, theta_d) image of each (theta_h from 0 at the left to 90 deg, theta_d "
+        f"from 0 at the top to 90 deg; log scale over {DECADES:g} decades, the channels as the "
+        "image's; black: below the horizon).</p>",
+        f"<label>difference azimuth <input id='bv-pd' type='range' min='0' "
+        f"max='{len(PHI_D_DEG) - 1}' value='{len(PHI_D_DEG) - 1}'></label> "
+        "<span id='bv-pd-label'></span>",
+        f"<div style='display:flex;flex-wrap:wrap;gap:1em'>{half}</div>",
         f"<script type='application/json' id='bv-data'>{payload}</script>",
         f"<script>{_JS}</script>",
     ])  # fmt: skip
