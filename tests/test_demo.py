@@ -161,6 +161,7 @@ def test_report_renders_in_headless_chromium(run, tmp_path):
     assert html.count("<img") >= 9 and "data:image/png;base64," in html
     assert "<h2>BRDF viewer</h2>" in html  # the truth, the fills and the samples
     assert "principled fit: " in html  # and a fit of the PCA fill, as a renderer takes it
+    assert re.search(r"fit against the measured: sphere \d+\.\d dB, torus \d+\.\d dB", html)
     probe = html.replace(
         "</body>",
         "<script>window.addEventListener('load', () => {const im = [...document.images];"

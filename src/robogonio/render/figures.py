@@ -126,6 +126,37 @@ def renderings(fig: Path, brdfs: dict) -> list:
     return items
 
 
+def fit_comparison(fig: Path, measured, fitted, label: str) -> list:
+    """A fitted model beside the measurement it was fitted to, as a renderer shows it: the
+    sphere and the torus under the key light (the torus shadowing itself), left the measured,
+    middle the fit, right the fit's relative difference; the PSNR of the fit against the
+    measured in the caption. ``measured``, ``fitted``: BRDF callables.
+    """
+    import cv2
+
+    from robogonio.render.mitsuba_render import psnr
+    from robogonio.render.shading import render, surface, tonemap
+
+    tiles, dbs = [], []
+    for obj in ("sphere", "torus"):
+        ref, img = (render(b, obj, 256, "point", shadows=True) for b in (measured, fitted))
+        mask = surface(obj, 256)[1]
+        white = float(np.percentile(ref[mask], 99)) if mask.any() else 1.0
+        heat = error_heat(img, ref)
+        heat[~mask] = ERROR_BACKGROUND
+        row = [tonemap(ref, white), tonemap(img, white)]
+        for t in row:
+            t[~mask] = BACKGROUND
+        tiles.append(np.hstack([*row, heat]))
+        dbs.append(f"{obj} {psnr(img, ref):.1f} dB")
+    p = fig / "render_fit.png"
+    cv2.imwrite(str(p), np.vstack(tiles)[..., ::-1])
+    caption = (f"the {label} beside the measurement it was fitted to (left: measured, middle: "
+               f"fit, right: the fit's relative error, black 0 to yellow {ERROR_FULL_SCALE:.0%}),"
+               f" key light; PSNR of the fit against the measured: {', '.join(dbs)}")  # fmt: skip
+    return [("Renderings", caption, p)]
+
+
 def demo_figures(fig: Path, plan, samples, brdfs: dict, cubes: dict, sweep: Sweep, fig6=None):
     """Renderings (Fig. 9), BRDF plots, trajectory (Fig. 3), Fig. 6 (``fig6``, when it
     exists) and a sweep (Fig. 4) into the folder ``fig``; (section, caption, path) each.

@@ -130,7 +130,7 @@ def run_demo(
         return summary
     figures, viewer = run.steps.run(
         "renderings, plots and report",
-        lambda: (_figures(run, measured, brdf), _viewer(measured, brdf)),
+        lambda: _figures_and_viewer(run, measured, brdf),
     )
     summary = dataclasses.replace(summary, steps=tuple(run.steps.rows))
     write_summary(out / "summary.json", summary)
@@ -404,20 +404,28 @@ def _truth_and_fills(measured: dict, brdf) -> tuple[dict, dict]:
 VIEWER_FIT, VIEWER_FIT_CELLS = "principled", 5000
 
 
-def _viewer(measured: dict, brdf) -> str:
-    """The report's interactive viewer of the truth, the fills, a fit of the PCA fill (the
-    principled subset: what a renderer would take) and the samples.
+def _figures_and_viewer(run, measured: dict, brdf) -> tuple:
+    """The report's figures and its interactive viewer of the truth, the fills, a fit of the
+    PCA fill (``VIEWER_FIT``: what a renderer would take) and the samples; the fit is also
+    rendered beside the fill it was fitted to.
     """
+    from robogonio.brdf import fill_method
     from robogonio.brdf.fit import FIT_MODELS, fit_brdf
+    from robogonio.brdf.merl import MerlBRDF
+    from robogonio.render.figures import fit_comparison
     from robogonio.render.viewer import viewer_section
 
+    figures = _figures(run, measured, brdf)
     brdfs, _ = _truth_and_fills(measured, brdf)
     cube = measured["fills"].get("pca")
     if cube is not None:
         fit = fit_brdf(cube, VIEWER_FIT, cells=VIEWER_FIT_CELLS)
         model = FIT_MODELS[VIEWER_FIT]
-        brdfs[f"{VIEWER_FIT} fit"] = lambda wi, wo: model(fit.parameters, wi, wo)
-    return viewer_section(brdfs, measured["samples"])
+        brdfs[f"{VIEWER_FIT} fit"] = fitted = lambda wi, wo: model(fit.parameters, wi, wo)
+        label = f"{VIEWER_FIT} fit of the {fill_method('pca').label} fill"
+        at = 1 + max((k for k, f in enumerate(figures) if f[0] == "Renderings"), default=-1)
+        figures[at:at] = fit_comparison(run.out / "figures", MerlBRDF(cube), fitted, label)
+    return figures, viewer_section(brdfs, measured["samples"])
 
 
 def _figures(run: _DemoRun, measured: dict, brdf) -> list:
