@@ -30,9 +30,9 @@ def test_a_cube_and_samples_are_viewed_against_the_truth(inputs, tmp_path, capsy
     assert {"render_sphere_point.png", "polar.png", "half_diff.png", "albedo.png",
             "coverage.png", "ratio_to_truth.png"} <= names  # fmt: skip
     html = (out / "report.html").read_text()
-    viewer = html.count("<img id='bv-sphere-")  # the viewer's lit spheres: truth and cube
+    viewer = html.count("<img id='bv-")  # the viewer's: a lit sphere and an image each cube
     assert html.count("<img") - viewer == len(names) and "plastic_fit" in html
-    assert viewer == 2 and "<h2>BRDF viewer</h2>" in html
+    assert html.count("<img id='bv-sphere-") == 2 and "<h2>BRDF viewer</h2>" in html
     # The cube scored against the truth: the log-RMSE of a uniform 5 % is about ln(1.05).
     lr = [float(v) for v in text.split("R / G / B: ")[1].split(",")[0].split(" / ")]
     np.testing.assert_allclose(lr, np.log(SCALE), rtol=0.15)
