@@ -336,11 +336,13 @@ class RobotConfig(_Section):
 
     _name: ClassVar[str] = "robot"
     _doc: ClassVar[str] = (
-        "ABB IRB 1600-10/1.45: OPW kinematic parameters, joint limits and axis speeds\n"
-        "from the product specification. J2's upper limit is +150 deg (data sheet) or +120\n"
-        "deg (URDF); set what your controller is configured with."
+        "The arm: its model (robogonio.plan.arms: IRB 1600-10/1.45, ur3e, ur5e, ur10e,\n"
+        "ur16e), joint limits and axis speeds; a key left out takes the model's value from\n"
+        "the maker's data. The OPW keys (a1_mm .. offsets_deg) are the IRB 1600's kinematics\n"
+        "(a UR arm's are the maker's DH parameters). J2's upper limit is +150 deg (data\n"
+        "sheet) or +120 deg (URDF); set what your controller is configured with."
     )
-    model: str = _f("IRB 1600-10/1.45", "robot model, for reports")
+    model: str = _f("IRB 1600-10/1.45", "robot model (robogonio.plan.arms.ARM_MODELS)")
     a1_mm: float = _f(150.0, "OPW a1, mm", -5000.0, 5000.0)
     a2_mm: float = _f(0.0, "OPW a2, mm", -5000.0, 5000.0)
     b_mm: float = _f(0.0, "OPW b, mm", -5000.0, 5000.0)
@@ -405,6 +407,12 @@ class RobotConfig(_Section):
                 )
         if not _divides(360.0, self.roll_step_deg):
             self._fail("roll_step_deg", self.roll_step_deg, "a step that divides 360 deg")
+        from robogonio.plan.arms import ARM_MODELS, arm_model
+
+        try:
+            arm_model(self.model)
+        except ValueError:
+            self._fail("model", self.model, f"one of {sorted(ARM_MODELS)}")
 
     @property
     def joint_limits(self) -> np.ndarray:
@@ -413,8 +421,23 @@ class RobotConfig(_Section):
 
     @property
     def reach_mm(self) -> float:
-        """Largest distance from the J2 axis to the flange centre, mm."""
+        """Largest distance from the shoulder to the flange centre, mm: from the OPW keys
+        (J2 axis to the flange), or the maker's stated reach.
+        """
+        from robogonio.plan.arms import arm_model
+
+        arm = arm_model(self.model)
+        if arm.reach_mm is not None:
+            return float(arm.reach_mm)
         return self.c2_mm + math.hypot(self.c3_mm, self.a2_mm) + self.c4_mm
+
+    @property
+    def shoulder_mm(self) -> tuple:
+        """The shoulder's place (radial out from J1 toward the work, height), mm."""
+        from robogonio.plan.arms import KINEMATICS_FAMILIES, arm_model
+
+        arm = arm_model(self.model)
+        return KINEMATICS_FAMILIES.lookup(arm.family).shoulder(self, arm)
 
 
 @dataclass(frozen=True)
@@ -557,6 +580,11 @@ class HardwareConfig(_Section):
     _doc: ClassVar[str] = (
         "The real cell's devices (docs/hardware.md). Credentials never go here: the robot's\n"
         "come from ROBOGONIO_RWS_USER / ROBOGONIO_RWS_PASSWORD or ROBOGONIO_RWS_CREDENTIALS."
+    )
+    robot: str = _f(
+        "abb-rws",
+        "the robot's driver (robogonio.rig.connect.ROBOT_DRIVERS): "
+        "abb-rws (ABB, Robot Web Services) or ur-rtde (Universal Robots, RTDE)",
     )
     robot_url: str = _f("http://192.168.125.1:80", "controller's Robot Web Services address")
     robot_timeout_s: float = _f(120.0, "longest wait for a move, s", 1.0, 3600.0)
@@ -750,8 +778,10 @@ class RigConfig:
         """Necessary condition: the flange at the far side of the hemisphere within reach."""
         r = self.robot
         centre = self.hemisphere.centre
-        # The shoulder (J2 axis) lies a1 out from J1 toward the centre, c1 above the base.
-        d = math.hypot(math.hypot(centre[0], centre[1]) - r.a1_mm, centre[2] - r.c1_mm)
+        # The shoulder (the IRB 1600's J2 axis: a1 out from J1 toward the centre, c1 above
+        # the base).
+        radial, height = r.shoulder_mm
+        d = math.hypot(math.hypot(centre[0], centre[1]) - radial, centre[2] - height)
         far = d + self.hemisphere.radius_mm + float(np.linalg.norm(self.camera.cam2flange_mm))
         if far > r.reach_mm:
             raise ConfigError(
@@ -822,8 +852,24 @@ def config_from_dict(data: dict) -> RigConfig:
                 f"unknown key(s) {sorted(f'{cls._name}.{k}' for k in extra)}; "
                 f"allowed {sorted(known)}"
             )
+        if cls is RobotConfig and "model" in values:
+            # A key left out takes the arm's value from the maker's data.
+            values = {**_arm_defaults(values["model"]), **values}
         sections[name] = cls(**values)
     return RigConfig(**sections)
+
+
+def _arm_defaults(model) -> dict:
+    """The ``[robot]`` values of an arm from the maker's data ({} for an unknown model,
+    which the section then refuses by name).
+    """
+    from robogonio.plan.arms import arm_model
+
+    try:
+        arm = arm_model(model)
+    except ValueError:
+        return {}
+    return {**arm.robot, "model": arm.name}
 
 
 def load_config(path: str | Path | None = None) -> RigConfig:

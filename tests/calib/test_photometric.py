@@ -18,8 +18,9 @@ from robogonio.calib.photometric import (
     roll_pair_poses,
 )
 from robogonio.frames import invert_transform, look_at
+from robogonio.plan.arms import kinematics_for
 from robogonio.plan.calibration import roll_views
-from robogonio.plan.kinematics import Kinematics, UnreachableError
+from robogonio.plan.kinematics import UnreachableError
 from robogonio.plan.motion import checked_joints
 from robogonio.render.plots import plot_difference_images
 from robogonio.rig.sim.twin import TwinParams, make_twin
@@ -91,7 +92,7 @@ def roll_twin(cfg):
         robot={"link_sigma_mm": 0.0, "offset_sigma_deg": 0.0, "repeat_sigma_mm": 0.0}
     )
     tw = make_twin(cfg, "checkerboard", seed=4, params=params)
-    kin = Kinematics(cfg.robot)
+    kin = kinematics_for(cfg.robot)
     C = roll_views(cfg)
     q0 = checked_joints(
         kin,
@@ -162,7 +163,7 @@ def test_board_out_of_view_is_a_clear_error(cfg, roll_twin):
 
 
 def test_checked_joints(cfg, coarse_plan):
-    kin = Kinematics(cfg.robot)
+    kin = kinematics_for(cfg.robot)
     q_from = coarse_plan.ik.joints[3]
     target = coarse_plan.ik.flange2base[4]
     q = checked_joints(kin, cfg, target, q_from)

@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 
 from robogonio.config import RobotConfig
+from robogonio.plan.arms import kinematics_for
 from robogonio.plan.kinematics import (
     FK_CHECK_TOL_MM,
-    Kinematics,
     UnreachableError,
     move_time_s,
     roll_about_z,
@@ -17,7 +17,7 @@ pytestmark = pytest.mark.xdist_group("test_kinematics")
 
 @pytest.fixture(scope="module")
 def kin():
-    return Kinematics(RobotConfig())
+    return kinematics_for(RobotConfig())
 
 
 def wrist_by_hand(q, a1=150.0, c1=486.5, c2=700.0, c3=600.0):
@@ -104,7 +104,7 @@ def test_unreachable_stops_are_listed(cfg):
     h = cfg.hemisphere.with_step(30.0)
     s = hemisphere_stops(h)
     far = sample2base_from_centre([1100.0, 0.0, 0.0]) @ s.cam2sample
-    kin = Kinematics(cfg.robot)
+    kin = kinematics_for(cfg.robot)
     with pytest.raises(UnreachableError, match="cannot be reached") as info:
         solve_stops(
             kin,

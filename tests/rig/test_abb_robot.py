@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from fake_devices import FakeController, ModuleController
 
-from robogonio.plan.kinematics import Kinematics
+from robogonio.plan.arms import kinematics_for
 from robogonio.rig.abb_robot import ABBRobot, rws_credentials
 from robogonio.rig.protocols import DeviceTimeout, HardwareFault, Robot
 
@@ -17,7 +17,7 @@ def plan_q(coarse_plan):
 def _robot(cfg, q, **kw):
     kw.setdefault("start_deg", np.degrees(q[0]))  # a clear position: the first stop
     ctl = FakeController(
-        Kinematics(cfg.robot),
+        kinematics_for(cfg.robot),
         **{k: kw.pop(k) for k in ("offset_deg", "stuck", "start_deg") if k in kw},
     )
     return ABBRobot(cfg, allowed=q, client=ctl, rws=ctl, poll_s=0.001, **kw), ctl
@@ -30,7 +30,7 @@ def test_moves_to_plan_targets_and_reports_like_the_twin(cfg, plan_q):
     robot.move_to_joints(plan_q[2])
     np.testing.assert_allclose(robot.joints(), plan_q[2], atol=1e-9)
     np.testing.assert_allclose(
-        robot.flange_pose(), Kinematics(cfg.robot).forward(plan_q[2]), atol=1e-6
+        robot.flange_pose(), kinematics_for(cfg.robot).forward(plan_q[2]), atol=1e-6
     )
     assert len(ctl.programs) == 1 and robot.sent[0].startswith("MoveAbsJ [")
 
@@ -48,7 +48,7 @@ def test_refuses_unchecked_targets(cfg, plan_q):
 def test_refuses_a_move_from_where_the_robot_stands_into_a_keep_out_volume(cfg, plan_q):
     from robogonio.plan.safety import SafetyError, check_moves
 
-    kin = Kinematics(cfg.robot)
+    kin = kinematics_for(cfg.robot)
     # Independent construction: the straight joint move from the zero pose crosses the arch.
     assert check_moves(kin, np.stack([np.zeros(6), plan_q[2]]), cfg)
     robot, ctl = _robot(cfg, plan_q, start_deg=np.zeros(6))
@@ -93,7 +93,7 @@ def test_credentials_from_the_environment_or_a_file_outside_git(tmp_path):
 def test_handshake_follows_the_module(cfg, plan_q):
     from robogonio.rig.abb_robot import HandshakeRobot
 
-    kin = Kinematics(cfg.robot)
+    kin = kinematics_for(cfg.robot)
     ctl = ModuleController(kin, np.degrees(plan_q[:3]))
     robot = HandshakeRobot(cfg, ctl, poll_s=0.001, timeout_s=0.05)
     assert isinstance(robot, Robot)
@@ -116,7 +116,7 @@ def test_handshake_follows_the_module(cfg, plan_q):
 def test_handshake_resumes_through_the_visits_captured_before(cfg, plan_q):
     from robogonio.rig.abb_robot import HandshakeRobot
 
-    kin = Kinematics(cfg.robot)
+    kin = kinematics_for(cfg.robot)
     visits = plan_q[:5]
     # The module restarted from its first visit; stops 0 and 1 were captured before.
     ctl = ModuleController(kin, np.degrees(visits))

@@ -15,7 +15,7 @@ from fake_devices import (
 )
 from interface_checks import check_camera, check_lights, check_robot
 
-from robogonio.plan.kinematics import Kinematics
+from robogonio.plan.arms import kinematics_for
 from robogonio.rig.sim.twin import TwinParams, make_twin
 
 #: One worker runs this module: its module fixtures are built once.
@@ -35,7 +35,7 @@ def targets(coarse_plan):
 def test_robots(cfg, coarse_plan, twin, targets):
     from robogonio.rig.abb_robot import ABBRobot, HandshakeRobot
 
-    kin = Kinematics(cfg.robot)
+    kin = kinematics_for(cfg.robot)
     check_robot(twin.robot, targets, kin)
     pytest.importorskip("abb_motion_program_exec")
     ctl = FakeController(kin, start_deg=np.degrees(targets[0]))

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from robogonio.plan.kinematics import Kinematics
+from robogonio.plan.arms import kinematics_for
 from robogonio.rig.protocols import DeviceTimeout, HardwareFault, Robot
 
 pytest.importorskip("abb_motion_program_exec")
@@ -36,7 +36,7 @@ def _robot(cfg, url, plan_q, password=PASSWORD, **kw):
 
 
 def test_a_move_is_the_documented_exchange(cfg, plan_q):
-    kin = Kinematics(cfg.robot)
+    kin = kinematics_for(cfg.robot)
     here, target = np.degrees(plan_q[0]), np.degrees(plan_q[3])
     script = [
         reads(here, kin.forward(plan_q[0]))[0],  # where the robot stands: the move is checked
@@ -67,7 +67,7 @@ def test_a_move_is_the_documented_exchange(cfg, plan_q):
 
 
 def test_reads_are_scalar_first_quaternions_in_mm(cfg, plan_q):
-    kin = Kinematics(cfg.robot)
+    kin = kinematics_for(cfg.robot)
     T = kin.forward(plan_q[5])
     with ReplayController(reads(np.degrees(plan_q[5]), T), USER, PASSWORD) as ctl:
         robot = _robot(cfg, ctl.url, plan_q)
@@ -84,7 +84,7 @@ def test_wrong_credentials_are_a_fault(cfg, plan_q):
 
 
 def test_motors_off_is_refused_before_anything_is_uploaded(cfg, plan_q):
-    kin = Kinematics(cfg.robot)
+    kin = kinematics_for(cfg.robot)
     script = [reads(np.degrees(plan_q[0]), kin.forward(plan_q[0]))[0], *motion_start("motoroff")]
     with ReplayController(script, USER, PASSWORD) as ctl:
         robot = _robot(cfg, ctl.url, plan_q)
@@ -95,7 +95,7 @@ def test_motors_off_is_refused_before_anything_is_uploaded(cfg, plan_q):
 
 
 def test_a_move_that_never_ends_is_stopped(cfg, plan_q):
-    kin = Kinematics(cfg.robot)
+    kin = kinematics_for(cfg.robot)
     script = [
         reads(np.degrees(plan_q[0]), kin.forward(plan_q[0]))[0],
         *motion_start(),
@@ -120,7 +120,7 @@ def test_a_controller_that_is_gone_is_a_timeout(cfg, plan_q):
 
 
 def test_handshake_over_http(cfg, plan_q):
-    kin = Kinematics(cfg.robot)
+    kin = kinematics_for(cfg.robot)
     q = plan_q[2]
     base = "/rw/iosystem/signals/Local/DRV_1/"
     script = [
@@ -148,7 +148,7 @@ def test_cell_check_reads_the_controller_state_and_mode(cfg, plan_q, coarse_plan
 
     from robogonio.rig.check import check_cell
 
-    kin = Kinematics(cfg.robot)
+    kin = kinematics_for(cfg.robot)
     q = plan_q[0]
     script = [
         *reads(np.degrees(q), kin.forward(q)),

@@ -15,10 +15,10 @@ __all__ = ["RollRig", "board_exposure"]
 def board_exposure(robot, camera, lights, cfg, cam2base, cam2flange) -> float:
     """An exposure that puts the board's white squares at about half the range (farthest view)."""
     from robogonio.calib.photometric import roll_pair_poses
-    from robogonio.plan.kinematics import Kinematics
+    from robogonio.plan.arms import kinematics_for
     from robogonio.plan.motion import move_checked
 
-    kin = Kinematics(cfg.robot)
+    kin = kinematics_for(cfg.robot)
     move_checked(robot, kin, cfg, roll_pair_poses(cam2base, cam2flange)[0])
     lights.on(cfg.lights.top_bulb)
     e = 0.01
@@ -53,7 +53,7 @@ class RollRig:
     """
 
     def __init__(self, devices, cfg, intrinsics, cams2base, bulb, exposure_s, frames=2):
-        from robogonio.plan.kinematics import Kinematics
+        from robogonio.plan.arms import kinematics_for
 
         #: ``progress(evaluations, budget)`` after each evaluation, when set.
         self.progress, self.budget = None, 0
@@ -63,7 +63,7 @@ class RollRig:
         self.intr = intrinsics
         self.cams2base = [check_transform(c, "cam2base") for c in cams2base]
         self.bulb, self.exposure_s, self.frames = int(bulb), float(exposure_s), int(frames)
-        self.kin = Kinematics(cfg.robot)
+        self.kin = kinematics_for(cfg.robot)
         self.moves = 0
         #: The joints (6,) of every move, in order (for the time model).
         self.path: list = []

@@ -32,7 +32,8 @@ import numpy as np
 
 from robogonio.config import RigConfig
 from robogonio.errors import ParameterError
-from robogonio.plan.kinematics import Kinematics, move_time_s, stop_margins
+from robogonio.plan.arms import kinematics_for
+from robogonio.plan.kinematics import move_time_s, stop_margins
 from robogonio.plan.schedule import allowed_pairs
 from robogonio.plan.trajectory import Stops, hemisphere_stops
 
@@ -119,7 +120,7 @@ def candidate_stops(cfg: RigConfig, step_deg: float = CANDIDATE_STEP_DEG):
     from robogonio.plan.planner import collision_test
 
     stops = hemisphere_stops(cfg.hemisphere.with_step(step_deg))
-    kin = Kinematics(cfg.robot)
+    kin = kinematics_for(cfg.robot)
     cam2base = cfg.hemisphere.sample2base @ stops.cam2sample
     roll = np.radians(cfg.robot.roll_step_deg)
     margin, joints = stop_margins(

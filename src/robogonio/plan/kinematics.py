@@ -1,10 +1,14 @@
 """Robot kinematics and inverse kinematics of the camera stops.
 
-Forward and inverse kinematics come from ``py-opw-kinematics`` (analytic OPW
-solver, all eight branches). For every stop this module picks the camera roll
-about its optical axis and the IK branch that keep the joint-limit margin and
-the wrist-singularity margin ``|q5|`` largest, checks the choice with forward
-kinematics, and names the stops that cannot be reached.
+Every arm is a ``Kinematics`` (the protocol below), built from the rig by
+``robogonio.plan.arms.kinematics_for``. ``OPWKinematics`` is the OPW family (the ABB IRB
+1600): forward and inverse kinematics from ``py-opw-kinematics`` (analytic OPW solver, all
+eight branches), singularity margin ``|q5|``. The UR family is
+``robogonio.plan.ur_kinematics``.
+
+For every stop this module picks the camera roll about its optical axis and the IK branch
+that keep the joint-limit margin and the arm's singularity margin largest, checks the choice
+with forward kinematics, and names the stops that cannot be reached.
 
 Joint angles are radians inside the code, ``(..., 6)`` arrays.
 """
@@ -12,6 +16,7 @@ Joint angles are radians inside the code, ``(..., 6)`` arrays.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from py_opw_kinematics import KinematicModel, Robot
@@ -23,6 +28,7 @@ from robogonio.frames import invert_transform, transform_from_rotation
 __all__ = [
     "IKSolution",
     "Kinematics",
+    "OPWKinematics",
     "UnreachableError",
     "move_time_s",
     "roll_about_z",
@@ -53,7 +59,56 @@ def _wrap(q):
     return np.pi - np.mod(np.pi - q, 2 * np.pi)
 
 
-class Kinematics:
+class Kinematics(Protocol):
+    """What the planner, the safety check, the motion model and the twin need of an arm.
+
+    Attributes: ``family`` (its solver family's name), ``model`` (the rig's model name),
+    ``limits`` (6, 2) radians, ``n_branches`` (the IK solutions' slots), ``turn_joints``
+    (joints whose whole-turn equivalents are separate candidates), ``length_keys`` (the
+    parameters a length error perturbs), ``params`` (every kinematic parameter, mm and
+    radians), ``wrist_mm`` (from the flange back to the wrist point checked by safety),
+    ``link_lengths`` and ``link_kinds`` (the checked links' nominal lengths, mm, and
+    ``"link"`` or ``"wrist"``: which radius of the rig they take), ``margin_slack`` (how
+    much margin a stop may give up for a shorter move, radians), ``plan_branches`` (the
+    IK slots a plan may use).
+    """
+
+    family: str
+    model: str
+    limits: np.ndarray
+    n_branches: int
+    turn_joints: tuple
+    length_keys: tuple
+    params: dict
+    wrist_mm: float
+    link_lengths: tuple
+    link_kinds: tuple
+    margin_slack: float
+    plan_branches: tuple
+
+    def forward(self, q) -> np.ndarray:
+        """Flange poses (..., 4, 4) of joints (..., 6)."""
+
+    def branches(self, flange2base) -> np.ndarray:
+        """Every IK solution of poses (n, 4, 4) in its slot: (n, n_branches, 6), NaN rows."""
+
+    def link_segments(self, q) -> np.ndarray:
+        """The checked links (..., len(link_lengths), 2, 3), mm."""
+
+    def singularity_margin(self, q) -> np.ndarray:
+        """Distance to the arm's singularities, radians, (...)."""
+
+    def limit_margin(self, q) -> np.ndarray:
+        """Smallest distance of any joint to its limits, radians, (...)."""
+
+    def joint_margins(self, q) -> np.ndarray:
+        """Distance of each joint to its nearer limit, radians, (..., 6)."""
+
+    def with_parameters(self, overrides: dict) -> Kinematics:
+        """The same arm with other kinematic parameters (the twin's perturbed arm)."""
+
+
+class OPWKinematics:
     """OPW kinematics of a robot configuration.
 
     Parameters
@@ -65,7 +120,20 @@ class Kinematics:
         and of the joint ``offsets`` (radians), used by the twin for perturbed links.
     """
 
+    family = "opw"
+    n_branches = 8
+    #: J4 and J6 of the IRB 1600 turn further than one revolution.
+    turn_joints = (3, 5)
+    #: The link parameters the twin perturbs by a length error (``b`` is kept).
+    length_keys = ("a1", "a2", "c1", "c2", "c3", "c4")
+    #: The checked links: the lower arm (J2 to J3) and the upper arm (J3 to the wrist).
+    link_kinds = ("link", "link")
+    margin_slack = MARGIN_SLACK
+    plan_branches = tuple(range(8))
+
     def __init__(self, robot: RobotConfig, overrides: dict | None = None):
+        self._robot_config = robot
+        self.model = robot.model
         p = {
             "a1": robot.a1_mm,
             "a2": robot.a2_mm,
@@ -91,6 +159,31 @@ class Kinematics:
             flip_axes=(False,) * 6,
         )
         self._robot = Robot(model, degrees=False)
+
+    def with_parameters(self, overrides: dict) -> OPWKinematics:
+        """The same arm with other link parameters or joint offsets."""
+        return OPWKinematics(self._robot_config, overrides)
+
+    @property
+    def wrist_mm(self) -> float:
+        """From the flange back to the wrist centre (``c4``), mm."""
+        return float(self.params["c4"])
+
+    @property
+    def link_lengths(self) -> tuple:
+        """Nominal lengths of the checked links (``c2``, ``c3``), mm."""
+        return (self.params["c2"], self.params["c3"])
+
+    def link_segments(self, q) -> np.ndarray:
+        """The lower arm (J2 to J3 axis) and the upper arm (J4 origin to the wrist centre)
+        as segments (..., 2, 2, 3), mm.
+        """
+        jp = self.joint_positions(q)
+        return np.stack([jp[..., [1, 2], :], jp[..., [3, 4], :]], -3)
+
+    def singularity_margin(self, q) -> np.ndarray:
+        """``|q5|``: the distance to the wrist singularity, radians."""
+        return np.abs(np.asarray(q, dtype=float)[..., 4])
 
     def forward(self, q) -> np.ndarray:
         """Flange poses ``flange2base`` (..., 4, 4) for joints (..., 6), radians."""
@@ -183,11 +276,11 @@ class IKSolution:
     roll : ndarray, shape (n,)
         Camera roll about its optical axis applied to the stop, radians.
     branch : ndarray, shape (n,)
-        OPW branch slot (0..7) of the solution.
+        IK branch slot of the solution (0 .. n_branches - 1).
     cam2base, flange2base : ndarray, shape (n, 4, 4)
         Camera and flange poses including the roll, mm.
     wrist_margin : ndarray, shape (n,)
-        ``|q5|``, radians: distance to the wrist singularity.
+        The arm's singularity margin (``|q5|`` for the OPW family), radians.
     limit_margin : ndarray, shape (n,)
         Smallest distance of any joint to its limit, radians.
     fk_error_mm : ndarray, shape (n,)
@@ -205,23 +298,27 @@ class IKSolution:
 
     @property
     def margin(self) -> np.ndarray:
-        """The per-stop figure that is maximised: ``min(|q5|, limit margin)``, radians."""
+        """The per-stop figure that is maximised: ``min(singularity margin, limit margin)``,
+        radians.
+        """
         return np.minimum(self.wrist_margin, self.limit_margin)
 
 
-def turn_variants(q):
-    """Add the equivalents ``q4 +- 2 pi`` and ``q6 +- 2 pi`` of candidates (..., c, 6).
+def turn_variants(q, joints=(3, 5)):
+    """Add the whole-turn equivalents ``q_j +- 2 pi`` of ``joints`` (default J4 and J6) of
+    candidates (..., c, 6).
 
-    J4 and J6 of the IRB 1600 turn further than one revolution, so a pose has
-    several joint solutions that differ by whole turns; keeping them lets the
-    path continue past +-180 deg instead of flipping the wrist. Variants outside
-    the limits are kept (they score -inf).
+    J4 and J6 of the IRB 1600 (and most joints of a UR arm) turn further than one
+    revolution, so a pose has several joint solutions that differ by whole turns; keeping
+    them lets the path continue past +-180 deg instead of flipping the wrist. Variants
+    outside the limits are kept (they score -inf).
     """
     shifts = np.array([-2 * np.pi, 0.0, 2 * np.pi])
-    d4, d6 = np.meshgrid(shifts, shifts, indexing="ij")
-    delta = np.zeros((9, 6))
-    delta[:, 3], delta[:, 5] = d4.ravel(), d6.ravel()
-    out = q[..., :, None, :] + delta  # (..., c, 9, 6)
+    grids = np.meshgrid(*[shifts] * len(joints), indexing="ij")
+    delta = np.zeros((3 ** len(joints), 6))
+    for j, g in zip(joints, grids, strict=True):
+        delta[:, j] = g.ravel()
+    out = q[..., :, None, :] + delta  # (..., c, 3^k, 6)
     return out.reshape((*q.shape[:-2], -1, 6))
 
 
@@ -230,14 +327,17 @@ def _candidates(kin: Kinematics, cam2base, cam2flange, rolls):
     n = len(cam2base)
     flange2cam = invert_transform(cam2flange)
     flange_r = cam2base[:, None] @ roll_about_z(rolls)[None] @ flange2cam  # (n, R, 4, 4)
-    q = kin.branches(flange_r.reshape(-1, 4, 4)).reshape(n, len(rolls) * 8, 6)
-    return q, np.repeat(rolls, 8), np.tile(np.arange(8), len(rolls))
+    b = kin.n_branches
+    q = kin.branches(flange_r.reshape(-1, 4, 4))
+    q[:, [k for k in range(b) if k not in kin.plan_branches]] = np.nan
+    q = q.reshape(n, len(rolls) * b, 6)
+    return q, np.repeat(rolls, b), np.tile(np.arange(b), len(rolls))
 
 
 def candidate_scores(kin: Kinematics, q) -> np.ndarray:
-    """``min(|q5|, limit margin)`` of candidate joints, -inf where unusable."""
+    """``min(singularity margin, limit margin)`` of candidate joints, -inf where unusable."""
     lm = kin.limit_margin(q)
-    s = np.minimum(np.abs(q[..., 4]), lm)
+    s = np.minimum(kin.singularity_margin(q), lm)
     return np.where(np.isfinite(s) & (lm >= 0), s, -np.inf)
 
 
@@ -258,7 +358,7 @@ def _usable_scores(kin: Kinematics, q, cam2base, rolls, usable=None) -> np.ndarr
     if usable is None:
         return score
     seen = usable(cam2base[:, None] @ roll_about_z(rolls)[None])  # (n, R)
-    return np.where(np.repeat(seen, 8, axis=1), score, -np.inf)
+    return np.where(np.repeat(seen, kin.n_branches, axis=1), score, -np.inf)
 
 
 def _drop_colliding(score, q, collides):
@@ -272,7 +372,8 @@ def _drop_colliding(score, q, collides):
 def stop_margins(
     kin: Kinematics, cam2base, cam2flange, roll_step: float, collides=None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Best achievable margin ``min(|q5|, limit margin)`` of each stop and its joints.
+    """Best achievable margin ``min(singularity margin, limit margin)`` of each stop and its
+    joints.
 
     Returns
     -------
@@ -292,12 +393,12 @@ def stop_margins(
     return best, np.where(np.isfinite(best)[:, None], q[np.arange(len(q)), k], np.nan)
 
 
-def _path_choice(q, score, best, speed, accel) -> np.ndarray:
-    """The candidate of each stop: within ``MARGIN_SLACK`` of its best margin (never below
+def _path_choice(q, score, best, speed, accel, slack=MARGIN_SLACK) -> np.ndarray:
+    """The candidate of each stop: within ``slack`` of its best margin (never below
     the plan's worst stop), the shortest move from the previous stop's choice.
     """
     n = len(q)
-    threshold = np.maximum(best - MARGIN_SLACK, np.minimum(best, best.min()))
+    threshold = np.maximum(best - slack, np.minimum(best, best.min()))
     choice = np.empty(n, dtype=int)
     prev = None
     for i in range(n):
@@ -337,10 +438,11 @@ def solve_stops(
 ) -> IKSolution:
     """Choose roll and IK branch for every stop, in path order.
 
-    Each stop first gets its best achievable margin ``min(|q5|, limit margin)``
-    over the rolls ``0, roll_step, ...``, the eight branches and the whole-turn
-    equivalents of J4 and J6. Within
-    ``MARGIN_SLACK`` of that best (but never below the plan's worst stop) the
+    Each stop first gets its best achievable margin ``min(singularity margin, limit margin)``
+    over the rolls ``0, roll_step, ...``, the IK branches and the whole-turn
+    equivalents of the arm's turning joints. Within
+    the arm's ``margin_slack`` (default ``MARGIN_SLACK``) of that best (but never below the
+    plan's worst stop) the
     candidate with the shortest move from the previous stop is taken, so the
     path does not flip wrist configurations without need.
 
@@ -379,14 +481,15 @@ def solve_stops(
     if collides is not None:
         # Whole-turn equivalents of J4 and J6 are the same physical pose: test each pose once.
         s0 = _drop_colliding(s0, q0, collides)
-    q = turn_variants(q0)
-    roll_of, branch_of = np.repeat(roll0, 9), np.repeat(branch0, 9)
-    score = np.where(np.repeat(np.isfinite(s0), 9, axis=1), candidate_scores(kin, q), -np.inf)
+    q = turn_variants(q0, kin.turn_joints)
+    k = 3 ** len(kin.turn_joints)
+    roll_of, branch_of = np.repeat(roll0, k), np.repeat(branch0, k)
+    score = np.where(np.repeat(np.isfinite(s0), k, axis=1), candidate_scores(kin, q), -np.inf)
     best = score.max(axis=1)
     bad = np.flatnonzero(~np.isfinite(best))
     if bad.size:
         raise _unreachable(bad, n, labels, by_collision=bool(reachable[bad].all()))
-    choice = _path_choice(q, score, best, *axes)
+    choice = _path_choice(q, score, best, *axes, getattr(kin, "margin_slack", MARGIN_SLACK))
     joints = q[np.arange(n), choice]
     roll = roll_of[choice]
     cam2base_r = cam2base @ roll_about_z(roll)
@@ -398,7 +501,7 @@ def solve_stops(
         branch=branch_of[choice],
         cam2base=cam2base_r,
         flange2base=flange2base,
-        wrist_margin=np.abs(joints[:, 4]),
+        wrist_margin=kin.singularity_margin(joints),
         limit_margin=kin.limit_margin(joints),
         fk_error_mm=err,
     )

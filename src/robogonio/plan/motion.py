@@ -28,7 +28,7 @@ def checked_joints(kin: Kinematics, cfg, flange2base, q_from) -> np.ndarray:
         Every solution, or the move to the nearest one, enters a keep-out volume.
     """
     q_from = np.asarray(q_from, float)
-    cand = turn_variants(kin.branches(np.asarray(flange2base, float)[None]))[0]
+    cand = turn_variants(kin.branches(np.asarray(flange2base, float)[None]), kin.turn_joints)[0]
     ok = np.all(np.isfinite(cand), axis=1)
     cand = cand[ok]
     cand = cand[kin.limit_margin(cand) >= 0] if len(cand) else cand

@@ -18,6 +18,7 @@ from scipy.optimize import minimize
 
 from robogonio.config import RigConfig
 from robogonio.frames import invert_transform
+from robogonio.plan.arms import kinematics_for
 from robogonio.plan.kinematics import (
     IKSolution,
     Kinematics,
@@ -275,7 +276,7 @@ def make_plan(
         stops = hemisphere_stops(cfg.hemisphere)
     _check_size(stops)
     s2b = cfg.hemisphere.sample2base
-    kin = Kinematics(cfg.robot)
+    kin = kinematics_for(cfg.robot)
     labels = _stop_labels(stops)
     zones = zones_from_config(cfg)
     in_base = None
@@ -378,7 +379,7 @@ class _CentreScore:
 
     def __init__(self, cfg: RigConfig, y_mm: float):
         self.cfg, self.y_mm = cfg, y_mm
-        self.kin = Kinematics(cfg.robot)
+        self.kin = kinematics_for(cfg.robot)
         self.stops = hemisphere_stops(cfg.hemisphere)
         self.results = []  # (score, x, z) of every centre scored
 

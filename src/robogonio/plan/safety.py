@@ -201,17 +201,18 @@ def _capsule(a, b, radius: float):
     return a + t * (np.asarray(b) - a)
 
 
-def tool_spheres(cfg: RigConfig, cam2flange=None, c4_mm: float | None = None):
+def tool_spheres(cfg: RigConfig, cam2flange=None, wrist_mm: float | None = None):
     """Checked spheres fixed to the flange: centres (m, 3) in the flange frame, radii, parts.
 
     The camera capsule runs from the lens front back to the flange face; the
-    flange part is a sphere at the flange and one at the wrist centre. Sphere
+    flange part is a sphere at the flange and one at the wrist point ``wrist_mm`` behind
+    it (the arm's ``Kinematics.wrist_mm``; default the IRB 1600's ``c4``). Sphere
     centres along a capsule are no further apart than half its radius, so the
     spheres cover its surface to within 3 % of the radius.
     """
     cam = cfg.camera
     cam2flange = cfg.camera.cam2flange if cam2flange is None else cam2flange
-    c4 = cfg.robot.c4_mm if c4_mm is None else c4_mm
+    c4 = cfg.robot.c4_mm if wrist_mm is None else wrist_mm
     front = transform_points(cam2flange, [0.0, 0.0, cam.lens_front_mm])
     cam_pts = _capsule(np.zeros(3), front, cam.housing_radius_mm)
     wrist = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -c4]])
@@ -225,9 +226,10 @@ def tool_spheres(cfg: RigConfig, cam2flange=None, c4_mm: float | None = None):
 def part_spheres(kin, joints, cfg: RigConfig, cam2flange=None):
     """All checked spheres of the robot at joints (n, 6), base frame.
 
-    Parts: the camera and the flange (``tool_spheres``) and the arm: the lower
-    arm from the J2 axis to the J3 axis and the upper arm from J3 to the wrist
-    centre, as capsules of ``robot.link_radius_mm``.
+    Parts: the camera and the flange (``tool_spheres``) and the arm: its checked links
+    (``Kinematics.link_segments``: the IRB 1600's lower arm from the J2 axis to the J3 axis
+    and upper arm from J3 to the wrist centre; a UR arm's upper arm, forearm and wrist
+    links) as capsules of ``robot.link_radius_mm`` (a wrist link: ``flange_radius_mm``).
 
     Returns
     -------
@@ -236,19 +238,19 @@ def part_spheres(kin, joints, cfg: RigConfig, cam2flange=None):
     parts : list of str, length m
     """
     q = np.asarray(joints, dtype=float).reshape(-1, 6)
-    tc, tr, tp = tool_spheres(cfg, cam2flange, kin.params["c4"])
+    tc, tr, tp = tool_spheres(cfg, cam2flange, kin.wrist_mm)
     tool = transform_points(kin.forward(q)[:, None], tc[None])
-    jp = kin.joint_positions(q)  # (n, 6, 3): J1..J5 origins, flange
-    r = cfg.robot.link_radius_mm
-    n_low = len(_capsule(np.zeros(3), np.array([0.0, 0.0, kin.params["c2"]]), r))
-    n_up = len(_capsule(np.zeros(3), np.array([0.0, 0.0, kin.params["c3"]]), r))
-    t_low = np.linspace(0, 1, n_low)[None, :, None]
-    t_up = np.linspace(0, 1, n_up)[None, :, None]
-    low = jp[:, 1:2] + t_low * (jp[:, 2:3] - jp[:, 1:2])
-    up = jp[:, 3:4] + t_up * (jp[:, 4:5] - jp[:, 3:4])
-    centres = np.concatenate([tool, low, up], axis=1)
-    radii = np.concatenate([tr, np.full(n_low + n_up, r)])
-    return centres, radii, tp + ["arm"] * (n_low + n_up)
+    seg = kin.link_segments(q)  # (n, links, 2, 3)
+    centres, radii = [tool], [tr]
+    for k, (length, kind) in enumerate(zip(kin.link_lengths, kin.link_kinds, strict=True)):
+        r = cfg.robot.link_radius_mm if kind == "link" else cfg.robot.flange_radius_mm
+        m = len(_capsule(np.zeros(3), np.array([0.0, 0.0, length]), r))
+        t = np.linspace(0, 1, m)[None, :, None]
+        a, b = seg[:, k, 0][:, None], seg[:, k, 1][:, None]
+        centres.append(a + t * (b - a))
+        radii.append(np.full(m, r))
+    n_arm = sum(len(x) for x in radii[1:])
+    return np.concatenate(centres, axis=1), np.concatenate(radii), tp + ["arm"] * n_arm
 
 
 def zone_depths(kin, joints, cfg, zones, cam2flange=None):

@@ -168,10 +168,10 @@ class ABBRobot:
         poll_s: float = 0.05,
         timeout_s: float | None = None,
     ):
-        from robogonio.plan.kinematics import Kinematics
+        from robogonio.plan.arms import kinematics_for
 
         hw = cfg.hardware
-        self.cfg, self.kin = cfg, Kinematics(cfg.robot)
+        self.cfg, self.kin = cfg, kinematics_for(cfg.robot)
         self._allowed = np.zeros((0, 6)) if allowed is None else np.array(allowed, float)
         self.dry_run, self.poll_s = bool(dry_run), poll_s
         self.timeout_s = float(hw.robot_timeout_s if timeout_s is None else timeout_s)
@@ -352,9 +352,9 @@ class HandshakeRobot:
         poll_s: float = 0.05,
         visits=None,
     ):
-        from robogonio.plan.kinematics import Kinematics
+        from robogonio.plan.arms import kinematics_for
 
-        self.cfg, self.kin, self.rws = cfg, Kinematics(cfg.robot), rws
+        self.cfg, self.kin, self.rws = cfg, kinematics_for(cfg.robot), rws
         self.in_position, self.capture_done = in_position, capture_done
         self.timeout_s, self.joint_tol_deg, self.poll_s = timeout_s, joint_tol_deg, poll_s
         self.visits = None if visits is None else np.asarray(visits, float).reshape(-1, 6)

@@ -74,10 +74,10 @@ def _robot(report, cfg, robot, plan):
         level = "ok" if got.lower() == want.lower() else level_if_not
         report.add(level, "robot", f"{name.removeprefix('get_').replace('_', ' ')}: {got}")
     if plan is not None:
-        from robogonio.plan.kinematics import Kinematics
+        from robogonio.plan.arms import kinematics_for
 
         first = plan.ik.joints[plan.schedules[cfg.schedule.order].robot_visits()[0]]
-        bad = check_moves(Kinematics(cfg.robot), np.stack([q, first]), cfg)
+        bad = check_moves(kinematics_for(cfg.robot), np.stack([q, first]), cfg)
         if bad:
             v = max(bad, key=lambda b: b.depth_mm)
             report.add(

@@ -46,7 +46,7 @@ import numpy as np
 
 from robogonio.config import RigConfig
 from robogonio.frames import invert_transform, transform_from_rotation, transform_points
-from robogonio.plan.kinematics import Kinematics
+from robogonio.plan.arms import kinematics_for
 from robogonio.plan.lights import light_positions
 from robogonio.rig.protocols import DeviceTimeout, DroppedFrame, Frame
 from robogonio.rig.sim.scene import Scene
@@ -145,21 +145,23 @@ def _key(*parts) -> np.random.Generator:
 
 
 class SimRobot:
-    """IRB 1600 with perturbed links: reports the nominal pose, lands at the true one."""
+    """The rig's arm with perturbed kinematic parameters (each length of its family by a
+    length error, each joint offset by an angle error): reports the nominal pose, lands at
+    the true one.
+    """
 
     def __init__(self, cfg: RigConfig, params: TwinParams, rng, faults: Faults, seed: int):
-        self.nominal = Kinematics(cfg.robot)
+        self.nominal = kinematics_for(cfg.robot)
         p = self.nominal.params
-        true = {
-            k: p[k] + (params.draw(rng, params.robot.link_sigma_mm) if k != "b" else 0.0)
-            for k in ("a1", "a2", "b", "c1", "c2", "c3", "c4")
-        }
+        true = dict(p)
+        for k in self.nominal.length_keys:
+            true[k] = p[k] + params.draw(rng, params.robot.link_sigma_mm)
         true["offsets"] = tuple(
             np.asarray(p["offsets"])
             + np.radians(params.draw(rng, params.robot.offset_sigma_deg, 6))
         )
         self.true_params = true
-        self.true = Kinematics(cfg.robot, overrides=true)
+        self.true = self.nominal.with_parameters(true)
         self.params = params
         self.faults = faults
         self.seed = seed
