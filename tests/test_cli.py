@@ -43,7 +43,8 @@ def test_init_then_plan_json(tmp_path, capsys):
 def test_plan_prints_margins(tmp_path, capsys):
     assert main(["plan", "--out", str(tmp_path), "--step-deg", "15", "--no-plot"]) == 0
     text = capsys.readouterr().out
-    assert "66 stops" in text and "worst wrist margin" in text and "per-light" in text
+    assert "66 stops" in text and "worst singularity margin (wrist |q5|)" in text
+    assert "per-light" in text
 
 
 def test_bad_config_names_the_key(tmp_path, capsys):

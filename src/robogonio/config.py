@@ -597,6 +597,9 @@ class HardwareConfig(_Section):
     max_tcp_mm_s: float = _f(250.0, "TCP speed cap of the motion programs, mm/s", 1.0, 2000.0)
     in_position_signal: str = _f("doInPosition", "offline mode: controller output at a stop")
     capture_done_signal: str = _f("diCaptureDone", "offline mode: input set after capturing")
+    ur_host: str = _f("192.168.1.10", "a Universal Robots controller's address (RTDE)")
+    ur_in_position_do: int = _f(0, "a UR's standard digital output set at a stop", 0, 7)
+    ur_capture_done_di: int = _f(0, "a UR's standard digital input set after capturing", 0, 7)
     lights_port: str = _f("/dev/ttyACM0", "relay board's serial port or pyserial URL")
     lights_channels: tuple = _f(
         (), "relay channel of bulb 0, 1, ...; empty: bulb i on relay i", 0, 31
@@ -929,13 +932,16 @@ def render_toml(config: RigConfig | None = None) -> str:
     return "\n".join(lines)
 
 
-def write_default_config(path: str | Path, overwrite: bool = False) -> Path:
-    """Write the commented default ``rig.toml``; refuse to overwrite unless asked."""
+def write_default_config(path: str | Path, overwrite: bool = False,
+                         config: RigConfig | None = None) -> Path:  # fmt: skip
+    """Write the commented default ``rig.toml`` (or ``config``'s); refuse to overwrite
+    unless asked.
+    """
     path = Path(path)
     if path.is_dir():
         path = path / "rig.toml"
     if path.exists() and not overwrite:
         raise naming(FileExistsError(f"{path} exists; it may be replaced"), option="overwrite")
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(render_toml(), encoding="utf-8")
+    path.write_text(render_toml(config), encoding="utf-8")
     return path

@@ -49,7 +49,7 @@ def _cmd_demo(args) -> int:
 
     t0 = time.perf_counter()
     kw = pick(args, "material", "seed")
-    scans = DemoScans(**pick(args, "step_deg", "captures"))
+    scans = DemoScans(**pick(args, "step_deg", "captures", "robot"))
     log = functools.partial(print, flush=True)
     s = run_demo(args.out, **kw, scans=scans, params=twin_params(args), log=log)
     out = args.out
@@ -67,22 +67,36 @@ def _cmd_demo(args) -> int:
     )
 
 
+def _rig(args):
+    """The rig of ``--config`` (the default if omitted), with ``--robot``'s arm in place of
+    its own when given.
+    """
+    from robogonio.config import load_config
+
+    cfg = load_config(getattr(args, "config", None))
+    if getattr(args, "robot", None):
+        from robogonio.plan.arms import config_for_arm
+
+        cfg = config_for_arm(cfg, args.robot)
+    return cfg
+
+
 def _cmd_init(args) -> int:
     from robogonio.config import write_default_config
 
     check_not_in_session(args.path)
-    return say([f"wrote {write_default_config(args.path, overwrite=args.force)}"])
+    path = write_default_config(args.path, overwrite=args.force, config=_rig(args))
+    return say([f"wrote {path}"])
 
 
 def _cmd_plan(args) -> int:
-    from robogonio.config import load_config
     from robogonio.io.plan import plan_summary, write_plan
     from robogonio.plan import plan_hemisphere
 
     t0 = time.perf_counter()
     check_not_in_session(args.out)  # a session's plan is the one it was taken along
     progress = None if args.json else text.terminal_progress("centre search")
-    cfg = load_config(args.config)
+    cfg = _rig(args)
     design = None
     if args.captures is not None:
         from robogonio.io.prior import open_prior
@@ -226,7 +240,7 @@ def _parsers_scan(sub) -> None:
     from robogonio.targets import KIND_SPECS, KINDS
 
     q = add(sub, "demo", _cmd_demo, "the whole instrument on the simulated rig")
-    common(q, "twin")
+    common(q, "twin", "robot")
     q.add_argument("--step-deg", type=float, default=15.0, help="grid step, deg (7.5: full)")
     few = "a few-capture plan of N captures instead of the grid (robogonio plan --captures)"
     q.add_argument("--captures", type=int, metavar="N", help=few)
@@ -242,8 +256,9 @@ def _parsers_scan(sub) -> None:
     q = add(sub, "init", _cmd_init, "write a commented default rig.toml")
     q.add_argument("path", type=Path, help="file (or folder) to write")
     q.add_argument("--force", action="store_true", help="overwrite an existing file")
+    common(q, "robot")
     q = add(sub, "plan", _cmd_plan, "plan and check a scan; write its files and a plot")
-    common(q, "config", "json")
+    common(q, "config", "json", "robot")
     q.add_argument("--out", type=Path, default=Path("plan"), help="output folder")
     q.add_argument("--step-deg", type=float, help="grid step in elevation and azimuth, deg")
     q.add_argument("--order", choices=ORDERS, help="capture order of schedule.csv and RAPID")

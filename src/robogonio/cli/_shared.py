@@ -70,10 +70,21 @@ _MATERIAL = (
     f"(default {DEFAULT_MATERIAL})"
 )
 _BOARD = "inner corners, or charuco:COLSxROWS squares (default: rig.toml [calibration.board])"
+
+
+def _arms() -> list:
+    from robogonio.plan.arms import ARM_MODELS
+
+    return list(ARM_MODELS)
+
+
+_ROBOT = ("the arm in place of the rig's (the maker's data, its hemisphere centre, its "
+          "driver): " + ", ".join(_arms()))  # fmt: skip
 #: Arguments several commands share, by name.
 _SHARED = {
     "config": [("--config", {"type": Path, "help": "rig.toml (the default rig if omitted)"})],
     "json": [("--json", {"action": "store_true", "help": "print the result as JSON"})],
+    "robot": [("--robot", {"choices": _arms(), "metavar": "MODEL", "help": _ROBOT})],
     "twin": [("--seed", {"type": int, "default": 0, "help": "seed of the simulated cell"}),
              ("--scale", {"type": float, "help": "image size / the sensor's (default: the twin "
                           "file's, else 0.125)"}),

@@ -165,12 +165,23 @@ def write_plan(plan, out, extra: dict | None = None) -> dict[str, Path]:
     files["plan"] = path
     for name, path, text in (
         ("rig", out / "rig.toml", render_toml(plan.config)),
-        ("rapid", out / "scan.mod", rapid_module(plan)),
+        _offline_program(plan, out),
     ):
         with atomic_write(path, "w") as f:
             f.write(text)
         files[name] = path
     return files
+
+
+def _offline_program(plan, out: Path) -> tuple:
+    """The controller's own program of the plan: an ABB's RAPID module (``scan.mod``) or a
+    Universal Robots arm's URScript (``scan.script``), by the arm's family.
+    """
+    if plan.kinematics.family == "ur":
+        from robogonio.plan.urscript import urscript_program
+
+        return "urscript", out / "scan.script", urscript_program(plan)
+    return "rapid", out / "scan.mod", rapid_module(plan)
 
 
 def read_plan(path):

@@ -130,6 +130,9 @@ class Plan:
             "duration_breakdown_s": {
                 o: {k: round(v, 1) for k, v in d.items()} for o, d in self.durations.items()
             },
+            "robot": self.config.robot.model,
+            # The singularity margin: |q5| for the OPW family, the least of the wrist's,
+            # elbow's and shoulder's for a UR arm (the key keeps its older name).
             "worst_wrist_margin_deg": float(np.degrees(ik.wrist_margin.min())),
             "worst_joint_margin_deg": float(np.degrees(ik.limit_margin.min())),
             "worst_joint_margin_per_axis_deg": [round(float(v), 2) for v in jm],

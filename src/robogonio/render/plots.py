@@ -72,7 +72,7 @@ def plot_trajectory(plan, path: str | Path, axis_mm: float = 60.0) -> Path:
     ax.set_zlabel("z (mm)")
     s = plan.summary()
     ax.set_title(
-        f"{s['stops']} stops, {s['captures']} captures; worst |q5| "
+        f"{s['stops']} stops, {s['captures']} captures; worst singularity margin "
         f"{s['worst_wrist_margin_deg']:.1f} deg, joint margin "
         f"{s['worst_joint_margin_deg']:.1f} deg",
         fontsize=9,

@@ -45,6 +45,17 @@ def format_duration(s: float) -> str:
     return f"{h} h {m:02d} min" if h else f"{m} min {sec:02d} s"
 
 
+def _singularity(s: dict) -> str:
+    """What a plan's singularity margin measures, by its arm's family."""
+    from robogonio.plan.arms import arm_model
+
+    try:
+        family = arm_model(s.get("robot", "")).family
+    except ValueError:
+        family = "opw"
+    return "(wrist |q5|)" if family == "opw" else "(wrist, elbow, shoulder)"
+
+
 def plan_text(s: dict, durations: dict) -> list[str]:
     """A plan's summary (``robogonio.io.plan.plan_summary`` with ``planning_s``, ``files``
     and, after a centre search, ``centre_search``) and its modeled durations per order.
@@ -56,7 +67,8 @@ def plan_text(s: dict, durations: dict) -> list[str]:
         f"(left out: {left})",
         f"  centre {s['centre_mm']} mm, radius {s['radius_mm']} mm, steps "
         f"{s['step_deg']['elevation']} / {s['step_deg']['azimuth']} deg (elevation / azimuth)",
-        f"  reachable: every stop; worst wrist margin |q5| {s['worst_wrist_margin_deg']:.1f} deg,"
+        f"  reachable by the {s.get('robot', 'robot')}: every stop; worst singularity margin "
+        f"{_singularity(s)} {s['worst_wrist_margin_deg']:.1f} deg,"
         f" worst joint-limit margin {s['worst_joint_margin_deg']:.1f} deg at {s['worst_stop']}",
         f"  worst margin per joint: {jm} deg",
         f"  safety: every stop and move clear of the keep-out volumes; FK check "

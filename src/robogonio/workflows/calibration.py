@@ -483,7 +483,7 @@ def _check_refinement(rig, distances_mm, frames, max_evaluations) -> None:
 
 def refine_axis_session(
     root,
-    distances_mm=(400.0, 650.0),
+    distances_mm=None,
     frames: int = 2,
     max_evaluations: int = 24,
     exposure_s: float | None = None,
@@ -495,6 +495,8 @@ def refine_axis_session(
     on, from that session's intrinsics and hand-eye result; written to
     calibration/photometric.json with the difference images (fig6_difference.png).
 
+    ``distances_mm``: the roll pairs' distances from the board (default: the arm's,
+    ``robogonio.plan.arms.ArmModel.roll_distances_mm``).
     The board must still lie where it was (on the sample plane, centred). ``rig="real"``
     drives the cell of the session's rig.toml (``robogonio.rig.connect.real_cell``, closed
     afterwards); ``devices``: ``(robot, camera, lights)`` already open; by default the
@@ -506,6 +508,11 @@ def refine_axis_session(
     from robogonio.plan.calibration import roll_views
     from robogonio.render.plots import plot_difference_images
 
+    if distances_mm is None:
+        from robogonio.plan.arms import arm_model
+
+        distances_mm = arm_model(load_config(Path(root) / "plan" / "rig.toml").robot.model)
+        distances_mm = distances_mm.roll_distances_mm
     _check_refinement(rig, distances_mm, frames, max_evaluations)
     if rig == "real" and devices is None:
         from robogonio.rig.connect import real_cell

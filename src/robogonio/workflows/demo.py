@@ -67,13 +67,16 @@ class DemoScans:
     a few-capture plan of that many captures (``robogonio.plan.captures``), for the
     material, reference, artifact and mirror scans alike; ``calibration_poses``
     checkerboard views; ``axis_evaluations``: the photometric axis refinement's rig
-    evaluations per stage (``robogonio.workflows.calibration.refine_axis_session``).
+    evaluations per stage (``robogonio.workflows.calibration.refine_axis_session``);
+    ``robot``: the arm that takes them (``[robot] model``, ``robogonio.plan.arms``; None:
+    the default rig's IRB 1600), with the maker's data and its hemisphere centre.
     """
 
     step_deg: float = 15.0
     captures: int | None = None
     calibration_poses: int = 20
     axis_evaluations: int = 6
+    robot: str | None = None
 
 
 def run_demo(
@@ -121,6 +124,10 @@ def run_demo(
     run = _DemoRun(out, material, seed, params, log, prior)
     scans = scans if scans is not None else DemoScans()
     run.scans = scans
+    if scans.robot is not None:
+        from robogonio.plan.arms import config_for_arm
+
+        run.cfg = config_for_arm(run.cfg, scans.robot)
     run.plan_scan(scans.step_deg, scans.calibration_poses, scans.captures)
     calib = run.calibrate()
     measured = run.measure(calib)
