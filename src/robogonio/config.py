@@ -600,6 +600,14 @@ class HardwareConfig(_Section):
     ur_host: str = _f("192.168.1.10", "a Universal Robots controller's address (RTDE)")
     ur_in_position_do: int = _f(0, "a UR's standard digital output set at a stop", 0, 7)
     ur_capture_done_di: int = _f(0, "a UR's standard digital input set after capturing", 0, 7)
+    ur_payload_kg: float = _f(1.2, "a UR's payload: the camera and its mount, kg", 0.0, 50.0)
+    ur_payload_cog_mm: tuple = _f(
+        (0.0, 0.0, 60.0),
+        "a UR's payload's centre of gravity in the flange frame, mm",
+        -1000.0,
+        1000.0,
+        shape=(3,),
+    )
     lights_port: str = _f("/dev/ttyACM0", "relay board's serial port or pyserial URL")
     lights_channels: tuple = _f(
         (), "relay channel of bulb 0, 1, ...; empty: bulb i on relay i", 0, 31

@@ -15,6 +15,7 @@ Joint angles are radians inside the code, ``(..., 6)`` arrays.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -26,6 +27,7 @@ from robogonio.config import RobotConfig
 from robogonio.frames import invert_transform, transform_from_rotation
 
 __all__ = [
+    "Checks",
     "IKSolution",
     "Kinematics",
     "OPWKinematics",
@@ -393,9 +395,12 @@ def stop_margins(
     return best, np.where(np.isfinite(best)[:, None], q[np.arange(len(q)), k], np.nan)
 
 
-def _path_choice(q, score, best, speed, accel, slack=MARGIN_SLACK) -> np.ndarray:
+def _path_choice(q, score, best, speed, accel, slack=MARGIN_SLACK, move_collides=None):
     """The candidate of each stop: within ``slack`` of its best margin (never below
-    the plan's worst stop), the shortest move from the previous stop's choice.
+    the plan's worst stop), the shortest move from the previous stop's choice; with
+    ``move_collides(q_from, q_to) -> bool``, the shortest move that does not collide, from
+    any usable candidate if every one within the slack does (the shortest of all when every
+    move collides: the plan's check then names it).
     """
     n = len(q)
     threshold = np.maximum(best - slack, np.minimum(best, best.min()))
@@ -406,11 +411,35 @@ def _path_choice(q, score, best, speed, accel, slack=MARGIN_SLACK) -> np.ndarray
         if prev is None:
             k = ok[np.argmax(score[i, ok] - 1e-6 * np.abs(q[i, ok]).sum(axis=-1))]
         else:
-            t = move_time_s(prev, q[i, ok], speed, accel)
-            k = ok[np.argmin(t - 1e-6 * score[i, ok])]
+            k = _shortest(prev, q[i], score[i], ok, speed, accel)[0]
+            if move_collides is not None:
+                # Every move within the slack collides: give up more margin (the plan
+                # reports its worst).
+                usable = np.flatnonzero(np.isfinite(score[i]))
+                wider = _shortest(prev, q[i], score[i], np.setdiff1d(usable, ok), speed, accel)
+                order = [*_shortest(prev, q[i], score[i], ok, speed, accel), *wider]
+                k = next((c for c in order if not move_collides(prev, q[i, c])), k)
         choice[i] = k
         prev = q[i, k]
     return choice
+
+
+def _shortest(prev, q, score, idx, speed, accel) -> np.ndarray:
+    """The candidates ``idx`` of one stop, shortest move from ``prev`` first."""
+    if not len(idx):
+        return idx
+    t = move_time_s(prev, q[idx], speed, accel)
+    return idx[np.argsort(t - 1e-6 * score[idx], kind="stable")]
+
+
+@dataclass(frozen=True)
+class Checks:
+    """The collision tests a path choice honours: ``stop(joints (m, 6)) -> bool (m,)`` at
+    the stops, and ``move(q_from, q_to) -> bool`` of the joint move between two.
+    """
+
+    stop: Callable
+    move: Callable | None = None
 
 
 def _fk_check(kin: Kinematics, joints, flange2base) -> np.ndarray:
@@ -459,9 +488,11 @@ def solve_stops(
         Axis speeds (rad/s) and accelerations (rad/s^2) for the move-time tie-break.
     labels : sequence of str, optional
         A name per stop for the error message.
-    collides : callable, optional
+    collides : callable or Checks, optional
         ``collides(joints (m, 6)) -> bool (m,)``: candidates for which it is
-        True are not used (a collision at the stop itself).
+        True are not used (a collision at the stop itself). A ``Checks`` adds the test
+        of the moves: of the candidates within the margin, the shortest move that does
+        not collide is taken.
     usable : callable, optional
         ``usable(cam2base (n, R, 4, 4)) -> bool (n, R)``: the camera poses at each roll
         that may be used (a calibration view that must see its whole board); the others
@@ -474,6 +505,9 @@ def solve_stops(
     """
     cam2base = np.asarray(cam2base, float)
     n = len(cam2base)
+    move_collides = None
+    if isinstance(collides, Checks):
+        collides, move_collides = collides.stop, collides.move
     rolls = np.arange(0.0, 2 * np.pi - 1e-9, roll_step)
     q0, roll0, branch0 = _candidates(kin, cam2base, cam2flange, rolls)
     s0 = _usable_scores(kin, q0, cam2base, rolls, usable)
@@ -489,7 +523,8 @@ def solve_stops(
     bad = np.flatnonzero(~np.isfinite(best))
     if bad.size:
         raise _unreachable(bad, n, labels, by_collision=bool(reachable[bad].all()))
-    choice = _path_choice(q, score, best, *axes, getattr(kin, "margin_slack", MARGIN_SLACK))
+    slack = getattr(kin, "margin_slack", MARGIN_SLACK)
+    choice = _path_choice(q, score, best, *axes, slack, move_collides)
     joints = q[np.arange(n), choice]
     roll = roll_of[choice]
     cam2base_r = cam2base @ roll_about_z(roll)

@@ -20,6 +20,7 @@ from robogonio.config import RigConfig
 from robogonio.frames import invert_transform
 from robogonio.plan.arms import kinematics_for
 from robogonio.plan.kinematics import (
+    Checks,
     IKSolution,
     Kinematics,
     UnreachableError,
@@ -189,9 +190,14 @@ def _solve(kin, cfg: RigConfig, cam2base, labels, zones, usable=None):
     accel = np.radians(r.axis_accel_deg_s2)
     roll = np.radians(r.roll_step_deg)
     try:
-        collides = collision_test(kin, cfg, zones)
+        zones_ = zones_from_config(cfg) if zones is None else zones
+
+        def move_collides(a, b) -> bool:
+            return bool(check_moves(kin, np.stack([a, b]), cfg, zones_))
+
+        checks = Checks(collision_test(kin, cfg, zones), move_collides)
         return solve_stops(
-            kin, cam2base, cfg.camera.cam2flange, roll, (speed, accel), labels, collides, usable
+            kin, cam2base, cfg.camera.cam2flange, roll, (speed, accel), labels, checks, usable
         )
     except UnreachableError as exc:
         if not exc.by_collision:

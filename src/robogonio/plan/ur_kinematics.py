@@ -71,14 +71,15 @@ class URKinematics:
     turn_joints = (0, 3, 5)
     #: The parameters the twin perturbs by a length error.
     length_keys = UR_LENGTHS
-    #: A stop may give up this much margin for a shorter move: the elbow's and shoulder's
-    #: terms change a UR's margin by tens of degrees between configurations, and a
-    #: configuration kept from stop to stop is what keeps its moves short.
-    margin_slack = np.radians(20.0)
-    #: The slots a plan uses: the shoulder facing the work (``q1`` near the wrist point's
-    #: azimuth). The other shoulder reaches back over the base, and a plan that mixed the
-    #: two would swing the arm half a turn between neighbouring stops.
-    plan_branches = (4, 5, 6, 7)
+    #: A stop may give up this much margin for a shorter move.
+    margin_slack = np.radians(5.0)
+    #: The one configuration a plan uses: the shoulder facing the work (``q1`` near the
+    #: wrist point's azimuth), ``q3 < 0`` and ``q5 > 0`` (slot 6). The other shoulder
+    #: reaches back over the base; a change of elbow or wrist between neighbouring stops
+    #: swings the camera through the table or the stand on its joint-space move (the
+    #: default hemisphere at 30, 15 and 7.5 deg plans in this one for the UR5e, UR10e and
+    #: UR16e, and fails in several of the others).
+    plan_branches = (6,)
 
     def __init__(self, robot, dh_mm: dict, solver, overrides: dict | None = None):
         self.nominal = {k: float(dh_mm[k]) for k in UR_LENGTHS}

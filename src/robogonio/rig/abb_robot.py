@@ -5,13 +5,9 @@ Motion goes through ``abb-motion-program-exec`` (a motion program of one
 pose reads through ``abb-robot-client``'s RWS client. Quaternions are
 scalar-first at this boundary only.
 
-Safety:
+Safety: ``ABBRobot`` is a ``robogonio.rig.safe_robot.SafeRobot`` (the allowed targets,
+the check of each move before it is sent, the verification after it); beneath it:
 
-- only joints the driver was given (the stops of a checked plan, or targets
-  that ``robogonio.plan.motion.checked_joints`` checked, through ``allow``)
-  may be commanded; anything else is refused before a byte is sent;
-- the joint move from where the robot stands to the target is checked against
-  the keep-out volumes before it is sent (``SafetyError``: jog first);
 - the joint speed is the configured fraction of the slowest axis speed, and
   the TCP speed is capped at ``max_tcp_mm_s``;
 - every move is waited for (``timeout_s``); a timeout, a lost controller or
@@ -43,6 +39,7 @@ import numpy as np
 
 from robogonio.frames import transform_from_pq
 from robogonio.rig.protocols import DeviceTimeout, HardwareFault
+from robogonio.rig.safe_robot import SafeRobot
 
 __all__ = ["ABBRobot", "HandshakeRobot", "open_rws", "rws_call", "rws_credentials"]
 
@@ -136,8 +133,71 @@ def read_flange_pose(rws) -> np.ndarray:
     return transform_from_pq(np.asarray(t.trans, float), [x, y, z, w])
 
 
-class ABBRobot:
-    """The robot over RWS.
+class _RWSArm:
+    """The IRC5's side of a move (``robogonio.rig.safe_robot.ArmAdapter``): a motion program
+    of one ``MoveAbsJ`` over RWS, polled until it ends (stopped on a timeout, a lost
+    controller or Ctrl-C), and the RWS reads.
+    """
+
+    def __init__(self, cfg, client, rws, poll_s: float, timeout_s: float):
+        self.cfg, self.client, self.rws = cfg, client, rws
+        self.poll_s, self.timeout_s = poll_s, timeout_s
+        self.max_tcp_mm_s = float(cfg.hardware.max_tcp_mm_s)
+
+    @property
+    def speed(self) -> tuple[float, float]:
+        r = self.cfg.robot
+        deg_s = float(np.min(r.axis_speed_deg_s)) * r.speed_fraction
+        # TCP speed: the joint speed at a 1 m lever, capped; orientation speed in deg/s.
+        return min(self.max_tcp_mm_s, np.radians(deg_s) * 1000.0), deg_s
+
+    def describe(self, q) -> str:
+        tcp, _ = self.speed
+        return f"MoveAbsJ [{', '.join(f'{v:.4f}' for v in np.degrees(q))}] v_tcp {tcp:.0f} fine"
+
+    def move(self, q) -> None:
+        from abb_motion_program_exec import MotionProgram, fine, jointtarget, speeddata
+
+        tcp, ori = self.speed
+        program = MotionProgram()
+        program.MoveAbsJ(jointtarget(np.degrees(q), [9e9] * 6), speeddata(tcp, ori, 5000, 5000),
+                         fine)  # fmt: skip
+        rws_call(
+            "controller refused the motion program",
+            lambda: self.client.execute_motion_program(program, wait=False),
+        )
+        t_end = time.monotonic() + self.timeout_s
+        try:
+            while rws_call("reading the execution state", self.client.is_motion_program_running):
+                if time.monotonic() > t_end:
+                    raise DeviceTimeout(
+                        f"robot not in position after {self.timeout_s} s ({self.describe(q)})"
+                    )
+                time.sleep(self.poll_s)
+        except BaseException:
+            # A timeout, a lost controller or Ctrl-C: the robot must not go on alone.
+            try:
+                rws_call("stopping the motion program", self.client.stop_motion_program)
+            except HardwareFault as exc:
+                log.error("robot: could not stop the motion program: %s", exc)
+            raise
+
+    def read_joints(self) -> np.ndarray:
+        return read_joints(self.rws)
+
+    def read_flange_pose(self) -> np.ndarray:
+        return read_flange_pose(self.rws)
+
+    def close(self) -> None:
+        """End the RWS session (the controller keeps only a few)."""
+        close = getattr(self.rws, "close", None)
+        if close is not None:
+            close()
+
+
+class ABBRobot(SafeRobot):
+    """The robot over RWS: ``SafeRobot`` (allowed targets, the move's check, the
+    verification) over the IRC5's motion programs.
 
     Parameters
     ----------
@@ -168,18 +228,8 @@ class ABBRobot:
         poll_s: float = 0.05,
         timeout_s: float | None = None,
     ):
-        from robogonio.plan.arms import kinematics_for
-
         hw = cfg.hardware
-        self.cfg, self.kin = cfg, kinematics_for(cfg.robot)
-        self._allowed = np.zeros((0, 6)) if allowed is None else np.array(allowed, float)
-        self.dry_run, self.poll_s = bool(dry_run), poll_s
-        self.timeout_s = float(hw.robot_timeout_s if timeout_s is None else timeout_s)
-        self.joint_tol_deg, self.pose_tol_mm = float(hw.joint_tol_deg), float(hw.pose_tol_mm)
-        self.max_tcp_mm_s = float(hw.max_tcp_mm_s)
-        self.sent: list[str] = []
-        self._q = None
-        self._stopped = None  # (joints, flange2base) read at the last verification
+        timeout_s = float(hw.robot_timeout_s if timeout_s is None else timeout_s)
         if not dry_run and (client is None or rws is None):
             from abb_motion_program_exec import MotionProgramExecClient
 
@@ -187,139 +237,16 @@ class ABBRobot:
             # One HTTP session for motion and reads: the controller allows few sessions.
             client = client or MotionProgramExecClient(abb_client=rws)
         self.client, self.rws = client, rws
-
-    @property
-    def allowed(self) -> np.ndarray:
-        """The checked targets (m, 6), rad, that may be commanded (a copy)."""
-        return self._allowed.copy()
-
-    def allow(self, joints) -> None:
-        """Add checked targets (m, 6) that may be commanded."""
-        self._allowed = np.vstack([self._allowed, np.atleast_2d(np.asarray(joints, float))])
-
-    # Protocol -----------------------------------------------------------------------
-
-    def move_to_joints(self, joints) -> None:
-        """Move to checked joints (rad) and return once the robot stands there."""
-        q = np.asarray(joints, float)
-        if q.shape != (6,):
-            raise ValueError(f"joints must have shape (6,), got {q.shape}")
-        if not len(self._allowed) or np.min(np.abs(self._allowed - q).max(axis=1)) > 1e-9:
-            raise ValueError(
-                "refusing a target that is not a checked one (plan stops or checked_joints): "
-                f"{np.degrees(q).round(3).tolist()} deg"
-            )
-        self._check_move(q)
-        program, text = self._program(q)
-        self.sent.append(text)
-        if self.dry_run:
-            log.info("robot (dry run): %s", text)
-            self._q = q
-            return
-        self._stopped = None  # from here on the robot may move
-        rws_call(
-            "controller refused the motion program",
-            lambda: self.client.execute_motion_program(program, wait=False),
-        )
-        t_end = time.monotonic() + self.timeout_s
-        try:
-            while rws_call("reading the execution state", self.client.is_motion_program_running):
-                if time.monotonic() > t_end:
-                    raise DeviceTimeout(f"robot not in position after {self.timeout_s} s ({text})")
-                time.sleep(self.poll_s)
-        except BaseException:
-            # A timeout, a lost controller or Ctrl-C: the robot must not go on alone.
-            try:
-                rws_call("stopping the motion program", self.client.stop_motion_program)
-            except HardwareFault as exc:
-                log.error("robot: could not stop the motion program: %s", exc)
-            raise
-        self._verify(q)
-        self._q = q
-
-    def close(self) -> None:
-        """End the RWS session (the controller keeps only a few)."""
-        close = getattr(self.rws, "close", None)
-        if close is not None and not self.dry_run:
-            close()
-
-    def joints(self) -> np.ndarray:
-        """The reported joints: read, or after a verified move the values read then (the
-        program has ended at a fine point: the robot stands still until the next move).
-        """
-        if self.dry_run:
-            return np.zeros(6) if self._q is None else self._q.copy()
-        if self._stopped is not None:
-            return self._stopped[0].copy()
-        return read_joints(self.rws)
-
-    def flange_pose(self) -> np.ndarray:
-        """The reported ``flange2base`` (read, or the one read at the last verification)."""
-        if self.dry_run:
-            return self.kin.forward(self.joints())
-        if self._stopped is not None:
-            return self._stopped[1].copy()
-        return read_flange_pose(self.rws)
-
-    # internals ----------------------------------------------------------------------
-
-    def _check_move(self, q):
-        """Refuse a joint move from where the robot stands to ``q`` that enters a keep-out
-        volume: the first move of a scan, of a resumed one, or after a jog was never part
-        of a checked order.
-        """
-        from robogonio.plan.safety import SafetyError, check_moves
-
-        if self.dry_run and self._q is None:
-            log.info("robot (dry run): first move not checked (the start position is unknown)")
-            return
-        here = self.joints()
-        bad = check_moves(self.kin, np.stack([here, q]), self.cfg)
-        if bad:
-            lines = "; ".join(v.describe(["the reported position", "the target"]) for v in bad[:5])
-            raise SafetyError(
-                f"refusing the move from {np.degrees(here).round(2).tolist()} deg: {lines}. "
-                "Jog the robot to a clear position first",
-                bad,
-            )
+        arm = _RWSArm(cfg, client, rws, poll_s, timeout_s)
+        super().__init__(cfg, arm, allowed=allowed, dry_run=dry_run)
+        self.timeout_s, self.max_tcp_mm_s = timeout_s, arm.max_tcp_mm_s
 
     @property
     def speed(self) -> tuple[float, float]:
         """The speed every move is sent with: TCP mm/s (the joint speed at a 1 m lever,
         capped at ``[hardware] max_tcp_mm_s``) and orientation deg/s.
         """
-        r = self.cfg.robot
-        deg_s = float(np.min(r.axis_speed_deg_s)) * r.speed_fraction
-        # TCP speed: the joint speed at a 1 m lever, capped; orientation speed in deg/s.
-        return min(self.max_tcp_mm_s, np.radians(deg_s) * 1000.0), deg_s
-
-    def _program(self, q):
-        tcp, ori = self.speed
-        deg = np.degrees(q)
-        text = f"MoveAbsJ [{', '.join(f'{v:.4f}' for v in deg)}] v_tcp {tcp:.0f} fine"
-        if self.dry_run:
-            return None, text
-        from abb_motion_program_exec import MotionProgram, fine, jointtarget, speeddata
-
-        mp = MotionProgram()
-        mp.MoveAbsJ(jointtarget(deg, [9e9] * 6), speeddata(tcp, ori, 5000, 5000), fine)
-        return mp, text
-
-    def _verify(self, q):
-        got, pose = read_joints(self.rws), read_flange_pose(self.rws)
-        dq = float(np.degrees(np.max(np.abs(got - q))))
-        if dq > self.joint_tol_deg:
-            raise HardwareFault(
-                f"robot reports joints {dq:.4f} deg from the target (tolerance "
-                f"{self.joint_tol_deg} deg)"
-            )
-        dp = float(np.linalg.norm(pose[:3, 3] - self.kin.forward(q)[:3, 3]))
-        if dp > self.pose_tol_mm:
-            raise HardwareFault(
-                f"robot reports a flange position {dp:.3f} mm from the target's (tolerance "
-                f"{self.pose_tol_mm} mm): check the controller's tool and base frames"
-            )
-        self._stopped = (got, pose)
+        return self.adapter.speed
 
 
 class HandshakeRobot:

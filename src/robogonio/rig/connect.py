@@ -4,10 +4,84 @@ from __future__ import annotations
 
 import contextlib
 import sys
+from collections.abc import Callable
+from dataclasses import dataclass
 
+from robogonio.registry import Registry
 from robogonio.rig.protocols import Devices
 
-__all__ = ["close_devices", "connect_real", "real_cell", "sigterm_as_exit"]
+__all__ = [
+    "ROBOT_DRIVERS",
+    "RobotDriver",
+    "close_devices",
+    "connect_real",
+    "real_cell",
+    "register_robot_driver",
+    "sigterm_as_exit",
+]
+
+
+@dataclass(frozen=True)
+class RobotDriver:
+    """A robot driver: ``open(cfg, allowed_joints, dry_run) -> Robot`` (a ``SafeRobot``
+    over the maker's protocol), ``offline(cfg, visits) -> Robot`` when the controller can
+    run the plan's own program while the driver follows its handshake (None: it cannot),
+    and a line of ``doc``.
+    """
+
+    name: str
+    open: Callable
+    doc: str
+    offline: Callable | None = None
+
+
+#: The robot drivers, by ``[hardware] robot``.
+ROBOT_DRIVERS: Registry = Registry("robot driver")
+
+
+def register_robot_driver(driver: RobotDriver) -> RobotDriver:
+    """Add a robot driver; returns it."""
+    return ROBOT_DRIVERS.register(driver)
+
+
+def _abb(cfg, allowed_joints, dry_run):
+    from robogonio.rig.abb_robot import ABBRobot
+
+    return ABBRobot(cfg, allowed=allowed_joints, dry_run=dry_run)
+
+
+def _abb_offline(cfg, visits):
+    from robogonio.rig.abb_robot import HandshakeRobot, open_rws
+
+    hw = cfg.hardware
+    return HandshakeRobot(cfg, open_rws(hw.robot_url), in_position=hw.in_position_signal,
+                          capture_done=hw.capture_done_signal, visits=visits)  # fmt: skip
+
+
+def _ur(cfg, allowed_joints, dry_run):
+    from robogonio.rig.ur_robot import URRobot
+
+    return URRobot(cfg, allowed=allowed_joints, dry_run=dry_run)
+
+
+register_robot_driver(RobotDriver(
+    "abb-rws", _abb, "ABB IRC5 over Robot Web Services (abb-motion-program-exec)",
+    offline=_abb_offline))  # fmt: skip
+register_robot_driver(RobotDriver("ur-rtde", _ur, "Universal Robots over RTDE (ur-rtde)"))
+
+
+def robot_driver(cfg) -> RobotDriver:
+    """The driver ``[hardware] robot`` names, checked against the arm it must drive."""
+    from robogonio.plan.arms import arm_model
+
+    driver = ROBOT_DRIVERS.lookup(cfg.hardware.robot)
+    arm = arm_model(cfg.robot.model)
+    if arm.driver != driver.name:
+        raise ValueError(
+            f"hardware.robot is {driver.name!r}, and the {arm.name} is driven by "
+            f'{arm.driver!r}: set [hardware] robot = "{arm.driver}"'
+        )
+    return driver
 
 
 def close_devices(devices) -> None:
@@ -72,8 +146,8 @@ def connect_real(
     opened all the same when a ``.cti`` is configured, else None). ``offline``: the controller
     runs the plan's RAPID module and the robot side follows its handshake; ``visits`` (m, 6)
     are the joints of the module's visits, in order. ``camera=False`` opens no camera.
+    The robot's driver is ``[hardware] robot``'s (``ROBOT_DRIVERS``).
     """
-    from robogonio.rig.abb_robot import ABBRobot, HandshakeRobot, open_rws
     from robogonio.rig.serial_lights import SerialLights
 
     hw = cfg.hardware
@@ -84,18 +158,18 @@ def connect_real(
             "hardware.camera_filter_wheel_nm is set, and the real cell has no filter wheel's "
             "driver yet (its camera delivers R, G, B): the twin takes a wheel (--rig twin)"
         )
+    driver = robot_driver(cfg)
     if offline:
         if dry_run:
             raise ValueError("the offline mode follows the controller: there is nothing to dry-run")
-        robot = HandshakeRobot(
-            cfg,
-            open_rws(hw.robot_url),
-            in_position=hw.in_position_signal,
-            capture_done=hw.capture_done_signal,
-            visits=visits,
-        )
+        if driver.offline is None:
+            raise ValueError(
+                f"the {driver.name} driver has no offline mode: it drives the arm online "
+                "(the plan's scan.script runs from the pendant without the capture side)"
+            )
+        robot = driver.offline(cfg, visits)
     else:
-        robot = ABBRobot(cfg, allowed=allowed_joints, dry_run=dry_run)
+        robot = driver.open(cfg, allowed_joints, dry_run)
     channels = [int(c) for c in hw.lights_channels] or None
     lights = SerialLights(
         hw.lights_port,
