@@ -41,24 +41,24 @@ class TwinRTDE:
         return getattr(self, f"_{name}")(*args)
 
     # control ----------------------------------------------------------------------------
-    def _setTcp(self, pose):  # noqa: N802 (ur-rtde's names)
+    def _setTcp(self, pose):
         self.tcp = _matrix(pose)
         return True
 
-    def _setPayload(self, mass, cog):  # noqa: N802
+    def _setPayload(self, mass, cog):
         return True
 
-    def _isJointsWithinSafetyLimits(self, q):  # noqa: N802
+    def _isJointsWithinSafetyLimits(self, q):
         return True
 
-    def _isPoseWithinSafetyLimits(self, pose):  # noqa: N802
+    def _isPoseWithinSafetyLimits(self, pose):
         return not self.refuse_pose
 
-    def _moveJ(self, q, speed, accel, asynchronous):  # noqa: N802
+    def _moveJ(self, q, speed, accel, asynchronous):
         self.target, self._left = np.asarray(q, float), self.polls
         return True
 
-    def _getAsyncOperationProgress(self):  # noqa: N802
+    def _getAsyncOperationProgress(self):
         if self._left < 0:
             return -1
         if self.moves == self.lost_at:
@@ -73,30 +73,30 @@ class TwinRTDE:
             return -1
         return 0
 
-    def _stopJ(self, a):  # noqa: N802
+    def _stopJ(self, a):
         self._left = -1
         return True
 
-    def _freedriveMode(self):  # noqa: N802
+    def _freedriveMode(self):
         return True
 
-    def _endFreedriveMode(self):  # noqa: N802
+    def _endFreedriveMode(self):
         return True
 
     def _disconnect(self):
         return None
 
     # receive ----------------------------------------------------------------------------
-    def _getActualQ(self):  # noqa: N802
+    def _getActualQ(self):
         return (self.twin.robot.joints() + self.off).tolist()
 
-    def _getActualTCPPose(self):  # noqa: N802
+    def _getActualTCPPose(self):
         return _pose(self.twin.robot.flange_pose() @ self.tcp)
 
-    def _isProtectiveStopped(self):  # noqa: N802
+    def _isProtectiveStopped(self):
         return self.protective
 
-    def _isEmergencyStopped(self):  # noqa: N802
+    def _isEmergencyStopped(self):
         return False
 
     def named(self, name):

@@ -4,6 +4,8 @@ a lost connection and an arm that ends off its target, each stopping the arm wit
 error; the driver chosen from the rig.
 """
 
+import json
+
 import numpy as np
 import pytest
 from rtde_fake import TwinRTDE
@@ -121,6 +123,6 @@ def test_the_urscript_program_is_the_plan(ur):
     visits = plan.schedules[cfg.schedule.order].robot_visits()
     moves = [line for line in text.splitlines() if line.strip().startswith("movej(")]
     assert len(moves) == len(visits) and text.count("capture(") == len(visits) + 1
-    first = np.array(eval(moves[0].split("movej(")[1].split("], a=")[0] + "]"))  # noqa: S307
+    first = np.array(json.loads(moves[0].split("movej(")[1].split("], a=")[0] + "]"))
     np.testing.assert_allclose(first, plan.ik.joints[visits[0]], atol=1e-7)
     assert "set_tcp(p[0, 0, 0.12, 0, 0, 0])" in text and text.rstrip().endswith("robogonio_scan()")
