@@ -126,3 +126,20 @@ def test_the_urscript_program_is_the_plan(ur):
     first = np.array(json.loads(moves[0].split("movej(")[1].split("], a=")[0] + "]"))
     np.testing.assert_allclose(first, plan.ik.joints[visits[0]], atol=1e-7)
     assert "set_tcp(p[0, 0, 0.12, 0, 0, 0])" in text and text.rstrip().endswith("robogonio_scan()")
+
+
+def test_rig_freedrive_frees_the_arm_until_enter(ur, monkeypatch, capsys, tmp_path):
+    import robogonio.rig.ur_robot as ur_robot
+    from robogonio.cli import main
+    from robogonio.config import render_toml
+
+    cfg, plan = ur
+    _, ctl, _ = _robot(cfg, plan)
+    monkeypatch.setattr(ur_robot, "open_rtde", lambda host: (ctl.control, ctl.receive))
+    monkeypatch.setattr("builtins.input", lambda prompt: "")
+    rig = tmp_path / "rig.toml"
+    rig.write_text(render_toml(cfg))
+    assert main(["rig", "freedrive", "--config", str(rig)]) == 0
+    assert ctl.named("freedriveMode") and ctl.named("endFreedriveMode")
+    assert "held at" in capsys.readouterr().out
+    assert main(["rig", "freedrive"]) == 2  # the ABB's driver has none

@@ -6,6 +6,7 @@ robogonio plan                   plan and check a scan, write its files
 robogonio acquire                a scan on the twin or the real cell (journaled, resumable)
 robogonio twin --write F.toml    the twin's world: its error sources, documented
 robogonio cell                   check the real cell's devices (moves nothing)
+robogonio rig freedrive          the arm free to be moved by hand (a UR), for the sample
 robogonio session check|repair   a session's soundness; its journal rebuilt from the frames
 robogonio calibrate STEP         intrinsics, handeye, refine, poses, lights, combine
 robogonio reduce                 material and Spectralon sessions to a samples table
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import math
 import os
 import sys
 import time
@@ -182,6 +184,27 @@ def _cmd_cell(args) -> int:
     return 0 if report.ok else EXIT_DEVICE
 
 
+def _cmd_rig(args) -> int:
+    from robogonio.rig.connect import robot_driver
+
+    cfg = _rig(args)
+    robot = robot_driver(cfg).open(cfg, None, False)
+    try:
+        freedrive = getattr(robot, "freedrive", None)
+        if freedrive is None:
+            raise ValueError(
+                f"the {cfg.hardware.robot} driver offers no freedrive: move the arm with its "
+                "pendant"
+            )
+        with freedrive():
+            input("robogonio rig: the arm is free to be moved by hand; Enter holds it again ")
+        q = robot.joints()
+    finally:
+        robot.close()
+    deg = [round(math.degrees(float(v)), 2) for v in q]
+    return say([f"robogonio rig: held at {deg} deg"])
+
+
 def _cmd_session(args) -> int:
     from robogonio.acquire.repair import check_session, repair_session
 
@@ -295,6 +318,9 @@ def _parsers_scan(sub) -> None:
     q.add_argument("--plan", type=Path, help="plan folder: check its first move")
     q.add_argument("--no-camera", action="store_true", help="robot and lights only")
     q.add_argument("--exposure", type=float, default=0.02, help="exposure of the checks, s")
+    q = add(sub, "rig", _cmd_rig, "the arm by hand: freedrive, for placing the sample")
+    q.add_argument("action", choices=("freedrive",))
+    common(q, "config", "robot")
     q = add(sub, "session", _cmd_session, "check a session, or rebuild its journal (repair)")
     q.add_argument("action", choices=("check", "repair"))
     common(q, "session", "json")
