@@ -232,3 +232,49 @@ def test_cell_check_finds_a_dead_bulb_and_a_robot_to_jog(cfg, coarse_plan):
     assert not report.ok and len(faults) == 2
     assert "bulbs [4] do not brighten" in faults[1] and "jog the robot" in faults[0]
     assert not ctl.programs  # the check moves nothing
+
+
+def test_a_ur_scan_stops_at_a_protective_stop_and_resumes(tmp_path):
+    """A UR5e's scan through its RTDE driver: a protective stop mid-scan ends it as a stopped
+    scan with the journal intact; cleared, the scan resumes where it stopped.
+    """
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parents[1] / "rig"))
+    from rtde_fake import TwinRTDE
+
+    from robogonio.config import default_config
+    from robogonio.plan import make_plan
+    from robogonio.plan.arms import config_for_arm
+    from robogonio.rig.genicam_camera import GenICamCamera
+    from robogonio.rig.serial_lights import SerialLights
+    from robogonio.rig.ur_robot import URRobot
+
+    plan = _twin_data_sheet(make_plan(config_for_arm(default_config(), "ur5e"), step_deg=45))
+    cfg, root = plan.config, tmp_path / "s"
+
+    def cell(**faults):
+        twin = make_twin(cfg, "spectralon", "lambertian", SEED, PARAMS)
+        twin.robot.move_to_joints(plan.ik.joints[kind_visits(plan, "spectralon")[0]])
+        ctl = TwinRTDE(twin, **faults)
+        robot = URRobot(cfg, allowed=plan.ik.joints, control=ctl.control, receive=ctl.receive,
+                        poll_s=0.0)  # fmt: skip
+        camera = GenICamCamera("twin.cti", bits=PARAMS.sensor.bits,
+                               black_level_dn=PARAMS.sensor.black_level_dn,
+                               harvester=FakeHarvester(TwinAcquirer(twin.camera)))  # fmt: skip
+        board = TwinBoard(twin.lights)
+        return ctl, board, (robot, camera, SerialLights(board, cfg.lights.count))
+
+    ctl, board, devices = cell(protective_at=2)
+    options = AcquireOptions(progress=False, sleep=lambda s: None)
+    with pytest.raises(AcquisitionError, match="protective stop"):
+        acquire_real(plan, "spectralon", root, devices=devices, options=options)
+    assert board.mask == 0 and ctl.named("stopJ")  # lights off, the arm told to stop
+    _, done = _journal(root)
+    assert len(done) > 0
+    ctl, _, devices = cell()  # cleared on the pendant
+    s = acquire_real(plan, "spectralon", root, devices=devices,
+                     options=AcquireOptions(resume=True, progress=False))  # fmt: skip
+    assert s["already_done"] == len(done) and s["acquired"] == s["captures"] - len(done)
+    info, got = _journal(root)
+    assert len(got) == s["captures"] and info["device"]["rig"] == "real"
