@@ -40,7 +40,8 @@ class ArmModel:
     maker's data as ``[robot]`` values (``robot``; empty: the section's defaults, which are
     the IRB 1600's), the family's own parameters (``dh_mm`` for the UR family), its stated
     ``reach_mm`` (None: from its parameters), the photometric refinement's roll distances
-    ``roll_distances_mm`` (from the board; within its reach), a hemisphere ``centre_mm``
+    ``roll_distances_mm`` (from the board; within its reach), the ranges of x and z that
+    ``plan --optimise-centre`` searches (``centre_search_mm``), a hemisphere ``centre_mm``
     from which it plans
     the default 7.5 deg hemisphere with every check passed (None: it cannot, or the rig's
     default is its own), the ``driver`` that drives it and a line of ``doc``.
@@ -56,6 +57,7 @@ class ArmModel:
     reach_mm: float | None = None
     centre_mm: tuple | None = None
     roll_distances_mm: tuple = (400.0, 650.0)
+    centre_search_mm: tuple = ((400.0, 900.0), (0.0, 400.0))
 
 
 @dataclass(frozen=True)
@@ -159,7 +161,8 @@ register_arm(ArmModel(
     "Services", "abb-rws", aliases=("abb-irb1600-10/1.45",)))  # fmt: skip
 
 
-def _ur_arm(name, dh, reach, speeds, link_mm, flange_mm, centre, doc, rolls=(380.0, 480.0)):
+def _ur_arm(name, dh, reach, speeds, link_mm, flange_mm, centre, doc, rolls=(380.0, 480.0),
+            search=((150.0, 500.0), (-100.0, 200.0))):  # fmt: skip
     """A UR e-Series arm from the maker's data: DH lengths (d1, a2, a3, d4, d5, d6) mm,
     reach mm, joint speeds deg/s, link and wrist radii mm.
     """
@@ -178,7 +181,8 @@ def _ur_arm(name, dh, reach, speeds, link_mm, flange_mm, centre, doc, rolls=(380
     keys = ("d1", "a2", "a3", "d4", "d5", "d6")
     return register_arm(ArmModel(name, "ur", doc, "ur-rtde", robot=robot,
                                  dh_mm=dict(zip(keys, dh, strict=True)), reach_mm=reach,
-                                 centre_mm=centre, roll_distances_mm=rolls))  # fmt: skip
+                                 centre_mm=centre, roll_distances_mm=rolls,
+                                 centre_search_mm=search))  # fmt: skip
 
 
 _ur_arm("ur3e", (151.85, -243.55, -213.2, 131.05, 85.35, 92.1), 500.0,
@@ -190,7 +194,8 @@ _ur_arm("ur5e", (162.5, -425.0, -392.2, 133.3, 99.7, 99.6), 850.0,
         "Universal Robots UR5e, over RTDE")  # fmt: skip
 _ur_arm("ur10e", (180.7, -612.7, -571.55, 174.15, 119.85, 116.55), 1300.0,
         (120, 120, 180, 180, 180, 180), 75.0, 50.0, (500.0, 0.0, 100.0),
-        "Universal Robots UR10e, over RTDE", rolls=(400.0, 650.0))  # fmt: skip
+        "Universal Robots UR10e, over RTDE", rolls=(400.0, 650.0),
+        search=((300.0, 800.0), (-100.0, 300.0)))  # fmt: skip
 _ur_arm("ur16e", (180.7, -478.4, -360.0, 174.15, 119.85, 116.55), 900.0,
         (120, 120, 180, 180, 180, 180), 75.0, 50.0, (250.0, 0.0, 50.0),
         "Universal Robots UR16e, over RTDE")  # fmt: skip

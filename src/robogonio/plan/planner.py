@@ -375,7 +375,10 @@ def plan_hemisphere(
         cfg = cfg.replace(hemisphere=cfg.hemisphere.with_step(step_deg))
     search = None
     if search_centre:
-        search = optimise_centre(cfg, progress=progress)
+        from robogonio.plan.arms import arm_model
+
+        x, z = arm_model(cfg.robot.model).centre_search_mm
+        search = optimise_centre(cfg, x_range_mm=x, z_range_mm=z, progress=progress)
         centre = tuple(search["centre_mm"])
         cfg = cfg.replace(hemisphere=dataclasses.replace(cfg.hemisphere, centre_mm=centre))
     return make_plan(cfg), search
