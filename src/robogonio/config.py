@@ -336,13 +336,13 @@ class RobotConfig(_Section):
 
     _name: ClassVar[str] = "robot"
     _doc: ClassVar[str] = (
-        "The arm: its model (robogonio.plan.arms: IRB 1600-10/1.45, ur3e, ur5e, ur10e,\n"
+        "The arm: its model (robogonio.arms: IRB 1600-10/1.45, ur3e, ur5e, ur10e,\n"
         "ur16e), joint limits and axis speeds; a key left out takes the model's value from\n"
         "the maker's data. The OPW keys (a1_mm .. offsets_deg) are the IRB 1600's kinematics\n"
         "(a UR arm's are the maker's DH parameters). J2's upper limit is +150 deg (data\n"
         "sheet) or +120 deg (URDF); set what your controller is configured with."
     )
-    model: str = _f("IRB 1600-10/1.45", "robot model (robogonio.plan.arms.ARM_MODELS)")
+    model: str = _f("IRB 1600-10/1.45", "robot model (robogonio.arms.ARM_MODELS)")
     a1_mm: float = _f(150.0, "OPW a1, mm", -5000.0, 5000.0)
     a2_mm: float = _f(0.0, "OPW a2, mm", -5000.0, 5000.0)
     b_mm: float = _f(0.0, "OPW b, mm", -5000.0, 5000.0)
@@ -407,7 +407,7 @@ class RobotConfig(_Section):
                 )
         if not _divides(360.0, self.roll_step_deg):
             self._fail("roll_step_deg", self.roll_step_deg, "a step that divides 360 deg")
-        from robogonio.plan.arms import ARM_MODELS, arm_model
+        from robogonio.arms import ARM_MODELS, arm_model
 
         try:
             arm_model(self.model)
@@ -424,7 +424,7 @@ class RobotConfig(_Section):
         """Largest distance from the shoulder to the flange centre, mm: from the OPW keys
         (J2 axis to the flange), or the maker's stated reach.
         """
-        from robogonio.plan.arms import arm_model
+        from robogonio.arms import arm_model
 
         arm = arm_model(self.model)
         if arm.reach_mm is not None:
@@ -434,10 +434,9 @@ class RobotConfig(_Section):
     @property
     def shoulder_mm(self) -> tuple:
         """The shoulder's place (radial out from J1 toward the work, height), mm."""
-        from robogonio.plan.arms import KINEMATICS_FAMILIES, arm_model
+        from robogonio.arms import arm_model
 
-        arm = arm_model(self.model)
-        return KINEMATICS_FAMILIES.lookup(arm.family).shoulder(self, arm)
+        return arm_model(self.model).shoulder_mm(self)
 
 
 @dataclass(frozen=True)
@@ -865,22 +864,11 @@ def config_from_dict(data: dict) -> RigConfig:
             )
         if cls is RobotConfig and "model" in values:
             # A key left out takes the arm's value from the maker's data.
-            values = {**_arm_defaults(values["model"]), **values}
+            from robogonio.arms import arm_defaults
+
+            values = {**arm_defaults(values["model"]), **values}
         sections[name] = cls(**values)
     return RigConfig(**sections)
-
-
-def _arm_defaults(model) -> dict:
-    """The ``[robot]`` values of an arm from the maker's data ({} for an unknown model,
-    which the section then refuses by name).
-    """
-    from robogonio.plan.arms import arm_model
-
-    try:
-        arm = arm_model(model)
-    except ValueError:
-        return {}
-    return {**arm.robot, "model": arm.name}
 
 
 def load_config(path: str | Path | None = None) -> RigConfig:

@@ -25,17 +25,26 @@ from __future__ import annotations
 
 import argparse
 import functools
-import math
 import os
 import sys
 import time
 from pathlib import Path
 
 from robogonio import __version__
-from robogonio.cli._shared import HelpWithDefaults, add, common, pick, say, show_json, twin_params
+from robogonio.cli._shared import (
+    HelpWithDefaults,
+    add,
+    common,
+    pick,
+    rig_of,
+    say,
+    show_json,
+    twin_params,
+)
 from robogonio.cli.calibrate import parsers as calibrate_parsers
 from robogonio.cli.fill import export_parser, fit_parser
 from robogonio.cli.fill import parsers as fill_parsers
+from robogonio.cli.rig import rig_parser
 from robogonio.cli.view import parsers as view_parsers
 from robogonio.cli.view import render_parser
 from robogonio.exits import EXIT_BAD_INPUT, EXIT_DEVICE
@@ -69,25 +78,11 @@ def _cmd_demo(args) -> int:
     )
 
 
-def _rig(args):
-    """The rig of ``--config`` (the default if omitted), with ``--robot``'s arm in place of
-    its own when given.
-    """
-    from robogonio.config import load_config
-
-    cfg = load_config(getattr(args, "config", None))
-    if getattr(args, "robot", None):
-        from robogonio.plan.arms import config_for_arm
-
-        cfg = config_for_arm(cfg, args.robot)
-    return cfg
-
-
 def _cmd_init(args) -> int:
     from robogonio.config import write_default_config
 
     check_not_in_session(args.path)
-    path = write_default_config(args.path, overwrite=args.force, config=_rig(args))
+    path = write_default_config(args.path, overwrite=args.force, config=rig_of(args))
     return say([f"wrote {path}"])
 
 
@@ -98,7 +93,7 @@ def _cmd_plan(args) -> int:
     t0 = time.perf_counter()
     check_not_in_session(args.out)  # a session's plan is the one it was taken along
     progress = None if args.json else text.terminal_progress("centre search")
-    cfg = _rig(args)
+    cfg = rig_of(args)
     design = None
     if args.captures is not None:
         from robogonio.io.prior import open_prior
@@ -182,27 +177,6 @@ def _cmd_cell(args) -> int:
         report = check_cell(cfg, *devices, plan=plan, exposure_s=args.exposure)
     show_json(report.to_dict()) if args.json else say(text.cell_text(report))
     return 0 if report.ok else EXIT_DEVICE
-
-
-def _cmd_rig(args) -> int:
-    from robogonio.rig.connect import robot_driver
-
-    cfg = _rig(args)
-    robot = robot_driver(cfg).open(cfg, None, False)
-    try:
-        freedrive = getattr(robot, "freedrive", None)
-        if freedrive is None:
-            raise ValueError(
-                f"the {cfg.hardware.robot} driver offers no freedrive: move the arm with its "
-                "pendant"
-            )
-        with freedrive():
-            input("robogonio rig: the arm is free to be moved by hand; Enter holds it again ")
-        q = robot.joints()
-    finally:
-        robot.close()
-    deg = [round(math.degrees(float(v)), 2) for v in q]
-    return say([f"robogonio rig: held at {deg} deg"])
 
 
 def _cmd_session(args) -> int:
@@ -318,9 +292,7 @@ def _parsers_scan(sub) -> None:
     q.add_argument("--plan", type=Path, help="plan folder: check its first move")
     q.add_argument("--no-camera", action="store_true", help="robot and lights only")
     q.add_argument("--exposure", type=float, default=0.02, help="exposure of the checks, s")
-    q = add(sub, "rig", _cmd_rig, "the arm by hand: freedrive, for placing the sample")
-    q.add_argument("action", choices=("freedrive",))
-    common(q, "config", "robot")
+    rig_parser(sub)
     q = add(sub, "session", _cmd_session, "check a session, or rebuild its journal (repair)")
     q.add_argument("action", choices=("check", "repair"))
     common(q, "session", "json")

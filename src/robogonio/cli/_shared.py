@@ -11,7 +11,7 @@ from pathlib import Path
 from robogonio.io.materials import DEFAULT_MATERIAL
 from robogonio.targets import ARUCO_DICTIONARY
 
-__all__ = ["HelpWithDefaults", "add", "common", "pick", "say", "show_json", "twin_params"]
+__all__ = ["HelpWithDefaults", "add", "common", "pick", "rig_of", "say", "show_json", "twin_params"]
 
 
 class HelpWithDefaults(argparse.HelpFormatter):
@@ -73,7 +73,7 @@ _BOARD = "inner corners, or charuco:COLSxROWS squares (default: rig.toml [calibr
 
 
 def _arms() -> list:
-    from robogonio.plan.arms import ARM_MODELS
+    from robogonio.arms import ARM_MODELS
 
     return list(ARM_MODELS)
 
@@ -110,3 +110,17 @@ def common(q, *names) -> None:
     for n in names:
         for flag, kw in _SHARED[n]:
             q.add_argument(flag, **kw)
+
+
+def rig_of(args):
+    """The rig of ``--config`` (the default if omitted), with ``--robot``'s arm in place of
+    its own when given.
+    """
+    from robogonio.config import load_config
+
+    cfg = load_config(getattr(args, "config", None))
+    if getattr(args, "robot", None):
+        from robogonio.plan.arms import config_for_arm
+
+        cfg = config_for_arm(cfg, args.robot)
+    return cfg

@@ -468,12 +468,10 @@ def solve_stops(
     """Choose roll and IK branch for every stop, in path order.
 
     Each stop first gets its best achievable margin ``min(singularity margin, limit margin)``
-    over the rolls ``0, roll_step, ...``, the IK branches and the whole-turn
-    equivalents of the arm's turning joints. Within
-    the arm's ``margin_slack`` (default ``MARGIN_SLACK``) of that best (but never below the
-    plan's worst stop) the
-    candidate with the shortest move from the previous stop is taken, so the
-    path does not flip wrist configurations without need.
+    over the rolls ``0, roll_step, ...``, the IK branches and the whole-turn equivalents of
+    the arm's turning joints. Within the arm's ``margin_slack`` of that best (but never below
+    the plan's worst stop) the candidate with the shortest move from the previous stop is
+    taken, so the path does not flip wrist configurations without need.
 
     Parameters
     ----------
@@ -489,10 +487,8 @@ def solve_stops(
     labels : sequence of str, optional
         A name per stop for the error message.
     collides : callable or Checks, optional
-        ``collides(joints (m, 6)) -> bool (m,)``: candidates for which it is
-        True are not used (a collision at the stop itself). A ``Checks`` adds the test
-        of the moves: of the candidates within the margin, the shortest move that does
-        not collide is taken.
+        ``collides(joints (m, 6)) -> bool (m,)``: candidates for which it is True are not
+        used (a collision at the stop). A ``Checks`` adds the moves' test (``_path_choice``).
     usable : callable, optional
         ``usable(cam2base (n, R, 4, 4)) -> bool (n, R)``: the camera poses at each roll
         that may be used (a calibration view that must see its whole board); the others
@@ -505,9 +501,8 @@ def solve_stops(
     """
     cam2base = np.asarray(cam2base, float)
     n = len(cam2base)
-    move_collides = None
-    if isinstance(collides, Checks):
-        collides, move_collides = collides.stop, collides.move
+    checks = collides if isinstance(collides, Checks) else Checks(collides)
+    collides = checks.stop
     rolls = np.arange(0.0, 2 * np.pi - 1e-9, roll_step)
     q0, roll0, branch0 = _candidates(kin, cam2base, cam2flange, rolls)
     s0 = _usable_scores(kin, q0, cam2base, rolls, usable)
@@ -524,7 +519,7 @@ def solve_stops(
     if bad.size:
         raise _unreachable(bad, n, labels, by_collision=bool(reachable[bad].all()))
     slack = getattr(kin, "margin_slack", MARGIN_SLACK)
-    choice = _path_choice(q, score, best, *axes, slack, move_collides)
+    choice = _path_choice(q, score, best, *axes, slack, checks.move)
     joints = q[np.arange(n), choice]
     roll = roll_of[choice]
     cam2base_r = cam2base @ roll_about_z(roll)

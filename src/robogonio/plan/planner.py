@@ -375,7 +375,7 @@ def plan_hemisphere(
         cfg = cfg.replace(hemisphere=cfg.hemisphere.with_step(step_deg))
     search = None
     if search_centre:
-        from robogonio.plan.arms import arm_model
+        from robogonio.arms import arm_model
 
         x, z = arm_model(cfg.robot.model).centre_search_mm
         search = optimise_centre(cfg, x_range_mm=x, z_range_mm=z, progress=progress)

@@ -47,7 +47,7 @@ def format_duration(s: float) -> str:
 
 def _singularity(s: dict) -> str:
     """What a plan's singularity margin measures, by its arm's family."""
-    from robogonio.plan.arms import arm_model
+    from robogonio.arms import arm_model
 
     try:
         family = arm_model(s.get("robot", "")).family

@@ -72,7 +72,7 @@ register_robot_driver(RobotDriver("ur-rtde", _ur, "Universal Robots over RTDE (u
 
 def robot_driver(cfg) -> RobotDriver:
     """The driver ``[hardware] robot`` names, checked against the arm it must drive."""
-    from robogonio.plan.arms import arm_model
+    from robogonio.arms import arm_model
 
     driver = ROBOT_DRIVERS.lookup(cfg.hardware.robot)
     arm = arm_model(cfg.robot.model)

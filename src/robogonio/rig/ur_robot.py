@@ -186,7 +186,7 @@ class URRobot(SafeRobot):
 
     def __init__(self, cfg, allowed=None, control=None, receive=None, dry_run: bool = False,
                  poll_s: float = 0.02):  # fmt: skip
-        from robogonio.plan.arms import arm_model
+        from robogonio.arms import arm_model
 
         if arm_model(cfg.robot.model).family != "ur":
             raise ValueError(f"the ur-rtde driver drives a UR arm, not the {cfg.robot.model}")

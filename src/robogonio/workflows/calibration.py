@@ -467,10 +467,16 @@ def calibrate_mirror_session(root, calibration=None, poses=None, mirror_z_mm: fl
     return fits, out
 
 
-def _check_refinement(rig, distances_mm, frames, max_evaluations) -> None:
-    """Refuse a photometric refinement that cannot run: an unknown rig, no frame, no
-    evaluation, no roll.
+def _check_refinement(root, rig, distances_mm, frames, max_evaluations):
+    """The roll distances (default: the arm's, ``robogonio.arms.ArmModel.roll_distances_mm``)
+    of a photometric refinement that can run; refuse one that cannot: an unknown rig, no
+    frame, no evaluation, no roll.
     """
+    if distances_mm is None:
+        from robogonio.arms import arm_model
+
+        rig_toml = load_config(Path(root) / "plan" / "rig.toml")
+        distances_mm = arm_model(rig_toml.robot.model).roll_distances_mm
     if rig not in ("twin", "real"):
         raise ValueError(f"rig must be 'twin' or 'real', got {rig!r}")
     if int(frames) != frames or frames < 1:
@@ -479,24 +485,17 @@ def _check_refinement(rig, distances_mm, frames, max_evaluations) -> None:
         raise ValueError(f"rig evaluations of the energy must be 1 or more, got {max_evaluations}")
     if len(distances_mm) < 1 or min(distances_mm) <= 0:
         raise ValueError(f"roll distances must be positive, mm, got {list(distances_mm)}")
+    return distances_mm
 
 
-def refine_axis_session(
-    root,
-    distances_mm=None,
-    frames: int = 2,
-    max_evaluations: int = 24,
-    exposure_s: float | None = None,
-    devices=None,
-    rig: str = "twin",
-    progress=None,
-):
+def refine_axis_session(root, distances_mm=None, frames: int = 2, max_evaluations: int = 24,
+                        exposure_s: float | None = None, devices=None, rig: str = "twin",
+                        progress=None):  # fmt: skip
     """Photometric refinement of the optical axis on the rig a checkerboard session was taken
     on, from that session's intrinsics and hand-eye result; written to
     calibration/photometric.json with the difference images (fig6_difference.png).
 
-    ``distances_mm``: the roll pairs' distances from the board (default: the arm's,
-    ``robogonio.plan.arms.ArmModel.roll_distances_mm``).
+    ``distances_mm``: the roll pairs' distances from the board (default: the arm's).
     The board must still lie where it was (on the sample plane, centred). ``rig="real"``
     drives the cell of the session's rig.toml (``robogonio.rig.connect.real_cell``, closed
     afterwards); ``devices``: ``(robot, camera, lights)`` already open; by default the
@@ -508,12 +507,7 @@ def refine_axis_session(
     from robogonio.plan.calibration import roll_views
     from robogonio.render.plots import plot_difference_images
 
-    if distances_mm is None:
-        from robogonio.plan.arms import arm_model
-
-        distances_mm = arm_model(load_config(Path(root) / "plan" / "rig.toml").robot.model)
-        distances_mm = distances_mm.roll_distances_mm
-    _check_refinement(rig, distances_mm, frames, max_evaluations)
+    distances_mm = _check_refinement(root, rig, distances_mm, frames, max_evaluations)
     if rig == "real" and devices is None:
         from robogonio.rig.connect import real_cell
 
