@@ -35,7 +35,7 @@ def test_a_measured_material_and_its_fit_render_as_their_source(tmp_path, capsys
     out, fit = tmp_path / "r", tmp_path / "fit.json"
     src = "merl/gold-metallic-paint"
     assert main(["fit", src, "--model", "principled", "--out", str(fit)]) == 0
-    args = ["--fit", str(fit), "--out", str(out), "--size", "48", "--objects", "sphere"]
+    args = ["--fit", str(fit), "--out", str(out), "--size", "32", "--objects", "sphere"]
     assert main(["render", src, *args]) == 0
     said = capsys.readouterr().out
     db = {k: float(said.split(f"sphere {k}: PSNR ")[1].split(" dB")[0])
