@@ -57,6 +57,10 @@ from robogonio.targets import Kind, kind_spec
 __all__ = ["DITHER_DN", "Faults", "Twin", "TwinParams", "make_twin"]
 
 
+#: The panel fields' tables, by (seed, features, correlation length): built once a process.
+_PANEL_TABLES: dict = {}
+
+
 class PanelDeviation:
     """The Spectralon panel's true BRDF: the PTFE model times ``1 + u(wi, wo) z(wi, wo)``.
 
@@ -71,6 +75,8 @@ class PanelDeviation:
     FEATURES = 64
     LENGTH = 0.4  # correlation length of z in those coordinates
     CHUNK = 4096  # rays evaluated at once
+    #: The coordinates' box and the field's table over it: (low, high, nodes) per axis.
+    TABLE = ((0.0, 2.0, 81), (0.0, 1.0, 41), (-1.0, 1.0, 81))
 
     def __init__(self, base, level: float, grazing: float, seed: int, offset: float = 0.0):
         self.base, self.level, self.grazing, self.seed = base, float(level), float(grazing), seed
@@ -84,19 +90,20 @@ class PanelDeviation:
         p = rng.uniform(0, 2 * np.pi, (2, 4000))
         wi = np.stack([np.sin(t[0]) * np.cos(p[0]), np.sin(t[0]) * np.sin(p[0]), np.cos(t[0])], -1)
         wo = np.stack([np.sin(t[1]) * np.cos(p[1]), np.sin(t[1]) * np.sin(p[1]), np.cos(t[1])], -1)
-        self._scale = 1.0 / np.sqrt(np.mean(self.field(wi, wo) ** 2, axis=0))
-
-    def field(self, wi, wo) -> np.ndarray:
-        """The unit-rms deviation field ``z`` per channel at pairs (..., 3) -> (..., 3)."""
-        wi, wo = np.asarray(wi, float), np.asarray(wo, float)
         ci, co = wi[..., 2], wo[..., 2]
-        v = np.stack([ci + co, ci * co, np.sum(wi * wo, axis=-1)], -1).astype(np.float32)
-        # Every channel's features at once, in float32 and in chunks of rays (the twin
-        # evaluates this for every ray of every Spectralon frame; one array of all rays'
-        # features costs more to allocate than to compute).
+        v = np.stack([ci + co, ci * co, np.sum(wi * wo, axis=-1)], -1)
+        self._scale = 1.0 / np.sqrt(np.mean((np.sqrt(2.0 / self.FEATURES) *
+                                             self.features(v)) ** 2, axis=0))  # fmt: skip
+
+    def features(self, v) -> np.ndarray:
+        """The field's random Fourier features summed, unscaled, at coordinates ``v``
+        (n, 3) = (cos_i + cos_o, cos_i cos_o, wi . wo): (n, 3), one column per channel.
+        """
+        # Every channel's features at once, in float32 and in chunks of points (one array of
+        # all points' features costs more to allocate than to compute).
         w = self._w.reshape(-1, 3).T.astype(np.float32)  # (3, channels * features)
         phase = self._phase.reshape(-1).astype(np.float32)
-        flat = v.reshape(-1, 3)
+        flat = np.asarray(v, np.float32).reshape(-1, 3)
         z = np.empty((len(flat), 3))
         for a in range(0, len(flat), self.CHUNK):
             part = flat[a : a + self.CHUNK]
@@ -104,7 +111,39 @@ class PanelDeviation:
             arg += part[:, 1:2] * w[1]
             arg += part[:, 2:3] * w[2]
             z[a : a + len(part)] = np.cos(arg).reshape(len(part), 3, -1).sum(-1)
-        z = z.reshape(*v.shape[:-1], 3)
+        return z
+
+    def _table(self) -> np.ndarray:
+        """``features`` on the grid ``TABLE`` of the coordinates' box, (3, n0, n1, n2):
+        built once per seed (the twin renders every ray of every Spectralon frame through
+        it, by trilinear interpolation: at the field's correlation length of 0.4 the
+        interpolation's error is 0.14 % of the field's rms, 0.6 % at most: 1e-5 of the BRDF
+        at the panel's 1 % level).
+        """
+        if getattr(self, "_grid", None) is None:
+            axes = [np.linspace(lo, hi, n) for lo, hi, n in self.TABLE]
+            g = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+            key = (self.seed, self.FEATURES, self.LENGTH)
+            if key not in _PANEL_TABLES:
+                shape = tuple(n for _, _, n in self.TABLE)
+                _PANEL_TABLES[key] = np.moveaxis(self.features(g).reshape(*shape, 3), -1, 0)
+            self._grid = _PANEL_TABLES[key]
+        return self._grid
+
+    def field(self, wi, wo) -> np.ndarray:
+        """The unit-rms deviation field ``z`` per channel at pairs (..., 3) -> (..., 3)."""
+        from scipy.ndimage import map_coordinates
+
+        wi, wo = np.asarray(wi, float), np.asarray(wo, float)
+        ci, co = wi[..., 2], wo[..., 2]
+        v = np.stack([ci + co, ci * co, np.sum(wi * wo, axis=-1)], -1).reshape(-1, 3)
+        lo = np.array([t[0] for t in self.TABLE])
+        step = np.array([(t[1] - t[0]) / (t[2] - 1) for t in self.TABLE])
+        idx = ((v - lo) / step).T
+        table = self._table()
+        z = np.stack([map_coordinates(table[c], idx, order=1, mode="nearest")
+                      for c in range(3)], -1)  # fmt: skip
+        z = z.reshape(*wi.shape[:-1], 3)
         return self._scale * np.sqrt(2.0 / self.FEATURES) * z
 
     def panel_rms(self, wi, wo) -> np.ndarray:
