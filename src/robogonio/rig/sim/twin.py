@@ -76,7 +76,7 @@ class PanelDeviation:
     LENGTH = 0.4  # correlation length of z in those coordinates
     CHUNK = 4096  # rays evaluated at once
     #: The coordinates' box and the field's table over it: (low, high, nodes) per axis.
-    TABLE = ((0.0, 2.0, 81), (0.0, 1.0, 41), (-1.0, 1.0, 81))
+    TABLE = ((0.0, 2.0, 41), (0.0, 1.0, 21), (-1.0, 1.0, 41))
 
     def __init__(self, base, level: float, grazing: float, seed: int, offset: float = 0.0):
         self.base, self.level, self.grazing, self.seed = base, float(level), float(grazing), seed
@@ -117,7 +117,7 @@ class PanelDeviation:
         """``features`` on the grid ``TABLE`` of the coordinates' box, (3, n0, n1, n2):
         built once per seed (the twin renders every ray of every Spectralon frame through
         it, by trilinear interpolation: at the field's correlation length of 0.4 the
-        interpolation's error is 0.14 % of the field's rms, 0.6 % at most: 1e-5 of the BRDF
+        interpolation's error is 0.6 % of the field's rms, 2.4 % at most: 6e-5 of the BRDF
         at the panel's 1 % level).
         """
         if getattr(self, "_grid", None) is None:
