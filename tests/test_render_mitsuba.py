@@ -2,6 +2,8 @@
 measured material through its RGL file within the PSNR the renderers must reach.
 """
 
+import json
+
 import numpy as np
 import pytest
 
@@ -44,6 +46,8 @@ def test_a_measured_material_and_its_fit_render_as_their_source(tmp_path, capsys
     assert "fit principled (mitsuba's render): sphere point " in said
     assert (out / "brdf.bsdf").exists() and (out / "sphere_point.png").exists()
     assert (out / "fit_principled_sphere_environment.png").exists()
+    record = json.loads((out / "render.json").read_text())
+    assert record["fits"]["principled"]["renderer"] == "mitsuba"
     assert main(["render", str(fit), "--fit", str(fit), "--out", str(out)]) == 2  # two fits
 
 

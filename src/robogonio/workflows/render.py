@@ -87,7 +87,8 @@ def render_comparison(src: str, out, size: int = 128, spp: int = 64, progress=No
     a fit file naming one) and, per object and lighting, PNG rows of the project's render of
     the source cube, Mitsuba's render of the RGL file and their difference, then of the
     measured, each fit and their difference (the fits of ``src`` or ``fit_file``). Returns
-    the files and the PSNRs, dB, against the project's render of the source cube.
+    the files and the PSNRs, dB, against the project's render of the source cube, and
+    writes them to ``render.json`` (with the renderer each fit was rendered by).
     ``spp``: Mitsuba's samples per pixel under the point light; ``SPP_PER_LIGHT`` per light
     under the environment's many.
     """
@@ -125,4 +126,7 @@ def render_comparison(src: str, out, size: int = 128, spp: int = 64, progress=No
             result["images"].append(_write_row(path, (ours, img), white))
         if progress:
             progress(n + 1, len(jobs))
+    from robogonio.io.atomic import write_json
+
+    write_json(out / "render.json", result, indent=2)
     return result
