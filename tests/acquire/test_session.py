@@ -236,3 +236,35 @@ def test_reading_and_checking_a_session_write_nothing_in_its_folder(coarse_plan,
     with Session.open(out, write=True):
         assert journaled_captures(out) == n
         assert any("being written" in line for line in check_session(out).lines())
+
+
+@pytest.mark.parametrize("shape", [(300, 260, 3), (90, 70, 6), (130, 90)])
+def test_a_frames_window_is_read_once_decoded_in_part_and_verified(shape, tmp_path):
+    from robogonio.acquire.session import (
+        SessionDamaged,
+        read_image,
+        read_verified_window,
+        write_image_atomic,
+    )
+
+    img = np.random.default_rng(1).integers(0, 16000, shape).astype(np.uint16)
+    path = tmp_path / "f.tiff"
+    sha = write_image_atomic(path, img)
+    whole = read_image(path)
+    for rows, cols in [
+        (slice(40, 77), slice(10, 50)),
+        (slice(0, None), slice(None)),
+        (slice(shape[0] - 3, shape[0]), slice(1, 2)),
+        (slice(24, 26), slice(3, 9)),
+    ]:
+        np.testing.assert_array_equal(read_verified_window(path, (rows, cols), sha),
+                                      whole[rows, cols])  # fmt: skip
+    with pytest.raises(SessionDamaged, match="fails its checksum"):
+        read_verified_window(path, (slice(0, 5), slice(0, 5)), "0" * 64)
+    data = bytearray(path.read_bytes())
+    data[-200] ^= 0xFF  # a flipped byte in the last strip's data
+    path.write_bytes(bytes(data))
+    with pytest.raises(SessionDamaged, match="fails its checksum"):
+        read_verified_window(path, (slice(0, 5), slice(0, 5)), sha)
+    with pytest.raises(SessionDamaged, match="is missing"):
+        read_verified_window(tmp_path / "none.tiff", (slice(0, 5), slice(0, 5)), sha)

@@ -54,6 +54,7 @@ __all__ = [
     "read_connection",
     "read_image",
     "read_image_window",
+    "read_verified_window",
     "write_image_atomic",
 ]
 
@@ -350,6 +351,56 @@ def open_image(path: Path) -> np.ndarray:
 def read_image_window(path: Path, window) -> np.ndarray:
     """The part ``image[window]`` of a frame (see ``open_image``), as an array of its own."""
     return np.array(open_image(path)[window])
+
+
+def read_verified_window(path: Path, window, sha256: str) -> np.ndarray:
+    """The part ``image[window]`` (a (rows, columns) pair of slices) of a frame, from one
+    read of its file: the bytes are checked against ``sha256`` (``SessionDamaged`` when they
+    differ, or when the file is missing or not a frame), and only the strips that hold the
+    window's rows are decoded (a tiled, planar or uncompressed frame: all of it).
+    """
+    import io
+
+    import tifffile
+
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise SessionDamaged(f"{path} is missing") from None
+    if hashlib.sha256(data).hexdigest() != sha256:
+        raise SessionDamaged(f"{path} fails its checksum (it changed since it was taken)")
+    try:
+        with tifffile.TiffFile(io.BytesIO(data)) as tif:
+            series = tif.series[0]
+            if int(np.prod(series.shape)) * series.dtype.itemsize > MAX_FRAME_BYTES:
+                raise SessionDamaged(f"{path}: a frame over {MAX_FRAME_BYTES} bytes")
+            if len(tif.pages) != 1:  # a frame of many planes stored as pages: decoded whole
+                return np.array(tif.asarray()[window])
+            return _decode_rows(tif.pages[0], data, window)
+    except SessionDamaged:
+        raise
+    except Exception as exc:  # any decoding failure: not a frame
+        raise SessionDamaged(f"{path} is not a readable frame ({exc})") from exc
+
+
+def _decode_rows(page, data: bytes, window) -> np.ndarray:
+    """``window`` of a TIFF page from its bytes, decoding only the strips it crosses."""
+    rows, cols = window
+    h = page.shape[0]
+    r0, r1, _ = rows.indices(h)
+    rps = int(page.rowsperstrip or 0)
+    stripped = not page.is_tiled and page.planarconfig == 1 and page.compression != 1
+    if not stripped or rps <= 0 or len(page.dataoffsets) != -(-h // rps) or r1 <= r0:
+        return np.array(page.asarray()[window])
+    k0, k1 = r0 // rps, -(-r1 // rps)
+    out = np.empty((min(k1 * rps, h) - k0 * rps, *page.shape[1:]), page.dtype)
+    for k in range(k0, k1):
+        seg = data[page.dataoffsets[k] : page.dataoffsets[k] + page.databytecounts[k]]
+        n = min(rps, h - k * rps)  # the last strip's rows (some decoders pad it)
+        strip = page.decode(seg, k)[0].reshape(-1, *page.shape[1:])
+        out[(k - k0) * rps : (k - k0) * rps + n] = strip[:n]
+    return out[r0 - k0 * rps : r1 - k0 * rps, cols].copy()
 
 
 def exposure_key(exposure_s: float) -> float:

@@ -18,6 +18,7 @@ enters the samples' uncertainty.
 from __future__ import annotations
 
 import dataclasses
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,7 +29,7 @@ from robogonio.acquire.session import (
     Session,
     SessionDamaged,
     open_image,
-    read_image_window,
+    read_verified_window,
     sha256_file,
 )
 from robogonio.brdf.budget import (
@@ -261,15 +262,21 @@ class _Side:
             _verify(root, rel, sha)
         self._open = {}
 
-    def window(self, rel, window) -> np.ndarray:
-        return read_image_window(self.root / rel, window)
-
-    def verify(self, rec) -> None:
-        """Every frame of a capture against its checksum: a frame changed since it was
-        taken gives no sample at all, rather than a wrong one.
+    def frames(self, rec, window) -> list:
+        """The window of each frame of a capture, each verified against its checksum from
+        the same read of its file (a frame changed since it was taken gives no sample at
+        all, rather than a wrong one).
         """
+        out = []
         for rel, sha in zip(rec.images, rec.sha256, strict=True):
-            _verify(self.root, rel, sha)
+            try:
+                out.append(read_verified_window(self.root / rel, window, sha))
+            except SessionDamaged as exc:
+                raise SessionDamaged(
+                    f"{exc}: resume the session to take it again (`robogonio session check "
+                    f"{self.root}` lists every damaged frame)"
+                ) from None
+        return out
 
     def dark_window(self, rec, exposure_s: float, window) -> np.ndarray:
         path = self.darks.path(rec, exposure_s)
@@ -391,8 +398,7 @@ class _Region:
         g = self.geo
         cam2sample = g.cam2sample(rec.stop, rec.flange2base)
         window, mask = roi_window(g.camera, self.shape, cam2sample, self.radius_mm)
-        side.verify(rec)
-        frames = [side.window(p, window) for p in rec.images]
+        frames = side.frames(rec, window)
         darks = [side.dark_window(rec, e, window) for e in rec.exposures_s]
         v, u = np.nonzero(mask)
         uv = np.column_stack([u + window[1].start, v + window[0].start]).astype(float)
@@ -474,11 +480,8 @@ def reduce_sessions(
         _check_channels(sides, frame, material)
         ref_brdf = _ptfe(sides[0].channels) if corrected_reference else None
         fit = _day_fit(sides[1], ref, region, ref_brdf, cfg.lights.count) if day else None
-        rows = []
-        for n, (cm, cr) in enumerate(pairs):
-            rows.append(_sample(region, sides, cm, cr, ref_brdf, fit))
-            if progress:
-                progress(n + 1, len(pairs))
+        rows = _samples(pairs, lambda cm, cr: _sample(region, sides, cm, cr, ref_brdf, fit),
+                        progress)  # fmt: skip
     wi, wo, f, ok, unc, cap, st, li = (np.array(v) for v in zip(*(r[0] for r in rows), strict=True))
     samples = Samples(wi=wi, wo=wo, values=f, valid=ok, rel_unc=unc, capture=cap, stop=st, light=li,
                       channels=sides[0].channels)  # fmt: skip
@@ -552,6 +555,24 @@ def budget_levels(u, calibration, roi_radius_mm: float) -> UncertaintyLevels:
     poses = cal is not None and bool(cal.stop_cam2sample)
     bulbs = cal is not None and cal.bulbs_sample_mm is not None
     return UncertaintyLevels.stated(u, poses, bulbs, roi_radius_mm)
+
+
+#: Pairs reduced at once: reading, hashing and decoding a frame release the interpreter's
+#: lock, so threads keep the cores and the disk busy together.
+REDUCE_THREADS = max(1, min(4, os.cpu_count() or 1))
+
+
+def _samples(pairs, one, progress=None) -> list:
+    """``one(cm, cr)`` of every pair, in order, on ``REDUCE_THREADS`` threads."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    rows = []
+    with ThreadPoolExecutor(REDUCE_THREADS) as pool:
+        for n, row in enumerate(pool.map(lambda p: one(*p), pairs)):
+            rows.append(row)
+            if progress:
+                progress(n + 1, len(pairs))
+    return rows
 
 
 def _sample(region, sides, cm, cr, ref_brdf, fit):
