@@ -11,7 +11,13 @@ import numpy as np
 import pytest
 
 from robogonio.config import ConfigError, config_from_dict, default_config
-from robogonio.plan.arms import ARM_MODELS, arm_model, kinematics_for, robot_config_for
+from robogonio.plan.arms import (
+    ARM_MODELS,
+    arm_model,
+    config_for_arm,
+    kinematics_for,
+    robot_config_for,
+)
 
 UR_MODELS = [n for n, a in ARM_MODELS.items() if a.family == "ur"]
 #: IK round trip: the solution's forward kinematics against the pose, mm (the issue asks
@@ -225,3 +231,16 @@ def test_the_twin_perturbs_a_urs_own_parameters():
     off = np.linalg.norm(true.forward(q)[:3, 3] - nominal.forward(q)[:3, 3])
     assert 0.01 < off < 5.0  # the link errors' size, mm
     assert dataclasses.asdict(twin.params.robot)  # levels from the twin's own file
+
+
+def test_stops_out_of_reach_and_stops_that_collide_are_named_apart():
+    from robogonio.plan import make_plan
+    from robogonio.plan.kinematics import UnreachableError
+
+    cfg = config_for_arm(default_config(), "ur5e")
+    far = cfg.replace(hemisphere=dataclasses.replace(cfg.hemisphere, centre_mm=(350.0, 0, 150.0)))
+    with pytest.raises(UnreachableError) as info:
+        make_plan(far, step_deg=30)
+    text = str(info.value)
+    assert "within the joint limits: stop 2 (el 30.0, az -30.0 deg)" in text
+    assert "more stops cannot be reached without a collision" in text

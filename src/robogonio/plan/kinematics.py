@@ -343,15 +343,23 @@ def candidate_scores(kin: Kinematics, q) -> np.ndarray:
     return np.where(np.isfinite(s) & (lm >= 0), s, -np.inf)
 
 
-def _unreachable(bad, n: int, labels, by_collision: bool) -> UnreachableError:
-    """The error that lists the stops ``bad`` of ``n`` as out of reach."""
-    names = [labels[i] if labels is not None else f"stop {i}" for i in bad]
-    why = "without a collision" if by_collision else "within the joint limits"
-    return UnreachableError(
-        f"{bad.size} of {n} stops cannot be reached {why}: " + ", ".join(names),
-        bad,
-        by_collision=by_collision,
-    )
+def _unreachable(bad, n: int, labels, reachable) -> UnreachableError:
+    """The error that lists the stops ``bad`` of ``n`` as out of reach: those no solution
+    reaches within the joint limits, then those whose every solution collides.
+    """
+
+    def named(idx):
+        return ", ".join(labels[i] if labels is not None else f"stop {i}" for i in idx)
+
+    limits, collide = bad[~reachable[bad]], bad[reachable[bad]]
+    parts = []
+    if len(limits):
+        parts.append(f"{limits.size} of {n} stops cannot be reached within the joint limits: "
+                     + named(limits))  # fmt: skip
+    if len(collide):
+        parts.append(f"{collide.size} {'more ' if len(limits) else f'of {n} '}stops cannot be "
+                     "reached without a collision: " + named(collide))  # fmt: skip
+    return UnreachableError("; ".join(parts), bad, by_collision=not len(limits))
 
 
 def _usable_scores(kin: Kinematics, q, cam2base, rolls, usable=None) -> np.ndarray:
@@ -517,7 +525,7 @@ def solve_stops(
     best = score.max(axis=1)
     bad = np.flatnonzero(~np.isfinite(best))
     if bad.size:
-        raise _unreachable(bad, n, labels, by_collision=bool(reachable[bad].all()))
+        raise _unreachable(bad, n, labels, reachable)
     slack = getattr(kin, "margin_slack", MARGIN_SLACK)
     choice = _path_choice(q, score, best, *axes, slack, checks.move)
     joints = q[np.arange(n), choice]
