@@ -31,8 +31,8 @@ from robogonio.calib.intrinsics import CameraIntrinsics
 from robogonio.calib.photometric import AxisStages, axis_delta, axis_error, refine_optical_axis
 from robogonio.config import default_config
 from robogonio.frames import invert_transform
+from robogonio.plan.arms import kinematics_for
 from robogonio.plan.calibration import roll_views
-from robogonio.plan.kinematics import Kinematics
 from robogonio.plan.motion import checked_joints
 from robogonio.rig.sim.twin import TwinParams, make_twin
 
@@ -55,7 +55,7 @@ def trial(cfg, seed, scale, evaluations, ideal, start=None):
     params = TwinParams(scale=scale).varied(**({"robot": still} if ideal else {}))
     tw = make_twin(cfg, "checkerboard", seed=seed, params=params)
     C = roll_views(cfg)
-    kin = Kinematics(cfg.robot)
+    kin = kinematics_for(cfg.robot)
     X0 = cfg.camera.cam2flange
     if start is not None:  # a start this far from the truth, not the nominal mounting
         X0 = started_off(tw.true_cam2flange, *start, np.random.default_rng([seed, 9]))
