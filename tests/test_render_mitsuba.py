@@ -66,7 +66,7 @@ def test_without_mitsuba_the_command_names_the_extra(tmp_path, capsys, monkeypat
 #: (measured 54 dB at 128 px; the cube's cells and Mitsuba's pixel sampling limit it).
 PSNR_FIT_DB = 40.0
 #: The torus in Mitsuba (a mesh, shadows traced) against the project's with its shadows
-#: (measured 52.7 dB at 128 px under the key light), and without them (26 dB).
+#: (measured 52.7 dB at 128 px under the key light, 50.3 dB at 96 px), and without them (10 dB).
 PSNR_TORUS_DB, PSNR_NO_SHADOWS_DB = 45.0, 35.0
 
 
