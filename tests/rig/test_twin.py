@@ -177,6 +177,45 @@ def test_edges_are_antialiased_where_they_matter(cfg):
     )
 
 
+#: The antialiased image against every pixel rendered from its sub-rays: the edges and the
+#: bulb's image agree to rounding; the spheres' smooth shading, where only the centre is
+#: rendered, within this fraction of the image's peak (about 5e-4 seen, against shot noise
+#: of about 1e-2).
+ADAPTIVE_PEAK_FRAC = 2e-3
+ADAPTIVE_SUM_REL = 1e-4
+
+
+def _looking_at_sample(tw, eye):
+    """The camera's pose (cam2base) at ``eye`` (sample frame, mm), looking at the origin."""
+    z = -eye / np.linalg.norm(eye)
+    x = np.cross([0.0, 1.0, 0.0], z)
+    x /= np.linalg.norm(x)
+    pose = np.eye(4)
+    pose[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    pose[:3, 3] = eye
+    return tw.sample2base @ pose
+
+
+@pytest.mark.parametrize("kind", ["checkerboard", "artifact", "mirror"])
+def test_antialiasing_only_where_the_image_needs_it_matches_every_pixel_supersampled(cfg, kind):
+    # The mirror at a scale where the bulb's image is under a pixel wide, from eyes a fraction
+    # of a pixel apart: some of them see it between the pixels' centres.
+    tw = make_twin(cfg, kind, seed=4, params=TwinParams(scale=0.02 if kind == "mirror" else 0.06))
+    views = [(3, [0.0, 0.0, 350.0]), (6, [150.0, 60.0, 300.0]), (9, [-200.0, 0.0, 280.0])]
+    if kind == "mirror":
+        b = tw.true_bulbs_sample[6] * [-1, -1, 1]
+        views = [(6, b * 350.0 / np.linalg.norm(b) + [0.4 * k, -0.3 * k, 0.0]) for k in range(6)]
+    for bulb, eye in views:
+        pose = _looking_at_sample(tw, np.asarray(eye, float))
+        adaptive = tw.radiance_image(pose, bulb)
+        full = tw.radiance_image(pose, bulb, adaptive=False)
+        peak = full.max()
+        if kind == "mirror":
+            assert peak > 100 * np.median(full), "the bulb's image is in view"
+        assert np.abs(adaptive - full).max() <= ADAPTIVE_PEAK_FRAC * peak, (kind, bulb, eye)
+        assert abs(adaptive.sum() / full.sum() - 1) <= ADAPTIVE_SUM_REL, (kind, bulb, eye)
+
+
 def test_pixel_noise_is_the_mean_of_the_sensor_pixels_it_covers(cfg, plan15):
     # A twin pixel at scale s averages 1 / s**2 sensor pixels: the variance of the
     # difference of two frames is 2 (gain s + read^2) / (1 / s**2) in one sensor pixel's

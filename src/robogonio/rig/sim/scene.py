@@ -133,6 +133,22 @@ class Scene:
             out[sph] = _lambert(0.7, x, nrm, origin, bulb[sph], intensity)
         return out + stray
 
+    def small_features(self, origin, rays, bulb, pixel_rad: float) -> np.ndarray:
+        """Rays (n,) whose pixel may hold a feature smaller than a pixel, which the ray
+        through its centre can miss: the lit bulb's image in the mirror, the bulb mirrored
+        in the mirror's plane, within its angular radius and a pixel's width (``pixel_rad``,
+        radians) of the ray, wherever the ray meets the plane.
+        """
+        need = np.zeros(len(rays), bool)
+        if self.kind != Kind.MIRROR or bulb is None:
+            return need
+        to_img = np.asarray(bulb, float) * np.array([1.0, 1.0, -1.0]) - origin
+        dist = np.sqrt(np.sum(to_img * to_img, axis=-1))
+        u = to_img / np.expand_dims(dist, -1)
+        along = rays @ u if u.ndim == 1 else _dot(rays, u)
+        across = np.sqrt(np.clip(1.0 - along * along, 0.0, None))
+        return (along > 0) & (across <= self.bulb_radius_mm / dist + 1.5 * pixel_rad)
+
     def _hits(self, origin, rays, key) -> dict:
         """Where the rays meet the stand's plane: the sample's points (``idx_in``, ``x_in``
         and their unit view directions ``wo_in``) and the stand's (``idx_out``, ``x_out``,

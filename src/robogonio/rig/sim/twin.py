@@ -174,6 +174,31 @@ class Faults:
     frames: int = 0
 
 
+#: Neighbouring pixels whose radiance differs by more than this fraction of the larger
+#: are at an edge of the image (the twin antialiases them). A smooth scene changes by
+#: well under 1 % from one pixel to the next; the targets' edges change by 60 % or more.
+EDGE_REL = 0.02
+
+
+def _edge_pixels(L: np.ndarray) -> np.ndarray:
+    """Pixels (h, w) of an image (h, w, C) that differ from one of their 8 neighbours by
+    more than ``EDGE_REL``: every pixel that a straight edge crosses has a neighbour whose
+    centre lies across it. The border's pixels are all counted.
+    """
+    s = L.sum(axis=-1)
+    h, w = s.shape
+    p = np.pad(s, 1, mode="edge")
+    out = np.zeros((h, w), bool)
+    out[[0, -1], :] = out[:, [0, -1]] = True  # an edge along the border has no neighbour
+    for dv in (0, 1, 2):
+        for du in (0, 1, 2):
+            if dv == du == 1:
+                continue
+            q = p[dv : dv + h, du : du + w]
+            out |= np.abs(s - q) > EDGE_REL * np.maximum(np.abs(s), np.abs(q)) + 1e-300
+    return out
+
+
 def _key(*parts) -> np.random.Generator:
     h = hashlib.sha256()
     for p in parts:
@@ -415,13 +440,13 @@ class Twin:
         r, a = np.sqrt(rng.uniform(0, 1, n)), rng.uniform(0, 2 * np.pi, n)
         return np.column_stack([r * np.cos(a), r * np.sin(a)])
 
-    @cached_property
-    def rays_cam(self) -> np.ndarray:
-        """Unit ray of every (sub-)pixel in the camera frame, (h * w * ss^2, 3)."""
+    def _pixel_rays(self, ss: int) -> np.ndarray:
+        """Unit rays (h * w * ss^2, 3) of an ``ss`` x ``ss`` grid in every pixel, camera
+        frame, through the true lens (pixel by pixel, sub-rays of a pixel together).
+        """
         import cv2
 
         h, w = self.image_shape
-        ss = self.params.supersample
         off = (np.arange(ss) + 0.5) / ss - 0.5
         v, u = np.mgrid[0:h, 0:w].astype(float)
         uu = (u[..., None, None] + off[None, None, None, :]).repeat(ss, axis=2)
@@ -430,6 +455,16 @@ class Twin:
         xy = cv2.undistortPoints(pts, self.true_K, self.true_distortion).reshape(-1, 2)
         r = np.column_stack([xy, np.ones(len(xy))])
         return r / np.linalg.norm(r, axis=1, keepdims=True)
+
+    @cached_property
+    def rays_cam(self) -> np.ndarray:
+        """Unit ray of every (sub-)pixel in the camera frame, (h * w * ss^2, 3)."""
+        return self._pixel_rays(self.params.supersample)
+
+    @cached_property
+    def rays_centre(self) -> np.ndarray:
+        """Unit ray of every pixel's centre in the camera frame, (h * w, 3)."""
+        return self._pixel_rays(1)
 
     @cached_property
     def vignette(self) -> np.ndarray:
@@ -445,40 +480,75 @@ class Twin:
         """The camera's true pose now (the robot's true flange and the true mounting)."""
         return self.robot.true_flange_pose() @ self.true_cam2flange
 
-    def radiance_image(self, cam2base, bulb) -> np.ndarray:
-        """Noise-free radiance (h, w, C) seen from ``cam2base`` with bulb ``bulb`` lit."""
+    def _light(self, bulb):
+        """The lit bulb's position (3,) or (n, 3) per sub-ray (its extent, in the scans'
+        scenes), its intensity (C,) and the stray light (C,); None and zeros when all are off.
+        """
+        if bulb is None:
+            return None, np.zeros(len(self.channels)), 0.0
+        b = self.true_bulbs_sample[bulb]
+        tint = np.array(self.params.bulbs.bulb_tint)
+        inten = (
+            self.params.bulbs.intensity
+            * self.bulb_intensity[bulb]
+            * (tint if self.scene.mix is None else self.scene.mix @ tint)
+        )
+        # Stray light: a fraction of a white diffuser's radiance at normal incidence.
+        stray = self.stray / np.pi * inten / float(b @ b)
+        # The bulb's extent matters where the region of interest is measured.
+        if kind_spec(self.scene.kind).scan and self.params.bulbs.bulb_radius_mm > 0:
+            d = b / np.linalg.norm(b)
+            e1 = np.cross(d, [0.0, 0.0, 1.0] if abs(d[2]) < 0.9 else [1.0, 0.0, 0.0])
+            e1 /= np.linalg.norm(e1)
+            e2 = np.cross(d, e1)
+            o = self.params.bulbs.bulb_radius_mm * self.bulb_points
+            b = b + o[:, :1] * e1 + o[:, 1:] * e2
+        return b, inten, stray
+
+    def _rotated(self, name: str, key: bytes, rot: np.ndarray) -> np.ndarray:
+        """The camera-frame rays ``name`` turned into the sample frame, kept per pose (every
+        bulb of a stop is seen from one pose).
+        """
+        cache = self.__dict__.setdefault("_rays_by_pose", {})
+        if cache.get(name, (None,))[0] != key:
+            cache[name] = (key, getattr(self, name) @ rot.T)
+        return cache[name][1]
+
+    def radiance_image(self, cam2base, bulb, adaptive: bool = True) -> np.ndarray:
+        """Noise-free radiance (h, w, C) seen from ``cam2base`` with bulb ``bulb`` lit.
+
+        With ``supersample`` ss > 1 the image is antialiased where it needs it: every pixel
+        is rendered at its centre, and the pixels at an edge of the image (a neighbour
+        differs by more than ``EDGE_REL``) or holding a feature smaller than a pixel
+        (``Scene.small_features``: the bulb seen in the mirror) are rendered again as the
+        mean of ss x ss sub-rays. Elsewhere the scene is smooth across a pixel, and its
+        centre is its mean. ``adaptive=False`` renders every pixel from its sub-rays.
+        """
         h, w = self.image_shape
         ss = self.params.supersample
         cam2sample = invert_transform(self.sample2base) @ cam2base
         key = cam2sample.tobytes()
-        if getattr(self, "_rays_key", None) != key:  # every bulb of a stop: one pose
-            self._rays_key, self._rays = key, self.rays_cam @ cam2sample[:3, :3].T
-        rays = self._rays
-        origin = cam2sample[:3, 3]
-        if bulb is None:
-            b, inten = None, np.zeros(len(self.channels))
-        else:
-            b = self.true_bulbs_sample[bulb]
-            tint = np.array(self.params.bulbs.bulb_tint)
-            inten = (
-                self.params.bulbs.intensity
-                * self.bulb_intensity[bulb]
-                * (tint if self.scene.mix is None else self.scene.mix @ tint)
-            )
-        stray = 0.0
-        if b is not None:
-            # Stray light: a fraction of a white diffuser's radiance at normal incidence.
-            stray = self.stray / np.pi * inten / float(b @ b)
-            # The bulb's extent matters where the region of interest is measured.
-            if kind_spec(self.scene.kind).scan and self.params.bulbs.bulb_radius_mm > 0:
-                d = b / np.linalg.norm(b)
-                e1 = np.cross(d, [0.0, 0.0, 1.0] if abs(d[2]) < 0.9 else [1.0, 0.0, 0.0])
-                e1 /= np.linalg.norm(e1)
-                e2 = np.cross(d, e1)
-                o = self.params.bulbs.bulb_radius_mm * self.bulb_points
-                b = b + o[:, :1] * e1 + o[:, 1:] * e2
-        L = self.scene.radiance(origin, rays, b, inten, stray, key=key)
-        return L.reshape(h, w, ss * ss, -1).mean(axis=2)
+        origin, rot = cam2sample[:3, 3], cam2sample[:3, :3]
+        b, inten, stray = self._light(bulb)
+        if ss == 1 or not adaptive:
+            rays = self._rotated("rays_cam", key, rot)
+            L = self.scene.radiance(origin, rays, b, inten, stray, key=key)
+            return L.reshape(h, w, ss * ss, -1).mean(axis=2) if ss > 1 else L.reshape(h, w, -1)
+        n_sub = ss * ss
+        per_ray = b is not None and np.ndim(b) == 2
+        rays = self._rotated("rays_centre", key, rot)
+        b0 = b[::n_sub] if per_ray else b
+        L = self.scene.radiance(origin, rays, b0, inten, stray, key=(key, "centre"))
+        pixel_rad = 1.0 / self.true_K[0, 0]
+        need = _edge_pixels(L.reshape(h, w, -1)).ravel()
+        need |= self.scene.small_features(origin, rays, b0, pixel_rad)
+        idx = np.flatnonzero(need)
+        if len(idx):
+            sub = self.rays_cam.reshape(h * w, n_sub, 3)[idx].reshape(-1, 3) @ rot.T
+            bs = b.reshape(h * w, n_sub, 3)[idx].reshape(-1, 3) if per_ray else b
+            Ls = self.scene.radiance(origin, sub, bs, inten, stray)
+            L[idx] = Ls.reshape(len(idx), n_sub, -1).mean(axis=1)
+        return L.reshape(h, w, -1)
 
     def _radiance_cached(self, cam2base, bulb) -> np.ndarray:
         """``radiance_image`` remembered for the last state (exposure trials, brackets)."""
@@ -492,23 +562,34 @@ class Twin:
         return self._last
 
     def render_electrons(self, cam2base, bulb, exposure_s, g) -> np.ndarray:
-        """A noisy 14-bit frame (h, w, C), uint16, DN."""
+        """A noisy 14-bit frame (h, w, C), uint16, DN (computed in float32, in place)."""
         p = self.params
-        L = self._radiance_cached(cam2base, bulb)
-        e = L * p.sensor.electrons_per_unit * exposure_s + p.sensor.dark_current_e_s * exposure_s
+        sn = self.sensor
+        e = self._radiance_cached(cam2base, bulb).astype(np.float32)
+        e *= p.sensor.electrons_per_unit * exposure_s
+        e += p.sensor.dark_current_e_s * exposure_s
         # Shot noise (variance = mean electrons) plus read noise of the mean of the `binned`
         # sensor pixels, drawn as one Gaussian of the same mean and variance: the Poisson law
         # is indistinguishable from it at the counts that matter.
-        sd = np.sqrt((np.clip(e, 0, None) + p.sensor.read_noise_e**2) / p.binned).astype(np.float32)
-        e = e + g.standard_normal(e.shape, dtype=np.float32) * sd
-        e = np.minimum(e, p.sensor.full_well_e)
-        sn = self.sensor
-        dither = g.standard_normal(e.shape, dtype=np.float32) * DITHER_DN
-        sig = e * p.pixel_gain_dn_per_e
-        sig = sig * (1 + self.nonlinearity * (sig / sn.full_range_dn - 0.5))
-        black = sn.black_level_dn + g.normal(0, p.sensor.black_drift_dn)
-        dn = np.round(sig + black + dither)
-        return np.clip(dn, 0, sn.saturation_dn).astype(np.uint16)
+        sd = np.maximum(e, 0.0)
+        sd += p.sensor.read_noise_e**2
+        sd /= p.binned
+        np.sqrt(sd, out=sd)
+        sd *= g.standard_normal(e.shape, dtype=np.float32)
+        e += sd
+        np.minimum(e, p.sensor.full_well_e, out=e)
+        dither = g.standard_normal(e.shape, dtype=np.float32)
+        dither *= DITHER_DN
+        e *= p.pixel_gain_dn_per_e  # the signal, DN
+        # The response's non-linearity: sig * (1 + nl * (sig / full range - 0.5)).
+        gain = e * (self.nonlinearity / sn.full_range_dn)
+        gain += 1 - 0.5 * self.nonlinearity
+        e *= gain
+        e += dither
+        e += sn.black_level_dn + g.normal(0, p.sensor.black_drift_dn)
+        np.rint(e, out=e)
+        np.clip(e, 0, sn.saturation_dn, out=e)
+        return e.astype(np.uint16)
 
     def project_sample(self, p_sample, cam2base=None):
         """True pixel coordinates (n, 2) of sample-frame points seen from a camera pose."""
