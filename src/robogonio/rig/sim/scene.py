@@ -179,11 +179,11 @@ class Scene:
         per_ray = bulb.ndim == 2
         brdf = self.material if self.kind == Kind.MATERIAL else self.reference
         if len(hits["idx_in"]):
-            b = bulb[hits["idx_in"]] if per_ray else bulb
+            b = np.take(bulb, hits["idx_in"], axis=0) if per_ray else bulb  # take: 3x [idx]
             out[hits["idx_in"]] = _shade_at(brdf, hits["x_in"], hits["wo_in"], b, intensity,
                                             self.mix)  # fmt: skip
         if len(hits["idx_out"]):
-            b = bulb[hits["idx_out"]] if per_ray else bulb
+            b = np.take(bulb, hits["idx_out"], axis=0) if per_ray else bulb
             to_b = b - hits["x_out"]
             d2 = _dot(to_b, to_b)
             cos_i = np.clip(to_b[:, 2] / np.sqrt(d2), 0.0, None)

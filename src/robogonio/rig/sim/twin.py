@@ -501,8 +501,7 @@ class Twin:
             e1 = np.cross(d, [0.0, 0.0, 1.0] if abs(d[2]) < 0.9 else [1.0, 0.0, 0.0])
             e1 /= np.linalg.norm(e1)
             e2 = np.cross(d, e1)
-            o = self.params.bulbs.bulb_radius_mm * self.bulb_points
-            b = b + o[:, :1] * e1 + o[:, 1:] * e2
+            b = self.bulb_points @ (self.params.bulbs.bulb_radius_mm * np.stack([e1, e2])) + b
         return b, inten, stray
 
     def _rotated(self, name: str, key: bytes, rot: np.ndarray) -> np.ndarray:
@@ -569,23 +568,23 @@ class Twin:
         e *= p.sensor.electrons_per_unit * exposure_s
         e += p.sensor.dark_current_e_s * exposure_s
         # Shot noise (variance = mean electrons) plus read noise of the mean of the `binned`
-        # sensor pixels, drawn as one Gaussian of the same mean and variance: the Poisson law
-        # is indistinguishable from it at the counts that matter.
+        # sensor pixels, and the dither of DITHER_DN before the rounding, drawn as one Gaussian
+        # of the same mean and variance: the Poisson law is indistinguishable from it at the
+        # counts that matter, and the response's slope on the dither (1 + 1e-3) is not seen.
+        gain_dn = p.pixel_gain_dn_per_e
         sd = np.maximum(e, 0.0)
         sd += p.sensor.read_noise_e**2
         sd /= p.binned
+        sd += (DITHER_DN / gain_dn) ** 2
         np.sqrt(sd, out=sd)
         sd *= g.standard_normal(e.shape, dtype=np.float32)
         e += sd
         np.minimum(e, p.sensor.full_well_e, out=e)
-        dither = g.standard_normal(e.shape, dtype=np.float32)
-        dither *= DITHER_DN
-        e *= p.pixel_gain_dn_per_e  # the signal, DN
+        e *= gain_dn  # the signal, DN
         # The response's non-linearity: sig * (1 + nl * (sig / full range - 0.5)).
         gain = e * (self.nonlinearity / sn.full_range_dn)
         gain += 1 - 0.5 * self.nonlinearity
         e *= gain
-        e += dither
         e += sn.black_level_dn + g.normal(0, p.sensor.black_drift_dn)
         np.rint(e, out=e)
         np.clip(e, 0, sn.saturation_dn, out=e)
