@@ -105,7 +105,12 @@ def _lit_plane(a) -> np.ndarray:
     return a[..., 1] if a.shape[-1] == 3 else a.mean(axis=-1)
 
 
-def brighter_than_dark(image, dark) -> bool:
+#: How many of its standard deviations the black level's drift between the two frames may
+#: move the mean of their difference before the frame counts as lit.
+DRIFT_SIGMAS = 5.0
+
+
+def brighter_than_dark(image, dark, black_drift_dn: float = 0.0) -> bool:
     """Whether a frame differs from the dark frame of its exposure by more than its noise.
 
     Either the whole image is brighter (light on the stand and sample), or some pixels
@@ -113,12 +118,15 @@ def brighter_than_dark(image, dark) -> bool:
     For a dark frame the 99.9th percentile of the difference is about 4.4 robust sigmas;
     ten are asked for. The noise is at least the rounding to whole DN of both frames
     (``QUANTISATION_SIGMA_DN``): a sensor quieter than 1 DN gives a difference of mostly
-    zeros, whose robust spread is zero. The green channel of (h, w, 3) colour frames, the
-    mean of the planes of other (h, w, C) frames.
+    zeros, whose robust spread is zero. The mean must also rise by more than the black
+    level's drift between two frames can move it (``black_drift_dn`` rms in each frame,
+    ``[uncertainty] black_level_dn``; ``DRIFT_SIGMAS`` of their difference). The green
+    channel of (h, w, 3) colour frames, the mean of the planes of other (h, w, C) frames.
     """
     diff = _lit_plane(image) - _lit_plane(dark)
     mad = 1.4826 * float(np.median(np.abs(diff - np.median(diff))))
     sigma = max(mad, QUANTISATION_SIGMA_DN)
-    mean_lit = float(np.mean(diff)) > 8.0 * sigma / np.sqrt(diff.size) + 0.05
+    drift = DRIFT_SIGMAS * np.sqrt(2.0) * float(black_drift_dn)
+    mean_lit = float(np.mean(diff)) > 8.0 * sigma / np.sqrt(diff.size) + 0.05 + drift
     peak_lit = float(np.percentile(diff, 99.9)) > 10.0 * sigma
     return mean_lit or peak_lit

@@ -57,10 +57,18 @@ def rig_digest(cfg) -> str:
 
 def modeled_robot_time(plan, kind: str, root) -> dict:
     """The modeled robot time of a session of ``kind`` along ``plan`` (in ``root``), s, by
-    part: the plan's moves, settling and bulb switching, every frame the session took
-    (kept and trial exposures, each with its readout), and what switching the next bulb
-    during a readout saved or cost (``overlap_s``, ``robogonio.plan.schedule.
-    readout_overlap_s``).
+    part, and what of it is the devices' floor and what the software's own.
+
+    - The floor (``floor_s``): the plan's moves, settling and bulb switching, the kept
+      exposures and their readouts at the devices' stated values, and what switching the
+      next bulb during a readout saved or cost (``overlap_s``, ``robogonio.plan.schedule.
+      readout_overlap_s``).
+    - The software's share (``software_s``): the trial exposures and their readouts, the
+      retakes of faulty frames (``retake_s``: each at its capture's first exposure and a
+      readout), the computation and writing between captures as the session measured it
+      (``computation_s``, ``robogonio.acquire.clock``; 0 for a session from before it was
+      kept) and the waits before retries (``waits_s``).
+    - ``total_s`` is their sum; ``software_share`` the software's part of it.
     """
     from robogonio.plan.schedule import Schedule, readout_overlap_s, schedule_duration_s
 
@@ -70,6 +78,7 @@ def modeled_robot_time(plan, kind: str, root) -> dict:
     with Session.open(root) as session:
         records = {r.capture: r for r in session.captures()}
         trial_of = session.trial_exposures()
+        timing = session.software_times()
     kept = [e for r in records.values() for e in r.exposures_s]
     trials = [e for t in trial_of.values() for e in t]
     frames = [
@@ -83,8 +92,20 @@ def modeled_robot_time(plan, kind: str, root) -> dict:
     out["readout_s"] = readout * (len(kept) + len(trials))
     out["overlap_s"] = readout_overlap_s(schedule, frames, plan.config.capture)
     out["frames"], out["trial_frames"] = len(kept), len(trials)
-    parts = ("moves_s", "settle_s", "lights_s", "exposure_s", "trial_exposure_s", "readout_s")
-    out["total_s"] = sum(out[k] for k in (*parts, "overlap_s"))
+    out["retakes"] = int(sum(r.attempts for r in records.values()))
+    out["retake_s"] = float(
+        sum(r.attempts * (r.exposures_s[0] + readout) for r in records.values())
+    )
+    out["computation_s"] = float(sum(t[0] for t in timing.values()))
+    out["waits_s"] = float(sum(t[1] for t in timing.values()))
+    floor = ("moves_s", "settle_s", "lights_s", "exposure_s", "overlap_s")
+    out["floor_s"] = sum(out[k] for k in floor) + readout * len(kept)
+    out["software_s"] = (
+        out["trial_exposure_s"] + readout * len(trials)
+        + out["retake_s"] + out["computation_s"] + out["waits_s"]
+    )  # fmt: skip
+    out["total_s"] = out["floor_s"] + out["software_s"]
+    out["software_share"] = out["software_s"] / out["total_s"] if out["total_s"] > 0 else 0.0
     return out
 
 

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from robogonio.acquire.clock import SoftwareClock
 from robogonio.acquire.exposure import ExposurePolicy, roi_stats, snap
 from robogonio.acquire.session import (
     CaptureRecord,
@@ -194,6 +195,12 @@ class Runner:
     sensor: SensorModel | None = None
 
     def __post_init__(self):
+        # The software's own time between frames: the devices' calls and the waits apart.
+        self._clock = SoftwareClock()
+        self.robot, self.lights = self._clock.timed(self.robot), self._clock.timed(self.lights)
+        self.camera = self._clock.timed(self.camera)
+        sleep = self.sleep
+        self.sleep = lambda seconds: self._clock.wait(sleep, seconds)
         if self.sensor is None:
             bits = round(float(np.log2(float(self.camera.saturation) + 1)))
             self.sensor = SensorModel(bits=bits, black_level_dn=float(self.camera.black_level_dn))
@@ -244,10 +251,13 @@ class Runner:
         def take():
             if light is not None and self.lights.state() != light:
                 self.lights.on(light)
+            self._clock.trigger()
             self.camera.trigger()
             if ahead is not None:
                 ahead()
-            return self.camera.fetch()
+            frame = self.camera.fetch()
+            self._clock.arrival()
+            return frame
 
         return self._retrying(what, take)
 
@@ -418,6 +428,7 @@ class Runner:
             names.append(rel)
         if self.truth is not None:
             append_capture_truth(self.session.root, {"capture": c, **self.truth(c)})
+        software_s, waits_s = self._clock.take()
         rec = CaptureRecord(
             capture=c,
             stop=stop,
@@ -432,6 +443,8 @@ class Runner:
             t_start=t0,
             t_end=time.time(),
             trial_exposures_s=tuple(shot.trials),
+            software_s=software_s,
+            waits_s=waits_s,
         )
         self.session.commit_capture(rec)
         self._journaled(rec)
@@ -457,7 +470,8 @@ class Runner:
             self._dark(e)
 
     def _bulb_lit(self, frame, exposure_s: float) -> bool:
-        return brighter_than_dark(frame.image, self._dark(exposure_s))
+        drift = self.plan.config.uncertainty.black_level_dn
+        return brighter_than_dark(frame.image, self._dark(exposure_s), drift)
 
     def _check_schedule(self, rec) -> None:
         """A journaled capture must be the (stop, bulb) the schedule has at its index: a

@@ -84,6 +84,11 @@ CREATE TABLE IF NOT EXISTS trials (
     capture INTEGER PRIMARY KEY,
     exposures_s TEXT NOT NULL
 );
+CREATE TABLE IF NOT EXISTS timing (
+    capture INTEGER PRIMARY KEY,
+    software_s REAL NOT NULL,
+    waits_s REAL NOT NULL
+);
 CREATE TABLE IF NOT EXISTS events (
     id INTEGER PRIMARY KEY AUTOINCREMENT,
     t REAL NOT NULL,
@@ -455,6 +460,11 @@ class CaptureRecord:
     #: Exposures of the trial frames the exposure control took and did not keep, s (robot
     #: time spent, journaled beside the capture; not kept in the frames' metadata).
     trial_exposures_s: tuple = ()
+    #: The software's computation and writing before the capture's frames (from the frame
+    #: before to each trigger, the devices' calls aside; ``robogonio.acquire.clock``), and
+    #: its waits before retries, s (journaled beside the capture, as the trials are).
+    software_s: float = 0.0
+    waits_s: float = 0.0
 
 
 class Session:
@@ -668,6 +678,10 @@ class Session:
                 "INSERT OR REPLACE INTO trials VALUES (?,?)",
                 (rec.capture, json.dumps(list(rec.trial_exposures_s))),
             )
+            self.db.execute(
+                "INSERT OR REPLACE INTO timing VALUES (?,?,?)",
+                (rec.capture, float(rec.software_s), float(rec.waits_s)),
+            )
 
     def commit_dark(self, exposure_s: float, image: str, sha: str) -> None:
         """Journal the dark frame of an exposure time (its file already durable)."""
@@ -693,6 +707,16 @@ class Session:
         except sqlite3.OperationalError:
             return {}
         return {int(c): json.loads(e) for c, e in rows}
+
+    def software_times(self) -> dict[int, tuple[float, float]]:
+        """Each capture's software time and waits, s (``CaptureRecord.software_s``,
+        ``waits_s``; {} for a journal from before they were kept, or rebuilt from frames).
+        """
+        try:
+            rows = self.db.execute("SELECT capture, software_s, waits_s FROM timing").fetchall()
+        except sqlite3.OperationalError:
+            return {}
+        return {int(c): (float(a), float(w)) for c, a, w in rows}
 
     def captures(self) -> list[CaptureRecord]:
         """Every journaled capture, in capture order."""

@@ -223,11 +223,15 @@ class TruthErrors:
 
 @dataclass(frozen=True)
 class Step:
-    """One step of a run: its name, its measured compute time and its modeled robot time."""
+    """One step of a run: its name, its measured compute time and its modeled robot time,
+    and of that the software's own share (trial exposures, retakes, computation and writing
+    between captures, waits: ``robogonio.acquire.modeled_robot_time``), s.
+    """
 
     step: str
     compute_s: float
     robot_s: float | None = None
+    software_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -287,10 +291,11 @@ class DemoSummary:
 
     @property
     def totals(self) -> dict:
-        """The steps' compute time and modeled robot time, s."""
+        """The steps' compute time, modeled robot time and its software share, s."""
         return {
             "compute_s": round(sum(s.compute_s for s in self.steps), 1),
             "robot_s": round(sum(s.robot_s or 0.0 for s in self.steps), 1),
+            "software_s": round(sum(s.software_s or 0.0 for s in self.steps), 1),
         }
 
     def plan_words(self) -> str:

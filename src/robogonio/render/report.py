@@ -200,11 +200,32 @@ def write_report(path, summary: DemoSummary, figures: list[tuple[str, str, Path]
         "<h2>Workflow</h2>",
         _table(
             [
-                (r.step, f"{r.compute_s:.1f}", f"{r.robot_s / 60:.1f}" if r.robot_s else "")
+                (
+                    r.step,
+                    f"{r.compute_s:.1f}",
+                    f"{r.robot_s / 60:.1f}" if r.robot_s else "",
+                    f"{r.software_s / r.robot_s:.1%}"
+                    if r.robot_s and r.software_s is not None
+                    else "",
+                )
                 for r in s.steps
             ]
-            + [("total", f"{s.totals['compute_s']:.1f}", f"{s.totals['robot_s'] / 60:.1f}")],
-            ("step", "compute, s (measured)", "robot, min (modeled)"),
+            + [
+                (
+                    "total",
+                    f"{s.totals['compute_s']:.1f}",
+                    f"{s.totals['robot_s'] / 60:.1f}",
+                    f"{s.totals['software_s'] / s.totals['robot_s']:.1%}"
+                    if s.totals.get("robot_s")
+                    else "",
+                )
+            ],
+            (
+                "step",
+                "compute, s (measured)",
+                "robot, min (modeled)",
+                "of it the software's: trials, retakes, computation between captures",
+            ),
         ),
     ]
     says = notices(s)

@@ -463,12 +463,14 @@ def demo_text(s) -> str:
     plan = f"{s.step_deg:g} deg grid" if not s.captures else f"{s.captures} captures"
     lines = [f"robogonio demo: {s.material} (seed {s.seed}, {plan})"]
     w = max(len(r.step) for r in s.steps)
-    lines.append(f"  {'step':{w}s} {'compute':>9s} {'robot (modeled)':>15s}")
+    lines.append(f"  {'step':{w}s} {'compute':>9s} {'robot (modeled)':>15s}  software")
     for r in s.steps:
         rob = f"{r.robot_s / 60:6.1f} min" if r.robot_s else ""
-        lines.append(f"  {r.step:{w}s} {r.compute_s:7.1f} s {rob:>15s}")
+        sw = f"{r.software_s / r.robot_s:8.1%}" if r.robot_s and r.software_s is not None else ""
+        lines.append(f"  {r.step:{w}s} {r.compute_s:7.1f} s {rob:>15s}  {sw}".rstrip())
     t = s.totals
-    lines.append(f"  {'total':{w}s} {t['compute_s']:7.1f} s {t['robot_s'] / 60:11.1f} min")
+    share = f"  {t['software_s'] / t['robot_s']:8.1%}" if t["robot_s"] else ""
+    lines.append(f"  {'total':{w}s} {t['compute_s']:7.1f} s {t['robot_s'] / 60:11.1f} min{share}")
     e = s.errors
     he, after, cp, bu = e.handeye, e.handeye_after_photometric, e.camera_poses, e.bulbs
     lines.append("  against the twin's truth:")

@@ -124,7 +124,7 @@ def _camera(report, camera, lights, exposure_s):
     return dark
 
 
-def _lights(report, camera, lights, dark, exposure_s, used=None):
+def _lights(report, camera, lights, dark, exposure_s, used=None, drift_dn: float = 0.0):
     from robogonio.rig.protocols import HardwareFault
     from robogonio.sensor import brighter_than_dark
 
@@ -136,7 +136,7 @@ def _lights(report, camera, lights, dark, exposure_s, used=None):
                 camera.set_exposure(exposure_s)
                 img = camera.capture().image.astype(float)
                 gains.append(float(np.mean(img) - np.mean(dark)))
-                lit.append(brighter_than_dark(img, dark))
+                lit.append(brighter_than_dark(img, dark, drift_dn))
         except HardwareFault as exc:
             report.add("fault", "lights", f"bulb {i}: {exc}")
             gains.append(float("nan"))
@@ -189,5 +189,5 @@ def check_cell(cfg, robot, camera, lights, plan=None, exposure_s: float = 0.02) 
         dark = _camera(report, camera, lights, exposure_s)
     if lights is not None:
         used = None if plan is None else set(np.unique(plan.schedule.light).tolist())
-        _lights(report, camera, lights, dark, exposure_s, used)
+        _lights(report, camera, lights, dark, exposure_s, used, cfg.uncertainty.black_level_dn)
     return report

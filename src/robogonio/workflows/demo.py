@@ -37,11 +37,14 @@ from robogonio.io.summary import (
 __all__ = ["DEFAULT_MATERIAL", "DemoScans", "run_demo"]
 
 
-def _robot_seconds(plan, kind, root) -> float:
-    """Modeled robot time of one session of ``kind`` along ``plan``, trial frames counted."""
+def _robot_seconds(plan, kind, root) -> tuple[float, float]:
+    """Modeled robot time of one session of ``kind`` along ``plan`` and of it the software's
+    own share, s.
+    """
     from robogonio.acquire import modeled_robot_time
 
-    return float(modeled_robot_time(plan, kind, root)["total_s"])
+    t = modeled_robot_time(plan, kind, root)
+    return float(t["total_s"]), float(t["software_s"])
 
 
 class _Steps:
@@ -54,10 +57,14 @@ class _Steps:
         out = fn()
         dt = time.perf_counter() - t0
         r = robot(out) if callable(robot) else robot
-        self.rows.append(Step(name, round(dt, 2), None if r is None else float(r)))
-        self.log(
-            f"     done in {dt:.1f} s" + (f" (robot time modeled {r / 60:.1f} min)" if r else "")
+        r, sw = r if isinstance(r, tuple) else (r, None)
+        self.rows.append(
+            Step(name, round(dt, 2), None if r is None else float(r), None if sw is None else sw)
         )
+        said = f" (robot time modeled {r / 60:.1f} min" if r else ""
+        if r and sw is not None:
+            said += f", the software's share {sw / r:.1%}"
+        self.log(f"     done in {dt:.1f} s" + (said + ")" if r else ""))
         return out
 
 
