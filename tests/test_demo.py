@@ -59,7 +59,11 @@ def run(tmp_path_factory, prior, flat_fill, npy_writer):
     s = run_demo(
         out,
         material="lambertian:0.5",
-        scans=DemoScans(step_deg=30.0, calibration_poses=14, axis_evaluations=2),
+        # The Spectralon scan on a 45 deg grid of its own, interpolated as the day's
+        # reference (the plan's own reference is the few-capture demo's and the reduction's).
+        scans=DemoScans(
+            step_deg=30.0, calibration_poses=14, axis_evaluations=2, reference_step_deg=45.0
+        ),
         log=lambda m: None,
         params=TwinParams(scale=SCALE),
         prior=prior,
@@ -86,6 +90,9 @@ def test_demo_writes_every_output(run):
     assert written == s.to_dict() == read_summary(out / "summary.json").to_dict()
     assert all(r.compute_s >= 0 for r in s.steps)
     assert s.totals["robot_s"] > 60
+    assert any("45 deg, the day's reference" in r.step for r in s.steps)
+    assert all(r.software_s is not None and 0 <= r.software_s < r.robot_s
+               for r in s.steps if r.robot_s and "scan" in r.step)  # fmt: skip
     text = demo_text(s)
     assert "against the twin's truth" in text and "log-RMSE" in text and "to notice:" in text
     with pytest.raises(ValueError, match="already holds"):

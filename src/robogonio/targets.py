@@ -59,6 +59,9 @@ class KindSpec:
     ``dark_expected``: a frame with no lit bulb in it is expected (a bulb's reflection may
     fall just out of view), not a dead bulb. ``edges``: edges carry the measurement
     (corners, sphere contours, a bulb's image), so the twin renders it antialiased.
+    ``peak_exposure``: what is measured is a few bright pixels in a dark image (a bulb's
+    image in the mirror), so the exposure puts the image's brightest pixel in range and asks
+    nothing of the image's mean.
     """
 
     doc: str
@@ -68,6 +71,7 @@ class KindSpec:
     calibration_poses: bool = False
     dark_expected: bool = False
     edges: bool = False
+    peak_exposure: bool = False
 
 
 #: Each kind's spec (``kind_spec``).
@@ -76,7 +80,9 @@ KIND_SPECS: dict[Kind, KindSpec] = {
     Kind.SPECTRALON: KindSpec("the reference panel", "schedule", scan=True, on_stand=True),
     Kind.CHECKERBOARD: KindSpec("the checkerboard", "top", calibration_poses=True, edges=True),
     Kind.ARTIFACT: KindSpec("the sphere artifact", "top", calibration_poses=True, edges=True),
-    Kind.MIRROR: KindSpec("the mirror", "mirror", dark_expected=True, edges=True),
+    Kind.MIRROR: KindSpec(
+        "the mirror", "mirror", dark_expected=True, edges=True, peak_exposure=True
+    ),
 }
 
 #: The kinds' names, in order.

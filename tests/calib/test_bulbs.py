@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from robogonio.acquire import AcquireOptions, acquire_twin
+from robogonio.acquire import AcquireOptions, Session, acquire_twin
 from robogonio.acquire.runner import mirror_views
 from robogonio.calib.bulbs import detect_bulb, mirror_rays, triangulate, triangulate_bulbs
 from robogonio.calib.intrinsics import CameraIntrinsics
@@ -127,6 +127,18 @@ def test_bulbs_from_a_mirror_session(mirror_session):
     assert len(saved["bulbs_sample_mm"]) == len(tb)
     assert set(saved["nominal_bulbs"]) == {f.bulb for f in fits if f.status == "nominal"}
     assert saved["sources"]["poses_from_robot"] > 0
+
+
+def test_a_mirror_capture_is_exposed_for_the_bulbs_image_once(mirror_session):
+    """One frame a capture (no bracket for a dark image's mean), and the exposure found once:
+    each capture starts from the one before.
+    """
+    root, _ = mirror_session
+    with Session.open(root) as s:
+        recs, trials = s.captures(), s.trial_exposures()
+    assert all(len(r.exposures_s) == 1 for r in recs)
+    assert sum(len(trials.get(r.capture, [])) for r in recs[1:]) <= 1
+    assert len({r.exposures_s[0] for r in recs[1:]}) <= 2
 
 
 def _narrow_rays(rng, bulb, n, noise_mm):

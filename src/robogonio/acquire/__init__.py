@@ -281,16 +281,21 @@ def acquire_twin(
     def on_create(session):
         write_truth(session.root, twin.truth())
 
-    return _run(
-        plan,
-        kind,
-        out,
-        info,
-        Devices(twin.robot, twin.camera, twin.lights),
-        options or AcquireOptions(),
-        truth=truth,
-        on_create=on_create,
-    )
+    from threadpoolctl import threadpool_limits
+
+    # The twin's rendering is many products of long, thin arrays, which BLAS threads speed
+    # up by a tenth of the wall time at twice the CPU: one thread renders the frames.
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _run(
+            plan,
+            kind,
+            out,
+            info,
+            Devices(twin.robot, twin.camera, twin.lights),
+            options or AcquireOptions(),
+            truth=truth,
+            on_create=on_create,
+        )
 
 
 def scan_plan(

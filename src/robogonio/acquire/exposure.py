@@ -58,6 +58,7 @@ class RoiStats:
     saturated: float  # fraction of ROI pixels at saturation in any channel
     snr: np.ndarray  # (3,) estimated signal-to-noise of the ROI mean per pixel
     pixels: int = 1  # pixels in the region
+    peak: np.ndarray | None = None  # (3,) the brightest pixel, DN (None: not computed)
 
     @property
     def mean_rel_unc(self) -> np.ndarray:
@@ -79,7 +80,10 @@ def roi_stats(image, mask, sensor: SensorModel) -> RoiStats:
     mean = sig.mean(axis=0)
     high = np.percentile(sig, 99.5, axis=0)
     sat = float(np.mean(np.any(px >= sensor.clip_dn, axis=1)))
-    return RoiStats(mean=mean, high=high, saturated=sat, snr=sensor.snr(mean), pixels=len(px))
+    return RoiStats(
+        mean=mean, high=high, saturated=sat, snr=sensor.snr(mean), pixels=len(px),
+        peak=sig.max(axis=0),
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -126,6 +130,25 @@ class ExposurePolicy:
         if factor <= LADDER_STEP or exposure_s >= self.max_s:
             return True, exposure_s
         return False, snap(min(self.max_s, exposure_s * factor))
+
+    def next_peak_exposure(self, exposure_s: float, stats: RoiStats, clip_dn: float, full_range):
+        """``(accept, next_exposure_s)`` for an image measured by its brightest pixels (a
+        bulb's image in the mirror): accepted when the brightest pixel lies between
+        ``min_high`` and ``target_high`` of the range, below the clipping level ``clip_dn``
+        (black removed); a clipped one is shortened by 4, a dim one lengthened toward
+        ``target_high`` (at most 64 times, up to ``max_s``).
+        """
+        top = float(np.max(stats.peak))
+        if top >= clip_dn:
+            nxt = max(self.min_s, exposure_s / 4)
+            return nxt >= exposure_s, snap(nxt)
+        frac = max(top / full_range, 1e-4)
+        if self.min_high <= frac <= self.target_high or exposure_s >= self.max_s:
+            return True, exposure_s
+        factor = min(self.target_high / frac, 64.0)
+        if factor < 1 and frac <= self.target_high * LADDER_STEP:
+            return True, exposure_s
+        return False, snap(float(np.clip(exposure_s * factor, self.min_s, self.max_s)))
 
     def bracket(self, exposure_s: float, stats: RoiStats) -> float | None:
         """A longer exposure for the darkest channel, or None when its mean is good enough."""

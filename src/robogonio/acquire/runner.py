@@ -37,11 +37,12 @@ from robogonio.acquire.session import (
 from robogonio.camera import CameraModel, roi_mask
 from robogonio.frames import invert_transform
 from robogonio.io.truth import append_capture_truth
+from robogonio.plan.mirror import design_mirror_views, mirror_views
 from robogonio.plan.planner import check_visits, visits_of
 from robogonio.progress import progress_shown
 from robogonio.rig.protocols import HardwareFault
 from robogonio.sensor import SensorModel, brighter_than_dark
-from robogonio.targets import ROI_RADIUS_MM, Mirror, kind_spec
+from robogonio.targets import ROI_RADIUS_MM, kind_spec
 
 __all__ = [
     "AcquisitionError",
@@ -76,7 +77,8 @@ def kind_schedule(plan, kind: str) -> tuple[np.ndarray, np.ndarray]:
     As the kind's ``KindSpec.lights`` says: ``schedule`` (material, spectralon): the
     plan's schedule (same pairs, same order, so the two scans pair up); ``top``
     (checkerboard, artifact): every stop once, lit by the arch's highest bulb; ``mirror``:
-    each bulb from every stop where its reflection is in view (``mirror_views``).
+    the views designed for the bulbs' positions among those where a reflection is in view
+    (``robogonio.plan.mirror.design_mirror_views``).
     """
     lights = kind_spec(kind).lights
     if lights == "schedule":
@@ -90,41 +92,8 @@ def kind_schedule(plan, kind: str) -> tuple[np.ndarray, np.ndarray]:
     if lights == "top":
         return np.arange(n), np.full(n, plan.config.lights.top_bulb)
     if lights == "mirror":
-        return mirror_views(plan)
+        return design_mirror_views(plan)
     raise ValueError(f"{kind!r} sessions are lit by {lights!r}, which no schedule knows")
-
-
-#: Half the side of the calibration mirror (a 300 mm front-surface mirror on the sample plane).
-MIRROR_HALF_MM = Mirror().half_mm
-
-
-def mirror_views(plan, mirror_half_mm: float = MIRROR_HALF_MM, margin: float = 0.1):
-    """Stops and bulbs (m,) where a bulb's reflection in the mirror is in view: the reflection
-    point lies on the mirror (10 mm inside its edge) and the bulb's mirror image projects
-    inside the nominal image (``margin`` of the width and height inside the border). Ordered
-    by stop, so the robot visits each stop once.
-    """
-    cfg = plan.config
-    C = plan.stops.cam2sample
-    c = C[:, :3, 3]
-    virtual = plan.light_pos_sample * np.array([1.0, 1.0, -1.0])
-    t = c[:, None, 2] / (c[:, None, 2] - virtual[None, :, 2])
-    p = c[:, None, :] + t[..., None] * (virtual[None] - c[:, None, :])
-    on_mirror = np.all(np.abs(p[..., :2]) <= mirror_half_mm - 10.0, axis=-1)
-    d = np.einsum("sji,skj->ski", C[:, :3, :3], virtual[None] - c[:, None, :])
-    K = cfg.camera.K
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u = K[0, 0] * d[..., 0] / d[..., 2] + K[0, 2]
-        v = K[1, 1] * d[..., 1] / d[..., 2] + K[1, 2]
-    w, h = cfg.camera.width_px, cfg.camera.height_px
-    in_view = (
-        (d[..., 2] > 0)
-        & (np.abs(u - (w - 1) / 2) < (0.5 - margin) * w)
-        & (np.abs(v - (h - 1) / 2) < (0.5 - margin) * h)
-    )
-    s, k = np.nonzero(on_mirror & in_view)
-    order = np.lexsort((k, s))
-    return s[order], k[order]
 
 
 def capture_mask(cfg, kind, shape, flange2base, radius_mm: float = ROI_RADIUS_MM) -> np.ndarray:
@@ -212,6 +181,7 @@ class Runner:
         self._at_stop = None
         self._darks = {}
         self._by_light = {}  # bulb -> [(capture, exposure, ROI means)] journaled, sorted
+        self._peak_exposures = []  # [(capture, exposure)] journaled, sorted (a mirror's)
         # Which session a frame belongs to, in its metadata: a frame copied from another
         # kind of scan or plan is told by repair and check (robogonio.acquire.repair).
         self._marks = {"kind": str(self.kind), "plan_digest": self.plan.digest()}
@@ -323,6 +293,7 @@ class Runner:
         range, then longer ones for channels under the noise floor.
         """
         sensor, full = self.sensor, self.sensor.full_range_dn
+        peak = kind_spec(self.kind).peak_exposure  # a bulb's image: its brightest pixels
         shot = _Shot()
         e = self._start_exposure(c, int(mask.sum()))
         light = int(self.lights_of[c])
@@ -331,13 +302,17 @@ class Runner:
             frame, a = self._frame(f"capture {c}", e, light, ahead)
             shot.attempts += a
             st = roi_stats(frame.image, mask, sensor)
-            ok, nxt = self.exposure.next_exposure(e, st, full)
+            if peak:
+                clip = sensor.clip_dn - sensor.black_level_dn
+                ok, nxt = self.exposure.next_peak_exposure(e, st, clip, full)
+            else:
+                ok, nxt = self.exposure.next_exposure(e, st, full)
             if ok or trial == self.exposure.max_trials - 1:
                 break  # the last trial is kept as it is (labelled with its own exposure)
             shot.trials.append(e)
             e = nxt
         shot.add(frame, e, st)
-        while len(shot.frames) < self.exposure.max_bracket:
+        while not peak and len(shot.frames) < self.exposure.max_bracket:
             longer = self.exposure.bracket(shot.exposures[-1], st)
             if longer is None:
                 break
@@ -350,11 +325,15 @@ class Runner:
     def _start_exposure(self, c: int, pixels: int) -> float:
         """The exposure capture ``c`` starts from: predicted from the latest journaled
         capture of the same bulb before it (``ExposurePolicy.predict``), else the fixed
-        guess. Journaled values only, so a resumed scan takes the frames an uninterrupted
-        one would.
+        guess; a bulb's image in the mirror (``peak_exposure``), the latest journaled
+        capture's exposure. Journaled values only, so a resumed scan takes the frames an
+        uninterrupted one would.
         """
         import bisect
 
+        if kind_spec(self.kind).peak_exposure:  # the latest journaled capture's, any bulb
+            k = bisect.bisect_left(self._peak_exposures, (c,))
+            return self._peak_exposures[k - 1][1] if k else snap(self.exposure.start_s)
         earlier = self._by_light.get(int(self.lights_of[c]), [])
         k = bisect.bisect_left(earlier, (c,))
         if k == 0:
@@ -364,6 +343,9 @@ class Runner:
 
     def _journaled(self, rec) -> None:
         """Keep a journaled capture's first exposure and ROI means for the predictions."""
+        if kind_spec(self.kind).peak_exposure:
+            bisect_insort(self._peak_exposures, (int(rec.capture), float(rec.exposures_s[0])))
+            return
         if not kind_spec(self.kind).scan:
             return  # calibration targets expose for the whole image: no prediction
         lst = self._by_light.setdefault(int(rec.light), [])

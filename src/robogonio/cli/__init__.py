@@ -60,7 +60,7 @@ def _cmd_demo(args) -> int:
 
     t0 = time.perf_counter()
     kw = pick(args, "material", "seed")
-    scans = DemoScans(**pick(args, "step_deg", "captures", "robot"))
+    scans = DemoScans(**pick(args, "step_deg", "captures", "robot", "reference_step_deg"))
     log = functools.partial(print, flush=True)
     s = run_demo(args.out, **kw, scans=scans, params=twin_params(args), log=log)
     out = args.out
@@ -241,6 +241,11 @@ def _parsers_scan(sub) -> None:
     q.add_argument("--step-deg", type=float, default=15.0, help="grid step, deg (7.5: full)")
     few = "a few-capture plan of N captures instead of the grid (robogonio plan --captures)"
     q.add_argument("--captures", type=int, metavar="N", help=few)
+    day = (
+        "the Spectralon scan on a coarser grid of D deg, interpolated at the material's "
+        "captures as the day's reference (reduce --reference-of-day)"
+    )
+    q.add_argument("--reference-step-deg", type=float, metavar="D", help=day)
     q.add_argument("--out", type=Path, default=Path("demo"), help="output folder")
     what = (
         "The twin's world: how far the simulated cell departs from the nominal rig, and in "

@@ -180,6 +180,37 @@ def _budget_section(s: DemoSummary) -> list:
     return out
 
 
+def _workflow_table(s) -> str:
+    """The steps: compute time, modeled robot time and the software's share of it."""
+    return _table(
+        [
+            (
+                r.step,
+                f"{r.compute_s:.1f}",
+                f"{r.robot_s / 60:.1f}" if r.robot_s else "",
+                f"{r.software_s / r.robot_s:.1%}" if r.robot_s and r.software_s is not None else "",
+            )
+            for r in s.steps
+        ]
+        + [
+            (
+                "total",
+                f"{s.totals['compute_s']:.1f}",
+                f"{s.totals['robot_s'] / 60:.1f}",
+                f"{s.totals['software_s'] / s.totals['robot_s']:.1%}"
+                if s.totals.get("robot_s")
+                else "",
+            )
+        ],
+        (
+            "step",
+            "compute, s (measured)",
+            "robot, min (modeled)",
+            "of it the software's: trials, retakes, computation between captures",
+        ),
+    )
+
+
 def write_report(path, summary: DemoSummary, figures: list[tuple[str, str, Path]],
                  viewer: str = "") -> Path:  # fmt: skip
     """Write ``report.html``. ``figures``: (section, caption, PNG path) in order; ``viewer``:
@@ -198,35 +229,7 @@ def write_report(path, summary: DemoSummary, figures: list[tuple[str, str, Path]
         "centres of the first artifact image, which an operator clicks on the real cell); "
         "everything below is scored against it afterwards.</p>",
         "<h2>Workflow</h2>",
-        _table(
-            [
-                (
-                    r.step,
-                    f"{r.compute_s:.1f}",
-                    f"{r.robot_s / 60:.1f}" if r.robot_s else "",
-                    f"{r.software_s / r.robot_s:.1%}"
-                    if r.robot_s and r.software_s is not None
-                    else "",
-                )
-                for r in s.steps
-            ]
-            + [
-                (
-                    "total",
-                    f"{s.totals['compute_s']:.1f}",
-                    f"{s.totals['robot_s'] / 60:.1f}",
-                    f"{s.totals['software_s'] / s.totals['robot_s']:.1%}"
-                    if s.totals.get("robot_s")
-                    else "",
-                )
-            ],
-            (
-                "step",
-                "compute, s (measured)",
-                "robot, min (modeled)",
-                "of it the software's: trials, retakes, computation between captures",
-            ),
-        ),
+        _workflow_table(s),
     ]
     says = notices(s)
     if says:

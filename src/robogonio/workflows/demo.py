@@ -76,7 +76,10 @@ class DemoScans:
     checkerboard views; ``axis_evaluations``: the photometric axis refinement's rig
     evaluations per stage (``robogonio.workflows.calibration.refine_axis_session``);
     ``robot``: the arm that takes them (``[robot] model``, ``robogonio.plan.arms``; None:
-    the default rig's IRB 1600), with the maker's data and its hemisphere centre.
+    the default rig's IRB 1600), with the maker's data and its hemisphere centre;
+    ``reference_step_deg``: the Spectralon scan on a grid of its own, that coarse, and
+    interpolated at the material's captures as the day's reference
+    (``robogonio.workflows.reduce.DayReference``; None: on the material's plan).
     """
 
     step_deg: float = 15.0
@@ -84,6 +87,12 @@ class DemoScans:
     calibration_poses: int = 20
     axis_evaluations: int = 6
     robot: str | None = None
+    reference_step_deg: float | None = None
+
+    def __post_init__(self):
+        d = self.reference_step_deg
+        if d is not None and not (np.isfinite(d) and d > 0):
+            raise ValueError(f"the reference's grid step must be a positive angle, got {d}")
 
 
 def run_demo(
@@ -274,7 +283,7 @@ class _DemoRun:
 
         out, steps = self.out, self.steps
         ref, mat = self.ses / "spectralon", self.ses / "material"
-        self.acquire("Spectralon scan", self.plan, "spectralon", ref)
+        reference = self._reference(ref)
         self.acquire(
             f"material scan ({self.material})", self.plan, "material", mat, material=self.material
         )
@@ -286,7 +295,9 @@ class _DemoRun:
         write_calibration(out / "calibration.json", calibration)
         samples, red = steps.run(
             "reduction to BRDF samples",
-            lambda: reduce_sessions(mat, ref, calibration, progress=terminal_progress("reduction")),
+            lambda: reduce_sessions(
+                mat, reference, calibration, progress=terminal_progress("reduction")
+            ),
         )
         write_samples(out / "samples.csv", samples)
         write_budget(out / "budget.csv", samples)
@@ -296,6 +307,23 @@ class _DemoRun:
             "reduction": red,
             "fills": self.fill(samples),
         }
+
+    def _reference(self, ref):
+        """The Spectralon scan: on the material's plan, or on a coarser grid of its own as the
+        day's reference (``DemoScans.reference_step_deg``); what the reduction divides by.
+        """
+        from robogonio.plan import make_plan
+        from robogonio.workflows.reduce import DayReference
+
+        step = self.scans.reference_step_deg
+        if step is None:
+            self.acquire("Spectralon scan", self.plan, "spectralon", ref)
+            return ref
+        plan = make_plan(self.plan.config, step_deg=step)
+        self.acquire(
+            f"Spectralon scan ({step:g} deg, the day's reference)", plan, "spectralon", ref
+        )
+        return DayReference(ref)
 
     def fill(self, samples) -> dict:
         """Every fill the demo runs (``FillMethod.in_demo``), each as ``brdf_NAME.binary``."""

@@ -1,0 +1,26 @@
+"""Exposure for a few bright pixels in a dark image: a bulb's image in the mirror."""
+
+import numpy as np
+
+from robogonio.acquire.exposure import ExposurePolicy, RoiStats
+
+FULL, CLIP = 16319.0, 15993.0  # the range and the clipping level over black, DN
+
+
+def _stats(peak_dn):
+    z = np.zeros(3)
+    return RoiStats(mean=z + 5.0, high=z + 10.0, saturated=0.0, snr=z + 1.0, pixels=10**5,
+                    peak=np.array([peak_dn, 0.5 * peak_dn, 0.2 * peak_dn]))  # fmt: skip
+
+
+def test_the_brightest_pixel_is_put_in_range_and_the_images_mean_is_not_asked():
+    pol = ExposurePolicy()
+    # In range: kept, however dark the image's mean (a plain frame would be lengthened).
+    assert pol.next_peak_exposure(0.01, _stats(0.5 * FULL), CLIP, FULL) == (True, 0.01)
+    assert not pol.next_exposure(0.01, _stats(0.5 * FULL), FULL)[0]
+    ok, nxt = pol.next_peak_exposure(0.01, _stats(CLIP + 1), CLIP, FULL)  # clipped: shorter
+    assert not ok and nxt < 0.01 / 3
+    ok, nxt = pol.next_peak_exposure(0.01, _stats(0.01 * FULL), CLIP, FULL)  # dim: longer
+    assert not ok and 0.3 < nxt < 1.0
+    # At the shortest exposure a clipped image is kept: nothing shorter can be taken.
+    assert pol.next_peak_exposure(pol.min_s, _stats(CLIP + 1), CLIP, FULL)[0]
