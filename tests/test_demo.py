@@ -91,6 +91,10 @@ def test_demo_writes_every_output(run):
     assert all(r.compute_s >= 0 for r in s.steps)
     assert s.totals["robot_s"] > 60
     assert any("45 deg, the day's reference" in r.step for r in s.steps)
+    # The day's reference has no image at the material's captures: the budget models its
+    # region instead, and every term is computed (no sample at the fallback's cap of 500 %).
+    cov = s.errors.coverage
+    assert max(cov.median_expanded) < 0.3 and 0.3 < cov.median_abs_z < 1.5, cov
     assert all(r.software_s is not None and 0 <= r.software_s < r.robot_s
                for r in s.steps if r.robot_s and "scan" in r.step)  # fmt: skip
     text = demo_text(s)

@@ -24,3 +24,10 @@ def test_the_brightest_pixel_is_put_in_range_and_the_images_mean_is_not_asked():
     assert not ok and 0.3 < nxt < 1.0
     # At the shortest exposure a clipped image is kept: nothing shorter can be taken.
     assert pol.next_peak_exposure(pol.min_s, _stats(CLIP + 1), CLIP, FULL)[0]
+
+
+def test_a_view_without_a_bright_image_is_not_exposed_longer():
+    pol = ExposurePolicy()
+    noise = 4.7  # read noise, DN
+    assert pol.next_peak_exposure(1e-4, _stats(30.0), CLIP, FULL, noise) == (True, 1e-4)
+    assert not pol.next_peak_exposure(1e-4, _stats(300.0), CLIP, FULL, noise)[0]  # a dim bulb

@@ -34,6 +34,11 @@ LADDER_STEP = np.sqrt(2.0)
 HIGH_OVER_MEAN = 1.5
 
 
+#: A brightest pixel under this many read-noise sigmas holds no bright image (a mirror view
+#: whose bulb falls outside it): its exposure is not lengthened.
+PEAK_SEEN_SIGMAS = 20.0
+
+
 #: A predicted exposure aims this many times above ``min_high``, so that a capture somewhat
 #: darker than the one it is predicted from is still accepted without a trial.
 PREDICT_MARGIN = 2.0
@@ -131,17 +136,24 @@ class ExposurePolicy:
             return True, exposure_s
         return False, snap(min(self.max_s, exposure_s * factor))
 
-    def next_peak_exposure(self, exposure_s: float, stats: RoiStats, clip_dn: float, full_range):
+    def next_peak_exposure(
+        self, exposure_s: float, stats: RoiStats, clip_dn: float, full_range, noise_dn=0.0
+    ):
         """``(accept, next_exposure_s)`` for an image measured by its brightest pixels (a
         bulb's image in the mirror): accepted when the brightest pixel lies between
         ``min_high`` and ``target_high`` of the range, below the clipping level ``clip_dn``
         (black removed); a clipped one is shortened by 4, a dim one lengthened toward
-        ``target_high`` (at most 64 times, up to ``max_s``).
+        ``target_high`` (at most 64 times, up to ``max_s``). An image whose brightest pixel
+        is within ``PEAK_SEEN_SIGMAS`` of the read noise ``noise_dn`` holds no bright image
+        (the reflection falls outside the view; the calibration rejects the view) and is
+        kept as it is, not exposed longer for nothing.
         """
         top = float(np.max(stats.peak))
         if top >= clip_dn:
             nxt = max(self.min_s, exposure_s / 4)
             return nxt >= exposure_s, snap(nxt)
+        if top < PEAK_SEEN_SIGMAS * float(noise_dn):
+            return True, exposure_s
         frac = max(top / full_range, 1e-4)
         if self.min_high <= frac <= self.target_high or exposure_s >= self.max_s:
             return True, exposure_s

@@ -304,7 +304,8 @@ class Runner:
             st = roi_stats(frame.image, mask, sensor)
             if peak:
                 clip = sensor.clip_dn - sensor.black_level_dn
-                ok, nxt = self.exposure.next_peak_exposure(e, st, clip, full)
+                noise = sensor.read_noise_dn
+                ok, nxt = self.exposure.next_peak_exposure(e, st, clip, full, noise)
             else:
                 ok, nxt = self.exposure.next_exposure(e, st, full)
             if ok or trial == self.exposure.max_trials - 1:

@@ -73,23 +73,28 @@ class DayFit:
     reference's views of that bulb, with its residuals interpolated linearly among them
     (``_interpolator``); with each bulb's leave-one-out relative error.
 
-    ``rows``: ``(light, wo (3,), normalised rate (3,), valid (3,))`` of every reference
-    capture.
+    ``rows``: ``(light, wo (3,), normalised rate (3,), valid (3,)[, level (3,)])`` of every
+    reference capture; ``level`` (the frame's signal as a fraction of the range) gives each
+    bulb's median level, which the budget's level-driven terms take for the reference.
     """
 
     def __init__(self, rows, n_lights: int):
         self.interp = [None] * n_lights
         self.loo = np.full((n_lights, 3), np.nan)
+        self.level = np.full((n_lights, 3), np.nan)
         light = np.array([r[0] for r in rows], int)
         wo = np.array([r[1] for r in rows], float)
         y = np.array([r[2] for r in rows], float)
         ok = np.array([r[3] for r in rows], bool).all(axis=1) & np.all(np.isfinite(y), 1)
+        lev = np.array([r[4] if len(r) > 4 else np.full(3, np.nan) for r in rows], float)
         for b in range(n_lights):
             m = (light == b) & ok & np.all(y > 0, axis=1)
             if m.any():
                 xy, v = wo[m, :2], y[m]
                 self.interp[b] = _interpolator(xy, v)
                 self.loo[b] = _leave_one_out(xy, v)
+                if np.isfinite(lev[m]).any():
+                    self.level[b] = np.nanmedian(lev[m], axis=0)
 
     def at(self, light: int, wo) -> tuple[np.ndarray, np.ndarray]:
         """The normalised rate (3,) at a view direction and its relative error (3,)."""
@@ -593,7 +598,9 @@ def _sample(region, sides, cm, cr, ref_brdf, fit):
         norm, err = fit.at(cm.light, wo)
         ok = np.isfinite(norm) & (norm > 0)
         rate = norm * _model(ref_brdf, wi, wo, len(norm))
-        sig_r = RoiSignal(rate=rate, rel_unc=err, snr=np.full(len(rate), np.inf), valid=ok)
+        shape = _modelled_shape(ref_brdf, cam, bulb, region.radius_mm, len(norm))
+        sig_r = RoiSignal(rate=rate, rel_unc=err, snr=np.full(len(rate), np.inf), valid=ok,
+                          level=fit.level[int(cm.light)], shape=shape)  # fmt: skip
     f, unc, ok = ratio(sig_m, sig_r, wi, wo, ref_brdf)
     extra = (cam, bulb, sig_m.level, sig_r.level, *log_ratio_slope(sig_m.shape, sig_r.shape))
     return (wi, wo, f, ok, unc, cm.capture, cm.stop, cm.light), extra
@@ -612,8 +619,36 @@ def _day_fit(side, ref: Session, region, ref_brdf, n_lights: int) -> DayFit:
     for rec in ref.captures():
         sig = own.signal(side, rec)
         wi, wo = _directions(geo, rec)
-        rows.append((rec.light, wo, sig.rate / _model(ref_brdf, wi, wo, len(sig.rate)), sig.valid))
+        norm = sig.rate / _model(ref_brdf, wi, wo, len(sig.rate))
+        rows.append((rec.light, wo, norm, sig.valid, sig.level))
     return DayFit(rows, n_lights)
+
+
+#: Points of the region at which a reference of another plan is modelled (``_modelled_shape``):
+#: the centre and two rings, in fractions of the region's radius.
+_SHAPE_RINGS = ((0.5, 6), (1.0, 12))
+
+
+def _modelled_shape(ref_brdf, cam, bulb, radius_mm: float, channels: int) -> np.ndarray:
+    """``surface_fit`` (C, 6) of the reference's radiance over the region, as the geometry
+    and the reference's model give it (``f_r(wi, wo) cos(theta_i) / r^2`` at each point):
+    what a reference image of this capture would have shown of the irradiance's slope, which
+    the ratio cancels, for a reference of another plan that has no image here.
+    """
+    from robogonio.brdf.reduction import surface_fit
+
+    pts = [np.zeros(2)]
+    for frac, n in _SHAPE_RINGS:
+        a = 2 * np.pi * np.arange(n) / n
+        pts += list(frac * radius_mm * np.column_stack([np.cos(a), np.sin(a)]))
+    xy = np.array(pts)
+    x = np.column_stack([xy, np.zeros(len(xy))])
+    to_b, to_c = bulb - x, cam - x
+    d2 = np.sum(to_b * to_b, axis=1)
+    wi = to_b / np.sqrt(d2)[:, None]
+    wo = to_c / np.linalg.norm(to_c, axis=1, keepdims=True)
+    radiance = _model(ref_brdf, wi, wo, channels) * (wi[:, 2] / d2)[:, None]
+    return surface_fit(radiance, xy)
 
 
 def _report(samples, pairs, missing, geo, corrected_reference, roi_radius_mm) -> dict:
