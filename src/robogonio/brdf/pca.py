@@ -22,6 +22,7 @@ directions to measure when the prior does the rest.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -121,6 +122,10 @@ def training_from_fits(fits, progress=None) -> np.ndarray:
     return X
 
 
+#: Neural fits evaluated at once while a prior's training values are built.
+FIT_THREADS = max(1, min(4, os.cpu_count() or 1))
+
+
 def fits_source(fits):
     """Training values (cells, 3 n) float32 of neural fits at given flat cells: the
     network's input depends on the cell only, so it is built once per block for all fits.
@@ -134,9 +139,20 @@ def fits_source(fits):
                 "or MERL files"
             )
 
+    def one(f, a, b):
+        return 0.5 * (f.network(a) + f.network(b))  # NeuralBRDF.at_angles
+
     def values(flat):
+        from concurrent.futures import ThreadPoolExecutor
+
+        from threadpoolctl import threadpool_limits
+
         a, b = NeuralBRDF.reciprocal_features(*_cell_angles(flat))
-        out = [0.5 * (f.network(a) + f.network(b)) for f in fits]  # NeuralBRDF.at_angles
+        # The fits on the cores at once, each on one BLAS thread: their networks' many
+        # elementwise steps release the interpreter's lock, which BLAS threads alone leave
+        # on one core. The same values as one after the other.
+        with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(FIT_THREADS) as ex:
+            out = list(ex.map(lambda f: one(f, a, b), fits))
         return np.concatenate(out, axis=1).astype(np.float32)
 
     return values
