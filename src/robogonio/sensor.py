@@ -124,7 +124,10 @@ def brighter_than_dark(image, dark, black_drift_dn: float = 0.0) -> bool:
     channel of (h, w, 3) colour frames, the mean of the planes of other (h, w, C) frames.
     """
     diff = _lit_plane(image) - _lit_plane(dark)
-    mad = 1.4826 * float(np.median(np.abs(diff - np.median(diff))))
+    # The noise's robust spread from every other row and column (a quarter of the pixels:
+    # the same estimate within its own scatter, at a quarter of the sorting).
+    some = diff[::2, ::2] if diff.ndim == 2 and min(diff.shape) >= 16 else diff
+    mad = 1.4826 * float(np.median(np.abs(some - np.median(some))))
     sigma = max(mad, QUANTISATION_SIGMA_DN)
     drift = DRIFT_SIGMAS * np.sqrt(2.0) * float(black_drift_dn)
     mean_lit = float(np.mean(diff)) > 8.0 * sigma / np.sqrt(diff.size) + 0.05 + drift

@@ -1,5 +1,7 @@
 """The software's own time in a scan, apart from the devices' floor."""
 
+import time
+
 import pytest
 
 import robogonio.acquire.clock as clock_module
@@ -10,9 +12,12 @@ from robogonio.acquire.clock import SoftwareClock
 from robogonio.plan import make_plan
 from robogonio.rig.sim.twin import Faults, SimCamera
 
-#: Virtual seconds a frame's writing and the twin's rendering take in the test below: far
+#: Virtual seconds the twin's rendering of a frame takes (inside its camera's trigger): far
 #: above the real time of the whole scan, so the counts tell what was counted.
-WRITE_S, RENDER_S = 1.0, 1000.0
+RENDER_S = 1000.0
+#: Real seconds a frame's writing takes in the test below: longer than the tiny twin takes
+#: to render a capture, so the scan waits for the capture before it to be written.
+WRITE_S = 0.1
 
 
 def test_the_clock_counts_each_gap_less_device_calls_and_waits():
@@ -38,9 +43,9 @@ def test_the_clock_counts_each_gap_less_device_calls_and_waits():
 
 
 @pytest.fixture
-def virtual_time(monkeypatch):
-    """The clock's time runs ahead by WRITE_S per frame written and RENDER_S per frame the
-    twin renders (inside its camera's trigger).
+def slow_world(monkeypatch):
+    """The clock's time runs ahead by RENDER_S per frame the twin renders; each frame takes
+    WRITE_S to write (on the writing thread).
     """
     ahead = [0.0]
     real = clock_module.time.perf_counter
@@ -53,7 +58,7 @@ def virtual_time(monkeypatch):
     write, trigger = runner_module.write_image_atomic, SimCamera.trigger
 
     def slow_write(*a, **k):
-        ahead[0] += WRITE_S
+        time.sleep(WRITE_S)
         return write(*a, **k)
 
     def slow_trigger(self):
@@ -65,18 +70,17 @@ def virtual_time(monkeypatch):
     monkeypatch.setattr(SimCamera, "trigger", slow_trigger)
 
 
-def test_the_time_model_counts_the_writing_between_frames_not_the_twins_rendering(
-    cfg, tiny, tmp_path, virtual_time
+def test_the_time_model_counts_the_wait_for_the_writing_not_the_twins_rendering(
+    coarse_plan, tiny, tmp_path, slow_world
 ):
-    plan = make_plan(cfg, step_deg=45.0)
     out = tmp_path / "s"
-    acquire_twin(plan, "spectralon", out, seed=1, params=tiny, options=AcquireOptions(False))
+    acquire_twin(coarse_plan, "mirror", out, seed=1, params=tiny, options=AcquireOptions(False))
     with Session.open(out) as s:
         recs = s.captures()
-        writes = sum(len(r.images) for r in recs) + len(s.darks())
-    t = modeled_robot_time(plan, "spectralon", out)
-    last = len(recs[-1].images)  # the last capture's writing ends no gap
-    assert writes - last <= t["computation_s"] < writes - last + 30.0
+    t = modeled_robot_time(coarse_plan, "mirror", out)
+    # Each capture waits for the one before to be written (most of WRITE_S), and none of
+    # the rendering (RENDER_S a frame) is counted.
+    assert 0.5 * WRITE_S * (len(recs) - 1) <= t["computation_s"] < WRITE_S * len(recs) + 5.0
     assert t["total_s"] == pytest.approx(t["floor_s"] + t["software_s"])
     assert t["software_s"] >= t["computation_s"] + t["trial_exposure_s"]
     assert 0 < t["software_share"] < 1

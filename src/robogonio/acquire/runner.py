@@ -15,6 +15,7 @@ one that was never interrupted.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from bisect import insort as bisect_insort
@@ -280,9 +281,15 @@ class Runner:
         if self.lights.state() != light:  # switched on while the capture before read out
             self.lights.on(light)
         pose = np.asarray(self.robot.flange_pose())
-        mask = capture_mask(
-            self.plan.config, self.kind, self.camera.shape, pose, self.roi_radius_mm
-        )
+        key = pose.tobytes()  # every bulb of a stop: one pose, one mask
+        if getattr(self, "_mask_key", None) != key:
+            self._mask_key, self._mask = (
+                key,
+                capture_mask(
+                    self.plan.config, self.kind, self.camera.shape, pose, self.roi_radius_mm
+                ),
+            )
+        mask = self._mask
         shot = self._expose(c, stop, light, mask)
         shot.attempts += attempts
         self._store(c, stop, light, pose, t0, shot)
@@ -388,15 +395,21 @@ class Runner:
     def _store(self, c: int, stop: int, light: int, pose, t0: float, shot: _Shot) -> None:
         """Write the frames durably (each with what the journal records in its metadata,
         nothing written over), then journal the capture.
+
+        The frames are written on a thread while the next capture is taken, and the capture
+        is journaled once they are durable (``_finish_pending``, at the next capture's store,
+        at the scan's end, or when it stops): a stop in between loses at most the capture
+        being written, which a resumed scan takes again.
         """
-        names, shas = [], []
+        self._finish_pending()
         joints = np.asarray(self.robot.joints())
-        for k, fr in enumerate(shot.frames):
-            rel = f"images/c{c:05d}_e{k}.tiff"
+        names = [f"images/c{c:05d}_e{k}.tiff" for k in range(len(shot.frames))]
+        metas = []
+        for k, rel in enumerate(names):
             self.session.set_aside(rel, f"capture {c} is taken again")
             # What the journal records of the capture (times and retries aside, so that the
             # same capture gives the same file), for rebuilding a lost journal.
-            meta = {
+            metas.append({
                 "capture": c,
                 "stop": stop,
                 "light": light,
@@ -406,9 +419,7 @@ class Runner:
                 "roi_mean_dn": shot.means[k],
                 "exposures_s": list(shot.exposures),
                 **self._marks,
-            }
-            shas.append(write_image_atomic(self.session.root / rel, fr.image, meta))
-            names.append(rel)
+            })  # fmt: skip
         if self.truth is not None:
             append_capture_truth(self.session.root, {"capture": c, **self.truth(c)})
         software_s, waits_s = self._clock.take()
@@ -418,7 +429,7 @@ class Runner:
             light=light,
             exposures_s=shot.exposures,
             images=names,
-            sha256=shas,
+            sha256=[],
             flange2base=pose,
             joints=joints,
             roi_mean_dn=shot.means,
@@ -429,8 +440,43 @@ class Runner:
             software_s=software_s,
             waits_s=waits_s,
         )
-        self.session.commit_capture(rec)
+        root, images = self.session.root, [fr.image for fr in shot.frames]
+
+        def write():
+            return [write_image_atomic(root / rel, im, m)
+                    for rel, im, m in zip(names, images, metas, strict=True)]  # fmt: skip
+
+        self._pending = (rec, self._writer().submit(write))
+        # The predictions read the capture now, as a resumed scan reads it from the journal.
         self._journaled(rec)
+
+    def _writer(self):
+        """The thread that writes the frames (one at a time, in capture order)."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        if getattr(self, "_pool", None) is None:
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="frames")
+        return self._pool
+
+    def _finish_pending(self) -> None:
+        """Journal the capture whose frames were being written, once they are durable."""
+        pending, self._pending = getattr(self, "_pending", None), None
+        if pending is not None:
+            rec, future = pending
+            self.session.commit_capture(dataclasses.replace(rec, sha256=future.result()))
+
+    def _close_writer(self) -> None:
+        """At the scan's end or stop: journal what was being written (if it was written),
+        then end the writing thread.
+        """
+        try:
+            self._finish_pending()
+        except Exception as exc:  # the scan stops anyway; the capture is taken again
+            self.session.log("warning", f"the last capture's frames were not written: {exc}")
+        finally:
+            if getattr(self, "_pool", None) is not None:
+                self._pool.shutdown(wait=True)
+                self._pool = None
 
     def _verify_darks(self, done) -> None:
         """Check every journaled dark frame against its checksum, and take again (lights off)
@@ -513,13 +559,16 @@ class Runner:
                 if c % every == 0:
                     self._preview(c, frames)
                 bar.update(1)
+            self._finish_pending()
         except (KeyboardInterrupt, SystemExit) as exc:
+            self._close_writer()
             n = len(self.session.verified_captures())
             self.session.log(
                 "warning", f"interrupted ({type(exc).__name__}): {n} of {total} captures done"
             )
             raise
         finally:
+            self._close_writer()
             bar.close()
             self.lights.all_off()
         # The offline handshake: release the last stop once everything is stored (after a
