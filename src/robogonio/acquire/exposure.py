@@ -72,18 +72,20 @@ class RoiStats:
             return 1.0 / (np.maximum(self.snr, 1e-12) * np.sqrt(self.pixels))
 
 
-def roi_stats(image, mask, sensor: SensorModel) -> RoiStats:
+def roi_stats(image, mask, sensor: SensorModel, high: bool = True) -> RoiStats:
     """Statistics of ``image`` (h, w, 3) inside ``mask`` (h, w) after black-level removal.
 
     The per-pixel SNR is the sensor's shot-plus-read noise model (``SensorModel.snr``); a
-    pixel at the sensor's clipping level counts as saturated.
+    pixel at the sensor's clipping level counts as saturated. ``high=False`` leaves the
+    99.5th percentile out (NaN): an exposure set by the brightest pixel does not read it.
     """
-    px = image[mask].astype(float)
+    px = image.reshape(-1, image.shape[-1]) if image.ndim == 3 and mask.all() else image[mask]
+    px = px.astype(float)
     if len(px) == 0:
         raise ValueError("region of interest is empty (outside the image?)")
     sig = px - sensor.black_level_dn
     mean = sig.mean(axis=0)
-    high = np.percentile(sig, 99.5, axis=0)
+    high = np.percentile(sig, 99.5, axis=0) if high else np.full(sig.shape[1], np.nan)
     sat = float(np.mean(np.any(px >= sensor.clip_dn, axis=1)))
     return RoiStats(
         mean=mean, high=high, saturated=sat, snr=sensor.snr(mean), pixels=len(px),

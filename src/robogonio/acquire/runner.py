@@ -308,7 +308,7 @@ class Runner:
             ahead = self._ahead(c) if trial == 0 else None
             frame, a = self._frame(f"capture {c}", e, light, ahead)
             shot.attempts += a
-            st = roi_stats(frame.image, mask, sensor)
+            st = roi_stats(frame.image, mask, sensor, high=not peak)
             if peak:
                 clip = sensor.clip_dn - sensor.black_level_dn
                 noise = sensor.read_noise_dn
@@ -326,7 +326,7 @@ class Runner:
                 break
             frame, a = self._frame(f"capture {c} bracket", longer, light)
             shot.attempts += a
-            st = roi_stats(frame.image, mask, sensor)
+            st = roi_stats(frame.image, mask, sensor, high=not peak)
             shot.add(frame, longer, st)
         return shot
 
