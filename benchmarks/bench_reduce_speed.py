@@ -1,7 +1,7 @@
 """Benchmark: reduction speed against the raw read speed of its files, at the real sensor's size.
 
 Run:  .venv/bin/python benchmarks/bench_reduce_speed.py [--scale 0.5] [--step-deg 30]
-                                                        [--sessions DIR]
+                                                        [--sessions DIR] [--repeats 3]
 
 Acquires a material and a Spectralon session on the twin at ``--scale`` (0.5: the real
 camera 2 x 2 binned, 1688 x 1352 px) into DIR (kept, so a second run reuses it), then
@@ -11,7 +11,8 @@ the page cache:
 
 - the raw read: every frame and dark frame of both sessions read whole with ``read()``;
 - the reduction (``reduce_sessions``, measured reference), which reads each frame through
-  its region of interest's window.
+  its region of interest's window, after one untimed reduction (the imports and models a
+  process loads once); wall and CPU time, the median of ``--repeats``.
 
 Goal (issue 12): the reduction at no less than 0.8x the raw read speed of its files, that
 is its time at most 1.25x the raw read's. Also states the disk per session and, scaled by
@@ -24,6 +25,8 @@ import argparse
 import os
 import time
 from pathlib import Path
+
+import numpy as np
 
 from _results import save_results
 from robogonio.acquire import AcquireOptions, acquire_twin
@@ -75,6 +78,7 @@ def main() -> None:
     ap.add_argument("--step-deg", type=float, default=30.0)
     ap.add_argument("--material", default="merl/gold-metallic-paint")
     ap.add_argument("--sessions", type=Path, default=Path("out/bench_reduce_speed"))
+    ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     cfg = default_config()
     plan = make_plan(cfg, step_deg=args.step_deg)
@@ -98,26 +102,37 @@ def main() -> None:
         )
         print(f"acquired both sessions in {time.perf_counter() - t0:.0f} s")
     files = session_files(m) + session_files(s)
-    res = {"scale": args.scale, "step_deg": args.step_deg, "files": len(files)}
+    res = {"scale": args.scale, "step_deg": args.step_deg, "files": len(files),
+           "repeats": args.repeats, "load_at_start": os.getloadavg()[0]}  # fmt: skip
+    reduce_sessions(m, s, corrected_reference=True)  # the imports and models, once
     for cache in ("cold", "warm"):
-        if cache == "cold":
-            drop_cache(files)
-        else:
-            raw_read(files)  # every file in the page cache
-        t_raw, nbytes = timed(lambda: raw_read(files))
-        if cache == "cold":
-            drop_cache(files)
-        t_red, (samples, _) = timed(lambda: reduce_sessions(m, s, corrected_reference=True))
+        raws, reds = [], []
+        for _ in range(args.repeats):
+            if cache == "cold":
+                drop_cache(files)
+            else:
+                raw_read(files)  # every file in the page cache
+            t_raw, nbytes = timed(lambda: raw_read(files))
+            if cache == "cold":
+                drop_cache(files)
+            c0 = time.process_time()
+            t_red, (samples, _) = timed(lambda: reduce_sessions(m, s, corrected_reference=True))
+            raws.append(t_raw)
+            reds.append((t_red, time.process_time() - c0))
+        t_raw = float(np.median(raws))
+        t_red, cpu = (float(v) for v in np.median(reds, axis=0))
         res[cache] = {
             "raw_read_s": round(t_raw, 3),
             "raw_read_mb_s": round(nbytes / 1e6 / t_raw, 1),
             "reduce_s": round(t_red, 3),
+            "reduce_cpu_s": round(cpu, 3),
             "speed_vs_raw_read": round(t_raw / t_red, 2),
         }
         print(
-            f"{cache:5s} cache: raw read of {len(files)} files ({nbytes / 1e9:.2f} GB) "
-            f"{t_raw:.2f} s ({nbytes / 1e6 / t_raw:.0f} MB/s); reduction of {len(samples)} "
-            f"samples {t_red:.2f} s: {t_raw / t_red:.2f}x the raw read speed (goal 0.8x)"
+            f"{cache:5s} cache (median of {args.repeats}): raw read of {len(files)} files "
+            f"({nbytes / 1e9:.2f} GB) {t_raw:.2f} s ({nbytes / 1e6 / t_raw:.0f} MB/s); "
+            f"reduction of {len(samples)} samples {t_red:.2f} s ({cpu:.2f} s of CPU): "
+            f"{t_raw / t_red:.2f}x the raw read speed (goal 0.8x)"
         )
     with Session.open(m) as sm:
         captures = len(sm.captures())

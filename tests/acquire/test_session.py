@@ -268,3 +268,32 @@ def test_a_frames_window_is_read_once_decoded_in_part_and_verified(shape, tmp_pa
         read_verified_window(path, (slice(0, 5), slice(0, 5)), sha)
     with pytest.raises(SessionDamaged, match="is missing"):
         read_verified_window(tmp_path / "none.tiff", (slice(0, 5), slice(0, 5)), sha)
+
+
+def test_a_window_decodes_only_the_tiles_it_crosses(tmp_path):
+    # A tile far from the window is destroyed (its checksum then taken anew): a window
+    # away from it still reads, one over it is refused as damaged. A frame decoded whole
+    # would fail both.
+    import hashlib
+
+    import tifffile
+
+    from robogonio.acquire.session import SessionDamaged, VerifiedFrame, write_image_atomic
+
+    img = np.random.default_rng(2).integers(0, 16000, (300, 400, 3)).astype(np.uint16)
+    path = tmp_path / "f.tiff"
+    write_image_atomic(path, img)
+    with tifffile.TiffFile(path) as tif:
+        page = tif.pages[0]
+        assert page.is_tiled  # how frames are stored
+        last = len(page.dataoffsets) - 1  # the bottom right tile
+        start, count = page.dataoffsets[last], page.databytecounts[last]
+    data = bytearray(path.read_bytes())
+    data[start : start + count] = bytes(count)
+    path.write_bytes(bytes(data))
+    frame = VerifiedFrame(path, hashlib.sha256(bytes(data)).hexdigest())
+    near = (slice(10, 120), slice(20, 150))
+    np.testing.assert_array_equal(frame.window(near), img[near])
+    np.testing.assert_array_equal(frame.window(near), img[near])  # its tiles, kept
+    with pytest.raises(SessionDamaged, match="not a readable frame"):
+        frame.window((slice(290, 300), slice(390, 400)))

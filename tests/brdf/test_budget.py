@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from robogonio.brdf import budget as B
-from robogonio.brdf.reduction import log_ratio_slope, surface_fit
+from robogonio.brdf.reduction import SurfaceBasis, log_ratio_slope, surface_fit
 from robogonio.frames import cartesian_from_spherical
 
 
@@ -48,6 +48,23 @@ def test_the_images_slope_is_the_ratio_of_their_fits():
     np.testing.assert_allclose(G, np.tile(slope, (3, 1)), atol=1e-9)
     np.testing.assert_allclose(H, np.tile(-np.outer(slope, slope), (3, 1, 1)), atol=1e-9)
     assert np.isnan(surface_fit(mat[:5], xy[:5])).all()
+
+
+def test_a_regions_basis_fits_as_least_squares_does():
+    # One operator for every bulb of a pose: the same coefficients as a least-squares solve
+    # of the quadratic's terms, built here from SURFACE_TERMS' own order.
+    g = np.random.default_rng(4)
+    xy = g.uniform(-12, 12, (700, 2))
+    x, y = xy.T
+    A = np.column_stack([np.ones_like(x), x, y, x * x / 2, x * y, y * y / 2])
+    values = g.normal(size=(700, 3)) + A @ g.normal(size=(6, 3))
+    expected = np.linalg.lstsq(A, values, rcond=None)[0].T
+    basis = SurfaceBasis(xy)
+    np.testing.assert_allclose(basis(values), expected, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(surface_fit(values, basis), expected, rtol=1e-9, atol=1e-12)
+    assert np.isnan(SurfaceBasis(xy[:11])(values[:11])).all()
+    with pytest.raises(ValueError, match=r"\(m, 2\)"):
+        SurfaceBasis(xy[:, :1])
 
 
 def test_jacobians_match_a_direct_construction():

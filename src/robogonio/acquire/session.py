@@ -48,6 +48,7 @@ __all__ = [
     "SessionBusy",
     "SessionDamaged",
     "SessionMismatch",
+    "VerifiedFrame",
     "exposure_key",
     "journaled_captures",
     "open_image",
@@ -226,9 +227,16 @@ _fsync_dir = fsync_dir
 
 
 #: Frames are stored losslessly compressed: deflate after horizontal differencing, at its
-#: fastest level (writing a 422 x 338 frame takes 20 ms, against 60 ms at the default level
-#: for 2 % less size; decoding one takes about 10 ms).
-FRAME_COMPRESSION = {"compression": "zlib", "predictor": True, "compressionargs": {"level": 1}}
+#: fastest level, in tiles of 64 x 64 pixels, so that a region of interest decodes only the
+#: tiles it crosses (a 127 x 146 region of a 844 x 676 frame: 12 tiles, a seventh of the
+#: frame, where strips of 51 rows decode a third). With imagecodecs, writing a 844 x 676
+#: frame takes 26 ms and decoding it whole 13 ms; the tiles cost 6 % more disk than strips.
+FRAME_COMPRESSION = {
+    "compression": "zlib",
+    "predictor": True,
+    "compressionargs": {"level": 1},
+    "tile": (64, 64),
+}
 
 
 def write_image_atomic(path: Path, image: np.ndarray, metadata: dict | None = None) -> str:
@@ -361,51 +369,108 @@ def read_image_window(path: Path, window) -> np.ndarray:
 def read_verified_window(path: Path, window, sha256: str) -> np.ndarray:
     """The part ``image[window]`` (a (rows, columns) pair of slices) of a frame, from one
     read of its file: the bytes are checked against ``sha256`` (``SessionDamaged`` when they
-    differ, or when the file is missing or not a frame), and only the strips that hold the
-    window's rows are decoded (a tiled, planar or uncompressed frame: all of it).
+    differ, or when the file is missing or not a frame), and only the tiles that hold the
+    window (the strips, in a frame stored in strips) are decoded.
     """
-    import io
-
-    import tifffile
-
-    path = Path(path)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise SessionDamaged(f"{path} is missing") from None
-    if hashlib.sha256(data).hexdigest() != sha256:
-        raise SessionDamaged(f"{path} fails its checksum (it changed since it was taken)")
-    try:
-        with tifffile.TiffFile(io.BytesIO(data)) as tif:
-            series = tif.series[0]
-            if int(np.prod(series.shape)) * series.dtype.itemsize > MAX_FRAME_BYTES:
-                raise SessionDamaged(f"{path}: a frame over {MAX_FRAME_BYTES} bytes")
-            if len(tif.pages) != 1:  # a frame of many planes stored as pages: decoded whole
-                return np.array(tif.asarray()[window])
-            return _decode_rows(tif.pages[0], data, window)
-    except SessionDamaged:
-        raise
-    except Exception as exc:  # any decoding failure: not a frame
-        raise SessionDamaged(f"{path} is not a readable frame ({exc})") from exc
+    return VerifiedFrame(path, sha256).window(window)
 
 
-def _decode_rows(page, data: bytes, window) -> np.ndarray:
-    """``window`` of a TIFF page from its bytes, decoding only the strips it crosses."""
+class VerifiedFrame:
+    """A frame's file read once and checked against its checksum ``sha256``
+    (``SessionDamaged`` when it differs, or when the file is missing or not a frame), then
+    decoded window by window: only the tiles (or strips) a window crosses, each at most once
+    (a frame read through many windows, such as a dark frame, decodes what they cover).
+    """
+
+    def __init__(self, path: Path, sha256: str):
+        import io
+
+        import tifffile
+
+        self.path = path = Path(path)
+        try:
+            data = path.read_bytes()
+        except FileNotFoundError:
+            raise SessionDamaged(f"{path} is missing") from None
+        if hashlib.sha256(data).hexdigest() != sha256:
+            raise SessionDamaged(f"{path} fails its checksum (it changed since it was taken)")
+        self._data, self._chunks, self._whole = data, {}, None
+        try:
+            with tifffile.TiffFile(io.BytesIO(data)) as tif:
+                page = tif.pages[0]
+                many = len(tif.pages) != 1  # a frame of many planes stored as pages
+                whole = tif.series[0] if many else page
+                if int(np.prod(whole.shape)) * whole.dtype.itemsize > MAX_FRAME_BYTES:
+                    raise SessionDamaged(f"{path}: a frame over {MAX_FRAME_BYTES} bytes")
+                if many:  # decoded whole
+                    self._whole = tif.asarray()
+                self._page = page
+        except SessionDamaged:
+            raise
+        except Exception as exc:  # any decoding failure: not a frame
+            raise SessionDamaged(f"{path} is not a readable frame ({exc})") from exc
+        self.shape = self._whole.shape if self._whole is not None else tuple(page.shape)
+
+    def window(self, window) -> np.ndarray:
+        """``image[window]``, as an array of its own."""
+        try:
+            if self._whole is None and _chunked(self._page):
+                return _decode_window(self._page, self._chunk, window)
+            if self._whole is None:
+                self._whole = self._page.asarray()
+            return np.array(self._whole[window])
+        except Exception as exc:  # a damaged compressed stream
+            raise SessionDamaged(f"{self.path} is not a readable frame ({exc})") from exc
+
+    def _chunk(self, i: int) -> np.ndarray:
+        got = self._chunks.get(i)
+        if got is None:
+            page = self._page
+            seg = self._data[page.dataoffsets[i] : page.dataoffsets[i] + page.databytecounts[i]]
+            got = self._chunks[i] = page.decode(seg, i)[0]
+        return got
+
+
+def _chunk_shape(page) -> tuple[int, int]:
+    """The rows and columns of a page's tiles, or of its strips (rows, the page's width)."""
+    if page.is_tiled:
+        return int(page.tilelength), int(page.tilewidth)
+    return int(page.rowsperstrip or 0), int(page.shape[1])
+
+
+def _chunked(page) -> bool:
+    """Whether a page decodes tile by tile (or strip by strip) in ``_decode_window``."""
+    th, tw = _chunk_shape(page)
+    if page.planarconfig != 1 or page.compression == 1 or th <= 0 or len(page.shape) < 2:
+        return False
+    if page.is_tiled and (page.imagedepth != 1 or page.tiledepth != 1):
+        return False
+    h, w = page.shape[:2]
+    return len(page.dataoffsets) == -(-w // tw) * -(-h // th)
+
+
+def _decode_window(page, chunk, window) -> np.ndarray:
+    """``window`` of a TIFF page, from the tiles (or strips) it crosses, ``chunk(i)`` giving
+    chunk ``i`` decoded.
+    """
     rows, cols = window
-    h = page.shape[0]
+    h, w = page.shape[:2]
     r0, r1, _ = rows.indices(h)
-    rps = int(page.rowsperstrip or 0)
-    stripped = not page.is_tiled and page.planarconfig == 1 and page.compression != 1
-    if not stripped or rps <= 0 or len(page.dataoffsets) != -(-h // rps) or r1 <= r0:
-        return np.array(page.asarray()[window])
-    k0, k1 = r0 // rps, -(-r1 // rps)
-    out = np.empty((min(k1 * rps, h) - k0 * rps, *page.shape[1:]), page.dtype)
+    c0, c1, _ = cols.indices(w)
+    tail = page.shape[2:]
+    if r1 <= r0 or c1 <= c0:
+        return np.empty((max(r1 - r0, 0), max(c1 - c0, 0), *tail), page.dtype)
+    th, tw = _chunk_shape(page)
+    across = -(-w // tw)
+    k0, k1, j0, j1 = r0 // th, -(-r1 // th), c0 // tw, -(-c1 // tw)
+    out = np.empty(((k1 - k0) * th, (j1 - j0) * tw, *tail), page.dtype)
     for k in range(k0, k1):
-        seg = data[page.dataoffsets[k] : page.dataoffsets[k] + page.databytecounts[k]]
-        n = min(rps, h - k * rps)  # the last strip's rows (some decoders pad it)
-        strip = page.decode(seg, k)[0].reshape(-1, *page.shape[1:])
-        out[(k - k0) * rps : (k - k0) * rps + n] = strip[:n]
-    return out[r0 - k0 * rps : r1 - k0 * rps, cols].copy()
+        n = min(th, h - k * th)  # the last row of chunks' rows (some decoders pad it)
+        for j in range(j0, j1):
+            m = min(tw, w - j * tw)
+            c = chunk(k * across + j).reshape(-1, tw if page.is_tiled else m, *tail)
+            out[(k - k0) * th : (k - k0) * th + n, (j - j0) * tw : (j - j0) * tw + m] = c[:n, :m]
+    return out[r0 - k0 * th : r1 - k0 * th, c0 - j0 * tw : c1 - j0 * tw].copy()
 
 
 def exposure_key(exposure_s: float) -> float:

@@ -30,6 +30,7 @@ __all__ = [
     "SURFACE_TERMS",
     "RoiSignal",
     "SensorModel",
+    "SurfaceBasis",
     "directions",
     "log_ratio_slope",
     "ratio",
@@ -77,18 +78,43 @@ class RoiSignal:
 SURFACE_TERMS = ("1", "x", "y", "x^2/2", "xy", "y^2/2")
 
 
+class SurfaceBasis:
+    """The least-squares operator of ``surface_fit`` for one set of sample-plane positions
+    ``xy`` (m, 2), mm, computed once: a region seen from one camera pose is fitted under
+    every bulb with the same operator. Calling it with values (m, C) gives the coefficients
+    (C, 6); NaN with fewer than 12 positions.
+    """
+
+    def __init__(self, xy):
+        xy = np.asarray(xy, float)
+        if xy.ndim != 2 or xy.shape[1] != 2:
+            raise ValueError(f"xy must have shape (m, 2), got {xy.shape}")
+        self.xy = xy
+        self._pinv = None
+        if len(xy) >= 12:
+            x, y = xy[:, 0], xy[:, 1]
+            A = np.column_stack([np.ones_like(x), x, y, 0.5 * x * x, x * y, 0.5 * y * y])
+            self._pinv = np.linalg.pinv(A)
+
+    def __len__(self) -> int:
+        return len(self.xy)
+
+    def __call__(self, values) -> np.ndarray:
+        """The coefficients (C, 6) of values (m, C) at the basis's positions."""
+        values = np.asarray(values, float)
+        if self._pinv is None:
+            return np.full((np.shape(values)[-1], 6), np.nan)
+        return (self._pinv @ values).T
+
+
 def surface_fit(values, xy) -> np.ndarray:
     """Least-squares quadratic ``a + b.x + x'Hx/2`` of pixel values (m, C) over their
-    sample-plane positions ``xy`` (m, 2), mm: coefficients (C, 6) in ``SURFACE_TERMS``'s
-    order (``a, b_x, b_y, H_xx, H_xy, H_yy``). NaN with fewer than 12 pixels.
+    sample-plane positions ``xy`` (m, 2, mm, or their ``SurfaceBasis``): coefficients
+    (C, 6) in ``SURFACE_TERMS``'s order (``a, b_x, b_y, H_xx, H_xy, H_yy``). NaN with fewer
+    than 12 pixels.
     """
-    xy = np.asarray(xy, float)
-    if len(xy) < 12:
-        return np.full((np.shape(values)[-1], 6), np.nan)
-    x, y = xy[:, 0], xy[:, 1]
-    A = np.column_stack([np.ones_like(x), x, y, 0.5 * x * x, x * y, 0.5 * y * y])
-    c, *_ = np.linalg.lstsq(A, np.asarray(values, float), rcond=None)
-    return c.T
+    basis = xy if isinstance(xy, SurfaceBasis) else SurfaceBasis(xy)
+    return basis(values)
 
 
 def log_ratio_slope(shape_m, shape_r) -> tuple[np.ndarray, np.ndarray]:
@@ -144,9 +170,10 @@ def roi_signal(
         The region of interest.
     sensor : SensorModel
         The camera's sensor (the session's): its clipping level and noise model.
-    xy : ndarray, shape (m, 2), optional
-        Sample-plane position (mm) of each pixel of the mask in row-major order: the
-        signal's ``shape`` is then the ``surface_fit`` of the best unclipped frame's rate.
+    xy : ndarray, shape (m, 2), or SurfaceBasis, optional
+        Sample-plane position (mm) of each pixel of the mask in row-major order (or their
+        ``SurfaceBasis``): the signal's ``shape`` is then the ``surface_fit`` of the best
+        unclipped frame's rate.
     """
     if not isinstance(sensor, SensorModel):
         raise TypeError(f"sensor must be a SensorModel, got {type(sensor).__name__}")
@@ -157,6 +184,7 @@ def roi_signal(
     clip = sensor.clip_dn
     n = int(mask.sum())
     m8 = np.ascontiguousarray(mask, dtype=np.uint8)
+    inside = np.flatnonzero(mask)  # the region's pixels, row-major (as ``xy``)
     if np.ndim(frames[0]) != 3:
         raise ValueError(f"frames must have shape (h, w, C), got {np.shape(frames[0])}")
     c = np.shape(frames[0])[-1]
@@ -166,7 +194,8 @@ def roi_signal(
         img, dark = _cv_image(img, c), _cv_image(dark, c)
         # Means over the region (OpenCV sums in double precision, without copying pixels).
         sat = _masked_mean(np.ascontiguousarray(img >= clip).view(np.uint8), m8) > 1e-3
-        s = _masked_mean(img, m8) - _masked_mean(dark, m8)
+        diff = np.subtract(img, dark, dtype=np.float64)
+        s = _masked_mean(diff, m8)
         var_px = sensor.variance(s, reads=2)  # frame and dark both carry read noise
         snr = sensor.snr(s, reads=2)
         var_rate = var_px / n / (t * t)
@@ -176,7 +205,7 @@ def roi_signal(
         den += w
         better = use & (snr > best_snr)
         if xy is not None and better.any():
-            px = (img[mask].astype(float) - dark[mask]) / t
+            px = np.take(diff.reshape(-1, c), inside, axis=0) / t
             shape = np.where(better[:, None], surface_fit(px, xy), shape)
         level = np.where(better, s / sensor.full_range_dn, level)
         best_snr = np.where(better, snr, best_snr)

@@ -18,6 +18,7 @@ enters the samples' uncertainty.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,9 +29,8 @@ from robogonio.acquire import session_channels, session_sensor
 from robogonio.acquire.session import (
     Session,
     SessionDamaged,
+    VerifiedFrame,
     open_image,
-    read_verified_window,
-    sha256_file,
 )
 from robogonio.brdf.budget import (
     BudgetInputs,
@@ -40,7 +40,13 @@ from robogonio.brdf.budget import (
     mean_uncertainty,
 )
 from robogonio.brdf.consistency import consistency
-from robogonio.brdf.reduction import directions, log_ratio_slope, ratio, roi_signal
+from robogonio.brdf.reduction import (
+    SurfaceBasis,
+    directions,
+    log_ratio_slope,
+    ratio,
+    roi_signal,
+)
 from robogonio.brdf.samples import Samples
 from robogonio.camera import CameraModel, plane_points, roi_window
 from robogonio.config import load_config
@@ -255,7 +261,7 @@ def _check_channels(sides, frame_shape, material) -> None:
 
 class _Side:
     """One session of the reduction: its sensor, and its frames and dark frames read through
-    windows (the dark frames kept open, memory-mapped where the file allows it).
+    windows (the dark frames verified once and kept, each decoded where the windows need it).
     """
 
     def __init__(self, root: Path, session: Session):
@@ -263,42 +269,31 @@ class _Side:
         self.sensor = session_sensor(session.info)
         self.channels = session_channels(session.info)
         self.darks = session.dark_files()
-        for rel, sha in session.darks().values():
-            _verify(root, rel, sha)
         self._open = {}
+        for rel, sha in session.darks().values():
+            if not (root / rel).is_file():
+                raise SessionDamaged(f"{root / rel} is missing: `robogonio session check {root}`")
+            self._open[root / rel] = self._verified(root / rel, sha)
+
+    def _verified(self, path: Path, sha: str) -> VerifiedFrame:
+        try:
+            return VerifiedFrame(path, sha)
+        except SessionDamaged as exc:
+            raise SessionDamaged(
+                f"{exc}: resume the session to take it again (`robogonio session check "
+                f"{self.root}` lists every damaged frame)"
+            ) from None
 
     def frames(self, rec, window) -> list:
         """The window of each frame of a capture, each verified against its checksum from
         the same read of its file (a frame changed since it was taken gives no sample at
         all, rather than a wrong one).
         """
-        out = []
-        for rel, sha in zip(rec.images, rec.sha256, strict=True):
-            try:
-                out.append(read_verified_window(self.root / rel, window, sha))
-            except SessionDamaged as exc:
-                raise SessionDamaged(
-                    f"{exc}: resume the session to take it again (`robogonio session check "
-                    f"{self.root}` lists every damaged frame)"
-                ) from None
-        return out
+        pairs = zip(rec.images, rec.sha256, strict=True)
+        return [self._verified(self.root / rel, sha).window(window) for rel, sha in pairs]
 
     def dark_window(self, rec, exposure_s: float, window) -> np.ndarray:
-        path = self.darks.path(rec, exposure_s)
-        if path not in self._open:
-            self._open[path] = open_image(path)
-        return self._open[path][window]
-
-
-def _verify(root: Path, rel: str, sha: str) -> None:
-    path = root / rel
-    if not path.is_file():
-        raise SessionDamaged(f"{path} is missing: `robogonio session check {root}`")
-    if sha256_file(path) != sha:
-        raise SessionDamaged(
-            f"{path} fails its checksum (it changed since it was taken): resume the session "
-            f"to take it again (`robogonio session check {root}` lists every damaged frame)"
-        )
+        return self._open[self.darks.path(rec, exposure_s)].window(window)
 
 
 def _pairs(mat: Session, ref: Session):
@@ -398,18 +393,34 @@ class _Region:
     radius_mm: float
     snr_min: float
 
+    #: ``where``'s results by camera pose (not copied by ``dataclasses.replace``: another
+    #: geometry's region starts empty).
+    cache: dict = dataclasses.field(default_factory=dict, init=False, compare=False, repr=False)
+
     def signal(self, side: _Side, rec):
         """The merged signal of one capture of ``side`` inside its region of interest."""
-        g = self.geo
-        cam2sample = g.cam2sample(rec.stop, rec.flange2base)
-        window, mask = roi_window(g.camera, self.shape, cam2sample, self.radius_mm)
+        window, mask, basis = self.where(rec)
         frames = side.frames(rec, window)
         darks = [side.dark_window(rec, e, window) for e in rec.exposures_s]
-        v, u = np.nonzero(mask)
-        uv = np.column_stack([u + window[1].start, v + window[0].start]).astype(float)
-        xy = plane_points(g.camera, cam2sample, uv)
         # Black level is in both frame and dark: the dark subtraction removes it.
-        return roi_signal(frames, darks, rec.exposures_s, mask, side.sensor, self.snr_min, xy)
+        return roi_signal(frames, darks, rec.exposures_s, mask, side.sensor, self.snr_min, basis)
+
+    def where(self, rec):
+        """The region's window, mask and ``SurfaceBasis`` for a capture's camera pose: computed
+        once per pose (a stop's bulbs share it).
+        """
+        pose = np.asarray(rec.flange2base, float)
+        key = (int(rec.stop), pose.tobytes())
+        got = self.cache.get(key)
+        if got is None:
+            g = self.geo
+            cam2sample = g.cam2sample(rec.stop, pose)
+            window, mask = roi_window(g.camera, self.shape, cam2sample, self.radius_mm)
+            v, u = np.nonzero(mask)
+            uv = np.column_stack([u + window[1].start, v + window[0].start]).astype(float)
+            got = (window, mask, SurfaceBasis(plane_points(g.camera, cam2sample, uv)))
+            self.cache[key] = got
+        return got
 
 
 def _check_stop_poses(geo: Geometry, pairs) -> None:
@@ -434,6 +445,23 @@ def _check_stop_poses(geo: Geometry, pairs) -> None:
             )
 
 
+def _one_blas_thread(fn):
+    """``fn`` run with one BLAS thread: the reduction's products are small (a region, a
+    neighbourhood of samples), and BLAS threads of their own only spin against the
+    reduction's threads (on 2 cores: 3.9 s of CPU for 2.3 s of wall, against 2.3 s for 1.5 s).
+    """
+
+    @functools.wraps(fn)
+    def run(*args, **kwargs):
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(1, "blas"):
+            return fn(*args, **kwargs)
+
+    return run
+
+
+@_one_blas_thread
 def reduce_sessions(
     material,
     reference,
@@ -563,8 +591,10 @@ def budget_levels(u, calibration, roi_radius_mm: float) -> UncertaintyLevels:
 
 
 #: Pairs reduced at once: reading, hashing and decoding a frame release the interpreter's
-#: lock, so threads keep the cores and the disk busy together.
-REDUCE_THREADS = max(1, min(4, os.cpu_count() or 1))
+#: lock, so threads keep the cores and the disk busy together; two a core, so that one
+#: waits for the disk while the other computes (2 cores, scale 0.25, a cold cache: 1.95 s
+#: on 2 threads, 1.5 s on 4).
+REDUCE_THREADS = max(2, min(8, 2 * (os.cpu_count() or 1)))
 
 
 def _samples(pairs, one, progress=None) -> list:
