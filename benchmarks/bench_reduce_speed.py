@@ -16,7 +16,8 @@ the page cache:
 
 Goal (issue 12): the reduction at no less than 0.8x the raw read speed of its files, that
 is its time at most 1.25x the raw read's. Also states the disk per session and, scaled by
-captures, per scan of the default 7.5 deg plan. Writes benchmarks/results/reduce_speed.json.
+captures, per scan of the default 7.5 deg plan. Writes
+benchmarks/results/reduce_speed_scale{SCALE}.json.
 """
 
 from __future__ import annotations
@@ -152,7 +153,7 @@ def main() -> None:
         f"({full_captures} captures) needs about {res['default_plan_scan_pair_gb']} GB per "
         "material and reference pair"
     )
-    save_results("reduce_speed", res)
+    save_results(f"reduce_speed_scale{args.scale:g}", res)
 
 
 if __name__ == "__main__":
