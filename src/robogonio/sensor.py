@@ -123,7 +123,22 @@ def brighter_than_dark(image, dark, black_drift_dn: float = 0.0) -> bool:
     ``[uncertainty] black_level_dn``; ``DRIFT_SIGMAS`` of their difference). The green
     channel of (h, w, 3) colour frames, the mean of the planes of other (h, w, C) frames.
     """
-    diff = _lit_plane(image) - _lit_plane(dark)
+    image, dark = np.asarray(image), np.asarray(dark)
+    if min(image.shape[:2]) >= 4 * SUBSAMPLE_MIN:
+        # Most frames are lit whole: the mean test on every fourth row and column decides
+        # them at a sixteenth of the cost (its threshold is its own, for its own pixels).
+        if _lit(_lit_plane(image[::4, ::4]) - _lit_plane(dark[::4, ::4]), black_drift_dn)[0]:
+            return True
+    mean_lit, peak_lit = _lit(_lit_plane(image) - _lit_plane(dark), black_drift_dn)
+    return mean_lit or peak_lit
+
+
+#: The fewest rows and columns of a frame's subsample in ``brighter_than_dark``.
+SUBSAMPLE_MIN = 16
+
+
+def _lit(diff, black_drift_dn: float) -> tuple[bool, bool]:
+    """``brighter_than_dark``'s two tests on a difference image: its mean, its peak."""
     # The noise's robust spread from every other row and column (a quarter of the pixels:
     # the same estimate within its own scatter, at a quarter of the sorting).
     some = diff[::2, ::2] if diff.ndim == 2 and min(diff.shape) >= 16 else diff
@@ -131,5 +146,6 @@ def brighter_than_dark(image, dark, black_drift_dn: float = 0.0) -> bool:
     sigma = max(mad, QUANTISATION_SIGMA_DN)
     drift = DRIFT_SIGMAS * np.sqrt(2.0) * float(black_drift_dn)
     mean_lit = float(np.mean(diff)) > 8.0 * sigma / np.sqrt(diff.size) + 0.05 + drift
-    peak_lit = float(np.percentile(diff, 99.9)) > 10.0 * sigma
-    return mean_lit or peak_lit
+    if mean_lit:
+        return True, False
+    return False, float(np.percentile(diff, 99.9)) > 10.0 * sigma

@@ -40,6 +40,12 @@ def test_the_clock_counts_each_gap_less_device_calls_and_waits():
     clock.trigger()
     assert clock.take() == pytest.approx((0.75, 3.0))
     assert clock.take() == (0.0, 0.0)
+    truth = clock.apart(lambda c: t.__setitem__(0, t[0] + 4.0) or {"capture": c})
+    clock.arrival()
+    t[0] += 0.5
+    assert truth(3) == {"capture": 3}  # the twin's truth: not the software's time
+    clock.trigger()
+    assert clock.take() == pytest.approx((0.5, 0.0))
 
 
 @pytest.fixture

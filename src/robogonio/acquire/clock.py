@@ -57,6 +57,20 @@ class SoftwareClock:
         """``device`` with every method call counted as the device's own time."""
         return _Timed(device, self)
 
+    def apart(self, fn):
+        """``fn`` with its calls' time counted apart from the software's, as a device's: what
+        only the twin does between frames (its ground truth, written beside the session).
+        """
+
+        def call(*args, **kwargs):
+            t = self.now()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self._device_s += self.now() - t
+
+        return call
+
 
 class _Timed:
     """A device whose method calls the clock counts as the device's time."""

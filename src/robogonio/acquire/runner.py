@@ -97,6 +97,28 @@ def kind_schedule(plan, kind: str) -> tuple[np.ndarray, np.ndarray]:
     raise ValueError(f"{kind!r} sessions are lit by {lights!r}, which no schedule knows")
 
 
+#: The longest side of a material or Spectralon scan's preview, pixels (a frame is
+#: subsampled to it). A calibration target's preview keeps the frame's size: an operator
+#: reads the artifact's sphere centres off it in the frame's pixels.
+PREVIEW_PX = 640
+
+
+def write_preview(path: Path, image, black_level_dn: float, max_px: int | None = None) -> None:
+    """A frame as a PNG to look at while a scan runs: every k-th pixel so that its longer
+    side is at most ``max_px`` (None: every pixel), black removed, scaled to its 99.5th
+    percentile, gamma 2.2 (a colour frame as it is, another's planes as their mean).
+    """
+    import cv2
+
+    k = max(1, -(-max(image.shape[:2]) // max_px)) if max_px else 1
+    img = image[::k, ::k].astype(np.float32) - np.float32(black_level_dn)
+    img = img[..., ::-1] if img.shape[-1] == 3 else img.mean(axis=-1)  # OpenCV: B, G, R
+    top = max(float(np.percentile(img, 99.5)), 1.0)
+    png = (np.clip(img / top, 0, 1) ** (1 / 2.2) * 255).astype(np.uint8)
+    if not cv2.imwrite(str(path), png):
+        raise OSError(f"{path} could not be written")
+
+
 def capture_mask(cfg, kind, shape, flange2base, radius_mm: float = ROI_RADIUS_MM) -> np.ndarray:
     """The pixels (h, w) whose exposure a capture of ``kind`` controls, and whose mean its
     frames record: the sample's region of interest seen through the nominal camera from the
@@ -108,6 +130,17 @@ def capture_mask(cfg, kind, shape, flange2base, radius_mm: float = ROI_RADIUS_MM
     camera = CameraModel.nominal(cfg.camera, shape[:2])
     cam2sample = invert_transform(cfg.hemisphere.sample2base) @ camera.cam2base(flange2base)
     return roi_mask(camera, shape[:2], cam2sample, radius_mm)
+
+
+def _region(mask):
+    """A frame's region of interest as the window that holds it and its pixels there: the
+    statistics between captures read the window only (a few per cent of a real frame).
+    """
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if not len(rows):
+        return (slice(0, 0), slice(0, 0)), mask[:0, :0]
+    window = (slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1))
+    return window, mask[window]
 
 
 @dataclass
@@ -167,8 +200,15 @@ class Runner:
     def __post_init__(self):
         # The software's own time between frames: the devices' calls and the waits apart.
         self._clock = SoftwareClock()
+        self._previews = []  # the previews being written (``_preview``)
         self.robot, self.lights = self._clock.timed(self.robot), self._clock.timed(self.lights)
         self.camera = self._clock.timed(self.camera)
+        self._truth_log = None
+        if self.truth is not None:  # the twin's truth: none of a real scan's time
+            truth, root = self.truth, self.session.root
+            self._truth_log = self._clock.apart(
+                lambda c: append_capture_truth(root, {"capture": c, **truth(c)})
+            )
         sleep = self.sleep
         self.sleep = lambda seconds: self._clock.wait(sleep, seconds)
         if self.sensor is None:
@@ -281,34 +321,31 @@ class Runner:
         if self.lights.state() != light:  # switched on while the capture before read out
             self.lights.on(light)
         pose = np.asarray(self.robot.flange_pose())
-        key = pose.tobytes()  # every bulb of a stop: one pose, one mask
-        if getattr(self, "_mask_key", None) != key:
-            self._mask_key, self._mask = (
-                key,
-                capture_mask(
-                    self.plan.config, self.kind, self.camera.shape, pose, self.roi_radius_mm
-                ),
-            )
-        mask = self._mask
-        shot = self._expose(c, stop, light, mask)
+        key = pose.tobytes()  # every bulb of a stop: one pose, one region
+        if getattr(self, "_region_key", None) != key:
+            cfg, shape = self.plan.config, self.camera.shape
+            mask = capture_mask(cfg, self.kind, shape, pose, self.roi_radius_mm)
+            self._region_key, self._region = key, _region(mask)
+        shot = self._expose(c, stop, light, self._region)
         shot.attempts += attempts
         self._store(c, stop, light, pose, t0, shot)
         return shot.frames, shot.exposures
 
-    def _bracket(self, c: int, mask) -> _Shot:
+    def _bracket(self, c: int, region) -> _Shot:
         """The frames of one capture: an exposure that keeps the region of interest in
         range, then longer ones for channels under the noise floor.
         """
         sensor, full = self.sensor, self.sensor.full_range_dn
         peak = kind_spec(self.kind).peak_exposure  # a bulb's image: its brightest pixels
         shot = _Shot()
-        e = self._start_exposure(c, int(mask.sum()))
+        window, inside = region
+        e = self._start_exposure(c, int(inside.sum()))
         light = int(self.lights_of[c])
         for trial in range(self.exposure.max_trials):
             ahead = self._ahead(c) if trial == 0 else None
             frame, a = self._frame(f"capture {c}", e, light, ahead)
             shot.attempts += a
-            st = roi_stats(frame.image, mask, sensor, high=not peak)
+            st = roi_stats(frame.image[window], inside, sensor, high=not peak)
             if peak:
                 clip = sensor.clip_dn - sensor.black_level_dn
                 noise = sensor.read_noise_dn
@@ -326,7 +363,7 @@ class Runner:
                 break
             frame, a = self._frame(f"capture {c} bracket", longer, light)
             shot.attempts += a
-            st = roi_stats(frame.image, mask, sensor, high=not peak)
+            st = roi_stats(frame.image[window], inside, sensor, high=not peak)
             shot.add(frame, longer, st)
         return shot
 
@@ -360,13 +397,13 @@ class Runner:
         item = (int(rec.capture), float(rec.exposures_s[0]), list(rec.roi_mean_dn[0]))
         bisect_insort(lst, item)
 
-    def _expose(self, c: int, stop: int, light: int, mask) -> _Shot:
+    def _expose(self, c: int, stop: int, light: int, region) -> _Shot:
         """The frames of one capture, taken again (with a pause) while the bulb does not
         light; every kept exposure gets its dark frame.
         """
         attempts = 0
         for bulb_try in range(self.retry.retries + 1):
-            shot = self._bracket(c, mask)
+            shot = self._bracket(c, region)
             attempts += shot.attempts
             # In the mirror the lit bulb is a few pixels, and its reflection may fall just out
             # of view: a dark image there does not tell a dead bulb (the calibration rejects
@@ -420,8 +457,8 @@ class Runner:
                 "exposures_s": list(shot.exposures),
                 **self._marks,
             })  # fmt: skip
-        if self.truth is not None:
-            append_capture_truth(self.session.root, {"capture": c, **self.truth(c)})
+        if self._truth_log is not None:
+            self._truth_log(c)
         software_s, waits_s = self._clock.take()
         rec = CaptureRecord(
             capture=c,
@@ -519,14 +556,17 @@ class Runner:
             )
 
     def _preview(self, c: int, frames) -> None:
-        import cv2
-
-        img = frames[0].image.astype(float) - self.sensor.black_level_dn
-        # A colour frame as it is (OpenCV writes B, G, R), another's planes as their mean.
-        img = img[..., ::-1] if img.shape[-1] == 3 else img.mean(axis=-1)
-        top = max(np.percentile(img, 99.5), 1.0)
-        png = (np.clip(img / top, 0, 1) ** (1 / 2.2) * 255).astype(np.uint8)
-        cv2.imwrite(str(self.session.root / "previews" / f"c{c:05d}.png"), png)
+        """A capture's first frame as a small PNG, written on the frames' thread (off the
+        time between captures); a preview that could not be written is logged.
+        """
+        for done in [f for f in self._previews if f.done()]:
+            self._previews.remove(done)
+            if done.exception() is not None:
+                self.session.log("warning", f"a preview was not written: {done.exception()}")
+        path = self.session.root / "previews" / f"c{c:05d}.png"
+        image, black = frames[0].image, self.sensor.black_level_dn
+        size = PREVIEW_PX if kind_spec(self.kind).scan else None
+        self._previews.append(self._writer().submit(write_preview, path, image, black, size))
 
     # The scan ------------------------------------------------------------------------
 
