@@ -31,3 +31,28 @@ def test_a_view_without_a_bright_image_is_not_exposed_longer():
     noise = 4.7  # read noise, DN
     assert pol.next_peak_exposure(1e-4, _stats(30.0), CLIP, FULL, noise) == (True, 1e-4)
     assert not pol.next_peak_exposure(1e-4, _stats(300.0), CLIP, FULL, noise)[0]  # a dim bulb
+
+
+def test_the_region_statistics_are_the_pixels_own():
+    # Integer frames are read through histograms: the figures must be numpy's own on the
+    # pixels (mean, linear 99.5th percentile, brightest pixel, fraction clipped anywhere).
+    from robogonio.acquire.exposure import roi_stats
+    from robogonio.sensor import SensorModel
+
+    rng = np.random.default_rng(1)
+    for _ in range(60):
+        bits, black = int(rng.choice([12, 14])), float(rng.integers(200))
+        sensor = SensorModel(bits=bits, black_level_dn=black)
+        (h, w), c = rng.integers(1, 50, 2), int(rng.choice([1, 3, 4]))
+        img = rng.integers(0, int(sensor.clip_dn) + 5, (h, w, c)).astype(np.uint16)
+        mask = rng.random((h, w)) < rng.choice([0.3, 1.1])
+        if not mask.any():
+            continue
+        px = (img.reshape(-1, c) if mask.all() else img[mask]).astype(float)
+        for frame in (img, img.astype(float)):
+            st = roi_stats(frame, mask, sensor)
+            np.testing.assert_allclose(st.mean, px.mean(0) - sensor.black_level_dn, atol=1e-9)
+            np.testing.assert_allclose(st.high, np.percentile(px, 99.5, 0) - sensor.black_level_dn,
+                                       atol=1e-9)  # fmt: skip
+            np.testing.assert_allclose(st.peak, px.max(0) - sensor.black_level_dn)
+            assert st.saturated == np.mean(np.any(px >= sensor.clip_dn, axis=1))

@@ -78,19 +78,50 @@ def roi_stats(image, mask, sensor: SensorModel, high: bool = True) -> RoiStats:
     The per-pixel SNR is the sensor's shot-plus-read noise model (``SensorModel.snr``); a
     pixel at the sensor's clipping level counts as saturated. ``high=False`` leaves the
     99.5th percentile out (NaN): an exposure set by the brightest pixel does not read it.
+    An integer frame is read through each channel's histogram (a whole 1688 x 1352 frame in
+    tens of milliseconds rather than hundreds); the figures are those of the pixels' own.
     """
+    image = np.asarray(image)
     px = image.reshape(-1, image.shape[-1]) if image.ndim == 3 and mask.all() else image[mask]
-    px = px.astype(float)
     if len(px) == 0:
         raise ValueError("region of interest is empty (outside the image?)")
-    sig = px - sensor.black_level_dn
-    mean = sig.mean(axis=0)
-    high = np.percentile(sig, 99.5, axis=0) if high else np.full(sig.shape[1], np.nan)
-    sat = float(np.mean(np.any(px >= sensor.clip_dn, axis=1)))
+    q = 0.995 if high else None
+    if np.issubdtype(px.dtype, np.unsignedinteger) and px.dtype.itemsize <= 2:
+        mean, top, peak, clipped = _histogram_stats(px, q, int(np.ceil(sensor.clip_dn)))
+    else:
+        px = px.astype(float)
+        mean, peak = px.mean(axis=0), px.max(axis=0)
+        top = np.percentile(px, 100 * q, axis=0) if high else np.full(px.shape[1], np.nan)
+        clipped = np.any(px >= sensor.clip_dn, axis=0)
+    # The fraction of pixels clipped in any channel (none in most frames: not looked for).
+    sat = float(np.mean(np.any(px >= sensor.clip_dn, axis=1))) if np.any(clipped) else 0.0
+    black = sensor.black_level_dn
+    mean = mean - black
     return RoiStats(
-        mean=mean, high=high, saturated=sat, snr=sensor.snr(mean), pixels=len(px),
-        peak=sig.max(axis=0),
+        mean=mean, high=top - black, saturated=sat, snr=sensor.snr(mean), pixels=len(px),
+        peak=peak - black,
     )  # fmt: skip
+
+
+def _histogram_stats(px, q, clip: int):
+    """Per channel of integer pixels ``px`` (n, C): the mean, the ``q`` quantile (linear
+    between order statistics, as ``np.percentile``; NaN when ``q`` is None), the largest
+    value, and whether any pixel reaches ``clip``, from each channel's histogram.
+    """
+    n, c = px.shape
+    mean, top, peak, clipped = np.empty(c), np.full(c, np.nan), np.empty(c), np.empty(c, bool)
+    for k in range(c):
+        hist = np.bincount(px[:, k])
+        mean[k] = float(hist @ np.arange(len(hist), dtype=float)) / n
+        peak[k] = len(hist) - 1
+        clipped[k] = len(hist) > clip
+        if q is not None:
+            cum = np.cumsum(hist)
+            pos = q * (n - 1)
+            lo = int(np.floor(pos))
+            a = np.searchsorted(cum, [lo + 1, min(lo + 2, n)])  # order statistics lo, lo + 1
+            top[k] = a[0] + (a[1] - a[0]) * (pos - lo)
+    return mean, top, peak, clipped
 
 
 @dataclass(frozen=True)
