@@ -8,7 +8,7 @@ its modeled robot time split by ``robogonio.acquire.modeled_robot_time`` into th
 (moves, settling, bulb switching, kept exposures and readouts at the devices' stated values)
 and the software's share (trial exposures, retakes, waits, and the computation and writing
 between captures that the runner measured; the twin's rendering excluded). Prints the wall
-and CPU time of each acquisition beside it. Writes benchmarks/results/floor.json.
+and CPU time of each acquisition beside it. Writes benchmarks/results/floor_{STEP}deg.json.
 """
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ def main() -> None:
                   f"computation {m['computation_s']:.1f} s = {per:.0f} ms a frame, retakes "
                   f"{m['retake_s']:.1f} s, waits {m['waits_s']:.1f} s); acquisition "
                   f"{wall:.1f} s wall, {cpu:.1f} s CPU")  # fmt: skip
-    save_results("floor", out)
+    save_results(f"floor_{args.step_deg:g}deg", out)
 
 
 if __name__ == "__main__":
