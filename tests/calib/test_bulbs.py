@@ -131,13 +131,14 @@ def test_bulbs_from_a_mirror_session(mirror_session):
 
 def test_a_mirror_capture_is_exposed_for_the_bulbs_image_once(mirror_session):
     """One frame a capture (no bracket for a dark image's mean), and the exposure found once:
-    each capture starts from the one before.
+    the first capture starts from the shortest exposure (the bulb is the brightest thing in
+    view), each one after from the one before.
     """
     root, _ = mirror_session
     with Session.open(root) as s:
         recs, trials = s.captures(), s.trial_exposures()
     assert all(len(r.exposures_s) == 1 for r in recs)
-    assert sum(len(trials.get(r.capture, [])) for r in recs[1:]) <= 1
+    assert sum(len(trials.get(r.capture, [])) for r in recs) <= 1
     assert len({r.exposures_s[0] for r in recs[1:]}) <= 2
 
 

@@ -371,14 +371,16 @@ class Runner:
         """The exposure capture ``c`` starts from: predicted from the latest journaled
         capture of the same bulb before it (``ExposurePolicy.predict``), else the fixed
         guess; a bulb's image in the mirror (``peak_exposure``), the latest journaled
-        capture's exposure. Journaled values only, so a resumed scan takes the frames an
+        capture's exposure, else the shortest (the camera sees the bulb itself, the brightest
+        thing in its view: from the fixed guess the first capture took five trials, each
+        shortened by 4). Journaled values only, so a resumed scan takes the frames an
         uninterrupted one would.
         """
         import bisect
 
         if kind_spec(self.kind).peak_exposure:  # the latest journaled capture's, any bulb
             k = bisect.bisect_left(self._peak_exposures, (c,))
-            return self._peak_exposures[k - 1][1] if k else snap(self.exposure.start_s)
+            return self._peak_exposures[k - 1][1] if k else snap(self.exposure.min_s)
         earlier = self._by_light.get(int(self.lights_of[c]), [])
         k = bisect.bisect_left(earlier, (c,))
         if k == 0:
