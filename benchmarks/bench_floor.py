@@ -8,12 +8,14 @@ its modeled robot time split by ``robogonio.acquire.modeled_robot_time`` into th
 (moves, settling, bulb switching, kept exposures and readouts at the devices' stated values)
 and the software's share (trial exposures, retakes, waits, and the computation and writing
 between captures that the runner measured; the twin's rendering excluded). Prints the wall
-and CPU time of each acquisition beside it. Writes benchmarks/results/floor_{STEP}deg.json.
+and CPU time of each acquisition beside it. Writes benchmarks/results/floor_{STEP}deg.json
+(the rows of kinds not run kept from its last run).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import tempfile
 import time
@@ -51,7 +53,15 @@ def main() -> None:
                   f"computation {m['computation_s']:.1f} s = {per:.0f} ms a frame, retakes "
                   f"{m['retake_s']:.1f} s, waits {m['waits_s']:.1f} s); acquisition "
                   f"{wall:.1f} s wall, {cpu:.1f} s CPU")  # fmt: skip
-    save_results(f"floor_{args.step_deg:g}deg", out)
+    # Rows of kinds not run this time are kept from the file's last run of the same grid.
+    name = f"floor_{args.step_deg:g}deg"
+    path = Path(__file__).parent / "results" / f"{name}.json"
+    if path.exists():
+        old = json.loads(path.read_text())
+        if old.get("material") == args.material:
+            ran = {r["kind"] for r in out["rows"]}
+            out["rows"] = [r for r in old["rows"] if r["kind"] not in ran] + out["rows"]
+    save_results(name, out)
 
 
 if __name__ == "__main__":

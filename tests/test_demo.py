@@ -150,6 +150,11 @@ def test_demo_errors_against_the_truth(run):
     cube = read_merl(out / "brdf_nearest.binary")
     filled = cube[np.isfinite(cube).all(axis=-1)]
     assert abs(np.median(filled[:, 1]) * np.pi / 0.5 - 1) < SAMPLE_REL_ERR
+    # The bulbs kept at their nominal positions that light samples are the ones whose
+    # samples the reduction reports with the drawing's tolerance.
+    kept = set(s.calibration.bulbs_nominal_kept) & set(s.calibration.bulbs_used)
+    cost = s.reduction["uncertainty"]["nominal_bulbs"]
+    assert (cost is None) if not kept else (set(cost["bulbs"]) == kept and cost["samples"] > 0)
 
 
 def _chromium():

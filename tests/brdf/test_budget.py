@@ -390,3 +390,39 @@ def test_the_region_average_is_the_mean_over_the_disc_against_its_centre():
     assert own.mean() > 0.5
     ok, ratio = _close(b.terms["roi_average"][own, 0], want)
     assert ok, (ratio.min(), ratio.max())
+
+
+def test_a_bulb_kept_nominal_keeps_the_drawings_tolerance():
+    # The bulb-position term is linear in the bulb's uncertainty, sample by sample: a bulb
+    # the mirror did not triangulate (5 x the calibrated level) gives its samples 5 x.
+    inp = _smooth_inputs()
+    levels = B.UncertaintyLevels.stated()
+    n = len(inp.wi)
+    sigma = np.full(n, levels.bulb_position_mm)
+    sigma[::3] *= 5.0
+    one = B.budget(inp, levels).terms["bulb_direction"]
+    each = B.budget(B.BudgetInputs(**{**inp.__dict__, "bulb_sigma_mm": sigma}), levels)
+    ratio = each.terms["bulb_direction"] / one
+    np.testing.assert_allclose(ratio[::3], 5.0, rtol=1e-9)
+    np.testing.assert_allclose(np.delete(ratio, np.s_[::3], axis=0), 1.0, rtol=1e-9)
+    assert np.all(each.combined[::3] > B.budget(inp, levels).combined[::3])
+
+
+def test_the_calibrations_nominal_bulbs_set_their_samples_level():
+    from robogonio.config import UncertaintyConfig
+    from robogonio.io.calibration import CellCalibration
+    from robogonio.workflows.reduce import bulb_sigmas
+
+    u = UncertaintyConfig()
+    bulbs = np.tile([0.0, 0.0, 1000.0], (13, 1))
+    cal = CellCalibration(bulbs_sample_mm=bulbs, nominal_bulbs=(1, 12))
+    back = CellCalibration.from_dict(cal.to_dict())
+    assert back.nominal_bulbs == (1, 12)
+    sigma = bulb_sigmas(u, back, 13)
+    assert sigma[1] == sigma[12] == u.bulb_position_nominal_mm
+    assert np.all(np.delete(sigma, [1, 12]) == u.bulb_position_mm)
+    assert np.all(bulb_sigmas(u, None, 13) == u.bulb_position_nominal_mm)  # no mirror: all
+    with pytest.raises(ValueError, match="nominal_bulbs"):
+        CellCalibration.from_dict({**cal.to_dict(), "nominal_bulbs": [13]})
+    with pytest.raises(ValueError, match="nominal_bulbs"):
+        CellCalibration.from_dict({**cal.to_dict(), "nominal_bulbs": ["one"]})

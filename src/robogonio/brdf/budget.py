@@ -205,6 +205,10 @@ class BudgetInputs:
         How ``ln(S_m / S_r)`` varies across each region of interest on the sample plane,
         as the images show it (``robogonio.brdf.reduction.log_ratio_slope``): the BRDF's
         slope at the scale of the region, which the neighbouring samples cannot resolve.
+    bulb_sigma_mm : (n,), optional
+        Each sample's bulb position uncertainty per axis, mm, where bulbs differ (a bulb the
+        mirror calibration did not triangulate keeps the arch drawing's tolerance); else
+        ``UncertaintyLevels.bulb_position_mm`` for every sample.
     """
 
     wi: np.ndarray
@@ -221,6 +225,13 @@ class BudgetInputs:
     ptfe: np.ndarray
     roi_gradient: np.ndarray | None = None
     roi_hessian: np.ndarray | None = None
+    bulb_sigma_mm: np.ndarray | None = None
+
+    def bulb_sigma(self, levels) -> np.ndarray | float:
+        """The bulb position's uncertainty per axis, mm: (n,) or one for all."""
+        if self.bulb_sigma_mm is None:
+            return levels.bulb_position_mm
+        return np.asarray(self.bulb_sigma_mm, float)
 
 
 @dataclass(frozen=True)
@@ -377,7 +388,7 @@ def _from_the_images(terms, c: int, inp: BudgetInputs, levels: UncertaintyLevels
     inv_c = 1 / np.linalg.norm(inp.cam, axis=1)
     for name, sigma, w, share in (
         ("camera_direction", levels.camera_position_mm, inp.wo, inv_c / (inv_b + inv_c)),
-        ("bulb_direction", levels.bulb_position_mm, inp.wi, inv_b / (inv_b + inv_c)),
+        ("bulb_direction", inp.bulb_sigma(levels), inp.wi, inv_b / (inv_b + inv_c)),
     ):
         terms[name][:, c] = np.fmax(terms[name][:, c], sigma * share * slope_across(G, w))
     miss = np.linalg.norm(inp.cam, axis=1) * np.tan(np.radians(levels.camera_angle_deg))
@@ -415,7 +426,7 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
         terms["camera_direction"][:, c] = levels.camera_position_mm * np.linalg.norm(
             np.einsum("nij,ni->nj", Jc, g), axis=1
         )
-        terms["bulb_direction"][:, c] = levels.bulb_position_mm * np.linalg.norm(
+        terms["bulb_direction"][:, c] = inp.bulb_sigma(levels) * np.linalg.norm(
             np.einsum("nij,ni->nj", Jb, g), axis=1
         )
         dq_h = Jx[:, :, 2]  # a surface raised by h moves the point up: q(x + h z)
@@ -441,7 +452,7 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
     ok = np.asarray(inp.valid, bool)
     for t in TERMS:
         terms[t] = np.where(ok, np.nan_to_num(terms[t], nan=0.0, posinf=0.0), np.nan)
-    fallback = _fall_back(terms, missing, ok, J, levels)
+    fallback = _fall_back(terms, missing, ok, J, levels, inp.bulb_sigma(levels))
     stack = np.stack([terms[t] for t in TERMS])
     combined = np.sqrt(np.sum(stack**2, axis=0))
     dominant = np.where(ok, np.argmax(np.nan_to_num(stack, nan=-1.0), axis=0), -1)
@@ -452,7 +463,7 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
 _FITTED = ("camera_direction", "bulb_direction", "sample_height", "roi_average", "roi_position")
 
 
-def _fall_back(terms, missing, ok, J, levels) -> dict:
+def _fall_back(terms, missing, ok, J, levels, bulb_sigma) -> dict:
     """Give every valid sample whose fitted term could not be computed a conservative value:
     the ``FALLBACK_PERCENTILE`` of the term where it was computed in the same channel (else
     in any channel), or, with none, the positions' change of q times ``FALLBACK_SLOPE``.
@@ -460,7 +471,7 @@ def _fall_back(terms, missing, ok, J, levels) -> dict:
     """
     slope = {
         "camera_direction": levels.camera_position_mm * np.linalg.norm(J["cam"], axis=(1, 2)),
-        "bulb_direction": levels.bulb_position_mm * np.linalg.norm(J["bulb"], axis=(1, 2)),
+        "bulb_direction": bulb_sigma * np.linalg.norm(J["bulb"], axis=(1, 2)),
         "sample_height": levels.sample_height_mm * np.linalg.norm(J["point"][:, :, 2], axis=1),
         "roi_average": levels.roi_radius_mm**2 / 8 * np.linalg.norm(J["point"], axis=(1, 2)) ** 2,
         "roi_position": np.full(len(ok), levels.sample_height_mm),

@@ -30,6 +30,7 @@ __all__ = [
     "read_cam2flange",
     "read_intrinsics",
     "read_json",
+    "read_nominal_bulbs",
     "read_pose_pairs",
     "read_stop_poses",
     "write_calibration",
@@ -105,6 +106,17 @@ def _check_bulbs(b, name: str) -> np.ndarray:
     return b
 
 
+def _check_bulb_indices(v, name: str) -> tuple:
+    """Bulb indices: a list of distinct whole numbers from 0."""
+    if not isinstance(v, (list, tuple)) or not all(
+        isinstance(i, int) and not isinstance(i, bool) and i >= 0 for i in v
+    ):
+        raise ValueError(f"{name} must be a list of bulb indices (whole numbers from 0), got {v!r}")
+    if len(set(v)) != len(v):
+        raise ValueError(f"{name} names a bulb twice: {v!r}")
+    return tuple(sorted(v))
+
+
 def _check_stop_poses(poses, name: str) -> dict:
     if not isinstance(poses, dict):
         raise ValueError(f"{name} must map stops to 4x4 poses")
@@ -133,6 +145,10 @@ class CellCalibration:
     cam2flange, sample2base : ndarray, shape (4, 4), optional
     bulbs_sample_mm : ndarray, shape (n, 3), optional
         Bulb positions in the sample frame.
+    nominal_bulbs : tuple of int, optional
+        The bulbs of ``bulbs_sample_mm`` that the mirror calibration did not triangulate
+        (their positions are the arch's drawing): their samples keep the drawing's tolerance
+        in the uncertainty budget.
     stop_cam2sample : dict of int to ndarray (4, 4), optional
         The camera pose measured with the artifact, per stop of the plan whose digest is
         ``stop_plan_digest``.
@@ -146,6 +162,7 @@ class CellCalibration:
     cam2flange: np.ndarray | None = None
     sample2base: np.ndarray | None = None
     bulbs_sample_mm: np.ndarray | None = None
+    nominal_bulbs: tuple | None = None
     stop_cam2sample: dict | None = None
     stop_plan_digest: str | None = None
     sources: dict = field(default_factory=dict)
@@ -163,6 +180,8 @@ class CellCalibration:
                 out[key] = np.asarray(v).tolist()
         if self.image_size is not None:
             out["image_size"] = [int(v) for v in self.image_size]
+        if self.nominal_bulbs is not None:
+            out["nominal_bulbs"] = [int(v) for v in self.nominal_bulbs]
         if self.stop_cam2sample is not None:
             out["stop_cam2sample"] = {
                 str(k): np.asarray(v).tolist() for k, v in sorted(self.stop_cam2sample.items())
@@ -188,6 +207,7 @@ class CellCalibration:
             "bulbs_sample_mm": _check_bulbs,
             "stop_cam2sample": _check_stop_poses,
             "image_size": _check_image_size,
+            "nominal_bulbs": _check_bulb_indices,
         }
         kw: dict = {}
         for key, check in checks.items():
@@ -205,6 +225,12 @@ class CellCalibration:
         if digest is not None and not isinstance(digest, str):
             raise ValueError(f"{where}: stop_cam2sample_plan_digest must be a digest string")
         kw["sources"] = {str(k): str(v) for k, v in sources.items()}
+        bulbs, nominal = kw.get("bulbs_sample_mm"), kw.get("nominal_bulbs")
+        if nominal and (bulbs is None or max(nominal) >= len(bulbs)):
+            raise ValueError(
+                f"{where}: nominal_bulbs {list(nominal)} names bulbs that bulbs_sample_mm "
+                f"({0 if bulbs is None else len(bulbs)} bulbs) does not hold"
+            )
         if "stop_cam2sample" in kw:
             kw["stop_plan_digest"] = digest
         return cls(**kw)
@@ -416,6 +442,12 @@ def read_pose_pairs(path) -> tuple[np.ndarray, np.ndarray]:
     if F.shape != T.shape or F.ndim != 3:
         raise ValueError(f"{path}: flange2base {F.shape} and target2cam {T.shape} do not pair")
     return check_transform(F, f"{path}: flange2base"), check_transform(T, f"{path}: target2cam")
+
+
+def read_nominal_bulbs(path) -> tuple:
+    """The bulbs a mirror calibration's ``bulbs.json`` kept at their nominal positions."""
+    d = read_json(path, "bulbs file of the mirror calibration")
+    return _check_bulb_indices(d.get("nominal_bulbs", []), f"{path}: nominal_bulbs")
 
 
 def read_bulbs(path) -> np.ndarray:

@@ -78,14 +78,30 @@ def _calibration(s: DemoSummary) -> list[str]:
     if len(kept) == 1:
         says.append(
             f"Bulb {kept[0]} kept its nominal position: the mirror scan did not see it in "
-            "two views (bulbs.json says why)."
+            "two views (bulbs.json says why)." + _nominal_cost(s)
         )
     elif kept:
         says.append(
             f"Bulbs {_ranges(kept)} kept their nominal positions: the mirror scan did not "
-            "see them in two views (bulbs.json says why, bulb by bulb)."
+            "see them in two views (bulbs.json says why, bulb by bulb)." + _nominal_cost(s)
         )
     return says
+
+
+def _nominal_cost(s: DemoSummary) -> str:
+    """What the bulbs kept nominal cost their samples, from the reduction's budget."""
+    cost = (s.reduction.get("uncertainty") or {}).get("nominal_bulbs")
+    if not cost or not cost.get("samples"):
+        return ""
+    theirs = [v for v in cost["bulb_term_median"] if v is not None]
+    others = [v for v in cost["others_bulb_term_median"] if v is not None]
+    if not theirs or not others:
+        return ""
+    return (
+        f" Their {cost['samples']} samples keep the arch drawing's tolerance in their "
+        f"uncertainty: bulb-position term {100 * max(theirs):.2f} % (median, largest "
+        f"channel), against {100 * max(others):.2f} % for the triangulated bulbs' samples."
+    )
 
 
 def _fills(e: TruthErrors) -> list[str]:

@@ -41,6 +41,7 @@ from robogonio.io.calibration import (
     read_cam2flange,
     read_intrinsics,
     read_json,
+    read_nominal_bulbs,
     read_stop_poses,
     write_intrinsics,
 )
@@ -618,5 +619,6 @@ def combined_calibration(folder, poses=None, bulbs=None) -> CellCalibration:
         sources["stop_cam2sample"] = str(poses)
     if bulbs is not None:
         kw["bulbs_sample_mm"] = read_bulbs(bulbs)
+        kw["nominal_bulbs"] = read_nominal_bulbs(bulbs)
         sources["bulbs_sample_mm"] = str(bulbs)
     return CellCalibration(sources=sources, **kw)

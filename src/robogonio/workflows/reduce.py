@@ -524,9 +524,12 @@ def reduce_sessions(
             "no BRDF value to deliver; check the exposure, the bulbs and the reference"
         )
     levels = budget_levels(cfg.uncertainty, calibration, roi_radius_mm)
-    samples = _with_budget(samples, [r[1] for r in rows], sides[0].sensor, ref_brdf, levels)
+    sigma_b = bulb_sigmas(cfg.uncertainty, calibration, cfg.lights.count)
+    samples = _with_budget(samples, [r[1] for r in rows], sides[0].sensor, ref_brdf, levels,
+                           sigma_b[li])  # fmt: skip
     report = _report(samples, pairs, missing, geo, corrected_reference, roi_radius_mm)
     report["uncertainty"] = budget_summary(wi, wo, samples.budget, levels)
+    report["uncertainty"]["nominal_bulbs"] = _nominal_bulbs(samples, calibration)
     groups = {"stop": st, "bulb": li, "capture": cap, "configuration": cap}
     report["uncertainty"]["mean_value"] = mean_uncertainty(samples.budget, groups)
     report["uncertainty"]["check"] = consistency(samples)
@@ -553,14 +556,16 @@ def _model(ref_brdf, wi, wo, channels: int) -> np.ndarray:
     return np.asarray(ref_brdf(wi, wo))
 
 
-def _with_budget(samples: Samples, extras, sensor, ref_brdf, levels) -> Samples:
-    """``samples`` with their uncertainty budget: ``rel_unc`` its combined uncertainty."""
+def _with_budget(samples: Samples, extras, sensor, ref_brdf, levels, bulb_sigma) -> Samples:
+    """``samples`` with their uncertainty budget: ``rel_unc`` its combined uncertainty;
+    ``bulb_sigma`` (n,): each sample's bulb position uncertainty per axis, mm.
+    """
     cam, bulb, lm, lr, g, H = (np.array(v) for v in zip(*extras, strict=True))
     s = samples
     c = len(s.channels)
     f_ref, ptfe = _model(ref_brdf, s.wi, s.wo, c), _model(_ptfe(s.channels), s.wi, s.wo, c)
     inputs = BudgetInputs(s.wi, s.wo, cam, bulb, s.values, s.valid, s.rel_unc, lm, lr,
-                          sensor.full_range_dn, f_ref, ptfe, g, H)  # fmt: skip
+                          sensor.full_range_dn, f_ref, ptfe, g, H, bulb_sigma)  # fmt: skip
     b = budget(inputs, levels)
     return dataclasses.replace(s, rel_unc=b.combined, budget=b)
 
@@ -588,6 +593,44 @@ def budget_levels(u, calibration, roi_radius_mm: float) -> UncertaintyLevels:
     poses = cal is not None and bool(cal.stop_cam2sample)
     bulbs = cal is not None and cal.bulbs_sample_mm is not None
     return UncertaintyLevels.stated(u, poses, bulbs, roi_radius_mm)
+
+
+def bulb_sigmas(u, calibration, n_lights: int) -> np.ndarray:
+    """Each bulb's position uncertainty per axis (n_lights,), mm, from ``[uncertainty]``
+    (``u``): a bulb the mirror calibration triangulated has ``bulb_position_mm``; one it
+    kept at the arch's drawing (``CellCalibration.nominal_bulbs``), or every bulb without a
+    mirror calibration, ``bulb_position_nominal_mm``.
+    """
+    cal = as_calibration(calibration)
+    if cal is None or cal.bulbs_sample_mm is None:
+        return np.full(n_lights, float(u.bulb_position_nominal_mm))
+    out = np.full(n_lights, float(u.bulb_position_mm))
+    out[[b for b in cal.nominal_bulbs or () if b < n_lights]] = u.bulb_position_nominal_mm
+    return out
+
+
+def _nominal_bulbs(samples: Samples, calibration) -> dict | None:
+    """What the bulbs kept at their nominal positions cost the samples they light: how many
+    samples, and the median bulb-position term of theirs and of the other bulbs' samples
+    (per channel); None when no such bulb lights a sample.
+    """
+    cal = as_calibration(calibration)
+    kept = [b for b in (cal.nominal_bulbs or ()) if np.any(samples.light == b)] if cal else []
+    if not kept:
+        return None
+    term, ok = samples.budget.terms["bulb_direction"], samples.valid
+    mine = np.isin(samples.light, kept)[:, None]
+
+    def med(m):
+        return [None if not np.any(m[:, c]) else round(float(np.median(term[m[:, c], c])), 6)
+                for c in range(term.shape[1])]  # fmt: skip
+
+    return {
+        "bulbs": kept,
+        "samples": int(np.sum(mine[:, 0] & ok.any(axis=1))),
+        "bulb_term_median": med(ok & mine),
+        "others_bulb_term_median": med(ok & ~mine),
+    }
 
 
 #: Pairs reduced at once: reading, hashing and decoding a frame release the interpreter's
