@@ -297,3 +297,5 @@ def test_a_window_decodes_only_the_tiles_it_crosses(tmp_path):
     np.testing.assert_array_equal(frame.window(near), img[near])  # its tiles, kept
     with pytest.raises(SessionDamaged, match="not a readable frame"):
         frame.window((slice(290, 300), slice(390, 400)))
+    with pytest.raises(SessionDamaged, match="not a frame of this session's camera"):
+        frame.window((slice(250, 310), slice(0, 10)))  # a frame smaller than the window

@@ -199,3 +199,29 @@ def test_compressed_frames(tmp_path, data, cut):
     g = np.random.default_rng(0)
     write_image_atomic(p, g.integers(0, 16000, (20, 30, 3)).astype(np.uint16))
     _damaged_or_whole(p, data, cut)
+
+
+@FUZZ
+@given(flips=st.lists(st.tuples(st.integers(0, 10**6), st.integers(1, 255)), max_size=6),
+       rows=st.tuples(st.integers(0, 149), st.integers(1, 150)),
+       cols=st.tuples(st.integers(0, 199), st.integers(1, 200)))  # fmt: skip
+def test_a_damaged_tiled_frame_is_refused_or_read_by_windows(tmp_path, flips, rows, cols):
+    # Bytes changed after the checksum was taken anew (so it passes): a window is refused as
+    # damaged, or comes out with the window's shape, as it always must.
+    import hashlib
+
+    from robogonio.acquire.session import VerifiedFrame, write_image_atomic
+
+    p = tmp_path / "f.tiff"
+    g = np.random.default_rng(0)
+    write_image_atomic(p, g.integers(0, 16000, (150, 200, 3)).astype(np.uint16))
+    raw = bytearray(p.read_bytes())
+    for at, x in flips:
+        raw[at % len(raw)] ^= x
+    p.write_bytes(bytes(raw))
+    window = (slice(min(rows), max(rows)), slice(min(cols), max(cols)))
+    try:
+        out = VerifiedFrame(p, hashlib.sha256(bytes(raw)).hexdigest()).window(window)
+    except SessionDamaged:
+        return
+    assert out.shape[:2] == (max(rows) - min(rows), max(cols) - min(cols))

@@ -412,7 +412,16 @@ class VerifiedFrame:
         self.shape = self._whole.shape if self._whole is not None else tuple(page.shape)
 
     def window(self, window) -> np.ndarray:
-        """``image[window]``, as an array of its own."""
+        """``image[window]``, as an array of its own; a window that reaches outside the
+        frame is refused (``SessionDamaged``: the frame is not of the size it should be).
+        """
+        for sl, n, what in zip(window, self.shape[:2], ("rows", "columns"), strict=False):
+            if max(sl.start or 0, sl.stop or 0) > n:
+                raise SessionDamaged(
+                    f"{self.path}: a frame of {self.shape[0]} x {self.shape[1]} pixels, where "
+                    f"{what} {sl.start or 0} to {sl.stop} are asked for: not a frame of this "
+                    "session's camera"
+                )
         try:
             if self._whole is None and _chunked(self._page):
                 return _decode_window(self._page, self._chunk, window)

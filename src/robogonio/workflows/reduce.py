@@ -284,16 +284,29 @@ class _Side:
                 f"{self.root}` lists every damaged frame)"
             ) from None
 
-    def frames(self, rec, window) -> list:
+    def frames(self, rec, window, shape) -> list:
         """The window of each frame of a capture, each verified against its checksum from
         the same read of its file (a frame changed since it was taken gives no sample at
-        all, rather than a wrong one).
+        all, rather than a wrong one) and refused unless it is ``shape`` (h, w) pixels.
         """
         pairs = zip(rec.images, rec.sha256, strict=True)
-        return [self._verified(self.root / rel, sha).window(window) for rel, sha in pairs]
+        frames = [self._verified(self.root / rel, sha) for rel, sha in pairs]
+        return [_of_shape(f, shape, self.root).window(window) for f in frames]
 
-    def dark_window(self, rec, exposure_s: float, window) -> np.ndarray:
-        return self._open[self.darks.path(rec, exposure_s)].window(window)
+    def dark_window(self, rec, exposure_s: float, window, shape) -> np.ndarray:
+        frame = self._open[self.darks.path(rec, exposure_s)]
+        return _of_shape(frame, shape, self.root).window(window)
+
+
+def _of_shape(frame: VerifiedFrame, shape, root: Path) -> VerifiedFrame:
+    """``frame``, refused unless it is ``shape`` (h, w) pixels, as the session's frames are."""
+    if tuple(frame.shape[:2]) != tuple(shape[:2]):
+        raise SessionDamaged(
+            f"{frame.path} is a frame of {frame.shape[0]} x {frame.shape[1]} pixels, the "
+            f"session's are {shape[0]} x {shape[1]}: not a frame of this session's camera "
+            f"(`robogonio session check {root}`)"
+        )
+    return frame
 
 
 def _pairs(mat: Session, ref: Session):
@@ -400,8 +413,8 @@ class _Region:
     def signal(self, side: _Side, rec):
         """The merged signal of one capture of ``side`` inside its region of interest."""
         window, mask, basis = self.where(rec)
-        frames = side.frames(rec, window)
-        darks = [side.dark_window(rec, e, window) for e in rec.exposures_s]
+        frames = side.frames(rec, window, self.shape)
+        darks = [side.dark_window(rec, e, window, self.shape) for e in rec.exposures_s]
         # Black level is in both frame and dark: the dark subtraction removes it.
         return roi_signal(frames, darks, rec.exposures_s, mask, side.sensor, self.snr_min, basis)
 
