@@ -1,0 +1,126 @@
+"""Benchmark: what keeps a day's reference from a material's own: the reference's scatter
+from capture to capture, and its cause on the twin.
+
+Run:  .venv/bin/python benchmarks/bench_day_scatter.py [--material rgl/paper_blue_rgb]
+      [--dense-deg 7.5] [--coarse-deg 22.5] [--scale 0.125] [--sessions DIR]
+
+On the twin (nominal geometry): a Spectralon scan on a dense grid and one on a coarse grid,
+and a material scan on the coarse grid (kept in DIR, reused). Prints:
+
+- the day fit's leave-one-out error on each reference (per bulb, the median over bulbs);
+- the material reduced against the dense reference as the day's reference, against the
+  material reduced with its own plan's reference (same stops): the median relative
+  difference per channel, what a day's reference three times denser still leaves;
+- from the twin's truth: how far each dense reference capture's region of interest lies from
+  the sample's centre (the robot's pose errors under nominal geometry), and the rms change of
+  the bulb's irradiance (cos theta_i / r^2) between there and the centre, per bulb about its
+  mean: a per-visit error that a same-stop reference shares with the material and a
+  reference of other stops does not.
+
+Writes benchmarks/results/day_scatter.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+import numpy as np
+
+from _results import save_results
+from robogonio.acquire import AcquireOptions, acquire_twin
+from robogonio.acquire.session import Session, open_image
+from robogonio.camera import plane_points
+from robogonio.config import default_config, load_config
+from robogonio.frames import invert_transform
+from robogonio.io.truth import read_capture_truth, read_truth
+from robogonio.plan import make_plan
+from robogonio.rig.sim.twin import TwinParams
+from robogonio.workflows.reduce import DayReference, geometry_from, reduce_sessions
+
+
+def _scan(root: Path, step: float, kind: str, args) -> Path:
+    if not (root / "session.json").exists():
+        acquire_twin(make_plan(default_config(), step_deg=step), kind, root,
+                     material=args.material, seed=1, params=TwinParams(scale=args.scale),
+                     options=AcquireOptions(progress=False))  # fmt: skip
+    return root
+
+
+def irradiance_scatter(root: Path) -> dict:
+    """Each capture's region-of-interest centre on the sample (true pose, nominal pixels)
+    and the bulb's irradiance there against the centre's.
+    """
+    cfg = load_config(root / "plan" / "rig.toml")
+    t, captures = read_truth(root), read_capture_truth(root)
+    base2sample = invert_transform(np.array(t["sample2base"]))
+    bulbs = np.array(t["bulbs_sample_mm"])
+    true = {c: np.array(v["cam2base"]) for c, v in captures.items()}
+    with Session.open(root) as s:
+        recs = s.captures()
+    geo = geometry_from(cfg, open_image(root / recs[0].images[0]).shape[:2], None)
+    rows = []
+    for r in recs:
+        nominal = geo.cam2sample(r.stop, r.flange2base)
+        centre = (invert_transform(nominal) @ [0.0, 0.0, 0.0, 1.0])[None, :3]
+        p = plane_points(
+            geo.camera, base2sample @ true[int(r.capture)], geo.camera.project(centre)
+        )[0]
+        b = bulbs[r.light]
+
+        def E(x, b=b):
+            v = b - np.array([x[0], x[1], 0.0])
+            d = np.linalg.norm(v)
+            return v[2] / d**3
+
+        rows.append((r.light, np.log(E(p) / E(np.zeros(2))), np.linalg.norm(p)))
+    a = np.array(rows)
+    about = np.concatenate(
+        [a[a[:, 0] == b, 1] - a[a[:, 0] == b, 1].mean() for b in np.unique(a[:, 0])]
+    )
+    return {
+        "offset_mm_median": float(np.median(a[:, 2])),
+        "offset_mm_p90": float(np.percentile(a[:, 2], 90)),
+        "ln_irradiance_rms_per_bulb": float(np.sqrt(np.mean(about**2))),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--material", default="rgl/paper_blue_rgb")
+    ap.add_argument("--dense-deg", type=float, default=7.5)
+    ap.add_argument("--coarse-deg", type=float, default=22.5)
+    ap.add_argument("--scale", type=float, default=0.125)
+    ap.add_argument("--sessions", type=Path, default=Path("out/dayloo"))
+    args = ap.parse_args()
+    print(f"load {os.getloadavg()[0]:.2f}")
+    d = args.sessions
+    dense = _scan(d / f"spectralon_{args.dense_deg:g}", args.dense_deg, "spectralon", args)
+    coarse = _scan(d / f"spectralon_{args.coarse_deg:g}", args.coarse_deg, "spectralon", args)
+    mat = _scan(d / f"material_{args.coarse_deg:g}", args.coarse_deg, "material", args)
+    res = {"args": {k: str(v) for k, v in vars(args).items()}}
+    own, _ = reduce_sessions(mat, coarse)
+    for name, ref in (("dense", dense), ("coarse", coarse)):
+        s, rep = reduce_sessions(mat, DayReference(ref))
+        fit = rep["reference_of_another_plan"]
+        ok = s.valid & own.valid
+        rel = np.abs(s.values / own.values - 1)
+        res[name] = {"leave_one_out_median": fit["leave_one_out_rel_rms_median"],
+                     "vs_own_plan_reference_median": [float(np.median(rel[ok[:, c], c]))
+                                                      for c in range(rel.shape[1])]}  # fmt: skip
+        loo, diff = fit["leave_one_out_rel_rms_median"], res[name]["vs_own_plan_reference_median"]
+        pct = " / ".join(f"{v:.2%}" for v in diff)
+        print(f"{name} reference as the day's: leave-one-out {loo:.2%} (median over bulbs); "
+              f"against the material's own plan's reference {pct}")  # fmt: skip
+    res["irradiance"] = irr = irradiance_scatter(dense)
+    print(
+        f"dense reference's regions lie {irr['offset_mm_median']:.2f} mm from the centre "
+        f"(median; 90 %: {irr['offset_mm_p90']:.2f} mm); the bulb's irradiance there differs "
+        f"by {irr['ln_irradiance_rms_per_bulb']:.2%} rms about each bulb's mean"
+    )
+    save_results("day_scatter", res)
+
+
+if __name__ == "__main__":
+    main()
