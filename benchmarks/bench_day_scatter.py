@@ -11,6 +11,9 @@ and a material scan on the coarse grid (kept in DIR, reused). Prints:
 - the material reduced against the dense reference as the day's reference, against the
   material reduced with its own plan's reference (same stops): the median relative
   difference per channel, what a day's reference three times denser still leaves;
+- the same with both plans' camera poses measured (the twin's true poses by stop, what an
+  artifact calibration of each plan approaches): the material and its own reference through
+  the material plan's, the day's reference through its own (``DayReference.poses``);
 - from the twin's truth: how far each dense reference capture's region of interest lies from
   the sample's centre (the robot's pose errors under nominal geometry), and the rms change of
   the bulb's irradiance (cos theta_i / r^2) between there and the centre, per bulb about its
@@ -34,6 +37,7 @@ from robogonio.acquire.session import Session, open_image
 from robogonio.camera import plane_points
 from robogonio.config import default_config, load_config
 from robogonio.frames import invert_transform
+from robogonio.io.calibration import CellCalibration
 from robogonio.io.truth import read_capture_truth, read_truth
 from robogonio.plan import make_plan
 from robogonio.rig.sim.twin import TwinParams
@@ -86,6 +90,22 @@ def irradiance_scatter(root: Path) -> dict:
     }
 
 
+def true_poses(root: Path) -> dict:
+    """A session's true camera poses by stop (cam2sample), from the twin's truth: what an
+    artifact calibration of its plan approaches (to its 0.25 mm).
+    """
+    t, captures = read_truth(root), read_capture_truth(root)
+    base2sample = invert_transform(np.array(t["sample2base"]))
+    with Session.open(root) as s:
+        stop_of = {int(r.capture): int(r.stop) for r in s.captures()}
+    return {stop_of[c]: base2sample @ np.array(v["cam2base"]) for c, v in captures.items()}
+
+
+def _plan_digest(root: Path) -> str:
+    with Session.open(root) as s:
+        return s.info["plan_digest"]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--material", default="rgl/paper_blue_rgb")
@@ -113,6 +133,20 @@ def main() -> None:
         pct = " / ".join(f"{v:.2%}" for v in diff)
         print(f"{name} reference as the day's: leave-one-out {loo:.2%} (median over bulbs); "
               f"against the material's own plan's reference {pct}")  # fmt: skip
+    # Both plans' poses measured (here: the truth's): the material and its own reference
+    # through the material plan's, the day's reference through its own.
+    cal = CellCalibration(stop_cam2sample=true_poses(mat), stop_plan_digest=_plan_digest(mat))
+    own_t, _ = reduce_sessions(mat, coarse, calibration=cal)
+    day_t, rep = reduce_sessions(mat, DayReference(dense, poses=true_poses(dense)), calibration=cal)
+    loo = rep["reference_of_another_plan"]["leave_one_out_rel_rms_median"]
+    res["dense_with_poses_leave_one_out_median"] = loo
+    ok = day_t.valid & own_t.valid
+    rel = np.abs(day_t.values / own_t.values - 1)
+    res["dense_with_poses"] = [float(np.median(rel[ok[:, c], c])) for c in range(rel.shape[1])]
+    pct = " / ".join(f"{v:.2%}" for v in res["dense_with_poses"])
+    print(f"dense reference as the day's, both plans' camera poses measured (the truth's): "
+          f"leave-one-out {loo:.2%}; against the material's own plan's reference "
+          f"{pct}")  # fmt: skip
     res["irradiance"] = irr = irradiance_scatter(dense)
     print(
         f"dense reference's regions lie {irr['offset_mm_median']:.2f} mm from the centre "

@@ -71,6 +71,17 @@ def test_the_command(day, tmp_path, capsys):
     assert "reference of another plan" in capsys.readouterr().out
     assert main(argv) == 2
     assert "--reference SESSION" in capsys.readouterr().err
+    # The day reference's measured poses must be of its own plan.
+    import json
+
+    poses = tmp_path / "poses.json"
+    one = {"stop": 0, "ok": True, "cam2sample": np.eye(4).tolist()}
+    poses.write_text(json.dumps({"method": "sphere-artifact", "plan_digest": "x", "poses": [one]}))
+    day_argv = [*argv, "--reference-of-day", str(day / "day"), "--reference-poses", str(poses)]
+    assert main(day_argv) == 2
+    assert "another plan" in capsys.readouterr().err
+    assert main([*argv, "--reference", str(day / "s"), "--reference-poses", str(poses)]) == 2
+    assert "goes with --reference-of-day" in capsys.readouterr().err
 
 
 def test_the_measured_reference_is_the_default(day, tmp_path, capsys):
@@ -87,3 +98,29 @@ def test_the_measured_reference_is_the_default(day, tmp_path, capsys):
     assert lam["corrected_reference"] is False
     # The ideal diffuser's departure from the panel is in the Lambertian samples' budget.
     assert lam["uncertainty"]["median_combined"] > rep["uncertainty"]["median_combined"]
+
+
+def test_the_days_reference_takes_its_own_plans_measured_poses(day):
+    from robogonio.acquire import Session
+    from robogonio.frames import invert_transform
+    from robogonio.io.truth import read_capture_truth, read_truth
+
+    root = day / "day"
+    base2sample = invert_transform(np.array(read_truth(root)["sample2base"]))
+    with Session.open(root) as s:
+        stop_of = {int(r.capture): int(r.stop) for r in s.captures()}
+    poses = {stop_of[c]: base2sample @ np.array(v["cam2base"])
+             for c, v in read_capture_truth(root).items()}  # fmt: skip
+    robot, _ = reduce_sessions(day / "m", DayReference(root), corrected_reference=True)
+    measured, _ = reduce_sessions(day / "m", DayReference(root, poses=poses),
+                                  corrected_reference=True)  # fmt: skip
+    # The regions move to where the poses put them: the values move with them, a little.
+    change = np.nanmedian(np.abs(measured.values / robot.values - 1))
+    assert 1e-5 < change < 0.02
+    # Poses of another plan or frame are refused, as the material's are.
+    far = {k: v @ np.diag([1.0, 1.0, 1.0, 1.0]) for k, v in poses.items()}
+    first = next(iter(far))
+    far[first] = far[first].copy()
+    far[first][:3, 3] += 50.0
+    with pytest.raises(ValueError, match="from where the robot put the camera"):
+        reduce_sessions(day / "m", DayReference(root, poses=far), corrected_reference=True)

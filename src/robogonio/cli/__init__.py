@@ -189,7 +189,7 @@ def _cmd_session(args) -> int:
 
 def _cmd_reduce(args) -> int:
     from robogonio.io.samples import write_budget, write_samples
-    from robogonio.workflows.reduce import DayReference, reduce_sessions
+    from robogonio.workflows.reduce import day_reference, reduce_sessions
 
     kw = pick(args, "calibration", "roi_radius_mm", "snr_min", "corrected_reference", "partial")
     progress = None if args.json else text.terminal_progress("reduce")
@@ -199,7 +199,9 @@ def _cmd_reduce(args) -> int:
         check_output(out, *inputs, folder_exists=True)
     if (args.reference is None) == (args.reference_of_day is None):
         raise ValueError("reduce needs --reference SESSION (same plan) or --reference-of-day")
-    reference = args.reference or DayReference(args.reference_of_day)
+    if args.reference_poses is not None and args.reference_of_day is None:
+        raise ValueError("--reference-poses goes with --reference-of-day")
+    reference = args.reference or day_reference(args.reference_of_day, args.reference_poses)
     samples, report = reduce_sessions(args.session, reference, **kw, progress=progress)
     # The pair together or not at all (a full disk must not leave a new table beside an
     # old budget).
@@ -310,6 +312,8 @@ def _parsers_brdf(sub) -> None:
     q.add_argument("--reference", type=Path, help="Spectralon session of the same plan")
     day = "Spectralon session of another plan (the day's), interpolated at each capture"
     q.add_argument("--reference-of-day", type=Path, help=day)
+    q.add_argument("--reference-poses", type=Path,
+                   help="poses.json of an artifact scan on the day reference's plan")  # fmt: skip
     q.add_argument("--out", type=Path, default=Path("samples.csv"), help="the samples table")
     q.add_argument("--calibration", type=Path, help="calibration JSON (calibrate combine)")
     ref = q.add_mutually_exclusive_group()

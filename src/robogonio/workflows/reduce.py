@@ -61,6 +61,7 @@ __all__ = [
     "Geometry",
     "as_calibration",
     "budget_levels",
+    "day_reference",
     "geometry_from",
     "reduce_sessions",
 ]
@@ -68,9 +69,37 @@ __all__ = [
 
 @dataclass(frozen=True)
 class DayReference:
-    """A Spectralon session of another plan, interpolated at the material's captures."""
+    """A Spectralon session of another plan, interpolated at the material's captures.
+
+    ``poses``: the reference plan's camera poses by stop (cam2sample 4 x 4, mm), measured
+    with the artifact on that plan (``read_stop_poses(...).cam2sample``); None: the robot's.
+    Measured poses put each reference capture's region where the material's is, at the
+    sample's centre: under the robot's poses a region lies a few millimetres off, where the
+    bulb's irradiance differs by about half a per cent (``benchmarks/bench_day_scatter.py``).
+    """
 
     root: Path
+    poses: dict | None = None
+
+
+def day_reference(root, poses_json=None) -> DayReference:
+    """The Spectralon session ``root`` as the day's reference, with the camera poses of an
+    artifact session on its plan (``poses_json``, a ``calibrate poses`` result; None: the
+    robot's), refused when they were measured on another plan than the reference's.
+    """
+    if poses_json is None:
+        return DayReference(Path(root))
+    from robogonio.acquire.session import journal_info
+    from robogonio.io.calibration import read_stop_poses
+
+    poses = read_stop_poses(poses_json)
+    plan = (journal_info(root) or {}).get("plan_digest")
+    if poses.plan_digest is not None and plan is not None and poses.plan_digest != plan:
+        raise ValueError(
+            f"{poses_json} holds the camera poses of another plan than {root}'s (take the "
+            "artifact session with the day reference's plan)"
+        )
+    return DayReference(Path(root), poses=poses.cam2sample)
 
 
 class DayFit:
@@ -504,6 +533,7 @@ def reduce_sessions(
         geometry source.
     """
     day = isinstance(reference, DayReference)
+    day_poses = reference.poses if day else None
     material, reference = Path(material), Path(reference.root if day else reference)
     _check_region(roi_radius_mm, snr_min)
     calibration = as_calibration(calibration)
@@ -525,7 +555,8 @@ def reduce_sessions(
         sides = [_Side(material, mat), _Side(reference, ref)]
         _check_channels(sides, frame, material)
         ref_brdf = _ptfe(sides[0].channels) if corrected_reference else None
-        fit = _day_fit(sides[1], ref, region, ref_brdf, cfg.lights.count) if day else None
+        n_lights = cfg.lights.count
+        fit = _day_fit(sides[1], ref, region, ref_brdf, n_lights, day_poses) if day else None
         rows = _samples(pairs, lambda cm, cr: _sample(region, sides, cm, cr, ref_brdf, fit),
                         progress)  # fmt: skip
     wi, wo, f, ok, unc, cap, st, li = (np.array(v) for v in zip(*(r[0] for r in rows), strict=True))
@@ -692,14 +723,15 @@ def _sample(region, sides, cm, cr, ref_brdf, fit):
     return (wi, wo, f, ok, unc, cm.capture, cm.stop, cm.light), extra
 
 
-def _day_fit(side, ref: Session, region, ref_brdf, n_lights: int) -> DayFit:
-    """The ``DayFit`` of a reference session of another plan: its camera poses from the
-    robot (the calibration's poses by stop are the material plan's), each capture's rate
-    over the reference's BRDF.
+def _day_fit(side, ref: Session, region, ref_brdf, n_lights: int, poses=None) -> DayFit:
+    """The ``DayFit`` of a reference session of another plan: its camera poses ``poses``
+    (measured on its plan, by stop), else from the robot (the calibration's poses by stop
+    are the material plan's); each capture's rate over the reference's BRDF.
     """
     import dataclasses
 
-    geo = dataclasses.replace(region.geo, stop_cam2sample=None)
+    geo = dataclasses.replace(region.geo, stop_cam2sample=dict(poses) if poses else None)
+    _check_stop_poses(geo, [(rec, None) for rec in ref.captures()])
     own = dataclasses.replace(region, geo=geo)
     rows = []
     for rec in ref.captures():
