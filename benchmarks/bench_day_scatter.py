@@ -2,25 +2,27 @@
 from capture to capture, and its cause on the twin.
 
 Run:  .venv/bin/python benchmarks/bench_day_scatter.py [--material rgl/paper_blue_rgb]
-      [--dense-deg 7.5] [--coarse-deg 22.5] [--scale 0.125] [--sessions DIR]
+      [--day-deg 7.5] [--material-deg 22.5] [--scale 0.125] [--sessions DIR]
 
-On the twin (nominal geometry): a Spectralon scan on a dense grid and one on a coarse grid,
-and a material scan on the coarse grid (kept in DIR, reused). Prints:
+On the twin (nominal geometry): a Spectralon scan on the day reference's grid, and a material
+scan with its own plan's Spectralon scan on the material's grid (kept in DIR, reused).
+Prints:
 
 - the day fit's leave-one-out error on each reference (per bulb, the median over bulbs);
-- the material reduced against the dense reference as the day's reference, against the
-  material reduced with its own plan's reference (same stops): the median relative
-  difference per channel, what a day's reference three times denser still leaves;
+- the material reduced against the day's reference, against the material reduced with its
+  own plan's reference (same stops): the median relative difference per channel (with a day
+  grid finer than the material's, what no interpolation leaves);
 - the same with both plans' camera poses measured (the twin's true poses by stop, what an
   artifact calibration of each plan approaches): the material and its own reference through
-  the material plan's, the day's reference through its own (``DayReference.poses``);
-- from the twin's truth: how far each dense reference capture's region of interest lies from
+  the material plan's, the day's reference through its own (``DayReference.poses``); and
+  with the camera's intrinsics measured too (the truth's);
+- from the twin's truth: how far each day reference capture's region of interest lies from
   the sample's centre (the robot's pose errors under nominal geometry), and the rms change of
   the bulb's irradiance (cos theta_i / r^2) between there and the centre, per bulb about its
   mean: a per-visit error that a same-stop reference shares with the material and a
   reference of other stops does not.
 
-Writes benchmarks/results/day_scatter.json.
+Writes benchmarks/results/day_scatter_{DAY}_{MATERIAL}.json.
 """
 
 from __future__ import annotations
@@ -109,19 +111,19 @@ def _plan_digest(root: Path) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--material", default="rgl/paper_blue_rgb")
-    ap.add_argument("--dense-deg", type=float, default=7.5)
-    ap.add_argument("--coarse-deg", type=float, default=22.5)
+    ap.add_argument("--day-deg", type=float, default=7.5)
+    ap.add_argument("--material-deg", type=float, default=22.5)
     ap.add_argument("--scale", type=float, default=0.125)
     ap.add_argument("--sessions", type=Path, default=Path("out/dayloo"))
     args = ap.parse_args()
     print(f"load {os.getloadavg()[0]:.2f}")
     d = args.sessions
-    dense = _scan(d / f"spectralon_{args.dense_deg:g}", args.dense_deg, "spectralon", args)
-    coarse = _scan(d / f"spectralon_{args.coarse_deg:g}", args.coarse_deg, "spectralon", args)
-    mat = _scan(d / f"material_{args.coarse_deg:g}", args.coarse_deg, "material", args)
+    dense = _scan(d / f"spectralon_{args.day_deg:g}", args.day_deg, "spectralon", args)
+    coarse = _scan(d / f"spectralon_{args.material_deg:g}", args.material_deg, "spectralon", args)
+    mat = _scan(d / f"material_{args.material_deg:g}", args.material_deg, "material", args)
     res = {"args": {k: str(v) for k, v in vars(args).items()}}
     own, _ = reduce_sessions(mat, coarse)
-    for name, ref in (("dense", dense), ("coarse", coarse)):
+    for name, ref in (("day", dense), ("own", coarse)):
         s, rep = reduce_sessions(mat, DayReference(ref))
         fit = rep["reference_of_another_plan"]
         ok = s.valid & own.valid
@@ -131,29 +133,38 @@ def main() -> None:
                                                       for c in range(rel.shape[1])]}  # fmt: skip
         loo, diff = fit["leave_one_out_rel_rms_median"], res[name]["vs_own_plan_reference_median"]
         pct = " / ".join(f"{v:.2%}" for v in diff)
-        print(f"{name} reference as the day's: leave-one-out {loo:.2%} (median over bulbs); "
+        print(f"{name} plan's reference as the day's: leave-one-out {loo:.2%} (median over bulbs); "
               f"against the material's own plan's reference {pct}")  # fmt: skip
     # Both plans' poses measured (here: the truth's): the material and its own reference
-    # through the material plan's, the day's reference through its own.
-    cal = CellCalibration(stop_cam2sample=true_poses(mat), stop_plan_digest=_plan_digest(mat))
-    own_t, _ = reduce_sessions(mat, coarse, calibration=cal)
-    day_t, rep = reduce_sessions(mat, DayReference(dense, poses=true_poses(dense)), calibration=cal)
-    loo = rep["reference_of_another_plan"]["leave_one_out_rel_rms_median"]
-    res["dense_with_poses_leave_one_out_median"] = loo
-    ok = day_t.valid & own_t.valid
-    rel = np.abs(day_t.values / own_t.values - 1)
-    res["dense_with_poses"] = [float(np.median(rel[ok[:, c], c])) for c in range(rel.shape[1])]
-    pct = " / ".join(f"{v:.2%}" for v in res["dense_with_poses"])
-    print(f"dense reference as the day's, both plans' camera poses measured (the truth's): "
-          f"leave-one-out {loo:.2%}; against the material's own plan's reference "
-          f"{pct}")  # fmt: skip
+    # through the material plan's, the day's reference through its own; then the camera's
+    # intrinsics too (the truth's), which project the region through the right camera.
+    t = read_truth(mat)
+    h, w = (int(v) for v in t["image_shape"])
+    intrinsics = {
+        "K": np.array(t["K"]),
+        "distortion": np.array(t["distortion"]),
+        "image_size": (w, h),
+    }
+    day_ref = DayReference(dense, poses=true_poses(dense))
+    for key, extra in (("day_with_poses", {}), ("day_with_poses_and_intrinsics", intrinsics)):
+        cal = CellCalibration(stop_cam2sample=true_poses(mat), stop_plan_digest=_plan_digest(mat),
+                              **extra)  # fmt: skip
+        own_t, _ = reduce_sessions(mat, coarse, calibration=cal)
+        day_t, _ = reduce_sessions(mat, day_ref, calibration=cal)
+        ok = day_t.valid & own_t.valid
+        rel = np.abs(day_t.values / own_t.values - 1)
+        res[key] = [float(np.median(rel[ok[:, c], c])) for c in range(rel.shape[1])]
+        pct = " / ".join(f"{v:.2%}" for v in res[key])
+        what = "poses" if not extra else "poses and the camera's intrinsics"
+        print(f"day reference, both plans' {what} measured (the truth's): "
+              f"against the material's own plan's reference {pct}")  # fmt: skip
     res["irradiance"] = irr = irradiance_scatter(dense)
     print(
-        f"dense reference's regions lie {irr['offset_mm_median']:.2f} mm from the centre "
+        f"day reference's regions lie {irr['offset_mm_median']:.2f} mm from the centre "
         f"(median; 90 %: {irr['offset_mm_p90']:.2f} mm); the bulb's irradiance there differs "
         f"by {irr['ln_irradiance_rms_per_bulb']:.2%} rms about each bulb's mean"
     )
-    save_results("day_scatter", res)
+    save_results(f"day_scatter_{args.day_deg:g}_{args.material_deg:g}", res)
 
 
 if __name__ == "__main__":
