@@ -100,12 +100,13 @@ DAMAGE = {
 
 def _sound(root: Path) -> set:
     """The frames of a session that its journal holds with a matching checksum."""
-    from robogonio.acquire.session import Session, sha256_file
+    from robogonio.acquire.session import Session
+    from robogonio.io.checksum import file_matches
 
     with Session.open(root) as s:
-        files = [(p, h) for c in s.captures() for p, h in zip(c.images, c.sha256, strict=True)]
+        files = [(p, h) for c in s.captures() for p, h in zip(c.images, c.checksums, strict=True)]
         files += list(s.darks().values())
-    return {p for p, h in files if (root / p).is_file() and sha256_file(root / p) == h}
+    return {p for p, h in files if file_matches(root / p, h)}
 
 
 def corruption_trial(name, work: Path, mat: Path, spec: Path, ref_frames, ref_samples) -> dict:

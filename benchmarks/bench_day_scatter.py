@@ -2,7 +2,7 @@
 from capture to capture, and its cause on the twin.
 
 Run:  .venv/bin/python benchmarks/bench_day_scatter.py [--material rgl/paper_blue_rgb]
-      [--day-deg 7.5] [--material-deg 22.5] [--scale 0.125] [--sessions DIR]
+      [--day-deg 7.5] [--material-deg 22.5] [--scale 0.125] [--sessions DIR] [--calibrated]
 
 On the twin (nominal geometry): a Spectralon scan on the day reference's grid, and a material
 scan with its own plan's Spectralon scan on the material's grid (kept in DIR, reused).
@@ -16,6 +16,10 @@ Prints:
   artifact calibration of each plan approaches): the material and its own reference through
   the material plan's, the day's reference through its own (``DayReference.poses``); and
   with the camera's intrinsics measured too (the truth's);
+- with ``--calibrated``, the same with the geometry calibrated as a lab would: a
+  checkerboard session (intrinsics, hand-eye by reprojection) and an artifact session on each
+  plan (``calibrate_artifact_session``: the camera poses by stop), the material reduced
+  through its plan's, the day's reference through its own (``day_reference``);
 - from the twin's truth: how far each day reference capture's region of interest lies from
   the sample's centre (the robot's pose errors under nominal geometry), and the rms change of
   the bulb's irradiance (cos theta_i / r^2) between there and the centre, per bulb about its
@@ -103,6 +107,47 @@ def true_poses(root: Path) -> dict:
     return {stop_of[c]: base2sample @ np.array(v["cam2base"]) for c, v in captures.items()}
 
 
+def calibrated(d: Path, mat: Path, coarse: Path, dense: Path, args) -> list:
+    """The day reference against the same-stop one with the geometry calibrated: intrinsics
+    and hand-eye from a checkerboard session, camera poses from an artifact session on each
+    plan (on the same twin cell, seed 1, as the scans).
+    """
+    from robogonio.plan.calibration import calibration_plan
+    from robogonio.workflows.calibration import (
+        calibrate_artifact_session,
+        calibrate_checkerboard_session,
+        combined_calibration,
+        twin_annotation,
+    )
+    from robogonio.workflows.reduce import day_reference
+
+    cfg, params = default_config(), TwinParams(scale=args.scale)
+    cb = d / "checkerboard"
+    if not (cb / "calibration" / "handeye.json").exists():
+        acquire_twin(
+            calibration_plan(cfg, 20, seed=1),
+            "checkerboard",
+            cb,
+            seed=1,
+            params=params,
+            options=AcquireOptions(progress=False, resume=(cb / "session.json").exists()),
+        )
+        calibrate_checkerboard_session(cb, method="reprojection")
+    poses = {}
+    for name, step in (("material", args.material_deg), ("day", args.day_deg)):
+        art = d / f"artifact_{step:g}"
+        poses[name] = art / "calibration" / "poses.json"
+        if not poses[name].exists():
+            _scan(art, step, "artifact", args)
+            calibrate_artifact_session(art, twin_annotation(art), calibration=cb / "calibration")
+    cal = combined_calibration(cb / "calibration", poses=poses["material"])
+    own, _ = reduce_sessions(mat, coarse, calibration=cal)
+    day, _ = reduce_sessions(mat, day_reference(dense, poses["day"]), calibration=cal)
+    ok = day.valid & own.valid
+    rel = np.abs(day.values / own.values - 1)
+    return [float(np.median(rel[ok[:, c], c])) for c in range(rel.shape[1])]
+
+
 def _plan_digest(root: Path) -> str:
     with Session.open(root) as s:
         return s.info["plan_digest"]
@@ -115,6 +160,7 @@ def main() -> None:
     ap.add_argument("--material-deg", type=float, default=22.5)
     ap.add_argument("--scale", type=float, default=0.125)
     ap.add_argument("--sessions", type=Path, default=Path("out/dayloo"))
+    ap.add_argument("--calibrated", action="store_true", help="also with calibrated geometry")
     args = ap.parse_args()
     print(f"load {os.getloadavg()[0]:.2f}")
     d = args.sessions
@@ -157,6 +203,11 @@ def main() -> None:
         pct = " / ".join(f"{v:.2%}" for v in res[key])
         what = "poses" if not extra else "poses and the camera's intrinsics"
         print(f"day reference, both plans' {what} measured (the truth's): "
+              f"against the material's own plan's reference {pct}")  # fmt: skip
+    if args.calibrated:
+        res["day_calibrated"] = calibrated(d, mat, coarse, dense, args)
+        pct = " / ".join(f"{v:.2%}" for v in res["day_calibrated"])
+        print("day reference, intrinsics, hand-eye and both plans' poses calibrated: "
               f"against the material's own plan's reference {pct}")  # fmt: skip
     res["irradiance"] = irr = irradiance_scatter(dense)
     print(

@@ -31,7 +31,7 @@ def clean(coarse_plan, tiny, tmp_path_factory):
     out = tmp_path_factory.mktemp("clean") / "s"
     run(coarse_plan, out, tiny)
     with Session.open(out) as s:
-        return {c.capture: c.sha256 for c in s.captures()}
+        return {c.capture: c.checksums for c in s.captures()}
 
 
 @pytest.mark.parametrize("kind", ["robot_timeout", "dropped_frame"])
@@ -40,7 +40,7 @@ def test_transient_fault_is_retried(kind, coarse_plan, tiny, tmp_path, clean):
     out = tmp_path / "s"
     run(coarse_plan, out, tiny, faults)
     with Session.open(out) as s:
-        assert {c.capture: c.sha256 for c in s.captures()} == clean
+        assert {c.capture: c.checksums for c in s.captures()} == clean
         assert any("attempt 1" in m for _, lvl, m in s.events() if lvl == "warning")
         # The retried frame may be a capture's (counted in its attempts) or a dark frame's.
         assert max(c.attempts for c in s.captures()) <= 1
@@ -61,11 +61,11 @@ def test_persistent_fault_stops_the_scan_consistently(
         done = s.captures()
         assert 0 < len(done) < len(clean)
         assert s.verified_captures() == {c.capture for c in done}
-        assert all(clean[c.capture] == c.sha256 for c in done)
+        assert all(clean[c.capture] == c.checksums for c in done)
     # Fixed: the resumed scan ends exactly like an uninterrupted one.
     run(coarse_plan, out, tiny, resume=True)
     with Session.open(out) as s:
-        assert {c.capture: c.sha256 for c in s.captures()} == clean
+        assert {c.capture: c.checksums for c in s.captures()} == clean
 
 
 def test_dead_bulb_is_detected_from_the_image(coarse_plan, tiny, tmp_path, clean):
@@ -76,7 +76,7 @@ def test_dead_bulb_is_detected_from_the_image(coarse_plan, tiny, tmp_path, clean
     with Session.open(out) as s:
         done = s.captures()
         assert all(c.light != 5 for c in done)
-        assert all(clean[c.capture] == c.sha256 for c in done)
+        assert all(clean[c.capture] == c.checksums for c in done)
         assert sum("did not light" in m for _, _, m in s.events()) == RETRY.retries + 1
 
 
@@ -112,7 +112,7 @@ def test_the_next_bulb_is_switched_on_while_a_frame_reads_out(
     from robogonio.acquire.session import read_image
 
     with Session.open(tmp_path / "on") as a, Session.open(tmp_path / "off") as b:
-        assert {c.capture: c.sha256 for c in a.captures()} == clean
+        assert {c.capture: c.checksums for c in a.captures()} == clean
         for ca, cb in zip(a.captures(), b.captures(), strict=True):
             for fa, fb in zip(ca.images, cb.images, strict=True):
                 np.testing.assert_array_equal(

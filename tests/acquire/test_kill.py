@@ -44,7 +44,7 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
         options=AcquireOptions(progress=False),
     )
     with Session.open(ref) as s:
-        expect = {c.capture: (c.sha256, c.exposures_s) for c in s.captures()}
+        expect = {c.capture: (c.checksums, c.exposures_s) for c in s.captures()}
     total = len(expect)
 
     out = tmp_path / "killed"
@@ -73,7 +73,7 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
     done = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     with Session.open(out) as s:
-        got = {c.capture: (c.sha256, c.exposures_s) for c in s.captures()}
+        got = {c.capture: (c.checksums, c.exposures_s) for c in s.captures()}
         assert s.verified_captures() == set(range(total))
         journaled_images = {p for c in s.captures() for p in c.images}
     assert got == expect

@@ -1,3 +1,5 @@
+import json
+
 import numpy as np
 import pytest
 
@@ -91,7 +93,7 @@ def test_corrupted_image_is_taken_again_on_resume(coarse_plan, tiny, tmp_path):
     )
     with Session.open(out) as s:
         rec = s.captures()[7]
-        sha = rec.sha256[0]
+        sha = rec.checksums[0]
     path = out / rec.images[0]
     data = bytearray(path.read_bytes())
     data[-10] ^= 0xFF
@@ -106,7 +108,7 @@ def test_corrupted_image_is_taken_again_on_resume(coarse_plan, tiny, tmp_path):
     )
     assert r["acquired"] == 1
     with Session.open(out) as s:
-        assert s.captures()[7].sha256[0] == sha
+        assert s.captures()[7].checksums[0] == sha
 
 
 def test_kinds_schedules(coarse_plan):
@@ -203,6 +205,57 @@ def test_a_deleted_plan_folder_is_named_and_restored_from_the_journal(coarse_pla
     assert "not the plan this session was taken along" in " ".join(check_session(out).lines())
 
 
+def test_a_session_journaled_with_sha256_reads_checks_and_resumes(coarse_plan, tiny, tmp_path):
+    """A session taken before the frames' checksums were XXH3 (bare SHA-256 digests, in
+    columns named ``sha256``) is verified with SHA-256; a frame taken again gets XXH3.
+    """
+    import hashlib
+    import sqlite3
+
+    from robogonio.acquire.session import read_verified_window
+
+    out = tmp_path / "s"
+    opts = AcquireOptions(progress=False)
+    acquire_twin(coarse_plan, "spectralon", out, seed=4, params=tiny, options=opts)
+    sha = lambda rel: hashlib.sha256((out / rel).read_bytes()).hexdigest()  # noqa: E731
+    con = sqlite3.connect(out / "journal.sqlite")
+    with con:
+        for c, images in con.execute("SELECT capture, images FROM captures").fetchall():
+            old = json.dumps([sha(r) for r in json.loads(images)])
+            con.execute("UPDATE captures SET checksums = ? WHERE capture = ?", (old, c))
+        for e, image in con.execute("SELECT exposure_s, image FROM darks").fetchall():
+            con.execute("UPDATE darks SET checksum = ? WHERE exposure_s = ?", (sha(image), e))
+        con.execute("ALTER TABLE captures RENAME COLUMN checksums TO sha256")
+        con.execute("ALTER TABLE darks RENAME COLUMN checksum TO sha256")
+    con.close()
+    with Session.open(out) as s:
+        recs = s.captures()
+        assert s.verified_captures() == {r.capture for r in recs}
+        assert all(len(v[1]) == 64 for v in s.darks().values())
+    rec = recs[5]
+    window = (slice(10, 40), slice(5, 30))
+    assert read_verified_window(out / rec.images[0], window, rec.checksums[0]).shape[:2] == (30, 25)
+    path = out / rec.images[0]
+    data = bytearray(path.read_bytes())
+    data[-10] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with Session.open(out) as s:
+        assert rec.capture not in s.verified_captures()
+    r = acquire_twin(
+        coarse_plan,
+        "spectralon",
+        out,
+        seed=4,
+        params=tiny,
+        options=AcquireOptions(resume=True, progress=False),
+    )
+    assert r["acquired"] == 1
+    with Session.open(out) as s:
+        again = s.captures()[5]
+        assert again.checksums[0].startswith("xxh3-128:")
+        assert s.verified_captures() == {r.capture for r in recs}
+
+
 def _snapshot(root):
     """Every file under ``root`` with its size and modification time."""
     return {
@@ -268,6 +321,22 @@ def test_a_frames_window_is_read_once_decoded_in_part_and_verified(shape, tmp_pa
         read_verified_window(path, (slice(0, 5), slice(0, 5)), sha)
     with pytest.raises(SessionDamaged, match="is missing"):
         read_verified_window(tmp_path / "none.tiff", (slice(0, 5), slice(0, 5)), sha)
+
+
+@pytest.mark.parametrize("byteorder", ["<", ">"])
+def test_tiles_decode_as_tifffile_reads_them_in_either_byte_order(byteorder, tmp_path):
+    import tifffile
+
+    from robogonio.acquire.session import FRAME_COMPRESSION, VerifiedFrame
+    from robogonio.io.checksum import file_checksum
+
+    img = np.random.default_rng(3).integers(0, 65536, (203, 141, 3)).astype(np.uint16)
+    img[:40] = np.arange(141, dtype=np.uint16)[:, None] * 400  # wraps in the predictor
+    path = tmp_path / "f.tiff"
+    tifffile.imwrite(path, img, byteorder=byteorder, **FRAME_COMPRESSION)
+    frame = VerifiedFrame(path, file_checksum(path))
+    for window in [(slice(0, 203), slice(0, 141)), (slice(60, 131), slice(63, 140))]:
+        np.testing.assert_array_equal(frame.window(window), tifffile.imread(path)[window])
 
 
 def test_a_window_decodes_only_the_tiles_it_crosses(tmp_path):

@@ -17,8 +17,9 @@ import pytest
 
 from robogonio.acquire import AcquireOptions, acquire_twin
 from robogonio.acquire.repair import check_session, repair_session
-from robogonio.acquire.session import Session, SessionBusy, SessionDamaged, sha256_file
+from robogonio.acquire.session import Session, SessionBusy, SessionDamaged
 from robogonio.cli import main
+from robogonio.io.checksum import file_checksum
 from robogonio.rig.sim.twin import TwinParams
 
 #: One worker runs this module: its module fixtures are built once.
@@ -37,7 +38,7 @@ def scan(plan, out, options=QUIET, seed=2):
 def frames(out) -> dict:
     """Every frame file of a session and its checksum."""
     return {
-        str(p.relative_to(out)): sha256_file(p)
+        str(p.relative_to(out)): file_checksum(p)
         for sub in ("images", "darks")
         for p in sorted((out / sub).glob("*.tiff"))
     }
@@ -133,7 +134,7 @@ def test_two_new_scans_racing_for_one_folder(tmp_path):
 def test_a_lost_journal_is_refused_then_rebuilt_from_the_frames(damage, session, coarse_plan):
     before = frames(session)
     with Session.open(session) as s:
-        rows = {c.capture: (c.sha256, c.exposures_s, c.stop, c.light) for c in s.captures()}
+        rows = {c.capture: (c.checksums, c.exposures_s, c.stop, c.light) for c in s.captures()}
     db = session / "journal.sqlite"
     for suffix in ("-wal", "-shm"):
         (session / f"journal.sqlite{suffix}").unlink(missing_ok=True)
@@ -145,7 +146,9 @@ def test_a_lost_journal_is_refused_then_rebuilt_from_the_frames(damage, session,
     report = repair_session(session)
     assert report.ok and report.counts["rebuilt"] == len(rows)
     with Session.open(session) as s:
-        assert {c.capture: (c.sha256, c.exposures_s, c.stop, c.light) for c in s.captures()} == rows
+        assert {
+            c.capture: (c.checksums, c.exposures_s, c.stop, c.light) for c in s.captures()
+        } == rows
     assert scan(coarse_plan, session, RESUME)["acquired"] == 0
     assert frames(session) == before
     assert check_session(session).ok
@@ -203,10 +206,10 @@ def test_a_frame_is_never_written_over(session, coarse_plan):
     data = bytearray(path.read_bytes())
     data[-10] ^= 0xFF
     path.write_bytes(bytes(data))
-    damaged = sha256_file(path)
+    damaged = file_checksum(path)
     assert scan(coarse_plan, session, RESUME)["acquired"] == 1
     kept = [p for p in (session / "set_aside").iterdir() if p.name.endswith(path.name)]
-    assert [sha256_file(p) for p in kept] == [damaged]
+    assert [file_checksum(p) for p in kept] == [damaged]
     with Session.open(session) as s:
         assert any("set aside" in m for _, _, m in s.events())
 
@@ -267,7 +270,7 @@ def test_a_frame_whose_pixels_changed_is_told_and_set_aside(done, session, coars
     frame = session / "images" / "c00003_e0.tiff"
     _rewrite(frame, lambda img: (img // 2).astype(img.dtype))  # the metadata kept
     _damage_and_repair(session, coarse_plan, "its pixels are not the frame that was taken")
-    assert sha256_file(frame) == sha256_file(done / "images" / "c00003_e0.tiff")
+    assert file_checksum(frame) == file_checksum(done / "images" / "c00003_e0.tiff")
 
 
 def test_a_frame_of_another_capture_or_scan_is_told_and_set_aside(session, coarse_plan, tmp_path):

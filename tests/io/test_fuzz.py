@@ -208,9 +208,8 @@ def test_compressed_frames(tmp_path, data, cut):
 def test_a_damaged_tiled_frame_is_refused_or_read_by_windows(tmp_path, flips, rows, cols):
     # Bytes changed after the checksum was taken anew (so it passes): a window is refused as
     # damaged, or comes out with the window's shape, as it always must.
-    import hashlib
-
     from robogonio.acquire.session import VerifiedFrame, write_image_atomic
+    from robogonio.io.checksum import checksum
 
     p = tmp_path / "f.tiff"
     g = np.random.default_rng(0)
@@ -221,7 +220,7 @@ def test_a_damaged_tiled_frame_is_refused_or_read_by_windows(tmp_path, flips, ro
     p.write_bytes(bytes(raw))
     window = (slice(min(rows), max(rows)), slice(min(cols), max(cols)))
     try:
-        out = VerifiedFrame(p, hashlib.sha256(bytes(raw)).hexdigest()).window(window)
+        out = VerifiedFrame(p, checksum(bytes(raw))).window(window)
     except SessionDamaged:
         return
     assert out.shape[:2] == (max(rows) - min(rows), max(cols) - min(cols))

@@ -36,9 +36,9 @@ from robogonio.acquire.session import (
     exposure_key,
     journal_text,
     read_image,
-    sha256_file,
 )
 from robogonio.io.atomic import atomic_write
+from robogonio.io.checksum import file_checksum, file_matches
 
 __all__ = ["SessionReport", "check_session", "repair_session"]
 
@@ -144,12 +144,12 @@ class _FrameAudit:
 
 def _frame_faults(root: Path, rec: CaptureRecord, audit: _FrameAudit) -> list[str]:
     out = []
-    for rel, sha in zip(rec.images, rec.sha256, strict=True):
+    for rel, sha in zip(rec.images, rec.checksums, strict=True):
         path = root / rel
         if not path.is_file():
             out.append(f"{rel} is missing")
             continue
-        if sha256_file(path) != sha:
+        if not file_matches(path, sha):
             out.append(f"{rel} fails its checksum")
         try:
             out += audit.faults(path, _frame_metadata(path), rec)
@@ -248,7 +248,7 @@ def _check_darks(report: SessionReport, root: Path, session: Session, captures) 
     have = set()
     for e, (rel, sha) in sorted(darks.items()):
         path = root / rel
-        if not path.is_file() or sha256_file(path) != sha:
+        if not file_matches(path, sha):
             report.add(
                 "fault",
                 f"dark frame {rel} is missing or fails its checksum (resume takes it again)",
@@ -295,7 +295,7 @@ def _rebuilt_record(c: int, frames: dict, root: Path) -> CaptureRecord | None:
         light=int(first["light"]),
         exposures_s=[float(e) for e in exposures],
         images=rels,
-        sha256=[sha256_file(root / r) for r in rels],
+        checksums=[file_checksum(root / r) for r in rels],
         flange2base=np.array(first["flange2base"], float),
         joints=np.array(first["joints"], float),
         roi_mean_dn=[frames[k][1].get("roi_mean_dn") for k in range(len(exposures))],
@@ -369,7 +369,7 @@ def _disagreement(path: Path, meta: dict, audit: _FrameAudit, old: dict) -> list
     c, k = _capture_of(path.name), int(path.stem.split("_e")[-1])
     rec = old.get(c)
     out = audit.faults(path, meta, rec)
-    if rec is not None and k < len(rec.sha256) and sha256_file(path) != rec.sha256[k]:
+    if rec is not None and k < len(rec.checksums) and not file_matches(path, rec.checksums[k]):
         out.append(f"{path.name} changed since the journal recorded it (another checksum)")
     return out
 
@@ -400,7 +400,7 @@ def _rebuild(session: Session, report: SessionReport, audit: _FrameAudit, old: d
     darks = 0
     for path, meta in _frames_with_metadata(session, "darks", damaged):
         e = meta["exposure_s"] if meta else float(path.stem.removeprefix("dark_"))
-        session.commit_dark(float(e), f"darks/{path.name}", sha256_file(path))
+        session.commit_dark(float(e), f"darks/{path.name}", file_checksum(path))
         darks += 1
     session.log("warning", f"journal rebuilt from the frames: {rebuilt} captures, {darks} darks")
     session.db.close()

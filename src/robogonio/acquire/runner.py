@@ -32,11 +32,11 @@ from robogonio.acquire.session import (
     SessionMismatch,
     exposure_key,
     read_image,
-    sha256_file,
     write_image_atomic,
 )
 from robogonio.camera import CameraModel, roi_mask
 from robogonio.frames import invert_transform
+from robogonio.io.checksum import file_matches
 from robogonio.io.truth import append_capture_truth
 from robogonio.plan.mirror import design_mirror_views, mirror_views
 from robogonio.plan.planner import check_visits, visits_of
@@ -468,7 +468,7 @@ class Runner:
             light=light,
             exposures_s=shot.exposures,
             images=names,
-            sha256=[],
+            checksums=[],
             flange2base=pose,
             joints=joints,
             roi_mean_dn=shot.means,
@@ -502,7 +502,7 @@ class Runner:
         pending, self._pending = getattr(self, "_pending", None), None
         if pending is not None:
             rec, future = pending
-            self.session.commit_capture(dataclasses.replace(rec, sha256=future.result()))
+            self.session.commit_capture(dataclasses.replace(rec, checksums=future.result()))
 
     def _close_writer(self) -> None:
         """At the scan's end or stop: journal what was being written (if it was written),
@@ -529,7 +529,7 @@ class Runner:
         }
         for e, (rel, sha) in self.session.darks().items():
             path = self.session.root / rel
-            if not path.is_file() or sha256_file(path) != sha:
+            if not file_matches(path, sha):
                 self.session.set_aside(rel, "the dark frame failed its checksum")
                 self.session.forget_dark(e)
         have = {exposure_key(e) for e in self.session.darks()}

@@ -27,7 +27,6 @@ from the frames, whose TIFF metadata carry what the journal records.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import socket
@@ -40,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from robogonio.io.atomic import atomic_write, fsync_dir, write_json
+from robogonio.io.checksum import file_checksum, file_matches, matches
 
 __all__ = [
     "CaptureRecord",
@@ -67,7 +67,7 @@ CREATE TABLE IF NOT EXISTS captures (
     light INTEGER NOT NULL,
     exposures_s TEXT NOT NULL,
     images TEXT NOT NULL,
-    sha256 TEXT NOT NULL,
+    checksums TEXT NOT NULL,
     flange2base TEXT NOT NULL,
     joints TEXT NOT NULL,
     roi_mean_dn TEXT NOT NULL,
@@ -78,7 +78,7 @@ CREATE TABLE IF NOT EXISTS captures (
 CREATE TABLE IF NOT EXISTS darks (
     exposure_s REAL PRIMARY KEY,
     image TEXT NOT NULL,
-    sha256 TEXT NOT NULL,
+    checksum TEXT NOT NULL,
     t REAL NOT NULL
 );
 CREATE TABLE IF NOT EXISTS trials (
@@ -241,7 +241,7 @@ FRAME_COMPRESSION = {
 
 def write_image_atomic(path: Path, image: np.ndarray, metadata: dict | None = None) -> str:
     """Write a 16-bit TIFF durably (temp file, fsync, rename, fsync folder), compressed
-    losslessly (``FRAME_COMPRESSION``); return its SHA-256.
+    losslessly (``FRAME_COMPRESSION``); return its checksum (``robogonio.io.checksum``).
     """
     import tifffile
 
@@ -250,7 +250,7 @@ def write_image_atomic(path: Path, image: np.ndarray, metadata: dict | None = No
         tifffile.imwrite(
             f, np.ascontiguousarray(image), metadata=metadata or {}, **FRAME_COMPRESSION
         )
-    return sha256_file(path)
+    return file_checksum(path)
 
 
 #: The session's files the journal keeps a copy of (``Session.keep_text``).
@@ -309,14 +309,6 @@ def _capture_of(name: str) -> int:
         return -1
 
 
-def sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def read_image(path: Path) -> np.ndarray:
     """A frame written by ``write_image_atomic``, (h, w, 3) uint16."""
     import tifffile
@@ -366,23 +358,24 @@ def read_image_window(path: Path, window) -> np.ndarray:
     return np.array(open_image(path)[window])
 
 
-def read_verified_window(path: Path, window, sha256: str) -> np.ndarray:
+def read_verified_window(path: Path, window, stored: str) -> np.ndarray:
     """The part ``image[window]`` (a (rows, columns) pair of slices) of a frame, from one
-    read of its file: the bytes are checked against ``sha256`` (``SessionDamaged`` when they
+    read of its file: the bytes are checked against the checksum ``stored``
+    (``robogonio.io.checksum``; ``SessionDamaged`` when they
     differ, or when the file is missing or not a frame), and only the tiles that hold the
     window (the strips, in a frame stored in strips) are decoded.
     """
-    return VerifiedFrame(path, sha256).window(window)
+    return VerifiedFrame(path, stored).window(window)
 
 
 class VerifiedFrame:
-    """A frame's file read once and checked against its checksum ``sha256``
+    """A frame's file read once and checked against its checksum ``stored``
     (``SessionDamaged`` when it differs, or when the file is missing or not a frame), then
     decoded window by window: only the tiles (or strips) a window crosses, each at most once
     (a frame read through many windows, such as a dark frame, decodes what they cover).
     """
 
-    def __init__(self, path: Path, sha256: str):
+    def __init__(self, path: Path, stored: str):
         import io
 
         import tifffile
@@ -392,9 +385,9 @@ class VerifiedFrame:
             data = path.read_bytes()
         except FileNotFoundError:
             raise SessionDamaged(f"{path} is missing") from None
-        if hashlib.sha256(data).hexdigest() != sha256:
+        if not matches(data, stored):
             raise SessionDamaged(f"{path} fails its checksum (it changed since it was taken)")
-        self._data, self._chunks, self._whole = data, {}, None
+        self._data, self._chunks, self._whole, self._decode = data, {}, None, None
         try:
             with tifffile.TiffFile(io.BytesIO(data)) as tif:
                 page = tif.pages[0]
@@ -435,9 +428,39 @@ class VerifiedFrame:
         got = self._chunks.get(i)
         if got is None:
             page = self._page
-            seg = self._data[page.dataoffsets[i] : page.dataoffsets[i] + page.databytecounts[i]]
-            got = self._chunks[i] = page.decode(seg, i)[0]
+            if self._decode is None:
+                self._decode = _tile_decoder(page) or (lambda seg, k: page.decode(seg, k)[0])
+            at = page.dataoffsets[i]
+            seg = memoryview(self._data)[at : at + page.databytecounts[i]]
+            got = self._chunks[i] = self._decode(seg, i)
         return got
+
+
+def _tile_decoder(page):
+    """A decoder of one tile of a frame as this software writes them (``FRAME_COMPRESSION``:
+    deflate, the horizontal predictor, 16 bits, channels interleaved), straight through
+    imagecodecs' libdeflate, a fifth faster than tifffile's own path; None for any other
+    page, which tifffile decodes.
+    """
+    import imagecodecs
+
+    if not (
+        page.is_tiled
+        and page.compression in (8, 32946)  # deflate (Adobe's code, and the old one)
+        and page.predictor == 2
+        and page.dtype == np.uint16
+        and page.planarconfig == 1
+    ):
+        return None
+    th, tw, spp = int(page.tilelength), int(page.tilewidth), int(page.samplesperpixel)
+    stored = np.dtype(page.parent.byteorder + "u2")
+
+    def decode(seg, _i) -> np.ndarray:
+        raw = imagecodecs.deflate_decode(seg, out=th * tw * spp * 2)
+        tile = np.frombuffer(raw, stored).reshape(th, tw, spp).astype(np.uint16)
+        return imagecodecs.delta_decode(tile, axis=-2, out=tile)
+
+    return decode
 
 
 def _chunk_shape(page) -> tuple[int, int]:
@@ -524,7 +547,8 @@ class CaptureRecord:
     light: int
     exposures_s: list
     images: list
-    sha256: list
+    #: Each image's checksum (``robogonio.io.checksum``).
+    checksums: list
     flange2base: np.ndarray
     joints: np.ndarray
     roi_mean_dn: list
@@ -739,7 +763,7 @@ class Session:
                     rec.light,
                     json.dumps(rec.exposures_s),
                     json.dumps(rec.images),
-                    json.dumps(rec.sha256),
+                    json.dumps(rec.checksums),
                     json.dumps(np.asarray(rec.flange2base).tolist()),
                     json.dumps(np.asarray(rec.joints).tolist()),
                     json.dumps(rec.roi_mean_dn),
@@ -815,7 +839,7 @@ class Session:
             )
             if rec.flange2base.shape != (4, 4) or len(rec.images) != len(rec.exposures_s):
                 raise ValueError("pose or images malformed")
-            if len(rec.sha256) != len(rec.images):
+            if len(rec.checksums) != len(rec.images):
                 raise ValueError("one checksum per image expected")
         except (TypeError, ValueError) as exc:
             raise SessionDamaged(
@@ -825,11 +849,9 @@ class Session:
         return rec
 
     def darks(self) -> dict[float, tuple[str, str]]:
-        """The dark frames: ``{exposure_s: (file, sha256)}``."""
-        return {
-            r[0]: (r[1], r[2])
-            for r in self.db.execute("SELECT exposure_s, image, sha256 FROM darks")
-        }
+        """The dark frames: ``{exposure_s: (file, checksum)}``."""
+        # Read by position: the checksum's column was named ``sha256`` in older journals.
+        return {r[0]: (r[1], r[2]) for r in self.db.execute("SELECT * FROM darks")}
 
     def dark_files(self) -> DarkFiles:
         """The session's dark frames by exposure (``DarkFiles``)."""
@@ -842,7 +864,7 @@ class Session:
             paths = [self.root / p for p in rec.images]
             if all(p.is_file() for p in paths) and (
                 not check_sha
-                or all(sha256_file(p) == s for p, s in zip(paths, rec.sha256, strict=True))
+                or all(file_matches(p, s) for p, s in zip(paths, rec.checksums, strict=True))
             ):
                 ok.add(rec.capture)
         return ok

@@ -318,7 +318,7 @@ class _Side:
         the same read of its file (a frame changed since it was taken gives no sample at
         all, rather than a wrong one) and refused unless it is ``shape`` (h, w) pixels.
         """
-        pairs = zip(rec.images, rec.sha256, strict=True)
+        pairs = zip(rec.images, rec.checksums, strict=True)
         frames = [self._verified(self.root / rel, sha) for rel, sha in pairs]
         return [_of_shape(f, shape, self.root).window(window) for f in frames]
 

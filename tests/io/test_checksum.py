@@ -1,0 +1,50 @@
+import hashlib
+
+import pytest
+
+from robogonio.io.checksum import (
+    FRAME_CHECKSUM,
+    algorithm_of,
+    checksum,
+    file_checksum,
+    file_matches,
+    matches,
+)
+
+
+def test_checksums_are_the_published_digests():
+    # XXH3-128 of the empty input and SHA-256 of "abc" (FIPS 180-2), as published.
+    assert checksum(b"") == "xxh3-128:99aa06d3014798d86001c324468d497f"
+    sha = "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+    assert checksum(b"abc", "sha256") == sha == hashlib.sha256(b"abc").hexdigest()
+    assert FRAME_CHECKSUM == algorithm_of(checksum(b"x"))
+
+
+def test_a_stored_checksum_names_its_algorithm():
+    sha = hashlib.sha256(b"frame").hexdigest()
+    assert algorithm_of(sha) == "sha256"  # a session taken before: bare hex
+    assert algorithm_of("sha256:" + sha) == "sha256"
+    assert algorithm_of(checksum(b"frame")) == "xxh3-128"
+    for bad in ("", "xxh3-128:abc", "md5:" + "0" * 32, sha[:-1], sha.upper(), None, 7):
+        with pytest.raises(ValueError):
+            algorithm_of(bad)
+
+
+@pytest.mark.parametrize("algorithm", ["xxh3-128", "sha256"])
+def test_a_changed_byte_fails_its_checksum(tmp_path, algorithm):
+    data = bytearray(range(256)) * 5000
+    stored = checksum(bytes(data), algorithm)
+    path = tmp_path / "f"
+    path.write_bytes(bytes(data))
+    assert file_checksum(path, algorithm) == stored  # read in blocks: the same digest
+    assert matches(bytes(data), stored) and file_matches(path, stored)
+    for at in (0, len(data) // 2, len(data) - 1):
+        changed = bytearray(data)
+        changed[at] ^= 1
+        path.write_bytes(bytes(changed))
+        assert not matches(bytes(changed), stored)
+        assert not file_matches(path, stored)
+    path.write_bytes(bytes(data[:-1]))  # truncated
+    assert not file_matches(path, stored)
+    assert not file_matches(tmp_path / "missing", stored)
+    assert not matches(bytes(data), "not a checksum")
