@@ -368,3 +368,13 @@ def test_a_window_decodes_only_the_tiles_it_crosses(tmp_path):
         frame.window((slice(290, 300), slice(390, 400)))
     with pytest.raises(SessionDamaged, match="not a frame of this session's camera"):
         frame.window((slice(250, 310), slice(0, 10)))  # a frame smaller than the window
+    # A window over the destroyed tile, whose disk does not reach it (the tile holds only
+    # the window's corner): the disk's pixels read, the tile is not decoded.
+    corner = (slice(200, 300), slice(300, 400))
+    yy, xx = np.mgrid[0:100, 0:100]
+    disk = (yy - 40) ** 2 + (xx - 40) ** 2 < 35**2  # rows and columns under 75
+    np.testing.assert_array_equal(frame.window(corner, disk)[disk], img[corner][disk])
+    with pytest.raises(SessionDamaged, match="not a readable frame"):
+        frame.window(corner)
+    with pytest.raises(SessionDamaged, match="not a readable frame"):
+        frame.window(corner, np.ones((100, 100), bool))

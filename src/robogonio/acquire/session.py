@@ -404,9 +404,13 @@ class VerifiedFrame:
             raise SessionDamaged(f"{path} is not a readable frame ({exc})") from exc
         self.shape = self._whole.shape if self._whole is not None else tuple(page.shape)
 
-    def window(self, window) -> np.ndarray:
+    def window(self, window, need=None) -> np.ndarray:
         """``image[window]``, as an array of its own; a window that reaches outside the
         frame is refused (``SessionDamaged``: the frame is not of the size it should be).
+
+        ``need``: the pixels of the window that will be used (bool, the window's shape; a
+        region of interest's mask). A tile that holds none of them is not decoded, and its
+        pixels come out 0.
         """
         for sl, n, what in zip(window, self.shape[:2], ("rows", "columns"), strict=False):
             if max(sl.start or 0, sl.stop or 0) > n:
@@ -417,7 +421,7 @@ class VerifiedFrame:
                 )
         try:
             if self._whole is None and _chunked(self._page):
-                return _decode_window(self._page, self._chunk, window)
+                return _decode_window(self._page, self._chunk, window, need)
             if self._whole is None:
                 self._whole = self._page.asarray()
             return np.array(self._whole[window])
@@ -481,9 +485,10 @@ def _chunked(page) -> bool:
     return len(page.dataoffsets) == -(-w // tw) * -(-h // th)
 
 
-def _decode_window(page, chunk, window) -> np.ndarray:
+def _decode_window(page, chunk, window, need=None) -> np.ndarray:
     """``window`` of a TIFF page, from the tiles (or strips) it crosses, ``chunk(i)`` giving
-    chunk ``i`` decoded.
+    chunk ``i`` decoded; with ``need`` (bool, the window's shape), only those holding a
+    needed pixel (the others' pixels 0).
     """
     rows, cols = window
     h, w = page.shape[:2]
@@ -495,10 +500,17 @@ def _decode_window(page, chunk, window) -> np.ndarray:
     th, tw = _chunk_shape(page)
     across = -(-w // tw)
     k0, k1, j0, j1 = r0 // th, -(-r1 // th), c0 // tw, -(-c1 // tw)
-    out = np.empty(((k1 - k0) * th, (j1 - j0) * tw, *tail), page.dtype)
+    if need is not None and np.shape(need) != (r1 - r0, c1 - c0):
+        raise ValueError(f"need has shape {np.shape(need)}, the window {(r1 - r0, c1 - c0)}")
+    out = (np.empty if need is None else np.zeros)(
+        ((k1 - k0) * th, (j1 - j0) * tw, *tail), page.dtype
+    )
     for k in range(k0, k1):
         n = min(th, h - k * th)  # the last row of chunks' rows (some decoders pad it)
+        ra, rb = max(k * th - r0, 0), min((k + 1) * th - r0, r1 - r0)
         for j in range(j0, j1):
+            if need is not None and not need[ra:rb, max(j * tw - c0, 0) : (j + 1) * tw - c0].any():
+                continue
             m = min(tw, w - j * tw)
             c = chunk(k * across + j).reshape(-1, tw if page.is_tiled else m, *tail)
             out[(k - k0) * th : (k - k0) * th + n, (j - j0) * tw : (j - j0) * tw + m] = c[:n, :m]

@@ -313,18 +313,19 @@ class _Side:
                 f"{self.root}` lists every damaged frame)"
             ) from None
 
-    def frames(self, rec, window, shape) -> list:
+    def frames(self, rec, window, shape, need=None) -> list:
         """The window of each frame of a capture, each verified against its checksum from
         the same read of its file (a frame changed since it was taken gives no sample at
-        all, rather than a wrong one) and refused unless it is ``shape`` (h, w) pixels.
+        all, rather than a wrong one) and refused unless it is ``shape`` (h, w) pixels;
+        ``need``: the window's pixels used (``VerifiedFrame.window``).
         """
         pairs = zip(rec.images, rec.checksums, strict=True)
         frames = [self._verified(self.root / rel, sha) for rel, sha in pairs]
-        return [_of_shape(f, shape, self.root).window(window) for f in frames]
+        return [_of_shape(f, shape, self.root).window(window, need) for f in frames]
 
-    def dark_window(self, rec, exposure_s: float, window, shape) -> np.ndarray:
+    def dark_window(self, rec, exposure_s: float, window, shape, need=None) -> np.ndarray:
         frame = self._open[self.darks.path(rec, exposure_s)]
-        return _of_shape(frame, shape, self.root).window(window)
+        return _of_shape(frame, shape, self.root).window(window, need)
 
 
 def _of_shape(frame: VerifiedFrame, shape, root: Path) -> VerifiedFrame:
@@ -442,8 +443,9 @@ class _Region:
     def signal(self, side: _Side, rec):
         """The merged signal of one capture of ``side`` inside its region of interest."""
         window, mask, basis = self.where(rec)
-        frames = side.frames(rec, window, self.shape)
-        darks = [side.dark_window(rec, e, window, self.shape) for e in rec.exposures_s]
+        # Only the tiles the region's disk crosses are decoded.
+        frames = side.frames(rec, window, self.shape, mask)
+        darks = [side.dark_window(rec, e, window, self.shape, mask) for e in rec.exposures_s]
         # Black level is in both frame and dark: the dark subtraction removes it.
         return roi_signal(frames, darks, rec.exposures_s, mask, side.sensor, self.snr_min, basis)
 
