@@ -505,16 +505,21 @@ def _decode_window(page, chunk, window, need=None) -> np.ndarray:
     out = (np.empty if need is None else np.zeros)(
         ((k1 - k0) * th, (j1 - j0) * tw, *tail), page.dtype
     )
+    inside = (slice(r0 - k0 * th, r1 - k0 * th), slice(c0 - j0 * tw, c1 - j0 * tw))
+    used = np.ones((k1 - k0, j1 - j0), bool)
+    if need is not None:  # the chunks holding a needed pixel
+        grid = np.zeros(out.shape[:2], bool)
+        grid[inside] = need
+        used = grid.reshape(k1 - k0, th, j1 - j0, tw).any(axis=(1, 3))
     for k in range(k0, k1):
         n = min(th, h - k * th)  # the last row of chunks' rows (some decoders pad it)
-        ra, rb = max(k * th - r0, 0), min((k + 1) * th - r0, r1 - r0)
         for j in range(j0, j1):
-            if need is not None and not need[ra:rb, max(j * tw - c0, 0) : (j + 1) * tw - c0].any():
+            if not used[k - k0, j - j0]:
                 continue
             m = min(tw, w - j * tw)
             c = chunk(k * across + j).reshape(-1, tw if page.is_tiled else m, *tail)
             out[(k - k0) * th : (k - k0) * th + n, (j - j0) * tw : (j - j0) * tw + m] = c[:n, :m]
-    return out[r0 - k0 * th : r1 - k0 * th, c0 - j0 * tw : c1 - j0 * tw].copy()
+    return out[inside].copy()
 
 
 def exposure_key(exposure_s: float) -> float:
