@@ -315,10 +315,15 @@ def test_a_frames_window_is_read_once_decoded_in_part_and_verified(shape, tmp_pa
     with pytest.raises(SessionDamaged, match="fails its checksum"):
         read_verified_window(path, (slice(0, 5), slice(0, 5)), "0" * 64)
     data = bytearray(path.read_bytes())
-    data[-200] ^= 0xFF  # a flipped byte in the last strip's data
+    data[-200] ^= 0xFF  # a flipped byte in a tile's data
     path.write_bytes(bytes(data))
-    with pytest.raises(SessionDamaged, match="fails its checksum"):
-        read_verified_window(path, (slice(0, 5), slice(0, 5)), sha)
+    with pytest.raises(SessionDamaged, match=r"fails its checksum|not a readable frame"):
+        read_verified_window(path, (slice(None), slice(None)), sha)  # every tile
+    if shape == (300, 260, 3):  # in tiles (the others are planes, read whole)
+        first = (slice(0, 5), slice(0, 5))  # the first tile, away from the damage
+        np.testing.assert_array_equal(read_verified_window(path, first, sha), whole[first])
+    with pytest.raises(SessionDamaged, match="fails its checksum"):  # the whole file's
+        read_verified_window(path, (slice(0, 5), slice(0, 5)), sha.split(";")[0])
     with pytest.raises(SessionDamaged, match="is missing"):
         read_verified_window(tmp_path / "none.tiff", (slice(0, 5), slice(0, 5)), sha)
 

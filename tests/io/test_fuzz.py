@@ -224,3 +224,28 @@ def test_a_damaged_tiled_frame_is_refused_or_read_by_windows(tmp_path, flips, ro
     except SessionDamaged:
         return
     assert out.shape[:2] == (max(rows) - min(rows), max(cols) - min(cols))
+
+
+@FUZZ
+@given(flips=st.lists(st.tuples(st.integers(0, 10**6), st.integers(1, 255)), min_size=1,
+                      max_size=4),
+       rows=st.tuples(st.integers(0, 149), st.integers(1, 150)),
+       cols=st.tuples(st.integers(0, 199), st.integers(1, 200)))  # fmt: skip
+def test_a_damaged_frame_read_by_tiles_is_refused_or_exact(tmp_path, flips, rows, cols):
+    # Bytes changed after the frame was journaled (its checksum with its tiles' part kept):
+    # a window read tile by tile is refused as damaged, or holds exactly the pixels taken.
+    from robogonio.acquire.session import VerifiedFrame, write_image_atomic
+
+    p = tmp_path / "f.tiff"
+    img = np.random.default_rng(0).integers(0, 16000, (150, 200, 3)).astype(np.uint16)
+    stored = write_image_atomic(p, img)
+    raw = bytearray(p.read_bytes())
+    for at, x in flips:
+        raw[at % len(raw)] ^= x
+    p.write_bytes(bytes(raw))
+    window = (slice(min(rows), max(rows)), slice(min(cols), max(cols)))
+    try:
+        out = VerifiedFrame(p, stored).window(window)
+    except SessionDamaged:
+        return
+    np.testing.assert_array_equal(out, img[window])

@@ -34,11 +34,12 @@ from robogonio.acquire.session import (
     _Lock,
     _read_info,
     exposure_key,
+    frame_checksum,
     journal_text,
     read_image,
 )
 from robogonio.io.atomic import atomic_write
-from robogonio.io.checksum import file_checksum, file_matches
+from robogonio.io.checksum import file_matches
 
 __all__ = ["SessionReport", "check_session", "repair_session"]
 
@@ -295,7 +296,7 @@ def _rebuilt_record(c: int, frames: dict, root: Path) -> CaptureRecord | None:
         light=int(first["light"]),
         exposures_s=[float(e) for e in exposures],
         images=rels,
-        checksums=[file_checksum(root / r) for r in rels],
+        checksums=[frame_checksum(root / r) for r in rels],
         flange2base=np.array(first["flange2base"], float),
         joints=np.array(first["joints"], float),
         roi_mean_dn=[frames[k][1].get("roi_mean_dn") for k in range(len(exposures))],
@@ -400,7 +401,7 @@ def _rebuild(session: Session, report: SessionReport, audit: _FrameAudit, old: d
     darks = 0
     for path, meta in _frames_with_metadata(session, "darks", damaged):
         e = meta["exposure_s"] if meta else float(path.stem.removeprefix("dark_"))
-        session.commit_dark(float(e), f"darks/{path.name}", file_checksum(path))
+        session.commit_dark(float(e), f"darks/{path.name}", frame_checksum(path))
         darks += 1
     session.log("warning", f"journal rebuilt from the frames: {rebuilt} captures, {darks} darks")
     session.db.close()

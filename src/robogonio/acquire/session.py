@@ -39,7 +39,16 @@ from pathlib import Path
 import numpy as np
 
 from robogonio.io.atomic import atomic_write, fsync_dir, write_json
-from robogonio.io.checksum import file_checksum, file_matches, matches
+from robogonio.io.checksum import (
+    TILE_CHECKSUM_TAG,
+    file_checksum,
+    file_matches,
+    matches,
+    tile_checksum,
+    tile_checksums,
+    tiles_part,
+    with_tiles,
+)
 
 __all__ = [
     "CaptureRecord",
@@ -245,12 +254,33 @@ def write_image_atomic(path: Path, image: np.ndarray, metadata: dict | None = No
     """
     import tifffile
 
-    path = Path(path)
+    path, image = Path(path), np.ascontiguousarray(image)
+    sums = tile_checksums(image, FRAME_COMPRESSION["tile"])
     with atomic_write(path) as f:
         tifffile.imwrite(
-            f, np.ascontiguousarray(image), metadata=metadata or {}, **FRAME_COMPRESSION
+            f,
+            image,
+            metadata=metadata or {},
+            extratags=[(TILE_CHECKSUM_TAG, 7, len(sums), sums, True)],
+            **FRAME_COMPRESSION,
         )
-    return file_checksum(path)
+    return with_tiles(file_checksum(path), sums)
+
+
+def frame_checksum(path: Path) -> str:
+    """A frame file's checksum as the journal stores it: the whole file's, with its tiles'
+    part when the file carries tile checksums (``robogonio.io.checksum``).
+    """
+    import tifffile
+
+    stored = file_checksum(path)
+    try:
+        with tifffile.TiffFile(path) as tif:
+            tag = tif.pages[0].tags.get(TILE_CHECKSUM_TAG)
+            sums = None if tag is None else bytes(tag.value)
+    except Exception:  # not a TIFF: the whole file's checksum only
+        return stored
+    return stored if sums is None else with_tiles(stored, sums)
 
 
 #: The session's files the journal keeps a copy of (``Session.keep_text``).
@@ -369,10 +399,15 @@ def read_verified_window(path: Path, window, stored: str) -> np.ndarray:
 
 
 class VerifiedFrame:
-    """A frame's file read once and checked against its checksum ``stored``
-    (``SessionDamaged`` when it differs, or when the file is missing or not a frame), then
-    decoded window by window: only the tiles (or strips) a window crosses, each at most once
-    (a frame read through many windows, such as a dark frame, decodes what they cover).
+    """A frame's file checked against its checksum ``stored`` (``SessionDamaged`` when it
+    differs, or when the file is missing or not a frame), then decoded window by window:
+    only the tiles (or strips) a window crosses, each at most once (a frame read through
+    many windows, such as a dark frame, decodes what they cover).
+
+    A frame with tile checksums (``stored`` carries their part, ``robogonio.io.checksum``)
+    is read tile by tile: its header is read and its tile checksums checked against the
+    journal's, then each tile a window needs is read, decoded and checked against its own.
+    Any other frame is read whole once and checked against the whole file's checksum.
     """
 
     def __init__(self, path: Path, stored: str):
@@ -381,13 +416,22 @@ class VerifiedFrame:
         import tifffile
 
         self.path = path = Path(path)
+        self._chunks, self._whole, self._decode, self._sums = {}, None, None, None
+        try:
+            tiles = tiles_part(stored)
+        except ValueError:
+            raise SessionDamaged(
+                f"{path}: its journaled checksum {stored!r} is malformed"
+            ) from None
+        if tiles is not None and self._read_header(tiles):
+            return
         try:
             data = path.read_bytes()
         except FileNotFoundError:
             raise SessionDamaged(f"{path} is missing") from None
         if not matches(data, stored):
             raise SessionDamaged(f"{path} fails its checksum (it changed since it was taken)")
-        self._data, self._chunks, self._whole, self._decode = data, {}, None, None
+        self._data = data
         try:
             with tifffile.TiffFile(io.BytesIO(data)) as tif:
                 page = tif.pages[0]
@@ -403,6 +447,39 @@ class VerifiedFrame:
         except Exception as exc:  # any decoding failure: not a frame
             raise SessionDamaged(f"{path} is not a readable frame ({exc})") from exc
         self.shape = self._whole.shape if self._whole is not None else tuple(page.shape)
+
+    def _read_header(self, tiles: str) -> bool:
+        """Read the header of a frame with tile checksums and check them against ``tiles``;
+        False for a frame whose layout is read whole (many pages, or not in tiles).
+        """
+        import tifffile
+        import xxhash
+
+        path = self.path
+        try:
+            with tifffile.TiffFile(path) as tif:
+                page, pages = tif.pages[0], len(tif.pages)
+                tag = page.tags.get(TILE_CHECKSUM_TAG)
+                sums = None if tag is None else bytes(tag.value)
+        except FileNotFoundError:
+            raise SessionDamaged(f"{path} is missing") from None
+        except Exception as exc:  # any decoding failure: not a frame
+            raise SessionDamaged(f"{path} is not a readable frame ({exc})") from exc
+        if sums is None or xxhash.xxh3_128_hexdigest(sums) != tiles:
+            raise SessionDamaged(f"{path} fails its checksum (it changed since it was taken)")
+        try:  # the header is not covered by the tiles' checksums: any nonsense is damage
+            if pages != 1 or not page.is_tiled or not _chunked(page):
+                return False
+            frame_bytes = int(np.prod(page.shape)) * page.dtype.itemsize
+            tiles_ok = len(sums) == 8 * len(page.dataoffsets) and frame_bytes <= MAX_FRAME_BYTES
+            _chunk_bytes(page)
+        except Exception as exc:
+            raise SessionDamaged(f"{path} is not a readable frame ({exc})") from exc
+        if not tiles_ok:
+            raise SessionDamaged(f"{path}: its header does not hold its tiles (it is damaged)")
+        self._page, self._data, self.shape = page, None, tuple(page.shape)
+        self._sums = np.frombuffer(sums, "<u8")
+        return True
 
     def window(self, window, need=None) -> np.ndarray:
         """``image[window]``, as an array of its own; a window that reaches outside the
@@ -420,24 +497,49 @@ class VerifiedFrame:
                     "session's camera"
                 )
         try:
+            if self._data is None:  # tile by tile from the file
+                with open(self.path, "rb", buffering=0) as f:
+                    return _decode_window(self._page, lambda i: self._chunk(i, f), window, need)
             if self._whole is None and _chunked(self._page):
                 return _decode_window(self._page, self._chunk, window, need)
             if self._whole is None:
                 self._whole = self._page.asarray()
             return np.array(self._whole[window])
+        except SessionDamaged:
+            raise
+        except FileNotFoundError:
+            raise SessionDamaged(f"{self.path} is missing") from None
         except Exception as exc:  # a damaged compressed stream
             raise SessionDamaged(f"{self.path} is not a readable frame ({exc})") from exc
 
-    def _chunk(self, i: int) -> np.ndarray:
+    def _chunk(self, i: int, f=None) -> np.ndarray:
         got = self._chunks.get(i)
         if got is None:
             page = self._page
             if self._decode is None:
                 self._decode = _tile_decoder(page) or (lambda seg, k: page.decode(seg, k)[0])
-            at = page.dataoffsets[i]
-            seg = memoryview(self._data)[at : at + page.databytecounts[i]]
-            got = self._chunks[i] = self._decode(seg, i)
+            at, n = page.dataoffsets[i], page.databytecounts[i]
+            if f is None:
+                seg = memoryview(self._data)[at : at + n]
+            elif n > 2 * _chunk_bytes(page) + 4096:  # more than any deflate of a tile
+                raise SessionDamaged(f"{self.path}: tile {i} claims {n} bytes")
+            else:
+                seg = os.pread(f.fileno(), n, at)
+            got = self._decode(seg, i)
+            if self._sums is not None:
+                self._check_tile(i, got)
+            self._chunks[i] = got
         return got
+
+    def _check_tile(self, i: int, got: np.ndarray) -> None:
+        page = self._page
+        (h, w), (th, tw) = page.shape[:2], _chunk_shape(page)
+        k, j = divmod(i, -(-w // tw))
+        tile = got.reshape(th, tw, *page.shape[2:])[: min(th, h - k * th), : min(tw, w - j * tw)]
+        if tile_checksum(tile) != int(self._sums[i]):
+            raise SessionDamaged(
+                f"{self.path}: tile {i} fails its checksum (the frame changed since it was taken)"
+            )
 
 
 def _tile_decoder(page):
@@ -472,6 +574,13 @@ def _chunk_shape(page) -> tuple[int, int]:
     if page.is_tiled:
         return int(page.tilelength), int(page.tilewidth)
     return int(page.rowsperstrip or 0), int(page.shape[1])
+
+
+def _chunk_bytes(page) -> int:
+    """The bytes of one decoded tile (or strip) of a page."""
+    th, tw = _chunk_shape(page)
+    spp = int(np.prod(page.shape[2:])) if len(page.shape) > 2 else 1
+    return th * tw * spp * page.dtype.itemsize
 
 
 def _chunked(page) -> bool:

@@ -4,9 +4,16 @@ A checksum is stored as ``"<algorithm>:<hex digest>"``. New frames get ``FRAME_C
 XXH3 with 128 bits (``xxh3-128:``): its purpose is to catch damage (a flipped bit, a
 truncated or rewritten file, a frame put in another's place), which a 128-bit hash misses
 with a chance of 2^-128, and it runs at 25 GB/s a core against SHA-256's 1.4 GB/s (with the
-CPU's SHA instructions): the reduction verifies every frame it reads, so the checksum was a
-third of its CPU time. It is not a cryptographic seal: it does not stand against someone who
-sets out to forge a frame.
+CPU's SHA instructions). It is not a cryptographic seal: it does not stand against someone
+who sets out to forge a frame.
+
+A frame stored in tiles also carries each tile's own checksum (``tile_checksums``: XXH3-64
+of the tile's pixels) in a private TIFF tag (``TILE_CHECKSUM_TAG``), and its stored checksum
+adds the checksum of that tag's bytes: ``"xxh3-128:<file>;tiles=<hex>"``. A reader that
+needs a few tiles (the reduction, through a region's window) reads the header, checks the
+tag against the journal, and checks every tile it decodes against the tag, without reading
+the rest of the file; the whole file's checksum is what a resume and ``session check``
+verify.
 
 A bare 64-digit hex string is the SHA-256 of a session taken before (``sha256:`` is read
 the same way): such frames are verified with SHA-256, so old sessions stay readable.
@@ -17,14 +24,21 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
+import numpy as np
+
 __all__ = [
     "ALGORITHMS",
     "FRAME_CHECKSUM",
+    "TILE_CHECKSUM_TAG",
     "algorithm_of",
     "checksum",
     "file_checksum",
     "file_matches",
     "matches",
+    "tile_checksum",
+    "tile_checksums",
+    "tiles_part",
+    "with_tiles",
 ]
 
 #: The checksum new frames are journaled with.
@@ -32,6 +46,13 @@ FRAME_CHECKSUM = "xxh3-128"
 
 #: The algorithms a stored checksum may name.
 ALGORITHMS = ("xxh3-128", "sha256")
+
+#: The private TIFF tag that holds a tiled frame's tile checksums (8 bytes a tile,
+#: little-endian, in the TIFF's tile order).
+TILE_CHECKSUM_TAG = 65100
+
+_HEX = frozenset("0123456789abcdef")
+_SIZES = {"xxh3-128": 32, "sha256": 64}
 
 
 def _hasher(algorithm: str):
@@ -44,20 +65,45 @@ def _hasher(algorithm: str):
     raise ValueError(f"unknown checksum algorithm {algorithm!r} (known: {', '.join(ALGORITHMS)})")
 
 
+def _split(stored: str) -> tuple[str, str | None]:
+    """The whole file's part of a stored checksum, and its tiles' digest (or None)."""
+    if not isinstance(stored, str):
+        raise ValueError(f"a checksum is a string, got {type(stored).__name__}")
+    whole, sep, tiles = stored.partition(";tiles=")
+    if sep and (len(tiles) != 32 or not set(tiles) <= _HEX):
+        raise ValueError(f"{stored!r} is not a checksum: its tiles' part is malformed")
+    return whole, (tiles if sep else None)
+
+
 def algorithm_of(stored: str) -> str:
     """The algorithm a stored checksum names (a bare 64-digit hex string: SHA-256).
 
     Raises ``ValueError`` for a string that is no checksum of a known algorithm.
     """
-    if not isinstance(stored, str):
-        raise ValueError(f"a checksum is a string, got {type(stored).__name__}")
-    algorithm, sep, digest = stored.rpartition(":")
+    whole, _ = _split(stored)
+    algorithm, sep, digest = whole.rpartition(":")
     if not sep:
         algorithm = "sha256"
-    size = {"xxh3-128": 32, "sha256": 64}.get(algorithm)
-    if size is None or len(digest) != size or not all(c in "0123456789abcdef" for c in digest):
+    size = _SIZES.get(algorithm)
+    if size is None or len(digest) != size or not set(digest) <= _HEX:
         raise ValueError(f"{stored!r} is not a checksum ({', '.join(ALGORITHMS)})")
     return algorithm
+
+
+def tiles_part(stored: str) -> str | None:
+    """The checksum of a frame's tile checksums that ``stored`` carries, or None."""
+    algorithm_of(stored)
+    return _split(stored)[1]
+
+
+def with_tiles(stored: str, tag_bytes: bytes) -> str:
+    """``stored`` (a whole file's checksum) with the checksum of the frame's tile-checksum
+    tag ``tag_bytes`` added.
+    """
+    import xxhash
+
+    algorithm_of(stored)
+    return f"{_split(stored)[0]};tiles={xxhash.xxh3_128_hexdigest(tag_bytes)}"
 
 
 def _stored(algorithm: str, hexdigest: str) -> str:
@@ -65,7 +111,7 @@ def _stored(algorithm: str, hexdigest: str) -> str:
 
 
 def _digest(stored: str) -> str:
-    return stored.rpartition(":")[2]
+    return _split(stored)[0].rpartition(":")[2]
 
 
 def checksum(data, algorithm: str = FRAME_CHECKSUM) -> str:
@@ -102,3 +148,26 @@ def file_matches(path, stored: str) -> bool:
         return path.is_file() and _digest(file_checksum(path, algorithm)) == _digest(stored)
     except ValueError:
         return False
+
+
+def tile_checksum(pixels: np.ndarray) -> int:
+    """XXH3-64 of a tile's pixels (the part inside the frame), little-endian, row-major."""
+    import xxhash
+
+    a = np.ascontiguousarray(pixels)
+    return xxhash.xxh3_64_intdigest(a.astype(a.dtype.newbyteorder("<"), copy=False).data)
+
+
+def tile_checksums(image: np.ndarray, tile: tuple[int, int]) -> bytes:
+    """Each tile's ``tile_checksum`` of a frame (h, w[, C]) stored in tiles of ``tile``
+    (rows, columns), in the TIFF's tile order, as 8 little-endian bytes each: the
+    ``TILE_CHECKSUM_TAG``'s value.
+    """
+    h, w = image.shape[:2]
+    th, tw = tile
+    sums = [
+        tile_checksum(image[r : r + th, c : c + tw])
+        for r in range(0, h, th)
+        for c in range(0, w, tw)
+    ]
+    return np.array(sums, "<u8").tobytes()
