@@ -10,9 +10,10 @@ times, each from a cold page cache (the files' cached pages dropped with
 the page cache:
 
 - the raw read: every frame and dark frame of both sessions read whole with ``read()``;
-- the reduction (``reduce_sessions``, measured reference), which reads each frame through
-  its region of interest's window, after one untimed reduction (the imports and models a
-  process loads once); wall and CPU time, the median of ``--repeats``.
+- the reduction (``reduce_sessions``, measured reference), which reads each frame's header
+  and the tiles its region of interest's disk crosses (each checked against its checksum),
+  after one untimed reduction (the imports and models a process loads once); wall and CPU
+  time, the median of ``--repeats``, and the bytes it read (``/proc/self/io``).
 
 Goal (issue 12): the reduction at no less than 0.8x the raw read speed of its files, that
 is its time at most 1.25x the raw read's. Also states the disk per session and, scaled by
@@ -69,6 +70,17 @@ def timed(fn):
     return time.perf_counter() - t0, out
 
 
+def bytes_read() -> int | None:
+    """The bytes this process has read through system calls so far (Linux), or None."""
+    try:
+        for line in Path("/proc/self/io").read_text().splitlines():
+            if line.startswith("rchar:"):
+                return int(line.split()[1])
+    except OSError:
+        return None
+    return None
+
+
 def du(root: Path) -> int:
     return sum(p.stat().st_size for p in root.rglob("*") if p.is_file())
 
@@ -116,10 +128,11 @@ def main() -> None:
             t_raw, nbytes = timed(lambda: raw_read(files))
             if cache == "cold":
                 drop_cache(files)
-            c0 = time.process_time()
+            c0, b0 = time.process_time(), bytes_read()
             t_red, (samples, _) = timed(lambda: reduce_sessions(m, s, corrected_reference=True))
             raws.append(t_raw)
             reds.append((t_red, time.process_time() - c0))
+            read = None if b0 is None else bytes_read() - b0
         t_raw = float(np.median(raws))
         t_red, cpu = (float(v) for v in np.median(reds, axis=0))
         res[cache] = {
@@ -128,12 +141,14 @@ def main() -> None:
             "reduce_s": round(t_red, 3),
             "reduce_cpu_s": round(cpu, 3),
             "speed_vs_raw_read": round(t_raw / t_red, 2),
+            "reduce_read_gb": None if read is None else round(read / 1e9, 3),
         }
         print(
             f"{cache:5s} cache (median of {args.repeats}): raw read of {len(files)} files "
             f"({nbytes / 1e9:.2f} GB) {t_raw:.2f} s ({nbytes / 1e6 / t_raw:.0f} MB/s); "
             f"reduction of {len(samples)} samples {t_red:.2f} s ({cpu:.2f} s of CPU): "
             f"{t_raw / t_red:.2f}x the raw read speed (goal 0.8x)"
+            + ("" if read is None else f"; it read {read / 1e9:.2f} GB of the files")
         )
     with Session.open(m) as sm:
         captures = len(sm.captures())

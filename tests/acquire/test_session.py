@@ -328,6 +328,36 @@ def test_a_frames_window_is_read_once_decoded_in_part_and_verified(shape, tmp_pa
         read_verified_window(tmp_path / "none.tiff", (slice(0, 5), slice(0, 5)), sha)
 
 
+def test_a_frame_whose_tiles_were_swapped_is_refused_where_they_are_read(tmp_path):
+    # Two tiles' offsets swapped in the header: each stream still inflates, into the other
+    # tile's pixels. Only the tiles' own checksums can tell.
+    import struct
+
+    import tifffile
+
+    from robogonio.acquire.session import SessionDamaged, VerifiedFrame, write_image_atomic
+
+    img = np.random.default_rng(5).integers(0, 16000, (200, 200, 3)).astype(np.uint16)
+    path = tmp_path / "f.tiff"
+    stored = write_image_atomic(path, img)
+    data = bytearray(path.read_bytes())
+    with tifffile.TiffFile(path) as tif:
+        for name in ("TileOffsets", "TileByteCounts"):
+            tag = tif.pages[0].tags[name]
+            code = {3: "H", 4: "I"}[int(tag.dtype)]  # SHORT or LONG
+            v = list(tag.value)
+            v[0], v[1] = v[1], v[0]
+            data[tag.valueoffset : tag.valueoffset + struct.calcsize(f"<{len(v)}{code}")] = (
+                struct.pack(f"<{len(v)}{code}", *v)
+            )
+    path.write_bytes(bytes(data))
+    frame = VerifiedFrame(path, stored)
+    far = (slice(130, 200), slice(130, 200))  # tiles untouched
+    np.testing.assert_array_equal(frame.window(far), img[far])
+    with pytest.raises(SessionDamaged, match="tile 0 fails its checksum"):
+        frame.window((slice(0, 10), slice(0, 10)))
+
+
 @pytest.mark.parametrize("byteorder", ["<", ">"])
 def test_tiles_decode_as_tifffile_reads_them_in_either_byte_order(byteorder, tmp_path):
     import tifffile

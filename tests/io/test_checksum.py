@@ -1,5 +1,6 @@
 import hashlib
 
+import numpy as np
 import pytest
 
 from robogonio.io.checksum import (
@@ -48,3 +49,32 @@ def test_a_changed_byte_fails_its_checksum(tmp_path, algorithm):
     assert not file_matches(path, stored)
     assert not file_matches(tmp_path / "missing", stored)
     assert not matches(bytes(data), "not a checksum")
+
+
+def test_tile_checksums_are_each_tiles_pixels_in_tiff_order():
+    import xxhash
+
+    from robogonio.io.checksum import tile_checksums
+
+    img = np.random.default_rng(0).integers(0, 65536, (130, 100, 3)).astype(np.uint16)
+    sums = np.frombuffer(tile_checksums(img, (64, 64)), "<u8")
+    assert len(sums) == 3 * 2  # rows of tiles, then columns; edge tiles cut to the frame
+    edge = np.ascontiguousarray(img[128:130, 64:100]).astype("<u2").tobytes()
+    assert sums[5] == xxhash.xxh3_64_intdigest(edge)
+    assert sums[1] == xxhash.xxh3_64_intdigest(np.ascontiguousarray(img[0:64, 64:100]).tobytes())
+    swapped = img.astype(">u2")  # the same pixels in the other byte order
+    assert tile_checksums(swapped, (64, 64)) == tile_checksums(img, (64, 64))
+
+
+def test_a_checksum_with_its_tiles_part():
+    from robogonio.io.checksum import tiles_part, with_tiles
+
+    whole = checksum(b"frame")
+    stored = with_tiles(whole, b"tile sums")
+    assert stored.startswith(whole + ";tiles=") and algorithm_of(stored) == "xxh3-128"
+    assert tiles_part(stored) != tiles_part(with_tiles(whole, b"tile sumz"))
+    assert tiles_part(whole) is None
+    assert matches(b"frame", stored) and not matches(b"framf", stored)
+    for bad in (whole + ";tiles=12", whole + ";tiles=" + "g" * 32):
+        with pytest.raises(ValueError):
+            tiles_part(bad)
