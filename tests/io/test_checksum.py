@@ -67,12 +67,15 @@ def test_tile_checksums_are_each_tiles_pixels_in_tiff_order():
 
 
 def test_a_checksum_with_its_tiles_part():
-    from robogonio.io.checksum import tiles_part, with_tiles
+    from robogonio.io.checksum import tile_layout, tiles_part, with_tiles
 
-    whole = checksum(b"frame")
-    stored = with_tiles(whole, b"tile sums")
+    whole, layout = checksum(b"frame"), tile_layout((676, 844, 3), np.uint16, (64, 64))
+    assert layout == b"676x844x3:u2:64x64"
+    stored = with_tiles(whole, b"tile sums", layout)
     assert stored.startswith(whole + ";tiles=") and algorithm_of(stored) == "xxh3-128"
-    assert tiles_part(stored) != tiles_part(with_tiles(whole, b"tile sumz"))
+    assert tiles_part(stored) != tiles_part(with_tiles(whole, b"tile sumz", layout))
+    other = tile_layout((676, 844, 1), np.uint16, (64, 64))  # the header's channels changed
+    assert tiles_part(stored) != tiles_part(with_tiles(whole, b"tile sums", other))
     assert tiles_part(whole) is None
     assert matches(b"frame", stored) and not matches(b"framf", stored)
     for bad in (whole + ";tiles=12", whole + ";tiles=" + "g" * 32):

@@ -46,6 +46,8 @@ from robogonio.io.checksum import (
     matches,
     tile_checksum,
     tile_checksums,
+    tile_layout,
+    tiles_digest,
     tiles_part,
     with_tiles,
 )
@@ -254,8 +256,8 @@ def write_image_atomic(path: Path, image: np.ndarray, metadata: dict | None = No
     """
     import tifffile
 
-    path, image = Path(path), np.ascontiguousarray(image)
-    sums = tile_checksums(image, FRAME_COMPRESSION["tile"])
+    path, image, tile = Path(path), np.ascontiguousarray(image), FRAME_COMPRESSION["tile"]
+    sums = tile_checksums(image, tile)
     with atomic_write(path) as f:
         tifffile.imwrite(
             f,
@@ -264,7 +266,7 @@ def write_image_atomic(path: Path, image: np.ndarray, metadata: dict | None = No
             extratags=[(TILE_CHECKSUM_TAG, 7, len(sums), sums, True)],
             **FRAME_COMPRESSION,
         )
-    return with_tiles(file_checksum(path), sums)
+    return with_tiles(file_checksum(path), sums, tile_layout(image.shape, image.dtype, tile))
 
 
 def frame_checksum(path: Path) -> str:
@@ -276,11 +278,14 @@ def frame_checksum(path: Path) -> str:
     stored = file_checksum(path)
     try:
         with tifffile.TiffFile(path) as tif:
-            tag = tif.pages[0].tags.get(TILE_CHECKSUM_TAG)
-            sums = None if tag is None else bytes(tag.value)
-    except Exception:  # not a TIFF: the whole file's checksum only
+            page = tif.pages[0]
+            tag = page.tags.get(TILE_CHECKSUM_TAG)
+            if tag is None:
+                return stored
+            layout = tile_layout(page.shape, page.dtype, _chunk_shape(page))
+            return with_tiles(stored, bytes(tag.value), layout)
+    except Exception:  # not a readable TIFF: the whole file's checksum only
         return stored
-    return stored if sums is None else with_tiles(stored, sums)
 
 
 #: The session's files the journal keeps a copy of (``Session.keep_text``).
@@ -453,26 +458,30 @@ class VerifiedFrame:
         False for a frame whose layout is read whole (many pages, or not in tiles).
         """
         import tifffile
-        import xxhash
 
         path = self.path
         try:
-            with tifffile.TiffFile(path) as tif:
+            with open(path, "rb") as fh, tifffile.TiffFile(fh) as tif:
                 page, pages = tif.pages[0], len(tif.pages)
                 tag = page.tags.get(TILE_CHECKSUM_TAG)
                 sums = None if tag is None else bytes(tag.value)
+                layout = tile_layout(page.shape, page.dtype, _chunk_shape(page))
         except FileNotFoundError:
             raise SessionDamaged(f"{path} is missing") from None
         except Exception as exc:  # any decoding failure: not a frame
             raise SessionDamaged(f"{path} is not a readable frame ({exc})") from exc
-        if sums is None or xxhash.xxh3_128_hexdigest(sums) != tiles:
-            raise SessionDamaged(f"{path} fails its checksum (it changed since it was taken)")
         try:  # the header is not covered by the tiles' checksums: any nonsense is damage
             if pages != 1 or not page.is_tiled or not _chunked(page):
-                return False
+                return False  # read whole, against the whole file's checksum
+        except Exception as exc:
+            raise SessionDamaged(f"{path} is not a readable frame ({exc})") from exc
+        if sums is None or tiles_digest(sums, layout) != tiles:
+            raise SessionDamaged(f"{path} fails its checksum (it changed since it was taken)")
+        try:
             frame_bytes = int(np.prod(page.shape)) * page.dtype.itemsize
             tiles_ok = len(sums) == 8 * len(page.dataoffsets) and frame_bytes <= MAX_FRAME_BYTES
-            _chunk_bytes(page)
+            # More than any deflate stream of a tile holds: a damaged byte count.
+            self._max_segment = 2 * _chunk_bytes(page) + 4096
         except Exception as exc:
             raise SessionDamaged(f"{path} is not a readable frame ({exc})") from exc
         if not tiles_ok:
@@ -521,7 +530,7 @@ class VerifiedFrame:
             at, n = page.dataoffsets[i], page.databytecounts[i]
             if f is None:
                 seg = memoryview(self._data)[at : at + n]
-            elif n > 2 * _chunk_bytes(page) + 4096:  # more than any deflate of a tile
+            elif n > self._max_segment:
                 raise SessionDamaged(f"{self.path}: tile {i} claims {n} bytes")
             else:
                 seg = os.pread(f.fileno(), n, at)

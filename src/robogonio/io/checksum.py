@@ -9,7 +9,8 @@ who sets out to forge a frame.
 
 A frame stored in tiles also carries each tile's own checksum (``tile_checksums``: XXH3-64
 of the tile's pixels) in a private TIFF tag (``TILE_CHECKSUM_TAG``), and its stored checksum
-adds the checksum of that tag's bytes: ``"xxh3-128:<file>;tiles=<hex>"``. A reader that
+adds the checksum of that tag's bytes and of the frame's layout (shape, pixel type, tile
+size: ``tile_layout``): ``"xxh3-128:<file>;tiles=<hex>"``. A reader that
 needs a few tiles (the reduction, through a region's window) reads the header, checks the
 tag against the journal, and checks every tile it decodes against the tag, without reading
 the rest of the file; the whole file's checksum is what a resume and ``session check``
@@ -37,6 +38,8 @@ __all__ = [
     "matches",
     "tile_checksum",
     "tile_checksums",
+    "tile_layout",
+    "tiles_digest",
     "tiles_part",
     "with_tiles",
 ]
@@ -96,14 +99,30 @@ def tiles_part(stored: str) -> str | None:
     return _split(stored)[1]
 
 
-def with_tiles(stored: str, tag_bytes: bytes) -> str:
-    """``stored`` (a whole file's checksum) with the checksum of the frame's tile-checksum
-    tag ``tag_bytes`` added.
+def tile_layout(shape, dtype, tile) -> bytes:
+    """What a frame's tiles' checksum binds besides them: its shape (rows, columns,
+    channels), its pixels' type and its tiles' size, which the header states and no tile's
+    checksum covers.
     """
+    h, w = (int(v) for v in shape[:2])
+    c = int(np.prod(shape[2:])) if len(shape) > 2 else 1
+    d = np.dtype(dtype)
+    return f"{h}x{w}x{c}:{d.kind}{d.itemsize}:{int(tile[0])}x{int(tile[1])}".encode()
+
+
+def tiles_digest(tag_bytes: bytes, layout: bytes) -> str:
+    """The checksum of a frame's tile checksums (the tag's bytes) and its ``tile_layout``."""
     import xxhash
 
+    return xxhash.xxh3_128_hexdigest(bytes(layout) + b";" + bytes(tag_bytes))
+
+
+def with_tiles(stored: str, tag_bytes: bytes, layout: bytes) -> str:
+    """``stored`` (a whole file's checksum) with the ``tiles_digest`` of the frame's
+    tile-checksum tag ``tag_bytes`` and its ``tile_layout`` added.
+    """
     algorithm_of(stored)
-    return f"{_split(stored)[0]};tiles={xxhash.xxh3_128_hexdigest(tag_bytes)}"
+    return f"{_split(stored)[0]};tiles={tiles_digest(tag_bytes, layout)}"
 
 
 def _stored(algorithm: str, hexdigest: str) -> str:
