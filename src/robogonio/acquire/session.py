@@ -507,8 +507,15 @@ class VerifiedFrame:
                 )
         try:
             if self._data is None:  # tile by tile from the file
+                segments: dict = {}
                 with open(self.path, "rb", buffering=0) as f:
-                    return _decode_window(self._page, lambda i: self._chunk(i, f), window, need)
+                    return _decode_window(
+                        self._page,
+                        lambda i: self._chunk(i, segments),
+                        window,
+                        need,
+                        fetch=lambda ids: segments.update(self._read_tiles(f, ids)),
+                    )
             if self._whole is None and _chunked(self._page):
                 return _decode_window(self._page, self._chunk, window, need)
             if self._whole is None:
@@ -521,19 +528,38 @@ class VerifiedFrame:
         except Exception as exc:  # a damaged compressed stream
             raise SessionDamaged(f"{self.path} is not a readable frame ({exc})") from exc
 
-    def _chunk(self, i: int, f=None) -> np.ndarray:
+    def _read_tiles(self, f, ids) -> dict:
+        """The stored bytes of the tiles ``ids`` not decoded yet, from ``f``: one read for
+        each run of tiles that lie end to end in the file (a window's tiles of one row).
+        """
+        offsets, counts = self._page.dataoffsets, self._page.databytecounts
+        runs: list = []
+        for i in sorted((i for i in ids if i not in self._chunks), key=lambda i: offsets[i]):
+            if counts[i] > self._max_segment:
+                raise SessionDamaged(f"{self.path}: tile {i} claims {counts[i]} bytes")
+            if runs and runs[-1][1] == offsets[i]:
+                runs[-1][1] += counts[i]
+                runs[-1][2].append(i)
+            else:
+                runs.append([offsets[i], offsets[i] + counts[i], [i]])
+        out = {}
+        for start, end, run in runs:
+            data = memoryview(os.pread(f.fileno(), end - start, start))
+            for i in run:
+                out[i] = data[offsets[i] - start : offsets[i] - start + counts[i]]
+        return out
+
+    def _chunk(self, i: int, segments=None) -> np.ndarray:
         got = self._chunks.get(i)
         if got is None:
             page = self._page
             if self._decode is None:
                 self._decode = _tile_decoder(page) or (lambda seg, k: page.decode(seg, k)[0])
-            at, n = page.dataoffsets[i], page.databytecounts[i]
-            if f is None:
-                seg = memoryview(self._data)[at : at + n]
-            elif n > self._max_segment:
-                raise SessionDamaged(f"{self.path}: tile {i} claims {n} bytes")
+            if segments is None:
+                at = page.dataoffsets[i]
+                seg = memoryview(self._data)[at : at + page.databytecounts[i]]
             else:
-                seg = os.pread(f.fileno(), n, at)
+                seg = segments[i]
             got = self._decode(seg, i)
             if self._sums is not None:
                 self._check_tile(i, got)
@@ -603,10 +629,11 @@ def _chunked(page) -> bool:
     return len(page.dataoffsets) == -(-w // tw) * -(-h // th)
 
 
-def _decode_window(page, chunk, window, need=None) -> np.ndarray:
+def _decode_window(page, chunk, window, need=None, fetch=None) -> np.ndarray:
     """``window`` of a TIFF page, from the tiles (or strips) it crosses, ``chunk(i)`` giving
     chunk ``i`` decoded; with ``need`` (bool, the window's shape), only those holding a
-    needed pixel (the others' pixels 0).
+    needed pixel (the others' pixels 0). ``fetch(ids)`` is told every chunk it will ask for
+    first (to read them together).
     """
     rows, cols = window
     h, w = page.shape[:2]
@@ -629,6 +656,8 @@ def _decode_window(page, chunk, window, need=None) -> np.ndarray:
         grid = np.zeros(out.shape[:2], bool)
         grid[inside] = need
         used = grid.reshape(k1 - k0, th, j1 - j0, tw).any(axis=(1, 3))
+    if fetch is not None:
+        fetch([(k0 + k) * across + j0 + j for k, j in zip(*np.nonzero(used), strict=True)])
     for k in range(k0, k1):
         n = min(th, h - k * th)  # the last row of chunks' rows (some decoders pad it)
         for j in range(j0, j1):
