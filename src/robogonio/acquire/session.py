@@ -486,6 +486,12 @@ class VerifiedFrame:
             raise SessionDamaged(f"{path} is not a readable frame ({exc})") from exc
         if not tiles_ok:
             raise SessionDamaged(f"{path}: its header does not hold its tiles (it is damaged)")
+        end = max(o + n for o, n in zip(page.dataoffsets, page.databytecounts, strict=True))
+        if path.stat().st_size < end:
+            raise SessionDamaged(
+                f"{path} fails its checksum (it is shorter than its tiles: it changed since "
+                "it was taken)"
+            )
         self._page, self._data, self.shape = page, None, tuple(page.shape)
         self._sums = np.frombuffer(sums, "<u8")
         return True
@@ -557,10 +563,14 @@ class VerifiedFrame:
                 self._decode = _tile_decoder(page) or (lambda seg, k: page.decode(seg, k)[0])
             if segments is None:
                 at = page.dataoffsets[i]
-                seg = memoryview(self._data)[at : at + page.databytecounts[i]]
+                got = self._decode(memoryview(self._data)[at : at + page.databytecounts[i]], i)
             else:
-                seg = segments[i]
-            got = self._decode(seg, i)
+                try:
+                    got = self._decode(segments[i], i)
+                except Exception as exc:  # its bytes changed: it is checked by decoding
+                    raise SessionDamaged(
+                        f"{self.path}: tile {i} fails its checksum (it no longer decodes: {exc})"
+                    ) from exc
             if self._sums is not None:
                 self._check_tile(i, got)
             self._chunks[i] = got
