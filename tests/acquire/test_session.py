@@ -293,6 +293,8 @@ def test_reading_and_checking_a_session_write_nothing_in_its_folder(coarse_plan,
 
 @pytest.mark.parametrize("shape", [(300, 260, 3), (90, 70, 6), (130, 90)])
 def test_a_frames_window_is_read_once_decoded_in_part_and_verified(shape, tmp_path):
+    import tifffile
+
     from robogonio.acquire.session import (
         SessionDamaged,
         read_image,
@@ -319,9 +321,10 @@ def test_a_frames_window_is_read_once_decoded_in_part_and_verified(shape, tmp_pa
     path.write_bytes(bytes(data))
     with pytest.raises(SessionDamaged, match=r"fails its checksum|not a readable frame"):
         read_verified_window(path, (slice(None), slice(None)), sha)  # every tile
-    if shape == (300, 260, 3):  # in tiles (the others are planes, read whole)
-        first = (slice(0, 5), slice(0, 5))  # the first tile, away from the damage
-        np.testing.assert_array_equal(read_verified_window(path, first, sha), whole[first])
+    with tifffile.TiffFile(path) as tif:
+        assert len(tif.pages) == 1 and tif.pages[0].is_tiled  # one page of C samples, tiled
+    first = (slice(0, 5), slice(0, 5))  # the first tile, away from the damage
+    np.testing.assert_array_equal(read_verified_window(path, first, sha), whole[first])
     with pytest.raises(SessionDamaged, match="fails its checksum"):  # the whole file's
         read_verified_window(path, (slice(0, 5), slice(0, 5)), sha.split(";")[0])
     with pytest.raises(SessionDamaged, match="is missing"):

@@ -258,12 +258,17 @@ def write_image_atomic(path: Path, image: np.ndarray, metadata: dict | None = No
 
     path, image, tile = Path(path), np.ascontiguousarray(image), FRAME_COMPRESSION["tile"]
     sums = tile_checksums(image, tile)
+    # A frame of other than 3 channels (a filter wheel's) as one page of that many samples:
+    # tifffile would otherwise store an (h, w, C) array as h pages of (w, C).
+    planes = {} if image.ndim != 3 or image.shape[2] == 3 else {"photometric": "minisblack"}
     with atomic_write(path) as f:
         tifffile.imwrite(
             f,
             image,
             metadata=metadata or {},
             extratags=[(TILE_CHECKSUM_TAG, 7, len(sums), sums, True)],
+            planarconfig="contig",
+            **planes,
             **FRAME_COMPRESSION,
         )
     return with_tiles(file_checksum(path), sums, tile_layout(image.shape, image.dtype, tile))
