@@ -91,6 +91,9 @@ def test_demo_writes_every_output(run):
     assert all(r.compute_s >= 0 for r in s.steps)
     assert s.totals["robot_s"] > 60
     assert any("45 deg, the day's reference" in r.step for r in s.steps)
+    # ... through the camera poses of an artifact scan on its own grid.
+    assert any("artifact captures (45 deg" in r.step for r in s.steps)
+    assert s.reduction["reference_of_another_plan"]["camera_poses"] == "measured on its plan"
     # The day's reference has no image at the material's captures: the budget models its
     # region instead, and every term is computed (no sample at the fallback's cap of 500 %).
     cov = s.errors.coverage

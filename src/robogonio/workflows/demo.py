@@ -95,6 +95,16 @@ class DemoScans:
             raise ValueError(f"the reference's grid step must be a positive angle, got {d}")
 
 
+#: What the summary keeps of the reduction's report (the last with a day's reference).
+SUMMARY_REDUCTION = (
+    "pairs",
+    "valid_per_channel",
+    "median_rel_unc",
+    "uncertainty",
+    "reference_of_another_plan",
+)
+
+
 def run_demo(
     out,
     material: str = DEFAULT_MATERIAL,
@@ -283,7 +293,7 @@ class _DemoRun:
 
         out, steps = self.out, self.steps
         ref, mat = self.ses / "spectralon", self.ses / "material"
-        reference = self._reference(ref)
+        reference = self._reference(ref, calib["checkerboard"] / "calibration")
         self.acquire(
             f"material scan ({self.material})", self.plan, "material", mat, material=self.material
         )
@@ -308,12 +318,15 @@ class _DemoRun:
             "fills": self.fill(samples),
         }
 
-    def _reference(self, ref):
+    def _reference(self, ref, cal):
         """The Spectralon scan: on the material's plan, or on a coarser grid of its own as the
-        day's reference (``DemoScans.reference_step_deg``); what the reduction divides by.
+        day's reference (``DemoScans.reference_step_deg``), with the camera poses of an
+        artifact scan on that grid (``cal``: the checkerboard's calibration folder); what
+        the reduction divides by.
         """
         from robogonio.plan import make_plan
-        from robogonio.workflows.reduce import DayReference
+        from robogonio.workflows.calibration import calibrate_artifact_session, twin_annotation
+        from robogonio.workflows.reduce import day_reference
 
         step = self.scans.reference_step_deg
         if step is None:
@@ -323,7 +336,14 @@ class _DemoRun:
         self.acquire(
             f"Spectralon scan ({step:g} deg, the day's reference)", plan, "spectralon", ref
         )
-        return DayReference(ref)
+        art = self.ses / "artifact_reference"
+        self.acquire(f"artifact captures ({step:g} deg, the day reference's grid)", plan,
+                     "artifact", art)  # fmt: skip
+        self.steps.run(
+            "camera poses of the day reference's grid",
+            lambda: calibrate_artifact_session(art, twin_annotation(art), calibration=cal),
+        )
+        return day_reference(ref, art / "calibration" / "poses.json")
 
     def fill(self, samples) -> dict:
         """Every fill the demo runs (``FillMethod.in_demo``), each as ``brdf_NAME.binary``."""
@@ -370,8 +390,7 @@ class _DemoRun:
                 bulbs_from_nominal=self._bulbs_from_nominal(calib["bulbs"]),
             ),
             reduction={
-                k: measured["reduction"][k]
-                for k in ("pairs", "valid_per_channel", "median_rel_unc", "uncertainty")
+                k: measured["reduction"][k] for k in SUMMARY_REDUCTION if k in measured["reduction"]
             },
             errors=self._errors(brdf, calib, measured),
         )

@@ -581,6 +581,9 @@ def reduce_sessions(
     report["uncertainty"]["check"] = consistency(samples)
     if fit is not None:
         report["reference_of_another_plan"] = fit.summary(reference)
+        report["reference_of_another_plan"]["camera_poses"] = (
+            "measured on its plan" if day_poses else "the robot's"
+        )
     return samples, report
 
 
