@@ -365,7 +365,7 @@ def test_a_frame_whose_tiles_were_swapped_is_refused_where_they_are_read(tmp_pat
 def test_tiles_decode_as_tifffile_reads_them_in_either_byte_order(byteorder, tmp_path):
     import tifffile
 
-    from robogonio.acquire.session import FRAME_COMPRESSION, VerifiedFrame
+    from robogonio.acquire.frames import FRAME_COMPRESSION, VerifiedFrame
     from robogonio.io.checksum import file_checksum
 
     img = np.random.default_rng(3).integers(0, 65536, (203, 141, 3)).astype(np.uint16)

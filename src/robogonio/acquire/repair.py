@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from robogonio.acquire.frames import frame_checksum
 from robogonio.acquire.session import (
     KEPT,
     CaptureRecord,
@@ -34,7 +35,6 @@ from robogonio.acquire.session import (
     _Lock,
     _read_info,
     exposure_key,
-    frame_checksum,
     journal_text,
     read_image,
 )
