@@ -182,9 +182,7 @@ class VerifiedFrame:
         try:
             tiles = tiles_part(stored)
         except ValueError:
-            raise SessionDamaged(
-                f"{path}: its journaled checksum {stored!r} is malformed"
-            ) from None
+            raise SessionDamaged(f"{path}: its journaled checksum is malformed") from None
         if tiles is not None and self._read_header(tiles):
             return
         try:
@@ -217,33 +215,28 @@ class VerifiedFrame:
         import tifffile
 
         path = self.path
-        try:
+        try:  # the header is not covered by the tiles' checksums: any nonsense is damage
             with open(path, "rb") as fh, tifffile.TiffFile(fh) as tif:
                 page, pages = tif.pages[0], len(tif.pages)
+                by_tiles = pages == 1 and page.is_tiled and _chunked(page)
                 tag = page.tags.get(TILE_CHECKSUM_TAG)
                 sums = None if tag is None else bytes(tag.value)
                 layout = tile_layout(page.shape, page.dtype, _chunk_shape(page))
+                frame_bytes = int(np.prod(page.shape)) * page.dtype.itemsize
+                offsets, counts = page.dataoffsets, page.databytecounts
+                end = max(o + n for o, n in zip(offsets, counts, strict=True))
+                # More than any deflate stream of a tile holds: a damaged byte count.
+                self._max_segment = 2 * _chunk_bytes(page) + 4096
         except FileNotFoundError:
             raise SessionDamaged(f"{path} is missing") from None
         except Exception as exc:  # any decoding failure: not a frame
             raise SessionDamaged(f"{path} is not a readable frame ({exc})") from exc
-        try:  # the header is not covered by the tiles' checksums: any nonsense is damage
-            if pages != 1 or not page.is_tiled or not _chunked(page):
-                return False  # read whole, against the whole file's checksum
-        except Exception as exc:
-            raise SessionDamaged(f"{path} is not a readable frame ({exc})") from exc
+        if not by_tiles:
+            return False  # read whole, against the whole file's checksum
         if sums is None or tiles_digest(sums, layout) != tiles:
             raise SessionDamaged(f"{path} fails its checksum (it changed since it was taken)")
-        try:
-            frame_bytes = int(np.prod(page.shape)) * page.dtype.itemsize
-            tiles_ok = len(sums) == 8 * len(page.dataoffsets) and frame_bytes <= MAX_FRAME_BYTES
-            # More than any deflate stream of a tile holds: a damaged byte count.
-            self._max_segment = 2 * _chunk_bytes(page) + 4096
-        except Exception as exc:
-            raise SessionDamaged(f"{path} is not a readable frame ({exc})") from exc
-        if not tiles_ok:
+        if len(sums) != 8 * len(offsets) or frame_bytes > MAX_FRAME_BYTES:
             raise SessionDamaged(f"{path}: its header does not hold its tiles (it is damaged)")
-        end = max(o + n for o, n in zip(page.dataoffsets, page.databytecounts, strict=True))
         if path.stat().st_size < end:
             raise SessionDamaged(
                 f"{path} fails its checksum (it is shorter than its tiles: it changed since "
