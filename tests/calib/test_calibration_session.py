@@ -112,3 +112,19 @@ def test_a_wrong_board_is_refused_and_a_new_calibration_keeps_the_old(session):
     assert kept is not None and kept.parent == cal
     assert {n: (kept / n).read_bytes() for n in before} == before
     assert (kept / "photometric.json").exists() and not (cal / "photometric.json").exists()
+
+
+def test_a_frame_changed_since_it_was_taken_stops_the_calibration(session, tmp_path):
+    import shutil
+
+    from robogonio.acquire.session import Session, SessionDamaged
+
+    copy = tmp_path / "s"
+    shutil.copytree(session, copy, ignore=shutil.ignore_patterns("calibration", "*.lock"))
+    with Session.open(copy) as s:
+        rel = s.captures()[3].images[0]
+    data = bytearray((copy / rel).read_bytes())
+    data[len(data) // 2] ^= 0xFF  # a byte of a tile in the middle of the frame
+    (copy / rel).write_bytes(bytes(data))
+    with pytest.raises(SessionDamaged, match=r"fails its checksum"):
+        calibrate_checkerboard_session(copy)

@@ -36,6 +36,7 @@ __all__ = [
     "open_image",
     "read_image",
     "read_image_window",
+    "read_verified_image",
     "read_verified_window",
     "write_image_atomic",
 ]
@@ -148,6 +149,14 @@ def open_image(path: Path) -> np.ndarray:
 def read_image_window(path: Path, window) -> np.ndarray:
     """The part ``image[window]`` of a frame (see ``open_image``), as an array of its own."""
     return np.array(open_image(path)[window])
+
+
+def read_verified_image(path: Path, stored: str) -> np.ndarray:
+    """A whole frame, checked against its journaled checksum ``stored`` (``SessionDamaged``
+    when it changed since it was taken, or is missing, or is not a frame).
+    """
+    frame = VerifiedFrame(path, stored)
+    return frame.window((slice(0, frame.shape[0]), slice(0, frame.shape[1])))
 
 
 def read_verified_window(path: Path, window, stored: str) -> np.ndarray:

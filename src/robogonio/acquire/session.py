@@ -33,7 +33,7 @@ import socket
 import sqlite3
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +44,7 @@ from robogonio.acquire.frames import (  # a session's frame files, re-exported h
     open_image,
     read_image,
     read_image_window,
+    read_verified_image,
     read_verified_window,
     write_image_atomic,
 )
@@ -64,6 +65,7 @@ __all__ = [
     "read_connection",
     "read_image",
     "read_image_window",
+    "read_verified_image",
     "read_verified_window",
     "write_image_atomic",
 ]
@@ -297,11 +299,12 @@ def exposure_key(exposure_s: float) -> float:
 @dataclass(frozen=True)
 class DarkFiles:
     """A session's dark frames: ``paths`` maps ``exposure_key`` to the frame's path relative
-    to the session folder ``root``.
+    to the session folder ``root``, ``checksums`` to its journaled checksum.
     """
 
     root: Path
     paths: dict
+    checksums: dict = field(default_factory=dict)
 
     def __contains__(self, exposure_s) -> bool:
         return exposure_key(exposure_s) in self.paths
@@ -318,6 +321,13 @@ class DarkFiles:
                 f"{missing} s; acquire it again"
             )
         return Path(self.root) / rel
+
+    def image(self, rec, exposure_s: float) -> np.ndarray:
+        """That dark frame, read whole and checked against its journaled checksum
+        (``SessionDamaged`` when it changed since it was taken).
+        """
+        path = self.path(rec, exposure_s)
+        return read_verified_image(path, self.checksums[exposure_key(exposure_s)])
 
 
 @dataclass(frozen=True)
@@ -637,7 +647,12 @@ class Session:
 
     def dark_files(self) -> DarkFiles:
         """The session's dark frames by exposure (``DarkFiles``)."""
-        return DarkFiles(self.root, {exposure_key(k): v[0] for k, v in self.darks().items()})
+        darks = self.darks().items()
+        return DarkFiles(
+            self.root,
+            {exposure_key(k): v[0] for k, v in darks},
+            {exposure_key(k): v[1] for k, v in darks},
+        )
 
     def verified_captures(self, check_sha: bool = True) -> set[int]:
         """Captures whose every image exists (and matches its checksum)."""

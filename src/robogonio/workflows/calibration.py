@@ -17,7 +17,7 @@ import numpy as np
 
 from robogonio.acquire import session_sensor
 from robogonio.acquire.roll import RollRig, board_exposure
-from robogonio.acquire.session import Session, read_image
+from robogonio.acquire.session import Session, VerifiedFrame, read_verified_image
 from robogonio.calib.handeye import hand_eye, hand_eye_method, refine_reprojection
 from robogonio.calib.intrinsics import (
     Board,
@@ -81,13 +81,12 @@ def calibrate_checkerboard_session(
     cfg = load_config(root / "plan" / "rig.toml")
     board = board or cfg.board.board
     how = hand_eye_method(method, board)
-    first = read_image(root / recs[0].images[0])
-    h, w = first.shape[:2]
+    h, w = VerifiedFrame(root / recs[0].images[0], recs[0].checksums[0]).shape[:2]
     K0 = cfg.camera.K_for((h, w))
     target2base = cfg.hemisphere.sample2base  # the board lies where the sample does
     corners, why = [], {}
     for rec in recs:
-        img = read_image(root / rec.images[0])
+        img = read_verified_image(root / rec.images[0], rec.checksums[0])
         cam2base = rec.flange2base @ cfg.camera.cam2flange
         p_cam = transform_points(invert_transform(cam2base) @ target2base, board.points)
         pred = (
@@ -225,7 +224,7 @@ class _TargetSession:
         if not recs:
             raise ValueError(f"{root} holds no captures")
         cfg = load_config(root / "plan" / "rig.toml")
-        shape = read_image(root / recs[0].images[0]).shape[:2]
+        shape = VerifiedFrame(root / recs[0].images[0], recs[0].checksums[0]).shape[:2]
         intr, X, sources = camera_calibration(
             calibration if calibration is not None else root / "calibration", cfg, shape
         )
@@ -240,8 +239,8 @@ def linear_image(root, rec, darks, intr, sensor, mask_saturated: bool = True):
     """
     import cv2
 
-    img = read_image(Path(root) / rec.images[0]).astype(np.float32)
-    dark = read_image(darks.path(rec, rec.exposures_s[0])).astype(np.float32)
+    img = read_verified_image(Path(root) / rec.images[0], rec.checksums[0]).astype(np.float32)
+    dark = darks.image(rec, rec.exposures_s[0]).astype(np.float32)
     clipped = img >= sensor.clip_dn
     sat = np.any(clipped, axis=2) if img.ndim == 3 else clipped
     g = img - dark
@@ -526,7 +525,7 @@ def refine_axis_session(root, distances_mm=None, frames: int = 2, max_evaluation
     root = Path(root)
     cal = root / "calibration"
     recs, cfg = _refinable(root)
-    shape = read_image(root / recs[0].images[0]).shape[:2]
+    shape = VerifiedFrame(root / recs[0].images[0], recs[0].checksums[0]).shape[:2]
     intr = read_intrinsics(cal / "intrinsics.json")
     if tuple(intr.image_size) != (shape[1], shape[0]):
         raise ValueError("intrinsics.json is for another image size than this session's")
