@@ -5,9 +5,11 @@ Run:  .venv/bin/python benchmarks/bench_zenith.py [--step-deg 15] [--materials a
 Every (stop, bulb) pair of a nominal plan, valued by the material's truth, goes through the
 budget (``robogonio.brdf.budget``) with the stated levels. Printed per material: the median
 combined uncertainty of the zenith bulb's samples (every theta_i = 0 sample) and of the
-bulb next to it, and the zenith samples' camera- and bulb-direction terms over their direct
-construction (the position's sigma times the truth's own gradient by central differences),
-as the 5th, 50th and 95th percentiles. Writes benchmarks/results/zenith.json.
+bulb next to it, and the zenith samples' bulb-direction and camera-pose terms over their
+direct construction (the bulb position's sigma times the truth's own gradient by central
+differences; the camera pose's error traced through the true camera's ray to the sample,
+``robogonio.workflows.score.pose_term_from_truth``), as the 5th, 50th and 95th
+percentiles. Writes benchmarks/results/zenith.json.
 
 The neural fits are one continuous function since their phi_d is no longer folded (a fold
 made every zenith move jump, and their direct values meaningless): paper_white's bulb term
@@ -31,21 +33,43 @@ from robogonio.brdf.reduction import directions
 from robogonio.config import default_config
 from robogonio.io.materials import load_material
 from robogonio.plan import make_plan
-from robogonio.workflows.score import plan_budget_inputs
+from robogonio.workflows.score import plan_budget_inputs, pose_term_from_truth
 
 MATERIALS = ["conductor", "plastic", "rgl/satin_gold_rgb", "rgl/paper_white_rgb"]
 
 
-def direct(truth, cam, bulb, which, sigma, h=0.05):
+def direct(truth, cam, bulb, sigma, h=0.05):
+    """The bulb's term built from the truth: sigma |d ln f / d bulb| by central differences."""
     g = np.zeros((len(cam), 3))
     for a in range(3):
         d = np.eye(3)[a] * h
-        p, m = ((cam + d, bulb), (cam - d, bulb)) if which == "cam" else (
-            (cam, bulb + d), (cam, bulb - d))  # fmt: skip
+        p, m = (cam, bulb + d), (cam, bulb - d)
         with np.errstate(divide="ignore", invalid="ignore"):
             g[:, a] = (np.log(truth(*directions(*p))[:, 0])
                        - np.log(truth(*directions(*m))[:, 0])) / (2 * h)  # fmt: skip
     return sigma * np.linalg.norm(g, axis=1)
+
+
+def one(plan, truth, lv, image_slope: bool) -> dict:
+    """The zenith row of one material: without the images, or with their slope."""
+    inp, bi = plan_budget_inputs(plan, truth, image_slope)
+    cam, bulb, ok = inp.cam, inp.bulb, inp.valid[:, 0]
+    b = B.budget(inp, lv)
+    zen, nxt = ok & (bi == bi.max()), ok & (bi == bi.max() - 1)
+    row = {"zenith_u_median": float(np.median(b.combined[zen, 0])),
+           "next_u_median": float(np.median(b.combined[nxt, 0]))}  # fmt: skip
+    stated = np.diag([np.radians(lv.camera_angle_deg) ** 2] * 3 + [lv.camera_position_mm**2] * 3)
+    for term, want in (
+        ("bulb_direction", direct(truth, cam[zen], bulb[zen], lv.bulb_position_mm)),
+        ("camera_pose", pose_term_from_truth(truth, cam[zen], bulb[zen], stated)),
+    ):
+        keep = want > 1e-9
+        r = b.terms[term][zen, 0][keep] / want[keep]
+        row[f"{term}_over_direct_p5_p50_p95"] = [
+            round(float(v), 3) for v in np.percentile(r, [5, 50, 95])
+        ]
+        row[f"{term}_within_2x"] = round(float(np.mean((r > 0.5) & (r < 2))), 4)
+    return row
 
 
 def main() -> None:
@@ -56,30 +80,20 @@ def main() -> None:
     plan = make_plan(default_config(), step_deg=args.step_deg)
     lv = B.UncertaintyLevels.stated()
     res = {"step_deg": args.step_deg, "materials": {}}
-    print(f"{'material':24s} {'zenith u':>9s} {'next u':>8s}  "
-          f"{'bulb term / direct p5 p50 p95':>30s}  {'camera term / direct':>22s}")  # fmt: skip
+    print(f"{'material':24s} {'images':>7s} {'zenith u':>9s} {'next u':>8s}  "
+          f"{'bulb term / direct p5 p50 p95':>30s}  {'camera pose / direct':>22s} "
+          f"{'within 2x':>9s}")  # fmt: skip
     for name in args.materials.split(","):
         truth = load_material(name)
-        inp, bi = plan_budget_inputs(plan, truth)
-        cam, bulb, ok = inp.cam, inp.bulb, inp.valid[:, 0]
-        b = B.budget(inp, lv)
-        zen, nxt = ok & (bi == bi.max()), ok & (bi == bi.max() - 1)
-        row = {"zenith_u_median": float(np.median(b.combined[zen, 0])),
-               "next_u_median": float(np.median(b.combined[nxt, 0]))}  # fmt: skip
-        for term, which, sigma in (("bulb_direction", "bulb", lv.bulb_position_mm),
-                                   ("camera_direction", "cam", lv.camera_position_mm)):  # fmt: skip
-            want = direct(truth, cam[zen], bulb[zen], which, sigma)
-            keep = want > 1e-9
-            r = b.terms[term][zen, 0][keep] / want[keep]
-            row[f"{term}_over_direct_p5_p50_p95"] = [
-                round(float(v), 3) for v in np.percentile(r, [5, 50, 95])
-            ]
-        res["materials"][name] = row
-        pb, pc = row["bulb_direction_over_direct_p5_p50_p95"], row[
-            "camera_direction_over_direct_p5_p50_p95"]  # fmt: skip
-        print(f"{name:24s} {row['zenith_u_median']:9.4f} {row['next_u_median']:8.4f}  "
-              f"{pb[0]:9.2f} {pb[1]:6.2f} {pb[2]:6.2f}           "
-              f"{pc[0]:6.2f} {pc[1]:6.2f} {pc[2]:6.2f}")  # fmt: skip
+        rows = {"without": one(plan, truth, lv, False), "slope": one(plan, truth, lv, True)}
+        res["materials"][name] = rows
+        for how, row in rows.items():
+            pb, pc = row["bulb_direction_over_direct_p5_p50_p95"], row[
+                "camera_pose_over_direct_p5_p50_p95"]  # fmt: skip
+            print(f"{name:24s} {how:>7s} {row['zenith_u_median']:9.4f} "
+                  f"{row['next_u_median']:8.4f}  {pb[0]:9.2f} {pb[1]:6.2f} {pb[2]:6.2f}"
+                  f"           {pc[0]:6.2f} {pc[1]:6.2f} {pc[2]:6.2f} "
+                  f"{100 * row['camera_pose_within_2x']:8.0f}%")  # fmt: skip
     save_results("zenith", res)
 
 

@@ -18,8 +18,10 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 __all__ = [
+    "POSE_COV_ORDER",
     "cartesian_from_spherical",
     "check_points",
+    "check_pose_cov",
     "check_transform",
     "invert_transform",
     "look_at",
@@ -36,6 +38,27 @@ __all__ = [
 
 #: Tolerance on ``R^T R - I`` and ``det R - 1`` accepted as a rotation.
 ORTHONORMAL_TOL = 1e-6
+
+#: The order of a camera pose's covariance (6, 6) in the sample frame: the rotation that
+#: takes the estimated pose to the true one, about the sample's x, y and z (rad, applied on
+#: the left of ``cam2sample``: ``R_true = exp([omega]x) R_est``), then the true camera
+#: centre's offset from the estimated one along x, y and z (mm).
+POSE_COV_ORDER = ("rx_rad", "ry_rad", "rz_rad", "cx_mm", "cy_mm", "cz_mm")
+
+
+def check_pose_cov(cov, name: str = "pose covariance") -> np.ndarray:
+    """A camera pose's covariance (``POSE_COV_ORDER``): (6, 6), finite, symmetric and
+    positive semi-definite (within rounding); returned as an array.
+    """
+    c = np.asarray(cov, float)
+    if c.shape != (6, 6) or not np.all(np.isfinite(c)):
+        raise ValueError(f"{name} must be a finite 6 x 6 matrix {POSE_COV_ORDER}")
+    scale = max(float(np.abs(c).max()), 1e-300)
+    if np.abs(c - c.T).max() > 1e-9 * scale:
+        raise ValueError(f"{name} is not symmetric")
+    if np.linalg.eigvalsh(0.5 * (c + c.T)).min() < -1e-9 * scale:
+        raise ValueError(f"{name} is not positive semi-definite (a negative variance)")
+    return 0.5 * (c + c.T)
 
 
 def check_transform(A2B, name: str = "A2B", tol: float = ORTHONORMAL_TOL) -> np.ndarray:

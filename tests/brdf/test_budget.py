@@ -121,9 +121,56 @@ def _grid_inputs(material: str, step_deg: float = 15.0):
     return inp, ok, bi, direct
 
 
+def _true_view(cam, delta):
+    """The camera of a pose error ``delta`` (n, 6) (POSE_COV_ORDER) from one at ``cam`` that
+    looks at the sample centre, and where its ray through the centre's pixels meets the
+    plane: built from the rotation and the ray, not from the budget's linear chain.
+    """
+    from scipy.spatial.transform import Rotation
+
+    u = -cam / np.linalg.norm(cam, axis=1, keepdims=True)
+    c = cam + delta[:, 3:]
+    ray = Rotation.from_rotvec(delta[:, :3]).apply(u)
+    return c, c + (-c[:, 2] / ray[:, 2])[:, None] * ray
+
+
+def _direct_pose_term(lnf, cam, cov, h=(1e-5, 1e-3)):
+    """sqrt(L cov L') with L the change of ``lnf(camera, point)`` (n,) by each component of
+    the pose error, by central differences through ``_true_view``.
+    """
+    n = len(cam)
+    L = np.zeros((n, 6))
+    for k in range(6):
+        d = np.zeros((n, 6))
+        d[:, k] = h[k >= 3]
+        L[:, k] = (lnf(*_true_view(cam, d)) - lnf(*_true_view(cam, -d))) / (2 * h[k >= 3])
+    return np.sqrt(np.einsum("ni,nij,nj->n", L, np.broadcast_to(cov, (n, 6, 6)), L))
+
+
+def _stated_cov(lv):
+    return np.diag([np.radians(lv.camera_angle_deg) ** 2] * 3 + [lv.camera_position_mm**2] * 3)
+
+
+def test_the_pose_chain_is_where_the_true_cameras_ray_meets_the_sample():
+    g = np.random.default_rng(11)
+    t, p = np.radians(g.uniform(0, 80, 50)), g.uniform(0, 2 * np.pi, 50)
+    cam = cartesian_from_spherical(350.0, t, p)
+    Dx, Dc = B.pose_jacobians(cam)
+    delta = np.concatenate([g.normal(0, 2e-6, (50, 3)), g.normal(0, 2e-4, (50, 3))], axis=1)
+    c, x = _true_view(cam, delta)
+    np.testing.assert_allclose(np.einsum("nij,nj->ni", Dx, delta), x, rtol=1e-3, atol=1e-8)
+    np.testing.assert_allclose(np.einsum("nij,nj->ni", Dc, delta), c - cam, atol=1e-12)
+    assert np.all(np.abs(x[:, 2]) < 1e-9)
+    # A camera moved with its pointing kept moves the region by as much (it changes the
+    # light's direction, not the view's); one turned about its own centre moves it |c| far.
+    move = np.zeros((50, 6))
+    move[:, 3] = 1.0
+    np.testing.assert_allclose(np.einsum("nij,nj->ni", Dx, move)[:, 0], 1.0, rtol=1e-9)
+
+
 #: The zenith bulb's direction terms against their direct construction (the truth's own
 #: gradient through the positions): within this factor for every sample of a smooth lobe.
-ZENITH_FACTOR = {"bulb_direction": 2.0, "camera_direction": 4.0}
+ZENITH_FACTOR = {"bulb_direction": 2.0, "camera_pose": 4.0}
 
 
 def test_the_zenith_bulb_gets_the_uncertainty_of_its_neighbours():
@@ -134,9 +181,19 @@ def test_the_zenith_bulb_gets_the_uncertainty_of_its_neighbours():
     assert zen.sum() > 30
     # Where a frame built on the azimuths swung, every zenith sample was 10^2 to 10^4 over.
     assert np.median(b.combined[zen, 0]) < 1.5 * np.median(b.combined[next_, 0])
-    for term, sigma, which in (("bulb_direction", lv.bulb_position_mm, "bulb"),
-                               ("camera_direction", lv.camera_position_mm, "cam")):  # fmt: skip
-        est, want = b.terms[term][zen, 0], direct(which, sigma)[zen, 0]
+    from robogonio.brdf.reduction import directions
+    from robogonio.io.materials import load_material
+
+    truth = load_material("conductor")
+
+    def lnf(c, x):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.log(truth(*directions(c, inp.bulb[zen], x))[:, 0])
+
+    pose = _direct_pose_term(lnf, inp.cam[zen], _stated_cov(lv))
+    for term, want in (("bulb_direction", direct("bulb", lv.bulb_position_mm)[zen, 0]),
+                       ("camera_pose", pose)):  # fmt: skip
+        est = b.terms[term][zen, 0]
         flat = want < 1e-9  # camera and bulb both at the zenith: no slope, by symmetry
         assert np.all(est[flat] < 1e-6)
         ratio = est[~flat] / want[~flat]
@@ -166,8 +223,12 @@ def test_the_image_slope_is_shared_by_camera_and_bulb_by_their_distances():
     b = B.budget(inp, lv)
     share_b = (1 / rb) / (1 / rb + 1 / rc)
     np.testing.assert_allclose(b.terms["bulb_direction"], lv.bulb_position_mm * 0.05 * share_b)
-    np.testing.assert_allclose(b.terms["camera_direction"],
-                               lv.camera_position_mm * 0.05 * (1 - share_b))  # fmt: skip
+    # The camera's pose moves the region across y by its pointing error over 350 mm and by
+    # its centre's move (the view in the x-z plane): 0.05 per mm times both in quadrature.
+    pointing = rc * np.radians(lv.camera_angle_deg)
+    np.testing.assert_allclose(b.terms["camera_pose"],
+                               0.05 * np.hypot(pointing, lv.camera_position_mm))  # fmt: skip
+    assert not b.terms["camera_calibration"].any()
 
 
 def test_budget_terms_respond_to_their_levels():
@@ -188,11 +249,11 @@ def test_budget_terms_respond_to_their_levels():
     np.testing.assert_allclose(
         base.combined**2, sum(base.terms[t] ** 2 for t in B.TERMS), rtol=1e-12
     )
-    double = B.budget(
-        inp, dataclasses.replace(B.UncertaintyLevels.stated(), camera_position_mm=0.4)
-    )
+    lv = B.UncertaintyLevels.stated()
+    double = B.budget(inp, dataclasses.replace(lv, camera_position_mm=2 * lv.camera_position_mm,
+                                               camera_angle_deg=2 * lv.camera_angle_deg))  # fmt: skip
     np.testing.assert_allclose(
-        double.terms["camera_direction"], 2 * base.terms["camera_direction"], rtol=1e-9
+        double.terms["camera_pose"], 2 * base.terms["camera_pose"], rtol=1e-9
     )
     ref = B.reference_rel_unc(wi, wo, 0.01, 1.0)
     np.testing.assert_allclose(base.terms["reference"][:, 1], ref)
@@ -242,7 +303,7 @@ def test_a_term_that_cannot_be_computed_is_conservative_and_flagged():
     few = B.budget(B.BudgetInputs(**{**inp.__dict__, "valid": valid}), B.UncertaintyLevels.stated())
     flagged = few.flagged()
     assert flagged[:12, 1].all() and not flagged[:, [0, 2]].any()
-    for t in ("camera_direction", "bulb_direction", "sample_height", "roi_average"):
+    for t in ("camera_pose", "bulb_direction", "sample_height", "roi_average"):
         assert t in few.fallback
         # Not zero, as it was: at least what a steep slope gives, over the computed value.
         assert np.all(few.terms[t][:12, 1] > 0)
@@ -254,9 +315,10 @@ def test_a_term_that_cannot_be_computed_is_conservative_and_flagged():
     img = B.budget(B.BudgetInputs(**{**inp.__dict__, "roi_gradient": G,
                                      "roi_hessian": np.zeros((n, 3, 2, 2))}),
                    B.UncertaintyLevels.stated())  # fmt: skip
-    pos = img.terms["roi_position"]
-    assert img.fallback["roi_position"][5, 0] and img.fallback["roi_position"].sum() == 1
-    assert pos[5, 0] == pytest.approx(np.percentile(np.delete(pos[:, 0], 5), 95))
+    pos = img.terms["camera_pose"]
+    assert img.fallback["camera_pose"][5, 0] and img.fallback["camera_pose"].sum() == 1
+    own = full.terms["camera_pose"][5, 0]  # from the neighbours alone
+    assert pos[5, 0] == pytest.approx(max(own, np.percentile(np.delete(pos[:, 0], 5), 95)))
 
 
 def test_the_mean_of_correlated_terms_does_not_average_down():
@@ -272,9 +334,9 @@ def test_the_mean_of_correlated_terms_does_not_average_down():
     # A random term averages down by sqrt(n).
     assert m["noise"][0] == pytest.approx(np.sqrt(np.sum(b.terms["noise"][:, 0] ** 2)) / n)
     # Per stop: the sum within each stop, independent across stops.
-    cam = b.terms["camera_direction"][:, 0]
+    cam = b.terms["camera_pose"][:, 0]
     want = np.sqrt(np.sum(np.bincount(stop, cam) ** 2)) / n
-    assert m["camera_direction"][0] == pytest.approx(want)
+    assert m["camera_pose"][0] == pytest.approx(want)
     assert m["systematic"][0] > 10 * m["random"][0]
     assert set(B.COMMON_TO) == set(B.TERMS)
 
@@ -332,17 +394,38 @@ def test_the_region_and_height_terms_are_what_their_causes_do():
     G[:, :, 0] = 0.02  # per mm along x
     b = B.budget(B.BudgetInputs(**{**inp.__dict__, "roi_gradient": G,
                                    "roi_hessian": np.zeros((n, 3, 2, 2))}), lv)  # fmt: skip
-    # The region's position: the camera's pointing error moves the region by d tan(sigma)
-    # per axis across the view; the ln f change is the slope times that move, an ellipse's
-    # semi-axis along x of d tan(sigma) / cos(theta_o) when the view tilts along x.
-    d = np.linalg.norm(inp.cam, axis=1)
-    miss = d * np.tan(np.radians(lv.camera_angle_deg))
+    # The camera's pose: in a world whose ln f is G . x across the surface and flat in the
+    # camera's centre, the term is what the true camera's ray (``_true_view``) does to it,
+    # for the stated levels and for a fit's covariance that turns the camera about the
+    # point it looks at (a move along x with a turn about y that keeps the centre in view).
+    Gx = G[:, 0]
+    lnf = lambda c, x: x[:, :2] @ Gx[0]  # noqa: E731
+    flat = B.BudgetInputs(**{**inp.__dict__, "roi_gradient": G,
+                             "roi_hessian": np.zeros((n, 3, 2, 2)),
+                             "rgb": np.full((n, 3), 0.1)})  # fmt: skip
+    # The centre's part is floored at the camera's share of the slope across the view (the
+    # BRDF taken as steep in the view as across the surface): x is foreshortened by cos
+    # along the view's tilt.
     wo = inp.wo
-    # The move across the view, mapped onto the sample: x' = x - (x.w) w projected back.
     T = (np.eye(3)[None] - wo[:, :, None] * wo[:, None, :])[:, :, :2]
     along_x = np.linalg.norm(np.linalg.pinv(T)[:, 0, :], axis=1)  # sample mm per view mm
-    want = miss * 0.02 * along_x
-    good, r = _close(b.terms["roi_position"][ok, 0], want[ok])
+    d, rb = np.linalg.norm(inp.cam, axis=1), np.linalg.norm(inp.bulb, axis=1)
+    floor = lv.camera_position_mm * (1 / d) / (1 / d + 1 / rb) * 0.02 * along_x
+    want = np.fmax(_direct_pose_term(lnf, inp.cam, _stated_cov(lv)), floor)
+    good, r = _close(B.budget(flat, lv).terms["camera_pose"][ok, 0], want[ok])
+    assert good, (r.min(), r.max())
+    a = np.zeros((n, 6))
+    a[:, 3], a[:, 1] = 1.0, -1.0 / d  # 1 mm along x, turned back toward the centre
+    a[:, 1] *= inp.cam[:, 2] / d  # (about y by the tilt's part)
+    cov = 0.04 * a[:, :, None] * a[:, None, :] + np.eye(6) * 1e-12
+    fitted = B.budget(dataclasses.replace(flat, pose_cov=cov), lv)
+    centre = np.sqrt(0.04 / 3)  # the fit's centre, per axis (its trace over 3)
+    want = np.fmax(_direct_pose_term(lnf, inp.cam, cov), centre * floor / lv.camera_position_mm)
+    good, r = _close(fitted.terms["camera_pose"][ok, 0], want[ok])
+    assert good, (r.min(), r.max())
+    # With the stated levels the common part, independent of it.
+    want = np.fmax(_direct_pose_term(lnf, inp.cam, _stated_cov(lv)), floor)
+    good, r = _close(fitted.terms["camera_calibration"][ok, 0], want[ok])
     assert good, (r.min(), r.max())
     # The surface height: the material raised by h changes its irradiance (cos / r^2) and its
     # directions, the reference raised by an independent h its irradiance alone.

@@ -9,17 +9,22 @@ directions from the sample centre to the camera and to the bulb. Its sources
 - ``noise``: shot and read noise of both images and their darks (from the reduction);
 - ``reference``: the reference panel's calibration (``reference_rel_unc``), plus, with a
   Lambertian reference, its known departure from the PTFE model;
-- ``camera_direction`` and ``bulb_direction``: the camera's and the bulb's position
-  uncertainty, through the BRDF's local gradient;
+- ``camera_pose``: the camera pose's error at its stop, a rotation and a move of its
+  centre with their correlation (each stop's covariance from the artifact's fit, or the
+  stated levels per axis), through the reduction's own chain: the region of interest is
+  the pixels the estimated pose puts at the sample centre, so the true camera's ray through
+  them meets the sample elsewhere (``pose_jacobians``), which changes the light's direction
+  and the view's, and the camera's centre changes the view's;
+- ``camera_calibration``: where the artifact's fit gave each stop's covariance, the stated
+  camera levels (``camera_position_mm``, ``camera_angle_deg``) as the part that no single
+  view's fit sees (the intrinsics, the artifact's make), common to every sample; zero
+  otherwise, the stated levels being then the stops' own;
+- ``bulb_direction``: the bulb's position uncertainty, through the BRDF's local gradient;
 - ``sample_height``: each surface's height against the stand (the irradiance's distance
   and cosine, and the material's directions);
 - ``roi_average``: the sample averages the BRDF over the region of interest's directions
   and over the bulb's extent; the second-order bias of that average against the value at
   the centre directions, from the BRDF's local curvature;
-- ``roi_position``: the camera's pointing error moves the region of interest on the
-  sample (``d tan(sigma)`` across the view, ``1 / cos`` longer along its tilt), so the
-  sample is the BRDF of a region off the centre whose directions it is assigned; from the
-  region's own slope;
 - ``stray_light``: a uniform veiling radiance at ``stray_fraction`` of a white diffuser's
   radiance, which the dark frame (bulb off) does not remove;
 - ``nonlinearity``: the sensor's response departs from linear by up to ``nonlinearity``
@@ -29,8 +34,10 @@ directions from the sample centre to the camera and to the bulb. Its sources
 The sensitivities to positions are the BRDF's local log-gradient and log-Hessian in the
 isotropic coordinates ``q = (cos theta_i, cos theta_o, wi . wo)``, which stay smooth at
 the zenith, fitted over the nearest valid samples (a local quadratic), times the analytic
-Jacobians of ``q`` with respect to the camera, bulb and surface point. The terms are taken as
-uncorrelated and combined in quadrature; a sample also gets the term that dominates it.
+Jacobians of ``q`` with respect to the camera, bulb and surface point; across the region,
+the images' own slope. The terms are independent of each other (the camera's position and
+pointing, which share a cause, are one term) and combined in quadrature; a sample also gets
+the term that dominates it.
 """
 
 from __future__ import annotations
@@ -55,6 +62,7 @@ __all__ = [
     "isotropic_q",
     "local_log_quadratic",
     "mean_uncertainty",
+    "pose_jacobians",
     "reference_rel_unc",
     "regions",
     "slope_across",
@@ -67,11 +75,11 @@ HIGHLIGHT_DEG, GRAZING_DEG = 10.0, 70.0
 TERMS = (
     "noise",
     "reference",
-    "camera_direction",
+    "camera_pose",
+    "camera_calibration",
     "bulb_direction",
     "sample_height",
     "roi_average",
-    "roi_position",
     "stray_light",
     "nonlinearity",
     "black_level",
@@ -83,11 +91,11 @@ TERMS = (
 COMMON_TO = {
     "noise": "capture",
     "reference": "every sample",
-    "camera_direction": "stop",
+    "camera_pose": "stop",
+    "camera_calibration": "every sample",
     "bulb_direction": "bulb",
     "sample_height": "every sample",
     "roi_average": "configuration",
-    "roi_position": "stop",
     "stray_light": "every sample",
     "nonlinearity": "every sample",
     "black_level": "capture",
@@ -209,6 +217,10 @@ class BudgetInputs:
         Each sample's bulb position uncertainty per axis, mm, where bulbs differ (a bulb the
         mirror calibration did not triangulate keeps the arch drawing's tolerance); else
         ``UncertaintyLevels.bulb_position_mm`` for every sample.
+    pose_cov : (n, 6, 6), optional
+        Each sample's camera pose covariance at its stop, in the sample frame
+        (``robogonio.frames.POSE_COV_ORDER``), as the artifact's fit of that stop gives it;
+        NaN where the fit gave none. Without it every stop takes the stated levels per axis.
     """
 
     wi: np.ndarray
@@ -226,12 +238,29 @@ class BudgetInputs:
     roi_gradient: np.ndarray | None = None
     roi_hessian: np.ndarray | None = None
     bulb_sigma_mm: np.ndarray | None = None
+    pose_cov: np.ndarray | None = None
 
     def bulb_sigma(self, levels) -> np.ndarray | float:
         """The bulb position's uncertainty per axis, mm: (n,) or one for all."""
         if self.bulb_sigma_mm is None:
             return levels.bulb_position_mm
         return np.asarray(self.bulb_sigma_mm, float)
+
+    def pose_covs(self, levels) -> tuple[np.ndarray, np.ndarray]:
+        """The camera pose's covariance of each sample's stop (n, 6, 6) and the part common
+        to every stop (6, 6): the fits' own and the stated levels where the fits gave them
+        (a sample whose stop has none takes the stated levels as its own), else the stated
+        levels per axis and nothing common.
+        """
+        n = len(self.wi)
+        stated = np.diag([np.radians(levels.camera_angle_deg) ** 2] * 3
+                         + [levels.camera_position_mm**2] * 3)  # fmt: skip
+        if self.pose_cov is None:
+            return np.broadcast_to(stated, (n, 6, 6)), np.zeros((6, 6))
+        cov = np.array(self.pose_cov, float).reshape(n, 6, 6)
+        none = ~np.isfinite(cov).all(axis=(1, 2))
+        cov[none] = stated
+        return cov, stated
 
 
 @dataclass(frozen=True)
@@ -300,6 +329,30 @@ def direction_jacobians(cam, bulb, point=None) -> dict:
     Jc[:, 1] = (z - wo[:, 2:] * wo) / rc[:, None]
     Jc[:, 2] = (wi - d[:, None] * wo) / rc[:, None]
     return {"cam": Jc, "bulb": Jb, "point": -(Jb + Jc)}
+
+
+def pose_jacobians(cam) -> tuple[np.ndarray, np.ndarray]:
+    """How a camera pose error moves what a sample measures: ``Dx`` (n, 3, 6), the region of
+    interest's centre on the sample plane, and ``Dc`` (n, 3, 6), the camera's centre, per
+    unit of the pose's error ``(omega, dc)`` (``robogonio.frames.POSE_COV_ORDER``) about a
+    camera at ``cam`` (n, 3) that looks at the sample centre. The region is the pixels that
+    the estimated pose puts at the centre; the true camera's ray through them leaves
+    ``c + dc`` along ``u + omega x u`` (``u = -c / |c|``) and meets the plane at
+    ``dx = P (dc + |c| omega x u)``, with ``P v = v - u v_z / u_z`` (along the ray onto the
+    plane).
+    """
+    c = np.asarray(cam, float)
+    r = np.linalg.norm(c, axis=-1)
+    u = -c / r[:, None]
+    ux = np.zeros((len(c), 3, 3))
+    ux[:, 0, 1], ux[:, 0, 2], ux[:, 1, 2] = -u[:, 2], u[:, 1], -u[:, 0]
+    ux -= ux.transpose(0, 2, 1)  # [u]x: [u]x v = u x v
+    V = np.concatenate([-r[:, None, None] * ux, np.broadcast_to(np.eye(3), ux.shape)], axis=2)
+    P = np.repeat(np.eye(3)[None], len(c), axis=0)
+    P[:, :, 2] -= u / u[:, 2:]
+    Dc = np.zeros_like(V)
+    Dc[:, :, 3:] = np.eye(3)
+    return P @ V, Dc
 
 
 def local_log_quadratic(q, logf, ok, k: int = NEIGHBOURS, ridge: float = RIDGE):
@@ -371,31 +424,66 @@ def slope_across(G, w) -> np.ndarray:
     return np.linalg.norm(np.einsum("nki,ni->nk", T, x), axis=1)
 
 
+def _camera_share(inp: BudgetInputs) -> np.ndarray:
+    """The camera's share (n,) of a surface point's slope: ``(1 / r_c) / (1 / r_b + 1 / r_c)``.
+    A point of the surface moved by ``dx`` turns the light direction by ``dx / r_b`` and the
+    view by ``dx / r_c`` (each over its own distance): the region's slope is the sum of the
+    two, and the images cannot tell them apart. With the BRDF about as steep in either
+    direction (as it is where it is steep: a lobe about the half vector), each one's share
+    is its inverse distance's.
+    """
+    inv_b = 1 / np.linalg.norm(inp.bulb, axis=1)
+    inv_c = 1 / np.linalg.norm(inp.cam, axis=1)
+    return inv_c / (inv_b + inv_c)
+
+
 def _from_the_images(terms, c: int, inp: BudgetInputs, levels: UncertaintyLevels) -> None:
-    """Raise channel ``c``'s direction and averaging terms to what the region's own slope
-    gives. A point of the surface moved by ``dx`` turns the light direction by ``dx / r_b``
-    and the view by ``dx / r_c`` (each over its own distance): the region's slope is the
-    sum of the two, and the images cannot tell them apart. With the BRDF about as steep in
-    either direction (as it is where it is steep: a lobe about the half vector), the bulb's
-    share of the slope is ``(1 / r_b) / (1 / r_b + 1 / r_c)`` and the camera's the rest; a
-    position error of ``sigma`` per axis then changes ``ln f`` by ``sigma`` times that share
-    of the gradient per mm taken across its direction (``slope_across``). The region's mean
-    departs from the value at its centre by ``tr((H + G G') R^2 / 4) / 2``.
+    """Raise channel ``c``'s bulb and averaging terms to what the region's own slope gives:
+    a bulb position error of ``sigma`` per axis changes ``ln f`` by ``sigma`` times the
+    bulb's share of the gradient per mm (``_camera_share``), taken across its direction
+    (``slope_across``). The region's mean departs from the value at its centre by
+    ``tr((H + G G') R^2 / 4) / 2``.
     """
     G = np.nan_to_num(inp.roi_gradient[:, c], nan=0.0)
     H = np.nan_to_num(inp.roi_hessian[:, c], nan=0.0)
-    inv_b = 1 / np.linalg.norm(inp.bulb, axis=1)
-    inv_c = 1 / np.linalg.norm(inp.cam, axis=1)
-    for name, sigma, w, share in (
-        ("camera_direction", levels.camera_position_mm, inp.wo, inv_c / (inv_b + inv_c)),
-        ("bulb_direction", inp.bulb_sigma(levels), inp.wi, inv_b / (inv_b + inv_c)),
-    ):
-        terms[name][:, c] = np.fmax(terms[name][:, c], sigma * share * slope_across(G, w))
-    miss = np.linalg.norm(inp.cam, axis=1) * np.tan(np.radians(levels.camera_angle_deg))
-    terms["roi_position"][:, c] = miss * slope_across(G, inp.wo)
+    share = 1 - _camera_share(inp)
+    floor = inp.bulb_sigma(levels) * share * slope_across(G, inp.wi)
+    terms["bulb_direction"][:, c] = np.fmax(terms["bulb_direction"][:, c], floor)
     curv = H + G[:, :, None] * G[:, None, :]
     own = 0.5 * np.abs(np.trace(curv, axis1=1, axis2=2)) * levels.roi_radius_mm**2 / 4
     terms["roi_average"][:, c] = np.fmax(terms["roi_average"][:, c], own)
+
+
+def _camera_terms(terms, c: int, inp: BudgetInputs, g, J, pose) -> np.ndarray:
+    """Channel ``c``'s ``camera_pose`` and ``camera_calibration`` terms from the pose's
+    covariances (``BudgetInputs.pose_covs``) through the reduction's chain: a pose error
+    ``delta`` changes ``ln f`` by ``L delta``, ``L = grad_x Dx + grad_c Dc``
+    (``pose_jacobians``), with ``grad_x`` the slope across the surface (the images', where
+    they give one, else the neighbours' gradient through the point) and ``grad_c`` the
+    neighbours' gradient through the camera's centre; each term is ``sqrt(L cov L')``. The
+    centre's part is taken at least as steep as the camera's share of the images' slope
+    (a coarse grid's quadratic flattens a steep lobe). Returns the samples (n,) whose terms
+    could not be computed, or only from the neighbours where the images gave no slope (a
+    region fit that failed), which the fallback then raises.
+    """
+    Dx, Dc, cov_stop, cov_common = pose
+    gc = np.einsum("nij,ni->nj", J["cam"], g)
+    gx = np.einsum("nij,ni->nj", J["point"], g)
+    floor, have = np.zeros(len(gc)), np.ones(len(gc), bool)
+    if inp.roi_gradient is not None:
+        G = inp.roi_gradient[:, c]
+        have = np.isfinite(G).all(axis=1)
+        img = np.concatenate([np.nan_to_num(G), np.zeros((len(G), 1))], axis=1)
+        gx = np.where(have[:, None], img, gx)
+        floor = _camera_share(inp) * slope_across(np.nan_to_num(G), inp.wo)
+    L = np.einsum("ni,nij->nj", gx, Dx) + np.einsum("ni,nij->nj", gc, Dc)
+    centre = np.sqrt(np.trace(cov_stop[:, 3:, 3:], axis1=1, axis2=2) / 3)
+    stop = np.sqrt(np.einsum("ni,nij,nj->n", L, cov_stop, L))
+    terms["camera_pose"][:, c] = np.fmax(stop, centre * floor)
+    common = np.sqrt(np.einsum("ni,ij,nj->n", L, cov_common, L))
+    c_common = np.sqrt(np.trace(cov_common[3:, 3:]) / 3)
+    terms["camera_calibration"][:, c] = np.fmax(common, c_common * floor)
+    return ~np.isfinite(L).all(axis=1) | ~have
 
 
 def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
@@ -417,15 +505,14 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
     cov_x = np.diag([1.0, 1.0, 0.0]) * levels.roi_radius_mm**2 / 4
     rb = _unit(inp.bulb)
     cov_b = (np.eye(3)[None] - rb[:, :, None] * rb[:, None, :]) * levels.bulb_radius_mm**2 / 4
-    Jx, Jb, Jc = J["point"], J["bulb"], J["cam"]
+    Jx, Jb = J["point"], J["bulb"]
+    pose = (*pose_jacobians(inp.cam), *inp.pose_covs(levels))
     cov_q = Jx @ cov_x @ Jx.transpose(0, 2, 1) + Jb @ cov_b @ Jb.transpose(0, 2, 1)
     with np.errstate(divide="ignore", invalid="ignore"):
         logf = np.log(np.where(inp.valid & (inp.rgb > 0), inp.rgb, np.nan))
     for c in range(channels):
         g, H = local_log_quadratic(q, logf[:, c], inp.valid[:, c] & np.isfinite(logf[:, c]))
-        terms["camera_direction"][:, c] = levels.camera_position_mm * np.linalg.norm(
-            np.einsum("nij,ni->nj", Jc, g), axis=1
-        )
+        no_pose = _camera_terms(terms, c, inp, g, J, pose)
         terms["bulb_direction"][:, c] = inp.bulb_sigma(levels) * np.linalg.norm(
             np.einsum("nij,ni->nj", Jb, g), axis=1
         )
@@ -434,14 +521,13 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
         terms["sample_height"][:, c] = levels.sample_height_mm * np.sqrt(own**2 + dlne**2)
         curv = H + g[:, :, None] * g[:, None, :]
         terms["roi_average"][:, c] = 0.5 * np.abs(np.einsum("nij,nji->n", curv, cov_q))
-        missing["camera_direction"][:, c] = missing["bulb_direction"][:, c] = ~np.isfinite(g).all(
-            axis=1
-        )
-        missing["sample_height"][:, c] = missing["camera_direction"][:, c]
+        missing["bulb_direction"][:, c] = ~np.isfinite(g).all(axis=1)
+        missing["sample_height"][:, c] = missing["bulb_direction"][:, c]
+        missing["camera_pose"][:, c] = no_pose
+        missing["camera_calibration"][:, c] = no_pose & bool(np.any(pose[3]))
         missing["roi_average"][:, c] = ~np.isfinite(H).all(axis=(1, 2))
         if inp.roi_gradient is not None:
             _from_the_images(terms, c, inp, levels)
-            missing["roi_position"][:, c] = ~np.isfinite(inp.roi_gradient[:, c]).all(axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         white = 1 / np.pi
         stray = levels.stray_fraction * white / ci[:, None]
@@ -452,7 +538,7 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
     ok = np.asarray(inp.valid, bool)
     for t in TERMS:
         terms[t] = np.where(ok, np.nan_to_num(terms[t], nan=0.0, posinf=0.0), np.nan)
-    fallback = _fall_back(terms, missing, ok, J, levels, inp.bulb_sigma(levels))
+    fallback = _fall_back(terms, missing, ok, J, levels, inp.bulb_sigma(levels), pose)
     stack = np.stack([terms[t] for t in TERMS])
     combined = np.sqrt(np.sum(stack**2, axis=0))
     dominant = np.where(ok, np.argmax(np.nan_to_num(stack, nan=-1.0), axis=0), -1)
@@ -460,21 +546,24 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
 
 
 #: The terms that rest on a fit (the neighbours' or the region's) and can fail to.
-_FITTED = ("camera_direction", "bulb_direction", "sample_height", "roi_average", "roi_position")
+_FITTED = ("camera_pose", "camera_calibration", "bulb_direction", "sample_height", "roi_average")
 
 
-def _fall_back(terms, missing, ok, J, levels, bulb_sigma) -> dict:
+def _fall_back(terms, missing, ok, J, levels, bulb_sigma, pose) -> dict:
     """Give every valid sample whose fitted term could not be computed a conservative value:
     the ``FALLBACK_PERCENTILE`` of the term where it was computed in the same channel (else
     in any channel), or, with none, the positions' change of q times ``FALLBACK_SLOPE``.
     Returns the flags.
     """
+    Dx, _, cov_stop, cov_common = pose
+    # A unit log-slope along q through every path the pose moves it by.
+    reach = np.linalg.norm(np.einsum("nij,njk->nik", J["point"], Dx), axis=1)  # (n, 6)
     slope = {
-        "camera_direction": levels.camera_position_mm * np.linalg.norm(J["cam"], axis=(1, 2)),
+        "camera_pose": np.sqrt(np.einsum("ni,nij,nj->n", reach, cov_stop, reach)),
+        "camera_calibration": np.sqrt(np.einsum("ni,ij,nj->n", reach, cov_common, reach)),
         "bulb_direction": bulb_sigma * np.linalg.norm(J["bulb"], axis=(1, 2)),
         "sample_height": levels.sample_height_mm * np.linalg.norm(J["point"][:, :, 2], axis=1),
         "roi_average": levels.roi_radius_mm**2 / 8 * np.linalg.norm(J["point"], axis=(1, 2)) ** 2,
-        "roi_position": np.full(len(ok), levels.sample_height_mm),
     }
     out = {}
     for t, miss in missing.items():

@@ -74,8 +74,7 @@ def _unshared_var(terms, i, j, stop, light) -> np.ndarray:
     """(m, C) the variance of ``ln f_i - ln f_j`` from the terms the two do not share."""
     var = sum(terms[t][i] ** 2 + terms[t][j] ** 2 for t in RANDOM)
     other_stop = (stop[i] != stop[j])[:, None]
-    for t in ("camera_direction", "roi_position"):
-        var = var + other_stop * (terms[t][i] ** 2 + terms[t][j] ** 2)
+    var = var + other_stop * (terms["camera_pose"][i] ** 2 + terms["camera_pose"][j] ** 2)
     other_bulb = (light[i] != light[j])[:, None]
     return var + other_bulb * (terms["bulb_direction"][i] ** 2 + terms["bulb_direction"][j] ** 2)
 

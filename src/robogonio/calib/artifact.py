@@ -51,8 +51,10 @@ __all__ = [
     "fit_pose",
     "initial_pose",
     "outline_points",
+    "pose_covariance",
     "silhouette_residuals",
     "track_poses",
+    "with_sphere_scatter",
 ]
 
 
@@ -79,7 +81,16 @@ class Artifact:
 
 @dataclass
 class PoseFit:
-    """One image's result. ``artifact2cam`` is None when the fit failed (``reason`` says why)."""
+    """One image's result. ``artifact2cam`` is None when the fit failed (``reason`` says why).
+
+    ``cov``: the pose's covariance (6, 6) in the sample (artifact) frame, in the order of
+    ``robogonio.frames.POSE_COV_ORDER``: the camera's rotation about the sample's x, y and z
+    (rad, applied on the left of cam2sample) and its centre's x, y and z (mm), with their
+    correlation; from the fit's Jacobian and its residuals' scatter (``pose_covariance``),
+    and in a tracked sequence each sphere's outline error (``with_sphere_scatter``).
+    ``std_deg`` and ``std_mm``: the rotation's and the camera centre's standard uncertainty
+    (the roots of the traces of ``cov``'s two blocks).
+    """
 
     capture: int
     artifact2cam: np.ndarray | None
@@ -93,6 +104,8 @@ class PoseFit:
     rejected_points: int = 0
     per_sphere: list = field(default_factory=list)
     outline: tuple = field(default=(), repr=False)  # (uv (n, 2) px, sphere index (n,))
+    cov: np.ndarray | None = field(default=None, repr=False)
+    spheres_info: tuple = field(default=(), repr=False)  # (A'A (7, 7), excess px^2, dof)
 
     @property
     def ok(self) -> bool:
@@ -114,6 +127,8 @@ class PoseFit:
         }
         if self.ok:
             d["cam2sample"] = invert_transform(self.artifact2cam).tolist()
+            if self.cov is not None:
+                d["cov_sample"] = np.asarray(self.cov).tolist()
         else:
             d["reason"] = self.reason
         return d
@@ -121,6 +136,31 @@ class PoseFit:
 
 def _pose(x):
     return transform_from_rotation(Rotation.from_rotvec(x[:3]), x[3:])
+
+
+def pose_covariance(artifact2cam, cov_params) -> np.ndarray:
+    """The covariance (6, 6) of a camera pose in the sample frame (in the order of
+    ``robogonio.frames.POSE_COV_ORDER``) from ``cov_params``, that of the fit's parameters
+    of ``artifact2cam`` (its rotation vector,
+    rad, and translation, mm): ``M cov_params M'`` with ``M`` the derivatives, taken
+    numerically, of the camera's rotation ``log(R'(x) R(x0)')`` and centre in the sample
+    frame by those parameters.
+    """
+    x0 = _params(check_transform(artifact2cam, "artifact2cam"))
+    T0 = invert_transform(_pose(x0))
+    M = np.zeros((6, 6))
+    for k in range(6):
+        h = 1e-6 if k < 3 else 1e-4
+        cols = []
+        for sgn in (1.0, -1.0):
+            x = x0.copy()
+            x[k] += sgn * h
+            T = invert_transform(_pose(x))
+            rot = Rotation.from_matrix(T[:3, :3] @ T0[:3, :3].T).as_rotvec()
+            cols.append(np.r_[rot, T[:3, 3]])
+        M[:, k] = (cols[0] - cols[1]) / (2 * h)
+    cov = M @ np.asarray(cov_params, float) @ M.T
+    return 0.5 * (cov + cov.T)
 
 
 def _params(T):
@@ -305,8 +345,10 @@ def fit_pose(
     uv, idx = uv[keep], idx[keep]
     r = res(sol.x)
     rms = float(np.sqrt(np.mean(r**2)))
-    J = sol.jac[:, :6]
-    sd = np.sqrt(np.abs(np.diag(np.linalg.pinv(J.T @ J) * float(r @ r) / max(1, len(r) - 7))))
+    # The parameters' covariance with the edge bias marginalised (the full 7 x 7 inverse).
+    cov_x = np.linalg.pinv(sol.jac.T @ sol.jac)[:6, :6] * float(r @ r) / max(1, len(r) - 7)
+    info = _sphere_harmonics(r, sol.jac, uv, idx, T, artifact, K)
+    cov = pose_covariance(T, cov_x)
     per = [
         {
             "sphere": int(j),
@@ -321,16 +363,71 @@ def fit_pose(
         rms_px=rms,
         points=len(r),
         spheres=n_sph,
-        std_deg=float(np.degrees(np.linalg.norm(sd[:3]))),
-        std_mm=float(np.linalg.norm(sd[3:])),
+        std_deg=float(np.degrees(np.sqrt(np.trace(cov[:3, :3])))),
+        std_mm=float(np.sqrt(np.trace(cov[3:, 3:]))),
         edge_bias_px=bias,
         per_sphere=per,
         rejected_points=int((~keep).sum()),
         outline=(uv, idx),
+        cov=cov,
+        spheres_info=info,
     )
     if rms > max_rms_px:
         fit.artifact2cam, fit.reason = None, f"rms misfit {rms:.2f} px above {max_rms_px} px"
     return fit
+
+
+def _sphere_harmonics(r, J, uv, idx, T, artifact: Artifact, K) -> tuple:
+    """What a view's residuals say of errors common to each sphere's outline: per sphere,
+    the least-squares mean, ``cos`` and ``sin`` of its residuals (px) around its image (a
+    sphere seen larger or smaller, or shifted). Returns ``(A'A, excess, dof)``: with ``A``
+    those harmonics' derivatives by the fit's 7 parameters, ``excess`` the harmonics' sum of
+    squares less what the points' own scatter gives them, and ``dof`` their number less the
+    7 that the fit absorbs. () with too few spheres or points.
+    """
+    cen = _predicted_circles(T, artifact, K)[0]
+    spheres = [j for j in np.unique(idx) if np.sum(idx == j) >= 8]
+    if 3 * len(spheres) <= 7:
+        return ()
+    A, h, noise_tr, leftover, n_pts = [], [], 0.0, 0.0, 0
+    for j in spheres:
+        m = idx == j
+        t = np.arctan2(uv[m, 1] - cen[j, 1], uv[m, 0] - cen[j, 0])
+        H = np.column_stack([np.ones(m.sum()), np.cos(t), np.sin(t)])
+        Hp = np.linalg.pinv(H)
+        A.append(Hp @ J[m])
+        h.append(Hp @ r[m])
+        leftover += float(np.sum((r[m] - H @ h[-1]) ** 2))
+        noise_tr += float(np.trace(np.linalg.pinv(H.T @ H)))
+        n_pts += int(m.sum())
+    A = np.concatenate(A)
+    point_var = leftover / max(1, n_pts - 3 * len(spheres))
+    excess = float(np.sum(np.concatenate(h) ** 2)) - point_var * noise_tr
+    return (A.T @ A, excess, 3 * len(spheres) - 7)
+
+
+def with_sphere_scatter(fits: list) -> list:
+    """The good fits' covariances (``PoseFit.cov``) with each sphere's outline error as one
+    more source: the points of an outline share an error (its shading, its sphere's make),
+    which their own scatter does not show and which moves the pose several times more than
+    it (about 4x on the twin). Its variance per harmonic, ``sigma_s^2``, is pooled over
+    every view (their ``excess`` over their ``dof``); each view's covariance then gains
+    ``sigma_s^2 (A'A)^-1``. Returns the list (the fits changed in place); the pooled
+    ``sigma_s`` is in each fit's ``spheres_info``.
+    """
+    good = [f for f in fits if f.ok and f.cov is not None and len(f.spheres_info) == 3]
+    dof = sum(f.spheres_info[2] for f in good)
+    if not dof:
+        return fits
+    var = max(0.0, sum(f.spheres_info[1] for f in good) / dof)
+    for f in good:
+        AtA = f.spheres_info[0]
+        extra = np.linalg.pinv(AtA)[:6, :6] * var
+        f.cov = f.cov + pose_covariance(f.artifact2cam, extra)
+        f.spheres_info = (*f.spheres_info, float(np.sqrt(var)))
+        f.std_deg = float(np.degrees(np.sqrt(np.trace(f.cov[:3, :3]))))
+        f.std_mm = float(np.sqrt(np.trace(f.cov[3:, 3:])))
+    return fits
 
 
 def track_poses(
@@ -375,7 +472,7 @@ def track_poses(
         out.append(fit)
         if progress is not None:
             progress(fit)
-    return flag_inconsistent(out, F, X)
+    return with_sphere_scatter(flag_inconsistent(out, F, X))
 
 
 #: A pose fit is set aside when the artifact's pose in the base it implies lies this many

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from robogonio.calib.intrinsics import CameraIntrinsics
-from robogonio.frames import check_transform
+from robogonio.frames import check_pose_cov, check_transform
 from robogonio.io.atomic import atomic_write, write_json
 
 __all__ = [
@@ -130,6 +130,19 @@ def _check_stop_poses(poses, name: str) -> dict:
     return out
 
 
+def _check_stop_covs(covs, name: str) -> dict:
+    if not isinstance(covs, dict):
+        raise ValueError(f"{name} must map stops to 6 x 6 covariances")
+    out = {}
+    for k, v in covs.items():
+        try:
+            stop = int(k)
+        except ValueError:
+            raise ValueError(f"{name}: {k!r} is not a stop number") from None
+        out[stop] = check_pose_cov(v, f"{name}[{k}]")
+    return out
+
+
 @dataclass(frozen=True)
 class CellCalibration:
     """The calibration the reduction applies, in mm; ``None`` keeps the rig's nominal value.
@@ -152,6 +165,9 @@ class CellCalibration:
     stop_cam2sample : dict of int to ndarray (4, 4), optional
         The camera pose measured with the artifact, per stop of the plan whose digest is
         ``stop_plan_digest``.
+    stop_pose_cov : dict of int to ndarray (6, 6), optional
+        Those poses' covariances from the artifact's fits, in the sample frame
+        (``robogonio.frames.POSE_COV_ORDER``), for the stops that have one.
     sources : dict
         Where each field came from.
     """
@@ -165,6 +181,7 @@ class CellCalibration:
     nominal_bulbs: tuple | None = None
     stop_cam2sample: dict | None = None
     stop_plan_digest: str | None = None
+    stop_pose_cov: dict | None = None
     sources: dict = field(default_factory=dict)
 
     #: JSON keys besides the fields that a calibration file may carry and the reduction
@@ -187,6 +204,10 @@ class CellCalibration:
                 str(k): np.asarray(v).tolist() for k, v in sorted(self.stop_cam2sample.items())
             }
             out["stop_cam2sample_plan_digest"] = self.stop_plan_digest
+        if self.stop_pose_cov is not None:
+            out["stop_pose_cov"] = {
+                str(k): np.asarray(v).tolist() for k, v in sorted(self.stop_pose_cov.items())
+            }
         out["sources"] = dict(self.sources)
         return out
 
@@ -206,6 +227,7 @@ class CellCalibration:
             "sample2base": check_transform,
             "bulbs_sample_mm": _check_bulbs,
             "stop_cam2sample": _check_stop_poses,
+            "stop_pose_cov": _check_stop_covs,
             "image_size": _check_image_size,
             "nominal_bulbs": _check_bulb_indices,
         }
@@ -233,6 +255,11 @@ class CellCalibration:
             )
         if "stop_cam2sample" in kw:
             kw["stop_plan_digest"] = digest
+        stray = set(kw.get("stop_pose_cov") or ()) - set(kw.get("stop_cam2sample") or ())
+        if stray:
+            raise ValueError(
+                f"{where}: stop_pose_cov has stops {sorted(stray)} that stop_cam2sample lacks"
+            )
         return cls(**kw)
 
 
@@ -396,12 +423,16 @@ class StopPoses:
         The camera matrix when the artifact views refined it.
     median_std_deg : float
         Median orientation uncertainty of the poses.
+    cov : dict of int to ndarray (6, 6)
+        The poses' covariances in the sample frame (``robogonio.frames.POSE_COV_ORDER``),
+        for the stops whose fit gave one (files written before they were kept have none).
     """
 
     cam2sample: dict
     plan_digest: str | None
     K: np.ndarray | None
     median_std_deg: float
+    cov: dict = field(default_factory=dict)
 
 
 def read_stop_poses(path) -> StopPoses:
@@ -416,6 +447,11 @@ def read_stop_poses(path) -> StopPoses:
             for p in d["poses"]
             if p.get("ok")
         }
+        covs = {
+            int(p["stop"]): check_pose_cov(p["cov_sample"], f"{path}: stop {p['stop']} cov")
+            for p in d["poses"]
+            if p.get("ok") and p.get("cov_sample") is not None
+        }
     except (KeyError, TypeError) as exc:
         raise ValueError(f"{path}: a pose without stop or cam2sample ({exc})") from exc
     K = None
@@ -425,7 +461,7 @@ def read_stop_poses(path) -> StopPoses:
     info = path.parent.parent / "session.json"  # files written before the digest was kept
     if digest is None and info.exists():
         digest = read_json(info, "session description").get("plan_digest")
-    return StopPoses(poses, digest, K, float(d.get("median_std_deg") or 0.0))
+    return StopPoses(poses, digest, K, float(d.get("median_std_deg") or 0.0), covs)
 
 
 def read_pose_pairs(path) -> tuple[np.ndarray, np.ndarray]:

@@ -615,6 +615,7 @@ def combined_calibration(folder, poses=None, bulbs=None) -> CellCalibration:
         if measured.K is not None:
             kw["K"] = measured.K
         kw["stop_cam2sample"], kw["stop_plan_digest"] = measured.cam2sample, measured.plan_digest
+        kw["stop_pose_cov"] = measured.cov or None
         sources["stop_cam2sample"] = str(poses)
     if bulbs is not None:
         kw["bulbs_sample_mm"] = read_bulbs(bulbs)

@@ -572,7 +572,7 @@ def reduce_sessions(
     levels = budget_levels(cfg.uncertainty, calibration, roi_radius_mm)
     sigma_b = bulb_sigmas(cfg.uncertainty, calibration, cfg.lights.count)
     samples = _with_budget(samples, [r[1] for r in rows], sides[0].sensor, ref_brdf, levels,
-                           sigma_b[li])  # fmt: skip
+                           sigma_b[li], pose_covs(calibration, st))  # fmt: skip
     report = _report(samples, pairs, missing, geo, corrected_reference, roi_radius_mm)
     report["uncertainty"] = budget_summary(wi, wo, samples.budget, levels)
     report["uncertainty"]["nominal_bulbs"] = _nominal_bulbs(samples, calibration)
@@ -605,16 +605,18 @@ def _model(ref_brdf, wi, wo, channels: int) -> np.ndarray:
     return np.asarray(ref_brdf(wi, wo))
 
 
-def _with_budget(samples: Samples, extras, sensor, ref_brdf, levels, bulb_sigma) -> Samples:
+def _with_budget(samples, extras, sensor, ref_brdf, levels, bulb_sigma, pose_cov) -> Samples:
     """``samples`` with their uncertainty budget: ``rel_unc`` its combined uncertainty;
-    ``bulb_sigma`` (n,): each sample's bulb position uncertainty per axis, mm.
+    ``bulb_sigma`` (n,): each sample's bulb position uncertainty per axis, mm; ``pose_cov``
+    (n, 6, 6) or None: its stop's camera pose covariance (``pose_covs``).
     """
     cam, bulb, lm, lr, g, H = (np.array(v) for v in zip(*extras, strict=True))
     s = samples
     c = len(s.channels)
     f_ref, ptfe = _model(ref_brdf, s.wi, s.wo, c), _model(_ptfe(s.channels), s.wi, s.wo, c)
     inputs = BudgetInputs(s.wi, s.wo, cam, bulb, s.values, s.valid, s.rel_unc, lm, lr,
-                          sensor.full_range_dn, f_ref, ptfe, g, H, bulb_sigma)  # fmt: skip
+                          sensor.full_range_dn, f_ref, ptfe, g, H, bulb_sigma,
+                          pose_cov)  # fmt: skip
     b = budget(inputs, levels)
     return dataclasses.replace(s, rel_unc=b.combined, budget=b)
 
@@ -642,6 +644,20 @@ def budget_levels(u, calibration, roi_radius_mm: float) -> UncertaintyLevels:
     poses = cal is not None and bool(cal.stop_cam2sample)
     bulbs = cal is not None and cal.bulbs_sample_mm is not None
     return UncertaintyLevels.stated(u, poses, bulbs, roi_radius_mm)
+
+
+def pose_covs(calibration, stops) -> np.ndarray | None:
+    """Each sample's camera pose covariance (n, 6, 6) from the calibration's artifact fits,
+    by its stop (``stops``, n), NaN for a stop without one; None when the calibration holds
+    none (the budget then takes the stated levels for every stop).
+    """
+    cal = as_calibration(calibration)
+    if cal is None or not cal.stop_pose_cov or not cal.stop_cam2sample:
+        return None
+    out = np.full((len(stops), 6, 6), np.nan)
+    for stop, cov in cal.stop_pose_cov.items():
+        out[np.asarray(stops) == stop] = cov
+    return out
 
 
 def bulb_sigmas(u, calibration, n_lights: int) -> np.ndarray:

@@ -25,6 +25,7 @@ __all__ = [
     "plan_samples",
     "pose_errors",
     "pose_errors_against_truth",
+    "pose_term_from_truth",
     "sample_errors",
     "sample_level_errors",
     "true_cube",
@@ -301,11 +302,45 @@ def plan_samples(plan, brdf, noise: float = SAMPLE_LEVEL_NOISE, seed: int = 0):
     return Samples.from_arrays(wi, wo, rgb)
 
 
-def plan_budget_inputs(plan, brdf):
+def pose_term_from_truth(brdf, cam, bulb, cov, channel: int = 0) -> np.ndarray:
+    """The camera pose's term of samples (n,) built from its cause and the truth ``brdf``:
+    for each component of the pose's error (``robogonio.frames.POSE_COV_ORDER``) the true
+    camera is rotated and moved by it, its ray through the sample centre's pixels is traced
+    to the sample plane, and ``ln f`` at that point and camera is differenced centrally;
+    the term is ``sqrt(L cov L')`` with those changes ``L`` (n, 6) and ``cov`` (6, 6) or
+    (n, 6, 6). ``cam``, ``bulb``: (n, 3) in the sample frame, the camera looking at the
+    centre.
+    """
+    from scipy.spatial.transform import Rotation
+
+    from robogonio.brdf.reduction import directions
+
+    cam, bulb = np.asarray(cam, float), np.asarray(bulb, float)
+    n, look = len(cam), -cam / np.linalg.norm(cam, axis=1, keepdims=True)
+
+    def lnf(delta):
+        centre = cam + delta[3:]
+        ray = Rotation.from_rotvec(delta[:3]).apply(look)
+        hit = centre - (centre[:, 2] / ray[:, 2])[:, None] * ray
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.log(np.asarray(brdf(*directions(centre, bulb, hit)))[:, channel])
+
+    L = np.zeros((n, 6))
+    for k, step in enumerate([1e-5] * 3 + [1e-3] * 3):
+        e = np.eye(6)[k] * step
+        L[:, k] = (lnf(e) - lnf(-e)) / (2 * step)
+    cov = np.broadcast_to(np.asarray(cov, float), (n, 6, 6))
+    return np.sqrt(np.einsum("ni,nij,nj->n", L, cov, L))
+
+
+def plan_budget_inputs(plan, brdf, image_slope: bool = False):
     """The uncertainty budget's inputs (``robogonio.brdf.budget.BudgetInputs``) of a plan's
     captures valued by the truth (nominal camera stops and bulbs, the sample centre; noise
     0.1 %, the two signals at 30 and 50 % of a 16,000 DN range, a 1/pi reference), and each
-    capture's bulb: what the budget makes of a scan's geometry without its images.
+    capture's bulb: what the budget makes of a scan's geometry without its images, or with
+    ``image_slope`` the slope across the region that ideal images would show (the truth's
+    ``ln f`` differenced across the surface, 0.5 mm either side, the camera and bulb held;
+    no curvature).
     """
     from robogonio.brdf.budget import BudgetInputs
     from robogonio.brdf.reduction import directions
@@ -320,8 +355,18 @@ def plan_budget_inputs(plan, brdf):
     def full(v):
         return np.full((n, 3), v)
 
+    G = None
+    if image_slope:
+        G = np.zeros((n, f.shape[1], 2))
+        for a in range(2):
+            e = np.eye(3)[a] * 0.5
+            with np.errstate(divide="ignore", invalid="ignore"):
+                up, down = (np.log(np.asarray(brdf(*directions(cam, bulb, x)), float))
+                            for x in (e, -e))  # fmt: skip
+            G[:, :, a] = (up - down) / 1.0
     inp = BudgetInputs(wi, wo, cam, bulb, f, np.repeat(ok[:, None], 3, 1), full(1e-3), full(0.3),
-                       full(0.5), 16000.0, full(1 / np.pi), full(1 / np.pi))  # fmt: skip
+                       full(0.5), 16000.0, full(1 / np.pi), full(1 / np.pi), G,
+                       None if G is None else np.zeros((n, f.shape[1], 2, 2)))  # fmt: skip
     return inp, np.asarray(plan.schedule.light)
 
 
