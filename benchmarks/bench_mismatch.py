@@ -2,11 +2,17 @@
 
 Run:  .venv/bin/python benchmarks/bench_mismatch.py [--step-deg 30] [--scale 0.03]
           [--twins 20] [--levels 0.5,1,1.5,2] [--sources all,bulbs,camera,...]
-          [--materials rgl/paper_white_rgb,...] [--out mismatch_30deg]
+          [--materials rgl/paper_white_rgb,...] [--calibrated [--calib-scale 0.0625]]
+          [--first-twin 0] [--out mismatch_30deg]
 
 Each point of the sweep is a world (``robogonio.rig.sim.world``) whose error sources of one
 group (``SOURCES``), or of all together, are the twin's defaults times a level, while the
-reduction keeps its stated levels (``[uncertainty]``, nominal geometry). For each of
+reduction keeps its stated levels (``[uncertainty]``). The geometry is the nominal rig's, or
+with ``--calibrated`` each twin's own calibration: an artifact scan and a mirror scan (at
+``--calib-scale``, where the spheres' outlines are wide enough to fit), the camera poses
+from the artifact (each stop's covariance with them) and the bulbs through the mirror, with
+the twin's own intrinsics (as a checkerboard calibration gives them: the artifact's and
+the mirror's figures without an intrinsics error) and the nominal camera-to-flange. For each of
 ``--twins`` seeds (its own panel, mounting, bulbs, robot and error draws; the certificate's
 error drawn once per twin and common to all its samples) the Spectralon and every material
 are scanned and reduced. Printed per point: the per-twin coverage (truth within 2 u, over
@@ -19,6 +25,7 @@ benchmarks/results/<out>.json.
 from __future__ import annotations
 
 import argparse
+import json
 import tempfile
 import time
 from pathlib import Path
@@ -28,10 +35,19 @@ import numpy as np
 from _results import save_results
 from robogonio.acquire import AcquireOptions, acquire_twin
 from robogonio.brdf.consistency import consistency
+from robogonio.calib.intrinsics import CameraIntrinsics
 from robogonio.config import default_config
+from robogonio.io.atomic import write_json
+from robogonio.io.calibration import write_intrinsics
 from robogonio.io.materials import load_material
 from robogonio.plan import make_plan
 from robogonio.rig.sim.twin import TwinParams
+from robogonio.workflows.calibration import (
+    calibrate_artifact_session,
+    calibrate_mirror_session,
+    combined_calibration,
+    twin_annotation,
+)
 from robogonio.workflows.reduce import reduce_sessions
 
 MATERIALS = [
@@ -63,24 +79,56 @@ def world(base: TwinParams, source: str, level: float) -> TwinParams:
     return base.varied(**tables)
 
 
-def one_twin(plan, params, seed, materials, d: Path) -> dict:
+def _camera_folder(folder: Path, session: Path, cfg) -> Path:
+    """A calibration folder with the twin's own intrinsics for ``session``'s images and the
+    nominal camera-to-flange.
+    """
+    t = json.loads((session / "truth" / "truth.json").read_text())
+    h, w = t["image_shape"]
+    folder.mkdir(parents=True, exist_ok=True)
+    write_intrinsics(folder / "intrinsics.json", CameraIntrinsics(
+        K=np.array(t["K"]), distortion=np.array(t["distortion"]), image_size=(w, h)))  # fmt: skip
+    write_json(folder / "handeye.json", {"cam2flange": cfg.camera.cam2flange.tolist()})
+    return folder
+
+
+def calibrate_twin(plan, params, seed, d: Path, calib_scale: float, ref: Path):
+    """The twin's calibration (see the module's description) for sessions like ``ref``."""
+    opts = AcquireOptions(progress=False)
+    cp = params.varied(scale=calib_scale)
+    art, mir = d / f"art{seed}", d / f"mir{seed}"
+    acquire_twin(plan, "artifact", art, seed=seed, params=cp, options=opts)
+    acquire_twin(plan, "mirror", mir, seed=seed, params=cp, options=opts)
+    cfg = default_config()
+    cal = _camera_folder(d / f"cal{seed}", art, cfg)
+    calibrate_artifact_session(art, twin_annotation(art), calibration=cal)
+    poses = art / "calibration" / "poses.json"
+    calibrate_mirror_session(mir, calibration=cal, poses=poses)
+    own = _camera_folder(d / f"own{seed}", ref, cfg)
+    return combined_calibration(own, poses=poses, bulbs=mir / "calibration" / "bulbs.json")
+
+
+def one_twin(plan, params, seed, materials, d: Path, calib_scale=None) -> dict:
     opts = AcquireOptions(progress=False)
     ref = d / f"s{seed}"
     acquire_twin(plan, "spectralon", ref, seed=seed, params=params, options=opts)
-    inside, n, z, flags = 0, 0, [], []
+    cal = None if calib_scale is None else calibrate_twin(plan, params, seed, d, calib_scale, ref)
+    inside, n, z, flags, ratios = 0, 0, [], [], []
     for name in materials:
         root = d / f"{name.replace('/', '_')}_{seed}"
         acquire_twin(plan, "material", root, seed=seed, params=params, options=opts,
                      material=name)  # fmt: skip
-        s, _ = reduce_sessions(root, ref, corrected_reference=True)
+        s, _ = reduce_sessions(root, ref, cal, corrected_reference=True)
         f = load_material(name)(s.wi, s.wo)
         ok = s.valid & np.isfinite(s.rel_unc) & (f > 0)
         zz = np.abs(s.values / np.where(f > 0, f, np.nan) - 1) / s.rel_unc
         inside += int(np.sum(zz[ok] <= 2))
         n += int(ok.sum())
         z.append(zz[ok])
-        flags.append(bool(consistency(s)["flagged"]))
-    return {"coverage": inside / n, "z": np.concatenate(z), "flagged": flags}
+        check = consistency(s)
+        flags.append(bool(check["flagged"]))
+        ratios.append(check["all"].get("robust_ratio", np.nan))
+    return {"coverage": inside / n, "z": np.concatenate(z), "flagged": flags, "ratio": ratios}
 
 
 def main() -> None:
@@ -91,6 +139,9 @@ def main() -> None:
     ap.add_argument("--levels", default="0.5,1,1.5,2")
     ap.add_argument("--sources", default="all")
     ap.add_argument("--materials", default=",".join(MATERIALS))
+    ap.add_argument("--calibrated", action="store_true")
+    ap.add_argument("--calib-scale", type=float, default=0.0625)
+    ap.add_argument("--first-twin", type=int, default=0)
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     materials, levels = args.materials.split(","), [float(v) for v in args.levels.split(",")]
@@ -101,17 +152,20 @@ def main() -> None:
     base = TwinParams(scale=args.scale).varied(
         references={"reference_rel_unc": half, "certificate_offset_rel": half}
     )
+    calib = args.calib_scale if args.calibrated else None
     res = {"step_deg": args.step_deg, "scale": args.scale, "twins": args.twins,
-           "materials": materials, "points": []}  # fmt: skip
+           "first_twin": args.first_twin, "materials": materials,
+           "geometry": "calibrated" if calib else "nominal", "calib_scale": calib,
+           "points": []}  # fmt: skip
     print(f"{'source':10s} {'level':>5s} {'per-twin coverage: median [p10, p90]':>38s} "
-          f"{'pooled':>7s} {'med |z|':>8s} {'check flags':>12s}")  # fmt: skip
+          f"{'pooled':>7s} {'med |z|':>8s} {'check flags':>12s} {'ratio':>6s}")  # fmt: skip
     t0 = time.perf_counter()
     for source in args.sources.split(","):
         for level in levels:
             params = world(base, source, level)
             with tempfile.TemporaryDirectory() as d:
-                runs = [one_twin(plan, params, 100 + k, materials, Path(d))
-                        for k in range(args.twins)]  # fmt: skip
+                runs = [one_twin(plan, params, 100 + k, materials, Path(d), calib)
+                        for k in range(args.first_twin, args.first_twin + args.twins)]  # fmt: skip
             cov = np.array([r["coverage"] for r in runs])
             z = np.concatenate([r["z"] for r in runs])
             flags = np.array([r["flagged"] for r in runs])  # (twins, materials)
@@ -124,15 +178,19 @@ def main() -> None:
                 "median_abs_z": round(float(np.median(z)), 4),
                 "flag_rate_per_scan": round(float(flags.mean()), 4),
                 "flag_rate_per_twin_any": round(float(flags.any(axis=1).mean()), 4),
+                "check_ratio_per_scan": [[round(float(v), 3) for v in r["ratio"]] for r in runs],
+                "check_ratio_median": round(float(np.nanmedian([r["ratio"] for r in runs])), 3),
             }  # fmt: skip
             res["points"].append(p)
             lo, hi = p["coverage_p10_p90"]
             print(f"{source:10s} {level:5.2f} {100 * p['coverage_median']:20.1f} % "
                   f"[{100 * lo:5.1f}, {100 * hi:5.1f}] {100 * p['coverage_pooled']:6.1f}% "
-                  f"{p['median_abs_z']:8.3f} {100 * p['flag_rate_per_scan']:10.1f} %",
+                  f"{p['median_abs_z']:8.3f} {100 * p['flag_rate_per_scan']:10.1f} % "
+                  f"{p['check_ratio_median']:6.2f}",
                   flush=True)  # fmt: skip
     res["compute_s"] = round(time.perf_counter() - t0, 1)
-    save_results(args.out or f"mismatch_{args.step_deg:g}deg", res)
+    geo = "_calibrated" if calib else ""
+    save_results(args.out or f"mismatch_{args.step_deg:g}deg{geo}", res)
     print(
         f"({res['compute_s']:.0f} s; check flags: share of scans whose repeated "
         "measurements scatter beyond the stated uncertainty)"

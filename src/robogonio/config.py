@@ -710,6 +710,13 @@ class UncertaintyConfig(_Section):
     camera_angle_deg: float = _f(
         0.1, "camera pointing, calibrated with the artifact, per axis, deg", 0.0, 10.0
     )
+    camera_view_deg: float = _f(
+        0.02,
+        "camera pointing, per view of the artifact, that its fit's residuals do not show (the "
+        "outlines' shading), per axis, deg",
+        0.0,
+        10.0,
+    )
     camera_angle_nominal_deg: float = _f(
         0.35, "camera pointing from the nominal rig (mounting and robot), per axis, deg", 0.0, 10.0
     )

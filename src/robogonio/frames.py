@@ -54,9 +54,10 @@ def check_pose_cov(cov, name: str = "pose covariance") -> np.ndarray:
     if c.shape != (6, 6) or not np.all(np.isfinite(c)):
         raise ValueError(f"{name} must be a finite 6 x 6 matrix {POSE_COV_ORDER}")
     scale = max(float(np.abs(c).max()), 1e-300)
-    if np.abs(c - c.T).max() > 1e-9 * scale:
+    u = c / scale
+    if np.abs(u - u.T).max() > 1e-9:
         raise ValueError(f"{name} is not symmetric")
-    if np.linalg.eigvalsh(0.5 * (c + c.T)).min() < -1e-9 * scale:
+    if np.linalg.eigvalsh(0.5 * (u + u.T)).min() < -1e-9:
         raise ValueError(f"{name} is not positive semi-definite (a negative variance)")
     return 0.5 * (c + c.T)
 

@@ -250,8 +250,10 @@ def test_budget_terms_respond_to_their_levels():
         base.combined**2, sum(base.terms[t] ** 2 for t in B.TERMS), rtol=1e-12
     )
     lv = B.UncertaintyLevels.stated()
-    double = B.budget(inp, dataclasses.replace(lv, camera_position_mm=2 * lv.camera_position_mm,
-                                               camera_angle_deg=2 * lv.camera_angle_deg))  # fmt: skip
+    twice = dataclasses.replace(
+        lv, camera_position_mm=2 * lv.camera_position_mm, camera_angle_deg=2 * lv.camera_angle_deg
+    )
+    double = B.budget(inp, twice)
     np.testing.assert_allclose(
         double.terms["camera_pose"], 2 * base.terms["camera_pose"], rtol=1e-9
     )
@@ -420,7 +422,9 @@ def test_the_region_and_height_terms_are_what_their_causes_do():
     cov = 0.04 * a[:, :, None] * a[:, None, :] + np.eye(6) * 1e-12
     fitted = B.budget(dataclasses.replace(flat, pose_cov=cov), lv)
     centre = np.sqrt(0.04 / 3)  # the fit's centre, per axis (its trace over 3)
-    want = np.fmax(_direct_pose_term(lnf, inp.cam, cov), centre * floor / lv.camera_position_mm)
+    # The fit's covariance gains each view's unseen pointing error.
+    view = cov + np.diag([np.radians(lv.camera_view_deg) ** 2] * 3 + [0.0] * 3)
+    want = np.fmax(_direct_pose_term(lnf, inp.cam, view), centre * floor / lv.camera_position_mm)
     good, r = _close(fitted.terms["camera_pose"][ok, 0], want[ok])
     assert good, (r.min(), r.max())
     # With the stated levels the common part, independent of it.

@@ -10,10 +10,12 @@ from scipy.spatial.transform import Rotation
 
 from robogonio.acquire import AcquireOptions, acquire_twin
 from robogonio.acquire.session import Session
+from robogonio.brdf.budget import pose_jacobians
 from robogonio.calib.artifact import (
     Artifact,
     fit_pose,
     initial_pose,
+    pose_covariance,
     refine_intrinsics,
     silhouette_residuals,
 )
@@ -26,7 +28,7 @@ from robogonio.workflows.calibration import (
     read_annotation,
     twin_annotation,
 )
-from robogonio.workflows.score import pose_errors_against_truth
+from robogonio.workflows.score import pose_errors_against_truth, true_camera_poses
 
 #: One worker runs this module: its module fixtures are built once.
 pytestmark = pytest.mark.xdist_group("test_artifact")
@@ -34,6 +36,9 @@ pytestmark = pytest.mark.xdist_group("test_artifact")
 #: Median pose error on 422 x 338 px twin images with calibrated intrinsics along a 30 deg
 #: trajectory (the issue's goals, 0.05 deg and 0.2 mm, hold in the benchmark).
 POSE_DEG, POSE_MM = 0.05, 0.3
+#: The true regions' miss from stop to stop over the stated one: within this range (the
+#: fit's covariance alone gives 6.9 on this session, its residuals' shared part being ~0).
+POSE_COV_RATIO = (0.5, 2.0)
 
 
 def _tangent_points(o, c, R, n=24):
@@ -111,6 +116,55 @@ def test_poses_from_the_artifact_match_the_truth(artifact_session):
     # The joint intrinsics refinement keeps a good calibration good.
     K1, _fits1, rms = refine_intrinsics(fits, np.array(out["K"]))
     assert abs(K1[0, 0] / out["K"][0][0] - 1) < 0.005 and rms < 0.3
+
+
+def test_the_pose_covariance_is_the_parameters_carried_to_the_sample_frame():
+    # Draws of the fit's parameters (rotation vector and translation of artifact2cam), each
+    # turned into the camera's rotation and centre in the sample frame by matrices: their
+    # covariance is the one carried by derivatives.
+    rng = np.random.default_rng(8)
+    T = invert_transform(look_at(np.array([120.0, -80.0, 300.0]), np.zeros(3), [0, 0, -1.0]))
+    A = rng.normal(size=(6, 6)) * np.r_[[2e-4] * 3, [0.05] * 3][:, None]
+    cov_x = A @ A.T
+    x0 = np.r_[Rotation.from_matrix(T[:3, :3]).as_rotvec(), T[:3, 3]]
+    draws = rng.multivariate_normal(x0, cov_x, 20000)
+    R0 = T[:3, :3].T  # cam2sample's rotation
+    out = []
+    for x in draws:
+        R = Rotation.from_rotvec(x[:3]).as_matrix()
+        out.append(np.r_[Rotation.from_matrix(R.T @ R0.T).as_rotvec(), -R.T @ x[3:]])
+    want = np.cov(np.array(out).T)
+    got = pose_covariance(T, cov_x)
+    sd = np.sqrt(np.diag(want))
+    np.testing.assert_allclose(got / np.outer(sd, sd), want / np.outer(sd, sd), atol=0.03)
+
+
+def test_the_pose_covariance_states_where_the_region_falls(artifact_session):
+    # The region of interest is where a camera's ray through the sample centre's pixels
+    # meets the sample: each stop's covariance, with the pointing error of a view that the
+    # fit's residuals do not show, carried there (``pose_jacobians``), must give the true
+    # poses' misses from stop to stop (their spread about their mean: the part common to
+    # every stop is the calibration's stated term).
+    from robogonio.config import UncertaintyConfig
+
+    view = np.diag([np.radians(UncertaintyConfig().camera_view_deg) ** 2] * 3 + [0.0] * 3)
+    root = artifact_session
+    fits, _ = calibrate_artifact_session(root, twin_annotation(root))
+    saved = json.loads((root / "calibration" / "poses.json").read_text())
+    assert all(len(p["cov_sample"]) == 6 for p in saved["poses"] if p["ok"])
+    true = true_camera_poses(root)
+    miss, stated = [], []
+    for f in fits:
+        est, tr = invert_transform(f.artifact2cam), true[f.capture]
+        u = -est[:3, 3] / np.linalg.norm(est[:3, 3])
+        ray, c = tr[:3, :3] @ (est[:3, :3].T @ u), tr[:3, 3]
+        miss.append((c - c[2] / ray[2] * ray)[:2])
+        Dx = pose_jacobians(est[None, :3, 3])[0][0, :2]
+        stated.append(np.sqrt(np.trace(Dx @ (f.cov + view) @ Dx.T)))
+    miss = np.array(miss)
+    spread = np.sqrt(np.mean(np.sum((miss - miss.mean(0)) ** 2, axis=1)))
+    ratio = spread / np.median(stated)
+    assert POSE_COV_RATIO[0] < ratio < POSE_COV_RATIO[1], ratio
 
 
 def test_bad_annotations_are_refused(artifact_session, tmp_path):

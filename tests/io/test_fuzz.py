@@ -71,6 +71,7 @@ calibration_keys = st.sampled_from(
         "bulbs_sample_mm",
         "stop_cam2sample",
         "stop_cam2sample_plan_digest",
+        "stop_pose_cov",
         "sources",
     ]
 )

@@ -138,6 +138,9 @@ class UncertaintyLevels:
         Standard uncertainty of the camera's centre and of a bulb, per axis, mm.
     camera_angle_deg : float
         Standard uncertainty of the camera's pointing, per axis, deg.
+    camera_view_deg : float
+        With each stop's covariance from the artifact's fit: the pointing error of each
+        view that the fit's residuals do not show, per axis, deg (added to each stop's).
     sample_height_mm : float
         Standard uncertainty of each surface's height against the stand, mm.
     roi_radius_mm, bulb_radius_mm : float
@@ -161,6 +164,7 @@ class UncertaintyLevels:
     stray_fraction: float
     nonlinearity: float
     black_level_dn: float
+    camera_view_deg: float = 0.0
 
     @classmethod
     def stated(
@@ -186,6 +190,7 @@ class UncertaintyLevels:
             stray_fraction=u.stray_fraction,
             nonlinearity=u.nonlinearity,
             black_level_dn=u.black_level_dn,
+            camera_view_deg=u.camera_view_deg,
         )
 
 
@@ -248,9 +253,10 @@ class BudgetInputs:
 
     def pose_covs(self, levels) -> tuple[np.ndarray, np.ndarray]:
         """The camera pose's covariance of each sample's stop (n, 6, 6) and the part common
-        to every stop (6, 6): the fits' own and the stated levels where the fits gave them
-        (a sample whose stop has none takes the stated levels as its own), else the stated
-        levels per axis and nothing common.
+        to every stop (6, 6): where the fits gave them, each fit's own plus the pointing error
+        of a view that its residuals do not show (``camera_view_deg`` per axis), and the
+        stated levels as the common part (a sample whose stop has none takes the stated
+        levels as its own); else the stated levels per axis and nothing common.
         """
         n = len(self.wi)
         stated = np.diag([np.radians(levels.camera_angle_deg) ** 2] * 3
@@ -258,6 +264,7 @@ class BudgetInputs:
         if self.pose_cov is None:
             return np.broadcast_to(stated, (n, 6, 6)), np.zeros((6, 6))
         cov = np.array(self.pose_cov, float).reshape(n, 6, 6)
+        cov[:, :3, :3] += np.eye(3) * np.radians(levels.camera_view_deg) ** 2
         none = ~np.isfinite(cov).all(axis=(1, 2))
         cov[none] = stated
         return cov, stated

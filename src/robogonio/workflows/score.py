@@ -28,6 +28,7 @@ __all__ = [
     "pose_term_from_truth",
     "sample_errors",
     "sample_level_errors",
+    "true_camera_poses",
     "true_cube",
 ]
 
@@ -98,6 +99,13 @@ def handeye_errors(root, cam2flange) -> dict:
         "rotation_deg": float(np.degrees(rotation_angle_between(est, X))),
         "translation_mm": float(np.linalg.norm(est[:3, 3] - X[:3, 3])),
     }
+
+
+def true_camera_poses(root) -> dict:
+    """The twin session's true camera pose of every capture, cam2sample (4, 4), mm."""
+    t = _truth(root)
+    base2sample = invert_transform(np.array(t["sample2base"]))
+    return {c: base2sample @ T for c, T in _true_cam2base(root).items()}
 
 
 def pose_errors_against_truth(root, fits, K=None) -> dict:
