@@ -113,7 +113,7 @@ def one_twin(plan, params, seed, materials, d: Path, calib_scale=None) -> dict:
     ref = d / f"s{seed}"
     acquire_twin(plan, "spectralon", ref, seed=seed, params=params, options=opts)
     cal = None if calib_scale is None else calibrate_twin(plan, params, seed, d, calib_scale, ref)
-    inside, n, z, flags, ratios = 0, 0, [], [], []
+    inside, n, z, flags, ratios, per = 0, 0, [], [], [], {}
     for name in materials:
         root = d / f"{name.replace('/', '_')}_{seed}"
         acquire_twin(plan, "material", root, seed=seed, params=params, options=opts,
@@ -124,11 +124,13 @@ def one_twin(plan, params, seed, materials, d: Path, calib_scale=None) -> dict:
         zz = np.abs(s.values / np.where(f > 0, f, np.nan) - 1) / s.rel_unc
         inside += int(np.sum(zz[ok] <= 2))
         n += int(ok.sum())
+        per[name] = round(float(np.mean(zz[ok] <= 2)), 4)
         z.append(zz[ok])
         check = consistency(s)
         flags.append(bool(check["flagged"]))
         ratios.append(check["all"].get("robust_ratio", np.nan))
-    return {"coverage": inside / n, "z": np.concatenate(z), "flagged": flags, "ratio": ratios}
+    return {"coverage": inside / n, "z": np.concatenate(z), "flagged": flags, "ratio": ratios,
+            "per_material": per}  # fmt: skip
 
 
 def main() -> None:
@@ -180,6 +182,12 @@ def main() -> None:
                 "flag_rate_per_twin_any": round(float(flags.any(axis=1).mean()), 4),
                 "check_ratio_per_scan": [[round(float(v), 3) for v in r["ratio"]] for r in runs],
                 "check_ratio_median": round(float(np.nanmedian([r["ratio"] for r in runs])), 3),
+                "coverage_per_material": {
+                    m: {"median": float(np.median([r["per_material"][m] for r in runs])),
+                        "p10_p90": [float(v) for v in np.percentile(
+                            [r["per_material"][m] for r in runs], [10, 90])]}
+                    for m in materials
+                },
             }  # fmt: skip
             res["points"].append(p)
             lo, hi = p["coverage_p10_p90"]
