@@ -3,7 +3,7 @@
 Run:  .venv/bin/python benchmarks/bench_mismatch.py [--step-deg 30] [--scale 0.03]
           [--twins 20] [--levels 0.5,1,1.5,2] [--sources all,bulbs,camera,...]
           [--materials rgl/paper_white_rgb,...] [--calibrated [--calib-scale 0.0625]]
-          [--first-twin 0] [--out mismatch_30deg]
+          [--first-twin 0] [--work DIR] [--out mismatch_30deg]
 
 Each point of the sweep is a world (``robogonio.rig.sim.world``) whose error sources of one
 group (``SOURCES``), or of all together, are the twin's defaults times a level, while the
@@ -25,6 +25,7 @@ benchmarks/results/<out>.json.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import tempfile
 import time
@@ -79,6 +80,15 @@ def world(base: TwinParams, source: str, level: float) -> TwinParams:
     return base.varied(**tables)
 
 
+def _scan(plan, kind, root: Path, seed, params, **kw) -> None:
+    """Acquire a twin session, or finish one already in ``root`` (a sweep run again on the
+    same ``--work`` folder takes only what it lacks).
+    """
+    resume = (root / "session.json").exists()
+    opts = AcquireOptions(progress=False, resume=resume)
+    acquire_twin(plan, kind, root, seed=seed, params=params, options=opts, **kw)
+
+
 def _camera_folder(folder: Path, session: Path, cfg) -> Path:
     """A calibration folder with the twin's own intrinsics for ``session``'s images and the
     nominal camera-to-flange.
@@ -94,30 +104,29 @@ def _camera_folder(folder: Path, session: Path, cfg) -> Path:
 
 def calibrate_twin(plan, params, seed, d: Path, calib_scale: float, ref: Path):
     """The twin's calibration (see the module's description) for sessions like ``ref``."""
-    opts = AcquireOptions(progress=False)
     cp = params.varied(scale=calib_scale)
     art, mir = d / f"art{seed}", d / f"mir{seed}"
-    acquire_twin(plan, "artifact", art, seed=seed, params=cp, options=opts)
-    acquire_twin(plan, "mirror", mir, seed=seed, params=cp, options=opts)
+    _scan(plan, "artifact", art, seed, cp)
+    _scan(plan, "mirror", mir, seed, cp)
     cfg = default_config()
     cal = _camera_folder(d / f"cal{seed}", art, cfg)
-    calibrate_artifact_session(art, twin_annotation(art), calibration=cal)
-    poses = art / "calibration" / "poses.json"
-    calibrate_mirror_session(mir, calibration=cal, poses=poses)
+    poses, bulbs = art / "calibration" / "poses.json", mir / "calibration" / "bulbs.json"
+    if not poses.exists():
+        calibrate_artifact_session(art, twin_annotation(art), calibration=cal)
+    if not bulbs.exists():
+        calibrate_mirror_session(mir, calibration=cal, poses=poses)
     own = _camera_folder(d / f"own{seed}", ref, cfg)
-    return combined_calibration(own, poses=poses, bulbs=mir / "calibration" / "bulbs.json")
+    return combined_calibration(own, poses=poses, bulbs=bulbs)
 
 
 def one_twin(plan, params, seed, materials, d: Path, calib_scale=None) -> dict:
-    opts = AcquireOptions(progress=False)
     ref = d / f"s{seed}"
-    acquire_twin(plan, "spectralon", ref, seed=seed, params=params, options=opts)
+    _scan(plan, "spectralon", ref, seed, params)
     cal = None if calib_scale is None else calibrate_twin(plan, params, seed, d, calib_scale, ref)
     inside, n, z, flags, ratios, per = 0, 0, [], [], [], {}
     for name in materials:
         root = d / f"{name.replace('/', '_')}_{seed}"
-        acquire_twin(plan, "material", root, seed=seed, params=params, options=opts,
-                     material=name)  # fmt: skip
+        _scan(plan, "material", root, seed, params, material=name)
         s, _ = reduce_sessions(root, ref, cal, corrected_reference=True)
         f = load_material(name)(s.wi, s.wo)
         ok = s.valid & np.isfinite(s.rel_unc) & (f > 0)
@@ -133,6 +142,20 @@ def one_twin(plan, params, seed, materials, d: Path, calib_scale=None) -> dict:
             "per_material": per}  # fmt: skip
 
 
+@contextlib.contextmanager
+def _work(folder, source: str, level: float, many: bool):
+    """The sweep point's folder: ``folder`` (its ``source_level`` subfolder when the sweep
+    has several points), kept; or a temporary one.
+    """
+    if folder is None:
+        with tempfile.TemporaryDirectory() as d:
+            yield d
+        return
+    d = Path(folder) / f"{source}_{level:g}" if many else Path(folder)
+    d.mkdir(parents=True, exist_ok=True)
+    yield d
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--step-deg", type=float, default=30.0)
@@ -144,6 +167,13 @@ def main() -> None:
     ap.add_argument("--calibrated", action="store_true")
     ap.add_argument("--calib-scale", type=float, default=0.0625)
     ap.add_argument("--first-twin", type=int, default=0)
+    ap.add_argument(
+        "--work",
+        type=Path,
+        default=None,
+        help="keep the sessions here (a folder per point when there are several) and reuse "
+        "those already taken; default: a temporary folder",
+    )
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     materials, levels = args.materials.split(","), [float(v) for v in args.levels.split(",")]
@@ -162,10 +192,11 @@ def main() -> None:
     print(f"{'source':10s} {'level':>5s} {'per-twin coverage: median [p10, p90]':>38s} "
           f"{'pooled':>7s} {'med |z|':>8s} {'check flags':>12s} {'ratio':>6s}")  # fmt: skip
     t0 = time.perf_counter()
+    many = len(args.sources.split(",")) * len(levels) > 1
     for source in args.sources.split(","):
         for level in levels:
             params = world(base, source, level)
-            with tempfile.TemporaryDirectory() as d:
+            with _work(args.work, source, level, many) as d:
                 runs = [one_twin(plan, params, 100 + k, materials, Path(d), calib)
                         for k in range(args.first_twin, args.first_twin + args.twins)]  # fmt: skip
             cov = np.array([r["coverage"] for r in runs])
