@@ -141,3 +141,26 @@ def test_bulbs_that_agree_are_rarely_flagged():
 def test_too_few_neighbours_give_no_verdict():
     c = bulb_agreement(_lit(n=4, bulbs=2))
     assert c["flagged"] == [] and "too few" in c["says"]
+
+
+def test_a_common_error_that_moves_each_sample_its_own_way_is_not_taken_as_shared():
+    # One error common to every sample (a calibration's pose, say) whose effect on each
+    # sample is its own loading a . e: two samples of one configuration differ by
+    # (a_1 - a_2) . e, which the budget's loadings state and the check must count.
+    import dataclasses
+
+    s = _repeated(0.01, 0.01, seed=3)
+    n = len(s.values)
+    g = np.random.default_rng(9)
+    load = g.normal(0, 0.02, (n, 3, 6))  # a loading of 2 % per unit of each component
+    e = np.sign(g.normal(0, 1.0, 6))  # each component one unit, either way
+    moved = s.values * np.exp(np.einsum("nck,k->nc", load, e))
+    terms = dict(s.budget.terms)
+    terms["camera_calibration"] = np.linalg.norm(load, axis=2)
+    with_load = dataclasses.replace(s.budget, terms=terms, loadings={"camera_calibration": load})
+    counted = consistency(dataclasses.replace(s, values=moved, budget=with_load))
+    ignored = consistency(
+        dataclasses.replace(s, values=moved, budget=dataclasses.replace(with_load, loadings={}))
+    )
+    assert counted["all"]["verdict"] == "consistent", counted["all"]
+    assert ignored["all"]["verdict"] == "stated levels too small", ignored["all"]

@@ -275,12 +275,20 @@ class Budget:
     """Each term's relative standard uncertainty (n, 3), their combination, the dominant
     term's index into ``TERMS`` per sample and channel, and ``fallback``: per term, the
     (n, 3) samples whose value is the conservative fallback (``FALLBACK_PERCENTILE``).
+
+    ``loadings``: for the terms common to every sample whose one error moves each sample
+    its own way (``camera_calibration``: the common pose error through each stop's chain;
+    ``sample_height``: each surface's height through each sample's directions), each
+    sample's change of ``ln f`` per unit of that error's independent components, (n, 3, k):
+    their norm is the term (before any floor), and two samples' difference is what the error
+    does to their ratio, which a check of repeated measurements sees.
     """
 
     terms: dict
     combined: np.ndarray
     dominant: np.ndarray
     fallback: dict = dataclasses.field(default_factory=dict)
+    loadings: dict = dataclasses.field(default_factory=dict)
 
     def flagged(self) -> np.ndarray:
         """(n, 3): the samples with any term at its fallback."""
@@ -461,7 +469,32 @@ def _from_the_images(terms, c: int, inp: BudgetInputs, levels: UncertaintyLevels
     terms["roi_average"][:, c] = np.fmax(terms["roi_average"][:, c], own)
 
 
-def _camera_terms(terms, c: int, inp: BudgetInputs, g, J, pose) -> np.ndarray:
+def _height_slopes(c: int, inp: BudgetInputs, g, Jx, dlne) -> tuple[np.ndarray, np.ndarray]:
+    """How ``ln f`` changes (n,) per mm of the material's and of the reference's height. A
+    surface raised by ``h`` is met by the camera's ray through the centre's pixels at
+    ``h (c_x / c_z, c_y / c_z, 1)`` (toward the camera, ``tan theta_o`` along the view):
+    the material's BRDF changes by its slope along that move (the images' across the
+    surface where they give one, the neighbours' through the point), and each surface's
+    irradiance ``cos_i / r^2`` by its own (``dlne`` up, ``3 b_xy / r^2`` across).
+    """
+    t = inp.cam[:, :2] / inp.cam[:, 2:]
+    across = np.einsum("nij,ni->nj", Jx, g)[:, :2]
+    if inp.roi_gradient is not None:
+        G = inp.roi_gradient[:, c]
+        across = np.where(np.isfinite(G).all(axis=1)[:, None], G, across)
+    e_xy = 3 * inp.bulb[:, :2] / np.sum(inp.bulb**2, axis=1)[:, None]
+    irradiance = dlne + np.sum(e_xy * t, axis=1)
+    own = np.sum(across * t, axis=1) + np.einsum("ni,ni->n", g, Jx[:, :, 2]) + irradiance
+    return own, irradiance
+
+
+def _sqrt_psd(cov) -> np.ndarray:
+    """A square root ``S`` (k, k) of a positive semi-definite ``cov``: ``S S' = cov``."""
+    w, V = np.linalg.eigh(0.5 * (cov + cov.T))
+    return V * np.sqrt(np.clip(w, 0, None))
+
+
+def _camera_terms(terms, c: int, inp: BudgetInputs, g, J, pose, loadings) -> np.ndarray:
     """Channel ``c``'s ``camera_pose`` and ``camera_calibration`` terms from the pose's
     covariances (``BudgetInputs.pose_covs``) through the reduction's chain: a pose error
     ``delta`` changes ``ln f`` by ``L delta``, ``L = grad_x Dx + grad_c Dc``
@@ -487,7 +520,10 @@ def _camera_terms(terms, c: int, inp: BudgetInputs, g, J, pose) -> np.ndarray:
     centre = np.sqrt(np.trace(cov_stop[:, 3:, 3:], axis1=1, axis2=2) / 3)
     stop = np.sqrt(np.einsum("ni,nij,nj->n", L, cov_stop, L))
     terms["camera_pose"][:, c] = np.fmax(stop, centre * floor)
-    common = np.sqrt(np.einsum("ni,ij,nj->n", L, cov_common, L))
+    load = L @ _sqrt_psd(cov_common)
+    loadings.setdefault("camera_calibration", np.zeros((len(L), len(terms["noise"][0]), 6)))
+    loadings["camera_calibration"][:, c] = load
+    common = np.linalg.norm(load, axis=1)
     c_common = np.sqrt(np.trace(cov_common[3:, 3:]) / 3)
     terms["camera_calibration"][:, c] = np.fmax(common, c_common * floor)
     return ~np.isfinite(L).all(axis=1) | ~have
@@ -502,6 +538,7 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
     channels = np.shape(inp.rgb)[1]
     terms = {t: np.full((n, channels), np.nan) for t in TERMS}
     missing = {t: np.zeros((n, channels), bool) for t in _FITTED}
+    loadings: dict = {}
     terms["noise"] = np.asarray(inp.noise, float)
     ref = reference_rel_unc(inp.wi, inp.wo, levels.reference_rel_unc, levels.reference_grazing)
     model = np.abs(inp.f_ref / np.where(inp.ptfe > 0, inp.ptfe, np.nan) - 1)
@@ -519,13 +556,15 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
         logf = np.log(np.where(inp.valid & (inp.rgb > 0), inp.rgb, np.nan))
     for c in range(channels):
         g, H = local_log_quadratic(q, logf[:, c], inp.valid[:, c] & np.isfinite(logf[:, c]))
-        no_pose = _camera_terms(terms, c, inp, g, J, pose)
+        no_pose = _camera_terms(terms, c, inp, g, J, pose, loadings)
         terms["bulb_direction"][:, c] = inp.bulb_sigma(levels) * np.linalg.norm(
             np.einsum("nij,ni->nj", Jb, g), axis=1
         )
         dq_h = Jx[:, :, 2]  # a surface raised by h moves the point up: q(x + h z)
         own = np.einsum("ni,ni->n", g, dq_h) + dlne
         terms["sample_height"][:, c] = levels.sample_height_mm * np.sqrt(own**2 + dlne**2)
+        loadings.setdefault("sample_height", np.zeros((n, channels, 2)))
+        loadings["sample_height"][:, c] = levels.sample_height_mm * np.stack([own, dlne], -1)
         curv = H + g[:, :, None] * g[:, None, :]
         terms["roi_average"][:, c] = 0.5 * np.abs(np.einsum("nij,nji->n", curv, cov_q))
         missing["bulb_direction"][:, c] = ~np.isfinite(g).all(axis=1)
@@ -549,7 +588,8 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
     stack = np.stack([terms[t] for t in TERMS])
     combined = np.sqrt(np.sum(stack**2, axis=0))
     dominant = np.where(ok, np.argmax(np.nan_to_num(stack, nan=-1.0), axis=0), -1)
-    return Budget(terms=terms, combined=combined, dominant=dominant, fallback=fallback)
+    return Budget(terms=terms, combined=combined, dominant=dominant, fallback=fallback,
+                  loadings=loadings)  # fmt: skip
 
 
 #: The terms that rest on a fit (the neighbours' or the region's) and can fail to.

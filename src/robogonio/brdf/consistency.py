@@ -70,9 +70,13 @@ def repeated_pairs(wi, wo, tol: float = PAIR_TOL_Q) -> np.ndarray:
     return fin[np.unique(pairs, axis=0)] if len(pairs) else np.zeros((0, 2), int)
 
 
-def _unshared_var(terms, i, j, stop, light) -> np.ndarray:
-    """(m, C) the variance of ``ln f_i - ln f_j`` from the terms the two do not share."""
+def _unshared_var(terms, i, j, stop, light, loadings=None) -> np.ndarray:
+    """(m, C) the variance of ``ln f_i - ln f_j`` from the terms the two do not share, and
+    from the common errors that move them differently (``Budget.loadings``).
+    """
     var = sum(terms[t][i] ** 2 + terms[t][j] ** 2 for t in RANDOM)
+    for load in (loadings or {}).values():
+        var = var + np.nan_to_num(np.sum((load[i] - load[j]) ** 2, axis=-1))
     other_stop = (stop[i] != stop[j])[:, None]
     var = var + other_stop * (terms["camera_pose"][i] ** 2 + terms["camera_pose"][j] ** 2)
     other_bulb = (light[i] != light[j])[:, None]
@@ -115,8 +119,8 @@ def consistency(samples, tol: float = PAIR_TOL_Q) -> dict:
     ok = samples.valid[i] & samples.valid[j] & (samples.values[i] > 0) & (samples.values[j] > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
         d = np.log(samples.values[i]) - np.log(samples.values[j])
-        z = np.where(ok, d / np.sqrt(_unshared_var(b.terms, i, j, samples.stop, samples.light)),
-                     np.nan)  # fmt: skip
+        var = _unshared_var(b.terms, i, j, samples.stop, samples.light, b.loadings)
+        z = np.where(ok, d / np.sqrt(var), np.nan)
     out = {"tolerance_q": tol, "flag_ratio": FLAG_RATIO, "all": _verdict(z.ravel())}
     reg = regions(samples.wi[i], samples.wo[i]) if len(i) else {}
     out["regions"] = {name: _verdict(z[m].ravel()) for name, m in reg.items()}
@@ -218,7 +222,7 @@ def bulb_agreement(samples, tol: float = BULB_PAIR_TOL_Q) -> dict:
     ok = samples.valid[i] & samples.valid[j] & (samples.values[i] > 0) & (samples.values[j] > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
         d = np.where(ok, np.log(samples.values[i]) - np.log(samples.values[j]), np.nan)
-    var = _unshared_var(b.terms, i, j, samples.stop, L)
+    var = _unshared_var(b.terms, i, j, samples.stop, L, b.loadings)
     beta, se, ratio = _bulb_offsets(d, var, L[i], L[j], bulbs)
     # The yardstick: the bulb's samples' own stated uncertainty (k = 1, median).
     stated = np.array(
