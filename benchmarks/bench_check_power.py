@@ -42,7 +42,8 @@ def understated(samples, factor: float):
     """``samples`` whose budget states the unshared terms ``factor`` times smaller."""
     b = samples.budget
     terms = {t: (v / factor if t in UNSHARED else v) for t, v in b.terms.items()}
-    return dataclasses.replace(samples, budget=dataclasses.replace(b, terms=terms))
+    loads = {t: (v / factor if t in UNSHARED else v) for t, v in b.loadings.items()}
+    return dataclasses.replace(samples, budget=dataclasses.replace(b, terms=terms, loadings=loads))
 
 
 def twin_checks(d: Path, seed: int, materials, factors) -> dict:

@@ -106,8 +106,10 @@ def _grid_inputs(material: str, step_deg: float = 15.0):
     inp, bi = plan_budget_inputs(make_plan(default_config(), step_deg=step_deg), truth)
     ok, cam, bulb, n = inp.valid[:, 0], inp.cam, inp.bulb, len(inp.wi)
 
-    def direct(which, sigma, h=0.05):
-        """The term sigma |d ln f / d position| by central differences of the truth."""
+    def direct(which, sigma, h=0.05, vector=False):
+        """The term sigma |d ln f / d position| by central differences of the truth (with
+        ``vector``, sigma d ln f / d position itself, (n, C, 3)).
+        """
         g = np.zeros((n, 3, 3))
         for a in range(3):
             d = np.eye(3)[a] * h
@@ -116,7 +118,7 @@ def _grid_inputs(material: str, step_deg: float = 15.0):
             with np.errstate(divide="ignore", invalid="ignore"):
                 lp, lm = np.log(truth(*directions(*p))), np.log(truth(*directions(*m)))
             g[:, :, a] = (lp - lm) / (2 * h)
-        return sigma * np.linalg.norm(g, axis=2)
+        return sigma * (g if vector else np.linalg.norm(g, axis=2))
 
     return inp, ok, bi, direct
 
@@ -199,6 +201,26 @@ def test_the_zenith_bulb_gets_the_uncertainty_of_its_neighbours():
         ratio = est[~flat] / want[~flat]
         k = ZENITH_FACTOR[term]
         assert np.all((ratio > 1 / k) & (ratio < k)), (term, ratio.min(), ratio.max())
+
+
+def test_a_bulbs_loadings_are_its_errors_own_effect_on_each_view():
+    # One bulb's position error, common to its samples, moves each view its own way: two
+    # zenith samples seen from opposite azimuths change in opposite senses. The loadings
+    # (the check's yardstick for pairs of one bulb) are that change per unit of each axis.
+    inp, ok, bulb, direct = _grid_inputs("conductor")
+    lv = B.UncertaintyLevels.stated()
+    b = B.budget(inp, lv)
+    zen = ok & (bulb == bulb.max())
+    load = b.loadings["bulb_direction"][zen, 0]
+    want = direct("bulb", lv.bulb_position_mm, vector=True)[zen, 0]
+    np.testing.assert_allclose(np.linalg.norm(load, axis=1), b.terms["bulb_direction"][zen, 0])
+    big = np.linalg.norm(want, axis=1) > 0.2 * np.linalg.norm(want, axis=1).max()
+    cos = np.sum(load * want, axis=1) / np.linalg.norm(load, axis=1) / np.linalg.norm(want, axis=1)
+    assert big.sum() > 20 and np.median(cos[big]) > 0.95, np.percentile(cos[big], [5, 50])
+    # What the check compares: the difference of two views' loadings.
+    i, j = np.flatnonzero(big)[:-1], np.flatnonzero(big)[1:]
+    ratio = np.linalg.norm(load[i] - load[j], axis=1) / np.linalg.norm(want[i] - want[j], axis=1)
+    assert 0.5 < np.median(ratio) < 2, np.percentile(ratio, [10, 50, 90])
 
 
 def test_the_image_slope_is_shared_by_camera_and_bulb_by_their_distances():

@@ -164,3 +164,31 @@ def test_a_common_error_that_moves_each_sample_its_own_way_is_not_taken_as_share
     )
     assert counted["all"]["verdict"] == "consistent", counted["all"]
     assert ignored["all"]["verdict"] == "stated levels too small", ignored["all"]
+
+
+def test_a_bulb_error_seen_from_two_azimuths_is_not_taken_as_shared():
+    # The zenith bulb seen from every azimuth: one position error, common to the bulb's
+    # samples, moves each view its own way. The budget's bulb loadings state it, and two
+    # samples of one bulb differ by the difference of theirs.
+    import dataclasses
+
+    s = _repeated(0.01, 0.01, seed=4)
+    n = len(s.values)
+    g = np.random.default_rng(11)
+    load = g.normal(0, 0.02, (n, 3, 3))  # 2 % per unit of each axis of the bulb's error
+    e = np.sign(g.normal(0, 1.0, 3))
+    moved = s.values * np.exp(np.einsum("nck,k->nc", load, e))
+    terms = dict(s.budget.terms)
+    terms["bulb_direction"] = np.linalg.norm(load, axis=2)
+    with_load = dataclasses.replace(s.budget, terms=terms, loadings={"bulb_direction": load})
+    assert np.all(s.light == s.light[0])  # one bulb: without loadings its error is shared
+    counted = consistency(dataclasses.replace(s, values=moved, budget=with_load))
+    ignored = consistency(
+        dataclasses.replace(s, values=moved, budget=dataclasses.replace(with_load, loadings={}))
+    )
+    assert counted["all"]["verdict"] == "consistent", counted["all"]
+    assert ignored["all"]["verdict"] == "stated levels too small", ignored["all"]
+    # Two bulbs: a pair across them counts both terms in full, as before.
+    two = dataclasses.replace(s, light=(np.arange(n) >= n // 2).astype(int))
+    across = consistency(dataclasses.replace(two, values=moved, budget=with_load))
+    assert across["all"]["verdict"] != "stated levels too small", across["all"]

@@ -276,12 +276,15 @@ class Budget:
     term's index into ``TERMS`` per sample and channel, and ``fallback``: per term, the
     (n, 3) samples whose value is the conservative fallback (``FALLBACK_PERCENTILE``).
 
-    ``loadings``: for the terms common to every sample whose one error moves each sample
-    its own way (``camera_calibration``: the common pose error through each stop's chain;
-    ``sample_height``: each surface's height through each sample's directions), each
-    sample's change of ``ln f`` per unit of that error's independent components, (n, 3, k):
-    their norm is the term (before any floor), and two samples' difference is what the error
-    does to their ratio, which a check of repeated measurements sees.
+    ``loadings``: for the terms whose one error is common to many samples and moves each
+    sample its own way, each sample's change of ``ln f`` per unit of that error's independent
+    components, (n, 3, k): their norm is the term (before any floor), and two samples'
+    difference is what a shared error does to their ratio, which a check of repeated
+    measurements sees. Common to every sample: ``camera_calibration`` (the common pose
+    error through each stop's chain) and ``sample_height`` (each surface's height through
+    each sample's directions). Common to the samples of one group (``GROUPED``):
+    ``camera_pose`` (a stop's pose error, k = 6) and ``bulb_direction`` (a bulb's position
+    error, k = 3: the zenith bulb seen from every azimuth changes each view its own way).
     """
 
     terms: dict
@@ -489,9 +492,12 @@ def _height_slopes(c: int, inp: BudgetInputs, g, Jx, dlne) -> tuple[np.ndarray, 
 
 
 def _sqrt_psd(cov) -> np.ndarray:
-    """A square root ``S`` (k, k) of a positive semi-definite ``cov``: ``S S' = cov``."""
-    w, V = np.linalg.eigh(0.5 * (cov + cov.T))
-    return V * np.sqrt(np.clip(w, 0, None))
+    """A square root ``S`` (..., k, k) of positive semi-definite ``cov`` (..., k, k):
+    ``S S' = cov``.
+    """
+    cov = np.asarray(cov, float)
+    w, V = np.linalg.eigh(0.5 * (cov + np.swapaxes(cov, -1, -2)))
+    return V * np.sqrt(np.clip(w, 0, None))[..., None, :]
 
 
 def _camera_terms(terms, c: int, inp: BudgetInputs, g, J, pose, loadings) -> np.ndarray:
@@ -518,8 +524,10 @@ def _camera_terms(terms, c: int, inp: BudgetInputs, g, J, pose, loadings) -> np.
         floor = _camera_share(inp) * slope_across(np.nan_to_num(G), inp.wo)
     L = np.einsum("ni,nij->nj", gx, Dx) + np.einsum("ni,nij->nj", gc, Dc)
     centre = np.sqrt(np.trace(cov_stop[:, 3:, 3:], axis1=1, axis2=2) / 3)
-    stop = np.sqrt(np.einsum("ni,nij,nj->n", L, cov_stop, L))
-    terms["camera_pose"][:, c] = np.fmax(stop, centre * floor)
+    own = np.einsum("ni,nij->nj", L, _sqrt_psd(cov_stop))
+    loadings.setdefault("camera_pose", np.zeros((len(L), len(terms["noise"][0]), 6)))
+    loadings["camera_pose"][:, c] = own
+    terms["camera_pose"][:, c] = np.fmax(np.linalg.norm(own, axis=1), centre * floor)
     load = L @ _sqrt_psd(cov_common)
     loadings.setdefault("camera_calibration", np.zeros((len(L), len(terms["noise"][0]), 6)))
     loadings["camera_calibration"][:, c] = load
@@ -557,9 +565,10 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
     for c in range(channels):
         g, H = local_log_quadratic(q, logf[:, c], inp.valid[:, c] & np.isfinite(logf[:, c]))
         no_pose = _camera_terms(terms, c, inp, g, J, pose, loadings)
-        terms["bulb_direction"][:, c] = inp.bulb_sigma(levels) * np.linalg.norm(
-            np.einsum("nij,ni->nj", Jb, g), axis=1
-        )
+        bulb = np.reshape(inp.bulb_sigma(levels), (-1, 1)) * np.einsum("nij,ni->nj", Jb, g)
+        loadings.setdefault("bulb_direction", np.zeros((n, channels, 3)))
+        loadings["bulb_direction"][:, c] = bulb
+        terms["bulb_direction"][:, c] = np.linalg.norm(bulb, axis=1)
         dq_h = Jx[:, :, 2]  # a surface raised by h moves the point up: q(x + h z)
         own = np.einsum("ni,ni->n", g, dq_h) + dlne
         terms["sample_height"][:, c] = levels.sample_height_mm * np.sqrt(own**2 + dlne**2)

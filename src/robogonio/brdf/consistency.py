@@ -5,7 +5,9 @@ every stop of one elevation, a configuration and its reciprocal (light and view 
 the same configuration from two stops that the grid's symmetry maps onto each other. Two
 such samples differ by the errors they do not share, and the budget says how large those
 are: the random terms (``robogonio.brdf.budget.RANDOM``), the stop's pose terms when the
-stops differ, the bulb's when the bulbs differ. What they share (the certificate, stray
+stops differ, the bulb's when the bulbs differ, and, where the two share a stop, a bulb or
+a calibration, what that one error does to each of them differently (the zenith bulb's
+position error seen from two azimuths). What they share (the certificate, stray
 light, the sensor's non-linearity, the surface height, the region's averaging over the
 same configuration) cancels, and no check of this kind can see it.
 
@@ -25,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robogonio.brdf.budget import RANDOM, isotropic_q, regions
+from robogonio.brdf.budget import COMMON_TO, RANDOM, isotropic_q, regions
 
 __all__ = [
     "BULB_FLAG_Z",
@@ -72,15 +74,22 @@ def repeated_pairs(wi, wo, tol: float = PAIR_TOL_Q) -> np.ndarray:
 
 def _unshared_var(terms, i, j, stop, light, loadings=None) -> np.ndarray:
     """(m, C) the variance of ``ln f_i - ln f_j`` from the terms the two do not share, and
-    from the common errors that move them differently (``Budget.loadings``).
+    from the shared errors that move them differently (``Budget.loadings``): a stop's pose
+    or a bulb's position common to both counts through the difference of their loadings,
+    and in full (both terms) when their stops or bulbs differ.
     """
+    loadings = loadings or {}
     var = sum(terms[t][i] ** 2 + terms[t][j] ** 2 for t in RANDOM)
-    for load in (loadings or {}).values():
-        var = var + np.nan_to_num(np.sum((load[i] - load[j]) ** 2, axis=-1))
-    other_stop = (stop[i] != stop[j])[:, None]
-    var = var + other_stop * (terms["camera_pose"][i] ** 2 + terms["camera_pose"][j] ** 2)
-    other_bulb = (light[i] != light[j])[:, None]
-    return var + other_bulb * (terms["bulb_direction"][i] ** 2 + terms["bulb_direction"][j] ** 2)
+    for name, load in loadings.items():
+        if COMMON_TO[name] == "every sample":
+            var = var + np.nan_to_num(np.sum((load[i] - load[j]) ** 2, axis=-1))
+    for name, group in (("camera_pose", stop), ("bulb_direction", light)):
+        other = (group[i] != group[j])[:, None]
+        var = var + other * (terms[name][i] ** 2 + terms[name][j] ** 2)
+        if name in loadings:
+            diff = np.nan_to_num(np.sum((loadings[name][i] - loadings[name][j]) ** 2, axis=-1))
+            var = var + ~other * diff
+    return var
 
 
 def _verdict(z: np.ndarray) -> dict:
