@@ -498,12 +498,21 @@ def test_the_region_average_is_the_mean_over_the_disc_against_its_centre():
     r, a = lv.roi_radius_mm * np.sqrt(g.uniform(0, 1, 200_000)), g.uniform(0, 2 * np.pi, 200_000)
     x, y = r * np.cos(a), r * np.sin(a)
     want = np.log(np.mean(np.exp(0.5 * (4e-3 * x**2 + 2e-3 * y**2))))
-    # Where the neighbours' curvature and the bulb's extent give less (they are kept when
-    # larger), the term is the disc's.
+    # The images determine the bias, signed: the reduction removes it from the value.
+    ok, ratio = _close(b.corrections["roi_average"][:, 0], want)
+    assert ok, (ratio.min(), ratio.max())
+    # What stays in the term is its residual share, with the bulb's extent's part (small
+    # against the disc's where the neighbours' curvature is small).
     own = B.budget(inp, lv).terms["roi_average"][:, 0] < 0.1 * want
     assert own.mean() > 0.5
-    ok, ratio = _close(b.terms["roi_average"][own, 0], want)
+    ok, ratio = _close(b.terms["roi_average"][own, 0], B.ROI_RESIDUAL * want)
     assert ok, (ratio.min(), ratio.max())
+    # A peak (the mean below the centre) is removed with its sign.
+    flip = B.budget(B.BudgetInputs(**{**inp.__dict__, "roi_gradient": np.zeros((n, 3, 2)),
+                                      "roi_hessian": -H}), lv)  # fmt: skip
+    assert np.all(flip.corrections["roi_average"][:, 0] < 0)
+    # Without the images' curvature nothing is removed.
+    assert not B.budget(inp, lv).corrections["roi_average"].any()
 
 
 def test_a_bulb_kept_nominal_keeps_the_drawings_tolerance():

@@ -61,18 +61,19 @@ def test_the_check_tells_a_stated_level_from_the_scatter(scatter, verdict):
 
 
 def test_a_region_flagged_alone_is_said_with_its_own_ratio():
-    """Pairs at grazing scattering twice the stated level beside a consistent rest: the
+    """Pairs at grazing scattering 1.6 times the stated level beside a consistent rest: the
     sentence quotes the grazing region's ratio, not the overall one.
     """
     s = _repeated(0.01, 0.01, n=400, top_deg=78.0)
     grazing = np.flatnonzero(B.regions(s.wi, s.wo)["grazing"])
     g = np.random.default_rng(5)
-    s.values[grazing] *= np.exp(g.normal(0, 0.02, (len(grazing), 3)))
+    s.values[grazing] *= np.exp(g.normal(0, 0.012, (len(grazing), 3)))
     c = consistency(s)
-    assert c["all"]["verdict"] == "consistent" and "grazing" in c["flagged"]
+    assert c["flagged"] == ["grazing"] and c["regions"]["diffuse"]["verdict"] == "consistent"
     ratio = c["regions"]["grazing"]["robust_ratio"]
-    assert ratio > FLAG_RATIO
-    assert f"{ratio:.2f} times in the grazing region" in c["says"] and c["says"].endswith("there")
+    assert ratio > FLAG_RATIO and ratio > c["regions"]["grazing"]["null_ratio_p99"]
+    assert f"{ratio:.2f} times in the grazing region" in c["says"]
+    assert c["says"].endswith("there")
 
 
 def test_the_check_flags_1_5x_in_most_worlds_and_1x_rarely():
@@ -187,8 +188,42 @@ def test_a_bulb_error_seen_from_two_azimuths_is_not_taken_as_shared():
         dataclasses.replace(s, values=moved, budget=dataclasses.replace(with_load, loadings={}))
     )
     assert counted["all"]["verdict"] == "consistent", counted["all"]
-    assert ignored["all"]["verdict"] == "stated levels too small", ignored["all"]
+    # Without the loadings the bulb's term is one scalar shared by its samples, which
+    # leaves the pairs' differences unexplained (a wide null keeps the verdict open).
+    assert ignored["all"]["robust_ratio"] > 1.5 * counted["all"]["robust_ratio"], ignored["all"]
     # Two bulbs: a pair across them counts both terms in full, as before.
     two = dataclasses.replace(s, light=(np.arange(n) >= n // 2).astype(int))
     across = consistency(dataclasses.replace(two, values=moved, budget=with_load))
     assert across["all"]["verdict"] != "stated levels too small", across["all"]
+
+
+def _one_bulb_world(seed: int, scale: float = 1.0):
+    """Pairs of one bulb whose one position error (3 components, drawn ``scale`` times the
+    stated level) dominates their differences: few degrees of freedom, as the zenith bulb
+    kept at its drawing gives.
+    """
+    import dataclasses
+
+    s = _repeated(0.01, 0.01, seed=seed)
+    n = len(s.values)
+    load = np.random.default_rng(100).normal(0, 0.03, (n, 3, 3))
+    e = scale * np.random.default_rng(1000 + seed).normal(0, 1.0, 3)
+    terms = dict(s.budget.terms)
+    terms["bulb_direction"] = np.linalg.norm(load, axis=2)
+    b = dataclasses.replace(s.budget, terms=terms, loadings={"bulb_direction": load})
+    moved = s.values * np.exp(np.einsum("nck,k->nc", load, e))
+    return dataclasses.replace(s, values=moved, budget=b)
+
+
+def test_a_shared_error_widens_the_verdicts_null_and_the_check_knows_it():
+    # One bulb's error drawn at its stated level: the robust ratio swings from world to
+    # world far more than independent pairs would make it, and a fixed threshold flags
+    # many of these worlds. The verdict's null comes from the stated model's own draws.
+    worlds = [consistency(_one_bulb_world(k)) for k in range(40)]
+    ratios = np.array([c["all"]["robust_ratio"] for c in worlds])
+    assert np.sum(ratios > 1.3) >= 4  # what a fixed threshold of 1.3 would have flagged
+    assert sum(bool(c["flagged"]) for c in worlds) <= 2
+    p = np.array([c["all"]["p_value"] for c in worlds])
+    assert 0.3 < np.median(p) < 0.7  # the p-values of a right statement spread over (0, 1)
+    # The same worlds with the bulb's error twice its stated level: flagged in most.
+    assert sum(bool(consistency(_one_bulb_world(k, 2.0))["flagged"]) for k in range(40)) >= 18

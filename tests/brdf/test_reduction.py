@@ -226,3 +226,23 @@ def test_a_12_bit_camera_clipped_at_its_range_gives_no_valid_sample(cfg, tmp_pat
     assert (~samples.valid).any()  # the clipped ones
     z = (np.abs(samples.values / truth - 1) / samples.rel_unc)[samples.valid]
     assert len(z) and np.max(z) < MAX_Z
+
+
+#: Of the samples whose region's curvature bias exceeds 2 %, the rms log-error against the
+#: truth once the bias is removed, relative to the uncorrected one, is below this.
+ROI_CORRECTION_GAIN_MAX = 0.8
+
+
+def test_the_regions_curvature_bias_is_removed_where_the_images_give_it(twin_sessions):
+    from robogonio.workflows.reduce import reduce_sessions
+
+    truth = load_material("merl/blue-metallic-paint")
+    s, _ = reduce_sessions(*twin_sessions, corrected_reference=True)
+    fix = s.budget.corrections["roi_average"]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        err = np.log(s.values / truth(s.wi, s.wo))
+    ok = s.valid & np.isfinite(err)
+    big = ok & (np.abs(fix) > 0.02)
+    assert big.sum() >= 10, big.sum()
+    rms = lambda e: np.sqrt(np.mean(e[big] ** 2))  # noqa: E731
+    assert rms(err) < ROI_CORRECTION_GAIN_MAX * rms(err + fix), (rms(err), rms(err + fix))

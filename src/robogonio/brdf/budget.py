@@ -24,7 +24,10 @@ directions from the sample centre to the camera and to the bulb. Its sources
   and cosine, and the material's directions);
 - ``roi_average``: the sample averages the BRDF over the region of interest's directions
   and over the bulb's extent; the second-order bias of that average against the value at
-  the centre directions, from the BRDF's local curvature;
+  the centre directions, from the BRDF's local curvature. Where the images give the
+  ratio's own curvature across the region, the region's part is a signed bias the data
+  determine: it is removed from the value (``Budget.corrections``) and the term keeps
+  ``ROI_RESIDUAL`` of it, with the bulb's extent's part from the neighbours;
 - ``stray_light``: a uniform veiling radiance at ``stray_fraction`` of a white diffuser's
   radiance, which the dark frame (bulb off) does not remove;
 - ``nonlinearity``: the sensor's response departs from linear by up to ``nonlinearity``
@@ -52,6 +55,7 @@ from robogonio.targets import ROI_RADIUS_MM
 __all__ = [
     "COMMON_TO",
     "RANDOM",
+    "ROI_RESIDUAL",
     "TERMS",
     "Budget",
     "BudgetInputs",
@@ -110,6 +114,12 @@ RANDOM = tuple(t for t, g in COMMON_TO.items() if g == "capture")
 #: (``Budget.fallback``).
 FALLBACK_PERCENTILE = 95.0
 FALLBACK_SLOPE = 50.0
+
+#: The share of the region's curvature bias (``Budget.corrections``) that stays in the
+#: ``roi_average`` term once it is removed: on calibrated 15 deg twins (satin_gold,
+#: blue-metallic-paint, paper_blue, three seeds) the corrected error's median is 0.3 to 0.7
+#: of the bias where it exceeds 3 %, and the curved samples' rms error falls 2 to 3 times.
+ROI_RESIDUAL = 0.7
 
 #: Neighbours of a local quadratic fit of ln f (10 coefficients in 3 coordinates).
 NEIGHBOURS = 20
@@ -285,6 +295,10 @@ class Budget:
     each sample's directions). Common to the samples of one group (``GROUPED``):
     ``camera_pose`` (a stop's pose error, k = 6) and ``bulb_direction`` (a bulb's position
     error, k = 3: the zenith bulb seen from every azimuth changes each view its own way).
+
+    ``corrections``: per term, the signed bias of ``ln f`` (n, 3) that the data determine
+    and the reduction removes from the value (``roi_average``: the region's mean against its
+    centre, from the images' curvature); the term states what is left of it.
     """
 
     terms: dict
@@ -292,6 +306,7 @@ class Budget:
     dominant: np.ndarray
     fallback: dict = dataclasses.field(default_factory=dict)
     loadings: dict = dataclasses.field(default_factory=dict)
+    corrections: dict = dataclasses.field(default_factory=dict)
 
     def flagged(self) -> np.ndarray:
         """(n, 3): the samples with any term at its fallback."""
@@ -455,21 +470,26 @@ def _camera_share(inp: BudgetInputs) -> np.ndarray:
     return inv_c / (inv_b + inv_c)
 
 
-def _from_the_images(terms, c: int, inp: BudgetInputs, levels: UncertaintyLevels) -> None:
-    """Raise channel ``c``'s bulb and averaging terms to what the region's own slope gives:
-    a bulb position error of ``sigma`` per axis changes ``ln f`` by ``sigma`` times the
-    bulb's share of the gradient per mm (``_camera_share``), taken across its direction
-    (``slope_across``). The region's mean departs from the value at its centre by
-    ``tr((H + G G') R^2 / 4) / 2``.
+def _from_the_images(terms, c: int, inp: BudgetInputs, levels, corrections, bulb_extent):
+    """Channel ``c``'s bulb and averaging terms from the region's own slope: a bulb position
+    error of ``sigma`` per axis changes ``ln f`` by ``sigma`` times the bulb's share of the
+    gradient per mm (``_camera_share``), taken across its direction (``slope_across``),
+    which floors the bulb's term. The region's mean departs from the value at its centre by
+    ``tr((H + G G') R^2 / 4) / 2``: where the images give ``H``, that bias goes into
+    ``corrections`` (n, C) and the averaging term is ``ROI_RESIDUAL`` of it, with
+    ``bulb_extent`` (n,), the bulb's extent's part.
     """
     G = np.nan_to_num(inp.roi_gradient[:, c], nan=0.0)
-    H = np.nan_to_num(inp.roi_hessian[:, c], nan=0.0)
+    H = np.full((len(G), 2, 2), np.nan) if inp.roi_hessian is None else inp.roi_hessian[:, c]
     share = 1 - _camera_share(inp)
     floor = inp.bulb_sigma(levels) * share * slope_across(G, inp.wi)
     terms["bulb_direction"][:, c] = np.fmax(terms["bulb_direction"][:, c], floor)
-    curv = H + G[:, :, None] * G[:, None, :]
-    own = 0.5 * np.abs(np.trace(curv, axis1=1, axis2=2)) * levels.roi_radius_mm**2 / 4
-    terms["roi_average"][:, c] = np.fmax(terms["roi_average"][:, c], own)
+    have = np.isfinite(H).all(axis=(1, 2))
+    curv = np.nan_to_num(H) + G[:, :, None] * G[:, None, :]
+    bias = np.where(have, 0.5 * np.trace(curv, axis1=1, axis2=2) * levels.roi_radius_mm**2 / 4, 0)
+    corrections[:, c] = bias
+    own = np.hypot(ROI_RESIDUAL * bias, bulb_extent)
+    terms["roi_average"][:, c] = np.where(have, own, terms["roi_average"][:, c])
 
 
 def _height_slopes(c: int, inp: BudgetInputs, g, Jx, dlne) -> tuple[np.ndarray, np.ndarray]:
@@ -559,7 +579,9 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
     cov_b = (np.eye(3)[None] - rb[:, :, None] * rb[:, None, :]) * levels.bulb_radius_mm**2 / 4
     Jx, Jb = J["point"], J["bulb"]
     pose = (*pose_jacobians(inp.cam), *inp.pose_covs(levels))
-    cov_q = Jx @ cov_x @ Jx.transpose(0, 2, 1) + Jb @ cov_b @ Jb.transpose(0, 2, 1)
+    cov_qx = Jx @ cov_x @ Jx.transpose(0, 2, 1)
+    cov_qb = Jb @ cov_b @ Jb.transpose(0, 2, 1)
+    corrections = np.zeros((n, channels))
     with np.errstate(divide="ignore", invalid="ignore"):
         logf = np.log(np.where(inp.valid & (inp.rgb > 0), inp.rgb, np.nan))
     for c in range(channels):
@@ -575,14 +597,15 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
         loadings.setdefault("sample_height", np.zeros((n, channels, 2)))
         loadings["sample_height"][:, c] = levels.sample_height_mm * np.stack([own, dlne], -1)
         curv = H + g[:, :, None] * g[:, None, :]
-        terms["roi_average"][:, c] = 0.5 * np.abs(np.einsum("nij,nji->n", curv, cov_q))
+        extent = 0.5 * np.einsum("nij,nji->n", curv, cov_qb)
+        terms["roi_average"][:, c] = np.abs(0.5 * np.einsum("nij,nji->n", curv, cov_qx) + extent)
         missing["bulb_direction"][:, c] = ~np.isfinite(g).all(axis=1)
         missing["sample_height"][:, c] = missing["bulb_direction"][:, c]
         missing["camera_pose"][:, c] = no_pose
         missing["camera_calibration"][:, c] = no_pose & bool(np.any(pose[3]))
         missing["roi_average"][:, c] = ~np.isfinite(H).all(axis=(1, 2))
         if inp.roi_gradient is not None:
-            _from_the_images(terms, c, inp, levels)
+            _from_the_images(terms, c, inp, levels, corrections, np.abs(extent))
     with np.errstate(divide="ignore", invalid="ignore"):
         white = 1 / np.pi
         stray = levels.stray_fraction * white / ci[:, None]
@@ -597,8 +620,9 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
     stack = np.stack([terms[t] for t in TERMS])
     combined = np.sqrt(np.sum(stack**2, axis=0))
     dominant = np.where(ok, np.argmax(np.nan_to_num(stack, nan=-1.0), axis=0), -1)
+    corrections = {"roi_average": np.where(ok, np.nan_to_num(corrections), np.nan)}
     return Budget(terms=terms, combined=combined, dominant=dominant, fallback=fallback,
-                  loadings=loadings)  # fmt: skip
+                  loadings=loadings, corrections=corrections)  # fmt: skip
 
 
 #: The terms that rest on a fit (the neighbours' or the region's) and can fail to.

@@ -30,6 +30,7 @@ import numpy as np
 from robogonio.brdf.budget import COMMON_TO, RANDOM, isotropic_q, regions
 
 __all__ = [
+    "ALPHA",
     "BULB_FLAG_Z",
     "FLAG_RATIO",
     "PAIR_TOL_Q",
@@ -41,8 +42,14 @@ __all__ = [
 #: Two samples measure the same configuration when their isotropic coordinates
 #: ``(cos_i, cos_o, wi . wo)`` (or the reciprocal's) lie within this distance.
 PAIR_TOL_Q = 0.003
-#: The robust ratio above which a region's stated levels are called too small.
-FLAG_RATIO = 1.3
+#: A region's stated levels are called too small when its robust ratio is beyond what
+#: the stated model's own scatter gives (a share ``ALPHA`` of its draws) and above
+#: ``FLAG_RATIO`` (smaller excesses are reported, not flagged).
+FLAG_RATIO = 1.1
+#: The false-alarm share of each verdict (all, and each region) under the stated model.
+ALPHA = 0.01
+#: Draws of the stated model that give a verdict's null distribution.
+NULL_DRAWS = 200
 #: Fewest pairs a region needs for a verdict.
 MIN_PAIRS = 20
 #: Median of a chi-square of one degree of freedom.
@@ -86,31 +93,90 @@ def _unshared_var(terms, i, j, stop, light, loadings=None) -> np.ndarray:
     for name, group in (("camera_pose", stop), ("bulb_direction", light)):
         other = (group[i] != group[j])[:, None]
         var = var + other * (terms[name][i] ** 2 + terms[name][j] ** 2)
-        if name in loadings:
-            diff = np.nan_to_num(np.sum((loadings[name][i] - loadings[name][j]) ** 2, axis=-1))
-            var = var + ~other * diff
+        load, rest = _group_parts(terms, loadings, name)
+        diff = np.sum((load[i] - load[j]) ** 2, axis=-1) + (rest[i] - rest[j]) ** 2
+        var = var + ~other * diff
     return var
 
 
-def _verdict(z: np.ndarray) -> dict:
-    from scipy.stats import chi2
+def _group_parts(terms, loadings, name):
+    """A group's term split into its loadings (n, C, k) and the rest (n, C) that they do not
+    carry (a floor; all of the term without loadings), which the group shares as one
+    scalar error.
+    """
+    t = np.nan_to_num(terms[name])
+    load = np.nan_to_num(loadings.get(name, np.zeros((*t.shape, 0))))
+    return load, np.sqrt(np.clip(t**2 - np.sum(load**2, axis=-1), 0, None))
 
-    z = z[np.isfinite(z)]
-    if len(z) < MIN_PAIRS:
-        return {"pairs": len(z), "verdict": "too few pairs"}
-    c2 = float(np.sum(z**2))
-    ratio = float(np.sqrt(np.median(z**2) / CHI2_1_MEDIAN))
-    return {
-        "pairs": len(z),
-        "chi2_per_dof": round(c2 / len(z), 4),
-        "p_value": float(chi2.sf(c2, len(z))),
-        "robust_ratio": round(ratio, 4),
-        "verdict": "stated levels too small"
-        if ratio > FLAG_RATIO
-        else "stated levels larger than the scatter"
-        if ratio < 1 / FLAG_RATIO
-        else "consistent",
-    }
+
+def _subset(b, keep):
+    """The budget ``b``'s terms and loadings of the samples ``keep`` only."""
+    import dataclasses
+
+    return dataclasses.replace(
+        b,
+        terms={k: v[keep] for k, v in b.terms.items()},
+        loadings={k: v[keep] for k, v in b.loadings.items()},
+    )
+
+
+def _stated_errors(b, stop, light, draws: int, seed: int) -> np.ndarray:
+    """(draws, n, C) errors of ``ln f`` drawn from the stated model itself: the random terms
+    independent per sample; each stop's pose and each bulb's position one draw for its
+    samples, through each sample's loading (the part of a term its loading does not
+    carry, a floor, shared by the group as one scalar); each common error one draw for all.
+    """
+    g = np.random.default_rng(seed)
+    t = {k: np.nan_to_num(v) for k, v in b.terms.items()}
+    n, C = t["noise"].shape
+    rnd = np.sqrt(sum(t[k] ** 2 for k in RANDOM))
+    e = rnd * g.standard_normal((draws, n, C))
+    for name, load in b.loadings.items():
+        if COMMON_TO[name] == "every sample":
+            e += np.einsum(
+                "nck,dk->dnc", np.nan_to_num(load), g.standard_normal((draws, load.shape[-1]))
+            )
+    for name, group in (("camera_pose", stop), ("bulb_direction", light)):
+        _, ids = np.unique(group, return_inverse=True)
+        k = ids.max() + 1 if n else 0
+        load, rest = _group_parts(t, b.loadings, name)
+        xi = g.standard_normal((draws, k, load.shape[-1]))
+        e += np.einsum("nck,dnk->dnc", load, xi[:, ids])
+        e += rest * g.standard_normal((draws, k))[:, ids, None]
+    return e
+
+
+def _ratio(z: np.ndarray, axis=None):
+    """The robust ratio ``sqrt(median(z^2) / 0.455)`` over the finite ``z``."""
+    return np.sqrt(np.nanmedian(z**2, axis=axis) / CHI2_1_MEDIAN)
+
+
+def _verdict(z: np.ndarray, null: np.ndarray | None = None) -> dict:
+    """The verdict on ``z`` (any shape), with ``null`` (draws, *z.shape) the same pairs'
+    ``z`` under the stated model (``_stated_errors``): its p-values are the shares of the
+    null's robust ratios at least as far out as the data's.
+    """
+    keep = np.isfinite(z)
+    if keep.sum() < MIN_PAIRS:
+        return {"pairs": int(keep.sum()), "verdict": "too few pairs"}
+    c2 = float(np.sum(z[keep] ** 2))
+    ratio = float(_ratio(z[keep]))
+    out = {"pairs": int(keep.sum()), "chi2_per_dof": round(float(c2 / keep.sum()), 4),
+           "robust_ratio": round(ratio, 4)}  # fmt: skip
+    high = low = 1.0
+    if null is not None:
+        sim = _ratio(np.where(keep, null, np.nan).reshape(len(null), -1), axis=1)
+        high = (1 + np.sum(sim >= ratio)) / (len(sim) + 1)
+        low = (1 + np.sum(sim <= ratio)) / (len(sim) + 1)
+        out["null_ratio_p99"] = round(float(np.quantile(sim, 0.99)), 4)
+    out["p_value"] = round(float(high), 4)
+    out["p_value_low"] = round(float(low), 4)
+    out["verdict"] = (
+        "stated levels too small" if ratio > FLAG_RATIO and high < ALPHA
+        else "stated levels larger than the scatter" if ratio < 1 / FLAG_RATIO and low < ALPHA
+        else "consistent"
+    )  # fmt: skip
+    return out
 
 
 def consistency(samples, tol: float = PAIR_TOL_Q) -> dict:
@@ -130,9 +196,13 @@ def consistency(samples, tol: float = PAIR_TOL_Q) -> dict:
         d = np.log(samples.values[i]) - np.log(samples.values[j])
         var = _unshared_var(b.terms, i, j, samples.stop, samples.light, b.loadings)
         z = np.where(ok, d / np.sqrt(var), np.nan)
-    out = {"tolerance_q": tol, "flag_ratio": FLAG_RATIO, "all": _verdict(z.ravel())}
+        used, at = np.unique(np.concatenate([i, j]), return_inverse=True)
+        e = _stated_errors(_subset(b, used), samples.stop[used], samples.light[used],
+                           NULL_DRAWS, seed=len(i))  # fmt: skip
+        null = (e[:, at[: len(i)]] - e[:, at[len(i) :]]) / np.sqrt(var)
+    out = {"tolerance_q": tol, "flag_ratio": FLAG_RATIO, "alpha": ALPHA, "all": _verdict(z, null)}
     reg = regions(samples.wi[i], samples.wo[i]) if len(i) else {}
-    out["regions"] = {name: _verdict(z[m].ravel()) for name, m in reg.items()}
+    out["regions"] = {name: _verdict(z[m], null[:, m]) for name, m in reg.items()}
     flagged = [k for k, v in {"all": out["all"], **out["regions"]}.items()
                if v["verdict"] == "stated levels too small"]  # fmt: skip
     out["flagged"] = flagged

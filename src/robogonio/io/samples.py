@@ -44,8 +44,10 @@ def write_budget(path, samples: Samples) -> Path:
     each term's relative standard uncertainty per channel (``<term>_r, _g, _b`` for RGB), the
     combined one, the dominant term per channel (``robogonio.brdf.budget.TERMS``), and
     ``fallback_r, _g, _b``: the terms (``;``-separated) that could not be computed for the
-    sample and hold a conservative value. What each term is common to (its correlation
-    group) is ``robogonio.brdf.budget.COMMON_TO``, also in the reduction's report.
+    sample and hold a conservative value, and per corrected term ``<term>_corrected_r, ...``:
+    the signed bias of ``ln f`` that the reduction removed from the value
+    (``Budget.corrections``). What each term is common to (its correlation group) is
+    ``robogonio.brdf.budget.COMMON_TO``, also in the reduction's report.
     """
     from robogonio.brdf.budget import TERMS
 
@@ -58,6 +60,8 @@ def write_budget(path, samples: Samples) -> Path:
     ch = samples.channels.names
     cols += [f"{t}_{c}" for t in names for c in ch] + [f"dominant_{c}" for c in ch]
     cols += [f"fallback_{c}" for c in ch]
+    fixes = b.corrections or {}
+    cols += [f"{t}_corrected_{c}" for t in fixes for c in ch]
     fb = b.fallback or {}
     with atomic_write(path, "w", newline="") as f:
         w = csv.writer(f)
@@ -68,7 +72,8 @@ def write_budget(path, samples: Samples) -> Path:
             vals += [repr(float(v)) for v in b.combined[n]]
             dom = [TERMS[d] if d >= 0 else "" for d in b.dominant[n]]
             flags = [";".join(t for t, m in fb.items() if m[n, c]) for c in range(len(ch))]
-            w.writerow([*ids, *vals, *dom, *flags])
+            fixed = [repr(float(v)) for t in fixes for v in fixes[t][n]]
+            w.writerow([*ids, *vals, *dom, *flags, *fixed])
     return path
 
 

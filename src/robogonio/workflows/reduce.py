@@ -606,7 +606,8 @@ def _model(ref_brdf, wi, wo, channels: int) -> np.ndarray:
 
 
 def _with_budget(samples, extras, sensor, ref_brdf, levels, bulb_sigma, pose_cov) -> Samples:
-    """``samples`` with their uncertainty budget: ``rel_unc`` its combined uncertainty;
+    """``samples`` with their uncertainty budget: ``rel_unc`` its combined uncertainty, and
+    the values without the biases it determines (``Budget.corrections``);
     ``bulb_sigma`` (n,): each sample's bulb position uncertainty per axis, mm; ``pose_cov``
     (n, 6, 6) or None: its stop's camera pose covariance (``pose_covs``).
     """
@@ -618,7 +619,10 @@ def _with_budget(samples, extras, sensor, ref_brdf, levels, bulb_sigma, pose_cov
                           sensor.full_range_dn, f_ref, ptfe, g, H, bulb_sigma,
                           pose_cov)  # fmt: skip
     b = budget(inputs, levels)
-    return dataclasses.replace(s, rel_unc=b.combined, budget=b)
+    # The biases the data determine (the region's curvature) leave the value; the budget
+    # keeps what is left of them.
+    shift = sum(np.nan_to_num(v) for v in b.corrections.values())
+    return dataclasses.replace(s, values=s.values * np.exp(-shift), rel_unc=b.combined, budget=b)
 
 
 def _ptfe(channels):
