@@ -11,16 +11,20 @@ position error seen from two azimuths). What they share (the certificate, stray
 light, the sensor's non-linearity, the surface height, the region's averaging over the
 same configuration) cancels, and no check of this kind can see it.
 
-For each such pair and channel, ``z = (ln f_1 - ln f_2) / sqrt(u_1^2 + u_2^2)`` over the
-unshared terms; their ``chi2 / dof`` (with its p-value for independent pairs) and a robust
-ratio ``sqrt(median(z^2) / 0.455)`` (1 where the stated levels are right; 0.455 is the
-median of a chi-square of one degree of freedom) are reported per region and overall. A
-region whose robust ratio exceeds ``FLAG_RATIO`` is flagged: the stated levels are too
-small for what the data show (one under ``1 / FLAG_RATIO`` is reported as conservative).
-Pairs that share a sample or a stop are not independent, so the p-value is a guide and the
-flag rests on the robust ratio, whose false-alarm and detection rates are measured on
-synthetic repeats (``tests/brdf/test_consistency.py``) and on the twin
-(``benchmarks/bench_mismatch.py``).
+For each such pair and channel, ``z = (ln f_1 - ln f_2) / sqrt(var)`` over what the two
+do not share; their ``chi2 / dof`` and a robust ratio ``sqrt(median(z^2) / 0.455)`` (1 where
+the stated levels are right; 0.455 is the median of a chi-square of one degree of freedom)
+are reported per region and overall. Pairs that share a sample, a stop or a bulb are not
+independent, so the ratio of a right statement swings far more than independent pairs
+would make it: its null distribution is drawn from the stated model itself (``NULL_DRAWS``
+worlds of the random terms per sample, one error per stop and per bulb through each
+sample's loading, each common error once; the same pairs formed), and the p-value is the
+share of those worlds whose ratio is at least the data's. A region is flagged when that
+p-value is under ``ALPHA`` and its ratio above ``FLAG_RATIO``: the stated levels are too
+small for what the data show (the mirror case is reported as conservative). Its
+false-alarm and detection rates are measured on synthetic repeats
+(``tests/brdf/test_consistency.py``) and on the twin (``benchmarks/bench_mismatch.py``,
+``benchmarks/bench_check_power.py``).
 """
 
 from __future__ import annotations
