@@ -28,10 +28,9 @@ from pathlib import Path
 import numpy as np
 
 from _results import save_results
-from bench_mismatch import MATERIALS
+from bench_mismatch import MATERIALS, kept_arguments, kept_calibration
 from robogonio.brdf.budget import RANDOM
 from robogonio.brdf.consistency import consistency
-from robogonio.workflows.calibration import combined_calibration
 from robogonio.workflows.reduce import reduce_sessions
 
 #: The terms the check compares between two samples (``consistency``'s unshared part).
@@ -48,11 +47,7 @@ def understated(samples, factor: float):
 
 def twin_checks(d: Path, seed: int, materials, factors) -> dict:
     """Per factor, the check of each material of the twin ``seed`` in ``d``."""
-    cal = combined_calibration(
-        d / f"own{seed}",
-        poses=d / f"art{seed}" / "calibration" / "poses.json",
-        bulbs=d / f"mir{seed}" / "calibration" / "bulbs.json",
-    )
+    cal = kept_calibration(d, seed)
     out = {f: {"flagged": [], "ratio": []} for f in factors}
     for name in materials:
         root = d / f"{name.replace('/', '_')}_{seed}"
@@ -66,10 +61,7 @@ def twin_checks(d: Path, seed: int, materials, factors) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--work", type=Path, required=True)
-    ap.add_argument("--twins", type=int, default=20)
-    ap.add_argument("--first-twin", type=int, default=0)
-    ap.add_argument("--materials", default=",".join(MATERIALS))
+    kept_arguments(ap, 20, MATERIALS)
     ap.add_argument("--understate", default="1,1.25,1.5,2")
     ap.add_argument("--out", default="check_power")
     args = ap.parse_args()

@@ -119,6 +119,21 @@ def calibrate_twin(plan, params, seed, d: Path, calib_scale: float, ref: Path):
     return combined_calibration(own, poses=poses, bulbs=bulbs)
 
 
+def kept_calibration(d: Path, seed: int):
+    """The calibration ``calibrate_twin`` made for the twin ``seed`` in a ``--work`` folder."""
+    art, mir = d / f"art{seed}", d / f"mir{seed}"
+    return combined_calibration(d / f"own{seed}", poses=art / "calibration" / "poses.json",
+                                bulbs=mir / "calibration" / "bulbs.json")  # fmt: skip
+
+
+def kept_arguments(ap, twins: int, materials) -> None:
+    """The options of a benchmark that reads a calibrated ``--work`` folder's twins."""
+    ap.add_argument("--work", type=Path, required=True)
+    ap.add_argument("--twins", type=int, default=twins)
+    ap.add_argument("--first-twin", type=int, default=0)
+    ap.add_argument("--materials", default=",".join(materials))
+
+
 def one_twin(plan, params, seed, materials, d: Path, calib_scale=None) -> dict:
     ref = d / f"s{seed}"
     _scan(plan, "spectralon", ref, seed, params)

@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from _results import save_results
+from bench_mismatch import kept_arguments, kept_calibration
 from robogonio.brdf.budget import ROI_RESIDUAL
 from robogonio.io.materials import load_material
-from robogonio.workflows.calibration import combined_calibration
 from robogonio.workflows.reduce import reduce_sessions
 
 MATERIALS = ["rgl/satin_gold_rgb", "merl/blue-metallic-paint", "rgl/paper_blue_rgb"]
@@ -32,11 +32,7 @@ MATERIALS = ["rgl/satin_gold_rgb", "merl/blue-metallic-paint", "rgl/paper_blue_r
 
 def one(d: Path, seed: int, name: str, above: float) -> dict:
     """The figures of material ``name`` of twin ``seed`` in ``d``."""
-    cal = combined_calibration(
-        d / f"own{seed}",
-        poses=d / f"art{seed}" / "calibration" / "poses.json",
-        bulbs=d / f"mir{seed}" / "calibration" / "bulbs.json",
-    )
+    cal = kept_calibration(d, seed)
     s, _ = reduce_sessions(d / f"{name.replace('/', '_')}_{seed}", d / f"s{seed}", cal)
     fix = s.budget.corrections["roi_average"]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -59,10 +55,7 @@ def one(d: Path, seed: int, name: str, above: float) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--work", type=Path, required=True)
-    ap.add_argument("--twins", type=int, default=3)
-    ap.add_argument("--first-twin", type=int, default=0)
-    ap.add_argument("--materials", default=",".join(MATERIALS))
+    kept_arguments(ap, 3, MATERIALS)
     ap.add_argument("--above", type=float, default=0.03)
     ap.add_argument("--out", default="region_curvature")
     args = ap.parse_args()
