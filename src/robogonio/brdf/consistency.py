@@ -215,9 +215,11 @@ def consistency(samples, tol: float = PAIR_TOL_Q) -> dict:
         out["says"] = (f"only {a['pairs']} repeated measurements: too few to check the stated "
                        "uncertainty on the data")  # fmt: skip
     elif flagged:
+        v = {"all": out["all"], **out["regions"]}
         where = [
-            f"{out[k]['robust_ratio'] if k == 'all' else out['regions'][k]['robust_ratio']:.2f} "
+            f"{v[k]['robust_ratio']:.2f} "
             + ("times overall" if k == "all" else f"times in the {k} region")
+            + f" (p = {v[k]['p_value']:.3f})"
             for k in flagged
         ]
         out["says"] = (
@@ -225,14 +227,16 @@ def consistency(samples, tol: float = PAIR_TOL_Q) -> dict:
             "uncertainty says: the stated levels are too small"
             + ("" if "all" in flagged else " there")
         )
-    elif a["robust_ratio"] < 1 / FLAG_RATIO:
+    elif a["verdict"] == "stated levels larger than the scatter":
         out["says"] = (
             f"the repeated measurements scatter {a['robust_ratio']:.2f} times the stated "
-            f"uncertainty's unshared part ({a['pairs']} pairs): it is conservative there"
+            f"uncertainty's unshared part ({a['pairs']} pairs, p = {a['p_value_low']:.3f} "
+            "against the stated model's own scatter): it is conservative there"
         )
     else:
         out["says"] = (f"the repeated measurements scatter as the stated uncertainty says "
-                       f"(ratio {a['robust_ratio']:.2f}, {a['pairs']} pairs)")  # fmt: skip
+                       f"(ratio {a['robust_ratio']:.2f}, {a['pairs']} pairs, "
+                       f"p = {a['p_value']:.2f})")  # fmt: skip
     out["bulbs"] = bulb_agreement(samples)
     return out
 
