@@ -235,8 +235,9 @@ def consistency(samples, tol: float = PAIR_TOL_Q) -> dict:
         )
     else:
         out["says"] = (f"the repeated measurements scatter as the stated uncertainty says "
-                       f"(ratio {a['robust_ratio']:.2f}, {a['pairs']} pairs, "
-                       f"p = {a['p_value']:.2f})")  # fmt: skip
+                       f"(ratio {a['robust_ratio']:.2f}, {a['pairs']} pairs; the stated model's "
+                       f"own draws give a ratio at least as large in {a['p_value']:.0%} of "
+                       "them)")  # fmt: skip
     out["bulbs"] = bulb_agreement(samples)
     return out
 
