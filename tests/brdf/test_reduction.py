@@ -1,9 +1,11 @@
 import dataclasses
+import json
 
 import numpy as np
 import pytest
 
 from robogonio.acquire import AcquireOptions
+from robogonio.brdf.linearity import MIN_PAIRS, fit_linearity
 from robogonio.brdf.models import spectralon
 from robogonio.brdf.reduction import (
     INTENSITY_COLUMNS,
@@ -30,6 +32,10 @@ COVERAGE_K2_MIN = 0.9
 MEDIAN_Z = (0.4, 1.2)
 #: No valid sample further from the truth than this many of its standard uncertainties.
 MAX_Z = 4.0
+#: The response's fitted departure from linear against the truth: within this many of its
+#: standard errors, and ``LINEARITY_ABS`` besides (the fit's first-order model).
+LINEARITY_Z_MAX = 3.0
+LINEARITY_ABS = 1e-4
 
 
 def test_roi_signal_merges_exposures_and_skips_saturated():
@@ -123,7 +129,9 @@ def twin_sessions(cfg, tmp_path_factory):
 
     plan = make_plan(cfg, step_deg=30.0)
     d = tmp_path_factory.mktemp("red")
-    p = TwinParams(scale=0.05)
+    # A sensor five times less linear than the stated bound: the reduction fits its
+    # response from the reference scan's linearity frames.
+    p = TwinParams(scale=0.05).varied(sensor={"nonlinearity": 0.01})
     acquire_twin(
         plan,
         "material",
@@ -246,3 +254,65 @@ def test_the_regions_curvature_bias_is_removed_where_the_images_give_it(twin_ses
     assert big.sum() >= 10, big.sum()
     rms = lambda e: np.sqrt(np.mean(e[big] ** 2))  # noqa: E731
     assert rms(err) < ROI_CORRECTION_GAIN_MAX * rms(err + fix), (rms(err), rms(err + fix))
+
+
+def _response(signal, a, full_range):
+    """A sensor's reading of a linear ``signal`` (DN) whose response departs from linear
+    by ``a`` across ``full_range``: per pixel, ``S = s (1 + a (s / range - 1/2))``.
+    """
+    return signal * (1 + a * (signal / full_range - 0.5))
+
+
+def test_bracketed_frames_give_the_responses_departure_from_linear():
+    rng = np.random.default_rng(5)
+    sensor = SensorModel(gain_dn_per_e=0.0, read_noise_dn=2.0)
+    full = sensor.full_range_dn
+    mask = np.ones((30, 30), bool)
+    ts = [0.01, 0.05]
+    for a in (0.004, -0.01, 0.0):
+        brackets = []
+        for _ in range(30):
+            rate = rng.uniform(2e4, 2.5e5, 3)  # DN/s: levels 1 % to 15 %, then 6 % to 76 %
+            frames, darks = [], []
+            for t in ts:
+                dark = 64 + rng.normal(0, 2, (30, 30, 3))
+                img = dark + _response(rate * t, a, full) + rng.normal(0, 2, (30, 30, 3))
+                frames.append(img)
+                darks.append(dark)
+            sig = roi_signal(frames, darks, ts, mask, sensor)
+            assert sig.brackets.shape == (1, 3, 4)
+            brackets.append(sig.brackets)
+        fit = fit_linearity(brackets)
+        assert fit.pairs >= MIN_PAIRS and fit.std < 2e-4
+        assert abs(fit.coefficient - a) < LINEARITY_Z_MAX * fit.std + LINEARITY_ABS, (a, fit)
+        # The ratio of two readings at two levels carries a (L_m - L_r) in ln f.
+        assert fit.correction(0.6, 0.1) == pytest.approx(0.5 * fit.coefficient)
+    # Captures of one frame each say nothing of it.
+    one = roi_signal(frames[:1], darks[:1], ts[:1], mask, sensor)
+    assert one.brackets.shape == (0, 3, 4) and fit_linearity([one.brackets] * 50) is None
+
+
+def test_the_twins_response_is_fitted_from_the_reference_scans_linearity_frames(twin_sessions):
+    from robogonio.acquire import Session
+    from robogonio.workflows.reduce import reduce_sessions
+
+    m, ref = twin_sessions
+    with Session.open(ref) as ses:
+        recs = ses.captures()
+    with Session.open(m) as ses:
+        assert all(len(r.exposures_s) <= 1 for r in ses.captures() if r.capture % 16 == 0)
+    # Every 16th capture of the Spectralon scan has a frame far longer than its first.
+    taken = [r for r in recs if max(r.exposures_s) >= 2 * r.exposures_s[0]]
+    turns = [r for r in taken if r.capture % 16 == 0]
+    assert len(turns) >= 0.8 * len(recs) / 16
+    s, rep = reduce_sessions(m, ref)
+    true = json.loads((ref / "truth" / "truth.json").read_text())["nonlinearity"]
+    fit = rep["linearity"]
+    assert fit is not None and fit["pairs"] >= MIN_PAIRS
+    assert abs(fit["coefficient"] - true) < LINEARITY_Z_MAX * fit["std"] + LINEARITY_ABS
+    # The value leaves the fitted departure; the budget keeps its standard error.
+    fix, term = s.budget.corrections["nonlinearity"], s.budget.terms["nonlinearity"]
+    ok = s.valid & (np.abs(fix) > 0)
+    assert ok.sum() > 100
+    np.testing.assert_allclose(term[ok] / np.abs(fix[ok]), fit["std"] / abs(fit["coefficient"]),
+                               rtol=1e-3)  # fmt: skip

@@ -43,7 +43,7 @@ from robogonio.plan.planner import check_visits, visits_of
 from robogonio.progress import progress_shown
 from robogonio.rig.protocols import HardwareFault
 from robogonio.sensor import SensorModel, brighter_than_dark
-from robogonio.targets import ROI_RADIUS_MM, kind_spec
+from robogonio.targets import ROI_RADIUS_MM, Kind, kind_spec
 
 __all__ = [
     "AcquisitionError",
@@ -333,7 +333,8 @@ class Runner:
 
     def _bracket(self, c: int, region) -> _Shot:
         """The frames of one capture: an exposure that keeps the region of interest in
-        range, then longer ones for channels under the noise floor.
+        range, then longer ones for channels under the noise floor, and a Spectralon scan's
+        linearity frame (``ExposurePolicy.linearity``).
         """
         sensor, full = self.sensor, self.sensor.full_range_dn
         peak = kind_spec(self.kind).peak_exposure  # a bulb's image: its brightest pixels
@@ -357,6 +358,7 @@ class Runner:
             shot.trials.append(e)
             e = nxt
         shot.add(frame, e, st)
+        first = st
         while not peak and len(shot.frames) < self.exposure.max_bracket:
             longer = self.exposure.bracket(shot.exposures[-1], st)
             if longer is None:
@@ -365,6 +367,13 @@ class Runner:
             shot.attempts += a
             st = roi_stats(frame.image[window], inside, sensor, high=not peak)
             shot.add(frame, longer, st)
+        longer = None
+        if self.kind == Kind.SPECTRALON:
+            longer = self.exposure.linearity(c, shot.exposures[0], first, full)
+        if longer is not None:  # the response's departure from linear: one radiance, two levels
+            frame, a = self._frame(f"capture {c} linearity", longer, light)
+            shot.attempts += a
+            shot.add(frame, longer, roi_stats(frame.image[window], inside, sensor, high=False))
         return shot
 
     def _start_exposure(self, c: int, pixels: int) -> float:

@@ -31,7 +31,10 @@ directions from the sample centre to the camera and to the bulb. Its sources
 - ``stray_light``: a uniform veiling radiance at ``stray_fraction`` of a white diffuser's
   radiance, which the dark frame (bulb off) does not remove;
 - ``nonlinearity``: the sensor's response departs from linear by up to ``nonlinearity``
-  across its range; the ratio of two images at different levels carries it;
+  across its range; the ratio of two images at different levels carries it. Where the
+  scan's bracketed frames determine the departure (``BudgetInputs.linearity``, a
+  ``robogonio.brdf.linearity.LinearityFit``), it is removed from the value
+  (``Budget.corrections``) and the term is the fit's standard error at the two levels;
 - ``black_level``: drift of the black level between a frame and its dark.
 
 The sensitivities to positions are the BRDF's local log-gradient and log-Hessian in the
@@ -236,6 +239,9 @@ class BudgetInputs:
         Each sample's camera pose covariance at its stop, in the sample frame
         (``robogonio.frames.POSE_COV_ORDER``), as the artifact's fit of that stop gives it;
         NaN where the fit gave none. Without it every stop takes the stated levels per axis.
+    linearity : LinearityFit, optional
+        The response's departure from linear as the scan's bracketed frames determine it
+        (``robogonio.brdf.linearity``); without it the stated bound ``nonlinearity``.
     """
 
     wi: np.ndarray
@@ -254,6 +260,7 @@ class BudgetInputs:
     roi_hessian: np.ndarray | None = None
     bulb_sigma_mm: np.ndarray | None = None
     pose_cov: np.ndarray | None = None
+    linearity: object = None
 
     def bulb_sigma(self, levels) -> np.ndarray | float:
         """The bulb position's uncertainty per axis, mm: (n,) or one for all."""
@@ -291,14 +298,16 @@ class Budget:
     components, (n, 3, k): their norm is the term (before any floor), and two samples'
     difference is what a shared error does to their ratio, which a check of repeated
     measurements sees. Common to every sample: ``camera_calibration`` (the common pose
-    error through each stop's chain) and ``sample_height`` (each surface's height through
-    each sample's directions). Common to the samples of one group (``GROUPED``):
+    error through each stop's chain), ``sample_height`` (each surface's height through
+    each sample's directions) and ``nonlinearity`` (the response's one departure, through
+    each sample's two levels). Common to the samples of one group (``GROUPED``):
     ``camera_pose`` (a stop's pose error, k = 6) and ``bulb_direction`` (a bulb's position
     error, k = 3: the zenith bulb seen from every azimuth changes each view its own way).
 
     ``corrections``: per term, the signed bias of ``ln f`` (n, 3) that the data determine
     and the reduction removes from the value (``roi_average``: the region's mean against its
-    centre, from the images' curvature); the term states what is left of it.
+    centre, from the images' curvature; ``nonlinearity``: the response's fitted departure
+    from linear at the two signals' levels); the term states what is left of it.
     """
 
     terms: dict
@@ -610,7 +619,11 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
         white = 1 / np.pi
         stray = levels.stray_fraction * white / ci[:, None]
         terms["stray_light"] = stray * np.abs(1 / inp.rgb - 1 / inp.f_ref)
-        terms["nonlinearity"] = levels.nonlinearity * np.abs(inp.level_m - inp.level_r)
+        span = inp.level_m - inp.level_r
+        fitted = inp.linearity
+        level_nl = levels.nonlinearity if fitted is None else fitted.std
+        terms["nonlinearity"] = level_nl * np.abs(span)
+        loadings["nonlinearity"] = (level_nl * span)[..., None]  # one error, each span its own
         bl = levels.black_level_dn / inp.range_dn
         terms["black_level"] = bl * np.sqrt(1 / inp.level_m**2 + 1 / inp.level_r**2)
     ok = np.asarray(inp.valid, bool)
@@ -621,6 +634,9 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
     combined = np.sqrt(np.sum(stack**2, axis=0))
     dominant = np.where(ok, np.argmax(np.nan_to_num(stack, nan=-1.0), axis=0), -1)
     corrections = {"roi_average": np.where(ok, np.nan_to_num(corrections), np.nan)}
+    if inp.linearity is not None:
+        corrections["nonlinearity"] = np.where(ok, np.nan_to_num(inp.linearity.correction(
+            inp.level_m, inp.level_r)), np.nan)  # fmt: skip
     return Budget(terms=terms, combined=combined, dominant=dominant, fallback=fallback,
                   loadings=loadings, corrections=corrections)  # fmt: skip
 

@@ -19,6 +19,7 @@ from noise divided by noise.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,10 +54,15 @@ class RoiSignal:
         Per-pixel signal-to-noise ratio of the best exposure.
     valid : ndarray of bool, shape (C,)
     level : ndarray, shape (C,)
-        The best exposure's mean signal as a fraction of the sensor's range (NaN when not
-        from an image).
+        The merged exposures' mean signal as a fraction of the sensor's range, each weighted
+        as in ``rate`` (NaN when not from an image).
     shape : ndarray, shape (C, 6)
         The best exposure's ``surface_fit`` (NaN when not from an image).
+    brackets : ndarray, shape (k, C, 4)
+        For each two exposures of the capture next to each other in length, both unclipped:
+        their levels (shorter, longer), the longer's rate over the shorter's minus one, and
+        that figure's variance (NaN in a channel clipped or under the floor in either): what
+        ``robogonio.brdf.linearity`` fits the response's departure from linear to.
     """
 
     rate: np.ndarray
@@ -65,6 +71,7 @@ class RoiSignal:
     valid: np.ndarray
     level: np.ndarray | None = None
     shape: np.ndarray | None = None
+    brackets: np.ndarray | None = None
 
     def __post_init__(self):
         c = len(np.atleast_1d(self.rate))
@@ -72,6 +79,8 @@ class RoiSignal:
             object.__setattr__(self, "level", np.full(c, np.nan))
         if self.shape is None:
             object.__setattr__(self, "shape", np.full((c, 6), np.nan))
+        if self.brackets is None:
+            object.__setattr__(self, "brackets", np.zeros((0, c, 4)))
 
 
 #: The terms of the quadratic ``surface_fit`` fits over a region, in the sample plane.
@@ -188,8 +197,9 @@ def roi_signal(
     if np.ndim(frames[0]) != 3:
         raise ValueError(f"frames must have shape (h, w, C), got {np.shape(frames[0])}")
     c = np.shape(frames[0])[-1]
-    num, den = np.zeros(c), np.zeros(c)
-    best_snr, level, shape = np.zeros(c), np.full(c, np.nan), np.full((c, 6), np.nan)
+    num, den, lev = np.zeros(c), np.zeros(c), np.zeros(c)
+    best_snr, shape = np.zeros(c), np.full((c, 6), np.nan)
+    each = []  # per frame: its exposure, level, rate and the rate's variance (NaN: unusable)
     for img, dark, t in zip(frames, darks, exposures_s, strict=True):
         img, dark = _cv_image(img, c), _cv_image(dark, c)
         # Means over the region (OpenCV sums in double precision, without copying pixels).
@@ -203,15 +213,18 @@ def roi_signal(
         w = np.where(use, 1.0 / var_rate, 0.0)
         num += w * s / t
         den += w
+        lev += w * s / sensor.full_range_dn
+        usable = use & (snr >= snr_min)
+        each.append((t, s / sensor.full_range_dn, np.where(usable, s / t, np.nan), var_rate))
         better = use & (snr > best_snr)
         if xy is not None and better.any():
             px = np.take(diff.reshape(-1, c), inside, axis=0) / t
             shape = np.where(better[:, None], surface_fit(px, xy), shape)
-        level = np.where(better, s / sensor.full_range_dn, level)
         best_snr = np.where(better, snr, best_snr)
     with np.errstate(divide="ignore", invalid="ignore"):
         rate = num / den
         rel = 1.0 / np.sqrt(den) / np.abs(rate)
+        level = np.where(den > 0, lev / den, np.nan)
     valid = (den > 0) & (best_snr >= snr_min) & (rate > 0)
     return RoiSignal(
         rate=np.where(valid, rate, np.nan),
@@ -220,7 +233,22 @@ def roi_signal(
         valid=valid,
         level=level,
         shape=shape,
+        brackets=_brackets(each, c),
     )
+
+
+def _brackets(each, channels: int) -> np.ndarray:
+    """``RoiSignal.brackets`` (k, C, 4) of a capture's frames, ``each`` holding per frame
+    (exposure, level (C,), rate (C,), rate's variance (C,)).
+    """
+    each = sorted(each, key=lambda e: e[0])
+    out = np.full((max(len(each) - 1, 0), channels, 4), np.nan)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for k, (lo, hi) in enumerate(itertools.pairwise(each)):
+            q = hi[2] / lo[2]
+            var = q**2 * (hi[3] / hi[2] ** 2 + lo[3] / lo[2] ** 2)
+            out[k] = np.stack([lo[1], hi[1], q - 1, var], -1)
+    return out
 
 
 def ratio(material: RoiSignal, reference: RoiSignal, wi=None, wo=None, reference_brdf=None):

@@ -40,6 +40,7 @@ from robogonio.brdf.budget import (
     mean_uncertainty,
 )
 from robogonio.brdf.consistency import consistency
+from robogonio.brdf.linearity import fit_linearity
 from robogonio.brdf.reduction import (
     SurfaceBasis,
     directions,
@@ -571,9 +572,12 @@ def reduce_sessions(
         )
     levels = budget_levels(cfg.uncertainty, calibration, roi_radius_mm)
     sigma_b = bulb_sigmas(cfg.uncertainty, calibration, cfg.lights.count)
-    samples = _with_budget(samples, [r[1] for r in rows], sides[0].sensor, ref_brdf, levels,
-                           sigma_b[li], pose_covs(calibration, st))  # fmt: skip
+    # The response's departure from linear, from both sessions' bracketed frames.
+    linearity = fit_linearity(b for r in rows for b in r[1][6:])
+    samples = _with_budget(samples, [r[1][:6] for r in rows], sides[0].sensor, ref_brdf, levels,
+                           sigma_b[li], pose_covs(calibration, st), linearity)  # fmt: skip
     report = _report(samples, pairs, missing, geo, corrected_reference, roi_radius_mm)
+    report["linearity"] = None if linearity is None else linearity.to_dict()
     report["uncertainty"] = budget_summary(wi, wo, samples.budget, levels)
     report["uncertainty"]["nominal_bulbs"] = _nominal_bulbs(samples, calibration)
     groups = {"stop": st, "bulb": li, "capture": cap, "configuration": cap}
@@ -605,11 +609,14 @@ def _model(ref_brdf, wi, wo, channels: int) -> np.ndarray:
     return np.asarray(ref_brdf(wi, wo))
 
 
-def _with_budget(samples, extras, sensor, ref_brdf, levels, bulb_sigma, pose_cov) -> Samples:
+def _with_budget(
+    samples, extras, sensor, ref_brdf, levels, bulb_sigma, pose_cov, linearity=None
+) -> Samples:
     """``samples`` with their uncertainty budget: ``rel_unc`` its combined uncertainty, and
     the values without the biases it determines (``Budget.corrections``);
     ``bulb_sigma`` (n,): each sample's bulb position uncertainty per axis, mm; ``pose_cov``
-    (n, 6, 6) or None: its stop's camera pose covariance (``pose_covs``).
+    (n, 6, 6) or None: its stop's camera pose covariance (``pose_covs``); ``linearity``: the
+    response's fitted departure from linear (``fit_linearity``), or None.
     """
     cam, bulb, lm, lr, g, H = (np.array(v) for v in zip(*extras, strict=True))
     s = samples
@@ -617,10 +624,10 @@ def _with_budget(samples, extras, sensor, ref_brdf, levels, bulb_sigma, pose_cov
     f_ref, ptfe = _model(ref_brdf, s.wi, s.wo, c), _model(_ptfe(s.channels), s.wi, s.wo, c)
     inputs = BudgetInputs(s.wi, s.wo, cam, bulb, s.values, s.valid, s.rel_unc, lm, lr,
                           sensor.full_range_dn, f_ref, ptfe, g, H, bulb_sigma,
-                          pose_cov)  # fmt: skip
+                          pose_cov, linearity)  # fmt: skip
     b = budget(inputs, levels)
-    # The biases the data determine (the region's curvature) leave the value; the budget
-    # keeps what is left of them.
+    # The biases the data determine (the region's curvature, the response's departure from
+    # linear) leave the value; the budget keeps what is left of them.
     shift = sum(np.nan_to_num(v) for v in b.corrections.values())
     return dataclasses.replace(s, values=s.values * np.exp(-shift), rel_unc=b.combined, budget=b)
 
@@ -744,7 +751,8 @@ def _sample(region, sides, cm, cr, ref_brdf, fit):
         sig_r = RoiSignal(rate=rate, rel_unc=err, snr=np.full(len(rate), np.inf), valid=ok,
                           level=fit.level[int(cm.light)], shape=shape)  # fmt: skip
     f, unc, ok = ratio(sig_m, sig_r, wi, wo, ref_brdf)
-    extra = (cam, bulb, sig_m.level, sig_r.level, *log_ratio_slope(sig_m.shape, sig_r.shape))
+    extra = (cam, bulb, sig_m.level, sig_r.level, *log_ratio_slope(sig_m.shape, sig_r.shape),
+             sig_m.brackets, sig_r.brackets)  # fmt: skip
     return (wi, wo, f, ok, unc, cm.capture, cm.stop, cm.light), extra
 
 
