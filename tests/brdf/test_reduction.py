@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from robogonio.acquire import AcquireOptions
+from robogonio.acquire import AcquireOptions, ExposurePolicy
 from robogonio.brdf.linearity import MIN_PAIRS, fit_linearity
 from robogonio.brdf.models import spectralon
 from robogonio.brdf.reduction import (
@@ -300,11 +300,13 @@ def test_the_twins_response_is_fitted_from_the_reference_scans_linearity_frames(
     with Session.open(ref) as ses:
         recs = ses.captures()
     with Session.open(m) as ses:
-        assert all(len(r.exposures_s) <= 1 for r in ses.captures() if r.capture % 16 == 0)
-    # Every 16th capture of the Spectralon scan has a frame far longer than its first.
+        assert all(len(r.exposures_s) <= 1 for r in ses.captures())
+    # Twelve captures of the Spectralon scan, spread over it, have a frame far longer than
+    # their first.
+    every = len(recs) // ExposurePolicy().linearity_frames
     taken = [r for r in recs if max(r.exposures_s) >= 2 * r.exposures_s[0]]
-    turns = [r for r in taken if r.capture % 16 == 0]
-    assert len(turns) >= 0.8 * len(recs) / 16
+    turns = {r.capture for r in taken if r.capture % every == 0}
+    assert len(turns) >= 10 and max(turns) >= 0.8 * len(recs)
     s, rep = reduce_sessions(m, ref)
     true = json.loads((ref / "truth" / "truth.json").read_text())["nonlinearity"]
     fit = rep["linearity"]

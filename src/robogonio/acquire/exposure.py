@@ -14,10 +14,10 @@ near saturation (and at least until the brightest channel reaches ``min_high`` o
 range), and then brackets longer exposures while the darkest channel's mean is
 above the target (the dark channels and grazing Spectralon views that make a plain ratio
 "noise divided by noise"). Trial frames cost robot time like kept ones; the journal keeps
-their exposures (``CaptureRecord.trial_exposures_s``). A Spectralon scan adds, every
-``linearity_every`` captures, one frame with its brightest channel near ``target_high``
-(``linearity``): the reduction fits the sensor's departure from a linear response to the
-two rates of one radiance.
+their exposures (``CaptureRecord.trial_exposures_s``). A Spectralon scan adds, at
+``linearity_frames`` captures spread over it, one frame with its brightest channel near
+``target_high`` (``linearity``): the reduction fits the sensor's departure from a linear
+response to the two rates of one radiance.
 """
 
 from __future__ import annotations
@@ -145,11 +145,12 @@ class ExposurePolicy:
     mean_rel_unc: float = 1e-3
     max_bracket: int = 3
     max_trials: int = 8
-    #: Every this many captures of a Spectralon scan, one frame more at a longer exposure
-    #: (its brightest channel near ``target_high``): pairs of one radiance at two levels far
-    #: apart, to which the reduction fits the response's departure from linear
-    #: (``robogonio.brdf.linearity``); 0: none.
-    linearity_every: int = 16
+    #: This many captures of a Spectralon scan, spread evenly over it, take one frame more
+    #: at a longer exposure (its brightest channel near ``target_high``): pairs of one
+    #: radiance at two levels far apart, to which the reduction fits the response's
+    #: departure from linear (``robogonio.brdf.linearity``); 0: none. Twelve frames cost a
+    #: scan about 3 s of robot time (their exposures and readouts), whatever its grid.
+    linearity_frames: int = 12
 
     def _needed(self, stats: RoiStats) -> float:
         """The factor on the exposure that brings the darkest channel's mean to the target
@@ -210,13 +211,16 @@ class ExposurePolicy:
             return None
         return snap(min(self.max_s, exposure_s * min(4.0, need)))
 
-    def linearity(self, capture: int, exposure_s: float, stats: RoiStats, full_range: float):
-        """The exposure of capture ``capture``'s linearity frame: its brightest channel
-        brought near ``target_high`` from ``stats`` (the first kept frame's, at
-        ``exposure_s``); None when the capture takes none (not its turn, or a frame already
-        within a factor 2 of that level, or the longest exposure).
+    def linearity(self, capture: int, captures: int, exposure_s: float, stats, full_range):
+        """The exposure of capture ``capture``'s linearity frame (of a scan of ``captures``):
+        its brightest channel brought near ``target_high`` from ``stats`` (the first kept
+        frame's ``RoiStats``, at ``exposure_s``); None when the capture takes none (not its
+        turn, or a frame already within a factor 2 of that level, or the longest exposure).
         """
-        if not self.linearity_every or capture % self.linearity_every:
+        if not self.linearity_frames:
+            return None
+        every = max(1, int(captures) // self.linearity_frames)
+        if capture % every or capture // every >= self.linearity_frames:
             return None
         longer = snap(min(self.max_s, exposure_s * min(self._headroom(stats, full_range), 64.0)))
         return longer if longer >= 2 * exposure_s else None

@@ -369,7 +369,7 @@ class Runner:
             shot.add(frame, longer, st)
         longer = None
         if self.kind == Kind.SPECTRALON:
-            longer = self.exposure.linearity(c, shot.exposures[0], first, full)
+            longer = self.exposure.linearity(c, len(self.stops), shot.exposures[0], first, full)
         if longer is not None:  # the response's departure from linear: one radiance, two levels
             frame, a = self._frame(f"capture {c} linearity", longer, light)
             shot.attempts += a
