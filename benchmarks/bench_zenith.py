@@ -9,7 +9,8 @@ bulb next to it, and the zenith samples' bulb-direction and camera-pose terms ov
 direct construction (the bulb position's sigma times the truth's own gradient by central
 differences; the camera pose's error traced through the true camera's ray to the sample,
 ``robogonio.workflows.score.pose_term_from_truth``), as the 5th, 50th and 95th
-percentiles. Writes benchmarks/results/zenith.json.
+percentiles, and what the samples outside 2x weigh (their term over their combined
+uncertainty, the largest). Writes benchmarks/results/zenith.json.
 
 The neural fits are one continuous function since their phi_d is no longer folded (a fold
 made every zenith move jump, and their direct values meaningless): paper_white's bulb term
@@ -69,6 +70,12 @@ def one(plan, truth, lv, image_slope: bool) -> dict:
             round(float(v), 3) for v in np.percentile(r, [5, 50, 95])
         ]
         row[f"{term}_within_2x"] = round(float(np.mean((r > 0.5) & (r < 2))), 4)
+        # What the samples outside 2x weigh: their term over their combined uncertainty.
+        out = ~((r > 0.5) & (r < 2))
+        share = b.terms[term][zen, 0][keep] / b.combined[zen, 0][keep]
+        row[f"{term}_outside_2x_largest_share_of_u"] = round(
+            float(np.max(share[out], initial=0)), 5
+        )
     return row
 
 
@@ -93,7 +100,10 @@ def main() -> None:
             print(f"{name:24s} {how:>7s} {row['zenith_u_median']:9.4f} "
                   f"{row['next_u_median']:8.4f}  {pb[0]:9.2f} {pb[1]:6.2f} {pb[2]:6.2f}"
                   f"           {pc[0]:6.2f} {pc[1]:6.2f} {pc[2]:6.2f} "
-                  f"{100 * row['camera_pose_within_2x']:8.0f}%")  # fmt: skip
+                  f"{100 * row['camera_pose_within_2x']:8.0f}%  bulb within 2x "
+                  f"{100 * row['bulb_direction_within_2x']:3.0f}%, outside it at most "
+                  f"{100 * row['bulb_direction_outside_2x_largest_share_of_u']:.1f} % "
+                  "of u")  # fmt: skip
     save_results("zenith", res)
 
 
