@@ -155,6 +155,11 @@ def test_demo_errors_against_the_truth(run):
     assert abs(np.median(filled[:, 1]) * np.pi / 0.5 - 1) < SAMPLE_REL_ERR
     # The bulbs kept at their nominal positions that light samples are the ones whose
     # samples the reduction reports with the drawing's tolerance.
+    # The sensor's response, fitted from the day's reference's linearity frames.
+    lin = s.reduction.get("linearity")
+    truth = json.loads((out / "sessions" / "spectralon" / "truth" / "truth.json").read_text())
+    assert lin is not None and lin["pairs"] >= 8
+    assert abs(lin["coefficient"] - truth["nonlinearity"]) < 3 * lin["std"] + 1e-4, lin
     kept = set(s.calibration.bulbs_nominal_kept) & set(s.calibration.bulbs_used)
     cost = s.reduction["uncertainty"]["nominal_bulbs"]
     assert (cost is None) if not kept else (set(cost["bulbs"]) == kept and cost["samples"] > 0)
@@ -180,6 +185,7 @@ def test_report_renders_in_headless_chromium(run, tmp_path):
     assert html.count("<img") >= 9 and "data:image/png;base64," in html
     assert "<h2>BRDF viewer</h2>" in html  # the truth, the fills and the samples
     assert "principled fit: " in html  # and a fit of the PCA fill, as a renderer takes it
+    assert "The sensor's response, fitted on the scan's bracketed frames" in html
     assert re.search(r"fit against the measured: sphere \d+\.\d dB, torus \d+\.\d dB", html)
     probe = html.replace(
         "</body>",

@@ -143,6 +143,16 @@ def _budget_section(s: DemoSummary) -> list:
            "grazing (light or view beyond 70 deg). The terms are combined in quadrature into "
            "the samples' rel_unc_r/g/b; budget.csv has every sample's terms.</p>",
            _table(rows, head)]  # fmt: skip
+    lin = s.reduction.get("linearity")
+    out.append(
+        "<p>The sensor's response, fitted on the scan's bracketed frames: departure from "
+        f"linear {lin['coefficient']:.5f} +- {lin['std']:.5f} across the range, from "
+        f"{lin['pairs']} pairs of frames (chi-square per dof {lin['chi2_per_dof']:.1f}); "
+        "removed from the values, its standard error in the nonlinearity term.</p>"
+        if lin
+        else "<p>No bracketed frames measured the sensor's response: the nonlinearity term "
+        "is the stated bound.</p>"
+    )
     cov = s.errors.coverage
     if cov:
         rows = [

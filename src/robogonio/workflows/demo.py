@@ -102,6 +102,7 @@ SUMMARY_REDUCTION = (
     "median_rel_unc",
     "uncertainty",
     "reference_of_another_plan",
+    "linearity",
 )
 
 

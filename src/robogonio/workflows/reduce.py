@@ -109,9 +109,10 @@ class DayFit:
     reference's views of that bulb, with its residuals interpolated linearly among them
     (``_interpolator``); with each bulb's leave-one-out relative error.
 
-    ``rows``: ``(light, wo (3,), normalised rate (3,), valid (3,)[, level (3,)])`` of every
-    reference capture; ``level`` (the frame's signal as a fraction of the range) gives each
-    bulb's median level, which the budget's level-driven terms take for the reference.
+    ``rows``: ``(light, wo (3,), normalised rate (3,), valid (3,)[, level (3,)[, brackets]])``
+    of every reference capture; ``level`` (the frame's signal as a fraction of the range)
+    gives each bulb's median level, which the budget's level-driven terms take for the
+    reference; ``brackets`` (``RoiSignal.brackets``) are kept for the response's fit.
     """
 
     def __init__(self, rows, n_lights: int):
@@ -123,6 +124,7 @@ class DayFit:
         y = np.array([r[2] for r in rows], float)
         ok = np.array([r[3] for r in rows], bool).all(axis=1) & np.all(np.isfinite(y), 1)
         lev = np.array([r[4] if len(r) > 4 else np.full(3, np.nan) for r in rows], float)
+        self.brackets = [r[5] for r in rows if len(r) > 5]
         for b in range(n_lights):
             m = (light == b) & ok & np.all(y > 0, axis=1)
             if m.any():
@@ -572,12 +574,10 @@ def reduce_sessions(
         )
     levels = budget_levels(cfg.uncertainty, calibration, roi_radius_mm)
     sigma_b = bulb_sigmas(cfg.uncertainty, calibration, cfg.lights.count)
-    # The response's departure from linear, from both sessions' bracketed frames.
-    linearity = fit_linearity(b for r in rows for b in r[1][6:])
+    linearity = fit_linearity([b for r in rows for b in r[1][6:]] + (fit.brackets if fit else []))
     samples = _with_budget(samples, [r[1][:6] for r in rows], sides[0].sensor, ref_brdf, levels,
                            sigma_b[li], pose_covs(calibration, st), linearity)  # fmt: skip
-    report = _report(samples, pairs, missing, geo, corrected_reference, roi_radius_mm)
-    report["linearity"] = None if linearity is None else linearity.to_dict()
+    report = _report(samples, pairs, missing, geo, corrected_reference, roi_radius_mm, linearity)
     report["uncertainty"] = budget_summary(wi, wo, samples.budget, levels)
     report["uncertainty"]["nominal_bulbs"] = _nominal_bulbs(samples, calibration)
     groups = {"stop": st, "bulb": li, "capture": cap, "configuration": cap}
@@ -771,7 +771,7 @@ def _day_fit(side, ref: Session, region, ref_brdf, n_lights: int, poses=None) ->
         sig = own.signal(side, rec)
         wi, wo = _directions(geo, rec)
         norm = sig.rate / _model(ref_brdf, wi, wo, len(sig.rate))
-        rows.append((rec.light, wo, norm, sig.valid, sig.level))
+        rows.append((rec.light, wo, norm, sig.valid, sig.level, sig.brackets))
     return DayFit(rows, n_lights)
 
 
@@ -802,7 +802,8 @@ def _modelled_shape(ref_brdf, cam, bulb, radius_mm: float, channels: int) -> np.
     return surface_fit(radiance, xy)
 
 
-def _report(samples, pairs, missing, geo, corrected_reference, roi_radius_mm) -> dict:
+def _report(samples, pairs, missing, geo, corrected_reference, roi_radius_mm, linearity) -> dict:
+    """The reduction's report; ``linearity``: the response's fit (``fit_linearity``) or None."""
     ok, unc = samples.valid, samples.rel_unc
     return {
         "pairs": len(pairs),
@@ -820,4 +821,5 @@ def _report(samples, pairs, missing, geo, corrected_reference, roi_radius_mm) ->
         ),
         "corrected_reference": corrected_reference,
         "roi_radius_mm": roi_radius_mm,
+        "linearity": None if linearity is None else linearity.to_dict(),
     }
