@@ -71,6 +71,9 @@ def pytest_configure(config):
 
 
 def pytest_collection_modifyitems(config, items):
+    # The slow tests start first, so that the workers end together rather than one of them
+    # finishing a demo alone (the order is the same in every worker: a stable sort).
+    items.sort(key=lambda item: "slow" not in item.keywords)
     if config.getoption("--hardware"):
         return
     skip = pytest.mark.skip(reason="needs real equipment: run with --hardware")

@@ -14,7 +14,7 @@ from robogonio.rig.sim.twin import TwinParams
 from robogonio.workflows.demo import DemoScans, run_demo
 
 #: One worker runs this module: its module fixtures are built once.
-pytestmark = pytest.mark.xdist_group("test_demo")
+pytestmark = [pytest.mark.xdist_group("test_demo"), pytest.mark.slow]
 
 #: A 30 deg grid on 270 x 216 px images (scale 0.08, against the demo's 0.125) and the
 #: suite's small prior: what this coarse run reaches (the full-density run is in the demo's

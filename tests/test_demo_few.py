@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from robogonio.io.summary import read_summary
 from robogonio.render.text import demo_text
 from robogonio.rig.sim.twin import TwinParams
@@ -13,6 +15,7 @@ SCALE = 0.08
 SAMPLE_REL_ERR = 0.10  # median relative error of the valid samples, per channel
 
 
+@pytest.mark.slow
 def test_a_few_capture_demo(tmp_path, prior):
     """The whole workflow on a few-capture plan, its fills set beside a dense scan's."""
     out = tmp_path / "few"

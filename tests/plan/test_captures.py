@@ -26,7 +26,7 @@ from robogonio.plan.kinematics import move_time_s
 from robogonio.plan.schedule import allowed_pairs
 
 #: One worker runs this module: its module fixtures are built once.
-pytestmark = pytest.mark.xdist_group("test_captures")
+pytestmark = [pytest.mark.xdist_group("test_captures"), pytest.mark.slow]
 
 N = 8
 
