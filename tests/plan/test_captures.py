@@ -252,5 +252,7 @@ def test_the_expected_error_is_what_reconstructions_of_the_prior_show(few, prior
     b = P[:, rows].T @ x + rng.normal(0, np.sqrt(ETA / ncol), (len(rows), 400))
     A = P[:, rows].T
     x_hat = np.linalg.solve(A.T @ A + ETA * np.eye(N), A.T @ b)  # the fill's ridge
-    err = P.T @ (x_hat - x)
-    assert np.sqrt(np.mean(err**2)) == pytest.approx(design.expected_rms[-1], rel=0.1)
+    # The cubes' errors P' d, their mean square over cells and draws without forming them.
+    d = x_hat - x
+    ms = np.einsum("ik,ij,jk->", d, P @ P.T, d) / (P.shape[1] * d.shape[1])
+    assert np.sqrt(ms) == pytest.approx(design.expected_rms[-1], rel=0.1)

@@ -26,6 +26,7 @@ cells counting (``theta_h`` under ``HIGHLIGHT_DEG``), within a budget of robot t
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -116,7 +117,15 @@ class CaptureDesign:
 def candidate_stops(cfg: RigConfig, step_deg: float = CANDIDATE_STEP_DEG):
     """The stops of a ``step_deg`` grid over the hemisphere that the robot reaches with at
     least ``MIN_MARGIN_DEG`` of margin and without a collision; their best joints (n, 6).
+    A rig's grid is worked out once per process (the reach and collision tests of every
+    stop take seconds) and handed out as copies.
     """
+    stops, joints = _candidate_stops(cfg, float(step_deg))
+    return _subset(stops, np.arange(len(stops))), joints.copy()
+
+
+@functools.lru_cache(maxsize=4)
+def _candidate_stops(cfg: RigConfig, step_deg: float):
     from robogonio.plan.planner import collision_test
 
     stops = hemisphere_stops(cfg.hemisphere.with_step(step_deg))
