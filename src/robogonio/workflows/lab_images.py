@@ -7,7 +7,9 @@ pose disagrees with the rest, are listed with the reason and left out.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import functools
 import os
 from pathlib import Path
 
@@ -77,10 +79,27 @@ def grey8(img) -> np.ndarray:
 
 
 def _read_and_detect(f, board):
-    """One image file: its image (None if OpenCV cannot read it) and the board's corners."""
+    """One image file: its image (None if OpenCV cannot read it) and the board's corners.
+    A file seen before in this process, unchanged (its size and modification time), is not
+    read again: the hand-eye and intrinsics commands run on the same folder of images.
+    """
+    try:
+        st = Path(f).stat()
+    except OSError:
+        return _detect(str(f), board)
+    img, c = _detect_once(str(Path(f).resolve()), st.st_size, st.st_mtime_ns, board)
+    return img, copy.deepcopy(c)  # the callers' own corners, to refine as they like
+
+
+@functools.lru_cache(maxsize=64)
+def _detect_once(path: str, size: int, mtime_ns: int, board: Board):
+    return _detect(path, board)
+
+
+def _detect(path: str, board: Board):
     import cv2
 
-    img = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
+    img = cv2.imread(path, cv2.IMREAD_UNCHANGED)
     return img, (None if img is None else detect_corners(grey8(img), board))
 
 
