@@ -234,6 +234,12 @@ def main() -> None:
                             [r["per_material"][m] for r in runs], [10, 90])]}
                     for m in materials
                 },
+                # Each twin's own figures, so that sweeps over other twins merge exactly
+                # (benchmarks/merge_mismatch.py).
+                "per_twin": [{"coverage_per_material": r["per_material"],
+                              "median_abs_z": round(float(np.median(r["z"])), 4),
+                              "valid": len(r["z"]), "flagged": r["flagged"]}
+                             for r in runs],
             }  # fmt: skip
             res["points"].append(p)
             lo, hi = p["coverage_p10_p90"]

@@ -42,7 +42,7 @@ def merge(results: list[dict]) -> dict:
     out["points"] = []
     keys = sorted({(p["source"], p["level"]) for r in results for p in r["points"]})
     for source, level in keys:
-        cov, ratios, flagged, twins_flagged, medz, seeds = [], [], 0.0, 0.0, [], []
+        cov, ratios, flagged, twins_flagged, medz, seeds, per_twin = [], [], 0.0, 0.0, [], [], []
         for r in results:
             p = next((q for q in r["points"] if (q["source"], q["level"]) == (source, level)), None)
             if p is None:
@@ -54,6 +54,7 @@ def merge(results: list[dict]) -> dict:
             flagged += p["flag_rate_per_scan"] * n * len(out["materials"])
             twins_flagged += p["flag_rate_per_twin_any"] * n
             medz.append(p["median_abs_z"])
+            per_twin += p.get("per_twin", [None] * n)
         if len(seeds) != len(set(seeds)):
             raise ValueError(f"{source} at {level:g}: a twin is in two results ({sorted(seeds)})")
         c = np.array(cov)
@@ -68,6 +69,12 @@ def merge(results: list[dict]) -> dict:
             "check_ratio_median": round(float(np.nanmedian(ratios)), 3),
             "median_abs_z_per_result": medz,
         })  # fmt: skip
+        if all(t is not None for t in per_twin):  # every result kept its twins' own figures
+            out["points"][-1]["per_twin"] = per_twin
+            out["points"][-1]["coverage_per_material_median"] = {
+                m: float(np.median([t["coverage_per_material"][m] for t in per_twin]))
+                for m in out["materials"]
+            }
     return out
 
 
