@@ -32,6 +32,11 @@ def test_each_kind_is_scheduled_as_its_spec_says(cfg, coarse_plan):
         elif spec.lights == "top":
             np.testing.assert_array_equal(stops, np.arange(n))
             assert set(lights.tolist()) == {cfg.lights.top_bulb}
+        elif spec.lights == "trap":  # a few stops of the schedule, with their bulbs
+            pairs = set(zip(coarse_plan.schedule.stop.tolist(),
+                            coarse_plan.schedule.light.tolist(), strict=True))  # fmt: skip
+            assert set(zip(stops.tolist(), lights.tolist(), strict=True)) <= pairs
+            assert 1 < len(set(stops.tolist())) < len(set(coarse_plan.schedule.stop.tolist()))
         else:  # the mirror: only where a bulb's reflection is in view, by stop
             assert spec.lights == "mirror" and len(stops) and np.all(np.diff(stops) >= 0)
             assert len(set(lights.tolist())) > 1

@@ -696,7 +696,8 @@ class UncertaintyConfig(_Section):
         "not measure: the reference panel's calibration certificate, the positions of the\n"
         "camera and the bulbs (calibrated, or the nominal rig's tolerance when a sample is\n"
         "reduced without that calibration), the surfaces' heights, the bulbs' size, stray\n"
-        "light, the sensor's non-linearity and black-level drift. Not part of the rig's digest."
+        "light (or the light trap's residual reflectance, where a trap measured it), the\n"
+        "sensor's non-linearity and black-level drift. Not part of the rig's digest."
     )
     reference_rel_unc: float = _f(
         0.01, "reference panel's calibration at normal incidence, relative", 0.0, 1.0
@@ -742,6 +743,12 @@ class UncertaintyConfig(_Section):
         "stray light (bulb flare) over a white diffuser's radiance at normal incidence",
         0.0,
         1.0,
+    )
+    trap_reflectance: float = _f(
+        3e-5,
+        "the light trap's residual reflectance, which its stray-light measurement holds too",
+        0.0,
+        0.01,
     )
     nonlinearity: float = _f(2e-3, "largest departure of the response from linear", 0.0, 1.0)
     black_level_dn: float = _f(

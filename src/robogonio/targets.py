@@ -42,6 +42,7 @@ class Kind(StrEnum):
     CHECKERBOARD = "checkerboard"
     ARTIFACT = "artifact"
     MIRROR = "mirror"
+    LIGHT_TRAP = "light_trap"
 
 
 @dataclass(frozen=True)
@@ -51,8 +52,10 @@ class KindSpec:
     ``lights``: ``"schedule"`` (the plan's (stop, bulb) pairs, in the plan's order, so that
     the material and the reference pair up), ``"top"`` (every stop once, under the arch's
     highest bulb) or ``"mirror"`` (each bulb from the stops where its reflection is in
-    view). ``scan``: measured through the sample's region of interest and exposed for it
-    (a BRDF scan); otherwise a calibration target exposed for the whole image.
+    view) or ``"trap"`` (a few stops of the schedule with their bulbs:
+    ``robogonio.plan.trap.design_trap_views``). ``scan``: measured through the sample's
+    region of interest and exposed for it (a BRDF scan); otherwise a calibration target
+    exposed for the whole image.
     ``on_stand``: a surface of its own on the sample stand, at its own height (the sample,
     the reference panel); the targets lie on the sample plane. ``calibration_poses``: may
     be taken along seeded calibration poses instead of the plan's hemisphere.
@@ -82,6 +85,9 @@ KIND_SPECS: dict[Kind, KindSpec] = {
     Kind.ARTIFACT: KindSpec("the sphere artifact", "top", calibration_poses=True, edges=True),
     Kind.MIRROR: KindSpec(
         "the mirror", "mirror", dark_expected=True, edges=True, peak_exposure=True
+    ),
+    Kind.LIGHT_TRAP: KindSpec(
+        "a light trap (the cell's stray light alone)", "trap", scan=True, on_stand=True
     ),
 }
 

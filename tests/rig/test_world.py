@@ -130,6 +130,6 @@ def test_the_groups_are_what_the_twin_reads_and_old_sessions_still_read(cfg):
     exact = p.without_error_sources()
     assert exact.references.reference_rel_unc == 0 and exact.sensor.nonlinearity == 0
     assert exact.robot == p.robot and exact.camera == p.camera
-    assert sum(map(len, p.error_sources().values())) == 11
+    assert sum(map(len, p.error_sources().values())) == 12
     with pytest.raises(ValueError, match="no group 'lens'"):
         p.varied(lens={"k1": 0.0})

@@ -22,13 +22,22 @@ response to the two rates of one radiance.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
 from robogonio.sensor import SensorModel
 
-__all__ = ["ExposurePolicy", "RoiStats", "ladder", "roi_stats", "snap"]
+__all__ = [
+    "TRAP_MEAN_REL_UNC",
+    "TRAP_MIN_HIGH",
+    "ExposurePolicy",
+    "RoiStats",
+    "ladder",
+    "roi_stats",
+    "snap",
+]
 
 LADDER_BASE_S = 1e-4
 LADDER_STEP = np.sqrt(2.0)
@@ -127,6 +136,11 @@ def _histogram_stats(px, q, clip: int):
     return mean, top, peak, clipped
 
 
+#: A light trap's frames: the relative uncertainty wanted of their ROI mean, and the floor
+#: of their brightest channel, a fraction of the range (``ExposurePolicy.for_light_trap``).
+TRAP_MEAN_REL_UNC, TRAP_MIN_HIGH = 3e-3, 5e-3
+
+
 @dataclass(frozen=True)
 class ExposurePolicy:
     """Limits and targets of the exposure control."""
@@ -151,6 +165,16 @@ class ExposurePolicy:
     #: departure from linear (``robogonio.brdf.linearity``); 0: none. Twelve frames cost a
     #: scan about 3 s of robot time (their exposures and readouts), whatever its grid.
     linearity_frames: int = 12
+
+    def for_light_trap(self) -> ExposurePolicy:
+        """The policy for a light trap's frames: the trap's signal (the cell's stray light,
+        about 1e-4 of a white diffuser's) is needed to a few tenths of a per cent, not to
+        ``mean_rel_unc``, and lies far below ``min_high`` at any exposure a scan can afford;
+        its frames aim at ``TRAP_MEAN_REL_UNC`` with ``TRAP_MIN_HIGH`` as their floor (a
+        0.1 DN drift of the black level is then 0.1 % of the signal on 14 bits).
+        """
+        return dataclasses.replace(self, mean_rel_unc=TRAP_MEAN_REL_UNC, min_high=TRAP_MIN_HIGH,
+                                   linearity_frames=0)  # fmt: skip
 
     def _needed(self, stats: RoiStats) -> float:
         """The factor on the exposure that brings the darkest channel's mean to the target

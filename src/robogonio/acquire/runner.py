@@ -40,6 +40,7 @@ from robogonio.io.checksum import file_matches
 from robogonio.io.truth import append_capture_truth
 from robogonio.plan.mirror import design_mirror_views, mirror_views
 from robogonio.plan.planner import check_visits, visits_of
+from robogonio.plan.trap import design_trap_views
 from robogonio.progress import progress_shown
 from robogonio.rig.protocols import HardwareFault
 from robogonio.sensor import SensorModel, brighter_than_dark
@@ -79,7 +80,8 @@ def kind_schedule(plan, kind: str) -> tuple[np.ndarray, np.ndarray]:
     plan's schedule (same pairs, same order, so the two scans pair up); ``top``
     (checkerboard, artifact): every stop once, lit by the arch's highest bulb; ``mirror``:
     the views designed for the bulbs' positions among those where a reflection is in view
-    (``robogonio.plan.mirror.design_mirror_views``).
+    (``robogonio.plan.mirror.design_mirror_views``); ``trap``: a few stops of the
+    schedule with their bulbs (``robogonio.plan.trap.design_trap_views``).
     """
     lights = kind_spec(kind).lights
     if lights == "schedule":
@@ -94,6 +96,8 @@ def kind_schedule(plan, kind: str) -> tuple[np.ndarray, np.ndarray]:
         return np.arange(n), np.full(n, plan.config.lights.top_bulb)
     if lights == "mirror":
         return design_mirror_views(plan)
+    if lights == "trap":
+        return design_trap_views(plan)
     raise ValueError(f"{kind!r} sessions are lit by {lights!r}, which no schedule knows")
 
 
@@ -198,6 +202,8 @@ class Runner:
     sensor: SensorModel | None = None
 
     def __post_init__(self):
+        if self.kind == Kind.LIGHT_TRAP:  # a faint signal, needed to a few tenths of a %
+            self.exposure = self.exposure.for_light_trap()
         # The software's own time between frames: the devices' calls and the waits apart.
         self._clock = SoftwareClock()
         self._previews = []  # the previews being written (``_preview``)

@@ -29,7 +29,10 @@ directions from the sample centre to the camera and to the bulb. Its sources
   determine: it is removed from the value (``Budget.corrections``) and the term keeps
   ``ROI_RESIDUAL`` of it, with the bulb's extent's part from the neighbours;
 - ``stray_light``: a uniform veiling radiance at ``stray_fraction`` of a white diffuser's
-  radiance, which the dark frame (bulb off) does not remove;
+  radiance, which the dark frame (bulb off) does not remove. Where a light-trap scan
+  measured it (``BudgetInputs.stray``, a ``robogonio.brdf.stray.StrayFit``), it is
+  removed from the value (``Budget.corrections``) and the term is the fit's standard error
+  at any view;
 - ``nonlinearity``: the sensor's response departs from linear by up to ``nonlinearity``
   across its range; the ratio of two images at different levels carries it. Where the
   scan's bracketed frames determine the departure (``BudgetInputs.linearity``, a
@@ -242,6 +245,9 @@ class BudgetInputs:
     linearity : LinearityFit, optional
         The response's departure from linear as the scan's bracketed frames determine it
         (``robogonio.brdf.linearity``); without it the stated bound ``nonlinearity``.
+    stray : StrayFit, optional
+        The stray light's fraction as a light-trap scan measured it
+        (``robogonio.brdf.stray``); without it the stated level ``stray_fraction``.
     """
 
     wi: np.ndarray
@@ -261,6 +267,7 @@ class BudgetInputs:
     bulb_sigma_mm: np.ndarray | None = None
     pose_cov: np.ndarray | None = None
     linearity: object = None
+    stray: object = None
 
     def bulb_sigma(self, levels) -> np.ndarray | float:
         """The bulb position's uncertainty per axis, mm: (n,) or one for all."""
@@ -307,7 +314,8 @@ class Budget:
     ``corrections``: per term, the signed bias of ``ln f`` (n, 3) that the data determine
     and the reduction removes from the value (``roi_average``: the region's mean against its
     centre, from the images' curvature; ``nonlinearity``: the response's fitted departure
-    from linear at the two signals' levels); the term states what is left of it.
+    from linear at the two signals' levels; ``stray_light``: the light trap's stray light in
+    the two signals); the term states what is left of it.
     """
 
     terms: dict
@@ -616,8 +624,8 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
         if inp.roi_gradient is not None:
             _from_the_images(terms, c, inp, levels, corrections, np.abs(extent))
     with np.errstate(divide="ignore", invalid="ignore"):
-        white = 1 / np.pi
-        stray = levels.stray_fraction * white / ci[:, None]
+        fraction = levels.stray_fraction if inp.stray is None else inp.stray.std
+        stray = np.asarray(fraction) / (np.pi * ci[:, None])
         terms["stray_light"] = stray * np.abs(1 / inp.rgb - 1 / inp.f_ref)
         span = inp.level_m - inp.level_r
         fitted = inp.linearity
@@ -637,6 +645,9 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
     if inp.linearity is not None:
         corrections["nonlinearity"] = np.where(ok, np.nan_to_num(inp.linearity.correction(
             inp.level_m, inp.level_r)), np.nan)  # fmt: skip
+    if inp.stray is not None:
+        corrections["stray_light"] = np.where(ok, np.nan_to_num(inp.stray.correction(
+            inp.rgb, inp.f_ref, ci)), np.nan)  # fmt: skip
     return Budget(terms=terms, combined=combined, dominant=dominant, fallback=fallback,
                   loadings=loadings, corrections=corrections)  # fmt: skip
 

@@ -113,14 +113,24 @@ def _cmd_calibrate_lights(args) -> int:
     return say(text.bulbs_text(fits, out, truth, args.session / "calibration"))
 
 
+def _cmd_calibrate_stray(args) -> int:
+    from robogonio.workflows import score
+    from robogonio.workflows.calibration import calibrate_trap_session
+
+    fit, report, out = calibrate_trap_session(args.session, args.reference, args.calibration)
+    truth = score.if_twin(args.session, score.stray_against_truth, fit)
+    return show_json(report) if args.json else say(text.stray_text(report, out, truth))
+
+
 def _cmd_calibrate_combine(args) -> int:
     from robogonio.io.calibration import write_calibration
     from robogonio.workflows.calibration import combined_calibration
 
     # Never over a file the combination reads (the calibration folder's JSON files).
     read = sorted(Path(args.calibration).glob("*.json")) if args.calibration.is_dir() else []
-    check_output(args.out, args.poses, args.bulbs, *read)
-    cal = combined_calibration(args.calibration, poses=args.poses, bulbs=args.bulbs)
+    check_output(args.out, args.poses, args.bulbs, args.stray, *read)
+    cal = combined_calibration(args.calibration, poses=args.poses, bulbs=args.bulbs,
+                               stray=args.stray)  # fmt: skip
     return say(text.combine_text(cal, write_calibration(args.out, cal)))
 
 
@@ -172,8 +182,15 @@ def parsers(sub) -> None:
     common(q, "session", "calibration")
     q.add_argument("--poses", type=Path, help="poses.json of an artifact session, same plan")
     q.add_argument("--mirror-z", type=float, default=0.0, help="mirror surface height, mm")
+    q = add(steps, "stray", _cmd_calibrate_stray, "stray light from a light-trap session")
+    q.add_argument("session", type=Path, help="the light_trap session")
+    q.add_argument("--reference", type=Path, required=True, help="spectralon session, same plan")
+    cal_help = "combined calibration JSON for the regions' geometry (default: the nominal rig)"
+    q.add_argument("--calibration", type=Path, help=cal_help)
+    common(q, "json")
     q = add(steps, "combine", _cmd_calibrate_combine, "one calibration JSON for the reduction")
     q.add_argument("--calibration", type=Path, required=True, help="checkerboard calibration/")
     q.add_argument("--poses", type=Path, help="poses.json of an artifact session")
     q.add_argument("--bulbs", type=Path, help="bulbs.json of a mirror session")
+    q.add_argument("--stray", type=Path, help="stray.json of a light-trap session")
     q.add_argument("--out", type=Path, required=True, help="the JSON to write")

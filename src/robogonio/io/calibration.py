@@ -2,7 +2,8 @@
 
 Each calibration step writes one JSON into a session's ``calibration/`` folder
 (``docs/formats.md``): ``intrinsics.json`` (also OpenCV's YAML), ``handeye.json``,
-``photometric.json``, ``poses.json`` and ``bulbs.json``. The readers here check what they
+``photometric.json``, ``poses.json``, ``bulbs.json`` and ``stray.json`` (a light-trap
+session's stray light). The readers here check what they
 read and name the file and the field when it is wrong.
 
 ``CellCalibration`` is the combined record that ``robogonio reduce --calibration`` takes:
@@ -33,6 +34,7 @@ __all__ = [
     "read_nominal_bulbs",
     "read_pose_pairs",
     "read_stop_poses",
+    "read_stray",
     "write_calibration",
     "write_intrinsics",
 ]
@@ -168,6 +170,10 @@ class CellCalibration:
     stop_pose_cov : dict of int to ndarray (6, 6), optional
         Those poses' covariances from the artifact's fits, in the sample frame
         (``robogonio.frames.POSE_COV_ORDER``), for the stops that have one.
+    stray_fraction, stray_std : ndarray, shape (C,), optional
+        The cell's stray light per channel as a light-trap session measured it, a fraction
+        of a white diffuser's radiance at normal incidence, and its standard uncertainty
+        (``robogonio.brdf.stray``); the reduction removes it from the ratio.
     sources : dict
         Where each field came from.
     """
@@ -182,6 +188,8 @@ class CellCalibration:
     stop_cam2sample: dict | None = None
     stop_plan_digest: str | None = None
     stop_pose_cov: dict | None = None
+    stray_fraction: np.ndarray | None = None
+    stray_std: np.ndarray | None = None
     sources: dict = field(default_factory=dict)
 
     #: JSON keys besides the fields that a calibration file may carry and the reduction
@@ -191,7 +199,9 @@ class CellCalibration:
     def to_dict(self) -> dict:
         """The record as JSON-ready values (the fields set, and ``sources``)."""
         out: dict = {}
-        for key in ("K", "distortion", "cam2flange", "sample2base", "bulbs_sample_mm"):
+        arrays = ("K", "distortion", "cam2flange", "sample2base", "bulbs_sample_mm",
+                  "stray_fraction", "stray_std")  # fmt: skip
+        for key in arrays:
             v = getattr(self, key)
             if v is not None:
                 out[key] = np.asarray(v).tolist()
@@ -230,6 +240,8 @@ class CellCalibration:
             "stop_pose_cov": _check_stop_covs,
             "image_size": _check_image_size,
             "nominal_bulbs": _check_bulb_indices,
+            "stray_fraction": _check_stray_fraction,
+            "stray_std": _check_stray_std,
         }
         kw: dict = {}
         for key, check in checks.items():
@@ -255,12 +267,57 @@ class CellCalibration:
             )
         if "stop_cam2sample" in kw:
             kw["stop_plan_digest"] = digest
+        _check_stray_pair(kw, where)
         stray = set(kw.get("stop_pose_cov") or ()) - set(kw.get("stop_cam2sample") or ())
         if stray:
             raise ValueError(
                 f"{where}: stop_pose_cov has stops {sorted(stray)} that stop_cam2sample lacks"
             )
         return cls(**kw)
+
+
+def _check_stray_fraction(v, where: str) -> np.ndarray:
+    """A stray-light fraction per channel: finite, and far below a white diffuser's."""
+    a = np.asarray(v, float)
+    if a.ndim != 1 or not len(a) or not np.all(np.isfinite(a)) or np.any(np.abs(a) >= 0.1):
+        raise ValueError(
+            f"{where} must be one fraction per channel, each of magnitude below 0.1 (stray "
+            f"light is a small share of a white diffuser's radiance), got {v!r}"
+        )
+    return a
+
+
+def _check_stray_std(v, where: str) -> np.ndarray:
+    """The stray-light fraction's standard uncertainty per channel: finite, >= 0."""
+    a = _check_stray_fraction(v, where)
+    if np.any(a < 0):
+        raise ValueError(f"{where} must be standard uncertainties (>= 0), got {v!r}")
+    return a
+
+
+def _check_stray_pair(kw: dict, where: str) -> None:
+    """The stray light's fraction and its uncertainty together, one of each per channel."""
+    f, u = kw.get("stray_fraction"), kw.get("stray_std")
+    if (f is None) != (u is None) or (f is not None and len(f) != len(u)):
+        raise ValueError(
+            f"{where}: stray_fraction and stray_std go together, one of each per channel"
+        )
+
+
+def read_stray(path) -> tuple[np.ndarray, np.ndarray]:
+    """``stray_fraction`` and ``stray_std`` (each (C,)) of a light-trap session's
+    ``stray.json``.
+    """
+    d = read_json(path, "stray-light file of the light-trap calibration")
+    kw = {}
+    for key, check in (("stray_fraction", _check_stray_fraction), ("stray_std", _check_stray_std)):
+        try:
+            kw[key] = check(d.get(key), f"{path}: {key}")
+        except (TypeError, ValueError) as exc:
+            msg = str(exc) if str(path) in str(exc) else f"{path}: {key}: {exc}"
+            raise ValueError(msg) from None
+    _check_stray_pair(kw, str(path))
+    return kw["stray_fraction"], kw["stray_std"]
 
 
 def _check_image_size(v, where: str) -> tuple:

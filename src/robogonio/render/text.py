@@ -438,6 +438,30 @@ def bulbs_text(fits, out: dict, truth: dict | None, folder) -> list[str]:
     return [*lines, f"  written to {folder / 'bulbs.json'}"]
 
 
+def stray_text(report: dict, out, truth: dict | None) -> list[str]:
+    """The stray light through a light trap (``calibrate_trap_session``), against the twin's
+    truth (``robogonio.workflows.score.stray_against_truth``) where there is one.
+    """
+    f, u = report["stray_fraction"], report["stray_std"]
+    lines = [
+        f"robogonio calibrate stray: {report['captures']} trap captures against "
+        f"{report['reference']}",
+        "  fraction of a white diffuser's radiance: "
+        + ", ".join(f"{a:.3g} +- {b:.2g}" for a, b in zip(f, u, strict=True)),
+        "  chi2/dof of the views "
+        + ", ".join(f"{v:.2f}" for v in report["chi2_per_dof"])
+        + "; spread between views "
+        + ", ".join(f"{v:.2g}" for v in report["spread"]),
+    ]
+    if truth is not None:
+        lines.append(
+            f"  twin's truth {truth['true_fraction']:.3g}: error / std "
+            + ", ".join(f"{v:+.2f}" for v in truth["error_over_std"])
+        )
+    lines.append(f"  written to {out} (calibrate combine --stray)")
+    return lines
+
+
 def combine_text(cal, out) -> list[str]:
     """The combined calibration (``combined_calibration``) and where each part came from."""
     lines = [f"robogonio calibrate combine: {out} from"]
@@ -448,6 +472,8 @@ def combine_text(cal, out) -> list[str]:
         )
     if cal.bulbs_sample_mm is None:
         lines.append("  (no bulbs.json: the bulbs stay at their nominal positions)")
+    if cal.stray_fraction is None:
+        lines.append("  (no stray.json: the stray light keeps its stated level, uncorrected)")
     return lines
 
 

@@ -43,6 +43,7 @@ from robogonio.io.calibration import (
     read_json,
     read_nominal_bulbs,
     read_stop_poses,
+    read_stray,
     write_intrinsics,
 )
 from robogonio.io.truth import read_capture_truth, read_truth
@@ -586,18 +587,33 @@ def _refinable(root: Path):
     return recs, cfg
 
 
-def combined_calibration(folder, poses=None, bulbs=None) -> CellCalibration:
+def calibrate_trap_session(root, reference, calibration=None) -> tuple:
+    """The cell's stray light from a light-trap session ``root`` and the Spectralon session
+    ``reference`` of its plan (``robogonio.workflows.reduce.measure_stray``; ``calibration``:
+    a combined calibration for the regions' geometry, or None for the nominal rig's);
+    written to calibration/stray.json. Returns the fit, its report and the file.
+    """
+    from robogonio.workflows.reduce import measure_stray
+
+    root = Path(root)
+    fit, report = measure_stray(root, reference, calibration)
+    (root / "calibration").mkdir(exist_ok=True)
+    out = write_json(root / "calibration" / "stray.json", report, indent=1)
+    return fit, report, out
+
+
+def combined_calibration(folder, poses=None, bulbs=None, stray=None) -> CellCalibration:
     """The calibration the reduction applies, gathered from each step's file.
 
     ``folder``: intrinsics.json and photometric.json or handeye.json (the tool transform);
     ``poses``: an artifact calibration's poses.json (camera pose per stop); ``bulbs``: a
-    mirror calibration's bulbs.json. Write it with ``robogonio.io.calibration.
-    write_calibration``.
+    mirror calibration's bulbs.json; ``stray``: a light-trap calibration's stray.json.
+    Write it with ``robogonio.io.calibration.write_calibration``.
     """
     folder = Path(folder)
     if not (folder / "intrinsics.json").exists():
         raise ValueError(f"{folder} holds no intrinsics.json")
-    for given in (poses, bulbs):
+    for given in (poses, bulbs, stray):
         if given is not None and not Path(given).is_file():
             raise ValueError(f"{given} does not exist")
     intr = read_intrinsics(folder / "intrinsics.json")
@@ -621,4 +637,7 @@ def combined_calibration(folder, poses=None, bulbs=None) -> CellCalibration:
         kw["bulbs_sample_mm"] = read_bulbs(bulbs)
         kw["nominal_bulbs"] = read_nominal_bulbs(bulbs)
         sources["bulbs_sample_mm"] = str(bulbs)
+    if stray is not None:
+        kw["stray_fraction"], kw["stray_std"] = read_stray(stray)
+        sources["stray_fraction"] = str(stray)
     return CellCalibration(sources=sources, **kw)

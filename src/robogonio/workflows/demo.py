@@ -295,13 +295,17 @@ class _DemoRun:
         out, steps = self.out, self.steps
         ref, mat = self.ses / "spectralon", self.ses / "material"
         reference = self._reference(ref, calib["checkerboard"] / "calibration")
+        parts = {
+            "poses": calib["artifact"] / "calibration" / "poses.json",
+            "bulbs": calib["mirror"] / "calibration" / "bulbs.json",
+        }
+        stray = self._stray(ref, combined_calibration(calib["checkerboard"] / "calibration",
+                                                      **parts))  # fmt: skip
         self.acquire(
             f"material scan ({self.material})", self.plan, "material", mat, material=self.material
         )
         calibration = combined_calibration(
-            calib["checkerboard"] / "calibration",
-            poses=calib["artifact"] / "calibration" / "poses.json",
-            bulbs=calib["mirror"] / "calibration" / "bulbs.json",
+            calib["checkerboard"] / "calibration", **parts, stray=stray
         )
         write_calibration(out / "calibration.json", calibration)
         samples, red = steps.run(
@@ -330,10 +334,11 @@ class _DemoRun:
         from robogonio.workflows.reduce import day_reference
 
         step = self.scans.reference_step_deg
+        self.ref_plan = self.plan
         if step is None:
             self.acquire("Spectralon scan", self.plan, "spectralon", ref)
             return ref
-        plan = make_plan(self.plan.config, step_deg=step)
+        plan = self.ref_plan = make_plan(self.plan.config, step_deg=step)
         self.acquire(
             f"Spectralon scan ({step:g} deg, the day's reference)", plan, "spectralon", ref
         )
@@ -345,6 +350,29 @@ class _DemoRun:
             lambda: calibrate_artifact_session(art, twin_annotation(art), calibration=cal),
         )
         return day_reference(ref, art / "calibration" / "poses.json")
+
+    def _stray(self, ref, calibration):
+        """The light-trap scan on the reference's plan, right after the reference, and the
+        cell's stray light from it (``calibrate_trap_session``): its stray.json. The regions'
+        geometry is ``calibration``'s, without its camera poses where the reference has a
+        plan of its own (they are the material plan's).
+        """
+        import dataclasses
+
+        from robogonio.workflows.calibration import calibrate_trap_session
+
+        trap = self.ses / "light_trap"
+        self.acquire("light-trap scan (the cell's stray light)", self.ref_plan, "light_trap",
+                     trap)  # fmt: skip
+        if self.ref_plan is not self.plan:
+            calibration = dataclasses.replace(
+                calibration, stop_cam2sample=None, stop_pose_cov=None, stop_plan_digest=None
+            )
+        _, _, out = self.steps.run(
+            "stray light through the light trap",
+            lambda: calibrate_trap_session(trap, ref, calibration),
+        )
+        return out
 
     def fill(self, samples) -> dict:
         """Every fill the demo runs (``FillMethod.in_demo``), each as ``brdf_NAME.binary``."""

@@ -49,6 +49,7 @@ from robogonio.brdf.reduction import (
     roi_signal,
 )
 from robogonio.brdf.samples import Samples
+from robogonio.brdf.stray import MIN_TRAP_CAPTURES, StrayFit, fit_stray
 from robogonio.camera import CameraModel, plane_points, roi_window
 from robogonio.config import load_config
 from robogonio.frames import invert_transform, rotation_angle_between
@@ -64,7 +65,9 @@ __all__ = [
     "budget_levels",
     "day_reference",
     "geometry_from",
+    "measure_stray",
     "reduce_sessions",
+    "stray_of",
 ]
 
 
@@ -521,8 +524,8 @@ def reduce_sessions(
 ):
     """Samples from a material session and a Spectralon session of the same plan.
 
-    ``calibration``: a ``CellCalibration``, a calibration record or its JSON file (see
-    ``as_calibration``); the rig's nominal geometry without it.
+    ``calibration``: a ``CellCalibration``, a record or its JSON file (``as_calibration``);
+    the nominal geometry without it. Its light trap's stray light (``measure_stray``) leaves.
 
     Each session's frames are read through the window of their region of interest only,
     after their checksum is verified, and judged by the session's own sensor (bit depth,
@@ -534,8 +537,7 @@ def reduce_sessions(
     -------
     samples : Samples
     report : dict
-        Counts of pairs, of valid samples per channel, of masked ones, and the
-        geometry source.
+        Counts of pairs, of valid samples per channel, of masked ones, the geometry source.
     """
     day = isinstance(reference, DayReference)
     day_poses = reference.poses if day else None
@@ -576,8 +578,9 @@ def reduce_sessions(
     sigma_b = bulb_sigmas(cfg.uncertainty, calibration, cfg.lights.count)
     linearity = fit_linearity([b for r in rows for b in r[1][6:]] + (fit.brackets if fit else []))
     samples = _with_budget(samples, [r[1][:6] for r in rows], sides[0].sensor, ref_brdf, levels,
-                           sigma_b[li], pose_covs(calibration, st), linearity)  # fmt: skip
+                           sigma_b[li], calibration, linearity)  # fmt: skip
     report = _report(samples, pairs, missing, geo, corrected_reference, roi_radius_mm, linearity)
+    report["stray_light"] = _stray_report(calibration, levels)
     report["uncertainty"] = budget_summary(wi, wo, samples.budget, levels)
     report["uncertainty"]["nominal_bulbs"] = _nominal_bulbs(samples, calibration)
     groups = {"stop": st, "bulb": li, "capture": cap, "configuration": cap}
@@ -589,6 +592,78 @@ def reduce_sessions(
             "measured on its plan" if day_poses else "the robot's"
         )
     return samples, report
+
+
+def _check_trap(ti: dict, ri: dict, calibration) -> None:
+    """Refuse a light-trap session and a reference that cannot be reduced together."""
+    if ti.get("kind") != Kind.LIGHT_TRAP or ri.get("kind") != Kind.SPECTRALON:
+        raise ValueError(
+            f"the stray light is measured from a light_trap session against a spectralon "
+            f"session, got {ti.get('kind')!r} and {ri.get('kind')!r}"
+        )
+    if ti.get("plan_digest") != ri.get("plan_digest"):
+        raise ValueError(
+            "the light trap and the reference were acquired with different plans: take the "
+            "trap with the reference's plan (its captures pair with the reference's)"
+        )
+    if ti.get("rig_digest") != ri.get("rig_digest") or _device(ti) != _device(ri):
+        raise ValueError("the light trap and the reference were taken on different rigs")
+    digest = calibration.stop_plan_digest if calibration is not None else None
+    if digest not in (None, ti.get("plan_digest")):
+        raise ValueError("the calibration's camera poses are of another plan than the trap's")
+
+
+@_one_blas_thread
+def measure_stray(trap, reference, calibration=None, roi_radius_mm=ROI_RADIUS_MM, snr_min=3.0):
+    """The cell's stray light from a light-trap session and the Spectralon session of the
+    same plan (``robogonio.brdf.stray``): each trap capture reduced against the reference
+    capture of the same (stop, bulb), as a material's would be, and ``fit_stray`` over them,
+    the trap's stated residual reflectance (``[uncertainty] trap_reflectance``) in its std.
+
+    Returns
+    -------
+    fit : StrayFit
+    report : dict
+        The fit, the trap captures used and left out, and each capture's fraction.
+    """
+    trap, reference = Path(trap), Path(reference)
+    _check_region(roi_radius_mm, snr_min)
+    calibration = as_calibration(calibration)
+    with Session.open(trap) as tra, Session.open(reference) as ref:
+        _check_trap(tra.info, ref.info, calibration)
+        _check_complete(trap, tra, False)
+        cfg = load_config(trap / "plan" / "rig.toml")
+        pairs, unpaired = _pairs(tra, ref)
+        if not pairs:
+            raise ValueError(f"no capture of {trap} has a reference capture of its (stop, light)")
+        frame = open_image(trap / pairs[0][0].images[0]).shape
+        geo = geometry_from(cfg, frame[:2], calibration)
+        _check_stop_poses(geo, pairs)
+        region = _Region(frame[:2], geo, roi_radius_mm, snr_min)
+        sides = [_Side(trap, tra), _Side(reference, ref)]
+        _check_channels(sides, frame, trap)
+        ref_brdf = _ptfe(sides[0].channels)
+        rows = []
+        for ct, cr in pairs:
+            wi, wo = _directions(geo, ct)
+            f, unc, _ = ratio(region.signal(sides[0], ct), region.signal(sides[1], cr), wi, wo,
+                              ref_brdf)  # fmt: skip
+            rows.append((f, unc, wi[2], ct.stop, ct.light))
+    f, unc, ci, stop, light = (np.array(v) for v in zip(*rows, strict=True))
+    fit = fit_stray(f, unc, ci, cfg.uncertainty.trap_reflectance)
+    if fit is None:
+        raise ValueError(
+            f"{trap}: fewer than {MIN_TRAP_CAPTURES} trap captures above the noise floor in "
+            "some channel: expose the trap longer ([capture] or the exposure's limit) or take "
+            "more of its views"
+        )
+    phi = np.pi * ci[:, None] * f
+    report = {"trap": str(trap), "reference": str(reference), **fit.to_dict(),
+              "trap_reflectance": cfg.uncertainty.trap_reflectance, "unpaired": unpaired,
+              "per_capture": [{"stop": int(a), "light": int(b), "fraction": [
+                  None if not np.isfinite(v) else float(f"{v:.4g}") for v in p]}
+                  for a, b, p in zip(stop, light, phi, strict=True)]}  # fmt: skip
+    return fit, report
 
 
 def _directions(geo: Geometry, rec):
@@ -610,13 +685,14 @@ def _model(ref_brdf, wi, wo, channels: int) -> np.ndarray:
 
 
 def _with_budget(
-    samples, extras, sensor, ref_brdf, levels, bulb_sigma, pose_cov, linearity=None
+    samples, extras, sensor, ref_brdf, levels, bulb_sigma, calibration=None, linearity=None
 ) -> Samples:
     """``samples`` with their uncertainty budget: ``rel_unc`` its combined uncertainty, and
     the values without the biases it determines (``Budget.corrections``);
-    ``bulb_sigma`` (n,): each sample's bulb position uncertainty per axis, mm; ``pose_cov``
-    (n, 6, 6) or None: its stop's camera pose covariance (``pose_covs``); ``linearity``: the
-    response's fitted departure from linear (``fit_linearity``), or None.
+    ``bulb_sigma`` (n,): each sample's bulb position uncertainty per axis, mm;
+    ``calibration``: each stop's camera pose covariance (``pose_covs``) and the cell's
+    stray light (``stray_of``), where it has them; ``linearity``: the response's fitted
+    departure from linear (``fit_linearity``), or None.
     """
     cam, bulb, lm, lr, g, H = (np.array(v) for v in zip(*extras, strict=True))
     s = samples
@@ -624,10 +700,11 @@ def _with_budget(
     f_ref, ptfe = _model(ref_brdf, s.wi, s.wo, c), _model(_ptfe(s.channels), s.wi, s.wo, c)
     inputs = BudgetInputs(s.wi, s.wo, cam, bulb, s.values, s.valid, s.rel_unc, lm, lr,
                           sensor.full_range_dn, f_ref, ptfe, g, H, bulb_sigma,
-                          pose_cov, linearity)  # fmt: skip
+                          pose_covs(calibration, s.stop), linearity,
+                          stray_of(calibration, c))  # fmt: skip
     b = budget(inputs, levels)
     # The biases the data determine (the region's curvature, the response's departure from
-    # linear) leave the value; the budget keeps what is left of them.
+    # linear, the light trap's stray light) leave the value; the budget keeps what is left.
     shift = sum(np.nan_to_num(v) for v in b.corrections.values())
     return dataclasses.replace(s, values=s.values * np.exp(-shift), rel_unc=b.combined, budget=b)
 
@@ -655,6 +732,30 @@ def budget_levels(u, calibration, roi_radius_mm: float) -> UncertaintyLevels:
     poses = cal is not None and bool(cal.stop_cam2sample)
     bulbs = cal is not None and cal.bulbs_sample_mm is not None
     return UncertaintyLevels.stated(u, poses, bulbs, roi_radius_mm)
+
+
+def stray_of(calibration, channels: int) -> StrayFit | None:
+    """The cell's stray light as the calibration's light-trap measurement gives it, or None;
+    refused when it has another number of channels than the sessions.
+    """
+    if calibration is None or calibration.stray_fraction is None:
+        return None
+    fit = StrayFit(calibration.stray_fraction, calibration.stray_std)
+    if len(fit.fraction) != channels:
+        raise ValueError(
+            f"the calibration's stray light has {len(fit.fraction)} channels, the sessions "
+            f"{channels}: a light trap taken with another camera or filters"
+        )
+    return fit
+
+
+def _stray_report(calibration, levels) -> dict:
+    """What the report says of the stray light: measured (and removed), or the stated level."""
+    if calibration is None or calibration.stray_fraction is None:
+        return {"source": "stated level", "stray_fraction": levels.stray_fraction}
+    fit = StrayFit(calibration.stray_fraction, calibration.stray_std)
+    return {"source": calibration.sources.get("stray_fraction", "calibration"),
+            **fit.to_dict()}  # fmt: skip
 
 
 def pose_covs(calibration, stops) -> np.ndarray | None:

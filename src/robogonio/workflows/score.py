@@ -57,6 +57,16 @@ def if_twin(root, fn, *args):
     return fn(root, *args) if has_truth(root) else None
 
 
+def stray_against_truth(root, fit) -> dict:
+    """A light-trap session's measured stray light (``fit``, a ``StrayFit``) against the
+    twin's true fraction (its seeded flare, one for every channel).
+    """
+    true = float(_truth(root)["stray_fraction"])
+    err = np.asarray(fit.fraction, float) - true
+    return {"true_fraction": true, "error": err.tolist(),
+            "error_over_std": (err / np.asarray(fit.std, float)).tolist()}  # fmt: skip
+
+
 def axis_errors(root, photometric: dict) -> dict:
     """Optical-axis errors (``deg``: the axis' direction, ``mm``: its lateral offset at the
     sample) before and after a photometric refinement (its ``photometric.json`` record).

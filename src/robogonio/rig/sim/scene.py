@@ -3,8 +3,9 @@
 Everything is given in the sample frame (origin at the sample surface centre,
 +z the surface normal), in a black enclosure. Scene kinds:
 
-- ``material`` / ``spectralon``: a square sample of the material (or of
-  Spectralon) of ``sample_size_mm`` on a black stand top (albedo 0.02).
+- ``material`` / ``spectralon`` / ``light_trap``: a square sample of the material (or of
+  Spectralon, or the aperture of a light trap: a black cavity of residual reflectance
+  ``trap``) of ``sample_size_mm`` on a black stand top (albedo 0.02).
 - ``checkerboard``: a checkerboard target on the sample plane, squares of
   ``square_mm``, ``board_cols x board_rows`` squares (inner corners one fewer
   each way; 154 x 121 mm by default, most of the field of view at 350 mm),
@@ -31,7 +32,7 @@ import numpy as np
 
 from robogonio.targets import ARTIFACT_SPHERES, Board, Kind, Mirror, kind_spec
 
-__all__ = ["ARTIFACT_SPHERES", "Scene"]  # ARTIFACT_SPHERES: from robogonio.targets
+__all__ = ["ARTIFACT_SPHERES", "Scene", "lambertian"]  # ARTIFACT_SPHERES: from robogonio.targets
 
 
 BLACK_ALBEDO = 0.02
@@ -54,6 +55,9 @@ class Scene:
         ``f(wi, wo) -> rgb`` of the sample (used by kind ``material``).
     reference : callable
         BRDF of the white reference (used by kind ``spectralon``).
+    trap : callable, optional
+        ``f(wi, wo) -> rgb`` of the light trap's aperture (used by kind ``light_trap``;
+        default a Lambertian of reflectance 1e-5).
     sample_size_mm : float
         Edge of the square sample.
     mix : ndarray, shape (C, 3), optional
@@ -66,6 +70,7 @@ class Scene:
     kind: str
     material: object = None
     reference: object = None
+    trap: object = None
     sample_size_mm: float = 100.0
     square_mm: float = Board.square_mm
     board_cols: int = Board.cols + 1  # squares: one more than inner corners
@@ -86,6 +91,8 @@ class Scene:
             raise ValueError("scene kind 'material' needs a material")
         if self.kind == Kind.SPECTRALON and self.reference is None:
             raise ValueError("scene kind 'spectralon' needs the reference BRDF")
+        if self.trap is None:
+            self.trap = lambertian(1e-5)
 
     def radiance(self, origin, rays, bulb, intensity, stray=0.0, key=None):
         """Radiance along rays, shape (n, C): one column per channel of ``intensity``.
@@ -177,7 +184,9 @@ class Scene:
         """The sample's BRDF and the black stand around it, lit by ``bulb``, into ``out``."""
         bulb = np.asarray(bulb, float)
         per_ray = bulb.ndim == 2
-        brdf = self.material if self.kind == Kind.MATERIAL else self.reference
+        brdf = {Kind.MATERIAL: self.material, Kind.LIGHT_TRAP: self.trap}.get(
+            self.kind, self.reference
+        )
         if len(hits["idx_in"]):
             b = np.take(bulb, hits["idx_in"], axis=0) if per_ray else bulb  # take: 3x [idx]
             out[hits["idx_in"]] = _shade_at(brdf, hits["x_in"], hits["wo_in"], b, intensity,
@@ -254,6 +263,16 @@ def _lambert(albedo, x, nrm, origin, bulb, intensity):
     visible = _dot(to_c, nrm) > 0
     a = np.asarray(albedo, float)
     return np.where(visible[:, None], a / np.pi * (cos_i / d2)[:, None] * intensity, 0.0)
+
+
+def lambertian(reflectance: float):
+    """``f(wi, wo) -> rgb`` of a grey Lambertian surface of ``reflectance``."""
+    value = float(reflectance) / np.pi
+
+    def f(wi, wo):
+        return np.full((*np.shape(wi)[:-1], 3), value)
+
+    return f
 
 
 def _shade_at(brdf, x, wo, bulb, intensity, mix=None):

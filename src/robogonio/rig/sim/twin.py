@@ -49,7 +49,7 @@ from robogonio.frames import invert_transform, transform_from_rotation, transfor
 from robogonio.plan.arms import kinematics_for
 from robogonio.plan.lights import light_positions
 from robogonio.rig.protocols import DeviceTimeout, DroppedFrame, Frame
-from robogonio.rig.sim.scene import Scene
+from robogonio.rig.sim.scene import Scene, lambertian
 from robogonio.rig.sim.spectra import band_mix
 from robogonio.rig.sim.world import DITHER_DN, TwinParams
 from robogonio.targets import Kind, kind_spec
@@ -671,6 +671,7 @@ def make_twin(
             params.references.reference_grazing,
             seed,
         ),
+        trap=lambertian(params.targets.trap_reflectance),
         sample_size_mm=params.sample.sample_size_mm,
         mix=None if channels.is_rgb else band_mix(channels.wavelengths_nm),
         **board,

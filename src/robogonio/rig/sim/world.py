@@ -165,13 +165,18 @@ class TwinBulbs:
 
 @dataclass(frozen=True)
 class TwinTargets:
-    """The calibration targets against their nominal geometry."""
+    """The calibration targets against their nominal geometry, and the light trap."""
 
     sphere_sigma_mm: float = _level(
         0.01, "the artifact's sphere centres and radii against nominal, rms, mm", source=True
     )
     board_scale_sigma: float = _level(
         5e-4, "the printed board's relative scale error, rms", source=True
+    )
+    trap_reflectance: float = _level(
+        1e-5,
+        "the light trap's residual reflectance (a Lambertian seen in its aperture)",
+        source=True,
     )
 
     def __post_init__(self):
