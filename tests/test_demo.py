@@ -160,6 +160,12 @@ def test_demo_errors_against_the_truth(run):
     truth = json.loads((out / "sessions" / "spectralon" / "truth" / "truth.json").read_text())
     assert lin is not None and lin["pairs"] >= 8
     assert abs(lin["coefficient"] - truth["nonlinearity"]) < 3 * lin["std"] + 1e-4, lin
+    # The cell's stray light, through the light trap taken after the reference.
+    stray = s.reduction["stray_light"]
+    trap = json.loads((out / "sessions" / "light_trap" / "truth" / "truth.json").read_text())
+    assert stray["source"].endswith("stray.json")
+    err = np.abs(np.array(stray["stray_fraction"]) - trap["stray_fraction"])
+    assert np.all(err < 3 * np.array(stray["stray_std"])), (stray, trap["stray_fraction"])
     kept = set(s.calibration.bulbs_nominal_kept) & set(s.calibration.bulbs_used)
     cost = s.reduction["uncertainty"]["nominal_bulbs"]
     assert (cost is None) if not kept else (set(cost["bulbs"]) == kept and cost["samples"] > 0)
@@ -186,6 +192,7 @@ def test_report_renders_in_headless_chromium(run, tmp_path):
     assert "<h2>BRDF viewer</h2>" in html  # the truth, the fills and the samples
     assert "principled fit: " in html  # and a fit of the PCA fill, as a renderer takes it
     assert "The sensor's response, fitted on the scan's bracketed frames" in html
+    assert "The cell's stray light, measured through a light trap" in html
     assert re.search(r"fit against the measured: sphere \d+\.\d dB, torus \d+\.\d dB", html)
     probe = html.replace(
         "</body>",

@@ -31,6 +31,25 @@ def _img(path, caption: str) -> str:
     )
 
 
+def _stray_sentence(stray) -> str:
+    """What the report says of the stray light: a light trap's fit, or the stated level."""
+    if not stray or "stray_std" not in stray:
+        level = (stray or {}).get("stray_fraction")
+        return (
+            "<p>No light trap measured the cell's stray light: it is not removed, and the "
+            "stray-light term is the stated level"
+            + (f" ({level:.2g} of a white diffuser's radiance)" if level is not None else "")
+            + ".</p>"
+        )
+    pairs = zip(stray["stray_fraction"], stray["stray_std"], strict=True)
+    return (
+        "<p>The cell's stray light, measured through a light trap: "
+        + ", ".join(f"{f:.3g} +- {u:.2g}" for f, u in pairs)
+        + " of a white diffuser's radiance per channel; removed from the values, its "
+        "standard uncertainty in the stray-light term.</p>"
+    )
+
+
 def _table(rows, head) -> str:
     h = "".join(f"<th>{html.escape(str(c))}</th>" for c in head)
     body = "".join(
@@ -153,6 +172,7 @@ def _budget_section(s: DemoSummary) -> list:
         else "<p>No bracketed frames measured the sensor's response: the nonlinearity term "
         "is the stated bound.</p>"
     )
+    out.append(_stray_sentence(s.reduction.get("stray_light")))
     cov = s.errors.coverage
     if cov:
         rows = [

@@ -103,6 +103,7 @@ SUMMARY_REDUCTION = (
     "uncertainty",
     "reference_of_another_plan",
     "linearity",
+    "stray_light",
 )
 
 
