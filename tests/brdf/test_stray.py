@@ -209,3 +209,40 @@ def test_the_reduction_removes_the_measured_stray_light(stray_world):
     z = np.abs(s.values / truth(s.wi, s.wo) - 1) / s.rel_unc
     z0 = np.abs(runs["stated"][0].values / truth(s.wi, s.wo) - 1) / runs["stated"][0].rel_unc
     assert np.mean(z[s.valid] <= 2) > np.mean(z0[runs["stated"][0].valid] <= 2) + 0.1
+
+
+def test_the_command_line_measures_combines_and_reduces_with_the_trap(stray_world, capsys):
+    from robogonio.calib.intrinsics import CameraIntrinsics
+    from robogonio.cli import main
+    from robogonio.io.atomic import write_json
+    from robogonio.io.calibration import write_intrinsics
+
+    d = stray_world
+    assert main(["calibrate", "stray", str(d / "t"), "--reference", str(d / "s")]) == 0
+    text = capsys.readouterr().out
+    assert "trap captures against" in text and "twin's truth" in text
+    stray = d / "t" / "calibration" / "stray.json"
+    rec = json.loads(stray.read_text())
+    assert len(rec["stray_fraction"]) == 3 and len(rec["per_capture"]) == rec["captures"]
+    # A material session is no trap.
+    assert main(["calibrate", "stray", str(d / "m"), "--reference", str(d / "s")]) == 2
+    assert "light_trap session" in capsys.readouterr().err
+    # Combined with the camera's calibration, and removed by the reduction.
+    truth = json.loads((d / "s" / "truth" / "truth.json").read_text())
+    cam = d / "cam"
+    cam.mkdir(exist_ok=True)
+    h, w = truth["image_shape"]
+    intr = CameraIntrinsics(K=np.array(truth["K"]), distortion=np.array(truth["distortion"]),
+                            image_size=(w, h))  # fmt: skip
+    write_intrinsics(cam / "intrinsics.json", intr)
+    write_json(cam / "handeye.json", {"cam2flange": truth["cam2flange"]})
+    calib = d / "calib.json"
+    args = ["calibrate", "combine", "--calibration", str(cam), "--out", str(calib)]
+    assert main([*args, "--stray", str(stray)]) == 0
+    assert "stray.json" in capsys.readouterr().out
+    assert json.loads(calib.read_text())["stray_fraction"] == rec["stray_fraction"]
+    out = d / "red.csv"
+    cmd = ["reduce", str(d / "m"), "--reference", str(d / "s"), "--calibration", str(calib)]
+    assert main([*cmd, "--out", str(out)]) == 0
+    assert "stray light through the light trap, removed" in capsys.readouterr().out
+    assert "stray_light_corrected_r" in (d / "red_budget.csv").read_text().splitlines()[0]

@@ -196,6 +196,18 @@ def reduce_text(report: dict) -> list[str]:
                 lines.append(f"  check of the bulbs against each other: {bulbs['says']}")
         if report.get("budget_out"):
             lines.append(f"  every sample's budget: {report['budget_out']}")
+    stray = report.get("stray_light")
+    if stray and "stray_std" in stray:
+        lines.append(
+            "  stray light through the light trap, removed: "
+            + ", ".join(f"{v:.3g}" for v in stray["stray_fraction"])
+            + f" of a white diffuser's radiance ({stray['source']})"
+        )
+    elif stray:
+        lines.append(
+            f"  stray light not measured (no light trap in the calibration): the stated level "
+            f"{stray['stray_fraction']:.2g} is in the budget, not removed"
+        )
     day = report.get("reference_of_another_plan")
     if day:
         lines.append(
