@@ -138,7 +138,7 @@ def _histogram_stats(px, q, clip: int):
 
 #: A light trap's frames: the relative uncertainty wanted of their ROI mean, and the floor
 #: of their brightest channel, a fraction of the range (``ExposurePolicy.for_light_trap``).
-TRAP_MEAN_REL_UNC, TRAP_MIN_HIGH = 3e-3, 5e-3
+TRAP_MEAN_REL_UNC, TRAP_MIN_HIGH = 5e-3, 2e-3
 
 
 @dataclass(frozen=True)
