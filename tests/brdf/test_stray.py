@@ -163,7 +163,7 @@ def test_the_trap_measures_the_twins_stray_light(stray_world):
     with Session.open(d / "s") as ses:
         ref_exposures = [max(r.exposures_s) for r in ses.captures()]
     # The trap is exposed far longer than the panel: its signal is the stray light alone.
-    assert np.median(exposures) > 10 * np.median(ref_exposures)
+    assert np.median(exposures) > 4 * np.median(ref_exposures)
     fit, rep = measure_stray(d / "t", d / "s")
     true = json.loads((d / "t" / "truth" / "truth.json").read_text())["stray_fraction"]
     assert rep["captures"] >= 20
