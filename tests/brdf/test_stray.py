@@ -246,3 +246,22 @@ def test_the_command_line_measures_combines_and_reduces_with_the_trap(stray_worl
     assert main([*cmd, "--out", str(out)]) == 0
     assert "stray light through the light trap, removed" in capsys.readouterr().out
     assert "stray_light_corrected_r" in (d / "red_budget.csv").read_text().splitlines()[0]
+
+
+def test_the_term_is_the_corrections_change_with_the_fraction(rng):
+    """Against a central difference of the correction in the fraction: small and large
+    shares alike (the term grows as a value becomes mostly stray light).
+    """
+    n = 300
+    ci = rng.uniform(0.2, 1, n)
+    values = np.exp(rng.uniform(np.log(3e-4), np.log(3), (n, 3)))
+    f_ref = np.full((n, 3), 0.3)
+    phi, std, h = np.full(3, 1e-3), np.full(3, 1e-4), 1e-7
+    fit = StrayFit(phi, std)
+    up, down = StrayFit(phi + h, std), StrayFit(phi - h, std)
+    xm, _ = fit.shares(values, f_ref, ci)
+    inside = (xm > 0) & (xm < 0.95 * MAX_SHARE)
+    assert inside.sum() > 500 and np.any(xm[inside] > 0.5)
+    numeric = std * np.abs(up.correction(values, f_ref, ci) - down.correction(values, f_ref, ci))
+    numeric /= 2 * h
+    np.testing.assert_allclose(fit.term(values, f_ref, ci)[inside], numeric[inside], rtol=1e-4)

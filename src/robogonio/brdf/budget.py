@@ -624,9 +624,10 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
         if inp.roi_gradient is not None:
             _from_the_images(terms, c, inp, levels, corrections, np.abs(extent))
     with np.errstate(divide="ignore", invalid="ignore"):
-        fraction = levels.stray_fraction if inp.stray is None else inp.stray.std
-        stray = np.asarray(fraction) / (np.pi * ci[:, None])
-        terms["stray_light"] = stray * np.abs(1 / inp.rgb - 1 / inp.f_ref)
+        stray = levels.stray_fraction / (np.pi * ci[:, None]) * np.abs(1 / inp.rgb - 1 / inp.f_ref)
+        terms["stray_light"] = (
+            stray if inp.stray is None else inp.stray.term(inp.rgb, inp.f_ref, ci)
+        )
         span = inp.level_m - inp.level_r
         fitted = inp.linearity
         level_nl = levels.nonlinearity if fitted is None else fitted.std

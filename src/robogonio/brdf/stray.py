@@ -31,9 +31,11 @@ __all__ = ["MAX_SHARE", "MIN_TRAP_CAPTURES", "StrayFit", "fit_stray"]
 
 #: The fewest trap captures a fit takes (per channel); with fewer the stated level stays.
 MIN_TRAP_CAPTURES = 3
-#: The largest share of a signal the correction removes as stray light: a sample whose
-#: signal is more stray light than that is not corrected beyond it (and its term says so).
-MAX_SHARE = 0.5
+#: The largest share of a signal the correction removes as stray light: a fitted fraction
+#: a little high would otherwise take all of a dark sample's signal (``ln`` of nothing).
+#: Near it the term (``StrayFit.term``) grows as ``1 / (1 - share)``: such a value is
+#: mostly stray light, and its uncertainty says so.
+MAX_SHARE = 0.9
 
 
 @dataclass(frozen=True)
@@ -75,6 +77,20 @@ class StrayFit:
         """What the stray light adds to ``ln f`` (n, C) at these samples (``shares``)."""
         xm, xr = self.shares(values, f_ref, cos_i)
         return -np.log1p(-xm) + np.log1p(-xr)
+
+    def term(self, values, f_ref, cos_i) -> np.ndarray:
+        """The correction's standard uncertainty (n, C): ``std`` through the correction's
+        derivative in the fraction, ``(1 / (pi cos_i f)) / (1 - x_m) - (1 / (pi cos_i
+        f_ref)) / (1 - x_r)`` (``x``: the shares), which is ``|1/f - 1/f_ref| / (pi cos_i)``
+        where stray light is a small share of both signals.
+        """
+        xm, xr = self.shares(values, f_ref, cos_i)
+        c = np.pi * np.clip(np.asarray(cos_i, float), 1e-3, 1)[:, None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d = 1 / (c * np.asarray(values, float) * (1 - xm)) - 1 / (
+                c * np.asarray(f_ref, float) * (1 - xr)
+            )
+        return self.std * np.abs(d)
 
     def to_dict(self) -> dict:
         """The fit as JSON-ready values (``stray.json``, the reduction's report)."""
