@@ -19,7 +19,7 @@ STRAY_Z_MAX = 3.0
 #: trap's stated residual reflectance, 3e-5, is 1 % of that world's 3e-3).
 STRAY_REL_STD_MAX = 0.1
 #: The dark channel's median |ln error| without the trap's correction over that with it, in
-#: that world (0.119 without at the 30 deg grid, 0.0135 with, the nominal geometry's errors
+#: that world (0.118 without at the 30 deg grid, 0.0126 with, the nominal geometry's errors
 #: the rest of it).
 DARK_GAIN_MIN = 5.0
 
@@ -144,7 +144,7 @@ def stray_world(cfg, tmp_path_factory):
 
     plan = make_plan(cfg, step_deg=30.0)
     d = tmp_path_factory.mktemp("stray")
-    p = TwinParams(scale=0.05).varied(bulbs={"stray_fraction": 3e-3})
+    p = TwinParams(scale=0.035).varied(bulbs={"stray_fraction": 3e-3})
     o = AcquireOptions(progress=False)
     acquire_twin(plan, "spectralon", d / "s", seed=1, params=p, options=o)
     acquire_twin(plan, "light_trap", d / "t", seed=1, params=p, options=o)
