@@ -3,7 +3,7 @@
 Run:  .venv/bin/python benchmarks/bench_mismatch.py [--step-deg 30] [--scale 0.03]
           [--twins 20] [--levels 0.5,1,1.5,2] [--sources all,bulbs,camera,...]
           [--materials rgl/paper_white_rgb,...] [--calibrated [--calib-scale 0.0625]]
-          [--first-twin 0] [--work DIR] [--out mismatch_30deg]
+          [--first-twin 0] [--trap] [--work DIR] [--out mismatch_30deg]
 
 Each point of the sweep is a world (``robogonio.rig.sim.world``) whose error sources of one
 group (``SOURCES``), or of all together, are the twin's defaults times a level, while the
@@ -18,7 +18,9 @@ error drawn once per twin and common to all its samples) the Spectralon and ever
 are scanned and reduced. Printed per point: the per-twin coverage (truth within 2 u, over
 the materials' valid samples) as its median and 10th to 90th percentile across twins, the
 pooled coverage, the median |error| / u, and how often the truth-free check
-(``robogonio.brdf.consistency``) says the stated levels are too small. Writes
+(``robogonio.brdf.consistency``) says the stated levels are too small. With ``--trap`` each
+twin also takes a light-trap scan, and its stray light, measured (``measure_stray``), is
+removed by the reduction (the stated level otherwise stays, uncorrected). Writes
 benchmarks/results/<out>.json.
 """
 
@@ -26,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import tempfile
 import time
@@ -39,7 +42,7 @@ from robogonio.brdf.consistency import consistency
 from robogonio.calib.intrinsics import CameraIntrinsics
 from robogonio.config import default_config
 from robogonio.io.atomic import write_json
-from robogonio.io.calibration import write_intrinsics
+from robogonio.io.calibration import CellCalibration, write_intrinsics
 from robogonio.io.materials import load_material
 from robogonio.plan import make_plan
 from robogonio.rig.sim.twin import TwinParams
@@ -49,7 +52,7 @@ from robogonio.workflows.calibration import (
     combined_calibration,
     twin_annotation,
 )
-from robogonio.workflows.reduce import reduce_sessions
+from robogonio.workflows.reduce import measure_stray, reduce_sessions
 
 MATERIALS = [
     "rgl/paper_white_rgb",
@@ -134,10 +137,15 @@ def kept_arguments(ap, twins: int, materials) -> None:
     ap.add_argument("--materials", default=",".join(materials))
 
 
-def one_twin(plan, params, seed, materials, d: Path, calib_scale=None) -> dict:
+def one_twin(plan, params, seed, materials, d: Path, calib_scale=None, trap=False) -> dict:
     ref = d / f"s{seed}"
     _scan(plan, "spectralon", ref, seed, params)
     cal = None if calib_scale is None else calibrate_twin(plan, params, seed, d, calib_scale, ref)
+    if trap:  # the cell's stray light through a light trap, removed by the reduction
+        _scan(plan, "light_trap", d / f"t{seed}", seed, params)
+        fit, _ = measure_stray(d / f"t{seed}", ref, cal)
+        cal = dataclasses.replace(cal or CellCalibration(), stray_fraction=fit.fraction,
+                                  stray_std=fit.std)  # fmt: skip
     inside, n, z, flags, ratios, per = 0, 0, [], [], [], {}
     for name in materials:
         root = d / f"{name.replace('/', '_')}_{seed}"
@@ -182,6 +190,7 @@ def main() -> None:
     ap.add_argument("--calibrated", action="store_true")
     ap.add_argument("--calib-scale", type=float, default=0.0625)
     ap.add_argument("--first-twin", type=int, default=0)
+    ap.add_argument("--trap", action="store_true", help="each twin's stray light measured")
     ap.add_argument(
         "--work",
         type=Path,
@@ -203,7 +212,7 @@ def main() -> None:
     res = {"step_deg": args.step_deg, "scale": args.scale, "twins": args.twins,
            "first_twin": args.first_twin, "materials": materials,
            "geometry": "calibrated" if calib else "nominal", "calib_scale": calib,
-           "points": []}  # fmt: skip
+           "light_trap": args.trap, "points": []}  # fmt: skip
     print(f"{'source':10s} {'level':>5s} {'per-twin coverage: median [p10, p90]':>38s} "
           f"{'pooled':>7s} {'med |z|':>8s} {'check flags':>12s} {'ratio':>6s}")  # fmt: skip
     t0 = time.perf_counter()
@@ -212,7 +221,7 @@ def main() -> None:
         for level in levels:
             params = world(base, source, level)
             with _work(args.work, source, level, many) as d:
-                runs = [one_twin(plan, params, 100 + k, materials, Path(d), calib)
+                runs = [one_twin(plan, params, 100 + k, materials, Path(d), calib, args.trap)
                         for k in range(args.first_twin, args.first_twin + args.twins)]  # fmt: skip
             cov = np.array([r["coverage"] for r in runs])
             z = np.concatenate([r["z"] for r in runs])
