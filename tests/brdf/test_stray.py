@@ -223,6 +223,7 @@ def test_the_command_line_measures_combines_and_reduces_with_the_trap(stray_worl
     assert "trap captures against" in text and "twin's truth" in text
     stray = d / "t" / "calibration" / "stray.json"
     rec = json.loads(stray.read_text())
+    assert (d / "t" / "calibration" / "stray.png").stat().st_size > 10_000
     assert len(rec["stray_fraction"]) == 3 and len(rec["per_capture"]) == rec["captures"]
     # A material session is no trap.
     assert main(["calibrate", "stray", str(d / "m"), "--reference", str(d / "s")]) == 2

@@ -16,6 +16,7 @@ __all__ = [
     "plot_difference_images",
     "plot_half_diff",
     "plot_polar_slices",
+    "plot_stray",
     "plot_trajectory",
     "require_matplotlib",
     "sweep_image",
@@ -273,6 +274,30 @@ def plot_coverage(samples, path):
     ax.set_xlabel("theta_h, deg")
     ax.set_ylabel("theta_d, deg")
     ax.set_title(f"{int(ok.sum())} valid samples")
+    fig.tight_layout()
+    fig.savefig(path, dpi=150, bbox_inches="tight")
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_stray(report: dict, path, channel: int = 1):
+    """A light trap's stray light (``measure_stray``'s report): each capture's fraction by
+    bulb, one marker per stop, against the fit and its standard uncertainty (the band).
+    """
+    plt = require_matplotlib()
+    rows = report["per_capture"]
+    fig, ax = plt.subplots(figsize=(5.2, 3.4))
+    for k, stop in enumerate(sorted({r["stop"] for r in rows})):
+        mine = [r for r in rows if r["stop"] == stop and r["fraction"][channel] is not None]
+        ax.plot([r["light"] for r in mine], [1e4 * r["fraction"][channel] for r in mine],
+                "os^dv"[k % 5], label=f"stop {stop}", ls="none")  # fmt: skip
+    f, u = 1e4 * report["stray_fraction"][channel], 1e4 * report["stray_std"][channel]
+    ax.axhline(f, color="k", lw=1, label=f"fit {f:.2f} +- {u:.2f} x 1e-4")
+    ax.axhspan(f - u, f + u, color="k", alpha=0.12, lw=0)
+    ax.set_xlabel("bulb")
+    ax.set_ylabel("stray light, 1e-4 of a white diffuser")
+    ax.set_title(f"light trap, {report['captures']} captures (channel {channel})")
+    ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=150, bbox_inches="tight")
     plt.close(fig)

@@ -591,14 +591,17 @@ def calibrate_trap_session(root, reference, calibration=None) -> tuple:
     """The cell's stray light from a light-trap session ``root`` and the Spectralon session
     ``reference`` of its plan (``robogonio.workflows.reduce.measure_stray``; ``calibration``:
     a combined calibration for the regions' geometry, or None for the nominal rig's);
-    written to calibration/stray.json. Returns the fit, its report and the file.
+    written to calibration/stray.json, with each capture's fraction against the fit in
+    calibration/stray.png. Returns the fit, its report and the file.
     """
+    from robogonio.render.plots import plot_stray
     from robogonio.workflows.reduce import measure_stray
 
     root = Path(root)
     fit, report = measure_stray(root, reference, calibration)
     (root / "calibration").mkdir(exist_ok=True)
     out = write_json(root / "calibration" / "stray.json", report, indent=1)
+    plot_stray(report, root / "calibration" / "stray.png")
     return fit, report, out
 
 
