@@ -117,10 +117,17 @@ def test_the_days_reference_takes_its_own_plans_measured_poses(day):
     # The regions move to where the poses put them: the values move with them, a little.
     change = np.nanmedian(np.abs(measured.values / robot.values - 1))
     assert 1e-5 < change < 0.02
-    # Poses of another plan or frame are refused, as the material's are.
-    far = {k: v @ np.diag([1.0, 1.0, 1.0, 1.0]) for k, v in poses.items()}
-    first = next(iter(far))
-    far[first] = far[first].copy()
-    far[first][:3, 3] += 50.0
+    # One stop's pose gone wrong (a bad fit) takes the robot's pose: its values are the
+    # robot run's, the others' the measured run's.
+    one = {k: v.copy() for k, v in poses.items()}
+    first = next(iter(one))
+    one[first][:3, 3] += 50.0
+    mixed, _ = reduce_sessions(day / "m", DayReference(root, poses=one), corrected_reference=True)
+    np.testing.assert_allclose(mixed.values, measured.values, rtol=0.05)
+    assert np.nanmax(np.abs(mixed.values / measured.values - 1)) < 0.05
+    # Poses of another plan or frame (every stop off) are refused, as the material's are.
+    far = {k: v.copy() for k, v in poses.items()}
+    for v in far.values():
+        v[:3, 3] += 50.0
     with pytest.raises(ValueError, match="from where the robot put the camera"):
         reduce_sessions(day / "m", DayReference(root, poses=far), corrected_reference=True)

@@ -453,6 +453,19 @@ def test_the_region_and_height_terms_are_what_their_causes_do():
     want = np.fmax(_direct_pose_term(lnf, inp.cam, _stated_cov(lv)), floor)
     good, r = _close(fitted.terms["camera_calibration"][ok, 0], want[ok])
     assert good, (r.min(), r.max())
+    # A stop the artifact did not measure (its fit failed, or disagreed with the robot)
+    # has the robot's pose: its samples take the nominal rig's levels, not the fits'.
+    half = cov.copy()
+    half[: n // 2] = np.nan
+    part = B.budget(dataclasses.replace(flat, pose_cov=half), lv)
+    mm = lv.camera_position_robot_mm
+    robot = np.diag([np.radians(lv.camera_angle_robot_deg) ** 2] * 3 + [mm**2] * 3)
+    want = np.fmax(_direct_pose_term(lnf, inp.cam, robot), floor * mm / lv.camera_position_mm)
+    unfit = ok & (np.arange(n) < n // 2)
+    good, r = _close(part.terms["camera_pose"][unfit, 0], want[unfit])
+    assert good and unfit.sum() > 20, (r.min(), r.max())
+    np.testing.assert_allclose(part.terms["camera_pose"][ok & ~unfit],
+                               fitted.terms["camera_pose"][ok & ~unfit])  # fmt: skip
     # The surface height: the material raised by h is met by the camera's ray through the
     # centre's pixels at cam h / cam_z (higher, and toward the camera by h tan theta_o); there
     # its irradiance (cos / r^2) and its directions differ; the reference raised by an

@@ -318,3 +318,35 @@ def test_the_twins_response_is_fitted_from_the_reference_scans_linearity_frames(
     assert ok.sum() > 100
     np.testing.assert_allclose(term[ok] / np.abs(fix[ok]), fit["std"] / abs(fit["coefficient"]),
                                rtol=1e-3)  # fmt: skip
+
+
+def test_a_stop_whose_measured_pose_is_far_takes_the_robots(twin_sessions):
+    """A single artifact fit gone wrong costs that stop its measured pose, not the scan;
+    poses far off at every stop (another plan, another frame) are refused.
+    """
+    from robogonio.acquire import Session
+    from robogonio.frames import invert_transform
+    from robogonio.io.calibration import CellCalibration
+    from robogonio.io.truth import read_capture_truth, read_truth
+    from robogonio.workflows.reduce import reduce_sessions
+
+    m, ref = twin_sessions
+    base2sample = invert_transform(np.array(read_truth(m)["sample2base"]))
+    with Session.open(m) as s:
+        stop_of = {int(r.capture): int(r.stop) for r in s.captures()}
+    poses = {stop_of[c]: base2sample @ np.array(v["cam2base"])
+             for c, v in read_capture_truth(m).items()}  # fmt: skip
+    first = min(poses)
+    bad = {k: v.copy() for k, v in poses.items()}
+    bad[first][:3, 3] += 50.0
+    s_bad, rep = reduce_sessions(m, ref, CellCalibration(stop_cam2sample=bad))
+    assert list(rep["stops_with_the_robots_pose"]) == [str(first)]
+    without = {k: v for k, v in poses.items() if k != first}
+    s_wo, rep_wo = reduce_sessions(m, ref, CellCalibration(stop_cam2sample=without))
+    assert rep_wo["stops_with_the_robots_pose"] == {}
+    np.testing.assert_array_equal(s_bad.values, s_wo.values)
+    np.testing.assert_array_equal(s_bad.rel_unc, s_wo.rel_unc)
+    for v in bad.values():
+        v[:3, 3] += 50.0
+    with pytest.raises(ValueError, match="from where the robot put the camera"):
+        reduce_sessions(m, ref, CellCalibration(stop_cam2sample=bad))

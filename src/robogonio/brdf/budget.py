@@ -157,6 +157,10 @@ class UncertaintyLevels:
     camera_view_deg : float
         With each stop's covariance from the artifact's fit: the pointing error of each
         view that the fit's residuals do not show, per axis, deg (added to each stop's).
+    camera_angle_robot_deg, camera_position_robot_mm : float, optional
+        With the fits' covariances: the pose uncertainty of a stop the artifact did not
+        measure (its fit failed or disagreed with the robot), whose pose is the robot's;
+        None: the stated levels.
     sample_height_mm : float
         Standard uncertainty of each surface's height against the stand, mm.
     roi_radius_mm, bulb_radius_mm : float
@@ -181,6 +185,8 @@ class UncertaintyLevels:
     nonlinearity: float
     black_level_dn: float
     camera_view_deg: float = 0.0
+    camera_angle_robot_deg: float | None = None
+    camera_position_robot_mm: float | None = None
 
     @classmethod
     def stated(
@@ -207,6 +213,8 @@ class UncertaintyLevels:
             nonlinearity=u.nonlinearity,
             black_level_dn=u.black_level_dn,
             camera_view_deg=u.camera_view_deg,
+            camera_angle_robot_deg=u.camera_angle_nominal_deg,
+            camera_position_robot_mm=u.camera_position_nominal_mm,
         )
 
 
@@ -279,8 +287,9 @@ class BudgetInputs:
         """The camera pose's covariance of each sample's stop (n, 6, 6) and the part common
         to every stop (6, 6): where the fits gave them, each fit's own plus the pointing error
         of a view that its residuals do not show (``camera_view_deg`` per axis), and the
-        stated levels as the common part (a sample whose stop has none takes the stated
-        levels as its own); else the stated levels per axis and nothing common.
+        stated levels as the common part (a sample whose stop has none, its pose the robot's,
+        takes ``camera_angle_robot_deg`` and ``camera_position_robot_mm`` as its own: the
+        nominal rig's levels); else the stated levels per axis and nothing common.
         """
         n = len(self.wi)
         stated = np.diag([np.radians(levels.camera_angle_deg) ** 2] * 3
@@ -290,7 +299,10 @@ class BudgetInputs:
         cov = np.array(self.pose_cov, float).reshape(n, 6, 6)
         cov[:, :3, :3] += np.eye(3) * np.radians(levels.camera_view_deg) ** 2
         none = ~np.isfinite(cov).all(axis=(1, 2))
-        cov[none] = stated
+        deg = levels.camera_angle_robot_deg
+        mm = levels.camera_position_robot_mm
+        cov[none] = stated if deg is None or mm is None else np.diag(
+            [np.radians(deg) ** 2] * 3 + [mm**2] * 3)  # fmt: skip
         return cov, stated
 
 

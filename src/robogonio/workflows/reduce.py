@@ -473,26 +473,57 @@ class _Region:
         return got
 
 
-def _check_stop_poses(geo: Geometry, pairs) -> None:
-    """Refuse measured camera poses that are not where the robot put the camera (poses of
+#: More than this share of the measured stops away from the robot's poses (and more than
+#: ``POSE_DISAGREEING_MAX`` stops): poses of another plan or sample frame, refused. Fewer are
+#: single fits gone wrong: those stops take the robot's pose.
+POSE_DISAGREEING_SHARE, POSE_DISAGREEING_MAX = 0.2, 3
+
+
+def _check_stop_poses(geo: Geometry, pairs) -> dict:
+    """The measured camera poses that are not where the robot put the camera: ``{stop:
+    (mm, deg)}`` of a few (an artifact view whose fit went wrong, though it looked sound:
+    a poorly conditioned view of three spheres), refused when they are many (poses of
     another plan, of another sample frame).
     """
     if not geo.stop_cam2sample:
-        return
+        return {}
     base2sample = invert_transform(geo.sample2base)
+    off, seen = {}, set()
     for cm, _ in pairs:
         measured = geo.stop_cam2sample.get(int(cm.stop))
-        if measured is None:
+        if measured is None or int(cm.stop) in seen:
             continue
+        seen.add(int(cm.stop))
         robot = base2sample @ geo.camera.cam2base(cm.flange2base)
         mm = float(np.linalg.norm(measured[:3, 3] - robot[:3, 3]))
         deg = float(np.degrees(rotation_angle_between(measured, robot)))
         if mm > POSE_AGREEMENT_MM or deg > POSE_AGREEMENT_DEG:
-            raise ValueError(
-                f"the calibration's camera pose of stop {cm.stop} is {mm:.0f} mm and "
-                f"{deg:.1f} deg from where the robot put the camera: poses of another plan or "
-                "sample frame? (take the artifact session with the material's plan)"
-            )
+            off[int(cm.stop)] = (round(mm, 1), round(deg, 2))
+    if len(off) > max(POSE_DISAGREEING_MAX, POSE_DISAGREEING_SHARE * len(seen)):
+        stop, (mm, deg) = next(iter(off.items()))
+        raise ValueError(
+            f"the calibration's camera poses of {len(off)} of {len(seen)} stops are far from "
+            f"where the robot put the camera (stop {stop}: {mm:.0f} mm and {deg:.1f} deg): "
+            "poses of another plan or sample frame? (take the artifact session with the "
+            "material's plan)"
+        )
+    return off
+
+
+def _checked_geometry(cfg, shape, calibration, pairs):
+    """The geometry of the calibration (``geometry_from``), the calibration, and the stops
+    whose measured pose disagreed with the robot's (``_check_stop_poses``): those stops take
+    the robot's pose, and their samples the nominal pose's uncertainty.
+    """
+    geo = geometry_from(cfg, shape, calibration)
+    off = _check_stop_poses(geo, pairs)
+    if off:
+        keep = {k: v for k, v in calibration.stop_cam2sample.items() if k not in off}
+        covs = {k: v for k, v in (calibration.stop_pose_cov or {}).items() if k not in off}
+        calibration = dataclasses.replace(calibration, stop_cam2sample=keep,
+                                          stop_pose_cov=covs or None)  # fmt: skip
+        geo = geometry_from(cfg, shape, calibration)
+    return geo, calibration, off
 
 
 def _one_blas_thread(fn):
@@ -556,8 +587,7 @@ def reduce_sessions(
             raise ValueError("no (stop, light) pair is in both sessions")
         frame = open_image(material / pairs[0][0].images[0]).shape
         shape = frame[:2]
-        geo = geometry_from(cfg, shape, calibration)
-        _check_stop_poses(geo, pairs)
+        geo, calibration, off = _checked_geometry(cfg, shape, calibration, pairs)
         region = _Region(shape, geo, roi_radius_mm, snr_min)
         sides = [_Side(material, mat), _Side(reference, ref)]
         _check_channels(sides, frame, material)
@@ -581,6 +611,7 @@ def reduce_sessions(
                            sigma_b[li], calibration, linearity)  # fmt: skip
     report = _report(samples, pairs, missing, geo, corrected_reference, roi_radius_mm, linearity)
     report["stray_light"] = _stray_report(calibration, levels)
+    report["stops_with_the_robots_pose"] = {str(k): v for k, v in off.items()}
     report["uncertainty"] = budget_summary(wi, wo, samples.budget, levels)
     report["uncertainty"]["nominal_bulbs"] = _nominal_bulbs(samples, calibration)
     groups = {"stop": st, "bulb": li, "capture": cap, "configuration": cap}
@@ -637,8 +668,7 @@ def measure_stray(trap, reference, calibration=None, roi_radius_mm=ROI_RADIUS_MM
         if not pairs:
             raise ValueError(f"no capture of {trap} has a reference capture of its (stop, light)")
         frame = open_image(trap / pairs[0][0].images[0]).shape
-        geo = geometry_from(cfg, frame[:2], calibration)
-        _check_stop_poses(geo, pairs)
+        geo, calibration, _ = _checked_geometry(cfg, frame[:2], calibration, pairs)
         region = _Region(frame[:2], geo, roi_radius_mm, snr_min)
         sides = [_Side(trap, tra), _Side(reference, ref)]
         _check_channels(sides, frame, trap)
@@ -865,7 +895,10 @@ def _day_fit(side, ref: Session, region, ref_brdf, n_lights: int, poses=None) ->
     import dataclasses
 
     geo = dataclasses.replace(region.geo, stop_cam2sample=dict(poses) if poses else None)
-    _check_stop_poses(geo, [(rec, None) for rec in ref.captures()])
+    off = _check_stop_poses(geo, [(rec, None) for rec in ref.captures()])
+    if off:  # a few fits gone wrong: those stops take the robot's pose
+        geo = dataclasses.replace(geo, stop_cam2sample={
+            k: v for k, v in geo.stop_cam2sample.items() if k not in off})  # fmt: skip
     own = dataclasses.replace(region, geo=geo)
     rows = []
     for rec in ref.captures():
