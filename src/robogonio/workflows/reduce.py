@@ -561,8 +561,8 @@ def reduce_sessions(
     Each session's frames are read through the window of their region of interest only,
     after their checksum is verified, and judged by the session's own sensor (bit depth,
     black level, noise). Refused: sessions of different plans, rigs or devices, an
-    incomplete session unless ``partial``, measured camera poses that disagree with the
-    robot's, and a region or noise floor that is not a positive number.
+    incomplete session unless ``partial``, measured camera poses far from the robot's at
+    many stops (at a few, the robot's are taken), a region or noise floor not positive.
 
     Returns
     -------
