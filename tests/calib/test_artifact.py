@@ -288,3 +288,17 @@ def test_a_fit_far_from_where_the_other_views_put_the_artifact_is_set_aside(rng)
     m = re.match(r"([\d.]+) mm and ([\d.]+) deg", checked[3].reason)
     mm, deg = float(m.group(1)), float(m.group(2))
     assert abs(mm - 17) < 0.5 and abs(deg - 2.7) < 0.05 and "wrong local fit" in checked[3].reason
+
+
+def test_a_fit_looser_than_the_robots_pose_is_set_aside():
+    from robogonio.calib.artifact import PoseFit, set_aside_uncertain
+
+    T = np.eye(4)
+    fits = [PoseFit(capture=0, artifact2cam=T, std_deg=0.3, std_mm=1.8),
+            PoseFit(capture=1, artifact2cam=T, std_deg=1.35, std_mm=7.6),  # three spheres
+            PoseFit(capture=2, artifact2cam=T, std_deg=0.2, std_mm=4.5),
+            PoseFit(capture=3, artifact2cam=None, reason="2 spheres found")]  # fmt: skip
+    out = set_aside_uncertain(fits, 0.35, 2.5)  # the nominal rig's levels, per axis
+    assert [f.ok for f in out] == [True, False, False, False]
+    assert "wider than the robot's own" in out[1].reason and "4.3 mm" in out[2].reason
+    assert out[3].reason == "2 spheres found"

@@ -52,6 +52,7 @@ __all__ = [
     "initial_pose",
     "outline_points",
     "pose_covariance",
+    "set_aside_uncertain",
     "silhouette_residuals",
     "track_poses",
     "with_sphere_scatter",
@@ -510,6 +511,24 @@ def flag_inconsistent(fits, flange2base, cam2flange) -> list[PoseFit]:
             fits[i].reason = (
                 f"{d_mm:.1f} mm and {d_deg:.2f} deg from where the other views and the robot's "
                 "motion put the artifact: a wrong local fit, set aside"
+            )
+    return fits
+
+
+def set_aside_uncertain(fits, angle_deg: float, position_mm: float) -> list[PoseFit]:
+    """Set aside the fits less certain than the robot's own pose: a rotation or a centre
+    whose standard uncertainty (``std_deg``, ``std_mm``: over the three axes) exceeds the
+    robot's per-axis ``angle_deg`` and ``position_mm`` over the three axes. A view of three
+    spheres close together can fit its outlines well and still leave its pose loose by
+    degrees; the reduction then takes the robot's pose for its stop, with the robot's levels.
+    """
+    deg, mm = np.sqrt(3) * float(angle_deg), np.sqrt(3) * float(position_mm)
+    for f in fits:
+        if f.ok and (f.std_deg > deg or f.std_mm > mm):
+            f.artifact2cam = None
+            f.reason = (
+                f"its pose's std {f.std_deg:.2f} deg and {f.std_mm:.1f} mm is wider than the "
+                f"robot's own ({deg:.2f} deg, {mm:.1f} mm over the three axes): set aside"
             )
     return fits
 

@@ -365,6 +365,9 @@ def calibrate_artifact_session(
         refined = {"K": K_used.tolist(), "misfit_px": rms}
         sources["intrinsics"] += " (refined with the artifact views)"
         write_intrinsics(cal / "intrinsics_artifact.json", dataclasses.replace(intr, K=K_used))
+    u = t.cfg.uncertainty
+    fits = art_mod.set_aside_uncertain(fits, u.camera_angle_nominal_deg,
+                                       u.camera_position_nominal_mm)  # fmt: skip
     good = [f for f in fits if f.ok]
     out = {
         "method": "sphere-artifact",
