@@ -131,6 +131,17 @@ def test_the_trap_views_are_a_low_and_a_high_stop_of_the_schedule(coarse_plan):
     assert mine == {p for p in sched if p[0] in set(chosen.tolist())}
     with pytest.raises(ValueError, match="at least one stop"):
         design_trap_views(coarse_plan, 0)
+    # A plan of a few captures (a bulb or two a stop): more of its stops, the fullest first,
+    # until the trap has TRAP_MIN_CAPTURES.
+    from types import SimpleNamespace
+
+    from robogonio.plan.trap import TRAP_MIN_CAPTURES
+
+    st = np.array([0, 1, 1, 2, 3, 3, 3, 4, 5, 5, 6, 7, 7, 7, 7, 8])
+    few = SimpleNamespace(schedule=SimpleNamespace(stop=st, light=np.arange(len(st)) % 13),
+                          stops=SimpleNamespace(elevation=np.linspace(0.2, 1.5, 9)))  # fmt: skip
+    s, _ = design_trap_views(few)
+    assert len(s) >= TRAP_MIN_CAPTURES and {3, 7} <= set(s.tolist())
 
 
 @pytest.fixture(scope="module")
