@@ -526,6 +526,17 @@ def test_the_region_average_is_the_mean_over_the_disc_against_its_centre():
     assert np.all(flip.corrections["roi_average"][:, 0] < 0)
     # Without the images' curvature nothing is removed.
     assert not B.budget(inp, lv).corrections["roi_average"].any()
+    # A curvature no region can have (a quadratic fitted to a few grazing pixels' noise)
+    # is not removed: the neighbours' term stays, and the value stays finite.
+    wild = H.copy()
+    wild[:5] *= 1e5
+    w = B.budget(B.BudgetInputs(**{**inp.__dict__, "roi_gradient": np.zeros((n, 3, 2)),
+                                   "roi_hessian": wild}), lv)  # fmt: skip
+    assert not w.corrections["roi_average"][:5].any()
+    np.testing.assert_allclose(
+        w.terms["roi_average"][:5], B.budget(inp, lv).terms["roi_average"][:5]
+    )
+    np.testing.assert_allclose(w.corrections["roi_average"][5:], b.corrections["roi_average"][5:])
 
 
 def test_a_bulb_kept_nominal_keeps_the_drawings_tolerance():

@@ -61,6 +61,7 @@ from robogonio.targets import ROI_RADIUS_MM
 __all__ = [
     "COMMON_TO",
     "RANDOM",
+    "ROI_BIAS_MAX",
     "ROI_RESIDUAL",
     "TERMS",
     "Budget",
@@ -121,6 +122,10 @@ RANDOM = tuple(t for t, g in COMMON_TO.items() if g == "capture")
 FALLBACK_PERCENTILE = 95.0
 FALLBACK_SLOPE = 50.0
 
+#: The largest region-curvature bias (in ``ln f``) taken from the images: beyond it the
+#: region's quadratic says more of its pixels' noise than of the BRDF (the default demo's
+#: largest is 0.10).
+ROI_BIAS_MAX = 0.5
 #: The share of the region's curvature bias (``Budget.corrections``) that stays in the
 #: ``roi_average`` term once it is removed: on calibrated 15 deg twins (satin_gold,
 #: blue-metallic-paint, paper_blue, three seeds) the corrected error's median is 0.3 to 0.7
@@ -516,6 +521,11 @@ def _from_the_images(terms, c: int, inp: BudgetInputs, levels, corrections, bulb
     have = np.isfinite(H).all(axis=(1, 2))
     curv = np.nan_to_num(H) + G[:, :, None] * G[:, None, :]
     bias = np.where(have, 0.5 * np.trace(curv, axis1=1, axis2=2) * levels.roi_radius_mm**2 / 4, 0)
+    # A second-order bias beyond ROI_BIAS_MAX is no small curvature across the region (a
+    # quadratic fitted to a few grazing pixels): it is not removed, and the neighbours' term
+    # stays.
+    have &= np.abs(bias) <= ROI_BIAS_MAX
+    bias = np.where(have, bias, 0.0)
     corrections[:, c] = bias
     own = np.hypot(ROI_RESIDUAL * bias, bulb_extent)
     terms["roi_average"][:, c] = np.where(have, own, terms["roi_average"][:, c])
