@@ -97,8 +97,9 @@ class StrayFit:
         out = {
             "stray_fraction": [float(f"{v:.4g}") for v in self.fraction],
             "stray_std": [float(f"{v:.3g}") for v in self.std],
-            "captures": self.captures,
         }
+        if self.captures:
+            out["captures"] = self.captures
         if self.chi2_per_dof is not None:
             out["chi2_per_dof"] = [round(float(v), 3) for v in self.chi2_per_dof]
         if self.spread is not None:
