@@ -164,6 +164,24 @@ def stray_world(cfg, tmp_path_factory):
     return d
 
 
+def test_a_trap_capture_starts_from_the_one_before_of_any_bulb(cfg, tmp_path):
+    """At the stated level the trap's frames take a second or more: each capture starts
+    from the capture before it, of any bulb, so the scan takes one trial frame, not one a
+    bulb.
+    """
+    from robogonio.acquire import Session, acquire_twin, modeled_robot_time
+    from robogonio.plan import make_plan
+    from robogonio.rig.sim.twin import TwinParams
+
+    plan = make_plan(cfg, step_deg=30.0)
+    acquire_twin(plan, "light_trap", tmp_path / "t", seed=2, params=TwinParams(scale=0.03),
+                 options=AcquireOptions(progress=False))  # fmt: skip
+    with Session.open(tmp_path / "t") as s:
+        assert min(r.exposures_s[0] for r in s.captures()) > 0.3
+    t = modeled_robot_time(plan, "light_trap", tmp_path / "t")
+    assert t["trial_frames"] <= 1 and t["software_share"] < 0.05, t
+
+
 def test_the_trap_measures_the_twins_stray_light(stray_world):
     from robogonio.acquire import Session
     from robogonio.workflows.reduce import measure_stray

@@ -384,12 +384,12 @@ class Runner:
 
     def _start_exposure(self, c: int, pixels: int) -> float:
         """The exposure capture ``c`` starts from: predicted from the latest journaled
-        capture of the same bulb before it (``ExposurePolicy.predict``), else the fixed
-        guess; a bulb's image in the mirror (``peak_exposure``), the latest journaled
-        capture's exposure, else the shortest (the camera sees the bulb itself, the brightest
-        thing in its view: from the fixed guess the first capture took five trials, each
-        shortened by 4). Journaled values only, so a resumed scan takes the frames an
-        uninterrupted one would.
+        capture of the same bulb before it (``ExposurePolicy.predict``; a light trap's, of
+        any bulb, where its bulb has none), else the fixed guess; a bulb's image in the
+        mirror (``peak_exposure``), the latest journaled capture's exposure, else the
+        shortest (the camera sees the bulb itself, the brightest thing in its view: from the
+        fixed guess the first capture took five trials, each shortened by 4). Journaled
+        values only, so a resumed scan takes the frames an uninterrupted one would.
         """
         import bisect
 
@@ -398,6 +398,11 @@ class Runner:
             return self._peak_exposures[k - 1][1] if k else snap(self.exposure.min_s)
         earlier = self._by_light.get(int(self.lights_of[c]), [])
         k = bisect.bisect_left(earlier, (c,))
+        if k == 0 and self.kind == Kind.LIGHT_TRAP:  # stray light is alike under every bulb
+            before = [r for rows in self._by_light.values() for r in rows if r[0] < c]
+            if before:
+                _, e, mean = max(before)
+                return self.exposure.predict(e, mean, self.sensor, pixels)
         if k == 0:
             return snap(self.exposure.start_s)
         _, e, mean = earlier[k - 1]
