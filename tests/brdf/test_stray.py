@@ -219,6 +219,7 @@ def test_the_reduction_removes_the_measured_stray_light(stray_world):
     _, rep0, err0 = runs["stated"]
     assert rep0["stray_light"]["source"] == "stated level"
     assert rep["stray_light"]["source"] == "stray.json"
+    assert rep["geometry"] == rep0["geometry"] == "nominal"  # the stray light is no geometry
     dark = int(np.argmin(np.nanmedian(s.values, axis=0)))  # the red of a blue paper
     ok = s.valid[:, dark]
     assert np.median(err0[ok, dark]) > DARK_GAIN_MIN * np.median(err[ok, dark])

@@ -240,7 +240,10 @@ def geometry_from(cfg, image_shape, calibration=None) -> Geometry:
                 f"has {len(g['bulbs_sample'])} bulbs"
             )
         g["bulbs_sample"] = cal.bulbs_sample_mm
-    return Geometry(camera=camera, source="calibration", stop_cam2sample=cal.stop_cam2sample, **g)
+    geometric = ("K", "distortion", "cam2flange", "sample2base", "bulbs_sample_mm")
+    measured = any(getattr(cal, k) is not None for k in geometric) or bool(cal.stop_cam2sample)
+    source = "calibration" if measured else "nominal"  # a record of the stray light only
+    return Geometry(camera=camera, source=source, stop_cam2sample=cal.stop_cam2sample, **g)
 
 
 def _check_camera_fits(cal, w: int, h: int) -> None:
