@@ -166,6 +166,18 @@ def test_demo_errors_against_the_truth(run):
     assert stray["source"].endswith("stray.json")
     err = np.abs(np.array(stray["stray_fraction"]) - trap["stray_fraction"])
     assert np.all(err < 3 * np.array(stray["stray_std"])), (stray, trap["stray_fraction"])
+    # The mirror's bulbs: each measured bulb's direction is known better than the drawing
+    # says, and what it states covers its error; a bulb seen once is measured too.
+    bulbs = json.loads((out / "sessions" / "mirror" / "calibration" / "bulbs.json").read_text())
+    tb = np.array(json.loads((out / "sessions" / "mirror" / "truth" / "truth.json").read_text())[
+        "bulbs_sample_mm"])  # fmt: skip
+    drawing_deg = np.degrees(bulbs["prior_sigma_mm"] * np.sqrt(2) / np.linalg.norm(tb, axis=1))
+    for b in (b for b in bulbs["bulbs"] if b["ok"]):
+        p, q = np.array(b["position_mm"]), tb[b["bulb"]]
+        err = np.degrees(np.arccos(p @ q / np.linalg.norm(p) / np.linalg.norm(q)))
+        assert b["direction_std_deg"] < 0.8 * drawing_deg[b["bulb"]], b
+        assert err < 3 * b["direction_std_deg"], (b, err)
+    assert all(b["ok"] for b in bulbs["bulbs"] if len(b["views"]) == 1), bulbs["bulbs"]
     kept = set(s.calibration.bulbs_nominal_kept) & set(s.calibration.bulbs_used)
     cost = s.reduction["uncertainty"]["nominal_bulbs"]
     assert (cost is None) if not kept else (set(cost["bulbs"]) == kept and cost["samples"] > 0)

@@ -573,3 +573,37 @@ def test_the_calibrations_nominal_bulbs_set_their_samples_level():
         CellCalibration.from_dict({**cal.to_dict(), "nominal_bulbs": [13]})
     with pytest.raises(ValueError, match="nominal_bulbs"):
         CellCalibration.from_dict({**cal.to_dict(), "nominal_bulbs": ["one"]})
+
+
+def test_a_bulb_whose_fit_states_more_than_the_level_keeps_its_own(tmp_path):
+    """A bulb one mirror view fixes states a wider position error than the level for
+    triangulated bulbs: the budget takes the larger of the two, bulb by bulb.
+    """
+    import json
+
+    from robogonio.config import UncertaintyConfig
+    from robogonio.io.calibration import CellCalibration, read_bulb_stds
+    from robogonio.workflows.reduce import bulb_sigmas
+
+    u = UncertaintyConfig()
+    bulbs = np.tile([0.0, 0.0, 1000.0], (13, 1))
+    tangential = np.full(13, 0.2)
+    tangential[12] = 1.2  # seen once: its fit's std across its direction, both axes
+    path = tmp_path / "bulbs.json"
+    path.write_text(json.dumps({
+        "bulbs_sample_mm": bulbs.tolist(),
+        "bulbs": [{"bulb": k, "tangential_std_mm": float(t)} for k, t in enumerate(tangential)],
+    }))  # fmt: skip
+    stds = read_bulb_stds(path)
+    np.testing.assert_allclose(stds, tangential / np.sqrt(2))
+    cal = CellCalibration.from_dict(
+        CellCalibration(bulbs_sample_mm=bulbs, nominal_bulbs=(1,), bulb_std_mm=stds).to_dict()
+    )
+    sigma = bulb_sigmas(u, cal, 13)
+    assert sigma[12] == pytest.approx(1.2 / np.sqrt(2)) and sigma[12] > u.bulb_position_mm
+    assert sigma[1] == u.bulb_position_nominal_mm
+    assert np.all(np.delete(sigma, [1, 12]) == u.bulb_position_mm)
+    with pytest.raises(ValueError, match="bulb_std_mm"):
+        CellCalibration.from_dict({**cal.to_dict(), "bulb_std_mm": [0.1] * 12})
+    with pytest.raises(ValueError, match="bulb_std_mm"):
+        CellCalibration.from_dict({**cal.to_dict(), "bulb_std_mm": [-0.1] * 13})

@@ -207,3 +207,38 @@ def test_mirror_session_refuses_poses_of_another_plan(mirror_session, tmp_path):
     )
     with pytest.raises(ValueError, match="another plan"):
         calibrate_mirror_session(root, poses=other / "calibration" / "poses.json")
+
+
+def test_a_bulb_seen_once_is_fixed_across_its_ray_where_poses_are_measured(rng):
+    """One view's ray fixes the bulb across itself and the arch along it: the zenith bulb's
+    case, whose reflection only the zenith stop sees on a coarse grid. Its ray errs as the
+    session's other rays scatter about their bulbs; a ray far from the arch keeps the
+    nominal bulb.
+    """
+    nominal = np.array([[0.0, 707.1, 707.1], [0.0, 0.0, 1000.0]])
+    z_dir, std = [], []
+    for _ in range(100):
+        true = nominal + rng.normal(0, 1.5, nominal.shape)
+        o0, d0 = _narrow_rays(rng, true[0], 6, 1.0)  # a bulb seen six times, rays 1 mm off
+        o1, d1 = _narrow_rays(rng, true[1], 1, 1.0)
+        obs = [(0, i, o0[i], d0[i]) for i in range(6)] + [(1, 6, o1[0], d1[0])]
+        fit = triangulate_bulbs(obs, 2, nominal=nominal, prior_sigma_mm=1.5, single_view=True)[1]
+        assert fit.status == "arch-constrained" and fit.views == [6]
+        u = true[1] / np.linalg.norm(true[1])
+        a = fit.position / np.linalg.norm(fit.position)
+        z_dir.append(np.degrees(np.arccos(np.clip(a @ u, -1, 1))) / fit.direction_std_deg)
+        std.append(fit.direction_std_deg)
+        # Without single views (a robot's poses), it keeps the drawing's tolerance.
+        kept = triangulate_bulbs(obs, 2, nominal=nominal, prior_sigma_mm=1.5)[1]
+        assert kept.status == "nominal" and "two needed" in kept.reason
+    prior_deg = np.degrees(1.5 * np.sqrt(2) / 1000.0)
+    # Its direction is known better than the drawing's, and what it states covers its error:
+    # with the other rays' 1 mm scatter ignored (the 0.3 mm floor) it would not.
+    assert np.median(std) < 0.8 * prior_deg
+    assert 0.85 < np.mean(np.array(z_dir) < 2.0) and np.median(z_dir) < 1.2
+    # A ray that passes far from the nominal bulb (another light's image) is not taken.
+    o1, d1 = _narrow_rays(rng, nominal[1] + [40.0, 0.0, 0.0], 1, 0.2)
+    obs = [(1, 0, o1[0], d1[0])]
+    fit = triangulate_bulbs(obs, 2, nominal=nominal, prior_sigma_mm=1.5, single_view=True)[1]
+    assert fit.status == "nominal" and "nominal position kept" in fit.reason
+    np.testing.assert_allclose(fit.position, nominal[1])

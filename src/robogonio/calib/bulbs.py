@@ -106,6 +106,9 @@ CONSISTENT_CHI2 = 16.27
 CONSISTENT_INFLATION = 4.0
 #: Smallest rms miss of a ray (mm) assumed when there are too few rays to estimate it.
 RAY_SIGMA_FLOOR_MM = 0.3
+#: The same test for one ray: the largest squared distance (2 dof, 99.9 %), in units of
+#: its variance, at which the ray passes the arch's nominal bulb.
+CONSISTENT_CHI2_RAY = 13.82
 
 
 @dataclass
@@ -187,7 +190,7 @@ def _loo_misses(P, o, A, b, fallback):
     return miss
 
 
-def _fit_one(fit: BulbFit, o, d, nominal_virtual, prior_sigma_mm):
+def _fit_one(fit: BulbFit, o, d, nominal_virtual, prior_sigma_mm, sigma2_min: float = 0.0):
     """Triangulate one bulb's virtual image from rays, with the arch's prior when given.
 
     A ray that misses the point the other rays give by more than four robust sigmas (an
@@ -204,7 +207,8 @@ def _fit_one(fit: BulbFit, o, d, nominal_virtual, prior_sigma_mm):
             raise ValueError("the rays are parallel: the views are too close together")
         miss = _misses(P, o[keep], ref)
         dof = 2 * n - 3
-        sigma2 = max(float(miss @ miss) / dof if dof > 0 else 0.0, RAY_SIGMA_FLOOR_MM**2)
+        sigma2 = max(float(miss @ miss) / dof if dof > 0 else 0.0, RAY_SIGMA_FLOOR_MM**2,
+                     sigma2_min)  # fmt: skip
         if n < 4:
             break
         loo = _loo_misses(P, o[keep], A, b, ref)
@@ -236,7 +240,16 @@ def _fit_one(fit: BulbFit, o, d, nominal_virtual, prior_sigma_mm):
         radial = nominal_virtual / np.linalg.norm(nominal_virtual)
         if np.sqrt(radial @ C_u @ radial) > prior_sigma_mm:
             fit.status = "arch-constrained"
-    else:
+    else:  # one ray (or parallel ones): how far it passes the nominal bulb, across itself
+        miss0 = float(_misses(P[:1], o[keep][:1], nominal_virtual)[0])
+        m2 = miss0**2 / (CONSISTENT_INFLATION * sigma2 + prior_sigma_mm**2)
+        if m2 > CONSISTENT_CHI2_RAY:
+            fit.status = "nominal"
+            fit.reason = (
+                f"the ray passes {miss0:.1f} mm from the arch's nominal bulb, beyond its "
+                "tolerance and the ray's uncertainty: nominal position kept"
+            )
+            return nominal_virtual, np.eye(3) * prior_sigma_mm**2, miss0
         fit.status = "arch-constrained"
     C = np.linalg.inv(A / sigma2 + prec0)
     x = C @ (b / sigma2 + prec0 @ nominal_virtual)
@@ -250,6 +263,7 @@ def triangulate_bulbs(
     nominal=None,
     prior_sigma_mm: float | None = None,
     pose_sigma_deg: float = 0.0,
+    single_view: bool = False,
 ) -> list[BulbFit]:
     """Bulb positions in the sample frame from mirror observations.
 
@@ -262,36 +276,44 @@ def triangulate_bulbs(
     comes from the arch; rays that do not agree with the arch keep the nominal bulb.
     ``pose_sigma_deg``: an orientation error the camera poses share (their calibration's),
     which more views do not average away: it is added to the direction's uncertainty.
+    ``single_view`` (with ``nominal``): a bulb seen in one view is fixed across that ray and
+    along it by the arch (``"arch-constrained"``), its ray taken to err as the rays of the
+    bulbs seen more than once scatter about theirs (at least ``RAY_SIGMA_FLOOR_MM``), and
+    kept nominal if the ray passes the nominal bulb beyond its tolerance. For camera poses
+    measured one by one (the artifact's); a robot's poses share their errors stop to stop.
     """
     if (nominal is None) != (prior_sigma_mm is None):
         raise ValueError("give both nominal and prior_sigma_mm, or neither")
     if prior_sigma_mm is not None and not prior_sigma_mm > 0:
         raise ValueError(f"prior_sigma_mm must be positive, got {prior_sigma_mm}")
-    out = []
     shift = np.array([0.0, 0.0, mirror_z_mm])
-    for k in range(count):
-        obs = [o for o in observations if o[0] == k]
-        good = [o for o in obs if o[2] is not None]
-        bad = [o[1] for o in obs if o[2] is None]
-        fit = BulbFit(k, None, views=[o[1] for o in good], rejected=bad)
+    seen = {k: [o for o in observations if o[0] == k and o[2] is not None] for k in range(count)}
+    single = single_view and nominal is not None
+    fits, pooled = {}, [0.0, 0]  # the rays' squared misses and their degrees of freedom
+    for k in sorted(range(count), key=lambda k: len(seen[k]) < 2):  # the singles last
+        bad = [o[1] for o in observations if o[0] == k and o[2] is None]
+        fit = BulbFit(k, None, views=[o[1] for o in seen[k]], rejected=bad)
         prior = None if nominal is None else (np.asarray(nominal[k], float) - shift) * MIRROR
-        if len(good) < 2:
-            fit.reason = f"seen in {len(good)} view(s), two needed"
+        fits[k] = fit
+        if len(seen[k]) < (1 if single else 2):
+            fit.reason = f"seen in {len(seen[k])} view(s), {'one' if single else 'two'} needed"
+            fit.status = "nominal"
             if prior is not None:
-                fit.status, fit.position = "nominal", np.asarray(nominal[k], float)
+                fit.position = np.asarray(nominal[k], float)
                 fit._uncertainty(np.eye(3) * prior_sigma_mm**2)
-            else:
-                fit.status = "nominal"
-            out.append(fit)
             continue
-        origins = np.array([o[2] for o in good]) - shift
-        D = np.array([o[3] for o in good])
+        # One view's ray errs as the session's other rays scatter about their bulbs.
+        floor2 = pooled[0] / pooled[1] if len(seen[k]) == 1 and pooled[1] else 0.0
+        origins = np.array([o[2] for o in seen[k]]) - shift
+        D = np.array([o[3] for o in seen[k]])
         try:
-            virtual, cov, fit.rms_mm = _fit_one(fit, origins, D, prior, prior_sigma_mm)
+            virtual, cov, fit.rms_mm = _fit_one(fit, origins, D, prior, prior_sigma_mm, floor2)
         except ValueError as exc:
             fit.reason, fit.status = str(exc), "nominal"
-            out.append(fit)
             continue
+        if len(fit.views) >= 2:
+            pooled[0] += fit.rms_mm**2 * len(fit.views)
+            pooled[1] += 2 * len(fit.views) - 3
         fit.position = virtual * MIRROR + shift
         cov = MIRROR[:, None] * cov * MIRROR[None, :]  # back from the mirror image
         u = fit.position / np.linalg.norm(fit.position)
@@ -299,5 +321,4 @@ def triangulate_bulbs(
         fit._uncertainty(cov + shared * (np.eye(3) - np.outer(u, u)))
         ang = np.degrees(np.arccos(np.clip(D @ D.T, -1, 1)))
         fit.spread_deg = float(ang.max())
-        out.append(fit)
-    return out
+    return [fits[k] for k in range(count)]

@@ -26,6 +26,7 @@ from robogonio.io.atomic import atomic_write, write_json
 __all__ = [
     "CellCalibration",
     "StopPoses",
+    "read_bulb_stds",
     "read_bulbs",
     "read_calibration",
     "read_cam2flange",
@@ -108,6 +109,14 @@ def _check_bulbs(b, name: str) -> np.ndarray:
     return b
 
 
+def _check_bulb_stds(v, name: str) -> np.ndarray:
+    """Per bulb a standard uncertainty, mm: finite and >= 0."""
+    a = np.array(v, dtype=float)
+    if a.ndim != 1 or not np.all(np.isfinite(a)) or np.any(a < 0):
+        raise ValueError(f"{name} must be one finite standard uncertainty >= 0 per bulb, mm")
+    return a
+
+
 def _check_bulb_indices(v, name: str) -> tuple:
     """Bulb indices: a list of distinct whole numbers from 0."""
     if not isinstance(v, (list, tuple)) or not all(
@@ -164,6 +173,11 @@ class CellCalibration:
         The bulbs of ``bulbs_sample_mm`` that the mirror calibration did not triangulate
         (their positions are the arch's drawing): their samples keep the drawing's tolerance
         in the uncertainty budget.
+    bulb_std_mm : ndarray, shape (n,), optional
+        Per bulb of ``bulbs_sample_mm``, its position's standard uncertainty per axis across
+        its direction from the sample centre, mm, as the mirror fit states it (its
+        tangential std over sqrt 2): the budget takes it where it exceeds the stated level
+        (a bulb fixed by one view).
     stop_cam2sample : dict of int to ndarray (4, 4), optional
         The camera pose measured with the artifact, per stop of the plan whose digest is
         ``stop_plan_digest``.
@@ -185,6 +199,7 @@ class CellCalibration:
     sample2base: np.ndarray | None = None
     bulbs_sample_mm: np.ndarray | None = None
     nominal_bulbs: tuple | None = None
+    bulb_std_mm: np.ndarray | None = None
     stop_cam2sample: dict | None = None
     stop_plan_digest: str | None = None
     stop_pose_cov: dict | None = None
@@ -200,7 +215,7 @@ class CellCalibration:
         """The record as JSON-ready values (the fields set, and ``sources``)."""
         out: dict = {}
         arrays = ("K", "distortion", "cam2flange", "sample2base", "bulbs_sample_mm",
-                  "stray_fraction", "stray_std")  # fmt: skip
+                  "bulb_std_mm", "stray_fraction", "stray_std")  # fmt: skip
         for key in arrays:
             v = getattr(self, key)
             if v is not None:
@@ -240,6 +255,7 @@ class CellCalibration:
             "stop_pose_cov": _check_stop_covs,
             "image_size": _check_image_size,
             "nominal_bulbs": _check_bulb_indices,
+            "bulb_std_mm": _check_bulb_stds,
             "stray_fraction": _check_stray_fraction,
             "stray_std": _check_stray_std,
         }
@@ -264,6 +280,12 @@ class CellCalibration:
             raise ValueError(
                 f"{where}: nominal_bulbs {list(nominal)} names bulbs that bulbs_sample_mm "
                 f"({0 if bulbs is None else len(bulbs)} bulbs) does not hold"
+            )
+        stds = kw.get("bulb_std_mm")
+        if stds is not None and (bulbs is None or len(stds) != len(bulbs)):
+            raise ValueError(
+                f"{where}: bulb_std_mm has {len(stds)} bulbs, bulbs_sample_mm "
+                f"{0 if bulbs is None else len(bulbs)}"
             )
         if "stop_cam2sample" in kw:
             kw["stop_plan_digest"] = digest
@@ -541,6 +563,20 @@ def read_nominal_bulbs(path) -> tuple:
     """The bulbs a mirror calibration's ``bulbs.json`` kept at their nominal positions."""
     d = read_json(path, "bulbs file of the mirror calibration")
     return _check_bulb_indices(d.get("nominal_bulbs", []), f"{path}: nominal_bulbs")
+
+
+def read_bulb_stds(path) -> np.ndarray | None:
+    """Per bulb of a mirror calibration's ``bulbs.json`` the standard uncertainty of its
+    position per axis across its direction from the sample centre, mm (its fit's
+    ``tangential_std_mm`` over sqrt 2); None for a file without them.
+    """
+    d = read_json(path, "bulbs file of the mirror calibration")
+    fits = d.get("bulbs") or []
+    n = len(d.get("bulbs_sample_mm", []))
+    if len(fits) != n or any("tangential_std_mm" not in b for b in fits):
+        return None
+    return _check_bulb_stds([b["tangential_std_mm"] / np.sqrt(2) for b in fits],
+                            f"{path}: tangential_std_mm")  # fmt: skip
 
 
 def read_bulbs(path) -> np.ndarray:

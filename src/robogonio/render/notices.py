@@ -77,13 +77,13 @@ def _calibration(s: DemoSummary) -> list[str]:
         kept = [b for b in kept if b in cal.bulbs_used]
     if len(kept) == 1:
         says.append(
-            f"Bulb {kept[0]} kept its nominal position: the mirror scan did not see it in "
-            "two views (bulbs.json says why)." + _nominal_cost(s)
+            f"Bulb {kept[0]} kept its nominal position: the mirror scan did not measure it "
+            "(bulbs.json says why)." + _nominal_cost(s)
         )
     elif kept:
         says.append(
             f"Bulbs {_ranges(kept)} kept their nominal positions: the mirror scan did not "
-            "see them in two views (bulbs.json says why, bulb by bulb)." + _nominal_cost(s)
+            "measure them (bulbs.json says why, bulb by bulb)." + _nominal_cost(s)
         )
     return says
 

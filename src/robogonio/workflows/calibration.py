@@ -37,6 +37,7 @@ from robogonio.frames import (
 from robogonio.io.atomic import write_json
 from robogonio.io.calibration import (
     CellCalibration,
+    read_bulb_stds,
     read_bulbs,
     read_cam2flange,
     read_intrinsics,
@@ -428,7 +429,10 @@ def calibrate_mirror_session(root, calibration=None, poses=None, mirror_z_mm: fl
         measured = read_stop_poses(poses)
         if measured.plan_digest not in (None, digest):
             raise ValueError(f"{poses} belongs to a session of another plan")
-        by_stop, pose_sigma_deg = measured.cam2sample, measured.median_std_deg
+        # A ray through the image's middle errs by the view's pointing, which the artifact's
+        # fit leaves (the budget's own level), not by the pose's whole orientation error:
+        # most of that is a roll, or a tilt the centre's move and the intrinsics offset.
+        by_stop, pose_sigma_deg = measured.cam2sample, cfg.uncertainty.camera_view_deg
         sources["poses"] = str(poses)
     base2sample = invert_transform(cfg.hemisphere.sample2base)
     nominal = light_positions(cfg.lights)
@@ -451,8 +455,9 @@ def calibrate_mirror_session(root, calibration=None, poses=None, mirror_z_mm: fl
         o, d = mirror_rays(c2s[None], uv[None], intr.K)
         obs.append((rec.light, rec.capture, o[0], d[0]))
     fits = triangulate_bulbs(
-        obs, cfg.lights.count, mirror_z_mm, nominal, cfg.lights.position_sigma_mm, pose_sigma_deg
-    )
+        obs, cfg.lights.count, mirror_z_mm, nominal, cfg.lights.position_sigma_mm, pose_sigma_deg,
+        single_view=poses is not None and from_robot == 0,
+    )  # fmt: skip
     positions = np.array([f.position for f in fits])
     out = {
         "method": "mirror",
@@ -642,6 +647,7 @@ def combined_calibration(folder, poses=None, bulbs=None, stray=None) -> CellCali
     if bulbs is not None:
         kw["bulbs_sample_mm"] = read_bulbs(bulbs)
         kw["nominal_bulbs"] = read_nominal_bulbs(bulbs)
+        kw["bulb_std_mm"] = read_bulb_stds(bulbs)
         sources["bulbs_sample_mm"] = str(bulbs)
     if stray is not None:
         kw["stray_fraction"], kw["stray_std"] = read_stray(stray)

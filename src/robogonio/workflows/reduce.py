@@ -807,14 +807,19 @@ def pose_covs(calibration, stops) -> np.ndarray | None:
 
 def bulb_sigmas(u, calibration, n_lights: int) -> np.ndarray:
     """Each bulb's position uncertainty per axis (n_lights,), mm, from ``[uncertainty]``
-    (``u``): a bulb the mirror calibration triangulated has ``bulb_position_mm``; one it
-    kept at the arch's drawing (``CellCalibration.nominal_bulbs``), or every bulb without a
-    mirror calibration, ``bulb_position_nominal_mm``.
+    (``u``): a bulb the mirror calibration triangulated has ``bulb_position_mm``, or its
+    fit's own uncertainty across its direction where that is larger
+    (``CellCalibration.bulb_std_mm``: a bulb one view fixes); one it kept at the arch's
+    drawing (``CellCalibration.nominal_bulbs``), or every bulb without a mirror
+    calibration, ``bulb_position_nominal_mm``.
     """
     cal = as_calibration(calibration)
     if cal is None or cal.bulbs_sample_mm is None:
         return np.full(n_lights, float(u.bulb_position_nominal_mm))
     out = np.full(n_lights, float(u.bulb_position_mm))
+    if cal.bulb_std_mm is not None:
+        own = np.asarray(cal.bulb_std_mm, float)[:n_lights]
+        out[: len(own)] = np.maximum(out[: len(own)], own)
     out[[b for b in cal.nominal_bulbs or () if b < n_lights]] = u.bulb_position_nominal_mm
     return out
 
