@@ -191,6 +191,21 @@ def main() -> None:
         ),
     }
     table["coverage"] = cover
+    # The bulbs one view fixes (the zenith bulb on a coarse grid) apart from the others.
+    for name, keep in (("one view", lambda x: x["views"] == 1), ("more", lambda x: x["views"] > 1)):
+        sub = [x for x in rows if keep(x)]
+        if sub:
+            z = np.array([x["direction_deg"] / x["direction_std_deg"] for x in sub])
+            table[f"direction_{name.replace(' ', '_')}"] = {
+                "bulbs": len(sub),
+                "error_median_deg": round(float(np.median([x["direction_deg"] for x in sub])), 4),
+                "std_median_deg": round(float(np.median([x["direction_std_deg"] for x in sub])), 4),
+                "within_2_std": round(float(np.mean(z <= 2)), 3),
+            }
+            t = table[f"direction_{name.replace(' ', '_')}"]
+            print(f"  bulbs seen in {name:8s}: {t['bulbs']:3d}, direction error median "
+                  f"{t['error_median_deg']:.4f} deg, std {t['std_median_deg']:.4f} deg, within 2 "
+                  f"std {t['within_2_std']:.0%}")  # fmt: skip
     statuses = [x["status"] for x in rows]
     table["arch_constrained"] = statuses.count("arch-constrained")
     print(
@@ -200,8 +215,8 @@ def main() -> None:
     )
     bulbs_missing = sorted(set(missing))
     print(
-        f"bulbs triangulated: {len(rows)} of {len(rows) + len(missing)}; never seen in two "
-        f"views: {bulbs_missing}; {dt / args.trials:.1f} s per trial"
+        f"bulbs measured: {len(rows)} of {len(rows) + len(missing)}; kept nominal: "
+        f"{bulbs_missing}; {dt / args.trials:.1f} s per trial"
     )
     save_results(
         f"bulbs_{args.poses}",

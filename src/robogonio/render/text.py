@@ -437,10 +437,14 @@ def bulbs_text(fits, out: dict, truth: dict | None, folder) -> list[str]:
         if f.status == "nominal":
             lines.append(f"  bulb {f.bulb:2d}: nominal kept: {f.reason}")
             continue
+        seen = (
+            f"{len(f.views)} views over {f.spread_deg:.1f} deg, rms {f.rms_mm:.3f} mm"
+            if len(f.views) > 1
+            else "1 view (fixed across its ray, its distance from the arch)"
+        )
         line = (
-            f"  bulb {f.bulb:2d}: {np.round(f.position, 2).tolist()} mm, {len(f.views)} views "
-            f"over {f.spread_deg:.1f} deg, rms {f.rms_mm:.3f} mm, std {f.std_mm:.2f} mm "
-            f"(direction {f.direction_std_deg:.3f} deg)"
+            f"  bulb {f.bulb:2d}: {np.round(f.position, 2).tolist()} mm, {seen}, std "
+            f"{f.std_mm:.2f} mm (direction {f.direction_std_deg:.3f} deg)"
             + (f", {len(f.outlier_views)} outlier view(s) left out" if f.outlier_views else "")
         )
         if truth is not None:
