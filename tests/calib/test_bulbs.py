@@ -242,3 +242,19 @@ def test_a_bulb_seen_once_is_fixed_across_its_ray_where_poses_are_measured(rng):
     fit = triangulate_bulbs(obs, 2, nominal=nominal, prior_sigma_mm=1.5, single_view=True)[1]
     assert fit.status == "nominal" and "nominal position kept" in fit.reason
     np.testing.assert_allclose(fit.position, nominal[1])
+
+
+def test_a_bulb_of_two_agreeing_views_errs_as_the_sessions_rays_scatter(rng):
+    """Two rays that happen to meet tell nothing of their error (one degree of freedom):
+    the bulb's uncertainty comes from the session's rays about their bulbs.
+    """
+    nominal = np.array([[0.0, 707.1, 707.1], [0.0, 500.0, 866.0]])
+    o0, d0 = _narrow_rays(rng, nominal[0], 8, 1.0)  # a bulb of eight views, rays 1 mm off
+    o1, d1 = _narrow_rays(rng, nominal[1], 2, 0.0)  # two rays through the bulb itself
+    two = [(1, 8, o1[0], d1[0]), (1, 9, o1[1], d1[1])]
+    alone = triangulate_bulbs(two, 2, nominal=nominal, prior_sigma_mm=1.5)[1]
+    pooled = triangulate_bulbs(
+        [(0, i, o0[i], d0[i]) for i in range(8)] + two, 2, nominal=nominal, prior_sigma_mm=1.5
+    )[1]
+    assert pooled.status != "nominal" and alone.status != "nominal"
+    assert pooled.tangential_std_mm > 2.0 * alone.tangential_std_mm

@@ -256,6 +256,26 @@ def _fit_one(fit: BulbFit, o, d, nominal_virtual, prior_sigma_mm, sigma2_min: fl
     return x, C, float(np.sqrt(np.mean(_misses(P, o[keep], x) ** 2)))
 
 
+def _pooled_scatter(seen, shift, priors, prior_sigma_mm) -> float:
+    """The variance (mm^2) of a ray's miss per axis pooled over the bulbs seen in two views
+    or more: their rays' squared misses about their own bulbs over their degrees of freedom
+    (0 when no bulb has them).
+    """
+    ss, dof = 0.0, 0
+    for k, obs in seen.items():
+        if len(obs) < 2:
+            continue
+        fit = BulbFit(k, None, views=[o[1] for o in obs])
+        o = np.array([v[2] for v in obs]) - shift
+        try:
+            _, _, rms = _fit_one(fit, o, np.array([v[3] for v in obs]), priors[k], prior_sigma_mm)
+        except ValueError:
+            continue
+        if fit.status != "nominal" and len(fit.views) >= 2:
+            ss, dof = ss + rms**2 * len(fit.views), dof + 2 * len(fit.views) - 3
+    return ss / dof if dof else 0.0
+
+
 def triangulate_bulbs(
     observations,
     count: int,
@@ -276,11 +296,13 @@ def triangulate_bulbs(
     comes from the arch; rays that do not agree with the arch keep the nominal bulb.
     ``pose_sigma_deg``: an orientation error the camera poses share (their calibration's),
     which more views do not average away: it is added to the direction's uncertainty.
+    Each bulb's rays are taken to err at least as the session's rays scatter about their
+    bulbs (pooled over the bulbs of two views or more), and at least by
+    ``RAY_SIGMA_FLOOR_MM``: a bulb of few views has little scatter of its own to tell.
     ``single_view`` (with ``nominal``): a bulb seen in one view is fixed across that ray and
-    along it by the arch (``"arch-constrained"``), its ray taken to err as the rays of the
-    bulbs seen more than once scatter about theirs (at least ``RAY_SIGMA_FLOOR_MM``), and
-    kept nominal if the ray passes the nominal bulb beyond its tolerance. For camera poses
-    measured one by one (the artifact's); a robot's poses share their errors stop to stop.
+    along it by the arch (``"arch-constrained"``), and kept nominal if the ray passes the
+    nominal bulb beyond its tolerance. For camera poses measured one by one (the
+    artifact's); a robot's poses share their errors stop to stop.
     """
     if (nominal is None) != (prior_sigma_mm is None):
         raise ValueError("give both nominal and prior_sigma_mm, or neither")
@@ -289,11 +311,16 @@ def triangulate_bulbs(
     shift = np.array([0.0, 0.0, mirror_z_mm])
     seen = {k: [o for o in observations if o[0] == k and o[2] is not None] for k in range(count)}
     single = single_view and nominal is not None
-    fits, pooled = {}, [0.0, 0]  # the rays' squared misses and their degrees of freedom
-    for k in sorted(range(count), key=lambda k: len(seen[k]) < 2):  # the singles last
+    priors = [None if nominal is None else (np.asarray(nominal[k], float) - shift) * MIRROR
+              for k in range(count)]  # fmt: skip
+    # Every bulb's rays err at least as the session's rays scatter about their bulbs: a
+    # bulb of one view has no scatter of its own, one of two views a single degree of it.
+    floor2 = _pooled_scatter(seen, shift, priors, prior_sigma_mm)
+    fits = {}
+    for k in range(count):
         bad = [o[1] for o in observations if o[0] == k and o[2] is None]
         fit = BulbFit(k, None, views=[o[1] for o in seen[k]], rejected=bad)
-        prior = None if nominal is None else (np.asarray(nominal[k], float) - shift) * MIRROR
+        prior = priors[k]
         fits[k] = fit
         if len(seen[k]) < (1 if single else 2):
             fit.reason = f"seen in {len(seen[k])} view(s), {'one' if single else 'two'} needed"
@@ -302,8 +329,6 @@ def triangulate_bulbs(
                 fit.position = np.asarray(nominal[k], float)
                 fit._uncertainty(np.eye(3) * prior_sigma_mm**2)
             continue
-        # One view's ray errs as the session's other rays scatter about their bulbs.
-        floor2 = pooled[0] / pooled[1] if len(seen[k]) == 1 and pooled[1] else 0.0
         origins = np.array([o[2] for o in seen[k]]) - shift
         D = np.array([o[3] for o in seen[k]])
         try:
@@ -311,9 +336,6 @@ def triangulate_bulbs(
         except ValueError as exc:
             fit.reason, fit.status = str(exc), "nominal"
             continue
-        if len(fit.views) >= 2:
-            pooled[0] += fit.rms_mm**2 * len(fit.views)
-            pooled[1] += 2 * len(fit.views) - 3
         fit.position = virtual * MIRROR + shift
         cov = MIRROR[:, None] * cov * MIRROR[None, :]  # back from the mirror image
         u = fit.position / np.linalg.norm(fit.position)
