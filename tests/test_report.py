@@ -17,6 +17,7 @@ SUMMARY = {
     "totals": {"compute_s": 1.2, "robot_s": 0.0},
     "calibration": {
         "intrinsics_rms_px": 0.03775050735497721,
+        "intrinsics_std_px": [0.21034, 0.2133, 0.30151, 0.2211],
         "photometric_energy": [241.4789994484713, 159.84635342735282],
         "pose_images_failed": 1,
         "bulbs_nominal_kept": [0, 12],
@@ -60,6 +61,7 @@ def test_the_calibration_tables_carry_units_and_few_digits(tmp_path):
     assert "0.11 deg, 1.79 mm" in values  # hand-eye against the truth
     assert "1.46 mm / 2.99 mm" in values  # bulbs: median / max
     assert "241.5 -&gt; 159.8 DN" in values  # the energy, before and after
+    assert "0.21 px / 0.213 px / 0.302 px / 0.221 px" in values  # the intrinsics' std
     assert "0, 12" in values  # the bulbs kept nominal read as a list, not a triple
     assert "2.12" in values and "1.3" in values  # bulb 1: offset, in uncertainties
     # The coverage's counts add up, and say what they leave out.

@@ -22,6 +22,11 @@ pytestmark = pytest.mark.xdist_group("test_calibration_session")
 FX_REL_TOL = 0.01
 PP_TOL_PX = 6.0
 HANDEYE_DEG, HANDEYE_MM = 0.5, 4.0
+#: The focal lengths' and principal point's true errors over their stated std (the
+#: jackknife's over the views). Over 20 twins at this scale (``bench_intrinsics.py``) their
+#: rms is 0.75 to 1.15 and the largest 2.5; over the fit's own std, 1.1 to 1.8 (the corner
+#: detector's bias on these small images, which the residuals do not show).
+INTRINSICS_Z_MAX = 3.0
 
 
 def test_calibration_poses_are_planned_and_varied(cfg):
@@ -56,6 +61,9 @@ def test_intrinsics_and_hand_eye_against_the_truth(session, method):
     K, Kt = r["intrinsics"].K, np.array(truth["K"])
     assert abs(K[0, 0] / Kt[0, 0] - 1) < FX_REL_TOL
     assert np.abs(K[:2, 2] - Kt[:2, 2]).max() < PP_TOL_PX
+    err = np.r_[np.diag(K)[:2] - np.diag(Kt)[:2], K[:2, 2] - Kt[:2, 2]]
+    std = np.array([r["intrinsics"].std[p] for p in ("fx", "fy", "cx", "cy")])
+    assert np.all(np.abs(err) < INTRINSICS_Z_MAX * std), err / std
     X, Xt = r["cam2flange"], np.array(truth["cam2flange"])
     assert np.degrees(rotation_angle_between(X, Xt)) < HANDEYE_DEG
     assert np.linalg.norm(X[:3, 3] - Xt[:3, 3]) < HANDEYE_MM

@@ -42,13 +42,89 @@ def test_zhang_recovers_known_intrinsics(rng):
         calibrate_intrinsics([corners[0], None, corners[1]], (660, 500), board)
 
 
+#: Corner noise of the covariance's test, px, and its repeats.
+CORNER_NOISE_PX, REPEATS = 0.3, 40
+#: The rms over repeats of each parameter's error over its stated std (1 for a right std:
+#: 40 repeats put it within about 0.78 and 1.22) and the mean squared Mahalanobis distance of
+#: the 8 parameters' errors (8 for a right covariance, about 6.4 to 9.6 over 40 repeats).
+Z_RMS_RANGE, MAHALANOBIS_RANGE = (0.75, 1.3), (5.5, 11.0)
+#: Corners that err together: a smooth error field over the image (amplitude px, the same in
+#: every view of a repeat, as a lens beyond its model or a board off flat), plus each
+#: corner's own noise, and the repeats. With it the fit's std is 5 to 10 times too small for
+#: the focal lengths and principal point; the jackknife's, 1.1 to 2.3.
+FIELD_PX, FIELD_NOISE_PX, FIELD_REPEATS = 0.3, 0.05, 12
+FIELD_Z_RMS_MAX, FIT_Z_RMS_MIN = 3.0, 3.0
+
+_TRUTH = np.r_[K_TRUE[0, 0], K_TRUE[1, 1], K_TRUE[0, 2], K_TRUE[1, 2], DIST_TRUE[:4]]
+
+
+def _error(intr) -> np.ndarray:
+    K = intr.K
+    return np.r_[K[0, 0], K[1, 1], K[0, 2], K[1, 2], intr.distortion[:4]] - _TRUTH
+
+
+def test_the_fits_covariance_is_opencvs_and_states_the_corners_noise(rng):
+    """The fit's std is what ``cv2.calibrateCameraExtended`` states; the stated one is at
+    least that, and within 2x of it where every corner errs alone; over noisy repeats the
+    errors scatter as the fit's whole covariance says.
+    """
+    board = Board()
+    corners = [c + rng.normal(0, CORNER_NOISE_PX, c.shape) for c in synthetic_views(rng, board)]
+    intr = calibrate_intrinsics(corners, (660, 500), board)
+    obj = [board.points.astype(np.float32)] * len(corners)
+    img = [c.astype(np.float32).reshape(-1, 1, 2) for c in corners]
+    std_cv = cv2.calibrateCameraExtended(obj, img, (660, 500), None, None,
+                                         flags=cv2.CALIB_FIX_K3)[5].ravel()  # fmt: skip
+    np.testing.assert_allclose(list(intr.fit_std.values()), std_cv[:8], rtol=1e-4)
+    ratio = np.array([intr.std[p] / intr.fit_std[p] for p in intr.std])
+    assert np.all((ratio >= 1) & (ratio < 2)), ratio
+    z, m = [], []
+    for _ in range(REPEATS):
+        views = [c + rng.normal(0, CORNER_NOISE_PX, c.shape) for c in synthetic_views(rng, board)]
+        intr = calibrate_intrinsics(views, (660, 500), board, jackknife=False)
+        e = _error(intr)
+        z.append(e / np.sqrt(np.diag(intr.cov)))
+        m.append(e @ np.linalg.solve(intr.cov, e))
+    z_rms = np.sqrt(np.mean(np.square(z), axis=0))
+    assert np.all((z_rms > Z_RMS_RANGE[0]) & (z_rms < Z_RMS_RANGE[1])), z_rms
+    assert MAHALANOBIS_RANGE[0] < np.mean(m) < MAHALANOBIS_RANGE[1], np.mean(m)
+
+
+def test_corners_that_err_together_are_stated_by_the_jackknife(rng):
+    board = Board()
+    z_stated, z_fit = [], []
+    for _ in range(FIELD_REPEATS):
+        ph = rng.uniform(0, 2 * np.pi, 4)
+
+        def field(c, ph=ph):
+            u, v = c[:, 0], c[:, 1]
+            du = np.sin(u / 60 + ph[0]) * np.cos(v / 70 + ph[1])
+            dv = np.sin(v / 55 + ph[2]) * np.cos(u / 80 + ph[3])
+            return FIELD_PX * np.column_stack([du, dv])
+
+        views = [c + field(c) + rng.normal(0, FIELD_NOISE_PX, c.shape)
+                 for c in synthetic_views(rng, board)]  # fmt: skip
+        intr = calibrate_intrinsics(views, (660, 500), board)
+        e = _error(intr)[:4]
+        z_stated.append(e / np.sqrt(np.diag(intr.cov))[:4])
+        z_fit.append(e / np.array(list(intr.fit_std.values()))[:4])
+    stated, fit = (np.sqrt(np.mean(np.square(z), axis=0)) for z in (z_stated, z_fit))
+    assert np.all(stated < FIELD_Z_RMS_MAX), stated
+    assert np.all(fit > FIT_Z_RMS_MIN), fit
+
+
 def test_intrinsics_files_round_trip(tmp_path, rng):
-    intr = CameraIntrinsics(K=K_TRUE, distortion=DIST_TRUE, image_size=(660, 500), rms_px=0.2)
+    cov = np.diag([0.5, 0.5, 0.3, 0.3, 1e-4, 1e-3, 1e-6, 1e-6]) ** 2
+    intr = CameraIntrinsics(K=K_TRUE, distortion=DIST_TRUE, image_size=(660, 500), rms_px=0.2,
+                            cov=cov)  # fmt: skip
     for name in ("c.json", "c.yaml"):
         back = read_intrinsics(write_intrinsics(tmp_path / name, intr))
         np.testing.assert_allclose(back.K, intr.K)
         np.testing.assert_allclose(back.distortion, intr.distortion)
         assert back.image_size == (660, 500)
+    back = read_intrinsics(tmp_path / "c.json")
+    np.testing.assert_allclose(back.cov, cov)
+    assert back.std["fx"] == 0.5
 
 
 def test_detected_corners_match_the_twins_projection(cfg):

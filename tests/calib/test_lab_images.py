@@ -19,6 +19,10 @@ DATA = Path(__file__).parents[1] / "data" / "kuka_2"
 BOARD = Board(24, 17, 15.0)
 #: The intrinsics' RMS may exceed plain OpenCV's on the same images by at most this.
 RMS_SLACK_PX = 0.005
+#: On these real images the stated std of the focal lengths and principal point (the
+#: jackknife's over the views) exceeds the fit's residuals' by at least this (4.5 to 9.4 here):
+#: real corners err together within a view.
+JACKKNIFE_OVER_FIT_MIN = 3.0
 
 
 def plain_opencv(files):
@@ -49,6 +53,10 @@ def test_real_images_match_plain_opencv(tmp_path):
         d["image_size"] == [960, 600] and len(d["dist"]) == 5 and np.array(d["K"]).shape == (3, 3)
     )
     np.testing.assert_allclose(read_intrinsics(tmp_path / "c.json").K, intr.K)
+    assert all(
+        intr.std[p] > JACKKNIFE_OVER_FIT_MIN * intr.fit_std[p] for p in ("fx", "fy", "cx", "cy")
+    )
+    assert d["intrinsics_std"]["fx"] == intr.std["fx"]
 
 
 def test_images_not_used_are_named_and_yaml_is_opencvs(tmp_path):

@@ -23,6 +23,7 @@ from robogonio.targets import Board, CharucoBoard  # Board: re-exported here
 
 __all__ = [
     "BOARD_DETECTORS",
+    "INTRINSIC_PARAMS",
     "Board",
     "CameraIntrinsics",
     "calibrate_intrinsics",
@@ -33,13 +34,22 @@ __all__ = [
 ]
 
 
+#: The parameters of ``CameraIntrinsics.cov``, in its order (OpenCV's: the focal lengths
+#: and principal point in px, then the distortion coefficients).
+INTRINSIC_PARAMS = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
+
+
 @dataclass(frozen=True)
 class CameraIntrinsics:
     """Calibrated pinhole camera with OpenCV distortion (k1, k2, p1, p2, k3).
 
     ``per_image_rms_px`` and ``used`` are aligned: the capture indices whose
     detections entered the fit; ``rejected`` lists those where the board was
-    not found.
+    not found. ``cov``: the fitted parameters' stated covariance, in the order
+    of ``INTRINSIC_PARAMS`` (the first 8 where k3 was held at zero), or None where
+    the intrinsics were not fitted here (a file of another tool); ``fit_std``:
+    each parameter's std from the fit's residuals alone (``intrinsics_covariance``),
+    which ``cov`` is at least (``calibrate_intrinsics``).
     """
 
     K: np.ndarray
@@ -49,9 +59,29 @@ class CameraIntrinsics:
     per_image_rms_px: np.ndarray = field(default_factory=lambda: np.zeros(0))
     used: tuple = ()
     rejected: tuple = ()
+    cov: np.ndarray | None = field(default=None, repr=False)
+    fit_std: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def std(self) -> dict:
+        """Each fitted parameter's standard uncertainty, by name (empty without ``cov``)."""
+        if self.cov is None:
+            return {}
+        return dict(zip(INTRINSIC_PARAMS, np.sqrt(np.diag(self.cov)).tolist(), strict=False))
 
     def to_dict(self) -> dict:
-        """The intrinsics in OpenCV's JSON layout (``intrinsics.json``)."""
+        """The intrinsics in OpenCV's JSON layout (``intrinsics.json``), with the fit's
+        uncertainty where it has one (``intrinsics_std``, ``intrinsics_covariance``).
+        """
+        unc = {}
+        if self.cov is not None:
+            n = len(self.cov)
+            unc = {
+                "intrinsics_std": self.std,
+                "intrinsics_std_fit": dict(self.fit_std),
+                "intrinsics_covariance": {"order": list(INTRINSIC_PARAMS[:n]), "rows": n,
+                                          "cols": n, "data": self.cov.ravel().tolist()},
+            }  # fmt: skip
         return {
             "camera_matrix": {"rows": 3, "cols": 3, "data": self.K.ravel().tolist()},
             "distortion_coefficients": {
@@ -65,6 +95,7 @@ class CameraIntrinsics:
             "per_image_rms_px": np.asarray(self.per_image_rms_px).tolist(),
             "used": list(self.used),
             "rejected": list(self.rejected),
+            **unc,
         }
 
     @classmethod
@@ -74,6 +105,8 @@ class CameraIntrinsics:
             K = np.array(d["camera_matrix"]["data"], float).reshape(3, 3)
             dist = np.array(d["distortion_coefficients"]["data"], float).ravel()
             size = (int(d["image_width"]), int(d["image_height"]))
+            c = d.get("intrinsics_covariance")
+            cov = None if c is None else np.array(c["data"], float).reshape(c["rows"], c["cols"])
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"not an intrinsics record in OpenCV's convention ({exc})") from exc
         return cls(
@@ -84,6 +117,8 @@ class CameraIntrinsics:
             per_image_rms_px=np.array(d.get("per_image_rms_px", [])),
             used=tuple(d.get("used", ())),
             rejected=tuple(d.get("rejected", ())),
+            cov=cov,
+            fit_std=dict(d.get("intrinsics_std_fit", {})),
         )
 
 
@@ -242,12 +277,15 @@ def check_plausible(intr: CameraIntrinsics, K0=None) -> None:
 
 
 def calibrate_intrinsics(
-    corners, image_size, board: Board, K0=None, fix_k3: bool = True
+    corners, image_size, board: Board, K0=None, fix_k3: bool = True, jackknife: bool = True
 ) -> CameraIntrinsics:
     """Zhang calibration from per-capture corners (a list with None where not found).
 
     ``fix_k3`` keeps the sixth-order radial term at zero, which views of a board
-    near the image centre cannot determine.
+    near the image centre cannot determine. The stated covariance is the fit's
+    (``intrinsics_covariance``), each std raised to the jackknife's over the views
+    where there are ``JACKKNIFE_MIN_VIEWS`` or more (``jackknife_covariance``; False:
+    the fit's alone).
 
     Raises
     ------
@@ -277,6 +315,11 @@ def calibrate_intrinsics(
     for o, im, r, t in zip(obj, img, rvecs, tvecs, strict=True):
         proj, _ = cv2.projectPoints(o, r, t, K, dist)
         per.append(float(np.sqrt(np.mean(np.sum((proj - im) ** 2, axis=-1)))))
+    fitted = 8 if fix_k3 else 9
+    formal = intrinsics_covariance(obj, img, rvecs, tvecs, K, dist, fitted)
+    cov = formal
+    if jackknife and len(obj) >= JACKKNIFE_MIN_VIEWS:
+        cov = larger_std(formal, jackknife_covariance(obj, img, image_size, K, dist, flags, fitted))
     return CameraIntrinsics(
         K=K,
         distortion=dist.ravel()[:5],
@@ -285,7 +328,83 @@ def calibrate_intrinsics(
         per_image_rms_px=np.array(per),
         used=tuple(used),
         rejected=tuple(rejected),
+        cov=cov,
+        fit_std=dict(zip(INTRINSIC_PARAMS, np.sqrt(np.diag(formal)).tolist(), strict=False)),
     )
+
+
+#: The fewest views whose intrinsics take the jackknife's covariance (``calibrate_intrinsics``).
+JACKKNIFE_MIN_VIEWS = 5
+
+
+def _parameters(K, dist, fitted: int) -> np.ndarray:
+    """The first ``fitted`` of ``INTRINSIC_PARAMS`` of a camera."""
+    d = np.zeros(5)
+    d[: min(5, np.size(dist))] = np.ravel(dist)[:5]
+    return np.r_[K[0, 0], K[1, 1], K[0, 2], K[1, 2], d][:fitted]
+
+
+def jackknife_covariance(obj, img, image_size, K, dist, flags, fitted: int = 8) -> np.ndarray:
+    """The intrinsics' covariance (fitted, fitted) from the fits that leave out one view
+    each: ``(V - 1) / V`` times the sum of their outer deviations from their mean.
+
+    A fit's residuals state the corners' noise as if every corner erred alone; a real
+    board's corners err together within a view (the board's flatness, the lens beyond its
+    model, the light), so views, not corners, are the independent draws. On a lab's 28
+    images (``benchmarks/bench_intrinsics.py``) the residuals' std is 7 to 9 times too
+    small: two halves of the images differ by 6 to 10 of their stated std, and by about 1
+    of this one's.
+    """
+    import cv2
+
+    guess = flags | cv2.CALIB_USE_INTRINSIC_GUESS
+    theta = []
+    for j in range(len(obj)):
+        rest = [o for i, o in enumerate(obj) if i != j], [m for i, m in enumerate(img) if i != j]
+        _, Kj, dj, _, _ = cv2.calibrateCamera(*rest, tuple(image_size), K.copy(), dist.copy(),
+                                              flags=guess)  # fmt: skip
+        theta.append(_parameters(Kj, dj, fitted))
+    theta = np.array(theta)
+    d = theta - theta.mean(axis=0)
+    V = len(theta)
+    return (V - 1) / V * d.T @ d
+
+
+def larger_std(fit, jackknife) -> np.ndarray:
+    """The fit's covariance with each parameter's std the larger of the fit's and the
+    jackknife's: the fit's correlations (how the parameters trade off in these views'
+    geometry) stay, since a jackknife of few views has fewer draws than parameters.
+    """
+    s_fit, s_jk = np.sqrt(np.diag(fit)), np.sqrt(np.diag(jackknife))
+    scale = np.fmax(s_jk / np.fmax(s_fit, 1e-300), 1.0)
+    return fit * np.outer(scale, scale)
+
+
+def intrinsics_covariance(obj, img, rvecs, tvecs, K, dist, fitted: int = 8) -> np.ndarray:
+    """The covariance (fitted, fitted) of the first ``fitted`` of ``INTRINSIC_PARAMS`` after
+    Zhang's fit: ``s^2 (J'J)^-1`` over every fitted parameter, each view's pose included, and
+    its intrinsics' block (the views' poses marginalised by their Schur complement);
+    ``s^2``, the corners' variance, from the fit's residuals over its degrees of freedom.
+    ``J``: the projection's derivatives (``cv2.projectPoints``), at the solution.
+    """
+    import cv2
+
+    dist5 = np.zeros(5)
+    dist5[: min(5, np.size(dist))] = np.ravel(dist)[:5]
+    S = np.zeros((fitted, fitted))
+    sq, rows = 0.0, 0
+    for o, im, r, t in zip(obj, img, rvecs, tvecs, strict=True):
+        proj, jac = cv2.projectPoints(o, r, t, K, dist5)
+        Je, Ji = jac[:, :6], jac[:, 6 : 6 + fitted]  # pose | fx fy cx cy k1 k2 p1 p2 k3
+        B = Ji.T @ Je
+        S += Ji.T @ Ji - B @ np.linalg.solve(Je.T @ Je, B.T)
+        sq += float(np.sum((proj.reshape(-1, 2) - np.reshape(im, (-1, 2))) ** 2))
+        rows += 2 * len(o)
+    dof = rows - fitted - 6 * len(obj)
+    if dof <= 0:
+        raise ValueError(f"the intrinsics' fit has {dof} degrees of freedom: more views needed")
+    cov = np.linalg.pinv(S) * sq / dof
+    return 0.5 * (cov + cov.T)
 
 
 def board_poses(corners, intr: CameraIntrinsics, board: Board) -> np.ndarray:

@@ -257,6 +257,7 @@ class CalibrationFigures:
     """What the calibration says of itself, without the truth."""
 
     intrinsics_rms_px: float | None = None
+    intrinsics_std_px: tuple | None = None  # fx, fy, cx, cy: the stated std
     photometric_energy: tuple | None = None  # (before, after), DN
     pose_images_failed: int = 0
     bulbs_nominal_kept: tuple = ()
@@ -267,7 +268,7 @@ class CalibrationFigures:
     def from_dict(cls, d: dict) -> CalibrationFigures:
         """The figures of a summary's ``calibration`` table."""
         kw = {k: d[k] for k in ("intrinsics_rms_px", "pose_images_failed") if k in d}
-        for k in ("photometric_energy", "bulbs_nominal_kept", "bulbs_used"):
+        for k in ("intrinsics_std_px", "photometric_energy", "bulbs_nominal_kept", "bulbs_used"):
             if d.get(k) is not None:
                 kw[k] = tuple(d[k])
         kw["bulbs_from_nominal"] = tuple(BulbOffset(**b) for b in d.get("bulbs_from_nominal", []))

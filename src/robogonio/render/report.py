@@ -113,6 +113,9 @@ def _truth_rows(e: TruthErrors) -> list:
 def _residual_rows(cal: CalibrationFigures) -> list:
     """What the calibration says of itself, without the truth: (quantity, value) rows."""
     rows = [("intrinsics: reprojection rms", _q(cal.intrinsics_rms_px, "px"))]
+    if cal.intrinsics_std_px:
+        rows.append(("intrinsics: std of fx / fy / cx / cy (the jackknife's over the views)",
+                     " / ".join(_q(v, "px") for v in cal.intrinsics_std_px)))  # fmt: skip
     energy = cal.photometric_energy
     if energy:
         rows.append(("photometric refinement: shading energy, before -> after",

@@ -268,17 +268,26 @@ def _handeye_lines(X, method: str, he=None, rms=None) -> list[str]:
     return lines
 
 
+def _camera_matrix_text(intr) -> str:
+    """``fx 812.31 +- 0.26 ... px``: the focal lengths and principal point, each with its
+    standard uncertainty where the fit gave one.
+    """
+    K, std = intr.K, intr.std
+    values = {"fx": K[0, 0], "fy": K[1, 1], "cx": K[0, 2], "cy": K[1, 2]}
+    parts = [f"{k} {v:.2f}" + (f" +- {std[k]:.2f}" if k in std else "") for k, v in values.items()]
+    return " ".join(parts) + " px"
+
+
 def checkerboard_text(r: dict, step: str, method: str, folder) -> list[str]:
     """A checkerboard session's calibration (``calibrate_checkerboard_session``)."""
     intr = r["intrinsics"]
-    K = intr.K
     lines = [
         f"robogonio calibrate: board found in {len(intr.used)} of "
         f"{len(intr.used) + len(intr.rejected)} captures"
         + (f" (not found: {list(intr.rejected)})" if intr.rejected else ""),
         *(f"  capture {c}: {w}" for c, w in r["report"].get("why_rejected", {}).items()),
-        f"  intrinsics: fx {K[0, 0]:.2f} fy {K[1, 1]:.2f} cx {K[0, 2]:.2f} cy {K[1, 2]:.2f} px, "
-        f"distortion {np.round(intr.distortion, 4).tolist()}, RMS {intr.rms_px:.3f} px",
+        f"  intrinsics: {_camera_matrix_text(intr)}, distortion "
+        f"{np.round(intr.distortion, 4).tolist()}, RMS {intr.rms_px:.3f} px",
     ]
     if step == "handeye":
         lines += _handeye_lines(r["cam2flange"], method, r["handeye"], r.get("reprojection_rms_px"))
@@ -287,12 +296,10 @@ def checkerboard_text(r: dict, step: str, method: str, folder) -> list[str]:
 
 def images_text(intr, rec: dict, out) -> list[str]:
     """Intrinsics from a lab's own images (``calibrate_images``)."""
-    K = intr.K
     lines = [
         f"robogonio calibrate intrinsics: board found in {len(rec['images'])} of "
         f"{len(rec['images']) + len(rec['not_used'])} images; RMS {intr.rms_px:.3f} px",
-        f"  fx {K[0, 0]:.2f} fy {K[1, 1]:.2f} cx {K[0, 2]:.2f} cy {K[1, 2]:.2f} px, distortion "
-        f"{np.round(intr.distortion, 4).tolist()}",
+        f"  {_camera_matrix_text(intr)}, distortion {np.round(intr.distortion, 4).tolist()}",
     ]
     lines += [f"  {name}: not used: {why}" for name, why in rec["not_used"].items()]
     worst = sorted(rec["images"].items(), key=lambda kv: -kv[1])[:3]

@@ -413,6 +413,7 @@ class _DemoRun:
             ),
             calibration=CalibrationFigures(
                 intrinsics_rms_px=float(calib["board"]["intrinsics"].rms_px),
+                intrinsics_std_px=_intrinsics_std(calib["board"]["intrinsics"]),
                 photometric_energy=(calib["refine"].energy_before, calib["refine"].energy_after),
                 pose_images_failed=len(calib["poses"]["failed"]),
                 bulbs_nominal_kept=tuple(calib["bulbs"]["nominal_bulbs"]),
@@ -479,6 +480,12 @@ class _DemoRun:
                 "dense_7.5deg_modeled_s": round(dense.durations["per-stop"]["total_s"], 1),
             }
         }
+
+
+def _intrinsics_std(intr) -> tuple | None:
+    """The stated std of fx, fy, cx, cy (px), or None where the fit gave none."""
+    std = intr.std
+    return tuple(round(std[k], 4) for k in ("fx", "fy", "cx", "cy")) if std else None
 
 
 def _truth_and_fills(measured: dict, brdf) -> tuple[dict, dict]:
