@@ -393,6 +393,10 @@ def test_the_radiometric_terms_are_what_their_causes_do_to_the_ratio():
     s = lv.stray_fraction / np.pi / np.clip(wi[:, 2:], 1e-3, 1)
     ok, r = _close(b.terms["stray_light"], np.abs((f + s) / (fr + s) * fr / f - 1))
     assert ok, r.min()
+    # Its one fraction moves each sample its own way, with its sign: two samples lit from
+    # two heights (a reciprocal pair) differ by the difference of their loadings.
+    ok, r = _close(b.loadings["stray_light"][..., 0], (f + s) / (fr + s) * fr / f - 1)
+    assert ok, r.min()
     # Non-linearity: each image's level L read as L (1 + a (L - 1/2)).
     a, lm, lr = lv.nonlinearity, inp.level_m, inp.level_r
     ok, r = _close(b.terms["nonlinearity"], np.abs((1 + a * (lm - 0.5)) / (1 + a * (lr - 0.5)) - 1))

@@ -323,8 +323,9 @@ class Budget:
     difference is what a shared error does to their ratio, which a check of repeated
     measurements sees. Common to every sample: ``camera_calibration`` (the common pose
     error through each stop's chain), ``sample_height`` (each surface's height through
-    each sample's directions) and ``nonlinearity`` (the response's one departure, through
-    each sample's two levels). Common to the samples of one group (``GROUPED``):
+    each sample's directions), ``nonlinearity`` (the response's one departure, through
+    each sample's two levels) and ``stray_light`` (the one veiling fraction, through each
+    sample's ``(1/f - 1/f_ref) / (pi cos_i)``). Common to the samples of one group:
     ``camera_pose`` (a stop's pose error, k = 6) and ``bulb_direction`` (a bulb's position
     error, k = 3: the zenith bulb seen from every azimuth changes each view its own way).
 
@@ -646,10 +647,13 @@ def budget(inp: BudgetInputs, levels: UncertaintyLevels) -> Budget:
         if inp.roi_gradient is not None:
             _from_the_images(terms, c, inp, levels, corrections, np.abs(extent))
     with np.errstate(divide="ignore", invalid="ignore"):
-        stray = levels.stray_fraction / (np.pi * ci[:, None]) * np.abs(1 / inp.rgb - 1 / inp.f_ref)
-        terms["stray_light"] = (
-            stray if inp.stray is None else inp.stray.term(inp.rgb, inp.f_ref, ci)
-        )
+        stray = levels.stray_fraction / (np.pi * ci[:, None]) * (1 / inp.rgb - 1 / inp.f_ref)
+        if inp.stray is not None:
+            stray = inp.stray.loading(inp.rgb, inp.f_ref, ci)
+        terms["stray_light"] = np.abs(stray)
+        # One fraction for every sample: a sample lit at 75 deg carries four times the share
+        # of one lit at 15 deg, so a reciprocal pair differs by it.
+        loadings["stray_light"] = stray[..., None]
         span = inp.level_m - inp.level_r
         fitted = inp.linearity
         level_nl = levels.nonlinearity if fitted is None else fitted.std

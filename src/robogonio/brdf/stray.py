@@ -79,10 +79,16 @@ class StrayFit:
         return -np.log1p(-xm) + np.log1p(-xr)
 
     def term(self, values, f_ref, cos_i) -> np.ndarray:
-        """The correction's standard uncertainty (n, C): ``std`` through the correction's
-        derivative in the fraction, ``(1 / (pi cos_i f)) / (1 - x_m) - (1 / (pi cos_i
-        f_ref)) / (1 - x_r)`` (``x``: the shares), which is ``|1/f - 1/f_ref| / (pi cos_i)``
-        where stray light is a small share of both signals.
+        """The correction's standard uncertainty (n, C): the size of ``loading``."""
+        return np.abs(self.loading(values, f_ref, cos_i))
+
+    def loading(self, values, f_ref, cos_i) -> np.ndarray:
+        """The change of ``ln f`` (n, C) per standard uncertainty of the fitted fraction:
+        ``std`` through the correction's derivative in the fraction, ``(1 / (pi cos_i f)) /
+        (1 - x_m) - (1 / (pi cos_i f_ref)) / (1 - x_r)`` (``x``: the shares), which is
+        ``(1/f - 1/f_ref) / (pi cos_i)`` where stray light is a small share of both signals.
+        One error for every sample, each its own loading: two samples lit from different
+        heights differ by it.
         """
         xm, xr = self.shares(values, f_ref, cos_i)
         c = np.pi * np.clip(np.asarray(cos_i, float), 1e-3, 1)[:, None]
@@ -90,7 +96,7 @@ class StrayFit:
             d = 1 / (c * np.asarray(values, float) * (1 - xm)) - 1 / (
                 c * np.asarray(f_ref, float) * (1 - xr)
             )
-        return self.std * np.abs(d)
+        return self.std * d
 
     def to_dict(self) -> dict:
         """The fit as JSON-ready values (``stray.json``, the reduction's report)."""
