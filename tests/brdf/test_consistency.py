@@ -15,19 +15,44 @@ from robogonio.brdf.samples import Samples
 from robogonio.frames import cartesian_from_spherical, rotate_about_z
 
 
-def _repeated(scatter: float, stated: float, n: int = 200, seed: int = 0, top_deg=70.0):
+def _repeated(
+    scatter: float,
+    stated: float,
+    n: int = 200,
+    seed: int = 0,
+    top_deg=70.0,
+    tilt_deg=0.0,
+    steep=0.0,
+    reciprocal=False,
+):
     """N configurations, each measured from two stops (the pair rotated about the normal,
     which an isotropic BRDF cannot tell apart), with a random scatter ``scatter`` and a
-    stated noise ``stated``.
+    stated noise ``stated``. ``tilt_deg``: the second view's elevation off the first's by
+    up to this (a calibrated stop is never where the plan put it), on a BRDF that changes
+    by ``steep`` in ``ln f`` per unit of ``cos theta_i + cos theta_o`` (reciprocal);
+    ``reciprocal``: the second measurement with light and view swapped.
     """
     g = np.random.default_rng(seed)
     t = np.radians(g.uniform(5, top_deg, (2, n)))
+    phi = g.uniform(0, 2 * np.pi, n)
     wi = cartesian_from_spherical(1.0, t[0], np.full(n, np.pi / 2))
-    wo = cartesian_from_spherical(1.0, t[1], g.uniform(0, 2 * np.pi, n))
+    wo = cartesian_from_spherical(1.0, t[1], phi)
     a = g.uniform(0.3, 2.0, n)
-    wi2, wo2 = rotate_about_z(wi, a), rotate_about_z(wo, a)
-    f = (0.1 + wi[:, 2:] * wo[:, 2:]) * [1.0, 0.8, 0.5]
-    rgb = np.concatenate([f, f]) * np.exp(g.normal(0, scatter, (2 * n, 3)))
+    tilt = np.radians(g.uniform(-tilt_deg, tilt_deg, n)) if tilt_deg else np.zeros(n)
+    wi2, wo2 = (
+        rotate_about_z(wi, a),
+        rotate_about_z(cartesian_from_spherical(1.0, t[1] + tilt, phi), a),
+    )
+
+    def brdf(wi, wo):
+        return (0.1 + wi[:, 2:] * wo[:, 2:]) * np.exp(steep * (wi[:, 2:] + wo[:, 2:])) * [
+            1.0, 0.8, 0.5]  # fmt: skip
+
+    if reciprocal:
+        wi2, wo2 = wo2, wi2
+
+    f = np.concatenate([brdf(wi, wo), brdf(wi2, wo2)])
+    rgb = f * np.exp(g.normal(0, scatter, (2 * n, 3)))
     terms = {k: np.zeros((2 * n, 3)) for k in B.TERMS}
     terms["noise"][:] = stated
     b = B.Budget(terms=terms, combined=np.full((2 * n, 3), stated), dominant=np.zeros((2 * n, 3)))
@@ -82,6 +107,20 @@ def test_the_check_flags_1_5x_in_most_worlds_and_1x_rarely():
     assert sum(flagged[1.0]) <= 1
     assert sum(flagged[1.5]) >= 18
     assert FLAG_RATIO < 1.5
+
+
+def test_nearby_configurations_differ_by_the_brdfs_slope_not_by_an_error():
+    """Two views of one configuration whose calibrated elevations differ by up to 0.12 deg,
+    on a BRDF steep in the view: the pair's difference is the BRDF's, which the check
+    takes out with the local slope; taken as an error, it would flag a right statement.
+    """
+    for reciprocal in (False, True):  # a view and the reciprocal's light are nearby too
+        s = _repeated(0.005, 0.005, n=300, seed=6, tilt_deg=0.12, steep=6.0,
+                      reciprocal=reciprocal)  # fmt: skip
+        assert len(repeated_pairs(s.wi, s.wo)) >= 250  # the tilted views still pair
+        c = consistency(s)
+        assert c["all"]["verdict"] == "consistent", (reciprocal, c["all"])
+        assert c["all"]["robust_ratio"] == pytest.approx(1.0, rel=0.2), (reciprocal, c["all"])
 
 
 def test_a_sample_set_without_repeats_says_so():

@@ -423,10 +423,14 @@ def pose_jacobians(cam) -> tuple[np.ndarray, np.ndarray]:
     return P @ V, Dc
 
 
-def local_log_quadratic(q, logf, ok, k: int = NEIGHBOURS, ridge: float = RIDGE):
+def local_log_quadratic(
+    q, logf, ok, k: int = NEIGHBOURS, ridge: float = RIDGE, steepest: bool = True
+):
     """Gradient (n, 3) and Hessian (n, 3, 3) of ``logf`` (n,) at each point ``q`` (n, 3)
     from a least-squares quadratic over its ``k`` nearest valid neighbours (``ok``, n).
-    NaN where fewer than ``k`` valid points exist.
+    NaN where fewer than ``k`` valid points exist. ``steepest``: the gradient at least as
+    steep as the steepest change to the nearest neighbours (an uncertainty's slope, which a
+    coarse grid's quadratic flattens); False, the quadratic's own (a slope to correct by).
     """
     from scipy.spatial import cKDTree
 
@@ -451,6 +455,12 @@ def local_log_quadratic(q, logf, ok, k: int = NEIGHBOURS, ridge: float = RIDGE):
     b = np.einsum("nki,nk->ni", Xs, y)
     c = np.linalg.solve(A, b[..., None])[..., 0] / s
     g = c[:, 1:4]
+    h = c[:, 4:]
+    H = np.zeros((n, 3, 3))
+    H[:, iu[0], iu[1]] = h
+    H[:, iu[1], iu[0]] = h
+    if not steepest:
+        return g, H
     # A quadratic over a coarse grid flattens a steep lobe: the gradient is taken at least
     # as steep as the steepest change to the nearest neighbours (its direction kept).
     near = min(STEEPEST_OF, k - 1)
@@ -460,10 +470,6 @@ def local_log_quadratic(q, logf, ok, k: int = NEIGHBOURS, ridge: float = RIDGE):
     steep = np.nan_to_num(np.max(secant, axis=1), nan=0.0)
     norm = np.linalg.norm(g, axis=1)
     g = g * np.where(norm > 0, np.maximum(1.0, steep / np.maximum(norm, 1e-300)), 1.0)[:, None]
-    h = c[:, 4:]
-    H = np.zeros((n, 3, 3))
-    H[:, iu[0], iu[1]] = h
-    H[:, iu[1], iu[0]] = h
     return g, H
 
 

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robogonio.brdf.budget import COMMON_TO, RANDOM, isotropic_q, regions
+from robogonio.brdf.budget import COMMON_TO, RANDOM, isotropic_q, local_log_quadratic, regions
 
 __all__ = [
     "ALPHA",
@@ -183,6 +183,30 @@ def _verdict(z: np.ndarray, null: np.ndarray | None = None) -> dict:
     return out
 
 
+def configuration_difference(samples, i, j) -> np.ndarray:
+    """(m, C) what the BRDF itself changes between the pairs' two configurations: they lie
+    within ``PAIR_TOL_Q`` in ``q``, not on one point, and where the BRDF is steep (a felt
+    viewed at 75 deg changes 0.3 % over 0.2 deg of calibrated view) that is more than the
+    pair's unshared errors. The local quadratic's gradient (``local_log_quadratic``, its own
+    slope) at the two points, averaged, times their difference; a reciprocal pair's second
+    point and gradient are taken with light and view swapped (the BRDF is the same there).
+    """
+    q = isotropic_q(samples.wi, samples.wo)
+    swap = [1, 0, 2]
+    qj = q[j]
+    rec = np.linalg.norm(q[i] - qj[:, swap], axis=1) < np.linalg.norm(q[i] - qj, axis=1)
+    qj = np.where(rec[:, None], qj[:, swap], qj)
+    out = np.zeros((len(i), samples.values.shape[1]))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        logf = np.log(np.where(samples.values > 0, samples.values, np.nan))
+    for c in range(out.shape[1]):
+        ok = samples.valid[:, c] & np.isfinite(logf[:, c])
+        g, _ = local_log_quadratic(q, logf[:, c], ok, steepest=False)
+        gj = np.where(rec[:, None], g[j][:, swap], g[j])
+        out[:, c] = np.einsum("mk,mk->m", 0.5 * (g[i] + gj), q[i] - qj)
+    return np.nan_to_num(out)
+
+
 def consistency(samples, tol: float = PAIR_TOL_Q) -> dict:
     """The check of the samples' stated uncertainty on their repeated configurations (see
     the module's description): per region and overall, JSON-ready, with ``flagged`` (the
@@ -198,6 +222,7 @@ def consistency(samples, tol: float = PAIR_TOL_Q) -> dict:
     ok = samples.valid[i] & samples.valid[j] & (samples.values[i] > 0) & (samples.values[j] > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
         d = np.log(samples.values[i]) - np.log(samples.values[j])
+        d = d - configuration_difference(samples, i, j)
         var = _unshared_var(b.terms, i, j, samples.stop, samples.light, b.loadings)
         z = np.where(ok, d / np.sqrt(var), np.nan)
         used, at = np.unique(np.concatenate([i, j]), return_inverse=True)
